@@ -1,0 +1,38 @@
+# The README's two commands: `make demo` and `make test`.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: test demo setup lint typecheck pytest bench clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q -e '.[train,dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+lint: setup
+	$(BIN)/ruff format --check monitor sitl training tests benchmarks
+	$(BIN)/ruff check monitor sitl training tests benchmarks
+
+typecheck: setup
+	$(BIN)/mypy monitor
+
+pytest: setup
+	$(BIN)/pytest -q
+
+test: lint typecheck pytest
+
+demo: setup
+	PATH=$(abspath $(BIN)):$$PATH bash scripts/demo
+
+bench: setup
+	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,127 @@
+"""ArduPilot motor layouts (numbering, spin direction, mixer factors) by FRAME_CLASS / FRAME_TYPE.
+
+This module owns the table; ``sitl/`` reads it from here (``monitor`` never imports ``sitl``).
+Source: ArduPilot ``libraries/AP_Motors/AP_MotorsMatrix.cpp`` as exported to Mission Planner's
+``APMotorLayout.json``; see ``../shared/FRAMES.md``. Roll and pitch factors are normalised to
++-0.5 as the mixer uses them; yaw factor is -0.5 for CW and +0.5 for CCW rotation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from monitor.errors import FrameError
+
+CW = -1
+CCW = 1
+
+# MAV_TYPE values from the HEARTBEAT, used to guess the frame on a live link.
+MAV_TYPE_QUADROTOR = 2
+MAV_TYPE_HEXAROTOR = 13
+MAV_TYPE_OCTOROTOR = 14
+
+
+@dataclass(frozen=True)
+class Motor:
+    number: int  # ArduPilot motor number, 1-based; SERVOn_FUNCTION = 32 + number
+    test_order: int
+    rotation: int  # CW (-1) or CCW (+1)
+    roll: float
+    pitch: float
+
+    @property
+    def yaw(self) -> float:
+        return 0.5 * self.rotation
+
+
+@dataclass(frozen=True)
+class Frame:
+    name: str  # e.g. "hexa-x"
+    frame_class: int
+    frame_type: int
+    motors: tuple[Motor, ...]
+
+    @property
+    def rotor_count(self) -> int:
+        return len(self.motors)
+
+
+def _frame(name: str, cls: int, typ: int, rows: list[tuple[int, int, int, float, float]]) -> Frame:
+    return Frame(name, cls, typ, tuple(Motor(*r) for r in rows))
+
+
+FRAMES: dict[str, Frame] = {
+    f.name: f
+    for f in (
+        _frame("quad-x", 1, 1, [
+            (1, 1, CCW, -0.5, 0.5), (2, 3, CCW, 0.5, -0.5),
+            (3, 4, CW, 0.5, 0.5), (4, 2, CW, -0.5, -0.5),
+        ]),
+        _frame("quad-cw-x", 1, 14, [
+            (1, 1, CCW, -0.5, 0.5), (2, 2, CW, -0.5, -0.5),
+            (3, 3, CCW, 0.5, -0.5), (4, 4, CW, 0.5, 0.5),
+        ]),
+        _frame("hexa-plus", 2, 0, [
+            (1, 1, CW, 0.0, 0.5), (2, 4, CCW, 0.0, -0.5), (3, 5, CW, 0.5, -0.25),
+            (4, 2, CCW, -0.5, 0.25), (5, 6, CCW, 0.5, 0.25), (6, 3, CW, -0.5, -0.25),
+        ]),
+        _frame("hexa-x", 2, 1, [
+            (1, 2, CW, -0.5, 0.0), (2, 5, CCW, 0.5, 0.0), (3, 6, CW, 0.25, 0.5),
+            (4, 3, CCW, -0.25, -0.5), (5, 1, CCW, -0.25, 0.5), (6, 4, CW, 0.25, -0.5),
+        ]),
+        _frame("hexa-h", 2, 3, [
+            (1, 2, CW, -0.5, 0.0), (2, 5, CCW, 0.5, 0.0), (3, 6, CW, 0.5, 0.5),
+            (4, 3, CCW, -0.5, -0.5), (5, 1, CCW, -0.5, 0.5), (6, 4, CW, 0.5, -0.5),
+        ]),
+        _frame("hexa-dji-x", 2, 13, [
+            (1, 1, CCW, -0.25, 0.5), (2, 6, CW, 0.25, 0.5), (3, 5, CCW, 0.5, 0.0),
+            (4, 4, CW, 0.25, -0.5), (5, 3, CCW, -0.25, -0.5), (6, 2, CW, -0.5, 0.0),
+        ]),
+        _frame("hexa-cw-x", 2, 14, [
+            (1, 1, CCW, -0.25, 0.5), (2, 2, CW, -0.5, 0.0), (3, 3, CCW, -0.25, -0.5),
+            (4, 4, CW, 0.25, -0.5), (5, 5, CCW, 0.5, 0.0), (6, 6, CW, 0.25, 0.5),
+        ]),
+    )
+}  # fmt: skip
+
+_BY_CLASS_TYPE = {(f.frame_class, f.frame_type): f for f in FRAMES.values()}
+
+# FRAME_CLASS values with their rotor count, for classes whose type we do not tabulate.
+CLASS_ROTORS = {1: 4, 2: 6, 3: 8, 4: 8, 5: 6, 7: 3, 12: 12, 14: 10}
+
+
+def frame_by_name(name: str) -> Frame:
+    try:
+        return FRAMES[name]
+    except KeyError:
+        raise FrameError(f"unknown frame {name!r}; known: {', '.join(sorted(FRAMES))}") from None
+
+
+def frame_from_params(frame_class: int, frame_type: int) -> Frame:
+    """The frame for ArduPilot's FRAME_CLASS / FRAME_TYPE parameters."""
+    try:
+        return _BY_CLASS_TYPE[(frame_class, frame_type)]
+    except KeyError:
+        raise FrameError(
+            f"unsupported frame FRAME_CLASS={frame_class} FRAME_TYPE={frame_type}"
+        ) from None
+
+
+def frame_from_legacy(frame: int, rotor_count: int = 4) -> Frame:
+    """Copter 3.4 and older: the ``FRAME`` parameter (0 plus, 1 X, ...) on a quad build."""
+    if rotor_count == 4 and frame == 1:
+        return FRAMES["quad-x"]
+    if rotor_count == 6 and frame == 1:
+        return FRAMES["hexa-x"]
+    if rotor_count == 6 and frame == 0:
+        return FRAMES["hexa-plus"]
+    raise FrameError(f"unsupported legacy FRAME={frame} for {rotor_count} rotors")
+
+
+def frame_from_heartbeat(mav_type: int) -> Frame:
+    """Best guess from the HEARTBEAT type alone (X layout); a FRAME_TYPE parameter overrides it."""
+    if mav_type == MAV_TYPE_HEXAROTOR:
+        return FRAMES["hexa-x"]
+    if mav_type == MAV_TYPE_QUADROTOR:
+        return FRAMES["quad-x"]
+    raise FrameError(f"unsupported MAV_TYPE {mav_type} (only quad and hexa rotors)")

@@ -1,0 +1,1 @@
+"""training: datasets through the monitor pipeline, the CNNs, honest evaluation, ONNX export."""
