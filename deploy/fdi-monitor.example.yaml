@@ -1,0 +1,62 @@
+## fdi-monitor configuration: every key, commented out, at its default.
+## Copy to /etc/fdi-monitor/fdi-monitor.yaml and uncomment what you change.
+## Precedence: command-line flags, then FDI_<SECTION>_<KEY> environment variables
+## (e.g. FDI_DECISION_WARNING_SEVERITY=0.06), then this file, then the defaults.
+## Lines starting with "##" are notes; lines starting with "# " are keys.
+
+# link:
+##  udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT,
+##  /dev/ttyACM0,921600 (serial, with baud), or a recorded .bin/.tlog file (replayed)
+#   url: ""
+##  baud of a serial device whose url gives none
+#   baud: 57600
+##  our component id (MAV_COMP_ID_ONBOARD_COMPUTER); the system id follows the vehicle's
+#   component_id: 191
+#   heartbeat_hz: 1.0
+##  rate asked for each stream with SET_MESSAGE_INTERVAL (0: never ask)
+#   request_rate_hz: 10.0
+##  no message from the vehicle for this long (wall clock): link lost, UNKNOWN
+#   link_timeout_s: 3.0
+##  a stream older than this (vehicle time) makes the inputs stale: UNKNOWN
+#   stale_s: 1.0
+#   queue_size: 2048
+##  MAVLink 2 signing key: a file holding 32 bytes (raw, hex or base64); "": unsigned
+#   signing_key_file: ""
+
+# model:
+##  an .onnx model; "": the shipped model that fits the stream (frame and rotor channel kind)
+#   path: ""
+##  folder of shipped models; "": the project's models/
+#   models_dir: ""
+##  airframe calibration from `fdi-monitor calibrate`; "": none
+#   calibration: ""
+##  run the model on every Nth new state
+#   stride: 1
+
+# decision:
+##  severities as fractions of blade span (0.05 = 5 %)
+#   warning_severity: 0.05
+#   critical_severity: 0.15
+#   hysteresis: 0.02
+#   warning_min_s: 2.0
+#   critical_min_s: 2.0
+#   clear_min_s: 5.0
+
+# output:
+##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR
+#   named_value_hz: 2.0
+##  at most one STATUSTEXT per interval (state changes in between are merged)
+#   statustext_min_interval_s: 1.0
+##  one JSON line per evaluated state; "": none
+#   jsonl: ""
+
+# metrics:
+##  Prometheus exporter HOST:PORT (PORT alone binds 127.0.0.1); "": no exporter
+#   listen: ""
+
+# replay:
+##  recorded logs: "max" (as fast as possible) or a multiple of real time, e.g. "5"
+#   speed: "max"
+
+## DEBUG, INFO, WARNING or ERROR
+# log_level: "INFO"
