@@ -1,0 +1,356 @@
+"""Onboard inference: an ONNX model with its metadata, run with onnxruntime (no torch).
+
+A model is ``NAME.onnx`` plus a sidecar ``NAME.json``; the same JSON is embedded in the ONNX file
+under the ``metadata_props`` key ``fdi_metadata`` (the embedded copy wins; the sidecar lets the
+daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
+
+``format``, ``name``, ``version``, ``arch``, ``frame``, ``rotor_count``, ``rotor_channel``
+("rpm"/"pwm"), ``rate_hz``, ``window``, ``feature_names``, ``norm_offset`` / ``norm_scale``
+(per feature, fitted on training data only: ``z = (x - offset) / scale``), ``output_scale`` /
+``output_offset`` (``severity = raw * scale + offset``), ``interval_z`` and ``interval_gain``
+(the 90 % interval is ``severity +- z * gain * sigma``; ``gain`` is fitted on held-out flights),
+``baseline_share`` (the training airframe's healthy rotor shares, see ``monitor.calibrate``),
+``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures).
+
+ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
+optionally ``log_var`` (B, R), both in normalised target units.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import onnxruntime as ort
+
+from monitor.calibrate import Calibration
+from monitor.errors import ModelError
+
+log = logging.getLogger(__name__)
+
+F32 = npt.NDArray[np.float32]
+
+METADATA_KEY = "fdi_metadata"
+FORMAT_VERSION = 1
+RATE_TOLERANCE = 1e-6  # relative
+
+
+@dataclass(frozen=True)
+class ModelMeta:
+    """The metadata every shipped model carries (see the module docstring)."""
+
+    name: str
+    frame: str
+    rotor_count: int
+    rotor_channel: str
+    rate_hz: float
+    window: int
+    feature_names: tuple[str, ...]
+    norm_offset: tuple[float, ...]
+    norm_scale: tuple[float, ...]
+    output_scale: float = 1.0
+    output_offset: float = 0.0
+    interval_z: float = 1.6448536269514722  # two-sided 90 %
+    interval_gain: float = 1.0
+    baseline_share: tuple[float, ...] = ()
+    version: str = "0"
+    arch: str = ""
+    data_manifest_hash: str = ""
+    git_commit: str = ""
+    created_utc: str = ""
+    metrics: Mapping[str, Any] = field(default_factory=dict)
+    format: int = FORMAT_VERSION
+
+    @property
+    def rotor_index(self) -> list[int]:
+        return [self.feature_names.index(f"rotor{i + 1}") for i in range(self.rotor_count)]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": self.format,
+            "name": self.name,
+            "version": self.version,
+            "arch": self.arch,
+            "frame": self.frame,
+            "rotor_count": self.rotor_count,
+            "rotor_channel": self.rotor_channel,
+            "rate_hz": self.rate_hz,
+            "window": self.window,
+            "feature_names": list(self.feature_names),
+            "norm_offset": list(self.norm_offset),
+            "norm_scale": list(self.norm_scale),
+            "output_scale": self.output_scale,
+            "output_offset": self.output_offset,
+            "interval_z": self.interval_z,
+            "interval_gain": self.interval_gain,
+            "baseline_share": list(self.baseline_share),
+            "data_manifest_hash": self.data_manifest_hash,
+            "git_commit": self.git_commit,
+            "created_utc": self.created_utc,
+            "metrics": dict(self.metrics),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, sort_keys=False)
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "model metadata") -> ModelMeta:
+        if not isinstance(data, dict):
+            raise ModelError(f"{where}: expected a JSON object")
+        required = (
+            "name frame rotor_count rotor_channel rate_hz window feature_names norm_offset "
+            "norm_scale"
+        ).split()
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise ModelError(f"{where}: missing key(s) {', '.join(missing)}")
+        if int(data.get("format", FORMAT_VERSION)) > FORMAT_VERSION:
+            raise ModelError(f"{where}: format {data['format']} is newer than this monitor")
+        try:
+            meta = cls(
+                name=str(data["name"]),
+                frame=str(data["frame"]),
+                rotor_count=int(data["rotor_count"]),
+                rotor_channel=str(data["rotor_channel"]),
+                rate_hz=float(data["rate_hz"]),
+                window=int(data["window"]),
+                feature_names=tuple(str(n) for n in data["feature_names"]),
+                norm_offset=tuple(float(v) for v in data["norm_offset"]),
+                norm_scale=tuple(float(v) for v in data["norm_scale"]),
+                output_scale=float(data.get("output_scale", 1.0)),
+                output_offset=float(data.get("output_offset", 0.0)),
+                interval_z=float(data.get("interval_z", 1.6448536269514722)),
+                interval_gain=float(data.get("interval_gain", 1.0)),
+                baseline_share=tuple(float(v) for v in data.get("baseline_share", []) or []),
+                version=str(data.get("version", "0")),
+                arch=str(data.get("arch", "")),
+                data_manifest_hash=str(data.get("data_manifest_hash", "")),
+                git_commit=str(data.get("git_commit", "")),
+                created_utc=str(data.get("created_utc", "")),
+                metrics=dict(data.get("metrics", {}) or {}),
+                format=int(data.get("format", FORMAT_VERSION)),
+            )
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"{where}: bad value ({exc})") from None
+        meta._validate(where)
+        return meta
+
+    def _validate(self, where: str) -> None:
+        n = len(self.feature_names)
+        if self.rotor_channel not in ("rpm", "pwm"):
+            raise ModelError(f"{where}: rotor_channel must be 'rpm' or 'pwm'")
+        if len(self.norm_offset) != n or len(self.norm_scale) != n:
+            raise ModelError(f"{where}: norm_offset/norm_scale must have {n} values")
+        if not all(math.isfinite(s) and s > 0 for s in self.norm_scale):
+            raise ModelError(f"{where}: norm_scale must be finite and positive")
+        if self.window < 1 or self.rate_hz <= 0 or self.rotor_count < 1:
+            raise ModelError(f"{where}: window, rate_hz and rotor_count must be positive")
+        names = {f"rotor{i + 1}" for i in range(self.rotor_count)}
+        if not names <= set(self.feature_names):
+            raise ModelError(f"{where}: feature_names lack rotor1..rotor{self.rotor_count}")
+        if self.baseline_share and len(self.baseline_share) != self.rotor_count:
+            raise ModelError(f"{where}: baseline_share must have {self.rotor_count} values")
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Per-rotor severity (fraction of blade span) and its nominal 90 % interval."""
+
+    severity: F32  # (B, R)
+    lo: F32  # (B, R)
+    hi: F32  # (B, R)
+
+
+def sidecar_path(onnx_path: str | Path) -> Path:
+    return Path(onnx_path).with_suffix(".json")
+
+
+def read_metadata(path: str | Path) -> ModelMeta:
+    """The metadata of a model: the copy embedded in the ONNX file, else its sidecar JSON."""
+    return Model.load(path).meta
+
+
+def _parse_meta(p: Path, embedded: str | None) -> ModelMeta:
+    side = sidecar_path(p)
+    if embedded is not None:
+        text, where = embedded, f"{p} (embedded metadata)"
+    elif side.is_file():
+        text, where = side.read_text(), str(side)
+    else:
+        raise ModelError(f"model {p} has no metadata (neither embedded nor {side.name})")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{where}: not valid JSON ({exc})") from None
+    return ModelMeta.from_dict(data, where)
+
+
+class Model:
+    """An ONNX severity model ready to run; build with ``Model.load``."""
+
+    def __init__(self, session: ort.InferenceSession, meta: ModelMeta, path: Path) -> None:
+        self.session = session
+        self.meta = meta
+        self.path = path
+        inputs = session.get_inputs()
+        if len(inputs) != 1:
+            raise ModelError(f"{path}: expected one input, the graph has {len(inputs)}")
+        self._input = inputs[0].name
+        outputs = [o.name for o in session.get_outputs()]
+        if "mean" not in outputs:
+            raise ModelError(f"{path}: the graph has no output named 'mean' ({outputs})")
+        self._outputs = ["mean"] + (["log_var"] if "log_var" in outputs else [])
+        self._offset = np.asarray(meta.norm_offset, dtype=np.float32)  # (F,)
+        self._inv_scale = (1.0 / np.asarray(meta.norm_scale, dtype=np.float64)).astype(np.float32)
+        self._rotor_index = meta.rotor_index
+        self.calibration: Calibration | None = None
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        threads: int = 1,
+        calibration: Calibration | None = None,
+    ) -> Model:
+        """Open ``path`` with onnxruntime on ``threads`` intra-op threads (1: the daemon must not
+        steal the companion computer's cores)."""
+        p = Path(path)
+        if not p.is_file():
+            raise ModelError(f"model file {p} not found")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = max(1, int(threads))
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.log_severity_level = 3
+        try:
+            session = ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own types for a corrupt file
+            raise ModelError(f"model file {p}: not a readable ONNX model ({exc})") from None
+        embedded = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
+        model = cls(session, _parse_meta(p, embedded), p)
+        if calibration is not None:
+            model.set_calibration(calibration)
+        return model
+
+    # --- compatibility ---------------------------------------------------------------------
+    def check_compatible(
+        self,
+        frame_name: str,
+        rotor_channel: str,
+        rate_hz: float,
+        feature_names: Sequence[str] | None = None,
+    ) -> None:
+        """Raise ``ModelError`` unless the data (frame, rotor channel kind, rate, features) is what
+        this model was trained on."""
+        m = self.meta
+        problems = []
+        if frame_name != m.frame:
+            problems.append(f"frame is {frame_name!r}, the model is for {m.frame!r}")
+        if rotor_channel != m.rotor_channel:
+            problems.append(
+                f"rotor channel is {rotor_channel!r}, the model needs {m.rotor_channel!r}"
+            )
+        if abs(float(rate_hz) - m.rate_hz) > RATE_TOLERANCE * m.rate_hz:
+            problems.append(f"rate is {rate_hz:g} Hz, the model needs {m.rate_hz:g} Hz")
+        if feature_names is not None and tuple(feature_names) != m.feature_names:
+            problems.append(
+                f"features are {','.join(feature_names)}, the model needs "
+                f"{','.join(m.feature_names)}"
+            )
+        if problems:
+            raise ModelError(
+                f"model {m.name} ({self.path.name}) does not fit: " + "; ".join(problems)
+            )
+
+    def set_calibration(self, calibration: Calibration | None) -> None:
+        """Use ``calibration`` (or none) on every following ``predict``."""
+        if calibration is not None:
+            calibration.check(self.meta.frame, self.meta.rotor_channel)
+            if calibration.rotor_count != self.meta.rotor_count:
+                raise ModelError(
+                    f"calibration has {calibration.rotor_count} rotors, "
+                    f"the model {self.meta.rotor_count}"
+                )
+        self.calibration = calibration
+
+    # --- inference -------------------------------------------------------------------------
+    def normalise(self, x: npt.NDArray[np.floating[Any]]) -> F32:
+        """Raw windows (B, T, F) -> the network's input: calibration, then normalisation."""
+        m = self.meta
+        if x.ndim != 3 or x.shape[1] != m.window or x.shape[2] != len(m.feature_names):
+            raise ModelError(
+                f"windows of shape {tuple(x.shape)}; the model needs (B, {m.window}, "
+                f"{len(m.feature_names)})"
+            )
+        if self.calibration is not None:
+            x = self.calibration.apply(x, self._rotor_index, m.baseline_share or None)
+        z: F32 = (np.asarray(x, dtype=np.float32) - self._offset) * self._inv_scale
+        return z
+
+    def run_raw(self, z: F32) -> tuple[F32, F32 | None]:
+        """Run the graph on normalised input; return (mean, log_var or None), network units."""
+        outs = self.session.run(self._outputs, {self._input: np.ascontiguousarray(z)})
+        mean = np.asarray(outs[0], dtype=np.float32)
+        log_var = np.asarray(outs[1], dtype=np.float32) if len(outs) > 1 else None
+        return mean, log_var
+
+    def predict(self, x: npt.NDArray[np.floating[Any]], batch: int = 1024) -> Prediction:
+        """Raw windows (B, T, F) float32, from ``monitor.window`` -> per-rotor severity and its
+        90 % interval as fractions, clipped to [0, 1]."""
+        m = self.meta
+        sev_parts: list[F32] = []
+        half_parts: list[F32] = []
+        for start in range(0, max(int(x.shape[0]), 1), batch):
+            z = self.normalise(x[start : start + batch])
+            if z.shape[0] == 0:
+                break
+            mean, log_var = self.run_raw(z)
+            sev_parts.append((mean * m.output_scale + m.output_offset).astype(np.float32))
+            if log_var is None:
+                half_parts.append(np.zeros_like(mean))
+            else:
+                sigma = np.exp(0.5 * np.clip(log_var, -30.0, 30.0)) * abs(m.output_scale)
+                half_parts.append((m.interval_z * m.interval_gain * sigma).astype(np.float32))
+        r = m.rotor_count
+        sev = np.concatenate(sev_parts) if sev_parts else np.zeros((0, r), np.float32)
+        half = np.concatenate(half_parts) if half_parts else np.zeros((0, r), np.float32)
+        return Prediction(
+            severity=np.clip(sev, 0.0, 1.0),
+            lo=np.clip(sev - half, 0.0, 1.0),
+            hi=np.clip(sev + half, 0.0, 1.0),
+        )
+
+
+def find_model(
+    models_dir: str | Path, frame: str, rotor_channel: str, rate_hz: float | None = None
+) -> Path:
+    """The ``.onnx`` in ``models_dir`` whose sidecar metadata fits the stream (newest name last
+    in sort order wins); ``ModelError`` when none fits."""
+    d = Path(models_dir)
+    fits: list[Path] = []
+    for side in sorted(d.glob("*.json")):
+        onnx_path = side.with_suffix(".onnx")
+        if not onnx_path.is_file():
+            continue
+        try:
+            meta = ModelMeta.from_dict(json.loads(side.read_text()), str(side))
+        except (ModelError, json.JSONDecodeError) as exc:
+            log.warning("skipping %s: %s", side, exc)
+            continue
+        if meta.frame != frame or meta.rotor_channel != rotor_channel:
+            continue
+        if rate_hz is not None and abs(meta.rate_hz - rate_hz) > RATE_TOLERANCE * meta.rate_hz:
+            continue
+        fits.append(onnx_path)
+    if not fits:
+        raise ModelError(
+            f"no model in {d} for frame {frame!r} with rotor channel {rotor_channel!r}"
+        )
+    return fits[-1]

@@ -1,0 +1,128 @@
+"""monitor.infer: loading, metadata checks, prediction, calibration hook (a tiny real ONNX model)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+
+from monitor.calibrate import Calibration
+from monitor.errors import ModelError
+from monitor.infer import METADATA_KEY, Model, find_model, read_metadata, sidecar_path
+from training.fixtures import make_test_model
+
+
+def _windows(n: int = 4, rpm: float = 5000.0) -> np.ndarray:
+    x = np.zeros((n, 100, 18), dtype=np.float32)
+    x[..., 12:] = rpm
+    return x
+
+
+def test_load_and_predict(tmp_path: Path) -> None:
+    model = Model.load(make_test_model(tmp_path / "m.onnx"))
+    assert model.meta.frame == "hexa-x" and model.meta.rotor_count == 6
+    x = _windows()
+    x[1, :, 12 + 2] = 5100.0  # rotor 3 spins 2 % faster
+    pred = model.predict(x)
+    assert pred.severity.shape == pred.lo.shape == pred.hi.shape == (4, 6)
+    assert pred.severity.dtype == np.float32
+    assert np.argmax(pred.severity[1]) == 2
+    assert pred.severity[1, 2] == pytest.approx(0.1 * 5 / 6, rel=1e-4)
+    assert np.all(pred.severity[0] == 0.0)
+    assert np.all(pred.lo <= pred.severity) and np.all(pred.severity <= pred.hi)
+    assert np.all(pred.hi[1] > pred.lo[1])
+
+
+def test_predict_batches_match_single(tmp_path: Path) -> None:
+    model = Model.load(make_test_model(tmp_path / "m.onnx"), threads=2)
+    rng = np.random.default_rng(0)
+    x = _windows(7) + rng.normal(0, 30, (7, 100, 18)).astype(np.float32)
+    whole = model.predict(x).severity
+    parts = model.predict(x, batch=3).severity
+    np.testing.assert_allclose(whole, parts, atol=1e-6)
+
+
+def test_check_compatible_refuses_mismatch(tmp_path: Path) -> None:
+    model = Model.load(make_test_model(tmp_path / "m.onnx"))
+    model.check_compatible("hexa-x", "rpm", 10.0, model.meta.feature_names)
+    with pytest.raises(ModelError, match="frame is 'quad-x'"):
+        model.check_compatible("quad-x", "rpm", 10.0)
+    with pytest.raises(ModelError, match="rotor channel is 'pwm', the model needs 'rpm'"):
+        model.check_compatible("hexa-x", "pwm", 10.0)
+    with pytest.raises(ModelError, match="rate is 20 Hz"):
+        model.check_compatible("hexa-x", "rpm", 20.0)
+    with pytest.raises(ModelError, match="features are"):
+        model.check_compatible("hexa-x", "rpm", 10.0, ["pn"] * 18)
+
+
+def test_wrong_window_shape_is_model_error(tmp_path: Path) -> None:
+    model = Model.load(make_test_model(tmp_path / "m.onnx"))
+    with pytest.raises(ModelError, match=r"needs \(B, 100, 18\)"):
+        model.predict(np.zeros((2, 50, 18), np.float32))
+
+
+def test_metadata_embedded_and_sidecar_agree(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "m.onnx", rotor_channel="pwm")
+    embedded = {p.key: p.value for p in onnx.load(str(path)).metadata_props}[METADATA_KEY]
+    assert json.loads(embedded) == json.loads(sidecar_path(path).read_text())
+    assert read_metadata(path).rotor_channel == "pwm"
+
+
+def test_sidecar_used_when_not_embedded(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "m.onnx")
+    proto = onnx.load(str(path))
+    del proto.metadata_props[:]
+    onnx.save(proto, str(path))
+    assert Model.load(path).meta.name == "tiny-test"
+    sidecar_path(path).unlink()
+    with pytest.raises(ModelError, match="has no metadata"):
+        Model.load(path)
+
+
+@pytest.mark.parametrize("content", [b"", b"not an onnx file at all"])
+def test_bad_files_are_model_errors(tmp_path: Path, content: bytes) -> None:
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(content)
+    with pytest.raises(ModelError, match="not a readable ONNX model"):
+        Model.load(bad)
+    with pytest.raises(ModelError, match="not found"):
+        Model.load(tmp_path / "missing.onnx")
+
+
+def test_bad_metadata_names_key(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "m.onnx")
+    proto = onnx.load(str(path))
+    data = json.loads(proto.metadata_props[0].value)
+    del data["norm_scale"]
+    proto.metadata_props[0].value = json.dumps(data)
+    onnx.save(proto, str(path))
+    with pytest.raises(ModelError, match="missing key.*norm_scale"):
+        Model.load(path)
+
+
+def test_calibration_applied_before_normalisation(tmp_path: Path) -> None:
+    model = Model.load(make_test_model(tmp_path / "m.onnx"))
+    x = _windows(1)
+    x[0, :, 12 + 4] = 5100.0  # rotor 5 reads 2 % high on this airframe when healthy
+    share = [1.0] * 6
+    share[4] = 1.02
+    g = np.exp(-np.mean(np.log(share)))
+    cal = Calibration("hexa-x", "rpm", tuple(s * g for s in share))
+    assert model.predict(x).severity[0, 4] > 0.05
+    model.set_calibration(cal)
+    assert np.all(model.predict(x).severity[0] < 1e-3)
+    with pytest.raises(ModelError, match="calibration is for rotor channel 'pwm'"):
+        model.set_calibration(Calibration("hexa-x", "pwm", (1.0,) * 6))
+
+
+def test_find_model_by_sidecar(tmp_path: Path) -> None:
+    rpm = make_test_model(tmp_path / "hexa-x-rpm.onnx")
+    pwm = make_test_model(tmp_path / "hexa-x-pwm.onnx", rotor_channel="pwm")
+    make_test_model(tmp_path / "quad-x-rpm.onnx", frame="quad-x", rotor_count=4)
+    assert find_model(tmp_path, "hexa-x", "rpm") == rpm
+    assert find_model(tmp_path, "hexa-x", "pwm", 10.0) == pwm
+    with pytest.raises(ModelError, match="no model"):
+        find_model(tmp_path, "hexa-plus", "rpm")
