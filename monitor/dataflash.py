@@ -1,0 +1,553 @@
+"""ArduPilot DataFlash ``.bin`` logs: a fast reader and a writer sharing one format-character table.
+
+Reading
+-------
+``DataFlashLog(path_or_bytes)`` walks the record boundaries once (header ``0xA3 0x95``, type byte,
+length from the log's own FMT records, which may appear anywhere in the file), collects the file
+offsets of every record per type, then decodes each type at once with a numpy structured dtype.
+Every ArduCopter generation therefore works (3.4 NKF1 to 4.7 float ATT). Values follow pymavlink's
+``DFReader`` exactly: ``c C e E`` are divided by 100, ``L`` by 1e7 (degrees), ``f``/``g`` become
+float64 (exactly), integers stay integers, strings are decoded like pymavlink (UTF-8, else
+Latin-1, cut at the first NUL), ``a`` is 32 int16.
+
+* ``.formats`` name -> ``Format``; ``.counts`` name -> records; ``.columns(name)`` -> dict of arrays;
+  ``.offsets(name)`` file offsets (log order); ``.units(name)`` column -> (unit, multiplier) from
+  FMTU/UNIT/MULT where present.
+* ``.params`` (PARM, last value wins), ``.messages`` [(t_s, text)] from MSG, ``.firmware``.
+* ``.t0_us``: TimeUS of the first timestamped record; log time ``t_s = (TimeUS - t0_us) / 1e6``.
+* Bad input: corrupt bytes are skipped up to the next header of a known type (``resyncs``,
+  ``skipped_bytes``, one warning); a truncated final record sets ``truncated`` (every complete
+  record is kept); records of a type whose FMT does not fit its length are counted in
+  ``undecodable``; ``time_backwards`` counts per type records whose TimeUS is smaller than the
+  previous one (kept here; ``monitor.decode`` drops them from the canonical streams). Each problem is
+  also a line in ``warnings``. No FMT at all raises ``LogFormatError``.
+
+Writing
+-------
+``DataFlashWriter(path_or_binary_file, start_time_us=0)`` writes what ArduPilot writes: the FMT of
+FMT, the FMT and records of UNIT and MULT (ArduPilot's tables ``UNITS``/``MULTIPLIERS``), FMTU::
+
+    w = DataFlashWriter("out.bin", start_time_us=1_000_000)
+    w.add_format(100, "ATT", "QccccCCCC", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw",
+                 units="sddddhhdh", mults="FBBBBBBBB")   # ArduPilot unit / multiplier id strings
+    w.write("ATT", 1_000_000, 0.0, 1.5, 0.0, -2.25, 90.0, 90.0, 0.01, 0.0)
+    w.write_many("ATT", {"TimeUS": t_us, "Roll": roll_deg, ...})   # arrays; missing columns are 0
+    w.close()                                                      # or use it as a context manager
+
+Values are given as the reader returns them (degrees for ``c`` centidegree fields: the writer
+multiplies by 100 and rounds); an integer field that overflows or gets NaN raises ``ValueError``.
+``add_format`` checks the type id (0..255, not 128 or the writer's own 177..179), the name (1..4
+characters), the format characters and that columns and units match in count. The writer's
+FMTU/UNIT/MULT records carry ``start_time_us`` as TimeUS, so log time zero is ``start_time_us``.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import struct
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.errors import LogFormatError
+from monitor.logdata import LogData
+
+log = logging.getLogger(__name__)
+
+HEAD = b"\xa3\x95"
+FMT_TYPE = 0x80
+FMT_LEN = 89
+TRAILER_BYTES = 528  # block logs may end in this much padding; pymavlink uses the same bound
+
+# Format char -> (numpy dtype, struct char, divisor applied on read or None). pymavlink's table.
+FORMAT_CHARS: dict[str, tuple[str, str, float | None]] = {
+    "a": ("<i2", "64s", None),  # int16[32]
+    "b": ("<i1", "b", None),
+    "B": ("<u1", "B", None),
+    "g": ("<f2", "e", None),
+    "h": ("<i2", "h", None),
+    "H": ("<u2", "H", None),
+    "i": ("<i4", "i", None),
+    "I": ("<u4", "I", None),
+    "f": ("<f4", "f", None),
+    "d": ("<f8", "d", None),
+    "n": ("S4", "4s", None),
+    "N": ("S16", "16s", None),
+    "Z": ("S64", "64s", None),
+    "c": ("<i2", "h", 100.0),
+    "C": ("<u2", "H", 100.0),
+    "e": ("<i4", "i", 100.0),
+    "E": ("<u4", "I", 100.0),
+    "L": ("<i4", "i", 1.0e7),
+    "M": ("<i1", "b", None),
+    "q": ("<i8", "q", None),
+    "Q": ("<u8", "Q", None),
+}
+STRING_CHARS = frozenset("nNZ")
+
+# ArduPilot's AP_Logger/LogStructure.h unit and multiplier tables (id -> label / multiplier).
+UNITS: dict[str, str] = {
+    "-": "", "?": "UNKNOWN", "A": "A", "a": "Ah", "d": "deg", "b": "B", "B": "B/s", "k": "deg/s",
+    "D": "deglatitude", "e": "deg/s/s", "E": "rad/s", "G": "Gauss", "h": "degheading",
+    "i": "A.s", "J": "W.s", "l": "l", "L": "rad/s/s", "m": "m", "n": "m/s", "N": "N",
+    "o": "m/s/s", "O": "degC", "%": "%", "S": "satellites", "s": "s", "q": "rpm", "r": "rad",
+    "U": "deglongitude", "u": "ppm", "v": "V", "P": "Pa", "w": "Ohm", "W": "Watt", "X": "W.h",
+    "y": "l/s", "Y": "us", "z": "Hz", "#": "instance",
+}  # fmt: skip
+MULTIPLIERS: dict[str, float] = {
+    "-": 0.0, "?": 1.0, "2": 1e2, "1": 1e1, "0": 1e0, "A": 1e-1, "B": 1e-2, "C": 1e-3,
+    "D": 1e-4, "E": 1e-5, "F": 1e-6, "G": 1e-7, "I": 1e-9, "!": 3.6, "/": 3600.0,
+}  # fmt: skip
+FMTU_TYPE, UNIT_TYPE, MULT_TYPE = 177, 178, 179  # the writer's own ids (ArduCopter 4.1 uses these)
+
+_METADATA = frozenset({"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "FILE", "VER"})
+_FIRMWARE_RE = re.compile(r"(Ardu\w+|APM:\w+)\s+V?\d+\.\d+")
+
+
+@dataclass(frozen=True)
+class Format:
+    """One FMT record: a message type's layout."""
+
+    type_id: int
+    name: str
+    length: int  # record length in bytes, header included
+    fmt: str
+    columns: tuple[str, ...]
+
+    @property
+    def decodable(self) -> bool:
+        return _record_size(self.fmt) == self.length - 3 and len(self.columns) == len(self.fmt)
+
+    def dtype(self, header: bool = False) -> np.dtype[Any]:
+        """Packed little-endian structured dtype of the record body (with the 3 header bytes)."""
+        names: list[str] = ["_h1", "_h2", "_t"] if header else []
+        formats: list[Any] = ["u1", "u1", "u1"] if header else []
+        for col, ch in zip(self.columns, self.fmt, strict=True):
+            base = FORMAT_CHARS[ch][0]
+            names.append(col)
+            formats.append((base, (32,)) if ch == "a" else base)
+        return np.dtype({"names": names, "formats": formats})
+
+
+def _record_size(fmt: str) -> int:
+    try:
+        return struct.calcsize("<" + "".join(FORMAT_CHARS[c][1] for c in fmt))
+    except KeyError:
+        return -1
+
+
+def _text(raw: bytes) -> str:
+    """pymavlink's string semantics: decode the whole field, then cut at the first NUL."""
+    try:
+        s = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        s = raw.decode("ISO-8859-1")
+    cut = s.find("\0")
+    return s if cut < 0 else s[:cut]
+
+
+def _parse_fmt(body: bytes) -> Format | None:
+    """A FMT record body (86 bytes) -> Format, or None when it is not a plausible FMT."""
+    tid, length, name_b, fmt_b, cols_b = struct.unpack("<BB4s16s64s", body)
+    name, fmt, cols = _text(name_b), _text(fmt_b), _text(cols_b)
+    if length < 3 or not name or not name.isprintable() or any(c not in FORMAT_CHARS for c in fmt):
+        return None
+    columns = tuple(cols.split(",")) if cols else ()
+    if len(set(columns)) != len(columns) or any(not c.isidentifier() for c in columns):
+        return None
+    return Format(tid, name, length, fmt, columns)
+
+
+@dataclass
+class _Walk:
+    """Result of the boundary walk."""
+
+    versions: list[tuple[Format, list[int]]] = field(default_factory=list)
+    resyncs: int = 0
+    skipped_bytes: int = 0
+    trailing_bytes: int = 0
+    truncated: bool = False
+
+
+def _walk(buf: bytes) -> _Walk:
+    """Walk record boundaries. Every iteration advances ``ofs``, so the loop always ends."""
+    out = _Walk()
+    n = len(buf)
+    lengths = [0] * 256
+    lengths[FMT_TYPE] = FMT_LEN
+    current: dict[int, tuple[Format, list[int]]] = {}
+    fmt_fmt = Format(
+        FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", ("Type", "Length", "Name", "Format", "Columns")
+    )
+    current[FMT_TYPE] = (fmt_fmt, [])
+    out.versions.append(current[FMT_TYPE])
+    ofs = 0
+    while ofs <= n - 3:
+        if buf[ofs] == 0xA3 and buf[ofs + 1] == 0x95:
+            t = buf[ofs + 2]
+            size = lengths[t]
+            if size:
+                end = ofs + size
+                if end > n:
+                    out.truncated = True
+                    break
+                current[t][1].append(ofs)
+                if t == FMT_TYPE:
+                    f = _parse_fmt(buf[ofs + 3 : end])
+                    if f is not None and f.type_id != FMT_TYPE:
+                        old = current.get(f.type_id)
+                        if old is None or old[0] != f:
+                            current[f.type_id] = (f, [])
+                            out.versions.append(current[f.type_id])
+                            lengths[f.type_id] = f.length
+                ofs = end
+                continue
+        nxt = ofs + 1
+        while True:  # next header of a known type; bytes.find always moves forward
+            nxt = buf.find(HEAD, nxt)
+            if nxt < 0 or nxt > n - 3 or lengths[buf[nxt + 2]]:
+                break
+            nxt += 1
+        if nxt < 0 or nxt > n - 3:
+            out.trailing_bytes += n - ofs
+            break
+        out.resyncs += 1
+        out.skipped_bytes += nxt - ofs
+        ofs = nxt
+    return out
+
+
+class DataFlashLog:
+    """A DataFlash log, indexed once; each type decoded on first use (see the module docstring)."""
+
+    def __init__(self, source: str | Path | bytes, name: str | None = None) -> None:
+        if isinstance(source, bytes):
+            buf, self.name = source, name or "<bytes>"
+        else:
+            self.name = name or str(source)
+            try:
+                buf = Path(source).read_bytes()
+            except OSError as exc:
+                raise LogFormatError(f"{self.name}: cannot read ({exc.strerror})") from exc
+        if not buf:
+            raise LogFormatError(f"{self.name}: empty file")
+        self._buf = np.frombuffer(buf, dtype=np.uint8)
+        w = _walk(buf)
+        self.resyncs, self.skipped_bytes, self.truncated = w.resyncs, w.skipped_bytes, w.truncated
+        self.trailing_bytes = w.trailing_bytes
+        self._versions: dict[str, list[tuple[Format, npt.NDArray[np.int64]]]] = {}
+        for f, offs in w.versions:
+            self._versions.setdefault(f.name, []).append((f, np.asarray(offs, dtype=np.int64)))
+        self.formats: dict[str, Format] = {n: v[-1][0] for n, v in self._versions.items()}
+        self.counts: dict[str, int] = {
+            n: sum(len(o) for _, o in v)
+            for n, v in self._versions.items()
+            if sum(len(o) for _, o in v)
+        }
+        if len(self.formats) <= 1 or self.counts.get("FMT", 0) == 0:
+            raise LogFormatError(f"{self.name}: not a DataFlash log (no valid FMT records)")
+        self._cache: dict[str, dict[str, npt.NDArray[Any]]] = {}
+        self.undecodable: dict[str, int] = {}
+        self.time_backwards: dict[str, int] = {}
+        self.warnings: list[str] = []
+        self._check()
+        self.t0_us = self._first_time_us()
+        self.params = self._params()
+        self.messages = self._messages()
+        self.firmware = next((m for _, m in self.messages if _FIRMWARE_RE.search(m)), "")
+
+    # -- integrity -----------------------------------------------------------------------------
+    def _check(self) -> None:
+        if self.resyncs:
+            self.warnings.append(
+                f"skipped {self.skipped_bytes} corrupt bytes in {self.resyncs} places (resynced)"
+            )
+        if self.truncated:
+            self.warnings.append("log truncated: the final record is incomplete and was dropped")
+        if self.trailing_bytes >= TRAILER_BYTES:
+            self.warnings.append(f"{self.trailing_bytes} unreadable bytes at the end of the log")
+        for name, versions in self._versions.items():
+            bad = sum(len(o) for f, o in versions if not f.decodable)
+            if bad:
+                self.undecodable[name] = bad
+                self.warnings.append(f"{bad} {name} records undecodable (FMT does not fit length)")
+        for name in self.counts:
+            if "TimeUS" in self.formats[name].columns and name not in _METADATA:
+                t = self.columns(name)["TimeUS"]
+                back = int(np.count_nonzero(t[1:] < t[:-1]))
+                if back:
+                    self.time_backwards[name] = back
+                    self.warnings.append(f"{back} {name} records go back in time")
+        for line in self.warnings:
+            log.warning("%s: %s", self.name, line)
+
+    @property
+    def skipped(self) -> int:
+        """Corrupt places plus undecodable records: what a reader counts as skipped."""
+        return self.resyncs + sum(self.undecodable.values())
+
+    def _first_time_us(self) -> int:
+        best: tuple[int, int] | None = None
+        for name in self.counts:
+            if self.formats[name].columns[:1] == ("TimeUS",) and name not in self.undecodable:
+                offs = self.offsets(name)
+                cand = (int(offs[0]), int(self.columns(name)["TimeUS"][0]))
+                best = cand if best is None or cand[0] < best[0] else best
+        return 0 if best is None else best[1]
+
+    # -- access --------------------------------------------------------------------------------
+    def __contains__(self, name: str) -> bool:
+        return self.counts.get(name, 0) > 0
+
+    def offsets(self, name: str) -> npt.NDArray[np.int64]:
+        """File offsets of the decodable records of ``name``, in log order."""
+        parts = [o for f, o in self._versions.get(name, []) if f.decodable and len(o)]
+        if not parts:
+            return np.zeros(0, dtype=np.int64)
+        return parts[0] if len(parts) == 1 else np.sort(np.concatenate(parts))
+
+    def columns(self, name: str) -> dict[str, npt.NDArray[Any]]:
+        """Every column of ``name`` as an array (values as pymavlink's DFReader returns them).
+
+        A type redefined mid-log with other columns keeps the columns of its latest definition;
+        records of older definitions fill only the columns they share (others are 0)."""
+        if name in self._cache:
+            return self._cache[name]
+        versions = [(f, o) for f, o in self._versions.get(name, []) if f.decodable and len(o)]
+        if not versions:
+            return (
+                {c: np.zeros(0) for c in self.formats[name].columns} if name in self.formats else {}
+            )
+        decoded = [(self._decode(f, o), o) for f, o in versions]
+        if len(decoded) == 1:
+            cols = decoded[0][0]
+        else:
+            order = np.argsort(np.concatenate([o for _, o in decoded]), kind="stable")
+            cols = {}
+            for c in versions[-1][0].columns:
+                parts = [d[c] if c in d else np.zeros_like(decoded[-1][0][c], shape=len(o))
+                         for d, o in decoded]  # fmt: skip
+                cols[c] = np.concatenate(parts)[order]
+        self._cache[name] = cols
+        return cols
+
+    def _decode(self, f: Format, offs: npt.NDArray[np.int64]) -> dict[str, npt.NDArray[Any]]:
+        body = f.length - 3
+        idx = offs[:, None] + np.arange(3, 3 + body, dtype=np.int64)  # (n, body)
+        rec = np.ascontiguousarray(self._buf[idx]).view(f.dtype()).reshape(len(offs))
+        out: dict[str, npt.NDArray[Any]] = {}
+        for col, ch in zip(f.columns, f.fmt, strict=True):
+            raw = rec[col]
+            div = FORMAT_CHARS[ch][2]
+            if div is not None:
+                out[col] = raw.astype(np.float64) / div
+            elif ch in "fgd":
+                out[col] = raw.astype(np.float64)
+            elif ch in STRING_CHARS:
+                out[col] = np.array([_text(bytes(v)) for v in raw.tolist()], dtype=object)
+            else:
+                out[col] = raw.astype(raw.dtype.newbyteorder("="))
+        return out
+
+    def units(self, name: str) -> dict[str, tuple[str, float | None]]:
+        """Column -> (unit label, multiplier) from the log's FMTU/UNIT/MULT records ({} if none)."""
+        if "FMTU" not in self or name not in self.formats:
+            return {}
+        unit = self._lookup("UNIT", "Label")
+        mult = self._lookup("MULT", "Mult")
+        fm = self.columns("FMTU")
+        tid = self.formats[name].type_id
+        hits = np.flatnonzero(fm["FmtType"] == tid)
+        if not len(hits):
+            return {}
+        uids, mids = fm["UnitIds"][hits[-1]], fm["MultIds"][hits[-1]]
+        out: dict[str, tuple[str, float | None]] = {}
+        for i, col in enumerate(self.formats[name].columns):
+            u = str(unit.get(uids[i], "")) if i < len(uids) else ""
+            m = mult.get(mids[i]) if i < len(mids) else None
+            out[col] = (u, None if m is None else float(m))
+        return out
+
+    def _lookup(self, name: str, value: str) -> dict[str, Any]:
+        if name not in self:
+            return {}
+        c = self.columns(name)
+        return {
+            chr(int(i) & 0xFF): v for i, v in zip(c["Id"].tolist(), c[value].tolist(), strict=True)
+        }
+
+    def time_s(self, name: str) -> npt.NDArray[np.float64]:
+        """Log time of each record of ``name``: (TimeUS - t0_us) / 1e6."""
+        t = self.columns(name)["TimeUS"]
+        return (t.astype(np.int64) - np.int64(self.t0_us)) / 1e6
+
+    def _params(self) -> dict[str, float]:
+        if "PARM" not in self:
+            return {}
+        c = self.columns("PARM")
+        return dict(zip(c["Name"].tolist(), c["Value"].astype(float).tolist(), strict=True))
+
+    def _messages(self) -> list[tuple[float, str]]:
+        if "MSG" not in self or "Message" not in self.formats["MSG"].columns:
+            return []
+        return list(
+            zip(self.time_s("MSG").tolist(), self.columns("MSG")["Message"].tolist(), strict=True)
+        )
+
+
+def read_bin(path: str | Path) -> LogData:
+    """A DataFlash ``.bin`` log decoded into canonical streams (``monitor.decode.decode_log``)."""
+    from monitor.decode import decode_log  # decode imports this module
+
+    data: LogData = decode_log(DataFlashLog(path))
+    return data
+
+
+# -- writer ------------------------------------------------------------------------------------
+_INT_RANGES = {k: (np.iinfo(np.dtype(v[0])).min, np.iinfo(np.dtype(v[0])).max)
+               for k, v in FORMAT_CHARS.items() if k not in STRING_CHARS and k not in "afgd"}  # fmt: skip
+
+
+class DataFlashWriter:
+    """Writes a DataFlash log that ArduPilot tools and pymavlink read (see the module docstring)."""
+
+    def __init__(self, file: str | Path | IO[bytes], start_time_us: int = 0) -> None:
+        self._own = not hasattr(file, "write")
+        self._fh: IO[bytes] = open(file, "wb") if self._own else file  # type: ignore[arg-type, assignment]  # noqa: SIM115
+        self._formats: dict[str, Format] = {}
+        self._ids: set[int] = set()
+        self.start_time_us = int(start_time_us)
+        self._fmt(
+            Format(
+                FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", ("Type", "Length", "Name", "Format", "Columns")
+            )
+        )
+        self._fmt(Format(UNIT_TYPE, "UNIT", 76, "QbZ", ("TimeUS", "Id", "Label")))
+        self._fmt(Format(MULT_TYPE, "MULT", 20, "Qbd", ("TimeUS", "Id", "Mult")))
+        self._fmt(
+            Format(FMTU_TYPE, "FMTU", 44, "QBNN", ("TimeUS", "FmtType", "UnitIds", "MultIds"))
+        )
+        t = self.start_time_us
+        for uid, label in UNITS.items():
+            self.write("UNIT", t, ord(uid), label)
+        for mid, mult in MULTIPLIERS.items():
+            self.write("MULT", t, ord(mid), mult)
+
+    def _fmt(self, f: Format) -> None:
+        self._formats[f.name] = f
+        self._ids.add(f.type_id)
+        self.write("FMT", f.type_id, f.length, f.name, f.fmt, ",".join(f.columns))
+
+    def add_format(
+        self,
+        type_id: int,
+        name: str,
+        fmt: str,
+        columns: str | Sequence[str],
+        units: str | None = None,
+        mults: str | None = None,
+    ) -> Format:
+        """Define a message type (writes its FMT, and FMTU when ``units``/``mults`` are given)."""
+        cols = tuple(columns.split(",")) if isinstance(columns, str) else tuple(columns)
+        if not 0 <= type_id <= 255 or type_id in self._ids:
+            raise ValueError(f"type id {type_id} is out of range or already used")
+        if name in self._formats or not 1 <= len(name) <= 4:
+            raise ValueError(f"message name {name!r} is already defined or not 1..4 characters")
+        if any(c not in FORMAT_CHARS for c in fmt) or len(cols) != len(fmt) or len(fmt) > 16:
+            raise ValueError(f"{name}: format {fmt!r} does not fit columns {cols}")
+        for ids, table in ((units, UNITS), (mults, MULTIPLIERS)):
+            if ids is not None and (len(ids) != len(cols) or any(i not in table for i in ids)):
+                raise ValueError(f"{name}: unit/multiplier ids {ids!r} do not fit the columns")
+        f = Format(type_id, name, _record_size(fmt) + 3, fmt, cols)
+        self._fmt(f)
+        if units is not None or mults is not None:
+            u, m = units or "-" * len(cols), mults or "-" * len(cols)
+            self.write("FMTU", self.start_time_us, type_id, u, m)
+        return f
+
+    def write(self, name: str, *values: Any) -> None:
+        """Write one record; values in column order, as the reader returns them."""
+        f = self._formats[name]
+        if len(values) != len(f.columns):
+            raise ValueError(f"{name}: {len(values)} values for {len(f.columns)} columns")
+        self.write_many(name, {c: [v] for c, v in zip(f.columns, values, strict=True)})
+
+    def write_many(self, name: str, columns: Mapping[str, Any]) -> None:
+        """Write len(arrays) records at once from column arrays (columns not given are 0)."""
+        f = self._formats.get(name)
+        if f is None:
+            raise ValueError(f"{name}: no format defined (call add_format first)")
+        unknown = set(columns) - set(f.columns)
+        if unknown:
+            raise ValueError(f"{name}: unknown columns {sorted(unknown)}")
+        lens = {int(np.shape(v)[0]) if np.ndim(v) else 1 for v in columns.values()}
+        if len(lens) != 1:
+            raise ValueError(f"{name}: column arrays differ in length {sorted(lens)}")
+        n = lens.pop()
+        dt = f.dtype(header=True)
+        rec = np.zeros(n, dtype=dt)
+        rec["_h1"], rec["_h2"], rec["_t"] = 0xA3, 0x95, f.type_id
+        for col, ch in zip(f.columns, f.fmt, strict=True):
+            if col in columns:
+                rec[col] = _encode(name, col, ch, columns[col], n)
+        self._fh.write(rec.tobytes())
+
+    def close(self) -> None:
+        self._fh.flush()
+        if self._own:
+            self._fh.close()
+
+    def __enter__(self) -> DataFlashWriter:
+        return self
+
+    def __exit__(
+        self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def _encode(name: str, col: str, ch: str, values: Any, n: int) -> npt.NDArray[Any]:
+    """Column values (reader units) -> raw field values, refusing overflow and NaN in integers."""
+    if ch in STRING_CHARS:
+        size = int(FORMAT_CHARS[ch][0][1:])
+        strs = np.atleast_1d(np.asarray(values, dtype=object))
+        return np.array([str(s).encode("utf-8")[:size] for s in strs.tolist()], dtype=f"S{size}")
+    if ch == "a":
+        return np.asarray(values, dtype=np.int16).reshape(n, 32)
+    target = np.dtype(FORMAT_CHARS[ch][0])
+    if ch in "fgd":
+        return np.atleast_1d(np.asarray(values, dtype=np.float64)).astype(target)
+    div = FORMAT_CHARS[ch][2]
+    v = np.atleast_1d(np.asarray(values, dtype=np.float64 if div is not None else None))
+    if v.dtype.kind == "f" and div is None and not isinstance(values, np.ndarray):
+        obj = np.atleast_1d(np.asarray(values, dtype=object))
+        if all(isinstance(x, int | np.integer) for x in obj.tolist()):
+            v = obj  # Python ints that numpy would turn into floats (a full uint64)
+    lo, hi = _INT_RANGES[ch]
+    if v.dtype.kind == "O":  # Python ints beyond int64 (a full uint64)
+        if any(not lo <= int(x) <= hi for x in v.tolist()):
+            raise ValueError(f"{name}.{col}: value outside [{lo}, {hi}] for format {ch!r}")
+        return np.array([int(x) for x in v.tolist()], dtype=target)
+    if v.dtype.kind == "f":
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name}.{col}: NaN or infinite value in an integer field")
+        v = np.rint(v * div) if div is not None else np.rint(v)
+        if np.any(v < float(lo)) or np.any(v > float(hi)):
+            raise ValueError(f"{name}.{col}: value outside [{lo}, {hi}] for format {ch!r}")
+    elif np.any(v < lo) or np.any(v > hi):
+        raise ValueError(f"{name}.{col}: value outside [{lo}, {hi}] for format {ch!r}")
+    return v.astype(target)
+
+
+def iter_records(df: DataFlashLog, name: str) -> Iterator[dict[str, Any]]:
+    """Records of one type as dicts (a convenience for tools; decode uses the columns)."""
+    cols = df.columns(name)
+    lists = {k: v.tolist() for k, v in cols.items()}
+    for i in range(len(df.offsets(name))):
+        yield {k: v[i] for k, v in lists.items()}

@@ -1,0 +1,159 @@
+"""DataFlash reader and writer: real logs of every generation, pymavlink round trip, format table."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import DFReader
+
+from monitor.dataflash import FORMAT_CHARS, DataFlashLog, DataFlashWriter
+from monitor.errors import LogFormatError
+
+ALL_CHARS = "bBhHiIqQfdnNZcCeELMg"
+
+
+def _write_all_chars(path: Path) -> dict[str, list[object]]:
+    """A log with one message type using every numeric/string format char, three records."""
+    cols = ["C" + ch if ch.isupper() else "L" + ch for ch in ALL_CHARS]
+    values: dict[str, list[object]] = {
+        "Lb": [-128, 0, 127], "CB": [0, 1, 255], "Lh": [-32768, -1, 32767], "CH": [0, 2, 65535],
+        "Li": [-(2**31), 5, 2**31 - 1], "CI": [0, 7, 2**32 - 1], "Lq": [-(2**63), 0, 2**63 - 1],
+        "CQ": [0, 123456789012, 2**64 - 1], "Lf": [0.1, -1.5, float("nan")], "Ld": [1e-300, 2.5, -3.0],
+        "Ln": ["ab", "abcd", ""], "CN": ["PARAM_NAME_16CHR", "x", ""], "CZ": ["ArduCopter V4.7", "", "z"],
+        "Lc": [-327.68, 1.23, 327.67], "CC": [0.0, 359.99, 655.35], "Le": [-1.5, 0.01, 2e7],
+        "CE": [0.0, 4e7, 0.5], "CL": [-35.3632621, 149.1652374, 0.0], "CM": [0, 3, 127],
+        "Lg": [0.5, -2.0, 1024.0],
+    }  # fmt: skip
+    with DataFlashWriter(path, start_time_us=5) as w:
+        w.add_format(200, "ALL", "Q" + ALL_CHARS[:15], ["TimeUS", *cols[:15]])
+        w.add_format(201, "ALL2", "Q" + ALL_CHARS[15:], ["TimeUS", *cols[15:]])
+        w.write_many("ALL", {"TimeUS": [10, 20, 30], **{c: values[c] for c in cols[:15]}})
+        w.write_many("ALL2", {"TimeUS": [10, 20, 30], **{c: values[c] for c in cols[15:]}})
+    return values
+
+
+def _pymavlink_rows(path: Path, types: list[str]) -> dict[str, list[dict[str, object]]]:
+    reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
+    out: dict[str, list[dict[str, object]]] = {}
+    while (m := reader.recv_match(type=types)) is not None:
+        out.setdefault(m.get_type(), []).append(m.to_dict())
+    reader.close()
+    return out
+
+
+def _same(a: object, b: object) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a):
+        return math.isnan(b)
+    return a == b
+
+
+def test_format_table_covers_pymavlink() -> None:
+    assert set(DFReader.FORMAT_TO_STRUCT) == set(FORMAT_CHARS)
+    for ch, (_, sfmt, div) in FORMAT_CHARS.items():
+        p_struct, p_mul, _ = DFReader.FORMAT_TO_STRUCT[ch]
+        assert sfmt == p_struct, ch
+        assert (div is None) == (p_mul is None) and (div is None or math.isclose(1 / div, p_mul))
+
+
+def test_writer_round_trip_every_char_matches_pymavlink(tmp_path: Path) -> None:
+    path = tmp_path / "all.bin"
+    _write_all_chars(path)
+    df = DataFlashLog(path)
+    assert df.counts["ALL"] == 3 and df.counts["ALL2"] == 3 and not df.warnings
+    rows = _pymavlink_rows(path, ["ALL", "ALL2"])
+    for name in ("ALL", "ALL2"):
+        cols = df.columns(name)
+        assert len(rows[name]) == 3
+        for c in df.formats[name].columns:
+            ours = cols[c].tolist()
+            theirs = [r[c] for r in rows[name]]
+            assert all(_same(a, b) for a, b in zip(theirs, ours, strict=True)), (c, theirs, ours)
+    assert df.columns("ALL")["Lc"].tolist() == [-327.68, 1.23, 327.67]
+    assert df.t0_us == 5  # the writer's UNIT/MULT/FMTU records come first
+
+
+def test_writer_units_read_back_and_in_pymavlink(tmp_path: Path) -> None:
+    path = tmp_path / "u.bin"
+    with DataFlashWriter(path, start_time_us=100) as w:
+        w.add_format(105, "RATE", "Qfff", "TimeUS,R,P,Y", units="skkk", mults="F000")
+        w.write("RATE", 200, 1.0, 2.0, 3.0)
+    df = DataFlashLog(path)
+    assert df.units("RATE") == {
+        "TimeUS": ("s", 1e-6), "R": ("deg/s", 1.0), "P": ("deg/s", 1.0), "Y": ("deg/s", 1.0)
+    }  # fmt: skip
+    reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
+    m = reader.recv_match(type="RATE")
+    reader.close()
+    assert m is not None and m.fmt.get_unit("R") == "deg/s"
+
+
+def test_writer_refuses_bad_values(tmp_path: Path) -> None:
+    with DataFlashWriter(tmp_path / "bad.bin") as w:
+        w.add_format(100, "ATT", "Qc", "TimeUS,Roll")
+        with pytest.raises(ValueError, match="outside"):
+            w.write("ATT", 1, 400.0)  # 40000 centidegrees does not fit int16
+        with pytest.raises(ValueError, match="NaN"):
+            w.write("ATT", 1, float("nan"))
+        with pytest.raises(ValueError, match="already"):
+            w.add_format(100, "XXX", "Q", "TimeUS")
+        with pytest.raises(ValueError, match="does not fit"):
+            w.add_format(101, "YYY", "Qf", "TimeUS")
+        with pytest.raises(ValueError, match="unknown columns"):
+            w.write_many("ATT", {"Pitch": [1.0]})
+
+
+def test_write_many_equals_write(tmp_path: Path) -> None:
+    t = np.arange(50, dtype=np.int64) * 2500
+    roll = np.linspace(-30, 30, 50)
+    for i, mode in enumerate(("one", "many")):
+        with DataFlashWriter(tmp_path / f"{mode}.bin") as w:
+            w.add_format(100, "ATT", "Qcf", "TimeUS,Roll,Yaw")
+            if mode == "one":
+                for k in range(50):
+                    w.write("ATT", int(t[k]), float(roll[k]), float(k))
+            else:
+                w.write_many("ATT", {"TimeUS": t, "Roll": roll, "Yaw": np.arange(50.0)})
+        assert i < 2
+    assert (tmp_path / "one.bin").read_bytes() == (tmp_path / "many.bin").read_bytes()
+
+
+def test_fmt_written_mid_log_and_redefined(tmp_path: Path) -> None:
+    """ArduPilot 4.x writes a type's FMT just before its first record; walking must follow."""
+    path = tmp_path / "mid.bin"
+    with DataFlashWriter(path) as w:
+        w.add_format(100, "AAA", "QB", "TimeUS,V")
+        w.write("AAA", 1, 7)
+        w.add_format(101, "BBB", "Qf", "TimeUS,X")
+        w.write("BBB", 2, 1.5)
+        w.write("AAA", 3, 8)
+    df = DataFlashLog(path)
+    assert df.columns("AAA")["V"].tolist() == [7, 8]
+    assert df.columns("BBB")["X"].tolist() == [1.5]
+    assert df.offsets("AAA")[0] < df.offsets("BBB")[0] < df.offsets("AAA")[1]
+
+
+def test_not_dataflash_raises() -> None:
+    with pytest.raises(LogFormatError, match="empty"):
+        DataFlashLog(b"")
+    with pytest.raises(LogFormatError, match="not a DataFlash"):
+        DataFlashLog(b"hello world, this is a text file\n" * 100)
+
+
+def test_every_real_log_parses(real_logs_dir: Path) -> None:
+    paths = sorted(real_logs_dir.glob("*.bin"))
+    assert len(paths) == 12
+    for p in paths:
+        df = DataFlashLog(p)
+        assert df.resyncs == 0 and not df.undecodable, p.name
+        assert df.counts["ATT"] > 300 and df.counts["RATE"] > 300 and df.counts["RCOU"] > 300
+        ekf = "XKF1" if "XKF1" in df else "NKF1"
+        assert df.counts[ekf] >= df.counts["ATT"] - 2, p.name
+        assert "Ardu" in df.firmware or "APM:Copter" in df.firmware, p.name
+        assert "FRAME_CLASS" in df.params or "FRAME" in df.params, p.name
+        roll = df.columns("ATT")["Roll"]
+        assert roll.dtype == np.float64 and np.all(np.abs(roll) <= 180.0)
+        if "hexa" in p.name:
+            assert sorted(set(df.columns("ESC")["Instance"].tolist())) == [0, 1, 2, 3, 4, 5]
