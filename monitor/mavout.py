@@ -1,0 +1,147 @@
+"""What the daemon sends over MAVLink: heartbeat, rate requests, NAMED_VALUE_FLOAT, STATUSTEXT.
+
+Pure builders returning pymavlink message objects (``MavCodec.encode`` packs them), and the
+STATUSTEXT rate limiter, which runs on vehicle time like everything the daemon decides.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from monitor.decision import MonitorState, RotorState, Transition
+from monitor.link import MAVLinkMessage, mavlink2
+
+# What the monitor reads, asked for with SET_MESSAGE_INTERVAL.
+REQUESTED_MESSAGES = (
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    mavlink2.MAVLINK_MSG_ID_ESC_TELEMETRY_1_TO_4,
+    mavlink2.MAVLINK_MSG_ID_ESC_TELEMETRY_5_TO_8,
+    mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+    mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
+)
+SEVERITY_OF_STATE = {
+    RotorState.HEALTHY: mavlink2.MAV_SEVERITY_INFO,
+    RotorState.SUSPECT: mavlink2.MAV_SEVERITY_WARNING,
+    RotorState.FAULT: mavlink2.MAV_SEVERITY_CRITICAL,
+}
+
+
+def heartbeat() -> MAVLinkMessage:
+    return mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink2.MAV_AUTOPILOT_INVALID,
+        0,
+        0,
+        mavlink2.MAV_STATE_ACTIVE,
+        3,
+    )
+
+
+def set_message_interval(
+    target_system: int, target_component: int, msg_id: int, rate_hz: float
+) -> MAVLinkMessage:
+    interval_us = 1e6 / rate_hz
+    return mavlink2.MAVLink_command_long_message(
+        target_system,
+        target_component,
+        mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+        0,
+        float(msg_id),
+        float(interval_us),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    )
+
+
+def rate_requests(
+    target_system: int, target_component: int, rate_hz: float
+) -> list[MAVLinkMessage]:
+    return [
+        set_message_interval(target_system, target_component, m, rate_hz)
+        for m in REQUESTED_MESSAGES
+    ]
+
+
+def named_values(
+    time_boot_ms: int, severity: Sequence[float] | None, most_damaged: int
+) -> list[MAVLinkMessage]:
+    """FDI_R1..FDI_Rn (severity in %), FDI_MAX and FDI_ROTOR (0 for none). NaN while UNKNOWN."""
+    t = int(time_boot_ms) & 0xFFFFFFFF
+    out = []
+    vals = [math.nan] * 6 if severity is None else [100.0 * float(s) for s in severity]
+    for r, v in enumerate(vals):
+        out.append(mavlink2.MAVLink_named_value_float_message(t, f"FDI_R{r + 1}".encode(), v))
+    peak = max(vals) if severity is not None and vals else math.nan
+    out.append(mavlink2.MAVLink_named_value_float_message(t, b"FDI_MAX", peak))
+    out.append(mavlink2.MAVLink_named_value_float_message(t, b"FDI_ROTOR", float(most_damaged)))
+    return out
+
+
+def statustext(severity: int, text: str) -> MAVLinkMessage:
+    return mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0)
+
+
+def transition_text(tr: Transition) -> tuple[int, str]:
+    return SEVERITY_OF_STATE[tr.new], (
+        f"FDI: rotor {tr.rotor} damage {100.0 * tr.severity:.0f}% ({tr.new.level})"
+    )
+
+
+def monitor_text(state: MonitorState, reason: str) -> tuple[int, str]:
+    if state is MonitorState.UNKNOWN:
+        return mavlink2.MAV_SEVERITY_INFO, f"FDI: monitor UNKNOWN ({reason})"[:50]
+    return mavlink2.MAV_SEVERITY_INFO, "FDI: monitor active"
+
+
+@dataclass
+class _Pending:
+    key: str
+    severity: int
+    text: str
+
+
+class StatusLimiter:
+    """At most one STATUSTEXT per ``min_interval_s`` of vehicle time.
+
+    Messages queue by key (``rotor3``, ``monitor``): a newer message for the same key replaces an
+    unsent older one, so a burst of changes ends with the current state. The most severe message
+    (lowest MAV_SEVERITY) goes first.
+    """
+
+    def __init__(self, min_interval_s: float) -> None:
+        self.min_interval_s = min_interval_s
+        self._pending: dict[str, _Pending] = {}
+        self._last_sent_s: float | None = None
+        self.merged = 0
+
+    def offer(self, key: str, severity: int, text: str) -> None:
+        if key in self._pending:
+            self.merged += 1
+        self._pending[key] = _Pending(key, severity, text)
+
+    def due(self, now_s: float) -> list[tuple[int, str]]:
+        """What may go out now (at most one message)."""
+        if not self._pending:
+            return []
+        if (
+            self._last_sent_s is not None
+            and now_s >= self._last_sent_s
+            and now_s - self._last_sent_s < self.min_interval_s
+        ):
+            return []
+        best = min(self._pending.values(), key=lambda p: p.severity)
+        del self._pending[best.key]
+        self._last_sent_s = now_s
+        return [(best.severity, best.text)]
+
+    def flush(self) -> list[tuple[int, str]]:
+        """Everything still pending, most severe first (at shutdown or end of replay)."""
+        out = sorted(self._pending.values(), key=lambda p: p.severity)
+        self._pending.clear()
+        return [(p.severity, p.text) for p in out]
