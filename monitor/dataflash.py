@@ -48,6 +48,7 @@ import re
 import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
@@ -120,7 +121,7 @@ class Format:
     fmt: str
     columns: tuple[str, ...]
 
-    @property
+    @cached_property
     def decodable(self) -> bool:
         return _record_size(self.fmt) == self.length - 3 and len(self.columns) == len(self.fmt)
 
@@ -168,7 +169,7 @@ def _parse_fmt(body: bytes) -> Format | None:
 class _Walk:
     """Result of the boundary walk."""
 
-    versions: list[tuple[Format, list[int]]] = field(default_factory=list)
+    versions: list[tuple[Format, Any]] = field(default_factory=list)  # (format, offsets)
     resyncs: int = 0
     skipped_bytes: int = 0
     trailing_bytes: int = 0
@@ -187,8 +188,11 @@ def _walk(buf: bytes) -> _Walk:
     )
     current[FMT_TYPE] = (fmt_fmt, [])
     out.versions.append(current[FMT_TYPE])
+    add: list[Any] = [None] * 256  # type id -> append of its current offsets list
+    add[FMT_TYPE] = current[FMT_TYPE][1].append
     ofs = 0
-    while ofs <= n - 3:
+    lim = n - 3
+    while ofs <= lim:
         if buf[ofs] == 0xA3 and buf[ofs + 1] == 0x95:
             t = buf[ofs + 2]
             size = lengths[t]
@@ -197,7 +201,7 @@ def _walk(buf: bytes) -> _Walk:
                 if end > n:
                     out.truncated = True
                     break
-                current[t][1].append(ofs)
+                add[t](ofs)
                 if t == FMT_TYPE:
                     f = _parse_fmt(buf[ofs + 3 : end])
                     if f is not None and f.type_id != FMT_TYPE:
@@ -206,6 +210,7 @@ def _walk(buf: bytes) -> _Walk:
                             current[f.type_id] = (f, [])
                             out.versions.append(current[f.type_id])
                             lengths[f.type_id] = f.length
+                            add[f.type_id] = current[f.type_id][1].append
                 ofs = end
                 continue
         nxt = ofs + 1
@@ -253,6 +258,7 @@ class DataFlashLog:
         if len(self.formats) <= 1 or self.counts.get("FMT", 0) == 0:
             raise LogFormatError(f"{self.name}: not a DataFlash log (no valid FMT records)")
         self._cache: dict[str, dict[str, npt.NDArray[Any]]] = {}
+        self._times: dict[str, npt.NDArray[np.uint64]] = {}
         self.undecodable: dict[str, int] = {}
         self.time_backwards: dict[str, int] = {}
         self.warnings: list[str] = []
@@ -278,8 +284,7 @@ class DataFlashLog:
                 self.undecodable[name] = bad
                 self.warnings.append(f"{bad} {name} records undecodable (FMT does not fit length)")
         for name in self.counts:
-            if "TimeUS" in self.formats[name].columns and name not in _METADATA:
-                t = self.columns(name)["TimeUS"]
+            if name not in _METADATA and (t := self.time_us(name)) is not None:
                 back = int(np.count_nonzero(t[1:] < t[:-1]))
                 if back:
                     self.time_backwards[name] = back
@@ -295,11 +300,21 @@ class DataFlashLog:
     def _first_time_us(self) -> int:
         best: tuple[int, int] | None = None
         for name in self.counts:
-            if self.formats[name].columns[:1] == ("TimeUS",) and name not in self.undecodable:
-                offs = self.offsets(name)
-                cand = (int(offs[0]), int(self.columns(name)["TimeUS"][0]))
+            if (t := self.time_us(name)) is not None and len(t):
+                cand = (int(self.offsets(name)[0]), int(t[0]))
                 best = cand if best is None or cand[0] < best[0] else best
         return 0 if best is None else best[1]
+
+    def time_us(self, name: str) -> npt.NDArray[np.uint64] | None:
+        """TimeUS of every decodable record of ``name`` (first column, 'Q'), without a full decode."""
+        f = self.formats[name]
+        if f.columns[:1] != ("TimeUS",) or f.fmt[:1] != "Q" or name in self.undecodable:
+            return None
+        if name not in self._times:
+            idx = self.offsets(name)[:, None] + np.arange(3, 11, dtype=np.int64)  # (n, 8)
+            raw = np.ascontiguousarray(self._buf[idx]).view("<u8").reshape(-1)
+            self._times[name] = raw.astype(np.uint64)
+        return self._times[name]
 
     # -- access --------------------------------------------------------------------------------
     def __contains__(self, name: str) -> bool:
@@ -384,7 +399,9 @@ class DataFlashLog:
 
     def time_s(self, name: str) -> npt.NDArray[np.float64]:
         """Log time of each record of ``name``: (TimeUS - t0_us) / 1e6."""
-        t = self.columns(name)["TimeUS"]
+        t = self.time_us(name)
+        if t is None:
+            raise KeyError(f"{name} has no TimeUS column")
         return (t.astype(np.int64) - np.int64(self.t0_us)) / 1e6
 
     def _params(self) -> dict[str, float]:
