@@ -1,0 +1,566 @@
+"""The state timeline: decoded log data -> fixed-rate in-flight states, the one feature code.
+
+Features, in this order (``FEATURES_BASE`` then one channel per rotor, ArduPilot motor order):
+position N, E, D (m); roll, pitch, yaw (rad); body velocities u, v, w (m/s, FRD); body rates
+p, q, r (rad/s); ``rotor1 .. rotorN`` (ESC rpm, or motor output in microseconds).
+
+The batch path (``build_timeline``) and the streaming path (``monitor.window.StreamingPipeline``)
+share everything below the public API: ``clean_stream`` (NaN / out-of-order samples dropped),
+``unwrap_continue`` (angle unwrapping), ``grid_times`` (the reference grid) and ``assemble_states``
+(bracketing, gap test, linear interpolation, body-frame rotation, in-flight test). Every grid row
+depends only on the samples that bracket it, so both paths give the same states. See
+``docs/pipeline.md`` for every choice.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.errors import ConfigError, FrameError, MissingDataError
+from monitor.frames import (
+    FRAMES,
+    Frame,
+    frame_from_legacy,
+    frame_from_params,
+)
+from monitor.logdata import LogData, Stream
+
+logger = logging.getLogger(__name__)
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+RotorChannel = Literal["rpm", "pwm"]
+
+FEATURES_BASE = ("pn", "pe", "pd", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
+POSITION_IDX = (0, 1, 2)
+YAW_IDX = 5
+NO_RPM_WARNING = "no ESC RPM: using motor outputs"
+
+# Streams and fields the state needs (besides the rotor streams, which depend on the channel kind).
+ATTITUDE_FIELDS = ("roll", "pitch", "yaw")
+RATES_FIELDS = ("p", "q", "r")
+EKF_FIELDS = ("pn", "pe", "pd", "vn", "ve", "vd")
+ARMED = "armed"
+
+# Why a grid point is not a state (codes in ``assemble_states``' reason array).
+OK, GAP, DISARMED, STOPPED = 0, 1, 2, 3
+REASONS = {OK: "ok", GAP: "gap", DISARMED: "disarmed", STOPPED: "rotors stopped"}
+
+_TWO_PI = 2.0 * math.pi
+
+
+def feature_names(rotor_count: int) -> tuple[str, ...]:
+    return FEATURES_BASE + tuple(f"rotor{i}" for i in range(1, rotor_count + 1))
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """How logs become states and windows. Checked on construction; errors name the field."""
+
+    rate_hz: float = 10.0  # reference grid rate
+    window: int = 100  # states per window
+    stride: int = 1  # states between consecutive batch windows
+    max_gap_s: float = 1.0  # a longer gap in any required stream splits the timeline
+    spin_pwm_us: float = 1250.0  # mean motor output above this: rotors turning (in flight)
+    spin_rpm: float = 2000.0  # mean ESC rpm above this: rotors turning (in flight)
+    rotor_channel: Literal["auto", "rpm", "pwm"] = "auto"  # auto: rpm where present, else pwm
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> ConfigError:
+            return ConfigError(f"pipeline.{name}: {why} (got {getattr(self, name)!r})")
+
+        for name in ("rate_hz", "max_gap_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise bad(name, "must be a number")
+            if not math.isfinite(value) or value <= 0:
+                raise bad(name, "must be a finite number > 0")
+        for name in ("spin_pwm_us", "spin_rpm"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise bad(name, "must be a number")
+            if not math.isfinite(value) or value < 0:
+                raise bad(name, "must be a finite number >= 0")
+        for name, low in (("window", 2), ("stride", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise bad(name, "must be an integer")
+            if value < low:
+                raise bad(name, f"must be >= {low}")
+        if self.rotor_channel not in ("auto", "rpm", "pwm"):
+            raise bad("rotor_channel", "must be 'auto', 'rpm' or 'pwm'")
+
+
+@dataclass
+class Segment:
+    """A run of consecutive in-flight states on the grid, without gaps."""
+
+    t_s: FloatArray  # (n,) log time of each state
+    states: FloatArray  # (n, F)
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+@dataclass
+class Timeline:
+    frame: Frame
+    rotor_count: int
+    rotor_channel: RotorChannel
+    feature_names: tuple[str, ...]
+    segments: list[Segment]
+    warnings: list[str]
+    rate_hz: float
+    rotor_sources: tuple[tuple[str, str], ...]  # (stream, field) per rotor, motor order
+    armed_at_start: bool  # armed state before the first arming event (see docs/pipeline.md)
+    firmware: str = ""
+    stream_rates_hz: dict[str, float] = field(default_factory=dict)  # canonical stream -> Hz
+    dropped: dict[str, int] = field(default_factory=dict)  # reason -> samples dropped
+    grid_points: int = 0  # points of the reference grid (in flight or not)
+
+    @property
+    def flight_s(self) -> float:
+        """In-flight time: the number of states times the grid period."""
+        return sum(len(s) for s in self.segments) / self.rate_hz
+
+    @property
+    def n_states(self) -> int:
+        return sum(len(s) for s in self.segments)
+
+
+# --------------------------------------------------------------------------------------------
+# Frame and rotor channel
+
+
+_FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> monitor.frames name
+    "QUAD/X": "quad-x",
+    "QUAD/CW_X": "quad-cw-x",
+    "HEXA/PLUS": "hexa-plus",
+    "HEXA/X": "hexa-x",
+    "HEXA/H": "hexa-h",
+    "HEXA/DJI_X": "hexa-dji-x",
+    "HEXA/CW_X": "hexa-cw-x",
+}
+_CLASS_ROTORS = {"QUAD": 4, "HEXA": 6, "OCTA": 8, "OCTAQUAD": 8, "Y6": 6, "TRI": 3}
+_FRAME_MSG = re.compile(r"^Frame:\s*([A-Z0-9_]+)(?:/([A-Z0-9_]+))?")
+
+
+def _frame_message(messages: Sequence[tuple[float, str]]) -> tuple[str, str] | None:
+    for _, text in messages:
+        m = _FRAME_MSG.match(text.strip())
+        if m:
+            return m.group(1), m.group(2) or ""
+    return None
+
+
+def detect_frame(params: Mapping[str, float], messages: Sequence[tuple[float, str]]) -> Frame:
+    """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message."""
+    if "FRAME_CLASS" in params:
+        cls = int(params["FRAME_CLASS"])
+        typ = int(params.get("FRAME_TYPE", 1))
+        if cls == 0:
+            raise FrameError("FRAME_CLASS=0 (undefined): the vehicle's frame is not configured")
+        return frame_from_params(cls, typ)
+    msg = _frame_message(messages)
+    if "FRAME" in params:
+        rotors = _CLASS_ROTORS.get(msg[0], 0) if msg else 4  # 3.4 builds: one binary per class
+        if msg and not rotors:
+            raise FrameError(f"unsupported legacy frame class {msg[0]!r}")
+        return frame_from_legacy(int(params["FRAME"]), rotors)
+    if msg and f"{msg[0]}/{msg[1]}" in _FRAME_NAMES:
+        return FRAMES[_FRAME_NAMES[f"{msg[0]}/{msg[1]}"]]
+    raise FrameError("no FRAME_CLASS / FRAME_TYPE (or FRAME) parameter and no 'Frame:' message")
+
+
+def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int, ...], list[str]]:
+    """Output channel (1-based) of each motor, through SERVOn_FUNCTION (33 = motor 1, ...)."""
+    functions = {}
+    for name, value in params.items():
+        m = re.fullmatch(r"SERVO(\d+)_FUNCTION", name)
+        if m:
+            functions[int(m.group(1))] = int(value)
+    n = frame.rotor_count
+    if not functions:
+        return tuple(range(1, n + 1)), [
+            f"no SERVOn_FUNCTION parameters: motors 1..{n} on outputs 1..{n}"
+        ]
+    warnings: list[str] = []
+    channels: list[int] = []
+    for motor in range(1, n + 1):
+        found = sorted(ch for ch, fn in functions.items() if fn == 32 + motor)
+        if found:
+            channels.append(found[0])
+        else:
+            channels.append(motor)
+            warnings.append(
+                f"no SERVOn_FUNCTION = {32 + motor} (motor {motor}): using output {motor} "
+                f"(SERVO{motor}_FUNCTION = {functions.get(motor, 0)})"
+            )
+    return tuple(channels), warnings
+
+
+def rotor_sources(
+    frame: Frame, rotor_channel: RotorChannel, params: Mapping[str, float]
+) -> tuple[tuple[tuple[str, str], ...], list[str]]:
+    """(stream, field) of each rotor channel, in motor order, and the mapping's warnings.
+
+    ESC telemetry instances and motor outputs are both numbered by output channel, so the same
+    SERVOn_FUNCTION mapping selects ``escK`` or ``motors.cK``.
+    """
+    channels, warnings = motor_outputs(frame, params)
+    if rotor_channel == "rpm":
+        return tuple((f"esc{ch}", "rpm") for ch in channels), warnings
+    return tuple(("motors", f"c{ch}") for ch in channels), warnings
+
+
+def _has_rpm(stream: Stream | None) -> bool:
+    if stream is None or "rpm" not in stream.values or len(stream) == 0:
+        return False
+    rpm = stream.values["rpm"]
+    return bool(np.any(np.isfinite(rpm) & (rpm != 0)))
+
+
+def choose_rotor_channel(
+    log: LogData, frame: Frame, cfg: PipelineConfig
+) -> tuple[RotorChannel, tuple[tuple[str, str], ...], list[str]]:
+    """ESC rpm where every rotor has non-zero rpm; else motor outputs, with a warning."""
+    rpm_sources, warnings = rotor_sources(frame, "rpm", log.params)
+    pwm_sources, _ = rotor_sources(frame, "pwm", log.params)
+    escs = [log.streams.get(s) for s, _ in rpm_sources]
+    missing = [s for (s, _), st in zip(rpm_sources, escs, strict=True) if st is None]
+    silent = [s for (s, _), st in zip(rpm_sources, escs, strict=True) if st and not _has_rpm(st)]
+    if cfg.rotor_channel == "rpm" or (cfg.rotor_channel == "auto" and not missing and not silent):
+        if missing or silent:
+            raise MissingDataError(
+                f"rotor_channel 'rpm' asked for, but ESC rpm is missing for {missing or silent}"
+            )
+        return "rpm", rpm_sources, warnings
+    if "motors" not in log.streams:
+        raise MissingDataError("no rotor data: neither ESC rpm nor motor outputs (RCOU)")
+    if cfg.rotor_channel == "auto":
+        if len(missing) == len(rpm_sources):
+            why = "no ESC telemetry"
+        elif missing:
+            why = f"ESC instance missing for {', '.join(missing)}"
+        else:
+            why = f"ESC rpm is 0 throughout for {', '.join(silent)}"
+        warnings.append(f"{NO_RPM_WARNING} ({why})")
+    return "pwm", pwm_sources, warnings
+
+
+def armed_at_start(log: LogData) -> tuple[bool, list[str]]:
+    """Armed state before the first arming sample: the opposite of that sample; with none, the
+    whole log is armed when LOG_DISARMED is 0 (ArduPilot then logs only while armed)."""
+    stream = log.streams.get(ARMED)
+    if stream is not None and len(stream) and "armed" in stream.values:
+        first = stream.values["armed"][np.isfinite(stream.values["armed"])]
+        if first.size:
+            return not bool(first[0] > 0.5), []
+    if float(log.params.get("LOG_DISARMED", 0.0)) == 0.0:
+        return True, ["no arming events: LOG_DISARMED=0, so the whole log is taken as armed"]
+    return False, ["no arming events and LOG_DISARMED=1: the vehicle is taken as never armed"]
+
+
+# --------------------------------------------------------------------------------------------
+# Shared maths (batch and streaming)
+
+
+def wrap_pi(x: FloatArray) -> FloatArray:
+    """Angles to [-pi, pi)."""
+    return np.asarray(np.remainder(x + math.pi, _TWO_PI) - math.pi, dtype=np.float64)
+
+
+def unwrap_continue(raw: FloatArray, prev_raw: float | None, prev_unwrapped: float) -> FloatArray:
+    """Unwrap ``raw`` angles, continuing from the previous sample (None: start at raw[0]).
+
+    Sequential cumulative sums, so unwrapping sample by sample gives the same floats as
+    unwrapping the whole array at once.
+    """
+    if raw.size == 0:
+        return raw.astype(np.float64)
+    if prev_raw is None:
+        steps = np.concatenate(([raw[0]], wrap_pi(np.diff(raw))))
+    else:
+        steps = np.concatenate(
+            ([prev_unwrapped], wrap_pi(np.diff(np.concatenate(([prev_raw], raw)))))
+        )
+    out = np.cumsum(steps)
+    return np.asarray(out if prev_raw is None else out[1:], dtype=np.float64)
+
+
+def clean_stream(
+    t_s: FloatArray, values: FloatArray, dropped: dict[str, int] | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Drop samples with a non-finite field, then samples not later than every earlier one."""
+    finite = np.isfinite(t_s) & np.all(np.isfinite(values), axis=1)
+    t_s, values = t_s[finite], values[finite]
+    if t_s.size:
+        prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], t_s[:-1])))
+        keep = t_s > prev_max
+        if dropped is not None:
+            dropped["nan"] = dropped.get("nan", 0) + int((~finite).sum())
+            dropped["duplicate"] = dropped.get("duplicate", 0) + int((t_s == prev_max).sum())
+            dropped["out_of_order"] = dropped.get("out_of_order", 0) + int((t_s < prev_max).sum())
+        t_s, values = t_s[keep], values[keep]
+    elif dropped is not None:
+        dropped["nan"] = dropped.get("nan", 0) + int((~finite).sum())
+    return t_s, values
+
+
+def grid_index_first(t_s: float, rate_hz: float) -> int:
+    return math.ceil(t_s * rate_hz)
+
+
+def grid_index_last(t_s: float, rate_hz: float) -> int:
+    return math.floor(t_s * rate_hz)
+
+
+def grid_times(k_first: int, k_stop: int, rate_hz: float) -> FloatArray:
+    """Grid times k / rate_hz for k in [k_first, k_stop)."""
+    return np.arange(k_first, k_stop, dtype=np.float64) / rate_hz
+
+
+@dataclass(frozen=True)
+class StatePlan:
+    """What the state needs from the streams: fields per stream and where each feature comes from."""
+
+    rotor_channel: RotorChannel
+    rotor_sources: tuple[tuple[str, str], ...]
+    fields: dict[str, tuple[str, ...]]  # required stream -> fields (the column order)
+    armed_at_start: bool
+    max_gap_s: float
+    spin_threshold: float
+
+    @classmethod
+    def make(
+        cls,
+        rotor_channel: RotorChannel,
+        sources: tuple[tuple[str, str], ...],
+        cfg: PipelineConfig,
+        armed_at_start: bool,
+    ) -> StatePlan:
+        fields: dict[str, tuple[str, ...]] = {
+            "attitude": ATTITUDE_FIELDS,
+            "rates": RATES_FIELDS,
+            "ekf": EKF_FIELDS,
+        }
+        for stream, name in sources:
+            if name not in fields.get(stream, ()):
+                fields[stream] = fields.get(stream, ()) + (name,)
+        spin = cfg.spin_rpm if rotor_channel == "rpm" else cfg.spin_pwm_us
+        return cls(rotor_channel, sources, fields, armed_at_start, cfg.max_gap_s, spin)
+
+    @property
+    def rotor_count(self) -> int:
+        return len(self.rotor_sources)
+
+
+def prepare_attitude(values: FloatArray) -> FloatArray:
+    """Attitude columns roll, pitch, yaw with roll and yaw unwrapped (whole stream at once)."""
+    out = values.copy()
+    out[:, 0] = unwrap_continue(values[:, 0], None, 0.0)
+    out[:, 2] = unwrap_continue(values[:, 2], None, 0.0)
+    return out
+
+
+def _interpolate(
+    t_src: FloatArray, v_src: FloatArray, t_grid: FloatArray, max_gap_s: float
+) -> tuple[FloatArray, BoolArray]:
+    """Linear interpolation onto ``t_grid``, valid where the bracketing samples are at most
+    ``max_gap_s`` apart (or a sample falls exactly on the grid point)."""
+    n = t_src.shape[0]
+    g = t_grid.shape[0]
+    if n == 0:
+        return np.full((g, v_src.shape[1]), np.nan), np.zeros(g, dtype=np.bool_)
+    right = np.searchsorted(t_src, t_grid, side="left")  # first sample at or after the point
+    has_right = right < n
+    rc = np.minimum(right, n - 1)
+    lc = np.maximum(right - 1, 0)
+    tb, ta = t_src[rc], t_src[lc]
+    exact = has_right & (tb == t_grid)
+    bracket = has_right & (right >= 1)
+    valid = exact | (bracket & ((tb - ta) <= max_gap_s))
+    span = np.where(bracket & ~exact, tb - ta, 1.0)
+    w = np.where(bracket & ~exact, (t_grid - ta) / span, 1.0)
+    va, vb = v_src[lc], v_src[rc]
+    out = np.where(exact[:, None], vb, va + (vb - va) * w[:, None])
+    out[~valid] = np.nan
+    return out, valid
+
+
+def ned_to_body(
+    roll: FloatArray, pitch: FloatArray, yaw: FloatArray, vel_ned: FloatArray
+) -> FloatArray:
+    """NED velocity (g, 3) into the body frame (FRD) with ZYX Euler angles: v_b = R(roll,pitch,
+    yaw)^T v_ned."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    vn, ve, vd = vel_ned[:, 0], vel_ned[:, 1], vel_ned[:, 2]
+    u = cp * cy * vn + cp * sy * ve - sp * vd
+    v = (sr * sp * cy - cr * sy) * vn + (sr * sp * sy + cr * cy) * ve + sr * cp * vd
+    w = (cr * sp * cy + sr * sy) * vn + (cr * sp * sy - sr * cy) * ve + cr * cp * vd
+    return np.stack([u, v, w], axis=1)
+
+
+def assemble_states(
+    t_grid: FloatArray,
+    streams: Mapping[str, tuple[FloatArray, FloatArray]],
+    armed: tuple[FloatArray, FloatArray],
+    plan: StatePlan,
+) -> tuple[FloatArray, npt.NDArray[np.int8]]:
+    """States (g, F) at the grid times and a reason code per row (OK where it is a state).
+
+    ``streams`` maps each required stream to its cleaned samples ``(t (n,), values (n, k))``
+    with the columns of ``plan.fields`` (attitude prepared by ``prepare_attitude``). Each row
+    depends only on the samples bracketing its time: the streaming path passes a short buffer,
+    the batch path the whole log, and both get the same rows.
+    """
+    g = t_grid.shape[0]
+    valid = np.ones(g, dtype=np.bool_)
+    interp: dict[str, FloatArray] = {}
+    for name in plan.fields:
+        t_src, v_src = streams[name]
+        interp[name], ok = _interpolate(t_src, v_src, t_grid, plan.max_gap_s)
+        valid &= ok
+    att, ekf = interp["attitude"], interp["ekf"]
+    roll, pitch, yaw = att[:, 0], att[:, 1], att[:, 2]
+    rotors = np.stack(
+        [interp[s][:, plan.fields[s].index(f)] for s, f in plan.rotor_sources], axis=1
+    )
+    states = np.concatenate(
+        [
+            ekf[:, 0:3],
+            np.stack([wrap_pi(roll), pitch, wrap_pi(yaw)], axis=1),
+            ned_to_body(roll, pitch, yaw, ekf[:, 3:6]),
+            interp["rates"],
+            rotors,
+        ],
+        axis=1,
+    )
+    t_arm, v_arm = armed
+    if t_arm.shape[0]:
+        idx = np.searchsorted(t_arm, t_grid, side="right") - 1
+        is_armed = np.where(idx >= 0, v_arm[np.maximum(idx, 0), 0] > 0.5, plan.armed_at_start)
+    else:
+        is_armed = np.full(g, plan.armed_at_start)
+    with np.errstate(invalid="ignore"):
+        spinning = np.mean(rotors, axis=1) > plan.spin_threshold
+    reason = np.full(g, OK, dtype=np.int8)
+    reason[~spinning] = STOPPED
+    reason[~is_armed] = DISARMED
+    reason[~valid] = GAP
+    return states, reason
+
+
+# --------------------------------------------------------------------------------------------
+# Batch path
+
+
+def stream_arrays(
+    log: LogData, name: str, fields: tuple[str, ...], dropped: dict[str, int] | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Cleaned ``(t, values)`` of one canonical stream with the given field columns."""
+    stream = log.streams.get(name)
+    if stream is None or len(stream) == 0:
+        return np.zeros(0), np.zeros((0, len(fields)))
+    missing = [f for f in fields if f not in stream.values]
+    if missing:
+        raise MissingDataError(f"stream {name!r} has no field(s) {', '.join(missing)}")
+    t = np.asarray(stream.t_s, dtype=np.float64)
+    values = np.stack([np.asarray(stream.values[f], dtype=np.float64) for f in fields], axis=1)
+    t, values = clean_stream(t, values, dropped)
+    if name == "attitude":
+        values = prepare_attitude(values)
+    return t, values
+
+
+_STREAM_HELP = {
+    "ekf": "no EKF position/velocity (XKF1, NKF1 or LOCAL_POSITION_NED)",
+    "attitude": "no attitude (ATT or ATTITUDE)",
+    "rates": "no body rates (RATE or ATTITUDE)",
+}
+
+
+def _rate_hz(t: FloatArray) -> float:
+    if t.shape[0] < 2 or t[-1] <= t[0]:
+        return 0.0
+    return float((t.shape[0] - 1) / (t[-1] - t[0]))
+
+
+def _segments(t_grid: FloatArray, states: FloatArray, ok: BoolArray) -> list[Segment]:
+    edges = np.diff(np.concatenate(([0], ok.astype(np.int8), [0])))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return [
+        Segment(t_grid[a:b].copy(), states[a:b].copy()) for a, b in zip(starts, stops, strict=True)
+    ]
+
+
+def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
+    """Decoded log -> in-flight states on the reference grid, split into segments at gaps."""
+    cfg = cfg or PipelineConfig()
+    warnings = list(log.warnings)
+    if log.truncated and not any("truncat" in w for w in warnings):
+        warnings.append("log is truncated: using the records before the cut")
+    frame = detect_frame(log.params, log.messages)
+    channel, sources, channel_warnings = choose_rotor_channel(log, frame, cfg)
+    warnings += channel_warnings
+    at_start, arm_warnings = armed_at_start(log)
+    warnings += arm_warnings
+    plan = StatePlan.make(channel, sources, cfg, at_start)
+
+    dropped: dict[str, int] = {}
+    arrays = {name: stream_arrays(log, name, f, dropped) for name, f in plan.fields.items()}
+    for name, (t, _) in arrays.items():
+        if t.shape[0] == 0:
+            raise MissingDataError(_STREAM_HELP.get(name, f"no usable samples in stream {name!r}"))
+    armed = stream_arrays(log, ARMED, ("armed",), dropped)
+
+    t_ekf = arrays["ekf"][0]
+    k_first = grid_index_first(float(t_ekf[0]), cfg.rate_hz)
+    k_stop = grid_index_last(float(t_ekf[-1]), cfg.rate_hz) + 1
+    t_grid = grid_times(k_first, k_stop, cfg.rate_hz)
+    states, reason = assemble_states(t_grid, arrays, armed, plan)
+    ok = reason == OK
+    segments = _segments(t_grid, states, ok)
+
+    if not segments:
+        warnings.append("no in-flight part (armed with rotors turning) in this log")
+    elif len(segments) > 1:
+        inner = reason[np.flatnonzero(ok)[0] : np.flatnonzero(ok)[-1] + 1]
+        gap_runs = int(np.sum(np.diff(np.concatenate(([0], (inner == GAP).astype(np.int8)))) == 1))
+        if gap_runs:
+            warnings.append(
+                f"{gap_runs} data gap(s) longer than {cfg.max_gap_s:g} s split the flight "
+                f"into {len(segments)} segments"
+            )
+    if any(dropped.values()):
+        detail = ", ".join(f"{k} {v}" for k, v in sorted(dropped.items()) if v)
+        warnings.append(f"dropped samples: {detail}")
+    rates = {name: _rate_hz(s.t_s) for name, s in sorted(log.streams.items())}
+    timeline = Timeline(
+        frame=frame,
+        rotor_count=frame.rotor_count,
+        rotor_channel=channel,
+        feature_names=feature_names(frame.rotor_count),
+        segments=segments,
+        warnings=warnings,
+        rate_hz=cfg.rate_hz,
+        rotor_sources=sources,
+        armed_at_start=at_start,
+        firmware=log.firmware,
+        stream_rates_hz=rates,
+        dropped=dropped,
+        grid_points=int(t_grid.shape[0]),
+    )
+    for w in warnings:
+        logger.info("%s", w)
+    return timeline

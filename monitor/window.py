@@ -1,0 +1,385 @@
+"""Windows of states: the batch path (``windows``) and the streaming path (``StreamingPipeline``).
+
+Both use the same code: ``monitor.timeline``'s cleaning, unwrapping, grid and ``assemble_states``
+for the states, and ``relative_windows`` for the window transform (position N, E, D and yaw taken
+relative to the window's first state, yaw difference wrapped to [-pi, pi)). No normalisation here:
+its constants belong to the model (``monitor.infer``). ``tests/monitor/test_streaming_identity.py``
+feeds the same logs both ways and compares every window.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.errors import ConfigError
+from monitor.frames import Frame
+from monitor.logdata import LogData, Sample
+from monitor.timeline import (
+    ARMED,
+    GAP,
+    OK,
+    POSITION_IDX,
+    REASONS,
+    YAW_IDX,
+    FloatArray,
+    PipelineConfig,
+    RotorChannel,
+    StatePlan,
+    Timeline,
+    armed_at_start,
+    assemble_states,
+    build_timeline,
+    choose_rotor_channel,
+    detect_frame,
+    feature_names,
+    grid_index_first,
+    grid_times,
+    rotor_sources,
+    unwrap_continue,
+    wrap_pi,
+)
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class Windows:
+    x: npt.NDArray[np.float32]  # (W, T, F) relative windows
+    t_end_s: FloatArray  # (W,) log time of each window's last state
+    segment: npt.NDArray[np.int64]  # (W,) index of the timeline segment it comes from
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+
+def relative_windows(x: FloatArray) -> npt.NDArray[np.float32]:
+    """Windows (..., T, F) float64 -> float32 with position and yaw relative to the first state."""
+    out = np.array(x, dtype=np.float64, copy=True)
+    pos = list(POSITION_IDX)
+    out[..., :, pos] -= x[..., :1, pos]
+    out[..., :, YAW_IDX] = wrap_pi(x[..., :, YAW_IDX] - x[..., :1, YAW_IDX])
+    return out.astype(np.float32)
+
+
+def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:
+    """Every window of ``cfg.window`` consecutive states within a segment, every ``cfg.stride``."""
+    cfg = cfg or PipelineConfig()
+    if not math.isclose(cfg.rate_hz, timeline.rate_hz):
+        raise ConfigError(
+            f"pipeline.rate_hz: {cfg.rate_hz:g} Hz, but the timeline was built at "
+            f"{timeline.rate_hz:g} Hz"
+        )
+    t_len, n_feat = cfg.window, len(timeline.feature_names)
+    xs: list[npt.NDArray[np.float32]] = []
+    ends: list[FloatArray] = []
+    segs: list[npt.NDArray[np.int64]] = []
+    for i, seg in enumerate(timeline.segments):
+        if len(seg) < t_len:
+            continue
+        view = np.lib.stride_tricks.sliding_window_view(seg.states, t_len, axis=0)  # (W, F, T)
+        view = view.transpose(0, 2, 1)[:: cfg.stride]  # (W, T, F)
+        xs.append(relative_windows(view))
+        ends.append(seg.t_s[t_len - 1 :: cfg.stride][: view.shape[0]].copy())
+        segs.append(np.full(view.shape[0], i, dtype=np.int64))
+    if not xs:
+        return Windows(
+            np.zeros((0, t_len, n_feat), dtype=np.float32),
+            np.zeros(0),
+            np.zeros(0, dtype=np.int64),
+        )
+    return Windows(np.concatenate(xs), np.concatenate(ends), np.concatenate(segs))
+
+
+def log_windows(path: str | Path, cfg: PipelineConfig | None = None) -> tuple[Timeline, Windows]:
+    """A log file -> its timeline and windows (training's dataset builder uses this)."""
+    from monitor.readers import load_log
+
+    cfg = cfg or PipelineConfig()
+    timeline = build_timeline(load_log(path), cfg)
+    return timeline, windows(timeline, cfg)
+
+
+class _Buffer:
+    """Recent cleaned samples of one stream (the bracket of the next grid point onwards)."""
+
+    __slots__ = ("t", "rows", "last_t", "prev_raw", "prev_unw")
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.rows: list[list[float]] = []
+        self.last_t: float | None = None
+        self.prev_raw: list[float] | None = None  # attitude: last raw roll, yaw
+        self.prev_unw: list[float] = [0.0, 0.0]  # attitude: last unwrapped roll, yaw
+
+    def arrays(self, width: int) -> tuple[FloatArray, FloatArray]:
+        if not self.t:
+            return np.zeros(0), np.zeros((0, width))
+        return np.asarray(self.t, dtype=np.float64), np.asarray(self.rows, dtype=np.float64)
+
+
+class StreamingPipeline:
+    """Samples one by one -> states on the reference grid -> a ring buffer of the last states.
+
+    ``push(sample)`` returns the number of new states; ``window()`` gives the newest (T, F)
+    window once the buffer holds T consecutive states. A gap, disarming or stopped rotors empty
+    the ring buffer (as they split the batch timeline); out-of-order or duplicate timestamps and
+    samples with NaN or missing fields are counted in ``dropped`` and ignored. Samples are
+    expected in time order across streams (as a log or a live link delivers them); a stream that
+    stays silent for more than ``max_gap_s`` while others go on makes the grid points meanwhile
+    gaps, so memory stays bounded. ``stale_streams()`` names the inputs that are missing or late.
+    """
+
+    def __init__(
+        self,
+        frame: Frame,
+        rotor_channel: RotorChannel,
+        cfg: PipelineConfig | None = None,
+        *,
+        params: Mapping[str, float] | None = None,
+        sources: tuple[tuple[str, str], ...] | None = None,
+        armed_at_start: bool = False,
+    ) -> None:
+        self.cfg = cfg or PipelineConfig()
+        if rotor_channel not in ("rpm", "pwm"):
+            raise ConfigError(f"rotor_channel must be 'rpm' or 'pwm' (got {rotor_channel!r})")
+        if sources is None:
+            sources, notes = rotor_sources(frame, rotor_channel, params or {})
+            for note in notes:
+                logger.info("%s", note)
+        if len(sources) != frame.rotor_count:
+            raise ConfigError(
+                f"{len(sources)} rotor sources for frame {frame.name} ({frame.rotor_count} rotors)"
+            )
+        self.frame = frame
+        self.rotor_channel: RotorChannel = rotor_channel
+        self.feature_names = feature_names(frame.rotor_count)
+        self._plan = StatePlan.make(rotor_channel, sources, self.cfg, armed_at_start)
+        self._capacity = 2 * self.cfg.window
+        self.dropped: dict[str, int] = {
+            "nan": 0,
+            "missing_field": 0,
+            "duplicate": 0,
+            "out_of_order": 0,
+        }
+        self.ignored = 0  # samples of streams the state does not use
+        self.states_total = 0
+        self.reset()
+
+    @classmethod
+    def from_timeline(
+        cls, timeline: Timeline, cfg: PipelineConfig | None = None
+    ) -> StreamingPipeline:
+        """The streaming twin of a batch timeline (same frame, rotor sources, arming state)."""
+        return cls(
+            timeline.frame,
+            timeline.rotor_channel,
+            cfg,
+            sources=timeline.rotor_sources,
+            armed_at_start=timeline.armed_at_start,
+        )
+
+    @classmethod
+    def for_log(cls, log: LogData, cfg: PipelineConfig | None = None) -> StreamingPipeline:
+        """For replaying a decoded log: frame, rotor channel and mapping as ``build_timeline``."""
+        cfg = cfg or PipelineConfig()
+        frame = detect_frame(log.params, log.messages)
+        channel, sources, _ = choose_rotor_channel(log, frame, cfg)
+        return cls(frame, channel, cfg, sources=sources, armed_at_start=armed_at_start(log)[0])
+
+    # -- state ---------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything (after a reconnect or a vehicle reboot: time starts again)."""
+        self._buffers = {name: _Buffer() for name in self._plan.fields}
+        self._armed = _Buffer()
+        self._k_next: int | None = None
+        self._t_now = -math.inf
+        self._ring = np.zeros((self._capacity, len(self.feature_names)))
+        self._ring_t = np.zeros(self._capacity)
+        self._count = 0  # consecutive states held (may exceed capacity; the ring keeps the last)
+        self._head = 0  # ring index of the next state
+        self.reason = "waiting"  # why the last grid point was or was not a state
+
+    def _clear_ring(self) -> None:
+        self._count = 0
+        self._head = 0
+
+    @property
+    def states_available(self) -> int:
+        return min(self._count, self._capacity)
+
+    @property
+    def last_state_t_s(self) -> float | None:
+        if self._count == 0:
+            return None
+        return float(self._ring_t[(self._head - 1) % self._capacity])
+
+    @property
+    def now_t_s(self) -> float | None:
+        """Newest sample time seen (log / vehicle time)."""
+        return None if self._t_now == -math.inf else self._t_now
+
+    def stale_streams(self, now_t_s: float | None = None) -> tuple[str, ...]:
+        """Required streams never seen or silent for more than ``max_gap_s`` (and ``armed`` when
+        no arming state is known)."""
+        now = self._t_now if now_t_s is None else now_t_s
+        stale = [
+            name
+            for name, buf in self._buffers.items()
+            if buf.last_t is None or now - buf.last_t > self.cfg.max_gap_s
+        ]
+        if self._armed.last_t is None and not self._plan.armed_at_start:
+            stale.append(ARMED)
+        return tuple(stale)
+
+    # -- input ---------------------------------------------------------------------------
+
+    def push(self, sample: Sample) -> int:
+        """Take one sample; returns the number of new states it completed that the buffer holds
+        (``window(back)`` for back < that number gives their windows, once T states are held)."""
+        fields: tuple[str, ...]
+        if sample.stream == ARMED:
+            buf, fields = self._armed, ("armed",)
+        elif sample.stream in self._buffers:
+            buf, fields = self._buffers[sample.stream], self._plan.fields[sample.stream]
+        else:
+            self.ignored += 1
+            return 0
+        try:
+            row = [float(sample.values[f]) for f in fields]
+        except (KeyError, TypeError, ValueError):
+            self._drop("missing_field", sample)
+            return 0
+        t = float(sample.t_s)
+        if not (math.isfinite(t) and all(math.isfinite(v) for v in row)):
+            self._drop("nan", sample)
+            return 0
+        if buf.last_t is not None and t <= buf.last_t:
+            self._drop("duplicate" if t == buf.last_t else "out_of_order", sample)
+            return 0
+        if sample.stream == "attitude":
+            raw = [row[0], row[2]]
+            if buf.prev_raw is None:
+                unw = raw
+            else:
+                unw = [
+                    float(unwrap_continue(np.array([raw[i]]), buf.prev_raw[i], buf.prev_unw[i])[0])
+                    for i in (0, 1)
+                ]
+            buf.prev_raw, buf.prev_unw = raw, unw
+            row[0], row[2] = unw
+        buf.t.append(t)
+        buf.rows.append(row)
+        buf.last_t = t
+        self._t_now = max(self._t_now, t)
+        if sample.stream == "ekf" and self._k_next is None:
+            self._k_next = grid_index_first(t, self.cfg.rate_hz)
+        return self._advance()
+
+    def _drop(self, why: str, sample: Sample) -> None:
+        self.dropped[why] += 1
+        logger.debug("dropped %s sample of %s at t=%s", why, sample.stream, sample.t_s)
+
+    def _advance(self) -> int:
+        """Decide every grid point that the samples so far settle; returns new states."""
+        if self._k_next is None:
+            self._trim()
+            return 0
+        rate = self.cfg.rate_hz
+        lasts = [b.last_t for b in self._buffers.values()]
+        if all(v is not None for v in lasts):
+            t_min = min(v for v in lasts if v is not None)
+        else:
+            t_min = -math.inf
+        new = 0
+        if t_min >= grid_times(self._k_next, self._k_next + 1, rate)[0]:
+            k_hi = math.floor(t_min * rate) + 2
+            t_grid = grid_times(self._k_next, k_hi, rate)
+            t_grid = t_grid[t_grid <= t_min]
+            new += self._decide(t_grid)
+            self._k_next += int(t_grid.shape[0])
+        # A stream silent for longer than max_gap_s (or never seen) while time went on: its
+        # next sample can only open a gap, so the grid points before now are gaps.
+        stale_min = min(
+            (
+                -math.inf if b.last_t is None else b.last_t
+                for b in self._buffers.values()
+                if b.last_t is None or self._t_now - b.last_t > self.cfg.max_gap_s
+            ),
+            default=None,
+        )
+        if stale_min is not None and stale_min <= t_min:
+            k_stop = max(self._k_next, grid_index_first(self._t_now, rate) + 1)
+            t_grid = grid_times(self._k_next, k_stop, rate)
+            skipped = int(np.count_nonzero(t_grid < self._t_now))
+            if skipped:
+                self._clear_ring()
+                new = 0
+                self.reason = REASONS[GAP]
+                self._k_next += skipped
+        self._trim()
+        return new
+
+    def _decide(self, t_grid: FloatArray) -> int:
+        if t_grid.shape[0] == 0:
+            return 0
+        arrays = {
+            name: buf.arrays(len(self._plan.fields[name])) for name, buf in self._buffers.items()
+        }
+        states, reason = assemble_states(t_grid, arrays, self._armed.arrays(1), self._plan)
+        new = 0
+        for i in range(t_grid.shape[0]):
+            self.reason = REASONS[int(reason[i])]
+            if reason[i] != OK:
+                self._clear_ring()
+                new = 0
+                continue
+            self._ring[self._head] = states[i]
+            self._ring_t[self._head] = t_grid[i]
+            self._head = (self._head + 1) % self._capacity
+            self._count += 1
+            new += 1
+            self.states_total += 1
+        return new
+
+    def _trim(self) -> None:
+        """Keep, per stream, the last sample before the next grid point and everything after."""
+        if self._k_next is None:
+            # No EKF sample yet: the first grid point comes at or after now, so only each
+            # stream's last two samples can bracket it.
+            for buf in (*self._buffers.values(), self._armed):
+                if len(buf.t) > 2:
+                    del buf.t[:-2], buf.rows[:-2]
+            return
+        t_next = float(grid_times(self._k_next, self._k_next + 1, self.cfg.rate_hz)[0])
+        for buf in self._buffers.values():
+            i = int(np.searchsorted(buf.t, t_next, side="left")) - 1
+            if i > 0:
+                del buf.t[:i], buf.rows[:i]
+        i = int(np.searchsorted(self._armed.t, t_next, side="right")) - 1
+        if i > 0:
+            del self._armed.t[:i], self._armed.rows[:i]
+
+    # -- output --------------------------------------------------------------------------
+
+    def window(self, back: int = 0) -> npt.NDArray[np.float32] | None:
+        """The (T, F) window ending ``back`` states before the newest; None until it is held."""
+        t_len = self.cfg.window
+        if back < 0 or self.states_available < t_len + back:
+            return None
+        end = self._head - back
+        idx = np.arange(end - t_len, end) % self._capacity
+        out: npt.NDArray[np.float32] = relative_windows(self._ring[idx][None])[0]
+        return out
+
+    def window_end_t_s(self, back: int = 0) -> float | None:
+        if back < 0 or self.states_available < self.cfg.window + back:
+            return None
+        return float(self._ring_t[(self._head - 1 - back) % self._capacity])
