@@ -272,7 +272,9 @@ def _decode_df(df: DataFlashLog) -> _Decoded:
             merged = _Block(
                 stream, np.concatenate([b.t_s for b in blocks])[order], offs[order], vals
             )
-        out.blocks[stream] = _clean(merged, out)
+        cleaned = _clean(merged, out)
+        if len(cleaned.t_s):
+            out.blocks[stream] = cleaned
     if "ekf" not in out.blocks:
         out.warnings.append("no EKF messages (XKF1/NKF1): no reference timeline")
     return out
