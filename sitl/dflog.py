@@ -391,8 +391,7 @@ class LogWriter:
         return [xkf1, xkf4]
 
     def _bat(self, tr: FlightTrace, i: npt.NDArray[np.intp], t: Array, energy: Array) -> _Block:
-        res = float(tr.params.get("BATT_RES_OHM", tr.label.get("airframe", {}).get(
-            "battery_resistance_ohm", 0.0)))  # fmt: skip
+        res = float(tr.label.get("airframe", {}).get("battery_r_ohm", 0.0))
         cap = float(tr.params.get("BATT_CAPACITY", PARAM_DEFAULTS["BATT_CAPACITY"]))
         rem = np.clip(100.0 - tr.battery_mah[i] / max(cap, 1.0) * 100.0, 0.0, 100.0)
         return _Block("BAT", self._us(t[i]) + _OFFSET_US["BAT"], {
@@ -406,7 +405,7 @@ class LogWriter:
             state = bool(armed[k])
             self._queue("ARM", [t[k]], ArmState=[int(state)], ArmChecks=[0xFFFF if state else 0],
                         Forced=[0], Method=[0 if state else 1])  # fmt: skip
-            self.event(float(t[k]), EV_ARMED if state else EV_DISARMED)
+            self.event(float(t[k]) + 50e-6, EV_ARMED if state else EV_DISARMED)  # after ARM
         if len(armed):
             self._carry.armed = bool(armed[-1])
 

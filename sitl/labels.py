@@ -9,9 +9,9 @@ Schema (version 1)::
       "rotor_count": 6,                      # follows the frame
       "faults": [                            # empty for a healthy flight
         {"rotor": 3,                         # ArduPilot motor number, 1-based
-         "kind": "tip_loss",                 # "tip_loss" or "motor_loe"
+         "kind": "tip_loss",                 # "tip_loss" or "loe" (motor loss of effectiveness)
          "severity": 0.12,                   # tip_loss: fraction of blade span cut off (0..0.30)
-                                             # motor_loe: fraction of thrust lost (0..1)
+                                             # loe: fraction of effectiveness lost (0..1)
          "onset_s": 20.0}                    # log time: seconds from the log's first record
       ],
       "seed": 1234,                          # the flight's own seed
@@ -21,7 +21,7 @@ Schema (version 1)::
       "duration_s": 30.0                     # optional
     }
 
-A fault entry may carry extra keys (for example ``"blades"``); unknown top-level keys are kept.
+A fault entry may carry extra keys (``"blades"``: ``"one"`` or ``"all"`` cut blades); unknown top-level keys are kept.
 ``validate_label`` raises ``LabelError`` with a message naming the offending key.
 """
 
@@ -40,7 +40,7 @@ from monitor.errors import FdiError, FrameError
 from monitor.frames import frame_by_name
 
 SCHEMA_VERSION = 1
-FAULT_KINDS = {"tip_loss": 0.30, "motor_loe": 1.0}  # kind -> largest severity
+FAULT_KINDS = {"tip_loss": 0.30, "loe": 1.0}  # kind -> largest severity
 MISSIONS = ("hover", "paper", "trajectory", "random")
 WIND_LEVELS = ("calm", "light", "moderate", "strong")
 REQUIRED = ("frame", "rotor_count", "faults", "seed", "mission", "wind", "airframe")
