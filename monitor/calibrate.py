@@ -260,12 +260,16 @@ def calibrate_logs(
     paths: Sequence[str | Path],
     pwm_min_us: float | None = None,
     limits: SteadyLimits = SteadyLimits(),
+    rotor_channel: str = "auto",
 ) -> Calibration:
-    """Read healthy logs through the monitor pipeline and fit their baseline."""
+    """Read healthy logs through the monitor pipeline and fit their baseline (``rotor_channel``
+    "pwm" calibrates motor outputs even where the log has ESC RPM)."""
     from monitor.readers import load_log
     from monitor.timeline import PipelineConfig, build_timeline
 
-    cfg = PipelineConfig()
+    if rotor_channel not in ("auto", "rpm", "pwm"):
+        raise ConfigError(f"rotor_channel must be auto, rpm or pwm, got {rotor_channel!r}")
+    cfg = PipelineConfig(rotor_channel=rotor_channel)  # type: ignore[arg-type]
     flights: list[tuple[FloatArray, str]] = []
     frame = channel = ""
     names: Sequence[str] = ()
@@ -273,12 +277,13 @@ def calibrate_logs(
     for path in paths:
         logdata = load_log(path)
         tl = build_timeline(logdata, cfg)
-        if frame and (tl.frame != frame or tl.rotor_channel != channel):
+        tl_frame = tl.frame.name
+        if frame and (tl_frame != frame or tl.rotor_channel != channel):
             raise FdiError(
-                f"{path}: frame {tl.frame}/{tl.rotor_channel} differs from the first log's "
+                f"{path}: frame {tl_frame}/{tl.rotor_channel} differs from the first log's "
                 f"{frame}/{channel}; calibrate one vehicle at a time"
             )
-        frame, channel, names = tl.frame, tl.rotor_channel, tl.feature_names
+        frame, channel, names = tl_frame, str(tl.rotor_channel), tl.feature_names
         if pwm_min_us is None and "MOT_PWM_MIN" in logdata.params:
             value = float(logdata.params["MOT_PWM_MIN"])
             if value > 0:
@@ -296,8 +301,12 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("logs", nargs="+", help="healthy flight logs (.bin or .tlog)")
     parser.add_argument("--out", required=True, help="calibration YAML to write")
     parser.add_argument("--pwm-min-us", type=float, default=None, help="default: MOT_PWM_MIN")
+    parser.add_argument(
+        "--rotor-channel", choices=("auto", "rpm", "pwm"), default="auto",
+        help="auto: ESC RPM where present, else motor outputs (as the model's pipeline)",
+    )  # fmt: skip
     args = parser.parse_args(list(argv))
-    cal = calibrate_logs(args.logs, pwm_min_us=args.pwm_min_us)
+    cal = calibrate_logs(args.logs, pwm_min_us=args.pwm_min_us, rotor_channel=args.rotor_channel)
     cal.save(args.out)
     shares = " ".join(f"{s:.4f}" for s in cal.share)
     print(

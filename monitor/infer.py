@@ -10,7 +10,8 @@ daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
 ``output_offset`` (``severity = raw * scale + offset``), ``interval_z`` and ``interval_gain``
 (the 90 % interval is ``severity +- z * gain * sigma``; ``gain`` is fitted on held-out flights),
 ``baseline_share`` (the training airframe's healthy rotor shares, see ``monitor.calibrate``),
-``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures).
+``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures),
+``training`` (the split and its held-out flights, so ``fdi-train evaluate`` scores only those).
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
@@ -66,6 +67,7 @@ class ModelMeta:
     git_commit: str = ""
     created_utc: str = ""
     metrics: Mapping[str, Any] = field(default_factory=dict)
+    training: Mapping[str, Any] = field(default_factory=dict)  # split, data folder, config
     format: int = FORMAT_VERSION
 
     @property
@@ -95,6 +97,7 @@ class ModelMeta:
             "git_commit": self.git_commit,
             "created_utc": self.created_utc,
             "metrics": dict(self.metrics),
+            "training": dict(self.training),
         }
 
     def to_json(self) -> str:
@@ -135,6 +138,7 @@ class ModelMeta:
                 git_commit=str(data.get("git_commit", "")),
                 created_utc=str(data.get("created_utc", "")),
                 metrics=dict(data.get("metrics", {}) or {}),
+                training=dict(data.get("training", {}) or {}),
                 format=int(data.get("format", FORMAT_VERSION)),
             )
         except (TypeError, ValueError) as exc:

@@ -1,0 +1,82 @@
+"""Tiny real DataFlash logs for the training tests, written with ``sitl.dflog`` from a kinematic
+fake flight (no physics: hover with noise, a damaged rotor spins faster after its onset), so the
+tests exercise the real reader, timeline and window code in a few seconds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitl.dflog import write_log
+from sitl.labels import label_path, make_label, write_label
+from sitl.trace import FlightTrace
+
+RATE_HZ = 20.0
+
+
+def fake_trace(
+    seed: int,
+    duration_s: float = 24.0,
+    fault: tuple[int, float, float] | None = None,  # (rotor, severity, onset_s)
+    spread: tuple[float, ...] = (1.0,) * 6,
+) -> FlightTrace:
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
+    n, r = len(t), 6
+    walk = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0)
+    euler = rng.normal(0, 0.01, (n, 3)) + np.array([0.0, 0.0, 0.3])
+    rates = rng.normal(0, 0.02, (n, 3))
+    vel = rng.normal(0, 0.05, (n, 3))
+    level = 5200.0 * (1 + 0.03 * np.sin(t / 3.0 + seed))
+    rpm = level[:, None] * np.asarray(spread)[None, :] * (1 + rng.normal(0, 0.002, (n, r)))
+    if fault is not None:
+        rotor, sev, onset = fault
+        rpm[t >= onset, rotor - 1] *= 1 + 1.2 * sev
+    pwm = 1000.0 + 500.0 * rpm / 5200.0
+    two = np.stack([walk, walk + 0.01])
+    return FlightTrace(
+        frame="hexa-x", rate_hz=RATE_HZ, t_s=t, pos_ned_m=walk, vel_ned_mps=vel, euler_rad=euler,
+        rates_body_radps=rates, ekf_pos_ned_m=two, ekf_vel_ned_mps=np.stack([vel, vel]),
+        ekf_euler_rad=np.stack([euler, euler]), ekf_gyro_bias_radps=np.zeros((2, n, 3)),
+        des_euler_rad=euler, des_rates_radps=rates, rates_meas_radps=rates,
+        rate_out=np.zeros((n, 4)), gyro_radps=rates, accel_body_mps2=np.tile([0, 0, -9.8], (n, 1)),
+        vibe_mps2=np.full((n, 3), 0.5), rotor_rpm=rpm, esc_rpm=np.round(rpm), pwm_us=pwm,
+        battery_v=np.full(n, 15.8), battery_a=np.full(n, 12.0), battery_mah=np.linspace(0, 80, n),
+        armed=np.ones(n, dtype=bool), params={"FRAME_CLASS": 2.0, "FRAME_TYPE": 1.0},
+    )  # fmt: skip
+
+
+def write_flight(
+    folder: Path, name: str, seed: int, fault: tuple[int, float, float] | None = None,
+    airframe: str = "0", spread: tuple[float, ...] = (1.0,) * 6, duration_s: float = 24.0,
+) -> Path:  # fmt: skip
+    path = folder / f"{name}.bin"
+    write_log(fake_trace(seed, duration_s, fault, spread), path)
+    faults = [] if fault is None else [
+        {"rotor": fault[0], "kind": "tip_loss", "severity": fault[1], "onset_s": fault[2]}
+    ]  # fmt: skip
+    label = make_label(frame="hexa-x", faults=faults, seed=seed, mission="hover", wind="calm",
+                       airframe={"id": airframe}, duration_s=duration_s)  # fmt: skip
+    write_label(label_path(path), label)
+    return path
+
+
+def make_flights(folder: Path, n: int = 12, seed: int = 0) -> Path:
+    """``n`` flights: every third healthy, the others one rotor damaged 2-15 %, onset mid-flight
+    or at the start."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        fault = None
+        if i % 3:
+            fault = (int(rng.integers(1, 7)), float(rng.uniform(0.02, 0.15)),
+                     float(rng.choice([0.0, 12.0])))  # fmt: skip
+        write_flight(folder, f"flight{i:03d}", seed * 1000 + i, fault)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def flights_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_flights(tmp_path_factory.mktemp("flights"), n=12)

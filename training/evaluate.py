@@ -1,0 +1,401 @@
+"""``fdi-train evaluate --model models/NAME.onnx --data DIR --out REPORT [--calibration FILE|DIR]
+[--baseline RUN/baseline.json]``: honest scores of an exported model, through ``monitor.infer``.
+
+Which flights: when ``DIR`` is the model's own training data (same manifest hash), only the
+held-out test flights the model recorded (``training.split``); otherwise every flight in ``DIR``.
+With the paper's random split, accuracy is scored on the random test windows (``split: random``)
+and the alert figures on every flight (not held out: said in the report).
+
+Each flight is windowed at stride 1 (the daemon evaluates every state) through the monitor's batch
+path and scored: steady windows for accuracy and isolation, transition windows by detection delay,
+and the daemon's own alert rule (``monitor.decision.run_alert_rule``) on the whole series for
+false alarms (healthy flights) and detection delay (mid-flight onsets of severity >= 0.05).
+
+Writes ``metrics.json`` (exactly ``METRIC_KEYS``), ``baseline_metrics.json`` (the ridge baseline,
+when given), ``report.md`` and PNG plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.calibrate import Calibration
+from monitor.decision import DecisionConfig, run_alert_rule
+from monitor.errors import ConfigError, FdiError
+from monitor.infer import Model
+from training.baseline import Ridge
+from training.dataset import (
+    FlightLabel,
+    build_dataset,
+    frame_name,
+    list_flights,
+    make_split,
+    manifest_hash,
+    pipeline_cfg,
+    window_labels,
+)
+
+log = logging.getLogger(__name__)
+
+METRIC_KEYS = (
+    "n_flights", "n_windows", "split", "per_rotor_acc_1pt", "all_rotors_acc_1pt",
+    "per_rotor_mae_pt", "isolation_acc", "isolation_confusion", "healthy_false_alarm_per_hour",
+    "detection_delay_s", "interval_coverage_90",
+)  # fmt: skip
+ISOLATION_MIN = 0.05
+SEVERITY_EDGES = (0.0, 0.005, 0.02, 0.05, 0.075, 0.10, 0.125, 0.15, 0.20, 0.25, 0.31)
+
+
+@dataclass
+class Scores:
+    """Per-window arrays of one evaluation (steady and transition windows)."""
+
+    y: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    pred: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    lo: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    hi: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    base: list[npt.NDArray[np.float32]] = field(default_factory=list)
+    steady: list[npt.NDArray[np.bool_]] = field(default_factory=list)
+    flight: list[npt.NDArray[np.int32]] = field(default_factory=list)
+
+    def cat(self, name: str) -> npt.NDArray[Any]:
+        parts = getattr(self, name)
+        return np.concatenate(parts) if parts else np.zeros((0,))
+
+
+def accuracy_metrics(
+    y: npt.NDArray[np.floating[Any]],
+    pred: npt.NDArray[np.floating[Any]],
+    threshold: float = ISOLATION_MIN,
+) -> dict[str, Any]:
+    """Accuracy, MAE and isolation over steady windows (fractions in, percent out)."""
+    r = y.shape[1] if y.ndim == 2 else 0
+    if y.shape[0] == 0:
+        return {"per_rotor_acc_1pt": [None] * r, "all_rotors_acc_1pt": None,
+                "per_rotor_mae_pt": [None] * r, "isolation_acc": None,
+                "isolation_confusion": [[0] * (r + 1) for _ in range(r + 1)]}  # fmt: skip
+    err_pt = 100.0 * np.abs(pred - y)
+    within = err_pt <= 1.0 + 1e-9
+    true_cls = np.where(y.max(axis=1) >= threshold, np.argmax(y, axis=1) + 1, 0)
+    pred_cls = np.where(pred.max(axis=1) >= threshold, np.argmax(pred, axis=1) + 1, 0)
+    conf = np.zeros((r + 1, r + 1), dtype=np.int64)
+    np.add.at(conf, (true_cls, pred_cls), 1)
+    single = (y >= threshold).sum(axis=1) == 1
+    iso = (
+        float(100.0 * np.mean(np.argmax(pred[single], 1) == np.argmax(y[single], 1)))
+        if single.any()
+        else None
+    )
+    return {
+        "per_rotor_acc_1pt": [round(float(v), 3) for v in 100.0 * within.mean(axis=0)],
+        "all_rotors_acc_1pt": round(float(100.0 * within.all(axis=1).mean()), 3),
+        "per_rotor_mae_pt": [round(float(v), 4) for v in err_pt.mean(axis=0)],
+        "isolation_acc": None if iso is None else round(iso, 3),
+        "isolation_confusion": conf.tolist(),
+    }
+
+
+def coverage(y: npt.NDArray[Any], lo: npt.NDArray[Any], hi: npt.NDArray[Any]) -> float | None:
+    if y.size == 0:
+        return None
+    return round(float(100.0 * np.mean((lo <= y + 1e-9) & (y <= hi + 1e-9))), 3)
+
+
+def _load_calibrations(spec: str | None) -> dict[str, Calibration] | Calibration | None:
+    """A file (one vehicle) or a folder of ``<airframe id>.yaml`` (one per airframe)."""
+    if spec is None:
+        return None
+    p = Path(spec)
+    if p.is_dir():
+        cals = {f.stem: Calibration.load(f) for f in sorted(p.glob("*.yaml"))}
+        if not cals:
+            raise ConfigError(f"calibration folder {p} holds no .yaml file")
+        return cals
+    return Calibration.load(p)
+
+
+def _calibration_for(
+    cals: dict[str, Calibration] | Calibration | None, lab: FlightLabel
+) -> Calibration | None:
+    if cals is None or isinstance(cals, Calibration):
+        return cals
+    cal = cals.get(lab.airframe)
+    if cal is None:
+        raise ConfigError(f"no calibration for airframe {lab.airframe!r} of flight {lab.name}")
+    return cal
+
+
+def select_flights(
+    model: Model, data_dir: Path, labels: list[FlightLabel]
+) -> tuple[list[FlightLabel], str, bool]:
+    """(flights to score, split kind, held_out)."""
+    tr = dict(model.meta.training)
+    split = dict(tr.get("split") or {})
+    same = bool(model.meta.data_manifest_hash) and model.meta.data_manifest_hash == manifest_hash(
+        data_dir
+    )
+    if not same:
+        return labels, "flight", True
+    kind = str(split.get("kind", "flight"))
+    if kind == "random":
+        return labels, "random", False
+    test = set(split.get("test_flights") or [])
+    chosen = [lab for lab in labels if lab.name in test]
+    if not chosen:
+        raise FdiError(f"{data_dir} is the model's training data but none of its test flights")
+    return chosen, "flight" if kind != "airframe" else "flight", True
+
+
+def evaluate(
+    model_path: str | Path,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    calibration: str | None = None,
+    baseline: str | Path | None = None,
+    decision: DecisionConfig | None = None,
+    threads: int = 2,
+    plots: bool = True,
+) -> dict[str, Any]:
+    from monitor.window import log_windows
+
+    d, out = Path(data_dir), Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    model = Model.load(model_path, threads=threads)
+    meta = model.meta
+    ridge = Ridge.load(baseline) if baseline else None
+    cals = _load_calibrations(calibration)
+    decision = decision or DecisionConfig()
+    labels = list_flights(d)
+    flights, split_kind, held_out = select_flights(model, d, labels)
+    cfg = pipeline_cfg(meta.rate_hz, meta.window, 1, meta.rotor_channel)
+    s = Scores()
+    false_alarms, healthy_s, healthy_flights_alerting = 0, 0.0, []
+    delays: list[float] = []
+    missed: list[str] = []
+    wrong_rotor: list[str] = []
+    pre_onset: list[str] = []
+    used: list[FlightLabel] = []
+    for k, lab in enumerate(flights):
+        try:
+            tl, w = log_windows(lab.log_path, cfg)
+        except FdiError as exc:
+            log.warning("%s skipped: %s", lab.name, exc)
+            continue
+        model.check_compatible(
+            frame_name(tl.frame), str(tl.rotor_channel), tl.rate_hz, tl.feature_names
+        )
+        if len(w) == 0:
+            log.warning("%s: no window", lab.name)
+            continue
+        cal = _calibration_for(cals, lab)
+        model.set_calibration(cal)
+        t_end = np.asarray(w.t_end_s, np.float64)
+        y, _, transition = window_labels(lab, t_end, cfg)
+        pr = model.predict(w.x)
+        s.y.append(y)
+        s.pred.append(pr.severity)
+        s.lo.append(pr.lo)
+        s.hi.append(pr.hi)
+        s.steady.append(~transition)
+        s.flight.append(np.full(len(y), k, np.int32))
+        if ridge is not None:
+            xb = (
+                w.x
+                if cal is None
+                else cal.apply(w.x, meta.rotor_index, meta.baseline_share or None)
+            )
+            s.base.append(ridge.predict(xb))
+        used.append(lab)
+        series = run_alert_rule(decision, t_end, pr.severity)
+        alerts = [a for a in series.alerts if a.old.value == 0]
+        dur_s = float(t_end[-1] - t_end[0]) + 1.0 / meta.rate_hz
+        if lab.healthy:
+            false_alarms += len(alerts)
+            healthy_s += dur_s
+            if alerts:
+                healthy_flights_alerting.append(lab.name)
+            continue
+        for f in lab.faults:
+            onset, sev, rotor = (
+                float(f.get("onset_s") or 0.0),
+                float(f["severity"]),
+                int(f["rotor"]),
+            )
+            if any(a.t_s < onset for a in alerts):
+                pre_onset.append(lab.name)
+            if onset <= 0.0 or sev < ISOLATION_MIN or onset < t_end[0]:
+                continue
+            hit = [a.t_s for a in alerts if a.rotor == rotor and a.t_s >= onset]
+            other = [a for a in alerts if a.rotor != rotor and a.t_s >= onset]
+            if other:
+                wrong_rotor.append(lab.name)
+            if hit:
+                delays.append(hit[0] - onset)
+            else:
+                missed.append(f"{lab.name} (rotor {rotor}, {100 * sev:.1f} %)")
+    if not used:
+        raise FdiError(f"no flight of {d} could be scored")
+    y, pred, lo, hi = s.cat("y"), s.cat("pred"), s.cat("lo"), s.cat("hi")
+    steady = s.cat("steady").astype(bool)
+    base = s.cat("base") if ridge is not None else None
+    n_windows = int(steady.sum())
+    if split_kind == "random":
+        ds = build_dataset(d, None, meta.rate_hz, meta.window, int(model.meta.training.get("stride", 10)),
+                           rotor_channel=meta.rotor_channel)  # fmt: skip
+        sp = dict(model.meta.training["split"])
+        split = make_split(
+            ds, "random", int(sp["seed"]), float(sp["val_frac"]), float(sp["test_frac"])
+        )
+        idx = split.test[~ds.transition[split.test]]
+        xt = np.asarray(ds.x[idx], np.float32)
+        model.set_calibration(None)
+        prt = model.predict(xt)
+        y, pred, lo, hi = ds.y[idx], prt.severity, prt.lo, prt.hi
+        steady = np.ones(len(idx), bool)
+        base = ridge.predict(xt) if ridge is not None else None
+        n_windows = int(len(idx))
+    acc = accuracy_metrics(y[steady], pred[steady])
+    hours = healthy_s / 3600.0
+    metrics: dict[str, Any] = {
+        "n_flights": len(used),
+        "n_windows": n_windows,
+        "split": split_kind,
+        **acc,
+        "healthy_false_alarm_per_hour": round(false_alarms / hours, 3) if hours > 0 else None,
+        "detection_delay_s": {
+            "median": round(float(np.median(delays)), 2) if delays else None,
+            "p90": round(float(np.quantile(delays, 0.9)), 2) if delays else None,
+        },
+        "interval_coverage_90": coverage(y[steady], lo[steady], hi[steady]),
+    }
+    assert tuple(metrics) == METRIC_KEYS
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    extra = {
+        "model": str(model_path),
+        "data": str(d),
+        "held_out": held_out,
+        "calibration": calibration,
+        "healthy_flights": sum(lab.healthy for lab in used),
+        "healthy_hours": round(hours, 4),
+        "false_alarms": false_alarms,
+        "healthy_flights_alerting": healthy_flights_alerting,
+        "detections": len(delays),
+        "missed": missed,
+        "wrong_rotor_alerts": wrong_rotor,
+        "pre_onset_alerts": sorted(set(pre_onset)),
+        "delays_s": [round(v, 2) for v in delays],
+        "by_severity": by_severity(y[steady], pred[steady]),
+        "coverage_faulty_rotors": coverage(
+            y[steady][y[steady] >= 0.005],
+            lo[steady][y[steady] >= 0.005],
+            hi[steady][y[steady] >= 0.005],
+        ),  # fmt: skip
+        "decision": asdict(decision),
+    }
+    base_metrics = None
+    if base is not None:
+        base_metrics = accuracy_metrics(y[steady], base[steady])
+        (out / "baseline_metrics.json").write_text(json.dumps(base_metrics, indent=1))
+    (out / "details.json").write_text(json.dumps(extra, indent=1, default=str))
+    if plots:
+        from training.plots import write_plots
+
+        write_plots(out, y[steady], pred[steady], acc["isolation_confusion"], delays,
+                    by_severity(y[steady], pred[steady]))  # fmt: skip
+    (out / "report.md").write_text(report_md(meta.name, metrics, extra, base_metrics))
+    return metrics
+
+
+def by_severity(y: npt.NDArray[Any], pred: npt.NDArray[Any]) -> list[dict[str, Any]]:
+    """Error of every (window, rotor) by true severity bin."""
+    yt, pt = y.reshape(-1), pred.reshape(-1)
+    rows = []
+    for a, b in zip(SEVERITY_EDGES[:-1], SEVERITY_EDGES[1:], strict=True):
+        m = (yt >= a) & (yt < b)
+        if not m.any():
+            continue
+        e = 100.0 * np.abs(pt[m] - yt[m])
+        rows.append({"bin": f"{100 * a:g}-{100 * b:g} %", "n": int(m.sum()),
+                     "mae_pt": round(float(e.mean()), 3),
+                     "acc_1pt": round(float(100 * np.mean(e <= 1.0)), 2)})  # fmt: skip
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, list):
+        return ", ".join(_fmt(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    return str(v)
+
+
+def report_md(
+    name: str, m: dict[str, Any], extra: dict[str, Any], base: dict[str, Any] | None
+) -> str:
+    lines = [
+        f"# Evaluation of `{name}`",
+        "",
+        f"Data `{extra['data']}`; {m['n_flights']} flights, {m['n_windows']} steady windows; "
+        f"split `{m['split']}`"
+        + ("" if extra["held_out"] else " (alert figures not held out)")
+        + ".",
+        f"Calibration: {extra['calibration'] or 'none'}.",
+        "",
+        "| metric | model | ridge baseline |",
+        "|---|---|---|",
+    ]
+    for key in ("per_rotor_acc_1pt", "all_rotors_acc_1pt", "per_rotor_mae_pt", "isolation_acc"):
+        lines.append(f"| {key} | {_fmt(m[key])} | {_fmt(base[key]) if base else 'n/a'} |")
+    d = m["detection_delay_s"]
+    lines += [
+        f"| healthy_false_alarm_per_hour | {_fmt(m['healthy_false_alarm_per_hour'])} | |",
+        f"| detection_delay_s median / p90 | {_fmt(d['median'])} / {_fmt(d['p90'])} | |",
+        f"| interval_coverage_90 | {_fmt(m['interval_coverage_90'])} | |",
+        "",
+        f"Healthy flights: {extra['healthy_flights']} ({extra['healthy_hours']:.3f} h), "
+        f"{extra['false_alarms']} alert(s); flights alerting: {extra['healthy_flights_alerting'] or 'none'}.",
+        f"Detections: {extra['detections']}; missed: {extra['missed'] or 'none'}; "
+        f"alerts naming another rotor: {extra['wrong_rotor_alerts'] or 'none'}; "
+        f"alerts before onset: {extra['pre_onset_alerts'] or 'none'}.",
+        f"Interval coverage on damaged rotors only: {_fmt(extra['coverage_faulty_rotors'])}.",
+        "",
+        "## Error by severity",
+        "",
+        "| true severity | n | MAE (pt) | within 1 pt (%) |",
+        "|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['bin']} | {r['n']} | {r['mae_pt']} | {r['acc_1pt']} |" for r in extra["by_severity"]
+    ]
+    lines += ["", "Plots: `damage_error.png`, `confusion.png`, `pred_vs_true.png`, "
+              "`error_by_severity.png`, `detection_delay.png`.", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fdi-train evaluate", description=__doc__.split("\n")[0])
+    parser.add_argument("--model", required=True, help="models/NAME.onnx")
+    parser.add_argument("--data", required=True, help="folder of NAME.bin + NAME.json")
+    parser.add_argument("--out", required=True, help="report folder")
+    parser.add_argument(
+        "--calibration", default=None, help="airframe.yaml, or a folder of <airframe id>.yaml"
+    )
+    parser.add_argument("--baseline", default=None, help="ridge baseline JSON (RUN/baseline.json)")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--no-plots", action="store_true")
+    args = parser.parse_args(list(argv))
+    m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
+                 threads=args.threads, plots=not args.no_plots)  # fmt: skip
+    print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
+    return 0

@@ -1,0 +1,126 @@
+"""``fdi-train export RUN --out models/NAME.onnx [--metrics REPORT/metrics.json]``.
+
+Rebuilds the network from ``RUN/ckpt.pt``, exports it to ONNX (input ``x`` (B, T, F) normalised,
+outputs ``mean`` and ``log_var`` (B, R), dynamic batch) and writes the metadata the monitor needs
+(``monitor.infer.ModelMeta``): embedded in the file and as the sidecar ``NAME.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import io
+import json
+import logging
+import subprocess
+import warnings
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import onnx
+import torch
+
+from monitor.errors import FdiError
+from monitor.infer import ModelMeta
+from training.onnx_meta import save_onnx
+from training.train import Z90, Run, load_run
+
+log = logging.getLogger(__name__)
+
+HEADLINE = ("per_rotor_acc_1pt", "all_rotors_acc_1pt", "isolation_acc", "per_rotor_mae_pt",
+            "healthy_false_alarm_per_hour", "detection_delay_s", "interval_coverage_90",
+            "n_flights", "split")  # fmt: skip
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                             text=True, timeout=5, cwd=Path(__file__).parent)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
+def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelProto:
+    """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch)."""
+    model.eval()
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            model,
+            (torch.zeros(2, window, n_features),),
+            buf,
+            input_names=["x"],
+            output_names=["mean", "log_var"],
+            dynamic_axes={"x": {0: "batch"}, "mean": {0: "batch"}, "log_var": {0: "batch"}},
+            opset_version=17,
+            dynamo=False,
+        )
+    return onnx.load_from_string(buf.getvalue())
+
+
+def run_meta(run: Run, name: str, metrics: dict[str, Any] | None = None) -> ModelMeta:
+    dm = run.data_meta
+    return ModelMeta(
+        name=name,
+        version=dt.datetime.now(dt.UTC).strftime("%Y%m%d.%H%M"),
+        arch=run.arch,
+        frame=str(dm["frame"]),
+        rotor_count=int(dm["rotor_count"]),
+        rotor_channel=str(dm["rotor_channel"]),
+        rate_hz=float(dm["rate_hz"]),
+        window=int(dm["window"]),
+        feature_names=tuple(dm["feature_names"]),
+        norm_offset=tuple(run.norm_offset),
+        norm_scale=tuple(run.norm_scale),
+        output_scale=float(run.cfg.output_scale),
+        output_offset=0.0,
+        interval_z=Z90,
+        interval_gain=float(run.interval_gain),
+        baseline_share=tuple(run.baseline_share),
+        data_manifest_hash=str(dm.get("manifest_hash", "")),
+        git_commit=git_commit(),
+        created_utc=dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        metrics={k: metrics[k] for k in HEADLINE if k in metrics} if metrics else {},
+        training={
+            "split": run.split,
+            "stride": int(dm["stride"]),
+            "n_flights": int(dm.get("n_flights", 0)),
+            "n_windows": int(dm.get("n_windows", 0)),
+            "config": {k: v for k, v in asdict(run.cfg).items() if k != "model_extra"},
+        },
+    )
+
+
+def export_run(
+    run_dir: str | Path, out: str | Path, name: str | None = None,
+    metrics: dict[str, Any] | None = None,
+) -> Path:  # fmt: skip
+    run = load_run(run_dir)
+    out = Path(out)
+    meta = run_meta(run, name or out.stem, metrics)
+    proto = to_onnx(run.model, meta.window, len(meta.feature_names))
+    path = save_onnx(proto, meta, out)
+    log.info("exported %s (%.1f kB)", path, path.stat().st_size / 1024)
+    return path
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fdi-train export", description=__doc__.split("\n")[0])
+    parser.add_argument("run", help="run folder from fdi-train fit")
+    parser.add_argument("--out", required=True, help="models/NAME.onnx")
+    parser.add_argument("--name", default=None)
+    parser.add_argument("--metrics", default=None, help="metrics.json to embed as headline")
+    args = parser.parse_args(list(argv))
+    metrics = None
+    if args.metrics:
+        try:
+            metrics = json.loads(Path(args.metrics).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise FdiError(f"metrics file {args.metrics}: {exc}") from None
+    path = export_run(args.run, args.out, args.name, metrics)
+    print(f"{path} ({path.stat().st_size / 1024:.0f} kB) + {path.with_suffix('.json').name}")
+    return 0

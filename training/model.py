@@ -1,0 +1,153 @@
+"""The networks: ``paper`` (PAPER.md's 2D CNN, as faithfully as it can be built) and ``compact``.
+
+Both take normalised windows ``x (B, T, F)`` and return ``(mean (B, R), log_var (B, R))`` in
+output units (severity / ``output_scale``). Regression, not softmax: the label is a vector of
+per-rotor severities; a softmax over rotors cannot say "healthy", nor "two rotors damaged", nor
+how badly (PAPER.md, "The network"). ``log_var`` is a per-rotor Gaussian variance head trained with
+the NLL on a detached mean (``training.train``), so the mean stays a pure MSE fit, as in the paper,
+and the interval is fitted on its own; its scale is then calibrated on held-out flights.
+
+``compact`` is a temporal 1D CNN over the feature channels with global pooling, plus the rotor
+channels relative to their mean (the physical signal of a damaged rotor: it spins faster and gets
+more output than the others) and a skip path of window means: about 100x fewer multiply-adds than
+``paper`` (``flops()``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import nn
+
+
+class PaperCNN(nn.Module):
+    """Conv2d(3x3) 32/64/128 + ReLU + batch norm + 2x1 max-pool (time), dense 256, dropout 0.3."""
+
+    def __init__(self, window: int, n_features: int, n_rotors: int, dropout: float = 0.3) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        c_in, t = 1, window
+        for c in (32, 64, 128):
+            layers += [
+                nn.Conv2d(c_in, c, 3, padding=1),
+                nn.ReLU(),
+                nn.BatchNorm2d(c),
+                nn.MaxPool2d((2, 1)),
+            ]
+            c_in, t = c, t // 2
+        self.features = nn.Sequential(*layers)
+        self.dense = nn.Sequential(
+            nn.Flatten(), nn.Linear(128 * t * n_features, 256), nn.ReLU(), nn.Dropout(dropout)
+        )
+        self.mean = nn.Linear(256, n_rotors)
+        self.log_var = nn.Linear(256, n_rotors)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.dense(self.features(x.unsqueeze(1)))  # (B, 1, T, F) -> (B, 256)
+        return self.mean(h), self.log_var(h)
+
+    def l2_parameters(self) -> list[torch.Tensor]:
+        """The kernels the paper's L2 1e-3 applies to (Keras kernel_regularizer)."""
+        return [m.weight for m in self.features if isinstance(m, nn.Conv2d)]
+
+
+class CompactCNN(nn.Module):
+    """Temporal 1D CNN: channels = features + rotor deviations from the rotor mean."""
+
+    def __init__(
+        self,
+        window: int,
+        n_features: int,
+        n_rotors: int,
+        rotor_index: Sequence[int],
+        width: int = 48,
+        hidden: int = 64,
+        dropout: float = 0.1,
+    ) -> None:
+        super().__init__()
+        self.register_buffer("rotor_idx", torch.tensor(list(rotor_index), dtype=torch.long))
+        c_in = n_features + n_rotors
+        self.conv = nn.Sequential(
+            nn.Conv1d(c_in, width, 5, stride=2, padding=2),
+            nn.BatchNorm1d(width),
+            nn.ReLU(),
+            nn.Conv1d(width, width, 5, stride=2, padding=2),
+            nn.BatchNorm1d(width),
+            nn.ReLU(),
+            nn.Conv1d(width, width, 3, stride=2, padding=1),
+            nn.BatchNorm1d(width),
+            nn.ReLU(),
+        )
+        self.head = nn.Sequential(
+            nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
+        )
+        self.mean = nn.Linear(hidden, n_rotors)
+        self.log_var = nn.Linear(hidden, n_rotors)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        rotors = x.index_select(2, self.rotor_idx)  # (B, T, R)
+        dev = (rotors - rotors.mean(dim=2, keepdim=True)) * 4.0
+        h = torch.cat([x, dev], dim=2).transpose(1, 2)  # (B, C, T)
+        c = self.conv(h)  # (B, W, T/8)
+        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
+        z = self.head(pooled)
+        return self.mean(z), self.log_var(z)
+
+    def l2_parameters(self) -> list[torch.Tensor]:
+        return []
+
+
+ARCHS = ("paper", "compact")
+
+
+def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
+    """The network for ``arch`` from its arguments (stored in checkpoints)."""
+    if arch == "paper":
+        return PaperCNN(**args)
+    if arch == "compact":
+        return CompactCNN(**args)
+    raise ValueError(f"unknown model {arch!r} (paper or compact)")
+
+
+def model_args(
+    arch: str, window: int, n_features: int, n_rotors: int, rotor_index: Sequence[int],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    args: dict[str, Any] = {"window": window, "n_features": n_features, "n_rotors": n_rotors}
+    if arch == "compact":
+        args["rotor_index"] = list(rotor_index)
+    args.update(extra or {})
+    return args
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def flops(model: nn.Module, window: int, n_features: int) -> int:
+    """Multiply-adds of one window's forward pass (conv and linear layers)."""
+    total = 0
+
+    def conv_hook(m: nn.Module, _inp: Any, out: torch.Tensor) -> None:
+        nonlocal total
+        if isinstance(m, (nn.Conv1d, nn.Conv2d)):
+            k = m.weight[0].numel()  # in/groups * kernel
+            total += int(out[0].numel() * k)
+        elif isinstance(m, nn.Linear):
+            total += int(m.in_features * m.out_features)
+
+    hooks = [
+        m.register_forward_hook(conv_hook)
+        for m in model.modules()
+        if isinstance(m, (nn.Conv1d, nn.Conv2d, nn.Linear))
+    ]
+    was = model.training
+    model.eval()
+    with torch.no_grad():
+        model(torch.zeros(1, window, n_features))
+    model.train(was)
+    for h in hooks:
+        h.remove()
+    return total

@@ -1,0 +1,382 @@
+"""``fdi-train fit --data DIR --model compact|paper --out RUN [--config FILE] [--epochs N]``.
+
+Builds (or opens) the dataset cache, splits it (by flight by default), fits normalisation on the
+training windows only, trains with a progress bar, checkpoints every epoch (``RUN/ckpt.pt`` holds
+the model arguments, the config, the normalisation and the optimiser, so a second call resumes and
+``export`` rebuilds the network), saves the loss curves (``RUN/history.json``, ``RUN/loss.png``),
+fits the interval gain on the validation flights and the ridge baseline (``RUN/baseline.json``).
+
+Loss: MSE on the mean (the paper's loss) plus ``nll_weight`` times the Gaussian NLL of the
+``log_var`` head with the mean detached; for ``paper`` also L2 1e-3 on the conv kernels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+import yaml
+
+from monitor.errors import ConfigError, FdiError
+from training.dataset import Dataset, Split, build_dataset, make_split
+from training.model import ARCHS, build_model, model_args
+
+log = logging.getLogger(__name__)
+
+Z90 = 1.6448536269514722
+
+
+@dataclass
+class TrainConfig:
+    model: str = "compact"
+    model_extra: dict[str, Any] | None = None
+    epochs: int = 30
+    batch: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    l2: float = 0.0  # explicit L2 on the model's l2_parameters (paper: 1e-3)
+    nll_weight: float = 0.1
+    output_scale: float = 0.1  # the network predicts severity / output_scale
+    seed: int = 0
+    split: str = "flight"  # flight | airframe | random
+    val_frac: float = 0.15
+    test_frac: float = 0.2
+    stride: int = 10
+    window: int = 100
+    rate_hz: float = 10.0
+    rotor_channel: str = "auto"  # auto | rpm | pwm (pwm: motor outputs even where ESC RPM exists)
+    threads: int = 0  # 0: all cores
+    max_minutes: float = 0.0  # 0: no time budget
+    max_train_windows: int = 0  # 0: all; else a random subset (the CPU budget)
+    skip_transition: bool = False
+    lr_schedule: str = "cosine"  # cosine | none
+
+    @classmethod
+    def from_file(cls, path: str | Path | None, **over: Any) -> TrainConfig:
+        data: dict[str, Any] = {}
+        if path is not None:
+            try:
+                loaded = yaml.safe_load(Path(path).read_text()) or {}
+            except (OSError, yaml.YAMLError) as exc:
+                raise ConfigError(f"training config {path}: {exc}") from None
+            if not isinstance(loaded, dict):
+                raise ConfigError(f"training config {path}: expected a mapping")
+            data.update(loaded)
+        data.update({k: v for k, v in over.items() if v is not None})
+        known = {f.name for f in fields(cls)}
+        for key in data:
+            if key not in known:
+                raise ConfigError(f"training config: unknown key {key!r}")
+        cfg = cls(**data)
+        if cfg.model not in ARCHS:
+            raise ConfigError(f"training config: model must be one of {ARCHS}, got {cfg.model!r}")
+        return cfg
+
+
+def fit_normalisation(
+    x: npt.NDArray[np.float32], feature_names: Sequence[str]
+) -> tuple[list[float], list[float]]:
+    """Per-feature offset (mean) and scale (std) on training windows; rotor channels pooled so
+    their differences keep one scale."""
+    flat = np.asarray(x, dtype=np.float64).reshape(-1, x.shape[-1])
+    off = flat.mean(axis=0)
+    sc = flat.std(axis=0)
+    rot = [i for i, n in enumerate(feature_names) if n.startswith("rotor")]
+    if rot:
+        off[rot] = flat[:, rot].mean()
+        sc[rot] = flat[:, rot].std()
+    sc = np.where(sc > 1e-6, sc, 1.0)
+    return [float(v) for v in off], [float(v) for v in sc]
+
+
+def set_threads(n: int) -> int:
+    n = n if n > 0 else (os.cpu_count() or 1)
+    torch.set_num_threads(n)
+    return n
+
+
+def _subsample(idx: npt.NDArray[np.int64], n: int, seed: int) -> npt.NDArray[np.int64]:
+    if n <= 0 or idx.size <= n:
+        return idx
+    rng = np.random.default_rng(seed + 7)
+    return np.sort(rng.choice(idx, size=n, replace=False))
+
+
+def predict_torch(
+    model: torch.nn.Module, z: npt.NDArray[np.float32], batch: int = 512
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    model.eval()
+    means, lvs = [], []
+    with torch.no_grad():
+        for s in range(0, z.shape[0], batch):
+            m, lv = model(torch.from_numpy(np.ascontiguousarray(z[s : s + batch])))
+            means.append(m.numpy())
+            lvs.append(lv.numpy())
+    r = int(model.mean.out_features)  # type: ignore[arg-type]
+    if not means:
+        return np.zeros((0, r), np.float32), np.zeros((0, r), np.float32)
+    return np.concatenate(means), np.concatenate(lvs)
+
+
+def interval_gain(
+    err: npt.NDArray[np.float64], sigma: npt.NDArray[np.float64], coverage: float = 0.9
+) -> float:
+    """The factor ``g`` such that ``|err| <= Z90 * g * sigma`` holds for ``coverage`` of values."""
+    ratio = np.abs(err) / np.maximum(Z90 * sigma, 1e-9)
+    return float(np.quantile(ratio.reshape(-1), coverage)) if ratio.size else 1.0
+
+
+@dataclass
+class Run:
+    """Everything a finished run knows (``RUN/ckpt.pt`` holds it)."""
+
+    path: Path
+    cfg: TrainConfig
+    arch: str
+    args: dict[str, Any]
+    norm_offset: list[float]
+    norm_scale: list[float]
+    data_meta: dict[str, Any]
+    split: dict[str, Any]
+    interval_gain: float
+    model: torch.nn.Module
+    baseline_share: list[float]
+
+
+def load_run(run_dir: str | Path) -> Run:
+    p = Path(run_dir) / "ckpt.pt"
+    if not p.is_file():
+        raise FdiError(f"no checkpoint {p}")
+    ck = torch.load(p, map_location="cpu", weights_only=False)
+    model = build_model(ck["arch"], ck["args"])
+    model.load_state_dict(ck["model"])
+    model.eval()
+    return Run(
+        Path(run_dir), TrainConfig(**ck["config"]), ck["arch"], ck["args"], ck["norm_offset"],
+        ck["norm_scale"], ck["data_meta"], ck["split"], float(ck.get("interval_gain", 1.0)), model,
+        list(ck.get("baseline_share", [])),
+    )  # fmt: skip
+
+
+def _plot_history(history: list[dict[str, float]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ep = [h["epoch"] for h in history]
+    ax.plot(ep, [h["train_mse"] for h in history], label="train MSE")
+    ax.plot(ep, [h["val_mse"] for h in history], label="val MSE")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (output units)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def fit(
+    data_dir: str | Path,
+    out: str | Path,
+    cfg: TrainConfig,
+    progress: bool = True,
+    dataset: Dataset | None = None,
+) -> Run:
+    """Train ``cfg.model`` on ``data_dir``; resumes from ``out/ckpt.pt`` when present."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    threads = set_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    ds = dataset or build_dataset(
+        data_dir, None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
+    )
+    split = make_split(ds, cfg.split, cfg.seed, cfg.val_frac, cfg.test_frac)
+    train_idx = split.train
+    if cfg.skip_transition:
+        train_idx = train_idx[~ds.transition[train_idx]]
+    train_idx = _subsample(train_idx, cfg.max_train_windows, cfg.seed)
+    names = ds.feature_names
+    rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(ds.meta["rotor_count"]))]
+    xtr = np.asarray(ds.x[train_idx], dtype=np.float32)
+    ckpt_path = out / "ckpt.pt"
+    resume = (
+        torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        if ckpt_path.is_file()
+        else None
+    )
+    if resume is not None:
+        off, sc = resume["norm_offset"], resume["norm_scale"]
+        args = resume["args"]
+        log.info("resuming %s at epoch %d", ckpt_path, resume["epoch"])
+    else:
+        off, sc = fit_normalisation(xtr, names)
+        args = model_args(cfg.model, cfg.window, len(names), len(rotor_index), rotor_index,
+                          cfg.model_extra)  # fmt: skip
+    offa, inva = np.asarray(off, np.float32), (1.0 / np.asarray(sc)).astype(np.float32)
+    ztr = (xtr - offa) * inva
+    del xtr
+    ytr = ds.y[train_idx] / cfg.output_scale
+    val_idx = split.val[~ds.transition[split.val]]
+    zva = (np.asarray(ds.x[val_idx], np.float32) - offa) * inva
+    yva = ds.y[val_idx] / cfg.output_scale
+    model = build_model(cfg.model, args)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    history: list[dict[str, float]] = []
+    start_epoch = 0
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        history = resume["history"]
+        start_epoch = int(resume["epoch"])
+    steps_per_epoch = max(1, math.ceil(len(train_idx) / cfg.batch))
+    total_steps = steps_per_epoch * cfg.epochs
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt,
+        lambda s: (
+            0.5 * (1 + math.cos(math.pi * min(s, total_steps) / total_steps))
+            if cfg.lr_schedule == "cosine"
+            else 1.0
+        ),
+    )
+    for _ in range(start_epoch * steps_per_epoch):
+        sched.step()
+    rng = np.random.default_rng(cfg.seed + start_epoch)
+    t0 = time.monotonic()
+    l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
+    zt, yt = torch.from_numpy(ztr), torch.from_numpy(ytr.astype(np.float32))
+    bar = _bar(cfg.epochs, start_epoch, progress)
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        perm = torch.from_numpy(rng.permutation(len(train_idx)))
+        tot, n = 0.0, 0
+        for s in range(0, len(perm), cfg.batch):
+            b = perm[s : s + cfg.batch]
+            if b.numel() < 2:
+                continue
+            mean, log_var = model(zt[b])
+            mse = torch.mean((mean - yt[b]) ** 2)
+            lv = log_var.clamp(-12.0, 8.0)
+            nll = torch.mean(0.5 * (lv + (mean.detach() - yt[b]) ** 2 * torch.exp(-lv)))
+            loss = mse + cfg.nll_weight * nll
+            if cfg.l2 > 0 and l2_params:
+                loss = loss + cfg.l2 * sum(torch.sum(w**2) for w in l2_params)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            tot += float(mse) * b.numel()
+            n += b.numel()
+        mva, _ = predict_torch(model, zva)
+        val_mse = float(np.mean((mva - yva) ** 2)) if yva.size else float("nan")
+        elapsed = time.monotonic() - t0
+        history.append({"epoch": epoch + 1, "train_mse": tot / max(n, 1), "val_mse": val_mse,
+                        "seconds": elapsed, "windows_per_s": n / max(elapsed / (epoch + 1 - start_epoch), 1e-9)})  # fmt: skip
+        torch.save(
+            {"arch": cfg.model, "args": args, "config": asdict(cfg), "model": model.state_dict(),
+             "optimizer": opt.state_dict(), "epoch": epoch + 1, "history": history,
+             "norm_offset": off, "norm_scale": sc, "data_meta": _data_meta(ds),
+             "split": split.describe() | {"seed": cfg.seed, "val_frac": cfg.val_frac,
+                                          "test_frac": cfg.test_frac}},
+            ckpt_path,
+        )  # fmt: skip
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(train=f"{tot / max(n, 1):.4f}", val=f"{val_mse:.4f}")
+        else:
+            log.info("epoch %d train %.5f val %.5f", epoch + 1, tot / max(n, 1), val_mse)
+        if cfg.max_minutes > 0 and elapsed > 60 * cfg.max_minutes and epoch + 1 < cfg.epochs:
+            log.info("time budget of %.1f min reached after epoch %d", cfg.max_minutes, epoch + 1)
+            break
+    if bar is not None:
+        bar.close()
+    # Interval gain on the validation flights (steady windows).
+    mva, lva = predict_torch(model, zva)
+    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64))) if yva.size else 1.0
+    ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+    ck["interval_gain"] = gain
+    ck["baseline_share"] = training_baseline(ds, split.train)
+    torch.save(ck, ckpt_path)
+    (out / "history.json").write_text(json.dumps(history, indent=1))
+    _plot_history(history, out / "loss.png")
+    from training.baseline import fit_ridge
+
+    ridge = fit_ridge(ds, train_idx, off, sc)
+    ridge.save(out / "baseline.json")
+    (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
+    log.info("run %s: %d epochs, %d threads, interval gain %.3f", out, len(history), threads, gain)
+    return load_run(out)
+
+
+def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:
+    """The healthy rotor shares of the training airframe(s): ``monitor.calibrate`` on the last
+    ``stride`` states of every healthy training window (so each state counts once)."""
+    from monitor.calibrate import fit_calibration
+
+    healthy = idx[(ds.y[idx].max(axis=1) == 0) & ~ds.transition[idx]]
+    tail = max(1, int(ds.meta["stride"]))
+    flights = []
+    for k in np.unique(ds.flight[healthy]):
+        w = healthy[ds.flight[healthy] == k]
+        states = np.asarray(ds.x[w][:, -tail:], np.float64).reshape(-1, ds.x.shape[-1])
+        flights.append((states, ds.flights[int(k)]["name"]))
+    try:
+        cal = fit_calibration(flights, ds.feature_names, str(ds.meta["frame"]),
+                              str(ds.meta["rotor_channel"]))  # fmt: skip
+    except FdiError as exc:
+        log.warning("no training baseline: %s", exc)
+        return []
+    return [float(v) for v in cal.share]
+
+
+def _data_meta(ds: Dataset) -> dict[str, Any]:
+    keys = ("frame", "rotor_channel", "rotor_count", "feature_names", "rate_hz", "window",
+            "stride", "manifest_hash", "data_dir", "n_windows")  # fmt: skip
+    return {k: ds.meta[k] for k in keys} | {"n_flights": len(ds.flights)}
+
+
+def _bar(total: int, initial: int, progress: bool) -> Any:
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc="epochs", unit="epoch")
+
+
+def test_split(ds: Dataset, split_info: dict[str, Any]) -> Split:
+    """The split a run recorded, rebuilt on ``ds`` (the same data)."""
+    return make_split(ds, split_info["kind"], int(split_info["seed"]),
+                      float(split_info["val_frac"]), float(split_info["test_frac"]))  # fmt: skip
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fdi-train fit", description="Train a severity model.")
+    parser.add_argument("--data", required=True, help="folder of NAME.bin + NAME.json")
+    parser.add_argument("--model", choices=ARCHS, default=None)
+    parser.add_argument("--out", required=True, help="run folder (resumed if it has ckpt.pt)")
+    parser.add_argument("--config", default=None, help="YAML training config")
+    parser.add_argument("--epochs", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--split", choices=("flight", "airframe", "random"), default=None)
+    parser.add_argument("--max-minutes", type=float, default=None)
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(list(argv))
+    cfg = TrainConfig.from_file(args.config, model=args.model, epochs=args.epochs, seed=args.seed,
+                                split=args.split, max_minutes=args.max_minutes)  # fmt: skip
+    run = fit(args.data, args.out, cfg, progress=not args.no_progress)
+    last = json.loads((run.path / "history.json").read_text())[-1]
+    print(f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "
+          f"interval gain {run.interval_gain:.3f}")  # fmt: skip
+    return 0
