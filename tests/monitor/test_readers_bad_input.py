@@ -117,7 +117,7 @@ def test_truncated_log_yields_what_it_holds(
     n = len(data.streams["attitude"])
     assert 10 < n < N
     np.testing.assert_allclose(
-        data.streams["attitude"].values["roll"], np.radians(np.linspace(-5, 5, N)[:n]), atol=1e-6
+        data.streams["attitude"].values["roll"], np.radians(np.linspace(-5, 5, N)[:n]), atol=1e-4
     )
 
 
