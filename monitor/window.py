@@ -9,6 +9,7 @@ feeds the same logs both ways and compares every window.
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 from collections.abc import Mapping
@@ -199,7 +200,8 @@ class StreamingPipeline:
         """Forget everything (after a reconnect or a vehicle reboot: time starts again)."""
         self._buffers = {name: _Buffer() for name in self._plan.fields}
         self._armed = _Buffer()
-        self._k_next: int | None = None
+        self._k_next: int | None = None  # the next grid point to decide
+        self._t_next = math.inf  # its time
         self._t_now = -math.inf
         self._ring = np.zeros((self._capacity, len(self.feature_names)))
         self._ring_t = np.zeros(self._capacity)
@@ -280,7 +282,7 @@ class StreamingPipeline:
         buf.last_t = t
         self._t_now = max(self._t_now, t)
         if sample.stream == "ekf" and self._k_next is None:
-            self._k_next = grid_index_first(t, self.cfg.rate_hz)
+            self._set_next(grid_index_first(t, self.cfg.rate_hz))
         return self._advance()
 
     def _drop(self, why: str, sample: Sample) -> None:
@@ -292,30 +294,25 @@ class StreamingPipeline:
         if self._k_next is None:
             self._trim()
             return 0
+        k_before = self._k_next
         rate = self.cfg.rate_hz
-        lasts = [b.last_t for b in self._buffers.values()]
-        if all(v is not None for v in lasts):
-            t_min = min(v for v in lasts if v is not None)
-        else:
-            t_min = -math.inf
+        t_min = math.inf
+        stale_min = math.inf  # earliest last sample among silent streams
+        for b in self._buffers.values():
+            last = -math.inf if b.last_t is None else b.last_t
+            t_min = min(t_min, last)
+            if self._t_now - last > self.cfg.max_gap_s:
+                stale_min = min(stale_min, last)
         new = 0
-        if t_min >= grid_times(self._k_next, self._k_next + 1, rate)[0]:
+        if t_min >= self._t_next:
             k_hi = math.floor(t_min * rate) + 2
             t_grid = grid_times(self._k_next, k_hi, rate)
             t_grid = t_grid[t_grid <= t_min]
             new += self._decide(t_grid)
-            self._k_next += int(t_grid.shape[0])
+            self._set_next(self._k_next + int(t_grid.shape[0]))
         # A stream silent for longer than max_gap_s (or never seen) while time went on: its
         # next sample can only open a gap, so the grid points before now are gaps.
-        stale_min = min(
-            (
-                -math.inf if b.last_t is None else b.last_t
-                for b in self._buffers.values()
-                if b.last_t is None or self._t_now - b.last_t > self.cfg.max_gap_s
-            ),
-            default=None,
-        )
-        if stale_min is not None and stale_min <= t_min:
+        if stale_min <= t_min and self._t_next < self._t_now:
             k_stop = max(self._k_next, grid_index_first(self._t_now, rate) + 1)
             t_grid = grid_times(self._k_next, k_stop, rate)
             skipped = int(np.count_nonzero(t_grid < self._t_now))
@@ -323,9 +320,14 @@ class StreamingPipeline:
                 self._clear_ring()
                 new = 0
                 self.reason = REASONS[GAP]
-                self._k_next += skipped
-        self._trim()
+                self._set_next(self._k_next + skipped)
+        if self._k_next != k_before:
+            self._trim()
         return new
+
+    def _set_next(self, k: int) -> None:
+        self._k_next = k
+        self._t_next = float(grid_times(k, k + 1, self.cfg.rate_hz)[0])
 
     def _decide(self, t_grid: FloatArray) -> int:
         if t_grid.shape[0] == 0:
@@ -358,12 +360,11 @@ class StreamingPipeline:
                 if len(buf.t) > 2:
                     del buf.t[:-2], buf.rows[:-2]
             return
-        t_next = float(grid_times(self._k_next, self._k_next + 1, self.cfg.rate_hz)[0])
         for buf in self._buffers.values():
-            i = int(np.searchsorted(buf.t, t_next, side="left")) - 1
+            i = bisect.bisect_left(buf.t, self._t_next) - 1
             if i > 0:
                 del buf.t[:i], buf.rows[:i]
-        i = int(np.searchsorted(self._armed.t, t_next, side="right")) - 1
+        i = bisect.bisect_right(self._armed.t, self._t_next) - 1
         if i > 0:
             del self._armed.t[:i], self._armed.rows[:i]
 

@@ -1,0 +1,91 @@
+"""Two paths, one result: the same log through the batch path (build_timeline + windows) and the
+streaming path (StreamingPipeline, sample by sample) gives the same windows, every one of them."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_timeline import QUAD_PARAMS, synthetic_samples, to_logdata
+
+from monitor.logdata import LogData, Sample
+from monitor.timeline import PipelineConfig, build_timeline
+from monitor.window import StreamingPipeline, Windows, windows
+
+SMALL = PipelineConfig(window=30)
+
+
+def stream_windows(
+    pipe: StreamingPipeline, samples: Iterable[Sample]
+) -> tuple[np.ndarray, np.ndarray]:
+    xs, ends = [], []
+    for s in samples:
+        for back in reversed(range(pipe.push(s))):
+            w = pipe.window(back)
+            if w is not None:
+                xs.append(w)
+                ends.append(pipe.window_end_t_s(back))
+    x = np.stack(xs) if xs else np.zeros((0, pipe.cfg.window, len(pipe.feature_names)))
+    return x, np.array(ends, dtype=np.float64)
+
+
+def assert_identical(log: LogData, samples: Iterable[Sample], cfg: PipelineConfig) -> Windows:
+    tl = build_timeline(log, cfg)
+    batch = windows(tl, cfg)
+    x, t_end = stream_windows(StreamingPipeline.from_timeline(tl, cfg), samples)
+    assert len(batch) > 0
+    assert x.shape == batch.x.shape, (x.shape, batch.x.shape)
+    assert np.array_equal(t_end, batch.t_end_s)
+    np.testing.assert_allclose(x, batch.x, rtol=0, atol=1e-6)
+    return batch
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"rpm_zero": True},
+        {"ekf_gap": (20.0, 21.6)},
+        {"ekf_gap": (15.0, 19.0)},  # long silence: the streaming path's stale-stream rule
+        {"nan_at": (12.0, 25.5), "backwards_at": (14.0, 30.0)},
+        {"armed_events": False},
+        {"esc_missing": 4},
+    ],
+    ids=["rpm", "pwm", "gap", "long-gap", "bad-samples", "no-arming-events", "missing-esc"],
+)
+def test_synthetic_hexa_both_paths_identical(variant: dict[str, object]) -> None:
+    samples = synthetic_samples(duration_s=45.0, **variant)  # type: ignore[arg-type]
+    batch = assert_identical(to_logdata(samples), samples, SMALL)
+    if "ekf_gap" in variant:
+        assert len(set(batch.segment.tolist())) == 2
+
+
+def test_synthetic_quad_both_paths_identical() -> None:
+    samples = synthetic_samples(rotors=4, duration_s=30.0)
+    assert_identical(to_logdata(samples, QUAD_PARAMS), samples, SMALL)
+
+
+def test_default_window_length_identical() -> None:
+    samples = synthetic_samples(duration_s=30.0)
+    batch = assert_identical(to_logdata(samples), samples, PipelineConfig())
+    assert batch.x.shape[1:] == (100, 18)
+
+
+REAL = [
+    "hexax_rrc_sitl_m1m4_fail.bin",  # SITL HEXA/CW_X, motor outputs (RPM 0), two motors lost
+    "hexaplus_rrc_sitl_m3_fail_crash.bin",  # SITL HEXA/PLUS, crash
+    "quad_rrc_real_goodprop_hover_1.bin",  # real quad, AC 4.1, XKF1 with two cores
+    "quad_discuss_real_ac346_nkf1_0039.bin",  # real quad, AC 3.4, NKF1
+]
+
+
+@pytest.mark.parametrize("name", REAL)
+def test_real_log_both_paths_identical(real_logs_dir: Path, name: str) -> None:
+    from monitor.readers import iter_log_samples, load_log
+
+    path = real_logs_dir / name
+    cfg = PipelineConfig()
+    batch = assert_identical(load_log(path), iter_log_samples(path), cfg)
+    assert len(batch) > 100
