@@ -45,7 +45,7 @@ class Metrics:
         )
         self.rotor_state = Gauge(
             "fdi_rotor_state",
-            "Per-rotor state: 0 healthy, 1 suspect (warning), 2 fault (critical)",
+            "Per-rotor state: -1 unknown, 0 healthy, 1 suspect (warning), 2 fault (critical)",
             ["rotor"],
             registry=registry,
         )
@@ -92,7 +92,7 @@ class Metrics:
         self._msg_children = {t: self.messages.labels(type=t) for t in MESSAGE_TYPES}
         for r in range(1, rotor_count + 1):
             self.severity.labels(rotor=str(r)).set(float("nan"))
-            self.rotor_state.labels(rotor=str(r)).set(0)
+            self.rotor_state.labels(rotor=str(r)).set(-1)
             for lvl in LEVELS:
                 self.alerts.labels(rotor=str(r), level=lvl)
         for s in STREAMS:
@@ -117,7 +117,9 @@ class Metrics:
         for r in range(self.rotor_count):
             sev = float("nan") if severity is None or r >= len(severity) else float(severity[r])
             self.severity.labels(rotor=str(r + 1)).set(sev)
-            st = states[r].value if r < len(states) else 0
+            st = states[r].value if r < len(states) else -1
+            if monitor is MonitorState.UNKNOWN and st == RotorState.HEALTHY.value:
+                st = -1  # missing data never reads healthy
             self.rotor_state.labels(rotor=str(r + 1)).set(st)
         self.monitor_state.set(monitor.value)
 

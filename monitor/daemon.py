@@ -1,0 +1,435 @@
+"""``fdi-monitor --connect URL``: the live daemon (asyncio) and log replay.
+
+Tasks on one event loop, each referenced and awaited at shutdown: ``rx`` (queue -> sans-IO MAVLink
+decode -> engine), ``heartbeat`` (1 Hz wall clock, MAV_TYPE_ONBOARD_CONTROLLER, component 191, the
+vehicle's system id), ``link-watch`` (link loss on the wall clock -> UNKNOWN; rates asked again on
+recovery and after a vehicle reboot), ``watchdog`` (systemd WATCHDOG=1), and a reload task per
+SIGHUP. Everything the monitor decides runs on vehicle time (message timestamps), so accelerated
+simulations and replays behave as in real time. SIGTERM / SIGINT: clean exit well within 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Coroutine, Mapping, Sequence
+from pathlib import Path
+from typing import IO, Any, TextIO
+
+from prometheus_client import CollectorRegistry
+
+from monitor import mavout
+from monitor.calibrate import Calibration
+from monitor.config import MonitorConfig, cli_overrides, config_path, load_config
+from monitor.decision import MonitorState
+from monitor.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
+from monitor.engine import Engine, Evaluation, model_picker
+from monitor.errors import ConfigError, FdiError
+from monitor.link import MavCodec, MAVLinkMessage, Transport, open_transport, read_signing_key
+from monitor.metrics import STREAMS, Metrics, MetricsServer
+from monitor.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay
+from monitor.sdnotify import Notifier
+
+log = logging.getLogger(__name__)
+
+LINK_WATCH_S = 0.25
+SHUTDOWN_GRACE_S = 1.5
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fdi-monitor",
+        description="Rotor fault detection daemon: live MAVLink (udpin:, udpout:, tcp:, tcpin:, "
+        "serial) or replay of a recorded .bin/.tlog.",
+    )
+    p.add_argument("--connect", metavar="URL", help="MAVLink connection or a .bin/.tlog to replay")
+    p.add_argument("--config", metavar="FILE", help="YAML config (default $FDI_CONFIG or /etc)")
+    p.add_argument(
+        "--model", metavar="PATH", help="ONNX model (default: the shipped one that fits)"
+    )
+    p.add_argument("--calibration", metavar="FILE", help="airframe calibration YAML")
+    p.add_argument("--metrics", metavar="HOST:PORT", help="Prometheus exporter (127.0.0.1 default)")
+    p.add_argument("--output", metavar="FILE.jsonl", help="one JSON line per evaluated state")
+    p.add_argument("--speed", metavar="max|X", help="replay speed: max or X times real time")
+    p.add_argument("--log-level", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    return p
+
+
+def cli_pairs(args: argparse.Namespace) -> dict[str, str | None]:
+    return {
+        "link.url": args.connect,
+        "model.path": args.model,
+        "model.calibration": args.calibration,
+        "metrics.listen": args.metrics,
+        "output.jsonl": args.output,
+        "replay.speed": args.speed,
+        "log_level": args.log_level,
+    }
+
+
+def make_loader(args: argparse.Namespace) -> Callable[[], MonitorConfig]:
+    """Loads the config as at start (file, environment, flags); called again on SIGHUP."""
+    cli = cli_overrides(cli_pairs(args))
+
+    def load() -> MonitorConfig:
+        return load_config(config_path(args.config, os.environ), os.environ, cli)
+
+    return load
+
+
+def _stream_groups(channel: str | None) -> Mapping[str, Callable[[str], bool]]:
+    rotor: Callable[[str], bool] = (
+        (lambda s: s.startswith("esc")) if channel == "rpm" else (lambda s: s == "motors")
+    )
+    return {
+        "attitude": lambda s: s == "attitude",
+        "rates": lambda s: s == "rates",
+        "ekf": lambda s: s == "ekf",
+        "rotors": rotor,
+        "armed": lambda s: s == "armed",
+    }
+
+
+class Daemon:
+    """One run of the monitor: live over a transport, or a replay; ``run()`` returns the exit code."""
+
+    def __init__(
+        self,
+        cfg: MonitorConfig,
+        reload: Callable[[], MonitorConfig] | None = None,
+        *,
+        registry: CollectorRegistry | None = None,
+        notifier: Notifier | None = None,
+        stdout: TextIO | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self._reload_fn = reload
+        self.registry = registry if registry is not None else CollectorRegistry()
+        self.notifier = notifier if notifier is not None else Notifier.from_env()
+        self.stdout = stdout if stdout is not None else sys.stdout
+        self.metrics = Metrics(self.registry)
+        self.stop = asyncio.Event()
+        calibration = Calibration.load(cfg.model.calibration) if cfg.model.calibration else None
+        self.replay = is_replay_source(cfg.link.url)
+        self.engine = Engine(
+            cfg.decision,
+            model_picker(cfg.model.path, cfg.model.models_dir, calibration),
+            self._on_eval,
+            stride=cfg.model.stride,
+            batch=REPLAY_BATCH if self.replay and cfg.replay.factor is None else 1,
+            stale_s=cfg.link.stale_s,
+            live_detect=not self.replay,
+        )
+        self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
+        self.summary = Summary(cfg.link.url, 6)
+        self._jsonl: IO[str] | None = None
+        self._emit: Callable[[Evaluation], None] = lambda ev: None
+        self._tasks: set[asyncio.Task[Any]] = set()
+        # live state
+        self.transport: Transport | None = None
+        self.codec: MavCodec | None = None
+        self.clock = MavClock()
+        self.vehicle: tuple[int, int] | None = None  # (system, component) of the autopilot
+        self.link_up = False
+        self.last_rx = -math.inf  # time.monotonic() of the last vehicle message
+        self.boot_ms = 0
+        self._reboots = 0
+        self._next_nvf_s = -math.inf
+        self._last_monitor = MonitorState.UNKNOWN
+        self._stream_t: dict[str, float] = {}
+        self.sent: dict[str, int] = {"HEARTBEAT": 0, "NAMED_VALUE_FLOAT": 0, "STATUSTEXT": 0}
+        self.on_sent: Callable[[str, float], None] | None = None  # benchmark hook
+
+    # -- task bookkeeping ------------------------------------------------------------------
+    def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
+        task = asyncio.create_task(coro, name=name)
+        self._tasks.add(task)
+        return task
+
+    # -- entry -----------------------------------------------------------------------------
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, self.stop.set)
+        loop.add_signal_handler(signal.SIGHUP, self._on_sighup)
+        server: MetricsServer | None = None
+        try:
+            addr = self.cfg.metrics.address
+            if addr is not None:
+                try:
+                    server = MetricsServer(self.registry, *addr)
+                except OSError as exc:
+                    raise ConfigError(
+                        f"metrics.listen: cannot bind {addr[0]}:{addr[1]}: {exc}"
+                    ) from None
+            if self.cfg.output.jsonl:
+                try:
+                    self._jsonl = await asyncio.to_thread(
+                        open, self.cfg.output.jsonl, "w", encoding="utf-8"
+                    )
+                except OSError as exc:
+                    raise ConfigError(f"output.jsonl: {exc}") from None
+            self._emit = emitter(self.summary, self._jsonl)
+            if self.notifier.watchdog_interval_s:
+                self._spawn(self._watchdog(), "watchdog")
+            if self.replay:
+                return await self._run_replay()
+            return await self._run_live()
+        finally:
+            for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+                loop.remove_signal_handler(sig)
+            self.notifier.stopping()
+            await self._cancel_tasks()
+            if self.transport is not None:
+                await self.transport.close()
+            if server is not None:
+                await asyncio.to_thread(server.close)
+            if self._jsonl is not None:
+                self._jsonl.close()
+            self.notifier.close()
+
+    async def _cancel_tasks(self) -> None:
+        tasks = list(self._tasks)
+        for t in tasks:
+            t.cancel()
+        if tasks:
+            done = await asyncio.wait(tasks, timeout=SHUTDOWN_GRACE_S)
+            for t in done[0]:
+                if not t.cancelled() and t.exception() is not None:
+                    log.error("task %s failed: %s", t.get_name(), t.exception())
+        self._tasks.clear()
+
+    async def _run_replay(self) -> int:
+        self.notifier.ready("replaying")
+        task = self._spawn(
+            run_replay(
+                self.cfg.link.url, self.engine, self.summary, self.cfg.replay.factor, self.stop
+            ),
+            "replay",
+        )
+        await task
+        self._tasks.discard(task)
+        self._set_model_metric()
+        print(self.summary.text(), file=self.stdout, flush=True)
+        return 0
+
+    async def _run_live(self) -> int:
+        cfg = self.cfg
+        key = read_signing_key(cfg.link.signing_key_file) if cfg.link.signing_key_file else None
+        self.codec = MavCodec(1, cfg.link.component_id, key)
+        q: asyncio.Queue[bytes] = asyncio.Queue(maxsize=cfg.link.queue_size)
+        self.transport = open_transport(cfg.link.url, q, cfg.link.baud)
+        await self.transport.open()
+        log.info("listening on %s", cfg.link.url)
+        self._spawn(self._rx(q), "rx")
+        self._spawn(self._heartbeat(), "heartbeat")
+        self._spawn(self._link_watch(), "link-watch")
+        self.notifier.ready(f"connected to {cfg.link.url}")
+        await self.stop.wait()
+        log.info("stopping")
+        return 0
+
+    # -- live tasks ------------------------------------------------------------------------
+    async def _rx(self, q: asyncio.Queue[bytes]) -> None:
+        assert self.codec is not None and self.transport is not None
+        codec, metrics = self.codec, self.metrics
+        seen_errors = seen_drops = 0
+        while True:
+            data = await q.get()
+            for msg in codec.feed(data):
+                self._handle(msg)
+            if codec.parse_errors != seen_errors:
+                metrics.parse_errors.inc(codec.parse_errors - seen_errors)
+                seen_errors = codec.parse_errors
+            if self.transport.dropped != seen_drops:
+                metrics.dropped.inc(self.transport.dropped - seen_drops)
+                seen_drops = self.transport.dropped
+
+    def _handle(self, msg: MAVLinkMessage) -> None:
+        mtype = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if mtype == "HEARTBEAT" and self.vehicle is None and msg.autopilot != MAV_AUTOPILOT_INVALID:
+            self._identify(src)
+        if self.vehicle is None or src != self.vehicle:
+            return  # a ground station, a router, our own echo
+        self.metrics.count_message(mtype)
+        self.last_rx = time.monotonic()
+        if not self.link_up:
+            self._link_regained()
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None:
+            self.boot_ms = int(tb)
+        for s in decode_mavlink(msg, self.clock):
+            self._stream_t[s.stream] = s.t_s
+            self.engine.push(s)
+        if self.clock.reboots != self._reboots:
+            self._reboots = self.clock.reboots
+            log.warning("vehicle rebooted: asking for message rates again")
+            self._request_rates()
+
+    def _identify(self, src: tuple[int, int]) -> None:
+        assert self.codec is not None
+        self.vehicle = src
+        self.codec.set_system(src[0])
+        log.info("vehicle: system %d component %d", *src)
+
+    def _link_regained(self) -> None:
+        self.link_up = True
+        self.metrics.link_up.set(1)
+        log.info("link to the vehicle up: asking for message rates")
+        self._request_rates()
+
+    def _request_rates(self) -> None:
+        if self.vehicle is None or self.cfg.link.request_rate_hz <= 0:
+            return
+        for m in mavout.rate_requests(*self.vehicle, self.cfg.link.request_rate_hz):
+            self._send(m)
+
+    def _send(self, msg: MAVLinkMessage) -> None:
+        if self.transport is None or self.codec is None:
+            return
+        self.transport.send(self.codec.encode(msg))
+        kind = msg.get_type()
+        if kind in self.sent:
+            self.sent[kind] += 1
+        if self.on_sent is not None:
+            self.on_sent(kind, time.perf_counter())
+
+    async def _heartbeat(self) -> None:
+        period = 1.0 / self.cfg.link.heartbeat_hz
+        while True:
+            self._send(mavout.heartbeat())
+            await asyncio.sleep(period)
+
+    async def _link_watch(self) -> None:
+        while True:
+            await asyncio.sleep(LINK_WATCH_S)
+            if self.link_up and time.monotonic() - self.last_rx > self.cfg.link.link_timeout_s:
+                self.link_up = False
+                self.metrics.link_up.set(0)
+                log.warning(
+                    "no message from the vehicle for %.1f s: link lost",
+                    self.cfg.link.link_timeout_s,
+                )
+                self.engine.tick_wall("link lost")
+
+    async def _watchdog(self) -> None:
+        interval = self.notifier.watchdog_interval_s or 1.0
+        while True:
+            self.notifier.watchdog()
+            await asyncio.sleep(interval)
+
+    # -- reload ----------------------------------------------------------------------------
+    def _on_sighup(self) -> None:
+        self._spawn(self._reload(), "reload")
+
+    async def _reload(self) -> None:
+        task = asyncio.current_task()
+        try:
+            if self._reload_fn is None:
+                log.warning("SIGHUP: no configuration source to reload")
+                return
+            self.notifier.notify("RELOADING=1", f"MONOTONIC_USEC={time.monotonic_ns() // 1000}")
+            try:
+                new = await asyncio.to_thread(self._reload_fn)
+            except FdiError as exc:
+                log.error("reload failed, keeping the old configuration: %s", exc)
+                self.notifier.ready("reload failed; old configuration kept")
+                return
+            self.apply(new)
+            self.notifier.ready("configuration reloaded")
+        finally:
+            if task is not None:
+                self._tasks.discard(task)
+
+    def apply(self, new: MonitorConfig) -> None:
+        """Take a reloaded configuration; what needs a restart is named in the log."""
+        old = self.cfg
+        for name, a, b in (
+            ("link.url", old.link.url, new.link.url),
+            ("model.path", old.model.path, new.model.path),
+            ("model.calibration", old.model.calibration, new.model.calibration),
+            ("metrics.listen", old.metrics.listen, new.metrics.listen),
+            ("output.jsonl", old.output.jsonl, new.output.jsonl),
+            ("link.signing_key_file", old.link.signing_key_file, new.link.signing_key_file),
+        ):
+            if a != b:
+                log.warning(
+                    "reload: %s changed (%r -> %r): takes effect after a restart", name, a, b
+                )
+        self.engine.reconfigure(new.decision, new.model.stride, new.link.stale_s)
+        self.limiter.min_interval_s = new.output.statustext_min_interval_s
+        logging.getLogger().setLevel(new.log_level)
+        self.cfg = new
+        log.info("configuration reloaded")
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _set_model_metric(self) -> None:
+        m = self.engine.model
+        if m is not None:
+            self.metrics.set_model(m.meta.name, m.meta.version, m.meta.rotor_channel)
+
+    def _on_eval(self, ev: Evaluation) -> None:
+        metrics = self.metrics
+        self._emit(ev)
+        metrics.set_rotors(ev.severity, ev.rotor_states, ev.monitor_state)
+        metrics.window_fill.set(self.engine.window_fill)
+        if ev.severity is not None:
+            metrics.inference.observe(ev.inference_s)
+        for tr in ev.transitions:
+            if tr.is_alert:
+                metrics.alert(tr.rotor, tr.new.level)
+                log.warning("rotor %d %s: damage %.0f%%", tr.rotor, tr.new.level, 100 * tr.severity)
+            else:
+                log.info("rotor %d back to %s", tr.rotor, tr.new.level)
+        if self.replay:
+            return
+        self._stream_ages(ev.t_s)
+        if self.engine.model is not None and metrics._model_labels is None:
+            self._set_model_metric()
+        for tr in ev.transitions:
+            self.limiter.offer(f"rotor{tr.rotor}", *mavout.transition_text(tr))
+        was_unknown = self._last_monitor is MonitorState.UNKNOWN
+        self._last_monitor = ev.monitor_state
+        is_unknown = ev.monitor_state is MonitorState.UNKNOWN
+        if ev.monitor_changed and was_unknown != is_unknown and ev.reason != "link lost":
+            self.limiter.offer("monitor", *mavout.monitor_text(ev.monitor_state, ev.reason))
+        for sev, text in self.limiter.due(ev.t_s):
+            self._send(mavout.statustext(sev, text))
+        period = 1.0 / self.cfg.output.named_value_hz
+        if ev.t_s >= self._next_nvf_s - 1e-6:
+            self._next_nvf_s = max(self._next_nvf_s + period, ev.t_s + period / 2)
+            for m in mavout.named_values(self.boot_ms, ev.severity, ev.most_damaged):
+                self._send(m)
+
+    def _stream_ages(self, now_s: float) -> None:
+        groups = _stream_groups(self.engine.channel)
+        for name in STREAMS:
+            ts = [t for s, t in self._stream_t.items() if groups[name](s)]
+            age = now_s - max(ts) if ts else math.inf
+            self.metrics.stream_age.labels(stream=name).set(max(age, 0.0))
+
+
+def main(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(list(argv))
+    loader = make_loader(args)
+    cfg = loader()
+    logging.getLogger().setLevel(cfg.log_level)
+    if not cfg.link.url:
+        raise ConfigError("link.url: no connection given (--connect URL, FDI_LINK_URL or the file)")
+    if is_replay_source(cfg.link.url) and not Path(cfg.link.url).is_file():
+        raise ConfigError(f"link.url: {cfg.link.url}: no such log file")
+
+    async def go() -> int:
+        return await Daemon(cfg, loader).run()
+
+    with contextlib.suppress(KeyboardInterrupt):
+        return asyncio.run(go())
+    return 130

@@ -1,0 +1,370 @@
+"""The evaluation engine shared by the live daemon and replay: samples in, evaluated states out.
+
+``Engine.push(sample)`` feeds the streaming pipeline (``monitor.window``, the training code path),
+runs the model on every ``stride``-th new state and the alert rule (``monitor.decision``) on its
+output. Whenever no state can be judged (no model fits the stream, disarmed, on the ground, a stale
+or missing stream, the window still filling) the engine makes an *invalid* update once per grid
+period of vehicle time, so the monitor reads UNKNOWN, never healthy.
+
+In replay the engine may batch model calls (``batch`` > 1): evaluations queue in order and run
+through the model in one call; the decisions are the same as one by one, since nothing the rule
+decides feeds back into the pipeline.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.calibrate import Calibration
+from monitor.decision import (
+    AlertRule,
+    DecisionConfig,
+    MonitorState,
+    RotorState,
+    Transition,
+    most_damaged_rotor,
+)
+from monitor.errors import FdiError, FrameError
+from monitor.frames import Frame, frame_from_heartbeat
+from monitor.infer import Model, find_model
+from monitor.logdata import Sample
+from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources
+from monitor.window import StreamingPipeline
+
+log = logging.getLogger(__name__)
+
+PROJECT_MODELS = Path(__file__).resolve().parents[1] / "models"
+CHANNEL_DECIDE_S = 1.0  # live: armed with rotors turning this long before the channel kind is set
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One evaluated state (valid or not): what the outputs publish."""
+
+    t_s: float
+    severity: tuple[float, ...] | None  # (R,) fractions; None when UNKNOWN
+    interval: tuple[tuple[float, float], ...] | None  # (R, 2)
+    rotor_states: tuple[RotorState, ...]
+    monitor_state: MonitorState
+    transitions: tuple[Transition, ...]
+    monitor_changed: bool
+    reason: str  # "ok", or why the monitor is UNKNOWN
+    most_damaged: int  # 1-based, 0 for none
+    inference_s: float = 0.0
+
+    @property
+    def reported_states(self) -> list[str]:
+        """Per-rotor names as published: a rotor that would read HEALTHY reads UNKNOWN while the
+        monitor is UNKNOWN (missing data never reads healthy); SUSPECT / FAULT stay."""
+        unknown = self.monitor_state is MonitorState.UNKNOWN
+        return [
+            "UNKNOWN" if unknown and s is RotorState.HEALTHY else s.name for s in self.rotor_states
+        ]
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "t_s": round(self.t_s, 4),
+            "severity": None if self.severity is None else [round(s, 5) for s in self.severity],
+            "interval": None
+            if self.interval is None
+            else [[round(lo, 5), round(hi, 5)] for lo, hi in self.interval],
+            "rotor_states": self.reported_states,
+            "monitor_state": self.monitor_state.name,
+            "reason": self.reason,
+        }
+
+
+ModelPicker = Callable[[Frame, RotorChannel], Model]
+
+
+def model_picker(model_path: str, models_dir: str, calibration: Calibration | None) -> ModelPicker:
+    """``--model`` when given, else the shipped model that fits (frame, rotor channel)."""
+
+    def pick(frame: Frame, channel: RotorChannel) -> Model:
+        if model_path:
+            path = Path(model_path)
+        else:
+            path = find_model(
+                Path(models_dir) if models_dir else PROJECT_MODELS, frame.name, channel
+            )
+        model = Model.load(path)
+        if calibration is not None:
+            model.set_calibration(calibration)
+        return model
+
+    return pick
+
+
+@dataclass
+class _Pending:
+    t_s: float
+    window: npt.NDArray[np.float32] | None  # (T, F)
+    reason: str
+
+
+@dataclass
+class EngineStats:
+    states: int = 0
+    evaluations: int = 0
+    valid: int = 0
+    unknown: int = 0
+    inference_s: list[float] = field(default_factory=list)
+
+
+class Engine:
+    """Samples -> pipeline -> model -> alert rule. ``on_eval`` receives every Evaluation."""
+
+    def __init__(
+        self,
+        decision: DecisionConfig,
+        picker: ModelPicker,
+        on_eval: Callable[[Evaluation], None],
+        *,
+        stride: int = 1,
+        batch: int = 1,
+        rotor_count: int = 6,
+        stale_s: float = 1.0,
+        live_detect: bool = True,
+    ) -> None:
+        self.decision_cfg = decision
+        self.picker = picker
+        self.on_eval = on_eval
+        self.stride = stride
+        self.batch = max(1, batch)
+        self.stale_s = stale_s
+        self.live_detect = live_detect
+        self.rule = AlertRule(decision, rotor_count)
+        self.rotor_count = rotor_count
+        self.model: Model | None = None
+        self.pipe: StreamingPipeline | None = None
+        self.domain_error = ""  # set when no model fits the stream: UNKNOWN for good
+        self.frame: Frame | None = None
+        self.channel: RotorChannel | None = None
+        self._period_s = 0.1
+        self._since_eval = 0
+        self._last_eval_t = -math.inf
+        self._now = -math.inf
+        self._pending: list[_Pending] = []
+        self._held_severity: tuple[float, ...] | None = None
+        self.stats = EngineStats()
+        # live channel detection
+        self._backlog: deque[Sample] = deque(maxlen=4000)
+        self._spin_since: float | None = None
+        self._esc_last: dict[str, tuple[float, float]] = {}
+        self._armed = False
+
+    # -- set-up --------------------------------------------------------------------------
+    def configure(
+        self,
+        frame: Frame,
+        channel: RotorChannel,
+        make_pipe: Callable[[PipelineConfig], StreamingPipeline] | None = None,
+    ) -> None:
+        """Fix frame and rotor channel kind, pick the model, build the pipeline at its rate and
+        window (``make_pipe``; live: motors 1..N on outputs 1..N)."""
+        self.frame, self.channel = frame, channel
+
+        def live_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
+            sources, _ = rotor_sources(frame, channel, {})
+            return StreamingPipeline(frame, channel, pcfg, sources=sources)
+
+        build = make_pipe or live_pipe
+        try:
+            model = self.picker(frame, channel)
+            pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
+            model.check_compatible(frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+        except FdiError as exc:
+            self.domain_error = f"out of domain: {exc}"
+            log.error("%s; the monitor stays UNKNOWN", self.domain_error)
+            self.model = None
+            self.pipe = build(PipelineConfig())
+            self._period_s = 1.0 / self.pipe.cfg.rate_hz
+            self._drain_backlog()
+            return
+        if model.meta.rotor_count != self.rotor_count:
+            self.rotor_count = model.meta.rotor_count
+            self.rule = AlertRule(self.decision_cfg, self.rotor_count)
+        self.model, self.pipe, self.domain_error = model, pipe, ""
+        self._period_s = 1.0 / pipe.cfg.rate_hz
+        log.info(
+            "model %s %s (%s, %s) at %g Hz, window %d",
+            model.meta.name,
+            model.meta.version,
+            model.meta.frame,
+            model.meta.rotor_channel,
+            model.meta.rate_hz,
+            model.meta.window,
+        )
+        self._drain_backlog()
+
+    def _drain_backlog(self) -> None:
+        backlog, self._backlog = list(self._backlog), deque(maxlen=1)
+        for s in backlog:
+            self._feed(s)
+
+    def reconfigure(self, decision: DecisionConfig, stride: int, stale_s: float) -> None:
+        self.decision_cfg, self.stride, self.stale_s = decision, stride, stale_s
+        self.rule.reconfigure(decision)
+
+    @property
+    def window_fill(self) -> float:
+        if self.pipe is None:
+            return 0.0
+        return min(1.0, self.pipe.states_available / self.pipe.cfg.window)
+
+    # -- input ---------------------------------------------------------------------------
+    def push(self, sample: Sample) -> None:
+        if self.pipe is not None:
+            self._feed(sample)
+            return
+        if self.live_detect and not self.domain_error:
+            self._detect(sample)
+            if self.pipe is not None:
+                self._feed(sample)
+                return
+            self._backlog.append(sample)
+        why = self.domain_error or "waiting for the vehicle type and rotor data"
+        self._tick(sample.t_s, why)
+
+    def set_out_of_domain(self, reason: str) -> None:
+        """No model can judge this stream (e.g. an unsupported frame): UNKNOWN throughout."""
+        self.domain_error = f"out of domain: {reason}"
+        log.error("%s; the monitor stays UNKNOWN", self.domain_error)
+
+    def _feed(self, sample: Sample) -> None:
+        assert self.pipe is not None
+        new = self.pipe.push(sample)
+        t = sample.t_s
+        if new:
+            self.stats.states += new
+            self._since_eval += new
+            if self._since_eval >= self.stride:
+                self._since_eval = 0
+                t_end = self.pipe.last_state_t_s
+                t_state = t if t_end is None else t_end
+                if self.domain_error:
+                    self._queue(t_state, None, self.domain_error)
+                    return
+                win = self.pipe.window()
+                stale = self.pipe.stale_streams(t_state)
+                if stale:
+                    self._queue(t_state, None, "stale: " + ",".join(stale))
+                elif win is None:
+                    held = self.pipe.states_available
+                    self._queue(t_state, None, f"window filling {held}/{self.pipe.cfg.window}")
+                else:
+                    self._queue(t_state, win, "ok")
+                return
+        self._tick(t, None)
+
+    def _tick(self, t: float, reason: str | None) -> None:
+        """No state for a while in vehicle time: an invalid update every grid period."""
+        self._now = max(self._now, t)
+        if t - self._last_eval_t < max(self._period_s, self.stale_s):
+            return
+        if reason is None:
+            if self.domain_error:
+                reason = self.domain_error
+            else:
+                assert self.pipe is not None
+                stale = self.pipe.stale_streams(t)
+                why = self.pipe.reason
+                reason = ("stale: " + ",".join(stale)) if stale else f"no state ({why})"
+        self._queue(t, None, reason)
+
+    def tick_wall(self, reason: str) -> None:
+        """The link is down (wall clock): UNKNOWN now, at the last vehicle time."""
+        t = self._now if math.isfinite(self._now) else 0.0
+        self._queue(t, None, reason, force=True)
+
+    def _detect(self, s: Sample) -> None:
+        """Live: frame from the heartbeat; rotor channel once armed with rotors turning."""
+        if s.stream == "vehicle" and self.frame is None:
+            try:
+                self.frame = frame_from_heartbeat(int(s.values["mav_type"]))
+                log.info("vehicle frame %s (from HEARTBEAT type)", self.frame.name)
+            except FrameError as exc:
+                self.domain_error = f"out of domain: {exc}"
+                log.error("%s; the monitor stays UNKNOWN", self.domain_error)
+                self.frame = None
+        elif s.stream == "armed":
+            self._armed = s.values.get("armed", 0.0) > 0.5
+            if not self._armed:
+                self._spin_since = None
+        elif s.stream.startswith("esc"):
+            self._esc_last[s.stream] = (s.t_s, s.values.get("rpm", 0.0))
+        elif s.stream == "motors" and self.frame is not None and self._armed:
+            n = self.frame.rotor_count
+            outs = [s.values.get(f"c{k}", 0.0) for k in range(1, n + 1)]
+            if sum(outs) / n > PipelineConfig().spin_pwm_us:
+                self._spin_since = s.t_s if self._spin_since is None else self._spin_since
+            else:
+                self._spin_since = None
+            if self._spin_since is not None and s.t_s - self._spin_since >= CHANNEL_DECIDE_S:
+                rpm_ok = all(
+                    (e := self._esc_last.get(f"esc{k}")) is not None
+                    and s.t_s - e[0] < 1.0
+                    and e[1] > 0
+                    for k in range(1, n + 1)
+                )
+                channel: RotorChannel = "rpm" if rpm_ok else "pwm"
+                if not rpm_ok:
+                    log.warning("no ESC RPM: using motor outputs")
+                self.configure(self.frame, channel)
+
+    # -- evaluation ----------------------------------------------------------------------
+    def _queue(self, t: float, win: npt.NDArray[np.float32] | None, reason: str,
+               force: bool = False) -> None:  # fmt: skip
+        if not force and t <= self._last_eval_t:
+            return
+        self._last_eval_t = max(self._last_eval_t, t)
+        self._now = max(self._now, t)
+        self._pending.append(_Pending(t, win, reason))
+        n_win = sum(p.window is not None for p in self._pending)
+        if n_win >= self.batch or (win is None and n_win == 0) or self.batch == 1:
+            self.flush()
+
+    def flush(self) -> None:
+        pending, self._pending = self._pending, []
+        if not pending:
+            return
+        wins = [p.window for p in pending if p.window is not None]
+        sev = lo = hi = None
+        per_eval_s = 0.0
+        if wins and self.model is not None:
+            x = np.stack(wins)  # (B, T, F)
+            t0 = time.perf_counter()
+            pred = self.model.predict(x)
+            per_eval_s = (time.perf_counter() - t0) / len(wins)
+            sev, lo, hi = pred.severity, pred.lo, pred.hi
+        j = 0
+        for p in pending:
+            self.stats.evaluations += 1
+            if p.window is not None and sev is not None and lo is not None and hi is not None:
+                s = tuple(float(v) for v in sev[j])
+                iv = tuple((float(a), float(b)) for a, b in zip(lo[j], hi[j], strict=True))
+                j += 1
+                d = self.rule.update(p.t_s, np.asarray(s), True)
+                self.stats.valid += 1
+                self.stats.inference_s.append(per_eval_s)
+                self._held_severity = s
+                ev = Evaluation(p.t_s, s, iv, d.rotor_states, d.monitor_state, d.transitions,
+                                d.monitor_changed, p.reason,
+                                most_damaged_rotor(s, d.rotor_states), per_eval_s)  # fmt: skip
+            else:
+                d = self.rule.update(p.t_s, None, False)
+                self.stats.unknown += 1
+                held = self._held_severity
+                md = most_damaged_rotor(held, d.rotor_states) if held is not None else 0
+                ev = Evaluation(p.t_s, None, None, d.rotor_states, d.monitor_state, (),
+                                d.monitor_changed, p.reason, md)  # fmt: skip
+            self.on_eval(ev)

@@ -1,0 +1,203 @@
+"""Replay of a recorded ``.bin`` / ``.tlog`` through the same engine as the live daemon.
+
+``--speed max`` runs as fast as the model allows (model calls batched), ``--speed X`` paces the log
+at X times real time on the event loop. Output: one JSON line per evaluated state (``--output``),
+then a human summary (``Summary.text()``) with the peak severity per rotor and the alerts.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from monitor.decision import Transition
+from monitor.engine import Engine, Evaluation
+from monitor.errors import FdiError, LogFormatError
+from monitor.logdata import Sample
+from monitor.timeline import PipelineConfig, armed_at_start, choose_rotor_channel, detect_frame
+from monitor.window import StreamingPipeline
+
+log = logging.getLogger(__name__)
+
+REPLAY_SUFFIXES = (".bin", ".tlog", ".log")
+YIELD_EVERY = 2000  # samples between yields to the event loop at --speed max
+REPLAY_BATCH = 256
+
+
+def is_replay_source(url: str) -> bool:
+    p = Path(url)
+    return p.suffix.lower() in REPLAY_SUFFIXES or (p.is_file() and ":" not in url)
+
+
+@dataclass
+class Summary:
+    """What a replay found, for the human summary and for tests."""
+
+    source: str
+    rotor_count: int
+    model: str = ""
+    duration_s: float = 0.0
+    evaluations: int = 0
+    valid: int = 0
+    peak: list[tuple[float, float]] = field(default_factory=list)  # per rotor (severity, t_s)
+    transitions: list[Transition] = field(default_factory=list)
+    reasons: Counter[str] = field(default_factory=Counter)
+    domain_error: str = ""
+    wall_s: float = 0.0
+
+    def add(self, ev: Evaluation) -> None:
+        self.evaluations += 1
+        self.duration_s = max(self.duration_s, ev.t_s)
+        self.transitions.extend(ev.transitions)
+        if ev.severity is None:
+            self.reasons[ev.reason] += 1
+            return
+        self.valid += 1
+        if len(self.peak) != len(ev.severity):
+            self.peak = [(-1.0, 0.0)] * len(ev.severity)
+        for r, s in enumerate(ev.severity):
+            if s > self.peak[r][0]:
+                self.peak[r] = (s, ev.t_s)
+
+    @property
+    def alerts(self) -> list[Transition]:
+        return [t for t in self.transitions if t.is_alert]
+
+    def text(self) -> str:
+        lines = [f"replay of {self.source}: {self.duration_s:.1f} s of log time"]
+        if self.wall_s > 0:
+            lines[0] += f" in {self.wall_s:.2f} s ({self.duration_s / self.wall_s:.0f}x real time)"
+        lines.append(f"model: {self.model or 'none'}")
+        share = 100.0 * (self.evaluations - self.valid) / max(self.evaluations, 1)
+        lines.append(
+            f"evaluated states: {self.valid} valid, {self.evaluations - self.valid} UNKNOWN "
+            f"({share:.0f} %)"
+        )
+        if self.domain_error:
+            lines.append(f"monitor UNKNOWN throughout: {self.domain_error}")
+        elif self.reasons:
+            top = ", ".join(f"{why} ({n})" for why, n in self.reasons.most_common(3))
+            lines.append(f"UNKNOWN because: {top}")
+        if self.peak:
+            lines.append("peak severity per rotor:")
+            for r, (s, t) in enumerate(self.peak):
+                lines.append(f"  rotor {r + 1}: {100.0 * s:5.1f} % at t = {t:.1f} s")
+        alerts = self.alerts
+        if alerts:
+            lines.append(f"alerts ({len(alerts)}):")
+            for a in alerts:
+                lines.append(
+                    f"  t = {a.t_s:7.1f} s  rotor {a.rotor}  {a.new.level:8s} "
+                    f"damage {100.0 * a.severity:.1f} %"
+                )
+        else:
+            lines.append("alerts: none")
+        return "\n".join(lines)
+
+
+def _bin_source(path: Path, engine: Engine) -> Iterator[Sample]:
+    from monitor.dataflash import DataFlashLog
+    from monitor.decode import decode_log, iter_samples
+
+    df = DataFlashLog(path)
+    logdata = decode_log(df)
+    _configure(engine, logdata)
+    return iter_samples(df)
+
+
+def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
+    from monitor.readers import iter_log_samples, load_log
+
+    _configure(engine, load_log(path))
+    return iter(iter_log_samples(path))
+
+
+def _configure(engine: Engine, logdata: object) -> None:
+    from monitor.logdata import LogData
+
+    assert isinstance(logdata, LogData)
+    try:
+        frame = detect_frame(logdata.params, logdata.messages)
+        channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig())
+        armed0, _ = armed_at_start(logdata)
+    except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain
+        engine.set_out_of_domain(str(exc))
+        return
+    for note in notes:
+        log.info("%s", note)
+
+    def make_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
+        return StreamingPipeline(frame, channel, pcfg, sources=sources, armed_at_start=armed0)
+
+    engine.configure(frame, channel, make_pipe)
+
+
+def open_replay(path: str | Path, engine: Engine) -> Iterator[Sample]:
+    """Configure ``engine`` from the log's parameters and return its samples in log order."""
+    p = Path(path)
+    if not p.is_file():
+        raise LogFormatError(f"{p}: no such log file")
+    if p.suffix.lower() == ".tlog":
+        return _other_source(p, engine)
+    with p.open("rb") as f:
+        head = f.read(3)
+    if head[:2] == b"\xa3\x95":
+        return _bin_source(p, engine)
+    return _other_source(p, engine)
+
+
+async def run_replay(
+    path: str | Path,
+    engine: Engine,
+    summary: Summary,
+    speed: float | None,
+    stop: asyncio.Event,
+) -> Summary:
+    """Replay ``path`` through ``engine``; its ``on_eval`` should come from :func:`emitter`."""
+    t_wall0 = time.perf_counter()
+    samples = open_replay(path, engine)
+    summary.model = (
+        f"{engine.model.meta.name} {engine.model.meta.version} ({engine.model.path.name})"
+        if engine.model is not None
+        else ""
+    )
+    t_log0: float | None = None
+    n = 0
+    for s in samples:
+        if stop.is_set():
+            log.info("replay stopped at t = %.1f s", s.t_s)
+            break
+        if speed is not None:
+            if t_log0 is None:
+                t_log0 = s.t_s
+            ahead = (s.t_s - t_log0) / speed - (time.perf_counter() - t_wall0)
+            if ahead > 0.002:
+                await asyncio.sleep(ahead)
+        engine.push(s)
+        n += 1
+        if n % YIELD_EVERY == 0:
+            await asyncio.sleep(0)
+    engine.flush()
+    summary.domain_error = engine.domain_error
+    summary.wall_s = time.perf_counter() - t_wall0
+    return summary
+
+
+def emitter(
+    summary: Summary, jsonl: IO[str] | None, extra: Callable[[Evaluation], None] | None = None
+) -> Callable[[Evaluation], None]:
+    def emit(ev: Evaluation) -> None:
+        summary.add(ev)
+        if jsonl is not None:
+            jsonl.write(json.dumps(ev.to_json(), separators=(",", ":")) + "\n")
+        if extra is not None:
+            extra(ev)
+
+    return emit

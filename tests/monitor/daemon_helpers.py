@@ -1,0 +1,241 @@
+"""Test peers for the daemon: a small MAVLink vehicle over real UDP, and process helpers.
+
+``FakeVehicle`` is a hexacopter hovering in place that streams what ArduPilot streams (HEARTBEAT,
+ATTITUDE, LOCAL_POSITION_NED, ESC_TELEMETRY_1_TO_4/5_TO_8, SERVO_OUTPUT_RAW, SYS_STATUS) with
+vehicle timestamps at ``speed`` times real time, and records what it receives. A rotor's RPM
+rises by ``fault_rpm_ratio`` from ``fault_onset_s``: with ``training.fixtures.make_test_model``'s
+tiny model that reads as a damaged rotor. ``blackout`` (vehicle-time interval) drops everything in
+both directions, like a radio link loss.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = ROOT / ".venv" / "bin"
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Received:
+    named: list[tuple[float, str, float]] = field(default_factory=list)  # (vehicle t, name, value)
+    texts: list[tuple[float, int, str]] = field(default_factory=list)  # (vehicle t, severity, text)
+    heartbeats: list[tuple[float, int, int, int]] = field(
+        default_factory=list
+    )  # t, sys, comp, type
+    intervals: list[tuple[float, int, float]] = field(default_factory=list)  # t, msg id, us
+
+
+class FakeVehicle:
+    def __init__(
+        self,
+        target_port: int,
+        *,
+        speed: float = 5.0,
+        duration_s: float = 40.0,
+        fault_rotor: int = 0,
+        fault_rpm_ratio: float = 0.03,
+        fault_onset_s: float = 20.0,
+        blackout: tuple[float, float] | None = None,
+        system_id: int = 1,
+        rate_hz: float = 10.0,
+        boot_offset_s: float = 12.3,
+    ) -> None:
+        self.target = ("127.0.0.1", target_port)
+        self.speed, self.duration_s = speed, duration_s
+        self.fault_rotor, self.fault_ratio, self.fault_onset_s = (
+            fault_rotor,
+            fault_rpm_ratio,
+            fault_onset_s,
+        )
+        self.blackout = blackout
+        self.rate_hz = rate_hz
+        self.boot_offset_s = boot_offset_s
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.mav = mav2.MAVLink(None, system_id, 1)
+        self.mav.robust_parsing = True
+        self.rx = mav2.MAVLink(None, 255, 0)
+        self.rx.robust_parsing = True
+        self.got = Received()
+        self.t_s = 0.0
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="fake-vehicle", daemon=True)
+        self.send_times: dict[int, float] = {}  # state index -> perf_counter when sent (bench)
+
+    def start(self) -> FakeVehicle:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self.sock.close()
+
+    def join(self, timeout: float) -> None:
+        self._thread.join(timeout)
+
+    @property
+    def done(self) -> bool:
+        return not self._thread.is_alive()
+
+    def _dark(self, t: float) -> bool:
+        return self.blackout is not None and self.blackout[0] <= t < self.blackout[1]
+
+    def _send(self, msg: mav2.MAVLink_message, t: float) -> None:
+        if self._dark(t):
+            return
+        self.sock.sendto(msg.pack(self.mav), self.target)
+        self.sent += 1
+
+    def rpm(self, t: float) -> list[float]:
+        base = [5000.0 + 7.0 * math.sin(0.7 * t + k) for k in range(6)]
+        if self.fault_rotor and t >= self.fault_onset_s:
+            base[self.fault_rotor - 1] *= 1.0 + self.fault_ratio
+        return base
+
+    def _messages(self, k: int, t: float) -> list[mav2.MAVLink_message]:
+        boot_ms = int((t + self.boot_offset_s) * 1000)
+        roll = 0.01 * math.sin(0.5 * t)
+        pitch = 0.01 * math.cos(0.4 * t)
+        yaw = 0.3 + 0.001 * t
+        rpm = self.rpm(t)
+        pwm = [int(1550 + (r - 5000.0) * 0.1) for r in rpm]
+        out = [
+            mav2.MAVLink_attitude_message(boot_ms, roll, pitch, yaw, 0.001, -0.002, 0.0005),
+            mav2.MAVLink_local_position_ned_message(
+                boot_ms, 0.02 * math.sin(0.3 * t), 0.01 * math.cos(0.2 * t), -5.0, 0.0, 0.0, 0.0
+            ),
+            mav2.MAVLink_esc_telemetry_1_to_4_message(
+                [20] * 4, [1600] * 4, [500] * 4, [0] * 4, [int(r) for r in rpm[:4]], [k % 65535] * 4
+            ),
+            mav2.MAVLink_esc_telemetry_5_to_8_message(
+                [20] * 4,
+                [1600] * 4,
+                [500] * 4,
+                [0] * 4,
+                [int(r) for r in rpm[4:]] + [0, 0],
+                [k % 65535] * 4,
+            ),
+            mav2.MAVLink_servo_output_raw_message(
+                (boot_ms * 1000) % 2**32, 0, *pwm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
+            ),
+        ]
+        if k % int(self.rate_hz) == 0:
+            out.insert(
+                0,
+                mav2.MAVLink_heartbeat_message(
+                    mav2.MAV_TYPE_HEXAROTOR,
+                    mav2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    mav2.MAV_MODE_FLAG_SAFETY_ARMED | mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    5,
+                    mav2.MAV_STATE_ACTIVE,
+                    3,
+                ),
+            )
+            out.append(
+                mav2.MAVLink_sys_status_message(0, 0, 0, 500, 16000, 1200, 80, 0, 0, 0, 0, 0, 0)
+            )
+        return out
+
+    def _receive(self, t: float) -> None:
+        while True:
+            try:
+                data = self.sock.recv(4096)
+            except (BlockingIOError, OSError):
+                return
+            if self._dark(t):
+                continue
+            for m in self.rx.parse_buffer(data) or []:
+                kind = m.get_type()
+                if kind == "NAMED_VALUE_FLOAT":
+                    name = m.name if isinstance(m.name, str) else m.name.decode()
+                    self.got.named.append((t, name.rstrip("\x00"), float(m.value)))
+                elif kind == "STATUSTEXT":
+                    text = m.text if isinstance(m.text, str) else m.text.decode()
+                    self.got.texts.append((t, int(m.severity), text.rstrip("\x00")))
+                elif kind == "HEARTBEAT":
+                    self.got.heartbeats.append(
+                        (t, m.get_srcSystem(), m.get_srcComponent(), int(m.type))
+                    )
+                elif kind == "COMMAND_LONG" and m.command == mav2.MAV_CMD_SET_MESSAGE_INTERVAL:
+                    self.got.intervals.append((t, int(m.param1), float(m.param2)))
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        wall0 = time.perf_counter()
+        k = 0
+        while not self._stop.is_set():
+            t = k * period + 0.003
+            if t > self.duration_s:
+                break
+            wait = wall0 + t / self.speed - time.perf_counter()
+            while wait > 0 and not self._stop.is_set():
+                self._receive(t)
+                time.sleep(min(wait, 0.005))
+                wait = wall0 + t / self.speed - time.perf_counter()
+            self.t_s = t
+            for m in self._messages(k, t):
+                self._send(m, t)
+            self.send_times[k] = time.perf_counter()
+            self._receive(t)
+            k += 1
+        end = time.perf_counter() + 0.5
+        while time.perf_counter() < end:
+            self._receive(self.t_s)
+            time.sleep(0.01)
+
+
+def start_monitor(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("FDI_")}
+    full_env.update(env or {})
+    return subprocess.Popen(
+        [str(BIN / "fdi-monitor"), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=full_env,
+        cwd=ROOT,
+    )
+
+
+def stop_process(p: subprocess.Popen[str], timeout: float = 5.0) -> tuple[int, str, str, float]:
+    """SIGTERM, then wait; returns (rc, stdout, stderr, seconds to exit)."""
+    t0 = time.monotonic()
+    if p.poll() is None:
+        p.send_signal(signal.SIGTERM)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate()
+    return p.returncode, out, err, time.monotonic() - t0
+
+
+def python() -> str:
+    return sys.executable
