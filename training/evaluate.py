@@ -176,7 +176,10 @@ def evaluate(
     decision = decision or DecisionConfig()
     labels = list_flights(d)
     flights, split_kind, held_out = select_flights(model, d, labels)
-    cfg = pipeline_cfg(meta.rate_hz, meta.window, 1, meta.rotor_channel)
+    # As the daemon: ESC RPM where the log has it (an RPM model refuses a log without); a motor
+    # output model reads motor outputs even where RPM exists.
+    channel = "pwm" if meta.rotor_channel == "pwm" else "auto"
+    cfg = pipeline_cfg(meta.rate_hz, meta.window, 1, channel)
     s = Scores()
     false_alarms, healthy_s, healthy_flights_alerting = 0, 0.0, []
     delays: list[float] = []

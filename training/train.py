@@ -243,16 +243,15 @@ def fit(
         start_epoch = int(resume["epoch"])
     steps_per_epoch = max(1, math.ceil(len(train_idx) / cfg.batch))
     total_steps = steps_per_epoch * cfg.epochs
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt,
-        lambda s: (
-            0.5 * (1 + math.cos(math.pi * min(s, total_steps) / total_steps))
-            if cfg.lr_schedule == "cosine"
-            else 1.0
-        ),
-    )
-    for _ in range(start_epoch * steps_per_epoch):
-        sched.step()
+    first_step = start_epoch * steps_per_epoch
+
+    def lr_factor(step: int) -> float:
+        if cfg.lr_schedule != "cosine":
+            return 1.0
+        s = min(step + first_step, total_steps)
+        return 0.5 * (1 + math.cos(math.pi * s / total_steps))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     rng = np.random.default_rng(cfg.seed + start_epoch)
     t0 = time.monotonic()
     l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
@@ -277,7 +276,7 @@ def fit(
             loss.backward()
             opt.step()
             sched.step()
-            tot += float(mse) * b.numel()
+            tot += mse.item() * b.numel()
             n += b.numel()
         mva, _ = predict_torch(model, zva)
         val_mse = float(np.mean((mva - yva) ** 2)) if yva.size else float("nan")
@@ -323,7 +322,7 @@ def fit(
 def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:
     """The healthy rotor shares of the training airframe(s): ``monitor.calibrate`` on the last
     ``stride`` states of every healthy training window (so each state counts once)."""
-    from monitor.calibrate import fit_calibration
+    from monitor.calibrate import SteadyLimits, fit_calibration
 
     healthy = idx[(ds.y[idx].max(axis=1) == 0) & ~ds.transition[idx]]
     tail = max(1, int(ds.meta["stride"]))
@@ -334,7 +333,8 @@ def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:
         flights.append((states, ds.flights[int(k)]["name"]))
     try:
         cal = fit_calibration(flights, ds.feature_names, str(ds.meta["frame"]),
-                              str(ds.meta["rotor_channel"]))  # fmt: skip
+                              str(ds.meta["rotor_channel"]),
+                              limits=SteadyLimits(min_states=20))  # fmt: skip
     except FdiError as exc:
         log.warning("no training baseline: %s", exc)
         return []

@@ -1,0 +1,76 @@
+"""training.dataset: windows from tiny real logs through the monitor pipeline, labels, splits."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from monitor.errors import FdiError
+from training.dataset import build_dataset, list_flights, make_split, open_dataset
+
+
+def test_build_from_logs_labels_and_cache(flights_dir: Path) -> None:
+    ds = build_dataset(flights_dir, stride=5, rebuild=True)
+    assert ds.meta["frame"] == "hexa-x" and ds.meta["rotor_channel"] == "rpm"
+    assert ds.x.shape[1:] == (100, 18) and ds.x.dtype == np.float32
+    assert isinstance(ds.x, np.memmap)
+    assert len(ds.flights) == 12 and ds.y.shape == (len(ds), 6)
+    bal = ds.meta["class_balance"]
+    assert bal["windows"] == len(ds) == bal["healthy"] + sum(bal["faulty_by_rotor"])
+    assert bal["transition"] == int(ds.transition.sum()) > 0
+    labels = {lab.name: lab for lab in list_flights(flights_dir)}
+    span = 99 / 10.0
+    for k, f in enumerate(ds.flights):
+        lab, m = labels[f["name"]], ds.flight == k
+        t, y, tr = ds.t_end_s[m], ds.y[m], ds.transition[m]
+        if lab.healthy:
+            assert np.all(y == 0) and not tr.any()
+            continue
+        fault = lab.faults[0]
+        onset, r = fault["onset_s"], fault["rotor"] - 1
+        np.testing.assert_allclose(y[t >= onset, r], fault["severity"], rtol=1e-6)
+        assert np.all(y[t < onset] == 0)
+        if onset > 0:
+            np.testing.assert_array_equal(tr, (t - span < onset) & (onset <= t))
+        else:
+            assert not tr.any()
+    # The rotor channel carries the damage: a damaged rotor spins faster than the others.
+    faulty = (ds.y.max(axis=1) > 0.05) & ~ds.transition
+    rot = np.asarray(ds.x[faulty][:, :, 12:]).mean(axis=1)
+    assert np.all(np.argmax(rot, axis=1) == np.argmax(ds.y[faulty], axis=1))
+    again = build_dataset(flights_dir, stride=5)
+    assert again.path == ds.path and len(again) == len(ds)
+    np.testing.assert_array_equal(open_dataset(ds.path).y, ds.y)
+
+
+def test_pwm_channel_dataset(flights_dir: Path) -> None:
+    ds = build_dataset(flights_dir, stride=20, rotor_channel="pwm")
+    assert ds.meta["rotor_channel"] == "pwm"
+    rot = np.asarray(ds.x[:, :, 12:])
+    assert 1300 < rot.mean() < 1700
+
+
+@pytest.mark.parametrize("kind", ["flight", "random"])
+def test_splits(flights_dir: Path, kind: str) -> None:
+    ds = build_dataset(flights_dir, stride=5)
+    sp = make_split(ds, kind, seed=3, val_frac=0.2, test_frac=0.25)
+    all_idx = np.concatenate([sp.train, sp.val, sp.test])
+    assert np.array_equal(np.sort(all_idx), np.arange(len(ds)))
+    fl = {name: set(ds.flight[getattr(sp, name)]) for name in ("train", "val", "test")}
+    if kind == "flight":
+        assert not (fl["train"] & fl["test"]) and not (fl["train"] & fl["val"])
+        assert len(fl["test"]) == 3 and len(sp.test_flights) == 3
+    else:
+        assert fl["train"] & fl["test"]  # overlapping flights: why it flatters
+    again = make_split(ds, kind, seed=3, val_frac=0.2, test_frac=0.25)
+    np.testing.assert_array_equal(again.test, sp.test)
+
+
+def test_bad_folders(tmp_path: Path) -> None:
+    with pytest.raises(FdiError, match="not found"):
+        build_dataset(tmp_path / "nope")
+    (tmp_path / "a.json").write_text("{broken")
+    with pytest.raises(FdiError, match="no labelled logs"):
+        build_dataset(tmp_path)

@@ -1,0 +1,141 @@
+"""Training end to end on tiny real logs: overfit one batch, fit + resume, export parity with
+onnxruntime, evaluate's metrics and its refusal of a model that does not fit the data."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from monitor.errors import ModelError
+from monitor.infer import Model
+from training.evaluate import METRIC_KEYS, evaluate
+from training.export import export_run, to_onnx
+from training.fixtures import make_test_model
+from training.model import build_model, count_parameters, flops, model_args
+from training.train import TrainConfig, fit, load_run
+
+ROTORS = list(range(12, 18))
+
+
+def test_compact_overfits_one_batch() -> None:
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    x = torch.from_numpy(rng.normal(size=(32, 100, 18)).astype(np.float32))
+    y = torch.from_numpy(rng.uniform(0, 2, size=(32, 6)).astype(np.float32))
+    model = build_model("compact", model_args("compact", 100, 18, 6, ROTORS))
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    first = None
+    for _ in range(200):
+        mean, _ = model(x)
+        loss = torch.mean((mean - y) ** 2)
+        first = loss.item() if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert loss.item() < first / 20
+
+
+def test_paper_network_matches_paper_size() -> None:
+    model = build_model("paper", model_args("paper", 100, 18, 6, ROTORS))
+    assert 7.0e6 < count_parameters(model) < 7.4e6  # PAPER.md: about 7.2 M parameters
+    assert 5.5e7 < flops(model, 100, 18) < 6.0e7  # and about 57 M multiply-adds
+    compact = build_model("compact", model_args("compact", 100, 18, 6, ROTORS))
+    assert flops(compact, 100, 18) * 50 < flops(model, 100, 18)
+
+
+@pytest.mark.parametrize("arch", ["compact", "paper"])
+def test_export_parity_onnxruntime(arch: str) -> None:
+    import onnxruntime as ort
+
+    torch.manual_seed(1)
+    model = build_model(arch, model_args(arch, 100, 18, 6, ROTORS)).eval()
+    proto = to_onnx(model, 100, 18)
+    sess = ort.InferenceSession(proto.SerializeToString(), providers=["CPUExecutionProvider"])
+    x = np.random.default_rng(2).normal(size=(100, 100, 18)).astype(np.float32)
+    with torch.no_grad():
+        mean, log_var = model(torch.from_numpy(x))
+    got_mean, got_lv = sess.run(["mean", "log_var"], {"x": x})
+    np.testing.assert_allclose(got_mean, mean.numpy(), atol=1e-5, rtol=0)
+    np.testing.assert_allclose(got_lv, log_var.numpy(), atol=1e-5, rtol=0)
+
+
+def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    cfg = TrainConfig(model="compact", epochs=2, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, run_dir, cfg, progress=False)
+    first = json.loads((run_dir / "history.json").read_text())
+    assert [h["epoch"] for h in first] == [1, 2]
+    assert (run_dir / "loss.png").stat().st_size > 1000 and (run_dir / "baseline.json").is_file()
+    cfg3 = TrainConfig(model="compact", epochs=3, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    run = fit(flights_dir, run_dir, cfg3, progress=False)  # resumes at epoch 2
+    hist = json.loads((run_dir / "history.json").read_text())
+    assert [h["epoch"] for h in hist] == [1, 2, 3] and hist[:2] == first
+    assert run.interval_gain > 0 and len(run.baseline_share) == 6
+
+    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-rpm.onnx")
+    model = Model.load(onnx_path)
+    meta = model.meta
+    assert (meta.frame, meta.rotor_channel, meta.rate_hz, meta.window) == ("hexa-x", "rpm", 10, 100)
+    assert meta.arch == "compact" and meta.data_manifest_hash and len(meta.norm_offset) == 18
+    # one window, one score: monitor.infer on raw windows == torch on normalised windows
+    ds_x = np.random.default_rng(0).normal(5200, 50, (100, 100, 18)).astype(np.float32)
+    z = (ds_x - np.asarray(meta.norm_offset, np.float32)) / np.asarray(meta.norm_scale, np.float32)
+    with torch.no_grad():
+        mean, _ = load_run(run_dir).model(torch.from_numpy(z))
+    expect = np.clip(mean.numpy() * meta.output_scale, 0, 1)
+    np.testing.assert_allclose(model.predict(ds_x).severity, expect, atol=1e-5)
+
+    report = tmp_path / "report"
+    m = evaluate(onnx_path, flights_dir, report, baseline=run_dir / "baseline.json", threads=1)
+    assert tuple(json.loads((report / "metrics.json").read_text())) == METRIC_KEYS
+    assert m["split"] == "flight" and m["n_flights"] == 3  # only the held-out flights
+    assert len(m["per_rotor_acc_1pt"]) == 6 and len(m["isolation_confusion"]) == 7
+    for png in (
+        "damage_error",
+        "confusion",
+        "pred_vs_true",
+        "error_by_severity",
+        "detection_delay",
+    ):
+        assert (report / f"{png}.png").stat().st_size > 1000
+    assert "ridge baseline" in (report / "report.md").read_text()
+
+
+def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) -> None:
+    quad = make_test_model(tmp_path / "quad.onnx", frame="quad-x", rotor_count=4)
+    with pytest.raises(ModelError, match="frame is 'hexa-x', the model is for 'quad-x'"):
+        evaluate(quad, flights_dir, tmp_path / "r1", plots=False)
+    # the CLI turns it into one line and exit code 2
+    proc = subprocess.run(
+        [sys.executable, "-m", "training", "evaluate", "--model", str(quad), "--data",
+         str(flights_dir), "--out", str(tmp_path / "r2"), "--no-plots"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].startswith("fdi-train: error: model")
+
+
+def test_rpm_model_refuses_log_without_rpm(tmp_path: Path) -> None:
+    from conftest import fake_trace  # noqa: I001  (tests/training/conftest.py)
+    from sitl.dflog import write_log
+    from sitl.labels import label_path, make_label, write_label
+
+    data = tmp_path / "pwm_only"
+    data.mkdir()
+    tr = fake_trace(5)
+    tr.esc_rpm[:] = 0.0
+    write_log(tr, data / "f.bin")
+    write_label(label_path(data / "f.bin"), make_label(frame="hexa-x", faults=[], seed=5,
+                mission="hover", wind="calm", airframe={"id": "0"}))  # fmt: skip
+    rpm_model = make_test_model(tmp_path / "rpm.onnx")
+    with pytest.raises(ModelError, match="rotor channel is 'pwm', the model needs 'rpm'"):
+        evaluate(rpm_model, data, tmp_path / "r", plots=False)
+    pwm_model = make_test_model(tmp_path / "pwm.onnx", rotor_channel="pwm")
+    m = evaluate(pwm_model, data, tmp_path / "r3", plots=False)
+    assert m["n_flights"] == 1 and m["healthy_false_alarm_per_hour"] == 0.0
