@@ -74,3 +74,37 @@ def test_bad_folders(tmp_path: Path) -> None:
     (tmp_path / "a.json").write_text("{broken")
     with pytest.raises(FdiError, match="no labelled logs"):
         build_dataset(tmp_path)
+
+
+def test_calibrate_cli_round_trip(tmp_path: Path) -> None:
+    """``fdi-monitor calibrate`` on two healthy logs of an airframe with a motor spread learns
+    that spread; applied, it equalises the rotors of a third flight of the same airframe."""
+    import subprocess
+    import sys
+
+    from conftest import write_flight
+
+    from monitor.calibrate import Calibration
+    from monitor.window import log_windows
+    from training.dataset import pipeline_cfg
+
+    spread = (1.02, 0.99, 1.0, 0.985, 1.01, 0.995)
+    logs = [write_flight(tmp_path, f"h{i}", 40 + i, spread=spread, airframe="7") for i in range(3)]
+    out = tmp_path / "airframe.yaml"
+    proc = subprocess.run(
+        [sys.executable, "-m", "monitor", "calibrate", str(logs[0]), str(logs[1]), "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    cal = Calibration.load(out)
+    assert cal.n_flights == 2 and cal.rotor_channel == "rpm" and cal.frame == "hexa-x"
+    expect = np.asarray(spread) / np.exp(np.mean(np.log(spread)))
+    np.testing.assert_allclose(cal.share, expect, atol=2e-3)
+    _, w = log_windows(logs[2], pipeline_cfg(10.0, 100, 50))
+    fixed = cal.apply(w.x, list(range(12, 18)))
+    before = np.log(w.x[..., 12:]).mean(axis=(0, 1))
+    after = np.log(fixed[..., 12:]).mean(axis=(0, 1))
+    assert np.ptp(after) < 0.004 < np.ptp(before)
+    bad = subprocess.run([sys.executable, "-m", "monitor", "calibrate", str(tmp_path / "x.bin"),
+                          "--out", str(out)], capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert bad.returncode == 2 and "error" in bad.stderr.splitlines()[-1]
