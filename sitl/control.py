@@ -1,0 +1,320 @@
+"""ArduCopter's control structure with its default gains, batched over flights.
+
+- Position (AC_PosControl, run at 100 Hz here): horizontal position P -> velocity target (+ the
+  mission's feed-forward), velocity PID -> acceleration, acceleration -> lean angles
+  (``accel_to_lean_angles``), limited by ANGLE_MAX. Vertical: position P -> climb rate, velocity P
+  -> vertical acceleration, acceleration PID around the hover throttle (gains in ArduPilot's cm
+  units, output / 1000), angle boost, hover-throttle learning (MOT_HOVER_LEARN = 2).
+- Attitude (AC_AttitudeControl_Multi, 400 Hz): input shaping with ATC_INPUT_TC, yaw slew limit,
+  quaternion attitude error, angle P -> body-rate targets plus feed-forward.
+- Rates (AC_PID, 400 Hz): target filter FLTT, error filter FLTE, derivative filter FLTD, I with IMAX.
+- Mixer (AP_MotorsMatrix::output_armed_stabilizing): voltage compensation, yaw headroom, roll/pitch
+  priority with rpy scaling, throttle adjustment, then thrust linearisation
+  (AP_Motors_Thrust_Linearization: MOT_THST_EXPO, battery voltage scaling, MOT_SPIN_MIN/MAX).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.airframe import GRAVITY_MPS2
+from sitl.physics import quat_from_euler
+
+
+@dataclass(frozen=True)
+class Gains:
+    """ArduCopter 4.x defaults (parameter names in the comments)."""
+
+    pos_xy_p: float = 1.0  # PSC_POSXY_P
+    vel_xy_p: float = 2.0  # PSC_VELXY_P
+    vel_xy_i: float = 1.0  # PSC_VELXY_I
+    vel_xy_d: float = 0.5  # PSC_VELXY_D
+    vel_xy_imax: float = 10.0  # PSC_VELXY_IMAX 1000 cm/s^2
+    vel_xy_filt_hz: float = 5.0  # PSC_VELXY_FLTE / FLTD
+    pos_z_p: float = 1.0  # PSC_POSZ_P
+    vel_z_p: float = 5.0  # PSC_VELZ_P
+    acc_z_p: float = 0.5  # PSC_ACCZ_P (per cm/s^2, output / 1000)
+    acc_z_i: float = 1.0  # PSC_ACCZ_I
+    acc_z_imax: float = 800.0  # PSC_ACCZ_IMAX
+    acc_z_filt_hz: float = 20.0  # PSC_ACCZ_FLTE
+    angle_max_rad: float = math.radians(30.0)  # ANGLE_MAX 3000
+    ang_p: tuple[float, float, float] = (4.5, 4.5, 4.5)  # ATC_ANG_RLL_P, _PIT_P, _YAW_P
+    input_tc_s: float = 0.15  # ATC_INPUT_TC
+    slew_yaw_radps: float = math.radians(60.0)  # ATC_SLEW_YAW 6000
+    rate_p: tuple[float, float, float] = (0.135, 0.135, 0.18)  # ATC_RAT_RLL_P, _PIT_P, _YAW_P
+    rate_i: tuple[float, float, float] = (0.135, 0.135, 0.018)
+    rate_d: tuple[float, float, float] = (0.0036, 0.0036, 0.0)
+    rate_imax: float = 0.5
+    rate_fltt_hz: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    rate_flte_hz: tuple[float, float, float] = (0.0, 0.0, 2.5)
+    rate_fltd_hz: tuple[float, float, float] = (20.0, 20.0, 0.0)
+    gyro_filter_hz: float = 20.0  # INS_GYRO_FILTER
+    thr_mix: float = 0.5  # ATC_THR_MIX_MAX
+    hover_learn_tc_s: float = 2.0
+    # motors
+    thst_expo: float = 0.65  # MOT_THST_EXPO
+    spin_arm: float = 0.10  # MOT_SPIN_ARM
+    spin_min: float = 0.15  # MOT_SPIN_MIN
+    spin_max: float = 0.95  # MOT_SPIN_MAX
+    yaw_headroom: float = 200.0  # MOT_YAW_HEADROOM
+    pwm_min: float = 1000.0  # MOT_PWM_MIN
+    pwm_max: float = 2000.0  # MOT_PWM_MAX
+    batt_volt_filt_hz: float = 0.5
+
+    def params(self) -> dict[str, float]:
+        """The PARM values a log of this vehicle carries."""
+        return {
+            "PSC_POSXY_P": self.pos_xy_p,
+            "PSC_VELXY_P": self.vel_xy_p,
+            "PSC_VELXY_I": self.vel_xy_i,
+            "PSC_VELXY_D": self.vel_xy_d,
+            "PSC_POSZ_P": self.pos_z_p,
+            "PSC_VELZ_P": self.vel_z_p,
+            "PSC_ACCZ_P": self.acc_z_p,
+            "PSC_ACCZ_I": self.acc_z_i,
+            "PSC_ACCZ_IMAX": self.acc_z_imax,
+            "ANGLE_MAX": round(math.degrees(self.angle_max_rad) * 100),
+            "ATC_ANG_RLL_P": self.ang_p[0],
+            "ATC_ANG_PIT_P": self.ang_p[1],
+            "ATC_ANG_YAW_P": self.ang_p[2],
+            "ATC_INPUT_TC": self.input_tc_s,
+            "ATC_RAT_RLL_P": self.rate_p[0],
+            "ATC_RAT_RLL_I": self.rate_i[0],
+            "ATC_RAT_RLL_D": self.rate_d[0],
+            "ATC_RAT_PIT_P": self.rate_p[1],
+            "ATC_RAT_PIT_I": self.rate_i[1],
+            "ATC_RAT_PIT_D": self.rate_d[1],
+            "ATC_RAT_YAW_P": self.rate_p[2],
+            "ATC_RAT_YAW_I": self.rate_i[2],
+            "ATC_RAT_YAW_D": self.rate_d[2],
+            "INS_GYRO_FILTER": self.gyro_filter_hz,
+            "MOT_THST_EXPO": self.thst_expo,
+            "MOT_SPIN_ARM": self.spin_arm,
+            "MOT_SPIN_MIN": self.spin_min,
+            "MOT_SPIN_MAX": self.spin_max,
+            "MOT_YAW_HEADROOM": self.yaw_headroom,
+            "MOT_PWM_MIN": self.pwm_min,
+            "MOT_PWM_MAX": self.pwm_max,
+            "MOT_HOVER_LEARN": 2.0,
+        }
+
+
+def _lpf_alpha(hz: float, dt: float) -> float:
+    """First-order low-pass coefficient as in ArduPilot's LowPassFilter (0 Hz: no filtering)."""
+    if hz <= 0:
+        return 1.0
+    rc = 1.0 / (2 * math.pi * hz)
+    return dt / (dt + rc)
+
+
+def _wrap_pi(a: np.ndarray) -> np.ndarray:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def lift_max(v_norm: np.ndarray, expo: float) -> np.ndarray:
+    return v_norm * (1 - expo) + expo * v_norm * v_norm
+
+
+def thrust_to_ratio(thrust: np.ndarray, lmax: np.ndarray, expo: float) -> np.ndarray:
+    """apply_thrust_curve_and_volt_scaling before the battery scale: thrust (0..1) -> throttle ratio."""
+    return ((expo - 1.0) + np.sqrt((1.0 - expo) ** 2 + 4.0 * expo * lmax * thrust)) / (2.0 * expo)
+
+
+class Mixer:
+    """AP_MotorsMatrix for one frame, batched: (R, F) outputs."""
+
+    def __init__(self, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray, g: Gains):
+        self.rf, self.pf, self.yf = roll[:, None], pitch[:, None], yaw[:, None]  # (R, 1)
+        self.g = g
+
+    def mix(
+        self,
+        roll_in: np.ndarray,
+        pitch_in: np.ndarray,
+        yaw_in: np.ndarray,
+        throttle_in: np.ndarray,
+        throttle_avg_max: np.ndarray,
+        v_norm_filt: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (thrust (R, F) in 0..1 as the mixer computes it, actuator (R, F) in 0..1)."""
+        g = self.g
+        lmax = lift_max(v_norm_filt, g.thst_expo)
+        comp = 1.0 / lmax
+        roll_t, pitch_t, yaw_t = roll_in * comp, pitch_in * comp, yaw_in * comp
+        thr = np.clip(throttle_in * comp, 0.0, 1.0)
+        avg_max = np.clip(throttle_avg_max * comp, thr, 1.0)
+        best_rpy = np.minimum(0.5, avg_max)
+        rp = roll_t * self.rf + pitch_t * self.pf  # (R, F)
+        # yaw headroom
+        room = np.where(yaw_t * self.yf > 0, 1.0 - (best_rpy + rp), best_rpy + rp)
+        yaw_allowed = (np.maximum(room, 0.0) / np.abs(self.yf)).min(axis=0)
+        yaw_allowed = np.maximum(yaw_allowed, g.yaw_headroom * 0.001)
+        yaw_t = np.clip(yaw_t, -yaw_allowed, yaw_allowed)
+        rpy = rp + yaw_t * self.yf
+        lo, hi = rpy.min(axis=0), rpy.max(axis=0)
+        scale = np.where(hi - lo > 1.0, 1.0 / np.maximum(hi - lo, 1e-9), 1.0)
+        scale = np.where(avg_max + lo < 0, np.minimum(scale, -avg_max / np.minimum(lo, -1e-9)), scale)
+        lo, hi = lo * scale, hi * scale
+        best = -lo
+        adj = thr - best
+        adj = np.where(scale < 1.0, 0.0, np.clip(adj, 0.0, 1.0 - (best + hi)))
+        thrust = (best + adj) + scale * rpy
+        ratio = thrust_to_ratio(np.clip(thrust, 0.0, 1.0), lmax, g.thst_expo) / v_norm_filt
+        ratio = np.clip(ratio, 0.0, 1.0)
+        actuator = g.spin_min + (g.spin_max - g.spin_min) * ratio
+        return thrust, actuator
+
+
+class Controller:
+    """Position, attitude and rate controllers and the mixer for F flights."""
+
+    def __init__(self, f: int, mixer: Mixer, g: Gains, hover_thr: np.ndarray, yaw0: np.ndarray):
+        self.g, self.mixer, self.f = g, mixer, f
+        z3 = np.zeros((3, f))
+        self.vel_i = z3[:2].copy()
+        self.vel_err_f = z3[:2].copy()
+        self.vel_derr_f = z3[:2].copy()
+        self.acc_z_i = np.zeros(f)
+        self.acc_z_meas = np.zeros(f)
+        self.hover_thr = hover_thr.copy()
+        self.throttle_in = np.zeros(f)
+        self.cmd_euler = z3.copy()  # lean angles and yaw from the position controller
+        self.shaped = z3.copy()  # shaped attitude target
+        self.shaped[2] = yaw0
+        self.cmd_euler[2] = yaw0
+        self.rate_target = z3.copy()
+        self.rate_tgt_f = z3.copy()
+        self.rate_err_f = z3.copy()
+        self.rate_derr_f = z3.copy()
+        self.rate_err_prev = z3.copy()
+        self.rate_i = z3.copy()
+        self.gyro_f = z3.copy()
+        self.out = np.zeros((4, f))  # roll, pitch, yaw, throttle mixer inputs
+        self.v_filt = np.ones(f)
+        self.thrust = np.zeros((mixer.rf.shape[0], f))
+        self.actuator = np.zeros((mixer.rf.shape[0], f))
+
+    # ------------------------------------------------------------------ position (100 Hz)
+    def position(
+        self,
+        ref_pos: np.ndarray,
+        ref_vel: np.ndarray,
+        ref_acc: np.ndarray,
+        ref_yaw: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        accel_ned: np.ndarray,
+        euler: np.ndarray,
+        flying: np.ndarray,
+        integrate: np.ndarray,
+        dt: float,
+    ) -> None:
+        g = self.g
+        vt = ref_vel[:2] + g.pos_xy_p * (ref_pos[:2] - pos[:2])
+        err = vt - vel[:2]
+        a = _lpf_alpha(g.vel_xy_filt_hz, dt)
+        derr = (err - self.vel_err_f) / dt
+        self.vel_err_f += a * (err - self.vel_err_f)
+        self.vel_derr_f += a * (derr - self.vel_derr_f)
+        self.vel_i = np.where(integrate, np.clip(self.vel_i + g.vel_xy_i * err * dt, -g.vel_xy_imax, g.vel_xy_imax), 0.0)
+        acc = ref_acc[:2] + g.vel_xy_p * self.vel_err_f + self.vel_i + g.vel_xy_d * self.vel_derr_f
+        amax = GRAVITY_MPS2 * math.tan(g.angle_max_rad)
+        norm = np.sqrt(acc[0] ** 2 + acc[1] ** 2)
+        acc = acc * np.minimum(1.0, amax / np.maximum(norm, 1e-9))
+        cy, sy = np.cos(euler[2]), np.sin(euler[2])
+        fwd = acc[0] * cy + acc[1] * sy
+        right = -acc[0] * sy + acc[1] * cy
+        pitch = -np.arctan(fwd / GRAVITY_MPS2)
+        roll = np.arctan(right * np.cos(pitch) / GRAVITY_MPS2)
+        self.cmd_euler[0] = np.where(flying, roll, 0.0)
+        self.cmd_euler[1] = np.where(flying, pitch, 0.0)
+        self.cmd_euler[2] = ref_yaw
+        # vertical (NED down); ArduPilot's accel loop works in cm/s^2 upwards
+        vz_t = np.clip(ref_vel[2] + g.pos_z_p * (ref_pos[2] - pos[2]), -3.0, 2.0)
+        az_t = ref_acc[2] + g.vel_z_p * (vz_t - vel[2])
+        a = _lpf_alpha(g.acc_z_filt_hz, dt)
+        self.acc_z_meas += a * (-accel_ned[2] - self.acc_z_meas)
+        err_cm = 100.0 * (-az_t - self.acc_z_meas)
+        self.acc_z_i = np.where(
+            integrate, np.clip(self.acc_z_i + g.acc_z_i * err_cm * dt, -g.acc_z_imax, g.acc_z_imax), 0.0
+        )
+        thr = self.hover_thr + 0.001 * (g.acc_z_p * err_cm + self.acc_z_i)
+        cos_tilt = np.cos(euler[0]) * np.cos(euler[1])
+        thr = np.clip(thr, 0.0, 1.0) / np.clip(cos_tilt, 0.5, 1.0)
+        self.throttle_in = np.where(flying, np.clip(thr, 0.0, 1.0), 0.0)
+        # MOT_HOVER_LEARN: follow the throttle while level and not climbing
+        steady = integrate & (np.abs(vel[2]) < 0.5) & (cos_tilt > 0.97)
+        k = dt / (dt + g.hover_learn_tc_s)
+        learned = np.clip(self.hover_thr + k * (self.throttle_in * cos_tilt - self.hover_thr), 0.125, 0.6875)
+        self.hover_thr = np.where(steady, learned, self.hover_thr)
+
+    # ------------------------------------------------------------------ attitude + rate (400 Hz)
+    def attitude_rate(
+        self, q: np.ndarray, gyro: np.ndarray, flying: np.ndarray, integrate: np.ndarray, dt: float
+    ) -> None:
+        g = self.g
+        a = _lpf_alpha(g.gyro_filter_hz, dt)
+        self.gyro_f += a * (gyro - self.gyro_f)
+        k = dt / g.input_tc_s
+        prev = self.shaped.copy()
+        self.shaped[:2] += k * (self.cmd_euler[:2] - self.shaped[:2])
+        dyaw = np.clip(_wrap_pi(self.cmd_euler[2] - self.shaped[2]) / g.input_tc_s, -g.slew_yaw_radps, g.slew_yaw_radps)
+        self.shaped[2] = _wrap_pi(self.shaped[2] + dyaw * dt)
+        ff = (self.shaped - prev) / dt
+        ff[2] = dyaw
+        qt = quat_from_euler(self.shaped[0], self.shaped[1], self.shaped[2])
+        # error rotation q_err = conj(q) * q_target, as a rotation vector (small-angle form)
+        w, x, y, z = q
+        tw, tx, ty, tz = qt
+        ew = w * tw + x * tx + y * ty + z * tz
+        ex = w * tx - x * tw - y * tz + z * ty
+        ey = w * ty + x * tz - y * tw - z * tx
+        ez = w * tz - x * ty + y * tx - z * tw
+        sgn = np.where(ew < 0, -2.0, 2.0)
+        p_ang = np.array(g.ang_p)[:, None]
+        self.rate_target = p_ang * (sgn * np.stack([ex, ey, ez])) + ff
+        # rate PIDs
+        at = np.array([_lpf_alpha(h, dt) for h in g.rate_fltt_hz])[:, None]
+        ae = np.array([_lpf_alpha(h, dt) for h in g.rate_flte_hz])[:, None]
+        ad = np.array([_lpf_alpha(h, dt) for h in g.rate_fltd_hz])[:, None]
+        self.rate_tgt_f += at * (self.rate_target - self.rate_tgt_f)
+        err = self.rate_tgt_f - self.gyro_f
+        prev_err = self.rate_err_f.copy()
+        self.rate_err_f += ae * (err - self.rate_err_f)
+        self.rate_derr_f += ad * ((self.rate_err_f - prev_err) / dt - self.rate_derr_f)
+        ki = np.array(g.rate_i)[:, None]
+        self.rate_i = np.where(integrate, np.clip(self.rate_i + ki * self.rate_err_f * dt, -g.rate_imax, g.rate_imax), 0.0)
+        kp, kd = np.array(g.rate_p)[:, None], np.array(g.rate_d)[:, None]
+        out = np.clip(kp * self.rate_err_f + self.rate_i + kd * self.rate_derr_f, -1.0, 1.0)
+        self.out[:3] = np.where(flying, out, 0.0)
+        self.out[3] = self.throttle_in
+
+    def motors(self, v_batt_norm: np.ndarray, armed: np.ndarray, flying: np.ndarray, dt: float) -> np.ndarray:
+        """Mixer and output stage; returns actuator (R, F) in 0..1 (0 disarmed, spin_arm idle)."""
+        g = self.g
+        self.v_filt += _lpf_alpha(g.batt_volt_filt_hz, dt) * (v_batt_norm - self.v_filt)
+        thr = self.out[3]
+        avg_max = np.maximum(thr, thr * (1 - g.thr_mix) + self.hover_thr * g.thr_mix)
+        thrust, act = self.mixer.mix(self.out[0], self.out[1], self.out[2], thr, avg_max, np.clip(self.v_filt, 0.5, 1.0))
+        act = np.where(flying, act, np.where(armed, g.spin_arm, 0.0))
+        self.thrust, self.actuator = thrust, act
+        return act
+
+
+def actuator_to_speed(
+    act: np.ndarray, v_norm: np.ndarray, omega_max: np.ndarray, speed_f: np.ndarray, g: Gains
+) -> np.ndarray:
+    """The ESC and motor at steady state: actuator (R, F) to rotor speed (rad/s).
+
+    Above MOT_SPIN_MIN thrust follows ArduPilot's curve (1-e) r + e r^2 of the drive ratio r
+    (actuator above spin_min, scaled by the battery voltage over MOT_BAT_VOLT_MAX); below it the
+    motor idles at a speed proportional to the output.
+    """
+    r = np.clip((act - g.spin_min) / (g.spin_max - g.spin_min), 0.0, 1.0) * v_norm
+    frac = (1 - g.thst_expo) * r + g.thst_expo * r * r
+    om = omega_max * np.sqrt(frac)
+    idle = omega_max * 0.25 * np.clip(act / g.spin_min, 0.0, 1.0) * v_norm
+    return np.maximum(om, idle) * speed_f

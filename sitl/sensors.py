@@ -1,0 +1,104 @@
+"""Sensors and the estimator, batched: IMU with noise, bias and vibration; VIBE; ESC RPM telemetry;
+battery monitor; EKF-like outputs of two cores (truth plus correlated errors).
+
+Noise is drawn by the simulator from each flight's own generator and passed in as standard normal
+arrays, so one flight's values do not depend on the rest of the batch.
+- IMU (sampled at the physics rate): white noise with a noise density (sigma = density sqrt(rate)),
+  a constant bias per flight, and broadband motor vibration whose level grows with rotor speed
+  squared; the imbalance forces of the physics add the rotor-synchronous part.
+- VIBE: ArduPilot's calc_vibration_and_clipping: accel minus its 5 Hz low-pass, squared, 2 Hz
+  low-pass, square root, per axis.
+- EKF core errors: first-order Gauss-Markov processes, discretised exactly at the trace rate.
+- ESC RPM: true speed with 0.3 % noise, quantised to 100 eRPM / pole pairs (DShot/BLHeli style).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+GYRO_NOISE_DENSITY = 2.5e-4  # rad/s/sqrt(Hz)
+ACCEL_NOISE_DENSITY = 2.0e-3  # m/s^2/sqrt(Hz)
+VIBRATION_MPS2 = 1.2  # broadband vibration sigma at hover rotor speed
+GYRO_BIAS_RADPS = 0.002
+ACCEL_BIAS_MPS2 = 0.05
+POLE_PAIRS = 7
+ESC_RPM_NOISE = 0.003
+EKF_CORES = 2
+# Gauss-Markov sigma and time constant of each EKF error: pos N/E, pos D, vel, roll/pitch, yaw, gyro bias
+EKF_ERRORS = {
+    "pos_ne": (0.10, 30.0),
+    "pos_d": (0.15, 20.0),
+    "vel": (0.03, 3.0),
+    "tilt": (0.003, 10.0),
+    "yaw": (0.01, 30.0),
+    "gbias": (0.0005, 60.0),
+}
+# trace-rate noise dimensions per flight: 3 turbulence + per core (3 pos + 3 vel + 3 att + 3 gbias)
+# + R esc + 2 battery
+TRACE_NOISE_BASE = 3 + EKF_CORES * 12 + 2
+PHYS_NOISE = 6
+
+
+class Imu:
+    def __init__(self, f: int, physics_hz: float, noise_scale: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray, omega_hover: np.ndarray):
+        rt = math.sqrt(physics_hz)
+        self.sg = GYRO_NOISE_DENSITY * rt * noise_scale
+        self.sa = ACCEL_NOISE_DENSITY * rt * noise_scale
+        self.svib = VIBRATION_MPS2 * noise_scale / omega_hover**2
+        self.gyro_bias, self.accel_bias = gyro_bias, accel_bias  # (3, F)
+        self.gyro = np.zeros((3, f))
+        self.accel = np.zeros((3, f))
+        self.acc_floor = np.zeros((3, f))
+        self.vibe_sq = np.zeros((3, f))
+        dt = 1.0 / physics_hz
+        self.a_floor = dt / (dt + 1 / (2 * math.pi * 5.0))
+        self.a_vibe = dt / (dt + 1 / (2 * math.pi * 2.0))
+
+    def sample(self, w: np.ndarray, sf: np.ndarray, mean_om2: np.ndarray, noise: np.ndarray) -> None:
+        """noise (6, F): gyro then accel standard normals."""
+        self.gyro = w + self.gyro_bias + self.sg * noise[:3]
+        self.accel = sf + self.accel_bias + (self.sa + self.svib * mean_om2) * noise[3:]
+        self.acc_floor += self.a_floor * (self.accel - self.acc_floor)
+        d = self.accel - self.acc_floor
+        self.vibe_sq += self.a_vibe * (d * d - self.vibe_sq)
+
+    @property
+    def vibe(self) -> np.ndarray:
+        return np.sqrt(self.vibe_sq)
+
+
+class Ekf:
+    """Errors of each core: pos (C, 3, F), vel, euler, gyro-bias estimate error."""
+
+    def __init__(self, f: int, noise_scale: np.ndarray, trace_hz: float, init: np.ndarray):
+        dt = 1.0 / trace_hz
+        sig = np.array(
+            [EKF_ERRORS[k][0] for k in ("pos_ne", "pos_ne", "pos_d")]
+            + [EKF_ERRORS["vel"][0]] * 3
+            + [EKF_ERRORS["tilt"][0]] * 2
+            + [EKF_ERRORS["yaw"][0]]
+            + [EKF_ERRORS["gbias"][0]] * 3
+        )
+        tau = np.array(
+            [EKF_ERRORS[k][1] for k in ("pos_ne", "pos_ne", "pos_d")]
+            + [EKF_ERRORS["vel"][1]] * 3
+            + [EKF_ERRORS["tilt"][1]] * 2
+            + [EKF_ERRORS["yaw"][1]]
+            + [EKF_ERRORS["gbias"][1]] * 3
+        )
+        self.sigma = sig[None, :, None] * noise_scale[None, None, :]  # (1, 12, F)
+        self.a = np.exp(-dt / tau)[None, :, None]
+        self.b = np.sqrt(1 - self.a**2)
+        self.err = self.sigma * init  # (C, 12, F), stationary start
+
+    def step(self, noise: np.ndarray) -> None:
+        """noise (C, 12, F)."""
+        self.err = self.a * self.err + self.sigma * self.b * noise
+
+
+def esc_rpm(rpm: np.ndarray, noise: np.ndarray, spinning: np.ndarray) -> np.ndarray:
+    q = 100.0 / POLE_PAIRS
+    meas = rpm * (1.0 + ESC_RPM_NOISE * noise)
+    return np.where(spinning, np.round(meas / q) * q, 0.0)

@@ -1,0 +1,486 @@
+"""The simulator's public API: ``FlightSpec``, ``simulate(specs) -> list[FlightTrace]`` and the
+stepping ``Simulator`` the live vehicle uses.
+
+Rates: physics at ``physics_hz`` (a multiple of 400), attitude/rate controllers and mixer at 400 Hz,
+position controllers, wind, battery and estimator at 100 Hz, trace rows at ``trace_hz``.
+Each flight draws everything random from its own seed (streams: vehicle variation, mission, wind,
+noise), so a flight's trace is the same whatever else is in the batch; the same specs give
+bit-identical output.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from monitor.errors import ConfigError
+from monitor.frames import frame_by_name
+from sitl.airframe import GRAVITY_MPS2, MOTOR_ANGLES_DEG, AirframeParams, reference_airframe
+from sitl.control import Controller, Gains, Mixer, actuator_to_speed, thrust_to_ratio
+from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
+from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
+from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
+from sitl.sensors import EKF_CORES, PHYS_NOISE, Ekf, Imu, esc_rpm
+from sitl.trace import FlightTrace
+from sitl.wind import WindField, check_level
+
+log = logging.getLogger(__name__)
+
+CONTROL_HZ = 400
+SLOW_HZ = 100
+NOISE_BLOCK_S = 1
+SLOW_NOISE = 3 + EKF_CORES * 12
+EV_ARMED, EV_DISARMED = 10, 11
+MODE_STABILIZE, MODE_AUTO, MODE_GUIDED, MODE_LAND = 0, 3, 4, 9
+LAND_DETECT_S = 1.0
+
+TRACE_FIELDS = (
+    "pos_ned_m", "vel_ned_mps", "euler_rad", "rates_body_radps",
+    "ekf_pos_ned_m", "ekf_vel_ned_mps", "ekf_euler_rad", "ekf_gyro_bias_radps",
+    "des_euler_rad", "des_rates_radps", "rates_meas_radps", "rate_out",
+    "gyro_radps", "accel_body_mps2", "vibe_mps2",
+    "rotor_rpm", "esc_rpm", "pwm_us", "battery_v", "battery_a", "battery_mah", "armed",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FlightSpec:
+    frame: str = "hexa-x"
+    duration_s: float = 30.0
+    mission: str = "hover"  # hover | paper | trajectory | random
+    faults: tuple[FaultSpec, ...] = ()
+    wind: str = "calm"  # calm | light | moderate | strong
+    seed: int = 0
+    airframe: AirframeParams | None = None  # None: the reference airframe for the frame
+    physics_hz: int = 400
+    trace_hz: int = 100
+    gains: Gains = field(default_factory=Gains)
+
+    def check(self) -> None:
+        if self.frame not in MOTOR_ANGLES_DEG:
+            raise ConfigError(f"frame: {self.frame!r}; choose {', '.join(MOTOR_ANGLES_DEG)}")
+        if not 0 < self.duration_s <= 7200:
+            raise ConfigError(f"duration_s: {self.duration_s} not in (0, 7200]")
+        if self.physics_hz % CONTROL_HZ or self.physics_hz <= 0:
+            raise ConfigError(f"physics_hz: {self.physics_hz} is not a multiple of {CONTROL_HZ}")
+        if self.trace_hz <= 0 or self.physics_hz % self.trace_hz or self.trace_hz * NOISE_BLOCK_S % 1:
+            raise ConfigError(f"trace_hz: {self.trace_hz} does not divide physics_hz {self.physics_hz}")
+        check_level(self.wind)
+        af = self.airframe_params()
+        n = frame_by_name(self.frame).rotor_count
+        if af.rotor_count != n or af.frame != self.frame:
+            raise ConfigError(f"airframe: {af.id} is a {af.frame}, the flight a {self.frame}")
+        for fs in self.faults:
+            fs.check(n)
+
+    def airframe_params(self) -> AirframeParams:
+        return self.airframe if self.airframe is not None else reference_airframe(self.frame)
+
+
+@dataclass
+class _Variation:
+    payload_scale: float
+    cg_shift_m: tuple[float, float, float]
+    rho_kgm3: float
+    soc0: float
+    battery_r_scale: float
+    noise_scale: float
+
+
+def _draw_variation(rng: np.random.Generator) -> _Variation:
+    cg = np.clip(rng.normal(0.0, 0.002, 3), -0.004, 0.004)
+    return _Variation(
+        payload_scale=float(rng.uniform(0.95, 1.05)),
+        cg_shift_m=(float(cg[0]), float(cg[1]), float(cg[2])),
+        rho_kgm3=float(rng.uniform(1.15, 1.25)),
+        soc0=float(rng.uniform(0.85, 1.0)),
+        battery_r_scale=float(rng.uniform(0.8, 1.3)),
+        noise_scale=float(rng.uniform(0.8, 1.2)),
+    )
+
+
+class Simulator:
+    """F flights stepped together. All specs must share frame, physics_hz and trace_hz."""
+
+    def __init__(self, specs: Sequence[FlightSpec], record: bool = False):
+        if not specs:
+            raise ConfigError("simulate: no flights given")
+        for s in specs:
+            s.check()
+        s0 = specs[0]
+        for s in specs:
+            if (s.frame, s.physics_hz, s.trace_hz, s.gains) != (s0.frame, s0.physics_hz, s0.trace_hz, s0.gains):
+                raise ConfigError("Simulator: all flights of one batch need the same frame, rates and gains")
+        self.specs = list(specs)
+        f = len(specs)
+        self.flights = f
+        self.frame = frame_by_name(s0.frame)
+        r = self.rotor_count = self.frame.rotor_count
+        self.physics_hz = s0.physics_hz
+        self.trace_hz = s0.trace_hz
+        self.dt = 1.0 / self.physics_hz
+        self.gains = g = s0.gains
+        self.step_count = 0
+        self._rngs = [[np.random.default_rng([s.seed, k, 0x51]) for k in range(4)] for s in specs]
+        self.variation = [_draw_variation(rr[0]) for rr in self._rngs]
+        airframes = [s.airframe_params() for s in specs]
+        self.airframes = airframes
+        va = self.variation
+        self.vehicle = v = Vehicle(
+            airframes,
+            payload_scale=np.array([x.payload_scale for x in va]),
+            cg_shift_m=np.array([x.cg_shift_m for x in va]).T,
+            rho=np.array([x.rho_kgm3 for x in va]),
+            battery_r_scale=np.array([x.battery_r_scale for x in va]),
+        )
+        plans = [build_plan(s.mission, s.duration_s, rr[1]) for s, rr in zip(specs, self._rngs, strict=True)]
+        self.mission = MissionTable(plans)
+        yaw0 = self.mission.heading
+        phase0 = np.stack([rr[0].uniform(0, 2 * math.pi, r) for rr in self._rngs], axis=-1)
+        gyro_bias = np.stack([rr[0].normal(0, 0.002, 3) for rr in self._rngs], axis=-1)
+        accel_bias = np.stack([rr[0].normal(0, 0.05, 3) for rr in self._rngs], axis=-1)
+        ekf_init = np.stack([rr[0].standard_normal((EKF_CORES, 12)) for rr in self._rngs], axis=-1)
+        self.state = State(v, yaw0, np.array([x.soc0 for x in va]), phase0)
+        self.wind = WindField([s.wind for s in specs], [rr[2] for rr in self._rngs], max(s.duration_s for s in specs))
+        hover_thrust = v.mass * GRAVITY_MPS2 / (v.kt * v.omega_max[None, :] ** 2).sum(axis=0)
+        self.omega_hover = np.sqrt(v.mass * GRAVITY_MPS2 / v.kt.sum(axis=0))
+        noise_scale = np.array([x.noise_scale for x in va])
+        self.imu = Imu(f, self.physics_hz, noise_scale, gyro_bias, accel_bias, self.omega_hover)
+        self.ekf = Ekf(f, noise_scale, SLOW_HZ, ekf_init)
+        m = self.frame.motors
+        self.mixer = Mixer(np.array([x.roll for x in m]), np.array([x.pitch for x in m]), np.array([x.yaw for x in m]), g)
+        self.ctrl = Controller(f, self.mixer, g, hover_thrust, yaw0)
+        self.alpha = 1.0 - np.exp(-self.dt / v.tau)
+        self.omega_ss = np.zeros((r, f))
+        # phases
+        self.armed = np.zeros(f, bool)
+        self.disarmed_for_good = np.zeros(f, bool)
+        self.grounded_s = np.zeros(f)
+        self._land_mode = np.zeros(f, bool)
+        self.events: list[list[tuple[float, int]]] = [[] for _ in specs]
+        self.modes: list[list[tuple[float, int]]] = [[(0.0, MODE_STABILIZE)] for _ in specs]
+        # faults, applied at their onsets
+        self._model = PhysicalFaults()
+        self._pending: list[tuple[float, int, FaultSpec]] = sorted(
+            ((fs.onset_s, i, fs) for i, s in enumerate(specs) for fs in s.faults), key=lambda x: (x[0], x[1])
+        )
+        self.faults: list[list[FaultSpec]] = [list(s.faults) for s in specs]
+        # noise blocks
+        self._phys_noise = np.zeros((0, PHYS_NOISE, f))
+        self._slow_noise = np.zeros((0, SLOW_NOISE, f))
+        self._trace_noise = np.zeros((0, r + 2, f))
+        self._block_start = -1
+        self.ekf_pos = np.zeros((EKF_CORES, 3, f))
+        self.ekf_vel = np.zeros((EKF_CORES, 3, f))
+        self.ekf_euler = np.zeros((EKF_CORES, 3, f))
+        self.ekf_gbias = np.zeros((EKF_CORES, 3, f))
+        self.esc = np.zeros((r, f))
+        self.batt_meas = np.zeros((2, f))
+        self.record = record
+        self._rows: dict[str, list[np.ndarray]] = {k: [] for k in TRACE_FIELDS}
+        self._slow_tick()  # estimator and controller outputs valid before the first step
+        self._trace_tick()
+
+    # ------------------------------------------------------------------ public
+    @property
+    def t_s(self) -> float:
+        return self.step_count * self.dt
+
+    def set_fault(self, flight: int, fault: FaultSpec) -> None:
+        """Inject a fault at run time (at ``fault.onset_s``, or now if that has passed)."""
+        fault.check(self.rotor_count)
+        onset = max(fault.onset_s, self.t_s)
+        fault = FaultSpec(fault.rotor, fault.kind, fault.severity, round(onset, 6), fault.blades)
+        self.faults[flight].append(fault)
+        self._pending.append((onset, flight, fault))
+        self._pending.sort(key=lambda x: (x[0], x[1]))
+        self._apply_faults()
+
+    def step(self, n: int = 1) -> None:
+        spc = self.physics_hz // CONTROL_HZ
+        sps = self.physics_hz // SLOW_HZ
+        spt = self.physics_hz // self.trace_hz
+        st, v, c, imu = self.state, self.vehicle, self.ctrl, self.imu
+        dt = self.dt
+        dtc = 1.0 / CONTROL_HZ
+        for _ in range(n):
+            k = self.step_count
+            noise = self._phys_noise[k - self._block_start * self.physics_hz * NOISE_BLOCK_S]
+            mean_om2 = (st.omega * st.omega).mean(axis=0)
+            imu.sample(st.w, st.specific_force_b, mean_om2, noise)
+            if k % spc == 0:
+                flying = self._flying
+                integ = flying & ~st.grounded
+                c.attitude_rate(st.q, imu.gyro, flying, integ, dtc)
+                act = c.motors(st.voltage_v / v.v_max, self.armed, flying, dtc)
+                self.omega_ss = actuator_to_speed(act, st.voltage_v / v.v_max, v.omega_max, v.speed_f, self.gains)
+            physics_step(st, v, self.omega_ss, self.wind.wind_ned, dt, self.alpha)
+            self.step_count = k = k + 1
+            if k % sps == 0:
+                self._slow_tick()
+            if k % spt == 0:
+                self._trace_tick()
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The current values of every FlightTrace field, flight first: (F, ...)."""
+        return {k: np.moveaxis(np.asarray(x), -1, 0) for k, x in self._row().items()}
+
+    def traces(self) -> list[FlightTrace]:
+        """The recorded flights (``record=True``), each cut at its own duration."""
+        if not self.record:
+            raise ConfigError("Simulator: traces() needs record=True")
+        bufs = {k: np.stack(rows) for k, rows in self._rows.items()}  # (n, ..., F)
+        out = []
+        for i, s in enumerate(self.specs):
+            n = min(int(round(s.duration_s * self.trace_hz)) + 1, bufs["armed"].shape[0])
+            d: dict[str, Any] = {}
+            for key, b in bufs.items():
+                a = b[:n, ..., i]
+                if key.startswith("ekf_"):
+                    a = np.moveaxis(a, 0, 1)  # (cores, n, 3)
+                d[key] = np.ascontiguousarray(a)
+            d["armed"] = d["armed"].astype(bool)
+            t_end = s.duration_s
+            out.append(
+                FlightTrace(
+                    frame=s.frame,
+                    rate_hz=float(self.trace_hz),
+                    t_s=np.arange(n) / self.trace_hz,
+                    events=[e for e in self.events[i] if e[0] <= t_end],
+                    modes=[m for m in self.modes[i] if m[0] <= t_end],
+                    params=self.params(i),
+                    label=self.label(i),
+                    **d,
+                )
+            )
+        return out
+
+    def params(self, i: int) -> dict[str, float]:
+        p: dict[str, float] = {"FRAME_CLASS": self.frame.frame_class, "FRAME_TYPE": self.frame.frame_type}
+        for n in range(1, self.rotor_count + 1):
+            p[f"SERVO{n}_FUNCTION"] = 32 + n
+        p.update(self.gains.params())
+        v = self.vehicle
+        p["MOT_THST_HOVER"] = round(float(self.ctrl.hover_thr[i]), 4)
+        p["MOT_BAT_VOLT_MAX"] = float(v.v_max[i])
+        p["MOT_BAT_VOLT_MIN"] = float(v.cells[i] * 3.3)
+        p["BATT_CAPACITY"] = float(v.capacity_ah[i] * 1000)
+        p["BATT_MONITOR"] = 4.0
+        p["SCHED_LOOP_RATE"] = float(CONTROL_HZ)
+        return p
+
+    def label(self, i: int) -> dict[str, Any]:
+        s = self.specs[i]
+        return {
+            "frame": s.frame,
+            "rotor_count": self.rotor_count,
+            "faults": [fs.label() for fs in sorted(self.faults[i], key=lambda x: (x.onset_s, x.rotor))],
+            "seed": s.seed,
+            "mission": s.mission,
+            "wind": s.wind,
+            "duration_s": s.duration_s,
+            "physics_hz": s.physics_hz,
+            "airframe": self.airframes[i].to_dict(),
+            "flight": {
+                **self.variation[i].__dict__,
+                "cg_shift_m": list(self.variation[i].cg_shift_m),
+                "wind_mean_ned_mps": [round(float(x), 4) for x in self.wind.mean_ned[:, i]],
+            },
+        }
+
+    # ------------------------------------------------------------------ internals
+    @property
+    def _flying(self) -> np.ndarray:
+        return self.armed & (self.t_s >= T_TAKEOFF_S)
+
+    def _refill_noise(self, block: int) -> None:
+        ph = self.physics_hz * NOISE_BLOCK_S
+        sl = SLOW_HZ * NOISE_BLOCK_S
+        tr = self.trace_hz * NOISE_BLOCK_S
+        nr = self.rotor_count + 2
+        p, s, t = [], [], []
+        for rr in self._rngs:
+            g = rr[3]
+            p.append(g.standard_normal((ph, PHYS_NOISE)))
+            s.append(g.standard_normal((sl, SLOW_NOISE)))
+            t.append(g.standard_normal((tr, nr)))
+        self._phys_noise = np.stack(p, axis=-1)
+        self._slow_noise = np.stack(s, axis=-1)
+        self._trace_noise = np.stack(t, axis=-1)
+        self._block_start = block
+
+    def _ensure_noise(self) -> None:
+        block = self.step_count // (self.physics_hz * NOISE_BLOCK_S)
+        if block != self._block_start:
+            self._refill_noise(block)
+
+    def _apply_faults(self) -> None:
+        t = self.t_s + 1e-9
+        changed = False
+        while self._pending and self._pending[0][0] <= t:
+            _, i, fs = self._pending.pop(0)
+            af = self.airframes[i]
+            rf = self._model.factors(fs, af.blades, af.blade_mass_kg, af.prop_d_m / 2)
+            j = fs.rotor - 1
+            v = self.vehicle
+            cur = RotorFactors(v.thrust_f[j, i], v.torque_f[j, i], v.speed_f[j, i], v.imb_kgm[j, i] - v.imb_base[j, i], v.aero_imb[j, i])
+            new = combine(cur, rf)
+            v.thrust_f[j, i], v.torque_f[j, i], v.speed_f[j, i] = new.thrust, new.torque, new.speed
+            v.imb_kgm[j, i] = v.imb_base[j, i] + new.imbalance_kgm
+            v.aero_imb[j, i] = new.aero_imbalance
+            changed = True
+        if changed:
+            log.debug("faults applied at t=%.3f", self.t_s)
+
+    def _update_phases(self) -> None:
+        t = self.t_s
+        st = self.state
+        arm_now = (t >= T_ARM_S) & ~self.armed & ~self.disarmed_for_good
+        if arm_now.any():
+            for i in np.flatnonzero(arm_now):
+                self.events[i].append((round(t, 6), EV_ARMED))
+                mode = MODE_GUIDED if self.specs[i].mission in ("hover", "paper") else MODE_AUTO
+                self.modes[i].append((round(t - 0.5, 6), mode))
+                self.modes[i].sort()
+            self.armed |= arm_now
+        landing = t >= self.mission.land_start_s
+        new_land = landing & self.armed & ~self._land_mode
+        for i in np.flatnonzero(new_land):
+            self.modes[i].append((round(t, 6), MODE_LAND))
+        self._land_mode |= new_land
+        on_ground = landing & st.grounded & self.armed
+        self.grounded_s = np.where(on_ground, self.grounded_s + 1.0 / SLOW_HZ, 0.0)
+        done = self.grounded_s >= LAND_DETECT_S
+        if done.any():
+            for i in np.flatnonzero(done):
+                self.events[i].append((round(t, 6), EV_DISARMED))
+            self.armed &= ~done
+            self.disarmed_for_good |= done
+            self.grounded_s[done] = 0.0
+
+    def _slow_tick(self) -> None:
+        """100 Hz: faults, phases, wind, battery, estimator, mission and position control."""
+        self._ensure_noise()
+        self._apply_faults()
+        self._update_phases()
+        k = self.step_count - self._block_start * self.physics_hz * NOISE_BLOCK_S
+        ks = k * SLOW_HZ // self.physics_hz
+        sn = self._slow_noise[ks]
+        t = self.t_s
+        dts = 1.0 / SLOW_HZ
+        self.wind.step(t, dts, sn[:3])
+        st, v = self.state, self.vehicle
+        battery_step(st, v, dts)
+        self.ekf.step(sn[3:].reshape(12, EKF_CORES, self.flights).transpose(1, 0, 2))
+        e = self.ekf.err  # (C, 12, F)
+        eul = euler_from_quat(st.q)
+        self.ekf_pos = st.pos[None] + e[:, 0:3]
+        self.ekf_vel = st.vel[None] + e[:, 3:6]
+        self.ekf_euler = eul[None] + e[:, 6:9]
+        self.ekf_euler[:, 2] = (self.ekf_euler[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        self.ekf_gbias = self.imu.gyro_bias[None] + e[:, 9:12]
+        ref_pos, ref_vel, ref_acc, ref_yaw = self.mission.reference(t)
+        flying = self._flying
+        accel_meas = st.accel_ned  # the EKF's earth-frame acceleration (bias-corrected)
+        self.ctrl.position(
+            ref_pos, ref_vel, ref_acc, ref_yaw, self.ekf_pos[0], self.ekf_vel[0], accel_meas,
+            self.ekf_euler[0], flying, flying & ~st.grounded, dts,
+        )  # fmt: skip
+
+    def _trace_tick(self) -> None:
+        k = self.step_count - self._block_start * self.physics_hz * NOISE_BLOCK_S
+        kt = k * self.trace_hz // self.physics_hz
+        tn = self._trace_noise[kt]
+        st = self.state
+        rpm = st.omega * (60.0 / (2 * math.pi))
+        self.esc = esc_rpm(rpm, tn[: self.rotor_count], st.omega > 1.0)
+        self.batt_meas = np.stack([st.voltage_v + 0.01 * tn[-2], st.current_a + 0.05 * tn[-1]])
+        if self.record:
+            for key, val in self._row().items():
+                self._rows[key].append(np.array(val, copy=True))
+
+    def _row(self) -> dict[str, np.ndarray]:
+        st, c, imu = self.state, self.ctrl, self.imu
+        g = self.gains
+        return {
+            "pos_ned_m": st.pos,
+            "vel_ned_mps": st.vel,
+            "euler_rad": euler_from_quat(st.q),
+            "rates_body_radps": st.w,
+            "ekf_pos_ned_m": self.ekf_pos,
+            "ekf_vel_ned_mps": self.ekf_vel,
+            "ekf_euler_rad": self.ekf_euler,
+            "ekf_gyro_bias_radps": self.ekf_gbias,
+            "des_euler_rad": c.shaped,
+            "des_rates_radps": c.rate_target,
+            "rates_meas_radps": c.gyro_f,
+            "rate_out": c.out,
+            "gyro_radps": imu.gyro,
+            "accel_body_mps2": imu.accel,
+            "vibe_mps2": imu.vibe,
+            "rotor_rpm": st.omega * (60.0 / (2 * math.pi)),
+            "esc_rpm": self.esc,
+            "pwm_us": g.pwm_min + (g.pwm_max - g.pwm_min) * c.actuator,
+            "battery_v": self.batt_meas[0],
+            "battery_a": self.batt_meas[1],
+            "battery_mah": st.used_mah,
+            "armed": self.armed.astype(np.float64),
+        }
+
+    # ------------------------------------------------------------------ analysis
+    def hover_trim(self, i: int) -> dict[str, np.ndarray]:
+        """The analytic hover solution of flight i with the faults now in effect: the mixer inputs
+        (throttle, roll, pitch, yaw) that balance weight and moments, per-rotor thrust (N), speed
+        (rpm) and motor output (PWM us) at the current filtered battery voltage."""
+        v, g = self.vehicle, self.gains
+        rf, pf, yf = (self.mixer.rf[:, 0], self.mixer.pf[:, 0], self.mixer.yf[:, 0])
+        s2 = v.speed_f[:, i] ** 2
+        om2 = v.omega_max[i] ** 2
+        gt = v.kt[:, i] * v.thrust_f[:, i] * s2 * om2  # thrust per unit mixer thrust
+        gq = v.kq[:, i] * v.torque_f[:, i] * s2 * om2
+        basis = np.stack([np.ones_like(rf), rf, pf, yf], axis=1)  # (R, 4)
+        a = np.stack(
+            [gt @ basis, (-v.ry[:, i] * gt) @ basis, (v.rx[:, i] * gt) @ basis, (self.frame_spin() * gq) @ basis]
+        )
+        x = np.linalg.solve(a, np.array([v.mass[i] * GRAVITY_MPS2, 0.0, 0.0, 0.0]))
+        t = basis @ x  # mixer thrust per rotor, at MOT_BAT_VOLT_MAX
+        thrust = gt * t
+        omega = np.sqrt(thrust / (v.kt[:, i] * v.thrust_f[:, i]))
+        # invert the plant: thrust fraction t = (1-e) r + e r^2 of the drive r = ratio * V/V_max
+        vn = float(self.state.voltage_v[i] / v.v_max[i])
+        ratio = thrust_to_ratio(np.clip(t, 0.0, 1.0), np.array(1.0), g.thst_expo) / vn
+        act = g.spin_min + (g.spin_max - g.spin_min) * ratio
+        return {
+            "mixer_in": x,
+            "thrust_n": thrust,
+            "rpm": omega * 60.0 / (2 * math.pi),
+            "pwm_us": g.pwm_min + (g.pwm_max - g.pwm_min) * act,
+        }
+
+    def frame_spin(self) -> np.ndarray:
+        return self.vehicle.spin[:, 0]
+
+
+def simulate(specs: Sequence[FlightSpec]) -> list[FlightTrace]:
+    """Fly every spec to its duration; flights are batched by (frame, rates, gains)."""
+    specs = list(specs)
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    for i, s in enumerate(specs):
+        s.check()
+        groups.setdefault((s.frame, s.physics_hz, s.trace_hz, s.gains), []).append(i)
+    out: list[FlightTrace | None] = [None] * len(specs)
+    for idx in groups.values():
+        sim = Simulator([specs[i] for i in idx], record=True)
+        steps = int(round(max(specs[i].duration_s for i in idx) * sim.physics_hz))
+        sim.step(steps)
+        for i, tr in zip(idx, sim.traces(), strict=True):
+            out[i] = tr
+    return [t for t in out if t is not None]
+
+
+__all__ = ["CELL_V_MAX", "FlightSpec", "Simulator", "simulate"]
