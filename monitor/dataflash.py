@@ -165,6 +165,11 @@ def _parse_fmt(body: bytes) -> Format | None:
     return Format(tid, name, length, fmt, columns)
 
 
+_FMT_FMT = Format(
+    FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", ("Type", "Length", "Name", "Format", "Columns")
+)
+
+
 @dataclass
 class _Walk:
     """Result of the boundary walk."""
@@ -183,10 +188,7 @@ def _walk(buf: bytes) -> _Walk:
     lengths = [0] * 256
     lengths[FMT_TYPE] = FMT_LEN
     current: dict[int, tuple[Format, list[int]]] = {}
-    fmt_fmt = Format(
-        FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", ("Type", "Length", "Name", "Format", "Columns")
-    )
-    current[FMT_TYPE] = (fmt_fmt, [])
+    current[FMT_TYPE] = (_FMT_FMT, [])
     out.versions.append(current[FMT_TYPE])
     add: list[Any] = [None] * 256  # type id -> append of its current offsets list
     add[FMT_TYPE] = current[FMT_TYPE][1].append
@@ -228,6 +230,84 @@ def _walk(buf: bytes) -> _Walk:
     return out
 
 
+def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
+    """``_walk``'s result, vectorised; None where it might differ (then ``_walk`` decides).
+
+    Lengths come from every FMT in the file at once. Headers of known types are found with numpy;
+    consecutive records that end where the next header starts form runs, and Python only steps
+    between runs (false headers inside records, corrupt bytes, the end). It gives up when a type
+    is defined twice differently, when a defining FMT is off the chain, or a type's first record
+    precedes its FMT: the sequential walk handles those."""
+    n = len(buf)
+    if n < FMT_LEN:
+        return None
+    a3 = np.flatnonzero(arr[: n - 2] == 0xA3)
+    head = a3[arr[a3 + 1] == 0x95]  # (H,) every header signature
+    fmts: dict[int, tuple[Format, int]] = {}  # type id -> (format, its first FMT's offset)
+    for p in head[arr[head + 2] == FMT_TYPE].tolist():
+        if p > n - FMT_LEN:
+            break
+        f = _parse_fmt(buf[p + 3 : p + FMT_LEN])
+        if f is not None and f.type_id != FMT_TYPE:
+            if f.type_id in fmts and fmts[f.type_id][0] != f:
+                return None
+            fmts.setdefault(f.type_id, (f, p))
+    if not fmts:
+        return None
+    lengths = np.zeros(256, dtype=np.int64)
+    lengths[FMT_TYPE] = FMT_LEN
+    for tid, (f, _) in fmts.items():
+        lengths[tid] = f.length
+    cand = head[lengths[arr[head + 2]] > 0]  # (M,) offsets of headers of known types
+    m = len(cand)
+    if m == 0:
+        return None
+    nxt = cand + lengths[arr[cand + 2]]  # (M,) where each record's successor starts
+    good = np.zeros(m, dtype=bool)
+    good[:-1] = nxt[:-1] == cand[1:]
+    ends = np.flatnonzero(~good)  # (K,) last node of each run; good[-1] is False
+    out = _Walk()
+    runs: list[tuple[int, int]] = []
+    i = 0
+    if cand[0] > 0:
+        out.resyncs, out.skipped_bytes = 1, int(cand[0])
+    for _ in range(m):  # each step moves to a later run, so at most m steps
+        b = int(ends[np.searchsorted(ends, i)])
+        runs.append((i, b))
+        q = int(nxt[b])
+        if q > n:  # record b is cut short: the run ends before it
+            out.truncated = True
+            runs[-1] = (i, b - 1)
+            break
+        k = int(np.searchsorted(cand, q))
+        if k < m and int(cand[k]) == q:
+            i = k
+            continue
+        if q > n - 3:
+            break
+        k = int(np.searchsorted(cand, q, side="right"))
+        if k >= m:
+            out.trailing_bytes = n - q
+            break
+        out.resyncs += 1
+        out.skipped_bytes += int(cand[k]) - q
+        i = k
+    idx = np.concatenate([np.arange(a, b + 1, dtype=np.int64) for a, b in runs])
+    chain = cand[idx]  # (R,) record offsets in log order
+    types = arr[chain + 2]
+    order = np.argsort(types, kind="stable")
+    bounds = np.searchsorted(types[order], np.arange(257))
+    fmt_offs = chain[order[bounds[FMT_TYPE] : bounds[FMT_TYPE + 1]]]
+    out.versions.append((_FMT_FMT, fmt_offs))
+    on_chain = set(fmt_offs.tolist())
+    for tid, (f, p) in sorted(fmts.items(), key=lambda kv: kv[1][1]):
+        offs = chain[order[bounds[tid] : bounds[tid + 1]]]
+        if p not in on_chain or (len(offs) and int(offs[0]) < p):
+            return None
+        out.versions.append((f, offs))
+    return out
+
+
 class DataFlashLog:
     """A DataFlash log, indexed once; each type decoded on first use (see the module docstring)."""
 
@@ -243,7 +323,7 @@ class DataFlashLog:
         if not buf:
             raise LogFormatError(f"{self.name}: empty file")
         self._buf = np.frombuffer(buf, dtype=np.uint8)
-        w = _walk(buf)
+        w = _fast_walk(buf, self._buf) or _walk(buf)
         self.resyncs, self.skipped_bytes, self.truncated = w.resyncs, w.skipped_bytes, w.truncated
         self.trailing_bytes = w.trailing_bytes
         self._versions: dict[str, list[tuple[Format, npt.NDArray[np.int64]]]] = {}
@@ -262,6 +342,7 @@ class DataFlashLog:
         self.undecodable: dict[str, int] = {}
         self.time_backwards: dict[str, int] = {}
         self.warnings: list[str] = []
+        self._gather_times()
         self._check()
         self.t0_us = self._first_time_us()
         self.params = self._params()
@@ -305,10 +386,25 @@ class DataFlashLog:
                 best = cand if best is None or cand[0] < best[0] else best
         return 0 if best is None else best[1]
 
+    def _gather_times(self) -> None:
+        """TimeUS of every type that starts with it, in one gather (8 bytes per record)."""
+        names = [k for k in self.counts if self._has_time(k)]
+        offs = [self.offsets(k) for k in names]
+        if not names:
+            return
+        flat = np.concatenate(offs)
+        idx = flat[:, None] + np.arange(3, 11, dtype=np.int64)  # (R, 8)
+        t = np.ascontiguousarray(self._buf[idx]).view("<u8").reshape(-1).astype(np.uint64)
+        cuts = np.cumsum([len(o) for o in offs])[:-1]
+        self._times.update(zip(names, np.split(t, cuts), strict=True))
+
+    def _has_time(self, name: str) -> bool:
+        f = self.formats[name]
+        return f.columns[:1] == ("TimeUS",) and f.fmt[:1] == "Q" and f.decodable
+
     def time_us(self, name: str) -> npt.NDArray[np.uint64] | None:
         """TimeUS of every decodable record of ``name`` (first column, 'Q'), without a full decode."""
-        f = self.formats[name]
-        if f.columns[:1] != ("TimeUS",) or f.fmt[:1] != "Q" or name in self.undecodable:
+        if name not in self.formats or not self._has_time(name):
             return None
         if name not in self._times:
             idx = self.offsets(name)[:, None] + np.arange(3, 11, dtype=np.int64)  # (n, 8)

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from monitor.dataflash import FORMAT_CHARS, DataFlashLog, DataFlashWriter
+from monitor.dataflash import (
+    FORMAT_CHARS,
+    DataFlashLog,
+    DataFlashWriter,
+    _fast_walk,
+    _record_size,
+    _walk,
+)
 from monitor.errors import LogFormatError
 
 ALL_CHARS = "bBhHiIqQfdnNZcCeELMg"
@@ -157,3 +165,52 @@ def test_every_real_log_parses(real_logs_dir: Path) -> None:
         assert roll.dtype == np.float64 and np.all(np.abs(roll) <= 180.0)
         if "hexa" in p.name:
             assert sorted(set(df.columns("ESC")["Instance"].tolist())) == [0, 1, 2, 3, 4, 5]
+
+
+def _fmt_record(tid: int, name: str, fmt: str, cols: str) -> bytes:
+    length = 3 + _record_size(fmt)
+    body = struct.pack("<BB4s16s64s", tid, length, name.encode(), fmt.encode(), cols.encode())
+    return b"\xa3\x95\x80" + body
+
+
+def test_fmt_redefined_mid_log(tmp_path: Path) -> None:
+    """A type id redefined with another layout: records follow the FMT in force (sequential walk)."""
+    raw = (
+        _fmt_record(100, "AAA", "QB", "TimeUS,V")
+        + b"\xa3\x95\x64" + struct.pack("<QB", 1, 7)
+        + _fmt_record(100, "AAA", "Qf", "TimeUS,V")
+        + b"\xa3\x95\x64" + struct.pack("<Qf", 2, 2.5)
+    )  # fmt: skip
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    assert _fast_walk(raw, buf) is None  # the vectorised walk declines, the sequential one decides
+    df = DataFlashLog(raw)
+    assert df.columns("AAA")["V"].tolist() == [7.0, 2.5]
+    assert df.columns("AAA")["TimeUS"].tolist() == [1, 2]
+
+
+def _walks_agree(raw: bytes) -> None:
+    fast = _fast_walk(raw, np.frombuffer(raw, dtype=np.uint8))
+    slow = _walk(raw)
+    assert fast is not None
+    assert (fast.resyncs, fast.skipped_bytes, fast.trailing_bytes, fast.truncated) == (
+        slow.resyncs, slow.skipped_bytes, slow.trailing_bytes, slow.truncated
+    )  # fmt: skip
+    assert [f for f, _ in fast.versions] == [f for f, _ in slow.versions]
+    for (_, a), (_, b) in zip(fast.versions, slow.versions, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_fast_walk_equals_sequential_walk(real_logs_dir: Path) -> None:
+    """On real logs, and on copies with a corrupt block, junk headers, a cut end and padding."""
+    rng = np.random.default_rng(11)
+    for p in sorted(real_logs_dir.glob("*.bin"))[::3]:
+        raw = p.read_bytes()
+        _walks_agree(raw)
+        spoilt = bytearray(raw)
+        for _ in range(5):
+            at = int(rng.integers(10_000, len(raw) - 10_000))
+            spoilt[at : at + 200] = rng.integers(0, 256, 200, dtype=np.uint8).tobytes()
+            spoilt[at + 50 : at + 53] = b"\xa3\x95" + bytes([raw[at + 2]])  # a false header
+        _walks_agree(bytes(spoilt))
+        _walks_agree(raw[: len(raw) // 2 + 17])
+        _walks_agree(raw + b"\x00" * 1000)

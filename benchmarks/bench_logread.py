@@ -1,0 +1,143 @@
+"""Log reading speed: our reader against a plain pymavlink ``recv_match`` loop, in one run.
+
+For each real log (../shared/data/real_logs, or --logs DIR): the time to turn the file into
+canonical data (``monitor.readers.load_log``), and into windows (``monitor.window``) where that
+module exists, against a pymavlink loop that extracts the same messages and fields (ATT, RATE,
+XKF1/XKF4 or NKF1, ESC, RCOU, PARM, EV, ARM, MSG) into Python lists. Best of --repeat runs for each.
+
+    .venv/bin/python benchmarks/bench_logread.py [--logs DIR] [--out FILE.json] [--repeat N]
+
+Prints a table and writes JSON (default benchmarks/results/bench_logread.json) with per-log times
+and ratios (pymavlink time / ours). Target: at least 10x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_LOGS = ROOT.parent / "shared" / "data" / "real_logs"
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "bench_logread.json"
+
+# The raw fields the decode table reads, per message type: what the pymavlink loop extracts.
+FIELDS: dict[str, tuple[str, ...]] = {
+    "ATT": ("TimeUS", "Roll", "Pitch", "Yaw"),
+    "RATE": ("TimeUS", "R", "P", "Y"),
+    "XKF1": ("TimeUS", "C", "PN", "PE", "PD", "VN", "VE", "VD"),
+    "XKF4": ("TimeUS", "C", "PI"),
+    "NKF1": ("TimeUS", "PN", "PE", "PD", "VN", "VE", "VD"),
+    "ESC": ("TimeUS", "Instance", "RPM"),
+    "RCOU": ("TimeUS", *[f"C{k}" for k in range(1, 15)]),
+    "PARM": ("Name", "Value"),
+    "EV": ("TimeUS", "Id"),
+    "ARM": ("TimeUS", "ArmState"),
+    "MSG": ("TimeUS", "Message"),
+}
+
+
+def pymavlink_loop(path: Path) -> dict[str, dict[str, list[Any]]]:
+    """A plain pymavlink loop: recv_match on the wanted types, fields appended to lists."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(path))
+    out: dict[str, dict[str, list[Any]]] = {}
+    types = list(FIELDS)
+    while (msg := conn.recv_match(type=types)) is not None:
+        kind = msg.get_type()
+        cols = out.setdefault(kind, {f: [] for f in FIELDS[kind]})
+        for f in FIELDS[kind]:
+            cols[f].append(getattr(msg, f, None))
+    conn.close()
+    return out
+
+
+def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    times, result = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--logs", type=Path, default=DEFAULT_LOGS)
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    paths = sorted(args.logs.glob("*.bin"))
+    if not paths:
+        print(f"no .bin logs in {args.logs}")
+        return 2
+
+    from monitor.errors import FdiError
+    from monitor.readers import load_log
+
+    has_window = importlib.util.find_spec("monitor.window") is not None
+    rows = []
+    print(f"{'log':44s} {'MB':>5s} {'pymavlink s':>11s} {'ours s':>8s} {'ratio':>6s} "
+          f"{'+windows s':>10s} {'ratio':>6s}")  # fmt: skip
+    for p in paths:
+        t_pm, _ = _best(lambda p=p: pymavlink_loop(p), 1 if args.repeat < 3 else 2)
+        t_ours, data = _best(lambda p=p: load_log(p), args.repeat)
+        row: dict[str, Any] = {
+            "log": p.name,
+            "size_mb": round(p.stat().st_size / 1e6, 3),
+            "pymavlink_s": t_pm,
+            "ours_decode_s": t_ours,
+            "ratio_decode": t_pm / t_ours,
+            "samples": sum(len(s) for s in data.streams.values()),
+        }
+        if has_window:
+            from monitor.window import log_windows
+
+            try:
+                t_win, (_, win) = _best(lambda p=p: log_windows(p), args.repeat)
+                row.update(ours_windows_s=t_win, ratio_windows=t_pm / t_win, windows=len(win.x))
+            except FdiError as exc:
+                row.update(ours_windows_s=None, ratio_windows=None, windows_error=str(exc))
+        rows.append(row)
+        tw = row.get("ours_windows_s")
+        win_cols = f"{tw:10.4f} {t_pm / tw:6.1f}" if tw else f"{'n/a':>10s} {'':>6s}"
+        print(f"{p.name:44s} {row['size_mb']:5.2f} {t_pm:11.3f} {t_ours:8.4f} "
+              f"{t_pm / t_ours:6.1f} {win_cols}")  # fmt: skip
+    ratios = [r["ratio_decode"] for r in rows]
+    win_ratios = [r["ratio_windows"] for r in rows if r.get("ratio_windows")]
+    total_pm = sum(r["pymavlink_s"] for r in rows)
+    total_ours = sum(r["ours_decode_s"] for r in rows)
+    summary = {
+        "logs": len(rows),
+        "total_pymavlink_s": total_pm,
+        "total_ours_decode_s": total_ours,
+        "ratio_decode_total": total_pm / total_ours,
+        "ratio_decode_min": min(ratios),
+        "ratio_decode_median": statistics.median(ratios),
+        "ratio_windows_min": min(win_ratios) if win_ratios else None,
+        "ratio_windows_median": statistics.median(win_ratios) if win_ratios else None,
+        "target_ratio": 10.0,
+    }
+    print(f"total: pymavlink {total_pm:.2f} s, ours {total_ours:.3f} s, "
+          f"ratio {summary['ratio_decode_total']:.1f}x (min {min(ratios):.1f}x)"
+          + (f"; with windows min {min(win_ratios):.1f}x" if win_ratios else ""))  # fmt: skip
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    env = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "repeat": args.repeat,
+    }
+    args.out.write_text(json.dumps({"summary": summary, "logs": rows, "env": env}, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
