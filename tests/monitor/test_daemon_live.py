@@ -1,0 +1,104 @@
+"""The live daemon as a subprocess against a MAVLink vehicle over real UDP on 127.0.0.1.
+
+The vehicle here is ``daemon_helpers.FakeVehicle`` (a scripted hover, fast to run) and the model
+the tiny test model, so these tests check the daemon's plumbing and decisions end to end; the same
+checks against ``fdi-sitl fly`` and the shipped model are in ``test_daemon_e2e.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+import pytest
+
+from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process
+from training.fixtures import make_test_model
+
+NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR"}
+
+
+@pytest.fixture(scope="module")
+def rpm_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_test_model(tmp_path_factory.mktemp("model") / "hexa-x-rpm.onnx")
+
+
+def _wait_listening(p: object, port: int) -> None:
+    time.sleep(0.8)  # interpreter start and model load; the vehicle repeats everything anyway
+
+
+def test_live_fault_alert_names_the_right_rotor(rpm_model: Path, tmp_path: Path) -> None:
+    port = free_udp_port()
+    out = tmp_path / "live.jsonl"
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)]
+    )
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=5.0, duration_s=40.0, fault_rotor=4, fault_onset_s=20.0).start()
+    v.join(30.0)
+    rc, _, err, exit_s = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert exit_s < 2.0
+    # STATUSTEXT naming rotor 4 within the detection-delay target, and no other rotor named
+    named_rotors = [
+        (t, int(m.group(1)), text)
+        for t, _, text in v.got.texts
+        if (m := re.search(r"rotor (\d)", text))
+    ]
+    assert named_rotors, f"no rotor STATUSTEXT; got {v.got.texts}; stderr {err[-2000:]}"
+    assert {r for _, r, _ in named_rotors} == {4}
+    t_alert = named_rotors[0][0]
+    assert 20.0 < t_alert <= 20.0 + 10.0
+    assert re.fullmatch(r"FDI: rotor 4 damage \d+% \((warning|critical)\)", named_rotors[0][2])
+    # NAMED_VALUE_FLOATs at about 2 Hz of vehicle time, FDI_ROTOR 4 at the end
+    names = {n for _, n, _ in v.got.named}
+    assert names == NVF_NAMES
+    r4 = [(t, val) for t, n, val in v.got.named if n == "FDI_R4"]
+    span = r4[-1][0] - r4[0][0]
+    assert 1.5 <= (len(r4) - 1) / span <= 2.5
+    assert [val for _, n, val in v.got.named if n == "FDI_ROTOR"][-1] == 4.0
+    assert r4[-1][1] > 5.0  # percent
+    # the companion's heartbeat: onboard controller, component 191, the vehicle's system id
+    assert v.got.heartbeats and all(hb[1:] == (1, 191, 18) for hb in v.got.heartbeats)
+    # message rates asked with SET_MESSAGE_INTERVAL (10 Hz = 100000 us)
+    asked = {mid for _, mid, us in v.got.intervals if us == 100000.0}
+    assert {30, 32, 11030, 11031, 36, 1} <= asked
+    # replay-format JSON lines, vehicle time, UNKNOWN before the window fills
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    assert set(lines[0]) >= {"t_s", "severity", "interval", "rotor_states", "monitor_state"}
+    assert lines[0]["monitor_state"] == "UNKNOWN" and lines[0]["severity"] is None
+    assert "HEALTHY" not in lines[0]["rotor_states"]
+    assert lines[-1]["monitor_state"] in ("SUSPECT", "FAULT")
+    assert lines[-1]["rotor_states"][3] in ("SUSPECT", "FAULT")
+
+
+def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path: Path) -> None:
+    port = free_udp_port()
+    out = tmp_path / "loss.jsonl"
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
+        env={"FDI_LINK_LINK_TIMEOUT_S": "0.5"},
+    )
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=50.0, blackout=(15.0, 25.0)).start()
+    v.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    valid_before = [x for x in lines if x["t_s"] < 15.0 and x["monitor_state"] == "HEALTHY"]
+    assert valid_before, "never healthy before the link loss"
+    lost = [x for x in lines if x["reason"] == "link lost"]
+    assert lost and all(x["monitor_state"] == "UNKNOWN" for x in lost)
+    assert "link lost" in err
+    # after the gap the window refills (UNKNOWN), then the monitor is healthy again
+    after = [x for x in lines if x["t_s"] >= 25.0]
+    assert after[0]["monitor_state"] == "UNKNOWN"
+    assert after[-1]["monitor_state"] == "HEALTHY"
+    assert all(s in ("HEALTHY", "UNKNOWN") for x in lines for s in x["rotor_states"])
+    assert not [t for t in v.got.texts if "rotor" in t[2]]
+    # rates were asked again after the link came back
+    assert any(t >= 25.0 for t, _, _ in v.got.intervals)
