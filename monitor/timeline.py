@@ -49,6 +49,7 @@ ATTITUDE_FIELDS = ("roll", "pitch", "yaw")
 RATES_FIELDS = ("p", "q", "r")
 EKF_FIELDS = ("pn", "pe", "pd", "vn", "ve", "vd")
 ARMED = "armed"
+EVENT_STREAMS = frozenset({ARMED, "vehicle"})  # state changes, not sampled: no rate
 
 # Why a grid point is not a state (codes in ``assemble_states``' reason array).
 OK, GAP, DISARMED, STOPPED = 0, 1, 2, 3
@@ -545,7 +546,11 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     if any(dropped.values()):
         detail = ", ".join(f"{k} {v}" for k, v in sorted(dropped.items()) if v)
         warnings.append(f"dropped samples: {detail}")
-    rates = {name: _rate_hz(s.t_s) for name, s in sorted(log.streams.items())}
+    rates = {
+        name: _rate_hz(s.t_s)
+        for name, s in sorted(log.streams.items())
+        if name not in EVENT_STREAMS
+    }
     timeline = Timeline(
         frame=frame,
         rotor_count=frame.rotor_count,
