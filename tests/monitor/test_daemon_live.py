@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process
+
 from training.fixtures import make_test_model
 
 NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR"}
