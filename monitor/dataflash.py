@@ -107,6 +107,9 @@ MULTIPLIERS: dict[str, float] = {
 }  # fmt: skip
 FMTU_TYPE, UNIT_TYPE, MULT_TYPE = 177, 178, 179  # the writer's own ids (ArduCopter 4.1 uses these)
 
+_FORMAT_SET = frozenset(FORMAT_CHARS)
+_NAME_RE = re.compile(r"[!-~]{1,4}\Z")  # printable ASCII, no space
+_COLUMNS_RE = re.compile(r"[A-Za-z_]\w*(,[A-Za-z_]\w*)*\Z", re.ASCII)
 _METADATA = frozenset({"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "FILE", "VER"})
 _FIRMWARE_RE = re.compile(r"(Ardu\w+|APM:\w+)\s+V?\d+\.\d+")
 
@@ -156,11 +159,13 @@ def _text(raw: bytes) -> str:
 def _parse_fmt(body: bytes) -> Format | None:
     """A FMT record body (86 bytes) -> Format, or None when it is not a plausible FMT."""
     tid, length, name_b, fmt_b, cols_b = struct.unpack("<BB4s16s64s", body)
-    name, fmt, cols = _text(name_b), _text(fmt_b), _text(cols_b)
-    if length < 3 or not name or not name.isprintable() or any(c not in FORMAT_CHARS for c in fmt):
+    name, fmt, cols = (_text(x) for x in (name_b, fmt_b, cols_b))
+    if length < 3 or not _NAME_RE.match(name) or not set(fmt) <= _FORMAT_SET:
+        return None
+    if cols and not _COLUMNS_RE.match(cols):
         return None
     columns = tuple(cols.split(",")) if cols else ()
-    if len(set(columns)) != len(columns) or any(not c.isidentifier() for c in columns):
+    if len(set(columns)) != len(columns):
         return None
     return Format(tid, name, length, fmt, columns)
 
