@@ -64,6 +64,7 @@ log = logging.getLogger(__name__)
 HEAD = b"\xa3\x95"
 FMT_TYPE = 0x80
 FMT_LEN = 89
+GATHER_INDICES = 1 << 22  # byte indices per gather step (32 MiB of int64): bounds memory
 TRAILER_BYTES = 528  # block logs may end in this much padding; pymavlink uses the same bound
 
 # Format char -> (numpy dtype, struct char, divisor applied on read or None). pymavlink's table.
@@ -398,10 +399,18 @@ class DataFlashLog:
         if not names:
             return
         flat = np.concatenate(offs)
-        idx = flat[:, None] + np.arange(3, 11, dtype=np.int64)  # (R, 8)
-        t = np.ascontiguousarray(self._buf[idx]).view("<u8").reshape(-1).astype(np.uint64)
+        t = self._gather(flat, 3, 8).view("<u8").reshape(-1).astype(np.uint64)
         cuts = np.cumsum([len(o) for o in offs])[:-1]
         self._times.update(zip(names, np.split(t, cuts), strict=True))
+
+    def _gather(self, offs: npt.NDArray[np.int64], start: int, size: int) -> npt.NDArray[np.uint8]:
+        """Bytes [start, start + size) of each record at ``offs`` -> (n, size), in bounded chunks."""
+        out = np.empty((len(offs), size), dtype=np.uint8)
+        cols = np.arange(start, start + size, dtype=np.int64)
+        step = max(1, GATHER_INDICES // max(size, 1))
+        for a in range(0, len(offs), step):
+            out[a : a + step] = self._buf[offs[a : a + step, None] + cols]
+        return out
 
     def _has_time(self, name: str) -> bool:
         f = self.formats[name]
@@ -454,9 +463,7 @@ class DataFlashLog:
         return cols
 
     def _decode(self, f: Format, offs: npt.NDArray[np.int64]) -> dict[str, npt.NDArray[Any]]:
-        body = f.length - 3
-        idx = offs[:, None] + np.arange(3, 3 + body, dtype=np.int64)  # (n, body)
-        rec = np.ascontiguousarray(self._buf[idx]).view(f.dtype()).reshape(len(offs))
+        rec = self._gather(offs, 3, f.length - 3).view(f.dtype()).reshape(len(offs))
         out: dict[str, npt.NDArray[Any]] = {}
         for col, ch in zip(f.columns, f.fmt, strict=True):
             raw = rec[col]

@@ -214,3 +214,20 @@ def test_fast_walk_equals_sequential_walk(real_logs_dir: Path) -> None:
         _walks_agree(bytes(spoilt))
         _walks_agree(raw[: len(raw) // 2 + 17])
         _walks_agree(raw + b"\x00" * 1000)
+
+
+def test_chunked_gather_gives_the_same_columns(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "many.bin"
+    with DataFlashWriter(path) as w:
+        w.add_format(100, "ATT", "Qcf", "TimeUS,Roll,Yaw")
+        w.write_many(
+            "ATT",
+            {"TimeUS": np.arange(1000), "Roll": np.linspace(-9, 9, 1000), "Yaw": np.arange(1000.0)},
+        )
+    whole = DataFlashLog(path).columns("ATT")
+    monkeypatch.setattr("monitor.dataflash.GATHER_INDICES", 50)
+    chunked = DataFlashLog(path).columns("ATT")
+    for k in whole:
+        np.testing.assert_array_equal(whole[k], chunked[k])
