@@ -43,6 +43,7 @@ FMTU/UNIT/MULT records carry ``start_time_us`` as TimeUS, so log time zero is ``
 
 from __future__ import annotations
 
+import functools
 import logging
 import re
 import struct
@@ -131,13 +132,18 @@ class Format:
 
     def dtype(self, header: bool = False) -> np.dtype[Any]:
         """Packed little-endian structured dtype of the record body (with the 3 header bytes)."""
-        names: list[str] = ["_h1", "_h2", "_t"] if header else []
-        formats: list[Any] = ["u1", "u1", "u1"] if header else []
-        for col, ch in zip(self.columns, self.fmt, strict=True):
-            base = FORMAT_CHARS[ch][0]
-            names.append(col)
-            formats.append((base, (32,)) if ch == "a" else base)
-        return np.dtype({"names": names, "formats": formats})
+        return _dtype(self.columns, self.fmt, header)
+
+
+@functools.lru_cache(maxsize=1024)
+def _dtype(columns: tuple[str, ...], fmt: str, header: bool) -> np.dtype[Any]:
+    names: list[str] = ["_h1", "_h2", "_t"] if header else []
+    formats: list[Any] = ["u1", "u1", "u1"] if header else []
+    for col, ch in zip(columns, fmt, strict=True):
+        base = FORMAT_CHARS[ch][0]
+        names.append(col)
+        formats.append((base, (32,)) if ch == "a" else base)
+    return np.dtype({"names": names, "formats": formats})
 
 
 def _record_size(fmt: str) -> int:
