@@ -9,7 +9,7 @@ deviation at a higher throttle). One closed-form ridge fit per rotor; numpy only
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -71,6 +71,7 @@ def fit_ridge(
     norm_scale: list[float],
     alpha: float = 1e-3,
     chunk: int = 4096,
+    load: Callable[[npt.NDArray[np.int64]], npt.NDArray[np.float32]] | None = None,
 ) -> Ridge:
     """Fit on windows ``idx`` of a ``training.dataset.Dataset`` (steady windows only)."""
     names = list(ds.feature_names)
@@ -82,7 +83,8 @@ def fit_ridge(
     rhs: npt.NDArray[np.float64] | None = None
     for s in range(0, idx.size, chunk):
         b = idx[s : s + chunk]
-        feats = ridge_features((np.asarray(ds.x[b], np.float32) - off) * inv, rotor_index)
+        xb = load(b) if load is not None else np.asarray(ds.x[b], np.float32)
+        feats = ridge_features((xb - off) * inv, rotor_index)
         g, r = feats.T @ feats, feats.T @ ds.y[b].astype(np.float64)
         gram = g if gram is None else gram + g
         rhs = r if rhs is None else rhs + r

@@ -60,6 +60,9 @@ class TrainConfig:
     max_minutes: float = 0.0  # 0: no time budget
     max_train_windows: int = 0  # 0: all; else a random subset (the CPU budget)
     skip_transition: bool = False
+    # Map every airframe onto share 1 with its own healthy baseline (monitor.calibrate, from its
+    # healthy windows) before training: a model for calibrated use on unseen airframes.
+    calibrate_airframes: bool = False
     lr_schedule: str = "cosine"  # cosine | none
 
     @classmethod
@@ -210,7 +213,8 @@ def fit(
     train_idx = _subsample(train_idx, cfg.max_train_windows, cfg.seed)
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(ds.meta["rotor_count"]))]
-    xtr = np.asarray(ds.x[train_idx], dtype=np.float32)
+    cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
+    xtr = load_windows(ds, train_idx, cals, rotor_index)
     ckpt_path = out / "ckpt.pt"
     resume = (
         torch.load(ckpt_path, map_location="cpu", weights_only=False)
@@ -230,7 +234,7 @@ def fit(
     del xtr
     ytr = ds.y[train_idx] / cfg.output_scale
     val_idx = split.val[~ds.transition[split.val]]
-    zva = (np.asarray(ds.x[val_idx], np.float32) - offa) * inva
+    zva = (load_windows(ds, val_idx, cals, rotor_index) - offa) * inva
     yva = ds.y[val_idx] / cfg.output_scale
     model = build_model(cfg.model, args)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -306,17 +310,56 @@ def fit(
     gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64))) if yva.size else 1.0
     ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
     ck["interval_gain"] = gain
-    ck["baseline_share"] = training_baseline(ds, split.train)
+    ck["baseline_share"] = [1.0] * len(rotor_index) if cals else training_baseline(ds, split.train)
+    ck["airframe_calibrations"] = {k: c.to_dict() for k, c in cals.items()}
     torch.save(ck, ckpt_path)
     (out / "history.json").write_text(json.dumps(history, indent=1))
     _plot_history(history, out / "loss.png")
     from training.baseline import fit_ridge
 
-    ridge = fit_ridge(ds, train_idx, off, sc)
+    ridge = fit_ridge(ds, train_idx, off, sc, load=lambda i: load_windows(ds, i, cals, rotor_index))
     ridge.save(out / "baseline.json")
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     log.info("run %s: %d epochs, %d threads, interval gain %.3f", out, len(history), threads, gain)
     return load_run(out)
+
+
+def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
+    """One ``monitor.calibrate.Calibration`` per airframe, from its healthy steady windows."""
+    from monitor.calibrate import SteadyLimits, fit_calibration
+
+    tail = max(1, int(ds.meta["stride"]))
+    healthy = np.flatnonzero((ds.y.max(axis=1) == 0) & ~ds.transition)
+    out: dict[str, Any] = {}
+    airframes = np.array([f["airframe"] for f in ds.flights])[ds.flight]
+    for af in sorted(set(airframes.tolist())):
+        flights = []
+        for k in np.unique(ds.flight[healthy][airframes[healthy] == af]):
+            w = healthy[ds.flight[healthy] == k]
+            states = np.asarray(ds.x[w][:, -tail:], np.float64).reshape(-1, ds.x.shape[-1])
+            flights.append((states, ds.flights[int(k)]["name"]))
+        try:
+            out[af] = fit_calibration(flights, ds.feature_names, str(ds.meta["frame"]),
+                                      str(ds.meta["rotor_channel"]),
+                                      limits=SteadyLimits(min_states=20))  # fmt: skip
+        except FdiError as exc:
+            raise FdiError(f"airframe {af}: no healthy baseline ({exc})") from None
+    return out
+
+
+def load_windows(
+    ds: Dataset, idx: npt.NDArray[np.int64], cals: dict[str, Any], rotor_index: Sequence[int]
+) -> npt.NDArray[np.float32]:
+    """Raw windows ``idx`` (copied out of the memory map), each airframe's calibration applied."""
+    x = np.asarray(ds.x[idx], dtype=np.float32)
+    if not cals:
+        return x
+    airframes = np.array([f["airframe"] for f in ds.flights])[ds.flight[idx]]
+    for af, cal in cals.items():
+        m = airframes == af
+        if m.any():
+            x[m] = cal.apply(x[m], rotor_index)
+    return x
 
 
 def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:

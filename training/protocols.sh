@@ -1,0 +1,89 @@
+#!/usr/bin/env bash
+# The evaluation protocols of docs/evaluation.md and the shipped models, one command each:
+#   bash training/protocols.sh data      # generate the data sets (data/...)
+#   bash training/protocols.sh a|b|c|d|e|f
+#   bash training/protocols.sh models    # models/hexa-x-rpm.onnx and models/hexa-x-pwm.onnx
+#   bash training/protocols.sh all
+# Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
+# Sizes are the CPU budget of this project (2 cores): SCALE=2 doubles every data set.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BIN=${BIN:-.venv/bin}
+SCALE=${SCALE:-1}
+JOBS=${JOBS:-2}
+n() { echo $(( $1 * SCALE )); }
+GEN="$BIN/fdi-sitl generate --jobs $JOBS --no-progress"
+MIX="--duration 60 --mission mix"
+FIT="$BIN/fdi-train fit --no-progress"
+EVAL="$BIN/fdi-train evaluate"
+merge() { "$BIN/python" -m training.protocols merge "$@"; }
+gen() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --out "$out" "$@"; }
+
+data_main() {  # one airframe, continuous severities 0-20 %, mid-flight onsets, wind up to moderate
+  gen data/parts/main-calm $MIX --flights "$(n 50)" --seed 101 --faults single --onset random --wind calm
+  gen data/parts/main-light $MIX --flights "$(n 50)" --seed 102 --faults single --onset random --wind light
+  gen data/parts/main-moderate $MIX --flights "$(n 40)" --seed 103 --faults single --onset random --wind moderate
+  gen data/parts/healthy-calm $MIX --flights "$(n 10)" --seed 104 --faults none --wind calm
+  gen data/parts/healthy-light $MIX --flights "$(n 10)" --seed 105 --faults none --wind light
+  gen data/parts/healthy-moderate $MIX --flights "$(n 10)" --seed 106 --faults none --wind moderate
+  [ -f data/main/manifest.json ] || merge data/main data/parts/main-{calm,light,moderate} data/parts/healthy-{calm,light,moderate}
+}
+
+fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
+  local name=$1 data=$2 cfg=$3 test=${4:-$2}; shift 4 || shift $#
+  [ -f "runs/$name/baseline.json" ] || $FIT --data "$data" --out "runs/$name" --config "$cfg"
+  "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
+  $EVAL --model "runs/$name/model.onnx" --data "$test" --out "reports/$name" \
+    --baseline "runs/$name/baseline.json" "$@"
+}
+
+proto_a() { data_main
+  fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
+  fit_eval a-paper data/main training/configs/paper.yaml; }
+proto_b() { data_main; fit_eval b-compact-random data/main training/configs/compact-random.yaml; }
+proto_c() {
+  gen data/paper-sim --preset paper-sim --seed 301
+  fit_eval c-paper-sim data/paper-sim training/configs/compact.yaml; }
+proto_d() {  # unseen severities
+  gen data/parts/sev-train $MIX --flights "$(n 100)" --seed 401 --faults single --onset random --wind light --severities 0,0.05,0.1,0.15,0.2
+  gen data/parts/sev-test $MIX --flights "$(n 40)" --seed 402 --faults single --onset random --wind light --severities 0.075,0.125,0.25,0.3 --max-severity 0.3
+  fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }
+proto_e() {  # unseen wind
+  data_main
+  [ -f data/wind-train/manifest.json ] || merge data/wind-train data/parts/main-{calm,light} data/parts/healthy-{calm,light}
+  gen data/parts/wind-moderate $MIX --flights "$(n 15)" --seed 501 --faults single --onset random --wind moderate
+  gen data/parts/wind-strong $MIX --flights "$(n 15)" --seed 502 --faults single --onset random --wind strong
+  gen data/parts/wind-healthy-strong $MIX --flights "$(n 5)" --seed 503 --faults none --wind strong
+  [ -f data/wind-test/manifest.json ] || merge data/wind-test data/parts/wind-{moderate,strong,healthy-strong} data/parts/healthy-moderate
+  fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test; }
+proto_f() {  # unseen airframes, without and with calibration from one healthy flight of each
+  gen data/parts/af-train $MIX --flights "$(n 100)" --seed 601 --faults single --onset random --wind light --airframes 8 --airframe-seed 1
+  gen data/parts/af-train-healthy $MIX --flights "$(n 16)" --seed 602 --faults none --wind light --airframes 8 --airframe-seed 1
+  [ -f data/af-train/manifest.json ] || merge data/af-train data/parts/af-train data/parts/af-train-healthy
+  gen data/parts/af-test $MIX --flights "$(n 40)" --seed 603 --faults single --onset random --wind light --airframes 4 --airframe-seed 99
+  gen data/parts/af-test-healthy $MIX --flights "$(n 8)" --seed 604 --faults none --wind light --airframes 4 --airframe-seed 99
+  gen data/parts/af-cal $MIX --flights "$(n 8)" --seed 605 --faults none --wind light --airframes 4 --airframe-seed 99
+  [ -f data/af-test/manifest.json ] || merge data/af-test data/parts/af-test data/parts/af-test-healthy
+  "$BIN/python" -m training.protocols calibrate-airframes data/parts/af-cal data/af-cal --per-airframe 1
+  fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
+  $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
+    --baseline runs/f-airframes/baseline.json --calibration data/af-cal
+  # the single-airframe model of (a) on the same unseen airframes, without and with calibration
+  $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model --no-plots
+  $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
+    --calibration data/af-cal --no-plots; }
+
+models() {  # the shipped models: (a)'s compact run, and the same for motor outputs
+  data_main
+  fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
+  "$BIN/fdi-train" export runs/a-compact --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-compact/metrics.json
+  fit_eval a-compact-pwm data/main training/configs/hexa-x-pwm.yaml
+  "$BIN/fdi-train" export runs/a-compact-pwm --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-compact-pwm/metrics.json; }
+
+case "${1:-all}" in
+  data) data_main ;;
+  a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
+  models) models ;;
+  all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|all" >&2; exit 2 ;;
+esac
