@@ -356,8 +356,9 @@ class MavClock:
         elif boot_s < self._last_boot - self.reboot_s:
             self.reboots += 1
             log.warning("vehicle boot time went back %.1f s: reboot", self._last_boot - boot_s)
-            self._offset, self._base = self._now, boot_s
-        self._last_boot = max(self._last_boot, boot_s) if self.reboots == 0 else boot_s
+            self._offset, self._base, self._last_boot = self._now, boot_s, boot_s
+        else:
+            self._last_boot = max(self._last_boot, boot_s)
         t = boot_s - self._base + self._offset
         self._now = max(self._now, t)
         return t

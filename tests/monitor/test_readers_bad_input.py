@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import logging
 import os
+import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from monitor.dataflash import DataFlashWriter
 from monitor.errors import LogFormatError
@@ -190,3 +192,35 @@ def test_inspect_cli_exit_code_2_on_bad_input(tmp_path: Path) -> None:
         assert proc.returncode == 2, proc.stderr
         assert "Traceback" not in proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def _tlog(path: Path, n: int = 40) -> bytes:
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+    for k in range(n):
+        t_ms = 1_000 + 100 * k
+        for m in (
+            mavlink.MAVLink_attitude_message(t_ms, 0.01 * k, 0.0, 0.5, 0.0, 0.0, 0.0),
+            mavlink.MAVLink_local_position_ned_message(t_ms, 0.1 * k, 0.0, -2.0, 1.0, 0.0, 0.0),
+        ):
+            out += struct.pack(">Q", 1_700_000_000_000_000 + t_ms * 1000) + m.pack(mav)
+    path.write_bytes(bytes(out))
+    return bytes(out)
+
+
+def test_tlog_with_corrupt_bytes_counts_them(tmp_path: Path) -> None:
+    raw = bytearray(_tlog(tmp_path / "ok.tlog"))
+    mid = len(raw) // 2
+    raw[mid : mid + 40] = bytes(range(40))
+    (tmp_path / "bad.tlog").write_bytes(bytes(raw))
+    data = load_log(tmp_path / "bad.tlog")
+    assert 30 < len(data.streams["ekf"]) < 40
+    assert data.skipped >= 1 and any("corrupt" in w for w in data.warnings)
+    assert np.all(np.diff(data.streams["ekf"].t_s) > 0)
+
+
+def test_truncated_tlog_keeps_complete_messages(tmp_path: Path) -> None:
+    raw = _tlog(tmp_path / "ok.tlog")
+    (tmp_path / "cut.tlog").write_bytes(raw[: len(raw) - 7])
+    data = load_log(tmp_path / "cut.tlog")
+    assert len(data.streams["attitude"]) == 40 and len(data.streams["ekf"]) == 39
