@@ -426,9 +426,8 @@ class DataFlashLog:
         """TimeUS of every decodable record of ``name`` (first column, 'Q'), without a full decode."""
         if name not in self.formats or not self._has_time(name):
             return None
-        if name not in self._times:
-            idx = self.offsets(name)[:, None] + np.arange(3, 11, dtype=np.int64)  # (n, 8)
-            raw = np.ascontiguousarray(self._buf[idx]).view("<u8").reshape(-1)
+        if name not in self._times:  # a type without records: _gather_times skipped it
+            raw = self._gather(self.offsets(name), 3, 8).view("<u8").reshape(-1)
             self._times[name] = raw.astype(np.uint64)
         return self._times[name]
 
