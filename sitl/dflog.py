@@ -167,6 +167,8 @@ class _Carry:
     energy_wh: float = 0.0
     esc_mah: Array | None = None
     armed: bool = False
+    events: set[tuple[float, int]] = field(default_factory=set)
+    modes: set[tuple[float, int]] = field(default_factory=set)
 
 
 class LogWriter:
@@ -255,13 +257,17 @@ class LogWriter:
         if c.last_t_s is None:
             dt[0] = 1.0 / tr.rate_hz
         self._armed_records(t, np.asarray(tr.armed, dtype=bool))
-        after = -math.inf if c.last_t_s is None else c.last_t_s
+        # events and modes up to this chunk's end, each once; one learnt late (a live source
+        # may add it after its time) is logged at the end of what was already written
+        done = -math.inf if c.last_t_s is None else c.last_t_s
         for ts, ev in tr.events:
-            if after < ts <= t[-1] and ev not in (EV_ARMED, EV_DISARMED):
-                self.event(ts, ev)
+            if ts <= t[-1] and (ts, ev) not in c.events and ev not in (EV_ARMED, EV_DISARMED):
+                c.events.add((ts, ev))
+                self.event(max(ts, done), ev)
         for ts, mode in tr.modes:
-            if after < ts <= t[-1]:
-                self.mode(ts, mode)
+            if ts <= t[-1] and (ts, mode) not in c.modes:
+                c.modes.add((ts, mode))
+                self.mode(max(ts, done), mode)
         blocks = self._pending
         self._pending = []
         # vertical acceleration (up, cm/s/s) from the EKF velocity, carried across chunks
@@ -494,6 +500,23 @@ def trace_slice(tr: FlightTrace, start: int, stop: int) -> FlightTrace:
             kw[name] = v[start:stop]
         elif name in ("events", "modes"):
             kw[name] = [(ts, x) for ts, x in v if lo < ts <= hi]
+        else:
+            kw[name] = v
+    return FlightTrace(**kw)
+
+
+def concat_traces(parts: list[FlightTrace]) -> FlightTrace:
+    """Consecutive chunks of one flight as one trace (events, modes, params: the last chunk's)."""
+    last = parts[-1]
+    if len(parts) == 1:
+        return last
+    kw: dict[str, Any] = {}
+    for name in FlightTrace.__dataclass_fields__:
+        v = getattr(last, name)
+        if name.startswith("ekf_"):
+            kw[name] = np.concatenate([getattr(p, name) for p in parts], axis=1)
+        elif isinstance(v, np.ndarray):
+            kw[name] = np.concatenate([getattr(p, name) for p in parts], axis=0)
         else:
             kw[name] = v
     return FlightTrace(**kw)

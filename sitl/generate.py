@@ -237,9 +237,7 @@ def _entry(f: PlannedFlight, path: Path, label: dict[str, Any]) -> dict[str, Any
         "wind": f.wind,
         "airframe_id": label["airframe"].get("id"),
         "duration_s": f.duration_s,
-        "faults": [
-            {k: x[k] for k in ("rotor", "kind", "severity", "onset_s")} for x in label["faults"]
-        ],
+        "faults": label["faults"],
     }
 
 

@@ -118,7 +118,9 @@ def test_cli_logs_parse_with_pymavlink_and_inspect(tmp_path: Path) -> None:
     assert "generate 2/2" in res.stderr  # the progress bar
     manifest = json.loads((out / "manifest.json").read_text())
     for e in manifest["flights"]:
-        assert e["faults"] == [{"rotor": 3, "kind": "tip_loss", "severity": 0.12, "onset_s": 10.0}]
+        assert e["faults"] == [
+            {"rotor": 3, "kind": "tip_loss", "severity": 0.12, "onset_s": 10.0, "blades": "all"}
+        ]
         df = DFReader.DFReader_binary(str(out / e["log"]))
         counts: dict[str, int] = {}
         while (m := df.recv_msg()) is not None:
