@@ -1,0 +1,111 @@
+"""Training throughput and onnxruntime latency of the two networks, measured in one run.
+
+    .venv/bin/python benchmarks/bench_train.py [--seconds S] [--out bench_results/bench_train.json]
+
+Training: windows per second of Adam steps at batch 64 (MSE + NLL, as ``training.train``) on random
+windows, torch on all cores. Inference: onnxruntime, one thread, one window per call (the daemon's
+case), milliseconds per window (median of repeated calls). Targets (issue 4): compact at least 50x
+paper's training throughput, and 0.2 ms or less per window.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+from training.export import to_onnx
+from training.model import build_model, count_parameters, flops, model_args
+
+T, F, R = 100, 18, 6
+
+
+def train_rate(arch: str, seconds: float, batch: int = 64) -> float:
+    torch.manual_seed(0)
+    model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18))))
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+    x = torch.randn(batch, T, F)
+    y = torch.rand(batch, R)
+    model.train()
+
+    def step() -> None:
+        mean, lv = model(x)
+        loss = torch.mean((mean - y) ** 2) + 0.1 * torch.mean(
+            0.5 * (lv + (mean.detach() - y) ** 2 * torch.exp(-lv))
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    step()  # warm-up
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or n < 2:
+        step()
+        n += 1
+    return n * batch / (time.perf_counter() - t0)
+
+
+def infer_ms(arch: str, seconds: float) -> tuple[float, int]:
+    model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18)))).eval()
+    proto = to_onnx(model, T, F)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    sess = ort.InferenceSession(proto.SerializeToString(), opts, providers=["CPUExecutionProvider"])
+    x = np.random.default_rng(0).normal(size=(1, T, F)).astype(np.float32)
+    for _ in range(20):
+        sess.run(None, {"x": x})
+    times = []
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end or len(times) < 20:
+        t0 = time.perf_counter()
+        sess.run(None, {"x": x})
+        times.append(time.perf_counter() - t0)
+    return 1000.0 * float(np.median(times)), len(proto.SerializeToString())
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="per measurement")
+    parser.add_argument("--out", default="bench_results/bench_train.json")
+    args = parser.parse_args()
+    threads = os.cpu_count() or 1
+    torch.set_num_threads(threads)
+    result: dict[str, object] = {
+        "host": platform.node(), "cpu_count": threads, "torch": torch.__version__,
+        "onnxruntime": ort.__version__, "window": [T, F], "batch": 64,
+    }  # fmt: skip
+    for arch in ("paper", "compact"):
+        model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18))))
+        ms, size = infer_ms(arch, args.seconds / 2)
+        result[arch] = {
+            "parameters": count_parameters(model),
+            "multiply_adds": flops(model, T, F),
+            "onnx_bytes": size,
+            "train_windows_per_s": round(train_rate(arch, args.seconds), 1),
+            "onnxruntime_ms_per_window_1thread": round(ms, 4),
+        }
+    p, c = result["paper"], result["compact"]
+    assert isinstance(p, dict) and isinstance(c, dict)
+    ratio = c["train_windows_per_s"] / p["train_windows_per_s"]
+    result["compact_over_paper_train_throughput"] = round(ratio, 1)
+    result["targets"] = {
+        "train_ratio_ge_50": ratio >= 50,
+        "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1))
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
