@@ -47,7 +47,7 @@ import functools
 import logging
 import re
 import struct
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -673,11 +673,3 @@ def _encode(name: str, col: str, ch: str, values: Any, n: int) -> npt.NDArray[An
     elif np.any(v < lo) or np.any(v > hi):
         raise ValueError(f"{name}.{col}: value outside [{lo}, {hi}] for format {ch!r}")
     return v.astype(target)
-
-
-def iter_records(df: DataFlashLog, name: str) -> Iterator[dict[str, Any]]:
-    """Records of one type as dicts (a convenience for tools; decode uses the columns)."""
-    cols = df.columns(name)
-    lists = {k: v.tolist() for k, v in cols.items()}
-    for i in range(len(df.offsets(name))):
-        yield {k: v[i] for k, v in lists.items()}
