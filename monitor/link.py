@@ -52,7 +52,8 @@ def parse_url(url: str, default_baud: int = 57600) -> Endpoint:
         if url.startswith(kind + ":"):
             rest = url[len(kind) + 1 :]
             host, sep, port_s = rest.rpartition(":")
-            if not sep or not port_s.isdigit() or not 0 < int(port_s) < 65536:
+            lowest = 0 if kind in ("udpin", "tcpin", "udp") else 1  # 0: any free port
+            if not sep or not port_s.isdigit() or not lowest <= int(port_s) < 65536:
                 raise LinkError(f"bad connection {url!r}: expected {kind}:HOST:PORT")
             kind = "udpin" if kind == "udp" else kind
             return Endpoint(
