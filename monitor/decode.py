@@ -78,6 +78,7 @@ class Entry:
     stream: str
     fields: tuple[Field, ...]
     select: str = ""  # special handling: "core", "instance", "armed", "bat0", "esc_tel", ...
+    partial: bool = False  # the raw type may hold only the first fields (RCOU C1..C14 of c1..c16)
 
 
 def _fields(*triples: tuple[str, str, float]) -> tuple[Field, ...]:
@@ -97,7 +98,11 @@ DATAFLASH_TABLE: dict[str, tuple[Entry, ...]] = {
     "XKF1": (Entry("XKF1", "ekf", _EKF_DF, "core"),),
     "NKF1": (Entry("NKF1", "ekf", _EKF_DF, "core"),),
     "ESC": (Entry("ESC", "esc{}", _fields(("rpm", "RPM", 1.0)), "instance"),),
-    "RCOU": (Entry("RCOU", "motors", _fields(*[(f"c{k}", f"C{k}", 1.0) for k in range(1, 17)])),),
+    "RCOU": (
+        Entry(
+            "RCOU", "motors", _fields(*[(f"c{k}", f"C{k}", 1.0) for k in range(1, 17)]), "", True
+        ),
+    ),
     "EV": (Entry("EV", "armed", _fields(("armed", "Id", 1.0)), "ev"),),
     "ARM": (Entry("ARM", "armed", _fields(("armed", "ArmState", 1.0))),),
     "BAT": (
@@ -152,7 +157,7 @@ MAVLINK_TABLE: dict[str, tuple[Entry, ...]] = {
         ),
     ),  # fmt: skip
 }
-MAVLINK_TIME = {"time_boot_ms": 1e-3, "time_usec": 1e-6}  # first present wins
+_SELECT_COLUMNS = {"instance": ("Instance",), "ev": ("Id",)}  # read besides the fields
 
 
 # -- batch (DataFlash) -------------------------------------------------------------------------
@@ -252,12 +257,16 @@ def _decode_df(df: DataFlashLog) -> _Decoded:
     out = _Decoded({})
     raw: dict[str, list[_Block]] = {}
     for name, entries in DATAFLASH_TABLE.items():
-        if name not in df or name in df.undecodable or "TimeUS" not in df.formats[name].columns:
+        if name not in df or df.time_us(name) is None or len(df.offsets(name)) == 0:
             continue
         if name == "NKF1" and "XKF1" in df:
             continue  # 4.x logs define NKF1 too; XKF1 is their EKF3
+        present = set(df.formats[name].columns)
         for e in entries:
-            if all(f.src not in df.formats[name].columns for f in e.fields):
+            need = [f.src for f in (e.fields[:1] if e.partial else e.fields)]
+            missing = [c for c in (*need, *_SELECT_COLUMNS.get(e.select, ())) if c not in present]
+            if missing:
+                out.warnings.append(f"{name} has no {', '.join(missing)}: not decoded")
                 continue
             for b in _df_entry(df, e, out):
                 raw.setdefault(b.stream, []).append(b)

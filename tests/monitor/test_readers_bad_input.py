@@ -41,14 +41,14 @@ def _log(
     if nan_at is not None:
         pn[nan_at] = np.nan
     with DataFlashWriter(path, start_time_us=1_000_000) as w:
-        w.add_format(100, "ATT", "Qcc", "TimeUS,Roll,Pitch", units="sdd", mults="FBB")
+        w.add_format(100, "ATT", "QccC", "TimeUS,Roll,Pitch,Yaw", units="sddh", mults="FBBB")
         w.add_format(101, "XKF1", "QBffffff", "TimeUS,C,PN,PE,PD,VN,VE,VD")
         w.add_format(102, "ESC", "QBf", "TimeUS,Instance,RPM")
         w.add_format(103, "RCOU", "QHHHH", "TimeUS,C1,C2,C3,C4")
         w.add_format(104, "PARM", "QNf", "TimeUS,Name,Value")
         w.write("PARM", 1_000_000, "FRAME_CLASS", 1.0)
         for k in range(N):
-            w.write("ATT", int(t[k]), float(roll[k]), 0.0)
+            w.write("ATT", int(t[k]), float(roll[k]), 0.0, 90.0)
             if ekf:
                 w.write("XKF1", int(t[k]), 0, float(pn[k]), 0.0, -1.0, 0.3, 0.0, 0.0)
             for i in esc_instances:
@@ -224,3 +224,20 @@ def test_truncated_tlog_keeps_complete_messages(tmp_path: Path) -> None:
     (tmp_path / "cut.tlog").write_bytes(raw[: len(raw) - 7])
     data = load_log(tmp_path / "cut.tlog")
     assert len(data.streams["attitude"]) == 40 and len(data.streams["ekf"]) == 39
+
+
+def test_message_lacking_table_fields_is_skipped_with_warning(tmp_path: Path) -> None:
+    path = tmp_path / "odd.bin"
+    with DataFlashWriter(path, start_time_us=0) as w:
+        w.add_format(100, "ATT", "QccC", "TimeUS,Roll,Pitch,Yaw")
+        w.add_format(101, "ESC", "Qf", "TimeUS,RPM")  # no Instance
+        w.add_format(102, "XKF1", "Qfff", "TimeUS,PN,PE,PD")  # no velocities
+        for k in range(10):
+            w.write("ATT", 1000 * k, 1.0, 2.0, 3.0)
+            w.write("ESC", 1000 * k, 100.0)
+            w.write("XKF1", 1000 * k, 1.0, 2.0, 3.0)
+    data = load_log(path)
+    assert len(data.streams["attitude"]) == 10
+    assert not any(k.startswith("esc") for k in data.streams) and "ekf" not in data.streams
+    assert any("ESC has no Instance" in w for w in data.warnings)
+    assert any("XKF1 has no VN, VE, VD" in w for w in data.warnings)
