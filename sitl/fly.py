@@ -23,7 +23,10 @@ Fault injection at run time (both forms are logged as a MSG and recorded in the 
   effectiveness) and ``SIM_FDI_BLADES`` (0 all, 1 one blade), then ``PARAM_SET SIM_FDI_SEV
   <severity>``: setting the severity applies the fault at the current vehicle time.
 * ``COMMAND_LONG MAV_CMD_USER_1`` (31010): param1 motor, param2 severity, param3 kind (0/1),
-  param4 blades (0 all, 1 one); answered with COMMAND_ACK.
+  param4 blades (0 all, 1 one); answered with COMMAND_ACK (ACCEPTED, or DENIED when refused).
+
+A rotor takes one fault of each kind per flight (the simulator would compound a second one);
+a refused PARAM_SET is answered with the parameter's unchanged value.
 
 Like ArduPilot, what a companion sends is written to the vehicle's ``--log``: STATUSTEXT as a MSG
 record ``SRC=<sysid>/<compid>:<text>`` and NAMED_VALUE_FLOAT as an NVF record. The log is closed

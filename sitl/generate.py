@@ -48,7 +48,7 @@ from sitl.presets import PlannedFlight, flight_seed, preset_by_name
 
 log = logging.getLogger(__name__)
 
-BATCH = 16  # flights simulated together by default; fixed, so results never depend on --jobs
+BATCH = 50  # flights simulated together by default; fixed, so results never depend on --jobs
 SIM_FRAMES = ("hexa-x", "hexa-plus", "quad-x")
 MANIFEST_SCHEMA = 1
 _NOT_DATA = ("out", "jobs", "progress", "preset_applied")  # options that do not change the data
@@ -345,7 +345,11 @@ def generate(opts: GenerateOptions) -> dict[str, Any]:
             if bar:
                 bar.update(len(b.flights))
     else:
-        with mp.get_context("fork").Pool(jobs) as pool:
+        # forkserver: workers fork from a clean server process, never from a caller that may
+        # hold threads (a MAVLink library, a test runner); the server imports the simulator once
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["sitl.generate", "sitl.sim"])
+        with ctx.Pool(jobs) as pool:
             for res in pool.imap_unordered(_run_batch, batches):
                 entries += res
                 if bar:

@@ -104,7 +104,9 @@ def test_generate_is_deterministic_for_any_jobs(tmp_path: Path) -> None:
         assert 0.01 <= label["faults"][0]["severity"] <= 0.20
     assert m1["arguments"]["seed"] == 11 and "jobs" not in m1["arguments"]
     assert m1["summary"]["flights"] == 4
-    other = generate(GenerateOptions(out=tmp_path / "c", jobs=1, **{**common, "seed": 12}))
+    other = generate(
+        GenerateOptions(out=tmp_path / "c", jobs=1, **{**common, "seed": 12, "flights": 1})
+    )
     assert other["flights"][0]["sha256"] != m1["flights"][0]["sha256"]
 
 
