@@ -19,6 +19,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -287,6 +288,8 @@ def unwrap_continue(raw: FloatArray, prev_raw: float | None, prev_unwrapped: flo
     """
     if raw.size == 0:
         return raw.astype(np.float64)
+    if prev_raw is not None and raw.shape[0] == 1:  # the streaming case, same sum as below
+        return np.asarray(prev_unwrapped + wrap_pi(raw - prev_raw), dtype=np.float64)
     if prev_raw is None:
         steps = np.concatenate(([raw[0]], wrap_pi(np.diff(raw))))
     else:
@@ -331,7 +334,11 @@ def grid_times(k_first: int, k_stop: int, rate_hz: float) -> FloatArray:
 
 @dataclass(frozen=True)
 class StatePlan:
-    """What the state needs from the streams: fields per stream and where each feature comes from."""
+    """What the state needs from the streams: fields per stream and where each feature comes from.
+
+    The value columns are the required streams' fields in ``fields`` order: attitude (roll, pitch,
+    yaw: columns 0-2), rates (3-5), ekf (6-11), then the rotor streams.
+    """
 
     rotor_channel: RotorChannel
     rotor_sources: tuple[tuple[str, str], ...]
@@ -363,6 +370,18 @@ class StatePlan:
     def rotor_count(self) -> int:
         return len(self.rotor_sources)
 
+    @cached_property
+    def widths(self) -> tuple[int, ...]:
+        return tuple(len(f) for f in self.fields.values())
+
+    @cached_property
+    def rotor_columns(self) -> list[int]:
+        offsets, col = {}, 0
+        for name, f in self.fields.items():
+            offsets[name] = col
+            col += len(f)
+        return [offsets[s] + self.fields[s].index(f) for s, f in self.rotor_sources]
+
 
 def prepare_attitude(values: FloatArray) -> FloatArray:
     """Attitude columns roll, pitch, yaw with roll and yaw unwrapped (whole stream at once)."""
@@ -372,29 +391,63 @@ def prepare_attitude(values: FloatArray) -> FloatArray:
     return out
 
 
-def _interpolate(
-    t_src: FloatArray, v_src: FloatArray, t_grid: FloatArray, max_gap_s: float
-) -> tuple[FloatArray, BoolArray]:
-    """Linear interpolation onto ``t_grid``, valid where the bracketing samples are at most
-    ``max_gap_s`` apart (or a sample falls exactly on the grid point)."""
-    n = t_src.shape[0]
+@dataclass
+class Brackets:
+    """The samples around each of g grid points, for the plan's S streams (C value columns).
+
+    Where a sample is absent (``has_a`` / ``has_b`` false) its time and values are placeholders
+    that ``assemble_states`` never uses.
+    """
+
+    t_a: FloatArray  # (g, S) time of the last sample before the point
+    t_b: FloatArray  # (g, S) time of the first sample at or after the point
+    has_a: BoolArray  # (g, S)
+    has_b: BoolArray  # (g, S)
+    v_a: FloatArray  # (g, C)
+    v_b: FloatArray  # (g, C)
+    armed: BoolArray  # (g,) armed at the point
+
+
+def armed_at(t_grid: FloatArray, t_arm: FloatArray, v_arm: FloatArray, at_start: bool) -> BoolArray:
+    """The arming step function: the last arming sample at or before each point."""
+    if t_arm.shape[0] == 0:
+        return np.full(t_grid.shape[0], at_start)
+    idx = np.searchsorted(t_arm, t_grid, side="right") - 1
+    return np.asarray(np.where(idx >= 0, v_arm[np.maximum(idx, 0), 0] > 0.5, at_start))
+
+
+def find_brackets(
+    t_grid: FloatArray,
+    streams: Mapping[str, tuple[FloatArray, FloatArray]],
+    armed: tuple[FloatArray, FloatArray],
+    plan: StatePlan,
+) -> Brackets:
+    """Brackets of every grid point in whole cleaned streams (the batch path's lookup)."""
     g = t_grid.shape[0]
-    if n == 0:
-        return np.full((g, v_src.shape[1]), np.nan), np.zeros(g, dtype=np.bool_)
-    right = np.searchsorted(t_src, t_grid, side="left")  # first sample at or after the point
-    has_right = right < n
-    rc = np.minimum(right, n - 1)
-    lc = np.maximum(right - 1, 0)
-    tb, ta = t_src[rc], t_src[lc]
-    exact = has_right & (tb == t_grid)
-    bracket = has_right & (right >= 1)
-    valid = exact | (bracket & ((tb - ta) <= max_gap_s))
-    span = np.where(bracket & ~exact, tb - ta, 1.0)
-    w = np.where(bracket & ~exact, (t_grid - ta) / span, 1.0)
-    va, vb = v_src[lc], v_src[rc]
-    out = np.where(exact[:, None], vb, va + (vb - va) * w[:, None])
-    out[~valid] = np.nan
-    return out, valid
+    t_a, t_b, has_a, has_b, v_a, v_b = [], [], [], [], [], []
+    for name, fields in plan.fields.items():
+        t_src, v_src = streams[name]
+        n = t_src.shape[0]
+        if n == 0:
+            t_src, v_src = np.zeros(1), np.zeros((1, len(fields)))
+        right = np.searchsorted(t_src, t_grid, side="left")  # first sample at or after
+        rc = np.minimum(right, max(n - 1, 0))
+        lc = np.maximum(right - 1, 0)
+        t_a.append(t_src[lc])
+        t_b.append(t_src[rc])
+        has_a.append((right >= 1) & (n > 0))
+        has_b.append(right < n)
+        v_a.append(v_src[lc])
+        v_b.append(v_src[rc])
+    return Brackets(
+        np.stack(t_a, axis=1).reshape(g, -1),
+        np.stack(t_b, axis=1).reshape(g, -1),
+        np.stack(has_a, axis=1).reshape(g, -1),
+        np.stack(has_b, axis=1).reshape(g, -1),
+        np.concatenate(v_a, axis=1),
+        np.concatenate(v_b, axis=1),
+        armed_at(t_grid, armed[0], armed[1], plan.armed_at_start),
+    )
 
 
 def ned_to_body(
@@ -402,9 +455,8 @@ def ned_to_body(
 ) -> FloatArray:
     """NED velocity (g, 3) into the body frame (FRD) with ZYX Euler angles: v_b = R(roll,pitch,
     yaw)^T v_ned."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
+    angles = np.stack([roll, pitch, yaw])  # (3, g)
+    (cr, cp, cy), (sr, sp, sy) = np.cos(angles), np.sin(angles)
     vn, ve, vd = vel_ned[:, 0], vel_ned[:, 1], vel_ned[:, 2]
     u = cp * cy * vn + cp * sy * ve - sp * vd
     v = (sr * sp * cy - cr * sy) * vn + (sr * sp * sy + cr * cy) * ve + sr * cp * vd
@@ -413,51 +465,44 @@ def ned_to_body(
 
 
 def assemble_states(
-    t_grid: FloatArray,
-    streams: Mapping[str, tuple[FloatArray, FloatArray]],
-    armed: tuple[FloatArray, FloatArray],
-    plan: StatePlan,
+    t_grid: FloatArray, br: Brackets, plan: StatePlan
 ) -> tuple[FloatArray, npt.NDArray[np.int8]]:
     """States (g, F) at the grid times and a reason code per row (OK where it is a state).
 
-    ``streams`` maps each required stream to its cleaned samples ``(t (n,), values (n, k))``
-    with the columns of ``plan.fields`` (attitude prepared by ``prepare_attitude``). Each row
-    depends only on the samples bracketing its time: the streaming path passes a short buffer,
-    the batch path the whole log, and both get the same rows.
+    The one place where values are interpolated, gaps found, velocities rotated and the flight
+    tested, for the batch path (``find_brackets`` on whole streams) and the streaming path (its
+    buffers). A sample exactly on the point is taken as is; otherwise the value is linear between
+    the bracketing samples, and the point is a gap when a stream has no bracket or one wider than
+    ``max_gap_s``.
     """
     g = t_grid.shape[0]
-    valid = np.ones(g, dtype=np.bool_)
-    interp: dict[str, FloatArray] = {}
-    for name in plan.fields:
-        t_src, v_src = streams[name]
-        interp[name], ok = _interpolate(t_src, v_src, t_grid, plan.max_gap_s)
-        valid &= ok
-    att, ekf = interp["attitude"], interp["ekf"]
-    roll, pitch, yaw = att[:, 0], att[:, 1], att[:, 2]
-    rotors = np.stack(
-        [interp[s][:, plan.fields[s].index(f)] for s, f in plan.rotor_sources], axis=1
-    )
-    states = np.concatenate(
-        [
-            ekf[:, 0:3],
-            np.stack([wrap_pi(roll), pitch, wrap_pi(yaw)], axis=1),
-            ned_to_body(roll, pitch, yaw, ekf[:, 3:6]),
-            interp["rates"],
-            rotors,
-        ],
-        axis=1,
-    )
-    t_arm, v_arm = armed
-    if t_arm.shape[0]:
-        idx = np.searchsorted(t_arm, t_grid, side="right") - 1
-        is_armed = np.where(idx >= 0, v_arm[np.maximum(idx, 0), 0] > 0.5, plan.armed_at_start)
-    else:
-        is_armed = np.full(g, plan.armed_at_start)
+    tg = t_grid[:, None]
+    exact = br.has_b & (br.t_b == tg)  # (g, S)
+    inner = br.has_a & br.has_b & ~exact
+    ok = exact | (inner & ((br.t_b - br.t_a) <= plan.max_gap_s))
+    w = np.where(inner, (tg - br.t_a) / np.where(inner, br.t_b - br.t_a, 1.0), 1.0)
+    widths = plan.widths
+    vals = np.where(
+        np.repeat(exact, widths, axis=1),
+        br.v_b,
+        br.v_a + (br.v_b - br.v_a) * np.repeat(w, widths, axis=1),
+    )  # (g, C)
+    vals[~np.repeat(ok, widths, axis=1)] = np.nan
+    valid = ok.all(axis=1)
+    roll, pitch, yaw = vals[:, 0], vals[:, 1], vals[:, 2]
+    rotors = vals[:, plan.rotor_columns]
+    states = np.empty((g, len(FEATURES_BASE) + rotors.shape[1]))
+    states[:, 0:3] = vals[:, 6:9]  # pn, pe, pd
+    states[:, 3:6] = vals[:, 0:3]  # roll, pitch, yaw
+    states[:, [3, 5]] = wrap_pi(vals[:, [0, 2]])
+    states[:, 6:9] = ned_to_body(roll, pitch, yaw, vals[:, 9:12])  # u, v, w
+    states[:, 9:12] = vals[:, 3:6]  # p, q, r
+    states[:, 12:] = rotors
     with np.errstate(invalid="ignore"):
-        spinning = np.mean(rotors, axis=1) > plan.spin_threshold
+        spinning = rotors.sum(axis=1) > plan.spin_threshold * rotors.shape[1]  # mean above
     reason = np.full(g, OK, dtype=np.int8)
     reason[~spinning] = STOPPED
-    reason[~is_armed] = DISARMED
+    reason[~br.armed] = DISARMED
     reason[~valid] = GAP
     return states, reason
 
@@ -529,7 +574,7 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     k_first = grid_index_first(float(t_ekf[0]), cfg.rate_hz)
     k_stop = grid_index_last(float(t_ekf[-1]), cfg.rate_hz) + 1
     t_grid = grid_times(k_first, k_stop, cfg.rate_hz)
-    states, reason = assemble_states(t_grid, arrays, armed, plan)
+    states, reason = assemble_states(t_grid, find_brackets(t_grid, arrays, armed, plan), plan)
     ok = reason == OK
     segments = _segments(t_grid, states, ok)
 

@@ -29,11 +29,13 @@ from monitor.timeline import (
     POSITION_IDX,
     REASONS,
     YAW_IDX,
+    Brackets,
     FloatArray,
     PipelineConfig,
     RotorChannel,
     StatePlan,
     Timeline,
+    armed_at,
     armed_at_start,
     assemble_states,
     build_timeline,
@@ -162,6 +164,7 @@ class StreamingPipeline:
         self.rotor_channel: RotorChannel = rotor_channel
         self.feature_names = feature_names(frame.rotor_count)
         self._plan = StatePlan.make(rotor_channel, sources, self.cfg, armed_at_start)
+        self._zeros = [[0.0] * len(f) for f in self._plan.fields.values()]
         self._capacity = 2 * self.cfg.window
         self.dropped: dict[str, int] = {
             "nan": 0,
@@ -260,7 +263,7 @@ class StreamingPipeline:
             self._drop("missing_field", sample)
             return 0
         t = float(sample.t_s)
-        if not (math.isfinite(t) and all(math.isfinite(v) for v in row)):
+        if not math.isfinite(t + sum(row)):  # any NaN or infinity (or an absurd overflow)
             self._drop("nan", sample)
             return 0
         if buf.last_t is not None and t <= buf.last_t:
@@ -332,10 +335,7 @@ class StreamingPipeline:
     def _decide(self, t_grid: FloatArray) -> int:
         if t_grid.shape[0] == 0:
             return 0
-        arrays = {
-            name: buf.arrays(len(self._plan.fields[name])) for name, buf in self._buffers.items()
-        }
-        states, reason = assemble_states(t_grid, arrays, self._armed.arrays(1), self._plan)
+        states, reason = assemble_states(t_grid, self._brackets(t_grid), self._plan)
         new = 0
         for i in range(t_grid.shape[0]):
             self.reason = REASONS[int(reason[i])]
@@ -350,6 +350,43 @@ class StreamingPipeline:
             new += 1
             self.states_total += 1
         return new
+
+    def _brackets(self, t_grid: FloatArray) -> Brackets:
+        """The samples around each grid point, from the buffers (what ``find_brackets`` finds in
+        whole streams: the last sample before the point and the first at or after it)."""
+        t_a: list[list[float]] = []
+        t_b: list[list[float]] = []
+        has_a: list[list[bool]] = []
+        has_b: list[list[bool]] = []
+        v_a: list[list[float]] = []
+        v_b: list[list[float]] = []
+        for t in t_grid.tolist():
+            ta, tb, ha, hb, va, vb = [], [], [], [], [], []
+            for buf, zeros in zip(self._buffers.values(), self._zeros, strict=True):
+                r = bisect.bisect_left(buf.t, t)
+                a_ok, b_ok = r >= 1, r < len(buf.t)
+                ta.append(buf.t[r - 1] if a_ok else 0.0)
+                tb.append(buf.t[r] if b_ok else 0.0)
+                ha.append(a_ok)
+                hb.append(b_ok)
+                va += buf.rows[r - 1] if a_ok else zeros
+                vb += buf.rows[r] if b_ok else zeros
+            t_a.append(ta)
+            t_b.append(tb)
+            has_a.append(ha)
+            has_b.append(hb)
+            v_a.append(va)
+            v_b.append(vb)
+        t_arm, v_arm = self._armed.arrays(1)
+        return Brackets(
+            np.array(t_a),
+            np.array(t_b),
+            np.array(has_a, dtype=np.bool_),
+            np.array(has_b, dtype=np.bool_),
+            np.array(v_a),
+            np.array(v_b),
+            armed_at(t_grid, t_arm, v_arm, self._plan.armed_at_start),
+        )
 
     def _trim(self) -> None:
         """Keep, per stream, the last sample before the next grid point and everything after."""
