@@ -51,6 +51,8 @@ from monitor.timeline import (
 
 logger = logging.getLogger(__name__)
 
+_CHUNK = 2048  # windows made relative at a time
+
 
 @dataclass
 class Windows:
@@ -88,7 +90,8 @@ def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:
             continue
         view = np.lib.stride_tricks.sliding_window_view(seg.states, t_len, axis=0)  # (W, F, T)
         view = view.transpose(0, 2, 1)[:: cfg.stride]  # (W, T, F)
-        xs.append(relative_windows(view))
+        for a in range(0, view.shape[0], _CHUNK):  # bounded float64 temporaries on long logs
+            xs.append(relative_windows(view[a : a + _CHUNK]))
         ends.append(seg.t_s[t_len - 1 :: cfg.stride][: view.shape[0]].copy())
         segs.append(np.full(view.shape[0], i, dtype=np.int64))
     if not xs:

@@ -179,3 +179,14 @@ def test_for_log_matches_build_timeline_choices() -> None:
     tl = build_timeline(log, SMALL)
     assert pipe.rotor_channel == tl.rotor_channel == "pwm"
     assert pipe.frame == tl.frame
+
+
+def test_windows_in_chunks_equal_whole(monkeypatch: pytest.MonkeyPatch) -> None:
+    import monitor.window as mw
+
+    tl = build_timeline(hexa_log())
+    whole = windows(tl, SMALL)
+    monkeypatch.setattr(mw, "_CHUNK", 7)
+    chunked = windows(tl, SMALL)
+    assert len(whole) > 7 * 10
+    assert np.array_equal(whole.x, chunked.x) and np.array_equal(whole.t_end_s, chunked.t_end_s)
