@@ -461,7 +461,8 @@ class DataFlashLog:
             order = np.argsort(np.concatenate([o for _, o in decoded]), kind="stable")
             cols = {}
             for c in versions[-1][0].columns:
-                parts = [d[c] if c in d else np.zeros_like(decoded[-1][0][c], shape=len(o))
+                last = decoded[-1][0][c]
+                parts = [d[c] if c in d and _compatible(d[c], last) else _blank(last, len(o))
                          for d, o in decoded]  # fmt: skip
                 cols[c] = np.concatenate(parts)[order]
         self._cache[name] = cols
@@ -529,6 +530,22 @@ class DataFlashLog:
         return list(
             zip(self.time_s("MSG").tolist(), self.columns("MSG")["Message"].tolist(), strict=True)
         )
+
+
+def _compatible(a: npt.NDArray[Any], b: npt.NDArray[Any]) -> bool:
+    """Columns of two layouts that can share one array (numbers with numbers, same shape)."""
+    numeric = "biuf"
+    same_kind = a.dtype.kind == b.dtype.kind or (
+        a.dtype.kind in numeric and b.dtype.kind in numeric
+    )
+    return same_kind and a.shape[1:] == b.shape[1:]
+
+
+def _blank(like: npt.NDArray[Any], n: int) -> npt.NDArray[Any]:
+    """n missing values of a column like ``like``: "" for text, 0 for numbers."""
+    if like.dtype.kind == "O":
+        return np.full(n, "", dtype=object)
+    return np.zeros((n, *like.shape[1:]), dtype=like.dtype)
 
 
 def read_bin(path: str | Path) -> LogData:

@@ -261,12 +261,13 @@ def _decode_df(df: DataFlashLog) -> _Decoded:
             continue
         if name == "NKF1" and "XKF1" in df:
             continue  # 4.x logs define NKF1 too; XKF1 is their EKF3
-        present = set(df.formats[name].columns)
+        cols = df.columns(name)
+        present = {c for c, v in cols.items() if v.dtype.kind in "biuf" and v.ndim == 1}
         for e in entries:
             need = [f.src for f in (e.fields[:1] if e.partial else e.fields)]
             missing = [c for c in (*need, *_SELECT_COLUMNS.get(e.select, ())) if c not in present]
             if missing:
-                out.warnings.append(f"{name} has no {', '.join(missing)}: not decoded")
+                out.warnings.append(f"{name} has no numeric {', '.join(missing)}: not decoded")
                 continue
             for b in _df_entry(df, e, out):
                 raw.setdefault(b.stream, []).append(b)

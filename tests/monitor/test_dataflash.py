@@ -186,6 +186,17 @@ def test_fmt_redefined_mid_log(tmp_path: Path) -> None:
     df = DataFlashLog(raw)
     assert df.columns("AAA")["V"].tolist() == [7.0, 2.5]
     assert df.columns("AAA")["TimeUS"].tolist() == [1, 2]
+    text = (
+        raw
+        + _fmt_record(100, "AAA", "QZ", "TimeUS,V")
+        + b"\xa3\x95\x64"
+        + struct.pack("<Q64s", 3, b"hi")
+    )
+    assert DataFlashLog(text).columns("AAA")["V"].tolist() == [
+        "",
+        "",
+        "hi",
+    ]  # text replaces numbers
 
 
 def _walks_agree(raw: bytes) -> None:

@@ -239,5 +239,5 @@ def test_message_lacking_table_fields_is_skipped_with_warning(tmp_path: Path) ->
     data = load_log(path)
     assert len(data.streams["attitude"]) == 10
     assert not any(k.startswith("esc") for k in data.streams) and "ekf" not in data.streams
-    assert any("ESC has no Instance" in w for w in data.warnings)
-    assert any("XKF1 has no VN, VE, VD" in w for w in data.warnings)
+    assert any("ESC has no numeric Instance" in w for w in data.warnings)
+    assert any("XKF1 has no numeric VN, VE, VD" in w for w in data.warnings)
