@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from monitor.dataflash import DataFlashWriter
+from monitor.dataflash import DataFlashLog, DataFlashWriter
+from monitor.decode import decode_log
 from monitor.errors import LogFormatError
+from monitor.logdata import LogData
 from monitor.readers import iter_log_samples, load_log
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -241,3 +243,35 @@ def test_message_lacking_table_fields_is_skipped_with_warning(tmp_path: Path) ->
     assert not any(k.startswith("esc") for k in data.streams) and "ekf" not in data.streams
     assert any("ESC has no numeric Instance" in w for w in data.warnings)
     assert any("XKF1 has no numeric VN, VE, VD" in w for w in data.warnings)
+
+
+def test_fuzzed_real_log_never_crashes(real_logs_dir: Path) -> None:
+    """Random byte flips, random blocks, cuts and spoilt FMTs: a result or LogFormatError only."""
+    rng = np.random.default_rng(2024)
+    base = (real_logs_dir / "quad_rrc_real_goodprop_hover_1.bin").read_bytes()[:200_000]
+    outcomes = {"ok": 0, "error": 0}
+    for i in range(40):
+        raw = bytearray(base)
+        at = int(rng.integers(0, len(raw) - 100))
+        if i % 4 == 0:
+            for p in rng.integers(0, len(raw), 40).tolist():
+                raw[p] = int(rng.integers(0, 256))
+        elif i % 4 == 1:
+            raw[at : at + 100] = rng.integers(0, 256, 100, dtype=np.uint8).tobytes()
+        elif i % 4 == 2:
+            raw = raw[:at]
+        else:
+            p = raw.find(b"\xa3\x95\x80", int(rng.integers(0, 20_000)))
+            raw[p + 3 : p + 60] = rng.integers(0, 256, 57, dtype=np.uint8).tobytes()
+        try:
+            data = load_log_bytes(bytes(raw))
+            outcomes["ok"] += 1
+            assert all(np.all(np.diff(s.t_s) >= 0) for s in data.streams.values())
+        except LogFormatError as exc:
+            assert "\n" not in str(exc)
+            outcomes["error"] += 1
+    assert outcomes["ok"] >= 30
+
+
+def load_log_bytes(raw: bytes) -> LogData:
+    return decode_log(DataFlashLog(raw))
