@@ -21,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl.airframe import GRAVITY_MPS2
-from sitl.physics import quat_from_euler
 
 
 @dataclass(frozen=True)
@@ -114,6 +113,11 @@ def _wrap_pi(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def _clamp(a: np.ndarray, lim: float | np.ndarray) -> np.ndarray:
+    """Symmetric clip (np.clip is several times slower on small arrays)."""
+    return np.minimum(np.maximum(a, -lim), lim)
+
+
 def lift_max(v_norm: np.ndarray, expo: float) -> np.ndarray:
     return v_norm * (1 - expo) + expo * v_norm * v_norm
 
@@ -139,33 +143,33 @@ class Mixer:
         throttle_avg_max: np.ndarray,
         v_norm_filt: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Returns (thrust (R, F) in 0..1 as the mixer computes it, actuator (R, F) in 0..1)."""
+        """Returns (thrust (R, F) as the mixer computes it, throttle ratio (R, F) in 0..1)."""
         g = self.g
         lmax = lift_max(v_norm_filt, g.thst_expo)
         comp = 1.0 / lmax
         roll_t, pitch_t, yaw_t = roll_in * comp, pitch_in * comp, yaw_in * comp
-        thr = np.clip(throttle_in * comp, 0.0, 1.0)
-        avg_max = np.clip(throttle_avg_max * comp, thr, 1.0)
+        thr = np.minimum(np.maximum(throttle_in * comp, 0.0), 1.0)
+        avg_max = np.minimum(np.maximum(throttle_avg_max * comp, thr), 1.0)
         best_rpy = np.minimum(0.5, avg_max)
         rp = roll_t * self.rf + pitch_t * self.pf  # (R, F)
         # yaw headroom
         room = np.where(yaw_t * self.yf > 0, 1.0 - (best_rpy + rp), best_rpy + rp)
         yaw_allowed = (np.maximum(room, 0.0) / np.abs(self.yf)).min(axis=0)
         yaw_allowed = np.maximum(yaw_allowed, g.yaw_headroom * 0.001)
-        yaw_t = np.clip(yaw_t, -yaw_allowed, yaw_allowed)
+        yaw_t = _clamp(yaw_t, yaw_allowed)
         rpy = rp + yaw_t * self.yf
         lo, hi = rpy.min(axis=0), rpy.max(axis=0)
         scale = np.where(hi - lo > 1.0, 1.0 / np.maximum(hi - lo, 1e-9), 1.0)
-        scale = np.where(avg_max + lo < 0, np.minimum(scale, -avg_max / np.minimum(lo, -1e-9)), scale)
+        scale = np.where(
+            avg_max + lo < 0, np.minimum(scale, -avg_max / np.minimum(lo, -1e-9)), scale
+        )
         lo, hi = lo * scale, hi * scale
         best = -lo
         adj = thr - best
-        adj = np.where(scale < 1.0, 0.0, np.clip(adj, 0.0, 1.0 - (best + hi)))
+        adj = np.where(scale < 1.0, 0.0, np.minimum(np.maximum(adj, 0.0), 1.0 - (best + hi)))
         thrust = (best + adj) + scale * rpy
-        ratio = thrust_to_ratio(np.clip(thrust, 0.0, 1.0), lmax, g.thst_expo) / v_norm_filt
-        ratio = np.clip(ratio, 0.0, 1.0)
-        actuator = g.spin_min + (g.spin_max - g.spin_min) * ratio
-        return thrust, actuator
+        ratio = thrust_to_ratio(np.maximum(thrust, 0.0), lmax, g.thst_expo) * (1.0 / v_norm_filt)
+        return thrust, np.minimum(ratio, 1.0)
 
 
 class Controller:
@@ -196,6 +200,8 @@ class Controller:
         self.v_filt = np.ones(f)
         self.thrust = np.zeros((mixer.rf.shape[0], f))
         self.actuator = np.zeros((mixer.rf.shape[0], f))
+        self.ratio = np.zeros((mixer.rf.shape[0], f))
+        self._k_dt = -1.0
 
     # ------------------------------------------------------------------ position (100 Hz)
     def position(
@@ -219,7 +225,11 @@ class Controller:
         derr = (err - self.vel_err_f) / dt
         self.vel_err_f += a * (err - self.vel_err_f)
         self.vel_derr_f += a * (derr - self.vel_derr_f)
-        self.vel_i = np.where(integrate, np.clip(self.vel_i + g.vel_xy_i * err * dt, -g.vel_xy_imax, g.vel_xy_imax), 0.0)
+        self.vel_i = np.where(
+            integrate,
+            np.clip(self.vel_i + g.vel_xy_i * err * dt, -g.vel_xy_imax, g.vel_xy_imax),
+            0.0,
+        )
         acc = ref_acc[:2] + g.vel_xy_p * self.vel_err_f + self.vel_i + g.vel_xy_d * self.vel_derr_f
         amax = GRAVITY_MPS2 * math.tan(g.angle_max_rad)
         norm = np.sqrt(acc[0] ** 2 + acc[1] ** 2)
@@ -239,7 +249,9 @@ class Controller:
         self.acc_z_meas += a * (-accel_ned[2] - self.acc_z_meas)
         err_cm = 100.0 * (-az_t - self.acc_z_meas)
         self.acc_z_i = np.where(
-            integrate, np.clip(self.acc_z_i + g.acc_z_i * err_cm * dt, -g.acc_z_imax, g.acc_z_imax), 0.0
+            integrate,
+            np.clip(self.acc_z_i + g.acc_z_i * err_cm * dt, -g.acc_z_imax, g.acc_z_imax),
+            0.0,
         )
         thr = self.hover_thr + 0.001 * (g.acc_z_p * err_cm + self.acc_z_i)
         cos_tilt = np.cos(euler[0]) * np.cos(euler[1])
@@ -248,7 +260,9 @@ class Controller:
         # MOT_HOVER_LEARN: follow the throttle while level and not climbing
         steady = integrate & (np.abs(vel[2]) < 0.5) & (cos_tilt > 0.97)
         k = dt / (dt + g.hover_learn_tc_s)
-        learned = np.clip(self.hover_thr + k * (self.throttle_in * cos_tilt - self.hover_thr), 0.125, 0.6875)
+        learned = np.clip(
+            self.hover_thr + k * (self.throttle_in * cos_tilt - self.hover_thr), 0.125, 0.6875
+        )
         self.hover_thr = np.where(steady, learned, self.hover_thr)
 
     # ------------------------------------------------------------------ attitude + rate (400 Hz)
@@ -256,65 +270,100 @@ class Controller:
         self, q: np.ndarray, gyro: np.ndarray, flying: np.ndarray, integrate: np.ndarray, dt: float
     ) -> None:
         g = self.g
-        a = _lpf_alpha(g.gyro_filter_hz, dt)
-        self.gyro_f += a * (gyro - self.gyro_f)
+        if self._k_dt != dt:
+            self._set_rate_consts(dt)
+        self.gyro_f += self._a_gyro * (gyro - self.gyro_f)
         k = dt / g.input_tc_s
-        prev = self.shaped.copy()
-        self.shaped[:2] += k * (self.cmd_euler[:2] - self.shaped[:2])
-        dyaw = np.clip(_wrap_pi(self.cmd_euler[2] - self.shaped[2]) / g.input_tc_s, -g.slew_yaw_radps, g.slew_yaw_radps)
-        self.shaped[2] = _wrap_pi(self.shaped[2] + dyaw * dt)
-        ff = (self.shaped - prev) / dt
-        ff[2] = dyaw
-        qt = quat_from_euler(self.shaped[0], self.shaped[1], self.shaped[2])
+        sh = self.shaped
+        d_rp = k * (self.cmd_euler[:2] - sh[:2])
+        sh[:2] += d_rp
+        dyaw = _clamp(_wrap_pi(self.cmd_euler[2] - sh[2]) * (1.0 / g.input_tc_s), g.slew_yaw_radps)
+        sh[2] = _wrap_pi(sh[2] + dyaw * dt)
+        # target quaternion from the shaped Euler angles (float32 trigonometry: fast, ample)
+        half = (0.5 * sh).astype(np.float32)
+        c, s_ = np.cos(half), np.sin(half)
+        cr, cp, cy = c
+        sr, sp, sy = s_
+        tw = cr * cp * cy + sr * sp * sy
+        tx = sr * cp * cy - cr * sp * sy
+        ty = cr * sp * cy + sr * cp * sy
+        tz = cr * cp * sy - sr * sp * cy
         # error rotation q_err = conj(q) * q_target, as a rotation vector (small-angle form)
         w, x, y, z = q
-        tw, tx, ty, tz = qt
         ew = w * tw + x * tx + y * ty + z * tz
-        ex = w * tx - x * tw - y * tz + z * ty
-        ey = w * ty + x * tz - y * tw - z * tx
-        ez = w * tz - x * ty + y * tx - z * tw
         sgn = np.where(ew < 0, -2.0, 2.0)
-        p_ang = np.array(g.ang_p)[:, None]
-        self.rate_target = p_ang * (sgn * np.stack([ex, ey, ez])) + ff
-        # rate PIDs
-        at = np.array([_lpf_alpha(h, dt) for h in g.rate_fltt_hz])[:, None]
-        ae = np.array([_lpf_alpha(h, dt) for h in g.rate_flte_hz])[:, None]
-        ad = np.array([_lpf_alpha(h, dt) for h in g.rate_fltd_hz])[:, None]
-        self.rate_tgt_f += at * (self.rate_target - self.rate_tgt_f)
+        rt = self.rate_target
+        rt[0] = (w * tx - x * tw - y * tz + z * ty) * sgn
+        rt[1] = (w * ty + x * tz - y * tw - z * tx) * sgn
+        rt[2] = (w * tz - x * ty + y * tx - z * tw) * sgn
+        rt *= self._p_ang
+        rt[:2] += d_rp * (1.0 / dt)
+        rt[2] += dyaw
+        # rate PIDs (AC_PID: target, error and derivative filters)
+        self.rate_tgt_f += self._at * (rt - self.rate_tgt_f)
         err = self.rate_tgt_f - self.gyro_f
-        prev_err = self.rate_err_f.copy()
-        self.rate_err_f += ae * (err - self.rate_err_f)
-        self.rate_derr_f += ad * ((self.rate_err_f - prev_err) / dt - self.rate_derr_f)
-        ki = np.array(g.rate_i)[:, None]
-        self.rate_i = np.where(integrate, np.clip(self.rate_i + ki * self.rate_err_f * dt, -g.rate_imax, g.rate_imax), 0.0)
-        kp, kd = np.array(g.rate_p)[:, None], np.array(g.rate_d)[:, None]
-        out = np.clip(kp * self.rate_err_f + self.rate_i + kd * self.rate_derr_f, -1.0, 1.0)
-        self.out[:3] = np.where(flying, out, 0.0)
+        d_err = self._ae * (err - self.rate_err_f)
+        self.rate_err_f += d_err
+        self.rate_derr_f += self._ad * (d_err * (1.0 / dt) - self.rate_derr_f)
+        self.rate_i += self._ki_dt * self.rate_err_f
+        np.minimum(self.rate_i, g.rate_imax, out=self.rate_i)
+        np.maximum(self.rate_i, -g.rate_imax, out=self.rate_i)
+        self.rate_i *= integrate
+        out = self._kp * self.rate_err_f + self.rate_i + self._kd * self.rate_derr_f
+        out = _clamp(out, 1.0)
+        out *= flying
+        self.out[:3] = out
         self.out[3] = self.throttle_in
 
-    def motors(self, v_batt_norm: np.ndarray, armed: np.ndarray, flying: np.ndarray, dt: float) -> np.ndarray:
-        """Mixer and output stage; returns actuator (R, F) in 0..1 (0 disarmed, spin_arm idle)."""
+    def _set_rate_consts(self, dt: float) -> None:
+        g = self.g
+        self._k_dt = dt
+        self._a_gyro = _lpf_alpha(g.gyro_filter_hz, dt)
+        self._at = np.array([_lpf_alpha(h, dt) for h in g.rate_fltt_hz])[:, None]
+        self._ae = np.array([_lpf_alpha(h, dt) for h in g.rate_flte_hz])[:, None]
+        self._ad = np.array([_lpf_alpha(h, dt) for h in g.rate_fltd_hz])[:, None]
+        self._ki_dt = np.array(g.rate_i)[:, None] * dt
+        self._kp = np.array(g.rate_p)[:, None]
+        self._kd = np.array(g.rate_d)[:, None]
+        self._p_ang = np.array(g.ang_p)[:, None]
+
+    def motors(
+        self, v_batt_norm: np.ndarray, armed: np.ndarray, flying: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Mixer and output stage; returns the throttle ratio (R, F) in 0..1 above MOT_SPIN_MIN and
+        sets ``actuator`` (0 disarmed, MOT_SPIN_ARM when armed on the ground)."""
         g = self.g
         self.v_filt += _lpf_alpha(g.batt_volt_filt_hz, dt) * (v_batt_norm - self.v_filt)
         thr = self.out[3]
         avg_max = np.maximum(thr, thr * (1 - g.thr_mix) + self.hover_thr * g.thr_mix)
-        thrust, act = self.mixer.mix(self.out[0], self.out[1], self.out[2], thr, avg_max, np.clip(self.v_filt, 0.5, 1.0))
-        act = np.where(flying, act, np.where(armed, g.spin_arm, 0.0))
-        self.thrust, self.actuator = thrust, act
-        return act
+        vf = np.minimum(np.maximum(self.v_filt, 0.5), 1.0)
+        thrust, ratio = self.mixer.mix(self.out[0], self.out[1], self.out[2], thr, avg_max, vf)
+        self.thrust, self.ratio = thrust, ratio
+        return ratio
+
+    def actuator_now(self, armed: np.ndarray, flying: np.ndarray) -> np.ndarray:
+        """The motor outputs (R, F) in 0..1 as RCOU shows them."""
+        g = self.g
+        act = g.spin_min + (g.spin_max - g.spin_min) * self.ratio
+        self.actuator = np.where(flying, act, np.where(armed, g.spin_arm, 0.0))
+        return self.actuator
 
 
-def actuator_to_speed(
-    act: np.ndarray, v_norm: np.ndarray, omega_max: np.ndarray, speed_f: np.ndarray, g: Gains
+def ratio_to_speed(
+    ratio: np.ndarray,
+    v_norm: np.ndarray,
+    speed_max: np.ndarray,
+    armed: np.ndarray,
+    flying: np.ndarray,
+    g: Gains,
 ) -> np.ndarray:
-    """The ESC and motor at steady state: actuator (R, F) to rotor speed (rad/s).
+    """The ESC and motor at steady state: throttle ratio (R, F) to rotor speed (rad/s).
 
-    Above MOT_SPIN_MIN thrust follows ArduPilot's curve (1-e) r + e r^2 of the drive ratio r
-    (actuator above spin_min, scaled by the battery voltage over MOT_BAT_VOLT_MAX); below it the
-    motor idles at a speed proportional to the output.
+    Above MOT_SPIN_MIN thrust follows ArduPilot's curve (1-e) r + e r^2 of the drive r = ratio times
+    the battery voltage over MOT_BAT_VOLT_MAX; ``speed_max`` (R, F) is the speed at r = 1. Armed on
+    the ground the motors idle at MOT_SPIN_ARM, a speed proportional to that output.
     """
-    r = np.clip((act - g.spin_min) / (g.spin_max - g.spin_min), 0.0, 1.0) * v_norm
-    frac = (1 - g.thst_expo) * r + g.thst_expo * r * r
-    om = omega_max * np.sqrt(frac)
-    idle = omega_max * 0.25 * np.clip(act / g.spin_min, 0.0, 1.0) * v_norm
-    return np.maximum(om, idle) * speed_f
+    r = ratio * v_norm
+    om = np.sqrt(r * ((1 - g.thst_expo) + g.thst_expo * r)) * speed_max
+    idle = np.where(armed, 0.25 * g.spin_arm / g.spin_min, 0.0) * v_norm
+    return np.where(flying, om, idle * speed_max)

@@ -7,7 +7,8 @@ ends with a descent below ground level; the land detector disarms the vehicle on
 
 - ``hover``: take off to 3-6 m and hold.
 - ``paper``: take off, climb 2 m, 5 m forward along the heading, descend 2 m, hold (PAPER.md).
-- ``trajectory``: take off to 8-15 m, cruise legs at 3-8 m/s, return, descend, land.
+- ``trajectory``: take off to 5-15 m (lower for short flights), cruise legs at 3-8 m/s, return,
+  descend, land.
 - ``random``: 3-10 random waypoints, speeds 1-8 m/s, altitudes 3-20 m, headings along the legs.
 """
 
@@ -94,23 +95,28 @@ def build_plan(mission: str, duration_s: float, rng: np.random.Generator) -> Pla
             p.go(p.here + [0, 0, 2.0], SPEED_DN_MPS, ACCEL_Z_MPS2)
         return p
     if mission == "trajectory":
-        alt = float(rng.uniform(8.0, 15.0))
+        alt = float(rng.uniform(5.0, float(np.clip(duration_s / 4.0, 6.0, 15.0))))
         p.go(np.array([0, 0, -alt]), SPEED_UP_MPS, ACCEL_Z_MPS2, hold_s=2.0)
-        descent_s = (alt - 2.0) / SPEED_DN_MPS + 2.0 / LAND_SPEED_MPS + 6.0
+        descent_s = (alt - 2.0) / SPEED_DN_MPS + 2.0 / LAND_SPEED_MPS + 3.0
         yaw = heading
         while True:
             speed = float(rng.uniform(3.0, 8.0))
             yaw = yaw + float(rng.choice([-1, 1]) * rng.uniform(math.pi / 4, math.pi * 0.75))
             leg = float(rng.uniform(10.0, 40.0))
-            to = p.here + leg * np.array([math.cos(yaw), math.sin(yaw), 0.0])
-            home = np.array([0.0, 0.0, p.here[2]])
-            back = _seg_time(float(np.linalg.norm(home - to)), speed, ACCEL_XY_MPS2) + 4.0
-            if (
-                p.end
-                and _elapsed(p) + _seg_time(leg, speed, ACCEL_XY_MPS2) + back + descent_s > budget
-            ):
+            placed = False
+            while leg >= 5.0 and not placed:
+                to = p.here + leg * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+                home = np.array([0.0, 0.0, p.here[2]])
+                back = _seg_time(float(np.linalg.norm(home - to)), 4.0, ACCEL_XY_MPS2) + 2.0
+                if (
+                    _elapsed(p) + _seg_time(leg, speed, ACCEL_XY_MPS2) + 1.0 + back + descent_s
+                    <= budget
+                ):
+                    p.go(to, speed, ACCEL_XY_MPS2, hold_s=1.0, yaw=yaw)
+                    placed = True
+                leg *= 0.5
+            if not placed:
                 break
-            p.go(to, speed, ACCEL_XY_MPS2, hold_s=1.0, yaw=yaw)
         home = np.array([0.0, 0.0, p.here[2]])
         d = home - p.here
         p.go(

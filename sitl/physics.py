@@ -65,6 +65,7 @@ class Vehicle:
         self.cda = np.array([a.body_cda_m2 for a in airframes]).T  # (3, F)
         self.cells = np.array([a.battery_cells for a in airframes], float)
         self.v_max = self.cells * CELL_V_MAX
+        self.inv_v_max = 1.0 / self.v_max
         self.capacity_ah = np.array([a.battery_capacity_mah for a in airframes]) / 1000.0
         self.batt_r = np.array([a.battery_r_ohm for a in airframes]) * battery_r_scale
         self.avionics_a = np.array([a.avionics_a for a in airframes])
@@ -76,6 +77,20 @@ class Vehicle:
         self.speed_f = np.ones((r, f))
         self.imb_kgm = self.imb_base.copy()
         self.aero_imb = np.zeros((r, f))
+        # derived, for the step
+        self.inv_m = 1.0 / self.mass
+        self.inv_i = 1.0 / self.inertia
+        ix, iy, iz = self.inertia
+        self.izy, self.ixz, self.iyx = iz - iy, ix - iz, iy - ix
+        self.arms = np.stack([-np.ones((r, f)), -self.ry, self.rx])  # (3, R, F)
+        self.spin_f = np.broadcast_to(self.spin, (r, f)).copy()
+        self.update_faults()
+
+    def update_faults(self) -> None:
+        """Recompute the effective constants after a fault factor changed."""
+        self.kt_eff = self.kt * self.thrust_f
+        self.kq_eff = self.kq * self.torque_f
+        self.speed_max = self.omega_max[None, :] * self.speed_f
 
 
 class State:
@@ -100,6 +115,7 @@ class State:
         self.accel_ned = np.zeros((3, f))  # true acceleration (gravity excluded)
         self.specific_force_b = np.zeros((3, f))  # what an ideal accelerometer reads
         self.thrust_n = np.zeros((r, f))
+        self.om2_mean = np.zeros(f)
 
     def rotation(self) -> tuple[np.ndarray, ...]:
         """Body-to-NED rotation matrix entries r00..r22 (each (F,))."""
@@ -113,7 +129,9 @@ class State:
         )  # fmt: skip
 
 
-def physics_step(s: State, v: Vehicle, omega_ss: np.ndarray, wind_ned: np.ndarray, dt: float, alpha: np.ndarray) -> None:
+def physics_step(
+    s: State, v: Vehicle, omega_ss: np.ndarray, wind_ned: np.ndarray, dt: float, alpha: np.ndarray
+) -> None:
     """Advance all flights by dt. ``omega_ss`` (R, F): steady rotor speed the ESCs drive towards;
     ``alpha`` (R, F) = 1 - exp(-dt/tau)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = s.rotation()
@@ -124,44 +142,49 @@ def physics_step(s: State, v: Vehicle, omega_ss: np.ndarray, wind_ned: np.ndarra
     # motors
     dom = (omega_ss - s.omega) * alpha
     s.omega += dom
-    s.omega_dot = dom / dt
     om = s.omega
     om2 = om * om
-    vin2 = ub * ub + vb * vb
-    thrust = v.kt * v.thrust_f * om2 * (1.0 + v.tl * vin2)
+    thrust = v.kt_eff * om2
+    thrust *= 1.0 + v.tl * (ub * ub + vb * vb)
     s.thrust_n = thrust
-    torque = v.kq * v.torque_f * om2 + v.jr * s.omega_dot
-    # imbalance: rotating in-plane force at the rotor phase (CCW from above = -angle in FRD)
+    s.omega_dot = dom
+    s.omega_dot *= 1.0 / dt
+    torque = v.kq_eff * om2
+    torque += v.jr * s.omega_dot
+    # imbalance: rotating in-plane force at the rotor phase (CCW from above = -angle in FRD);
+    # float32 trigonometry (10x faster in numpy) is ample for a vibration phase
     s.phase -= v.spin * om * dt
-    fimb = v.imb_kgm * om2 + v.aero_imb * thrust
-    fx_imb = (fimb * np.cos(s.phase)).sum(axis=0)
-    fy_imb = (fimb * np.sin(s.phase)).sum(axis=0)
+    fimb = v.imb_kgm * om2
+    fimb += v.aero_imb * thrust
+    ph = s.phase.astype(np.float32)
+    fxy_imb = np.einsum("rf,rf->f", fimb, np.cos(ph)), np.einsum("rf,rf->f", fimb, np.sin(ph))
     half_rho = 0.5 * v.rho
-    drag_rotor = v.kd * om.sum(axis=0)
-    fx = fx_imb - drag_rotor * ub - half_rho * v.cda[0] * ub * np.abs(ub)
-    fy = fy_imb - drag_rotor * vb - half_rho * v.cda[1] * vb * np.abs(vb)
-    fz = -thrust.sum(axis=0) - half_rho * v.cda[2] * wb * np.abs(wb)
-    mx = -(v.ry * thrust).sum(axis=0)
-    my = (v.rx * thrust).sum(axis=0)
-    mz = (v.spin * torque).sum(axis=0)
+    drag_rotor = v.kd * np.add.reduce(om, axis=0)
+    fx = fxy_imb[0] - drag_rotor * ub - half_rho * v.cda[0] * ub * np.abs(ub)
+    fy = fxy_imb[1] - drag_rotor * vb - half_rho * v.cda[1] * vb * np.abs(vb)
+    fzm = np.einsum("crf,rf->cf", v.arms, thrust)  # -sum T, roll and pitch moments
+    fz = fzm[0] - half_rho * v.cda[2] * wb * np.abs(wb)
+    mx, my = fzm[1], fzm[2]
+    mz = np.einsum("rf,rf->f", v.spin_f, torque)
+    s.om2_mean = np.add.reduce(om2, axis=0) * (1.0 / v.rotor_count)
     # rigid body
     p, q, r = s.w
     ix, iy, iz = v.inertia
-    dp = (mx - (iz - iy) * q * r) / ix
-    dq = (my - (ix - iz) * p * r) / iy
-    dr = (mz - (iy - ix) * p * q) / iz
-    inv_m = 1.0 / v.mass
-    fbx, fby, fbz = fx * inv_m, fy * inv_m, fz * inv_m
+    dp = (mx - v.izy * q * r) * v.inv_i[0]
+    dq = (my - v.ixz * p * r) * v.inv_i[1]
+    dr = (mz - v.iyx * p * q) * v.inv_i[2]
+    fbx, fby, fbz = fx * v.inv_m, fy * v.inv_m, fz * v.inv_m
     an = r00 * fbx + r01 * fby + r02 * fbz
     ae = r10 * fbx + r11 * fby + r12 * fbz
     ad = r20 * fbx + r21 * fby + r22 * fbz + GRAVITY_MPS2
-    s.vel[0] += an * dt
-    s.vel[1] += ae * dt
-    s.vel[2] += ad * dt
-    s.pos += s.vel * dt
-    s.w[0] += dp * dt
-    s.w[1] += dq * dt
-    s.w[2] += dr * dt
+    vel, w = s.vel, s.w
+    vel[0] += an * dt
+    vel[1] += ae * dt
+    vel[2] += ad * dt
+    s.pos += vel * dt
+    w[0] += dp * dt
+    w[1] += dq * dt
+    w[2] += dr * dt
     grounded = s.pos[2] >= 0.0
     s.grounded = grounded
     if grounded.any():
@@ -173,11 +196,12 @@ def physics_step(s: State, v: Vehicle, omega_ss: np.ndarray, wind_ned: np.ndarra
         fbx = np.where(grounded, -GRAVITY_MPS2 * r20, fbx)
         fby = np.where(grounded, -GRAVITY_MPS2 * r21, fby)
         fbz = np.where(grounded, -GRAVITY_MPS2 * r22, fbz)
-    s.accel_ned[0], s.accel_ned[1], s.accel_ned[2] = an, ae, ad
-    sf = s.specific_force_b
+    acc, sf = s.accel_ned, s.specific_force_b
+    acc[0], acc[1], acc[2] = an, ae, ad
     sf[0], sf[1], sf[2] = fbx, fby, fbz
     # quaternion: q <- q + 0.5 q (x) (0, w) dt, renormalised
-    p, q, r = s.w * (0.5 * dt)
+    hdt = 0.5 * dt
+    p, q, r = s.w[0] * hdt, s.w[1] * hdt, s.w[2] * hdt
     qw, qx, qy, qz = s.q
     nw = qw - qx * p - qy * q - qz * r
     nx = qx + qw * p + qy * r - qz * q
@@ -189,7 +213,7 @@ def physics_step(s: State, v: Vehicle, omega_ss: np.ndarray, wind_ned: np.ndarra
 
 def battery_step(s: State, v: Vehicle, dt: float) -> None:
     """Update current, voltage (sag on the internal resistance) and charge used, over dt."""
-    shaft_w = (v.kq * v.torque_f * s.omega**3).sum(axis=0)
+    shaft_w = (v.kq_eff * s.omega**3).sum(axis=0)
     v_oc = v.cells * cell_ocv(s.soc)
     # solve V = Voc - R P/(eta V) - R I_av for V (quadratic), the physical root
     pe = shaft_w / v.eff

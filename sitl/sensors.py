@@ -26,6 +26,7 @@ ACCEL_BIAS_MPS2 = 0.05
 POLE_PAIRS = 7
 ESC_RPM_NOISE = 0.003
 EKF_CORES = 2
+EKF_SMOOTH_S = 0.5
 # Gauss-Markov sigma and time constant of each EKF error: pos N/E, pos D, vel, roll/pitch, yaw, gyro bias
 EKF_ERRORS = {
     "pos_ne": (0.10, 30.0),
@@ -42,7 +43,15 @@ PHYS_NOISE = 6
 
 
 class Imu:
-    def __init__(self, f: int, physics_hz: float, noise_scale: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray, omega_hover: np.ndarray):
+    def __init__(
+        self,
+        f: int,
+        physics_hz: float,
+        noise_scale: np.ndarray,
+        gyro_bias: np.ndarray,
+        accel_bias: np.ndarray,
+        omega_hover: np.ndarray,
+    ):
         rt = math.sqrt(physics_hz)
         self.sg = GYRO_NOISE_DENSITY * rt * noise_scale
         self.sa = ACCEL_NOISE_DENSITY * rt * noise_scale
@@ -56,7 +65,9 @@ class Imu:
         self.a_floor = dt / (dt + 1 / (2 * math.pi * 5.0))
         self.a_vibe = dt / (dt + 1 / (2 * math.pi * 2.0))
 
-    def sample(self, w: np.ndarray, sf: np.ndarray, mean_om2: np.ndarray, noise: np.ndarray) -> None:
+    def sample(
+        self, w: np.ndarray, sf: np.ndarray, mean_om2: np.ndarray, noise: np.ndarray
+    ) -> None:
         """noise (6, F): gyro then accel standard normals."""
         self.gyro = w + self.gyro_bias + self.sg * noise[:3]
         self.accel = sf + self.accel_bias + (self.sa + self.svib * mean_om2) * noise[3:]
@@ -70,7 +81,9 @@ class Imu:
 
 
 class Ekf:
-    """Errors of each core: pos (C, 3, F), vel, euler, gyro-bias estimate error."""
+    """Errors of each core: pos (C, 3, F), vel, euler, gyro-bias estimate error. Each is a
+    Gauss-Markov process passed through a 0.5 s low-pass: an estimator's error is smooth (a plain
+    first-order process has a white derivative, which the controllers' D terms would amplify)."""
 
     def __init__(self, f: int, noise_scale: np.ndarray, trace_hz: float, init: np.ndarray):
         dt = 1.0 / trace_hz
@@ -90,12 +103,16 @@ class Ekf:
         )
         self.sigma = sig[None, :, None] * noise_scale[None, None, :]  # (1, 12, F)
         self.a = np.exp(-dt / tau)[None, :, None]
-        self.b = np.sqrt(1 - self.a**2)
-        self.err = self.sigma * init  # (C, 12, F), stationary start
+        self.sb = self.sigma * np.sqrt(1 - self.a**2)
+        self.state = self.sigma * init  # (C, 12, F), stationary start
+        self.err = self.state.copy()  # the smoothed error the outputs carry
+        self.k_smooth = dt / (dt + EKF_SMOOTH_S)
 
     def step(self, noise: np.ndarray) -> None:
         """noise (C, 12, F)."""
-        self.err = self.a * self.err + self.sigma * self.b * noise
+        self.state *= self.a
+        self.state += self.sb * noise
+        self.err += self.k_smooth * (self.state - self.err)
 
 
 def esc_rpm(rpm: np.ndarray, noise: np.ndarray, spinning: np.ndarray) -> np.ndarray:

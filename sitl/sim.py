@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +21,7 @@ import numpy as np
 from monitor.errors import ConfigError
 from monitor.frames import frame_by_name
 from sitl.airframe import GRAVITY_MPS2, MOTOR_ANGLES_DEG, AirframeParams, reference_airframe
-from sitl.control import Controller, Gains, Mixer, actuator_to_speed, thrust_to_ratio
+from sitl.control import Controller, Gains, Mixer, ratio_to_speed, thrust_to_ratio
 from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
 from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
 from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
@@ -68,8 +68,14 @@ class FlightSpec:
             raise ConfigError(f"duration_s: {self.duration_s} not in (0, 7200]")
         if self.physics_hz % CONTROL_HZ or self.physics_hz <= 0:
             raise ConfigError(f"physics_hz: {self.physics_hz} is not a multiple of {CONTROL_HZ}")
-        if self.trace_hz <= 0 or self.physics_hz % self.trace_hz or self.trace_hz * NOISE_BLOCK_S % 1:
-            raise ConfigError(f"trace_hz: {self.trace_hz} does not divide physics_hz {self.physics_hz}")
+        if (
+            self.trace_hz <= 0
+            or self.physics_hz % self.trace_hz
+            or self.trace_hz * NOISE_BLOCK_S % 1
+        ):
+            raise ConfigError(
+                f"trace_hz: {self.trace_hz} does not divide physics_hz {self.physics_hz}"
+            )
         check_level(self.wind)
         af = self.airframe_params()
         n = frame_by_name(self.frame).rotor_count
@@ -104,6 +110,23 @@ def _draw_variation(rng: np.random.Generator) -> _Variation:
     )
 
 
+_TABLE: list[np.ndarray] = []
+NOISE_TABLE_SIZE = 1 << 23
+NOISE_WINDOW_MAX = 1 << 16  # offsets do not depend on the physics rate
+
+
+def _noise_table() -> np.ndarray:
+    """2^23 standard normals (float32, fixed seed), built once per process. Drawing each flight's
+    noise as a window of it at a random offset costs one integer per flight and second instead of
+    thousands of normals (the draws were a third of the step time); a flight sees fresh, independent
+    noise each second, and the chance that two flights share a window is negligible."""
+    if not _TABLE:
+        _TABLE.append(
+            np.random.default_rng(0x5EED).standard_normal(NOISE_TABLE_SIZE, dtype=np.float32)
+        )
+    return _TABLE[0]
+
+
 class Simulator:
     """F flights stepped together. All specs must share frame, physics_hz and trace_hz."""
 
@@ -114,8 +137,15 @@ class Simulator:
             s.check()
         s0 = specs[0]
         for s in specs:
-            if (s.frame, s.physics_hz, s.trace_hz, s.gains) != (s0.frame, s0.physics_hz, s0.trace_hz, s0.gains):
-                raise ConfigError("Simulator: all flights of one batch need the same frame, rates and gains")
+            if (s.frame, s.physics_hz, s.trace_hz, s.gains) != (
+                s0.frame,
+                s0.physics_hz,
+                s0.trace_hz,
+                s0.gains,
+            ):
+                raise ConfigError(
+                    "Simulator: all flights of one batch need the same frame, rates and gains"
+                )
         self.specs = list(specs)
         f = len(specs)
         self.flights = f
@@ -138,7 +168,10 @@ class Simulator:
             rho=np.array([x.rho_kgm3 for x in va]),
             battery_r_scale=np.array([x.battery_r_scale for x in va]),
         )
-        plans = [build_plan(s.mission, s.duration_s, rr[1]) for s, rr in zip(specs, self._rngs, strict=True)]
+        plans = [
+            build_plan(s.mission, s.duration_s, rr[1])
+            for s, rr in zip(specs, self._rngs, strict=True)
+        ]
         self.mission = MissionTable(plans)
         yaw0 = self.mission.heading
         phase0 = np.stack([rr[0].uniform(0, 2 * math.pi, r) for rr in self._rngs], axis=-1)
@@ -146,14 +179,21 @@ class Simulator:
         accel_bias = np.stack([rr[0].normal(0, 0.05, 3) for rr in self._rngs], axis=-1)
         ekf_init = np.stack([rr[0].standard_normal((EKF_CORES, 12)) for rr in self._rngs], axis=-1)
         self.state = State(v, yaw0, np.array([x.soc0 for x in va]), phase0)
-        self.wind = WindField([s.wind for s in specs], [rr[2] for rr in self._rngs], max(s.duration_s for s in specs))
+        self.wind = WindField(
+            [s.wind for s in specs], [rr[2] for rr in self._rngs], max(s.duration_s for s in specs)
+        )
         hover_thrust = v.mass * GRAVITY_MPS2 / (v.kt * v.omega_max[None, :] ** 2).sum(axis=0)
         self.omega_hover = np.sqrt(v.mass * GRAVITY_MPS2 / v.kt.sum(axis=0))
         noise_scale = np.array([x.noise_scale for x in va])
         self.imu = Imu(f, self.physics_hz, noise_scale, gyro_bias, accel_bias, self.omega_hover)
         self.ekf = Ekf(f, noise_scale, SLOW_HZ, ekf_init)
         m = self.frame.motors
-        self.mixer = Mixer(np.array([x.roll for x in m]), np.array([x.pitch for x in m]), np.array([x.yaw for x in m]), g)
+        self.mixer = Mixer(
+            np.array([x.roll for x in m]),
+            np.array([x.pitch for x in m]),
+            np.array([x.yaw for x in m]),
+            g,
+        )
         self.ctrl = Controller(f, self.mixer, g, hover_thrust, yaw0)
         self.alpha = 1.0 - np.exp(-self.dt / v.tau)
         self.omega_ss = np.zeros((r, f))
@@ -167,7 +207,8 @@ class Simulator:
         # faults, applied at their onsets
         self._model = PhysicalFaults()
         self._pending: list[tuple[float, int, FaultSpec]] = sorted(
-            ((fs.onset_s, i, fs) for i, s in enumerate(specs) for fs in s.faults), key=lambda x: (x[0], x[1])
+            ((fs.onset_s, i, fs) for i, s in enumerate(specs) for fs in s.faults),
+            key=lambda x: (x[0], x[1]),
         )
         self.faults: list[list[FaultSpec]] = [list(s.faults) for s in specs]
         # noise blocks
@@ -182,6 +223,9 @@ class Simulator:
         self.esc = np.zeros((r, f))
         self.batt_meas = np.zeros((2, f))
         self.record = record
+        # a function t -> (pos (3, F), vel (3, F), acc (3, F), yaw (F,)) that replaces the mission's
+        # reference (for step responses and a live vehicle taking guided commands)
+        self.reference_override: Callable[[float], tuple[np.ndarray, ...]] | None = None
         self._rows: dict[str, list[np.ndarray]] = {k: [] for k in TRACE_FIELDS}
         self._slow_tick()  # estimator and controller outputs valid before the first step
         self._trace_tick()
@@ -211,14 +255,16 @@ class Simulator:
         for _ in range(n):
             k = self.step_count
             noise = self._phys_noise[k - self._block_start * self.physics_hz * NOISE_BLOCK_S]
-            mean_om2 = (st.omega * st.omega).mean(axis=0)
-            imu.sample(st.w, st.specific_force_b, mean_om2, noise)
+            imu.sample(st.w, st.specific_force_b, st.om2_mean, noise)
             if k % spc == 0:
                 flying = self._flying
                 integ = flying & ~st.grounded
                 c.attitude_rate(st.q, imu.gyro, flying, integ, dtc)
-                act = c.motors(st.voltage_v / v.v_max, self.armed, flying, dtc)
-                self.omega_ss = actuator_to_speed(act, st.voltage_v / v.v_max, v.omega_max, v.speed_f, self.gains)
+                vn = st.voltage_v * v.inv_v_max
+                ratio = c.motors(vn, self.armed, flying, dtc)
+                self.omega_ss = ratio_to_speed(
+                    ratio, vn, v.speed_max, self.armed, flying, self.gains
+                )
             physics_step(st, v, self.omega_ss, self.wind.wind_ned, dt, self.alpha)
             self.step_count = k = k + 1
             if k % sps == 0:
@@ -261,7 +307,10 @@ class Simulator:
         return out
 
     def params(self, i: int) -> dict[str, float]:
-        p: dict[str, float] = {"FRAME_CLASS": self.frame.frame_class, "FRAME_TYPE": self.frame.frame_type}
+        p: dict[str, float] = {
+            "FRAME_CLASS": self.frame.frame_class,
+            "FRAME_TYPE": self.frame.frame_type,
+        }
         for n in range(1, self.rotor_count + 1):
             p[f"SERVO{n}_FUNCTION"] = 32 + n
         p.update(self.gains.params())
@@ -279,7 +328,9 @@ class Simulator:
         return {
             "frame": s.frame,
             "rotor_count": self.rotor_count,
-            "faults": [fs.label() for fs in sorted(self.faults[i], key=lambda x: (x.onset_s, x.rotor))],
+            "faults": [
+                fs.label() for fs in sorted(self.faults[i], key=lambda x: (x.onset_s, x.rotor))
+            ],
             "seed": s.seed,
             "mission": s.mission,
             "wind": s.wind,
@@ -299,19 +350,26 @@ class Simulator:
         return self.armed & (self.t_s >= T_TAKEOFF_S)
 
     def _refill_noise(self, block: int) -> None:
-        ph = self.physics_hz * NOISE_BLOCK_S
-        sl = SLOW_HZ * NOISE_BLOCK_S
-        tr = self.trace_hz * NOISE_BLOCK_S
-        nr = self.rotor_count + 2
-        p, s, t = [], [], []
-        for rr in self._rngs:
-            g = rr[3]
-            p.append(g.standard_normal((ph, PHYS_NOISE)))
-            s.append(g.standard_normal((sl, SLOW_NOISE)))
-            t.append(g.standard_normal((tr, nr)))
-        self._phys_noise = np.stack(p, axis=-1)
-        self._slow_noise = np.stack(s, axis=-1)
-        self._trace_noise = np.stack(t, axis=-1)
+        """The next second of standard normal noise for every flight: a window of the shared noise
+        table at an offset drawn from the flight's own generator (see ``_noise_table``)."""
+        ph = self.physics_hz * NOISE_BLOCK_S * PHYS_NOISE
+        sl = SLOW_HZ * NOISE_BLOCK_S * SLOW_NOISE
+        tr = self.trace_hz * NOISE_BLOCK_S * (self.rotor_count + 2)
+        n = ph + sl + tr
+        table = _noise_table()
+        if n > NOISE_WINDOW_MAX:
+            raise ConfigError(f"physics_hz: {self.physics_hz} too high for the noise table")
+        offs = np.array(
+            [int(rr[3].integers(0, table.size - NOISE_WINDOW_MAX)) for rr in self._rngs]
+        )
+        buf = table[offs[:, None] + np.arange(n)[None, :]]  # (F, n)
+        f = self.flights
+        # slow-rate noise first, so that it does not depend on the physics rate
+        self._slow_noise = buf[:, :sl].reshape(f, -1, SLOW_NOISE).transpose(1, 2, 0)
+        self._trace_noise = (
+            buf[:, sl : sl + tr].reshape(f, -1, self.rotor_count + 2).transpose(1, 2, 0)
+        )
+        self._phys_noise = buf[:, sl + tr :].reshape(f, -1, PHYS_NOISE).transpose(1, 2, 0)
         self._block_start = block
 
     def _ensure_noise(self) -> None:
@@ -328,13 +386,20 @@ class Simulator:
             rf = self._model.factors(fs, af.blades, af.blade_mass_kg, af.prop_d_m / 2)
             j = fs.rotor - 1
             v = self.vehicle
-            cur = RotorFactors(v.thrust_f[j, i], v.torque_f[j, i], v.speed_f[j, i], v.imb_kgm[j, i] - v.imb_base[j, i], v.aero_imb[j, i])
+            cur = RotorFactors(
+                v.thrust_f[j, i],
+                v.torque_f[j, i],
+                v.speed_f[j, i],
+                v.imb_kgm[j, i] - v.imb_base[j, i],
+                v.aero_imb[j, i],
+            )
             new = combine(cur, rf)
             v.thrust_f[j, i], v.torque_f[j, i], v.speed_f[j, i] = new.thrust, new.torque, new.speed
             v.imb_kgm[j, i] = v.imb_base[j, i] + new.imbalance_kgm
             v.aero_imb[j, i] = new.aero_imbalance
             changed = True
         if changed:
+            self.vehicle.update_faults()
             log.debug("faults applied at t=%.3f", self.t_s)
 
     def _update_phases(self) -> None:
@@ -376,6 +441,7 @@ class Simulator:
         self.wind.step(t, dts, sn[:3])
         st, v = self.state, self.vehicle
         battery_step(st, v, dts)
+        np.remainder(st.phase, 2 * math.pi, out=st.phase)
         self.ekf.step(sn[3:].reshape(12, EKF_CORES, self.flights).transpose(1, 0, 2))
         e = self.ekf.err  # (C, 12, F)
         eul = euler_from_quat(st.q)
@@ -384,7 +450,10 @@ class Simulator:
         self.ekf_euler = eul[None] + e[:, 6:9]
         self.ekf_euler[:, 2] = (self.ekf_euler[:, 2] + math.pi) % (2 * math.pi) - math.pi
         self.ekf_gbias = self.imu.gyro_bias[None] + e[:, 9:12]
-        ref_pos, ref_vel, ref_acc, ref_yaw = self.mission.reference(t)
+        if self.reference_override is not None:
+            ref_pos, ref_vel, ref_acc, ref_yaw = self.reference_override(t)
+        else:
+            ref_pos, ref_vel, ref_acc, ref_yaw = self.mission.reference(t)
         flying = self._flying
         accel_meas = st.accel_ned  # the EKF's earth-frame acceleration (bias-corrected)
         self.ctrl.position(
@@ -425,7 +494,8 @@ class Simulator:
             "vibe_mps2": imu.vibe,
             "rotor_rpm": st.omega * (60.0 / (2 * math.pi)),
             "esc_rpm": self.esc,
-            "pwm_us": g.pwm_min + (g.pwm_max - g.pwm_min) * c.actuator,
+            "pwm_us": g.pwm_min
+            + (g.pwm_max - g.pwm_min) * c.actuator_now(self.armed, self._flying),
             "battery_v": self.batt_meas[0],
             "battery_a": self.batt_meas[1],
             "battery_mah": st.used_mah,
@@ -445,7 +515,12 @@ class Simulator:
         gq = v.kq[:, i] * v.torque_f[:, i] * s2 * om2
         basis = np.stack([np.ones_like(rf), rf, pf, yf], axis=1)  # (R, 4)
         a = np.stack(
-            [gt @ basis, (-v.ry[:, i] * gt) @ basis, (v.rx[:, i] * gt) @ basis, (self.frame_spin() * gq) @ basis]
+            [
+                gt @ basis,
+                (-v.ry[:, i] * gt) @ basis,
+                (v.rx[:, i] * gt) @ basis,
+                (self.frame_spin() * gq) @ basis,
+            ]
         )
         x = np.linalg.solve(a, np.array([v.mass[i] * GRAVITY_MPS2, 0.0, 0.0, 0.0]))
         t = basis @ x  # mixer thrust per rotor, at MOT_BAT_VOLT_MAX

@@ -100,7 +100,13 @@ class WindField:
                     )
                     t += d + float(rng.exponential(1 / lv.gust_rate_hz))
                     g += 1
-        self.turb_uvw = self.sigma * 0.0  # start each axis at a draw from its stationary law below
+        g = max(1, int(np.isfinite(self.gust_t0).sum(axis=0).max()))
+        self.gust_t0, self.gust_d, self.gust_amp = (
+            self.gust_t0[:g],
+            self.gust_d[:g],
+            self.gust_amp[:, :g],
+        )
+        self.turb_uvw = self.sigma * 0.0  # the first step starts each axis in its stationary law
         self._started = False
         self.wind_ned = self.mean_ned.copy()
 
