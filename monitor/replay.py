@@ -19,8 +19,9 @@ from typing import IO
 
 from monitor.decision import Transition
 from monitor.engine import Engine, Evaluation
-from monitor.errors import FdiError, LogFormatError
-from monitor.logdata import Sample
+from monitor.errors import FdiError, FrameError, LogFormatError
+from monitor.frames import Frame, frame_from_heartbeat
+from monitor.logdata import LogData, Sample
 from monitor.timeline import PipelineConfig, armed_at_start, choose_rotor_channel, detect_frame
 from monitor.window import StreamingPipeline
 
@@ -119,12 +120,22 @@ def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
     return iter(iter_log_samples(path))
 
 
-def _configure(engine: Engine, logdata: object) -> None:
-    from monitor.logdata import LogData
-
-    assert isinstance(logdata, LogData)
+def _frame(logdata: LogData) -> Frame:
+    """From the parameters (FRAME_CLASS / FRAME_TYPE); a .tlog without them: the HEARTBEAT type."""
     try:
-        frame = detect_frame(logdata.params, logdata.messages)
+        return detect_frame(logdata.params, logdata.messages)
+    except FrameError:
+        vehicle = logdata.streams.get("vehicle")
+        if vehicle is None or len(vehicle) == 0 or "mav_type" not in vehicle.values:
+            raise
+        frame = frame_from_heartbeat(int(vehicle.values["mav_type"][-1]))
+        log.info("no frame parameters: frame %s from the HEARTBEAT type", frame.name)
+        return frame
+
+
+def _configure(engine: Engine, logdata: LogData) -> None:
+    try:
+        frame = _frame(logdata)
         channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig())
         armed0, _ = armed_at_start(logdata)
     except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain

@@ -1,0 +1,177 @@
+"""Replay of recorded logs through the daemon's engine: committed simulator fixtures give the
+expected alerts, ``.tlog`` replays like ``.bin``, batching changes nothing, the real logs never
+crash and never read healthy outside the model's domain, bad files are one-line errors."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import json
+import math
+import struct
+import time
+from pathlib import Path
+
+import pytest
+from daemon_helpers import ROOT, FakeVehicle, start_monitor
+from prometheus_client import CollectorRegistry
+
+from monitor.config import MonitorConfig, cli_overrides, load_config
+from monitor.daemon import Daemon
+from monitor.sdnotify import Notifier
+from training.fixtures import make_test_model
+
+FIXTURES = ROOT / "tests" / "fixtures" / "daemon"
+FAULT_LOG = FIXTURES / "hover_r4_tip15_at15s.bin"
+HEALTHY_LOG = FIXTURES / "hover_healthy.bin"
+MODELS = ROOT / "models"
+
+
+@pytest.fixture(scope="module")
+def models_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Stand-ins for the shipped hexa-X models (rpm and pwm), biased so a healthy simulated
+    airframe reads below 3 %."""
+    d = tmp_path_factory.mktemp("models")
+    make_test_model(d / "hexa-x-rpm.onnx", rotor_channel="rpm", bias=-0.03)
+    make_test_model(d / "hexa-x-pwm.onnx", rotor_channel="pwm", bias=-0.03)
+    return d
+
+
+def _replay(
+    source: Path, models_dir: Path, tmp_path: Path, **cli: str
+) -> tuple[Daemon, list[dict[str, object]], str]:
+    out = tmp_path / f"{source.stem}.jsonl"
+    pairs = {"link.url": str(source), "model.models_dir": str(models_dir), "output.jsonl": str(out)}
+    pairs.update(cli)
+    cfg: MonitorConfig = load_config(None, environ={}, cli=cli_overrides(pairs))
+    stdout = io.StringIO()
+    d = Daemon(cfg, registry=CollectorRegistry(), notifier=Notifier(None), stdout=stdout)
+    rc = asyncio.run(d.run())
+    assert rc == 0
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    return d, lines, stdout.getvalue()
+
+
+def test_fault_fixture_alerts_the_damaged_rotor_only(models_dir: Path, tmp_path: Path) -> None:
+    label = json.loads(FAULT_LOG.with_suffix(".json").read_text())
+    fault = label["faults"][0]
+    d, lines, text = _replay(FAULT_LOG, models_dir, tmp_path)
+    alerts = d.summary.alerts
+    assert alerts, text
+    assert {a.rotor for a in alerts} == {fault["rotor"]}
+    delay = alerts[0].t_s - fault["onset_s"]
+    assert 0.0 < delay <= 5.0, text
+    # one JSON line per evaluated state, in log time, with the documented keys
+    assert len(lines) == d.summary.evaluations
+    assert all(a["t_s"] <= b["t_s"] for a, b in zip(lines, lines[1:], strict=False))
+    ok = [x for x in lines if x["monitor_state"] != "UNKNOWN"]
+    assert ok and all(len(x["severity"]) == 6 and len(x["interval"]) == 6 for x in ok)  # type: ignore[arg-type]
+    lo_hi = ok[-1]["interval"][3]  # type: ignore[index]
+    assert lo_hi[0] <= ok[-1]["severity"][3] <= lo_hi[1]  # type: ignore[index]
+    # before take-off and while the window fills: UNKNOWN, never healthy
+    assert lines[0]["monitor_state"] == "UNKNOWN"
+    assert "HEALTHY" not in lines[0]["rotor_states"]  # type: ignore[operator]
+    # the human summary
+    assert f"rotor {fault['rotor']}  warning" in text or f"rotor {fault['rotor']}  critical" in text
+    assert "peak severity per rotor" in text
+
+
+def test_healthy_fixture_raises_no_alert(models_dir: Path, tmp_path: Path) -> None:
+    d, lines, text = _replay(HEALTHY_LOG, models_dir, tmp_path)
+    assert d.summary.alerts == []
+    assert "alerts: none" in text
+    assert any(x["monitor_state"] == "HEALTHY" for x in lines)
+
+
+def test_batched_replay_equals_one_by_one(models_dir: Path, tmp_path: Path) -> None:
+    _, fast, _ = _replay(FAULT_LOG, models_dir, tmp_path / "a" if _mk(tmp_path / "a") else tmp_path)
+    _, paced, _ = _replay(FAULT_LOG, models_dir, _mk(tmp_path / "b"), **{"replay.speed": "1000"})
+    assert len(fast) == len(paced)
+    for a, b in zip(fast, paced, strict=True):
+        assert a["t_s"] == b["t_s"] and a["rotor_states"] == b["rotor_states"]
+        if a["severity"] is not None:
+            assert b["severity"] == pytest.approx(a["severity"], abs=3e-5)
+
+
+def _mk(p: Path) -> Path:
+    p.mkdir(exist_ok=True)
+    return p
+
+
+def test_speed_paces_replay_in_real_time(models_dir: Path, tmp_path: Path) -> None:
+    t0 = time.perf_counter()
+    d, _, _ = _replay(HEALTHY_LOG, models_dir, tmp_path, **{"replay.speed": "40"})
+    wall = time.perf_counter() - t0
+    assert d.summary.duration_s / 40.0 * 0.9 <= wall <= d.summary.duration_s / 40.0 + 3.0
+
+
+def _write_tlog(path: Path, rotor: int, onset_s: float) -> None:
+    """MAVProxy's .tlog format: 8-byte big-endian microseconds, then the raw MAVLink frame."""
+    v = FakeVehicle(1, fault_rotor=rotor, fault_onset_s=onset_s)
+    with path.open("wb") as f:
+        for k in range(400):
+            t = k * 0.1 + 0.003
+            for m in v._messages(k, t):
+                f.write(struct.pack(">Q", int((1.7e9 + t) * 1e6)) + m.pack(v.mav))
+    v.sock.close()
+
+
+def test_tlog_replay(models_dir: Path, tmp_path: Path) -> None:
+    tlog = tmp_path / "flight.tlog"
+    _write_tlog(tlog, rotor=2, onset_s=15.0)
+    d, lines, text = _replay(tlog, models_dir, tmp_path)
+    assert {a.rotor for a in d.summary.alerts} == {2}, text
+    assert lines[-1]["rotor_states"][1] in ("SUSPECT", "FAULT")  # type: ignore[index]
+
+
+def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
+    real_logs_dir: Path, tmp_path: Path
+) -> None:
+    """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus: the
+    monitor must say UNKNOWN (out of domain) throughout, raise no alert and not crash."""
+    models = MODELS if (MODELS / "hexa-x-rpm.onnx").exists() else None
+    for log in sorted(real_logs_dir.glob("*.bin")):
+        d, lines, text = _replay(log, models or _stand_in(tmp_path), _mk(tmp_path / log.stem))
+        assert d.summary.alerts == [], f"{log.name}: {text}"
+        assert lines, log.name
+        assert all(x["monitor_state"] == "UNKNOWN" for x in lines), log.name
+        assert all(str(x["reason"]).startswith("out of domain") for x in lines), log.name
+        assert all(s == "UNKNOWN" for x in lines for s in x["rotor_states"]), log.name  # type: ignore[attr-defined]
+        assert "monitor UNKNOWN throughout: out of domain" in text
+
+
+def _stand_in(tmp_path: Path) -> Path:
+    d = tmp_path / "stand-in-models"
+    if not d.exists():
+        d.mkdir()
+        make_test_model(d / "hexa-x-rpm.onnx", rotor_channel="rpm")
+        make_test_model(d / "hexa-x-pwm.onnx", rotor_channel="pwm")
+    return d
+
+
+@pytest.mark.parametrize(
+    ("content", "name"),
+    [(b"", "empty.bin"), (bytes(range(256)) * 20, "random.bin"), (b"hello\n", "text.tlog")],
+)
+def test_bad_log_files_are_one_line_errors(tmp_path: Path, content: bytes, name: str) -> None:
+    f = tmp_path / name
+    f.write_bytes(content)
+    p = start_monitor(["--connect", str(f), "--model", str(tmp_path / "none.onnx")])
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 2, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("fdi-monitor: error:")
+
+
+def test_cli_replay_prints_summary(models_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "cli.jsonl"
+    p = start_monitor(
+        ["--connect", str(FAULT_LOG), "--output", str(out), "--speed", "max"],
+        env={"FDI_MODEL_MODELS_DIR": str(models_dir)},
+    )
+    stdout, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    assert "alerts (" in stdout and "rotor 4" in stdout
+    first = json.loads(out.read_text().splitlines()[0])
+    assert set(first) >= {"t_s", "severity", "interval", "rotor_states", "monitor_state"}
+    assert not math.isnan(first["t_s"])
