@@ -302,13 +302,17 @@ class StreamingPipeline:
             return 0
         k_before = self._k_next
         rate = self.cfg.rate_hz
+        gap_s = self.cfg.max_gap_s
+        # A stream's next sample may arrive up to max_gap_s behind the newest of the others
+        # (live links are not exactly in time order), but not earlier than this horizon.
+        horizon = self._t_now - gap_s
         t_min = math.inf
-        stale_min = math.inf  # earliest last sample among silent streams
+        lost_min = math.inf  # earliest last sample among streams silent past the horizon
         for b in self._buffers.values():
             last = -math.inf if b.last_t is None else b.last_t
             t_min = min(t_min, last)
-            if self._t_now - last > self.cfg.max_gap_s:
-                stale_min = min(stale_min, last)
+            if horizon - last > gap_s:
+                lost_min = min(lost_min, last)
         new = 0
         if t_min >= self._t_next:
             k_hi = math.floor(t_min * rate) + 2
@@ -316,12 +320,13 @@ class StreamingPipeline:
             t_grid = t_grid[t_grid <= t_min]
             new += self._decide(t_grid)
             self._set_next(self._k_next + int(t_grid.shape[0]))
-        # A stream silent for longer than max_gap_s (or never seen) while time went on: its
-        # next sample can only open a gap, so the grid points before now are gaps.
-        if stale_min <= t_min and self._t_next < self._t_now:
-            k_stop = max(self._k_next, grid_index_first(self._t_now, rate) + 1)
+        # The stream holding the grid back is silent (or never seen) since before the horizon
+        # by more than max_gap_s: its next sample can only come after the horizon and open a
+        # gap, so the grid points before the horizon are gaps; decide them now.
+        if lost_min <= t_min and self._t_next < horizon:
+            k_stop = max(self._k_next, grid_index_first(horizon, rate) + 1)
             t_grid = grid_times(self._k_next, k_stop, rate)
-            skipped = int(np.count_nonzero(t_grid < self._t_now))
+            skipped = int(np.count_nonzero(t_grid < horizon))
             if skipped:
                 self._clear_ring()
                 new = 0

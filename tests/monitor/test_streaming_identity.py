@@ -91,21 +91,21 @@ def test_real_log_both_paths_identical(real_logs_dir: Path, name: str) -> None:
     assert len(batch) > 100
 
 
-def test_live_like_jitter_between_streams_changes_nothing() -> None:
+@pytest.mark.parametrize("seed", [2, 3, 4, 5])
+def test_live_like_jitter_between_streams_changes_nothing(seed: int) -> None:
     """A live link delivers streams slightly out of step (each stream still in order): the
-    streaming path waits for every stream's bracket, so the windows stay the batch path's."""
+    streaming path waits for every stream's bracket, and its rule for silent streams allows
+    max_gap_s of disorder, so the windows stay the batch path's, gap included."""
     samples = synthetic_samples(duration_s=40.0, ekf_gap=(20.0, 21.6))
-    rng = np.random.default_rng(3)
-    delay = {name: rng.uniform(0.0, 0.25) for name in {s.stream for s in samples}}
-    keyed = [
-        (s.t_s + delay[s.stream] + rng.uniform(0.0, 0.02), i, s) for i, s in enumerate(samples)
-    ]
-    # per-stream order kept: sort by key, then restore each stream's own order
-    arrival = [s for _, _, s in sorted(keyed, key=lambda x: (x[0], x[1]))]
+    rng = np.random.default_rng(seed)
+    delay = {name: rng.uniform(0.0, 0.25) for name in sorted({s.stream for s in samples})}
+    keyed = [(s.t_s + delay[s.stream] + rng.uniform(0.0, 0.02), i) for i, s in enumerate(samples)]
+    order = [samples[i] for _, i in sorted(keyed)]
+    # keep each stream's own order (a link never reorders one stream)
     by_stream: dict[str, list[Sample]] = {}
     for s in samples:
         by_stream.setdefault(s.stream, []).append(s)
     cursor = {k: iter(v) for k, v in by_stream.items()}
-    arrival = [next(cursor[s.stream]) for s in arrival]
+    arrival = [next(cursor[s.stream]) for s in order]
     assert arrival != samples  # the order did change
     assert_identical(to_logdata(samples), arrival, SMALL)

@@ -92,10 +92,12 @@ def test_streaming_gap_resets_and_stale_streams() -> None:
     stale_seen = False
     for s in samples:
         pipe.push(s)
-        if 21.2 < s.t_s < 22.9:
-            assert pipe.stale_streams() == ("ekf",)
-            assert pipe.states_available == 0 and pipe.reason == "gap"
+        if 21.1 < s.t_s < 22.9:
+            assert pipe.stale_streams() == ("ekf",)  # silent for more than max_gap_s: say so
             stale_seen = True
+        if 22.1 < s.t_s < 22.9:
+            # and once past the horizon for late samples (another max_gap_s), it is a gap
+            assert pipe.states_available == 0 and pipe.reason == "gap"
         if 15.0 < s.t_s < 19.9:
             assert pipe.stale_streams() == () and pipe.reason == "ok"
     assert stale_seen
@@ -108,7 +110,8 @@ def test_streaming_missing_stream_bounded_and_stale() -> None:
     assert sum(_feed(pipe, samples)) == 0
     assert pipe.states_total == 0
     assert set(pipe.stale_streams()) == {f"esc{i}" for i in range(1, 7)}
-    assert all(len(b.t) <= 3 for b in pipe._buffers.values())  # memory stays bounded
+    # memory stays bounded: about 2 max_gap_s of samples per stream (10 Hz here)
+    assert all(len(b.t) <= 24 for b in pipe._buffers.values())
 
 
 def test_streaming_without_ekf_stays_bounded() -> None:
