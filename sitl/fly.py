@@ -4,8 +4,9 @@
                  [--log out.bin] [--frame hexa-x] [--mission hover] [--wind calm] [--seed S]
 
 The stepping simulator (``sitl.sim.Simulator``, one flight) runs at ``--speed`` times real time;
-every message carries vehicle time (``time_boot_ms``/``time_usec`` since the simulated boot), so a
-monitor that follows message time sees an ordinary vehicle at any speed.
+every message carries vehicle time (``time_boot_ms``/``time_usec`` since the simulated boot, the
+clock of the log's TimeUS: the flight starts ``sitl.dflog.START_US`` after boot), so a monitor
+that follows message time sees an ordinary vehicle at any speed.
 
 Sent by default (ArduCopter's stream groups, rates in vehicle time): HEARTBEAT 1 Hz
 (MAV_TYPE_HEXAROTOR or QUADROTOR, MAV_AUTOPILOT_ARDUPILOTMEGA, ``MAV_MODE_FLAG_SAFETY_ARMED`` in
@@ -52,7 +53,7 @@ import numpy as np
 
 from monitor.errors import ConfigError, LinkError
 from monitor.frames import MAV_TYPE_HEXAROTOR, MAV_TYPE_QUADROTOR, Frame, frame_by_name
-from sitl.dflog import LogWriter, concat_traces, log_params
+from sitl.dflog import START_US, LogWriter, concat_traces, log_params
 from sitl.labels import label_path, make_label, write_label
 from sitl.trace import FlightTrace
 
@@ -308,7 +309,8 @@ class Vehicle:
             log.debug("send %s: %s", name, exc)
 
     def _ms(self) -> int:
-        return int(round(self.t_s * 1000.0))
+        """time_boot_ms: the same boot clock as the log's TimeUS (``START_US`` + vehicle time)."""
+        return (START_US + int(round(self.t_s * 1e6))) // 1000
 
     def _send_heartbeat(self, s: FlightTrace, i: int) -> None:
         armed = bool(s.armed[i])
@@ -370,7 +372,7 @@ class Vehicle:
     def _send_servo_output_raw(self, s: FlightTrace, i: int) -> None:
         n = self.frame.rotor_count
         pwm = [int(round(s.pwm_us[i, j])) if j < n else 0 for j in range(16)]
-        usec = int(round(self.t_s * 1e6)) & 0xFFFFFFFF
+        usec = (START_US + int(round(self.t_s * 1e6))) & 0xFFFFFFFF
         self.mav.servo_output_raw_send(usec, 0, *pwm)
 
     def _send_version(self) -> None:

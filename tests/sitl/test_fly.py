@@ -18,8 +18,10 @@ from pymavlink import DFReader
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from monitor.dataflash import DataFlashLog
+from sitl.dflog import START_US
 
 ROOT = Path(__file__).resolve().parents[2]
+BOOT_MS = START_US // 1000
 
 
 def _free_udp_port() -> int:
@@ -83,7 +85,7 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
         while not gcs.of("HEARTBEAT") and time.monotonic() < deadline:
             gcs.pump(0.2)
         assert gcs.of("HEARTBEAT"), "no heartbeat from fdi-sitl fly"
-        while max((m.time_boot_ms for m in gcs.of("ATTITUDE")), default=0) < 4000:
+        while max((m.time_boot_ms for m in gcs.of("ATTITUDE")), default=0) < BOOT_MS + 4000:
             assert time.monotonic() < deadline and proc.poll() is None
             gcs.pump(0.1)  # 4 s of vehicle time at 10 Hz before the interval changes
         gcs.mav.statustext_send(6, b"hello from test")
@@ -109,7 +111,8 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     assert any(m.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED for m in hb)
     att = gcs.of("ATTITUDE")
     t_ms = [m.time_boot_ms for m in att]
-    assert t_ms == sorted(t_ms) and t_ms[-1] > 20_000  # vehicle time, not wall time
+    assert t_ms == sorted(t_ms) and t_ms[0] >= BOOT_MS  # the boot clock of the log's TimeUS
+    assert t_ms[-1] - BOOT_MS > 20_000  # vehicle time, not wall time
     gaps = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
     switch = next(i for i, g in enumerate(gaps) if g > 150)  # SET_MESSAGE_INTERVAL took effect
     assert switch > 20 and max(gaps[:switch]) <= 150  # 10 Hz before
@@ -139,10 +142,12 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     assert faults[4]["severity"] == 0.15 and 0.0 < faults[4]["onset_s"] < 30.0
 
 
-def test_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
+def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
     gcs = _Gcs()
     log_path = tmp_path / "v.bin"
-    proc = _fly("--connect", f"udpout:127.0.0.1:{gcs.port}", "--log", str(log_path))
+    proc = _fly(
+        "--connect", f"udpout:127.0.0.1:{gcs.port}", "--log", str(log_path), "--frame", "quad-x"
+    )
     try:
         deadline = time.monotonic() + 30
         while not gcs.of("HEARTBEAT") and time.monotonic() < deadline:
@@ -158,6 +163,8 @@ def test_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
         _, err = proc.communicate()
         gcs.close()
     assert proc.returncode == 0, err
+    assert {m.type for m in gcs.of("HEARTBEAT")} == {mav2.MAV_TYPE_QUADROTOR}
+    assert gcs.of("ESC_TELEMETRY_1_TO_4") and not gcs.of("ESC_TELEMETRY_5_TO_8")
     t_ms = [m.time_boot_ms for m in gcs.of("ATTITUDE")]
     vehicle = (t_ms[-1] - t_ms[0]) / 1000.0
     assert vehicle == pytest.approx(wall, abs=0.4)  # speed 1: vehicle time keeps wall time

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
+from monitor.dataflash import read_bin
 from monitor.errors import ConfigError
+from monitor.timeline import PipelineConfig, build_timeline
 from sitl.generate import GenerateOptions, apply_preset, generate, options_from_args, plan_flights
 from sitl.labels import read_label
 
@@ -142,3 +144,13 @@ def test_cli_logs_parse_with_pymavlink_and_inspect(tmp_path: Path) -> None:
         assert info["frame"] == "hexa-x" and info["rotor_count"] == 6
         assert info["rotor_channel"] == "rpm"
         assert info["windows"] > 0
+
+
+@pytest.mark.parametrize(("frame", "rotors"), [("quad-x", 4), ("hexa-plus", 6)])
+def test_other_frames_read_back_as_their_frame(tmp_path: Path, frame: str, rotors: int) -> None:
+    m = generate(GenerateOptions(out=tmp_path, flights=1, seed=2, duration_s=8.0, frame=frame,
+                                 mission="hover", progress=False))  # fmt: skip
+    timeline = build_timeline(read_bin(tmp_path / m["flights"][0]["log"]), PipelineConfig())
+    assert timeline.frame.name == frame and timeline.rotor_count == rotors
+    assert timeline.rotor_channel == "rpm" and not timeline.warnings
+    assert read_label(tmp_path / m["flights"][0]["label"])["rotor_count"] == rotors
