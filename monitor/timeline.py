@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -81,22 +82,25 @@ class PipelineConfig:
 
         for name in ("rate_hz", "max_gap_s"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise bad(name, "must be a number")
             if not math.isfinite(value) or value <= 0:
                 raise bad(name, "must be a finite number > 0")
+            object.__setattr__(self, name, float(value))  # plain floats (numpy scalars too)
         for name in ("spin_pwm_us", "spin_rpm"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise bad(name, "must be a number")
             if not math.isfinite(value) or value < 0:
                 raise bad(name, "must be a finite number >= 0")
+            object.__setattr__(self, name, float(value))
         for name, low in (("window", 2), ("stride", 1)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
                 raise bad(name, "must be an integer")
             if value < low:
                 raise bad(name, f"must be >= {low}")
+            object.__setattr__(self, name, int(value))
         if self.rotor_channel not in ("auto", "rpm", "pwm"):
             raise bad("rotor_channel", "must be 'auto', 'rpm' or 'pwm'")
 

@@ -399,11 +399,16 @@ class StreamingPipeline:
     def _trim(self) -> None:
         """Keep, per stream, the last sample before the next grid point and everything after."""
         if self._k_next is None:
-            # No EKF sample yet: the first grid point comes at or after now, so only each
-            # stream's last two samples can bracket it.
-            for buf in (*self._buffers.values(), self._armed):
-                if len(buf.t) > 2:
-                    del buf.t[:-2], buf.rows[:-2]
+            # No EKF sample yet: the first grid point will come after the horizon (the first EKF
+            # sample may be up to max_gap_s late), so keep the last sample before it and after.
+            horizon = self._t_now - self.cfg.max_gap_s
+            for buf in self._buffers.values():
+                i = bisect.bisect_left(buf.t, horizon) - 1
+                if i > 0:
+                    del buf.t[:i], buf.rows[:i]
+            i = bisect.bisect_right(self._armed.t, horizon) - 1
+            if i > 0:
+                del self._armed.t[:i], self._armed.rows[:i]
             return
         for buf in self._buffers.values():
             i = bisect.bisect_left(buf.t, self._t_next) - 1

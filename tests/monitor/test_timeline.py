@@ -379,3 +379,9 @@ def test_truncated_log_warns() -> None:
     log = hexa_log()
     log.truncated = True
     assert any("truncated" in w for w in build_timeline(log).warnings)
+
+
+def test_config_takes_numpy_scalars_as_plain_numbers() -> None:
+    cfg = PipelineConfig(rate_hz=np.float64(20.0), window=np.int64(50))  # type: ignore[arg-type]
+    assert type(cfg.rate_hz) is float and type(cfg.window) is int
+    assert (cfg.rate_hz, cfg.window) == (20.0, 50)

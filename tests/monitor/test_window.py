@@ -119,7 +119,7 @@ def test_streaming_without_ekf_stays_bounded() -> None:
     pipe = StreamingPipeline(FRAMES["hexa-x"], "pwm", SMALL, params=HEXA_PARAMS)
     assert sum(_feed(pipe, samples)) == 0
     assert "ekf" in pipe.stale_streams()
-    assert all(len(b.t) <= 2 for b in pipe._buffers.values())
+    assert all(len(b.t) <= 13 for b in pipe._buffers.values())  # about max_gap_s of samples
 
 
 def test_streaming_counts_bad_samples() -> None:
