@@ -128,7 +128,7 @@ class Daemon:
             live_detect=not self.replay,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
-        self.summary = Summary(cfg.link.url, 6)
+        self.summary = Summary(cfg.link.url, 6, replay=self.replay)
         self._jsonl: IO[str] | None = None
         self._emit: Callable[[Evaluation], None] = lambda ev: None
         self._tasks: set[asyncio.Task[Any]] = set()
@@ -234,7 +234,14 @@ class Daemon:
         self.notifier.ready(f"connected to {cfg.link.url}")
         await self.stop.wait()
         log.info("stopping")
+        self.summary.domain_error = self.engine.domain_error
+        self.summary.model = self._model_name()
+        print(self.summary.text(), file=self.stdout, flush=True)
         return 0
+
+    def _model_name(self) -> str:
+        m = self.engine.model
+        return f"{m.meta.name} {m.meta.version} ({m.path.name})" if m is not None else ""
 
     # -- live tasks ------------------------------------------------------------------------
     async def _rx(self, q: asyncio.Queue[bytes]) -> None:

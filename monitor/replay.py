@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import logging
 import time
 from collections import Counter
@@ -52,13 +53,14 @@ class Summary:
     reasons: Counter[str] = field(default_factory=Counter)
     domain_error: str = ""
     wall_s: float = 0.0
+    replay: bool = True
 
     def add(self, ev: Evaluation) -> None:
         self.evaluations += 1
         self.duration_s = max(self.duration_s, ev.t_s)
         self.transitions.extend(ev.transitions)
         if ev.severity is None:
-            self.reasons[ev.reason] += 1
+            self.reasons[re.sub(r" \d+/\d+$", "", ev.reason)] += 1  # "window filling 12/100"
             return
         self.valid += 1
         if len(self.peak) != len(ev.severity):
@@ -72,8 +74,10 @@ class Summary:
         return [t for t in self.transitions if t.is_alert]
 
     def text(self) -> str:
-        lines = [f"replay of {self.source}: {self.duration_s:.1f} s of log time"]
-        if self.wall_s > 0:
+        what = "replay" if self.replay else "live monitoring"
+        clock = "log" if self.replay else "vehicle"
+        lines = [f"{what} of {self.source}: {self.duration_s:.1f} s of {clock} time"]
+        if self.wall_s > 0 and self.replay:
             lines[0] += f" in {self.wall_s:.2f} s ({self.duration_s / self.wall_s:.0f}x real time)"
         lines.append(f"model: {self.model or 'none'}")
         share = 100.0 * (self.evaluations - self.valid) / max(self.evaluations, 1)
