@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import asyncio
 import json
-import re
 import logging
+import re
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
