@@ -30,6 +30,7 @@ from monitor.errors import ConfigError, FrameError, MissingDataError
 from monitor.frames import (
     FRAMES,
     Frame,
+    frame_from_heartbeat,
     frame_from_legacy,
     frame_from_params,
 )
@@ -167,8 +168,13 @@ def _frame_message(messages: Sequence[tuple[float, str]]) -> tuple[str, str] | N
     return None
 
 
-def detect_frame(params: Mapping[str, float], messages: Sequence[tuple[float, str]]) -> Frame:
-    """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message."""
+def detect_frame(
+    params: Mapping[str, float],
+    messages: Sequence[tuple[float, str]],
+    mav_type: int | None = None,
+) -> Frame:
+    """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message; a
+    telemetry log without parameters: the HEARTBEAT type (X layout assumed)."""
     if "FRAME_CLASS" in params:
         cls = int(params["FRAME_CLASS"])
         typ = int(params.get("FRAME_TYPE", 1))
@@ -183,7 +189,18 @@ def detect_frame(params: Mapping[str, float], messages: Sequence[tuple[float, st
         return frame_from_legacy(int(params["FRAME"]), rotors)
     if msg and f"{msg[0]}/{msg[1]}" in _FRAME_NAMES:
         return FRAMES[_FRAME_NAMES[f"{msg[0]}/{msg[1]}"]]
+    if mav_type is not None:
+        return frame_from_heartbeat(mav_type)
     raise FrameError("no FRAME_CLASS / FRAME_TYPE (or FRAME) parameter and no 'Frame:' message")
+
+
+def heartbeat_type(log: LogData) -> int | None:
+    """MAV_TYPE of the vehicle's HEARTBEAT (the ``vehicle`` stream of a telemetry log)."""
+    stream = log.streams.get("vehicle")
+    if stream is None or "mav_type" not in stream.values or len(stream) == 0:
+        return None
+    types = stream.values["mav_type"][np.isfinite(stream.values["mav_type"])]
+    return int(types[-1]) if types.size else None
 
 
 def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int, ...], list[str]]:
@@ -560,7 +577,11 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     warnings = list(log.warnings)
     if log.truncated and not any("truncat" in w for w in warnings):
         warnings.append("log is truncated: using the records before the cut")
-    frame = detect_frame(log.params, log.messages)
+    frame = detect_frame(log.params, log.messages, heartbeat_type(log))
+    if not any(k in log.params for k in ("FRAME_CLASS", "FRAME")) and not _frame_message(
+        log.messages
+    ):
+        warnings.append(f"no frame parameters: frame {frame.name} from the HEARTBEAT type")
     channel, sources, channel_warnings = choose_rotor_channel(log, frame, cfg)
     warnings += channel_warnings
     at_start, arm_warnings = armed_at_start(log)

@@ -44,6 +44,7 @@ from monitor.timeline import (
     feature_names,
     grid_index_first,
     grid_times,
+    heartbeat_type,
     rotor_sources,
     unwrap_continue,
     wrap_pi,
@@ -196,7 +197,7 @@ class StreamingPipeline:
     def for_log(cls, log: LogData, cfg: PipelineConfig | None = None) -> StreamingPipeline:
         """For replaying a decoded log: frame, rotor channel and mapping as ``build_timeline``."""
         cfg = cfg or PipelineConfig()
-        frame = detect_frame(log.params, log.messages)
+        frame = detect_frame(log.params, log.messages, heartbeat_type(log))
         channel, sources, _ = choose_rotor_channel(log, frame, cfg)
         return cls(frame, channel, cfg, sources=sources, armed_at_start=armed_at_start(log)[0])
 

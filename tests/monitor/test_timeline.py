@@ -385,3 +385,18 @@ def test_config_takes_numpy_scalars_as_plain_numbers() -> None:
     cfg = PipelineConfig(rate_hz=np.float64(20.0), window=np.int64(50))  # type: ignore[arg-type]
     assert type(cfg.rate_hz) is float and type(cfg.window) is int
     assert (cfg.rate_hz, cfg.window) == (20.0, 50)
+
+
+def test_frame_from_heartbeat_when_a_telemetry_log_has_no_parameters() -> None:
+    samples = synthetic_samples(duration_s=20.0)
+    samples.append(Sample("vehicle", 0.5, {"mav_type": 13.0}))  # MAV_TYPE_HEXAROTOR
+    log = to_logdata(samples, params={})
+    tl = build_timeline(log)
+    assert tl.frame.name == "hexa-x" and tl.rotor_count == 6
+    assert any("HEARTBEAT" in w for w in tl.warnings)
+    log.streams["vehicle"].values["mav_type"][:] = 14.0  # octorotor: not supported
+    with pytest.raises(FrameError):
+        build_timeline(log)
+    del log.streams["vehicle"]
+    with pytest.raises(FrameError, match="FRAME_CLASS"):
+        build_timeline(log)
