@@ -566,7 +566,7 @@ def main(argv: Sequence[str]) -> int:
                        "onset_s": f.onset_s, "blades": f.blades}
                       for f in vehicle.faults if f.onset_s <= vehicle.t_s]  # fmt: skip
             write_label(label_path(args.log), make_label(frame=args.frame, faults=faults,
-                        duration_s=max(vehicle.t_s, 0.01), log=args.log.name, **source.label_base()))  # fmt: skip
+                        duration_s=vehicle.t_s + 1.0 / source.rate_hz, log=args.log.name, **source.label_base()))  # fmt: skip
         conn.close()
     log.info("flew %.1f s of vehicle time in %.1f s (x%.1f); step mean %.2f ms, max %.2f ms; "
              "max lag %.1f ms", stats.vehicle_s, stats.wall_s, stats.vehicle_s / max(stats.wall_s, 1e-9),

@@ -153,7 +153,11 @@ def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
         while not gcs.of("HEARTBEAT") and time.monotonic() < deadline:
             gcs.pump(0.2)
         t0 = time.monotonic()
-        gcs.pump(2.5)
+        gcs.pump(1.5)
+        gcs.mav.param_request_list_send(1, 1)
+        gcs.mav.request_data_stream_send(1, 1, 6, 0, 0)  # stop the POSITION group
+        stopped_ms = max(m.time_boot_ms for m in gcs.of("ATTITUDE"))
+        gcs.pump(1.0)
         wall = time.monotonic() - t0
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=5)
@@ -165,7 +169,13 @@ def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
     assert proc.returncode == 0, err
     assert {m.type for m in gcs.of("HEARTBEAT")} == {mav2.MAV_TYPE_QUADROTOR}
     assert gcs.of("ESC_TELEMETRY_1_TO_4") and not gcs.of("ESC_TELEMETRY_5_TO_8")
+    params = {m.param_id: m for m in gcs.of("PARAM_VALUE")}
+    assert len(params) == next(iter(params.values())).param_count  # the whole list arrived
+    assert params["FRAME_CLASS"].param_value == 1 and params["FRAME_TYPE"].param_value == 1
+    assert [params[f"SERVO{i}_FUNCTION"].param_value for i in range(1, 6)] == [33, 34, 35, 36, 0]
+    assert max(m.time_boot_ms for m in gcs.of("LOCAL_POSITION_NED")) < stopped_ms + 300
     t_ms = [m.time_boot_ms for m in gcs.of("ATTITUDE")]
+    assert t_ms[-1] > stopped_ms + 600  # the other streams go on
     vehicle = (t_ms[-1] - t_ms[0]) / 1000.0
     assert vehicle == pytest.approx(wall, abs=0.4)  # speed 1: vehicle time keeps wall time
     lag = re.search(r"max lag ([0-9.]+) ms", err)
