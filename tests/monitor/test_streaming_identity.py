@@ -3,12 +3,14 @@ streaming path (StreamingPipeline, sample by sample) gives the same windows, eve
 
 from __future__ import annotations
 
+import math
+import struct
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_timeline import QUAD_PARAMS, synthetic_samples, to_logdata
+from test_timeline import QUAD_PARAMS, flight_profile, synthetic_samples, to_logdata
 
 from monitor.logdata import LogData, Sample
 from monitor.timeline import PipelineConfig, build_timeline
@@ -109,3 +111,48 @@ def test_live_like_jitter_between_streams_changes_nothing(seed: int) -> None:
     arrival = [next(cursor[s.stream]) for s in order]
     assert arrival != samples  # the order did change
     assert_identical(to_logdata(samples), arrival, SMALL)
+
+
+def write_tlog(path: Path, duration_s: float = 30.0, esc: bool = True) -> Path:
+    """A telemetry log as a companion computer sees a hexacopter: HEARTBEAT (1 Hz, armed bit),
+    ATTITUDE, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW and ESC_TELEMETRY_1_TO_4 / 5_TO_8 (10 Hz)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = bytearray()
+
+    def put(t: float, msg: object) -> None:
+        out.extend(struct.pack(">Q", int(1.7e15 + t * 1e6)))
+        out.extend(msg.pack(mav))  # type: ignore[attr-defined]
+
+    for k in range(int(duration_s * 10)):
+        t = k / 10.0
+        f = flight_profile(t, duration_s)
+        ms = int(t * 1000) + 1000
+        if k % 10 == 0:
+            armed = 128 if 2.0 <= t <= duration_s - 1.5 else 0
+            put(t, mavlink.MAVLink_heartbeat_message(13, 3, 1 | armed, 4, 4, 3))
+        put(t, mavlink.MAVLink_attitude_message(ms, f["roll"], f["pitch"], f["yaw"], f["p"], f["q"], f["r"]))  # fmt: skip
+        put(t + 0.01, mavlink.MAVLink_local_position_ned_message(ms + 10, f["pn"], f["pe"], f["pd"], f["vn"], f["ve"], f["vd"]))  # fmt: skip
+        pwm = [int(1000 + f["spin"] * (550 + 20 * math.sin(0.3 * t + i))) for i in range(1, 17)]
+        put(t + 0.02, mavlink.MAVLink_servo_output_raw_message((ms + 20) * 1000, 0, *pwm))
+        if esc:
+            rpm = [int(f["spin"] * (5200 + 150 * math.sin(0.3 * t + i))) for i in range(1, 9)]
+            z = [0, 0, 0, 0]
+            put(t + 0.03, mavlink.MAVLink_esc_telemetry_1_to_4_message(z, z, z, z, rpm[:4], z))
+            put(t + 0.03, mavlink.MAVLink_esc_telemetry_5_to_8_message(z, z, z, z, rpm[4:], z))
+    path.write_bytes(bytes(out))
+    return path
+
+
+@pytest.mark.parametrize("esc", [True, False], ids=["rpm", "pwm"])
+def test_tlog_live_messages_both_paths_identical(tmp_path: Path, esc: bool) -> None:
+    """The live message set (what the daemon gets) through load_log and iter_log_samples."""
+    from monitor.readers import iter_log_samples, load_log
+
+    path = write_tlog(tmp_path / "flight.tlog", esc=esc)
+    log = load_log(path)
+    tl = build_timeline(log, SMALL)
+    assert tl.frame.name == "hexa-x" and tl.rotor_channel == ("rpm" if esc else "pwm")
+    batch = assert_identical(log, iter_log_samples(path), SMALL)
+    assert len(batch) > 100
