@@ -31,6 +31,7 @@ import logging
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -345,11 +346,7 @@ def generate(opts: GenerateOptions) -> dict[str, Any]:
             if bar:
                 bar.update(len(b.flights))
     else:
-        # forkserver: workers fork from a clean server process, never from a caller that may
-        # hold threads (a MAVLink library, a test runner); the server imports the simulator once
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["sitl.generate", "sitl.sim"])
-        with ctx.Pool(jobs) as pool:
+        with _pool_context().Pool(jobs) as pool:
             for res in pool.imap_unordered(_run_batch, batches):
                 entries += res
                 if bar:
@@ -363,6 +360,16 @@ def generate(opts: GenerateOptions) -> dict[str, Any]:
         "%d flights in %.1f s with %d jobs -> %s", len(entries), time.monotonic() - t0, jobs, out
     )
     return manifest
+
+
+def _pool_context() -> Any:
+    """fork from a single-threaded caller (fast); otherwise forkserver, so that no worker is
+    forked from a process holding other threads (a MAVLink library, a GUI)."""
+    if threading.active_count() == 1:
+        return mp.get_context("fork")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["sitl.generate", "sitl.sim"])
+    return ctx
 
 
 def apply_preset(opts: GenerateOptions) -> GenerateOptions:
