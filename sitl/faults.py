@@ -23,7 +23,7 @@ from monitor.errors import ConfigError
 
 MAX_TIP_LOSS = 0.30
 SPEED_GAIN = 0.17  # fractional speed-up per fraction of load torque lost
-REBALANCE_RESIDUAL = 0.1
+REBALANCE_RESIDUAL = 0.05
 AERO_IMBALANCE = 0.1  # in-plane force per newton of thrust missing from one blade
 
 

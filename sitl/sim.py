@@ -273,8 +273,8 @@ class Simulator:
                 self._trace_tick()
 
     def snapshot(self) -> dict[str, np.ndarray]:
-        """The current values of every FlightTrace field, flight first: (F, ...)."""
-        return {k: np.moveaxis(np.asarray(x), -1, 0) for k, x in self._row().items()}
+        """The current values of every FlightTrace field, flight first: (F, ...) (copies)."""
+        return {k: np.moveaxis(np.array(x, copy=True), -1, 0) for k, x in self._row().items()}
 
     def traces(self) -> list[FlightTrace]:
         """The recorded flights (``record=True``), each cut at its own duration."""

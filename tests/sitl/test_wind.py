@@ -1,0 +1,76 @@
+"""Wind: Dryden turbulence statistics match their parameters at any step; gusts; levels."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from monitor.errors import ConfigError
+from sitl.wind import FT, LEVELS, WindField, dryden_params
+
+FLIGHTS = 40
+DURATION_S = 400.0
+
+
+def test_dryden_parameters_follow_mil_f_8785c() -> None:
+    sigma, length = dryden_params(8.0, height_m=10.0)
+    h = 10.0 / FT
+    assert sigma[2] == pytest.approx(0.8)
+    assert sigma[0] == pytest.approx(0.8 / (0.177 + 0.000823 * h) ** 0.4)
+    assert length[2] == pytest.approx(10.0)
+    assert length[0] == pytest.approx(h / (0.177 + 0.000823 * h) ** 1.2 * FT)
+    assert sigma[0] == sigma[1] and length[0] == length[1]
+
+
+def _turbulence(dt: float) -> tuple[WindField, np.ndarray]:
+    rngs = [np.random.default_rng([9, i]) for i in range(FLIGHTS)]
+    wf = WindField(["moderate"] * FLIGHTS, rngs, DURATION_S)
+    wf.gust_amp[:] = 0.0  # turbulence alone
+    noise = np.random.default_rng(1)
+    n = int(DURATION_S / dt)
+    out = np.empty((n, 3, FLIGHTS))
+    for k in range(n):
+        wf.step(k * dt, dt, noise.standard_normal((3, FLIGHTS)))
+        out[k] = wf.turb_uvw
+    return wf, out
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.04])
+def test_turbulence_variance_and_correlation_time_match_the_dryden_parameters(dt: float) -> None:
+    wf, x = _turbulence(dt)
+    tau = wf.length_m / wf.speed  # (3, F) correlation time of each axis and flight
+    z = x / wf.sigma[None]  # unit variance if the scaling is right
+    assert np.var(z[:, :2]) == pytest.approx(1.0, rel=0.15)  # long correlation: fewer samples
+    assert np.var(z[:, 2]) == pytest.approx(1.0, rel=0.05)
+    # autocorrelation of the vertical axis at one correlation time: exp(-1)
+    lags = np.round(tau[2] / dt).astype(int)
+    rho = [np.mean(z[: -lags[i], 2, i] * z[lags[i] :, 2, i]) for i in range(FLIGHTS)]
+    assert np.mean(rho) == pytest.approx(math.exp(-1.0), abs=0.05)
+
+
+def test_gust_is_a_one_minus_cosine_of_the_configured_peak() -> None:
+    wf = WindField(["strong"], [np.random.default_rng(3)], 60.0)
+    wf.sigma[:] = 0.0
+    t0, d = float(wf.gust_t0[0, 0]), float(wf.gust_d[0, 0])
+    amp = np.linalg.norm(wf.gust_amp[:, 0, 0])
+    zero = np.zeros((3, 1))
+    assert np.linalg.norm(
+        wf.step(t0 - 0.01, 0.01, zero)[:, 0] - wf.mean_ned[:, 0]
+    ) == pytest.approx(0.0, abs=1e-9)
+    peak = np.linalg.norm(wf.step(t0 + d / 2, 0.01, zero)[:, 0] - wf.mean_ned[:, 0])
+    assert peak == pytest.approx(amp, rel=1e-6)
+    assert 0.5 * LEVELS["strong"].gust_mps <= amp <= 1.05 * LEVELS["strong"].gust_mps
+
+
+def test_levels_grow_from_calm_to_strong_and_unknown_levels_are_refused() -> None:
+    rng = [np.random.default_rng(1) for _ in range(4)]
+    wf = WindField(["calm", "light", "moderate", "strong"], rng, 30.0)
+    speed = np.linalg.norm(wf.mean_ned, axis=0)
+    assert speed[0] == 0.0 and np.all(np.diff(speed) > 0)
+    assert wf.sigma[:, 0].max() == 0.0 and np.all(np.diff(wf.sigma[0]) > 0)
+    calm = wf.step(5.0, 0.01, np.ones((3, 4)))
+    assert np.all(calm[:, 0] == 0.0)
+    with pytest.raises(ConfigError, match="wind"):
+        WindField(["gale"], [np.random.default_rng(1)], 10.0)
