@@ -47,6 +47,7 @@ class Received:
         default_factory=list
     )  # t, sys, comp, type
     intervals: list[tuple[float, int, float]] = field(default_factory=list)  # t, msg id, us
+    named_rx: list[tuple[float, int, str]] = field(default_factory=list)  # perf_counter, boot ms
 
 
 class FakeVehicle:
@@ -85,8 +86,9 @@ class FakeVehicle:
         self.t_s = 0.0
         self.sent = 0
         self._stop = threading.Event()
+        self._rx_stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fake-vehicle", daemon=True)
-        self.send_times: dict[int, float] = {}  # state index -> perf_counter when sent (bench)
+        self.send_times: dict[int, float] = {}  # time_boot_ms -> perf_counter, last message sent
 
     def start(self) -> FakeVehicle:
         self._thread.start()
@@ -95,6 +97,7 @@ class FakeVehicle:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(5.0)
+        self._rx_stop.set()
         self.sock.close()
 
     def join(self, timeout: float) -> None:
@@ -163,12 +166,17 @@ class FakeVehicle:
             )
         return out
 
-    def _receive(self, t: float) -> None:
-        while True:
+    def _receive_loop(self) -> None:
+        """Blocking receiver thread: records what the companion sends, with arrival times."""
+        self.sock.settimeout(0.05)
+        while not self._rx_stop.is_set():
             try:
-                data = self.sock.recv(4096)
-            except (BlockingIOError, OSError):
+                data = self.sock.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
                 return
+            now, t = time.perf_counter(), self.t_s
             if self._dark(t):
                 continue
             for m in self.rx.parse_buffer(data) or []:
@@ -176,6 +184,7 @@ class FakeVehicle:
                 if kind == "NAMED_VALUE_FLOAT":
                     name = m.name if isinstance(m.name, str) else m.name.decode()
                     self.got.named.append((t, name.rstrip("\x00"), float(m.value)))
+                    self.got.named_rx.append((now, int(m.time_boot_ms), name.rstrip("\x00")))
                 elif kind == "STATUSTEXT":
                     text = m.text if isinstance(m.text, str) else m.text.decode()
                     self.got.texts.append((t, int(m.severity), text.rstrip("\x00")))
@@ -187,6 +196,8 @@ class FakeVehicle:
                     self.got.intervals.append((t, int(m.param1), float(m.param2)))
 
     def _run(self) -> None:
+        rx = threading.Thread(target=self._receive_loop, name="fake-vehicle-rx", daemon=True)
+        rx.start()
         period = 1.0 / self.rate_hz
         wall0 = time.perf_counter()
         k = 0
@@ -195,20 +206,16 @@ class FakeVehicle:
             if t > self.duration_s:
                 break
             wait = wall0 + t / self.speed - time.perf_counter()
-            while wait > 0 and not self._stop.is_set():
-                self._receive(t)
-                time.sleep(min(wait, 0.005))
-                wait = wall0 + t / self.speed - time.perf_counter()
+            if wait > 0:
+                self._stop.wait(wait)
             self.t_s = t
             for m in self._messages(k, t):
                 self._send(m, t)
-            self.send_times[k] = time.perf_counter()
-            self._receive(t)
+            self.send_times[int((t + self.boot_offset_s) * 1000)] = time.perf_counter()
             k += 1
-        end = time.perf_counter() + 0.5
-        while time.perf_counter() < end:
-            self._receive(self.t_s)
-            time.sleep(0.01)
+        self._stop.wait(0.5)
+        self._rx_stop.set()
+        rx.join(1.0)
 
 
 def start_monitor(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
