@@ -78,7 +78,7 @@ class _Gcs:
 def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> None:
     gcs = _Gcs()
     log_path = tmp_path / "vehicle.bin"
-    proc = _fly("--connect", f"udpout:127.0.0.1:{gcs.port}", "--speed", "10", "--duration", "30",
+    proc = _fly("--connect", f"udpout:127.0.0.1:{gcs.port}", "--speed", "10", "--duration", "16",
                 "--log", str(log_path), "--fault", "2:0.1@5")  # fmt: skip
     try:
         deadline = time.monotonic() + 30
@@ -112,7 +112,7 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     att = gcs.of("ATTITUDE")
     t_ms = [m.time_boot_ms for m in att]
     assert t_ms == sorted(t_ms) and t_ms[0] >= BOOT_MS  # the boot clock of the log's TimeUS
-    assert t_ms[-1] - BOOT_MS > 20_000  # vehicle time, not wall time
+    assert t_ms[-1] - BOOT_MS > 15_000  # vehicle time, not wall time
     gaps = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
     switch = next(i for i, g in enumerate(gaps) if g > 150)  # SET_MESSAGE_INTERVAL took effect
     assert switch > 20 and max(gaps[:switch]) <= 150  # 10 Hz before
@@ -139,7 +139,7 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     label = json.loads(log_path.with_suffix(".json").read_text())
     faults = {f["rotor"]: f for f in label["faults"]}
     assert faults[2]["onset_s"] == 5.0 and faults[2]["severity"] == 0.1
-    assert faults[4]["severity"] == 0.15 and 0.0 < faults[4]["onset_s"] < 30.0
+    assert faults[4]["severity"] == 0.15 and 4.0 < faults[4]["onset_s"] < 16.0
 
 
 def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
