@@ -57,7 +57,9 @@ class LogData:
 
     streams: dict[str, Stream]
     params: dict[str, float] = field(default_factory=dict)
-    messages: list[tuple[float, str]] = field(default_factory=list)  # (t_s, text) from MSG/STATUSTEXT
+    messages: list[tuple[float, str]] = field(
+        default_factory=list
+    )  # (t_s, text) from MSG/STATUSTEXT
     firmware: str = ""  # e.g. "ArduCopter V4.2.0-dev (abcdef)"; "" when unknown
     message_counts: dict[str, int] = field(default_factory=dict)  # raw message type -> count
     message_rates_hz: dict[str, float] = field(default_factory=dict)  # raw message type -> Hz
