@@ -1,0 +1,149 @@
+"""Simulator speed: physics + control steps per second at 1, 100 and 1000 flights, and the wall time
+of ``fdi-sitl generate --preset paper-sim`` with its logs written.
+
+    .venv/bin/python benchmarks/bench_sitl.py [--flights 1,100,1000] [--seconds S] [--no-generate]
+        [--out FILE.json]
+
+A flight-step is one physics step (400 Hz) of one flight with its controllers, sensors, wind and
+estimator, as ``sitl.sim.Simulator.step`` runs it (no trace recording). Batched numbers are for one
+process; ``two_processes`` runs two processes of half the flights each, as ``generate`` does on this
+2-core machine. Targets (issue 3): at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or
+less. The load average is recorded: the machine is shared, so numbers taken under load are low.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "bench_sitl.json"
+TARGET_FLIGHT_STEPS = 1_000_000
+TARGET_PAPER_SIM_S = 30.0
+
+
+def steps_per_second(flights: int, sim_seconds: float, seed0: int = 0) -> dict[str, float]:
+    from sitl.sim import FlightSpec, Simulator
+
+    specs = [
+        FlightSpec(duration_s=600.0, mission="paper", wind="light", seed=seed0 + i)
+        for i in range(flights)
+    ]
+    sim = Simulator(specs)
+    sim.step(int(3.0 * sim.physics_hz))  # airborne, caches warm
+    n = max(int(sim_seconds * sim.physics_hz), 1)
+    t0 = time.perf_counter()
+    sim.step(n)
+    wall = time.perf_counter() - t0
+    return {
+        "flights": flights,
+        "steps": n,
+        "wall_s": round(wall, 4),
+        "steps_per_s": round(n / wall, 1),
+        "flight_steps_per_s": round(flights * n / wall, 1),
+    }
+
+
+def _worker(args: tuple[int, float, int]) -> dict[str, float]:
+    return steps_per_second(*args)
+
+
+def two_processes(flights: int, sim_seconds: float) -> dict[str, Any]:
+    half = flights // 2
+    ctx = mp.get_context("fork")
+    t0 = time.perf_counter()
+    with ctx.Pool(2) as pool:
+        parts = pool.map(_worker, [(half, sim_seconds, 0), (flights - half, sim_seconds, 10_000)])
+    wall = time.perf_counter() - t0
+    return {
+        "flights": flights,
+        "flight_steps_per_s": round(sum(p["flight_steps_per_s"] for p in parts), 1),
+        "parts": parts,
+        "wall_s_incl_start": round(wall, 3),
+    }
+
+
+def paper_sim() -> dict[str, Any]:
+    exe = Path(sys.executable).with_name("fdi-sitl")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [str(exe), "generate", "--preset", "paper-sim", "--out", tmp, "--seed", "1"],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+        wall = time.perf_counter() - t0
+        logs = len(list(Path(tmp).glob("*.bin")))
+    return {
+        "wall_s": round(wall, 2),
+        "rc": proc.returncode,
+        "logs": logs,
+        "target_s": TARGET_PAPER_SIM_S,
+        "meets_target": proc.returncode == 0 and wall <= TARGET_PAPER_SIM_S,
+        "stderr_tail": proc.stderr[-400:] if proc.returncode else "",
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--flights", default="1,100,1000")
+    p.add_argument("--seconds", type=float, default=2.0, help="simulated seconds timed per size")
+    p.add_argument("--no-generate", action="store_true")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    a = p.parse_args(argv)
+    sizes = [int(x) for x in a.flights.split(",")]
+    result: dict[str, Any] = {
+        "machine": {
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "load_avg_start": os.getloadavg(),
+        },
+        "target_flight_steps_per_s": TARGET_FLIGHT_STEPS,
+        "batched": [],
+    }
+    for f in sizes:
+        secs = a.seconds if f > 1 else 2 * a.seconds
+        r = steps_per_second(f, secs)
+        result["batched"].append(r)
+        print(
+            f"{f:5d} flights: {r['steps_per_s']:9.0f} steps/s  {r['flight_steps_per_s']:11.0f} flight-steps/s"
+        )
+    big = max(sizes)
+    result["two_processes"] = two_processes(big, a.seconds)
+    best = max(
+        [r["flight_steps_per_s"] for r in result["batched"]]
+        + [result["two_processes"]["flight_steps_per_s"]]
+    )
+    result["best_flight_steps_per_s"] = best
+    result["meets_target"] = best >= TARGET_FLIGHT_STEPS
+    print(
+        f"{big:5d} flights, 2 processes: {result['two_processes']['flight_steps_per_s']:.0f} flight-steps/s"
+    )
+    try:
+        import sitl.generate  # noqa: F401
+
+        has_generate = True
+    except ImportError:
+        has_generate = False
+    if has_generate and not a.no_generate:
+        result["paper_sim"] = paper_sim()
+        print(f"paper-sim: {result['paper_sim']['wall_s']} s (rc {result['paper_sim']['rc']})")
+    result["machine"]["load_avg_end"] = os.getloadavg()
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
