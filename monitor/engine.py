@@ -235,6 +235,14 @@ class Engine:
         why = self.domain_error or "waiting for the vehicle type and rotor data"
         self._tick(sample.t_s, why)
 
+    def push_window(self, t_s: float, window: npt.NDArray[np.float32]) -> None:
+        """A (T, F) window ending at ``t_s`` from the batch path (replay at full speed)."""
+        self._queue(t_s, window, "ok")
+
+    def push_unknown(self, t_s: float, reason: str) -> None:
+        """An invalid update at ``t_s`` from the batch path."""
+        self._queue(t_s, None, reason)
+
     def set_out_of_domain(self, reason: str) -> None:
         """No model can judge this stream (e.g. an unsupported frame): UNKNOWN throughout."""
         self.domain_error = f"out of domain: {reason}"

@@ -18,13 +18,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+import numpy as np
+
 from monitor.decision import Transition
 from monitor.engine import Engine, Evaluation
 from monitor.errors import FdiError, FrameError, LogFormatError
 from monitor.frames import Frame, frame_from_heartbeat
 from monitor.logdata import LogData, Sample
-from monitor.timeline import PipelineConfig, armed_at_start, choose_rotor_channel, detect_frame
-from monitor.window import StreamingPipeline
+from monitor.timeline import (
+    PipelineConfig,
+    Segment,
+    armed_at_start,
+    build_timeline,
+    choose_rotor_channel,
+    detect_frame,
+)
+from monitor.window import StreamingPipeline, relative_windows
 
 log = logging.getLogger(__name__)
 
@@ -168,6 +177,65 @@ def open_replay(path: str | Path, engine: Engine) -> Iterator[Sample]:
     return _other_source(p, engine)
 
 
+def _log_span(logdata: LogData) -> tuple[float, float]:
+    starts = [float(st.t_s[0]) for st in logdata.streams.values() if len(st)]
+    ends = [float(st.t_s[-1]) for st in logdata.streams.values() if len(st)]
+    return (min(starts), max(ends)) if starts else (0.0, 0.0)
+
+
+def _read_log(p: Path) -> LogData:
+    if p.suffix.lower() != ".tlog":
+        with p.open("rb") as f:
+            head = f.read(2)
+        if head == b"\xa3\x95":
+            from monitor.dataflash import read_bin
+
+            return read_bin(p)
+    from monitor.readers import load_log
+
+    return load_log(p)
+
+
+async def _run_batch(p: Path, engine: Engine, stop: asyncio.Event) -> None:
+    """``--speed max``: the batch path (``build_timeline`` and windows, the same windows as the
+    streaming path, proven by ``tests/monitor/test_streaming_identity.py``), batched inference,
+    and the alert rule over the states in time order. Where there is no state, an invalid update
+    every ``max(grid period, stale_s)``; while a segment's window fills, one per state."""
+    logdata = await asyncio.to_thread(_read_log, p)  # the loop stays free for signals
+    _configure(engine, logdata)
+    t_first, t_last = _log_span(logdata)
+    pcfg = engine.pipe.cfg if engine.pipe is not None else PipelineConfig()
+    tick = max(1.0 / pcfg.rate_hz, engine.stale_s)
+    segments: list[Segment] = []
+    if engine.model is not None and not engine.domain_error:
+        try:
+            segments = build_timeline(logdata, pcfg).segments
+        except FdiError as exc:
+            engine.set_out_of_domain(str(exc))
+    no_state = engine.domain_error or "no state (disarmed, rotors stopped or a gap)"
+    cursor = t_first
+    t_len, stride = pcfg.window, engine.stride
+    for seg in segments:
+        for t in np.arange(cursor, float(seg.t_s[0]), tick):
+            engine.push_unknown(float(t), no_state)
+        n = len(seg)
+        for i in range(min(t_len - 1, n)):
+            engine.push_unknown(float(seg.t_s[i]), f"window filling {i + 1}/{t_len}")
+        if n >= t_len:
+            view = np.lib.stride_tricks.sliding_window_view(seg.states, t_len, axis=0)  # (W,F,T)
+            for start in range(0, view.shape[0], REPLAY_BATCH):
+                chunk = relative_windows(view[start : start + REPLAY_BATCH].transpose(0, 2, 1))
+                for j in range(chunk.shape[0]):
+                    if (start + j) % stride == 0:
+                        engine.push_window(float(seg.t_s[t_len - 1 + start + j]), chunk[j])
+                await asyncio.sleep(0)
+                if stop.is_set():
+                    return
+        cursor = float(seg.t_s[-1]) + tick
+    for t in np.arange(cursor, t_last + 1e-9, tick):
+        engine.push_unknown(float(t), no_state)
+
+
 async def run_replay(
     path: str | Path,
     engine: Engine,
@@ -177,6 +245,14 @@ async def run_replay(
 ) -> Summary:
     """Replay ``path`` through ``engine``; its ``on_eval`` should come from :func:`emitter`."""
     t_wall0 = time.perf_counter()
+    p = Path(path)
+    if speed is None:
+        await _run_batch(p, engine, stop)
+        engine.flush()
+        summary.model = _model_name(engine)
+        summary.domain_error = engine.domain_error
+        summary.wall_s = time.perf_counter() - t_wall0
+        return summary
     samples = open_replay(path, engine)
     summary.model = (
         f"{engine.model.meta.name} {engine.model.meta.version} ({engine.model.path.name})"
@@ -203,6 +279,11 @@ async def run_replay(
     summary.domain_error = engine.domain_error
     summary.wall_s = time.perf_counter() - t_wall0
     return summary
+
+
+def _model_name(engine: Engine) -> str:
+    m = engine.model
+    return f"{m.meta.name} {m.meta.version} ({m.path.name})" if m is not None else ""
 
 
 def emitter(
