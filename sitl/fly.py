@@ -171,7 +171,11 @@ class Vehicle:
             self.received[kind] = self.received.get(kind, 0) + 1
             handler = self.handlers.get(kind)
             if handler is not None and _for_us(msg, self.sysid):
-                handler(msg)
+                try:
+                    handler(msg)
+                except (ValueError, OverflowError) as exc:  # NaN or absurd fields: counted, skipped
+                    self.received["_refused"] = self.received.get("_refused", 0) + 1
+                    log.warning("ignored %s: %s", kind, exc)
 
     def _ack(self, msg: Any, result: int) -> None:
         self.mav.command_ack_send(
@@ -205,6 +209,8 @@ class Vehicle:
                 return self._ack(msg, 3)
             return self._ack(msg, 0)
         if cmd == MAV_CMD_USER_1:
+            if not all(math.isfinite(x) for x in (msg.param1, msg.param2, msg.param3, msg.param4)):
+                return self._ack(msg, 2)  # DENIED
             kind = "loe" if round(msg.param3) == 1 else "tip_loss"
             blades = "one" if round(msg.param4) == 1 else "all"
             ok = self.inject(int(round(msg.param1)), kind, float(msg.param2), blades)
@@ -240,6 +246,8 @@ class Vehicle:
         if pid not in self.params:
             return
         value = float(msg.param_value)
+        if not math.isfinite(value):
+            raise ValueError(f"PARAM_SET {pid}: value {value}")
         if pid == "SIM_FDI_SEV":
             rotor = int(self.params["SIM_FDI_ROTOR"])
             kind = "loe" if round(self.params["SIM_FDI_KIND"]) == 1 else "tip_loss"

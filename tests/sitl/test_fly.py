@@ -91,6 +91,8 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
         gcs.mav.statustext_send(6, b"hello from test")
         gcs.mav.named_value_float_send(1234, b"FDI_R1", 12.5)
         gcs.mav.param_request_read_send(1, 1, b"FRAME_CLASS", -1)
+        gcs.mav.param_set_send(1, 1, b"SIM_FDI_ROTOR", float("nan"), 9)  # refused, no crash
+        gcs.mav.command_long_send(1, 1, 31010, 0, float("nan"), 0.1, 0, 0, 0, 0, 0)
         gcs.mav.param_set_send(1, 1, b"SIM_FDI_ROTOR", 4, 9)
         gcs.mav.param_set_send(1, 1, b"SIM_FDI_SEV", 0.15, 9)
         gcs.mav.command_long_send(1, 1, 511, 0, 30, 500_000, 0, 0, 0, 0, 0)  # ATTITUDE at 2 Hz
@@ -126,6 +128,7 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     frame_class = [m for m in gcs.of("PARAM_VALUE") if m.param_id == "FRAME_CLASS"]
     assert frame_class and frame_class[0].param_value == 2.0
     assert any(m.command == 511 and m.result == 0 for m in gcs.of("COMMAND_ACK"))
+    assert any(m.command == 31010 and m.result == 2 for m in gcs.of("COMMAND_ACK"))  # NaN
     # the vehicle's own log: what the companion sent, and the injected fault
     df = DFReader.DFReader_binary(str(log_path))
     texts, nvf = [], []
