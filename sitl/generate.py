@@ -105,7 +105,10 @@ class GenerateOptions:
         rotors = frame_by_name(self.frame).rotor_count
         for rotor, sev, onset in self.fixed_faults:
             if not 1 <= rotor <= rotors or not 0.0 <= sev <= top or (onset or 0.0) < 0.0:
-                raise ConfigError(f"fault: {rotor}:{sev}@{onset} invalid for {self.frame}")
+                at = "" if onset is None else f"@{onset}"
+                raise ConfigError(
+                    f"fault: {rotor}:{sev}{at} invalid for {self.frame} ({rotors} rotors)"
+                )
             if onset is not None and onset >= self.duration_s:
                 raise ConfigError(
                     f"fault: onset {onset} s is after the flight ({self.duration_s} s)"
