@@ -64,6 +64,7 @@ class FakeVehicle:
         system_id: int = 1,
         rate_hz: float = 10.0,
         boot_offset_s: float = 12.3,
+        reboot_at_s: float | None = None,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -75,6 +76,7 @@ class FakeVehicle:
         self.blackout = blackout
         self.rate_hz = rate_hz
         self.boot_offset_s = boot_offset_s
+        self.reboot_at_s = reboot_at_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
@@ -122,8 +124,14 @@ class FakeVehicle:
             base[self.fault_rotor - 1] *= 1.0 + self.fault_ratio
         return base
 
+    def boot_ms(self, t: float) -> int:
+        """Milliseconds since the (simulated) boot; a reboot starts them again from 1 s."""
+        if self.reboot_at_s is not None and t >= self.reboot_at_s:
+            return int((t - self.reboot_at_s + 1.0) * 1000)
+        return int((t + self.boot_offset_s) * 1000)
+
     def _messages(self, k: int, t: float) -> list[mav2.MAVLink_message]:
-        boot_ms = int((t + self.boot_offset_s) * 1000)
+        boot_ms = self.boot_ms(t)
         roll = 0.01 * math.sin(0.5 * t)
         pitch = 0.01 * math.cos(0.4 * t)
         yaw = 0.3 + 0.001 * t
@@ -211,7 +219,7 @@ class FakeVehicle:
             self.t_s = t
             for m in self._messages(k, t):
                 self._send(m, t)
-            self.send_times[int((t + self.boot_offset_s) * 1000)] = time.perf_counter()
+            self.send_times[self.boot_ms(t)] = time.perf_counter()
             k += 1
         self._stop.wait(0.5)
         self._rx_stop.set()

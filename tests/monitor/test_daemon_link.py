@@ -16,7 +16,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from monitor import mavout
 from monitor.decision import RotorState, Transition
 from monitor.errors import ConfigError, LinkError
-from monitor.link import MavCodec, TcpTransport, UdpTransport, parse_url, read_signing_key
+from monitor.link import (
+    MavCodec,
+    SerialTransport,
+    TcpTransport,
+    UdpTransport,
+    parse_url,
+    read_signing_key,
+)
 
 
 @pytest.mark.parametrize(
@@ -186,3 +193,36 @@ def test_message_builders() -> None:
     assert cmd.command == mav2.MAV_CMD_SET_MESSAGE_INTERVAL and cmd.param2 == 100000.0
     hb = mavout.heartbeat()
     assert hb.type == mav2.MAV_TYPE_ONBOARD_CONTROLLER
+
+
+def test_serial_transport_on_a_pty() -> None:
+    """A pseudo-terminal stands in for the flight controller's serial port."""
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(master)
+    name = os.ttyname(slave)
+
+    async def go() -> tuple[list[str], bytes]:
+        q: asyncio.Queue[bytes] = asyncio.Queue(maxsize=64)
+        tr = SerialTransport(parse_url(f"{name},115200"), q)
+        await tr.open()
+        os.write(master, _hb_bytes() * 3)
+        codec = MavCodec()
+        msgs: list[str] = []
+        while len(msgs) < 3:
+            msgs += [m.get_type() for m in codec.feed(await asyncio.wait_for(q.get(), 5.0))]
+        tr.send(b"out")
+        loop = asyncio.get_running_loop()
+        back = await asyncio.wait_for(loop.run_in_executor(None, os.read, master, 3), 5.0)
+        await tr.close()
+        return msgs, back
+
+    try:
+        msgs, back = asyncio.run(go())
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert msgs == ["HEARTBEAT"] * 3
+    assert back == b"out"

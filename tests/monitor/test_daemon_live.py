@@ -102,3 +102,18 @@ def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path
     assert not [t for t in v.got.texts if "rotor" in t[2]]
     # rates were asked again after the link came back
     assert any(t >= 25.0 for t, _, _ in v.got.intervals)
+
+
+def test_vehicle_reboot_asks_rates_again(rpm_model: Path, tmp_path: Path) -> None:
+    port = free_udp_port()
+    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)])
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=30.0, reboot_at_s=15.0).start()
+    v.join(20.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert "vehicle rebooted" in err
+    first = {mid for t, mid, _ in v.got.intervals if t < 15.0}
+    again = {mid for t, mid, _ in v.got.intervals if t >= 15.0}
+    assert first == again == {30, 32, 11030, 11031, 36, 1}
