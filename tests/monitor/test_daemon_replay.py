@@ -175,3 +175,20 @@ def test_cli_replay_prints_summary(models_dir: Path, tmp_path: Path) -> None:
     first = json.loads(out.read_text().splitlines()[0])
     assert set(first) >= {"t_s", "severity", "interval", "rotor_states", "monitor_state"}
     assert not math.isnan(first["t_s"])
+
+
+def test_calibration_removes_the_airframe_baseline(tmp_path: Path) -> None:
+    """The unbiased tiny model reads the reference airframe's own rotor spread as damage on
+    rotor 1; ``--calibration`` from a healthy flight (``fdi-monitor calibrate``) removes it."""
+    models = _mk(tmp_path / "m")
+    make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm")
+    cal = tmp_path / "airframe.yaml"
+    p = start_monitor(["calibrate", str(HEALTHY_LOG), "--out", str(cal)])
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    plain, _, _ = _replay(FAULT_LOG, models, _mk(tmp_path / "plain"))
+    calibrated, _, text = _replay(
+        FAULT_LOG, models, _mk(tmp_path / "cal"), **{"model.calibration": str(cal)}
+    )
+    assert 1 in {a.rotor for a in plain.summary.alerts}  # the uncalibrated false alarm
+    assert {a.rotor for a in calibrated.summary.alerts} == {4}, text
