@@ -15,8 +15,8 @@ from monitor.dataflash import (
     DataFlashLog,
     DataFlashWriter,
     _fast_walk,
-    _record_size,
     _walk,
+    record_size,
 )
 from monitor.errors import LogFormatError
 
@@ -168,7 +168,7 @@ def test_every_real_log_parses(real_logs_dir: Path) -> None:
 
 
 def _fmt_record(tid: int, name: str, fmt: str, cols: str) -> bytes:
-    length = 3 + _record_size(fmt)
+    length = 3 + record_size(fmt)
     body = struct.pack("<BB4s16s64s", tid, length, name.encode(), fmt.encode(), cols.encode())
     return b"\xa3\x95\x80" + body
 
