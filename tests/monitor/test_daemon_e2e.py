@@ -33,7 +33,8 @@ NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR"}
 def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if SHIPPED.exists():
         return SHIPPED
-    return make_test_model(tmp_path_factory.mktemp("model") / "hexa-x-rpm.onnx")
+    # biased so the reference airframe's own rotor spread (about 5 % on rotor 1) reads healthy
+    return make_test_model(tmp_path_factory.mktemp("model") / "hexa-x-rpm.onnx", bias=-0.03)
 
 
 def _fly(connect: str, log: Path) -> subprocess.CompletedProcess[str]:
