@@ -52,7 +52,7 @@ from monitor.timeline import (
 
 logger = logging.getLogger(__name__)
 
-_CHUNK = 2048  # windows made relative at a time
+_CHUNK = 4096  # windows made relative at a time (bounds the float64 temporaries)
 
 
 @dataclass
@@ -67,11 +67,23 @@ class Windows:
 
 def relative_windows(x: FloatArray) -> npt.NDArray[np.float32]:
     """Windows (..., T, F) float64 -> float32 with position and yaw relative to the first state."""
-    out = np.array(x, dtype=np.float64, copy=True)
-    pos = list(POSITION_IDX)
-    out[..., :, pos] -= x[..., :1, pos]
-    out[..., :, YAW_IDX] = wrap_pi(x[..., :, YAW_IDX] - x[..., :1, YAW_IDX])
-    return out.astype(np.float32)
+    out = np.empty(x.shape, dtype=np.float32)
+    relative_into(out, x)
+    return out
+
+
+def relative_into(out: npt.NDArray[np.float32], x: FloatArray) -> None:
+    """Write the relative windows of ``x`` (..., T, F) into ``out`` (same shape, float32).
+
+    One cast copy of everything, then the position and yaw columns again from their float64
+    differences to the first state: the same floats whether ``x`` is one window (streaming) or a
+    strided view of a whole segment (batch).
+    """
+    out[...] = x  # (..., T, F) float64 -> float32, rounded once
+    first = x[..., :1, :]  # (..., 1, F)
+    for i in POSITION_IDX:
+        out[..., i] = x[..., i] - first[..., i]  # (..., T)
+    out[..., YAW_IDX] = wrap_pi(x[..., YAW_IDX] - first[..., YAW_IDX])
 
 
 def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:
@@ -83,25 +95,26 @@ def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:
             f"{timeline.rate_hz:g} Hz"
         )
     t_len, n_feat = cfg.window, len(timeline.feature_names)
-    xs: list[npt.NDArray[np.float32]] = []
-    ends: list[FloatArray] = []
-    segs: list[npt.NDArray[np.int64]] = []
-    for i, seg in enumerate(timeline.segments):
-        if len(seg) < t_len:
+    counts = [
+        (len(seg) - t_len) // cfg.stride + 1 if len(seg) >= t_len else 0
+        for seg in timeline.segments
+    ]
+    x = np.empty((sum(counts), t_len, n_feat), dtype=np.float32)  # (W, T, F)
+    ends: list[FloatArray] = [np.zeros(0)]
+    segs: list[npt.NDArray[np.int64]] = [np.zeros(0, dtype=np.int64)]
+    at = 0
+    for i, (seg, n) in enumerate(zip(timeline.segments, counts, strict=True)):
+        if n == 0:
             continue
-        view = np.lib.stride_tricks.sliding_window_view(seg.states, t_len, axis=0)  # (W, F, T)
-        view = view.transpose(0, 2, 1)[:: cfg.stride]  # (W, T, F)
-        for a in range(0, view.shape[0], _CHUNK):  # bounded float64 temporaries on long logs
-            xs.append(relative_windows(view[a : a + _CHUNK]))
-        ends.append(seg.t_s[t_len - 1 :: cfg.stride][: view.shape[0]].copy())
-        segs.append(np.full(view.shape[0], i, dtype=np.int64))
-    if not xs:
-        return Windows(
-            np.zeros((0, t_len, n_feat), dtype=np.float32),
-            np.zeros(0),
-            np.zeros(0, dtype=np.int64),
-        )
-    return Windows(np.concatenate(xs), np.concatenate(ends), np.concatenate(segs))
+        view = np.lib.stride_tricks.sliding_window_view(seg.states, t_len, axis=0)  # (n', F, T)
+        view = view.transpose(0, 2, 1)[:: cfg.stride]  # (n, T, F), no copy
+        for a in range(0, n, _CHUNK):  # bounded float64 temporaries on long logs
+            b = min(a + _CHUNK, n)
+            relative_into(x[at + a : at + b], view[a:b])
+        ends.append(seg.t_s[t_len - 1 :: cfg.stride][:n].copy())
+        segs.append(np.full(n, i, dtype=np.int64))
+        at += n
+    return Windows(x, np.concatenate(ends), np.concatenate(segs))
 
 
 def log_windows(path: str | Path, cfg: PipelineConfig | None = None) -> tuple[Timeline, Windows]:
