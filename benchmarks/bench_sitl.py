@@ -7,7 +7,8 @@ of ``fdi-sitl generate --preset paper-sim`` with its logs written.
 A flight-step is one physics step (400 Hz) of one flight with its controllers, sensors, wind and
 estimator, as ``sitl.sim.Simulator.step`` runs it (no trace recording). Batched numbers are for one
 process; ``two_processes`` runs two processes of half the flights each, as ``generate`` does on this
-2-core machine. Targets (issue 3): at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or
+2-core machine. Rates per wall second and per CPU second of the process are both given: on a
+shared machine the second is the one that says what the code does. Targets (issue 3): at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or
 less. The load average is recorded: the machine is shared, so numbers taken under load are low.
 """
 
@@ -41,15 +42,17 @@ def steps_per_second(flights: int, sim_seconds: float, seed0: int = 0) -> dict[s
     sim = Simulator(specs)
     sim.step(int(3.0 * sim.physics_hz))  # airborne, caches warm
     n = max(int(sim_seconds * sim.physics_hz), 1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sim.step(n)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {
         "flights": flights,
         "steps": n,
         "wall_s": round(wall, 4),
+        "cpu_s": round(cpu, 4),
         "steps_per_s": round(n / wall, 1),
         "flight_steps_per_s": round(flights * n / wall, 1),
+        "flight_steps_per_cpu_s": round(flights * n / cpu, 1),
     }
 
 
@@ -67,6 +70,7 @@ def two_processes(flights: int, sim_seconds: float) -> dict[str, Any]:
     return {
         "flights": flights,
         "flight_steps_per_s": round(sum(p["flight_steps_per_s"] for p in parts), 1),
+        "flight_steps_per_cpu_s_each": [p["flight_steps_per_cpu_s"] for p in parts],
         "parts": parts,
         "wall_s_incl_start": round(wall, 3),
     }
@@ -116,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         r = steps_per_second(f, secs)
         result["batched"].append(r)
         print(
-            f"{f:5d} flights: {r['steps_per_s']:9.0f} steps/s  {r['flight_steps_per_s']:11.0f} flight-steps/s"
+            f"{f:5d} flights: {r['steps_per_s']:9.0f} steps/s  {r['flight_steps_per_s']:11.0f} "
+            f"flight-steps/s, {r['flight_steps_per_cpu_s']:11.0f} per CPU second"
         )
     big = max(sizes)
     result["two_processes"] = two_processes(big, a.seconds)

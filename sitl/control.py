@@ -234,11 +234,12 @@ class Controller:
         amax = GRAVITY_MPS2 * math.tan(g.angle_max_rad)
         norm = np.sqrt(acc[0] ** 2 + acc[1] ** 2)
         acc = acc * np.minimum(1.0, amax / np.maximum(norm, 1e-9))
-        cy, sy = np.cos(euler[2]), np.sin(euler[2])
+        e32 = euler.astype(np.float32)  # float32 trigonometry: fast, ample for lean angles
+        cy, sy = np.cos(e32[2]), np.sin(e32[2])
         fwd = acc[0] * cy + acc[1] * sy
         right = -acc[0] * sy + acc[1] * cy
-        pitch = -np.arctan(fwd / GRAVITY_MPS2)
-        roll = np.arctan(right * np.cos(pitch) / GRAVITY_MPS2)
+        pitch = -np.arctan((fwd / GRAVITY_MPS2).astype(np.float32))
+        roll = np.arctan((right * np.cos(pitch) / GRAVITY_MPS2).astype(np.float32))
         self.cmd_euler[0] = np.where(flying, roll, 0.0)
         self.cmd_euler[1] = np.where(flying, pitch, 0.0)
         self.cmd_euler[2] = ref_yaw
@@ -254,7 +255,8 @@ class Controller:
             0.0,
         )
         thr = self.hover_thr + 0.001 * (g.acc_z_p * err_cm + self.acc_z_i)
-        cos_tilt = np.cos(euler[0]) * np.cos(euler[1])
+        c2 = np.cos(e32[:2])
+        cos_tilt = c2[0] * c2[1]
         thr = np.clip(thr, 0.0, 1.0) / np.clip(cos_tilt, 0.5, 1.0)
         self.throttle_in = np.where(flying, np.clip(thr, 0.0, 1.0), 0.0)
         # MOT_HOVER_LEARN: follow the throttle while level and not climbing

@@ -81,10 +81,17 @@ class Vehicle:
         self.inv_m = 1.0 / self.mass
         self.inv_i = 1.0 / self.inertia
         ix, iy, iz = self.inertia
-        self.izy, self.ixz, self.iyx = iz - iy, ix - iz, iy - ix
-        self.arms = np.stack([-np.ones((r, f)), -self.ry, self.rx])  # (3, R, F)
+        self.idiff = np.stack([iz - iy, ix - iz, iy - ix])  # (3, F) for w x (I w)
+        self.arms = np.stack([-self.ry, self.rx, -np.ones((r, f))])  # (3, R, F): Mx, My, -sum T
+        self.neg_half_rho_cda = -0.5 * self.rho[None, :] * self.cda  # (3, F)
         self.spin_f = np.broadcast_to(self.spin, (r, f)).copy()
+        self._spin_dt: tuple[float, np.ndarray] = (-1.0, self.spin)
         self.update_faults()
+
+    def spin_dt(self, dt: float) -> np.ndarray:
+        if self._spin_dt[0] != dt:
+            self._spin_dt = (dt, self.spin * dt)
+        return self._spin_dt[1]
 
     def update_faults(self) -> None:
         """Recompute the effective constants after a fault factor changed."""
@@ -116,17 +123,21 @@ class State:
         self.specific_force_b = np.zeros((3, f))  # what an ideal accelerometer reads
         self.thrust_n = np.zeros((r, f))
         self.om2_mean = np.zeros(f)
+        self._rot = np.zeros((3, 3, f))
 
-    def rotation(self) -> tuple[np.ndarray, ...]:
-        """Body-to-NED rotation matrix entries r00..r22 (each (F,))."""
+    def rotation_matrix(self) -> np.ndarray:
+        """Body-to-NED rotation matrix (3, 3, F) of the quaternion."""
         w, x, y, z = self.q
         xx, yy, zz = x * x, y * y, z * z
         xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-        return (
-            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
-        )  # fmt: skip
+        r = self._rot
+        r[0, 0], r[0, 1], r[0, 2] = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
+        r[1, 0], r[1, 1], r[1, 2] = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
+        r[2, 0], r[2, 1], r[2, 2] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
+        return r
+
+
+_I1, _I2 = [1, 2, 0], [2, 0, 1]  # cyclic index permutations for cross products
 
 
 def physics_step(
@@ -134,57 +145,46 @@ def physics_step(
 ) -> None:
     """Advance all flights by dt. ``omega_ss`` (R, F): steady rotor speed the ESCs drive towards;
     ``alpha`` (R, F) = 1 - exp(-dt/tau)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = s.rotation()
-    ax, ay, az = s.vel[0] - wind_ned[0], s.vel[1] - wind_ned[1], s.vel[2] - wind_ned[2]
-    ub = r00 * ax + r10 * ay + r20 * az  # airspeed in body axes
-    vb = r01 * ax + r11 * ay + r21 * az
-    wb = r02 * ax + r12 * ay + r22 * az
+    rot = s.rotation_matrix()  # (3, 3, F) body to NED
+    vb = np.einsum("jif,jf->if", rot, s.vel - wind_ned)  # airspeed in body axes (3, F)
+    ub, vb_ = vb[0], vb[1]
     # motors
-    dom = (omega_ss - s.omega) * alpha
+    dom = omega_ss - s.omega
+    dom *= alpha
     s.omega += dom
     om = s.omega
     om2 = om * om
     thrust = v.kt_eff * om2
-    thrust *= 1.0 + v.tl * (ub * ub + vb * vb)
+    thrust *= 1.0 + v.tl * (ub * ub + vb_ * vb_)
     s.thrust_n = thrust
-    s.omega_dot = dom
-    s.omega_dot *= 1.0 / dt
+    s.omega_dot = dom * (1.0 / dt)
     torque = v.kq_eff * om2
     torque += v.jr * s.omega_dot
     # imbalance: rotating in-plane force at the rotor phase (CCW from above = -angle in FRD);
     # float32 trigonometry (10x faster in numpy) is ample for a vibration phase
-    s.phase -= v.spin * om * dt
+    s.phase -= v.spin_dt(dt) * om
     fimb = v.imb_kgm * om2
     fimb += v.aero_imb * thrust
     ph = s.phase.astype(np.float32)
-    fxy_imb = np.einsum("rf,rf->f", fimb, np.cos(ph)), np.einsum("rf,rf->f", fimb, np.sin(ph))
-    half_rho = 0.5 * v.rho
     drag_rotor = v.kd * np.add.reduce(om, axis=0)
-    fx = fxy_imb[0] - drag_rotor * ub - half_rho * v.cda[0] * ub * np.abs(ub)
-    fy = fxy_imb[1] - drag_rotor * vb - half_rho * v.cda[1] * vb * np.abs(vb)
-    fzm = np.einsum("crf,rf->cf", v.arms, thrust)  # -sum T, roll and pitch moments
-    fz = fzm[0] - half_rho * v.cda[2] * wb * np.abs(wb)
-    mx, my = fzm[1], fzm[2]
-    mz = np.einsum("rf,rf->f", v.spin_f, torque)
+    m = np.einsum("crf,rf->cf", v.arms, thrust)  # roll and pitch moments, -sum T
+    fb = vb * np.abs(vb)
+    fb *= v.neg_half_rho_cda
+    fb[0] += np.einsum("rf,rf->f", fimb, np.cos(ph)) - drag_rotor * ub
+    fb[1] += np.einsum("rf,rf->f", fimb, np.sin(ph)) - drag_rotor * vb_
+    fb[2] += m[2]
+    fb *= v.inv_m
+    m[2] = np.einsum("rf,rf->f", v.spin_f, torque)
     s.om2_mean = np.add.reduce(om2, axis=0) * (1.0 / v.rotor_count)
-    # rigid body
-    p, q, r = s.w
-    ix, iy, iz = v.inertia
-    dp = (mx - v.izy * q * r) * v.inv_i[0]
-    dq = (my - v.ixz * p * r) * v.inv_i[1]
-    dr = (mz - v.iyx * p * q) * v.inv_i[2]
-    fbx, fby, fbz = fx * v.inv_m, fy * v.inv_m, fz * v.inv_m
-    an = r00 * fbx + r01 * fby + r02 * fbz
-    ae = r10 * fbx + r11 * fby + r12 * fbz
-    ad = r20 * fbx + r21 * fby + r22 * fbz + GRAVITY_MPS2
-    vel, w = s.vel, s.w
-    vel[0] += an * dt
-    vel[1] += ae * dt
-    vel[2] += ad * dt
-    s.pos += vel * dt
-    w[0] += dp * dt
-    w[1] += dq * dt
-    w[2] += dr * dt
+    # rigid body: Euler's equations with diagonal inertia, Newton in NED
+    w = s.w
+    wdot = m - v.idiff * w[_I1] * w[_I2]
+    wdot *= v.inv_i
+    acc = np.einsum("ijf,jf->if", rot, fb)
+    acc[2] += GRAVITY_MPS2
+    s.vel += acc * dt
+    s.pos += s.vel * dt
+    w += wdot * dt
     grounded = s.pos[2] >= 0.0
     s.grounded = grounded
     if grounded.any():
@@ -192,23 +192,21 @@ def physics_step(
         g = grounded[None, :]
         s.vel = np.where(g, 0.0, s.vel)
         s.w = np.where(g, 0.0, s.w)
-        an, ae, ad = (np.where(grounded, 0.0, x) for x in (an, ae, ad))
-        fbx = np.where(grounded, -GRAVITY_MPS2 * r20, fbx)
-        fby = np.where(grounded, -GRAVITY_MPS2 * r21, fby)
-        fbz = np.where(grounded, -GRAVITY_MPS2 * r22, fbz)
-    acc, sf = s.accel_ned, s.specific_force_b
-    acc[0], acc[1], acc[2] = an, ae, ad
-    sf[0], sf[1], sf[2] = fbx, fby, fbz
-    # quaternion: q <- q + 0.5 q (x) (0, w) dt, renormalised
-    hdt = 0.5 * dt
-    p, q, r = s.w[0] * hdt, s.w[1] * hdt, s.w[2] * hdt
-    qw, qx, qy, qz = s.q
-    nw = qw - qx * p - qy * q - qz * r
-    nx = qx + qw * p + qy * r - qz * q
-    ny = qy + qw * q + qz * p - qx * r
-    nz = qz + qw * r + qx * q - qy * p
-    inv = 1.0 / np.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    s.q[0], s.q[1], s.q[2], s.q[3] = nw * inv, nx * inv, ny * inv, nz * inv
+        acc = np.where(g, 0.0, acc)
+        fb = np.where(g, -GRAVITY_MPS2 * rot[2], fb)
+    s.accel_ned = acc
+    s.specific_force_b = fb
+    # quaternion: q <- q + q (x) (0, w dt/2), renormalised
+    wh = s.w * (0.5 * dt)
+    q = s.q
+    qv = q[1:]
+    nw = q[0] - np.einsum("if,if->f", qv, wh)
+    nv = qv + q[0] * wh
+    nv += qv[_I1] * wh[_I2]
+    nv -= qv[_I2] * wh[_I1]
+    q[0] = nw
+    q[1:] = nv
+    q *= 1.0 / np.sqrt(np.einsum("af,af->f", q, q))
 
 
 def battery_step(s: State, v: Vehicle, dt: float) -> None:
@@ -228,10 +226,11 @@ def battery_step(s: State, v: Vehicle, dt: float) -> None:
 def euler_from_quat(q: np.ndarray) -> np.ndarray:
     """(4, ...) quaternion to (3, ...) roll, pitch, yaw (ZYX)."""
     w, x, y, z = q
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw])
+    f32 = np.float32
+    roll = np.arctan2((2 * (w * x + y * z)).astype(f32), (1 - 2 * (x * x + y * y)).astype(f32))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0).astype(f32))
+    yaw = np.arctan2((2 * (w * z + x * y)).astype(f32), (1 - 2 * (y * y + z * z)).astype(f32))
+    return np.stack([roll, pitch, yaw]).astype(np.float64)  # float32 trigonometry: 1e-7 rad
 
 
 def quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:

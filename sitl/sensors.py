@@ -101,12 +101,13 @@ class Ekf:
             + [EKF_ERRORS["yaw"][1]]
             + [EKF_ERRORS["gbias"][1]] * 3
         )
-        self.sigma = sig[None, :, None] * noise_scale[None, None, :]  # (1, 12, F)
-        self.a = np.exp(-dt / tau)[None, :, None]
-        self.sb = self.sigma * np.sqrt(1 - self.a**2)
-        self.state = self.sigma * init  # (C, 12, F), stationary start
+        f32 = np.float32  # errors of centimetres: single precision is ample, and twice as fast
+        self.sigma = (sig[None, :, None] * noise_scale[None, None, :]).astype(f32)  # (1, 12, F)
+        self.a = np.exp(-dt / tau)[None, :, None].astype(f32)
+        self.sb = (self.sigma * np.sqrt(1 - self.a**2)).astype(f32)
+        self.state = (self.sigma * init).astype(f32)  # (C, 12, F), stationary start
         self.err = self.state.copy()  # the smoothed error the outputs carry
-        self.k_smooth = dt / (dt + EKF_SMOOTH_S)
+        self.k_smooth = f32(dt / (dt + EKF_SMOOTH_S))
 
     def step(self, noise: np.ndarray) -> None:
         """noise (C, 12, F)."""

@@ -362,7 +362,7 @@ class Simulator:
         offs = np.array(
             [int(rr[3].integers(0, table.size - NOISE_WINDOW_MAX)) for rr in self._rngs]
         )
-        buf = table[offs[:, None] + np.arange(n)[None, :]]  # (F, n)
+        buf = np.lib.stride_tricks.sliding_window_view(table, n)[offs]  # (F, n) row copies
         f = self.flights
         # slow-rate noise first, so that it does not depend on the physics rate
         self._slow_noise = buf[:, :sl].reshape(f, -1, SLOW_NOISE).transpose(1, 2, 0)
@@ -371,6 +371,8 @@ class Simulator:
         )
         self._phys_noise = buf[:, sl + tr :].reshape(f, -1, PHYS_NOISE).transpose(1, 2, 0)
         self._block_start = block
+        # keep rotor phases small so their float32 cosines stay accurate
+        np.remainder(self.state.phase, 2 * math.pi, out=self.state.phase)
 
     def _ensure_noise(self) -> None:
         block = self.step_count // (self.physics_hz * NOISE_BLOCK_S)
@@ -441,7 +443,6 @@ class Simulator:
         self.wind.step(t, dts, sn[:3])
         st, v = self.state, self.vehicle
         battery_step(st, v, dts)
-        np.remainder(st.phase, 2 * math.pi, out=st.phase)
         self.ekf.step(sn[3:].reshape(12, EKF_CORES, self.flights).transpose(1, 0, 2))
         e = self.ekf.err  # (C, 12, F)
         eul = euler_from_quat(st.q)

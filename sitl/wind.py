@@ -108,6 +108,8 @@ class WindField:
         )
         self.turb_uvw = self.sigma * 0.0  # the first step starts each axis in its stationary law
         self._started = False
+        self._dt = -1.0
+        self._a = self._b = self.sigma
         self.wind_ned = self.mean_ned.copy()
 
     def step(self, t_s: float, dt: float, noise: np.ndarray) -> np.ndarray:
@@ -116,13 +118,18 @@ class WindField:
             self.turb_uvw = self.sigma * noise
             self._started = True
         else:
-            a = np.exp(-self.speed * dt / self.length_m)
-            self.turb_uvw = a * self.turb_uvw + self.sigma * np.sqrt(1 - a * a) * noise
+            if self._dt != dt:
+                a = np.exp(-self.speed * dt / self.length_m)
+                self._dt, self._a, self._b = dt, a, self.sigma * np.sqrt(1 - a * a)
+            self.turb_uvw = self._a * self.turb_uvw + self._b * noise
         turb = np.einsum("cak,ak->ck", self.axes, self.turb_uvw)
         tau = t_s - self.gust_t0  # (G, F)
         on = (tau >= 0) & (tau <= self.gust_d)
         shape = np.where(
-            on, 0.5 * (1 - np.cos(2 * math.pi * np.clip(tau, 0, None) / self.gust_d)), 0.0
+            on,
+            0.5
+            * (1 - np.cos((2 * math.pi * np.clip(tau, 0, None) / self.gust_d).astype(np.float32))),
+            0.0,
         )
         gust = (self.gust_amp * shape[None]).sum(axis=1)
         self.wind_ned = self.mean_ned + turb + gust
