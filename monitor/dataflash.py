@@ -403,7 +403,7 @@ class DataFlashLog:
             elif ch in "fgd":
                 out[col] = raw.astype(np.float64)
             elif ch in STRING_CHARS:
-                out[col] = np.array([decode_text(bytes(v)) for v in raw.tolist()], dtype=object)
+                out[col] = _strings(raw)
             else:
                 out[col] = raw.astype(raw.dtype.newbyteorder("="))
         return out
@@ -454,6 +454,24 @@ class DataFlashLog:
         return list(
             zip(self.time_s("MSG").tolist(), self.columns("MSG")["Message"].tolist(), strict=True)
         )
+
+
+def _strings(raw: npt.NDArray[np.bytes_]) -> npt.NDArray[np.object_]:
+    """A string column as pymavlink decodes it (``decode_text``), vectorised for plain ASCII.
+
+    numpy's bytes-to-str cast decodes ASCII only (raising otherwise), which equals UTF-8 there;
+    a NUL inside a value (cut there by pymavlink) or a non-ASCII byte takes the per-value path.
+    """
+    if raw.shape[0] == 0:
+        return np.zeros(0, dtype=object)
+    raw = np.ascontiguousarray(raw)  # a field of the records: strided
+    b = raw.view(np.uint8).reshape(raw.shape[0], raw.dtype.itemsize)  # (n, size) its bytes
+    if not np.any((b[:, :-1] == 0) & (b[:, 1:] != 0)):  # no NUL before a non-NUL byte
+        try:
+            return raw.astype(f"U{raw.dtype.itemsize}").astype(object)
+        except UnicodeDecodeError:
+            pass  # non-ASCII bytes: UTF-8 or Latin-1 per value, below
+    return np.array([decode_text(bytes(v)) for v in raw.tolist()], dtype=object)
 
 
 def _compatible(a: npt.NDArray[Any], b: npt.NDArray[Any]) -> bool:

@@ -213,6 +213,7 @@ _FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> monitor.frames
 }
 _CLASS_ROTORS = {"QUAD": 4, "HEXA": 6, "OCTA": 8, "OCTAQUAD": 8, "Y6": 6, "TRI": 3}
 _FRAME_MSG = re.compile(r"^Frame:\s*([A-Z0-9_]+)(?:/([A-Z0-9_]+))?")
+_SERVO_FUNCTION = re.compile(r"SERVO(\d+)_FUNCTION")
 
 
 def _frame_message(messages: Sequence[tuple[float, str]]) -> tuple[str, str] | None:
@@ -262,7 +263,7 @@ def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int,
     """Output channel (1-based) of each motor, through SERVOn_FUNCTION (33 = motor 1, ...)."""
     functions = {}
     for name, value in params.items():
-        m = re.fullmatch(r"SERVO(\d+)_FUNCTION", name)
+        m = _SERVO_FUNCTION.fullmatch(name) if name.startswith("SERVO") else None
         if m:
             functions[int(m.group(1))] = int(value)
     n = frame.rotor_count

@@ -98,6 +98,26 @@ def test_writer_units_read_back_and_in_pymavlink(tmp_path: Path) -> None:
     assert m is not None and m.fmt.get_unit("R") == "deg/s"
 
 
+@pytest.mark.parametrize("ascii_only", [True, False])
+def test_strings_decode_like_pymavlink(tmp_path: Path, ascii_only: bool) -> None:
+    """The vectorised ASCII path and the per-value path (NUL inside, UTF-8, a cut UTF-8 sequence
+    that pymavlink reads as Latin-1) both give pymavlink's strings."""
+    texts = ["PARAM_NAME_16CHR", "", "x", "ab\0cd"]
+    if not ascii_only:
+        texts += ["Motor é", "abcé" + "a" * 11 + "é"]  # UTF-8 cut at 4 and at 16 bytes
+    path = tmp_path / "strings.bin"
+    with DataFlashWriter(path) as w:
+        w.add_format(200, "STR", "QNn", "TimeUS,Name,Tag")
+        w.write_many("STR", {"TimeUS": list(range(len(texts))), "Name": texts, "Tag": texts})
+    cols = DataFlashLog(path).columns("STR")
+    rows = _pymavlink_rows(path, ["STR"])["STR"]
+    assert cols["Name"].tolist() == [r["Name"] for r in rows]
+    assert cols["Tag"].tolist() == [r["Tag"] for r in rows]
+    assert cols["Name"][3] == "ab" and all(type(v) is str for v in cols["Name"].tolist())
+    if not ascii_only:
+        assert cols["Tag"][5] == "abc\xc3" and cols["Name"][4] == "Motor é"  # Latin-1, UTF-8
+
+
 def test_writer_refuses_bad_values(tmp_path: Path) -> None:
     with DataFlashWriter(tmp_path / "bad.bin") as w:
         w.add_format(100, "ATT", "Qc", "TimeUS,Roll")
