@@ -19,7 +19,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Coroutine, Mapping, Sequence
+from collections.abc import Callable, Coroutine, Sequence
 from pathlib import Path
 from typing import IO, Any, TextIO
 
@@ -33,7 +33,7 @@ from monitor.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
 from monitor.engine import Engine, Evaluation, model_picker
 from monitor.errors import ConfigError, FdiError
 from monitor.link import MavCodec, MAVLinkMessage, Transport, open_transport, read_signing_key
-from monitor.metrics import STREAMS, Metrics, MetricsServer
+from monitor.metrics import Metrics, MetricsServer
 from monitor.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay
 from monitor.sdnotify import Notifier
 
@@ -84,17 +84,13 @@ def make_loader(args: argparse.Namespace) -> Callable[[], MonitorConfig]:
     return load
 
 
-def _stream_groups(channel: str | None) -> Mapping[str, Callable[[str], bool]]:
-    rotor: Callable[[str], bool] = (
-        (lambda s: s.startswith("esc")) if channel == "rpm" else (lambda s: s == "motors")
-    )
-    return {
-        "attitude": lambda s: s == "attitude",
-        "rates": lambda s: s == "rates",
-        "ekf": lambda s: s == "ekf",
-        "rotors": rotor,
-        "armed": lambda s: s == "armed",
-    }
+def _stream_group(stream: str, channel: str | None) -> str:
+    """The ``fdi_stream_age_seconds`` label of a canonical stream ("" for none)."""
+    if stream in ("attitude", "rates", "ekf", "armed"):
+        return stream
+    if channel == "rpm":
+        return "rotors" if stream.startswith("esc") else ""
+    return "rotors" if stream == "motors" else ""
 
 
 class Daemon:
@@ -143,7 +139,9 @@ class Daemon:
         self._reboots = 0
         self._next_nvf_s = -math.inf
         self._last_monitor = MonitorState.UNKNOWN
-        self._stream_t: dict[str, float] = {}
+        self._group_t: dict[str, float] = {}  # stream-age group -> newest sample time
+        self._group_of: dict[str, str] = {}
+        self._group_channel: str | None = None
         self.sent: dict[str, int] = {"HEARTBEAT": 0, "NAMED_VALUE_FLOAT": 0, "STATUSTEXT": 0}
         self.on_sent: Callable[[str, float], None] | None = None  # benchmark hook
 
@@ -250,8 +248,13 @@ class Daemon:
         seen_errors = seen_drops = 0
         while True:
             data = await q.get()
-            for msg in codec.feed(data):
-                self._handle(msg)
+            while True:  # everything that arrived meanwhile, in one wake-up
+                for msg in codec.feed(data):
+                    self._handle(msg)
+                try:
+                    data = q.get_nowait()
+                except asyncio.QueueEmpty:
+                    break
             if codec.parse_errors != seen_errors:
                 metrics.parse_errors.inc(codec.parse_errors - seen_errors)
                 seen_errors = codec.parse_errors
@@ -273,8 +276,14 @@ class Daemon:
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None:
             self.boot_ms = int(tb)
+        if self.engine.channel != self._group_channel:
+            self._group_channel, self._group_of = self.engine.channel, {}
         for s in decode_mavlink(msg, self.clock):
-            self._stream_t[s.stream] = s.t_s
+            group = self._group_of.get(s.stream)
+            if group is None:
+                group = self._group_of[s.stream] = _stream_group(s.stream, self.engine.channel)
+            if group:
+                self._group_t[group] = s.t_s
             self.engine.push(s)
         if self.clock.reboots != self._reboots:
             self._reboots = self.clock.reboots
@@ -417,11 +426,9 @@ class Daemon:
                 self._send(m)
 
     def _stream_ages(self, now_s: float) -> None:
-        groups = _stream_groups(self.engine.channel)
-        for name in STREAMS:
-            ts = [t for s, t in self._stream_t.items() if groups[name](s)]
-            age = now_s - max(ts) if ts else math.inf
-            self.metrics.stream_age.labels(stream=name).set(max(age, 0.0))
+        for name, child in self.metrics.stream_ages.items():
+            t = self._group_t.get(name)
+            child.set(math.inf if t is None else max(now_s - t, 0.0))
 
 
 def main(argv: Sequence[str]) -> int:

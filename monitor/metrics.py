@@ -101,6 +101,10 @@ class Metrics:
         self.window_fill.set(0.0)
         self.link_up.set(0)
         self._model_labels: tuple[str, str, str] | None = None
+        # label children looked up once: set_rotors runs on every evaluated state
+        self._sev = [self.severity.labels(rotor=str(r)) for r in range(1, rotor_count + 1)]
+        self._state = [self.rotor_state.labels(rotor=str(r)) for r in range(1, rotor_count + 1)]
+        self.stream_ages = {s: self.stream_age.labels(stream=s) for s in STREAMS}
 
     def count_message(self, msg_type: str) -> None:
         self._msg_children[msg_type if msg_type in self._types else "other"].inc()
@@ -114,13 +118,14 @@ class Metrics:
     def set_rotors(
         self, severity: Sequence[float] | None, states: Sequence[RotorState], monitor: MonitorState
     ) -> None:
+        unknown = monitor is MonitorState.UNKNOWN
         for r in range(self.rotor_count):
             sev = float("nan") if severity is None or r >= len(severity) else float(severity[r])
-            self.severity.labels(rotor=str(r + 1)).set(sev)
+            self._sev[r].set(sev)
             st = states[r].value if r < len(states) else -1
-            if monitor is MonitorState.UNKNOWN and st == RotorState.HEALTHY.value:
+            if unknown and st == RotorState.HEALTHY.value:
                 st = -1  # missing data never reads healthy
-            self.rotor_state.labels(rotor=str(r + 1)).set(st)
+            self._state[r].set(st)
         self.monitor_state.set(monitor.value)
 
     def alert(self, rotor: int, level: str) -> None:
