@@ -3,10 +3,16 @@
 The onboard package: log and MAVLink readers, the one state pipeline, inference and the daemon.
 It never imports ``training`` (no torch onboard) nor ``sitl`` (the daemon must not know whether its
 vehicle is simulated).
+
+The names below are the public API of the readers and the pipeline (``tests/test_exports.py``
+checks this list). ``import monitor`` stays light: numpy only, no pymavlink, onnxruntime or
+prometheus-client (the daemon's modules import those themselves).
 """
 
 from __future__ import annotations
 
+from monitor.dataflash import DataFlashLog, DataFlashWriter, read_bin
+from monitor.decode import MavClock, decode_log, decode_mavlink, iter_samples
 from monitor.errors import (
     ConfigError,
     FdiError,
@@ -19,22 +25,55 @@ from monitor.errors import (
 )
 from monitor.frames import FRAMES, Frame, Motor, frame_by_name, frame_from_params
 from monitor.logdata import LogData, Sample, Stream
+from monitor.readers import iter_log_samples, load_log, log_kind
+from monitor.timeline import (
+    FEATURES_BASE,
+    NO_RPM_WARNING,
+    PipelineConfig,
+    Segment,
+    Timeline,
+    build_timeline,
+    feature_names,
+)
+from monitor.window import StreamingPipeline, Windows, log_windows, relative_windows, windows
 
 __all__ = [
+    "FEATURES_BASE",
     "FRAMES",
+    "NO_RPM_WARNING",
     "ConfigError",
+    "DataFlashLog",
+    "DataFlashWriter",
     "FdiError",
     "Frame",
     "FrameError",
     "LinkError",
     "LogData",
     "LogFormatError",
+    "MavClock",
     "MissingDataError",
     "ModelError",
     "Motor",
+    "PipelineConfig",
     "PipelineError",
     "Sample",
+    "Segment",
     "Stream",
+    "StreamingPipeline",
+    "Timeline",
+    "Windows",
+    "build_timeline",
+    "decode_log",
+    "decode_mavlink",
+    "feature_names",
     "frame_by_name",
     "frame_from_params",
+    "iter_log_samples",
+    "iter_samples",
+    "load_log",
+    "log_kind",
+    "log_windows",
+    "read_bin",
+    "relative_windows",
+    "windows",
 ]

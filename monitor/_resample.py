@@ -48,6 +48,13 @@ def wrap_pi(x: FloatArray) -> FloatArray:
     return np.asarray(np.remainder(x + math.pi, _TWO_PI) - math.pi, dtype=np.float64)
 
 
+def wrap_pi_inplace(x: FloatArray) -> None:
+    """``x[...] = wrap_pi(x)`` without temporaries (the same operations, so the same floats)."""
+    np.add(x, math.pi, out=x)
+    np.remainder(x, _TWO_PI, out=x)
+    np.subtract(x, math.pi, out=x)
+
+
 def unwrap_continue(raw: FloatArray, prev_raw: float | None, prev_unwrapped: float) -> FloatArray:
     """Unwrap ``raw`` angles, continuing from the previous sample (None: start at raw[0]).
 

@@ -64,7 +64,6 @@ __all__ = [
     "FMT_LEN",
     "FMT_TYPE",
     "FORMAT_CHARS",
-    "GATHER_INDICES",
     "HEAD",
     "MULTIPLIERS",
     "MULT_TYPE",
@@ -82,7 +81,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 HEAD = b"\xa3\x95"
-GATHER_INDICES = 1 << 22  # byte indices per gather step (32 MiB of int64): bounds memory
 TRAILER_BYTES = 528  # block logs may end in this much padding; pymavlink uses the same bound
 
 _FORMAT_SET = frozenset(FORMAT_CHARS)
@@ -329,18 +327,21 @@ class DataFlashLog:
         if not names:
             return
         flat = np.concatenate(offs)
-        t = self._gather(flat, 3, 8).view("<u8").reshape(-1).astype(np.uint64)
+        t = self._take("<u8", 3, flat).astype(np.uint64)
         cuts = np.cumsum([len(o) for o in offs])[:-1]
         self._times.update(zip(names, np.split(t, cuts), strict=True))
 
-    def _gather(self, offs: npt.NDArray[np.int64], start: int, size: int) -> npt.NDArray[np.uint8]:
-        """Bytes [start, start + size) of each record at ``offs`` -> (n, size), in bounded chunks."""
-        out = np.empty((len(offs), size), dtype=np.uint8)
-        cols = np.arange(start, start + size, dtype=np.int64)
-        step = max(1, GATHER_INDICES // max(size, 1))
-        for a in range(0, len(offs), step):
-            out[a : a + step] = self._buf[offs[a : a + step, None] + cols]
-        return out
+    def _take(self, dtype: npt.DTypeLike, start: int, offs: npt.NDArray[np.int64]) -> Any:
+        """The value of ``dtype`` at byte ``offset + start`` of each record at ``offs``: (n,).
+
+        A view of the file with one (unaligned) item at every byte offset, indexed by the
+        offsets: a single gather of the bytes wanted, no index array per byte."""
+        dt = np.dtype(dtype)
+        count = self._buf.shape[0] - start - dt.itemsize + 1
+        if count <= 0 or offs.shape[0] == 0:
+            return np.zeros(0, dtype=dt)
+        at = np.ndarray((count,), dtype=dt, buffer=self._buf, offset=start, strides=(1,))
+        return at[offs]
 
     def _has_time(self, name: str) -> bool:
         f = self.formats[name]
@@ -351,8 +352,7 @@ class DataFlashLog:
         if name not in self.formats or not self._has_time(name):
             return None
         if name not in self._times:  # a type without records: _gather_times skipped it
-            raw = self._gather(self.offsets(name), 3, 8).view("<u8").reshape(-1)
-            self._times[name] = raw.astype(np.uint64)
+            self._times[name] = self._take("<u8", 3, self.offsets(name)).astype(np.uint64)
         return self._times[name]
 
     # -- access --------------------------------------------------------------------------------
@@ -393,7 +393,7 @@ class DataFlashLog:
         return cols
 
     def _decode(self, f: Format, offs: npt.NDArray[np.int64]) -> dict[str, npt.NDArray[Any]]:
-        rec = self._gather(offs, 3, f.length - 3).view(f.dtype()).reshape(len(offs))
+        rec = self._take(f.dtype(), 3, offs)
         out: dict[str, npt.NDArray[Any]] = {}
         for col, ch in zip(f.columns, f.fmt, strict=True):
             raw = rec[col]

@@ -53,6 +53,7 @@ from monitor._resample import (
     prepare_attitude,
     unwrap_continue,
     wrap_pi,
+    wrap_pi_inplace,
 )
 from monitor.errors import ConfigError, FrameError, MissingDataError
 from monitor.frames import (
@@ -107,6 +108,7 @@ __all__ = [
     "stream_arrays",
     "unwrap_continue",
     "wrap_pi",
+    "wrap_pi_inplace",
 ]
 
 logger = logging.getLogger(__name__)
@@ -295,9 +297,13 @@ def rotor_sources(
     SERVOn_FUNCTION mapping selects ``escK`` or ``motors.cK``.
     """
     channels, warnings = motor_outputs(frame, params)
+    return _sources(rotor_channel, channels), warnings
+
+
+def _sources(rotor_channel: RotorChannel, channels: tuple[int, ...]) -> tuple[tuple[str, str], ...]:
     if rotor_channel == "rpm":
-        return tuple((f"esc{ch}", "rpm") for ch in channels), warnings
-    return tuple(("motors", f"c{ch}") for ch in channels), warnings
+        return tuple((f"esc{ch}", "rpm") for ch in channels)
+    return tuple(("motors", f"c{ch}") for ch in channels)
 
 
 def _has_rpm(stream: Stream | None) -> bool:
@@ -311,8 +317,8 @@ def choose_rotor_channel(
     log: LogData, frame: Frame, cfg: PipelineConfig
 ) -> tuple[RotorChannel, tuple[tuple[str, str], ...], list[str]]:
     """ESC rpm where every rotor has non-zero rpm; else motor outputs, with a warning."""
-    rpm_sources, warnings = rotor_sources(frame, "rpm", log.params)
-    pwm_sources, _ = rotor_sources(frame, "pwm", log.params)
+    channels, warnings = motor_outputs(frame, log.params)
+    rpm_sources, pwm_sources = _sources("rpm", channels), _sources("pwm", channels)
     escs = [log.streams.get(s) for s, _ in rpm_sources]
     missing = [s for (s, _), st in zip(rpm_sources, escs, strict=True) if st is None]
     silent = [s for (s, _), st in zip(rpm_sources, escs, strict=True) if st and not _has_rpm(st)]

@@ -47,12 +47,12 @@ from monitor.timeline import (
     heartbeat_type,
     rotor_sources,
     unwrap_continue,
-    wrap_pi,
+    wrap_pi_inplace,
 )
 
 logger = logging.getLogger(__name__)
 
-_CHUNK = 4096  # windows made relative at a time (bounds the float64 temporaries)
+_CHUNK = 128  # windows made relative at a time: the float64 temporaries stay in cache
 
 
 @dataclass
@@ -76,14 +76,18 @@ def relative_into(out: npt.NDArray[np.float32], x: FloatArray) -> None:
     """Write the relative windows of ``x`` (..., T, F) into ``out`` (same shape, float32).
 
     One cast copy of everything, then the position and yaw columns again from their float64
-    differences to the first state: the same floats whether ``x`` is one window (streaming) or a
-    strided view of a whole segment (batch).
+    differences to the first state (yaw wrapped to [-pi, pi)), through one float64 buffer: the same
+    floats whether ``x`` is one window (streaming) or a strided view of a segment (batch).
     """
     out[...] = x  # (..., T, F) float64 -> float32, rounded once
     first = x[..., :1, :]  # (..., 1, F)
+    diff = np.empty(x.shape[:-1], dtype=np.float64)  # (..., T) one column's differences
     for i in POSITION_IDX:
-        out[..., i] = x[..., i] - first[..., i]  # (..., T)
-    out[..., YAW_IDX] = wrap_pi(x[..., YAW_IDX] - first[..., YAW_IDX])
+        np.subtract(x[..., i], first[..., i], out=diff)
+        out[..., i] = diff
+    np.subtract(x[..., YAW_IDX], first[..., YAW_IDX], out=diff)
+    wrap_pi_inplace(diff)
+    out[..., YAW_IDX] = diff
 
 
 def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:

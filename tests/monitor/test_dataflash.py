@@ -247,18 +247,24 @@ def test_fast_walk_equals_sequential_walk(real_logs_dir: Path) -> None:
         _walks_agree(raw + b"\x00" * 1000)
 
 
-def test_chunked_gather_gives_the_same_columns(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    path = tmp_path / "many.bin"
+def test_records_at_odd_offsets_decode_like_struct(tmp_path: Path) -> None:
+    """Records start at any byte offset (unaligned): the strided gather gives struct's values."""
+    path = tmp_path / "odd.bin"
+    n = 1000
     with DataFlashWriter(path) as w:
         w.add_format(100, "ATT", "Qcf", "TimeUS,Roll,Yaw")
-        w.write_many(
-            "ATT",
-            {"TimeUS": np.arange(1000), "Roll": np.linspace(-9, 9, 1000), "Yaw": np.arange(1000.0)},
-        )
-    whole = DataFlashLog(path).columns("ATT")
-    monkeypatch.setattr("monitor.dataflash.GATHER_INDICES", 50)
-    chunked = DataFlashLog(path).columns("ATT")
-    for k in whole:
-        np.testing.assert_array_equal(whole[k], chunked[k])
+        w.add_format(101, "ODD", "B", "V")  # 4-byte records shift the next ATT by one byte
+        for i in range(n):
+            w.write("ATT", i, (i % 1800 - 900) / 100.0, i * 0.5)
+            w.write("ODD", i % 256)
+    raw = path.read_bytes()
+    df = DataFlashLog(path)
+    offs = df.offsets("ATT")
+    assert len(offs) == n and len({int(o) % 8 for o in offs}) == 8  # every alignment
+    expect = [struct.unpack_from("<Qhf", raw, int(o) + 3) for o in offs]
+    cols = df.columns("ATT")
+    assert cols["TimeUS"].tolist() == [e[0] for e in expect]
+    assert cols["Roll"].tolist() == [e[1] / 100.0 for e in expect]
+    assert cols["Yaw"].tolist() == [float(np.float32(e[2])) for e in expect]
+    assert df.time_us("ATT").tolist() == [e[0] for e in expect]
+    assert df.columns("ODD")["V"].tolist() == [i % 256 for i in range(n)]

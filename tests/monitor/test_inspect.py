@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_real_logs import LOGS
-from test_timeline import flight_profile
+from _helpers import LOGS, flight_profile
 
 from monitor.dataflash import DataFlashWriter
 from monitor.timeline import NO_RPM_WARNING

@@ -7,44 +7,16 @@ instance, RPM always 0) and the faults (which output drops, and when).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import LOGS
 
 from monitor.frames import Frame
 from monitor.logdata import LogData
 from monitor.timeline import NO_RPM_WARNING, PipelineConfig, Timeline, build_timeline
 from monitor.window import windows
-
-
-@dataclass(frozen=True)
-class Expected:
-    frame: str
-    frame_class: int
-    frame_type: int
-    duration_s: float  # ATT span in SOURCES.md
-    ekf_raw: str  # XKF1 or NKF1
-
-
-HEXA_CW_X = ("hexa-cw-x", 2, 14)
-HEXA_PLUS = ("hexa-plus", 2, 0)
-QUAD_X = ("quad-x", 1, 1)
-LOGS = {
-    "hexaplus_rrc_sitl_m3_fail_crash.bin": Expected(*HEXA_PLUS, 35, "XKF1"),
-    "hexax_rrc_sitl_m1_fail_crash.bin": Expected(*HEXA_CW_X, 35, "XKF1"),
-    "hexax_rrc_sitl_m1m4_fail.bin": Expected(*HEXA_CW_X, 36, "XKF1"),
-    "quad_andy8901_real_crash_m1_thrustloss.bin": Expected(*QUAD_X, 35, "XKF1"),
-    "quad_discuss_real_ac344_nkf1_0036.bin": Expected(*QUAD_X, 151, "NKF1"),
-    "quad_discuss_real_ac346_nkf1_0039.bin": Expected(*QUAD_X, 95, "NKF1"),
-    "quad_rrc_real_goodprop_hover_1.bin": Expected(*QUAD_X, 96, "XKF1"),
-    "quad_rrc_real_goodprop_straight_1.bin": Expected(*QUAD_X, 103, "XKF1"),
-    "quad_rrc_real_propcut05mm_hover_1.bin": Expected(*QUAD_X, 102, "XKF1"),
-    "quad_rrc_real_propcut10mm_hover_1.bin": Expected(*QUAD_X, 108, "XKF1"),
-    "quad_rrc_real_propcut20mm_straight_1.bin": Expected(*QUAD_X, 110, "XKF1"),
-    "quad_rrc_real_propcut25mm_hover_1.bin": Expected(*QUAD_X, 93, "XKF1"),
-}
 
 _CACHE: dict[str, tuple[LogData, Timeline]] = {}
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_timeline import QUAD_PARAMS, flight_profile, synthetic_samples, to_logdata
+from _helpers import QUAD_PARAMS, flight_profile, synthetic_samples, to_logdata
 
 from monitor.logdata import LogData, Sample
 from monitor.timeline import PipelineConfig, build_timeline

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from test_timeline import HEXA_PARAMS, hexa_log, synthetic_samples, to_logdata
+from _helpers import HEXA_PARAMS, hexa_log, synthetic_samples, to_logdata
 
 from monitor.errors import ConfigError
 from monitor.frames import FRAMES
