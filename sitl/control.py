@@ -33,6 +33,7 @@ class Gains:
     vel_xy_d: float = 0.5  # PSC_VELXY_D
     vel_xy_imax: float = 10.0  # PSC_VELXY_IMAX 1000 cm/s^2
     vel_xy_filt_hz: float = 5.0  # PSC_VELXY_FLTE / FLTD
+    acc_xy_filt_hz: float = 0.0  # PSC_ACC_XY_FILT (Copter 4.0; 0 = off, as in 4.1+)
     pos_z_p: float = 1.0  # PSC_POSZ_P
     vel_z_p: float = 5.0  # PSC_VELZ_P
     acc_z_p: float = 0.5  # PSC_ACCZ_P (per cm/s^2, output / 1000)
@@ -70,6 +71,7 @@ class Gains:
             "PSC_VELXY_P": self.vel_xy_p,
             "PSC_VELXY_I": self.vel_xy_i,
             "PSC_VELXY_D": self.vel_xy_d,
+            "PSC_ACC_XY_FILT": self.acc_xy_filt_hz,
             "PSC_POSZ_P": self.pos_z_p,
             "PSC_VELZ_P": self.vel_z_p,
             "PSC_ACCZ_P": self.acc_z_p,
@@ -181,6 +183,7 @@ class Controller:
         self.vel_i = z3[:2].copy()
         self.vel_err_f = z3[:2].copy()
         self.vel_derr_f = z3[:2].copy()
+        self.acc_xy_f = z3[:2].copy()
         self.acc_z_i = np.zeros(f)
         self.acc_z_meas = np.zeros(f)
         self.hover_thr = hover_thr.copy()
@@ -222,9 +225,9 @@ class Controller:
         vt = ref_vel[:2] + g.pos_xy_p * (ref_pos[:2] - pos[:2])
         err = vt - vel[:2]
         a = _lpf_alpha(g.vel_xy_filt_hz, dt)
-        derr = (err - self.vel_err_f) / dt
+        prev = self.vel_err_f.copy()
         self.vel_err_f += a * (err - self.vel_err_f)
-        self.vel_derr_f += a * (derr - self.vel_derr_f)
+        self.vel_derr_f += a * ((self.vel_err_f - prev) * (1.0 / dt) - self.vel_derr_f)
         self.vel_i = np.where(
             integrate,
             np.clip(self.vel_i + g.vel_xy_i * err * dt, -g.vel_xy_imax, g.vel_xy_imax),
@@ -234,6 +237,10 @@ class Controller:
         amax = GRAVITY_MPS2 * math.tan(g.angle_max_rad)
         norm = np.sqrt(acc[0] ** 2 + acc[1] ** 2)
         acc = acc * np.minimum(1.0, amax / np.maximum(norm, 1e-9))
+        # PSC_ACC_XY_FILT: the acceleration target is low-passed before it becomes lean angles
+        self.acc_xy_f += _lpf_alpha(g.acc_xy_filt_hz, dt) * (acc - self.acc_xy_f)
+        acc = np.where(flying, self.acc_xy_f, 0.0)
+        self.acc_xy_f = acc.copy()
         e32 = euler.astype(np.float32)  # float32 trigonometry: fast, ample for lean angles
         cy, sy = np.cos(e32[2]), np.sin(e32[2])
         fwd = acc[0] * cy + acc[1] * sy
