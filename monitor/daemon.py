@@ -273,6 +273,9 @@ class Daemon:
         self.last_rx = time.monotonic()
         if not self.link_up:
             self._link_regained()
+        if mtype == "PARAM_VALUE":
+            self._on_param(msg)
+            return
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None:
             self.boot_ms = int(tb)
@@ -290,6 +293,12 @@ class Daemon:
             log.warning("vehicle rebooted: asking for message rates again")
             self._request_rates()
 
+    def _on_param(self, msg: MAVLinkMessage) -> None:
+        pid = msg.param_id
+        name = (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\x00")
+        if name in mavout.FRAME_PARAMS and math.isfinite(float(msg.param_value)):
+            self.engine.params[name] = float(msg.param_value)
+
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None
         self.vehicle = src
@@ -299,8 +308,11 @@ class Daemon:
     def _link_regained(self) -> None:
         self.link_up = True
         self.metrics.link_up.set(1)
-        log.info("link to the vehicle up: asking for message rates")
+        log.info("link to the vehicle up: asking for message rates and frame parameters")
         self._request_rates()
+        if self.vehicle is not None and not self.engine.params:
+            for m in mavout.param_requests(*self.vehicle):
+                self._send(m)
 
     def _request_rates(self) -> None:
         if self.vehicle is None or self.cfg.link.request_rate_hz <= 0:

@@ -34,7 +34,7 @@ from monitor.decision import (
     most_damaged_rotor,
 )
 from monitor.errors import FdiError, FrameError
-from monitor.frames import Frame, frame_from_heartbeat
+from monitor.frames import Frame, frame_from_heartbeat, frame_from_params
 from monitor.infer import Model, find_model
 from monitor.logdata import Sample
 from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources
@@ -161,6 +161,7 @@ class Engine:
         self._spin_since: float | None = None
         self._esc_last: dict[str, tuple[float, float]] = {}
         self._armed = False
+        self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
 
     # -- set-up --------------------------------------------------------------------------
     def configure(
@@ -174,7 +175,9 @@ class Engine:
         self.frame, self.channel = frame, channel
 
         def live_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
-            sources, _ = rotor_sources(frame, channel, {})
+            sources, notes = rotor_sources(frame, channel, self.params)
+            for note in notes:
+                log.info("%s", note)
             return StreamingPipeline(frame, channel, pcfg, sources=sources)
 
         build = make_pipe or live_pipe
@@ -299,7 +302,7 @@ class Engine:
         if s.stream == "vehicle" and self.frame is None:
             try:
                 self.frame = frame_from_heartbeat(int(s.values["mav_type"]))
-                log.info("vehicle frame %s (from HEARTBEAT type)", self.frame.name)
+                log.info("vehicle type %s (from HEARTBEAT)", self.frame.name)
             except FrameError as exc:
                 self.domain_error = f"out of domain: {exc}"
                 log.error("%s; the monitor stays UNKNOWN", self.domain_error)
@@ -327,7 +330,24 @@ class Engine:
                 channel: RotorChannel = "rpm" if rpm_ok else "pwm"
                 if not rpm_ok:
                     log.warning("no ESC RPM: using motor outputs")
-                self.configure(self.frame, channel)
+                frame = self.frame
+                if "FRAME_CLASS" in self.params:
+                    try:
+                        frame = frame_from_params(
+                            int(self.params["FRAME_CLASS"]), int(self.params.get("FRAME_TYPE", 1))
+                        )
+                    except FrameError as exc:
+                        self.set_out_of_domain(str(exc))
+                        return
+                    log.info("vehicle frame %s (from FRAME_CLASS / FRAME_TYPE)", frame.name)
+                else:
+                    log.warning(
+                        "no FRAME_CLASS / FRAME_TYPE from the vehicle: assuming %s from its "
+                        "HEARTBEAT type, motors on outputs 1..%d",
+                        frame.name,
+                        frame.rotor_count,
+                    )
+                self.configure(frame, channel)
 
     # -- evaluation ----------------------------------------------------------------------
     def _queue(self, t: float, win: npt.NDArray[np.float32] | None, reason: str,

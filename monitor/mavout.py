@@ -68,6 +68,19 @@ def rate_requests(
     ]
 
 
+# Parameters the monitor reads from the vehicle: the frame and the motor-to-output mapping.
+FRAME_PARAMS = ("FRAME_CLASS", "FRAME_TYPE", *(f"SERVO{n}_FUNCTION" for n in range(1, 13)))
+
+
+def param_requests(target_system: int, target_component: int) -> list[MAVLinkMessage]:
+    return [
+        mavlink2.MAVLink_param_request_read_message(
+            target_system, target_component, name.encode(), -1
+        )
+        for name in FRAME_PARAMS
+    ]
+
+
 def named_values(
     time_boot_ms: int, severity: Sequence[float] | None, most_damaged: int
 ) -> list[MAVLinkMessage]:

@@ -87,6 +87,9 @@ def test_e2e_fly_and_monitor_over_udp(model: Path, tmp_path: Path) -> None:
     assert fly.returncode == 0, fly.stderr[-2000:]
     assert rc == 0, err[-2000:]
     assert exit_s < 2.0
+    assert (
+        "vehicle frame hexa-x (from FRAME_CLASS / FRAME_TYPE)" in err
+    )  # asked with PARAM_REQUEST_READ
     _check_vehicle_log(log)
 
 

@@ -42,6 +42,7 @@ def test_live_fault_alert_names_the_right_rotor(rpm_model: Path, tmp_path: Path)
     v.stop()
     assert rc == 0, err
     assert exit_s < 2.0
+    assert "assuming hexa-x from its HEARTBEAT type" in err  # this vehicle serves no parameters
     # STATUSTEXT naming rotor 4 within the detection-delay target, and no other rotor named
     named_rotors = [
         (t, int(m.group(1)), text)
