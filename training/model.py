@@ -65,10 +65,24 @@ class CompactCNN(nn.Module):
         width: int = 48,
         hidden: int = 64,
         dropout: float = 0.1,
+        rotor_offset: float | None = None,
+        rotor_scale: float | None = None,
+        effort_zero: float = 0.0,
+        feature_index: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
         self.register_buffer("rotor_idx", torch.tensor(list(rotor_index), dtype=torch.long))
-        c_in = n_features + n_rotors
+        # The input features fed directly (default all); the rotor-derived channels always are.
+        feats = list(range(n_features)) if feature_index is None else list(feature_index)
+        self.register_buffer("feat_idx", torch.tensor(feats, dtype=torch.long))
+        # With the rotor channels' normalisation (offset, scale) the network recovers the raw
+        # effort and feeds each rotor's log share of it (throttle-independent, the physical
+        # signature of damage) as extra channels.
+        self.share = rotor_offset is not None and rotor_scale is not None
+        self.rotor_offset = float(rotor_offset or 0.0)
+        self.rotor_scale = float(rotor_scale or 1.0)
+        self.effort_zero = float(effort_zero)
+        c_in = len(feats) + n_rotors * (2 if self.share else 1)
         self.conv = nn.Sequential(
             nn.Conv1d(c_in, width, 5, stride=2, padding=2),
             nn.BatchNorm1d(width),
@@ -89,7 +103,12 @@ class CompactCNN(nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         rotors = x.index_select(2, self.rotor_idx)  # (B, T, R)
         dev = (rotors - rotors.mean(dim=2, keepdim=True)) * 4.0
-        h = torch.cat([x, dev], dim=2).transpose(1, 2)  # (B, C, T)
+        parts = [x.index_select(2, self.feat_idx), dev]
+        if self.share:
+            effort = rotors * self.rotor_scale + (self.rotor_offset - self.effort_zero)
+            log_e = torch.log(torch.clamp(effort, min=1.0))
+            parts.append((log_e - log_e.mean(dim=2, keepdim=True)) * 20.0)
+        h = torch.cat(parts, dim=2).transpose(1, 2)  # (B, C, T)
         c = self.conv(h)  # (B, W, T/8)
         pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
         z = self.head(pooled)

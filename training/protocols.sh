@@ -23,10 +23,15 @@ data_main() {  # one airframe, continuous severities 0-20 %, mid-flight onsets, 
   gen data/parts/main-calm $MIX --flights "$(n 50)" --seed 101 --faults single --onset random --wind calm
   gen data/parts/main-light $MIX --flights "$(n 50)" --seed 102 --faults single --onset random --wind light
   gen data/parts/main-moderate $MIX --flights "$(n 40)" --seed 103 --faults single --onset random --wind moderate
+  gen data/parts/main2-calm $MIX --flights "$(n 110)" --seed 111 --faults single --onset random --wind calm
+  gen data/parts/main2-light $MIX --flights "$(n 110)" --seed 112 --faults single --onset random --wind light
+  gen data/parts/main2-moderate $MIX --flights "$(n 110)" --seed 113 --faults single --onset random --wind moderate
   gen data/parts/healthy-calm $MIX --flights "$(n 10)" --seed 104 --faults none --wind calm
   gen data/parts/healthy-light $MIX --flights "$(n 10)" --seed 105 --faults none --wind light
   gen data/parts/healthy-moderate $MIX --flights "$(n 10)" --seed 106 --faults none --wind moderate
-  [ -f data/main/manifest.json ] || merge data/main data/parts/main-{calm,light,moderate} data/parts/healthy-{calm,light,moderate}
+  gen data/parts/healthy2-mix $MIX --flights "$(n 30)" --seed 114 --faults none --wind light
+  [ -f data/main/manifest.json ] || merge data/main data/parts/main-{calm,light,moderate} \
+    data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix
 }
 
 fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
@@ -50,7 +55,8 @@ proto_d() {  # unseen severities
   fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }
 proto_e() {  # unseen wind
   data_main
-  [ -f data/wind-train/manifest.json ] || merge data/wind-train data/parts/main-{calm,light} data/parts/healthy-{calm,light}
+  [ -f data/wind-train/manifest.json ] || merge data/wind-train data/parts/main-{calm,light} \
+    data/parts/main2-{calm,light} data/parts/healthy-{calm,light} data/parts/healthy2-mix
   gen data/parts/wind-moderate $MIX --flights "$(n 15)" --seed 501 --faults single --onset random --wind moderate
   gen data/parts/wind-strong $MIX --flights "$(n 15)" --seed 502 --faults single --onset random --wind strong
   gen data/parts/wind-healthy-strong $MIX --flights "$(n 5)" --seed 503 --faults none --wind strong

@@ -108,3 +108,13 @@ def test_calibrate_cli_round_trip(tmp_path: Path) -> None:
     bad = subprocess.run([sys.executable, "-m", "monitor", "calibrate", str(tmp_path / "x.bin"),
                           "--out", str(out)], capture_output=True, text=True, timeout=60)  # fmt: skip
     assert bad.returncode == 2 and "error" in bad.stderr.splitlines()[-1]
+
+
+def test_merge_parts(flights_dir: Path, tmp_path: Path) -> None:
+    from training.protocols import merge
+
+    out = merge(tmp_path / "merged", [flights_dir])
+    merged = list_flights(out)
+    assert len(merged) == 12 and all(lab.name.startswith(flights_dir.name) for lab in merged)
+    ds = build_dataset(out, stride=20)
+    assert ds.meta["manifest_hash"] != build_dataset(flights_dir, stride=20).meta["manifest_hash"]

@@ -1,15 +1,19 @@
 # The shipped hexa-X motor-output model (models/hexa-x-pwm.onnx), for vehicles without ESC telemetry.
 model: compact
+# Direct inputs: roll, pitch, u, v, w, p, q, r and the rotor channels (plus the rotor deviations and
+# log shares the network derives); relative position and yaw identify the manoeuvre, not the fault.
+model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1}
+weight_decay: 0.0001
 rotor_channel: pwm
 epochs: 60
 batch: 64
 lr: 0.002
 nll_weight: 0.1
 output_scale: 0.1
-stride: 5
+stride: 10           # one training window per second of flight
 split: flight
 val_frac: 0.15
 test_frac: 0.2
 seed: 0
 threads: 0
-max_minutes: 8.0
+max_minutes: 9.0
