@@ -9,8 +9,6 @@ checks this list). ``import monitor`` stays light: numpy only, no pymavlink, onn
 prometheus-client (the daemon's modules import those themselves).
 """
 
-from __future__ import annotations
-
 from monitor.dataflash import DataFlashLog, DataFlashWriter, read_bin
 from monitor.decode import MavClock, decode_log, decode_mavlink, iter_samples
 from monitor.errors import (
