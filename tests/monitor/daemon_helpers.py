@@ -65,6 +65,7 @@ class FakeVehicle:
         rate_hz: float = 10.0,
         boot_offset_s: float = 12.3,
         reboot_at_s: float | None = None,
+        mav_type: int = mav2.MAV_TYPE_HEXAROTOR,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -77,6 +78,7 @@ class FakeVehicle:
         self.rate_hz = rate_hz
         self.boot_offset_s = boot_offset_s
         self.reboot_at_s = reboot_at_s
+        self.mav_type = mav_type
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
@@ -161,7 +163,7 @@ class FakeVehicle:
             out.insert(
                 0,
                 mav2.MAVLink_heartbeat_message(
-                    mav2.MAV_TYPE_HEXAROTOR,
+                    self.mav_type,
                     mav2.MAV_AUTOPILOT_ARDUPILOTMEGA,
                     mav2.MAV_MODE_FLAG_SAFETY_ARMED | mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                     5,

@@ -8,6 +8,7 @@ checks against ``fdi-sitl fly`` and the shipped model are in ``test_daemon_e2e.p
 from __future__ import annotations
 
 import json
+import math
 import re
 import time
 from pathlib import Path
@@ -118,3 +119,25 @@ def test_vehicle_reboot_asks_rates_again(rpm_model: Path, tmp_path: Path) -> Non
     first = {mid for t, mid, _ in v.got.intervals if t < 15.0}
     again = {mid for t, mid, _ in v.got.intervals if t >= 15.0}
     assert first == again == {30, 32, 11030, 11031, 36, 1}
+
+
+def test_vehicle_outside_the_model_domain_reads_unknown(rpm_model: Path, tmp_path: Path) -> None:
+    """An octocopter (no model for it): UNKNOWN all the way, NaN severities, no rotor named."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    port = free_udp_port()
+    out = tmp_path / "octo.jsonl"
+    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--output", str(out)])
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=25.0, mav_type=mav2.MAV_TYPE_OCTOROTOR).start()
+    v.join(20.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    assert lines and all(x["monitor_state"] == "UNKNOWN" for x in lines)
+    assert all(s == "UNKNOWN" for x in lines for s in x["rotor_states"])
+    assert str(lines[-1]["reason"]).startswith("out of domain")
+    r1 = [val for _, n, val in v.got.named if n == "FDI_R1"]
+    assert r1 and all(math.isnan(x) for x in r1)
+    assert not [t for t in v.got.texts if "rotor" in t[2]]
