@@ -26,7 +26,8 @@
 # model:
 ##  an .onnx model; "": the shipped model that fits the stream (frame and rotor channel kind)
 #   path: ""
-##  folder of shipped models; "": the project's models/
+##  folder of shipped models; "": models/ of the source checkout the package runs from
+##  (for a non-editable install, set it, e.g. /opt/fdi-monitor/models)
 #   models_dir: ""
 ##  airframe calibration from `fdi-monitor calibrate`; "": none
 #   calibration: ""
