@@ -226,11 +226,20 @@ class Daemon:
         self.transport = open_transport(cfg.link.url, q, cfg.link.baud)
         await self.transport.open()
         log.info("listening on %s", cfg.link.url)
-        self._spawn(self._rx(q), "rx")
-        self._spawn(self._heartbeat(), "heartbeat")
-        self._spawn(self._link_watch(), "link-watch")
+        core = {
+            self._spawn(self._rx(q), "rx"),
+            self._spawn(self._heartbeat(), "heartbeat"),
+            self._spawn(self._link_watch(), "link-watch"),
+        }
         self.notifier.ready(f"connected to {cfg.link.url}")
-        await self.stop.wait()
+        stopper = self._spawn(self.stop.wait(), "stop")
+        done, _ = await asyncio.wait({stopper, *core}, return_when=asyncio.FIRST_COMPLETED)
+        failed = [t for t in done if t is not stopper]
+        if failed:  # a core task must never end: fail loudly, systemd restarts the service
+            for t in failed:
+                exc = t.exception()
+                log.error("task %s ended: %r", t.get_name(), exc)
+            return 1
         log.info("stopping")
         self.summary.domain_error = self.engine.domain_error
         self.summary.model = self._model_name()
@@ -250,7 +259,11 @@ class Daemon:
             data = await q.get()
             while True:  # everything that arrived meanwhile, in one wake-up
                 for msg in codec.feed(data):
-                    self._handle(msg)
+                    try:
+                        self._handle(msg)
+                    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+                        codec.parse_errors += 1  # a well-framed message with bad content
+                        log.warning("bad %s message skipped: %s", msg.get_type(), exc)
                 try:
                     data = q.get_nowait()
                 except asyncio.QueueEmpty:
