@@ -116,10 +116,11 @@ NOISE_WINDOW_MAX = 1 << 16  # offsets do not depend on the physics rate
 
 
 def _noise_table() -> np.ndarray:
-    """2^23 standard normals (float32, fixed seed), built once per process. Drawing each flight's
-    noise as a window of it at a random offset costs one integer per flight and second instead of
-    thousands of normals (the draws were a third of the step time); a flight sees fresh, independent
-    noise each second, and the chance that two flights share a window is negligible."""
+    """2^23 standard normals (float32, fixed seed), built once per process. Each flight's noise for
+    a simulated second is the normalised sum of two windows of it at offsets drawn from the flight's
+    own generator: two integers per flight and second instead of thousands of normal draws (which
+    cost a third of the step time). Two flights' noise is half-correlated for a second when one of
+    their windows overlap (about 0.5 % of flight-pair-seconds), fully only when both do (~1e-5)."""
     if not _TABLE:
         _TABLE.append(
             np.random.default_rng(0x5EED).standard_normal(NOISE_TABLE_SIZE, dtype=np.float32)
@@ -226,7 +227,9 @@ class Simulator:
         # a function t -> (pos (3, F), vel (3, F), acc (3, F), yaw (F,)) that replaces the mission's
         # reference (for step responses and a live vehicle taking guided commands)
         self.reference_override: Callable[[float], tuple[np.ndarray, ...]] | None = None
-        self._rows: dict[str, list[np.ndarray]] = {k: [] for k in TRACE_FIELDS}
+        self._bufs: dict[str, np.ndarray] = {}  # field -> (ticks, ..., F), preallocated
+        self._ticks = 0
+        self._capacity = int(round(max(x.duration_s for x in specs) * self.trace_hz)) + 1
         self._slow_tick()  # estimator and controller outputs valid before the first step
         self._trace_tick()
 
@@ -280,7 +283,7 @@ class Simulator:
         """The recorded flights (``record=True``), each cut at its own duration."""
         if not self.record:
             raise ConfigError("Simulator: traces() needs record=True")
-        bufs = {k: np.stack(rows) for k, rows in self._rows.items()}  # (n, ..., F)
+        bufs = {k: b[: self._ticks] for k, b in self._bufs.items()}  # (n, ..., F)
         out = []
         for i, s in enumerate(self.specs):
             n = min(int(round(s.duration_s * self.trace_hz)) + 1, bufs["armed"].shape[0])
@@ -350,8 +353,8 @@ class Simulator:
         return self.armed & (self.t_s >= T_TAKEOFF_S)
 
     def _refill_noise(self, block: int) -> None:
-        """The next second of standard normal noise for every flight: a window of the shared noise
-        table at an offset drawn from the flight's own generator (see ``_noise_table``)."""
+        """The next second of standard normal noise for every flight, from the shared noise table
+        at offsets drawn from the flight's own generator (see ``_noise_table``)."""
         ph = self.physics_hz * NOISE_BLOCK_S * PHYS_NOISE
         sl = SLOW_HZ * NOISE_BLOCK_S * SLOW_NOISE
         tr = self.trace_hz * NOISE_BLOCK_S * (self.rotor_count + 2)
@@ -359,10 +362,11 @@ class Simulator:
         table = _noise_table()
         if n > NOISE_WINDOW_MAX:
             raise ConfigError(f"physics_hz: {self.physics_hz} too high for the noise table")
-        offs = np.array(
-            [int(rr[3].integers(0, table.size - NOISE_WINDOW_MAX)) for rr in self._rngs]
-        )
-        buf = np.lib.stride_tricks.sliding_window_view(table, n)[offs]  # (F, n) row copies
+        high = table.size - NOISE_WINDOW_MAX
+        offs = np.array([rr[3].integers(0, high, 2) for rr in self._rngs])  # (F, 2)
+        windows = np.lib.stride_tricks.sliding_window_view(table, n)
+        buf = windows[offs[:, 0]] + windows[offs[:, 1]]  # (F, n): two independent windows
+        buf *= np.float32(math.sqrt(0.5))
         f = self.flights
         # slow-rate noise first, so that it does not depend on the physics rate
         self._slow_noise = buf[:, :sl].reshape(f, -1, SLOW_NOISE).transpose(1, 2, 0)
@@ -471,8 +475,18 @@ class Simulator:
         self.esc = esc_rpm(rpm, tn[: self.rotor_count], st.omega > 1.0)
         self.batt_meas = np.stack([st.voltage_v + 0.01 * tn[-2], st.current_a + 0.05 * tn[-1]])
         if self.record:
-            for key, val in self._row().items():
-                self._rows[key].append(np.array(val, copy=True))
+            row = self._row()
+            if not self._bufs:
+                self._bufs = {k: np.empty((self._capacity, *np.shape(v))) for k, v in row.items()}
+            if self._ticks == self._capacity:  # stepped past the longest flight: grow
+                self._capacity *= 2
+                for k, b in self._bufs.items():
+                    grown = np.empty((self._capacity, *b.shape[1:]))
+                    grown[: self._ticks] = b[: self._ticks]
+                    self._bufs[k] = grown
+            for key, val in row.items():
+                self._bufs[key][self._ticks] = val
+            self._ticks += 1
 
     def _row(self) -> dict[str, np.ndarray]:
         st, c, imu = self.state, self.ctrl, self.imu
