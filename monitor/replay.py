@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 import re
 import time
 from collections import Counter
@@ -64,6 +65,8 @@ class Summary:
     wall_s: float = 0.0
     replay: bool = True
 
+    last: Evaluation | None = None  # the newest valid evaluation
+
     def add(self, ev: Evaluation) -> None:
         self.evaluations += 1
         self.duration_s = max(self.duration_s, ev.t_s)
@@ -72,11 +75,29 @@ class Summary:
             self.reasons[re.sub(r" \d+/\d+$", "", ev.reason)] += 1  # "window filling 12/100"
             return
         self.valid += 1
+        self.last = ev
         if len(self.peak) != len(ev.severity):
             self.peak = [(-1.0, 0.0)] * len(ev.severity)
         for r, s in enumerate(ev.severity):
             if s > self.peak[r][0]:
                 self.peak[r] = (s, ev.t_s)
+
+    def verdict(self) -> str:
+        """The rotors not HEALTHY at the last valid state, with their damage, or why none."""
+        ev = self.last
+        if ev is None or ev.severity is None:
+            return "no valid state: the monitor could not judge this flight"
+        bad = [(r + 1, st) for r, st in enumerate(ev.rotor_states) if st.value > 0]
+        if not bad:
+            return f"all {len(ev.rotor_states)} rotors healthy at t = {ev.t_s:.1f} s"
+        parts = []
+        for rotor, st in sorted(bad, key=lambda b: -ev.severity[b[0] - 1]):  # type: ignore[index]
+            lo, hi = ev.interval[rotor - 1] if ev.interval else (math.nan, math.nan)
+            parts.append(
+                f"rotor {rotor} damaged, {100 * ev.severity[rotor - 1]:.1f} % of blade span "
+                f"(90 % interval {100 * lo:.1f}-{100 * hi:.1f} %, {st.level})"
+            )
+        return "; ".join(parts) + f" at t = {ev.t_s:.1f} s"
 
     @property
     def alerts(self) -> list[Transition]:
@@ -103,6 +124,7 @@ class Summary:
             lines.append("peak severity per rotor:")
             for r, (s, t) in enumerate(self.peak):
                 lines.append(f"  rotor {r + 1}: {100.0 * s:5.1f} % at t = {t:.1f} s")
+        lines.append("verdict: " + self.verdict())
         alerts = self.alerts
         if alerts:
             lines.append(f"alerts ({len(alerts)}):")

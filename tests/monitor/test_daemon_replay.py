@@ -74,12 +74,14 @@ def test_fault_fixture_alerts_the_damaged_rotor_only(models_dir: Path, tmp_path:
     # the human summary
     assert f"rotor {fault['rotor']}  warning" in text or f"rotor {fault['rotor']}  critical" in text
     assert "peak severity per rotor" in text
+    assert "verdict: rotor 4 damaged" in text
 
 
 def test_healthy_fixture_raises_no_alert(models_dir: Path, tmp_path: Path) -> None:
     d, lines, text = _replay(HEALTHY_LOG, models_dir, tmp_path)
     assert d.summary.alerts == []
     assert "alerts: none" in text
+    assert "verdict: all 6 rotors healthy" in text
     assert any(x["monitor_state"] == "HEALTHY" for x in lines)
 
 
