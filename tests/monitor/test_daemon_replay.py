@@ -194,3 +194,16 @@ def test_calibration_removes_the_airframe_baseline(tmp_path: Path) -> None:
     )
     assert 1 in {a.rotor for a in plain.summary.alerts}  # the uncalibrated false alarm
     assert {a.rotor for a in calibrated.summary.alerts} == {4}, text
+
+
+@pytest.mark.parametrize(("log", "rotors"), [(FAULT_LOG, {4}), (HEALTHY_LOG, set())])
+def test_shipped_model_on_the_fixtures(log: Path, rotors: set[int], tmp_path: Path) -> None:
+    """With the daemon's default model choice (the shipped models/): the expected alerts."""
+    if not (MODELS / "hexa-x-rpm.onnx").exists():
+        pytest.skip("models/hexa-x-rpm.onnx is not shipped yet (issue 4)")
+    d, _, text = _replay(log, MODELS, tmp_path)
+    assert "hexa-x-rpm.onnx" in d.summary.model
+    assert {a.rotor for a in d.summary.alerts} == rotors, text
+    if rotors:
+        onset = json.loads(log.with_suffix(".json").read_text())["faults"][0]["onset_s"]
+        assert d.summary.alerts[0].t_s - onset <= 5.0, text
