@@ -142,8 +142,7 @@ class Daemon:
         self._group_t: dict[str, float] = {}  # stream-age group -> newest sample time
         self._group_of: dict[str, str] = {}
         self._group_channel: str | None = None
-        self.sent: dict[str, int] = {"HEARTBEAT": 0, "NAMED_VALUE_FLOAT": 0, "STATUSTEXT": 0}
-        self.on_sent: Callable[[str, float], None] | None = None  # benchmark hook
+        self.sent: dict[str, int] = {}  # message type -> count sent
 
     # -- task bookkeeping ------------------------------------------------------------------
     def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
@@ -338,10 +337,7 @@ class Daemon:
             return
         self.transport.send(self.codec.encode(msg))
         kind = msg.get_type()
-        if kind in self.sent:
-            self.sent[kind] += 1
-        if self.on_sent is not None:
-            self.on_sent(kind, time.perf_counter())
+        self.sent[kind] = self.sent.get(kind, 0) + 1
 
     async def _heartbeat(self) -> None:
         period = 1.0 / self.cfg.link.heartbeat_hz
