@@ -116,3 +116,13 @@ def test_bad_specs_are_refused_with_a_clear_error() -> None:
         simulate([FlightSpec(mission="loop", duration_s=1.0)])
     with pytest.raises(ConfigError, match="airframe"):
         simulate([FlightSpec(frame="quad-x", airframe=reference_airframe("hexa-x"))])
+
+
+@pytest.mark.parametrize("frame", ["hexa-plus", "quad-x"])
+def test_other_frames_take_off_and_hover_level(frame: str) -> None:
+    (tr,) = simulate([FlightSpec(frame=frame, duration_s=8.0, wind="light", seed=8)])
+    n = frame_by_name(frame).rotor_count
+    assert tr.esc_rpm.shape == (tr.t_s.size, n) and tr.label["rotor_count"] == n
+    assert tr.params["FRAME_CLASS"] == frame_by_name(frame).frame_class
+    assert tr.pos_ned_m[-1, 2] < -2.5
+    assert np.degrees(np.abs(tr.euler_rad[tr.t_s > 6.0, :2])).max() < 8.0
