@@ -87,6 +87,8 @@ class FakeVehicle:
         self.rx = mav2.MAVLink(None, 255, 0)
         self.rx.robust_parsing = True
         self.got = Received()
+        self.frames_v2 = 0
+        self.frames_signed = 0
         self.t_s = 0.0
         self.sent = 0
         self._stop = threading.Event()
@@ -189,6 +191,9 @@ class FakeVehicle:
             now, t = time.perf_counter(), self.t_s
             if self._dark(t):
                 continue
+            if len(data) > 2 and data[0] == 0xFD:
+                self.frames_v2 += 1
+                self.frames_signed += bool(data[2] & 0x01)  # MAVLINK_IFLAG_SIGNED
             for m in self.rx.parse_buffer(data) or []:
                 kind = m.get_type()
                 if kind == "NAMED_VALUE_FLOAT":

@@ -141,3 +141,21 @@ def test_vehicle_outside_the_model_domain_reads_unknown(rpm_model: Path, tmp_pat
     r1 = [val for _, n, val in v.got.named if n == "FDI_R1"]
     assert r1 and all(math.isnan(x) for x in r1)
     assert not [t for t in v.got.texts if "rotor" in t[2]]
+
+
+def test_signed_output_with_a_key_file(rpm_model: Path, tmp_path: Path) -> None:
+    key = tmp_path / "signing.key"
+    key.write_text(bytes(range(32)).hex())
+    port = free_udp_port()
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
+        env={"FDI_LINK_SIGNING_KEY_FILE": str(key)},
+    )
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=16.0).start()
+    v.join(15.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert v.frames_v2 > 10
+    assert v.frames_signed == v.frames_v2  # every frame the companion sent is signed
