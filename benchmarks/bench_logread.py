@@ -1,9 +1,14 @@
 """Log reading speed: our reader against a plain pymavlink ``recv_match`` loop, in one run.
 
 For each real log (../shared/data/real_logs, or --logs DIR): the time to turn the file into
-canonical data (``monitor.readers.load_log``), and into windows (``monitor.window``) where that
-module exists, against a pymavlink loop that extracts the same messages and fields (ATT, RATE,
-XKF1/XKF4 or NKF1, ESC, RCOU, PARM, EV, ARM, MSG) into Python lists. Best of --repeat runs for each.
+canonical data (``monitor.readers.load_log``), and into windows (``monitor.window.log_windows``:
+read, timeline, windows), against a pymavlink loop that extracts the same messages and fields
+(ATT, RATE, XKF1/XKF4 or NKF1, ESC, RCOU, PARM, EV, ARM, MSG) into Python lists.
+
+The three are timed in interleaved rounds (pymavlink, ours, ours with windows, then again), best of
+--repeat rounds for each, so that load from other processes on a shared machine hits all three
+alike. Wall-clock seconds give the ratios; the CPU seconds of this process are recorded beside
+them (``*_cpu_s``, ``ratio_*_cpu``), which other processes disturb less.
 
     .venv/bin/python benchmarks/bench_logread.py [--logs DIR] [--out FILE.json] [--repeat N]
 
@@ -16,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import os
 import platform
 import statistics
 import time
@@ -59,13 +65,23 @@ def pymavlink_loop(path: Path) -> dict[str, dict[str, list[Any]]]:
     return out
 
 
-def _best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
-    times, result = [], None
+def _timed(fn: Callable[[], Any]) -> tuple[float, float, Any]:
+    """(wall s, CPU s of this process, result) of one call."""
+    w, c = time.perf_counter(), time.process_time()
+    result = fn()
+    return time.perf_counter() - w, time.process_time() - c, result
+
+
+def _rounds(fns: dict[str, Callable[[], Any]], repeat: int) -> dict[str, tuple[float, float, Any]]:
+    """Best wall and CPU time of each function over ``repeat`` interleaved rounds."""
+    best: dict[str, tuple[float, float, Any]] = {}
     for _ in range(repeat):
-        t = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), result
+        for name, fn in fns.items():
+            w, c, result = _timed(fn)
+            if name in best:
+                w, c = min(w, best[name][0]), min(c, best[name][1])
+            best[name] = (w, c, result)
+    return best
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -87,29 +103,49 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'log':44s} {'MB':>5s} {'pymavlink s':>11s} {'ours s':>8s} {'ratio':>6s} "
           f"{'+windows s':>10s} {'ratio':>6s}")  # fmt: skip
     for p in paths:
-        t_pm, _ = _best(lambda p=p: pymavlink_loop(p), 1 if args.repeat < 3 else 2)
-        t_ours, data = _best(lambda p=p: load_log(p), args.repeat)
+        fns: dict[str, Callable[[], Any]] = {
+            "pymavlink": lambda p=p: pymavlink_loop(p),
+            "decode": lambda p=p: load_log(p),
+        }
+        win_error = ""
+        if has_window:
+            from monitor.window import log_windows
+
+            try:
+                log_windows(p)
+                fns["windows"] = lambda p=p: log_windows(p)
+            except FdiError as exc:
+                win_error = str(exc)
+        best = _rounds(fns, args.repeat)
+        t_pm, c_pm, _ = best["pymavlink"]
+        t_ours, c_ours, data = best["decode"]
         row: dict[str, Any] = {
             "log": p.name,
             "size_mb": round(p.stat().st_size / 1e6, 3),
             "pymavlink_s": t_pm,
             "ours_decode_s": t_ours,
             "ratio_decode": t_pm / t_ours,
+            "pymavlink_cpu_s": c_pm,
+            "ours_decode_cpu_s": c_ours,
+            "ratio_decode_cpu": c_pm / c_ours,
             "samples": sum(len(s) for s in data.streams.values()),
         }
-        if has_window:
-            from monitor.window import log_windows
-
-            try:
-                t_win, (_, win) = _best(lambda p=p: log_windows(p), args.repeat)
-                row.update(ours_windows_s=t_win, ratio_windows=t_pm / t_win, windows=len(win.x))
-            except FdiError as exc:
-                row.update(ours_windows_s=None, ratio_windows=None, windows_error=str(exc))
+        if "windows" in best:
+            t_win, c_win, (_, win) = best["windows"]
+            row.update(
+                ours_windows_s=t_win,
+                ratio_windows=t_pm / t_win,
+                ours_windows_cpu_s=c_win,
+                ratio_windows_cpu=c_pm / c_win,
+                windows=len(win.x),
+            )
+        elif has_window:
+            row.update(ours_windows_s=None, ratio_windows=None, windows_error=win_error)
         rows.append(row)
         tw = row.get("ours_windows_s")
         win_cols = f"{tw:10.4f} {t_pm / tw:6.1f}" if tw else f"{'n/a':>10s} {'':>6s}"
         print(f"{p.name:44s} {row['size_mb']:5.2f} {t_pm:11.3f} {t_ours:8.4f} "
-              f"{t_pm / t_ours:6.1f} {win_cols}")  # fmt: skip
+              f"{t_pm / t_ours:6.1f} {win_cols}", flush=True)  # fmt: skip
     ratios = [r["ratio_decode"] for r in rows]
     win_ratios = [r["ratio_windows"] for r in rows if r.get("ratio_windows")]
     total_pm = sum(r["pymavlink_s"] for r in rows)
@@ -123,16 +159,29 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_decode_median": statistics.median(ratios),
         "ratio_windows_min": min(win_ratios) if win_ratios else None,
         "ratio_windows_median": statistics.median(win_ratios) if win_ratios else None,
+        "ratio_decode_cpu_min": min(r["ratio_decode_cpu"] for r in rows),
+        "ratio_windows_cpu_min": min(
+            (r["ratio_windows_cpu"] for r in rows if r.get("ratio_windows_cpu")), default=None
+        ),
+        "logs_below_target_windows": [
+            r["log"] for r in rows if r.get("ratio_windows") and r["ratio_windows"] < 10.0
+        ],
         "target_ratio": 10.0,
     }
     print(f"total: pymavlink {total_pm:.2f} s, ours {total_ours:.3f} s, "
           f"ratio {summary['ratio_decode_total']:.1f}x (min {min(ratios):.1f}x)"
           + (f"; with windows min {min(win_ratios):.1f}x" if win_ratios else ""))  # fmt: skip
+    if summary["ratio_windows_cpu_min"] is not None:
+        print(f"CPU time ratios: decode min {summary['ratio_decode_cpu_min']:.1f}x, "
+              f"with windows min {summary['ratio_windows_cpu_min']:.1f}x")  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     env = {
         "python": platform.python_version(),
         "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_average": os.getloadavg(),
         "repeat": args.repeat,
+        "timing": "best of interleaved rounds",
     }
     args.out.write_text(json.dumps({"summary": summary, "logs": rows, "env": env}, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -49,9 +49,18 @@ def wrap_pi(x: FloatArray) -> FloatArray:
 
 
 def wrap_pi_inplace(x: FloatArray) -> None:
-    """``x[...] = wrap_pi(x)`` without temporaries (the same operations, so the same floats)."""
+    """``x[...] = wrap_pi(x)`` in place, with the same floats.
+
+    Where ``y = x + pi`` lies in (-2 pi, 4 pi) (differences of wrapped angles always do),
+    ``remainder(y, 2 pi)`` is ``y + 2 pi`` below 0 (numpy's own correction of ``fmod``), ``y - 2 pi``
+    from 2 pi (exact: Sterbenz), else ``y``: two masked adds instead of the slow ``remainder``.
+    """
     np.add(x, math.pi, out=x)
-    np.remainder(x, _TWO_PI, out=x)
+    if x.size and -_TWO_PI < float(x.min()) and float(x.max()) < 2.0 * _TWO_PI:
+        np.add(x, _TWO_PI, out=x, where=x < 0.0)
+        np.subtract(x, _TWO_PI, out=x, where=x >= _TWO_PI)
+    else:
+        np.remainder(x, _TWO_PI, out=x)
     np.subtract(x, math.pi, out=x)
 
 

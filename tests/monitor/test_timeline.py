@@ -22,6 +22,7 @@ from monitor.timeline import (
     motor_outputs,
     unwrap_continue,
     wrap_pi,
+    wrap_pi_inplace,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -268,3 +269,22 @@ def test_frame_from_heartbeat_when_a_telemetry_log_has_no_parameters() -> None:
     del log.streams["vehicle"]
     with pytest.raises(FrameError, match="FRAME_CLASS"):
         build_timeline(log)
+
+
+def test_wrap_pi_inplace_is_wrap_pi_bit_for_bit() -> None:
+    """The windows' fast in-place wrap (masked adds in its range, remainder outside) gives the
+    very floats of ``wrap_pi``, signed zeros and the ends of the range included."""
+    rng = np.random.default_rng(3)
+    two_pi = 2.0 * math.pi
+    edges = [0.0, -0.0, math.pi, -math.pi, two_pi, -two_pi, 3.0 * math.pi, 1e-300, -1e-300]
+    edges += [float(np.nextafter(e, d)) for e in (math.pi, -math.pi, 3 * math.pi) for d in (-9, 9)]
+    cases = [
+        rng.uniform(-math.pi, math.pi, 5000) - rng.uniform(-math.pi, math.pi, 5000),
+        np.array(edges),
+        rng.uniform(-60.0, 60.0, 500),  # outside the fast range: remainder
+        np.zeros(0),
+    ]
+    for x in cases:
+        fast = x.copy()
+        wrap_pi_inplace(fast)
+        assert np.array_equal(fast.view(np.int64), wrap_pi(x).view(np.int64))
