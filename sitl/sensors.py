@@ -36,9 +36,6 @@ EKF_ERRORS = {
     "yaw": (0.01, 30.0),
     "gbias": (0.0005, 60.0),
 }
-# trace-rate noise dimensions per flight: 3 turbulence + per core (3 pos + 3 vel + 3 att + 3 gbias)
-# + R esc + 2 battery
-TRACE_NOISE_BASE = 3 + EKF_CORES * 12 + 2
 PHYS_NOISE = 6
 
 

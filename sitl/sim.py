@@ -27,14 +27,14 @@ from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
 from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
 from sitl.sensors import EKF_CORES, PHYS_NOISE, Ekf, Imu, esc_rpm
 from sitl.trace import FlightTrace
-from sitl.wind import WindField, check_level
+from sitl.wind import NOISE_DIMS, WindField, check_level
 
 log = logging.getLogger(__name__)
 
 CONTROL_HZ = 400
 SLOW_HZ = 100
 NOISE_BLOCK_S = 1
-SLOW_NOISE = 3 + EKF_CORES * 12
+SLOW_NOISE = NOISE_DIMS + EKF_CORES * 12
 EV_ARMED, EV_DISARMED = 10, 11
 MODE_STABILIZE, MODE_AUTO, MODE_GUIDED, MODE_LAND = 0, 3, 4, 9
 LAND_DETECT_S = 1.0
@@ -444,10 +444,10 @@ class Simulator:
         sn = self._slow_noise[ks]
         t = self.t_s
         dts = 1.0 / SLOW_HZ
-        self.wind.step(t, dts, sn[:3])
+        self.wind.step(t, dts, sn[:NOISE_DIMS])
         st, v = self.state, self.vehicle
         battery_step(st, v, dts)
-        self.ekf.step(sn[3:].reshape(12, EKF_CORES, self.flights).transpose(1, 0, 2))
+        self.ekf.step(sn[NOISE_DIMS:].reshape(12, EKF_CORES, self.flights).transpose(1, 0, 2))
         e = self.ekf.err  # (C, 12, F)
         eul = euler_from_quat(st.q)
         self.ekf_pos = st.pos[None] + e[:, 0:3]

@@ -3,10 +3,12 @@
 Dryden low-altitude model (MIL-F-8785C, as in MATLAB's Dryden block): at height h (ft),
 sigma_w = 0.1 W20, sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4,
 L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 (ft). The frozen turbulence field is carried past
-the vehicle by the mean wind (Taylor), at ``V = max(mean wind, 1 m/s)``. Each axis is the first-order
-(Dryden u-type) shaping filter, discretised exactly: ``x' = a x + sigma sqrt(1 - a^2) n`` with
-``a = exp(-V dt / L)``, so variance and correlation time do not depend on the step. Axes u, v, w are
-along the mean wind, across it, and vertical (down). Gusts: ``A/2 (1 - cos(2 pi t/d))`` on
+the vehicle by the mean wind (Taylor), at ``V = max(mean wind, 1 m/s)``. Shaping filters (the
+Dryden forms, T = L/V): u: sigma sqrt(2T/pi) / (1 + T s); v and w: sigma sqrt(T/pi)
+(1 + sqrt(3) T s) / (1 + T s)^2, realised as two first-order stages and discretised exactly
+(transition matrix and process-noise covariance of the step), so variance and correlation do not
+depend on the step: autocorrelation exp(-tau/T) (u) and (1 - tau/(2T)) exp(-tau/T) (v, w).
+Axes u, v, w are along the mean wind, across it, and vertical (down). Gusts: ``A/2 (1 - cos(2 pi t/d))`` on
 ``t`` in [0, d], at Poisson times.
 """
 
@@ -40,6 +42,8 @@ LEVELS: dict[str, WindLevel] = {
 
 TURBULENCE_HEIGHT_M = 10.0
 MAX_GUSTS = 24
+NOISE_DIMS = 5  # standard normals per step: u, then two for each of v and w
+_SQRT3 = math.sqrt(3.0)
 
 
 def dryden_params(
@@ -106,22 +110,51 @@ class WindField:
             self.gust_d[:g],
             self.gust_amp[:, :g],
         )
-        self.turb_uvw = self.sigma * 0.0  # the first step starts each axis in its stationary law
+        self.turb_uvw = np.zeros_like(self.sigma)  # the first step starts in the stationary law
+        self._x = np.zeros((2, 2, f))  # (state, axis v/w, F) of the second-order filters
         self._started = False
         self._dt = -1.0
-        self._a = self._b = self.sigma
         self.wind_ned = self.mean_ned.copy()
 
+    def _discretise(self, dt: float) -> None:
+        """Exact discrete transition and noise of each shaping filter for the step dt."""
+        t_corr = self.length_m / self.speed  # (3, F) correlation time L/V
+        a_u = np.exp(-dt / t_corr[0])
+        self._au, self._bu = a_u, self.sigma[0] * np.sqrt(1 - a_u * a_u)
+        a = 1.0 / t_corr[1:]  # (2, F)
+        e = np.exp(-a * dt)
+        self._phi = (e, a * dt * e)  # x1' = e x1; x2' = a dt e x1 + e x2
+        e2 = e * e
+        i0 = (1 - e2) / (2 * a)
+        i1 = (1 - e2 * (1 + 2 * a * dt)) / (4 * a * a)
+        i2 = (2 - e2 * (2 + 4 * a * dt + 4 * (a * dt) ** 2)) / (8 * a**3)
+        q11, q12, q22 = a * a * i0, a**3 * i1, a**4 * i2  # unit-intensity white noise input
+        l11 = np.sqrt(q11)
+        l21 = q12 / l11
+        self._chol = (l11, l21, np.sqrt(np.maximum(q22 - l21 * l21, 0.0)))
+        self._scale = self.sigma[1:] / np.sqrt(a)  # the output variance of the unit filter is a
+        self._a_pole = a
+        self._dt = dt
+
     def step(self, t_s: float, dt: float, noise: np.ndarray) -> np.ndarray:
-        """Advance by dt with standard normal ``noise`` (3, F); returns wind NED (3, F)."""
-        if not self._started:
-            self.turb_uvw = self.sigma * noise
+        """Advance by dt with standard normal ``noise`` (5, F); returns wind NED (3, F)."""
+        if self._dt != dt:
+            self._discretise(dt)
+        x = self._x
+        if not self._started:  # stationary start: x ~ N(0, P), P = a [[1/2, 1/4], [1/4, 1/4]]
+            a = self._a_pole
+            self.turb_uvw[0] = self.sigma[0] * noise[0]
+            x[0] = np.sqrt(a / 2) * noise[1:3]
+            x[1] = 0.5 * x[0] + np.sqrt(a / 8) * noise[3:5]
             self._started = True
         else:
-            if self._dt != dt:
-                a = np.exp(-self.speed * dt / self.length_m)
-                self._dt, self._a, self._b = dt, a, self.sigma * np.sqrt(1 - a * a)
-            self.turb_uvw = self._a * self.turb_uvw + self._b * noise
+            self.turb_uvw[0] = self._au * self.turb_uvw[0] + self._bu * noise[0]
+            e, g = self._phi
+            l11, l21, l22 = self._chol
+            x1 = x[0]
+            x[1] = g * x1 + e * x[1] + l21 * noise[1:3] + l22 * noise[3:5]
+            x[0] = e * x1 + l11 * noise[1:3]
+        self.turb_uvw[1:] = self._scale * (_SQRT3 * x[0] + (1 - _SQRT3) * x[1])
         turb = np.einsum("cak,ak->ck", self.axes, self.turb_uvw)
         tau = t_s - self.gust_t0  # (G, F)
         on = (tau >= 0) & (tau <= self.gust_d)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from monitor.errors import ConfigError
-from sitl.wind import FT, LEVELS, WindField, dryden_params
+from sitl.wind import FT, LEVELS, NOISE_DIMS, WindField, dryden_params
 
 FLIGHTS = 40
 DURATION_S = 400.0
@@ -32,7 +32,7 @@ def _turbulence(dt: float) -> tuple[WindField, np.ndarray]:
     n = int(DURATION_S / dt)
     out = np.empty((n, 3, FLIGHTS))
     for k in range(n):
-        wf.step(k * dt, dt, noise.standard_normal((3, FLIGHTS)))
+        wf.step(k * dt, dt, noise.standard_normal((NOISE_DIMS, FLIGHTS)))
         out[k] = wf.turb_uvw
     return wf, out
 
@@ -40,14 +40,25 @@ def _turbulence(dt: float) -> tuple[WindField, np.ndarray]:
 @pytest.mark.parametrize("dt", [0.01, 0.04])
 def test_turbulence_variance_and_correlation_time_match_the_dryden_parameters(dt: float) -> None:
     wf, x = _turbulence(dt)
-    tau = wf.length_m / wf.speed  # (3, F) correlation time of each axis and flight
+    tcorr = wf.length_m / wf.speed  # (3, F) correlation time T = L/V of each axis and flight
     z = x / wf.sigma[None]  # unit variance if the scaling is right
-    assert np.var(z[:, :2]) == pytest.approx(1.0, rel=0.15)  # long correlation: fewer samples
+    assert np.var(z[:, 0]) == pytest.approx(1.0, rel=0.15)  # long correlation: fewer samples
+    assert np.var(z[:, 1]) == pytest.approx(1.0, rel=0.15)
     assert np.var(z[:, 2]) == pytest.approx(1.0, rel=0.05)
-    # autocorrelation of the vertical axis at one correlation time: exp(-1)
-    lags = np.round(tau[2] / dt).astype(int)
-    rho = [np.mean(z[: -lags[i], 2, i] * z[lags[i] :, 2, i]) for i in range(FLIGHTS)]
-    assert np.mean(rho) == pytest.approx(math.exp(-1.0), abs=0.05)
+
+    def rho(axis: int, lag_t: float) -> float:
+        lags = np.round(lag_t * tcorr[axis] / dt).astype(int)
+        return float(
+            np.mean(
+                [np.mean(z[: -lags[i], axis, i] * z[lags[i] :, axis, i]) for i in range(FLIGHTS)]
+            )
+        )
+
+    # Dryden: u exp(-tau/T); v, w (1 - tau/(2T)) exp(-tau/T)
+    assert rho(2, 1.0) == pytest.approx(0.5 * math.exp(-1.0), abs=0.04)
+    assert rho(2, 2.0) == pytest.approx(0.0, abs=0.04)
+    assert rho(2, 0.5) == pytest.approx(0.75 * math.exp(-0.5), abs=0.04)
+    assert rho(0, 0.1) == pytest.approx(math.exp(-0.1), abs=0.05)
 
 
 def test_gust_is_a_one_minus_cosine_of_the_configured_peak() -> None:
@@ -55,7 +66,7 @@ def test_gust_is_a_one_minus_cosine_of_the_configured_peak() -> None:
     wf.sigma[:] = 0.0
     t0, d = float(wf.gust_t0[0, 0]), float(wf.gust_d[0, 0])
     amp = np.linalg.norm(wf.gust_amp[:, 0, 0])
-    zero = np.zeros((3, 1))
+    zero = np.zeros((NOISE_DIMS, 1))
     assert np.linalg.norm(
         wf.step(t0 - 0.01, 0.01, zero)[:, 0] - wf.mean_ned[:, 0]
     ) == pytest.approx(0.0, abs=1e-9)
@@ -70,7 +81,7 @@ def test_levels_grow_from_calm_to_strong_and_unknown_levels_are_refused() -> Non
     speed = np.linalg.norm(wf.mean_ned, axis=0)
     assert speed[0] == 0.0 and np.all(np.diff(speed) > 0)
     assert wf.sigma[:, 0].max() == 0.0 and np.all(np.diff(wf.sigma[0]) > 0)
-    calm = wf.step(5.0, 0.01, np.ones((3, 4)))
+    calm = wf.step(5.0, 0.01, np.ones((NOISE_DIMS, 4)))
     assert np.all(calm[:, 0] == 0.0)
     with pytest.raises(ConfigError, match="wind"):
         WindField(["gale"], [np.random.default_rng(1)], 10.0)
