@@ -170,8 +170,15 @@ class Mixer:
         adj = thr - best
         adj = np.where(scale < 1.0, 0.0, np.minimum(np.maximum(adj, 0.0), 1.0 - (best + hi)))
         thrust = (best + adj) + scale * rpy
-        ratio = thrust_to_ratio(np.maximum(thrust, 0.0), lmax, g.thst_expo) * (1.0 / v_norm_filt)
-        return thrust, np.minimum(ratio, 1.0)
+        # thrust_to_ratio folded: ((e-1) + sqrt((1-e)^2 + 4 e lmax t)) / (2 e) / v_filt
+        e = g.thst_expo
+        ratio = np.maximum(thrust, 0.0)
+        ratio *= lmax * (1.0 / e)
+        ratio += ((1.0 - e) / (2.0 * e)) ** 2
+        np.sqrt(ratio, out=ratio)
+        ratio += (e - 1.0) / (2.0 * e)
+        ratio *= 1.0 / v_norm_filt
+        return thrust, np.minimum(ratio, 1.0, out=ratio)
 
 
 class Controller:

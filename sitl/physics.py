@@ -96,6 +96,8 @@ class Vehicle:
     def update_faults(self) -> None:
         """Recompute the effective constants after a fault factor changed."""
         self.kt_eff = self.kt * self.thrust_f
+        self.neg_inv_kt_sum = -1.0 / self.kt_eff.sum(axis=0)
+        self.has_aero_imb = bool(np.any(self.aero_imb))
         self.kq_eff = self.kq * self.torque_f
         self.speed_max = self.omega_max[None, :] * self.speed_f
 
@@ -157,14 +159,15 @@ def physics_step(
     thrust = v.kt_eff * om2
     thrust *= 1.0 + v.tl * (ub * ub + vb_ * vb_)
     s.thrust_n = thrust
-    s.omega_dot = dom * (1.0 / dt)
+    s.omega_dot = dom  # per step here; divided by dt where it is read (``omega_dot_radps2``)
     torque = v.kq_eff * om2
-    torque += v.jr * s.omega_dot
+    torque += (v.jr * (1.0 / dt)) * dom
     # imbalance: rotating in-plane force at the rotor phase (CCW from above = -angle in FRD);
     # float32 trigonometry (10x faster in numpy) is ample for a vibration phase
     s.phase -= v.spin_dt(dt) * om
     fimb = v.imb_kgm * om2
-    fimb += v.aero_imb * thrust
+    if v.has_aero_imb:
+        fimb += v.aero_imb * thrust
     ph = s.phase.astype(np.float32)
     drag_rotor = v.kd * np.add.reduce(om, axis=0)
     m = np.einsum("crf,rf->cf", v.arms, thrust)  # roll and pitch moments, -sum T
@@ -173,9 +176,9 @@ def physics_step(
     fb[0] += np.einsum("rf,rf->f", fimb, np.cos(ph)) - drag_rotor * ub
     fb[1] += np.einsum("rf,rf->f", fimb, np.sin(ph)) - drag_rotor * vb_
     fb[2] += m[2]
+    s.om2_mean = m[2] * v.neg_inv_kt_sum  # mean Omega^2 (near enough) from the thrust sum
     fb *= v.inv_m
     m[2] = np.einsum("rf,rf->f", v.spin_f, torque)
-    s.om2_mean = np.add.reduce(om2, axis=0) * (1.0 / v.rotor_count)
     # rigid body: Euler's equations with diagonal inertia, Newton in NED
     w = s.w
     wdot = m - v.idiff * w[_I1] * w[_I2]
