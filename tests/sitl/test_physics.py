@@ -126,3 +126,15 @@ def test_other_frames_take_off_and_hover_level(frame: str) -> None:
     assert tr.params["FRAME_CLASS"] == frame_by_name(frame).frame_class
     assert tr.pos_ned_m[-1, 2] < -2.5
     assert np.degrees(np.abs(tr.euler_rad[tr.t_s > 6.0, :2])).max() < 8.0
+
+
+def test_simulate_batches_by_frame_and_keeps_the_order() -> None:
+    specs = [
+        FlightSpec(frame=f, duration_s=1.5, seed=i)
+        for i, f in enumerate(["hexa-x", "quad-x", "hexa-x"])
+    ]
+    traces = simulate(specs)
+    assert [t.frame for t in traces] == ["hexa-x", "quad-x", "hexa-x"]
+    assert [t.label["seed"] for t in traces] == [0, 1, 2]
+    assert [t.rotor_rpm.shape[1] for t in traces] == [6, 4, 6]
+    assert all(t.t_s.size == 151 and t.rate_hz == 100.0 for t in traces)
