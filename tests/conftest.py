@@ -19,7 +19,9 @@ def real_log_paths() -> list[Path]:
 @pytest.fixture
 def real_logs_dir() -> Path:
     if not REAL_LOGS.is_dir():
-        pytest.skip(f"real logs folder {REAL_LOGS} is absent (it lives in ../shared/data/real_logs)")
+        pytest.skip(
+            f"real logs folder {REAL_LOGS} is absent (expected at ../shared/data/real_logs)"
+        )
     return REAL_LOGS
 
 
@@ -29,13 +31,3 @@ def clean_environ(monkeypatch: pytest.MonkeyPatch) -> None:
     for key in list(os.environ):
         if key.startswith("FDI_"):
             monkeypatch.delenv(key, raising=False)
-
-
-# tests/monitor/ has no __init__.py and pytest puts tests/ on sys.path, so a bare `import monitor`
-# found that folder as a namespace package: monitor/__init__.py never ran and the package's
-# re-exports (monitor.load_log, ...) were missing; submodules still loaded through the editable
-# install. A regular package anywhere on sys.path wins over a namespace folder: append the root.
-import sys  # noqa: E402
-
-if str(ROOT) not in sys.path:
-    sys.path.append(str(ROOT))
