@@ -262,7 +262,7 @@ class Simulator:
             if k % spc == 0:
                 flying = self._flying
                 integ = flying & ~st.grounded
-                c.attitude_rate(st.q, imu.gyro, flying, integ, dtc)
+                c.attitude_rate(self._q_estimate(), imu.gyro, flying, integ, dtc)
                 vn = st.voltage_v * v.inv_v_max
                 ratio = c.motors(vn, self.armed, flying, dtc)
                 self.omega_ss = ratio_to_speed(
@@ -434,6 +434,19 @@ class Simulator:
             self.disarmed_for_good |= done
             self.grounded_s[done] = 0.0
 
+    def _q_estimate(self) -> np.ndarray:
+        """EKF core 0's attitude: the true quaternion times the core's small error rotation."""
+        w, x, y, z = self.state.q
+        ew, ex, ey, ez = self._q_err
+        return np.stack(
+            [
+                w * ew - x * ex - y * ey - z * ez,
+                w * ex + x * ew + y * ez - z * ey,
+                w * ey - x * ez + y * ew + z * ex,
+                w * ez + x * ey - y * ex + z * ew,
+            ]
+        )
+
     def _slow_tick(self) -> None:
         """100 Hz: faults, phases, wind, battery, estimator, mission and position control."""
         self._ensure_noise()
@@ -455,6 +468,8 @@ class Simulator:
         self.ekf_euler = eul[None] + e[:, 6:9]
         self.ekf_euler[:, 2] = (self.ekf_euler[:, 2] + math.pi) % (2 * math.pi) - math.pi
         self.ekf_gbias = self.imu.gyro_bias[None] + e[:, 9:12]
+        half = 0.5 * e[0, 6:9]  # core 0's attitude error as a small body rotation
+        self._q_err = np.concatenate([np.sqrt(1.0 - (half * half).sum(axis=0))[None], half])
         if self.reference_override is not None:
             ref_pos, ref_vel, ref_acc, ref_yaw = self.reference_override(t)
         else:
