@@ -436,16 +436,7 @@ class Simulator:
 
     def _q_estimate(self) -> np.ndarray:
         """EKF core 0's attitude: the true quaternion times the core's small error rotation."""
-        w, x, y, z = self.state.q
-        ew, ex, ey, ez = self._q_err
-        return np.stack(
-            [
-                w * ew - x * ex - y * ey - z * ez,
-                w * ex + x * ew + y * ez - z * ey,
-                w * ey - x * ez + y * ew + z * ex,
-                w * ez + x * ey - y * ex + z * ew,
-            ]
-        )
+        return np.einsum("abf,bf->af", self._q_err_right, self.state.q)
 
     def _slow_tick(self) -> None:
         """100 Hz: faults, phases, wind, battery, estimator, mission and position control."""
@@ -469,7 +460,17 @@ class Simulator:
         self.ekf_euler[:, 2] = (self.ekf_euler[:, 2] + math.pi) % (2 * math.pi) - math.pi
         self.ekf_gbias = self.imu.gyro_bias[None] + e[:, 9:12]
         half = 0.5 * e[0, 6:9]  # core 0's attitude error as a small body rotation
-        self._q_err = np.concatenate([np.sqrt(1.0 - (half * half).sum(axis=0))[None], half])
+        ew = np.sqrt(1.0 - (half * half).sum(axis=0))
+        ex, ey, ez = half
+        # right multiplication by (ew, ex, ey, ez) as a matrix, (4, 4, F)
+        self._q_err_right = np.stack(
+            [
+                np.stack([ew, -ex, -ey, -ez]),
+                np.stack([ex, ew, ez, -ey]),
+                np.stack([ey, -ez, ew, ex]),
+                np.stack([ez, ey, -ex, ew]),
+            ]
+        )
         if self.reference_override is not None:
             ref_pos, ref_vel, ref_acc, ref_yaw = self.reference_override(t)
         else:
