@@ -32,7 +32,9 @@ TARGET_FLIGHT_STEPS = 1_000_000
 TARGET_PAPER_SIM_S = 30.0
 
 
-def steps_per_second(flights: int, sim_seconds: float, seed0: int = 0) -> dict[str, float]:
+def steps_per_second(
+    flights: int, sim_seconds: float, seed0: int = 0, repeat: int = 3
+) -> dict[str, float]:
     from sitl.sim import FlightSpec, Simulator
 
     specs = [
@@ -42,12 +44,16 @@ def steps_per_second(flights: int, sim_seconds: float, seed0: int = 0) -> dict[s
     sim = Simulator(specs)
     sim.step(int(3.0 * sim.physics_hz))  # airborne, caches warm
     n = max(int(sim_seconds * sim.physics_hz), 1)
-    t0, c0 = time.perf_counter(), time.process_time()
-    sim.step(n)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    wall = cpu = float("inf")
+    for _ in range(repeat):  # best of ``repeat``: the machine is shared
+        t0, c0 = time.perf_counter(), time.process_time()
+        sim.step(n)
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
     return {
         "flights": flights,
         "steps": n,
+        "repeat": repeat,
         "wall_s": round(wall, 4),
         "cpu_s": round(cpu, 4),
         "steps_per_s": round(n / wall, 1),
@@ -130,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
         + [result["two_processes"]["flight_steps_per_s"]]
     )
     result["best_flight_steps_per_s"] = best
+    result["best_flight_steps_per_cpu_s"] = max(
+        r["flight_steps_per_cpu_s"] for r in result["batched"]
+    )
     result["meets_target"] = best >= TARGET_FLIGHT_STEPS
     print(
         f"{big:5d} flights, 2 processes: {result['two_processes']['flight_steps_per_s']:.0f} flight-steps/s"

@@ -457,7 +457,8 @@ class Simulator:
         self.ekf_pos = st.pos[None] + e[:, 0:3]
         self.ekf_vel = st.vel[None] + e[:, 3:6]
         self.ekf_euler = eul[None] + e[:, 6:9]
-        self.ekf_euler[:, 2] = (self.ekf_euler[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        yaw = self.ekf_euler[:, 2]
+        yaw -= (2 * math.pi) * np.rint(yaw * (0.5 / math.pi))
         self.ekf_gbias = self.imu.gyro_bias[None] + e[:, 9:12]
         half = 0.5 * e[0, 6:9]  # core 0's attitude error as a small body rotation
         ew = np.sqrt(1.0 - (half * half).sum(axis=0))
