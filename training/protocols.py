@@ -75,6 +75,41 @@ def calibrate_airframes(data: str | Path, out: str | Path, per_airframe: int = 1
     return written
 
 
+def _cell(v: object) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, list):
+        return " / ".join(_cell(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:.2f}" if abs(v) < 100 else f"{v:.1f}"
+    return str(v)
+
+
+def table(reports: Sequence[str | Path]) -> str:
+    """A markdown table of ``metrics.json`` (and the ridge baseline) of each report folder."""
+    head = ("| report | flights | windows | split | per-rotor within 1 pt (%) | all rotors (%) "
+            "| MAE (pt) | isolation (%) | false alarms /h | delay median / p90 (s) "
+            "| 90 % coverage (%) | ridge: all rotors / isolation (%) |")  # fmt: skip
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in map(Path, reports):
+        m = json.loads((r / "metrics.json").read_text())
+        b = r / "baseline_metrics.json"
+        base = json.loads(b.read_text()) if b.is_file() else None
+        mae = m["per_rotor_mae_pt"]
+        mae_mean = sum(mae) / len(mae) if mae and None not in mae else None
+        d = m["detection_delay_s"]
+        lines.append(
+            f"| {r.name} | {m['n_flights']} | {m['n_windows']} | {m['split']} "
+            f"| {_cell(m['per_rotor_acc_1pt'])} | {_cell(m['all_rotors_acc_1pt'])} "
+            f"| {_cell(mae_mean)} | {_cell(m['isolation_acc'])} "
+            f"| {_cell(m['healthy_false_alarm_per_hour'])} | {_cell(d['median'])} / {_cell(d['p90'])} "
+            f"| {_cell(m['interval_coverage_90'])} "
+            f"| {_cell(base['all_rotors_acc_1pt']) if base else 'n/a'} / "
+            f"{_cell(base['isolation_acc']) if base else 'n/a'} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.protocols")
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -85,9 +120,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     c.add_argument("data")
     c.add_argument("out")
     c.add_argument("--per-airframe", type=int, default=1, help="healthy flights per airframe")
+    t = sub.add_parser("table", help="markdown table of report folders")
+    t.add_argument("reports", nargs="+")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
-        if args.cmd == "merge":
+        if args.cmd == "table":
+            print(table(args.reports))
+        elif args.cmd == "merge":
             out = merge(args.out, args.parts)
             n = sum(1 for p in out.iterdir() if p.suffix in LOG_SUFFIXES)
             print(f"{out}: {n} flights")

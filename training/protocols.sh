@@ -42,18 +42,12 @@ fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
     --baseline "runs/$name/baseline.json" "$@"
 }
 
-proto_a() { data_main
-  fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
-  fit_eval a-paper data/main training/configs/paper.yaml; }
-proto_b() { data_main; fit_eval b-compact-random data/main training/configs/compact-random.yaml; }
-proto_c() {
-  gen data/paper-sim --preset paper-sim --seed 301
-  fit_eval c-paper-sim data/paper-sim training/configs/compact.yaml; }
-proto_d() {  # unseen severities
+data_c() { gen data/paper-sim --preset paper-sim --seed 301; }
+data_d() {  # train on the paper's five levels, test on unseen ones (between and beyond)
   gen data/parts/sev-train $MIX --flights "$(n 100)" --seed 401 --faults single --onset random --wind light --severities 0,0.05,0.1,0.15,0.2
   gen data/parts/sev-test $MIX --flights "$(n 40)" --seed 402 --faults single --onset random --wind light --severities 0.075,0.125,0.25,0.3 --max-severity 0.3
-  fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }
-proto_e() {  # unseen wind
+}
+data_e() {  # train calm + light, test moderate + strong
   data_main
   [ -f data/wind-train/manifest.json ] || merge data/wind-train data/parts/main-{calm,light} \
     data/parts/main2-{calm,light} data/parts/healthy-{calm,light} data/parts/healthy2-mix
@@ -61,8 +55,8 @@ proto_e() {  # unseen wind
   gen data/parts/wind-strong $MIX --flights "$(n 15)" --seed 502 --faults single --onset random --wind strong
   gen data/parts/wind-healthy-strong $MIX --flights "$(n 5)" --seed 503 --faults none --wind strong
   [ -f data/wind-test/manifest.json ] || merge data/wind-test data/parts/wind-{moderate,strong,healthy-strong} data/parts/healthy-moderate
-  fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test; }
-proto_f() {  # unseen airframes, without and with calibration from one healthy flight of each
+}
+data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy calibration flights
   gen data/parts/af-train $MIX --flights "$(n 100)" --seed 601 --faults single --onset random --wind light --airframes 8 --airframe-seed 1
   gen data/parts/af-train-healthy $MIX --flights "$(n 16)" --seed 602 --faults none --wind light --airframes 8 --airframe-seed 1
   [ -f data/af-train/manifest.json ] || merge data/af-train data/parts/af-train data/parts/af-train-healthy
@@ -70,11 +64,21 @@ proto_f() {  # unseen airframes, without and with calibration from one healthy f
   gen data/parts/af-test-healthy $MIX --flights "$(n 8)" --seed 604 --faults none --wind light --airframes 4 --airframe-seed 99
   gen data/parts/af-cal $MIX --flights "$(n 8)" --seed 605 --faults none --wind light --airframes 4 --airframe-seed 99
   [ -f data/af-test/manifest.json ] || merge data/af-test data/parts/af-test data/parts/af-test-healthy
-  "$BIN/python" -m training.protocols calibrate-airframes data/parts/af-cal data/af-cal --per-airframe 1
+  [ -d data/af-cal ] || "$BIN/python" -m training.protocols calibrate-airframes data/parts/af-cal data/af-cal --per-airframe 1
+}
+
+proto_a() { data_main
+  fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
+  fit_eval a-paper data/main training/configs/paper.yaml; }
+proto_b() { data_main; fit_eval b-compact-random data/main training/configs/compact-random.yaml; }
+proto_c() { data_c; fit_eval c-paper-sim data/paper-sim training/configs/compact.yaml; }
+proto_d() { data_d; fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }
+proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test; }
+proto_f() { data_f
   fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
   $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
     --baseline runs/f-airframes/baseline.json --calibration data/af-cal
-  # the single-airframe model of (a) on the same unseen airframes, without and with calibration
+  # the single-airframe shipped model on the same unseen airframes, without and with calibration
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model --no-plots
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
     --calibration data/af-cal --no-plots; }
@@ -87,7 +91,7 @@ models() {  # the shipped models: (a)'s compact run, and the same for motor outp
   "$BIN/fdi-train" export runs/a-compact-pwm --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-compact-pwm/metrics.json; }
 
 case "${1:-all}" in
-  data) data_main ;;
+  data) data_main; data_c; data_d; data_e; data_f ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   models) models ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f ;;

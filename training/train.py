@@ -163,7 +163,7 @@ def load_run(run_dir: str | Path) -> Run:
         raise FdiError(f"no checkpoint {p}")
     ck = torch.load(p, map_location="cpu", weights_only=False)
     model = build_model(ck["arch"], ck["args"])
-    model.load_state_dict(ck["model"])
+    model.load_state_dict(ck.get("best_model") or ck["model"])
     model.eval()
     return Run(
         Path(run_dir), TrainConfig(**ck["config"]), ck["arch"], ck["args"], ck["norm_offset"],
@@ -227,8 +227,11 @@ def fit(
         log.info("resuming %s at epoch %d", ckpt_path, resume["epoch"])
     else:
         off, sc = fit_normalisation(xtr, names)
-        args = model_args(cfg.model, cfg.window, len(names), len(rotor_index), rotor_index,
-                          cfg.model_extra)  # fmt: skip
+        extra = dict(cfg.model_extra or {})
+        if cfg.model == "compact" and extra.pop("share_channels", True):
+            extra.update(rotor_offset=off[rotor_index[0]], rotor_scale=sc[rotor_index[0]],
+                         effort_zero=1000.0 if ds.meta["rotor_channel"] == "pwm" else 0.0)  # fmt: skip
+        args = model_args(cfg.model, cfg.window, len(names), len(rotor_index), rotor_index, extra)
     offa, inva = np.asarray(off, np.float32), (1.0 / np.asarray(sc)).astype(np.float32)
     ztr = (xtr - offa) * inva
     del xtr
@@ -249,15 +252,25 @@ def fit(
     total_steps = steps_per_epoch * cfg.epochs
     first_step = start_epoch * steps_per_epoch
 
+    spent_s = float(history[-1]["seconds"]) if history else 0.0
+    budget_s = 60.0 * cfg.max_minutes
+
     def lr_factor(step: int) -> float:
+        """Cosine decay over the run, measured by steps or by the time budget, whichever ends
+        first (so a run cut by its CPU budget still ends at a small learning rate)."""
         if cfg.lr_schedule != "cosine":
             return 1.0
-        s = min(step + first_step, total_steps)
-        return 0.5 * (1 + math.cos(math.pi * s / total_steps))
+        p = min(step + first_step, total_steps) / total_steps
+        if budget_s > 0:
+            p = max(p, (spent_s + time.monotonic() - t0) / budget_s)
+        return 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
 
+    t0 = time.monotonic()
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     rng = np.random.default_rng(cfg.seed + start_epoch)
-    t0 = time.monotonic()
+    best_val = float(resume.get("best_val", math.inf)) if resume is not None else math.inf
+    best_state = resume.get("best_model") if resume is not None else None
+    best_epoch = int(resume.get("best_epoch", 0)) if resume is not None else 0
     l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
     zt, yt = torch.from_numpy(ztr), torch.from_numpy(ytr.astype(np.float32))
     bar = _bar(cfg.epochs, start_epoch, progress)
@@ -284,12 +297,16 @@ def fit(
             n += b.numel()
         mva, _ = predict_torch(model, zva)
         val_mse = float(np.mean((mva - yva) ** 2)) if yva.size else float("nan")
-        elapsed = time.monotonic() - t0
+        elapsed = spent_s + time.monotonic() - t0
+        if not val_mse >= best_val:  # NaN (no validation windows) keeps the last epoch
+            best_val, best_epoch = val_mse, epoch + 1
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         history.append({"epoch": epoch + 1, "train_mse": tot / max(n, 1), "val_mse": val_mse,
-                        "seconds": elapsed, "windows_per_s": n / max(elapsed / (epoch + 1 - start_epoch), 1e-9)})  # fmt: skip
+                        "seconds": elapsed, "windows_per_s": n / max((time.monotonic() - t0) / (epoch + 1 - start_epoch), 1e-9)})  # fmt: skip
         torch.save(
             {"arch": cfg.model, "args": args, "config": asdict(cfg), "model": model.state_dict(),
              "optimizer": opt.state_dict(), "epoch": epoch + 1, "history": history,
+             "best_model": best_state, "best_val": best_val, "best_epoch": best_epoch,
              "norm_offset": off, "norm_scale": sc, "data_meta": _data_meta(ds),
              "split": split.describe() | {"seed": cfg.seed, "val_frac": cfg.val_frac,
                                           "test_frac": cfg.test_frac}},
@@ -300,12 +317,15 @@ def fit(
             bar.set_postfix(train=f"{tot / max(n, 1):.4f}", val=f"{val_mse:.4f}")
         else:
             log.info("epoch %d train %.5f val %.5f", epoch + 1, tot / max(n, 1), val_mse)
-        if cfg.max_minutes > 0 and elapsed > 60 * cfg.max_minutes and epoch + 1 < cfg.epochs:
+        if budget_s > 0 and elapsed > budget_s and epoch + 1 < cfg.epochs:
             log.info("time budget of %.1f min reached after epoch %d", cfg.max_minutes, epoch + 1)
             break
     if bar is not None:
         bar.close()
-    # Interval gain on the validation flights (steady windows).
+    # The best epoch on the validation flights, then its interval gain on them (steady windows).
+    if best_state is not None:
+        model.load_state_dict(best_state)
+        log.info("best validation MSE %.5f at epoch %d", best_val, best_epoch)
     mva, lva = predict_torch(model, zva)
     gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64))) if yva.size else 1.0
     ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)

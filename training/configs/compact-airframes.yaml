@@ -1,13 +1,15 @@
 # Protocol (f): compact trained on several airframes, each mapped onto share 1 with its own
 # healthy baseline; scored on unseen airframes without and with their calibration.
 model: compact
-epochs: 40
+model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1}
+weight_decay: 0.0001
+epochs: 30
 batch: 64
 lr: 0.002
-stride: 5
+stride: 10
 split: airframe
 val_frac: 0.2
 test_frac: 0.0
 calibrate_airframes: true
 threads: 0
-max_minutes: 6.0
+max_minutes: 4.0

@@ -1,11 +1,13 @@
 # Protocol (b): compact on the paper's random window split (only to compare with the paper).
 model: compact
-epochs: 40
+model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1}
+weight_decay: 0.0001
+epochs: 30
 batch: 64
 lr: 0.002
-stride: 5
+stride: 10
 split: random
 val_frac: 0.1
 test_frac: 0.2
 threads: 0
-max_minutes: 6.0
+max_minutes: 4.0
