@@ -66,6 +66,7 @@ class FakeVehicle:
         boot_offset_s: float = 12.3,
         reboot_at_s: float | None = None,
         mav_type: int = mav2.MAV_TYPE_HEXAROTOR,
+        esc_telemetry: bool = True,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -79,6 +80,7 @@ class FakeVehicle:
         self.boot_offset_s = boot_offset_s
         self.reboot_at_s = reboot_at_s
         self.mav_type = mav_type
+        self.esc_telemetry = esc_telemetry
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
@@ -161,6 +163,8 @@ class FakeVehicle:
                 (boot_ms * 1000) % 2**32, 0, *pwm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
             ),
         ]
+        if not self.esc_telemetry:
+            out = [m for m in out if not m.get_type().startswith("ESC_TELEMETRY")]
         if k % int(self.rate_hz) == 0:
             out.insert(
                 0,

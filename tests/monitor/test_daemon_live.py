@@ -159,3 +159,26 @@ def test_signed_output_with_a_key_file(rpm_model: Path, tmp_path: Path) -> None:
     assert rc == 0, err
     assert v.frames_v2 > 10
     assert v.frames_signed == v.frames_v2  # every frame the companion sent is signed
+
+
+@pytest.mark.parametrize(("esc", "channel"), [(True, "rpm"), (False, "pwm")])
+def test_model_choice_follows_the_stream(esc: bool, channel: str, tmp_path: Path) -> None:
+    """Without --model: the model in models_dir for the vehicle's frame and rotor channel kind
+    (ESC RPM when the vehicle reports it, else motor outputs)."""
+    models = tmp_path / "models"
+    models.mkdir()
+    make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", name="stand-in-rpm")
+    make_test_model(models / "hexa-x-pwm.onnx", rotor_channel="pwm", name="stand-in-pwm")
+    port = free_udp_port()
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}"], env={"FDI_MODEL_MODELS_DIR": str(models)}
+    )
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=14.0, esc_telemetry=esc).start()
+    v.join(15.0)
+    rc, out, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert f"model stand-in-{channel} test (hexa-x, {channel})" in err
+    assert f"model: stand-in-{channel}" in out  # the summary at exit
+    assert ("no ESC RPM: using motor outputs" in err) == (not esc)
