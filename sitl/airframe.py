@@ -167,3 +167,27 @@ def draw_airframes(
             )
         )
     return out
+
+
+@dataclass
+class FlightVariation:
+    """The per-flight variation of one airframe (drawn from the flight's seed, always on)."""
+
+    payload_scale: float
+    cg_shift_m: tuple[float, float, float]
+    rho_kgm3: float
+    soc0: float
+    battery_r_scale: float
+    noise_scale: float
+
+
+def draw_variation(rng: np.random.Generator) -> FlightVariation:
+    cg = np.clip(rng.normal(0.0, 0.002, 3), -0.004, 0.004)
+    return FlightVariation(
+        payload_scale=float(rng.uniform(0.95, 1.05)),
+        cg_shift_m=(float(cg[0]), float(cg[1]), float(cg[2])),
+        rho_kgm3=float(rng.uniform(1.15, 1.25)),
+        soc0=float(rng.uniform(0.85, 1.0)),
+        battery_r_scale=float(rng.uniform(0.8, 1.3)),
+        noise_scale=float(rng.uniform(0.8, 1.2)),
+    )

@@ -384,3 +384,34 @@ def ratio_to_speed(
     om = np.sqrt(r * ((1 - g.thst_expo) + g.thst_expo * r)) * speed_max
     idle = np.where(armed, 0.25 * g.spin_arm / g.spin_min, 0.0) * v_norm
     return np.where(flying, om, idle * speed_max)
+
+
+def hover_trim(
+    v: dict[str, np.ndarray], mixer: Mixer, g: Gains, v_norm: float
+) -> dict[str, np.ndarray]:
+    """The analytic hover solution of one vehicle (``Vehicle.flight(i)``): the mixer inputs
+    (throttle, roll, pitch, yaw) that balance weight and the three moments with the rotor factors in
+    effect, and per-rotor thrust (N), speed (rpm) and motor output (PWM us) at the battery voltage
+    ``v_norm`` (over MOT_BAT_VOLT_MAX). The mixer is linear there, so this is exact in steady hover."""
+    rf, pf, yf = mixer.rf[:, 0], mixer.pf[:, 0], mixer.yf[:, 0]
+    s2 = v["speed_f"] ** 2
+    om2 = float(v["omega_max"]) ** 2
+    gt = v["kt"] * v["thrust_f"] * s2 * om2  # thrust per unit mixer thrust
+    gq = v["kq"] * v["torque_f"] * s2 * om2
+    basis = np.stack([np.ones_like(rf), rf, pf, yf], axis=1)  # (R, 4)
+    a = np.stack(
+        [gt @ basis, (-v["ry"] * gt) @ basis, (v["rx"] * gt) @ basis, (v["spin"] * gq) @ basis]
+    )
+    x = np.linalg.solve(a, np.array([float(v["mass"]) * GRAVITY_MPS2, 0.0, 0.0, 0.0]))
+    t = basis @ x  # mixer thrust per rotor, at MOT_BAT_VOLT_MAX
+    thrust = gt * t
+    omega = np.sqrt(thrust / (v["kt"] * v["thrust_f"]))
+    # invert the plant: thrust fraction t = (1-e) r + e r^2 of the drive r = ratio * V/V_max
+    ratio = thrust_to_ratio(np.clip(t, 0.0, 1.0), np.array(1.0), g.thst_expo) / v_norm
+    act = g.spin_min + (g.spin_max - g.spin_min) * ratio
+    return {
+        "mixer_in": x,
+        "thrust_n": thrust,
+        "rpm": omega * 60.0 / (2 * math.pi),
+        "pwm_us": g.pwm_min + (g.pwm_max - g.pwm_min) * act,
+    }

@@ -88,6 +88,22 @@ class Vehicle:
         self._spin_dt: tuple[float, np.ndarray] = (-1.0, self.spin)
         self.update_faults()
 
+    def flight(self, i: int) -> dict[str, np.ndarray]:
+        """Flight i's realised parameters (per-rotor arrays and scalars), for analysis."""
+        return {
+            "mass": self.mass[i],
+            "kt": self.kt[:, i],
+            "kq": self.kq[:, i],
+            "rx": self.rx[:, i],
+            "ry": self.ry[:, i],
+            "spin": self.spin[:, 0],
+            "thrust_f": self.thrust_f[:, i],
+            "torque_f": self.torque_f[:, i],
+            "speed_f": self.speed_f[:, i],
+            "omega_max": self.omega_max[i],
+            "v_max": self.v_max[i],
+        }
+
     def spin_dt(self, dt: float) -> np.ndarray:
         if self._spin_dt[0] != dt:
             self._spin_dt = (dt, self.spin * dt)

@@ -117,3 +117,21 @@ def esc_rpm(rpm: np.ndarray, noise: np.ndarray, spinning: np.ndarray) -> np.ndar
     q = 100.0 / POLE_PAIRS
     meas = rpm * (1.0 + ESC_RPM_NOISE * noise)
     return np.where(spinning, np.round(meas / q) * q, 0.0)
+
+
+_TABLE: list[np.ndarray] = []
+NOISE_TABLE_SIZE = 1 << 23
+NOISE_WINDOW_MAX = 1 << 16  # offsets do not depend on the physics rate
+
+
+def noise_table() -> np.ndarray:
+    """2^23 standard normals (float32, fixed seed), built once per process. Each flight's noise for
+    a simulated second is the normalised sum of two windows of it at offsets drawn from the flight's
+    own generator: two integers per flight and second instead of thousands of normal draws (which
+    cost a third of the step time). Two flights' noise is half-correlated for a second when one of
+    their windows overlap (about 0.5 % of flight-pair-seconds), fully only when both do (~1e-5)."""
+    if not _TABLE:
+        _TABLE.append(
+            np.random.default_rng(0x5EED).standard_normal(NOISE_TABLE_SIZE, dtype=np.float32)
+        )
+    return _TABLE[0]

@@ -20,12 +20,18 @@ import numpy as np
 
 from monitor.errors import ConfigError
 from monitor.frames import frame_by_name
-from sitl.airframe import GRAVITY_MPS2, MOTOR_ANGLES_DEG, AirframeParams, reference_airframe
-from sitl.control import Controller, Gains, Mixer, ratio_to_speed, thrust_to_ratio
+from sitl.airframe import (
+    GRAVITY_MPS2,
+    MOTOR_ANGLES_DEG,
+    AirframeParams,
+    draw_variation,
+    reference_airframe,
+)
+from sitl.control import Controller, Gains, Mixer, hover_trim, ratio_to_speed
 from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
 from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
 from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
-from sitl.sensors import EKF_CORES, PHYS_NOISE, Ekf, Imu, esc_rpm
+from sitl.sensors import EKF_CORES, NOISE_WINDOW_MAX, PHYS_NOISE, Ekf, Imu, esc_rpm, noise_table
 from sitl.trace import FlightTrace
 from sitl.wind import NOISE_DIMS, WindField, check_level
 
@@ -88,46 +94,6 @@ class FlightSpec:
         return self.airframe if self.airframe is not None else reference_airframe(self.frame)
 
 
-@dataclass
-class _Variation:
-    payload_scale: float
-    cg_shift_m: tuple[float, float, float]
-    rho_kgm3: float
-    soc0: float
-    battery_r_scale: float
-    noise_scale: float
-
-
-def _draw_variation(rng: np.random.Generator) -> _Variation:
-    cg = np.clip(rng.normal(0.0, 0.002, 3), -0.004, 0.004)
-    return _Variation(
-        payload_scale=float(rng.uniform(0.95, 1.05)),
-        cg_shift_m=(float(cg[0]), float(cg[1]), float(cg[2])),
-        rho_kgm3=float(rng.uniform(1.15, 1.25)),
-        soc0=float(rng.uniform(0.85, 1.0)),
-        battery_r_scale=float(rng.uniform(0.8, 1.3)),
-        noise_scale=float(rng.uniform(0.8, 1.2)),
-    )
-
-
-_TABLE: list[np.ndarray] = []
-NOISE_TABLE_SIZE = 1 << 23
-NOISE_WINDOW_MAX = 1 << 16  # offsets do not depend on the physics rate
-
-
-def _noise_table() -> np.ndarray:
-    """2^23 standard normals (float32, fixed seed), built once per process. Each flight's noise for
-    a simulated second is the normalised sum of two windows of it at offsets drawn from the flight's
-    own generator: two integers per flight and second instead of thousands of normal draws (which
-    cost a third of the step time). Two flights' noise is half-correlated for a second when one of
-    their windows overlap (about 0.5 % of flight-pair-seconds), fully only when both do (~1e-5)."""
-    if not _TABLE:
-        _TABLE.append(
-            np.random.default_rng(0x5EED).standard_normal(NOISE_TABLE_SIZE, dtype=np.float32)
-        )
-    return _TABLE[0]
-
-
 class Simulator:
     """F flights stepped together. All specs must share frame, physics_hz and trace_hz."""
 
@@ -158,7 +124,7 @@ class Simulator:
         self.gains = g = s0.gains
         self.step_count = 0
         self._rngs = [[np.random.default_rng([s.seed, k, 0x51]) for k in range(4)] for s in specs]
-        self.variation = [_draw_variation(rr[0]) for rr in self._rngs]
+        self.variation = [draw_variation(rr[0]) for rr in self._rngs]
         airframes = [s.airframe_params() for s in specs]
         self.airframes = airframes
         va = self.variation
@@ -354,12 +320,12 @@ class Simulator:
 
     def _refill_noise(self, block: int) -> None:
         """The next second of standard normal noise for every flight, from the shared noise table
-        at offsets drawn from the flight's own generator (see ``_noise_table``)."""
+        at offsets drawn from the flight's own generator (see ``sitl.sensors.noise_table``)."""
         ph = self.physics_hz * NOISE_BLOCK_S * PHYS_NOISE
         sl = SLOW_HZ * NOISE_BLOCK_S * SLOW_NOISE
         tr = self.trace_hz * NOISE_BLOCK_S * (self.rotor_count + 2)
         n = ph + sl + tr
-        table = _noise_table()
+        table = noise_table()
         if n > NOISE_WINDOW_MAX:
             raise ConfigError(f"physics_hz: {self.physics_hz} too high for the noise table")
         high = table.size - NOISE_WINDOW_MAX
@@ -536,41 +502,10 @@ class Simulator:
 
     # ------------------------------------------------------------------ analysis
     def hover_trim(self, i: int) -> dict[str, np.ndarray]:
-        """The analytic hover solution of flight i with the faults now in effect: the mixer inputs
-        (throttle, roll, pitch, yaw) that balance weight and moments, per-rotor thrust (N), speed
-        (rpm) and motor output (PWM us) at the current filtered battery voltage."""
-        v, g = self.vehicle, self.gains
-        rf, pf, yf = (self.mixer.rf[:, 0], self.mixer.pf[:, 0], self.mixer.yf[:, 0])
-        s2 = v.speed_f[:, i] ** 2
-        om2 = v.omega_max[i] ** 2
-        gt = v.kt[:, i] * v.thrust_f[:, i] * s2 * om2  # thrust per unit mixer thrust
-        gq = v.kq[:, i] * v.torque_f[:, i] * s2 * om2
-        basis = np.stack([np.ones_like(rf), rf, pf, yf], axis=1)  # (R, 4)
-        a = np.stack(
-            [
-                gt @ basis,
-                (-v.ry[:, i] * gt) @ basis,
-                (v.rx[:, i] * gt) @ basis,
-                (self.frame_spin() * gq) @ basis,
-            ]
-        )
-        x = np.linalg.solve(a, np.array([v.mass[i] * GRAVITY_MPS2, 0.0, 0.0, 0.0]))
-        t = basis @ x  # mixer thrust per rotor, at MOT_BAT_VOLT_MAX
-        thrust = gt * t
-        omega = np.sqrt(thrust / (v.kt[:, i] * v.thrust_f[:, i]))
-        # invert the plant: thrust fraction t = (1-e) r + e r^2 of the drive r = ratio * V/V_max
-        vn = float(self.state.voltage_v[i] / v.v_max[i])
-        ratio = thrust_to_ratio(np.clip(t, 0.0, 1.0), np.array(1.0), g.thst_expo) / vn
-        act = g.spin_min + (g.spin_max - g.spin_min) * ratio
-        return {
-            "mixer_in": x,
-            "thrust_n": thrust,
-            "rpm": omega * 60.0 / (2 * math.pi),
-            "pwm_us": g.pwm_min + (g.pwm_max - g.pwm_min) * act,
-        }
-
-    def frame_spin(self) -> np.ndarray:
-        return self.vehicle.spin[:, 0]
+        """The analytic hover solution of flight i with the faults now in effect
+        (``sitl.control.hover_trim``) at its present battery voltage."""
+        v = self.vehicle.flight(i)
+        return hover_trim(v, self.mixer, self.gains, float(self.state.voltage_v[i] / v["v_max"]))
 
 
 def simulate(specs: Sequence[FlightSpec]) -> list[FlightTrace]:
