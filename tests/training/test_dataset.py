@@ -118,3 +118,32 @@ def test_merge_parts(flights_dir: Path, tmp_path: Path) -> None:
     assert len(merged) == 12 and all(lab.name.startswith(flights_dir.name) for lab in merged)
     ds = build_dataset(out, stride=20)
     assert ds.meta["manifest_hash"] != build_dataset(flights_dir, stride=20).meta["manifest_hash"]
+
+
+def test_calibrate_airframes_and_table(tmp_path: Path) -> None:
+    from conftest import write_flight
+
+    from monitor.calibrate import Calibration
+    from training.protocols import calibrate_airframes, table
+
+    spreads = {
+        "a": (1.02, 0.99, 1.0, 0.985, 1.01, 0.995),
+        "b": (0.98, 1.01, 1.0, 1.015, 0.99, 1.005),
+    }
+    (tmp_path / "cal").mkdir()
+    for i, (af, spread) in enumerate(spreads.items()):
+        write_flight(tmp_path / "cal", f"h{i}", 60 + i, airframe=af, spread=spread)
+    write_flight(tmp_path / "cal", "faulty", 70, fault=(2, 0.1, 5.0), airframe="a")
+    files = calibrate_airframes(tmp_path / "cal", tmp_path / "out")
+    assert [f.name for f in files] == ["a.yaml", "b.yaml"]
+    share_b = Calibration.load(tmp_path / "out" / "b.yaml").share
+    assert np.argmax(share_b) == 3 and np.argmin(share_b) == 0
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    metrics = {"n_flights": 2, "n_windows": 10, "split": "flight", "per_rotor_acc_1pt": [99.0] * 6,
+               "all_rotors_acc_1pt": 95.0, "per_rotor_mae_pt": [0.2] * 6, "isolation_acc": 100.0,
+               "healthy_false_alarm_per_hour": 0.0, "detection_delay_s": {"median": 2.0, "p90": 3.0},
+               "interval_coverage_90": 90.0}  # fmt: skip
+    (rep / "metrics.json").write_text(__import__("json").dumps(metrics))
+    row = table([rep]).splitlines()[-1]
+    assert row.startswith("| rep | 2 | 10 | flight |") and "| 95.00 |" in row
