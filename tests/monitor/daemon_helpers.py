@@ -67,6 +67,7 @@ class FakeVehicle:
         reboot_at_s: float | None = None,
         mav_type: int = mav2.MAV_TYPE_HEXAROTOR,
         esc_telemetry: bool = True,
+        esc_blackout: tuple[float, float] | None = None,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -81,6 +82,7 @@ class FakeVehicle:
         self.reboot_at_s = reboot_at_s
         self.mav_type = mav_type
         self.esc_telemetry = esc_telemetry
+        self.esc_blackout = esc_blackout  # vehicle-time interval without ESC telemetry
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
@@ -163,7 +165,10 @@ class FakeVehicle:
                 (boot_ms * 1000) % 2**32, 0, *pwm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
             ),
         ]
-        if not self.esc_telemetry:
+        esc_dark = (
+            self.esc_blackout is not None and self.esc_blackout[0] <= t < self.esc_blackout[1]
+        )
+        if not self.esc_telemetry or esc_dark:
             out = [m for m in out if not m.get_type().startswith("ESC_TELEMETRY")]
         if k % int(self.rate_hz) == 0:
             out.insert(

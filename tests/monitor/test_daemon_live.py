@@ -182,3 +182,24 @@ def test_model_choice_follows_the_stream(esc: bool, channel: str, tmp_path: Path
     assert f"model stand-in-{channel} test (hexa-x, {channel})" in err
     assert f"model: stand-in-{channel}" in out  # the summary at exit
     assert ("no ESC RPM: using motor outputs" in err) == (not esc)
+
+
+def test_stale_stream_reads_unknown(rpm_model: Path, tmp_path: Path) -> None:
+    """ESC telemetry stops for 6 s while everything else flows: UNKNOWN (stale), then back."""
+    port = free_udp_port()
+    out = tmp_path / "stale.jsonl"
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)]
+    )
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=40.0, esc_blackout=(15.0, 21.0)).start()
+    v.join(20.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    dark = [x for x in lines if 16.5 <= x["t_s"] < 21.0]
+    assert dark and all(x["monitor_state"] == "UNKNOWN" for x in dark)
+    assert any("esc" in str(x["reason"]) for x in dark), {x["reason"] for x in dark}
+    assert lines[-1]["monitor_state"] == "HEALTHY"  # the window refilled after the gap
+    assert not [t for t in v.got.texts if "rotor" in t[2]]
