@@ -114,9 +114,10 @@ class Daemon:
         self.stop = asyncio.Event()
         calibration = Calibration.load(cfg.model.calibration) if cfg.model.calibration else None
         self.replay = is_replay_source(cfg.link.url)
+        self.models = model_picker(cfg.model.path, cfg.model.models_dir, calibration)
         self.engine = Engine(
             cfg.decision,
-            model_picker(cfg.model.path, cfg.model.models_dir, calibration),
+            self.models,
             self._on_eval,
             stride=cfg.model.stride,
             batch=REPLAY_BATCH if self.replay and cfg.replay.factor is None else 1,
@@ -222,6 +223,7 @@ class Daemon:
         key = read_signing_key(cfg.link.signing_key_file) if cfg.link.signing_key_file else None
         self.codec = MavCodec(1, cfg.link.component_id, key)
         q: asyncio.Queue[bytes] = asyncio.Queue(maxsize=cfg.link.queue_size)
+        await asyncio.to_thread(self.models.preload)
         self.transport = open_transport(cfg.link.url, q, cfg.link.baud)
         await self.transport.open()
         log.info("listening on %s", cfg.link.url)

@@ -86,22 +86,48 @@ class Evaluation:
 ModelPicker = Callable[[Frame, RotorChannel], Model]
 
 
-def model_picker(model_path: str, models_dir: str, calibration: Calibration | None) -> ModelPicker:
-    """``--model`` when given, else the shipped model that fits (frame, rotor channel)."""
+class ShippedModels:
+    """``--model`` when given, else the shipped model that fits (frame, rotor channel), opened
+    once and kept. ``preload()`` opens the candidates ahead (the daemon runs it in a thread at
+    start, so choosing a model later never blocks the event loop on file reading)."""
 
-    def pick(frame: Frame, channel: RotorChannel) -> Model:
-        if model_path:
-            path = Path(model_path)
-        else:
-            path = find_model(
-                Path(models_dir) if models_dir else PROJECT_MODELS, frame.name, channel
-            )
-        model = Model.load(path)
-        if calibration is not None:
-            model.set_calibration(calibration)
+    def __init__(self, model_path: str, models_dir: str, calibration: Calibration | None) -> None:
+        self.model_path = model_path
+        self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
+        self.calibration = calibration
+        self._cache: dict[Path, Model] = {}
+
+    def _open(self, path: Path) -> Model:
+        model = self._cache.get(path)
+        if model is None:
+            model = Model.load(path)
+            if self.calibration is not None:
+                model.set_calibration(self.calibration)
+            self._cache[path] = model
         return model
 
-    return pick
+    def preload(self) -> int:
+        """Open every candidate; errors are left for the moment a model is picked."""
+        paths = (
+            [Path(self.model_path)] if self.model_path else sorted(self.models_dir.glob("*.onnx"))
+        )
+        for path in paths:
+            try:
+                self._open(path)
+            except FdiError as exc:
+                log.debug("preload of %s failed: %s", path, exc)
+        return len(self._cache)
+
+    def __call__(self, frame: Frame, channel: RotorChannel) -> Model:
+        if self.model_path:
+            return self._open(Path(self.model_path))
+        return self._open(find_model(self.models_dir, frame.name, channel))
+
+
+def model_picker(
+    model_path: str, models_dir: str, calibration: Calibration | None
+) -> ShippedModels:
+    return ShippedModels(model_path, models_dir, calibration)
 
 
 @dataclass
