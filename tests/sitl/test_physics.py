@@ -49,7 +49,7 @@ def test_hover_holds_position_within_0_3_m_in_calm_air(hover: tuple[Simulator, o
     err = np.linalg.norm(tr.ekf_pos_ned_m[0, airborne] - target, axis=1)
     assert err.max() < 0.3
     truth = np.linalg.norm(tr.pos_ned_m[airborne] - target, axis=1)
-    assert truth.max() < 0.3 + 3 * 0.15  # plus the estimator's own error
+    assert truth.max() < 0.3  # the true position too, the estimator's error included (0.17 m)
     assert np.degrees(np.abs(tr.euler_rad[airborne, :2])).max() < 5.0
 
 
@@ -71,7 +71,7 @@ def test_halving_the_physics_step_barely_changes_a_flight() -> None:
         [FlightSpec(duration_s=10.0, mission="paper", seed=5, physics_hz=hz) for hz in (400, 800)]
     )
     flying = a.t_s >= 3.0
-    assert np.abs(a.pos_ned_m - b.pos_ned_m).max() < 0.15
+    assert np.abs(a.pos_ned_m - b.pos_ned_m).max() < 0.005  # measured 0.7 mm
     assert np.degrees(np.abs(a.euler_rad[flying, :2] - b.euler_rad[flying, :2])).mean() < 0.5
     ra, rb = a.rotor_rpm[flying].mean(axis=0), b.rotor_rpm[flying].mean(axis=0)
     np.testing.assert_allclose(ra, rb, rtol=0.005)
