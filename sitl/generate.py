@@ -268,10 +268,9 @@ class Progress:
         bar = "#" * int(frac * self.width)
         el = time.monotonic() - self.t0
         rate = self.done / el if el > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = f"{(self.total - self.done) / rate:.0f}s" if rate > 0 else "?"
         self.stream.write(
-            f"\r{self.label} {self.done}/{self.total} [{bar:<{self.width}}] "
-            f"{rate:.1f}/s eta {eta:.0f}s "
+            f"\r{self.label} {self.done}/{self.total} [{bar:<{self.width}}] {rate:.1f}/s eta {eta} "
         )
         self.stream.flush()
 
