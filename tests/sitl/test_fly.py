@@ -95,6 +95,7 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
         gcs.mav.command_long_send(1, 1, 31010, 0, float("nan"), 0.1, 0, 0, 0, 0, 0)
         gcs.mav.param_set_send(1, 1, b"SIM_FDI_ROTOR", 4, 9)
         gcs.mav.param_set_send(1, 1, b"SIM_FDI_SEV", 0.15, 9)
+        gcs.mav.command_long_send(1, 1, 31010, 0, 5, 0.08, 0, 0, 0, 0, 0)  # tip loss on motor 5
         gcs.mav.command_long_send(1, 1, 511, 0, 30, 500_000, 0, 0, 0, 0, 0)  # ATTITUDE at 2 Hz
         gcs.pump(1.0)
         deadline = time.monotonic() + 30
@@ -128,7 +129,8 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     frame_class = [m for m in gcs.of("PARAM_VALUE") if m.param_id == "FRAME_CLASS"]
     assert frame_class and frame_class[0].param_value == 2.0
     assert any(m.command == 511 and m.result == 0 for m in gcs.of("COMMAND_ACK"))
-    assert any(m.command == 31010 and m.result == 2 for m in gcs.of("COMMAND_ACK"))  # NaN
+    acks = [m.result for m in gcs.of("COMMAND_ACK") if m.command == 31010]
+    assert acks == [2, 0]  # the NaN one denied, the good one accepted
     # the vehicle's own log: what the companion sent, and the injected fault
     df = DFReader.DFReader_binary(str(log_path))
     texts, nvf = [], []
@@ -138,11 +140,13 @@ def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> N
     assert "SRC=255/190:hello from test" in texts
     assert ("FDI_R1", 12.5) in nvf
     assert any(t.startswith("SIM_FDI: rotor 4 tip_loss 0.150") for t in texts)
+    assert any(t.startswith("SIM_FDI: rotor 5 tip_loss 0.080") for t in texts)
     assert not DataFlashLog(log_path).truncated
     label = json.loads(log_path.with_suffix(".json").read_text())
     faults = {f["rotor"]: f for f in label["faults"]}
     assert faults[2]["onset_s"] == 5.0 and faults[2]["severity"] == 0.1
     assert faults[4]["severity"] == 0.15 and 4.0 < faults[4]["onset_s"] < 16.0
+    assert faults[5]["severity"] == 0.08 and faults[5]["onset_s"] >= faults[4]["onset_s"]
 
 
 def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
@@ -161,6 +165,9 @@ def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
         gcs.mav.request_data_stream_send(1, 1, 6, 0, 0)  # stop the POSITION group
         stopped_ms = max(m.time_boot_ms for m in gcs.of("ATTITUDE"))
         gcs.pump(1.0)
+        restart_ms = max(m.time_boot_ms for m in gcs.of("ATTITUDE"))
+        gcs.mav.request_data_stream_send(1, 1, 6, 5, 1)  # and start it again at 5 Hz
+        gcs.pump(1.2)
         wall = time.monotonic() - t0
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=5)
@@ -176,7 +183,11 @@ def test_quad_sigterm_exits_cleanly_and_keeps_real_time(tmp_path: Path) -> None:
     assert len(params) == next(iter(params.values())).param_count  # the whole list arrived
     assert params["FRAME_CLASS"].param_value == 1 and params["FRAME_TYPE"].param_value == 1
     assert [params[f"SERVO{i}_FUNCTION"].param_value for i in range(1, 6)] == [33, 34, 35, 36, 0]
-    assert max(m.time_boot_ms for m in gcs.of("LOCAL_POSITION_NED")) < stopped_ms + 300
+    pos_ms = [m.time_boot_ms for m in gcs.of("LOCAL_POSITION_NED")]
+    assert not [t for t in pos_ms if stopped_ms + 300 < t <= restart_ms]  # stopped
+    resumed = [t for t in pos_ms if t > restart_ms]
+    assert len(resumed) >= 4, resumed
+    assert min(b - a for a, b in zip(resumed, resumed[1:], strict=False)) >= 150  # at 5 Hz
     t_ms = [m.time_boot_ms for m in gcs.of("ATTITUDE")]
     assert t_ms[-1] > stopped_ms + 600  # the other streams go on
     vehicle = (t_ms[-1] - t_ms[0]) / 1000.0
