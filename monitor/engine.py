@@ -34,7 +34,14 @@ from monitor.decision import (
     most_damaged_rotor,
 )
 from monitor.errors import FdiError, FrameError
-from monitor.frames import Frame, frame_from_heartbeat, frame_from_params
+from monitor.frames import (
+    Frame,
+    frame_by_name,
+    frame_from_heartbeat,
+    frame_from_params,
+    position_permutation,
+    same_geometry,
+)
 from monitor.infer import Model, find_model
 from monitor.logdata import Sample
 from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources
@@ -113,7 +120,10 @@ class ShippedModels:
         )
         for path in paths:
             try:
-                self._open(path)
+                model = self._open(path)
+                # the first run of a session costs more: pay it here, off the event loop
+                shape = (1, model.meta.window, len(model.meta.feature_names))
+                model.run_raw(np.zeros(shape, dtype=np.float32))
             except FdiError as exc:
                 log.debug("preload of %s failed: %s", path, exc)
         return len(self._cache)
@@ -175,6 +185,11 @@ class Engine:
         self.domain_error = ""  # set when no model fits the stream: UNKNOWN for good
         self.frame: Frame | None = None
         self.channel: RotorChannel | None = None
+        # a model of another numbering, by motor position (monitor.frames.position_permutation):
+        # the window's feature columns in model order, and the model's rotors in vehicle order
+        self.model_order: tuple[int, ...] | None = None  # model rotor k -> vehicle motor
+        self._in_cols: npt.NDArray[np.intp] | None = None  # (F,)
+        self._out_cols: npt.NDArray[np.intp] | None = None  # (R,)
         self._period_s = 0.1
         self._since_eval = 0
         self._last_eval_t = -math.inf
@@ -207,10 +222,11 @@ class Engine:
             return StreamingPipeline(frame, channel, pcfg, sources=sources)
 
         build = make_pipe or live_pipe
+        self.model_order = self._in_cols = self._out_cols = None
         try:
-            model = self.picker(frame, channel)
+            model, model_frame, order = self._pick(frame, channel)
             pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
-            model.check_compatible(frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+            model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
         except FdiError as exc:
             self.domain_error = f"out of domain: {exc}"
             log.error("%s; the monitor stays UNKNOWN", self.domain_error)
@@ -224,6 +240,16 @@ class Engine:
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
         self._period_s = 1.0 / pipe.cfg.rate_hz
+        if order is not None:
+            self._use_order(order, pipe.feature_names)
+            log.warning(
+                "frame %s served by the %s model through motor positions: model rotors 1..%d "
+                "read vehicle motors %s; alerts name the vehicle's own motor numbers",
+                frame.name,
+                model_frame.name,
+                len(order),
+                ",".join(map(str, order)),
+            )
         log.info(
             "model %s %s (%s, %s) at %g Hz, window %d",
             model.meta.name,
@@ -234,6 +260,40 @@ class Engine:
             model.meta.window,
         )
         self._drain_backlog()
+
+    def _pick(
+        self, frame: Frame, channel: RotorChannel
+    ) -> tuple[Model, Frame, tuple[int, ...] | None]:
+        """The model for (frame, channel) and the frame it was trained on; failing one for the
+        vehicle's own frame, one trained on a frame of the same geometry and spins, with the
+        explicit permutation by motor position that maps it (``None`` where none is needed)."""
+        try:
+            model = self.picker(frame, channel)
+        except FdiError as first:
+            for other, order in same_geometry(frame):
+                try:
+                    return self.picker(other, channel), other, order
+                except FdiError:
+                    continue
+            raise first from None
+        if model.meta.frame != frame.name:  # --model trained on another numbering
+            try:
+                other = frame_by_name(model.meta.frame)
+            except FdiError:
+                return model, frame, None  # check_compatible names the mismatch
+            by_position = position_permutation(frame, other)
+            if by_position is not None:
+                return model, other, by_position
+        return model, frame, None
+
+    def _use_order(self, order: tuple[int, ...], names: tuple[str, ...] | list[str]) -> None:
+        names = list(names)
+        cols = np.arange(len(names), dtype=np.intp)
+        for k, motor in enumerate(order):
+            cols[names.index(f"rotor{k + 1}")] = names.index(f"rotor{motor}")
+        self.model_order = order
+        self._in_cols = cols
+        self._out_cols = np.array([order.index(m + 1) for m in range(len(order))], dtype=np.intp)
 
     def _drain_backlog(self) -> None:
         backlog, self._backlog = list(self._backlog), deque(maxlen=1)
@@ -395,11 +455,15 @@ class Engine:
         sev = lo = hi = None
         per_eval_s = 0.0
         if wins and self.model is not None:
-            x = np.stack(wins)  # (B, T, F)
+            x = np.stack(wins)  # (B, T, F), rotors in vehicle order
             t0 = time.perf_counter()
+            if self._in_cols is not None:
+                x = x[:, :, self._in_cols]  # rotor columns in model order
             pred = self.model.predict(x)
-            per_eval_s = (time.perf_counter() - t0) / len(wins)
             sev, lo, hi = pred.severity, pred.lo, pred.hi
+            if self._out_cols is not None:  # back to vehicle motor numbers
+                sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
+            per_eval_s = (time.perf_counter() - t0) / len(wins)
         j = 0
         for p in pending:
             self.stats.evaluations += 1

@@ -125,3 +125,41 @@ def frame_from_heartbeat(mav_type: int) -> Frame:
     if mav_type == MAV_TYPE_QUADROTOR:
         return FRAMES["quad-x"]
     raise FrameError(f"unsupported MAV_TYPE {mav_type} (only quad and hexa rotors)")
+
+
+def position_permutation(vehicle: Frame, model: Frame) -> tuple[int, ...] | None:
+    """The explicit map from a model's motor numbering onto a vehicle's, by motor position.
+
+    Entry k (0-based) is the vehicle motor number at the position (roll and pitch factors) and
+    with the spin of model motor k + 1; ``None`` unless every motor has exactly one such twin (a
+    different geometry or spin pattern). HEXA CW_X onto HEXA X gives (2, 5, 6, 3, 1, 4): the
+    model's rotor 1 reads the vehicle's motor 2, and so on. Never by motor number alone.
+    """
+    if vehicle.rotor_count != model.rotor_count:
+        return None
+    out: list[int] = []
+    for m in model.motors:
+        twins = [
+            v.number
+            for v in vehicle.motors
+            if v.rotation == m.rotation
+            and abs(v.roll - m.roll) < 1e-6
+            and abs(v.pitch - m.pitch) < 1e-6
+        ]
+        if len(twins) != 1:
+            return None
+        out.append(twins[0])
+    return tuple(out) if len(set(out)) == len(out) else None
+
+
+def same_geometry(vehicle: Frame) -> list[tuple[Frame, tuple[int, ...]]]:
+    """Other tabulated frames with the vehicle's geometry and spins, each with the permutation
+    (:func:`position_permutation`) that lets a model trained on it serve the vehicle."""
+    found = []
+    for other in FRAMES.values():
+        if other.name == vehicle.name:
+            continue
+        perm = position_permutation(vehicle, other)
+        if perm is not None:
+            found.append((other, perm))
+    return found

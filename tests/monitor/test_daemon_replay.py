@@ -129,13 +129,22 @@ def test_tlog_replay(models_dir: Path, tmp_path: Path) -> None:
 def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
-    """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus: the
-    monitor must say UNKNOWN (out of domain) throughout, raise no alert and not crash."""
+    """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus. Quads
+    and the hexa-plus are outside the models' domain: UNKNOWN (out of domain) throughout, no
+    alert, no crash. The two HEXA CW_X logs are judged by the hexa-X model through the explicit
+    permutation by motor position (tests/monitor/test_frame_permutation.py); both lose motors and
+    are no healthy flights, so only that they are judged, never read healthy, is asserted."""
     models = MODELS if (MODELS / "hexa-x-rpm.onnx").exists() else None
     for log in sorted(real_logs_dir.glob("*.bin")):
         d, lines, text = _replay(log, models or _stand_in(tmp_path), _mk(tmp_path / log.stem))
-        assert d.summary.alerts == [], f"{log.name}: {text}"
         assert lines, log.name
+        if d.engine.frame is not None and d.engine.frame.name == "hexa-cw-x":
+            assert d.engine.model_order == (2, 5, 6, 3, 1, 4), log.name
+            assert d.engine.domain_error == "" and d.summary.valid > 0, text
+            invalid = [x for x in lines if x["severity"] is None]
+            assert all(x["monitor_state"] == "UNKNOWN" for x in invalid), log.name
+            continue
+        assert d.summary.alerts == [], f"{log.name}: {text}"
         assert all(x["monitor_state"] == "UNKNOWN" for x in lines), log.name
         assert all(str(x["reason"]).startswith("out of domain") for x in lines), log.name
         assert all(s == "UNKNOWN" for x in lines for s in x["rotor_states"]), log.name  # type: ignore[attr-defined]
