@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from monitor.errors import ConfigError
+from sitl.sim import FlightSpec, Simulator
 from sitl.wind import FT, LEVELS, NOISE_DIMS, WindField, dryden_params
 
 FLIGHTS = 40
@@ -85,3 +86,32 @@ def test_levels_grow_from_calm_to_strong_and_unknown_levels_are_refused() -> Non
     assert np.all(calm[:, 0] == 0.0)
     with pytest.raises(ConfigError, match="wind"):
         WindField(["gale"], [np.random.default_rng(1)], 10.0)
+
+
+@pytest.mark.parametrize("level", ["light", "moderate", "strong"])
+def test_each_level_draws_its_documented_wind(level: str) -> None:
+    lv = LEVELS[level]
+    n = 200
+    wf = WindField([level] * n, [np.random.default_rng(s) for s in range(n)], 120.0)
+    speed = np.linalg.norm(wf.mean_ned, axis=0)
+    lo, hi = lv.mean_mps
+    assert speed.min() >= lo and speed.max() <= hi and np.ptp(speed) > 0.8 * (hi - lo)
+    assert np.all(wf.mean_ned[2] == 0.0)  # horizontal mean wind, from all directions
+    heading = np.arctan2(wf.mean_ned[1], wf.mean_ned[0])
+    assert np.histogram(heading, bins=4, range=(-math.pi, math.pi))[0].min() > n / 8
+    sigma, _ = dryden_params(lv.w20_mps)
+    np.testing.assert_allclose(wf.sigma, np.broadcast_to(np.asarray(sigma)[:, None], (3, n)))
+    gusts = np.isfinite(wf.gust_t0).sum(axis=0)  # Poisson count over 120 s
+    assert gusts.mean() == pytest.approx(120.0 * lv.gust_rate_hz, rel=0.35)
+    amp = np.linalg.norm(wf.gust_amp[:2], axis=0)[np.isfinite(wf.gust_t0)]  # horizontal peak
+    assert amp.min() >= 0.5 * lv.gust_mps - 1e-9 and amp.max() <= lv.gust_mps + 1e-9
+
+
+def test_strong_wind_flight_stays_on_track() -> None:
+    sim = Simulator([FlightSpec(duration_s=16.0, mission="paper", wind="strong", seed=4)], True)
+    sim.step(int(16.0 * sim.physics_hz))
+    (tr,) = sim.traces()
+    rows = np.flatnonzero(tr.t_s >= 4.0)[::10]
+    ref = np.stack([sim.mission.reference(float(tr.t_s[k]))[0][:, 0] for k in rows])
+    assert np.linalg.norm(tr.pos_ned_m[rows] - ref, axis=1).max() < 1.5
+    assert np.linalg.norm(tr.label["flight"]["wind_mean_ned_mps"]) >= 6.0
