@@ -68,6 +68,7 @@ class FakeVehicle:
         mav_type: int = mav2.MAV_TYPE_HEXAROTOR,
         esc_telemetry: bool = True,
         esc_blackout: tuple[float, float] | None = None,
+        params: dict[str, float] | None = None,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -83,6 +84,9 @@ class FakeVehicle:
         self.mav_type = mav_type
         self.esc_telemetry = esc_telemetry
         self.esc_blackout = esc_blackout  # vehicle-time interval without ESC telemetry
+        self.params = params or {}  # answered to PARAM_REQUEST_READ (none: no answer)
+        self._replies: list[mav2.MAVLink_message] = []
+        self._replies_lock = threading.Lock()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
@@ -218,6 +222,20 @@ class FakeVehicle:
                     )
                 elif kind == "COMMAND_LONG" and m.command == mav2.MAV_CMD_SET_MESSAGE_INTERVAL:
                     self.got.intervals.append((t, int(m.param1), float(m.param2)))
+                elif kind == "PARAM_REQUEST_READ":
+                    pid = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+                    name = pid.rstrip("\x00")
+                    if name in self.params:
+                        names = sorted(self.params)
+                        reply = mav2.MAVLink_param_value_message(
+                            name.encode(),
+                            self.params[name],
+                            mav2.MAV_PARAM_TYPE_REAL32,
+                            len(names),
+                            names.index(name),
+                        )
+                        with self._replies_lock:  # sent from the sending thread
+                            self._replies.append(reply)
 
     def _run(self) -> None:
         rx = threading.Thread(target=self._receive_loop, name="fake-vehicle-rx", daemon=True)
@@ -233,7 +251,9 @@ class FakeVehicle:
             if wait > 0:
                 self._stop.wait(wait)
             self.t_s = t
-            for m in self._messages(k, t):
+            with self._replies_lock:
+                replies, self._replies = self._replies, []
+            for m in [*replies, *self._messages(k, t)]:
                 self._send(m, t)
             self.send_times[self.boot_ms(t)] = time.perf_counter()
             k += 1

@@ -203,3 +203,35 @@ def test_stale_stream_reads_unknown(rpm_model: Path, tmp_path: Path) -> None:
     assert any("esc" in str(x["reason"]) for x in dark), {x["reason"] for x in dark}
     assert lines[-1]["monitor_state"] == "HEALTHY"  # the window refilled after the gap
     assert not [t for t in v.got.texts if "rotor" in t[2]]
+
+
+def test_live_cw_x_vehicle_alert_names_its_own_motor(rpm_model: Path, tmp_path: Path) -> None:
+    """A HEXA CW_X vehicle (FRAME_TYPE 14 from its parameters) with a hexa-X model: served through
+    the permutation by position; the STATUSTEXT names the vehicle's own motor 3 (the hexa-X
+    model's rotor 4 position)."""
+    port = free_udp_port()
+    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)])
+    _wait_listening(p, port)
+    v = FakeVehicle(
+        port,
+        speed=8.0,
+        duration_s=32.0,
+        fault_rotor=3,
+        fault_onset_s=16.0,
+        params={"FRAME_CLASS": 2.0, "FRAME_TYPE": 14.0},
+    ).start()
+    v.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert "vehicle frame hexa-cw-x (from FRAME_CLASS / FRAME_TYPE)" in err
+    assert "read vehicle motors 2,5,6,3,1,4" in err
+    named = [
+        (int(m.group(1)), text)
+        for _, _, text in v.got.texts
+        if (m := re.search(r"rotor (\d)", text))
+    ]
+    assert named, f"no rotor STATUSTEXT; got {v.got.texts}; stderr {err[-2000:]}"
+    assert {r for r, _ in named} == {3}
+    assert re.fullmatch(r"FDI: rotor 3 damage \d+% \((warning|critical)\)", named[0][1])
+    assert [val for _, n, val in v.got.named if n == "FDI_ROTOR"][-1] == 3.0
