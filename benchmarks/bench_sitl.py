@@ -2,14 +2,19 @@
 of ``fdi-sitl generate --preset paper-sim`` with its logs written.
 
     .venv/bin/python benchmarks/bench_sitl.py [--flights 1,100,1000] [--seconds S] [--no-generate]
-        [--out FILE.json]
+        [--no-experiment] [--out FILE.json]
 
 A flight-step is one physics step (400 Hz) of one flight with its controllers, sensors, wind and
 estimator, as ``sitl.sim.Simulator.step`` runs it (no trace recording). Batched numbers are for one
 process; ``two_processes`` runs two processes of half the flights each, as ``generate`` does on this
 2-core machine. Rates per wall second and per CPU second of the process are both given: on a
-shared machine the second is the one that says what the code does. Targets (issue 3): at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or
-less. The load average is recorded: the machine is shared, so numbers taken under load are low.
+shared machine the second is the one that says what the code does.
+
+Targets (issue 3): at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or less
+(``paper-experiment``, 156 flights of 60 s, is timed too; it has no target). The
+flight-step target is judged twice, and both verdicts are written: ``one_process`` (the best
+single-process rate, per wall and per CPU second) and ``two_processes`` (both cores). The load
+average is recorded: the machine is shared, so numbers taken under load are low.
 """
 
 from __future__ import annotations
@@ -82,26 +87,40 @@ def two_processes(flights: int, sim_seconds: float) -> dict[str, Any]:
     }
 
 
-def paper_sim() -> dict[str, Any]:
+def run_preset(name: str, target_s: float | None) -> dict[str, Any]:
+    """Wall time of ``fdi-sitl generate --preset NAME`` end to end, logs written."""
     exe = Path(sys.executable).with_name("fdi-sitl")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [str(exe), "generate", "--preset", "paper-sim", "--out", tmp, "--seed", "1"],
+            [str(exe), "generate", "--preset", name, "--out", tmp, "--seed", "1"],
             capture_output=True,
             text=True,
             timeout=1800,
         )
         wall = time.perf_counter() - t0
         logs = len(list(Path(tmp).glob("*.bin")))
-    return {
+        manifest = Path(tmp) / "manifest.json"
+        sim_s = (
+            sum(f["duration_s"] for f in json.loads(manifest.read_text())["flights"])
+            if manifest.exists()
+            else 0.0
+        )
+    out: dict[str, Any] = {
         "wall_s": round(wall, 2),
         "rc": proc.returncode,
         "logs": logs,
-        "target_s": TARGET_PAPER_SIM_S,
-        "meets_target": proc.returncode == 0 and wall <= TARGET_PAPER_SIM_S,
-        "stderr_tail": proc.stderr[-400:] if proc.returncode else "",
+        "simulated_s": sim_s,
     }
+    if target_s is not None:
+        out["target_s"] = target_s
+        out["meets_target"] = proc.returncode == 0 and wall <= target_s
+    out["stderr_tail"] = proc.stderr[-400:] if proc.returncode else ""
+    return out
+
+
+def paper_sim() -> dict[str, Any]:
+    return run_preset("paper-sim", TARGET_PAPER_SIM_S)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--flights", default="1,100,1000")
     p.add_argument("--seconds", type=float, default=2.0, help="simulated seconds timed per size")
     p.add_argument("--no-generate", action="store_true")
+    p.add_argument(
+        "--no-experiment", action="store_true", help="skip the paper-experiment preset (~1 min)"
+    )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     a = p.parse_args(argv)
     sizes = [int(x) for x in a.flights.split(",")]
@@ -139,10 +161,25 @@ def main(argv: list[str] | None = None) -> int:
     result["best_flight_steps_per_cpu_s"] = max(
         r["flight_steps_per_cpu_s"] for r in result["batched"]
     )
-    result["meets_target"] = best >= TARGET_FLIGHT_STEPS
-    print(
-        f"{big:5d} flights, 2 processes: {result['two_processes']['flight_steps_per_s']:.0f} flight-steps/s"
+    one = max(result["batched"], key=lambda r: r["flight_steps_per_s"])
+    result["one_process"] = {
+        "flights": one["flights"],
+        "flight_steps_per_s": one["flight_steps_per_s"],
+        "flight_steps_per_cpu_s": one["flight_steps_per_cpu_s"],
+        "meets_target": one["flight_steps_per_s"] >= TARGET_FLIGHT_STEPS,
+        "meets_target_per_cpu_s": one["flight_steps_per_cpu_s"] >= TARGET_FLIGHT_STEPS,
+    }
+    result["two_processes"]["meets_target"] = (
+        result["two_processes"]["flight_steps_per_s"] >= TARGET_FLIGHT_STEPS
     )
+    result["meets_target"] = best >= TARGET_FLIGHT_STEPS  # with either: see the two verdicts
+    for name in ("one_process", "two_processes"):
+        r = result[name]
+        verdict = "meets" if r["meets_target"] else "misses"
+        print(
+            f"{name}: {r['flight_steps_per_s']:.0f} flight-steps/s, {verdict} the target "
+            f"of {TARGET_FLIGHT_STEPS}"
+        )
     try:
         import sitl.generate  # noqa: F401
 
@@ -152,6 +189,10 @@ def main(argv: list[str] | None = None) -> int:
     if has_generate and not a.no_generate:
         result["paper_sim"] = paper_sim()
         print(f"paper-sim: {result['paper_sim']['wall_s']} s (rc {result['paper_sim']['rc']})")
+        if not a.no_experiment:  # no target in issue 3: it must generate; its time is recorded
+            result["paper_experiment"] = run_preset("paper-experiment", None)
+            r = result["paper_experiment"]
+            print(f"paper-experiment: {r['logs']} logs in {r['wall_s']} s (rc {r['rc']})")
     result["machine"]["load_avg_end"] = os.getloadavg()
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=2) + "\n")
