@@ -6,7 +6,8 @@
 The stepping simulator (``sitl.sim.Simulator``, one flight) runs at ``--speed`` times real time;
 every message carries vehicle time (``time_boot_ms``/``time_usec`` since the simulated boot, the
 clock of the log's TimeUS: the flight starts ``sitl.dflog.START_US`` after boot), so a monitor
-that follows message time sees an ordinary vehicle at any speed.
+that follows message time sees an ordinary vehicle at any speed. This module is the simulator
+adapter (``SimSource``), the pacing loop and the CLI; the MAVLink side is ``sitl.vehicle``.
 
 Sent by default (ArduCopter's stream groups, rates in vehicle time): HEARTBEAT 1 Hz
 (MAV_TYPE_HEXAROTOR or QUADROTOR, MAV_AUTOPILOT_ARDUPILOTMEGA, ``MAV_MODE_FLAG_SAFETY_ARMED`` in
