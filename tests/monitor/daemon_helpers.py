@@ -10,6 +10,7 @@ both directions, like a radio link loss.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -263,9 +264,17 @@ class FakeVehicle:
 
 
 def start_monitor(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
-    full_env = {k: v for k, v in os.environ.items() if not k.startswith("FDI_")}
+    """``fdi-monitor ARGS`` in a subprocess. Unless ``env`` names its own NOTIFY_SOCKET, the
+    daemon gets one here, so :func:`wait_ready` can wait for its READY=1 (systemd's protocol)."""
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith(("FDI_", "NOTIFY_"))}
     full_env.update(env or {})
-    return subprocess.Popen(
+    sock: socket.socket | None = None
+    if "NOTIFY_SOCKET" not in full_env:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        path = f"\0fdi-test-{os.getpid()}-{next(_NOTIFY_IDS)}"  # abstract: nothing to clean up
+        sock.bind(path)
+        full_env["NOTIFY_SOCKET"] = "@" + path[1:]
+    p = subprocess.Popen(
         [str(BIN / "fdi-monitor"), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -273,6 +282,28 @@ def start_monitor(args: list[str], env: dict[str, str] | None = None) -> subproc
         env=full_env,
         cwd=ROOT,
     )
+    _NOTIFY[p.pid] = sock
+    return p
+
+
+_NOTIFY: dict[int, socket.socket | None] = {}
+_NOTIFY_IDS = itertools.count()
+
+
+def wait_ready(p: subprocess.Popen[str], timeout_s: float = 30.0) -> None:
+    """Until the daemon says READY=1 (it listens, its models are open), or it exits."""
+    sock = _NOTIFY.get(p.pid)
+    if sock is None:
+        return
+    until = time.monotonic() + timeout_s
+    while time.monotonic() < until and p.poll() is None:
+        sock.settimeout(0.2)
+        try:
+            if "READY=1" in sock.recv(4096).decode().splitlines():
+                return
+        except TimeoutError:
+            continue
+    raise AssertionError(f"fdi-monitor not ready within {timeout_s} s (exit code {p.poll()})")
 
 
 def stop_process(p: subprocess.Popen[str], timeout: float = 5.0) -> tuple[int, str, str, float]:
@@ -285,6 +316,9 @@ def stop_process(p: subprocess.Popen[str], timeout: float = 5.0) -> tuple[int, s
     except subprocess.TimeoutExpired:
         p.kill()
         out, err = p.communicate()
+    sock = _NOTIFY.pop(p.pid, None)
+    if sock is not None:
+        sock.close()
     return p.returncode, out, err, time.monotonic() - t0
 
 

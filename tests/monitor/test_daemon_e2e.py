@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from daemon_helpers import BIN, ROOT, free_udp_port, start_monitor, stop_process
+from daemon_helpers import BIN, ROOT, free_udp_port, start_monitor, stop_process, wait_ready
 
 from monitor.dataflash import DataFlashLog
 from training.fixtures import make_test_model
@@ -80,7 +80,7 @@ def _check_vehicle_log(log: Path) -> float:
 def test_e2e_fly_and_monitor_over_udp(model: Path, tmp_path: Path) -> None:
     port = free_udp_port()
     mon = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--model", str(model)])
-    time.sleep(0.5)
+    wait_ready(mon)
     log = tmp_path / "vehicle.bin"
     fly = _fly(f"udpout:127.0.0.1:{port}", log)
     rc, _, err, exit_s = stop_process(mon)

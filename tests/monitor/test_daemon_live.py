@@ -10,11 +10,11 @@ from __future__ import annotations
 import json
 import math
 import re
-import time
+import subprocess
 from pathlib import Path
 
 import pytest
-from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process
+from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process, wait_ready
 
 from training.fixtures import make_test_model
 
@@ -26,8 +26,8 @@ def rpm_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_test_model(tmp_path_factory.mktemp("model") / "hexa-x-rpm.onnx")
 
 
-def _wait_listening(p: object, port: int) -> None:
-    time.sleep(0.8)  # interpreter start and model load; the vehicle repeats everything anyway
+def _wait_listening(p: subprocess.Popen[str], port: int) -> None:
+    wait_ready(p)  # READY=1: listening on the port, models open
 
 
 def test_live_fault_alert_names_the_right_rotor(rpm_model: Path, tmp_path: Path) -> None:
@@ -99,7 +99,9 @@ def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path
     # after the gap the window refills (UNKNOWN), then the monitor is healthy again
     after = [x for x in lines if x["t_s"] >= 25.0]
     assert after[0]["monitor_state"] == "UNKNOWN"
-    assert after[-1]["monitor_state"] == "HEALTHY"
+    healthy_again = [x["t_s"] for x in after if x["monitor_state"] == "HEALTHY"]
+    assert healthy_again, [(x["t_s"], x["reason"]) for x in after[-5:]]
+    assert healthy_again[0] >= 25.0 + 9.0  # only once the window has refilled
     assert all(s in ("HEALTHY", "UNKNOWN") for x in lines for s in x["rotor_states"])
     assert not [t for t in v.got.texts if "rotor" in t[2]]
     # rates were asked again after the link came back
