@@ -72,14 +72,18 @@ def relative_windows(x: FloatArray) -> npt.NDArray[np.float32]:
     return out
 
 
-def relative_into(out: npt.NDArray[np.float32], x: FloatArray) -> None:
+def relative_into(
+    out: npt.NDArray[np.float32], x: FloatArray, x32: npt.NDArray[np.float32] | None = None
+) -> None:
     """Write the relative windows of ``x`` (..., T, F) into ``out`` (same shape, float32).
 
     One cast copy of everything, then the position and yaw columns again from their float64
     differences to the first state (yaw wrapped to [-pi, pi)), through one float64 buffer: the same
     floats whether ``x`` is one window (streaming) or a strided view of a segment (batch).
+    ``x32``, when given, is ``x`` already cast to float32 (the batch path casts each segment's
+    states once, not every window's copy of them): the same floats, a cheaper copy.
     """
-    out[...] = x  # (..., T, F) float64 -> float32, rounded once
+    out[...] = x if x32 is None else x32  # (..., T, F) float64 -> float32, rounded once
     first = x[..., :1, :]  # (..., 1, F)
     diff = np.empty(x.shape[:-1], dtype=np.float64)  # (..., T) one column's differences
     for i in POSITION_IDX:
@@ -112,9 +116,12 @@ def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:
             continue
         view = np.lib.stride_tricks.sliding_window_view(seg.states, t_len, axis=0)  # (n', F, T)
         view = view.transpose(0, 2, 1)[:: cfg.stride]  # (n, T, F), no copy
+        view32 = np.lib.stride_tricks.sliding_window_view(
+            seg.states.astype(np.float32), t_len, axis=0
+        ).transpose(0, 2, 1)[:: cfg.stride]  # (n, T, F), the states cast once
         for a in range(0, n, _CHUNK):  # bounded float64 temporaries on long logs
             b = min(a + _CHUNK, n)
-            relative_into(x[at + a : at + b], view[a:b])
+            relative_into(x[at + a : at + b], view[a:b], view32[a:b])
         ends.append(seg.t_s[t_len - 1 :: cfg.stride][:n].copy())
         segs.append(np.full(n, i, dtype=np.int64))
         at += n
