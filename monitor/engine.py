@@ -50,6 +50,7 @@ from monitor.window import StreamingPipeline
 log = logging.getLogger(__name__)
 
 PROJECT_MODELS = Path(__file__).resolve().parents[1] / "models"
+STATS_KEEP = 10_000  # inference times kept in EngineStats
 CHANNEL_DECIDE_S = 1.0  # live: armed with rotors turning this long before the channel kind is set
 
 
@@ -153,7 +154,8 @@ class EngineStats:
     evaluations: int = 0
     valid: int = 0
     unknown: int = 0
-    inference_s: list[float] = field(default_factory=list)
+    # the latest model-call times per evaluation (bounded: a live daemon runs for weeks)
+    inference_s: deque[float] = field(default_factory=lambda: deque(maxlen=STATS_KEEP))
 
 
 class Engine:

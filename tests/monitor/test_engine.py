@@ -1,0 +1,30 @@
+"""``monitor.engine.Engine`` directly: what it keeps stays bounded in a long-running daemon."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import monitor.engine as engine_mod
+from monitor.decision import DecisionConfig
+from monitor.engine import Engine, Evaluation
+from monitor.frames import FRAMES
+from monitor.infer import Model
+from training.fixtures import make_test_model
+
+
+def test_engine_stats_stay_bounded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(engine_mod, "STATS_KEEP", 5)
+    model = Model.load(make_test_model(tmp_path / "hexa-x-rpm.onnx"))
+    got: list[Evaluation] = []
+    eng = Engine(DecisionConfig(), lambda frame, channel: model, got.append, live_detect=False)
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    assert eng.model is model and eng.model_order is None
+    win = np.zeros((model.meta.window, len(model.meta.feature_names)), dtype=np.float32)
+    for k in range(40):
+        eng.push_window(0.1 * (k + 1), win)
+    assert len(got) == 40 and all(ev.severity is not None for ev in got)
+    assert eng.stats.valid == 40
+    assert len(eng.stats.inference_s) == 5  # the latest only, not one per state forever
