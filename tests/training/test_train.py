@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,15 @@ from training.train import TrainConfig, fit, load_run
 ROTORS = list(range(12, 18))
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread() -> Iterator[None]:
+    """One intra-op thread: on a loaded 2-core machine more threads only wait for each other."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def test_compact_overfits_one_batch() -> None:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
@@ -31,7 +41,7 @@ def test_compact_overfits_one_batch() -> None:
     model = build_model("compact", model_args("compact", 100, 18, 6, ROTORS))
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     first = None
-    for _ in range(200):
+    for _ in range(150):
         mean, _ = model(x)
         loss = torch.mean((mean - y) ** 2)
         first = loss.item() if first is None else first
