@@ -83,6 +83,13 @@ def test_healthy_fixture_raises_no_alert(models_dir: Path, tmp_path: Path) -> No
     assert "alerts: none" in text
     assert "verdict: all 6 rotors healthy" in text
     assert any(x["monitor_state"] == "HEALTHY" for x in lines)
+    # on the ground, disarmed, before take-off: UNKNOWN (never healthy), NaN-free nulls
+    ground = [x for x in lines if str(x["reason"]).startswith("no state")]
+    assert ground and ground[0]["t_s"] == 0.0
+    assert all(x["monitor_state"] == "UNKNOWN" and x["severity"] is None for x in ground)
+    assert all(s == "UNKNOWN" for x in ground for s in x["rotor_states"])  # type: ignore[attr-defined]
+    first_valid = next(x["t_s"] for x in lines if x["severity"] is not None)
+    assert all(x["monitor_state"] == "UNKNOWN" for x in lines if x["t_s"] < first_valid)
 
 
 def test_batched_replay_equals_one_by_one(models_dir: Path, tmp_path: Path) -> None:
