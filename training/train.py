@@ -120,12 +120,14 @@ def predict_torch(
     model: torch.nn.Module, z: npt.NDArray[np.float32], batch: int = 512
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     model.eval()
+    device = next(model.parameters()).device
     means, lvs = [], []
     with torch.no_grad():
         for s in range(0, z.shape[0], batch):
-            m, lv = model(torch.from_numpy(np.ascontiguousarray(z[s : s + batch])))
-            means.append(m.numpy())
-            lvs.append(lv.numpy())
+            zb = torch.from_numpy(np.ascontiguousarray(z[s : s + batch])).to(device)
+            m, lv = model(zb)
+            means.append(m.cpu().numpy())
+            lvs.append(lv.cpu().numpy())
     r = int(model.mean.out_features)  # type: ignore[arg-type]
     if not means:
         return np.zeros((0, r), np.float32), np.zeros((0, r), np.float32)
@@ -239,7 +241,8 @@ def fit(
     val_idx = split.val[~ds.transition[split.val]]
     zva = (load_windows(ds, val_idx, cals, rotor_index) - offa) * inva
     yva = ds.y[val_idx] / cfg.output_scale
-    model = build_model(cfg.model, args)
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")  # CPU first
+    model = build_model(cfg.model, args).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: list[dict[str, float]] = []
     start_epoch = 0
@@ -282,10 +285,11 @@ def fit(
             b = perm[s : s + cfg.batch]
             if b.numel() < 2:
                 continue
-            mean, log_var = model(zt[b])
-            mse = torch.mean((mean - yt[b]) ** 2)
+            xb, yb = zt[b].to(device), yt[b].to(device)
+            mean, log_var = model(xb)
+            mse = torch.mean((mean - yb) ** 2)
             lv = log_var.clamp(-12.0, 8.0)
-            nll = torch.mean(0.5 * (lv + (mean.detach() - yt[b]) ** 2 * torch.exp(-lv)))
+            nll = torch.mean(0.5 * (lv + (mean.detach() - yb) ** 2 * torch.exp(-lv)))
             loss = mse + cfg.nll_weight * nll
             if cfg.l2 > 0 and l2_params:
                 loss = loss + cfg.l2 * sum(torch.sum(w**2) for w in l2_params)
@@ -300,7 +304,7 @@ def fit(
         elapsed = spent_s + time.monotonic() - t0
         if not val_mse >= best_val:  # NaN (no validation windows) keeps the last epoch
             best_val, best_epoch = val_mse, epoch + 1
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
         history.append({"epoch": epoch + 1, "train_mse": tot / max(n, 1), "val_mse": val_mse,
                         "seconds": elapsed, "windows_per_s": n / max((time.monotonic() - t0) / (epoch + 1 - start_epoch), 1e-9)})  # fmt: skip
         torch.save(
