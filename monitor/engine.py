@@ -33,7 +33,7 @@ from monitor.decision import (
     Transition,
     most_damaged_rotor,
 )
-from monitor.errors import FdiError, FrameError
+from monitor.errors import FdiError, FrameError, ModelError
 from monitor.frames import (
     Frame,
     frame_by_name,
@@ -104,6 +104,8 @@ class ShippedModels:
         self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
         self.calibration = calibration
         self._cache: dict[Path, Model] = {}
+        self._by_kind: dict[tuple[str, str], Path] = {}  # (frame, rotor channel) -> preloaded
+        self._preloaded = False
 
     def _open(self, path: Path) -> Model:
         model = self._cache.get(path)
@@ -122,17 +124,29 @@ class ShippedModels:
         for path in paths:
             try:
                 model = self._open(path)
+                self._by_kind[(model.meta.frame, model.meta.rotor_channel)] = path  # last wins
                 # the first run of a session costs more: pay it here, off the event loop
                 shape = (1, model.meta.window, len(model.meta.feature_names))
                 model.run_raw(np.zeros(shape, dtype=np.float32))
             except FdiError as exc:
                 log.debug("preload of %s failed: %s", path, exc)
+        self._preloaded = not self.model_path and not any(
+            p not in self._cache for p in paths
+        )  # every candidate opened: the table is complete
         return len(self._cache)
 
     def __call__(self, frame: Frame, channel: RotorChannel) -> Model:
         if self.model_path:
             return self._open(Path(self.model_path))
-        return self._open(find_model(self.models_dir, frame.name, channel))
+        path = self._by_kind.get((frame.name, channel))  # preloaded: no file reading here
+        if path is None and self._preloaded:
+            raise ModelError(
+                f"no model in {self.models_dir} for frame {frame.name!r} with rotor channel "
+                f"{channel!r}"
+            )
+        return self._open(
+            path if path is not None else find_model(self.models_dir, frame.name, channel)
+        )
 
 
 def model_picker(

@@ -9,7 +9,8 @@ import pytest
 
 import monitor.engine as engine_mod
 from monitor.decision import DecisionConfig
-from monitor.engine import Engine, Evaluation
+from monitor.engine import Engine, Evaluation, ShippedModels
+from monitor.errors import ModelError
 from monitor.frames import FRAMES
 from monitor.infer import Model
 from training.fixtures import make_test_model
@@ -28,3 +29,17 @@ def test_engine_stats_stay_bounded(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     assert len(got) == 40 and all(ev.severity is not None for ev in got)
     assert eng.stats.valid == 40
     assert len(eng.stats.inference_s) == 5  # the latest only, not one per state forever
+
+
+def test_preloaded_models_are_picked_without_reading_files(tmp_path: Path) -> None:
+    d = tmp_path / "models"
+    d.mkdir()
+    make_test_model(d / "hexa-x-rpm.onnx", rotor_channel="rpm")
+    make_test_model(d / "hexa-x-pwm.onnx", rotor_channel="pwm")
+    picker = ShippedModels("", str(d), None)
+    assert picker.preload() == 2
+    d.rename(tmp_path / "gone")  # what the daemon picks later on its event loop is in memory
+    assert picker(FRAMES["hexa-x"], "pwm").meta.rotor_channel == "pwm"
+    assert picker(FRAMES["hexa-x"], "rpm").meta.rotor_channel == "rpm"
+    with pytest.raises(ModelError, match="no model"):
+        picker(FRAMES["hexa-plus"], "rpm")
