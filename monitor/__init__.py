@@ -4,9 +4,10 @@ The onboard package: log and MAVLink readers, the one state pipeline, inference 
 It never imports ``training`` (no torch onboard) nor ``sitl`` (the daemon must not know whether its
 vehicle is simulated).
 
-The names below are the public API of the readers and the pipeline (``tests/test_exports.py``
-checks this list). ``import monitor`` stays light: numpy only, no pymavlink, onnxruntime or
-prometheus-client (the daemon's modules import those themselves).
+The names below are the public API of the readers and the pipeline
+(``tests/monitor/test_monitor_exports.py`` checks this list). ``import monitor`` stays light: numpy
+only, no pymavlink, onnxruntime or prometheus-client (the daemon's modules import those
+themselves).
 """
 
 from monitor.dataflash import DataFlashLog, DataFlashWriter, read_bin
