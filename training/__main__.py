@@ -1,4 +1,4 @@
-"""``fdi-train``: ``fit``, ``evaluate`` and ``export`` models; ``dataset`` builds window caches."""
+"""``fdi-train``: ``fit``, ``evaluate``, ``export``, ``ensemble`` models; ``dataset`` (caches)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ SUBCOMMANDS = {
     "evaluate": "training.evaluate:main",
     "export": "training.export:main",
     "dataset": "training.dataset:main",
+    "ensemble": "training.ensemble:main",
 }
 
 

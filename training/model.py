@@ -118,6 +118,32 @@ class CompactCNN(nn.Module):
         return []
 
 
+class Ensemble(nn.Module):
+    """Members on the same input, averaged inside one graph (one ONNX file, the same contract).
+
+    ``mean``: the members' average. ``log_var``: the log of the mixture's variance, the mean of
+    the members' variances plus the spread of their means (so disagreement widens the interval).
+    """
+
+    def __init__(self, members: Sequence[dict[str, Any]]) -> None:
+        super().__init__()
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        self.members = nn.ModuleList(build_model(m["arch"], m["args"]) for m in members)
+        self.n_rotors = int(self.members[0].mean.out_features)  # type: ignore[arg-type]
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        outs = [m(x) for m in self.members]
+        means = torch.stack([o[0] for o in outs])  # (K, B, R)
+        var = torch.stack([torch.exp(o[1].clamp(-12.0, 8.0)) for o in outs]).mean(dim=0)
+        mean = means.mean(dim=0)
+        var = var + ((means - mean) ** 2).mean(dim=0)
+        return mean, torch.log(var)
+
+    def l2_parameters(self) -> list[torch.Tensor]:
+        return []
+
+
 ARCHS = ("paper", "compact")
 
 
@@ -127,6 +153,8 @@ def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
         return PaperCNN(**args)
     if arch == "compact":
         return CompactCNN(**args)
+    if arch == "ensemble":
+        return Ensemble(args["members"])
     raise ValueError(f"unknown model {arch!r} (paper or compact)")
 
 

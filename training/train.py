@@ -48,7 +48,10 @@ class TrainConfig:
     l2: float = 0.0  # explicit L2 on the model's l2_parameters (paper: 1e-3)
     nll_weight: float = 0.1
     output_scale: float = 0.1  # the network predicts severity / output_scale
-    seed: int = 0
+    seed: int = 0  # the split (and, without init_seed, the initialisation and batch order)
+    # Initialisation and batch order only (the split stays cfg.seed's): ensemble members on the
+    # same flights. None: cfg.seed.
+    init_seed: int | None = None
     split: str = "flight"  # flight | airframe | random
     val_frac: float = 0.15
     test_frac: float = 0.2
@@ -128,7 +131,7 @@ def predict_torch(
             m, lv = model(zb)
             means.append(m.cpu().numpy())
             lvs.append(lv.cpu().numpy())
-    r = int(model.mean.out_features)  # type: ignore[arg-type]
+    r = int(getattr(model, "n_rotors", 0) or model.mean.out_features)  # type: ignore[arg-type]
     if not means:
         return np.zeros((0, r), np.float32), np.zeros((0, r), np.float32)
     return np.concatenate(means), np.concatenate(lvs)
@@ -204,7 +207,8 @@ def fit(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     threads = set_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
+    init_seed = cfg.seed if cfg.init_seed is None else int(cfg.init_seed)
+    torch.manual_seed(init_seed)
     ds = dataset or build_dataset(
         data_dir, None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
     )
@@ -270,7 +274,7 @@ def fit(
 
     t0 = time.monotonic()
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
-    rng = np.random.default_rng(cfg.seed + start_epoch)
+    rng = np.random.default_rng(init_seed + start_epoch)
     best_val = float(resume.get("best_val", math.inf)) if resume is not None else math.inf
     best_state = resume.get("best_model") if resume is not None else None
     best_epoch = int(resume.get("best_epoch", 0)) if resume is not None else 0

@@ -149,3 +149,44 @@ def test_rpm_model_refuses_log_without_rpm(tmp_path: Path) -> None:
     pwm_model = make_test_model(tmp_path / "pwm.onnx", rotor_channel="pwm")
     m = evaluate(pwm_model, data, tmp_path / "r3", plots=False)
     assert m["n_flights"] == 1 and m["healthy_false_alarm_per_hour"] == 0.0
+
+
+def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
+    import onnxruntime as ort
+
+    from monitor.errors import FdiError
+    from training.ensemble import build_ensemble
+
+    def cfg(**kw: object) -> TrainConfig:
+        base = dict(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+        return TrainConfig(**(base | kw))  # type: ignore[arg-type]
+
+    runs = [tmp_path / f"m{i}" for i in range(2)]
+    for i, r in enumerate(runs):
+        fit(flights_dir, r, cfg(init_seed=i + 1), progress=False)
+    a, b = load_run(runs[0]), load_run(runs[1])
+    assert a.split == b.split and a.norm_offset == b.norm_offset  # init_seed keeps the split
+    wa, wb = (r.model.state_dict()["conv.0.weight"] for r in (a, b))
+    assert not torch.equal(wa, wb)  # ... and changes the initialisation
+    scores = build_ensemble(runs, tmp_path / "ens")
+    assert set(scores["members"]) == {str(r) for r in runs} and scores["interval_gain"] > 0
+    ens = load_run(tmp_path / "ens")
+    assert ens.arch == "ensemble" and (tmp_path / "ens" / "baseline.json").is_file()
+    x = np.random.default_rng(3).normal(size=(100, 100, 18)).astype(np.float32)
+    with torch.no_grad():
+        ma, la = a.model(torch.from_numpy(x))
+        mb, lb = b.model(torch.from_numpy(x))
+        mean, log_var = ens.model(torch.from_numpy(x))
+    np.testing.assert_allclose(mean.numpy(), (ma.numpy() + mb.numpy()) / 2, atol=1e-5)
+    spread = ((ma - mb) ** 2).numpy() / 4  # the mixture's variance >= the spread of its means
+    assert np.all(np.exp(log_var.numpy()) >= spread - 1e-6)
+    path = export_run(tmp_path / "ens", tmp_path / "ens.onnx")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got_mean, got_lv = sess.run(["mean", "log_var"], {"x": x})
+    np.testing.assert_allclose(got_mean, mean.numpy(), atol=1e-5, rtol=0)
+    np.testing.assert_allclose(got_lv, log_var.numpy(), atol=1e-5, rtol=0)
+    assert Model.load(path).meta.arch == "ensemble"
+    # a member on another split is refused with a clear message
+    fit(flights_dir, tmp_path / "other", cfg(seed=5), progress=False)
+    with pytest.raises(FdiError, match="differ in"):
+        build_ensemble([runs[0], tmp_path / "other"], tmp_path / "ens2")

@@ -1,0 +1,129 @@
+"""``fdi-train ensemble RUN... --out RUN``: average finished runs inside one network.
+
+The members must share the data, the split and the normalisation (the same config with different
+``init_seed``). The result is an ordinary run folder (``ckpt.pt`` with ``arch: ensemble``, its
+interval gain fitted again on the validation flights, the first member's ridge baseline), so
+``fdi-train export`` turns it into one ONNX file with the single model's input and outputs.
+Prints the validation scores of each member and of the ensemble (the evidence for the choice;
+the test flights are not touched).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shutil
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+import yaml
+
+from monitor.errors import FdiError
+from training.dataset import build_dataset
+from training.model import build_model
+from training.train import (
+    airframe_calibrations,
+    interval_gain,
+    load_run,
+    load_windows,
+    predict_torch,
+    test_split,
+)
+
+log = logging.getLogger(__name__)
+
+SAME = ("norm_offset", "norm_scale", "split")
+
+
+def val_scores(pred: npt.NDArray[Any], y: npt.NDArray[Any], output_scale: float) -> dict[str, Any]:
+    """Validation MSE (output units) and accuracy within 1 point (severity units)."""
+    err_pt = np.abs(pred * output_scale - y * output_scale) * 100.0
+    ok = err_pt <= 1.0
+    return {
+        "val_mse": float(np.mean((pred - y) ** 2)),
+        "per_rotor_acc_1pt": [round(float(v), 3) for v in 100.0 * ok.mean(axis=0)],
+        "all_rotors_acc_1pt": round(float(100.0 * ok.all(axis=1).mean()), 3),
+    }
+
+
+def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
+    """Write the ensemble run ``out`` from the finished runs; returns the validation scores."""
+    if len(runs) < 2:
+        raise FdiError("an ensemble needs at least two runs")
+    loaded = [load_run(r) for r in runs]
+    first = loaded[0]
+    for r in loaded[1:]:
+        for key in SAME:
+            if getattr(first, key) != getattr(r, key):
+                raise FdiError(f"runs {first.path} and {r.path} differ in {key}: not one ensemble")
+        if r.data_meta.get("manifest_hash") != first.data_meta.get("manifest_hash"):
+            raise FdiError(f"runs {first.path} and {r.path} were trained on different data")
+        if r.arch == "ensemble" or first.arch == "ensemble":
+            raise FdiError("an ensemble member must be a single network")
+    members = [{"arch": r.arch, "args": r.args} for r in loaded]
+    model = build_model("ensemble", {"members": members})
+    for m, r in zip(model.members, loaded, strict=True):  # type: ignore[attr-defined]
+        m.load_state_dict(r.model.state_dict())
+    model.eval()
+
+    cfg, dm = first.cfg, first.data_meta
+    ds = build_dataset(dm["data_dir"], None, cfg.rate_hz, cfg.window, cfg.stride,
+                       rotor_channel=cfg.rotor_channel)  # fmt: skip
+    if ds.meta.get("manifest_hash") != dm.get("manifest_hash"):
+        raise FdiError(f"{dm['data_dir']} changed since the runs were trained")
+    split = test_split(ds, first.split)
+    val_idx = split.val[~ds.transition[split.val]]
+    names = ds.feature_names
+    rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(dm["rotor_count"]))]
+    cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
+    off = np.asarray(first.norm_offset, np.float32)
+    inv = (1.0 / np.asarray(first.norm_scale)).astype(np.float32)
+    zva = (load_windows(ds, val_idx, cals, rotor_index) - off) * inv
+    yva = ds.y[val_idx] / cfg.output_scale
+    scores: dict[str, Any] = {"n_val_windows": int(val_idx.size), "members": {}}
+    for r in loaded:
+        m, _ = predict_torch(r.model, zva)
+        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
+    mva, lva = predict_torch(model, zva)
+    scores["ensemble"] = val_scores(mva, yva, cfg.output_scale)
+    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64)))
+    scores["interval_gain"] = gain
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ck0 = torch.load(first.path / "ckpt.pt", map_location="cpu", weights_only=False)
+    state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    torch.save(
+        {"arch": "ensemble", "args": {"members": members}, "config": asdict(cfg),
+         "model": state, "best_model": state, "epoch": 0, "history": [],
+         "norm_offset": first.norm_offset, "norm_scale": first.norm_scale,
+         "data_meta": dm, "split": first.split, "interval_gain": gain,
+         "baseline_share": first.baseline_share,
+         "airframe_calibrations": ck0.get("airframe_calibrations", {}),
+         "members": [str(r.path) for r in loaded]},
+        out / "ckpt.pt",
+    )  # fmt: skip
+    if (first.path / "baseline.json").is_file():
+        shutil.copyfile(first.path / "baseline.json", out / "baseline.json")
+    (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
+    (out / "ensemble.json").write_text(json.dumps(scores, indent=1))
+    log.info("ensemble of %d runs -> %s (interval gain %.3f)", len(loaded), out, gain)
+    return scores
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fdi-train ensemble", description=__doc__.split("\n")[0])
+    parser.add_argument("runs", nargs="+", help="finished run folders (same config and split)")
+    parser.add_argument("--out", required=True, help="the ensemble's run folder")
+    args = parser.parse_args(list(argv))
+    scores = build_ensemble(args.runs, args.out)
+    for name, s in [*scores["members"].items(), ("ensemble", scores["ensemble"])]:
+        print(f"{name}: val MSE {s['val_mse']:.6f}, all rotors {s['all_rotors_acc_1pt']:.2f} %, "
+              f"per rotor {s['per_rotor_acc_1pt']}")  # fmt: skip
+    return 0
