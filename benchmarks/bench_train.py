@@ -1,11 +1,12 @@
 """Training throughput and onnxruntime latency of the two networks, measured in one run.
 
-    .venv/bin/python benchmarks/bench_train.py [--seconds S] [--out bench_results/bench_train.json]
+    .venv/bin/python benchmarks/bench_train.py [--seconds S] [--out FILE] [--shipped-only]
 
 Training: windows per second of Adam steps at batch 64 (MSE + NLL, as ``training.train``) on random
 windows, torch on all cores. Inference: onnxruntime, one thread, one window per call (the daemon's
 case), milliseconds per window (median of repeated calls). Targets (issue 4): compact at least 50x
-paper's training throughput, and 0.2 ms or less per window.
+paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
+shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds).
 """
 
 from __future__ import annotations
@@ -54,12 +55,18 @@ def train_rate(arch: str, seconds: float, batch: int = 64) -> float:
 
 def infer_ms(arch: str, seconds: float) -> tuple[float, int]:
     model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18)))).eval()
-    proto = to_onnx(model, T, F)
+    proto = to_onnx(model, T, F).SerializeToString()
+    return session_ms(proto, seconds), len(proto)
+
+
+def session_ms(model: bytes | str, seconds: float) -> float:
+    """Median onnxruntime latency of one window per call, one thread (the daemon's path)."""
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = 1
     opts.inter_op_num_threads = 1
-    sess = ort.InferenceSession(proto.SerializeToString(), opts, providers=["CPUExecutionProvider"])
-    x = np.random.default_rng(0).normal(size=(1, T, F)).astype(np.float32)
+    sess = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
+    f = int(sess.get_inputs()[0].shape[2])
+    x = np.random.default_rng(0).normal(size=(1, T, f)).astype(np.float32)
     for _ in range(20):
         sess.run(None, {"x": x})
     times = []
@@ -68,13 +75,15 @@ def infer_ms(arch: str, seconds: float) -> tuple[float, int]:
         t0 = time.perf_counter()
         sess.run(None, {"x": x})
         times.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(times)), len(proto.SerializeToString())
+    return 1000.0 * float(np.median(times))
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="per measurement")
     parser.add_argument("--out", default="bench_results/bench_train.json")
+    parser.add_argument("--shipped-only", action="store_true",
+                        help="only the latency of the shipped models/*.onnx")  # fmt: skip
     args = parser.parse_args()
     threads = os.cpu_count() or 1
     torch.set_num_threads(threads)
@@ -82,6 +91,17 @@ def main() -> int:
         "host": platform.node(), "cpu_count": threads, "torch": torch.__version__,
         "onnxruntime": ort.__version__, "window": [T, F], "batch": 64,
     }  # fmt: skip
+    shipped = sorted((Path(__file__).parent.parent / "models").glob("*.onnx"))
+    result["shipped"] = {
+        p.name: {"onnx_bytes": p.stat().st_size,
+                 "onnxruntime_ms_per_window_1thread": round(session_ms(str(p), args.seconds / 2), 4)}
+        for p in shipped
+    }  # fmt: skip
+    result["shipped_ms_le_0.2"] = all(
+        v["onnxruntime_ms_per_window_1thread"] <= 0.2 for v in result["shipped"].values()
+    )
+    if args.shipped_only:
+        return _write(result, Path(args.out))
     for arch in ("paper", "compact"):
         model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18))))
         ms, size = infer_ms(arch, args.seconds / 2)
@@ -100,7 +120,10 @@ def main() -> int:
         "train_ratio_ge_50": ratio >= 50,
         "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,
     }
-    out = Path(args.out)
+    return _write(result, Path(args.out))
+
+
+def _write(result: dict[str, object], out: Path) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))

@@ -440,12 +440,15 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--config", default=None, help="YAML training config")
     parser.add_argument("--epochs", type=int, default=None)
     parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--init-seed", type=int, default=None,
+                        help="initialisation and batch order only (ensemble members)")  # fmt: skip
     parser.add_argument("--split", choices=("flight", "airframe", "random"), default=None)
     parser.add_argument("--max-minutes", type=float, default=None)
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(list(argv))
     cfg = TrainConfig.from_file(args.config, model=args.model, epochs=args.epochs, seed=args.seed,
-                                split=args.split, max_minutes=args.max_minutes)  # fmt: skip
+                                init_seed=args.init_seed, split=args.split,
+                                max_minutes=args.max_minutes)  # fmt: skip
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
     last = json.loads((run.path / "history.json").read_text())[-1]
     print(f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "
