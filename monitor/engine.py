@@ -17,7 +17,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,7 +44,7 @@ from monitor.frames import (
 )
 from monitor.infer import Model, find_model
 from monitor.logdata import Sample
-from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources
+from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources, unmapped_motors
 from monitor.window import StreamingPipeline
 
 log = logging.getLogger(__name__)
@@ -347,6 +347,18 @@ class Engine:
     def push_unknown(self, t_s: float, reason: str) -> None:
         """An invalid update at ``t_s`` from the batch path."""
         self._queue(t_s, None, reason)
+
+    def motors_driven(self, frame: Frame, params: Mapping[str, float]) -> bool:
+        """False, and the monitor out of domain for good, when SERVOn_FUNCTION leaves a motor on
+        no output channel (``monitor.timeline.unmapped_motors``). Replay only: a log holds all
+        its parameters, while a live link may have lost some PARAM_VALUEs."""
+        missing = unmapped_motors(frame, params)
+        if missing:
+            self.set_out_of_domain(
+                f"motor {', '.join(map(str, missing))} on no output channel (SERVOn_FUNCTION): "
+                "the autopilot does not drive it"
+            )
+        return not missing
 
     def set_out_of_domain(self, reason: str) -> None:
         """No model can judge this stream (e.g. an unsupported frame): UNKNOWN throughout."""

@@ -178,6 +178,8 @@ def _configure(engine: Engine, logdata: LogData) -> None:
         return
     for note in notes:
         log.info("%s", note)
+    if not engine.motors_driven(frame, logdata.params):
+        return
 
     def make_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
         return StreamingPipeline(frame, channel, pcfg, sources=sources, armed_at_start=armed0)

@@ -288,6 +288,25 @@ def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int,
     return tuple(channels), warnings
 
 
+def unmapped_motors(frame: Frame, params: Mapping[str, float]) -> tuple[int, ...]:
+    """Motors that the log's SERVOn_FUNCTION parameters put on no output channel.
+
+    An output switched away from its motor function (passthrough, say, as when a script takes a
+    motor from the autopilot) no longer carries the mixer's command, and the autopilot no longer
+    controls that rotor: the closed loop a model learned is broken, so such a vehicle is outside
+    any model's domain. Empty when the parameters are absent (outputs 1..N are then assumed).
+    """
+    functions = {
+        int(m.group(1)): int(v)
+        for name, v in params.items()
+        if name.startswith("SERVO") and (m := _SERVO_FUNCTION.fullmatch(name))
+    }
+    if not functions:
+        return ()
+    used = set(functions.values())
+    return tuple(k for k in range(1, frame.rotor_count + 1) if 32 + k not in used)
+
+
 def rotor_sources(
     frame: Frame, rotor_channel: RotorChannel, params: Mapping[str, float]
 ) -> tuple[tuple[tuple[str, str], ...], list[str]]:

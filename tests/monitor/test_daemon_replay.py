@@ -137,25 +137,22 @@ def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
     """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus. Quads
-    and the hexa-plus are outside the models' domain: UNKNOWN (out of domain) throughout, no
-    alert, no crash. The two HEXA CW_X logs are judged by the hexa-X model through the explicit
-    permutation by motor position (tests/monitor/test_frame_permutation.py); both lose motors and
-    are no healthy flights, so only that they are judged, never read healthy, is asserted."""
+    and the hexa-plus are outside the models' domain. The two HEXA CW_X logs have the geometry of
+    hexa-X (the explicit permutation by motor position of tests/monitor/test_frame_permutation.py
+    would serve them), but their failed motors were taken from the autopilot (SERVOn_FUNCTION = 1,
+    passthrough): those rotors are not driven by the mixer, which no model was trained on, so
+    they are out of domain too. Every log: UNKNOWN throughout, no alert, no crash."""
     models = MODELS if (MODELS / "hexa-x-rpm.onnx").exists() else None
     for log in sorted(real_logs_dir.glob("*.bin")):
         d, lines, text = _replay(log, models or _stand_in(tmp_path), _mk(tmp_path / log.stem))
         assert lines, log.name
-        if d.engine.frame is not None and d.engine.frame.name == "hexa-cw-x":
-            assert d.engine.model_order == (2, 5, 6, 3, 1, 4), log.name
-            assert d.engine.domain_error == "" and d.summary.valid > 0, text
-            invalid = [x for x in lines if x["severity"] is None]
-            assert all(x["monitor_state"] == "UNKNOWN" for x in invalid), log.name
-            continue
         assert d.summary.alerts == [], f"{log.name}: {text}"
         assert all(x["monitor_state"] == "UNKNOWN" for x in lines), log.name
         assert all(str(x["reason"]).startswith("out of domain") for x in lines), log.name
         assert all(s == "UNKNOWN" for x in lines for s in x["rotor_states"]), log.name  # type: ignore[attr-defined]
         assert "monitor UNKNOWN throughout: out of domain" in text
+        if log.name.startswith("hexax_"):
+            assert "on no output channel (SERVOn_FUNCTION)" in d.engine.domain_error, text
 
 
 def _stand_in(tmp_path: Path) -> Path:

@@ -288,3 +288,18 @@ def test_wrap_pi_inplace_is_wrap_pi_bit_for_bit() -> None:
         fast = x.copy()
         wrap_pi_inplace(fast)
         assert np.array_equal(fast.view(np.int64), wrap_pi(x).view(np.int64))
+
+
+def test_unmapped_motors_names_motors_on_no_output_channel() -> None:
+    from monitor.frames import FRAMES
+    from monitor.timeline import unmapped_motors
+
+    hexa = FRAMES["hexa-x"]
+    params = {f"SERVO{k}_FUNCTION": 32.0 + k for k in range(1, 7)}
+    assert unmapped_motors(hexa, params) == ()
+    assert unmapped_motors(hexa, {}) == ()  # no parameters: outputs 1..6 assumed
+    params["SERVO1_FUNCTION"] = 1.0  # passthrough: motor 1 is not driven by the mixer
+    params["SERVO4_FUNCTION"] = 1.0
+    assert unmapped_motors(hexa, params) == (1, 4)
+    params["SERVO9_FUNCTION"] = 33.0  # motor 1 moved to output 9: driven again
+    assert unmapped_motors(hexa, params) == (4,)
