@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib
-import logging
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
-from monitor.errors import FdiError
+from monitor._cli import dispatch
 
 SUBCOMMANDS = {
     "generate": "sitl.generate:main",
@@ -16,20 +14,7 @@ SUBCOMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if not args or args[0] not in SUBCOMMANDS:
-        print(f"usage: fdi-sitl {{{','.join(SUBCOMMANDS)}}} ...", file=sys.stderr)
-        return 2
-    module, func = SUBCOMMANDS[args[0]].split(":")
-    fn: Callable[[Sequence[str]], int] = getattr(importlib.import_module(module), func)
-    try:
-        return fn(args[1:])
-    except FdiError as exc:
-        print(f"fdi-sitl: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    return dispatch("fdi-sitl", SUBCOMMANDS, argv)
 
 
 if __name__ == "__main__":

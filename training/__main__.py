@@ -1,13 +1,12 @@
-"""``fdi-train``: ``fit``, ``evaluate``, ``export``, ``ensemble`` models; ``dataset`` (caches)."""
+"""``fdi-train``: ``fit``, ``evaluate``, ``export`` and ``ensemble`` models; ``dataset`` builds window
+caches."""
 
 from __future__ import annotations
 
-import importlib
-import logging
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
-from monitor.errors import FdiError
+from monitor._cli import dispatch
 
 SUBCOMMANDS = {
     "fit": "training.train:main",
@@ -19,20 +18,7 @@ SUBCOMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if not args or args[0] not in SUBCOMMANDS:
-        print(f"usage: fdi-train {{{','.join(SUBCOMMANDS)}}} ...", file=sys.stderr)
-        return 2
-    module, func = SUBCOMMANDS[args[0]].split(":")
-    fn: Callable[[Sequence[str]], int] = getattr(importlib.import_module(module), func)
-    try:
-        return fn(args[1:])
-    except FdiError as exc:
-        print(f"fdi-train: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
+    return dispatch("fdi-train", SUBCOMMANDS, argv)
 
 
 if __name__ == "__main__":
