@@ -91,7 +91,8 @@ def run_meta(run: Run, name: str, metrics: dict[str, Any] | None = None) -> Mode
             "n_flights": int(dm.get("n_flights", 0)),
             "n_windows": int(dm.get("n_windows", 0)),
             "config": {k: v for k, v in asdict(run.cfg).items() if k != "model_extra"},
-        },
+        }
+        | ({"ensemble_members": len(run.args["members"])} if run.arch == "ensemble" else {}),
     )
 
 

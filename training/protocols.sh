@@ -83,12 +83,27 @@ proto_f() { data_f
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
     --calibration data/af-cal --no-plots; }
 
-models() {  # the shipped models: (a)'s compact run, and the same for motor outputs
+member() {  # NAME DATA CONFIG INIT_SEED: one more network on the same split (an ensemble member)
+  [ -f "runs/$1/baseline.json" ] || $FIT --data "$2" --out "runs/$1" --config "$3" --init-seed "$4"; }
+ensemble_eval() {  # NAME DATA RUN...: the runs averaged in one graph, exported and evaluated
+  local name=$1 data=$2; shift 2
+  "$BIN/fdi-train" ensemble "$@" --out "runs/$name"
+  "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
+  $EVAL --model "runs/$name/model.onnx" --data "$data" --out "reports/$name" \
+    --baseline "runs/$name/baseline.json"; }
+
+models() {  # the shipped models: ensembles of three compact networks (same split, other seeds)
   data_main
   fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
-  "$BIN/fdi-train" export runs/a-compact --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-compact/metrics.json
+  member a-compact-s1 data/main training/configs/hexa-x-rpm.yaml 1
+  member a-compact-s2 data/main training/configs/hexa-x-rpm.yaml 2
+  ensemble_eval a-rpm-ens3 data/main runs/a-compact runs/a-compact-s1 runs/a-compact-s2
+  "$BIN/fdi-train" export runs/a-rpm-ens3 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens3/metrics.json
   fit_eval a-compact-pwm data/main training/configs/hexa-x-pwm.yaml
-  "$BIN/fdi-train" export runs/a-compact-pwm --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-compact-pwm/metrics.json; }
+  member a-compact-pwm-s1 data/main training/configs/hexa-x-pwm.yaml 1
+  member a-compact-pwm-s2 data/main training/configs/hexa-x-pwm.yaml 2
+  ensemble_eval a-pwm-ens3 data/main runs/a-compact-pwm runs/a-compact-pwm-s1 runs/a-compact-pwm-s2
+  "$BIN/fdi-train" export runs/a-pwm-ens3 --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens3/metrics.json; }
 
 case "${1:-all}" in
   data) data_main; data_c; data_d; data_e; data_f ;;

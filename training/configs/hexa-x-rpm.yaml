@@ -1,4 +1,6 @@
-# The shipped hexa-X ESC-RPM model (models/hexa-x-rpm.onnx), the daemon's default.
+# A member of the shipped hexa-X ESC-RPM model (models/hexa-x-rpm.onnx, the daemon's default):
+# three runs of this config (init seeds 0, 1, 2; the same split) averaged in one graph by
+# `fdi-train ensemble` (bash training/protocols.sh models).
 model: compact
 # Direct inputs: roll, pitch, u, v, w, p, q, r and the rotor channels (plus the rotor deviations and
 # log shares the network derives); relative position and yaw identify the manoeuvre, not the fault.
@@ -16,4 +18,4 @@ val_frac: 0.15
 test_frac: 0.2
 seed: 0
 threads: 0
-max_minutes: 9.0
+max_minutes: 15.0     # 60 epochs take 4-7 min on 2 cores when quiet (9.0 cut a-compact at 45)
