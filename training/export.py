@@ -43,9 +43,27 @@ def git_commit() -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
+def flush_subnormals(model: torch.nn.Module) -> int:
+    """Set subnormal weights and buffers (|v| < 1.2e-38, left by weight decay) to zero, in place.
+
+    Numerically nothing changes, but a CPU computes with subnormals many times slower: one
+    network with a few thousand of them ran 3x slower in onnxruntime. Returns how many."""
+    n = 0
+    with torch.no_grad():
+        for t in [*model.parameters(), *model.buffers()]:
+            if t.is_floating_point():
+                sub = (t != 0) & (t.abs() < torch.finfo(t.dtype).tiny)
+                n += int(sub.sum())
+                t[sub] = 0.0
+    return n
+
+
 def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelProto:
-    """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch)."""
+    """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch), subnormal
+    weights flushed to zero first (``flush_subnormals``)."""
     model.eval()
+    if n := flush_subnormals(model):
+        log.info("flushed %d subnormal weights to zero", n)
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

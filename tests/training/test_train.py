@@ -190,3 +190,16 @@ def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
     fit(flights_dir, tmp_path / "other", cfg(seed=5), progress=False)
     with pytest.raises(FdiError, match="differ in"):
         build_ensemble([runs[0], tmp_path / "other"], tmp_path / "ens2")
+
+
+def test_export_flushes_subnormal_weights() -> None:
+    import onnx.numpy_helper
+
+    model = build_model("compact", model_args("compact", 100, 18, 6, ROTORS)).eval()
+    with torch.no_grad():
+        model.state_dict()["conv.0.weight"][0, 0, :3] = 1e-40  # subnormal: slow on a CPU
+    proto = to_onnx(model, 100, 18)
+    for init in proto.graph.initializer:
+        v = np.abs(onnx.numpy_helper.to_array(init))
+        if v.dtype == np.float32:
+            assert not np.any((v > 0) & (v < np.finfo(np.float32).tiny)), init.name
