@@ -83,8 +83,10 @@ proto_f() { data_f
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
     --calibration data/af-cal --no-plots; }
 
-member() {  # NAME DATA CONFIG INIT_SEED: one more network on the same split (an ensemble member)
-  [ -f "runs/$1/baseline.json" ] || $FIT --data "$2" --out "runs/$1" --config "$3" --init-seed "$4"; }
+member() {  # NAME DATA CONFIG INIT_SEED [fit args...]: one more network on the same split
+  local name=$1 data=$2 cfg=$3 seed=$4; shift 4
+  [ -f "runs/$name/baseline.json" ] || $FIT --data "$data" --out "runs/$name" --config "$cfg" \
+    --init-seed "$seed" "$@"; }
 ensemble_eval() {  # NAME DATA RUN...: the runs averaged in one graph, exported and evaluated
   local name=$1 data=$2; shift 2
   "$BIN/fdi-train" ensemble "$@" --out "runs/$name"
@@ -94,10 +96,12 @@ ensemble_eval() {  # NAME DATA RUN...: the runs averaged in one graph, exported 
 
 models() {  # the shipped models: ensembles of three compact networks (same split, other seeds)
   data_main
-  fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
+  # RPM: seeds 1, 2, 4, the best three of five on the validation flights (docs/evaluation.md (a));
+  # seed 4 was started for 180 epochs with a 16-minute budget, which cut it at epoch 61.
   member a-compact-s1 data/main training/configs/hexa-x-rpm.yaml 1
   member a-compact-s2 data/main training/configs/hexa-x-rpm.yaml 2
-  ensemble_eval a-rpm-ens3 data/main runs/a-compact runs/a-compact-s1 runs/a-compact-s2
+  member a-compact-s4 data/main training/configs/hexa-x-rpm.yaml 4 --epochs 180 --max-minutes 16
+  ensemble_eval a-rpm-ens3 data/main runs/a-compact-s1 runs/a-compact-s2 runs/a-compact-s4
   "$BIN/fdi-train" export runs/a-rpm-ens3 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens3/metrics.json
   fit_eval a-compact-pwm data/main training/configs/hexa-x-pwm.yaml
   member a-compact-pwm-s1 data/main training/configs/hexa-x-pwm.yaml 1

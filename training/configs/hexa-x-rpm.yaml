@@ -1,5 +1,5 @@
 # A member of the shipped hexa-X ESC-RPM model (models/hexa-x-rpm.onnx, the daemon's default):
-# three runs of this config (init seeds 0, 1, 2; the same split) averaged in one graph by
+# three runs of this config (init seeds 1, 2 and 4; the same split) averaged in one graph by
 # `fdi-train ensemble` (bash training/protocols.sh models).
 model: compact
 # Direct inputs: roll, pitch, u, v, w, p, q, r and the rotor channels (plus the rotor deviations and
