@@ -113,16 +113,24 @@ def record_dtype(columns: tuple[str, ...], fmt: str, header: bool) -> np.dtype[A
     return np.dtype({"names": names, "formats": formats})
 
 
+_CHAR_SIZE: dict[str, int] = {c: struct.calcsize("<" + v[1]) for c, v in FORMAT_CHARS.items()}
+
+
 def record_size(fmt: str) -> int:
-    """Body size in bytes of a record of format ``fmt`` (-1 for an unknown character)."""
+    """Body size in bytes of a record of format ``fmt`` (-1 for an unknown character).
+
+    Packed little-endian (no padding), so the sum of the characters' sizes."""
     try:
-        return struct.calcsize("<" + "".join(FORMAT_CHARS[c][1] for c in fmt))
+        return sum([_CHAR_SIZE[c] for c in fmt])
     except KeyError:
         return -1
 
 
 def decode_text(raw: bytes) -> str:
     """pymavlink's string semantics: decode the whole field, then cut at the first NUL."""
+    if raw.isascii():  # UTF-8 of ASCII is ASCII: cutting the bytes first gives the same text
+        cut = raw.find(b"\0")
+        return (raw if cut < 0 else raw[:cut]).decode("ascii")
     try:
         s = raw.decode("utf-8")
     except UnicodeDecodeError:

@@ -90,10 +90,22 @@ _METADATA = frozenset({"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "FILE", "VE
 _FIRMWARE_RE = re.compile(r"(Ardu\w+|APM:\w+)\s+V?\d+\.\d+")
 
 
+_FMT_BODY = struct.Struct("<BB4s16s64s")
+
+
+# The FMT body as numpy reads it: text fields lose their trailing NULs, which changes nothing
+# that ``decode_text`` returns (the text is cut at the first NUL; NUL bytes are valid UTF-8).
+_FMT_DTYPE = np.dtype([("t", "u1"), ("l", "u1"), ("n", "S4"), ("f", "S16"), ("c", "S64")])
+
+
 def _parse_fmt(body: bytes) -> Format | None:
     """A FMT record body (86 bytes) -> Format, or None when it is not a plausible FMT."""
-    tid, length, name_b, fmt_b, cols_b = struct.unpack("<BB4s16s64s", body)
-    name, fmt, cols = (decode_text(x) for x in (name_b, fmt_b, cols_b))
+    return _make_fmt(*_FMT_BODY.unpack(body))
+
+
+def _make_fmt(tid: int, length: int, name_b: bytes, fmt_b: bytes, cols_b: bytes) -> Format | None:
+    """The fields of a FMT body -> Format, or None when they are not a plausible FMT."""
+    name, fmt, cols = decode_text(name_b), decode_text(fmt_b), decode_text(cols_b)
     if length < 3 or not _NAME_RE.match(name) or not set(fmt) <= _FORMAT_SET:
         return None
     if cols and not _COLUMNS_RE.match(cols):
@@ -177,11 +189,13 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
         return None
     a3 = np.flatnonzero(arr[: n - 2] == 0xA3)
     head = a3[arr[a3 + 1] == 0x95]  # (H,) every header signature
+    head_t = arr[head + 2]  # (H,) their type bytes
     fmts: dict[int, tuple[Format, int]] = {}  # type id -> (format, its first FMT's offset)
-    for p in head[arr[head + 2] == FMT_TYPE].tolist():
-        if p > n - FMT_LEN:
-            break
-        f = _parse_fmt(buf[p + 3 : p + FMT_LEN])
+    fmt_at = head[head_t == FMT_TYPE]
+    fmt_at = fmt_at[fmt_at <= n - FMT_LEN]  # complete FMT records
+    at = np.ndarray((n - FMT_LEN + 1,), dtype=_FMT_DTYPE, buffer=arr, offset=3, strides=(1,))
+    for p, body in zip(fmt_at.tolist(), at[fmt_at].tolist(), strict=True):
+        f = _make_fmt(*body)
         if f is not None and f.type_id != FMT_TYPE:
             if f.type_id in fmts and fmts[f.type_id][0] != f:
                 return None
@@ -192,11 +206,14 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
     lengths[FMT_TYPE] = FMT_LEN
     for tid, (f, _) in fmts.items():
         lengths[tid] = f.length
-    cand = head[lengths[arr[head + 2]] > 0]  # (M,) offsets of headers of known types
+    head_len = lengths[head_t]  # (H,) record length of each header's type (0: unknown)
+    known = head_len > 0
+    cand = head[known]  # (M,) offsets of headers of known types
     m = len(cand)
     if m == 0:
         return None
-    nxt = cand + lengths[arr[cand + 2]]  # (M,) where each record's successor starts
+    cand_t = head_t[known]  # (M,) their types
+    nxt = cand + head_len[known]  # (M,) where each record's successor starts
     good = np.zeros(m, dtype=bool)
     good[:-1] = nxt[:-1] == cand[1:]
     ends = np.flatnonzero(~good)  # (K,) last node of each run; good[-1] is False
@@ -228,14 +245,15 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
         i = k
     idx = np.concatenate([np.arange(a, b + 1, dtype=np.int64) for a, b in runs])
     chain = cand[idx]  # (R,) record offsets in log order
-    types = arr[chain + 2]
+    types = cand_t[idx]
     order = np.argsort(types, kind="stable")
-    bounds = np.searchsorted(types[order], np.arange(257))
-    fmt_offs = chain[order[bounds[FMT_TYPE] : bounds[FMT_TYPE + 1]]]
+    by_type = chain[order]  # (R,) record offsets grouped by type, log order within a type
+    bounds = np.searchsorted(types[order], np.arange(257)).tolist()
+    fmt_offs = by_type[bounds[FMT_TYPE] : bounds[FMT_TYPE + 1]]
     out.versions.append((FMT_FORMAT, fmt_offs))
     on_chain = set(fmt_offs.tolist())
     for tid, (f, p) in sorted(fmts.items(), key=lambda kv: kv[1][1]):
-        offs = chain[order[bounds[tid] : bounds[tid + 1]]]
+        offs = by_type[bounds[tid] : bounds[tid + 1]]
         if p not in on_chain or (len(offs) and int(offs[0]) < p):
             return None
         out.versions.append((f, offs))
@@ -276,9 +294,9 @@ class DataFlashLog:
         self.undecodable: dict[str, int] = {}
         self.time_backwards: dict[str, int] = {}
         self.warnings: list[str] = []
-        self._gather_times()
+        self._back: dict[str, int] = {}  # name -> records going back in time
+        self.t0_us = self._gather_times()
         self._check()
-        self.t0_us = self._first_time_us()
         self.params = self._params()
         self.messages = self._messages()
         self.firmware = next((m for _, m in self.messages if _FIRMWARE_RE.search(m)), "")
@@ -298,12 +316,10 @@ class DataFlashLog:
             if bad:
                 self.undecodable[name] = bad
                 self.warnings.append(f"{bad} {name} records undecodable (FMT does not fit length)")
-        for name in self.counts:
-            if name not in _METADATA and (t := self.time_us(name)) is not None:
-                back = int(np.count_nonzero(t[1:] < t[:-1]))
-                if back:
-                    self.time_backwards[name] = back
-                    self.warnings.append(f"{back} {name} records go back in time")
+        for name, back in self._back.items():
+            if name not in _METADATA:
+                self.time_backwards[name] = back
+                self.warnings.append(f"{back} {name} records go back in time")
         for line in self.warnings:
             log.warning("%s: %s", self.name, line)
 
@@ -312,24 +328,28 @@ class DataFlashLog:
         """Corrupt places plus undecodable records: what a reader counts as skipped."""
         return self.resyncs + sum(self.undecodable.values())
 
-    def _first_time_us(self) -> int:
-        best: tuple[int, int] | None = None
-        for name in self.counts:
-            if (t := self.time_us(name)) is not None and len(t):
-                cand = (int(self.offsets(name)[0]), int(t[0]))
-                best = cand if best is None or cand[0] < best[0] else best
-        return 0 if best is None else best[1]
+    def _gather_times(self) -> int:
+        """TimeUS of every type that starts with it, in one gather (8 bytes per record).
 
-    def _gather_times(self) -> None:
-        """TimeUS of every type that starts with it, in one gather (8 bytes per record)."""
+        Also counts per type the records whose TimeUS is below the previous one (``_back``) and
+        returns the TimeUS of the first timestamped record in the file (0 if none): t0_us."""
         names = [k for k in self.counts if self._has_time(k)]
         offs = [self.offsets(k) for k in names]
         if not names:
-            return
+            return 0
         flat = np.concatenate(offs)
         t = self._take("<u8", 3, flat).astype(np.uint64)
-        cuts = np.cumsum([len(o) for o in offs])[:-1]
-        self._times.update(zip(names, np.split(t, cuts), strict=True))
+        lens = np.array([len(o) for o in offs], dtype=np.int64)
+        ends = np.cumsum(lens)
+        self._times.update(zip(names, np.split(t, ends[:-1]), strict=True))
+        seg = np.repeat(np.arange(len(names)), lens)  # (R,) which type each record is
+        down = (t[1:] < t[:-1]) & (seg[1:] == seg[:-1])
+        back = np.bincount(seg[1:][down], minlength=len(names))
+        self._back = {k: b for k, b in zip(names, back.tolist(), strict=True) if b}
+        starts = (ends - lens)[lens > 0]
+        if not len(starts):
+            return 0
+        return int(t[starts[np.argmin(flat[starts])]])
 
     def _take(self, dtype: npt.DTypeLike, start: int, offs: npt.NDArray[np.int64]) -> Any:
         """The value of ``dtype`` at byte ``offset + start`` of each record at ``offs``: (n,).

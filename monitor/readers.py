@@ -39,6 +39,11 @@ def log_kind(path: str | Path) -> str:
             head = fh.read(SNIFF_BYTES)
     except OSError as exc:
         raise LogFormatError(f"{p}: cannot read ({exc.strerror})") from exc
+    return _kind(p, head)
+
+
+def _kind(p: Path, head: bytes) -> str:
+    """``log_kind`` of a file whose first ``SNIFF_BYTES`` (or fewer) bytes are ``head``."""
     if not head:
         raise LogFormatError(f"{p}: empty file")
     if b"\xa3\x95\x80" in head:
@@ -65,9 +70,19 @@ def _looks_like_tlog(head: bytes) -> bool:
 
 def load_log(path: str | Path) -> LogData:
     """A ``.bin`` or ``.tlog`` file decoded into canonical streams."""
-    if log_kind(path) == "bin":
-        return decode_log(DataFlashLog(path))
-    return _load_tlog(Path(path))
+    p = Path(path)
+    try:  # one read of a .bin: the sniffed head and the rest
+        with p.open("rb") as fh:
+            head = fh.read(SNIFF_BYTES)
+            kind = _kind(p, head)
+            if kind == "bin":
+                fh.seek(0)
+                buf = fh.read()
+    except OSError as exc:
+        raise LogFormatError(f"{p}: cannot read ({exc.strerror})") from exc
+    if kind == "bin":
+        return decode_log(DataFlashLog(buf, name=str(path)))
+    return _load_tlog(p)
 
 
 def iter_log_samples(path: str | Path) -> Iterator[Sample]:
