@@ -248,7 +248,7 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
     types = cand_t[idx]
     order = np.argsort(types, kind="stable")
     by_type = chain[order]  # (R,) record offsets grouped by type, log order within a type
-    bounds = np.searchsorted(types[order], np.arange(257)).tolist()
+    bounds = [0, *np.cumsum(np.bincount(types, minlength=256)).tolist()]
     fmt_offs = by_type[bounds[FMT_TYPE] : bounds[FMT_TYPE + 1]]
     out.versions.append((FMT_FORMAT, fmt_offs))
     on_chain = set(fmt_offs.tolist())
@@ -295,6 +295,7 @@ class DataFlashLog:
         self.time_backwards: dict[str, int] = {}
         self.warnings: list[str] = []
         self._back: dict[str, int] = {}  # name -> records going back in time
+        self._span: dict[str, tuple[int, int]] = {}  # name -> (min, max) TimeUS, 2+ records
         self.t0_us = self._gather_times()
         self._check()
         self.params = self._params()
@@ -346,9 +347,16 @@ class DataFlashLog:
         down = (t[1:] < t[:-1]) & (seg[1:] == seg[:-1])
         back = np.bincount(seg[1:][down], minlength=len(names))
         self._back = {k: b for k, b in zip(names, back.tolist(), strict=True) if b}
-        starts = (ends - lens)[lens > 0]
+        full = lens > 0
+        starts = (ends - lens)[full]
         if not len(starts):
             return 0
+        lo, hi = np.minimum.reduceat(t, starts).tolist(), np.maximum.reduceat(t, starts).tolist()
+        spans = zip(lo, hi, strict=True)
+        kept = [(k, n) for k, n in zip(names, lens.tolist(), strict=True) if n]
+        for (k, n), span in zip(kept, spans, strict=True):
+            if n >= 2:
+                self._span[k] = span
         return int(t[starts[np.argmin(flat[starts])]])
 
     def _take(self, dtype: npt.DTypeLike, start: int, offs: npt.NDArray[np.int64]) -> Any:
@@ -366,6 +374,10 @@ class DataFlashLog:
     def _has_time(self, name: str) -> bool:
         f = self.formats[name]
         return f.columns[:1] == ("TimeUS",) and f.fmt[:1] == "Q" and f.decodable
+
+    def time_span_us(self, name: str) -> tuple[int, int] | None:
+        """(smallest, largest) TimeUS of ``name``'s decodable records; None if fewer than two."""
+        return self._span.get(name)
 
     def time_us(self, name: str) -> npt.NDArray[np.uint64] | None:
         """TimeUS of every decodable record of ``name`` (first column, 'Q'), without a full decode."""

@@ -296,9 +296,9 @@ def decode_log(df: DataFlashLog) -> LogData:
     streams = {name: Stream(name, b.t_s, b.values) for name, b in sorted(dec.blocks.items())}
     rates: dict[str, float] = {}
     for name, n in df.counts.items():
-        t = df.time_us(name)
-        if n >= 2 and t is not None and len(t) >= 2:
-            span = (float(t.max()) - float(t.min())) / 1e6
+        t_us = df.time_span_us(name)  # None without TimeUS or with fewer than two records
+        if n >= 2 and t_us is not None:
+            span = (float(t_us[1]) - float(t_us[0])) / 1e6
             if span > 0:
                 rates[name] = (n - 1) / span
     for w in dec.warnings:
