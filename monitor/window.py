@@ -78,17 +78,17 @@ def relative_into(
     """Write the relative windows of ``x`` (..., T, F) into ``out`` (same shape, float32).
 
     One cast copy of everything, then the position and yaw columns again from their float64
-    differences to the first state (yaw wrapped to [-pi, pi)), through one float64 buffer: the same
-    floats whether ``x`` is one window (streaming) or a strided view of a segment (batch).
+    differences to the first state (each rounded once as it is stored; yaw wrapped to [-pi, pi)
+    in one float64 buffer first): the same floats whether ``x`` is one window (streaming) or a
+    strided view of a segment (batch).
     ``x32``, when given, is ``x`` already cast to float32 (the batch path casts each segment's
     states once, not every window's copy of them): the same floats, a cheaper copy.
     """
     out[...] = x if x32 is None else x32  # (..., T, F) float64 -> float32, rounded once
     first = x[..., :1, :]  # (..., 1, F)
-    diff = np.empty(x.shape[:-1], dtype=np.float64)  # (..., T) one column's differences
-    for i in POSITION_IDX:
-        np.subtract(x[..., i], first[..., i], out=diff)
-        out[..., i] = diff
+    for i in POSITION_IDX:  # float64 differences, each rounded once to float32 as it is stored
+        np.subtract(x[..., i], first[..., i], out=out[..., i])
+    diff = np.empty(x.shape[:-1], dtype=np.float64)  # (..., T) the yaw differences
     np.subtract(x[..., YAW_IDX], first[..., YAW_IDX], out=diff)
     wrap_pi_inplace(diff)
     out[..., YAW_IDX] = diff
