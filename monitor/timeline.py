@@ -261,13 +261,19 @@ def heartbeat_type(log: LogData) -> int | None:
     return int(types[-1]) if types.size else None
 
 
-def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int, ...], list[str]]:
-    """Output channel (1-based) of each motor, through SERVOn_FUNCTION (33 = motor 1, ...)."""
-    functions = {}
+def servo_functions(params: Mapping[str, float]) -> dict[int, int]:
+    """Output channel (1-based) -> SERVOn_FUNCTION value, from the log's or vehicle's parameters."""
+    functions: dict[int, int] = {}
     for name, value in params.items():
         m = _SERVO_FUNCTION.fullmatch(name) if name.startswith("SERVO") else None
         if m:
             functions[int(m.group(1))] = int(value)
+    return functions
+
+
+def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int, ...], list[str]]:
+    """Output channel (1-based) of each motor, through SERVOn_FUNCTION (33 = motor 1, ...)."""
+    functions = servo_functions(params)
     n = frame.rotor_count
     if not functions:
         return tuple(range(1, n + 1)), [
@@ -296,11 +302,7 @@ def unmapped_motors(frame: Frame, params: Mapping[str, float]) -> tuple[int, ...
     controls that rotor: the closed loop a model learned is broken, so such a vehicle is outside
     any model's domain. Empty when the parameters are absent (outputs 1..N are then assumed).
     """
-    functions = {
-        int(m.group(1)): int(v)
-        for name, v in params.items()
-        if name.startswith("SERVO") and (m := _SERVO_FUNCTION.fullmatch(name))
-    }
+    functions = servo_functions(params)
     if not functions:
         return ()
     used = set(functions.values())
