@@ -23,6 +23,11 @@ def write_plots(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    def _save(fig: Any, path: Path) -> None:
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+
     r = y.shape[1]
     err = 100.0 * (pred - y)  # (W, R) points
     # 1. the paper's per-rotor damage error over the test windows
@@ -34,9 +39,7 @@ def write_plots(
         ax.set_ylabel(f"R{j + 1} (pt)")
     axes[-1, 0].set_xlabel("test window")
     fig.suptitle("damage error (predicted - true), band: +-1 point")
-    fig.tight_layout()
-    fig.savefig(out / "damage_error.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "damage_error.png")
     # 2. confusion matrix of the faulty rotor (healthy included)
     conf = np.asarray(confusion, dtype=float)
     rows = conf.sum(axis=1, keepdims=True)
@@ -53,9 +56,7 @@ def write_plots(
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
     ax.set_title("faulty rotor (% of row)")
-    fig.tight_layout()
-    fig.savefig(out / "confusion.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "confusion.png")
     # 3. predicted against true severity
     fig, ax = plt.subplots(figsize=(4.8, 4.5))
     ax.scatter(100 * y.reshape(-1), 100 * pred.reshape(-1), s=2, alpha=0.3)
@@ -63,9 +64,7 @@ def write_plots(
     ax.plot([0, top], [0, top], "k--", lw=0.8)
     ax.set_xlabel("true severity (%)")
     ax.set_ylabel("predicted severity (%)")
-    fig.tight_layout()
-    fig.savefig(out / "pred_vs_true.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "pred_vs_true.png")
     # 4. error by severity level
     fig, ax = plt.subplots(figsize=(6, 3.5))
     if by_sev:
@@ -73,15 +72,11 @@ def write_plots(
         ax.tick_params(axis="x", rotation=45)
     ax.set_ylabel("MAE (points)")
     ax.set_xlabel("true severity")
-    fig.tight_layout()
-    fig.savefig(out / "error_by_severity.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "error_by_severity.png")
     # 5. detection delay histogram
     fig, ax = plt.subplots(figsize=(5, 3.2))
     if delays_s:
         ax.hist(delays_s, bins=20)
     ax.set_xlabel("detection delay (s), onset to first alert on the right rotor")
     ax.set_ylabel("faults")
-    fig.tight_layout()
-    fig.savefig(out / "detection_delay.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "detection_delay.png")
