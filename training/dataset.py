@@ -21,6 +21,8 @@ import argparse
 import hashlib
 import json
 import logging
+import os
+import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -305,7 +307,15 @@ def write_dataset(
     data_dir: Path,
     skipped: Sequence[str] = (),
 ) -> Dataset:
-    """Write the per-flight windows as one memory-mappable cache and open it."""
+    """Write the per-flight windows as one memory-mappable cache and open it.
+
+    The cache is written into a private folder and renamed into place, so two processes that
+    build the same cache at once (two training runs started together) never read each other's
+    half-written arrays: the first rename wins and the other process opens that cache.
+    """
+    final = cache
+    cache = final.with_name(f"{final.name}.tmp{os.getpid()}")
+    shutil.rmtree(cache, ignore_errors=True)
     ref = parts[0]
     cache.mkdir(parents=True, exist_ok=True)
     n = sum(p.y.shape[0] for p in parts)
@@ -341,8 +351,19 @@ def write_dataset(
         "class_balance": class_balance(y, tr),
     }
     (cache / "meta.json").write_text(json.dumps(meta, indent=1))
-    log.info("dataset %s: %d flights, %d windows (%d skipped)", cache, len(parts), n, len(skipped))
-    return open_dataset(cache)
+    if final.exists():  # a rebuild, or another process finished the same cache first
+        stale = final.with_name(f"{final.name}.old{os.getpid()}")
+        try:
+            os.replace(final, stale)
+        except OSError:
+            pass
+        shutil.rmtree(stale, ignore_errors=True)
+    try:
+        os.replace(cache, final)
+    except OSError:  # another process's cache landed in between: use that one
+        shutil.rmtree(cache, ignore_errors=True)
+    log.info("dataset %s: %d flights, %d windows (%d skipped)", final, len(parts), n, len(skipped))
+    return open_dataset(final)
 
 
 def open_dataset(cache: str | Path) -> Dataset:
@@ -387,9 +408,17 @@ def split_flights(
     val_frac: float,
     test_frac: float,
     seed: int,
+    train_only: Sequence[str] = (),
 ) -> tuple[set[str], set[str], set[str]]:
-    """Assign whole groups (flights or airframes) to train / val / test, deterministically."""
-    uniq = sorted(set(groups))
+    """Assign whole groups (flights or airframes) to train / val / test, deterministically.
+
+    Flights whose name starts with one of ``train_only`` go to training and take no part in the
+    draw, so adding them leaves the validation and test sides of the other flights as they were
+    (extra training data, e.g. severities beyond the tested range, which keeps the upper end of
+    that range inside the training distribution instead of on its edge).
+    """
+    extra = {n for n in names if any(n.startswith(p) for p in train_only)}
+    uniq = sorted({g for n, g in zip(names, groups, strict=True) if n not in extra})
     rng = np.random.default_rng(seed)
     order = [uniq[i] for i in rng.permutation(len(uniq))]
     n_test = max(1, round(test_frac * len(uniq))) if test_frac > 0 else 0
@@ -399,7 +428,7 @@ def split_flights(
     test_g, val_g = set(order[:n_test]), set(order[n_test : n_test + n_val])
     tr, va, te = set(), set(), set()
     for n, g in zip(names, groups, strict=True):
-        (te if g in test_g else va if g in val_g else tr).add(n)
+        (tr if n in extra else te if g in test_g else va if g in val_g else tr).add(n)
     return tr, va, te
 
 
@@ -409,10 +438,11 @@ def split_by_flight(
     test_frac: float = 0.2,
     seed: int = 0,
     by: str = "flight",
+    train_only: Sequence[str] = (),
 ) -> Split:
     names = [f["name"] for f in ds.flights]
     groups = [f["airframe"] for f in ds.flights] if by == "airframe" else names
-    tr, va, te = split_flights(names, groups, val_frac, test_frac, seed)
+    tr, va, te = split_flights(names, groups, val_frac, test_frac, seed, train_only)
     side = np.array([2 if n in te else 1 if n in va else 0 for n in names])[ds.flight]
     idx = np.arange(len(ds))
     return Split(
@@ -437,11 +467,13 @@ def split_random(
 
 
 def make_split(ds: Dataset, kind: str, seed: int = 0, val_frac: float = 0.15,
-               test_frac: float = 0.2) -> Split:  # fmt: skip
+               test_frac: float = 0.2, train_only: Sequence[str] = ()) -> Split:  # fmt: skip
     if kind == "random":
+        if train_only:
+            raise FdiError("train_only needs a flight or airframe split, not random")
         return split_random(ds, val_frac, test_frac, seed)
     if kind in ("flight", "airframe"):
-        return split_by_flight(ds, val_frac, test_frac, seed, by=kind)
+        return split_by_flight(ds, val_frac, test_frac, seed, by=kind, train_only=train_only)
     raise FdiError(f"unknown split {kind!r} (flight, airframe or random)")
 
 

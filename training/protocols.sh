@@ -33,6 +33,16 @@ data_main() {  # one airframe, continuous severities 0-20 %, mid-flight onsets, 
   [ -f data/main/manifest.json ] || merge data/main data/parts/main-{calm,light,moderate} \
     data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix
 }
+data_wide() {  # data/main plus training-only flights with severities up to 28 % (config train_only:
+  # the tested range 0-20 % then ends inside the training distribution, not on its edge)
+  data_main
+  gen data/parts/wide-calm $MIX --flights "$(n 70)" --seed 121 --faults single --onset random --wind calm --max-severity 0.28
+  gen data/parts/wide-light $MIX --flights "$(n 70)" --seed 122 --faults single --onset random --wind light --max-severity 0.28
+  gen data/parts/wide-moderate $MIX --flights "$(n 70)" --seed 123 --faults single --onset random --wind moderate --max-severity 0.28
+  [ -f data/main-wide/manifest.json ] || merge data/main-wide data/parts/main-{calm,light,moderate} \
+    data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
+    data/parts/wide-{calm,light,moderate}
+}
 
 fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
   local name=$1 data=$2 cfg=$3 test=${4:-$2}; shift 4 || shift $#
@@ -110,7 +120,7 @@ models() {  # the shipped models: ensembles of three compact networks (same spli
   "$BIN/fdi-train" export runs/a-pwm-ens3 --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens3/metrics.json; }
 
 case "${1:-all}" in
-  data) data_main; data_c; data_d; data_e; data_f ;;
+  data) data_main; data_wide; data_c; data_d; data_e; data_f ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   models) models ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f ;;

@@ -67,6 +67,8 @@ class TrainConfig:
     # healthy windows) before training: a model for calibrated use on unseen airframes.
     calibrate_airframes: bool = False
     lr_schedule: str = "cosine"  # cosine | none
+    # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
+    train_only: list[str] | None = None
 
     @classmethod
     def from_file(cls, path: str | Path | None, **over: Any) -> TrainConfig:
@@ -212,7 +214,7 @@ def fit(
     ds = dataset or build_dataset(
         data_dir, None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
     )
-    split = make_split(ds, cfg.split, cfg.seed, cfg.val_frac, cfg.test_frac)
+    split = make_split(ds, cfg.split, cfg.seed, cfg.val_frac, cfg.test_frac, cfg.train_only or ())
     train_idx = split.train
     if cfg.skip_transition:
         train_idx = train_idx[~ds.transition[train_idx]]
@@ -317,7 +319,8 @@ def fit(
              "best_model": best_state, "best_val": best_val, "best_epoch": best_epoch,
              "norm_offset": off, "norm_scale": sc, "data_meta": _data_meta(ds),
              "split": split.describe() | {"seed": cfg.seed, "val_frac": cfg.val_frac,
-                                          "test_frac": cfg.test_frac}},
+                                          "test_frac": cfg.test_frac,
+                                          "train_only": list(cfg.train_only or ())}},
             ckpt_path,
         )  # fmt: skip
         if bar is not None:
@@ -429,7 +432,8 @@ def _bar(total: int, initial: int, progress: bool) -> Any:
 def test_split(ds: Dataset, split_info: dict[str, Any]) -> Split:
     """The split a run recorded, rebuilt on ``ds`` (the same data)."""
     return make_split(ds, split_info["kind"], int(split_info["seed"]),
-                      float(split_info["val_frac"]), float(split_info["test_frac"]))  # fmt: skip
+                      float(split_info["val_frac"]), float(split_info["test_frac"]),
+                      split_info.get("train_only") or ())  # fmt: skip
 
 
 def main(argv: Sequence[str]) -> int:

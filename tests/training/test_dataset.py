@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from monitor.errors import FdiError
-from training.dataset import build_dataset, list_flights, make_split, open_dataset
+from training.dataset import build_dataset, list_flights, make_split, open_dataset, split_flights
 
 
 def test_build_from_logs_labels_and_cache(flights_dir: Path) -> None:
@@ -66,6 +66,36 @@ def test_splits(flights_dir: Path, kind: str) -> None:
         assert fl["train"] & fl["test"]  # overlapping flights: why it flatters
     again = make_split(ds, kind, seed=3, val_frac=0.2, test_frac=0.25)
     np.testing.assert_array_equal(again.test, sp.test)
+
+
+def test_train_only_flights_leave_the_other_sides_unchanged() -> None:
+    names = [f"main-{i:02d}" for i in range(20)] + [f"wide-{i:02d}" for i in range(8)]
+    base = split_flights(names[:20], names[:20], 0.2, 0.25, seed=3)
+    tr, va, te = split_flights(names, names, 0.2, 0.25, seed=3, train_only=["wide-"])
+    assert (va, te) == (base[1], base[2])
+    assert tr == base[0] | {n for n in names if n.startswith("wide-")}
+    with pytest.raises(FdiError, match="too few"):
+        split_flights(names[:2] + names[20:], names[:2] + names[20:], 0.2, 0.25, 3, ["wide-"])
+
+
+def test_two_processes_building_one_cache(flights_dir: Path, tmp_path: Path) -> None:
+    """Two training runs started together build the same cache: neither reads a half-written
+    one (each writes a private folder that is renamed into place)."""
+    import multiprocessing as mp
+
+    cache = tmp_path / "cache"
+    ctx = mp.get_context("fork")
+    procs = [ctx.Process(target=build_dataset, args=(flights_dir, cache, 10.0, 100, 20))
+             for _ in range(2)]  # fmt: skip
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(120)
+    assert [p.exitcode for p in procs] == [0, 0]
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["cache"]
+    ds = open_dataset(cache)
+    one = build_dataset(flights_dir, tmp_path / "alone", stride=20)
+    np.testing.assert_array_equal(np.asarray(ds.x), np.asarray(one.x))
 
 
 def test_bad_folders(tmp_path: Path) -> None:
