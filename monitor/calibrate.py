@@ -27,7 +27,7 @@ import argparse
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -101,6 +101,20 @@ class Calibration:
             rotor = rotor * gain
         out[..., idx] = rotor.astype(np.float32)
         return out
+
+    def in_model_order(self, order: Sequence[int], frame: str) -> Calibration:
+        """This vehicle's baseline for a model of another motor numbering: ``order[k]`` is the
+        vehicle motor (1-based) that the model's rotor ``k + 1`` reads
+        (``monitor.frames.position_permutation``), ``frame`` the model's frame."""
+        if sorted(order) != list(range(1, self.rotor_count + 1)):
+            raise ModelError(
+                f"motor order {tuple(order)} is not a permutation of the calibration's "
+                f"{self.rotor_count} rotors"
+            )
+        spread = tuple(self.flight_spread[m - 1] for m in order) if self.flight_spread else ()
+        return replace(
+            self, frame=frame, share=tuple(self.share[m - 1] for m in order), flight_spread=spread
+        )
 
     # --- files -----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

@@ -114,7 +114,7 @@ class Daemon:
         self.stop = asyncio.Event()
         calibration = Calibration.load(cfg.model.calibration) if cfg.model.calibration else None
         self.replay = is_replay_source(cfg.link.url)
-        self.models = model_picker(cfg.model.path, cfg.model.models_dir, calibration)
+        self.models = model_picker(cfg.model.path, cfg.model.models_dir)
         self.engine = Engine(
             cfg.decision,
             self.models,
@@ -123,6 +123,7 @@ class Daemon:
             batch=REPLAY_BATCH if self.replay and cfg.replay.factor is None else 1,
             stale_s=cfg.link.stale_s,
             live_detect=not self.replay,
+            calibration=calibration,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)

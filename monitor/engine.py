@@ -99,10 +99,9 @@ class ShippedModels:
     once and kept. ``preload()`` opens the candidates ahead (the daemon runs it in a thread at
     start, so choosing a model later never blocks the event loop on file reading)."""
 
-    def __init__(self, model_path: str, models_dir: str, calibration: Calibration | None) -> None:
+    def __init__(self, model_path: str, models_dir: str) -> None:
         self.model_path = model_path
         self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
-        self.calibration = calibration
         self._cache: dict[Path, Model] = {}
         self._by_kind: dict[tuple[str, str], Path] = {}  # (frame, rotor channel) -> preloaded
         self._preloaded = False
@@ -111,8 +110,6 @@ class ShippedModels:
         model = self._cache.get(path)
         if model is None:
             model = Model.load(path)
-            if self.calibration is not None:
-                model.set_calibration(self.calibration)
             self._cache[path] = model
         return model
 
@@ -149,10 +146,8 @@ class ShippedModels:
         )
 
 
-def model_picker(
-    model_path: str, models_dir: str, calibration: Calibration | None
-) -> ShippedModels:
-    return ShippedModels(model_path, models_dir, calibration)
+def model_picker(model_path: str, models_dir: str) -> ShippedModels:
+    return ShippedModels(model_path, models_dir)
 
 
 @dataclass
@@ -186,9 +181,11 @@ class Engine:
         rotor_count: int = 6,
         stale_s: float = 1.0,
         live_detect: bool = True,
+        calibration: Calibration | None = None,
     ) -> None:
         self.decision_cfg = decision
         self.picker = picker
+        self.calibration = calibration  # the vehicle's, in its own motor numbering
         self.on_eval = on_eval
         self.stride = stride
         self.batch = max(1, batch)
@@ -241,6 +238,7 @@ class Engine:
         self.model_order = self._in_cols = self._out_cols = None
         try:
             model, model_frame, order = self._pick(frame, channel)
+            model.set_calibration(self._calibration_for(frame, channel, model_frame, order))
             pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
             model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
         except FdiError as exc:
@@ -301,6 +299,21 @@ class Engine:
             if by_position is not None:
                 return model, other, by_position
         return model, frame, None
+
+    def _calibration_for(
+        self,
+        frame: Frame,
+        channel: RotorChannel,
+        model_frame: Frame,
+        order: tuple[int, ...] | None,
+    ) -> Calibration | None:
+        """The vehicle's calibration as the model reads it: checked against the vehicle, then,
+        for a model of another numbering, its rotors put in the model's order."""
+        cal = self.calibration
+        if cal is None:
+            return None
+        cal.check(frame.name, channel)
+        return cal if order is None else cal.in_model_order(order, model_frame.name)
 
     def _use_order(self, order: tuple[int, ...], names: tuple[str, ...] | list[str]) -> None:
         names = list(names)

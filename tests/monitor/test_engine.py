@@ -36,7 +36,7 @@ def test_preloaded_models_are_picked_without_reading_files(tmp_path: Path) -> No
     d.mkdir()
     make_test_model(d / "hexa-x-rpm.onnx", rotor_channel="rpm")
     make_test_model(d / "hexa-x-pwm.onnx", rotor_channel="pwm")
-    picker = ShippedModels("", str(d), None)
+    picker = ShippedModels("", str(d))
     assert picker.preload() == 2
     d.rename(tmp_path / "gone")  # what the daemon picks later on its event loop is in memory
     assert picker(FRAMES["hexa-x"], "pwm").meta.rotor_channel == "pwm"

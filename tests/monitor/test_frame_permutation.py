@@ -99,3 +99,43 @@ def test_hexa_x_model_serves_a_cw_x_vehicle_naming_its_own_motor(tmp_path: Path)
     lines = [json.loads(s) for s in out.read_text().splitlines()]
     peak = np.nanmax([x["severity"] for x in lines if x["severity"] is not None], axis=0)
     assert int(np.argmax(peak)) + 1 == vehicle_motor
+
+
+def _replay_severities(log: Path, out: Path, calibration: Path | None) -> tuple[Daemon, np.ndarray]:
+    pairs = {"link.url": str(log), "model.models_dir": str(MODELS), "output.jsonl": str(out)}
+    if calibration is not None:
+        pairs["model.calibration"] = str(calibration)
+    cfg = load_config(None, environ={}, cli=cli_overrides(pairs))
+    d = Daemon(cfg, registry=CollectorRegistry(), notifier=Notifier(None), stdout=io.StringIO())
+    assert asyncio.run(d.run()) == 0
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    return d, np.array([x["severity"] for x in lines if x["severity"] is not None])
+
+
+def test_a_calibrated_cw_x_vehicle_is_served_with_its_baseline_reordered(tmp_path: Path) -> None:
+    """A CW_X vehicle's calibration (its own motor numbers) is put in the hexa-X model's rotor
+    order: the CW_X flight with it scores exactly as the same hexa-X flight with the same
+    baseline written in hexa-X numbers."""
+    if not (MODELS / "hexa-x-rpm.onnx").exists():
+        pytest.skip("models/hexa-x-rpm.onnx is not shipped yet (issue 4)")
+    from monitor.calibrate import Calibration
+
+    log = tmp_path / "cw_x_fault.bin"
+    order = _as_cw_x(FAULT_LOG, log)
+    share = (1.004, 0.997, 1.002, 0.996, 1.003, 0.998)  # CW_X motors 1..6
+    cw = Calibration(frame="hexa-cw-x", rotor_channel="rpm", share=share)
+    cw.save(tmp_path / "cw.yaml")
+    as_x = cw.in_model_order(order, "hexa-x")
+    assert as_x.share == tuple(share[m - 1] for m in order)
+    as_x.save(tmp_path / "x.yaml")
+    d_cw, sev_cw = _replay_severities(log, tmp_path / "cw.jsonl", tmp_path / "cw.yaml")
+    assert d_cw.engine.domain_error == "" and d_cw.engine.model_order == order
+    d_x, sev_x = _replay_severities(FAULT_LOG, tmp_path / "x.jsonl", tmp_path / "x.yaml")
+    assert d_x.engine.model_order is None and len(sev_x) == len(sev_cw) > 0
+    # vehicle motor order[k] is hexa-X rotor k + 1
+    np.testing.assert_allclose(sev_cw[:, [m - 1 for m in order]], sev_x, atol=1e-6)
+    # the baseline is applied (not silently dropped); a hexa-X file on this vehicle is refused
+    _, plain = _replay_severities(log, tmp_path / "plain.jsonl", None)
+    assert np.abs(plain - sev_cw).max() > 0.002
+    d_bad, _ = _replay_severities(log, tmp_path / "bad.jsonl", tmp_path / "x.yaml")
+    assert "calibration is for frame 'hexa-x'" in d_bad.engine.domain_error
