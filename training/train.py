@@ -109,8 +109,12 @@ def fit_normalisation(
 
 
 def set_threads(n: int) -> int:
+    """Use ``n`` threads (0: all cores), with subnormal floats flushed to zero: weight decay
+    drives weights toward zero, and on a CPU every multiply with a subnormal one takes a slow
+    path (measured: epochs growing from 10 s to 80 s within 35 epochs)."""
     n = n if n > 0 else (os.cpu_count() or 1)
     torch.set_num_threads(n)
+    torch.set_flush_denormal(True)
     return n
 
 
