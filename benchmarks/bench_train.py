@@ -3,7 +3,9 @@
     .venv/bin/python benchmarks/bench_train.py [--seconds S] [--out FILE] [--shipped-only]
 
 Training: windows per second of Adam steps at batch 64 (MSE + NLL, as ``training.train``) on random
-windows, torch on all cores. Inference: onnxruntime, one thread, one window per call (the daemon's
+windows, torch on all cores, subnormals flushed (as ``training.train``). ``compact`` is configured
+as the shipped models' members (``training/configs/hexa-x-rpm.yaml``: width 96, head 192);
+``compact_w48`` is the narrower default of ``CompactCNN``, for reference. Inference: onnxruntime, one thread, one window per call (the daemon's
 case), milliseconds per window (median of repeated calls). Targets (issue 4): compact at least 50x
 paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
 shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds).
@@ -17,10 +19,12 @@ import os
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import onnxruntime as ort
 import torch
+import yaml
 
 from training.export import to_onnx
 from training.model import build_model, count_parameters, flops, model_args
@@ -28,9 +32,27 @@ from training.model import build_model, count_parameters, flops, model_args
 T, F, R = 100, 18, 6
 
 
-def train_rate(arch: str, seconds: float, batch: int = 64) -> float:
+ROOT = Path(__file__).resolve().parent.parent
+SHIPPED_CONFIG = ROOT / "training" / "configs" / "hexa-x-rpm.yaml"
+# compact as the shipped models' members are configured (width, head, inputs), and the narrower
+# width-48 default of CompactCNN for reference
+VARIANTS = {"paper": ("paper", None), "compact": ("compact", "shipped"),
+            "compact_w48": ("compact", "default")}  # fmt: skip
+
+
+def variant_args(name: str) -> tuple[str, dict[str, Any]]:
+    arch, which = VARIANTS[name]
+    extra: dict[str, Any] = {}
+    if which == "shipped":
+        extra = dict(yaml.safe_load(SHIPPED_CONFIG.read_text())["model_extra"])
+    if arch == "compact":  # the log-share channels, as training.train enables them
+        extra |= {"rotor_offset": 5000.0, "rotor_scale": 500.0}
+    return arch, model_args(arch, T, F, R, list(range(12, 18)), extra)
+
+
+def train_rate(name: str, seconds: float, batch: int = 64) -> float:
     torch.manual_seed(0)
-    model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18))))
+    model = build_model(*variant_args(name))
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
     x = torch.randn(batch, T, F)
     y = torch.rand(batch, R)
@@ -53,8 +75,8 @@ def train_rate(arch: str, seconds: float, batch: int = 64) -> float:
     return n * batch / (time.perf_counter() - t0)
 
 
-def infer_ms(arch: str, seconds: float) -> tuple[float, int]:
-    model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18)))).eval()
+def infer_ms(name: str, seconds: float) -> tuple[float, int]:
+    model = build_model(*variant_args(name)).eval()
     proto = to_onnx(model, T, F).SerializeToString()
     return session_ms(proto, seconds), len(proto)
 
@@ -87,11 +109,12 @@ def main() -> int:
     args = parser.parse_args()
     threads = os.cpu_count() or 1
     torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)
     result: dict[str, object] = {
         "host": platform.node(), "cpu_count": threads, "torch": torch.__version__,
         "onnxruntime": ort.__version__, "window": [T, F], "batch": 64,
     }  # fmt: skip
-    shipped = sorted((Path(__file__).parent.parent / "models").glob("*.onnx"))
+    shipped = sorted((ROOT / "models").glob("*.onnx"))
     result["shipped"] = {
         p.name: {"onnx_bytes": p.stat().st_size,
                  "onnxruntime_ms_per_window_1thread": round(session_ms(str(p), args.seconds / 2), 4)}
@@ -102,20 +125,23 @@ def main() -> int:
     )
     if args.shipped_only:
         return _write(result, Path(args.out))
-    for arch in ("paper", "compact"):
-        model = build_model(arch, model_args(arch, T, F, R, list(range(12, 18))))
-        ms, size = infer_ms(arch, args.seconds / 2)
-        result[arch] = {
+    for name in VARIANTS:
+        model = build_model(*variant_args(name))
+        ms, size = infer_ms(name, args.seconds / 2)
+        result[name] = {
             "parameters": count_parameters(model),
             "multiply_adds": flops(model, T, F),
             "onnx_bytes": size,
-            "train_windows_per_s": round(train_rate(arch, args.seconds), 1),
+            "train_windows_per_s": round(train_rate(name, args.seconds), 1),
             "onnxruntime_ms_per_window_1thread": round(ms, 4),
         }
-    p, c = result["paper"], result["compact"]
-    assert isinstance(p, dict) and isinstance(c, dict)
+    p, c, c48 = result["paper"], result["compact"], result["compact_w48"]
+    assert isinstance(p, dict) and isinstance(c, dict) and isinstance(c48, dict)
     ratio = c["train_windows_per_s"] / p["train_windows_per_s"]
     result["compact_over_paper_train_throughput"] = round(ratio, 1)
+    result["compact_w48_over_paper_train_throughput"] = round(
+        c48["train_windows_per_s"] / p["train_windows_per_s"], 1
+    )
     result["targets"] = {
         "train_ratio_ge_50": ratio >= 50,
         "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,

@@ -104,20 +104,20 @@ ensemble_eval() {  # NAME DATA RUN...: the runs averaged in one graph, exported 
   $EVAL --model "runs/$name/model.onnx" --data "$data" --out "reports/$name" \
     --baseline "runs/$name/baseline.json"; }
 
-models() {  # the shipped models: ensembles of three compact networks (same split, other seeds)
-  data_main
-  # RPM: seeds 1, 2, 4, the best three of five on the validation flights (docs/evaluation.md (a));
-  # seed 4 was started for 180 epochs with a 16-minute budget, which cut it at epoch 61.
-  member a-compact-s1 data/main training/configs/hexa-x-rpm.yaml 1
-  member a-compact-s2 data/main training/configs/hexa-x-rpm.yaml 2
-  member a-compact-s4 data/main training/configs/hexa-x-rpm.yaml 4 --epochs 180 --max-minutes 16
-  ensemble_eval a-rpm-ens3 data/main runs/a-compact-s1 runs/a-compact-s2 runs/a-compact-s4
-  "$BIN/fdi-train" export runs/a-rpm-ens3 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens3/metrics.json
-  fit_eval a-compact-pwm data/main training/configs/hexa-x-pwm.yaml
-  member a-compact-pwm-s1 data/main training/configs/hexa-x-pwm.yaml 1
-  member a-compact-pwm-s2 data/main training/configs/hexa-x-pwm.yaml 2
-  ensemble_eval a-pwm-ens3 data/main runs/a-compact-pwm runs/a-compact-pwm-s1 runs/a-compact-pwm-s2
-  "$BIN/fdi-train" export runs/a-pwm-ens3 --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens3/metrics.json; }
+models() {  # the shipped models: ensembles of compact networks (the same split and normalisation)
+  data_wide
+  # RPM: two width-96 runs (init seeds 1, 2) and one width-64 run of 120 epochs (cut by its
+  # budget at 113), chosen on the validation flights (docs/evaluation.md (a)); two runs at a time,
+  # one core each (threads: 1 in the configs), as they were measured.
+  member a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml 1
+  member a-rpm-w64-s1 data/main-wide training/configs/hexa-x-rpm-w64.yaml 1
+  member a-rpm-w96-s2 data/main-wide training/configs/hexa-x-rpm.yaml 2
+  ensemble_eval a-rpm-ens data/main-wide runs/a-rpm-w96-s1 runs/a-rpm-w64-s1 runs/a-rpm-w96-s2
+  "$BIN/fdi-train" export runs/a-rpm-ens --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens/metrics.json
+  member a-pwm-w96-s1 data/main-wide training/configs/hexa-x-pwm.yaml 1
+  member a-pwm-w96-s2 data/main-wide training/configs/hexa-x-pwm.yaml 2
+  ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
+  "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json; }
 
 case "${1:-all}" in
   data) data_main; data_wide; data_c; data_d; data_e; data_f ;;
