@@ -77,9 +77,10 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
   [ -d data/af-cal ] || "$BIN/python" -m training.protocols calibrate-airframes data/parts/af-cal data/af-cal --per-airframe 1
 }
 
-proto_a() { data_main
-  fit_eval a-compact data/main training/configs/hexa-x-rpm.yaml
-  fit_eval a-paper data/main training/configs/paper.yaml; }
+proto_a() { data_wide  # one member of the shipped RPM model alone, and the paper's network
+  fit_eval a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml
+  # the paper's network as measured (docs/evaluation.md (a)): data/main, 9 minutes on 2 cores
+  data_main; fit_eval a-paper data/main training/configs/paper.yaml; }
 proto_b() { data_main; fit_eval b-compact-random data/main training/configs/compact-random.yaml; }
 proto_c() { data_c; fit_eval c-paper-sim data/paper-sim training/configs/compact.yaml; }
 proto_d() { data_d; fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }

@@ -203,3 +203,16 @@ def test_export_flushes_subnormal_weights() -> None:
         v = np.abs(onnx.numpy_helper.to_array(init))
         if v.dtype == np.float32:
             assert not np.any((v > 0) & (v < np.finfo(np.float32).tiny)), init.name
+
+
+@pytest.mark.parametrize(
+    "path", sorted((Path(__file__).parents[2] / "training" / "configs").glob("*.yaml")),
+    ids=lambda p: p.name,
+)  # fmt: skip
+def test_committed_configs_load_and_build(path: Path) -> None:
+    """Every committed training config parses (no unknown key) and builds its network."""
+    cfg = TrainConfig.from_file(path)
+    args = model_args(cfg.model, cfg.window, 18, 6, ROTORS, dict(cfg.model_extra or {}))
+    model = build_model(cfg.model, args)
+    mean, log_var = model(torch.zeros(2, cfg.window, 18))
+    assert mean.shape == log_var.shape == (2, 6)
