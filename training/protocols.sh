@@ -89,6 +89,14 @@ proto_f() { data_f
   fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
   $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
     --baseline runs/f-airframes/baseline.json --calibration data/af-cal
+  # more data: the same 8 airframes plus the reference airframe's flights of data/main-wide
+  data_wide
+  [ -f data/af-train-big/manifest.json ] || merge data/af-train-big data/parts/main-{calm,light,moderate} \
+    data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
+    data/parts/wide-{calm,light,moderate} data/parts/af-train data/parts/af-train-healthy
+  fit_eval f-airframes-big data/af-train-big training/configs/compact-airframes-big.yaml data/af-test
+  $EVAL --model runs/f-airframes-big/model.onnx --data data/af-test --out reports/f-airframes-big-calibrated \
+    --baseline runs/f-airframes-big/baseline.json --calibration data/af-cal
   # the single-airframe shipped model on the same unseen airframes, without and with calibration
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model --no-plots
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
