@@ -115,14 +115,16 @@ ensemble_eval() {  # NAME DATA RUN...: the runs averaged in one graph, exported 
 
 models() {  # the shipped models: ensembles of compact networks (the same split and normalisation)
   data_wide
-  # RPM: two width-96 runs (init seeds 1, 2) and one width-64 run of 120 epochs (cut by its
-  # budget at 113), chosen on the validation flights (docs/evaluation.md (a)); two runs at a time,
-  # one core each (threads: 1 in the configs), as they were measured.
+  # RPM: a width-96 run and a width-64 run of 120 epochs (cut by its budget at 113), chosen on the
+  # validation flights (docs/evaluation.md (a)): 96.9 % all rotors there, as much as with a third
+  # member (a-rpm-w96-s2, 96.9 %) at 3/5 of the cost. Two runs at a time, one core each
+  # (threads: 1 in the configs), as they were measured.
   member a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml 1
   member a-rpm-w64-s1 data/main-wide training/configs/hexa-x-rpm-w64.yaml 1
-  member a-rpm-w96-s2 data/main-wide training/configs/hexa-x-rpm.yaml 2
+  ensemble_eval a-rpm-ens2 data/main-wide runs/a-rpm-w96-s1 runs/a-rpm-w64-s1
+  "$BIN/fdi-train" export runs/a-rpm-ens2 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens2/metrics.json
+  member a-rpm-w96-s2 data/main-wide training/configs/hexa-x-rpm.yaml 2  # the 3-member candidate
   ensemble_eval a-rpm-ens data/main-wide runs/a-rpm-w96-s1 runs/a-rpm-w64-s1 runs/a-rpm-w96-s2
-  "$BIN/fdi-train" export runs/a-rpm-ens --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens/metrics.json
   member a-pwm-w96-s1 data/main-wide training/configs/hexa-x-pwm.yaml 1
   member a-pwm-w96-s2 data/main-wide training/configs/hexa-x-pwm.yaml 2
   ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
