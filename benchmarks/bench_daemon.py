@@ -11,9 +11,11 @@
    model load and log reading included).
 
 Model: the shipped ``models/hexa-x-rpm.onnx`` when present, else the tiny test model (said in the
-JSON). Targets: CPU <= 2 % of a core, RSS <= 150 MB, p99 <= 10 ms, replay >= 500x real time.
+JSON; ``--model`` for another one, e.g. a baseline to compare with in the same session). Targets:
+CPU <= 2 % of a core, RSS <= 150 MB, p99 <= 10 ms, replay >= 500x real time.
 
-    .venv/bin/python benchmarks/bench_daemon.py [--live-s 60] [--out FILE.json]
+    .venv/bin/python benchmarks/bench_daemon.py [--live-s 60] [--out FILE.json] [--model M.onnx]
+        [--no-replay]
 """
 
 from __future__ import annotations
@@ -152,21 +154,25 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--live-s", type=float, default=60.0)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--model", type=Path, help="another model (a baseline), not the shipped one")
+    ap.add_argument("--no-replay", action="store_true",
+                    help="live part only (the 30-minute flight takes minutes to simulate)")  # fmt: skip
     args = ap.parse_args()
     tmp = ROOT / "bench_results" / "daemon_tmp"
     tmp.mkdir(parents=True, exist_ok=True)
-    model, model_note = _model(tmp)
+    model, model_note = (args.model, str(args.model)) if args.model else _model(tmp)
     live = bench_live(model, args.live_s)
-    replay = bench_replay(model, tmp)
+    replay = None if args.no_replay else bench_replay(model, tmp)
     measured = {
         "cpu_percent": live["cpu_percent_of_one_core"],
         "rss_mb": live["rss_peak_mb"],
         "latency_p99_ms": live["latency_ms"]["p99"],
-        "replay_x_realtime": replay["x_realtime"],
+        "replay_x_realtime": replay["x_realtime"] if replay else None,
     }
     met = {
         k: (measured[k] >= t if k == "replay_x_realtime" else measured[k] <= t)
         for k, t in TARGETS.items()
+        if measured[k] is not None
     }
     result = {
         "machine": {
