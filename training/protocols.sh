@@ -84,7 +84,8 @@ proto_a() { data_wide  # one member of the shipped RPM model alone, and the pape
 proto_b() { data_main; fit_eval b-compact-random data/main training/configs/compact-random.yaml; }
 proto_c() { data_c; fit_eval c-paper-sim data/paper-sim training/configs/compact.yaml; }
 proto_d() { data_d; fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }
-proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test; }
+proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test
+  fit_eval e-wind-w96 data/wind-train training/configs/compact-w96.yaml data/wind-test; }
 proto_f() { data_f
   fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
   $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
