@@ -194,6 +194,7 @@ class Engine:
         self.rule = AlertRule(decision, rotor_count)
         self.rotor_count = rotor_count
         self.model: Model | None = None
+        self.model_calibration: Calibration | None = None  # self.calibration in model order
         self.pipe: StreamingPipeline | None = None
         self.domain_error = ""  # set when no model fits the stream: UNKNOWN for good
         self.frame: Frame | None = None
@@ -238,13 +239,14 @@ class Engine:
         self.model_order = self._in_cols = self._out_cols = None
         try:
             model, model_frame, order = self._pick(frame, channel)
-            model.set_calibration(self._calibration_for(frame, channel, model_frame, order))
+            model_cal = self._calibration_for(frame, channel, model_frame, order)
+            model.check_calibration(model_cal)
             pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
             model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
         except FdiError as exc:
             self.domain_error = f"out of domain: {exc}"
             log.error("%s; the monitor stays UNKNOWN", self.domain_error)
-            self.model = None
+            self.model = self.model_calibration = None
             self.pipe = build(PipelineConfig())
             self._period_s = 1.0 / self.pipe.cfg.rate_hz
             self._drain_backlog()
@@ -253,6 +255,7 @@ class Engine:
             self.rotor_count = model.meta.rotor_count
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
+        self.model_calibration = model_cal
         self._period_s = 1.0 / pipe.cfg.rate_hz
         if order is not None:
             self._use_order(order, pipe.feature_names)
@@ -500,7 +503,7 @@ class Engine:
             t0 = time.perf_counter()
             if self._in_cols is not None:
                 x = x[:, :, self._in_cols]  # rotor columns in model order
-            pred = self.model.predict(x)
+            pred = self.model.predict(x, calibration=self.model_calibration)
             sev, lo, hi = pred.severity, pred.lo, pred.hi
             if self._out_cols is not None:  # back to vehicle motor numbers
                 sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]

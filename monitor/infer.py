@@ -214,14 +214,12 @@ class Model:
         self._offset = np.asarray(meta.norm_offset, dtype=np.float32)  # (F,)
         self._inv_scale = (1.0 / np.asarray(meta.norm_scale, dtype=np.float64)).astype(np.float32)
         self._rotor_index = meta.rotor_index
-        self.calibration: Calibration | None = None
 
     @classmethod
     def load(
         cls,
         path: str | Path,
         threads: int = 1,
-        calibration: Calibration | None = None,
     ) -> Model:
         """Open ``path`` with onnxruntime on ``threads`` intra-op threads (1: the daemon must not
         steal the companion computer's cores)."""
@@ -238,10 +236,7 @@ class Model:
         except Exception as exc:  # onnxruntime raises its own types for a corrupt file
             raise ModelError(f"model file {p}: not a readable ONNX model ({exc})") from None
         embedded = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
-        model = cls(session, _parse_meta(p, embedded), p)
-        if calibration is not None:
-            model.set_calibration(calibration)
-        return model
+        return cls(session, _parse_meta(p, embedded), p)
 
     # --- compatibility ---------------------------------------------------------------------
     def check_compatible(
@@ -273,8 +268,10 @@ class Model:
                 f"model {m.name} ({self.path.name}) does not fit: " + "; ".join(problems)
             )
 
-    def set_calibration(self, calibration: Calibration | None) -> None:
-        """Use ``calibration`` (or none) on every following ``predict``."""
+    def check_calibration(self, calibration: Calibration | None) -> None:
+        """Raise unless ``calibration`` (in this model's rotor order) fits this model. The model
+        holds no calibration: one ``Model`` serves every caller (``ShippedModels`` caches it), and
+        each passes its vehicle's calibration to ``predict``."""
         if calibration is not None:
             calibration.check(self.meta.frame, self.meta.rotor_channel)
             if calibration.rotor_count != self.meta.rotor_count:
@@ -282,10 +279,11 @@ class Model:
                     f"calibration has {calibration.rotor_count} rotors, "
                     f"the model {self.meta.rotor_count}"
                 )
-        self.calibration = calibration
 
     # --- inference -------------------------------------------------------------------------
-    def normalise(self, x: npt.NDArray[np.floating[Any]]) -> F32:
+    def normalise(
+        self, x: npt.NDArray[np.floating[Any]], calibration: Calibration | None = None
+    ) -> F32:
         """Raw windows (B, T, F) -> the network's input: calibration, then normalisation."""
         m = self.meta
         if x.ndim != 3 or x.shape[1] != m.window or x.shape[2] != len(m.feature_names):
@@ -293,8 +291,8 @@ class Model:
                 f"windows of shape {tuple(x.shape)}; the model needs (B, {m.window}, "
                 f"{len(m.feature_names)})"
             )
-        if self.calibration is not None:
-            x = self.calibration.apply(x, self._rotor_index, m.baseline_share or None)
+        if calibration is not None:
+            x = calibration.apply(x, self._rotor_index, m.baseline_share or None)
         z: F32 = (np.asarray(x, dtype=np.float32) - self._offset) * self._inv_scale
         return z
 
@@ -305,14 +303,21 @@ class Model:
         log_var = np.asarray(outs[1], dtype=np.float32) if len(outs) > 1 else None
         return mean, log_var
 
-    def predict(self, x: npt.NDArray[np.floating[Any]], batch: int = 1024) -> Prediction:
+    def predict(
+        self,
+        x: npt.NDArray[np.floating[Any]],
+        batch: int = 1024,
+        calibration: Calibration | None = None,
+    ) -> Prediction:
         """Raw windows (B, T, F) float32, from ``monitor.window`` -> per-rotor severity and its
-        90 % interval as fractions, clipped to [0, 1]."""
+        90 % interval as fractions, clipped to [0, 1]. ``calibration``: the airframe's healthy
+        baseline in this model's rotor order (``check_calibration``), applied first."""
         m = self.meta
+        self.check_calibration(calibration)
         sev_parts: list[F32] = []
         half_parts: list[F32] = []
         for start in range(0, max(int(x.shape[0]), 1), batch):
-            z = self.normalise(x[start : start + batch])
+            z = self.normalise(x[start : start + batch], calibration)
             if z.shape[0] == 0:
                 break
             mean, log_var = self.run_raw(z)

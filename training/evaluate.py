@@ -200,10 +200,9 @@ def evaluate(
             log.warning("%s: no window", lab.name)
             continue
         cal = _calibration_for(cals, lab)
-        model.set_calibration(cal)
         t_end = np.asarray(w.t_end_s, np.float64)
         y, _, transition = window_labels(lab, t_end, cfg)
-        pr = model.predict(w.x)
+        pr = model.predict(w.x, calibration=cal)
         s.y.append(y)
         s.pred.append(pr.severity)
         s.lo.append(pr.lo)
@@ -260,7 +259,6 @@ def evaluate(
         )
         idx = split.test[~ds.transition[split.test]]
         xt = np.asarray(ds.x[idx], np.float32)
-        model.set_calibration(None)
         prt = model.predict(xt)
         y, pred, lo, hi = ds.y[idx], prt.severity, prt.lo, prt.hi
         steady = np.ones(len(idx), bool)

@@ -43,3 +43,36 @@ def test_preloaded_models_are_picked_without_reading_files(tmp_path: Path) -> No
     assert picker(FRAMES["hexa-x"], "rpm").meta.rotor_channel == "rpm"
     with pytest.raises(ModelError, match="no model"):
         picker(FRAMES["hexa-plus"], "rpm")
+
+
+def test_engines_sharing_one_model_keep_their_own_calibration(tmp_path: Path) -> None:
+    """``ShippedModels`` caches one ``Model`` per file; two vehicles' engines on it must each
+    apply their own airframe baseline, not whichever engine was configured last."""
+    from monitor.calibrate import Calibration
+
+    model = Model.load(make_test_model(tmp_path / "hexa-x-rpm.onnx"))
+    win = np.zeros((model.meta.window, len(model.meta.feature_names)), dtype=np.float32)
+    rotors = model.meta.rotor_index
+    win[:, rotors] = 5000.0
+    win[:, rotors[4]] = 5100.0  # rotor 5 reads 2 % high on this airframe when healthy
+    share = np.ones(6)
+    share[4] = 1.02
+    cal = Calibration("hexa-x", "rpm", tuple(share * np.exp(-np.mean(np.log(share)))))
+    got: dict[str, list[Evaluation]] = {"cal": [], "raw": []}
+    engines = {
+        name: Engine(
+            DecisionConfig(),
+            lambda frame, channel: model,
+            got[name].append,
+            live_detect=False,
+            calibration=c,
+        )  # fmt: skip
+        for name, c in (("cal", cal), ("raw", None))
+    }
+    for eng in engines.values():  # both configured before either evaluates
+        eng.configure(FRAMES["hexa-x"], "rpm")
+    for eng in engines.values():
+        eng.push_window(0.1, win)
+    assert got["cal"][0].severity is not None and got["raw"][0].severity is not None
+    assert max(got["cal"][0].severity) < 1e-3
+    assert got["raw"][0].severity[4] > 0.05

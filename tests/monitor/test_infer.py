@@ -112,10 +112,10 @@ def test_calibration_applied_before_normalisation(tmp_path: Path) -> None:
     g = np.exp(-np.mean(np.log(share)))
     cal = Calibration("hexa-x", "rpm", tuple(s * g for s in share))
     assert model.predict(x).severity[0, 4] > 0.05
-    model.set_calibration(cal)
-    assert np.all(model.predict(x).severity[0] < 1e-3)
+    assert np.all(model.predict(x, calibration=cal).severity[0] < 1e-3)
+    assert model.predict(x).severity[0, 4] > 0.05  # the model keeps no calibration of its own
     with pytest.raises(ModelError, match="calibration is for rotor channel 'pwm'"):
-        model.set_calibration(Calibration("hexa-x", "pwm", (1.0,) * 6))
+        model.predict(x, calibration=Calibration("hexa-x", "pwm", (1.0,) * 6))
 
 
 def test_find_model_by_sidecar(tmp_path: Path) -> None:
