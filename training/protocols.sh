@@ -79,11 +79,11 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
 
 proto_a() { data_wide  # one member of the shipped RPM model alone, and the paper's network
   fit_eval a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml
-  # the paper's network as measured (docs/evaluation.md (a)): data/main, 9 minutes on 2 cores
-  data_main; fit_eval a-paper data/main training/configs/paper.yaml; }
-proto_b() { data_main; fit_eval b-compact-random data/main training/configs/compact-random.yaml; }
-proto_c() { data_c; fit_eval c-paper-sim data/paper-sim training/configs/compact.yaml; }
-proto_d() { data_d; fit_eval d-severities data/parts/sev-train training/configs/compact.yaml data/parts/sev-test; }
+  # the paper's network on the same data and CPU budget (20 minutes on one core beside another run)
+  fit_eval a-paper-w data/main-wide training/configs/paper.yaml; }
+proto_b() { data_main; fit_eval b-compact-w96-random data/main training/configs/compact-random.yaml; }
+proto_c() { data_c; fit_eval c-paper-sim-w96 data/paper-sim training/configs/compact-w96.yaml; }
+proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/parts/sev-test; }
 proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test
   fit_eval e-wind-w96 data/wind-train training/configs/compact-w96.yaml data/wind-test; }
 proto_f() { data_f

@@ -452,11 +452,12 @@ def main(argv: Sequence[str]) -> int:
                         help="initialisation and batch order only (ensemble members)")  # fmt: skip
     parser.add_argument("--split", choices=("flight", "airframe", "random"), default=None)
     parser.add_argument("--max-minutes", type=float, default=None)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (0: all cores)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(list(argv))
     cfg = TrainConfig.from_file(args.config, model=args.model, epochs=args.epochs, seed=args.seed,
                                 init_seed=args.init_seed, split=args.split,
-                                max_minutes=args.max_minutes)  # fmt: skip
+                                max_minutes=args.max_minutes, threads=args.threads)  # fmt: skip
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
     last = json.loads((run.path / "history.json").read_text())[-1]
     print(f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "

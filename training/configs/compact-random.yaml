@@ -1,7 +1,7 @@
-# Protocol (b): the shipped model's configuration (hexa-x-rpm.yaml, same CPU budget) on the paper's
-# random window split (only to compare with the paper).
+# Protocol (b): the shipped members' network (hexa-x-rpm.yaml: width 96, 60 epochs, the same CPU
+# budget) on the paper's random window split of data/main (only to compare with the paper).
 model: compact
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1}
+model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1, width: 96, hidden: 192}
 weight_decay: 0.0001
 rotor_channel: rpm
 epochs: 60
@@ -14,5 +14,5 @@ split: random
 val_frac: 0.15
 test_frac: 0.2
 seed: 0
-threads: 0
-max_minutes: 9.0
+threads: 1           # beside another run, one core each
+max_minutes: 25.0    # as hexa-x-rpm.yaml (60 epochs)

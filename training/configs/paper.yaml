@@ -1,4 +1,5 @@
-# The paper's 2D CNN (PAPER.md) under the same CPU budget as hexa-x-rpm.yaml (compact).
+# The paper's 2D CNN (PAPER.md) on the same data and under the same CPU budget as one member of
+# the shipped RPM model (hexa-x-rpm.yaml: data/main-wide, one core beside another run, 20 minutes).
 # Deviations, forced by the budget: Adam at 1e-4 (the paper's 1e-5 / 1e-6 for 300-1000 epochs does
 # not move in a few CPU minutes); the log-variance head (NLL on a detached mean) is extra and
 # leaves the MSE fit of the mean as in the paper.
@@ -15,6 +16,7 @@ split: flight
 val_frac: 0.15
 test_frac: 0.2
 seed: 0
-threads: 0
-max_minutes: 9.0
+threads: 1
+max_minutes: 20.0
+train_only: ["wide-"]
 lr_schedule: none
