@@ -40,13 +40,24 @@ VARIANTS = {"paper": ("paper", None), "compact": ("compact", "shipped"),
             "compact_w48": ("compact", "default")}  # fmt: skip
 
 
+def rotor_normalisation() -> dict[str, float]:
+    """The rotor channels' normalisation of the shipped RPM model (its metadata sidecar), which
+    the share channels undo; typical values where no model is shipped yet."""
+    meta = ROOT / "models" / "hexa-x-rpm.json"
+    if not meta.is_file():
+        return {"rotor_offset": 5000.0, "rotor_scale": 500.0}
+    m = json.loads(meta.read_text())
+    k = m["feature_names"].index("rotor1")
+    return {"rotor_offset": float(m["norm_offset"][k]), "rotor_scale": float(m["norm_scale"][k])}
+
+
 def variant_args(name: str) -> tuple[str, dict[str, Any]]:
     arch, which = VARIANTS[name]
     extra: dict[str, Any] = {}
     if which == "shipped":
         extra = dict(yaml.safe_load(SHIPPED_CONFIG.read_text())["model_extra"])
     if arch == "compact":  # the log-share channels, as training.train enables them
-        extra |= {"rotor_offset": 5000.0, "rotor_scale": 500.0}
+        extra |= rotor_normalisation()
     return arch, model_args(arch, T, F, R, list(range(12, 18)), extra)
 
 
