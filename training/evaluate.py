@@ -331,13 +331,14 @@ def by_severity(y: npt.NDArray[Any], pred: npt.NDArray[Any]) -> list[dict[str, A
     return rows
 
 
-def _fmt(v: Any) -> str:
+def fmt_value(v: Any, sep: str = ", ") -> str:
+    """A metric as report.md and the protocol tables print it (lists joined by ``sep``)."""
     if v is None:
         return "n/a"
     if isinstance(v, list):
-        return ", ".join(_fmt(x) for x in v)
+        return sep.join(fmt_value(x, sep) for x in v)
     if isinstance(v, float):
-        return f"{v:.2f}"
+        return f"{v:.2f}" if abs(v) < 100 else f"{v:.1f}"
     return str(v)
 
 
@@ -357,19 +358,19 @@ def report_md(
         "|---|---|---|",
     ]
     for key in ("per_rotor_acc_1pt", "all_rotors_acc_1pt", "per_rotor_mae_pt", "isolation_acc"):
-        lines.append(f"| {key} | {_fmt(m[key])} | {_fmt(base[key]) if base else 'n/a'} |")
+        lines.append(f"| {key} | {fmt_value(m[key])} | {fmt_value(base[key]) if base else 'n/a'} |")
     d = m["detection_delay_s"]
     lines += [
-        f"| healthy_false_alarm_per_hour | {_fmt(m['healthy_false_alarm_per_hour'])} | |",
-        f"| detection_delay_s median / p90 | {_fmt(d['median'])} / {_fmt(d['p90'])} | |",
-        f"| interval_coverage_90 | {_fmt(m['interval_coverage_90'])} | |",
+        f"| healthy_false_alarm_per_hour | {fmt_value(m['healthy_false_alarm_per_hour'])} | |",
+        f"| detection_delay_s median / p90 | {fmt_value(d['median'])} / {fmt_value(d['p90'])} | |",
+        f"| interval_coverage_90 | {fmt_value(m['interval_coverage_90'])} | |",
         "",
         f"Healthy flights: {extra['healthy_flights']} ({extra['healthy_hours']:.3f} h), "
         f"{extra['false_alarms']} alert(s); flights alerting: {extra['healthy_flights_alerting'] or 'none'}.",
         f"Detections: {extra['detections']}; missed: {extra['missed'] or 'none'}; "
         f"alerts naming another rotor: {extra['wrong_rotor_alerts'] or 'none'}; "
         f"alerts before onset: {extra['pre_onset_alerts'] or 'none'}.",
-        f"Interval coverage on damaged rotors only: {_fmt(extra['coverage_faulty_rotors'])}.",
+        f"Interval coverage on damaged rotors only: {fmt_value(extra['coverage_faulty_rotors'])}.",
         "",
         "## Error by severity",
         "",

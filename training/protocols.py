@@ -18,6 +18,7 @@ from pathlib import Path
 
 from monitor.errors import FdiError
 from training.dataset import LOG_SUFFIXES, list_flights
+from training.evaluate import fmt_value
 
 
 def _link(src: Path, dst: Path) -> None:
@@ -76,13 +77,7 @@ def calibrate_airframes(data: str | Path, out: str | Path, per_airframe: int = 1
 
 
 def _cell(v: object) -> str:
-    if v is None:
-        return "n/a"
-    if isinstance(v, list):
-        return " / ".join(_cell(x) for x in v)
-    if isinstance(v, float):
-        return f"{v:.2f}" if abs(v) < 100 else f"{v:.1f}"
-    return str(v)
+    return fmt_value(v, " / ")
 
 
 def table(reports: Sequence[str | Path]) -> str:
