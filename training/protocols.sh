@@ -52,7 +52,10 @@ fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
     --baseline "runs/$name/baseline.json" "$@"
 }
 
-data_c() { gen data/paper-sim --preset paper-sim --seed 301; }
+data_c() { gen data/paper-sim --preset paper-sim --seed 301
+  # five times the flights (does more data make damage on every rotor learnable?)
+  gen data/parts/paper-sim-2 --preset paper-sim --seed 302 --flights "$(n 800)"
+  [ -f data/paper-sim-big/manifest.json ] || merge data/paper-sim-big data/paper-sim data/parts/paper-sim-2; }
 data_d() {  # train on the paper's five levels, test on unseen ones (between and beyond)
   gen data/parts/sev-train $MIX --flights "$(n 100)" --seed 401 --faults single --onset random --wind light --severities 0,0.05,0.1,0.15,0.2
   gen data/parts/sev-test $MIX --flights "$(n 40)" --seed 402 --faults single --onset random --wind light --severities 0.075,0.125,0.25,0.3 --max-severity 0.3
@@ -82,7 +85,8 @@ proto_a() { data_wide  # one member of the shipped RPM model alone, and the pape
   # the paper's network on the same data and CPU budget (20 minutes on one core beside another run)
   fit_eval a-paper-w data/main-wide training/configs/paper.yaml; }
 proto_b() { data_main; fit_eval b-compact-w96-random data/main training/configs/compact-random.yaml; }
-proto_c() { data_c; fit_eval c-paper-sim-w96 data/paper-sim training/configs/compact-w96.yaml; }
+proto_c() { data_c; fit_eval c-paper-sim-w96 data/paper-sim training/configs/compact-w96.yaml
+  fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml; }
 proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/parts/sev-test; }
 proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test
   fit_eval e-wind-w96 data/wind-train training/configs/compact-w96.yaml data/wind-test; }
