@@ -30,8 +30,9 @@ from monitor.calibrate import Calibration
 from monitor.config import MonitorConfig, cli_overrides, config_path, load_config
 from monitor.decision import MonitorState
 from monitor.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
-from monitor.engine import Engine, Evaluation, model_picker
+from monitor.engine import Engine, Evaluation
 from monitor.errors import ConfigError, FdiError
+from monitor.infer import model_picker
 from monitor.link import MavCodec, MAVLinkMessage, Transport, open_transport, read_signing_key
 from monitor.metrics import Metrics, MetricsServer
 from monitor.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay

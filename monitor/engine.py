@@ -19,7 +19,6 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -33,7 +32,7 @@ from monitor.decision import (
     Transition,
     most_damaged_rotor,
 )
-from monitor.errors import FdiError, FrameError, ModelError
+from monitor.errors import FdiError, FrameError
 from monitor.frames import (
     Frame,
     frame_by_name,
@@ -42,14 +41,13 @@ from monitor.frames import (
     position_permutation,
     same_geometry,
 )
-from monitor.infer import Model, find_model
+from monitor.infer import Model
 from monitor.logdata import Sample
 from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources, unmapped_motors
 from monitor.window import StreamingPipeline
 
 log = logging.getLogger(__name__)
 
-PROJECT_MODELS = Path(__file__).resolve().parents[1] / "models"
 STATS_KEEP = 10_000  # inference times kept in EngineStats
 CHANNEL_DECIDE_S = 1.0  # live: armed with rotors turning this long before the channel kind is set
 
@@ -92,62 +90,6 @@ class Evaluation:
 
 
 ModelPicker = Callable[[Frame, RotorChannel], Model]
-
-
-class ShippedModels:
-    """``--model`` when given, else the shipped model that fits (frame, rotor channel), opened
-    once and kept. ``preload()`` opens the candidates ahead (the daemon runs it in a thread at
-    start, so choosing a model later never blocks the event loop on file reading)."""
-
-    def __init__(self, model_path: str, models_dir: str) -> None:
-        self.model_path = model_path
-        self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
-        self._cache: dict[Path, Model] = {}
-        self._by_kind: dict[tuple[str, str], Path] = {}  # (frame, rotor channel) -> preloaded
-        self._preloaded = False
-
-    def _open(self, path: Path) -> Model:
-        model = self._cache.get(path)
-        if model is None:
-            model = Model.load(path)
-            self._cache[path] = model
-        return model
-
-    def preload(self) -> int:
-        """Open every candidate; errors are left for the moment a model is picked."""
-        paths = (
-            [Path(self.model_path)] if self.model_path else sorted(self.models_dir.glob("*.onnx"))
-        )
-        for path in paths:
-            try:
-                model = self._open(path)
-                self._by_kind[(model.meta.frame, model.meta.rotor_channel)] = path  # last wins
-                # the first run of a session costs more: pay it here, off the event loop
-                shape = (1, model.meta.window, len(model.meta.feature_names))
-                model.run_raw(np.zeros(shape, dtype=np.float32))
-            except FdiError as exc:
-                log.debug("preload of %s failed: %s", path, exc)
-        self._preloaded = not self.model_path and not any(
-            p not in self._cache for p in paths
-        )  # every candidate opened: the table is complete
-        return len(self._cache)
-
-    def __call__(self, frame: Frame, channel: RotorChannel) -> Model:
-        if self.model_path:
-            return self._open(Path(self.model_path))
-        path = self._by_kind.get((frame.name, channel))  # preloaded: no file reading here
-        if path is None and self._preloaded:
-            raise ModelError(
-                f"no model in {self.models_dir} for frame {frame.name!r} with rotor channel "
-                f"{channel!r}"
-            )
-        return self._open(
-            path if path is not None else find_model(self.models_dir, frame.name, channel)
-        )
-
-
-def model_picker(model_path: str, models_dir: str) -> ShippedModels:
-    return ShippedModels(model_path, models_dir)
 
 
 @dataclass

@@ -15,6 +15,8 @@ daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
+
+``ShippedModels`` picks and caches the model for a (frame, rotor channel) from ``models/``.
 """
 
 from __future__ import annotations
@@ -25,14 +27,18 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 import onnxruntime as ort
 
 from monitor.calibrate import Calibration
-from monitor.errors import ModelError
+from monitor.errors import FdiError, ModelError
+
+if TYPE_CHECKING:
+    from monitor.frames import Frame
+    from monitor.timeline import RotorChannel
 
 log = logging.getLogger(__name__)
 
@@ -363,3 +369,62 @@ def find_model(
             f"no model in {d} for frame {frame!r} with rotor channel {rotor_channel!r}"
         )
     return fits[-1]
+
+
+PROJECT_MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+class ShippedModels:
+    """``--model`` when given, else the shipped model that fits (frame, rotor channel), opened
+    once and kept. ``preload()`` opens the candidates ahead (the daemon runs it in a thread at
+    start, so choosing a model later never blocks the event loop on file reading)."""
+
+    def __init__(self, model_path: str, models_dir: str) -> None:
+        self.model_path = model_path
+        self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
+        self._cache: dict[Path, Model] = {}
+        self._by_kind: dict[tuple[str, str], Path] = {}  # (frame, rotor channel) -> preloaded
+        self._preloaded = False
+
+    def _open(self, path: Path) -> Model:
+        model = self._cache.get(path)
+        if model is None:
+            model = Model.load(path)
+            self._cache[path] = model
+        return model
+
+    def preload(self) -> int:
+        """Open every candidate; errors are left for the moment a model is picked."""
+        paths = (
+            [Path(self.model_path)] if self.model_path else sorted(self.models_dir.glob("*.onnx"))
+        )
+        for path in paths:
+            try:
+                model = self._open(path)
+                self._by_kind[(model.meta.frame, model.meta.rotor_channel)] = path  # last wins
+                # the first run of a session costs more: pay it here, off the event loop
+                shape = (1, model.meta.window, len(model.meta.feature_names))
+                model.run_raw(np.zeros(shape, dtype=np.float32))
+            except FdiError as exc:
+                log.debug("preload of %s failed: %s", path, exc)
+        self._preloaded = not self.model_path and not any(
+            p not in self._cache for p in paths
+        )  # every candidate opened: the table is complete
+        return len(self._cache)
+
+    def __call__(self, frame: Frame, channel: RotorChannel) -> Model:
+        if self.model_path:
+            return self._open(Path(self.model_path))
+        path = self._by_kind.get((frame.name, channel))  # preloaded: no file reading here
+        if path is None and self._preloaded:
+            raise ModelError(
+                f"no model in {self.models_dir} for frame {frame.name!r} with rotor channel "
+                f"{channel!r}"
+            )
+        return self._open(
+            path if path is not None else find_model(self.models_dir, frame.name, channel)
+        )
+
+
+def model_picker(model_path: str, models_dir: str) -> ShippedModels:
+    return ShippedModels(model_path, models_dir)

@@ -9,10 +9,10 @@ import pytest
 
 import monitor.engine as engine_mod
 from monitor.decision import DecisionConfig
-from monitor.engine import Engine, Evaluation, ShippedModels
+from monitor.engine import Engine, Evaluation
 from monitor.errors import ModelError
 from monitor.frames import FRAMES
-from monitor.infer import Model
+from monitor.infer import Model, ShippedModels
 from training.fixtures import make_test_model
 
 
