@@ -19,7 +19,9 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import onnx
+import onnx.numpy_helper
 import torch
 
 from monitor.errors import FdiError
@@ -58,9 +60,28 @@ def flush_subnormals(model: torch.nn.Module) -> int:
     return n
 
 
+def flush_onnx_subnormals(proto: onnx.ModelProto) -> int:
+    """The same for the exported graph's float32 initializers, in place: the exporter folds each
+    batch norm into its convolution, and a folded weight can be subnormal where neither factor
+    was (the shipped models had 4,800-8,800 and ran 1.8-2.6x slower). Returns how many."""
+    n = 0
+    tiny = np.finfo(np.float32).tiny
+    for init in proto.graph.initializer:
+        if init.data_type != onnx.TensorProto.FLOAT:
+            continue
+        a = onnx.numpy_helper.to_array(init)
+        sub = (a != 0) & (np.abs(a) < tiny)
+        if sub.any():
+            n += int(sub.sum())
+            init.CopyFrom(onnx.numpy_helper.from_array(np.where(sub, 0, a).astype(np.float32),
+                                                       init.name))  # fmt: skip
+    return n
+
+
 def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelProto:
     """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch), subnormal
-    weights flushed to zero first (``flush_subnormals``)."""
+    weights flushed to zero before and after the export (``flush_subnormals``,
+    ``flush_onnx_subnormals``)."""
     model.eval()
     if n := flush_subnormals(model):
         log.info("flushed %d subnormal weights to zero", n)
@@ -77,7 +98,10 @@ def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelP
             opset_version=17,
             dynamo=False,
         )
-    return onnx.load_from_string(buf.getvalue())
+    proto = onnx.load_from_string(buf.getvalue())
+    if n := flush_onnx_subnormals(proto):
+        log.info("flushed %d subnormal folded weights to zero", n)
+    return proto
 
 
 def run_meta(run: Run, name: str, metrics: dict[str, Any] | None = None) -> ModelMeta:

@@ -198,7 +198,12 @@ def test_export_flushes_subnormal_weights() -> None:
     model = build_model("compact", model_args("compact", 100, 18, 6, ROTORS)).eval()
     with torch.no_grad():
         model.state_dict()["conv.0.weight"][0, 0, :3] = 1e-40  # subnormal: slow on a CPU
+        # normal weights that batch-norm folding turns subnormal (1e-20 * 1e-20 / sqrt(1 + eps))
+        model.state_dict()["conv.3.weight"][1, :, :] = 1e-20
+        model.state_dict()["conv.4.weight"][1] = 1e-20
     proto = to_onnx(model, 100, 18)
+    names = [init.name for init in proto.graph.initializer]
+    assert not any("conv.4" in n for n in names), names  # folded into the convolution
     for init in proto.graph.initializer:
         v = np.abs(onnx.numpy_helper.to_array(init))
         if v.dtype == np.float32:
