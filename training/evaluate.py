@@ -38,11 +38,11 @@ from training.dataset import (
     build_dataset,
     frame_name,
     list_flights,
-    make_split,
     manifest_hash,
     pipeline_cfg,
     window_labels,
 )
+from training.splits import make_split
 
 log = logging.getLogger(__name__)
 

@@ -29,8 +29,9 @@ import torch
 import yaml
 
 from monitor.errors import ConfigError, FdiError
-from training.dataset import Dataset, Split, build_dataset, make_split
+from training.dataset import Dataset, build_dataset
 from training.model import ARCHS, build_model, model_args
+from training.splits import Split, make_split
 
 log = logging.getLogger(__name__)
 

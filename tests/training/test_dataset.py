@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from monitor.errors import FdiError
-from training.dataset import build_dataset, list_flights, make_split, open_dataset, split_flights
+from training.dataset import build_dataset, list_flights, open_dataset
+from training.splits import make_split, split_flights
 
 
 def test_build_from_logs_labels_and_cache(flights_dir: Path) -> None:
