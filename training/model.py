@@ -75,6 +75,10 @@ class CompactCNN(nn.Module):
         # The input features fed directly (default all); the rotor-derived channels always are.
         feats = list(range(n_features)) if feature_index is None else list(feature_index)
         self.register_buffer("feat_idx", torch.tensor(feats, dtype=torch.long))
+        # The same selections as runs of consecutive columns: slices, not gathers (a gather was
+        # a quarter of the exported graph's time on one window; the outputs are identical).
+        self._rotor_runs = _runs(list(rotor_index))
+        self._feat_runs = _runs(feats)
         # With the rotor channels' normalisation (offset, scale) the network recovers the raw
         # effort and feeds each rotor's log share of it (throttle-independent, the physical
         # signature of damage) as extra channels.
@@ -101,9 +105,9 @@ class CompactCNN(nn.Module):
         self.log_var = nn.Linear(hidden, n_rotors)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        rotors = x.index_select(2, self.rotor_idx)  # (B, T, R)
+        rotors = _select(x, self._rotor_runs)  # (B, T, R)
         dev = (rotors - rotors.mean(dim=2, keepdim=True)) * 4.0
-        parts = [x.index_select(2, self.feat_idx), dev]
+        parts = [*(x[:, :, a:b] for a, b in self._feat_runs), dev]
         if self.share:
             effort = rotors * self.rotor_scale + (self.rotor_offset - self.effort_zero)
             log_e = torch.log(torch.clamp(effort, min=1.0))
@@ -116,6 +120,22 @@ class CompactCNN(nn.Module):
 
     def l2_parameters(self) -> list[torch.Tensor]:
         return []
+
+
+def _runs(index: Sequence[int]) -> list[tuple[int, int]]:
+    """``[3, 4, 6, 7, 8]`` -> ``[(3, 5), (6, 9)]``: the index as half-open runs of columns."""
+    runs: list[tuple[int, int]] = []
+    for i in index:
+        if runs and runs[-1][1] == i:
+            runs[-1] = (runs[-1][0], i + 1)
+        else:
+            runs.append((i, i + 1))
+    return runs
+
+
+def _select(x: torch.Tensor, runs: Sequence[tuple[int, int]]) -> torch.Tensor:
+    parts = [x[:, :, a:b] for a, b in runs]
+    return parts[0] if len(parts) == 1 else torch.cat(parts, dim=2)
 
 
 class Ensemble(nn.Module):

@@ -221,3 +221,17 @@ def test_committed_configs_load_and_build(path: Path) -> None:
     model = build_model(cfg.model, args)
     mean, log_var = model(torch.zeros(2, cfg.window, 18))
     assert mean.shape == log_var.shape == (2, 6)
+
+
+def test_column_runs_select_what_the_index_does() -> None:
+    """``CompactCNN`` slices runs of consecutive columns instead of gathering them (cheaper in
+    onnxruntime); the columns are the index's, in its order."""
+    from training.model import _runs, _select
+
+    index = [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17]
+    assert _runs(index) == [(3, 5), (6, 18)]
+    assert _runs([12, 13, 14, 15, 16, 17]) == [(12, 18)]
+    assert _runs([5, 2, 3]) == [(5, 6), (2, 4)]
+    x = torch.randn(2, 100, 18)
+    for idx in (index, [5, 2, 3], [0]):
+        assert torch.equal(_select(x, _runs(idx)), x.index_select(2, torch.tensor(idx)))
