@@ -4,11 +4,11 @@ Reading
 -------
 ``DataFlashLog(path_or_bytes)`` walks the record boundaries once (header ``0xA3 0x95``, type byte,
 length from the log's own FMT records, which may appear anywhere in the file), collects the file
-offsets of every record per type, then decodes each type at once with a numpy structured dtype.
-Every ArduCopter generation therefore works (3.4 NKF1 to 4.7 float ATT). Values follow pymavlink's
-``DFReader`` exactly: ``c C e E`` are divided by 100, ``L`` by 1e7 (degrees), ``f``/``g`` become
-float64 (exactly), integers stay integers, strings are decoded like pymavlink (UTF-8, else
-Latin-1, cut at the first NUL), ``a`` is 32 int16.
+offsets of every record per type (the walk: ``monitor._dfwalk``), then decodes each type at once
+with a numpy structured dtype. Every ArduCopter generation therefore works (3.4 NKF1 to 4.7 float
+ATT). Values follow pymavlink's ``DFReader`` exactly: ``c C e E`` are divided by 100, ``L`` by 1e7
+(degrees), ``f``/``g`` become float64 (exactly), integers stay integers, strings are decoded like
+pymavlink (UTF-8, else Latin-1, cut at the first NUL), ``a`` is 32 int16.
 
 * ``.formats`` name -> ``Format``; ``.counts`` name -> records; ``.columns(name)`` -> dict of arrays;
   ``.offsets(name)`` file offsets (log order); ``.units(name)`` column -> (unit, multiplier) from
@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import logging
 import re
-import struct
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +39,6 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor._dfformat import (
-    FMT_FORMAT,
     FMT_LEN,
     FMT_TYPE,
     FMTU_TYPE,
@@ -56,6 +53,9 @@ from monitor._dfformat import (
     decode_text,
     record_size,
 )
+
+# HEAD is defined with the walk but stays part of this module's public API (__all__)
+from monitor._dfwalk import HEAD, _fast_walk, _walk
 from monitor.errors import LogFormatError
 from monitor.logdata import LogData
 
@@ -80,184 +80,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-HEAD = b"\xa3\x95"
 TRAILER_BYTES = 528  # block logs may end in this much padding; pymavlink uses the same bound
 
-_FORMAT_SET = frozenset(FORMAT_CHARS)
-_NAME_RE = re.compile(r"[!-~]{1,4}\Z")  # printable ASCII, no space
-_COLUMNS_RE = re.compile(r"[A-Za-z_]\w*(,[A-Za-z_]\w*)*\Z", re.ASCII)
 _METADATA = frozenset({"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "FILE", "VER"})
 _FIRMWARE_RE = re.compile(r"(Ardu\w+|APM:\w+)\s+V?\d+\.\d+")
-
-
-_FMT_BODY = struct.Struct("<BB4s16s64s")
-
-
-# The FMT body as numpy reads it: text fields lose their trailing NULs, which changes nothing
-# that ``decode_text`` returns (the text is cut at the first NUL; NUL bytes are valid UTF-8).
-_FMT_DTYPE = np.dtype([("t", "u1"), ("l", "u1"), ("n", "S4"), ("f", "S16"), ("c", "S64")])
-
-
-def _parse_fmt(body: bytes) -> Format | None:
-    """A FMT record body (86 bytes) -> Format, or None when it is not a plausible FMT."""
-    return _make_fmt(*_FMT_BODY.unpack(body))
-
-
-def _make_fmt(tid: int, length: int, name_b: bytes, fmt_b: bytes, cols_b: bytes) -> Format | None:
-    """The fields of a FMT body -> Format, or None when they are not a plausible FMT."""
-    name, fmt, cols = decode_text(name_b), decode_text(fmt_b), decode_text(cols_b)
-    if length < 3 or not _NAME_RE.match(name) or not set(fmt) <= _FORMAT_SET:
-        return None
-    if cols and not _COLUMNS_RE.match(cols):
-        return None
-    columns = tuple(cols.split(",")) if cols else ()
-    if len(set(columns)) != len(columns):
-        return None
-    return Format(tid, name, length, fmt, columns)
-
-
-@dataclass
-class _Walk:
-    """Result of the boundary walk."""
-
-    versions: list[tuple[Format, Any]] = field(default_factory=list)  # (format, offsets)
-    resyncs: int = 0
-    skipped_bytes: int = 0
-    trailing_bytes: int = 0
-    truncated: bool = False
-
-
-def _walk(buf: bytes) -> _Walk:
-    """Walk record boundaries. Every iteration advances ``ofs``, so the loop always ends."""
-    out = _Walk()
-    n = len(buf)
-    lengths = [0] * 256
-    lengths[FMT_TYPE] = FMT_LEN
-    current: dict[int, tuple[Format, list[int]]] = {}
-    current[FMT_TYPE] = (FMT_FORMAT, [])
-    out.versions.append(current[FMT_TYPE])
-    add: list[Any] = [None] * 256  # type id -> append of its current offsets list
-    add[FMT_TYPE] = current[FMT_TYPE][1].append
-    ofs = 0
-    lim = n - 3
-    while ofs <= lim:
-        if buf[ofs] == 0xA3 and buf[ofs + 1] == 0x95:
-            t = buf[ofs + 2]
-            size = lengths[t]
-            if size:
-                end = ofs + size
-                if end > n:
-                    out.truncated = True
-                    break
-                add[t](ofs)
-                if t == FMT_TYPE:
-                    f = _parse_fmt(buf[ofs + 3 : end])
-                    if f is not None and f.type_id != FMT_TYPE:
-                        old = current.get(f.type_id)
-                        if old is None or old[0] != f:
-                            current[f.type_id] = (f, [])
-                            out.versions.append(current[f.type_id])
-                            lengths[f.type_id] = f.length
-                            add[f.type_id] = current[f.type_id][1].append
-                ofs = end
-                continue
-        nxt = ofs + 1
-        while True:  # next header of a known type; bytes.find always moves forward
-            nxt = buf.find(HEAD, nxt)
-            if nxt < 0 or nxt > n - 3 or lengths[buf[nxt + 2]]:
-                break
-            nxt += 1
-        if nxt < 0 or nxt > n - 3:
-            out.trailing_bytes += n - ofs
-            break
-        out.resyncs += 1
-        out.skipped_bytes += nxt - ofs
-        ofs = nxt
-    return out
-
-
-def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
-    """``_walk``'s result, vectorised; None where it might differ (then ``_walk`` decides).
-
-    Lengths come from every FMT in the file at once. Headers of known types are found with numpy;
-    consecutive records that end where the next header starts form runs, and Python only steps
-    between runs (false headers inside records, corrupt bytes, the end). It gives up when a type
-    is defined twice differently, when a defining FMT is off the chain, or a type's first record
-    precedes its FMT: the sequential walk handles those."""
-    n = len(buf)
-    if n < FMT_LEN:
-        return None
-    a3 = np.flatnonzero(arr[: n - 2] == 0xA3)
-    head = a3[arr[a3 + 1] == 0x95]  # (H,) every header signature
-    head_t = arr[head + 2]  # (H,) their type bytes
-    fmts: dict[int, tuple[Format, int]] = {}  # type id -> (format, its first FMT's offset)
-    fmt_at = head[head_t == FMT_TYPE]
-    fmt_at = fmt_at[fmt_at <= n - FMT_LEN]  # complete FMT records
-    at = np.ndarray((n - FMT_LEN + 1,), dtype=_FMT_DTYPE, buffer=arr, offset=3, strides=(1,))
-    for p, body in zip(fmt_at.tolist(), at[fmt_at].tolist(), strict=True):
-        f = _make_fmt(*body)
-        if f is not None and f.type_id != FMT_TYPE:
-            if f.type_id in fmts and fmts[f.type_id][0] != f:
-                return None
-            fmts.setdefault(f.type_id, (f, p))
-    if not fmts:
-        return None
-    lengths = np.zeros(256, dtype=np.int64)
-    lengths[FMT_TYPE] = FMT_LEN
-    for tid, (f, _) in fmts.items():
-        lengths[tid] = f.length
-    head_len = lengths[head_t]  # (H,) record length of each header's type (0: unknown)
-    known = head_len > 0
-    cand = head[known]  # (M,) offsets of headers of known types
-    m = len(cand)
-    if m == 0:
-        return None
-    cand_t = head_t[known]  # (M,) their types
-    nxt = cand + head_len[known]  # (M,) where each record's successor starts
-    good = np.zeros(m, dtype=bool)
-    good[:-1] = nxt[:-1] == cand[1:]
-    ends = np.flatnonzero(~good)  # (K,) last node of each run; good[-1] is False
-    out = _Walk()
-    runs: list[tuple[int, int]] = []
-    i = 0
-    if cand[0] > 0:
-        out.resyncs, out.skipped_bytes = 1, int(cand[0])
-    for _ in range(m):  # each step moves to a later run, so at most m steps
-        b = int(ends[np.searchsorted(ends, i)])
-        runs.append((i, b))
-        q = int(nxt[b])
-        if q > n:  # record b is cut short: the run ends before it
-            out.truncated = True
-            runs[-1] = (i, b - 1)
-            break
-        k = int(np.searchsorted(cand, q))
-        if k < m and int(cand[k]) == q:
-            i = k
-            continue
-        if q > n - 3:
-            break
-        k = int(np.searchsorted(cand, q, side="right"))
-        if k >= m:
-            out.trailing_bytes = n - q
-            break
-        out.resyncs += 1
-        out.skipped_bytes += int(cand[k]) - q
-        i = k
-    idx = np.concatenate([np.arange(a, b + 1, dtype=np.int64) for a, b in runs])
-    chain = cand[idx]  # (R,) record offsets in log order
-    types = cand_t[idx]
-    order = np.argsort(types, kind="stable")
-    by_type = chain[order]  # (R,) record offsets grouped by type, log order within a type
-    bounds = [0, *np.cumsum(np.bincount(types, minlength=256)).tolist()]
-    fmt_offs = by_type[bounds[FMT_TYPE] : bounds[FMT_TYPE + 1]]
-    out.versions.append((FMT_FORMAT, fmt_offs))
-    on_chain = set(fmt_offs.tolist())
-    for tid, (f, p) in sorted(fmts.items(), key=lambda kv: kv[1][1]):
-        offs = by_type[bounds[tid] : bounds[tid + 1]]
-        if p not in on_chain or (len(offs) and int(offs[0]) < p):
-            return None
-        out.versions.append((f, offs))
-    return out
 
 
 class DataFlashLog:

@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
+from monitor._dfwalk import _fast_walk, _walk
 from monitor.dataflash import (
     FORMAT_CHARS,
     DataFlashLog,
     DataFlashWriter,
-    _fast_walk,
-    _walk,
     record_size,
 )
 from monitor.errors import LogFormatError
