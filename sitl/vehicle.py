@@ -19,7 +19,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from monitor.frames import MAV_TYPE_HEXAROTOR, MAV_TYPE_QUADROTOR, Frame, frame_by_name
-from sitl.dflog import START_US, LogWriter, concat_traces, log_params
+from sitl.dflayouts import log_params
+from sitl.dflog import START_US, LogWriter, concat_traces
 from sitl.trace import FlightTrace
 
 log = logging.getLogger(__name__)
