@@ -40,7 +40,8 @@ TARGET_PAPER_SIM_S = 30.0
 def steps_per_second(
     flights: int, sim_seconds: float, seed0: int = 0, repeat: int = 3
 ) -> dict[str, float]:
-    from sitl.sim import FlightSpec, Simulator
+    from sitl.sim import Simulator
+    from sitl.spec import FlightSpec
 
     specs = [
         FlightSpec(duration_s=600.0, mission="paper", wind="light", seed=seed0 + i)

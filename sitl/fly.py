@@ -73,7 +73,8 @@ class SimSource:
     def __init__(self, frame: str, mission: str, wind: str, seed: int, duration_s: float,
                  faults: Sequence[Fault]) -> None:  # fmt: skip
         from sitl.faults import FaultSpec
-        from sitl.sim import FlightSpec, Simulator
+        from sitl.sim import Simulator
+        from sitl.spec import FlightSpec
 
         self.frame = frame
         specs = tuple(FaultSpec(rotor=f.rotor, kind=f.kind, severity=f.severity,

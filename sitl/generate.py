@@ -179,7 +179,8 @@ def _flight_name(index: int) -> str:
 
 def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
     from sitl.faults import FaultSpec
-    from sitl.sim import FlightSpec, simulate
+    from sitl.sim import simulate
+    from sitl.spec import FlightSpec
 
     specs = [
         FlightSpec(

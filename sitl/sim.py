@@ -1,5 +1,5 @@
-"""The simulator's public API: ``FlightSpec``, ``simulate(specs) -> list[FlightTrace]`` and the
-stepping ``Simulator`` the live vehicle uses.
+"""The simulator's public API: ``simulate(specs) -> list[FlightTrace]``, the stepping ``Simulator``
+the live vehicle uses, and ``FlightSpec`` (defined, with its checks, in ``sitl.spec``).
 
 Rates: physics at ``physics_hz`` (a multiple of 400), attitude/rate controllers and mixer at 400 Hz,
 position controllers, wind, battery and estimator at 100 Hz, trace rows at ``trace_hz``.
@@ -13,33 +13,27 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from monitor.errors import ConfigError
 from monitor.frames import frame_by_name
-from sitl.airframe import (
-    GRAVITY_MPS2,
-    MOTOR_ANGLES_DEG,
-    AirframeParams,
-    draw_variation,
-    reference_airframe,
-)
-from sitl.control import Controller, Gains, Mixer, hover_trim, ratio_to_speed
+from sitl.airframe import GRAVITY_MPS2, draw_variation
+from sitl.control import Controller, Mixer, hover_trim, ratio_to_speed
 from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
 from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
 from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
 from sitl.sensors import EKF_CORES, NOISE_WINDOW_MAX, PHYS_NOISE, Ekf, Imu, esc_rpm, noise_table
+
+# FlightSpec (defined with its checks in sitl.spec) stays part of this module's API (__all__)
+from sitl.spec import CONTROL_HZ, NOISE_BLOCK_S, FlightSpec
 from sitl.trace import FlightTrace
-from sitl.wind import NOISE_DIMS, WindField, check_level
+from sitl.wind import NOISE_DIMS, WindField
 
 log = logging.getLogger(__name__)
 
-CONTROL_HZ = 400
 SLOW_HZ = 100
-NOISE_BLOCK_S = 1
 SLOW_NOISE = NOISE_DIMS + EKF_CORES * 12
 EV_ARMED, EV_DISARMED = 10, 11
 MODE_STABILIZE, MODE_AUTO, MODE_GUIDED, MODE_LAND = 0, 3, 4, 9
@@ -52,46 +46,6 @@ TRACE_FIELDS = (
     "gyro_radps", "accel_body_mps2", "vibe_mps2",
     "rotor_rpm", "esc_rpm", "pwm_us", "battery_v", "battery_a", "battery_mah", "armed",
 )  # fmt: skip
-
-
-@dataclass(frozen=True)
-class FlightSpec:
-    frame: str = "hexa-x"
-    duration_s: float = 30.0
-    mission: str = "hover"  # hover | paper | trajectory | random
-    faults: tuple[FaultSpec, ...] = ()
-    wind: str = "calm"  # calm | light | moderate | strong
-    seed: int = 0
-    airframe: AirframeParams | None = None  # None: the reference airframe for the frame
-    physics_hz: int = 400
-    trace_hz: int = 100
-    gains: Gains = field(default_factory=Gains)
-
-    def check(self) -> None:
-        if self.frame not in MOTOR_ANGLES_DEG:
-            raise ConfigError(f"frame: {self.frame!r}; choose {', '.join(MOTOR_ANGLES_DEG)}")
-        if not 0 < self.duration_s <= 7200:
-            raise ConfigError(f"duration_s: {self.duration_s} not in (0, 7200]")
-        if self.physics_hz % CONTROL_HZ or self.physics_hz <= 0:
-            raise ConfigError(f"physics_hz: {self.physics_hz} is not a multiple of {CONTROL_HZ}")
-        if (
-            self.trace_hz <= 0
-            or self.physics_hz % self.trace_hz
-            or self.trace_hz * NOISE_BLOCK_S % 1
-        ):
-            raise ConfigError(
-                f"trace_hz: {self.trace_hz} does not divide physics_hz {self.physics_hz}"
-            )
-        check_level(self.wind)
-        af = self.airframe_params()
-        n = frame_by_name(self.frame).rotor_count
-        if af.rotor_count != n or af.frame != self.frame:
-            raise ConfigError(f"airframe: {af.id} is a {af.frame}, the flight a {self.frame}")
-        for fs in self.faults:
-            fs.check(n)
-
-    def airframe_params(self) -> AirframeParams:
-        return self.airframe if self.airframe is not None else reference_airframe(self.frame)
 
 
 class Simulator:

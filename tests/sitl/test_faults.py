@@ -7,7 +7,8 @@ import pytest
 
 from monitor.errors import ConfigError
 from sitl.faults import FaultSpec, PhysicalFaults
-from sitl.sim import FlightSpec, Simulator
+from sitl.sim import Simulator
+from sitl.spec import FlightSpec
 from sitl.trace import FlightTrace
 
 SEVERITIES = (0.05, 0.10, 0.20, 0.30)

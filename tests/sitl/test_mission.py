@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from sitl.mission import build_plan
-from sitl.sim import FlightSpec, Simulator
+from sitl.sim import Simulator
+from sitl.spec import FlightSpec
 
 
 def test_random_missions_vary_waypoints_speed_and_heading() -> None:

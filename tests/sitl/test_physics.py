@@ -10,7 +10,8 @@ import pytest
 from monitor.errors import ConfigError
 from monitor.frames import frame_by_name
 from sitl.airframe import MOTOR_ANGLES_DEG, draw_airframes, reference_airframe
-from sitl.sim import FlightSpec, Simulator, simulate
+from sitl.sim import Simulator, simulate
+from sitl.spec import FlightSpec
 
 
 @pytest.mark.parametrize("frame", sorted(MOTOR_ANGLES_DEG))

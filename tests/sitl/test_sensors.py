@@ -10,7 +10,8 @@ import pytest
 
 from sitl.faults import FaultSpec
 from sitl.sensors import EKF_CORES, EKF_ERRORS, ESC_RPM_NOISE, POLE_PAIRS, Ekf, esc_rpm
-from sitl.sim import FlightSpec, Simulator
+from sitl.sim import Simulator
+from sitl.spec import FlightSpec
 from sitl.trace import FlightTrace
 
 RPM_STEP = 100.0 / POLE_PAIRS

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from monitor.errors import ConfigError
-from sitl.sim import FlightSpec, Simulator
+from sitl.sim import Simulator
+from sitl.spec import FlightSpec
 from sitl.wind import FT, LEVELS, NOISE_DIMS, WindField, dryden_params
 
 FLIGHTS = 40
