@@ -3,6 +3,7 @@
 #   bash training/protocols.sh data      # generate the data sets (data/...)
 #   bash training/protocols.sh a|b|c|d|e|f
 #   bash training/protocols.sh models    # models/hexa-x-rpm.onnx and models/hexa-x-pwm.onnx
+#   bash training/protocols.sh explore   # the longer and wider runs that were not shipped
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
 # Sizes are the CPU budget of this project (2 cores): SCALE=2 doubles every data set.
@@ -135,10 +136,18 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
   "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json; }
 
+explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): longer, wider
+  data_wide
+  member a-rpm-w96l-s1 data/main-wide training/configs/hexa-x-rpm-long.yaml 11
+  member a-rpm-w96l-s2 data/main-wide training/configs/hexa-x-rpm-long.yaml 12
+  "$BIN/fdi-train" ensemble runs/a-rpm-w96l-s1 runs/a-rpm-w96l-s2 --out runs/a-rpm-ens-l2
+  member a-rpm-w128-s1 data/main-wide training/configs/hexa-x-rpm-w128.yaml 1; }
+
 case "${1:-all}" in
   data) data_main; data_wide; data_c; data_d; data_e; data_f ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   models) models ;;
+  explore) explore ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|explore|all" >&2; exit 2 ;;
 esac
