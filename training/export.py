@@ -45,25 +45,14 @@ def git_commit() -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
-def flush_subnormals(model: torch.nn.Module) -> int:
-    """Set subnormal weights and buffers (|v| < 1.2e-38, left by weight decay) to zero, in place.
-
-    Numerically nothing changes, but a CPU computes with subnormals many times slower: one
-    network with a few thousand of them ran 3x slower in onnxruntime. Returns how many."""
-    n = 0
-    with torch.no_grad():
-        for t in [*model.parameters(), *model.buffers()]:
-            if t.is_floating_point():
-                sub = (t != 0) & (t.abs() < torch.finfo(t.dtype).tiny)
-                n += int(sub.sum())
-                t[sub] = 0.0
-    return n
-
-
 def flush_onnx_subnormals(proto: onnx.ModelProto) -> int:
-    """The same for the exported graph's float32 initializers, in place: the exporter folds each
-    batch norm into its convolution, and a folded weight can be subnormal where neither factor
-    was (the shipped models had 4,800-8,800 and ran 1.8-2.6x slower). Returns how many."""
+    """Set the exported graph's subnormal float32 initializers (|v| < 1.2e-38) to zero, in place.
+
+    Numerically nothing changes, but a CPU computes with subnormals many times slower. Weight
+    decay leaves them in the network, and the exporter makes more when it folds each batch norm
+    into its convolution (a folded weight can be subnormal where neither factor was): the shipped
+    models had 4,800-8,800 and ran 1.8-2.6x slower. Flushing the graph, not the network, catches
+    both and leaves the caller's network untouched. Returns how many."""
     n = 0
     tiny = np.finfo(np.float32).tiny
     for init in proto.graph.initializer:
@@ -80,11 +69,8 @@ def flush_onnx_subnormals(proto: onnx.ModelProto) -> int:
 
 def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelProto:
     """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch), subnormal
-    weights flushed to zero before and after the export (``flush_subnormals``,
-    ``flush_onnx_subnormals``)."""
+    weights flushed to zero (``flush_onnx_subnormals``)."""
     model.eval()
-    if n := flush_subnormals(model):
-        log.info("flushed %d subnormal weights to zero", n)
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -100,7 +86,7 @@ def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelP
         )
     proto = onnx.load_from_string(buf.getvalue())
     if n := flush_onnx_subnormals(proto):
-        log.info("flushed %d subnormal folded weights to zero", n)
+        log.info("flushed %d subnormal weights to zero", n)
     return proto
 
 
