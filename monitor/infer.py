@@ -10,6 +10,8 @@ daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
 ``output_offset`` (``severity = raw * scale + offset``), ``interval_z`` and ``interval_gain``
 (the 90 % interval is ``severity +- z * gain * sigma``; ``gain`` is fitted on held-out flights),
 ``baseline_share`` (the training airframe's healthy rotor shares, see ``monitor.calibrate``),
+``response_slope`` (the damage-response correction on a calibrated vehicle, ``Model.predict``;
+0 = none; fitted on airframes apart from the test ones by ``fdi-train response``),
 ``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures),
 ``training`` (the split and its held-out flights, so ``fdi-train evaluate`` scores only those).
 
@@ -47,6 +49,8 @@ F32 = npt.NDArray[np.float32]
 METADATA_KEY = "fdi_metadata"
 FORMAT_VERSION = 1
 RATE_TOLERANCE = 1e-6  # relative
+MAX_SLOPE = 10.0  # |response_slope|
+RESPONSE_GAIN_LIMITS = (0.5, 2.0)  # the response correction's factor is kept within these
 
 
 @dataclass(frozen=True)
@@ -67,6 +71,7 @@ class ModelMeta:
     interval_z: float = 1.6448536269514722  # two-sided 90 %
     interval_gain: float = 1.0
     baseline_share: tuple[float, ...] = ()
+    response_slope: float = 0.0
     version: str = "0"
     arch: str = ""
     data_manifest_hash: str = ""
@@ -99,6 +104,7 @@ class ModelMeta:
             "interval_z": self.interval_z,
             "interval_gain": self.interval_gain,
             "baseline_share": list(self.baseline_share),
+            "response_slope": self.response_slope,
             "data_manifest_hash": self.data_manifest_hash,
             "git_commit": self.git_commit,
             "created_utc": self.created_utc,
@@ -138,6 +144,7 @@ class ModelMeta:
                 interval_z=float(data.get("interval_z", 1.6448536269514722)),
                 interval_gain=float(data.get("interval_gain", 1.0)),
                 baseline_share=tuple(float(v) for v in data.get("baseline_share", []) or []),
+                response_slope=float(data.get("response_slope", 0.0)),
                 version=str(data.get("version", "0")),
                 arch=str(data.get("arch", "")),
                 data_manifest_hash=str(data.get("data_manifest_hash", "")),
@@ -167,6 +174,8 @@ class ModelMeta:
             raise ModelError(f"{where}: feature_names lack rotor1..rotor{self.rotor_count}")
         if self.baseline_share and len(self.baseline_share) != self.rotor_count:
             raise ModelError(f"{where}: baseline_share must have {self.rotor_count} values")
+        if not (math.isfinite(self.response_slope) and abs(self.response_slope) <= MAX_SLOPE):
+            raise ModelError(f"{where}: response_slope must be finite and within +-{MAX_SLOPE}")
 
 
 @dataclass(frozen=True)
@@ -286,6 +295,25 @@ class Model:
                     f"the model {self.meta.rotor_count}"
                 )
 
+    def response_gain(self, calibration: Calibration | None) -> F32 | None:
+        """Per rotor (R,): how much more (> 1) or less severity this model reads per point of
+        damage on the calibrated vehicle than on its training airframe; ``None`` without a
+        calibration or a ``response_slope``.
+
+        The baseline calibration maps a vehicle's healthy rotor shares onto the training
+        airframe's, but not its response to damage: a rotor that carries more than its share of
+        the vehicle (the CG is near it) gains less share per point of damage than the training
+        airframe's rotors, one that carries less gains more (docs/evaluation.md, protocol (f)).
+        The factor is ``1 + response_slope * log(share_r / baseline_share_r)``, within
+        ``RESPONSE_GAIN_LIMITS``; ``predict`` divides the severity and its interval by it."""
+        m = self.meta
+        if calibration is None or m.response_slope == 0.0:
+            return None
+        ref = np.asarray(m.baseline_share or [1.0] * m.rotor_count, dtype=np.float64)
+        rel = np.log(np.asarray(calibration.share, dtype=np.float64) / ref)
+        gain = np.clip(1.0 + m.response_slope * rel, *RESPONSE_GAIN_LIMITS)
+        return gain.astype(np.float32)
+
     # --- inference -------------------------------------------------------------------------
     def normalise(
         self, x: npt.NDArray[np.floating[Any]], calibration: Calibration | None = None
@@ -317,7 +345,8 @@ class Model:
     ) -> Prediction:
         """Raw windows (B, T, F) float32, from ``monitor.window`` -> per-rotor severity and its
         90 % interval as fractions, clipped to [0, 1]. ``calibration``: the airframe's healthy
-        baseline in this model's rotor order (``check_calibration``), applied first."""
+        baseline in this model's rotor order (``check_calibration``), applied first; with it the
+        severity is corrected for the vehicle's damage response (``response_gain``)."""
         m = self.meta
         self.check_calibration(calibration)
         sev_parts: list[F32] = []
@@ -336,6 +365,9 @@ class Model:
         r = m.rotor_count
         sev = np.concatenate(sev_parts) if sev_parts else np.zeros((0, r), np.float32)
         half = np.concatenate(half_parts) if half_parts else np.zeros((0, r), np.float32)
+        gain = self.response_gain(calibration)
+        if gain is not None:
+            sev, half = sev / gain, half / gain
         return Prediction(
             severity=np.clip(sev, 0.0, 1.0),
             lo=np.clip(sev - half, 0.0, 1.0),

@@ -1,5 +1,5 @@
-"""``fdi-train``: ``fit``, ``evaluate``, ``export`` and ``ensemble`` models; ``dataset`` builds window
-caches."""
+"""``fdi-train``: ``fit``, ``evaluate``, ``export`` and ``ensemble`` models, fit their damage
+``response`` correction; ``dataset`` builds window caches."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ SUBCOMMANDS = {
     "export": "training.export:main",
     "dataset": "training.dataset:main",
     "ensemble": "training.ensemble:main",
+    "response": "training.response:main",
 }
 
 

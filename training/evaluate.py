@@ -21,7 +21,7 @@ import argparse
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -110,7 +110,7 @@ def coverage(y: npt.NDArray[Any], lo: npt.NDArray[Any], hi: npt.NDArray[Any]) ->
     return round(float(100.0 * np.mean((lo <= y + 1e-9) & (y <= hi + 1e-9))), 3)
 
 
-def _load_calibrations(spec: str | None) -> dict[str, Calibration] | Calibration | None:
+def load_calibrations(spec: str | None) -> dict[str, Calibration] | Calibration | None:
     """A file (one vehicle) or a folder of ``<airframe id>.yaml`` (one per airframe)."""
     if spec is None:
         return None
@@ -123,7 +123,7 @@ def _load_calibrations(spec: str | None) -> dict[str, Calibration] | Calibration
     return Calibration.load(p)
 
 
-def _calibration_for(
+def calibration_for(
     cals: dict[str, Calibration] | Calibration | None, lab: FlightLabel
 ) -> Calibration | None:
     if cals is None or isinstance(cals, Calibration):
@@ -164,15 +164,18 @@ def evaluate(
     decision: DecisionConfig | None = None,
     threads: int = 2,
     plots: bool = True,
+    response: bool = True,
 ) -> dict[str, Any]:
     from monitor.window import log_windows
 
     d, out = Path(data_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = Model.load(model_path, threads=threads)
+    if not response:  # the calibrated figures without the damage-response correction
+        model.meta = replace(model.meta, response_slope=0.0)
     meta = model.meta
     ridge = Ridge.load(baseline) if baseline else None
-    cals = _load_calibrations(calibration)
+    cals = load_calibrations(calibration)
     decision = decision or DecisionConfig()
     labels = list_flights(d)
     flights, split_kind, held_out = select_flights(model, d, labels)
@@ -199,7 +202,7 @@ def evaluate(
         if len(w) == 0:
             log.warning("%s: no window", lab.name)
             continue
-        cal = _calibration_for(cals, lab)
+        cal = calibration_for(cals, lab)
         t_end = np.asarray(w.t_end_s, np.float64)
         y, _, transition = window_labels(lab, t_end, cfg)
         pr = model.predict(w.x, calibration=cal)
@@ -301,6 +304,8 @@ def evaluate(
             hi[steady][y[steady] >= 0.005],
         ),  # fmt: skip
         "decision": asdict(decision),
+        "response_slope": meta.response_slope if cals is not None else 0.0,
+        "response_fit_overlap": response_fit_overlap(meta, used) if cals is not None else [],
     }
     base_metrics = None
     if base is not None:
@@ -314,6 +319,17 @@ def evaluate(
                     by_severity(y[steady], pred[steady]))  # fmt: skip
     (out / "report.md").write_text(report_md(meta.name, metrics, extra, base_metrics))
     return metrics
+
+
+def response_fit_overlap(meta: Any, flights: Sequence[FlightLabel]) -> list[str]:
+    """Scored airframes that the model's damage-response correction was fitted on (then the
+    calibrated figures are not those of unseen airframes: logged as a warning)."""
+    fit = dict(meta.training).get("response_fit") or {}
+    both = sorted(set(fit.get("airframes") or []) & {lab.airframe for lab in flights})
+    if both and meta.response_slope != 0.0:
+        log.warning("the response correction was fitted on scored airframe(s) %s", ", ".join(both))
+        return both
+    return []
 
 
 def by_severity(y: npt.NDArray[Any], pred: npt.NDArray[Any]) -> list[dict[str, Any]]:
@@ -352,7 +368,18 @@ def report_md(
         f"split `{m['split']}`"
         + ("" if extra["held_out"] else " (alert figures not held out)")
         + ".",
-        f"Calibration: {extra['calibration'] or 'none'}.",
+        f"Calibration: {extra['calibration'] or 'none'}"
+        + (
+            f"; damage-response correction, slope {extra['response_slope']:+.2f}"
+            if extra.get("response_slope")
+            else ""
+        )
+        + (
+            f" (**fitted on scored airframes {', '.join(extra['response_fit_overlap'])}**)"
+            if extra.get("response_fit_overlap")
+            else ""
+        )
+        + ".",
         "",
         "| metric | model | ridge baseline |",
         "|---|---|---|",
@@ -396,8 +423,13 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--baseline", default=None, help="ridge baseline JSON (RUN/baseline.json)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument(
+        "--no-response-correction", action="store_true",
+        help="calibrate the baseline only, not the damage response (response_slope 0)",
+    )  # fmt: skip
     args = parser.parse_args(list(argv))
     m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
-                 threads=args.threads, plots=not args.no_plots)  # fmt: skip
+                 threads=args.threads, plots=not args.no_plots,
+                 response=not args.no_response_correction)  # fmt: skip
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0

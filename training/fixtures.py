@@ -30,6 +30,7 @@ def tiny_meta(
     rotor_offset: float | None = None,
     rotor_scale: float | None = None,
     name: str = "tiny-test",
+    response_slope: float = 0.0,
 ) -> ModelMeta:
     names = BASE + tuple(f"rotor{i + 1}" for i in range(rotor_count))
     r_off = (
@@ -54,6 +55,7 @@ def tiny_meta(
         norm_scale=tuple(scale),
         version="test",
         arch="tiny-linear",
+        response_slope=response_slope,
     )
 
 

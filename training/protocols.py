@@ -54,10 +54,12 @@ def merge(out: str | Path, parts: Sequence[str | Path]) -> Path:
     return o
 
 
-def calibrate_airframes(data: str | Path, out: str | Path, per_airframe: int = 1) -> list[Path]:
+def calibrate_airframes(
+    data: str | Path, out: str | Path, per_airframe: int = 1, rotor_channel: str = "auto"
+) -> list[Path]:
     """``fdi-monitor calibrate`` on the first ``per_airframe`` healthy flights of every airframe in
     ``data``; writes ``OUT/<airframe id>.yaml`` (what ``fdi-train evaluate --calibration OUT``
-    reads)."""
+    reads). ``rotor_channel`` "pwm": motor outputs (for a PWM model) even where ESC RPM exists."""
     from monitor.calibrate import calibrate_logs
 
     o = Path(out)
@@ -68,7 +70,7 @@ def calibrate_airframes(data: str | Path, out: str | Path, per_airframe: int = 1
             by_af.setdefault(lab.airframe, []).append(lab.log_path)
     written = []
     for af, logs in sorted(by_af.items()):
-        cal = calibrate_logs(logs[:per_airframe])
+        cal = calibrate_logs(logs[:per_airframe], rotor_channel=rotor_channel)
         cal.save(o / f"{af}.yaml")
         written.append(o / f"{af}.yaml")
     if not written:
@@ -115,6 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     c.add_argument("data")
     c.add_argument("out")
     c.add_argument("--per-airframe", type=int, default=1, help="healthy flights per airframe")
+    c.add_argument("--rotor-channel", choices=("auto", "rpm", "pwm"), default="auto")
     t = sub.add_parser("table", help="markdown table of report folders")
     t.add_argument("reports", nargs="+")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -126,7 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             n = sum(1 for p in out.iterdir() if p.suffix in LOG_SUFFIXES)
             print(f"{out}: {n} flights")
         else:
-            files = calibrate_airframes(args.data, args.out, args.per_airframe)
+            files = calibrate_airframes(args.data, args.out, args.per_airframe, args.rotor_channel)
             print(f"{args.out}: {len(files)} airframe calibrations")
     except FdiError as exc:
         print(f"protocols: error: {exc}", file=sys.stderr)

@@ -70,6 +70,9 @@ data_e() {  # train calm + light, test moderate + strong
   gen data/parts/wind-healthy-strong $MIX --flights "$(n 5)" --seed 503 --faults none --wind strong
   [ -f data/wind-test/manifest.json ] || merge data/wind-test data/parts/wind-{moderate,strong,healthy-strong} data/parts/healthy-moderate
 }
+cal_af() {  # HEALTHY_DATA OUT PER_AIRFRAME ROTOR_CHANNEL: one calibration file per airframe
+  [ -d "$2" ] || "$BIN/python" -m training.protocols calibrate-airframes "$1" "$2" --per-airframe "$3" \
+    --rotor-channel "$4"; }
 data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy calibration flights
   gen data/parts/af-train $MIX --flights "$(n 100)" --seed 601 --faults single --onset random --wind light --airframes 8 --airframe-seed 1
   gen data/parts/af-train-healthy $MIX --flights "$(n 16)" --seed 602 --faults none --wind light --airframes 8 --airframe-seed 1
@@ -78,7 +81,12 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
   gen data/parts/af-test-healthy $MIX --flights "$(n 8)" --seed 604 --faults none --wind light --airframes 4 --airframe-seed 99
   gen data/parts/af-cal $MIX --flights "$(n 8)" --seed 605 --faults none --wind light --airframes 4 --airframe-seed 99
   [ -f data/af-test/manifest.json ] || merge data/af-test data/parts/af-test data/parts/af-test-healthy
-  [ -d data/af-cal ] || "$BIN/python" -m training.protocols calibrate-airframes data/parts/af-cal data/af-cal --per-airframe 1
+  cal_af data/parts/af-cal data/af-cal 1 auto
+  cal_af data/parts/af-cal data/af-cal-pwm 1 pwm
+  # the training airframes' calibrations (their own healthy flights): what the shipped models'
+  # damage-response correction is fitted on (fdi-train response), never the test airframes
+  cal_af data/parts/af-train-healthy data/af-train-cal 2 auto
+  cal_af data/parts/af-train-healthy data/af-train-cal-pwm 2 pwm
 }
 
 proto_a() { data_wide  # one member of the shipped RPM model alone, and the paper's network
@@ -106,7 +114,15 @@ proto_f() { data_f
   # the single-airframe shipped model on the same unseen airframes, without and with calibration
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model --no-plots
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
-    --calibration data/af-cal --no-plots; }
+    --calibration data/af-cal --no-plots
+  $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-baseline-only \
+    --calibration data/af-cal --no-plots --no-response-correction
+  # the motor-output model, the same way
+  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm --no-plots
+  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm-calibrated \
+    --calibration data/af-cal-pwm --no-plots
+  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm-baseline-only \
+    --calibration data/af-cal-pwm --no-plots --no-response-correction; }
 
 member() {  # NAME DATA CONFIG INIT_SEED [fit args...]: one more network on the same split
   local name=$1 data=$2 cfg=$3 seed=$4; shift 4
@@ -129,12 +145,17 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   member a-rpm-w64-s1 data/main-wide training/configs/hexa-x-rpm-w64.yaml 1
   ensemble_eval a-rpm-ens2 data/main-wide runs/a-rpm-w96-s1 runs/a-rpm-w64-s1
   "$BIN/fdi-train" export runs/a-rpm-ens2 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens2/metrics.json
+  # the damage-response correction for calibrated vehicles, fitted on the 8 training airframes of
+  # protocol (f) (not its test airframes)
+  data_f
+  "$BIN/fdi-train" response --model models/hexa-x-rpm.onnx --data data/af-train --calibration data/af-train-cal --write
   member a-rpm-w96-s2 data/main-wide training/configs/hexa-x-rpm.yaml 2  # the 3-member candidate
   ensemble_eval a-rpm-ens data/main-wide runs/a-rpm-w96-s1 runs/a-rpm-w64-s1 runs/a-rpm-w96-s2
   member a-pwm-w96-s1 data/main-wide training/configs/hexa-x-pwm.yaml 1
   member a-pwm-w96-s2 data/main-wide training/configs/hexa-x-pwm.yaml 2
   ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
-  "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json; }
+  "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json
+  "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write; }
 
 explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): longer, wider
   data_wide

@@ -118,6 +118,37 @@ def test_calibration_applied_before_normalisation(tmp_path: Path) -> None:
         model.predict(x, calibration=Calibration("hexa-x", "pwm", (1.0,) * 6))
 
 
+def test_response_correction_divides_a_calibrated_severity(tmp_path: Path) -> None:
+    plain = Model.load(make_test_model(tmp_path / "plain.onnx"))
+    model = Model.load(make_test_model(tmp_path / "m.onnx", response_slope=-2.0))
+    x = _windows(1)
+    share = (1.04, 0.98, 1.0, 0.99, 1.0, 0.99)
+    x[0, :, 12:] *= np.asarray(share, np.float32)  # the vehicle's healthy baseline
+    x[0, :, 12] *= 1.02  # then rotor 1 spins 2 % faster than its baseline
+    g = np.exp(-np.mean(np.log(share)))
+    cal = Calibration("hexa-x", "rpm", tuple(s * g for s in share))
+    base, got = plain.predict(x, calibration=cal), model.predict(x, calibration=cal)
+    factor = 1.0 - 2.0 * np.log(cal.share[0])  # rotor 1 runs above its share: it reads too little
+    assert factor < 1.0 and base.severity[0, 0] > 0.05
+    assert got.severity[0, 0] == pytest.approx(base.severity[0, 0] / factor, rel=1e-5)
+    assert got.hi[0, 0] - got.lo[0, 0] == pytest.approx(
+        (base.hi[0, 0] - base.lo[0, 0]) / factor, rel=1e-4
+    )
+    # without a calibration there is nothing to correct for
+    np.testing.assert_array_equal(model.predict(x).severity, plain.predict(x).severity)
+
+
+def test_response_slope_must_be_sane(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "m.onnx")
+    proto = onnx.load(str(path))
+    data = json.loads(proto.metadata_props[0].value)
+    data["response_slope"] = 50.0
+    proto.metadata_props[0].value = json.dumps(data)
+    onnx.save(proto, str(path))
+    with pytest.raises(ModelError, match="response_slope"):
+        Model.load(path)
+
+
 def test_find_model_by_sidecar(tmp_path: Path) -> None:
     rpm = make_test_model(tmp_path / "hexa-x-rpm.onnx")
     pwm = make_test_model(tmp_path / "hexa-x-pwm.onnx", rotor_channel="pwm")

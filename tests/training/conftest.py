@@ -21,6 +21,7 @@ def fake_trace(
     duration_s: float = 24.0,
     fault: tuple[int, float, float] | None = None,  # (rotor, severity, onset_s)
     spread: tuple[float, ...] = (1.0,) * 6,
+    response: float = 0.0,
 ) -> FlightTrace:
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
@@ -33,7 +34,9 @@ def fake_trace(
     rpm = level[:, None] * np.asarray(spread)[None, :] * (1 + rng.normal(0, 0.002, (n, r)))
     if fault is not None:
         rotor, sev, onset = fault
-        rpm[t >= onset, rotor - 1] *= 1 + 1.2 * sev
+        # ``response``: the damaged rotor's response grows by this times its log share
+        log_share = np.log(spread) - np.mean(np.log(spread))
+        rpm[t >= onset, rotor - 1] *= 1 + 1.2 * sev * (1 + response * log_share[rotor - 1])
     pwm = 1000.0 + 500.0 * rpm / 5200.0
     two = np.stack([walk, walk + 0.01])
     return FlightTrace(
@@ -51,9 +54,10 @@ def fake_trace(
 def write_flight(
     folder: Path, name: str, seed: int, fault: tuple[int, float, float] | None = None,
     airframe: str = "0", spread: tuple[float, ...] = (1.0,) * 6, duration_s: float = 24.0,
+    response: float = 0.0,
 ) -> Path:  # fmt: skip
     path = folder / f"{name}.bin"
-    write_log(fake_trace(seed, duration_s, fault, spread), path)
+    write_log(fake_trace(seed, duration_s, fault, spread, response), path)
     faults = [] if fault is None else [
         {"rotor": fault[0], "kind": "tip_loss", "severity": fault[1], "onset_s": fault[2]}
     ]  # fmt: skip
