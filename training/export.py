@@ -26,6 +26,7 @@ import torch
 
 from monitor.errors import FdiError
 from monitor.infer import ModelMeta
+from training.model import fused
 from training.onnx_meta import save_onnx
 from training.train import Z90, Run, load_run
 
@@ -68,9 +69,11 @@ def flush_onnx_subnormals(proto: onnx.ModelProto) -> int:
 
 
 def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelProto:
-    """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch), subnormal
-    weights flushed to zero (``flush_onnx_subnormals``)."""
+    """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch): its
+    inference form (``training.model.fused``: the same function in fewer nodes), subnormal weights
+    flushed to zero (``flush_onnx_subnormals``). The caller's network is not changed."""
     model.eval()
+    model = fused(model)
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

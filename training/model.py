@@ -15,6 +15,7 @@ more output than the others) and a skip path of window means: about 100x fewer m
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any
 
@@ -71,6 +72,7 @@ class CompactCNN(nn.Module):
         feature_index: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
+        self.n_features = int(n_features)
         self.register_buffer("rotor_idx", torch.tensor(list(rotor_index), dtype=torch.long))
         # The input features fed directly (default all); the rotor-derived channels always are.
         feats = list(range(n_features)) if feature_index is None else list(feature_index)
@@ -120,6 +122,87 @@ class CompactCNN(nn.Module):
 
     def l2_parameters(self) -> list[torch.Tensor]:
         return []
+
+
+class FusedCompact(nn.Module):
+    """A ``CompactCNN`` for inference, the same function with fewer graph nodes (``fused``).
+
+    The network's input channels ``h`` are a linear map ``A`` of ``g = [x, L]`` (every input
+    column, and each rotor's log effort ``L``): a feature column is a column of ``x``, a rotor
+    deviation ``4 (rotor_r - mean rotor)`` and a log share ``20 (L_r - mean L)`` are centring
+    rows. Both layers that read ``h`` are linear in it (the first convolution, whose zero padding
+    maps to zero padding, and the head's window-mean skip path), so ``A`` folds into their
+    weights and the graph reads ``g`` directly: no slices of the features, no means over rotors,
+    no scalings. ``L`` is taken relative to the effort ``E0 = rotor_offset - effort_zero``
+    (a constant, which the centring cancels) so that it stays near 0 in float32.
+    """
+
+    def __init__(self, net: CompactCNN) -> None:
+        super().__init__()
+        conv1 = net.conv[0]
+        head1 = net.head[0]
+        assert isinstance(conv1, nn.Conv1d) and isinstance(head1, nn.Linear)
+        n_features = net.n_features
+        rotor_idx = [int(i) for i in net.rotor_idx.tolist()]
+        feats = [int(i) for i in net.feat_idx.tolist()]
+        r = len(rotor_idx)
+        self.share = net.share
+        self._rotor_runs = net._rotor_runs
+        g = n_features + (r if self.share else 0)
+        a = torch.zeros(len(feats) + r * (2 if self.share else 1), g, dtype=torch.float64)
+        for c, col in enumerate(feats):
+            a[c, col] = 1.0
+        centre = torch.eye(r, dtype=torch.float64) - 1.0 / r
+        a[len(feats) : len(feats) + r][:, rotor_idx] = 4.0 * centre
+        if self.share:
+            a[len(feats) + r :, n_features:] = 20.0 * centre
+            e0 = net.rotor_offset - net.effort_zero
+            # log(max(z * scale + e0, 1)) - log(e0) = log(max(z * scale / e0 + 1, 1 / e0))
+            self.log_gain = net.rotor_scale / e0
+            self.log_floor = 1.0 / e0
+        w = conv1.weight.detach().double()  # (W, C, k)
+        self.conv1 = nn.Conv1d(g, conv1.out_channels, conv1.kernel_size[0],
+                               stride=conv1.stride[0], padding=conv1.padding[0])  # fmt: skip
+        with torch.no_grad():
+            self.conv1.weight.copy_(torch.einsum("ock,cg->ogk", w, a).float())
+            assert conv1.bias is not None
+            self.conv1.bias.copy_(conv1.bias.detach())
+        self.rest = nn.Sequential(*list(net.conv)[1:])
+        width = conv1.out_channels
+        wh = head1.weight.detach().double()  # (hidden, 2W + C)
+        self.head1 = nn.Linear(2 * width + g, head1.out_features)
+        with torch.no_grad():
+            self.head1.weight.copy_(
+                torch.cat([wh[:, : 2 * width], wh[:, 2 * width :] @ a], 1).float()
+            )
+            self.head1.bias.copy_(head1.bias.detach())
+        self.head_rest = nn.Sequential(*list(net.head)[1:])
+        self.mean = net.mean
+        self.log_var = net.log_var
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        g = x
+        if self.share:
+            rotors = _select(x, self._rotor_runs)
+            log_e = torch.log(torch.clamp(rotors * self.log_gain + 1.0, min=self.log_floor))
+            g = torch.cat([x, log_e], dim=2)
+        h = g.transpose(1, 2)  # (B, G, T)
+        c = self.rest(self.conv1(h))
+        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
+        z = self.head_rest(self.head1(pooled))
+        return self.mean(z), self.log_var(z)
+
+
+def fused(model: nn.Module) -> nn.Module:
+    """The inference form of a network (``FusedCompact`` for ``compact``, inside an ensemble
+    too); other networks as they are. The caller's network is not changed."""
+    if isinstance(model, CompactCNN):
+        return FusedCompact(model).eval()
+    if isinstance(model, Ensemble):
+        out = copy.deepcopy(model)
+        out.members = nn.ModuleList(fused(m) for m in model.members)
+        return out.eval()
+    return model
 
 
 def _runs(index: Sequence[int]) -> list[tuple[int, int]]:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -59,12 +60,31 @@ def test_paper_network_matches_paper_size() -> None:
     assert flops(compact, 100, 18) * 50 < flops(model, 100, 18)
 
 
-@pytest.mark.parametrize("arch", ["compact", "paper"])
-def test_export_parity_onnxruntime(arch: str) -> None:
+SHIPPED_EXTRA = {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17],
+                 "rotor_offset": 4500.0, "rotor_scale": 400.0, "width": 16, "hidden": 24}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "arch, extra",
+    [("compact", {}), ("compact", SHIPPED_EXTRA), ("paper", {}), ("ensemble", SHIPPED_EXTRA)],
+    ids=["compact", "compact-shares", "paper", "ensemble"],
+)
+def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
+    """The exported graph (the fused inference form of ``compact``) against the PyTorch network
+    as trained, batch norm statistics included."""
     import onnxruntime as ort
 
     torch.manual_seed(1)
-    model = build_model(arch, model_args(arch, 100, 18, 6, ROTORS)).eval()
+    if arch == "ensemble":
+        member = {"arch": "compact", "args": model_args("compact", 100, 18, 6, ROTORS, extra)}
+        model = build_model("ensemble", {"members": [member, member]})
+    else:
+        model = build_model(arch, model_args(arch, 100, 18, 6, ROTORS, extra))
+    with torch.no_grad():  # batch norm statistics that are not the identity
+        model.train()
+        for _ in range(3):
+            model(torch.randn(32, 100, 18) * 2.0 + 0.5)
+    model.eval()
     proto = to_onnx(model, 100, 18)
     sess = ort.InferenceSession(proto.SerializeToString(), providers=["CPUExecutionProvider"])
     x = np.random.default_rng(2).normal(size=(100, 100, 18)).astype(np.float32)
@@ -203,7 +223,7 @@ def test_export_flushes_subnormal_weights() -> None:
         model.state_dict()["conv.4.weight"][1] = 1e-20
     proto = to_onnx(model, 100, 18)
     names = [init.name for init in proto.graph.initializer]
-    assert not any("conv.4" in n for n in names), names  # folded into the convolution
+    assert not any(n.startswith("rest.") for n in names), names  # batch norms folded
     for init in proto.graph.initializer:
         v = np.abs(onnx.numpy_helper.to_array(init))
         if v.dtype == np.float32:
