@@ -42,6 +42,8 @@
 #   warning_min_s: 2.0
 #   critical_min_s: 2.0
 #   clear_min_s: 5.0
+##  the published severity: the model's estimates averaged over this many seconds (0: the latest)
+#   smooth_s: 1.0
 
 # output:
 ##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR

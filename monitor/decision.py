@@ -15,11 +15,19 @@ Per rotor, with ``w`` = ``warning_severity``, ``c`` = ``critical_severity`` and 
 "Stayed" means on every valid update in between. An invalid update (stale, incomplete or
 out-of-domain inputs) makes the monitor UNKNOWN, keeps every rotor's state and restarts every dwell
 timer: missing data never reads as healthy, and never completes a transition.
+
+The severity the rule sees, and the monitor publishes, is the model's estimate averaged over the
+last ``smooth_s`` seconds of vehicle time (:class:`SeverityFilter`; its interval bounds averaged
+alike). One window's estimate moves with the manoeuvre inside it; the average of the estimates of
+the last second (ten windows at 10 Hz) is what the evaluation scores (``fdi-train evaluate``
+calls :func:`smooth_series`, the same filter) and what the pilot sees. An invalid update, or time
+going backwards, empties the filter: no estimate outlives a gap.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from enum import Enum
 
@@ -27,6 +35,9 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import ConfigError
+
+MAX_SMOOTH_S = 30.0
+_TIME_EPS_S = 1e-6  # estimates exactly smooth_s old have left the average
 
 
 class RotorState(Enum):
@@ -68,12 +79,21 @@ class DecisionConfig:
     warning_min_s: float = 2.0
     critical_min_s: float = 2.0
     clear_min_s: float = 5.0
+    smooth_s: float = 1.0  # 0: each window's estimate alone
 
     def __post_init__(self) -> None:
         for key in ("warning_severity", "critical_severity", "hysteresis"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"decision.{key}: must be a number in [0, 1], got {v!r}")
+        if not (
+            isinstance(self.smooth_s, (int, float))
+            and math.isfinite(self.smooth_s)
+            and 0.0 <= self.smooth_s <= MAX_SMOOTH_S
+        ):
+            raise ConfigError(
+                f"decision.smooth_s: must be a number in [0, {MAX_SMOOTH_S:g}], got {self.smooth_s!r}"
+            )
         for key in ("warning_min_s", "critical_min_s", "clear_min_s"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
@@ -208,6 +228,66 @@ class AlertRule:
         return Decision(
             t_s, self.rotor_states, self._monitor, tuple(transitions), prev_monitor != self._monitor
         )
+
+
+class SeverityFilter:
+    """The mean of the estimates of the last ``smooth_s`` seconds (see the module docstring).
+
+    ``update(t, severity, lo, hi)`` returns the averaged ``(severity, lo, hi)``, each (R,); an
+    estimate stays in the average while it is less than ``smooth_s`` old (``smooth_s`` 0: only the
+    latest). ``reset()`` on an invalid update; time going backwards resets too."""
+
+    def __init__(self, smooth_s: float) -> None:
+        self.smooth_s = float(smooth_s)
+        self._t: deque[float] = deque()
+        self._v: deque[npt.NDArray[np.float64]] = deque()  # (3, R): severity, lo, hi
+
+    def reset(self) -> None:
+        self._t.clear()
+        self._v.clear()
+
+    def update(
+        self, t_s: float, severity: npt.ArrayLike, lo: npt.ArrayLike, hi: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        v = np.stack([np.asarray(a, dtype=np.float64).reshape(-1) for a in (severity, lo, hi)])
+        if self._t and (t_s < self._t[-1] or self._v[-1].shape != v.shape):
+            self.reset()
+        self._t.append(float(t_s))
+        self._v.append(v)
+        while len(self._t) > 1 and t_s - self._t[0] >= self.smooth_s - _TIME_EPS_S:
+            self._t.popleft()
+            self._v.popleft()
+        # a fresh mean each update (a running sum would drift over weeks of flight)
+        mean = v if len(self._v) == 1 else np.mean(np.stack(self._v), axis=0)
+        return mean[0], mean[1], mean[2]
+
+
+def smooth_series(
+    smooth_s: float,
+    t_s: npt.ArrayLike,
+    severity: npt.ArrayLike,
+    lo: npt.ArrayLike | None = None,
+    hi: npt.ArrayLike | None = None,
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """:class:`SeverityFilter` over a whole series of valid estimates, ``t_s`` (N,) and (N, R)
+    arrays (``lo``/``hi`` default to ``severity``): the daemon's published values, for offline
+    evaluation. Use one call per flight."""
+    t = np.asarray(t_s, dtype=np.float64).reshape(-1)
+    sev = np.asarray(severity, dtype=np.float64)
+    lo_a = sev if lo is None else np.asarray(lo, dtype=np.float64)
+    hi_a = sev if hi is None else np.asarray(hi, dtype=np.float64)
+    if (
+        sev.ndim != 2
+        or sev.shape[0] != t.shape[0]
+        or lo_a.shape != sev.shape
+        or hi_a.shape != sev.shape
+    ):
+        raise ValueError(f"severity, lo, hi must be (N, R) with N = {t.shape[0]}")
+    filt = SeverityFilter(smooth_s)
+    out = np.empty((3,) + sev.shape, dtype=np.float32)
+    for i in range(t.shape[0]):
+        out[0, i], out[1, i], out[2, i] = filt.update(float(t[i]), sev[i], lo_a[i], hi_a[i])
+    return out[0], out[1], out[2]
 
 
 def most_damaged_rotor(severity: npt.ArrayLike, states: tuple[RotorState, ...]) -> int:

@@ -1,8 +1,9 @@
 """The evaluation engine shared by the live daemon and replay: samples in, evaluated states out.
 
 ``Engine.push(sample)`` feeds the streaming pipeline (``monitor.window``, the training code path),
-runs the model on every ``stride``-th new state and the alert rule (``monitor.decision``) on its
-output. Whenever no state can be judged (no model fits the stream, disarmed, on the ground, a stale
+runs the model on every ``stride``-th new state, averages its estimates over the last
+``decision.smooth_s`` seconds (``monitor.decision.SeverityFilter``) and runs the alert rule on that
+average, which is what every output publishes. Whenever no state can be judged (no model fits the stream, disarmed, on the ground, a stale
 or missing stream, the window still filling) the engine makes an *invalid* update once per grid
 period of vehicle time, so the monitor reads UNKNOWN, never healthy.
 
@@ -29,6 +30,7 @@ from monitor.decision import (
     DecisionConfig,
     MonitorState,
     RotorState,
+    SeverityFilter,
     Transition,
     most_damaged_rotor,
 )
@@ -134,6 +136,7 @@ class Engine:
         self.stale_s = stale_s
         self.live_detect = live_detect
         self.rule = AlertRule(decision, rotor_count)
+        self.smoother = SeverityFilter(decision.smooth_s)  # what the rule and the pilot see
         self.rotor_count = rotor_count
         self.model: Model | None = None
         self.model_calibration: Calibration | None = None  # self.calibration in model order
@@ -198,6 +201,7 @@ class Engine:
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
         self.model_calibration = model_cal
+        self.smoother.reset()
         self._period_s = 1.0 / pipe.cfg.rate_hz
         if order is not None:
             self._use_order(order, pipe.feature_names)
@@ -277,6 +281,7 @@ class Engine:
     def reconfigure(self, decision: DecisionConfig, stride: int, stale_s: float) -> None:
         self.decision_cfg, self.stride, self.stale_s = decision, stride, stale_s
         self.rule.reconfigure(decision)
+        self.smoother = SeverityFilter(decision.smooth_s)
 
     @property
     def window_fill(self) -> float:
@@ -454,8 +459,9 @@ class Engine:
         for p in pending:
             self.stats.evaluations += 1
             if p.window is not None and sev is not None and lo is not None and hi is not None:
-                s = tuple(float(v) for v in sev[j])
-                iv = tuple((float(a), float(b)) for a, b in zip(lo[j], hi[j], strict=True))
+                s_j, lo_j, hi_j = self.smoother.update(p.t_s, sev[j], lo[j], hi[j])
+                s = tuple(float(v) for v in s_j)
+                iv = tuple((float(a), float(b)) for a, b in zip(lo_j, hi_j, strict=True))
                 j += 1
                 d = self.rule.update(p.t_s, np.asarray(s), True)
                 self.stats.valid += 1
@@ -465,6 +471,7 @@ class Engine:
                                 d.monitor_changed, p.reason,
                                 most_damaged_rotor(s, d.rotor_states), per_eval_s)  # fmt: skip
             else:
+                self.smoother.reset()
                 d = self.rule.update(p.t_s, None, False)
                 self.stats.unknown += 1
                 held = self._held_severity

@@ -7,9 +7,12 @@ With the paper's random split, accuracy is scored on the random test windows (``
 and the alert figures on every flight (not held out: said in the report).
 
 Each flight is windowed at stride 1 (the daemon evaluates every state) through the monitor's batch
-path and scored: steady windows for accuracy and isolation, transition windows by detection delay,
-and the daemon's own alert rule (``monitor.decision.run_alert_rule``) on the whole series for
-false alarms (healthy flights) and detection delay (mid-flight onsets of severity >= 0.05).
+path, its estimates averaged over the daemon's ``decision.smooth_s`` (``smooth_series``, the
+daemon's own filter; ``--smooth-s 0`` scores each window alone), and scored: steady windows for
+accuracy and isolation, transition windows by detection delay, and the daemon's own alert rule
+(``monitor.decision.run_alert_rule``) on the whole series for false alarms (healthy flights) and
+detection delay (mid-flight onsets of severity >= 0.05). The ridge baseline's estimates are
+averaged alike. With the random split the windows are no sequence: scored one by one.
 
 Writes ``metrics.json`` (exactly ``METRIC_KEYS``), ``baseline_metrics.json`` (the ridge baseline,
 when given), ``report.md`` and PNG plots.
@@ -29,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.calibrate import Calibration
-from monitor.decision import DecisionConfig, run_alert_rule
+from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError
 from monitor.infer import Model
 from training.baseline import Ridge
@@ -206,10 +209,12 @@ def evaluate(
         t_end = np.asarray(w.t_end_s, np.float64)
         y, _, transition = window_labels(lab, t_end, cfg)
         pr = model.predict(w.x, calibration=cal)
+        # what the daemon publishes: the estimates averaged over decision.smooth_s
+        published = smooth_series(decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi)
         s.y.append(y)
-        s.pred.append(pr.severity)
-        s.lo.append(pr.lo)
-        s.hi.append(pr.hi)
+        s.pred.append(published[0])
+        s.lo.append(published[1])
+        s.hi.append(published[2])
         s.steady.append(~transition)
         s.flight.append(np.full(len(y), k, np.int32))
         if ridge is not None:
@@ -218,9 +223,9 @@ def evaluate(
                 if cal is None
                 else cal.apply(w.x, meta.rotor_index, meta.baseline_share or None)
             )
-            s.base.append(ridge.predict(xb))
+            s.base.append(smooth_series(decision.smooth_s, t_end, ridge.predict(xb))[0])
         used.append(lab)
-        series = run_alert_rule(decision, t_end, pr.severity)
+        series = run_alert_rule(decision, t_end, published[0])
         alerts = [a for a in series.alerts if a.old.value == 0]
         dur_s = float(t_end[-1] - t_end[0]) + 1.0 / meta.rate_hz
         if lab.healthy:
@@ -304,6 +309,8 @@ def evaluate(
             hi[steady][y[steady] >= 0.005],
         ),  # fmt: skip
         "decision": asdict(decision),
+        # the random split's windows are no sequence: scored one by one, not averaged
+        "smooth_s": 0.0 if split_kind == "random" else decision.smooth_s,
         "response_slope": meta.response_slope if cals is not None else 0.0,
         "response_fit_overlap": response_fit_overlap(meta, used) if cals is not None else [],
     }
@@ -368,6 +375,7 @@ def report_md(
         f"split `{m['split']}`"
         + ("" if extra["held_out"] else " (alert figures not held out)")
         + ".",
+        f"Estimates averaged over {extra['smooth_s']:g} s (0: each window alone). "
         f"Calibration: {extra['calibration'] or 'none'}"
         + (
             f"; damage-response correction, slope {extra['response_slope']:+.2f}"
@@ -427,9 +435,15 @@ def main(argv: Sequence[str]) -> int:
         "--no-response-correction", action="store_true",
         help="calibrate the baseline only, not the damage response (response_slope 0)",
     )  # fmt: skip
+    parser.add_argument(
+        "--smooth-s", type=float, default=None,
+        help="average of the estimates the daemon publishes (default: the daemon's, "
+        f"{DecisionConfig().smooth_s:g} s; 0: each window alone)",
+    )  # fmt: skip
     args = parser.parse_args(list(argv))
+    decision = DecisionConfig() if args.smooth_s is None else DecisionConfig(smooth_s=args.smooth_s)
     m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
-                 threads=args.threads, plots=not args.no_plots,
+                 decision=decision, threads=args.threads, plots=not args.no_plots,
                  response=not args.no_response_correction)  # fmt: skip
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0

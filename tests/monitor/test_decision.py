@@ -10,8 +10,10 @@ from monitor.decision import (
     DecisionConfig,
     MonitorState,
     RotorState,
+    SeverityFilter,
     most_damaged_rotor,
     run_alert_rule,
+    smooth_series,
 )
 from monitor.errors import ConfigError
 
@@ -134,6 +136,8 @@ def test_most_damaged_rotor() -> None:
         ({"hysteresis": 0.06}, "decision.hysteresis"),
         ({"clear_min_s": float("nan")}, "decision.clear_min_s"),
         ({"warning_min_s": "2"}, "decision.warning_min_s"),
+        ({"smooth_s": -1.0}, "decision.smooth_s"),
+        ({"smooth_s": 100.0}, "decision.smooth_s"),
     ],
 )
 def test_bad_config_names_key(kwargs: dict[str, object], key: str) -> None:
@@ -146,3 +150,28 @@ def test_shape_errors() -> None:
         run_alert_rule(CFG, np.arange(5), np.zeros((4, 6)))
     with pytest.raises(ValueError, match="rotors"):
         AlertRule(CFG, 6).update(0.0, np.zeros(4), True)
+
+
+def test_filter_averages_the_last_smooth_s_seconds() -> None:
+    rng = np.random.default_rng(3)
+    t = np.round(np.arange(60) * 0.1, 6)
+    t[30:] += 5.0  # a gap longer than the average: nothing from before it survives
+    sev = rng.uniform(0.0, 0.2, (60, 6))
+    got, lo, hi = smooth_series(1.0, t, sev, sev - 0.01, sev + 0.02)
+    for i in range(60):  # an independent causal mean: estimates less than 1 s old
+        keep = (t <= t[i]) & (t[i] - t < 1.0 - 1e-6)
+        np.testing.assert_allclose(got[i], sev[keep].mean(axis=0), rtol=1e-6)
+        np.testing.assert_allclose(hi[i] - got[i], 0.02, atol=1e-6)
+    assert np.sum((t <= t[29]) & (t[29] - t < 1.0 - 1e-6)) == 10  # ten windows at 10 Hz
+    np.testing.assert_array_equal(got[30], sev[30].astype(np.float32))  # after the gap
+    np.testing.assert_array_equal(smooth_series(0.0, t, sev)[0], sev.astype(np.float32))
+
+
+def test_filter_resets_on_request_and_when_time_goes_back() -> None:
+    f = SeverityFilter(1.0)
+    one, two = np.full(6, 0.1), np.full(6, 0.3)
+    f.update(0.0, one, one, one)
+    assert f.update(0.1, two, two, two)[0][0] == pytest.approx(0.2)
+    f.reset()
+    assert f.update(0.2, one, one, one)[0][0] == pytest.approx(0.1)
+    assert f.update(0.1, two, two, two)[0][0] == pytest.approx(0.3)  # a new segment

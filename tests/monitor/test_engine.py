@@ -76,3 +76,26 @@ def test_engines_sharing_one_model_keep_their_own_calibration(tmp_path: Path) ->
     assert got["cal"][0].severity is not None and got["raw"][0].severity is not None
     assert max(got["cal"][0].severity) < 1e-3
     assert got["raw"][0].severity[4] > 0.05
+
+
+def test_engine_publishes_the_average_and_forgets_it_over_a_gap(tmp_path: Path) -> None:
+    model = Model.load(make_test_model(tmp_path / "hexa-x-rpm.onnx"))
+    got: list[Evaluation] = []
+    eng = Engine(DecisionConfig(smooth_s=1.0), lambda frame, channel: model, got.append,
+                 live_detect=False)  # fmt: skip
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    healthy = np.zeros((model.meta.window, len(model.meta.feature_names)), dtype=np.float32)
+    healthy[:, model.meta.rotor_index] = 5000.0
+    damaged = healthy.copy()
+    damaged[:, model.meta.rotor_index[2]] = 5100.0  # rotor 3 reads about 8 %
+    for k in range(10):
+        eng.push_window(0.1 * (k + 1), healthy)
+    for k in range(10, 25):
+        eng.push_window(0.1 * (k + 1), damaged)
+    raw = float(model.predict(damaged[None]).severity[0, 2])
+    rotor3 = [ev.severity[2] for ev in got if ev.severity is not None]
+    assert rotor3[10] == pytest.approx(raw / 10, rel=1e-5)  # one damaged window of ten
+    assert rotor3[19] == pytest.approx(raw, rel=1e-5)  # ten of ten
+    eng.push_unknown(2.6, "stale")
+    eng.push_window(2.7, healthy)
+    assert got[-1].severity is not None and got[-1].severity[2] == 0.0  # nothing carried over
