@@ -235,12 +235,16 @@ class SeverityFilter:
 
     ``update(t, severity, lo, hi)`` returns the averaged ``(severity, lo, hi)``, each (R,); an
     estimate stays in the average while it is less than ``smooth_s`` old (``smooth_s`` 0: only the
-    latest). ``reset()`` on an invalid update; time going backwards resets too."""
+    latest, returned as it came). The interval is the averaged severity plus and minus the averaged
+    upper half-width ``hi - severity``, clipped to [0, 1] as one window's is: averaging the clipped
+    lower bounds instead would lift them off zero on a healthy rotor whenever one window of the
+    second read a little damage. ``reset()`` on an invalid update; time going backwards resets
+    too."""
 
     def __init__(self, smooth_s: float) -> None:
         self.smooth_s = float(smooth_s)
         self._t: deque[float] = deque()
-        self._v: deque[npt.NDArray[np.float64]] = deque()  # (3, R): severity, lo, hi
+        self._v: deque[npt.NDArray[np.float64]] = deque()  # (2, R): severity, hi - severity
 
     def reset(self) -> None:
         self._t.clear()
@@ -249,7 +253,8 @@ class SeverityFilter:
     def update(
         self, t_s: float, severity: npt.ArrayLike, lo: npt.ArrayLike, hi: npt.ArrayLike
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        v = np.stack([np.asarray(a, dtype=np.float64).reshape(-1) for a in (severity, lo, hi)])
+        sev, lo_a, hi_a = (np.asarray(a, dtype=np.float64).reshape(-1) for a in (severity, lo, hi))
+        v = np.stack([sev, hi_a - sev])
         if self._t and (t_s < self._t[-1] or self._v[-1].shape != v.shape):
             self.reset()
         self._t.append(float(t_s))
@@ -257,9 +262,11 @@ class SeverityFilter:
         while len(self._t) > 1 and t_s - self._t[0] >= self.smooth_s - _TIME_EPS_S:
             self._t.popleft()
             self._v.popleft()
+        if len(self._v) == 1:
+            return sev, lo_a, hi_a
         # a fresh mean each update (a running sum would drift over weeks of flight)
-        mean = v if len(self._v) == 1 else np.mean(np.stack(self._v), axis=0)
-        return mean[0], mean[1], mean[2]
+        mean, upper = np.mean(np.stack(self._v), axis=0)
+        return mean, np.clip(mean - upper, 0.0, 1.0), np.clip(mean + upper, 0.0, 1.0)
 
 
 def smooth_series(

@@ -92,7 +92,13 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
 proto_a() { data_wide  # one member of the shipped RPM model alone, and the paper's network
   fit_eval a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml
   # the paper's network on the same data and CPU budget (20 minutes on one core beside another run)
-  fit_eval a-paper-w data/main-wide training/configs/paper.yaml; }
+  fit_eval a-paper-w data/main-wide training/configs/paper.yaml
+  # each window's estimate alone (--smooth-s 0), as every report before session 4 scored it
+  # (a-rpm-ens2 and a-pwm-ens come from the `models` command)
+  for r in a-rpm-ens2 a-pwm-ens a-paper-w; do
+    if [ -f "runs/$r/model.onnx" ]; then $EVAL --model "runs/$r/model.onnx" --data data/main-wide \
+      --out "reports/$r-window" --baseline "runs/$r/baseline.json" --smooth-s 0; fi
+  done; }
 proto_b() { data_main; fit_eval b-compact-w96-random data/main training/configs/compact-random.yaml; }
 proto_c() { data_c; fit_eval c-paper-sim-w96 data/paper-sim training/configs/compact-w96.yaml
   fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml; }

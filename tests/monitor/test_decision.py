@@ -157,11 +157,12 @@ def test_filter_averages_the_last_smooth_s_seconds() -> None:
     t = np.round(np.arange(60) * 0.1, 6)
     t[30:] += 5.0  # a gap longer than the average: nothing from before it survives
     sev = rng.uniform(0.0, 0.2, (60, 6))
-    got, lo, hi = smooth_series(1.0, t, sev, sev - 0.01, sev + 0.02)
+    got, lo, hi = smooth_series(1.0, t, sev, np.maximum(sev - 0.02, 0.0), sev + 0.02)
     for i in range(60):  # an independent causal mean: estimates less than 1 s old
         keep = (t <= t[i]) & (t[i] - t < 1.0 - 1e-6)
         np.testing.assert_allclose(got[i], sev[keep].mean(axis=0), rtol=1e-6)
         np.testing.assert_allclose(hi[i] - got[i], 0.02, atol=1e-6)
+        np.testing.assert_allclose(lo[i], np.maximum(got[i] - 0.02, 0.0), atol=1e-6)
     assert np.sum((t <= t[29]) & (t[29] - t < 1.0 - 1e-6)) == 10  # ten windows at 10 Hz
     np.testing.assert_array_equal(got[30], sev[30].astype(np.float32))  # after the gap
     np.testing.assert_array_equal(smooth_series(0.0, t, sev)[0], sev.astype(np.float32))
