@@ -82,6 +82,10 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
   gen data/parts/af-cal $MIX --flights "$(n 8)" --seed 605 --faults none --wind light --airframes 4 --airframe-seed 99
   [ -f data/af-test/manifest.json ] || merge data/af-test data/parts/af-test data/parts/af-test-healthy
   cal_af data/parts/af-cal data/af-cal 1 auto
+  cal_af data/parts/af-cal data/af-cal-2 2 auto  # two healthy flights per airframe
+  # robustness: one healthy flight in moderate wind per test airframe as the only calibration
+  gen data/parts/af-cal-windy $MIX --flights "$(n 4)" --seed 606 --faults none --wind moderate --airframes 4 --airframe-seed 99
+  cal_af data/parts/af-cal-windy data/af-cal-windy 1 auto
   cal_af data/parts/af-cal data/af-cal-pwm 1 pwm
   # the training airframes' calibrations (their own healthy flights): what the shipped models'
   # damage-response correction is fitted on (fdi-train response), never the test airframes
@@ -123,6 +127,13 @@ proto_f() { data_f
     --calibration data/af-cal --no-plots
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-baseline-only \
     --calibration data/af-cal --no-plots --no-response-correction
+  # calibrated from two healthy flights of each airframe, and from one in moderate wind
+  for c in af-cal-2 af-cal-windy; do
+    $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out "reports/f-main-model-$c" \
+      --calibration "data/$c" --no-plots
+    $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out "reports/f-main-model-$c-baseline-only" \
+      --calibration "data/$c" --no-plots --no-response-correction
+  done
   # the motor-output model, the same way
   $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm --no-plots
   $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm-calibrated \
