@@ -3,9 +3,10 @@
 ``Engine.push(sample)`` feeds the streaming pipeline (``monitor.window``, the training code path),
 runs the model on every ``stride``-th new state, averages its estimates over the last
 ``decision.smooth_s`` seconds (``monitor.decision.SeverityFilter``) and runs the alert rule on that
-average, which is what every output publishes. Whenever no state can be judged (no model fits the stream, disarmed, on the ground, a stale
-or missing stream, the window still filling) the engine makes an *invalid* update once per grid
-period of vehicle time, so the monitor reads UNKNOWN, never healthy.
+average, which is what every output publishes. Whenever no state can be judged (no model fits the
+stream, disarmed, on the ground, a stale or missing stream, the window still filling) the engine
+makes an *invalid* update once per grid period of vehicle time, so the monitor reads UNKNOWN, never
+healthy, and the average starts afresh.
 
 In replay the engine may batch model calls (``batch`` > 1): evaluations queue in order and run
 through the model in one call; the decisions are the same as one by one, since nothing the rule

@@ -301,9 +301,9 @@ class Model:
         calibration or a ``response_slope``.
 
         The baseline calibration maps a vehicle's healthy rotor shares onto the training
-        airframe's, but not its response to damage: a rotor that carries more than its share of
-        the vehicle (the CG is near it) gains less share per point of damage than the training
-        airframe's rotors, one that carries less gains more (docs/evaluation.md, protocol (f)).
+        airframe's, but not its response to damage: a rotor that runs above its share (the CG is
+        near it, or its propeller is weaker) gains less share per point of damage than the
+        training airframe's rotors, one below its share gains more (docs/evaluation.md, (f)).
         The factor is ``1 + response_slope * log(share_r / baseline_share_r)``, within
         ``RESPONSE_GAIN_LIMITS``; ``predict`` divides the severity and its interval by it."""
         m = self.meta

@@ -220,3 +220,26 @@ def test_shipped_model_on_the_fixtures(log: Path, rotors: set[int], tmp_path: Pa
     if rotors:
         onset = json.loads(log.with_suffix(".json").read_text())["faults"][0]["onset_s"]
         assert d.summary.alerts[0].t_s - onset <= 5.0, text
+
+
+def test_replay_publishes_what_evaluate_scores(models_dir: Path, tmp_path: Path) -> None:
+    """The daemon's published severity (the 1 s average) is the series ``fdi-train evaluate``
+    scores: the batch windows, the model, ``monitor.decision.smooth_series``."""
+    import numpy as np
+
+    from monitor.decision import DecisionConfig, smooth_series
+    from monitor.infer import Model
+    from monitor.window import log_windows
+    from training.dataset import pipeline_cfg
+
+    _, lines, _ = _replay(FAULT_LOG, models_dir, tmp_path)
+    published = {round(float(ln["t_s"]), 3): ln["severity"] for ln in lines if ln["severity"]}
+    model = Model.load(models_dir / "hexa-x-rpm.onnx")
+    _, w = log_windows(FAULT_LOG, pipeline_cfg(10.0, 100, 1, "auto"))
+    t = np.asarray(w.t_end_s, np.float64)
+    sev = smooth_series(DecisionConfig().smooth_s, t, model.predict(w.x).severity)[0]
+    assert len(published) == len(t) > 100
+    for k in range(len(t)):
+        np.testing.assert_allclose(published[round(float(t[k]), 3)], sev[k], atol=2e-5)
+    raw = model.predict(w.x).severity
+    assert np.abs(raw - sev).max() > 1e-3  # the average is not a no-op on this flight
