@@ -223,6 +223,13 @@ class Engine:
             model.meta.rate_hz,
             model.meta.window,
         )
+        gain = model.response_gain(model_cal)
+        if gain is not None:  # in model rotor order: say it in the model's numbering
+            log.info(
+                "calibrated: damage-response factors %s (model rotors 1..%d; severity / factor)",
+                " ".join(f"{g:.3f}" for g in gain),
+                len(gain),
+            )
         self._drain_backlog()
 
     def _pick(
