@@ -109,6 +109,12 @@ proto_c() { data_c; fit_eval c-paper-sim-w96 data/paper-sim training/configs/com
 proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/parts/sev-test; }
 proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test
   fit_eval e-wind-w96 data/wind-train training/configs/compact-w96.yaml data/wind-test; }
+ship_eval() {  # MODEL RUN REPORT [evaluate args...]: a shipped model on the unseen airframes,
+  # with the ridge baseline of its training run RUN when that run is here
+  local model=$1 run=$2 out=$3; shift 3
+  local base=()
+  if [ -f "runs/$run/baseline.json" ]; then base=(--baseline "runs/$run/baseline.json"); fi
+  $EVAL --model "$model" --data data/af-test --out "reports/$out" --no-plots "${base[@]}" "$@"; }
 proto_f() { data_f
   fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
   $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
@@ -122,24 +128,22 @@ proto_f() { data_f
   $EVAL --model runs/f-airframes-big/model.onnx --data data/af-test --out reports/f-airframes-big-calibrated \
     --baseline runs/f-airframes-big/baseline.json --calibration data/af-cal
   # the single-airframe shipped model on the same unseen airframes, without and with calibration
-  $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model --no-plots
-  $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-calibrated \
-    --calibration data/af-cal --no-plots
-  $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-main-model-baseline-only \
-    --calibration data/af-cal --no-plots --no-response-correction
+  # (with the ridge baseline of its training run beside it, when that run is here)
+  ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 f-main-model
+  ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 f-main-model-calibrated --calibration data/af-cal
+  ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 f-main-model-baseline-only --calibration data/af-cal \
+    --no-response-correction
   # calibrated from two healthy flights of each airframe, and from one in moderate wind
   for c in af-cal-2 af-cal-windy; do
-    $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out "reports/f-main-model-$c" \
-      --calibration "data/$c" --no-plots
-    $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out "reports/f-main-model-$c-baseline-only" \
-      --calibration "data/$c" --no-plots --no-response-correction
+    ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 "f-main-model-$c" --calibration "data/$c"
+    ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 "f-main-model-$c-baseline-only" --calibration "data/$c" \
+      --no-response-correction
   done
   # the motor-output model, the same way
-  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm --no-plots
-  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm-calibrated \
-    --calibration data/af-cal-pwm --no-plots
-  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-main-pwm-baseline-only \
-    --calibration data/af-cal-pwm --no-plots --no-response-correction; }
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-calibrated --calibration data/af-cal-pwm
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-baseline-only --calibration data/af-cal-pwm \
+    --no-response-correction; }
 
 member() {  # NAME DATA CONFIG INIT_SEED [fit args...]: one more network on the same split
   local name=$1 data=$2 cfg=$3 seed=$4; shift 4
