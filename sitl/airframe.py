@@ -181,9 +181,15 @@ class FlightVariation:
     noise_scale: float
 
 
-def draw_variation(rng: np.random.Generator) -> FlightVariation:
-    cg = np.clip(rng.normal(0.0, 0.002, 3), -0.004, 0.004)
-    return FlightVariation(
+CG_SPREAD_M = 0.002  # per-flight CG shift: standard deviation per axis, clipped at twice it
+
+
+def draw_variation(rng: np.random.Generator, cg_spread_m: float | None = None) -> FlightVariation:
+    """One flight's variation. ``cg_spread_m``: another standard deviation of the horizontal CG
+    shift (clipped at twice it), drawn after the default draws, which stay as they are (data sets
+    of the default spread are unchanged)."""
+    cg = np.clip(rng.normal(0.0, CG_SPREAD_M, 3), -2 * CG_SPREAD_M, 2 * CG_SPREAD_M)
+    var = FlightVariation(
         payload_scale=float(rng.uniform(0.95, 1.05)),
         cg_shift_m=(float(cg[0]), float(cg[1]), float(cg[2])),
         rho_kgm3=float(rng.uniform(1.15, 1.25)),
@@ -191,3 +197,7 @@ def draw_variation(rng: np.random.Generator) -> FlightVariation:
         battery_r_scale=float(rng.uniform(0.8, 1.3)),
         noise_scale=float(rng.uniform(0.8, 1.2)),
     )
+    if cg_spread_m is not None:
+        xy = np.clip(rng.normal(0.0, cg_spread_m, 2), -2 * cg_spread_m, 2 * cg_spread_m)
+        var = replace(var, cg_shift_m=(float(xy[0]), float(xy[1]), var.cg_shift_m[2]))
+    return var

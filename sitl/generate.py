@@ -3,7 +3,7 @@
     fdi-sitl generate --out DIR --flights N --seed S [--duration SEC] [--frame F] [--mission M]
         [--faults none|single|random] [--severities 0,0.05,...] [--max-severity F]
         [--fault ROTOR:SEVERITY[@ONSET_S]]... [--onset start|random] [--wind LEVEL]
-        [--airframes K] [--airframe-seed S] [--preset NAME] [--jobs J]
+        [--airframes K] [--airframe-seed S] [--cg-spread-mm SD] [--preset NAME] [--jobs J]
 
 Faults: ``none``; ``single`` (one rotor drawn per flight); ``random`` (every rotor damaged). The
 severity comes from ``--severities`` (a choice per rotor) or, without it, uniformly from 0.01 to
@@ -11,7 +11,8 @@ severity comes from ``--severities`` (a choice per rotor) or, without it, unifor
 ``start`` (0 s) or ``random`` (uniform in 25-65 % of the flight); ``--fault ...@T`` fixes it.
 ``--mission mix`` draws hover/paper/trajectory/random per flight. ``--airframes K`` draws K
 airframes with ``--airframe-seed`` and assigns flight i to airframe i mod K (without it: the
-reference airframe).
+reference airframe). ``--cg-spread-mm SD`` draws each flight's horizontal CG shift with standard
+deviation SD (clipped at 2 SD) instead of the default 2 mm.
 
 Deterministic: flight i's plan and seed come from (seed, i) alone, flights are simulated in fixed
 batches (``--batch``, default ``BATCH`` flights, in index order), and ``--jobs`` only changes how many batches run at
@@ -71,6 +72,7 @@ class GenerateOptions:
     wind: str = "calm"
     airframes: int = 0  # 0: the reference airframe; K: draw K airframes
     airframe_seed: int = 0
+    cg_spread_mm: float | None = None  # per-flight horizontal CG shift sd; None: the default 2 mm
     kind: str = "tip_loss"
     fast_rates: bool = False
     batch: int = BATCH  # flights per simulated batch (part of the data's definition)
@@ -113,6 +115,8 @@ class GenerateOptions:
                 raise ConfigError(
                     f"fault: onset {onset} s is after the flight ({self.duration_s} s)"
                 )
+        if self.cg_spread_mm is not None and not 0.0 <= self.cg_spread_mm <= 50.0:
+            raise ConfigError(f"cg-spread-mm: {self.cg_spread_mm} not in [0, 50]")
         if self.airframes < 0 or self.jobs < 0:
             raise ConfigError("airframes and jobs must not be negative")
         if self.batch < 1:
@@ -171,6 +175,7 @@ class _Batch:
     flights: tuple[PlannedFlight, ...]
     airframes: tuple[Any, ...]  # sitl.airframe.AirframeParams, one per flight
     fast_rates: bool
+    cg_spread_m: float | None = None
 
 
 def _flight_name(index: int) -> str:
@@ -190,6 +195,7 @@ def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
             wind=f.wind,
             seed=f.seed,
             airframe=af,
+            cg_spread_m=batch.cg_spread_m,
             faults=tuple(
                 FaultSpec(rotor=r, kind=k, severity=s, onset_s=o) for r, k, s, o in f.faults
             ),
@@ -298,7 +304,13 @@ def _batches(opts: GenerateOptions, plans: list[PlannedFlight]) -> list[_Batch]:
         for k in range(0, len(group), opts.batch):
             chunk = tuple(group[k : k + opts.batch])
             out.append(
-                _Batch(str(opts.out), chunk, tuple(afs[f.airframe] for f in chunk), opts.fast_rates)
+                _Batch(
+                    str(opts.out),
+                    chunk,
+                    tuple(afs[f.airframe] for f in chunk),
+                    opts.fast_rates,
+                    None if opts.cg_spread_mm is None else opts.cg_spread_mm / 1000.0,
+                )  # fmt: skip
             )
     return out
 
@@ -307,6 +319,8 @@ def _manifest(opts: GenerateOptions, entries: list[dict[str, Any]]) -> dict[str,
     args = {f.name: getattr(opts, f.name) for f in fields(opts) if f.name not in _NOT_DATA}
     args["severities"] = list(args["severities"]) if args["severities"] else None
     args["fixed_faults"] = [list(x) for x in args["fixed_faults"]]
+    if args["cg_spread_mm"] is None:  # the default: manifests stay as they were without the option
+        del args["cg_spread_mm"]
     sev = [f["severity"] for e in entries for f in e["faults"]]
     rotors = Counter(f["rotor"] for e in entries for f in e["faults"])
     summary = {
@@ -428,6 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind", choices=WIND_LEVELS)
     p.add_argument("--airframes", type=int, help="draw K airframes (default: the reference one)")
     p.add_argument("--airframe-seed", dest="airframe_seed", type=int)
+    p.add_argument("--cg-spread-mm", dest="cg_spread_mm", type=float,
+                   help="per-flight horizontal CG shift, standard deviation (default 2 mm)")  # fmt: skip
     p.add_argument("--fast-rates", dest="fast_rates", action="store_true", default=None,
                    help="log every stream at the trace rate")  # fmt: skip
     p.add_argument("--batch", type=int, help=f"flights simulated together (default {BATCH})")

@@ -78,7 +78,9 @@ class Simulator:
         self.gains = g = s0.gains
         self.step_count = 0
         self._rngs = [[np.random.default_rng([s.seed, k, 0x51]) for k in range(4)] for s in specs]
-        self.variation = [draw_variation(rr[0]) for rr in self._rngs]
+        self.variation = [
+            draw_variation(rr[0], s.cg_spread_m) for rr, s in zip(self._rngs, specs, strict=True)
+        ]
         airframes = [s.airframe_params() for s in specs]
         self.airframes = airframes
         va = self.variation

@@ -30,6 +30,7 @@ class FlightSpec:
     wind: str = "calm"  # calm | light | moderate | strong
     seed: int = 0
     airframe: AirframeParams | None = None  # None: the reference airframe for the frame
+    cg_spread_m: float | None = None  # per-flight horizontal CG spread; None: the default 2 mm
     physics_hz: int = 400
     trace_hz: int = 100
     gains: Gains = field(default_factory=Gains)
@@ -50,6 +51,8 @@ class FlightSpec:
                 f"trace_hz: {self.trace_hz} does not divide physics_hz {self.physics_hz}"
             )
         check_level(self.wind)
+        if self.cg_spread_m is not None and not 0.0 <= self.cg_spread_m <= 0.05:
+            raise ConfigError(f"cg_spread_m: {self.cg_spread_m} not in [0, 0.05]")
         af = self.airframe_params()
         n = frame_by_name(self.frame).rotor_count
         if af.rotor_count != n or af.frame != self.frame:

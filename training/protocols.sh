@@ -183,7 +183,15 @@ explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): 
   member a-rpm-w96l-s1 data/main-wide training/configs/hexa-x-rpm-long.yaml 11
   member a-rpm-w96l-s2 data/main-wide training/configs/hexa-x-rpm-long.yaml 12
   "$BIN/fdi-train" ensemble runs/a-rpm-w96l-s1 runs/a-rpm-w96l-s2 --out runs/a-rpm-ens-l2
-  member a-rpm-w128-s1 data/main-wide training/configs/hexa-x-rpm-w128.yaml 1; }
+  member a-rpm-w128-s1 data/main-wide training/configs/hexa-x-rpm-w128.yaml 1
+  # session 4: 300 more training-only flights with a 2.5x wider per-flight CG shift
+  gen data/parts/cgwide-calm $MIX --flights "$(n 100)" --seed 131 --faults single --onset random --wind calm --max-severity 0.28 --cg-spread-mm 5
+  gen data/parts/cgwide-light $MIX --flights "$(n 100)" --seed 132 --faults single --onset random --wind light --max-severity 0.28 --cg-spread-mm 5
+  gen data/parts/cgwide-moderate $MIX --flights "$(n 100)" --seed 133 --faults single --onset random --wind moderate --max-severity 0.28 --cg-spread-mm 5
+  [ -f data/main-cgwide/manifest.json ] || merge data/main-cgwide data/parts/main-{calm,light,moderate} \
+    data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
+    data/parts/wide-{calm,light,moderate} data/parts/cgwide-{calm,light,moderate}
+  member x-rpm-w96-cgwide-s1 data/main-cgwide training/configs/hexa-x-rpm-cgwide.yaml 1; }
 
 case "${1:-all}" in
   data) data_main; data_wide; data_c; data_d; data_e; data_f ;;

@@ -77,7 +77,8 @@ def test_presets() -> None:
 @pytest.mark.parametrize(
     "change",
     [{"flights": 0}, {"frame": "octa"}, {"mission": "loop"}, {"max_severity": 0.5},
-     {"fixed_faults": ((7, 0.1, None),)}, {"fixed_faults": ((1, 0.1, 99.0),)}, {"wind": "gale"}],
+     {"fixed_faults": ((7, 0.1, None),)}, {"fixed_faults": ((1, 0.1, 99.0),)}, {"wind": "gale"},
+     {"cg_spread_mm": -1.0}],
 )  # fmt: skip
 def test_bad_options_raise(change: dict, tmp_path: Path) -> None:
     with pytest.raises(ConfigError):
@@ -154,3 +155,20 @@ def test_other_frames_read_back_as_their_frame(tmp_path: Path, frame: str, rotor
     assert timeline.frame.name == frame and timeline.rotor_count == rotors
     assert timeline.rotor_channel == "rpm" and not timeline.warnings
     assert read_label(tmp_path / m["flights"][0]["label"])["rotor_count"] == rotors
+
+
+def test_cg_spread_widens_only_the_horizontal_cg_shift(tmp_path: Path) -> None:
+    common = dict(flights=6, seed=21, duration_s=3.0, mission="hover", faults="none",
+                  progress=False, jobs=1)  # fmt: skip
+    base = generate(GenerateOptions(out=tmp_path / "a", **common))
+    wide = generate(GenerateOptions(out=tmp_path / "b", cg_spread_mm=20.0, **common))
+    assert "cg_spread_mm" not in base["arguments"]  # default data sets keep their manifests
+    assert wide["arguments"]["cg_spread_mm"] == 20.0
+
+    def cg(d: Path) -> np.ndarray:
+        return np.array([read_label(p)["flight"]["cg_shift_m"] for p in sorted(d.glob("f*.json"))])
+
+    a, b = cg(tmp_path / "a"), cg(tmp_path / "b")
+    assert np.abs(a).max() <= 0.004 + 1e-12 and np.abs(b[:, :2]).max() > 0.01
+    assert np.abs(b[:, :2]).max() <= 0.04 + 1e-12
+    np.testing.assert_array_equal(a[:, 2], b[:, 2])  # the vertical shift as by default
