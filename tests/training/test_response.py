@@ -83,3 +83,25 @@ def test_response_fit_needs_two_airframes(tmp_path: Path) -> None:
     argv = ["response", "--model", str(path), "--data", str(data), "--calibration",
             str(tmp_path / "cal")]  # fmt: skip
     assert main(argv) == 2  # no calibration for airframe c: a clear error, not a crash
+
+
+def test_evaluate_says_when_a_scored_airframe_fitted_the_correction(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    import json
+
+    from training.evaluate import evaluate
+    from training.protocols import calibrate_airframes
+    from training.response import ResponseFit
+
+    calibrate_airframes(flights_dir, tmp_path / "cal")  # the fixture flights are airframe "0"
+    path = make_test_model(tmp_path / "m.onnx", gain=1000.0 / 5200.0)
+    fit = ResponseFit(-1.0, "x", "h", ("0",), 1, 1, 0.0, 0.0, 0.0, 0.0)
+    write_response(path, fit)
+    evaluate(path, flights_dir, tmp_path / "rep", calibration=str(tmp_path / "cal"), plots=False)
+    details = json.loads((tmp_path / "rep" / "details.json").read_text())
+    assert details["response_fit_overlap"] == ["0"] and details["response_slope"] == -1.0
+    assert "fitted on scored airframes 0" in (tmp_path / "rep" / "report.md").read_text()
+    evaluate(path, flights_dir, tmp_path / "rep2", plots=False)  # no calibration: no correction
+    details = json.loads((tmp_path / "rep2" / "details.json").read_text())
+    assert details["response_fit_overlap"] == [] and details["response_slope"] == 0.0
