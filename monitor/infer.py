@@ -53,6 +53,14 @@ MAX_SLOPE = 10.0  # |response_slope|
 RESPONSE_GAIN_LIMITS = (0.5, 2.0)  # the response correction's factor is kept within these
 
 
+def response_factor(slope: float, log_share: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """The damage-response factor ``1 + slope * log_share`` within ``RESPONSE_GAIN_LIMITS``
+    (``log_share``: log of a rotor's calibrated share over the training airframe's); a severity
+    is divided by it (``Model.response_gain``, and ``training.response`` when it fits ``slope``)."""
+    rel = np.asarray(log_share, dtype=np.float64)
+    return np.clip(1.0 + slope * rel, *RESPONSE_GAIN_LIMITS)
+
+
 @dataclass(frozen=True)
 class ModelMeta:
     """The metadata every shipped model carries (see the module docstring)."""
@@ -304,15 +312,14 @@ class Model:
         airframe's, but not its response to damage: a rotor that runs above its share (the CG is
         near it, or its propeller is weaker) gains less share per point of damage than the
         training airframe's rotors, one below its share gains more (docs/evaluation.md, (f)).
-        The factor is ``1 + response_slope * log(share_r / baseline_share_r)``, within
-        ``RESPONSE_GAIN_LIMITS``; ``predict`` divides the severity and its interval by it."""
+        The factor is ``response_factor(response_slope, log(share_r / baseline_share_r))``;
+        ``predict`` divides the severity and its interval by it."""
         m = self.meta
         if calibration is None or m.response_slope == 0.0:
             return None
         ref = np.asarray(m.baseline_share or [1.0] * m.rotor_count, dtype=np.float64)
         rel = np.log(np.asarray(calibration.share, dtype=np.float64) / ref)
-        gain = np.clip(1.0 + m.response_slope * rel, *RESPONSE_GAIN_LIMITS)
-        return gain.astype(np.float32)
+        return response_factor(m.response_slope, rel).astype(np.float32)
 
     # --- inference -------------------------------------------------------------------------
     def normalise(

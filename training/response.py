@@ -4,10 +4,10 @@ damage-response correction on calibrated airframes that are not the test airfram
 The baseline calibration (``monitor.calibrate``) maps a vehicle's healthy rotor shares onto the
 model's training airframe, but not how the vehicle responds to damage. On unseen airframes the
 damaged rotor's estimate is off by a fraction of the severity that repeats for each (airframe,
-rotor) and follows that rotor's calibrated log share: a rotor that runs above its share (most
-often because the CG is near it, so it carries more of the vehicle) gains less share per point
-of damage than the training airframe's rotors, and the model reads too little; one below its share
-reads too much (docs/evaluation.md, protocol (f)). ``Model.predict`` divides by
+rotor) and follows that rotor's calibrated log share: a rotor that runs above its share (the CG
+is near it, or its propeller is weaker) gains less share per point of damage than the training
+airframe's rotors, and the model reads too little; one below its share reads too much
+(docs/evaluation.md, protocol (f)). ``Model.predict`` divides by
 ``1 + response_slope * log(share_r / baseline_share_r)``; this command fits ``response_slope``.
 
 The fit: every steady window of every faulty flight (one fault of at least ``MIN_SEVERITY``) in
@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import FdiError
-from monitor.infer import RESPONSE_GAIN_LIMITS, Model
+from monitor.infer import Model, response_factor
 from training.dataset import list_flights, manifest_hash, pipeline_cfg, window_labels
 from training.evaluate import calibration_for, load_calibrations
 
@@ -131,8 +131,7 @@ def collect(model: Model, data_dir: str | Path, calibration: str) -> DamagedWind
 
 def corrected(w: DamagedWindows, slope: float) -> npt.NDArray[np.float64]:
     """The damaged rotor's predictions as ``Model.predict`` corrects them with ``slope``."""
-    gain = np.clip(1.0 + slope * w.rel, *RESPONSE_GAIN_LIMITS)
-    out: npt.NDArray[np.float64] = np.clip(w.pred / gain, 0.0, 1.0)
+    out: npt.NDArray[np.float64] = np.clip(w.pred / response_factor(slope, w.rel), 0.0, 1.0)
     return out
 
 
