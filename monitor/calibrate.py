@@ -226,10 +226,25 @@ def flight_log_share(
     if rotor.shape[0] < limits.min_states:
         return None
     effort = rotor - pwm_min_us if rotor_channel == "pwm" else rotor
-    effort = np.maximum(effort, 1.0)
-    logs = np.log(effort)  # (n, R)
-    rel = logs - logs.mean(axis=1, keepdims=True)  # share of each state, geometric mean 1
-    return np.median(rel, axis=0), int(rotor.shape[0])
+    return effort_log_share(effort), int(rotor.shape[0])
+
+
+def effort_log_share(effort: FloatArray) -> FloatArray:
+    """The log share (R,) of rotor efforts (n, R) of one flight's steady states: each state's log
+    effort less its mean over rotors (geometric mean 1), the median over states."""
+    logs = np.log(np.maximum(effort, 1.0))  # (n, R)
+    rel = logs - logs.mean(axis=1, keepdims=True)
+    return np.asarray(np.median(rel, axis=0), dtype=np.float64)
+
+
+def combine_log_shares(shares: Sequence[FloatArray]) -> tuple[FloatArray, FloatArray]:
+    """Per-flight log shares (R,) to the baseline's log share (their median, mean 0 over rotors)
+    and their spread (std over flights; zeros for one flight)."""
+    stack = np.stack(shares)  # (flights, R)
+    log_share = np.median(stack, axis=0)
+    log_share -= log_share.mean()
+    spread = stack.std(axis=0) if len(shares) > 1 else np.zeros(stack.shape[1])
+    return log_share, spread
 
 
 def fit_calibration(
@@ -254,10 +269,7 @@ def fit_calibration(
         n_states += got[1]
     if not shares:
         raise FdiError("no flight had enough steady states to calibrate on")
-    stack = np.stack(shares)  # (flights, R)
-    log_share = np.median(stack, axis=0)
-    log_share -= log_share.mean()
-    spread = stack.std(axis=0) if len(shares) > 1 else np.zeros(stack.shape[1])
+    log_share, spread = combine_log_shares(shares)
     return Calibration(
         frame=frame,
         rotor_channel=rotor_channel,

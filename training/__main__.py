@@ -1,5 +1,6 @@
 """``fdi-train``: ``fit``, ``evaluate``, ``export`` and ``ensemble`` models, fit their damage
-``response`` correction; ``dataset`` builds window caches."""
+``response`` correction; ``dataset`` builds window caches; ``crazypad`` is a method check on real
+flights."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ SUBCOMMANDS = {
     "dataset": "training.dataset:main",
     "ensemble": "training.ensemble:main",
     "response": "training.response:main",
+    "crazypad": "training.crazypad:main",
 }
 
 

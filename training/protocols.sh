@@ -4,6 +4,7 @@
 #   bash training/protocols.sh a|b|c|d|e|f
 #   bash training/protocols.sh models    # models/hexa-x-rpm.onnx and models/hexa-x-pwm.onnx
 #   bash training/protocols.sh explore   # the longer and wider runs that were not shipped
+#   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
 # Sizes are the CPU budget of this project (2 cores): SCALE=2 doubles every data set.
@@ -193,11 +194,15 @@ explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): 
     data/parts/wide-{calm,light,moderate} data/parts/cgwide-{calm,light,moderate}
   member x-rpm-w96-cgwide-s1 data/main-cgwide training/configs/hexa-x-rpm-cgwide.yaml 1; }
 
+real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
+  "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
+
 case "${1:-all}" in
   data) data_main; data_wide; data_c; data_d; data_e; data_f ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   models) models ;;
   explore) explore ;;
-  all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|explore|all" >&2; exit 2 ;;
+  real) real ;;
+  all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|explore|real|all" >&2; exit 2 ;;
 esac
