@@ -107,6 +107,55 @@ def accuracy_metrics(
     }
 
 
+def flight_bootstrap(
+    y: npt.NDArray[np.floating[Any]],
+    pred: npt.NDArray[np.floating[Any]],
+    flight: npt.NDArray[np.integer[Any]],
+    resamples: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
+    threshold: float = ISOLATION_MIN,
+) -> dict[str, Any] | None:
+    """Percentile intervals of the accuracy figures over the scored flights drawn with
+    replacement. A flight's windows share its payload, CG shift, wind and fault, so they are not
+    independent samples; the flights are: this is the spread a new set of as many flights would
+    show (steady windows in, percent out; ``None`` with fewer than two flights)."""
+    ids, inv = np.unique(flight, return_inverse=True)
+    n_f = ids.size
+    if n_f < 2 or y.shape[0] == 0:
+        return None
+    within = 100.0 * np.abs(pred - y) <= 1.0 + 1e-9  # as accuracy_metrics
+    r = y.shape[1]
+    windows = np.bincount(inv, minlength=n_f).astype(np.float64)  # (F,)
+    hits = np.zeros((n_f, r))
+    np.add.at(hits, inv, within)
+    all_hits = np.bincount(inv, weights=within.all(axis=1), minlength=n_f)
+    single = (y >= threshold).sum(axis=1) == 1
+    iso_ok = single & (np.argmax(pred, 1) == np.argmax(y, 1))
+    iso_n = np.bincount(inv, weights=single, minlength=n_f)
+    iso_hits = np.bincount(inv, weights=iso_ok, minlength=n_f)
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, n_f, size=(resamples, n_f))
+    counts = np.stack([np.bincount(d, minlength=n_f) for d in draws]).astype(np.float64)
+    tot = counts @ windows  # (B,)
+    q = [(1.0 - level) / 2.0, (1.0 + level) / 2.0]
+
+    def band(num: npt.NDArray[np.float64], den: npt.NDArray[np.float64]) -> list[Any]:
+        ok = (den > 0).reshape(den.shape[0], -1)[:, 0]  # draws with any such window
+        vals = 100.0 * num[ok] / den[ok]
+        return [round(float(v), 3) for v in np.quantile(vals, q, axis=0).T.reshape(-1)]
+
+    per_rotor = band(counts @ hits, tot[:, None])
+    return {
+        "level": level,
+        "resamples": resamples,
+        "flights": int(n_f),
+        "per_rotor_acc_1pt": [per_rotor[2 * k : 2 * k + 2] for k in range(r)],
+        "all_rotors_acc_1pt": band(counts @ all_hits, tot),
+        "isolation_acc": band(counts @ iso_hits, counts @ iso_n) if iso_n.sum() > 0 else None,
+    }
+
+
 def coverage(y: npt.NDArray[Any], lo: npt.NDArray[Any], hi: npt.NDArray[Any]) -> float | None:
     if y.size == 0:
         return None
@@ -313,6 +362,10 @@ def evaluate(
         "smooth_s": 0.0 if split_kind == "random" else decision.smooth_s,
         "response_slope": meta.response_slope if cals is not None else 0.0,
         "response_fit_overlap": response_fit_overlap(meta, used) if cals is not None else [],
+        # random split: windows of one flight on both sides, no flight to resample
+        "flight_bootstrap": None
+        if split_kind == "random"
+        else flight_bootstrap(y[steady], pred[steady], s.cat("flight")[steady]),
     }
     base_metrics = None
     if base is not None:
@@ -406,6 +459,7 @@ def report_md(
         f"alerts naming another rotor: {extra['wrong_rotor_alerts'] or 'none'}; "
         f"alerts before onset: {extra['pre_onset_alerts'] or 'none'}.",
         f"Interval coverage on damaged rotors only: {fmt_value(extra['coverage_faulty_rotors'])}.",
+        *bootstrap_md(extra.get("flight_bootstrap")),
         "",
         "## Error by severity",
         "",
@@ -418,6 +472,20 @@ def report_md(
     lines += ["", "Plots: `damage_error.png`, `confusion.png`, `pred_vs_true.png`, "
               "`error_by_severity.png`, `detection_delay.png`.", ""]  # fmt: skip
     return "\n".join(lines)
+
+
+def bootstrap_md(b: dict[str, Any] | None) -> list[str]:
+    if not b:
+        return []
+    per = ", ".join(f"{lo:.2f}-{hi:.2f}" for lo, hi in b["per_rotor_acc_1pt"])
+    lo, hi = b["all_rotors_acc_1pt"]
+    iso = b["isolation_acc"]
+    return [
+        f"Flight bootstrap ({b['resamples']} draws of the {b['flights']} flights, "
+        f"{100 * b['level']:g} % intervals): per-rotor {per}; all rotors {lo:.2f}-{hi:.2f}"
+        + ("" if iso is None else f"; isolation {iso[0]:.2f}-{iso[1]:.2f}")
+        + "."
+    ]
 
 
 def main(argv: Sequence[str]) -> int:

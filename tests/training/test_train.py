@@ -135,6 +135,11 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
     ):
         assert (report / f"{png}.png").stat().st_size > 1000
     assert "ridge baseline" in (report / "report.md").read_text()
+    boot = json.loads((report / "details.json").read_text())["flight_bootstrap"]
+    assert boot["flights"] == 3 and len(boot["per_rotor_acc_1pt"]) == 6
+    lo, hi = boot["all_rotors_acc_1pt"]
+    assert lo <= m["all_rotors_acc_1pt"] <= hi
+    assert "Flight bootstrap" in (report / "report.md").read_text()
 
 
 def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) -> None:

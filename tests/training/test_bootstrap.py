@@ -1,0 +1,54 @@
+"""The flight bootstrap of evaluate's accuracy figures (training.evaluate.flight_bootstrap)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from training.evaluate import accuracy_metrics, flight_bootstrap
+
+
+def flights(n_flights: int, windows: int, bad: set[int]) -> tuple[np.ndarray, ...]:
+    """Rotor 1 at 6 %, the rest healthy; on the ``bad`` flights rotor 1 reads 2 points low and
+    rotor 2 reads 6 % (the isolation fails there)."""
+    y = np.zeros((n_flights * windows, 6), np.float32)
+    y[:, 0] = 0.06
+    pred = y.copy()
+    flight = np.repeat(np.arange(n_flights), windows)
+    for f in bad:
+        rows = flight == f
+        pred[rows, 0] = 0.04
+        pred[rows, 1] = 0.07
+    return y, pred, flight
+
+
+def test_one_bad_flight_widens_the_interval() -> None:
+    y, pred, flight = flights(20, 50, bad={7})
+    point = accuracy_metrics(y, pred)
+    boot = flight_bootstrap(y, pred, flight)
+    assert boot is not None and boot["flights"] == 20
+    assert point["all_rotors_acc_1pt"] == 95.0
+    lo, hi = boot["all_rotors_acc_1pt"]
+    # a fresh draw of 20 flights holds the bad one 0 to 3 times: 100 % down to about 85 %
+    assert 85.0 <= lo < 95.0 and hi == 100.0
+    assert boot["per_rotor_acc_1pt"][2] == [100.0, 100.0]  # rotor 3 right on every flight
+    assert boot["per_rotor_acc_1pt"][0][0] < 95.0 < boot["per_rotor_acc_1pt"][0][1] + 1e-9
+    assert boot["isolation_acc"][0] < 95.0
+
+
+def test_windows_of_one_flight_are_not_independent_samples() -> None:
+    """Twice the windows per flight leave the interval as it is; twice the flights narrow it."""
+    widths = {}
+    for n_f, n_w in ((20, 50), (20, 100), (40, 50)):
+        bad = {3} if n_f == 20 else {3, 23}
+        y, pred, flight = flights(n_f, n_w, bad)
+        boot = flight_bootstrap(y, pred, flight)
+        assert boot is not None
+        lo, hi = boot["all_rotors_acc_1pt"]
+        widths[(n_f, n_w)] = hi - lo
+    assert widths[(20, 100)] == widths[(20, 50)]
+    assert widths[(40, 50)] < widths[(20, 50)]
+
+
+def test_no_interval_from_one_flight() -> None:
+    y, pred, flight = flights(1, 50, bad=set())
+    assert flight_bootstrap(y, pred, flight) is None
