@@ -23,6 +23,13 @@ baselines:
   (f)'s calibration from one flight;
 * ``other_series``: the healthy flights of the other series (a baseline from another session).
 
+The deviation's spin-group component (its mean over M3's spin group, M1 and M3, less the other
+pair's) is scored beside M3's own: a blade-tip loss costs more torque than thrust, so the
+controller answers it with a yaw demand toward the damaged rotor's spin direction, which a CG
+shift does not make. ``controller_data`` (other flights: the logger recorded one set of
+variables at a time) logs that demand directly: each flight's steady-hover median of the attitude
+controller's yaw output over its thrust command, read against the session's healthy flights.
+
 Scored per cut size: isolation (the rotor with the largest deviation is M3), M3's deviation, and
 separation (M3's deviation above the largest deviation of every healthy flight under the same
 baseline, that is, detected at a threshold no healthy flight reaches). With 12 healthy and 15 cut
@@ -69,6 +76,12 @@ MOTORS = ("motor.m1", "motor.m2", "motor.m3", "motor.m4")  # motor power command
 SPEED = ("stateEstimate.vx", "stateEstimate.vy", "stateEstimate.vz")
 HEIGHT = "stateEstimate.z"
 ROLL = "stateEstimate.roll"  # degrees
+# M1 and M3 (one diagonal) spin one way, M2 and M4 the other
+SPIN = np.array([1.0, -1.0, 1.0, -1.0])
+CONTROLLER = (
+    "controller.cmd_thrust", "controller.cmd_yaw", HEIGHT,
+    "controller.r_roll", "controller.r_pitch", "controller.r_yaw",
+)  # fmt: skip
 MODES = ("uncalibrated", "series", "one_flight", "other_series")
 
 
@@ -80,6 +93,7 @@ class SteadyHover:
     min_command: float = 6553.5  # every motor above 10 % of full command: airborne
     max_speed_mps: float = 0.1
     max_roll_deg: float = 5.7  # monitor.calibrate.SteadyLimits' 0.10 rad tilt
+    max_rate_radps: float = 0.15  # body rates (controller_data only), as SteadyLimits
     min_rows: int = 100  # 1 s; fewer: the flight has no share
 
 
@@ -94,23 +108,37 @@ class Flight:
     log_share: FloatArray | None  # (4,), None with fewer than min_rows steady rows
 
 
-def read_flight(path: Path, cut_mm: float, limits: SteadyHover = SteadyHover()) -> Flight:
-    """One CrazyPAD ``motor_data`` CSV (plain or gzip'ed) to its steady-hover log share."""
-    opener = gzip.open if path.suffix == ".gz" else open
+@dataclass(frozen=True)
+class YawFlight:
+    """A ``controller_data`` flight (other flights than ``motor_data``'s: the logger recorded one
+    set of variables at a time)."""
+
+    name: str
+    series: str
+    cut_mm: float
+    n_rows: int
+    n_skipped: int
+    n_steady: int
+    yaw_pct: float | None  # steady-hover median of cmd_yaw / cmd_thrust, percent
+
+
+def read_csv(path: Path, want: Sequence[str]) -> tuple[str, FloatArray, int]:
+    """A CrazyPAD CSV (plain or gzip'ed) -> (series, the ``want`` columns (n, k), rows skipped).
+    Rows that do not parse or hold a non-finite value are counted and skipped."""
     stem = path.name.split(".")[0]
     m = re.match(r"(E\d+)_", stem)
     if m is None:
         raise FdiError(f"{path}: file name does not start with a series (E8_..., E9_...)")
+    opener = gzip.open if path.suffix == ".gz" else open
     with opener(path, "rt", newline="") as f:
         reader = csv.reader(f)
         header = next(reader, None)
         if header is None:
             raise FdiError(f"{path}: empty file")
         col = {name.strip(): i for i, name in enumerate(header)}
-        want = (*MOTORS, *SPEED, HEIGHT, ROLL)
         missing = [c for c in want if c not in col]
         if missing:
-            raise FdiError(f"{path}: no column {', '.join(missing)} (a motor_data file?)")
+            raise FdiError(f"{path}: no column {', '.join(missing)}")
         idx = [col[c] for c in want]
         rows: list[list[float]] = []
         skipped = 0
@@ -126,7 +154,12 @@ def read_flight(path: Path, cut_mm: float, limits: SteadyHover = SteadyHover()) 
             rows.append(vals)
     if skipped:
         log.warning("%s: %d rows skipped (unparsable or not finite)", path, skipped)
-    a = np.asarray(rows, dtype=np.float64).reshape(-1, len(want))
+    return m.group(1), np.asarray(rows, dtype=np.float64).reshape(-1, len(want)), skipped
+
+
+def read_flight(path: Path, cut_mm: float, limits: SteadyHover = SteadyHover()) -> Flight:
+    """One CrazyPAD ``motor_data`` CSV to its steady-hover log share."""
+    series, a, skipped = read_csv(path, (*MOTORS, *SPEED, HEIGHT, ROLL))
     motors, speed, height, roll = a[:, :4], a[:, 4:7], a[:, 7], a[:, 8]
     steady = (
         (height >= limits.min_height_m)
@@ -139,13 +172,44 @@ def read_flight(path: Path, cut_mm: float, limits: SteadyHover = SteadyHover()) 
     if share is None:
         log.warning("%s: %d steady rows (< %d), no share", path, n_steady, limits.min_rows)
     return Flight(
-        name=f"{path.parent.name}/{stem}",
-        series=m.group(1),
+        name=f"{path.parent.name}/{path.name.split('.')[0]}",
+        series=series,
         cut_mm=cut_mm,
         n_rows=int(a.shape[0]),
         n_skipped=skipped,
         n_steady=n_steady,
         log_share=share,
+    )
+
+
+def read_controller_flight(
+    path: Path, cut_mm: float, limits: SteadyHover = SteadyHover()
+) -> YawFlight:
+    """One CrazyPAD ``controller_data`` CSV to its steady-hover yaw demand: the median of the
+    attitude controller's yaw output over its thrust command, percent."""
+    series, a, skipped = read_csv(path, CONTROLLER)
+    thrust, yaw, height, rates = a[:, 0], a[:, 1], a[:, 2], a[:, 3:6]
+    steady = (
+        (height >= limits.min_height_m)
+        & (thrust >= limits.min_command)
+        & (np.abs(rates).max(axis=1, initial=0.0) <= limits.max_rate_radps)
+    )
+    n_steady = int(steady.sum())
+    demand = (
+        float(100.0 * np.median(yaw[steady] / thrust[steady]))
+        if n_steady >= limits.min_rows
+        else None
+    )
+    if demand is None:
+        log.warning("%s: %d steady rows (< %d), no yaw demand", path, n_steady, limits.min_rows)
+    return YawFlight(
+        name=f"{path.parent.name}/{path.name.split('.')[0]}",
+        series=series,
+        cut_mm=cut_mm,
+        n_rows=int(a.shape[0]),
+        n_skipped=skipped,
+        n_steady=n_steady,
+        yaw_pct=demand,
     )
 
 
@@ -162,6 +226,71 @@ def load(root: Path, limits: SteadyHover = SteadyHover()) -> list[Flight]:
     if not any(f.cut_mm == 0.0 for f in flights) or not any(f.cut_mm > 0.0 for f in flights):
         raise FdiError(f"{base}: needs both healthy (normal_flight/) and cut flights")
     return flights
+
+
+def load_controller(root: Path, limits: SteadyHover = SteadyHover()) -> list[YawFlight]:
+    """Every flight under ``root/controller_data/<folder>/``; none when that folder is absent."""
+    base = root / "controller_data"
+    if not base.is_dir():
+        log.warning("%s: no controller_data/ folder, no yaw-demand check", root)
+        return []
+    return [
+        read_controller_flight(p, cut, limits)
+        for folder, cut in CUTS_MM.items()
+        for p in sorted((base / folder).glob("*.csv*"))
+    ]
+
+
+def group_component(deviation: FloatArray) -> float:
+    """The part of a deviation (4,) shared by M3's spin group: the mean over the motors that
+    spin as M3 less the mean over the others (a yaw demand, which a CG shift does not make)."""
+    k = FAULTY_MOTOR - 1
+    same = SPIN == SPIN[k]
+    return float(deviation[same].mean() - deviation[~same].mean())
+
+
+def score_yaw(flights: Sequence[YawFlight]) -> dict[str, Any]:
+    """The controller's steady yaw demand against the healthy flights of the same series: per cut
+    size its rise over their median and the share of flights above every one of them (a healthy
+    flight is read against the other healthy flights)."""
+    out: dict[str, Any] = {}
+    rows: dict[float, list[tuple[float, bool]]] = {}
+    healthy_range: dict[str, list[float]] = {}
+    for f in flights:
+        if f.yaw_pct is None:
+            continue
+        ref = [
+            h.yaw_pct
+            for h in flights
+            if h.series == f.series and h.cut_mm == 0.0 and h.name != f.name
+            and h.yaw_pct is not None
+        ]  # fmt: skip
+        if not ref:
+            continue
+        rows.setdefault(f.cut_mm, []).append(
+            (f.yaw_pct - float(np.median(ref)), f.yaw_pct > max(ref))
+        )
+        if f.cut_mm == 0.0:
+            healthy_range.setdefault(f.series, []).append(f.yaw_pct)
+    for cut in sorted(rows):
+        dev = np.array([d for d, _ in rows[cut]])
+        out[f"{cut:g}mm"] = {
+            "n": int(dev.size),
+            "rise_pct": {
+                "mean": round(float(dev.mean()), 2),
+                "min": round(float(dev.min()), 2),
+                "max": round(float(dev.max()), 2),
+            },
+            "above_every_healthy_pct": None
+            if cut == 0.0
+            else round(100.0 * float(np.mean([a for _, a in rows[cut]])), 1),
+        }
+    return {
+        "healthy_yaw_pct": {
+            k: [round(min(v), 2), round(max(v), 2)] for k, v in sorted(healthy_range.items())
+        },
+        "cuts": out,
+    }
 
 
 def _baselines(flight: Flight, healthy: Sequence[Flight], mode: str) -> list[FloatArray]:
@@ -203,6 +332,8 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
         devs = deviations(flights, mode)
         healthy_max = [float(d.max()) for f, d in devs if f.cut_mm == 0.0]
         ceiling = max(healthy_max) if healthy_max else math.nan
+        healthy_group = [group_component(d) for f, d in devs if f.cut_mm == 0.0]
+        group_ceiling = max(healthy_group) if healthy_group else math.nan
         per_cut: dict[str, Any] = {}
         for cut in cuts:
             pairs = [(f, d) for f, d in devs if f.cut_mm == cut]
@@ -210,6 +341,7 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
                 continue
             ds = [d for _, d in pairs]
             m3 = np.array([d[k] for d in ds])
+            group = np.array([group_component(d) for d in ds])
             per_cut[f"{cut:g}mm"] = {
                 "n": len(ds),
                 "isolation_m3_pct": round(100.0 * float(np.mean([d.argmax() == k for d in ds])), 1),
@@ -219,6 +351,14 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
                     "max": round(float(m3.max()), 2),
                 },
                 "largest_deviation_pct_median": round(float(np.median([d.max() for d in ds])), 2),
+                "group_component_pct": {
+                    "mean": round(float(group.mean()), 2),
+                    "min": round(float(group.min()), 2),
+                    "max": round(float(group.max()), 2),
+                },
+                "group_separated_pct": None
+                if cut == 0.0
+                else round(100.0 * float(np.mean(group > group_ceiling)), 1),
                 "separated_pct": None
                 if cut == 0.0
                 else round(100.0 * float(np.mean(m3 > ceiling)), 1),
@@ -239,11 +379,17 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
                     for series in sorted({f.series for f, _ in pairs})
                 },
             }
-        result[mode] = {"healthy_largest_deviation_pct_max": round(ceiling, 2), "cuts": per_cut}
+        result[mode] = {
+            "healthy_largest_deviation_pct_max": round(ceiling, 2),
+            "healthy_group_component_pct_max": round(group_ceiling, 2),
+            "cuts": per_cut,
+        }
     return result
 
 
-def summarise(flights: Sequence[Flight], limits: SteadyHover) -> dict[str, Any]:
+def summarise(
+    flights: Sequence[Flight], limits: SteadyHover, yaw_flights: Sequence[YawFlight] = ()
+) -> dict[str, Any]:
     return {
         "dataset": "CrazyPAD motor_data (Crazyflie 2.1, one blade of M3's propeller cut)",
         "faulty_motor": FAULTY_MOTOR,
@@ -266,6 +412,21 @@ def summarise(flights: Sequence[Flight], limits: SteadyHover) -> dict[str, Any]:
         ],
         "healthy_spread_pct": healthy_spread(flights),
         "modes": score(flights),
+        "controller_yaw": {
+            "n_flights": len(yaw_flights),
+            "n_rows_skipped": sum(f.n_skipped for f in yaw_flights),
+            "flights": [
+                {
+                    "name": f.name,
+                    "series": f.series,
+                    "cut_mm": f.cut_mm,
+                    "n_steady": f.n_steady,
+                    "yaw_pct": None if f.yaw_pct is None else round(f.yaw_pct, 2),
+                }
+                for f in yaw_flights
+            ],  # fmt: skip
+            **score_yaw(yaw_flights),
+        },
     }
 
 
@@ -292,21 +453,47 @@ def report_md(metrics: dict[str, Any]) -> str:
         f"hover share), {metrics['n_rows_skipped']} rows skipped. Deviation: a flight's log "
         "share of the motor commands less the baseline's, percent of effort.",
         "",
-        "| baseline | cut | flights | M3 named | M3 deviation mean (min..max) | above every healthy |",
-        "|---|---|---|---|---|---|",
+        "Spin group: the deviation's mean over M3's spin group (M1, M3) less the other's.",
+        "",
+        "| baseline | cut | flights | M3 named | M3 deviation mean (min..max) | above every "
+        "healthy | spin group mean (min..max) | above every healthy |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for mode, m in metrics["modes"].items():
         for cut, c in m["cuts"].items():
-            d = c["m3_deviation_pct"]
+            d, g = c["m3_deviation_pct"], c["group_component_pct"]
             sep = "-" if c["separated_pct"] is None else f"{c['separated_pct']:.0f} %"
+            gsep = "-" if c["group_separated_pct"] is None else f"{c['group_separated_pct']:.0f} %"
             lines.append(
                 f"| {mode} | {cut} | {c['n']} | {c['isolation_m3_pct']:.0f} % | "
-                f"{d['mean']:+.1f} ({d['min']:+.1f}..{d['max']:+.1f}) | {sep} |"
+                f"{d['mean']:+.1f} ({d['min']:+.1f}..{d['max']:+.1f}) | {sep} | "
+                f"{g['mean']:+.1f} ({g['min']:+.1f}..{g['max']:+.1f}) | {gsep} |"
             )
         lines.append(
-            f"| {mode} | healthy largest deviation, max | | | "
-            f"{m['healthy_largest_deviation_pct_max']:+.1f} | |"
+            f"| {mode} | healthy, max | | | {m['healthy_largest_deviation_pct_max']:+.1f} | | "
+            f"{m['healthy_group_component_pct_max']:+.1f} | |"
         )
+    y = metrics["controller_yaw"]
+    if y["n_flights"]:
+        lines += [
+            "",
+            f"Controller yaw demand (`controller_data`, {y['n_flights']} other flights; "
+            "cmd_yaw / cmd_thrust, percent), against the healthy flights of the same series: "
+            "healthy ranges "
+            + ", ".join(f"{k} {lo:+.1f}..{hi:+.1f}" for k, (lo, hi) in y["healthy_yaw_pct"].items())
+            + ".",
+            "",
+            "| cut | flights | rise over the healthy median, mean (min..max) | above every healthy |",
+            "|---|---|---|---|",
+        ]
+        for cut, c in y["cuts"].items():
+            r = c["rise_pct"]
+            above = c["above_every_healthy_pct"]
+            lines.append(
+                f"| {cut} | {c['n']} | {r['mean']:+.1f} ({r['min']:+.1f}..{r['max']:+.1f}) | "
+                + ("-" if above is None else f"{above:.0f} %")
+                + " |"
+            )
     lines += ["", "Healthy flight-to-flight spread of the log shares (std, %, M1..M4):"]
     for series, sd in metrics["healthy_spread_pct"].items():
         lines.append(f"- {series}: " + " ".join(f"{v:.1f}" for v in sd))
@@ -325,7 +512,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="report folder (metrics.json, report.md)")
     args = parser.parse_args(argv)
     limits = SteadyHover()
-    metrics = summarise(load(Path(args.data), limits), limits)
+    root = Path(args.data)
+    metrics = summarise(load(root, limits), limits, load_controller(root, limits))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")

@@ -47,6 +47,26 @@ def write_flight(
         f.write(text)
 
 
+CONTROLLER_HEADER = (
+    "timestamp,stateEstimate.x,stateEstimate.y,stateEstimate.z,controller.cmd_thrust,"
+    "controller.cmd_roll,controller.cmd_pitch,controller.cmd_yaw,controller.r_roll,"
+    "controller.r_pitch,controller.r_yaw,controller.accelz"
+)
+
+
+def write_controller(path: Path, yaw_pct: float, seed: int, n: int = 300) -> None:
+    """A controller_data CSV: ground rows, then hover rows whose yaw output is ``yaw_pct`` of
+    the thrust command, and a few fast-turning rows (not steady) with another yaw output."""
+    rng = np.random.default_rng(seed)
+    rows = [CONTROLLER_HEADER] + [f"{i},0,0,0,0,0,0,0,0,0,0,1" for i in range(50)]
+    for i in range(n):
+        th = 40000.0 + rng.normal(0, 200)
+        rows.append(f"{i},0,0,0.5,{th:.0f},0,0,{th * yaw_pct / 100:.1f},0.01,-0.01,0.02,1")
+    rows += [f"{i},0,0,0.5,40000,0,0,20000,0.0,0.0,1.5,1" for i in range(n // 2)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(rows) + "\n")
+
+
 @pytest.fixture
 def small_set(tmp_path: Path) -> Path:
     """Three healthy flights of series E1 (trim +8 % on M3) and two with M3 5 % above it."""
@@ -62,6 +82,10 @@ def small_set(tmp_path: Path) -> Path:
         extra="12,not,a,row\n13," + ",".join(["nan"] * 20) + "\n",
     )
     write_flight(base / "cut_propeller_M3_2mm" / "E1_log01.csv.gz", trim, 5.0, seed=11)
+    ctrl = tmp_path / "controller_data"
+    for i, yaw in enumerate((6.0, 6.4, 6.2)):
+        write_controller(ctrl / "normal_flight" / f"E1_log0{i}.csv", yaw, seed=i)
+    write_controller(ctrl / "cut_propeller_M3_1mm" / "E1_log00.csv", 8.0, seed=5)
     return tmp_path
 
 
@@ -84,6 +108,28 @@ def test_shares_skips_and_scores(small_set: Path) -> None:
     # no other series: no baseline, no rows
     assert modes["other_series"]["cuts"] == {}
     assert math.isnan(modes["other_series"]["healthy_largest_deviation_pct_max"])
+
+
+def test_spin_group_and_yaw_demand(small_set: Path) -> None:
+    flights = load(small_set)
+    cut = score(flights)["series"]["cuts"]["2mm"]
+    # M3 up 3.75 %, the other three down 1.25 %: M1 is in M3's group, M2 and M4 are not
+    assert cut["group_component_pct"]["mean"] == pytest.approx(0.5 * (3.75 - 1.25) + 1.25, abs=0.2)
+    assert crazypad.group_component(np.array([1.0, -1.0, 3.0, -3.0])) == pytest.approx(4.0)
+    yaw = crazypad.load_controller(small_set)
+    assert [f.yaw_pct for f in yaw] == pytest.approx([6.0, 6.4, 6.2, 8.0], abs=0.05)
+    assert all(f.n_steady == 300 for f in yaw)  # neither the ground nor the fast turn
+    got = crazypad.score_yaw(yaw)
+    assert got["healthy_yaw_pct"] == {"E1": [6.0, 6.4]}
+    one = got["cuts"]["1mm"]
+    assert one["above_every_healthy_pct"] == 100.0
+    assert one["rise_pct"]["mean"] == pytest.approx(8.0 - 6.2, abs=0.05)
+    assert got["cuts"]["0mm"]["above_every_healthy_pct"] is None
+
+
+def test_no_controller_data_no_yaw_check(tmp_path: Path) -> None:
+    assert crazypad.load_controller(tmp_path) == []
+    assert crazypad.score_yaw([]) == {"healthy_yaw_pct": {}, "cuts": {}}
 
 
 def test_too_few_steady_rows_leave_the_flight_out(tmp_path: Path) -> None:
@@ -121,7 +167,10 @@ def test_cli_writes_the_report(small_set: Path, tmp_path: Path) -> None:
     assert crazypad.main(["--data", str(small_set), "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["n_flights"] == 5 and metrics["n_rows_skipped"] == 2
-    assert "| series | 2mm | 2 | 100 % |" in (out / "report.md").read_text()
+    assert metrics["controller_yaw"]["n_flights"] == 4
+    report = (out / "report.md").read_text()
+    assert "| series | 2mm | 2 | 100 % |" in report
+    assert "| 1mm | 1 | +1.8" in report
 
 
 @pytest.fixture
@@ -148,5 +197,11 @@ def test_real_flights(crazypad_dir: Path) -> None:
     assert series["cuts"]["2mm"]["separated_pct"] == 0.0
     spread = crazypad.healthy_spread(flights)
     assert sorted(spread) == ["E8", "E9"] and max(spread["E8"]) > 2.0  # the trim moves
+    # the controller's yaw demand: every cut flight above every healthy flight of its session,
+    # and its smallest rise above the largest of a healthy flight read against the others
+    yaw = crazypad.score_yaw(crazypad.load_controller(crazypad_dir))
+    assert all(yaw["cuts"][c]["above_every_healthy_pct"] == 100.0 for c in ("1mm", "2mm", "3mm"))
+    lowest = min(yaw["cuts"][c]["rise_pct"]["min"] for c in ("1mm", "2mm", "3mm"))
+    assert lowest > yaw["cuts"]["0mm"]["rise_pct"]["max"]
     # a baseline from the other session misses half the 3 mm flights
     assert modes["other_series"]["cuts"]["3mm"]["isolation_m3_pct"] < 100.0
