@@ -70,6 +70,7 @@ class TrainConfig:
     lr_schedule: str = "cosine"  # cosine | none
     # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
     train_only: list[str] | None = None
+    device: str = "auto"  # auto (CUDA when present, else the CPU) | cpu | cuda
 
     @classmethod
     def from_file(cls, path: str | Path | None, **over: Any) -> TrainConfig:
@@ -90,7 +91,30 @@ class TrainConfig:
         cfg = cls(**data)
         if cfg.model not in ARCHS:
             raise ConfigError(f"training config: model must be one of {ARCHS}, got {cfg.model!r}")
+        if cfg.device not in DEVICES:
+            raise ConfigError(
+                f"training config: device must be one of {DEVICES}, got {cfg.device!r}"
+            )
         return cfg
+
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def training_device(name: str) -> torch.device:
+    """``auto``: the first CUDA device when torch sees one, else the CPU; ``cuda`` insists."""
+    if name == "cpu":
+        return torch.device("cpu")
+    if name not in DEVICES:
+        raise ConfigError(f"device must be one of {DEVICES}, got {name!r}")
+    if torch.cuda.is_available():
+        return torch.device("cuda")
+    if name == "cuda":
+        raise ConfigError(
+            f"device cuda: torch {torch.__version__} sees no CUDA device "
+            "(a CPU build, or no driver); use --device auto or cpu"
+        )
+    return torch.device("cpu")
 
 
 def fit_normalisation(
@@ -211,6 +235,7 @@ def fit(
     dataset: Dataset | None = None,
 ) -> Run:
     """Train ``cfg.model`` on ``data_dir``; resumes from ``out/ckpt.pt`` when present."""
+    device = training_device(cfg.device)  # before the data: a missing GPU fails at once
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     threads = set_threads(cfg.threads)
@@ -252,7 +277,7 @@ def fit(
     val_idx = split.val[~ds.transition[split.val]]
     zva = (load_windows(ds, val_idx, cals, rotor_index) - offa) * inva
     yva = ds.y[val_idx] / cfg.output_scale
-    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")  # CPU first
+    log.info("training on %s", device)
     model = build_model(cfg.model, args).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: list[dict[str, float]] = []
@@ -454,11 +479,14 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--split", choices=("flight", "airframe", "random"), default=None)
     parser.add_argument("--max-minutes", type=float, default=None)
     parser.add_argument("--threads", type=int, default=None, help="torch threads (0: all cores)")
+    parser.add_argument("--device", choices=DEVICES, default=None,
+                        help="auto (default): CUDA when present, else the CPU")  # fmt: skip
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(list(argv))
     cfg = TrainConfig.from_file(args.config, model=args.model, epochs=args.epochs, seed=args.seed,
                                 init_seed=args.init_seed, split=args.split,
-                                max_minutes=args.max_minutes, threads=args.threads)  # fmt: skip
+                                max_minutes=args.max_minutes, threads=args.threads,
+                                device=args.device)  # fmt: skip
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
     last = json.loads((run.path / "history.json").read_text())[-1]
     print(f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "

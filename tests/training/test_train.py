@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 import torch
 
-from monitor.errors import ModelError
+from monitor.errors import ConfigError, ModelError
 from monitor.infer import Model
 from training.evaluate import METRIC_KEYS, evaluate
 from training.export import export_run, to_onnx
 from training.fixtures import make_test_model
 from training.model import build_model, count_parameters, flops, model_args
-from training.train import TrainConfig, fit, load_run
+from training.train import TrainConfig, fit, load_run, training_device
 
 ROTORS = list(range(12, 18))
 
@@ -260,3 +260,21 @@ def test_column_runs_select_what_the_index_does() -> None:
     x = torch.randn(2, 100, 18)
     for idx in (index, [5, 2, 3], [0]):
         assert torch.equal(_select(x, _runs(idx)), x.index_select(2, torch.tensor(idx)))
+
+
+def test_training_device(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert training_device("auto") == torch.device("cpu")
+    assert training_device("cpu") == torch.device("cpu")
+    with pytest.raises(ConfigError, match="sees no CUDA device"):
+        training_device("cuda")
+    # it fails before any data is read
+    with pytest.raises(ConfigError, match="sees no CUDA device"):
+        fit(tmp_path / "absent", tmp_path / "run", TrainConfig(device="cuda"), progress=False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert training_device("auto") == torch.device("cuda")  # CUDA first when present
+    assert training_device("cpu") == torch.device("cpu")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("device: tpu\n")
+    with pytest.raises(ConfigError, match="device must be one of"):
+        TrainConfig.from_file(cfg)
