@@ -126,6 +126,49 @@ def test_quad_25mm_cut_rotor_works_harder(real_logs_dir: Path) -> None:
     assert int(np.argmax(excess)) == 0 and excess[0] > 40.0
 
 
+# The rrc quad's propeller cuts against its good-propeller hover flight, through
+# `fdi-monitor calibrate`'s code. The authors do not say which propeller was cut; the calibrated
+# shares point at motor 4 for 5 and 10 mm and motor 1 for 20 and 25 mm (SOURCES.md's guess from
+# the raw outputs: motor 1 for 20 and 25 mm, perhaps motor 4 for 10 mm, nothing clear at 5 mm).
+RRC_CUTS = {
+    "quad_rrc_real_propcut05mm_hover_1.bin": 4,
+    "quad_rrc_real_propcut10mm_hover_1.bin": 4,
+    "quad_rrc_real_propcut20mm_straight_1.bin": 1,
+    "quad_rrc_real_propcut25mm_hover_1.bin": 1,
+}
+
+
+def _deviation(real_logs_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(the log's motor-output log shares less the good-prop hover flight's, percent; the motors'
+    rotation, +1 CCW / -1 CW)."""
+    from monitor.calibrate import calibrate_logs
+
+    base = calibrate_logs([real_logs_dir / "quad_rrc_real_goodprop_hover_1.bin"])
+    cal = calibrate_logs([real_logs_dir / name])
+    rotation = np.array([m.rotation for m in _load(real_logs_dir, name)[1].frame.motors])
+    return 100.0 * np.log(np.asarray(cal.share) / np.asarray(base.share)), rotation
+
+
+@pytest.mark.parametrize("name", sorted(RRC_CUTS))
+def test_quad_cut_propeller_against_its_healthy_baseline(real_logs_dir: Path, name: str) -> None:
+    """The cut motor's share rises by 10-12 % of effort over the healthy flight's, and the spin
+    component (the deviation summed with each motor's rotation) has that motor's sign: a blade
+    cut costs more torque than thrust, and the controller answers with a yaw demand, which a CG
+    shift (on a quad-X each diagonal spins one way) does not make."""
+    dev, rotation = _deviation(real_logs_dir, name)
+    motor = RRC_CUTS[name]
+    assert int(np.argmax(dev)) + 1 == motor, dev
+    assert 8.0 < dev[motor - 1] < 15.0, dev
+    spin = float(np.sum(rotation * dev)) / 2.0
+    assert np.sign(spin) == rotation[motor - 1] and abs(spin) > 3.0, (spin, dev)
+
+
+def test_quad_healthy_flights_against_each_other(real_logs_dir: Path) -> None:
+    dev, rotation = _deviation(real_logs_dir, "quad_rrc_real_goodprop_straight_1.bin")
+    assert np.abs(dev).max() < 3.0, dev  # the flight-to-flight trim of a healthy vehicle
+    assert abs(float(np.sum(rotation * dev)) / 2.0) < 1.5, dev
+
+
 def test_old_logs_without_servo_functions_and_start_armed(real_logs_dir: Path) -> None:
     _, tl = _load(real_logs_dir, "quad_discuss_real_ac344_nkf1_0036.bin")
     assert any("no SERVOn_FUNCTION" in w for w in tl.warnings)
