@@ -4,9 +4,10 @@
 
 Training: windows per second of Adam steps at batch 64 (MSE + NLL, as ``training.train``) on random
 windows, torch on all cores, subnormals flushed (as ``training.train``). ``compact`` is configured
-as the shipped models' members (``training/configs/hexa-x-rpm.yaml``: width 96, head 192);
-``compact_w48`` is the narrower default of ``CompactCNN``, for reference. Inference: onnxruntime, one thread, one window per call (the daemon's
-case), milliseconds per window (median of repeated calls). Targets (issue 4): compact at least 50x
+as the shipped RPM model's members (``training/configs/hexa-x-rpm-cgfree.yaml``: width 96, head
+192, blind to the CG); ``compact_w48`` is the narrower default of ``CompactCNN``, for reference.
+Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
+window (median of repeated calls). Targets (issue 4): compact at least 50x
 paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
 shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds).
 """
@@ -33,7 +34,7 @@ T, F, R = 100, 18, 6
 
 
 ROOT = Path(__file__).resolve().parent.parent
-SHIPPED_CONFIG = ROOT / "training" / "configs" / "hexa-x-rpm.yaml"
+SHIPPED_CONFIG = ROOT / "training" / "configs" / "hexa-x-rpm-cgfree.yaml"
 # compact as the shipped models' members are configured (width, head, inputs), and the narrower
 # width-48 default of CompactCNN for reference
 VARIANTS = {"paper": ("paper", None), "compact": ("compact", "shipped"),

@@ -70,6 +70,7 @@ class CompactCNN(nn.Module):
         rotor_scale: float | None = None,
         effort_zero: float = 0.0,
         feature_index: Sequence[int] | None = None,
+        cg_basis: Sequence[Sequence[float]] | None = None,
     ) -> None:
         super().__init__()
         self.n_features = int(n_features)
@@ -88,7 +89,21 @@ class CompactCNN(nn.Module):
         self.rotor_offset = float(rotor_offset or 0.0)
         self.rotor_scale = float(rotor_scale or 1.0)
         self.effort_zero = float(effort_zero)
-        c_in = len(feats) + n_rotors * (2 if self.share else 1)
+        # With ``cg_basis`` (R, k), the rotor patterns that a CG shift makes (the mixer's roll and
+        # pitch factors: ``cg_free`` in a training config), the rotor-derived channels are
+        # projected off them and off the rotor mean, and a channel of the rotor mean (the
+        # throttle) is added: a network blind to where the CG sits. The raw rotor columns must
+        # then not be direct inputs (they carry the pattern).
+        self.cg_free = cg_basis is not None
+        if cg_basis is not None:
+            if set(rotor_index) & set(feats):
+                raise ValueError("cg_basis: the rotor columns must not be among feature_index")
+            b = torch.tensor([[1.0, *row] for row in cg_basis], dtype=torch.float64)  # (R, 1+k)
+            if b.shape[0] != n_rotors:
+                raise ValueError(f"cg_basis has {b.shape[0]} rows for {n_rotors} rotors")
+            proj = torch.eye(n_rotors, dtype=torch.float64) - b @ torch.linalg.pinv(b)
+            self.register_buffer("proj", proj.float())
+        c_in = len(feats) + n_rotors * (2 if self.share else 1) + (1 if self.cg_free else 0)
         self.conv = nn.Sequential(
             nn.Conv1d(c_in, width, 5, stride=2, padding=2),
             nn.BatchNorm1d(width),
@@ -108,12 +123,20 @@ class CompactCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         rotors = _select(x, self._rotor_runs)  # (B, T, R)
-        dev = (rotors - rotors.mean(dim=2, keepdim=True)) * 4.0
+        if self.cg_free:
+            dev = (rotors @ self.proj) * 4.0  # the projection is symmetric
+        else:
+            dev = (rotors - rotors.mean(dim=2, keepdim=True)) * 4.0
         parts = [*(x[:, :, a:b] for a, b in self._feat_runs), dev]
         if self.share:
             effort = rotors * self.rotor_scale + (self.rotor_offset - self.effort_zero)
             log_e = torch.log(torch.clamp(effort, min=1.0))
-            parts.append((log_e - log_e.mean(dim=2, keepdim=True)) * 20.0)
+            if self.cg_free:
+                parts.append((log_e @ self.proj) * 20.0)
+            else:
+                parts.append((log_e - log_e.mean(dim=2, keepdim=True)) * 20.0)
+        if self.cg_free:
+            parts.append(rotors.mean(dim=2, keepdim=True))
         h = torch.cat(parts, dim=2).transpose(1, 2)  # (B, C, T)
         c = self.conv(h)  # (B, W, T/8)
         pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
@@ -149,13 +172,18 @@ class FusedCompact(nn.Module):
         self.share = net.share
         self._rotor_runs = net._rotor_runs
         g = n_features + (r if self.share else 0)
-        a = torch.zeros(len(feats) + r * (2 if self.share else 1), g, dtype=torch.float64)
+        rows = len(feats) + r * (2 if self.share else 1) + (1 if net.cg_free else 0)
+        a = torch.zeros(rows, g, dtype=torch.float64)
         for c, col in enumerate(feats):
             a[c, col] = 1.0
-        centre = torch.eye(r, dtype=torch.float64) - 1.0 / r
+        if net.cg_free:
+            centre = net.proj.double()
+            a[-1, rotor_idx] = 1.0 / r  # the rotor mean
+        else:
+            centre = torch.eye(r, dtype=torch.float64) - 1.0 / r
         a[len(feats) : len(feats) + r][:, rotor_idx] = 4.0 * centre
         if self.share:
-            a[len(feats) + r :, n_features:] = 20.0 * centre
+            a[len(feats) + r : len(feats) + 2 * r, n_features:] = 20.0 * centre
             e0 = net.rotor_offset - net.effort_zero
             # log(max(z * scale + e0, 1)) - log(e0) = log(max(z * scale / e0 + 1, 1 / e0))
             self.log_gain = net.rotor_scale / e0
@@ -261,14 +289,27 @@ def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
     raise ValueError(f"unknown model {arch!r} (paper or compact)")
 
 
+def cg_basis(frame: str) -> list[list[float]]:
+    """The rotor patterns (R, 2) that a shift of the CG makes on ``frame``: its mixer's roll and
+    pitch factors (the thrust a moment about each axis asks of each rotor; ``monitor.frames``)."""
+    from monitor.frames import frame_by_name
+
+    return [[m.roll, m.pitch] for m in frame_by_name(frame).motors]
+
+
 def model_args(
     arch: str, window: int, n_features: int, n_rotors: int, rotor_index: Sequence[int],
-    extra: dict[str, Any] | None = None,
+    extra: dict[str, Any] | None = None, frame: str = "hexa-x",
 ) -> dict[str, Any]:  # fmt: skip
+    """The network's constructor arguments; a config's ``cg_free: true`` becomes the CG
+    patterns of ``frame`` (``cg_basis``)."""
     args: dict[str, Any] = {"window": window, "n_features": n_features, "n_rotors": n_rotors}
     if arch == "compact":
         args["rotor_index"] = list(rotor_index)
-    args.update(extra or {})
+    extra = dict(extra or {})
+    if extra.pop("cg_free", False):
+        extra["cg_basis"] = cg_basis(frame)
+    args.update(extra)
     return args
 
 

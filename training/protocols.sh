@@ -130,14 +130,14 @@ proto_f() { data_f
     --baseline runs/f-airframes-big/baseline.json --calibration data/af-cal
   # the single-airframe shipped model on the same unseen airframes, without and with calibration
   # (with the ridge baseline of its training run beside it, when that run is here)
-  ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 f-main-model
-  ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 f-main-model-calibrated --calibration data/af-cal
-  ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 f-main-model-baseline-only --calibration data/af-cal \
+  ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 f-main-model
+  ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 f-main-model-calibrated --calibration data/af-cal
+  ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 f-main-model-baseline-only --calibration data/af-cal \
     --no-response-correction
   # calibrated from two healthy flights of each airframe, and from one in moderate wind
   for c in af-cal-2 af-cal-windy; do
-    ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 "f-main-model-$c" --calibration "data/$c"
-    ship_eval models/hexa-x-rpm.onnx a-rpm-ens2 "f-main-model-$c-baseline-only" --calibration "data/$c" \
+    ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 "f-main-model-$c" --calibration "data/$c"
+    ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 "f-main-model-$c-baseline-only" --calibration "data/$c" \
       --no-response-correction
   done
   # the motor-output model, the same way
@@ -159,14 +159,21 @@ ensemble_eval() {  # NAME DATA RUN...: the runs averaged in one graph, exported 
 
 models() {  # the shipped models: ensembles of compact networks (the same split and normalisation)
   data_wide
-  # RPM: a width-96 run and a width-64 run of 120 epochs (cut by its budget at 113), chosen on the
-  # validation flights (docs/evaluation.md (a)): 96.9 % all rotors there, as much as with a third
-  # member (a-rpm-w96-s2, 96.9 %) at 3/5 of the cost. Two runs at a time, one core each
-  # (threads: 1 in the configs), as they were measured.
+  # RPM (session 5): two width-96 runs blind to the CG (hexa-x-rpm-cgfree.yaml), chosen on the
+  # validation flights over the session-2 pair below (99.07 against 98.63 % all rotors published;
+  # docs/evaluation.md (a)). Two runs at a time, one core each (threads: 1 in the configs), as
+  # they were measured.
+  member a-rpm-cgfree-s1 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 1
+  member a-rpm-cgfree-s2 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 2
+  ensemble_eval a-rpm-cgfree-ens2 data/main-wide runs/a-rpm-cgfree-s1 runs/a-rpm-cgfree-s2
+  $EVAL --model runs/a-rpm-cgfree-ens2/model.onnx --data data/main-wide --out reports/a-rpm-cgfree-ens2-window \
+    --baseline runs/a-rpm-cgfree-ens2/baseline.json --smooth-s 0 --no-plots
+  "$BIN/fdi-train" export runs/a-rpm-cgfree-ens2 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-cgfree-ens2/metrics.json
+  # the session-2 RPM model (shipped in sessions 2-4): a width-96 run and a width-64 run of 120
+  # epochs (cut by its budget at 113), reading the rotor channels as they are
   member a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml 1
   member a-rpm-w64-s1 data/main-wide training/configs/hexa-x-rpm-w64.yaml 1
   ensemble_eval a-rpm-ens2 data/main-wide runs/a-rpm-w96-s1 runs/a-rpm-w64-s1
-  "$BIN/fdi-train" export runs/a-rpm-ens2 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-ens2/metrics.json
   # the damage-response correction for calibrated vehicles, fitted on the 8 training airframes of
   # protocol (f) (not its test airframes)
   data_f

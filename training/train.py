@@ -269,7 +269,15 @@ def fit(
         if cfg.model == "compact" and extra.pop("share_channels", True):
             extra.update(rotor_offset=off[rotor_index[0]], rotor_scale=sc[rotor_index[0]],
                          effort_zero=1000.0 if ds.meta["rotor_channel"] == "pwm" else 0.0)  # fmt: skip
-        args = model_args(cfg.model, cfg.window, len(names), len(rotor_index), rotor_index, extra)
+        args = model_args(
+            cfg.model,
+            cfg.window,
+            len(names),
+            len(rotor_index),
+            rotor_index,
+            extra,
+            frame=str(ds.meta["frame"]),
+        )
     offa, inva = np.asarray(off, np.float32), (1.0 / np.asarray(sc)).astype(np.float32)
     ztr = (xtr - offa) * inva
     del xtr

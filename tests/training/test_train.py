@@ -19,7 +19,7 @@ from monitor.infer import Model
 from training.evaluate import METRIC_KEYS, evaluate
 from training.export import export_run, to_onnx
 from training.fixtures import make_test_model
-from training.model import build_model, count_parameters, flops, model_args
+from training.model import build_model, cg_basis, count_parameters, flops, model_args
 from training.train import TrainConfig, fit, load_run, training_device
 
 ROTORS = list(range(12, 18))
@@ -64,11 +64,16 @@ SHIPPED_EXTRA = {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16,
                  "rotor_offset": 4500.0, "rotor_scale": 400.0, "width": 16, "hidden": 24}  # fmt: skip
 
 
+CG_FREE_EXTRA = SHIPPED_EXTRA | {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+                                 "cg_basis": cg_basis("hexa-x")}  # fmt: skip
+
+
 @pytest.mark.parametrize(
     "arch, extra",
-    [("compact", {}), ("compact", SHIPPED_EXTRA), ("paper", {}), ("ensemble", SHIPPED_EXTRA)],
-    ids=["compact", "compact-shares", "paper", "ensemble"],
-)
+    [("compact", {}), ("compact", SHIPPED_EXTRA), ("compact", CG_FREE_EXTRA), ("paper", {}),
+     ("ensemble", SHIPPED_EXTRA)],
+    ids=["compact", "compact-shares", "compact-cg-free", "paper", "ensemble"],
+)  # fmt: skip
 def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
     """The exported graph (the fused inference form of ``compact``) against the PyTorch network
     as trained, batch norm statistics included."""
@@ -278,3 +283,35 @@ def test_training_device(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Non
     cfg.write_text("device: tpu\n")
     with pytest.raises(ConfigError, match="device must be one of"):
         TrainConfig.from_file(cfg)
+
+
+def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
+    """A CG shift scales the rotor efforts by the pattern of the mixer's roll and pitch factors:
+    the cg-free network's output barely moves, the plain one's does; the spin pattern of the
+    same size moves it."""
+    torch.manual_seed(3)
+    basis = cg_basis("hexa-x")
+    free = build_model("compact", model_args("compact", 100, 18, 6, ROTORS, CG_FREE_EXTRA)).eval()
+    plain = build_model("compact", model_args("compact", 100, 18, 6, ROTORS, SHIPPED_EXTRA)).eval()
+    x = torch.randn(8, 100, 18)
+
+    def scaled(pattern: torch.Tensor) -> torch.Tensor:  # efforts (z * scale + offset) * exp(p)
+        z = x.clone()
+        effort = z[:, :, 12:] * 400.0 + 4500.0
+        z[:, :, 12:] = (effort * torch.exp(pattern) - 4500.0) / 400.0
+        return z
+
+    cg = 0.03 * torch.tensor([r[0] + 0.5 * r[1] for r in basis])
+    # the spin pattern (+1 CCW, -1 CW): what a blade-tip loss's torque asks, no CG shift's
+    other = 0.03 * torch.tensor([-1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
+    with torch.no_grad():
+        base_free, base_plain = free(x)[0], plain(x)[0]
+        moved = {k: (m(scaled(p))[0] - b).abs().max().item()
+                 for k, m, p, b in (("free-cg", free, cg, base_free),
+                                    ("plain-cg", plain, cg, base_plain),
+                                    ("free-other", free, other, base_free))}  # fmt: skip
+    assert moved["free-cg"] < 0.05 * moved["plain-cg"], moved
+    assert moved["free-cg"] < 0.05 * moved["free-other"], moved
+    with pytest.raises(ValueError, match="rotor columns"):
+        build_model("compact", model_args("compact", 100, 18, 6, ROTORS,
+                                          SHIPPED_EXTRA | {"cg_basis": basis}))  # fmt: skip

@@ -1,4 +1,4 @@
-# A member of the shipped hexa-X ESC-RPM model (models/hexa-x-rpm.onnx, the daemon's default):
+# A member of the session-2 hexa-X ESC-RPM model (shipped in sessions 2-4; models/hexa-x-rpm.onnx is now hexa-x-rpm-cgfree.yaml):
 # runs of this config and of hexa-x-rpm-w64.yaml (the same split and normalisation) averaged in
 # one graph by `fdi-train ensemble` (bash training/protocols.sh models).
 model: compact
