@@ -171,15 +171,7 @@ def read_flight(path: Path, cut_mm: float, limits: SteadyHover = SteadyHover()) 
     share = effort_log_share(motors[steady]) if n_steady >= limits.min_rows else None
     if share is None:
         log.warning("%s: %d steady rows (< %d), no share", path, n_steady, limits.min_rows)
-    return Flight(
-        name=f"{path.parent.name}/{path.name.split('.')[0]}",
-        series=series,
-        cut_mm=cut_mm,
-        n_rows=int(a.shape[0]),
-        n_skipped=skipped,
-        n_steady=n_steady,
-        log_share=share,
-    )
+    return Flight(**_common(path, series, cut_mm, a, skipped, n_steady), log_share=share)
 
 
 def read_controller_flight(
@@ -202,15 +194,26 @@ def read_controller_flight(
     )
     if demand is None:
         log.warning("%s: %d steady rows (< %d), no yaw demand", path, n_steady, limits.min_rows)
-    return YawFlight(
-        name=f"{path.parent.name}/{path.name.split('.')[0]}",
-        series=series,
-        cut_mm=cut_mm,
-        n_rows=int(a.shape[0]),
-        n_skipped=skipped,
-        n_steady=n_steady,
-        yaw_pct=demand,
-    )
+    return YawFlight(**_common(path, series, cut_mm, a, skipped, n_steady), yaw_pct=demand)
+
+
+def _spread(values: FloatArray) -> dict[str, float]:
+    return {k: round(float(f(values)), 2) for k, f in (("mean", np.mean), ("min", np.min),
+                                                        ("max", np.max))}  # fmt: skip
+
+
+def _common(
+    path: Path, series: str, cut_mm: float, rows: FloatArray, skipped: int, n_steady: int
+) -> dict[str, Any]:
+    """The fields ``Flight`` and ``YawFlight`` share."""
+    return {
+        "name": f"{path.parent.name}/{path.name.split('.')[0]}",
+        "series": series,
+        "cut_mm": cut_mm,
+        "n_rows": int(rows.shape[0]),
+        "n_skipped": skipped,
+        "n_steady": n_steady,
+    }
 
 
 def load(root: Path, limits: SteadyHover = SteadyHover()) -> list[Flight]:
@@ -276,11 +279,7 @@ def score_yaw(flights: Sequence[YawFlight]) -> dict[str, Any]:
         dev = np.array([d for d, _ in rows[cut]])
         out[f"{cut:g}mm"] = {
             "n": int(dev.size),
-            "rise_pct": {
-                "mean": round(float(dev.mean()), 2),
-                "min": round(float(dev.min()), 2),
-                "max": round(float(dev.max()), 2),
-            },
+            "rise_pct": _spread(dev),
             "above_every_healthy_pct": None
             if cut == 0.0
             else round(100.0 * float(np.mean([a for _, a in rows[cut]])), 1),
@@ -345,17 +344,9 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
             per_cut[f"{cut:g}mm"] = {
                 "n": len(ds),
                 "isolation_m3_pct": round(100.0 * float(np.mean([d.argmax() == k for d in ds])), 1),
-                "m3_deviation_pct": {
-                    "mean": round(float(m3.mean()), 2),
-                    "min": round(float(m3.min()), 2),
-                    "max": round(float(m3.max()), 2),
-                },
+                "m3_deviation_pct": _spread(m3),
                 "largest_deviation_pct_median": round(float(np.median([d.max() for d in ds])), 2),
-                "group_component_pct": {
-                    "mean": round(float(group.mean()), 2),
-                    "min": round(float(group.min()), 2),
-                    "max": round(float(group.max()), 2),
-                },
+                "group_component_pct": _spread(group),
                 "group_separated_pct": None
                 if cut == 0.0
                 else round(100.0 * float(np.mean(group > group_ceiling)), 1),
