@@ -59,7 +59,7 @@ def variant_args(name: str) -> tuple[str, dict[str, Any]]:
         extra = dict(yaml.safe_load(SHIPPED_CONFIG.read_text())["model_extra"])
     if arch == "compact":  # the log-share channels, as training.train enables them
         extra |= rotor_normalisation()
-    return arch, model_args(arch, T, F, R, list(range(12, 18)), extra)
+    return arch, model_args(arch, T, F, R, list(range(12, 18)), extra, frame="hexa-x")
 
 
 def train_rate(name: str, seconds: float, batch: int = 64) -> float:

@@ -299,15 +299,17 @@ def cg_basis(frame: str) -> list[list[float]]:
 
 def model_args(
     arch: str, window: int, n_features: int, n_rotors: int, rotor_index: Sequence[int],
-    extra: dict[str, Any] | None = None, frame: str = "hexa-x",
+    extra: dict[str, Any] | None = None, frame: str | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """The network's constructor arguments; a config's ``cg_free: true`` becomes the CG
-    patterns of ``frame`` (``cg_basis``)."""
+    patterns of ``frame`` (``cg_basis``), the data's frame."""
     args: dict[str, Any] = {"window": window, "n_features": n_features, "n_rotors": n_rotors}
     if arch == "compact":
         args["rotor_index"] = list(rotor_index)
     extra = dict(extra or {})
     if extra.pop("cg_free", False):
+        if frame is None:
+            raise ValueError("cg_free needs the data's frame")
         extra["cg_basis"] = cg_basis(frame)
     args.update(extra)
     return args

@@ -247,7 +247,7 @@ def test_export_flushes_subnormal_weights() -> None:
 def test_committed_configs_load_and_build(path: Path) -> None:
     """Every committed training config parses (no unknown key) and builds its network."""
     cfg = TrainConfig.from_file(path)
-    args = model_args(cfg.model, cfg.window, 18, 6, ROTORS, dict(cfg.model_extra or {}))
+    args = model_args(cfg.model, cfg.window, 18, 6, ROTORS, dict(cfg.model_extra or {}), "hexa-x")
     model = build_model(cfg.model, args)
     mean, log_var = model(torch.zeros(2, cfg.window, 18))
     assert mean.shape == log_var.shape == (2, 6)
@@ -312,6 +312,8 @@ def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
                                     ("free-other", free, other, base_free))}  # fmt: skip
     assert moved["free-cg"] < 0.05 * moved["plain-cg"], moved
     assert moved["free-cg"] < 0.05 * moved["free-other"], moved
+    with pytest.raises(ValueError, match="needs the data's frame"):
+        model_args("compact", 100, 18, 6, ROTORS, {"cg_free": True})
     with pytest.raises(ValueError, match="rotor columns"):
         build_model("compact", model_args("compact", 100, 18, 6, ROTORS,
                                           SHIPPED_EXTRA | {"cg_basis": basis}))  # fmt: skip
