@@ -199,7 +199,9 @@ explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): 
   [ -f data/main-cgwide/manifest.json ] || merge data/main-cgwide data/parts/main-{calm,light,moderate} \
     data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
     data/parts/wide-{calm,light,moderate} data/parts/cgwide-{calm,light,moderate}
-  member x-rpm-w96-cgwide-s1 data/main-cgwide training/configs/hexa-x-rpm-cgwide.yaml 1; }
+  member x-rpm-w96-cgwide-s1 data/main-cgwide training/configs/hexa-x-rpm-cgwide.yaml 1
+  # session 5: the motor-output member blind to the CG (worse on the validation flights)
+  member x-pwm-cgfree-s1 data/main-wide training/configs/hexa-x-pwm-cgfree.yaml 1; }
 
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
