@@ -100,6 +100,11 @@ proto_a() { data_wide  # one member of the shipped RPM model alone, and the pape
   fit_eval a-paper-w data/main-wide training/configs/paper.yaml
   # each window's estimate alone (--smooth-s 0), as every report before session 4 scored it
   # (a-rpm-ens2 and a-pwm-ens come from the `models` command)
+  # the shipped RPM model's members alone (they come from the `models` command)
+  for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2; do
+    if [ -f "runs/$r/baseline.json" ]; then "$BIN/fdi-train" export "runs/$r" --out "runs/$r/model.onnx" --name "$r"
+      $EVAL --model "runs/$r/model.onnx" --data data/main-wide --out "reports/$r" --baseline "runs/$r/baseline.json"; fi
+  done
   for r in a-rpm-ens2 a-pwm-ens a-paper-w; do
     if [ -f "runs/$r/model.onnx" ]; then $EVAL --model "runs/$r/model.onnx" --data data/main-wide \
       --out "reports/$r-window" --baseline "runs/$r/baseline.json" --smooth-s 0; fi
