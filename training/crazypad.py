@@ -197,6 +197,18 @@ def read_controller_flight(
     return YawFlight(**_common(path, series, cut_mm, a, skipped, n_steady), yaw_pct=demand)
 
 
+def _named(deviations: Sequence[FloatArray], k: int) -> float:
+    """% of deviations whose largest entry is motor ``k`` (0-based)."""
+    return round(100.0 * float(np.mean([d.argmax() == k for d in deviations])), 1)
+
+
+def _by_series(pairs: Sequence[tuple[Flight, FloatArray]]) -> dict[str, list[FloatArray]]:
+    out: dict[str, list[FloatArray]] = {}
+    for f, d in pairs:
+        out.setdefault(f.series, []).append(d)
+    return dict(sorted(out.items()))
+
+
 def _spread(values: FloatArray) -> dict[str, float]:
     return {k: round(float(f(values)), 2) for k, f in (("mean", np.mean), ("min", np.min),
                                                         ("max", np.max))}  # fmt: skip
@@ -343,7 +355,7 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
             group = np.array([group_component(d) for d in ds])
             per_cut[f"{cut:g}mm"] = {
                 "n": len(ds),
-                "isolation_m3_pct": round(100.0 * float(np.mean([d.argmax() == k for d in ds])), 1),
+                "isolation_m3_pct": _named(ds, k),
                 "m3_deviation_pct": _spread(m3),
                 "largest_deviation_pct_median": round(float(np.median([d.max() for d in ds])), 2),
                 "group_component_pct": _spread(group),
@@ -355,19 +367,11 @@ def score(flights: Sequence[Flight]) -> dict[str, Any]:
                 else round(100.0 * float(np.mean(m3 > ceiling)), 1),
                 "by_series": {
                     series: {
-                        "n": int(sum(f.series == series for f, _ in pairs)),
-                        "isolation_m3_pct": round(
-                            100.0
-                            * float(
-                                np.mean([d.argmax() == k for f, d in pairs if f.series == series])
-                            ),
-                            1,
-                        ),
-                        "m3_deviation_pct_mean": round(
-                            float(np.mean([d[k] for f, d in pairs if f.series == series])), 2
-                        ),
+                        "n": len(sub),
+                        "isolation_m3_pct": _named(sub, k),
+                        "m3_deviation_pct_mean": round(float(np.mean([d[k] for d in sub])), 2),
                     }
-                    for series in sorted({f.series for f, _ in pairs})
+                    for series, sub in _by_series(pairs).items()
                 },
             }
         result[mode] = {
