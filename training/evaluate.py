@@ -87,17 +87,12 @@ def accuracy_metrics(
                 "per_rotor_mae_pt": [None] * r, "isolation_acc": None,
                 "isolation_confusion": [[0] * (r + 1) for _ in range(r + 1)]}  # fmt: skip
     err_pt = 100.0 * np.abs(pred - y)
-    within = err_pt <= 1.0 + 1e-9
+    within, single, iso_ok = _hits(y, pred, threshold)
     true_cls = np.where(y.max(axis=1) >= threshold, np.argmax(y, axis=1) + 1, 0)
     pred_cls = np.where(pred.max(axis=1) >= threshold, np.argmax(pred, axis=1) + 1, 0)
     conf = np.zeros((r + 1, r + 1), dtype=np.int64)
     np.add.at(conf, (true_cls, pred_cls), 1)
-    single = (y >= threshold).sum(axis=1) == 1
-    iso = (
-        float(100.0 * np.mean(np.argmax(pred[single], 1) == np.argmax(y[single], 1)))
-        if single.any()
-        else None
-    )
+    iso = float(100.0 * iso_ok.sum() / single.sum()) if single.any() else None
     return {
         "per_rotor_acc_1pt": [round(float(v), 3) for v in 100.0 * within.mean(axis=0)],
         "all_rotors_acc_1pt": round(float(100.0 * within.all(axis=1).mean()), 3),
@@ -105,6 +100,17 @@ def accuracy_metrics(
         "isolation_acc": None if iso is None else round(iso, 3),
         "isolation_confusion": conf.tolist(),
     }
+
+
+def _hits(
+    y: npt.NDArray[np.floating[Any]], pred: npt.NDArray[np.floating[Any]], threshold: float
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """Per window: each rotor within 1 point (W, R); exactly one rotor at ``threshold`` or more
+    (W,); and that rotor predicted the most damaged (W,)."""
+    within = 100.0 * np.abs(pred - y) <= 1.0 + 1e-9
+    single = (y >= threshold).sum(axis=1) == 1
+    iso_ok = single & (np.argmax(pred, axis=1) == np.argmax(y, axis=1))
+    return within, single, iso_ok
 
 
 def flight_bootstrap(
@@ -124,14 +130,12 @@ def flight_bootstrap(
     n_f = ids.size
     if n_f < 2 or y.shape[0] == 0:
         return None
-    within = 100.0 * np.abs(pred - y) <= 1.0 + 1e-9  # as accuracy_metrics
+    within, single, iso_ok = _hits(y, pred, threshold)
     r = y.shape[1]
     windows = np.bincount(inv, minlength=n_f).astype(np.float64)  # (F,)
     hits = np.zeros((n_f, r))
     np.add.at(hits, inv, within)
     all_hits = np.bincount(inv, weights=within.all(axis=1), minlength=n_f)
-    single = (y >= threshold).sum(axis=1) == 1
-    iso_ok = single & (np.argmax(pred, 1) == np.argmax(y, 1))
     iso_n = np.bincount(inv, weights=single, minlength=n_f)
     iso_hits = np.bincount(inv, weights=iso_ok, minlength=n_f)
     rng = np.random.default_rng(seed)
