@@ -317,3 +317,24 @@ def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
     with pytest.raises(ValueError, match="rotor columns"):
         build_model("compact", model_args("compact", 100, 18, 6, ROTORS,
                                           SHIPPED_EXTRA | {"cg_basis": basis}))  # fmt: skip
+
+
+def test_fit_cg_free_takes_the_frame_from_the_data(flights_dir: Path, tmp_path: Path) -> None:
+    """``cg_free: true`` in a config: the run's network gets the data's frame's CG patterns, and
+    the exported graph (the projection folded into it) agrees with it."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25,
+                      threads=1, model_extra={"cg_free": True, "width": 8, "hidden": 8,
+                                              "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    run = load_run(tmp_path / "run")
+    assert run.model.cg_free and torch.allclose(
+        run.model.proj @ torch.tensor([r[0] for r in cg_basis("hexa-x")]), torch.zeros(6), atol=1e-6
+    )
+    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    x = np.random.default_rng(4).normal(5200, 50, (20, 100, 18)).astype(np.float32)
+    meta = Model.load(onnx_path).meta
+    z = (x - np.asarray(meta.norm_offset, np.float32)) / np.asarray(meta.norm_scale, np.float32)
+    with torch.no_grad():
+        mean, _ = run.model.eval()(torch.from_numpy(z))
+    expect = np.clip(mean.numpy() * meta.output_scale, 0, 1)
+    np.testing.assert_allclose(Model.load(onnx_path).predict(x).severity, expect, atol=1e-5)
