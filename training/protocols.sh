@@ -114,7 +114,8 @@ proto_c() { data_c; fit_eval c-paper-sim-w96 data/paper-sim training/configs/com
   fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml; }
 proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/parts/sev-test; }
 proto_e() { data_e; fit_eval e-wind data/wind-train training/configs/compact.yaml data/wind-test
-  fit_eval e-wind-w96 data/wind-train training/configs/compact-w96.yaml data/wind-test; }
+  fit_eval e-wind-w96 data/wind-train training/configs/compact-w96.yaml data/wind-test
+  fit_eval e-wind-w96-cgfree data/wind-train training/configs/compact-w96-cgfree.yaml data/wind-test; }
 ship_eval() {  # MODEL RUN REPORT [evaluate args...]: a shipped model on the unseen airframes,
   # with the ridge baseline of its training run RUN when that run is here
   local model=$1 run=$2 out=$3; shift 3
