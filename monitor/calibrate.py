@@ -237,6 +237,17 @@ def effort_log_share(effort: FloatArray) -> FloatArray:
     return np.asarray(np.median(rel, axis=0), dtype=np.float64)
 
 
+def spin_component(deviation: npt.ArrayLike, rotation: npt.ArrayLike) -> float:
+    """The part of a log-share deviation (R,) that follows the rotors' spin directions
+    (``rotation``: +1 / -1 each, as ``monitor.frames.Motor.rotation``): the mean over the rotors
+    of one direction less the mean over the others. A yaw demand makes it, a CG shift does not on
+    a frame whose spin directions alternate around it (quad-X, hexa-X); a blade-tip loss does,
+    since it costs more torque than thrust."""
+    d = np.asarray(deviation, dtype=np.float64)
+    rot = np.asarray(rotation, dtype=np.float64)
+    return float(d[rot > 0].mean() - d[rot < 0].mean())
+
+
 def combine_log_shares(shares: Sequence[FloatArray]) -> tuple[FloatArray, FloatArray]:
     """Per-flight log shares (R,) to the baseline's log share (their median, mean 0 over rotors)
     and their spread (std over flights; zeros for one flight)."""

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.calibrate import combine_log_shares, effort_log_share
+from monitor.calibrate import combine_log_shares, effort_log_share, spin_component
 from monitor.errors import FdiError
 
 log = logging.getLogger(__name__)
@@ -259,9 +259,7 @@ def load_controller(root: Path, limits: SteadyHover = SteadyHover()) -> list[Yaw
 def group_component(deviation: FloatArray) -> float:
     """The part of a deviation (4,) shared by M3's spin group: the mean over the motors that
     spin as M3 less the mean over the others (a yaw demand, which a CG shift does not make)."""
-    k = FAULTY_MOTOR - 1
-    same = SPIN == SPIN[k]
-    return float(deviation[same].mean() - deviation[~same].mean())
+    return spin_component(deviation, SPIN * SPIN[FAULTY_MOTOR - 1])
 
 
 def score_yaw(flights: Sequence[YawFlight]) -> dict[str, Any]:

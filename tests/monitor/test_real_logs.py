@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from _helpers import LOGS
 
+from monitor.calibrate import spin_component
 from monitor.frames import Frame
 from monitor.logdata import LogData
 from monitor.timeline import NO_RPM_WARNING, PipelineConfig, Timeline, build_timeline
@@ -159,14 +160,14 @@ def test_quad_cut_propeller_against_its_healthy_baseline(real_logs_dir: Path, na
     motor = RRC_CUTS[name]
     assert int(np.argmax(dev)) + 1 == motor, dev
     assert 8.0 < dev[motor - 1] < 15.0, dev
-    spin = float(np.sum(rotation * dev)) / 2.0
+    spin = spin_component(dev, rotation)  # on a quad, sum(rotation * dev) / 2
     assert np.sign(spin) == rotation[motor - 1] and abs(spin) > 3.0, (spin, dev)
 
 
 def test_quad_healthy_flights_against_each_other(real_logs_dir: Path) -> None:
     dev, rotation = _deviation(real_logs_dir, "quad_rrc_real_goodprop_straight_1.bin")
     assert np.abs(dev).max() < 3.0, dev  # the flight-to-flight trim of a healthy vehicle
-    assert abs(float(np.sum(rotation * dev)) / 2.0) < 1.5, dev
+    assert abs(spin_component(dev, rotation)) < 1.5, dev
 
 
 def test_old_logs_without_servo_functions_and_start_armed(real_logs_dir: Path) -> None:
