@@ -18,9 +18,10 @@ timer: missing data never reads as healthy, and never completes a transition.
 
 The severity the rule sees, and the monitor publishes, is the model's estimate averaged over the
 last ``smooth_s`` seconds of vehicle time (:class:`SeverityFilter`; the interval is that average
-plus and minus the average half-width). One window's estimate moves with the manoeuvre inside it; the average of the estimates of
-the last second (ten windows at 10 Hz) is what the evaluation scores (``fdi-train evaluate``
-calls :func:`smooth_series`, the same filter) and what the pilot sees. An invalid update, or time
+plus and minus the average half-width). One window's estimate moves with the manoeuvre inside it;
+the average of the estimates of the last second (ten windows at 10 Hz) is what the evaluation
+scores (``fdi-train evaluate`` calls :func:`smooth_series`, the same filter) and what the pilot
+sees. An invalid update, or time
 going backwards, empties the filter: no estimate outlives a gap.
 """
 
