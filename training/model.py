@@ -54,6 +54,11 @@ class PaperCNN(nn.Module):
         return [m.weight for m in self.features if isinstance(m, nn.Conv2d)]
 
 
+CONV_KERNELS = (5, 5, 3)  # compact's convolutions, each of stride 2
+STRIDE = 2 ** len(CONV_KERNELS)  # states between two outputs of the last convolution
+RECEPTIVE = 1 + sum((k - 1) * 2**i for i, k in enumerate(CONV_KERNELS))  # states under one
+
+
 class CompactCNN(nn.Module):
     """Temporal 1D CNN: channels = features + rotor deviations from the rotor mean."""
 
@@ -71,9 +76,11 @@ class CompactCNN(nn.Module):
         effort_zero: float = 0.0,
         feature_index: Sequence[int] | None = None,
         cg_basis: Sequence[Sequence[float]] | None = None,
+        valid: bool = False,
     ) -> None:
         super().__init__()
         self.n_features = int(n_features)
+        self.window = int(window)
         self.register_buffer("rotor_idx", torch.tensor(list(rotor_index), dtype=torch.long))
         # The input features fed directly (default all); the rotor-derived channels always are.
         feats = list(range(n_features)) if feature_index is None else list(feature_index)
@@ -104,24 +111,30 @@ class CompactCNN(nn.Module):
             proj = torch.eye(n_rotors, dtype=torch.float64) - b @ torch.linalg.pinv(b)
             self.register_buffer("proj", proj.float())
         c_in = len(feats) + n_rotors * (2 if self.share else 1) + (1 if self.cg_free else 0)
-        self.conv = nn.Sequential(
-            nn.Conv1d(c_in, width, 5, stride=2, padding=2),
-            nn.BatchNorm1d(width),
-            nn.ReLU(),
-            nn.Conv1d(width, width, 5, stride=2, padding=2),
-            nn.BatchNorm1d(width),
-            nn.ReLU(),
-            nn.Conv1d(width, width, 3, stride=2, padding=1),
-            nn.BatchNorm1d(width),
-            nn.ReLU(),
-        )
+        # ``valid``: unpadded convolutions that skip the window's first ``skip`` states, so that
+        # the last output ends on the window's last state. Every convolution output is then a
+        # function of the states under it alone, and the windows of a flight that start
+        # ``STRIDE`` states apart share them: ``forward_chunks`` computes the outputs of ``n``
+        # such windows in one pass (training with ``chunk``), the same function as ``forward``.
+        self.valid = bool(valid)
+        layers: list[nn.Module] = []
+        ch = c_in
+        for k in CONV_KERNELS:
+            layers += [nn.Conv1d(ch, width, k, stride=2, padding=0 if valid else k // 2),
+                       nn.BatchNorm1d(width), nn.ReLU()]  # fmt: skip
+            ch = width
+        self.conv = nn.Sequential(*layers)
+        self.skip = (self.window - RECEPTIVE) % STRIDE if valid else 0
+        if valid and self.window < RECEPTIVE:
+            raise ValueError(f"valid: a window of {window} is shorter than {RECEPTIVE} states")
         self.head = nn.Sequential(
             nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
         self.mean = nn.Linear(hidden, n_rotors)
         self.log_var = nn.Linear(hidden, n_rotors)
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def channels(self, x: torch.Tensor) -> torch.Tensor:
+        """The network's input channels ``(B, C, T)`` of ``x (B, T, F)``, state by state."""
         rotors = _select(x, self._rotor_runs)  # (B, T, R)
         if self.cg_free:
             dev = (rotors @ self.proj) * 4.0  # the projection is symmetric
@@ -137,10 +150,31 @@ class CompactCNN(nn.Module):
                 parts.append((log_e - log_e.mean(dim=2, keepdim=True)) * 20.0)
         if self.cg_free:
             parts.append(rotors.mean(dim=2, keepdim=True))
-        h = torch.cat(parts, dim=2).transpose(1, 2)  # (B, C, T)
-        c = self.conv(h)  # (B, W, T/8)
+        return torch.cat(parts, dim=2).transpose(1, 2)  # (B, C, T)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.channels(x)
+        c = self.conv(h[:, :, self.skip :])  # (B, W, T/8)
         pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
         z = self.head(pooled)
+        return self.mean(z), self.log_var(z)
+
+    def forward_chunks(self, x: torch.Tensor, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Outputs ``(B * n, R)`` of the ``n`` windows in each chunk ``x (B, T + STRIDE (n - 1),
+        F)`` (window ``j`` of a chunk starts at its state ``STRIDE j``; rows in chunk order):
+        ``forward`` on each window, with each convolution computed once per chunk (``valid``)."""
+        if not self.valid:
+            raise ValueError("forward_chunks needs a valid network (unpadded convolutions)")
+        if x.shape[1] != self.window + STRIDE * (n - 1):
+            raise ValueError(f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
+                             f"states, not {x.shape[1]}")  # fmt: skip
+        h = self.channels(x)
+        c = self.conv(h[:, :, self.skip :])  # (B, W, P + n - 1)
+        p = c.shape[2] - n + 1  # positions per window
+        per = c.unfold(2, p, 1)  # (B, W, n, P)
+        skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
+        pooled = torch.cat([per.mean(dim=3), per.amax(dim=3), skip_path], dim=1)  # (B, *, n)
+        z = self.head(pooled.transpose(1, 2).reshape(-1, pooled.shape[1]))
         return self.mean(z), self.log_var(z)
 
     def l2_parameters(self) -> list[torch.Tensor]:
@@ -196,6 +230,7 @@ class FusedCompact(nn.Module):
             assert conv1.bias is not None
             self.conv1.bias.copy_(conv1.bias.detach())
         self.rest = nn.Sequential(*list(net.conv)[1:])
+        self.skip = net.skip
         width = conv1.out_channels
         wh = head1.weight.detach().double()  # (hidden, 2W + C)
         self.head1 = nn.Linear(2 * width + g, head1.out_features)
@@ -215,7 +250,7 @@ class FusedCompact(nn.Module):
             log_e = torch.log(torch.clamp(rotors * self.log_gain + 1.0, min=self.log_floor))
             g = torch.cat([x, log_e], dim=2)
         h = g.transpose(1, 2)  # (B, G, T)
-        c = self.rest(self.conv1(h))
+        c = self.rest(self.conv1(h[:, :, self.skip :]))
         pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
         z = self.head_rest(self.head1(pooled))
         return self.mean(z), self.log_var(z)

@@ -30,7 +30,7 @@ import yaml
 
 from monitor.errors import ConfigError, FdiError
 from training.dataset import Dataset, build_dataset
-from training.model import ARCHS, build_model, model_args
+from training.model import ARCHS, STRIDE, build_model, model_args
 from training.splits import Split, make_split
 
 log = logging.getLogger(__name__)
@@ -71,6 +71,12 @@ class TrainConfig:
     # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
     train_only: list[str] | None = None
     device: str = "auto"  # auto (CUDA when present, else the CPU) | cpu | cuda
+    # Windows per chunk (0: windows drawn one by one). A chunk is ``chunk`` consecutive windows of
+    # one flight, ``stride`` states apart, fed to a ``valid`` compact network as one stretch of
+    # states (``CompactCNN.forward_chunks``: each convolution output computed once, not once per
+    # window that holds it); a step is ``batch // chunk`` chunks drawn at random. Needs
+    # ``model_extra: {valid: true}`` and ``stride`` equal to ``training.model.STRIDE``.
+    chunk: int = 0
 
     @classmethod
     def from_file(cls, path: str | Path | None, **over: Any) -> TrainConfig:
@@ -95,6 +101,22 @@ class TrainConfig:
             raise ConfigError(
                 f"training config: device must be one of {DEVICES}, got {cfg.device!r}"
             )
+        if cfg.chunk < 0 or cfg.chunk == 1:
+            raise ConfigError(
+                f"training config: chunk must be 0 (off) or 2 or more, got {cfg.chunk}"
+            )
+        if cfg.chunk:
+            why = []
+            if cfg.model != "compact" or not (cfg.model_extra or {}).get("valid"):
+                why.append("model compact with model_extra valid: true")
+            if cfg.stride != STRIDE:
+                why.append(f"stride {STRIDE} (the network's, not {cfg.stride})")
+            if cfg.split == "random":
+                why.append("a flight or airframe split (random windows make no chunks)")
+            if cfg.skip_transition or cfg.max_train_windows:
+                why.append("every training window (no skip_transition, no max_train_windows)")
+            if why:
+                raise ConfigError("training config: chunk needs " + "; ".join(why))
         return cfg
 
 
@@ -279,7 +301,7 @@ def fit(
             frame=str(ds.meta["frame"]),
         )
     offa, inva = np.asarray(off, np.float32), (1.0 / np.asarray(sc)).astype(np.float32)
-    ztr = (xtr - offa) * inva
+    ztr = (xtr - offa) * inva  # the same affine map on every state: overlaps stay equal
     del xtr
     ytr = ds.y[train_idx] / cfg.output_scale
     val_idx = split.val[~ds.transition[split.val]]
@@ -295,7 +317,33 @@ def fit(
         opt.load_state_dict(resume["optimizer"])
         history = resume["history"]
         start_epoch = int(resume["epoch"])
-    steps_per_epoch = max(1, math.ceil(len(train_idx) / cfg.batch))
+    chunks = None
+    if cfg.chunk:
+        chunks = chunk_windows(ztr, ds.flight[train_idx], ds.t_end_s[train_idx],
+                               cfg.stride / cfg.rate_hz, chunk_columns(args, names))  # fmt: skip
+    if chunks is not None:
+        del ztr  # the chunks hold every training state once
+        per_step = max(1, cfg.batch // cfg.chunk)
+        steps_per_epoch = max(1, math.ceil(chunks.per_epoch(cfg.chunk) / per_step))
+        log.info("chunks of %d windows, %d per step: %d segments, %d windows in none (shorter "
+                 "than a chunk)", cfg.chunk, per_step, len(chunks.seg_len),
+                 chunks.unused(cfg.chunk))  # fmt: skip
+    else:
+        steps_per_epoch = max(1, math.ceil(len(train_idx) / cfg.batch))
+    zt = torch.from_numpy(ztr) if chunks is None else torch.zeros(0)
+    yt = torch.from_numpy(ytr.astype(np.float32))
+
+    def batches(rng: np.random.Generator) -> Any:
+        """One epoch's (inputs, targets): windows drawn one by one, or chunks of them."""
+        if chunks is not None:
+            yield from chunks.batches(rng, cfg.chunk, per_step, yt)
+            return
+        perm = torch.from_numpy(rng.permutation(len(train_idx)))
+        for s in range(0, len(perm), cfg.batch):
+            b = perm[s : s + cfg.batch]
+            if b.numel() >= 2:
+                yield zt[b], yt[b]
+
     total_steps = steps_per_epoch * cfg.epochs
     first_step = start_epoch * steps_per_epoch
 
@@ -319,18 +367,13 @@ def fit(
     best_state = resume.get("best_model") if resume is not None else None
     best_epoch = int(resume.get("best_epoch", 0)) if resume is not None else 0
     l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
-    zt, yt = torch.from_numpy(ztr), torch.from_numpy(ytr.astype(np.float32))
     bar = _bar(cfg.epochs, start_epoch, progress)
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
-        perm = torch.from_numpy(rng.permutation(len(train_idx)))
         tot, n = 0.0, 0
-        for s in range(0, len(perm), cfg.batch):
-            b = perm[s : s + cfg.batch]
-            if b.numel() < 2:
-                continue
-            xb, yb = zt[b].to(device), yt[b].to(device)
-            mean, log_var = model(xb)
+        for xb, yb in batches(rng):
+            xb, yb = xb.to(device), yb.to(device)
+            mean, log_var = model.forward_chunks(xb, cfg.chunk) if chunks else model(xb)
             mse = torch.mean((mean - yb) ** 2)
             lv = log_var.clamp(-12.0, 8.0)
             nll = torch.mean(0.5 * (lv + (mean.detach() - yb) ** 2 * torch.exp(-lv)))
@@ -341,8 +384,8 @@ def fit(
             loss.backward()
             opt.step()
             sched.step()
-            tot += mse.item() * b.numel()
-            n += b.numel()
+            tot += mse.item() * yb.shape[0]
+            n += yb.shape[0]
         mva, _ = predict_torch(model, zva)
         val_mse = float(np.mean((mva - yva) ** 2)) if yva.size else float("nan")
         elapsed = spent_s + time.monotonic() - t0
@@ -391,6 +434,102 @@ def fit(
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     log.info("run %s: %d epochs, %d threads, interval gain %.3f", out, len(history), threads, gain)
     return load_run(out)
+
+
+@dataclass
+class Chunks:
+    """The training windows as stretches of consecutive states (``chunk`` training).
+
+    A segment is a run of windows of one flight, each ``STRIDE`` states after the one before
+    (checked on the states themselves, so a gap in a log starts a new segment); its states are
+    stored once, end to end in ``states``. Window ``j`` of segment ``g`` is training row
+    ``seg_row[g] + j`` and starts at state ``seg_state[g] + STRIDE j``.
+    """
+
+    states: torch.Tensor  # (S, F)
+    seg_row: npt.NDArray[np.int64]  # (G,)
+    seg_state: npt.NDArray[np.int64]  # (G,)
+    seg_len: npt.NDArray[np.int64]  # (G,) windows
+    window: int
+
+    def unused(self, n: int) -> int:
+        return int(self.seg_len[self.seg_len < n].sum())
+
+    def per_epoch(self, n: int) -> int:
+        """Chunks of ``n`` windows in an epoch, at most (``starts``)."""
+        ok = self.seg_len >= n
+        return int((self.seg_len[ok] // n + 1).sum())
+
+    def starts(self, rng: np.random.Generator, n: int) -> tuple[npt.NDArray[np.int64], ...]:
+        """Every window of every segment in some chunk of ``n``: the chunks tile each segment
+        from a random phase, with one more at each end, so each epoch cuts elsewhere."""
+        rows, states = [], []
+        for g in np.flatnonzero(self.seg_len >= n):
+            m = int(self.seg_len[g])
+            first = np.unique(np.r_[0, np.arange(int(rng.integers(n)), m - n + 1, n), m - n])
+            rows.append(self.seg_row[g] + first)
+            states.append(self.seg_state[g] + STRIDE * first)
+        if not rows:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(rows), np.concatenate(states)
+
+    def batches(self, rng: np.random.Generator, n: int, per_step: int, y: torch.Tensor) -> Any:
+        """One epoch of ``(x (B, T + STRIDE (n - 1), F), y (B n, R))``, chunks shuffled."""
+        rows, states = self.starts(rng, n)
+        order = rng.permutation(len(rows))
+        span = torch.arange(self.window + STRIDE * (n - 1))
+        offs = torch.arange(n)
+        for s in range(0, len(order), per_step):
+            b = order[s : s + per_step]
+            x = self.states[torch.from_numpy(states[b])[:, None] + span]
+            yield x, y[(torch.from_numpy(rows[b])[:, None] + offs).reshape(-1)]
+
+
+def chunk_columns(args: dict[str, Any], names: Sequence[str]) -> list[int]:
+    """The input columns a compact network reads, which must not be relative to each window's
+    first state (position and yaw are, ``monitor.window.relative_into``): chunks share states."""
+    from monitor.timeline import POSITION_IDX, YAW_IDX
+
+    cols = sorted(set(args.get("feature_index") or range(len(names))) | set(args["rotor_index"]))
+    relative = [names[i] for i in cols if i in (*POSITION_IDX, YAW_IDX)]
+    if relative:
+        raise ConfigError(
+            f"chunk: the network reads {', '.join(relative)}, which each window takes relative "
+            "to its first state; leave them out of model_extra feature_index"
+        )
+    return cols
+
+
+def chunk_windows(
+    z: npt.NDArray[np.float32],
+    flight: npt.NDArray[np.int32],
+    t_end_s: npt.NDArray[np.float64],
+    period_s: float,
+    columns: Sequence[int] | None = None,
+) -> Chunks:
+    """``z (N, T, F)``, windows in dataset order, as ``Chunks``: consecutive rows join a segment
+    when they are of one flight, ``period_s`` apart and overlap state for state in ``columns``
+    (default all; the others, which the network does not read, hold each window's last states)."""
+    n, t, f = z.shape
+    cols = list(range(f)) if columns is None else list(columns)
+    if n == 0:
+        raise FdiError("chunk: no training windows")
+    if t <= STRIDE:
+        raise FdiError(f"chunk: windows of {t} states do not overlap at stride {STRIDE}")
+    joined = (
+        (flight[1:] == flight[:-1])
+        & (np.abs(np.diff(t_end_s) - period_s) < 1e-3 * period_s)
+        & np.all(z[1:, : t - STRIDE][..., cols] == z[:-1, STRIDE:][..., cols], axis=(1, 2))
+    )
+    first = np.r_[0, np.flatnonzero(~joined) + 1].astype(np.int64)
+    length = np.diff(np.r_[first, n]).astype(np.int64)
+    parts, seg_state, at = [], [], 0
+    for r0, m in zip(first, length, strict=True):
+        parts += [z[r0], z[r0 + 1 : r0 + m, t - STRIDE :].reshape(-1, f)]
+        seg_state.append(at)
+        at += t + STRIDE * (int(m) - 1)
+    states = torch.from_numpy(np.concatenate(parts).astype(np.float32, copy=False))
+    return Chunks(states, first, np.asarray(seg_state, np.int64), length, t)
 
 
 def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
