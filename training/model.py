@@ -77,6 +77,7 @@ class CompactCNN(nn.Module):
         feature_index: Sequence[int] | None = None,
         cg_basis: Sequence[Sequence[float]] | None = None,
         valid: bool = False,
+        last: bool = False,
     ) -> None:
         super().__init__()
         self.n_features = int(n_features)
@@ -127,8 +128,11 @@ class CompactCNN(nn.Module):
         self.skip = (self.window - RECEPTIVE) % STRIDE if valid else 0
         if valid and self.window < RECEPTIVE:
             raise ValueError(f"valid: a window of {window} is shorter than {RECEPTIVE} states")
+        # ``last``: the last convolution output (the window's last 21 states) joins the pooled
+        # ones in the head, so the network sees where the window ends.
+        self.last = bool(last)
         self.head = nn.Sequential(
-            nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
+            nn.Linear((3 if last else 2) * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
         self.mean = nn.Linear(hidden, n_rotors)
         self.log_var = nn.Linear(hidden, n_rotors)
@@ -155,7 +159,8 @@ class CompactCNN(nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.channels(x)
         c = self.conv(h[:, :, self.skip :])  # (B, W, T/8)
-        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
+        ends = [c[:, :, -1]] if self.last else []
+        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), *ends, h.mean(dim=2)], dim=1)
         z = self.head(pooled)
         return self.mean(z), self.log_var(z)
 
@@ -173,7 +178,8 @@ class CompactCNN(nn.Module):
         p = c.shape[2] - n + 1  # positions per window
         per = c.unfold(2, p, 1)  # (B, W, n, P)
         skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
-        pooled = torch.cat([per.mean(dim=3), per.amax(dim=3), skip_path], dim=1)  # (B, *, n)
+        ends = [per[..., -1]] if self.last else []
+        pooled = torch.cat([per.mean(dim=3), per.amax(dim=3), *ends, skip_path], dim=1)
         z = self.head(pooled.transpose(1, 2).reshape(-1, pooled.shape[1]))
         return self.mean(z), self.log_var(z)
 
@@ -231,13 +237,13 @@ class FusedCompact(nn.Module):
             self.conv1.bias.copy_(conv1.bias.detach())
         self.rest = nn.Sequential(*list(net.conv)[1:])
         self.skip = net.skip
+        self.last = net.last
         width = conv1.out_channels
-        wh = head1.weight.detach().double()  # (hidden, 2W + C)
-        self.head1 = nn.Linear(2 * width + g, head1.out_features)
+        pooled = (3 if net.last else 2) * width  # the head's columns that read the convolutions
+        wh = head1.weight.detach().double()  # (hidden, 2W (+ W) + C)
+        self.head1 = nn.Linear(pooled + g, head1.out_features)
         with torch.no_grad():
-            self.head1.weight.copy_(
-                torch.cat([wh[:, : 2 * width], wh[:, 2 * width :] @ a], 1).float()
-            )
+            self.head1.weight.copy_(torch.cat([wh[:, :pooled], wh[:, pooled:] @ a], 1).float())
             self.head1.bias.copy_(head1.bias.detach())
         self.head_rest = nn.Sequential(*list(net.head)[1:])
         self.mean = net.mean
@@ -251,7 +257,8 @@ class FusedCompact(nn.Module):
             g = torch.cat([x, log_e], dim=2)
         h = g.transpose(1, 2)  # (B, G, T)
         c = self.rest(self.conv1(h[:, :, self.skip :]))
-        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), h.mean(dim=2)], dim=1)
+        ends = [c[:, :, -1]] if self.last else []
+        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), *ends, h.mean(dim=2)], dim=1)
         z = self.head_rest(self.head1(pooled))
         return self.mean(z), self.log_var(z)
 

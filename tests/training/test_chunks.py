@@ -32,8 +32,9 @@ def valid_net(**over: object) -> torch.nn.Module:
     return net.eval()
 
 
-def test_forward_chunks_is_forward_on_each_window() -> None:
-    net = valid_net()
+@pytest.mark.parametrize("last", [False, True])
+def test_forward_chunks_is_forward_on_each_window(last: bool) -> None:
+    net = valid_net(last=last)
     n = 9
     x = torch.randn(4, 100 + STRIDE * (n - 1), 18)
     windows = torch.stack([x[:, STRIDE * j : STRIDE * j + 100] for j in range(n)], 1)

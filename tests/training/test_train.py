@@ -71,7 +71,7 @@ CG_FREE_EXTRA = SHIPPED_EXTRA | {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
 @pytest.mark.parametrize(
     "arch, extra",
     [("compact", {}), ("compact", SHIPPED_EXTRA), ("compact", CG_FREE_EXTRA),
-     ("compact", CG_FREE_EXTRA | {"valid": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA)],
+     ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA)],
     ids=["compact", "compact-shares", "compact-cg-free", "compact-valid", "paper", "ensemble"],
 )  # fmt: skip
 def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
