@@ -4,12 +4,12 @@
 
 Training: windows per second of Adam steps (MSE + NLL, as ``training.train``) on random inputs,
 torch on all cores, subnormals flushed (as ``training.train``), each network at its config's batch
-(64 windows for all). ``compact`` is configured as the shipped RPM model's members
+(64 windows; 512 for ``compact_chunked``). ``compact`` is configured as the shipped RPM model's members
 (``training/configs/hexa-x-rpm-cgfree.yaml``: width 96, head 192, blind to the CG), windows drawn
 one by one; ``compact_chunked`` is the same network trained in chunks
-(``training/configs/hexa-x-rpm-chunk.yaml``: unpadded, 16 consecutive windows of a flight per
-chunk, computed in one pass, ``CompactCNN.forward_chunks``); ``compact_w48`` is the narrower
-default of ``CompactCNN``, for reference.
+(``training/configs/hexa-x-rpm-chunk8-b512.yaml``: unpadded, 8 consecutive windows of a flight per
+chunk computed in one pass, ``CompactCNN.forward_chunks``, 64 chunks a step); ``compact_w48`` is
+the narrower default of ``CompactCNN``, for reference.
 Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
 window (median of repeated calls). Targets (issue 4): compact at least 50x
 paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
@@ -42,7 +42,7 @@ CONFIGS = ROOT / "training" / "configs"
 # compact as the shipped models' members are configured (width, head, inputs), the same trained
 # in chunks, and the narrower width-48 default of CompactCNN for reference
 VARIANTS = {"paper": ("paper", None), "compact": ("compact", CONFIGS / "hexa-x-rpm-cgfree.yaml"),
-            "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk.yaml"),
+            "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-b512.yaml"),
             "compact_w48": ("compact", None)}  # fmt: skip
 
 

@@ -54,6 +54,29 @@ def merge(out: str | Path, parts: Sequence[str | Path]) -> Path:
     return o
 
 
+def val_flights(
+    data: str | Path, out: str | Path, seed: int = 0, val_frac: float = 0.15,
+    test_frac: float = 0.2, train_only: Sequence[str] = ("wide-",),
+) -> list[str]:  # fmt: skip
+    """Link the validation flights of a flight split of ``data`` (the split of a training config
+    with these keys; the defaults are the shipped models') into ``out``: a folder that
+    ``fdi-train evaluate`` scores whole, where variants are compared (the test flights untouched)."""
+    from training.splits import split_flights
+
+    labels = list_flights(data)
+    names = [lab.name for lab in labels]
+    _, val, _ = split_flights(names, names, val_frac, test_frac, seed, train_only)
+    if not val:
+        raise FdiError(f"no validation flight in {data}")
+    o = Path(out)
+    o.mkdir(parents=True, exist_ok=True)
+    for lab in labels:
+        if lab.name in val:
+            (o / f"{lab.name}.json").write_text(json.dumps(lab.raw, indent=1))
+            _link(lab.log_path, o / lab.log_path.name)
+    return sorted(val)
+
+
 def calibrate_airframes(
     data: str | Path, out: str | Path, per_airframe: int = 1, rotor_channel: str = "auto"
 ) -> list[Path]:
@@ -118,12 +141,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     c.add_argument("out")
     c.add_argument("--per-airframe", type=int, default=1, help="healthy flights per airframe")
     c.add_argument("--rotor-channel", choices=("auto", "rpm", "pwm"), default="auto")
+    v = sub.add_parser("val-flights", help="link a flight split's validation flights")
+    v.add_argument("data")
+    v.add_argument("out")
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--val-frac", type=float, default=0.15)
+    v.add_argument("--test-frac", type=float, default=0.2)
+    v.add_argument("--train-only", nargs="*", default=["wide-"], help="flight-name prefixes")
     t = sub.add_parser("table", help="markdown table of report folders")
     t.add_argument("reports", nargs="+")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         if args.cmd == "table":
             print(table(args.reports))
+        elif args.cmd == "val-flights":
+            names = val_flights(args.data, args.out, args.seed, args.val_frac, args.test_frac,
+                                args.train_only)  # fmt: skip
+            print(f"{args.out}: {len(names)} validation flights")
         elif args.cmd == "merge":
             out = merge(args.out, args.parts)
             n = sum(1 for p in out.iterdir() if p.suffix in LOG_SUFFIXES)

@@ -4,6 +4,7 @@
 #   bash training/protocols.sh a|b|c|d|e|f
 #   bash training/protocols.sh models    # models/hexa-x-rpm.onnx and models/hexa-x-pwm.onnx
 #   bash training/protocols.sh explore   # the longer and wider runs that were not shipped
+#   bash training/protocols.sh chunks    # training in chunks against window by window (session 6)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -209,6 +210,31 @@ explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): 
   # session 5: the motor-output member blind to the CG (worse on the validation flights)
   member x-pwm-cgfree-s1 data/main-wide training/configs/hexa-x-pwm-cgfree.yaml 1; }
 
+val_eval() {  # NAME: the run exported and scored on the validation flights of data/main-wide
+  # (data/main-val, `python -m training.protocols val-flights`), where the variants are compared
+  "$BIN/fdi-train" export "runs/$1" --out "runs/$1/model.onnx" --name "$1"
+  $EVAL --model "runs/$1/model.onnx" --data data/main-val --out "reports/val-$1" --no-plots; }
+chunks() {  # session 6: the shipped RPM members' network trained in chunks (docs/evaluation.md,
+  # Speed), against the same network trained window by window, on the validation flights
+  data_wide
+  [ -d data/main-val ] || "$BIN/python" -m training.protocols val-flights data/main-wide data/main-val
+  member a-rpm-cgfree-s1 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 1
+  member a-rpm-cgfree-s2 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 2
+  member x-rpm-valid-s1 data/main-wide training/configs/hexa-x-rpm-valid.yaml 1
+  member a-rpm-chunk-s1 data/main-wide training/configs/hexa-x-rpm-chunk16.yaml 1
+  member a-rpm-chunk8-s1 data/main-wide training/configs/hexa-x-rpm-chunk8.yaml 1
+  member a-rpm-chunk8-s2 data/main-wide training/configs/hexa-x-rpm-chunk8.yaml 2
+  member a-rpm-chunk8l-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-long.yaml 1
+  member x-rpm-chunk8-last-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-last.yaml 1
+  member x-rpm-chunk8b512-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-b512.yaml 1
+  member x-rpm-chunk8b512-s2 data/main-wide training/configs/hexa-x-rpm-chunk8-b512.yaml 2
+  "$BIN/fdi-train" ensemble runs/a-rpm-chunk8-s1 runs/a-rpm-chunk8-s2 --out runs/a-rpm-chunk8-ens2
+  "$BIN/fdi-train" ensemble runs/x-rpm-chunk8b512-s1 runs/x-rpm-chunk8b512-s2 --out runs/x-rpm-chunk8b512-ens2
+  for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2 x-rpm-valid-s1 a-rpm-chunk-s1 a-rpm-chunk8-s1 a-rpm-chunk8-s2 \
+    a-rpm-chunk8l-s1 x-rpm-chunk8-last-s1 x-rpm-chunk8b512-s1 x-rpm-chunk8b512-s2 a-rpm-chunk8-ens2 \
+    x-rpm-chunk8b512-ens2; do val_eval "$r"; done
+  $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots; }
+
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
@@ -216,8 +242,9 @@ case "${1:-all}" in
   data) data_main; data_wide; data_c; data_d; data_e; data_f ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   models) models ;;
+  chunks) chunks ;;
   explore) explore ;;
   real) real ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|explore|real|all" >&2; exit 2 ;;
 esac

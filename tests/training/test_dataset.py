@@ -151,6 +151,22 @@ def test_merge_parts(flights_dir: Path, tmp_path: Path) -> None:
     assert ds.meta["manifest_hash"] != build_dataset(flights_dir, stride=20).meta["manifest_hash"]
 
 
+def test_val_flights_are_the_split_validation_side(flights_dir: Path, tmp_path: Path) -> None:
+    """The linked folder holds exactly the validation flights of a run's flight split, and a
+    model's evaluation on it scores every one (it is not the model's own data)."""
+    from training.protocols import val_flights
+
+    cfg = {"seed": 0, "val_frac": 0.25, "test_frac": 0.25}
+    names = val_flights(flights_dir, tmp_path / "val", train_only=(), **cfg)
+    ds = build_dataset(flights_dir, stride=20)
+    split = make_split(ds, "flight", cfg["seed"], cfg["val_frac"], cfg["test_frac"])
+    want = sorted({ds.flights[int(k)]["name"] for k in np.unique(ds.flight[split.val])})
+    assert names == want and len(names) == 3
+    assert sorted(lab.name for lab in list_flights(tmp_path / "val")) == want
+    with pytest.raises(FdiError, match="no validation flight"):
+        val_flights(flights_dir, tmp_path / "none", val_frac=0.0, train_only=())
+
+
 def test_calibrate_airframes_and_table(tmp_path: Path) -> None:
     from conftest import write_flight
 
