@@ -10,7 +10,9 @@ and the interval is fitted on its own; its scale is then calibrated on held-out 
 ``compact`` is a temporal 1D CNN over the feature channels with global pooling, plus the rotor
 channels relative to their mean (the physical signal of a damaged rotor: it spins faster and gets
 more output than the others) and a skip path of window means: about 100x fewer multiply-adds than
-``paper`` (``flops()``).
+``paper`` (``flops()``). With ``valid`` its convolutions are unpadded and end on the window's last
+state, so windows ``STRIDE`` states apart share their outputs: ``forward_chunks`` computes a
+stretch of a flight's windows in one pass (training with ``TrainConfig.chunk``).
 """
 
 from __future__ import annotations

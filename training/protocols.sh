@@ -228,12 +228,16 @@ chunks() {  # session 6: the shipped RPM members' network trained in chunks (doc
   member x-rpm-chunk8-last-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-last.yaml 1
   member x-rpm-chunk8b512-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-b512.yaml 1
   member x-rpm-chunk8b512-s2 data/main-wide training/configs/hexa-x-rpm-chunk8-b512.yaml 2
+  "$BIN/fdi-train" ensemble runs/a-rpm-cgfree-s1 runs/a-rpm-cgfree-s2 --out runs/a-rpm-cgfree-ens2
   "$BIN/fdi-train" ensemble runs/a-rpm-chunk8-s1 runs/a-rpm-chunk8-s2 --out runs/a-rpm-chunk8-ens2
   "$BIN/fdi-train" ensemble runs/x-rpm-chunk8b512-s1 runs/x-rpm-chunk8b512-s2 --out runs/x-rpm-chunk8b512-ens2
   for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2 x-rpm-valid-s1 a-rpm-chunk-s1 a-rpm-chunk8-s1 a-rpm-chunk8-s2 \
     a-rpm-chunk8l-s1 x-rpm-chunk8-last-s1 x-rpm-chunk8b512-s1 x-rpm-chunk8b512-s2 a-rpm-chunk8-ens2 \
-    x-rpm-chunk8b512-ens2; do val_eval "$r"; done
-  $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots; }
+    x-rpm-chunk8b512-ens2 a-rpm-cgfree-ens2; do val_eval "$r"; done
+  $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots
+  # scored once on the test flights for the report (not selected on them)
+  $EVAL --model runs/x-rpm-chunk8b512-ens2/model.onnx --data data/main-wide --out reports/x-rpm-chunk8b512-ens2 \
+    --baseline runs/x-rpm-chunk8b512-s1/baseline.json; }
 
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
