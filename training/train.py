@@ -456,17 +456,21 @@ class Chunks:
         return int(self.seg_len[self.seg_len < n].sum())
 
     def per_epoch(self, n: int) -> int:
-        """Chunks of ``n`` windows in an epoch, at most (``starts``)."""
+        """Chunks of ``n`` windows in an epoch (``starts``: ``ceil(m / n)`` of a segment of
+        ``m``, every epoch the same number, which the learning-rate schedule counts on)."""
         ok = self.seg_len >= n
-        return int((self.seg_len[ok] // n + 1).sum())
+        return int((-(-self.seg_len[ok] // n)).sum())
 
     def starts(self, rng: np.random.Generator, n: int) -> tuple[npt.NDArray[np.int64], ...]:
-        """Every window of every segment in some chunk of ``n``: the chunks tile each segment
-        from a random phase, with one more at each end, so each epoch cuts elsewhere."""
+        """Every window of every segment of ``m >= n`` windows in one of ``ceil(m / n)`` chunks:
+        they tile the segment from a random phase (the first and last clipped to its ends, so
+        only they overlap), so each epoch cuts elsewhere."""
         rows, states = [], []
         for g in np.flatnonzero(self.seg_len >= n):
             m = int(self.seg_len[g])
-            first = np.unique(np.r_[0, np.arange(int(rng.integers(n)), m - n + 1, n), m - n])
+            q = -(-m // n)
+            phase = int(rng.integers(q * n - m + 1))
+            first = np.clip(np.arange(q) * n - phase, 0, m - n)
             rows.append(self.seg_row[g] + first)
             states.append(self.seg_state[g] + STRIDE * first)
         if not rows:

@@ -88,7 +88,10 @@ def test_chunk_windows_segments_and_every_window_in_an_epoch() -> None:
     assert ch.states.shape[0] == sum(100 + STRIDE * (m - 1) for m in (23, 7, 4, 3))
     y = torch.arange(len(z), dtype=torch.float32)[:, None]
     seen: list[int] = []
-    for x, yb in ch.batches(np.random.default_rng(1), 4, 3, y):
+    rng = np.random.default_rng(1)
+    for _ in range(20):  # the same number of chunks every epoch, whatever the phase
+        assert len(ch.starts(rng, 4)[0]) == ch.per_epoch(4) == 6 + 2 + 1
+    for x, yb in ch.batches(rng, 4, 3, y):
         rows = yb[:, 0].long().reshape(x.shape[0], 4)
         for i in range(x.shape[0]):  # each chunk's windows are the training windows it names
             for j in range(4):
