@@ -221,6 +221,7 @@ chunks() {  # session 6: the shipped RPM members' network trained in chunks (doc
   member a-rpm-cgfree-s1 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 1
   member a-rpm-cgfree-s2 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 2
   member x-rpm-valid-s1 data/main-wide training/configs/hexa-x-rpm-valid.yaml 1
+  member x-rpm-valid-s2 data/main-wide training/configs/hexa-x-rpm-valid.yaml 2
   member a-rpm-chunk-s1 data/main-wide training/configs/hexa-x-rpm-chunk16.yaml 1
   member a-rpm-chunk8-s1 data/main-wide training/configs/hexa-x-rpm-chunk8.yaml 1
   member a-rpm-chunk8-s2 data/main-wide training/configs/hexa-x-rpm-chunk8.yaml 2
@@ -231,7 +232,7 @@ chunks() {  # session 6: the shipped RPM members' network trained in chunks (doc
   "$BIN/fdi-train" ensemble runs/a-rpm-cgfree-s1 runs/a-rpm-cgfree-s2 --out runs/a-rpm-cgfree-ens2
   "$BIN/fdi-train" ensemble runs/a-rpm-chunk8-s1 runs/a-rpm-chunk8-s2 --out runs/a-rpm-chunk8-ens2
   "$BIN/fdi-train" ensemble runs/x-rpm-chunk8b512-s1 runs/x-rpm-chunk8b512-s2 --out runs/x-rpm-chunk8b512-ens2
-  for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2 x-rpm-valid-s1 a-rpm-chunk-s1 a-rpm-chunk8-s1 a-rpm-chunk8-s2 \
+  for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2 x-rpm-valid-s1 x-rpm-valid-s2 a-rpm-chunk-s1 a-rpm-chunk8-s1 a-rpm-chunk8-s2 \
     a-rpm-chunk8l-s1 x-rpm-chunk8-last-s1 x-rpm-chunk8b512-s1 x-rpm-chunk8b512-s2 a-rpm-chunk8-ens2 \
     x-rpm-chunk8b512-ens2 a-rpm-cgfree-ens2; do val_eval "$r"; done
   $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots
