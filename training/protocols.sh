@@ -232,9 +232,10 @@ chunks() {  # session 6: the shipped RPM members' network trained in chunks (doc
   "$BIN/fdi-train" ensemble runs/a-rpm-cgfree-s1 runs/a-rpm-cgfree-s2 --out runs/a-rpm-cgfree-ens2
   "$BIN/fdi-train" ensemble runs/a-rpm-chunk8-s1 runs/a-rpm-chunk8-s2 --out runs/a-rpm-chunk8-ens2
   "$BIN/fdi-train" ensemble runs/x-rpm-chunk8b512-s1 runs/x-rpm-chunk8b512-s2 --out runs/x-rpm-chunk8b512-ens2
-  for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2 x-rpm-valid-s1 x-rpm-valid-s2 a-rpm-chunk-s1 a-rpm-chunk8-s1 a-rpm-chunk8-s2 \
-    a-rpm-chunk8l-s1 x-rpm-chunk8-last-s1 x-rpm-chunk8b512-s1 x-rpm-chunk8b512-s2 a-rpm-chunk8-ens2 \
-    x-rpm-chunk8b512-ens2 a-rpm-cgfree-ens2; do val_eval "$r"; done
+  for r in a-rpm-cgfree-s1 a-rpm-cgfree-s2 a-rpm-cgfree-ens2 x-rpm-valid-s1 x-rpm-valid-s2 \
+    a-rpm-chunk-s1 a-rpm-chunk8-s1 a-rpm-chunk8-s2 a-rpm-chunk8-ens2 a-rpm-chunk8l-s1 \
+    x-rpm-chunk8-last-s1 x-rpm-chunk8b512-s1 x-rpm-chunk8b512-s2 x-rpm-chunk8b512-ens2; do
+    val_eval "$r"; done
   $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots
   # scored once on the test flights for the report (not selected on them)
   $EVAL --model runs/x-rpm-chunk8b512-ens2/model.onnx --data data/main-wide --out reports/x-rpm-chunk8b512-ens2 \
