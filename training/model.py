@@ -161,9 +161,7 @@ class CompactCNN(nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.channels(x)
         c = self.conv(h[:, :, self.skip :])  # (B, W, T/8)
-        ends = [c[:, :, -1]] if self.last else []
-        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), *ends, h.mean(dim=2)], dim=1)
-        z = self.head(pooled)
+        z = self.head(_pool(c, h.mean(dim=2), self.last))
         return self.mean(z), self.log_var(z)
 
     def forward_chunks(self, x: torch.Tensor, n: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -180,13 +178,19 @@ class CompactCNN(nn.Module):
         p = c.shape[2] - n + 1  # positions per window
         per = c.unfold(2, p, 1)  # (B, W, n, P)
         skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
-        ends = [per[..., -1]] if self.last else []
-        pooled = torch.cat([per.mean(dim=3), per.amax(dim=3), *ends, skip_path], dim=1)
+        pooled = _pool(per, skip_path, self.last)  # (B, *, n)
         z = self.head(pooled.transpose(1, 2).reshape(-1, pooled.shape[1]))
         return self.mean(z), self.log_var(z)
 
     def l2_parameters(self) -> list[torch.Tensor]:
         return []
+
+
+def _pool(c: torch.Tensor, window_mean: torch.Tensor, last: bool) -> torch.Tensor:
+    """The head's input: mean and max of the convolution outputs ``c (B, W, ..., P)`` over their
+    ``P`` positions (and the last one, with ``last``), then the window mean of the channels."""
+    ends = [c[..., -1]] if last else []
+    return torch.cat([c.mean(dim=-1), c.amax(dim=-1), *ends, window_mean], dim=1)
 
 
 class FusedCompact(nn.Module):
@@ -259,9 +263,7 @@ class FusedCompact(nn.Module):
             g = torch.cat([x, log_e], dim=2)
         h = g.transpose(1, 2)  # (B, G, T)
         c = self.rest(self.conv1(h[:, :, self.skip :]))
-        ends = [c[:, :, -1]] if self.last else []
-        pooled = torch.cat([c.mean(dim=2), c.amax(dim=2), *ends, h.mean(dim=2)], dim=1)
-        z = self.head_rest(self.head1(pooled))
+        z = self.head_rest(self.head1(_pool(c, h.mean(dim=2), self.last)))
         return self.mean(z), self.log_var(z)
 
 
