@@ -78,6 +78,31 @@ class TrainConfig:
     # ``model_extra: {valid: true}`` and ``stride`` equal to ``training.model.STRIDE``.
     chunk: int = 0
 
+    def __post_init__(self) -> None:
+        """Checked however the config is made (a file, ``fit``'s callers, a checkpoint)."""
+        if self.model not in ARCHS:
+            raise ConfigError(f"training config: model must be one of {ARCHS}, got {self.model!r}")
+        if self.device not in DEVICES:
+            raise ConfigError(
+                f"training config: device must be one of {DEVICES}, got {self.device!r}"
+            )
+        if self.chunk < 0 or self.chunk == 1:
+            raise ConfigError(
+                f"training config: chunk must be 0 (off) or 2 or more, got {self.chunk}"
+            )
+        if self.chunk:
+            why = []
+            if self.model != "compact" or not (self.model_extra or {}).get("valid"):
+                why.append("model compact with model_extra valid: true")
+            if self.stride != STRIDE:
+                why.append(f"stride {STRIDE} (the network's, not {self.stride})")
+            if self.split == "random":
+                why.append("a flight or airframe split (random windows make no chunks)")
+            if self.skip_transition or self.max_train_windows:
+                why.append("every training window (no skip_transition, no max_train_windows)")
+            if why:
+                raise ConfigError("training config: chunk needs " + "; ".join(why))
+
     @classmethod
     def from_file(cls, path: str | Path | None, **over: Any) -> TrainConfig:
         data: dict[str, Any] = {}
@@ -94,30 +119,7 @@ class TrainConfig:
         for key in data:
             if key not in known:
                 raise ConfigError(f"training config: unknown key {key!r}")
-        cfg = cls(**data)
-        if cfg.model not in ARCHS:
-            raise ConfigError(f"training config: model must be one of {ARCHS}, got {cfg.model!r}")
-        if cfg.device not in DEVICES:
-            raise ConfigError(
-                f"training config: device must be one of {DEVICES}, got {cfg.device!r}"
-            )
-        if cfg.chunk < 0 or cfg.chunk == 1:
-            raise ConfigError(
-                f"training config: chunk must be 0 (off) or 2 or more, got {cfg.chunk}"
-            )
-        if cfg.chunk:
-            why = []
-            if cfg.model != "compact" or not (cfg.model_extra or {}).get("valid"):
-                why.append("model compact with model_extra valid: true")
-            if cfg.stride != STRIDE:
-                why.append(f"stride {STRIDE} (the network's, not {cfg.stride})")
-            if cfg.split == "random":
-                why.append("a flight or airframe split (random windows make no chunks)")
-            if cfg.skip_transition or cfg.max_train_windows:
-                why.append("every training window (no skip_transition, no max_train_windows)")
-            if why:
-                raise ConfigError("training config: chunk needs " + "; ".join(why))
-        return cfg
+        return cls(**data)
 
 
 DEVICES = ("auto", "cpu", "cuda")

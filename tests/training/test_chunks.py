@@ -159,3 +159,8 @@ def test_chunks_refuse_a_network_that_reads_window_relative_columns(
                       model_extra={"valid": True, "width": 8, "hidden": 8})  # fmt: skip
     with pytest.raises(ConfigError, match="pn, pe, pd, yaw"):
         fit(flights_dir, tmp_path / "run", cfg, progress=False)
+
+
+def test_a_config_made_in_code_is_checked_too() -> None:
+    with pytest.raises(ConfigError, match="valid: true"):
+        TrainConfig(model="compact", chunk=4, stride=STRIDE)
