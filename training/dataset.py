@@ -252,12 +252,10 @@ def build_dataset(
         Path(cache_dir) if cache_dir is not None
         else d / ".cache" / f"{rotor_channel}-w{window}s{stride}-{tag}"
     )  # fmt: skip
-    meta_path = cache / "meta.json"
-    if not rebuild and meta_path.is_file():
-        meta = json.loads(meta_path.read_text())
-        if meta.get("key") == key:
-            log.info("dataset cache %s (%d windows)", cache, meta["n_windows"])
-            return open_dataset(cache)
+    if not rebuild and _cache_key(cache) == key:
+        ds = open_dataset(cache)
+        log.info("dataset cache %s (%d windows)", cache, len(ds))
+        return ds
     cfg = pipeline_cfg(rate_hz, window, stride, rotor_channel)
     parts: list[FlightWindows] = []
     flights: list[dict[str, Any]] = []
@@ -295,7 +293,7 @@ def build_dataset(
         parts.append(fw)
     if ref is None:
         raise FdiError(f"no usable flight in {d} ({len(skipped)} skipped)")
-    return write_dataset(cache, parts, flights, key, d, skipped)
+    return write_dataset(cache, parts, flights, key, d, skipped, replace=rebuild)
 
 
 def write_dataset(
@@ -305,12 +303,14 @@ def write_dataset(
     key: dict[str, Any],
     data_dir: Path,
     skipped: Sequence[str] = (),
+    replace: bool = False,
 ) -> Dataset:
     """Write the per-flight windows as one memory-mappable cache and open it.
 
     The cache is written into a private folder and renamed into place, so two processes that
     build the same cache at once (two training runs started together) never read each other's
-    half-written arrays: the first rename wins and the other process opens that cache.
+    half-written arrays: the first rename wins and the other process opens that cache (unless
+    ``replace``: a rebuild asked for, which replaces whatever is there).
     """
     final = cache
     cache = final.with_name(f"{final.name}.tmp{os.getpid()}")
@@ -350,7 +350,11 @@ def write_dataset(
         "class_balance": class_balance(y, tr),
     }
     (cache / "meta.json").write_text(json.dumps(meta, indent=1))
-    if final.exists():  # a rebuild, or another process finished the same cache first
+    if not replace and _cache_key(final) == key:  # another process finished the same first:
+        shutil.rmtree(cache, ignore_errors=True)  # its cache stays (it may be reading it)
+        log.info("dataset %s: built by another process meanwhile", final)
+        return open_dataset(final)
+    if final.exists():  # a rebuild, or a stale cache of other data
         stale = final.with_name(f"{final.name}.old{os.getpid()}")
         try:
             os.replace(final, stale)
@@ -363,6 +367,14 @@ def write_dataset(
         shutil.rmtree(cache, ignore_errors=True)
     log.info("dataset %s: %d flights, %d windows (%d skipped)", final, len(parts), n, len(skipped))
     return open_dataset(final)
+
+
+def _cache_key(cache: Path) -> Any:
+    """The key a finished cache was built for (None where there is none or it is unreadable)."""
+    try:
+        return json.loads((cache / "meta.json").read_text()).get("key")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def open_dataset(cache: str | Path) -> Dataset:
