@@ -267,12 +267,126 @@ class FusedCompact(nn.Module):
         return self.mean(z), self.log_var(z)
 
 
+def _fold_bn(conv: nn.Conv1d, bn: nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:
+    """The weight and bias (float64) of ``bn(conv(x))`` as one convolution (inference)."""
+    assert bn.running_mean is not None and bn.running_var is not None and conv.bias is not None
+    g = bn.weight.detach().double() / torch.sqrt(bn.running_var.double() + bn.eps)
+    w = conv.weight.detach().double() * g[:, None, None]
+    b = (conv.bias.detach().double() - bn.running_mean.double()) * g + bn.bias.detach().double()
+    return w, b
+
+
+class FusedEnsemble(nn.Module):
+    """An ``Ensemble`` of ``compact`` members of one shape for inference, side by side in one
+    network: the same function as the members' ``FusedCompact`` forms averaged, in the node count
+    of one. The first convolution of every member reads the same input, so theirs are one
+    convolution with ``K W`` outputs; the next ones are grouped (``groups=K``: member ``k`` reads
+    only its own channels); batch norm is folded into each convolution; the head's first layer
+    is one block matrix over the pooled channels of all members and the shared window mean, and
+    the output layers one block-diagonal matrix giving every member's mean and log-variance.
+    A pair of width-96 members took 0.22 ms per window as two graphs side by side in one ONNX
+    file (session 6, ``benchmarks/bench_train.py``), twice one member's time."""
+
+    def __init__(self, ens: Ensemble) -> None:
+        super().__init__()
+        fs = [FusedCompact(m) for m in ens.members]  # type: ignore[arg-type]
+        f0 = fs[0]
+        self.k = k = len(fs)
+        self.n_rotors = r = ens.n_rotors
+        self.share, self._rotor_runs = f0.share, f0._rotor_runs
+        self.log_gain = getattr(f0, "log_gain", 1.0)
+        self.log_floor = getattr(f0, "log_floor", 1.0)
+        self.skip, self.last = f0.skip, f0.last
+        convs: list[nn.Conv1d] = []
+        for layer in range(len(CONV_KERNELS)):
+            pairs = [_conv_bn(f, layer) for f in fs]
+            ws, bs = zip(*(_fold_bn(c, b) for c, b in pairs), strict=True)
+            c0 = pairs[0][0]
+            conv = nn.Conv1d(c0.in_channels * (1 if layer == 0 else k), c0.out_channels * k,
+                             c0.kernel_size[0], stride=c0.stride[0], padding=c0.padding[0],
+                             groups=1 if layer == 0 else k)  # fmt: skip
+            with torch.no_grad():
+                conv.weight.copy_(torch.cat(ws).float())
+                conv.bias.copy_(torch.cat(bs).float())
+            convs.append(conv)
+        self.convs = nn.ModuleList(convs)
+        w = convs[0].out_channels // k  # one member's width
+        hidden = f0.head1.out_features
+        g = f0.head1.in_features - (3 if self.last else 2) * w  # the window mean's columns
+        parts = 3 if self.last else 2
+        head = torch.zeros(k * hidden, parts * k * w + g, dtype=torch.float64)
+        out = torch.zeros(2 * k * r, k * hidden, dtype=torch.float64)
+        for j, f in enumerate(fs):
+            wh = f.head1.weight.detach().double()
+            rows = slice(j * hidden, (j + 1) * hidden)
+            for p in range(parts):  # mean, max (, last) of member j's channels
+                head[rows, p * k * w + j * w : p * k * w + (j + 1) * w] = wh[:, p * w : (p + 1) * w]
+            head[rows, parts * k * w :] = wh[:, parts * w :]
+            out[j * r : (j + 1) * r, rows] = f.mean.weight.detach().double()
+            out[(k + j) * r : (k + j + 1) * r, rows] = f.log_var.weight.detach().double()
+        self.head1 = nn.Linear(head.shape[1], head.shape[0])
+        self.out = nn.Linear(out.shape[1], out.shape[0])
+        with torch.no_grad():
+            self.head1.weight.copy_(head.float())
+            self.head1.bias.copy_(torch.cat([f.head1.bias.detach() for f in fs]))
+            self.out.weight.copy_(out.float())
+            self.out.bias.copy_(torch.cat([*(f.mean.bias.detach() for f in fs),
+                                           *(f.log_var.bias.detach() for f in fs)]))  # fmt: skip
+
+    @staticmethod
+    def fits(ens: Ensemble) -> bool:
+        """Whether the members are ``compact`` networks of one shape (else each is fused alone)."""
+        ms = [m for m in ens.members if isinstance(m, CompactCNN)]
+        if len(ms) != len(ens.members):
+            return False
+
+        def shape(m: CompactCNN) -> tuple[Any, ...]:
+            return (m.window, m.n_features, m.share, m.rotor_offset, m.rotor_scale, m.effort_zero,
+                    m.skip, m.last, m._rotor_runs, m._feat_runs, m.cg_free,
+                    [tuple(p.shape) for p in m.parameters()])  # fmt: skip
+
+        m0 = ms[0]
+        same_cg = not m0.cg_free or all(torch.equal(m.proj, m0.proj) for m in ms)  # type: ignore[arg-type]
+        return same_cg and all(shape(m) == shape(m0) for m in ms)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        g = x
+        if self.share:
+            rotors = _select(x, self._rotor_runs)
+            log_e = torch.log(torch.clamp(rotors * self.log_gain + 1.0, min=self.log_floor))
+            g = torch.cat([x, log_e], dim=2)
+        h = g.transpose(1, 2)  # (B, G, T)
+        c = h[:, :, self.skip :]
+        for conv in self.convs:
+            c = torch.relu(conv(c))
+        z = torch.relu(self.head1(_pool(c, h.mean(dim=2), self.last)))
+        o = self.out(z).reshape(-1, 2, self.k, self.n_rotors)  # (B, mean | log_var, K, R)
+        means = o[:, 0]
+        mean = means.mean(dim=1)
+        var = torch.exp(o[:, 1].clamp(-12.0, 8.0)).mean(dim=1)
+        var = var + ((means - mean[:, None]) ** 2).mean(dim=1)
+        return mean, torch.log(var)
+
+
+def _conv_bn(f: FusedCompact, layer: int) -> tuple[nn.Conv1d, nn.BatchNorm1d]:
+    """Convolution ``layer`` of a fused member and the batch norm after it."""
+    if layer == 0:
+        conv, bn = f.conv1, f.rest[0]
+    else:
+        conv, bn = f.rest[3 * layer - 1], f.rest[3 * layer]
+    assert isinstance(conv, nn.Conv1d) and isinstance(bn, nn.BatchNorm1d)
+    return conv, bn
+
+
 def fused(model: nn.Module) -> nn.Module:
-    """The inference form of a network (``FusedCompact`` for ``compact``, inside an ensemble
-    too); other networks as they are. The caller's network is not changed."""
+    """The inference form of a network (``FusedCompact`` for ``compact``; ``FusedEnsemble`` for
+    an ensemble of ``compact`` members of one shape, else each member fused alone); other
+    networks as they are. The caller's network is not changed."""
     if isinstance(model, CompactCNN):
         return FusedCompact(model).eval()
     if isinstance(model, Ensemble):
+        if FusedEnsemble.fits(model):
+            return FusedEnsemble(model).eval()
         out = copy.deepcopy(model)
         out.members = nn.ModuleList(fused(m) for m in model.members)
         return out.eval()

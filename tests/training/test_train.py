@@ -19,7 +19,17 @@ from monitor.infer import Model
 from training.evaluate import METRIC_KEYS, evaluate
 from training.export import export_run, to_onnx
 from training.fixtures import make_test_model
-from training.model import build_model, cg_basis, count_parameters, flops, model_args
+from training.model import (
+    Ensemble,
+    FusedCompact,
+    FusedEnsemble,
+    build_model,
+    cg_basis,
+    count_parameters,
+    flops,
+    fused,
+    model_args,
+)
 from training.train import TrainConfig, fit, load_run, training_device
 
 ROTORS = list(range(12, 18))
@@ -71,18 +81,31 @@ CG_FREE_EXTRA = SHIPPED_EXTRA | {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
 @pytest.mark.parametrize(
     "arch, extra",
     [("compact", {}), ("compact", SHIPPED_EXTRA), ("compact", CG_FREE_EXTRA),
-     ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA)],
-    ids=["compact", "compact-shares", "compact-cg-free", "compact-valid", "paper", "ensemble"],
+     ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA),
+     ("ensemble", CG_FREE_EXTRA | {"valid": True, "last": True}),
+     ("ensemble", SHIPPED_EXTRA | {"mixed": True})],
+    ids=["compact", "compact-shares", "compact-cg-free", "compact-valid", "paper", "ensemble",
+         "ensemble-cg-free-valid", "ensemble-mixed-widths"],
 )  # fmt: skip
 def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
-    """The exported graph (the fused inference form of ``compact``) against the PyTorch network
-    as trained, batch norm statistics included."""
+    """The exported graph (the fused inference form of ``compact``; of an ensemble of members of
+    one shape, ``FusedEnsemble``, else each member fused alone) against the PyTorch network as
+    trained, batch norm statistics included."""
     import onnxruntime as ort
 
     torch.manual_seed(1)
     if arch == "ensemble":
+        extra = dict(extra)
+        mixed = extra.pop("mixed", False)
         member = {"arch": "compact", "args": model_args("compact", 100, 18, 6, ROTORS, extra)}
-        model = build_model("ensemble", {"members": [member, member]})
+        other = dict(member, args=model_args("compact", 100, 18, 6, ROTORS, extra | {"width": 32}))
+        model = build_model("ensemble", {"members": [member, other if mixed else member, member]})
+        inference = fused(model)
+        if mixed:  # members of two shapes cannot stand side by side: each is fused alone
+            assert isinstance(inference, Ensemble)
+            assert all(isinstance(m, FusedCompact) for m in inference.members)
+        else:
+            assert isinstance(inference, FusedEnsemble) and inference.k == 3
     else:
         model = build_model(arch, model_args(arch, 100, 18, 6, ROTORS, extra))
     with torch.no_grad():  # batch norm statistics that are not the identity
