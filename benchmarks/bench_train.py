@@ -13,12 +13,15 @@ the narrower default of ``CompactCNN``, for reference.
 Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
 window (median of repeated calls). Targets (issue 4): compact at least 50x
 paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
-shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds).
+shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds), and of a pair of
+``compact_chunked`` members (an ensemble, as shipped) exported as one network (``FusedEnsemble``)
+and as two graphs side by side (sessions 3-6).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import platform
@@ -32,7 +35,7 @@ import torch
 import yaml
 
 from training.export import to_onnx
-from training.model import STRIDE, build_model, count_parameters, flops, model_args
+from training.model import STRIDE, build_model, count_parameters, flops, fused, model_args
 
 T, F, R = 100, 18, 6
 
@@ -111,6 +114,20 @@ def infer_ms(name: str, seconds: float) -> tuple[float, int]:
     return session_ms(proto, seconds), len(proto)
 
 
+def pair_ms(name: str, seconds: float) -> dict[str, float]:
+    """Latency of an ensemble of two ``name`` members (as shipped) exported as one network
+    (``FusedEnsemble``, session 7) and as two graphs side by side (each member fused alone, the
+    form of the files shipped in sessions 3-6), in the same run."""
+    member = {"arch": variant_args(name)[0], "args": variant_args(name)[1]}
+    pair = build_model("ensemble", {"members": [member, member]}).eval()
+    apart = copy.deepcopy(pair)
+    apart.members = torch.nn.ModuleList(fused(m) for m in pair.members)
+    return {
+        "one_network_ms": round(session_ms(to_onnx(pair, T, F).SerializeToString(), seconds), 4),
+        "side_by_side_ms": round(session_ms(to_onnx(apart, T, F).SerializeToString(), seconds), 4),
+    }
+
+
 def session_ms(model: bytes | str, seconds: float) -> float:
     """Median onnxruntime latency of one window per call, one thread (the daemon's path)."""
     opts = ort.SessionOptions()
@@ -176,10 +193,15 @@ def main() -> int:
             )
     ch = result["compact_chunked"]
     assert isinstance(ch, dict)
+    pair = result["compact_chunked_pair"] = pair_ms("compact_chunked", args.seconds / 2)
+    pair["side_by_side_over_one_network"] = round(
+        pair["side_by_side_ms"] / pair["one_network_ms"], 2
+    )
     result["targets"] = {
         "train_ratio_ge_50": result["compact_chunked_over_paper_train_throughput"] >= 50,
         "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,
         "compact_chunked_ms_le_0.2": ch["onnxruntime_ms_per_window_1thread"] <= 0.2,
+        "compact_chunked_pair_ms_le_0.2": pair["one_network_ms"] <= 0.2,
     }
     return _write(result, Path(args.out))
 

@@ -5,6 +5,7 @@
 #   bash training/protocols.sh models    # models/hexa-x-rpm.onnx and models/hexa-x-pwm.onnx
 #   bash training/protocols.sh explore   # the longer and wider runs that were not shipped
 #   bash training/protocols.sh chunks    # training in chunks against window by window (session 6)
+#   bash training/protocols.sh xl        # the chunked members on 1.9x the training flights (session 7)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -45,6 +46,18 @@ data_wide() {  # data/main plus training-only flights with severities up to 28 %
   [ -f data/main-wide/manifest.json ] || merge data/main-wide data/parts/main-{calm,light,moderate} \
     data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
     data/parts/wide-{calm,light,moderate}
+}
+data_xl() {  # data/main-wide plus 480 training-only flights (prefix "xl-", config train_only;
+  # session 7): 450 with one rotor damaged 1-20 % from a random onset, 30 healthy; the split's
+  # validation and test flights stay those of data/main-wide
+  data_wide
+  gen data/parts/xl-calm $MIX --flights "$(n 150)" --seed 131 --faults single --onset random --wind calm
+  gen data/parts/xl-light $MIX --flights "$(n 150)" --seed 132 --faults single --onset random --wind light
+  gen data/parts/xl-moderate $MIX --flights "$(n 150)" --seed 133 --faults single --onset random --wind moderate
+  gen data/parts/xl-healthy $MIX --flights "$(n 30)" --seed 134 --faults none --wind light
+  [ -f data/main-xl/manifest.json ] || merge data/main-xl data/parts/main-{calm,light,moderate} \
+    data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
+    data/parts/wide-{calm,light,moderate} data/parts/xl-{calm,light,moderate,healthy}
 }
 
 fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
@@ -241,6 +254,21 @@ chunks() {  # session 6: the shipped RPM members' network trained in chunks (doc
   $EVAL --model runs/x-rpm-chunk8b512-ens2/model.onnx --data data/main-wide --out reports/x-rpm-chunk8b512-ens2 \
     --baseline runs/x-rpm-chunk8b512-s1/baseline.json; }
 
+xl() {  # session 7: the chunked members on 1.9x the training flights (data/main-xl), RPM and
+  # motor outputs, against the shipped models on the validation flights
+  data_xl
+  [ -d data/main-val ] || "$BIN/python" -m training.protocols val-flights data/main-wide data/main-val
+  member x-rpm-chunk8xl-s1 data/main-xl training/configs/hexa-x-rpm-chunk8-xl.yaml 1
+  member x-rpm-chunk8xl-s2 data/main-xl training/configs/hexa-x-rpm-chunk8-xl.yaml 2
+  member x-pwm-chunk8xl-s1 data/main-xl training/configs/hexa-x-pwm-chunk8-xl.yaml 1
+  member x-pwm-chunk8xl-s2 data/main-xl training/configs/hexa-x-pwm-chunk8-xl.yaml 2
+  "$BIN/fdi-train" ensemble runs/x-rpm-chunk8xl-s1 runs/x-rpm-chunk8xl-s2 --out runs/x-rpm-chunk8xl-ens2
+  "$BIN/fdi-train" ensemble runs/x-pwm-chunk8xl-s1 runs/x-pwm-chunk8xl-s2 --out runs/x-pwm-chunk8xl-ens2
+  for r in x-rpm-chunk8xl-s1 x-rpm-chunk8xl-s2 x-rpm-chunk8xl-ens2 \
+    x-pwm-chunk8xl-s1 x-pwm-chunk8xl-s2 x-pwm-chunk8xl-ens2; do val_eval "$r"; done
+  $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots
+  $EVAL --model models/hexa-x-pwm.onnx --data data/main-val --out reports/val-shipped-pwm --no-plots; }
+
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
@@ -249,8 +277,9 @@ case "${1:-all}" in
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   models) models ;;
   chunks) chunks ;;
+  xl) xl ;;
   explore) explore ;;
   real) real ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|explore|real|all" >&2; exit 2 ;;
 esac
