@@ -182,7 +182,9 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   # RPM (session 5): two width-96 runs blind to the CG (hexa-x-rpm-cgfree.yaml), chosen on the
   # validation flights over the session-2 pair below (99.07 against 98.63 % all rotors published;
   # docs/evaluation.md (a)). Two runs at a time, one core each (threads: 1 in the configs), as
-  # they were measured.
+  # they were measured. Training is not bit-identical from one machine to the next: the file
+  # shipped since session 7 is session 6's rerun of these commands (99.20 % on the validation
+  # flights), exported as one network (training.model.FusedEnsemble).
   member a-rpm-cgfree-s1 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 1
   member a-rpm-cgfree-s2 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 2
   ensemble_eval a-rpm-cgfree-ens2 data/main-wide runs/a-rpm-cgfree-s1 runs/a-rpm-cgfree-s2
