@@ -38,6 +38,7 @@ from training.export import to_onnx
 from training.model import STRIDE, build_model, count_parameters, flops, fused, model_args
 
 T, F, R = 100, 18, 6
+ROUNDS = 10  # interleaved rounds of the ensemble-pair comparison
 
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -117,15 +118,20 @@ def infer_ms(name: str, seconds: float) -> tuple[float, int]:
 def pair_ms(name: str, seconds: float) -> dict[str, float]:
     """Latency of an ensemble of two ``name`` members (as shipped) exported as one network
     (``FusedEnsemble``, session 7) and as two graphs side by side (each member fused alone, the
-    form of the files shipped in sessions 3-6), in the same run."""
+    form of the files shipped in sessions 3-6), in the same run: medians of interleaved rounds."""
     member = {"arch": variant_args(name)[0], "args": variant_args(name)[1]}
     pair = build_model("ensemble", {"members": [member, member]}).eval()
     apart = copy.deepcopy(pair)
     apart.members = torch.nn.ModuleList(fused(m) for m in pair.members)
-    return {
-        "one_network_ms": round(session_ms(to_onnx(pair, T, F).SerializeToString(), seconds), 4),
-        "side_by_side_ms": round(session_ms(to_onnx(apart, T, F).SerializeToString(), seconds), 4),
-    }
+    forms = {"one_network_ms": to_onnx(pair, T, F).SerializeToString(),
+             "side_by_side_ms": to_onnx(apart, T, F).SerializeToString()}  # fmt: skip
+    # interleaved rounds: this machine's speed drifts by tens of percent over seconds, which one
+    # measurement after the other reads as a difference between the forms
+    rounds: dict[str, list[float]] = {k: [] for k in forms}
+    for _ in range(ROUNDS):
+        for k, proto in forms.items():
+            rounds[k].append(session_ms(proto, seconds / ROUNDS))
+    return {k: round(float(np.median(v)), 4) for k, v in rounds.items()}
 
 
 def session_ms(model: bytes | str, seconds: float) -> float:

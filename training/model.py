@@ -284,8 +284,9 @@ class FusedEnsemble(nn.Module):
     only its own channels); batch norm is folded into each convolution; the head's first layer
     is one block matrix over the pooled channels of all members and the shared window mean, and
     the output layers one block-diagonal matrix giving every member's mean and log-variance.
-    A pair of width-96 members took 0.22 ms per window as two graphs side by side in one ONNX
-    file (session 6, ``benchmarks/bench_train.py``), twice one member's time."""
+    Measured (session 7, ``benchmarks/bench_train.py``, interleaved): a pair of width-96 members
+    0.200 ms per window against 0.215 ms as two graphs side by side, one member 0.113 ms: the
+    convolutions' arithmetic, the same in both forms, is most of the time."""
 
     def __init__(self, ens: Ensemble) -> None:
         super().__init__()
