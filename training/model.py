@@ -80,6 +80,7 @@ class CompactCNN(nn.Module):
         cg_basis: Sequence[Sequence[float]] | None = None,
         valid: bool = False,
         last: bool = False,
+        interior: bool = False,
     ) -> None:
         super().__init__()
         self.n_features = int(n_features)
@@ -133,6 +134,16 @@ class CompactCNN(nn.Module):
         # ``last``: the last convolution output (the window's last 21 states) joins the pooled
         # ones in the head, so the network sees where the window ends.
         self.last = bool(last)
+        # ``interior`` (an experiment of session 7, padded networks only): pool only the outputs
+        # whose receptive field lies inside the window (none of its padding), the outputs that
+        # windows 8 states apart share: does the padded network owe its edge over ``valid`` to
+        # the outputs at the window's edges?
+        self.interior = bool(interior)
+        if interior and valid:
+            raise ValueError("interior: a valid network has no outputs that reach the padding")
+        half = (RECEPTIVE - 1) // 2
+        self.keep = (slice(-(-half // STRIDE), (self.window - 1 - half) // STRIDE + 1)
+                     if interior else slice(None))  # fmt: skip
         self.head = nn.Sequential(
             nn.Linear((3 if last else 2) * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
@@ -160,7 +171,7 @@ class CompactCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.channels(x)
-        c = self.conv(h[:, :, self.skip :])  # (B, W, T/8)
+        c = self.conv(h[:, :, self.skip :])[:, :, self.keep]  # (B, W, T/8)
         z = self.head(_pool(c, h.mean(dim=2), self.last))
         return self.mean(z), self.log_var(z)
 
@@ -244,6 +255,7 @@ class FusedCompact(nn.Module):
         self.rest = nn.Sequential(*list(net.conv)[1:])
         self.skip = net.skip
         self.last = net.last
+        self.keep = net.keep
         width = conv1.out_channels
         pooled = (3 if net.last else 2) * width  # the head's columns that read the convolutions
         wh = head1.weight.detach().double()  # (hidden, 2W (+ W) + C)
@@ -262,7 +274,7 @@ class FusedCompact(nn.Module):
             log_e = torch.log(torch.clamp(rotors * self.log_gain + 1.0, min=self.log_floor))
             g = torch.cat([x, log_e], dim=2)
         h = g.transpose(1, 2)  # (B, G, T)
-        c = self.rest(self.conv1(h[:, :, self.skip :]))
+        c = self.rest(self.conv1(h[:, :, self.skip :]))[:, :, self.keep]
         z = self.head_rest(self.head1(_pool(c, h.mean(dim=2), self.last)))
         return self.mean(z), self.log_var(z)
 
@@ -297,7 +309,7 @@ class FusedEnsemble(nn.Module):
         self.share, self._rotor_runs = f0.share, f0._rotor_runs
         self.log_gain = getattr(f0, "log_gain", 1.0)
         self.log_floor = getattr(f0, "log_floor", 1.0)
-        self.skip, self.last = f0.skip, f0.last
+        self.skip, self.last, self.keep = f0.skip, f0.last, f0.keep
         convs: list[nn.Conv1d] = []
         for layer in range(len(CONV_KERNELS)):
             pairs = [_conv_bn(f, layer) for f in fs]
@@ -343,7 +355,7 @@ class FusedEnsemble(nn.Module):
 
         def shape(m: CompactCNN) -> tuple[Any, ...]:
             return (m.window, m.n_features, m.share, m.rotor_offset, m.rotor_scale, m.effort_zero,
-                    m.skip, m.last, m._rotor_runs, m._feat_runs, m.cg_free,
+                    m.skip, m.last, m.keep, m._rotor_runs, m._feat_runs, m.cg_free,
                     [tuple(p.shape) for p in m.parameters()])  # fmt: skip
 
         m0 = ms[0]
@@ -360,6 +372,7 @@ class FusedEnsemble(nn.Module):
         c = h[:, :, self.skip :]
         for conv in self.convs:
             c = torch.relu(conv(c))
+        c = c[:, :, self.keep]
         z = torch.relu(self.head1(_pool(c, h.mean(dim=2), self.last)))
         o = self.out(z).reshape(-1, 2, self.k, self.n_rotors)  # (B, mean | log_var, K, R)
         means = o[:, 0]

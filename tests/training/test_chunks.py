@@ -164,3 +164,21 @@ def test_chunks_refuse_a_network_that_reads_window_relative_columns(
 def test_a_config_made_in_code_is_checked_too() -> None:
     with pytest.raises(ConfigError, match="valid: true"):
         TrainConfig(model="compact", chunk=4, stride=STRIDE)
+
+
+def test_interior_pools_only_the_outputs_windows_share() -> None:
+    """``interior`` (a padded network pooling only outputs that reach no padding): two windows
+    8 states apart have the same kept outputs where they overlap, which the padded outputs at the
+    window's edges are not; and a valid network has no such outputs to drop."""
+    net = valid_net(valid=False, interior=True)
+    x = torch.randn(2, 100 + STRIDE, 18)
+    with torch.no_grad():
+        first, second = (net.conv(net.channels(x[:, s : s + 100])) for s in (0, STRIDE))
+    kept = net.keep
+    assert (kept.start, kept.stop) == (2, 12) and first.shape[2] == 13
+    torch.testing.assert_close(first[:, :, kept][:, :, 1:], second[:, :, kept][:, :, :-1],
+                               atol=1e-5, rtol=0)  # fmt: skip
+    # the edge outputs see the padding: the shifted window's are not the same function
+    assert not torch.allclose(first[:, :, kept.stop], second[:, :, kept.stop - 1], atol=1e-3)
+    with pytest.raises(ValueError, match="interior"):
+        valid_net(interior=True)

@@ -82,9 +82,11 @@ CG_FREE_EXTRA = SHIPPED_EXTRA | {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
     "arch, extra",
     [("compact", {}), ("compact", SHIPPED_EXTRA), ("compact", CG_FREE_EXTRA),
      ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA),
+     ("compact", CG_FREE_EXTRA | {"interior": True}),
      ("ensemble", CG_FREE_EXTRA | {"valid": True, "last": True}),
      ("ensemble", SHIPPED_EXTRA | {"mixed": True})],
     ids=["compact", "compact-shares", "compact-cg-free", "compact-valid", "paper", "ensemble",
+         "compact-interior",
          "ensemble-cg-free-valid", "ensemble-mixed-widths"],
 )  # fmt: skip
 def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
