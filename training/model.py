@@ -178,15 +178,21 @@ class CompactCNN(nn.Module):
     def forward_chunks(self, x: torch.Tensor, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Outputs ``(B * n, R)`` of the ``n`` windows in each chunk ``x (B, T + STRIDE (n - 1),
         F)`` (window ``j`` of a chunk starts at its state ``STRIDE j``; rows in chunk order):
-        ``forward`` on each window, with each convolution computed once per chunk (``valid``)."""
-        if not self.valid:
-            raise ValueError("forward_chunks needs a valid network (unpadded convolutions)")
+        ``forward`` on each window, with each convolution computed once per chunk (``valid``, or
+        ``interior``: the outputs it keeps reach no padding, the window's or the chunk's)."""
+        if not (self.valid or self.interior):
+            raise ValueError("forward_chunks needs a valid network (unpadded convolutions) "
+                             "or an interior one")  # fmt: skip
         if x.shape[1] != self.window + STRIDE * (n - 1):
             raise ValueError(f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
                              f"states, not {x.shape[1]}")  # fmt: skip
         h = self.channels(x)
         c = self.conv(h[:, :, self.skip :])  # (B, W, P + n - 1)
-        p = c.shape[2] - n + 1  # positions per window
+        if self.interior:  # window j's kept outputs are the stretch's j + keep: no padding in them
+            p = self.keep.stop - self.keep.start
+            c = c[:, :, self.keep.start : self.keep.start + p + n - 1]
+        else:
+            p = c.shape[2] - n + 1  # positions per window
         per = c.unfold(2, p, 1)  # (B, W, n, P)
         skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
         pooled = _pool(per, skip_path, self.last)  # (B, *, n)

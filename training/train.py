@@ -75,7 +75,8 @@ class TrainConfig:
     # one flight, ``stride`` states apart, fed to a ``valid`` compact network as one stretch of
     # states (``CompactCNN.forward_chunks``: each convolution output computed once, not once per
     # window that holds it); a step is ``batch // chunk`` chunks drawn at random. Needs
-    # ``model_extra: {valid: true}`` and ``stride`` equal to ``training.model.STRIDE``.
+    # ``model_extra: {valid: true}`` (or ``interior: true``) and ``stride`` equal to
+    # ``training.model.STRIDE``.
     chunk: int = 0
 
     def __post_init__(self) -> None:
@@ -92,8 +93,9 @@ class TrainConfig:
             )
         if self.chunk:
             why = []
-            if self.model != "compact" or not (self.model_extra or {}).get("valid"):
-                why.append("model compact with model_extra valid: true")
+            extra = self.model_extra or {}
+            if self.model != "compact" or not (extra.get("valid") or extra.get("interior")):
+                why.append("model compact with model_extra valid: true (or interior: true)")
             if self.stride != STRIDE:
                 why.append(f"stride {STRIDE} (the network's, not {self.stride})")
             if self.split == "random":

@@ -32,9 +32,10 @@ def valid_net(**over: object) -> torch.nn.Module:
     return net.eval()
 
 
-@pytest.mark.parametrize("last", [False, True])
-def test_forward_chunks_is_forward_on_each_window(last: bool) -> None:
-    net = valid_net(last=last)
+@pytest.mark.parametrize("over", [{}, {"last": True}, {"valid": False, "interior": True}],
+                         ids=["valid", "valid-last", "interior"])  # fmt: skip
+def test_forward_chunks_is_forward_on_each_window(over: dict[str, bool]) -> None:
+    net = valid_net(**over)
     n = 9
     x = torch.randn(4, 100 + STRIDE * (n - 1), 18)
     windows = torch.stack([x[:, STRIDE * j : STRIDE * j + 100] for j in range(n)], 1)
@@ -124,11 +125,14 @@ def test_chunk_config_refuses_what_it_cannot_train(over: dict, match: str) -> No
         TrainConfig.from_file(None, **(cfg | over))
 
 
-def test_fit_in_chunks_exports_the_same_function(flights_dir: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("kind", ["valid", "interior"])
+def test_fit_in_chunks_exports_the_same_function(
+    kind: str, flights_dir: Path, tmp_path: Path
+) -> None:
     torch.set_num_threads(1)
     cfg = TrainConfig(model="compact", epochs=2, stride=STRIDE, chunk=4, batch=16, threads=1,
                       val_frac=0.2, test_frac=0.25, lr=3e-3,
-                      model_extra={"valid": True, "cg_free": True, "width": 8, "hidden": 8,
+                      model_extra={kind: True, "cg_free": True, "width": 8, "hidden": 8,
                                    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     hist = json.loads((tmp_path / "run" / "history.json").read_text())
@@ -137,7 +141,7 @@ def test_fit_in_chunks_exports_the_same_function(flights_dir: Path, tmp_path: Pa
     )
     assert hist[1]["train_mse"] < hist[0]["train_mse"]
     run = load_run(tmp_path / "run")
-    assert run.model.valid and run.cfg.chunk == 4
+    assert getattr(run.model, kind) and run.cfg.chunk == 4
     onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
     model = Model.load(onnx_path)
     x = np.random.default_rng(5).normal(5200, 50, (20, 100, 18)).astype(np.float32)
