@@ -356,6 +356,9 @@ def evaluate(
         "pre_onset_alerts": sorted(set(pre_onset)),
         "delays_s": [round(v, 2) for v in delays],
         "by_severity": by_severity(y[steady], pred[steady]),
+        "misses_by_flight": misses_by_flight(
+            y[steady], pred[steady], s.cat("flight")[steady], [lab.name for lab in used]
+        ),
         "coverage_faulty_rotors": coverage(
             y[steady][y[steady] >= 0.005],
             lo[steady][y[steady] >= 0.005],
@@ -394,6 +397,29 @@ def response_fit_overlap(meta: Any, flights: Sequence[FlightLabel]) -> list[str]
         log.warning("the response correction was fitted on scored airframe(s) %s", ", ".join(both))
         return both
     return []
+
+
+def misses_by_flight(
+    y: npt.NDArray[Any], pred: npt.NDArray[Any], flight: npt.NDArray[Any], names: Sequence[str],
+    top: int = 5,
+) -> list[list[dict[str, Any]]]:  # fmt: skip
+    """Per rotor, the ``top`` flights with the most steady windows more than 1 point off (how
+    many, and the flight's true severity and mean error on that rotor): whether a rotor's misses
+    are one flight or many."""
+    off = ~_hits(y, pred, ISOLATION_MIN)[0]  # the accuracy figures' own test
+    out: list[list[dict[str, Any]]] = []
+    for r in range(y.shape[1]):
+        counts = np.bincount(flight[off[:, r]], minlength=len(names))
+        rows = []
+        for k in np.argsort(-counts, kind="stable")[:top]:
+            if counts[k] == 0:
+                break
+            sel = flight == k
+            rows.append({"flight": names[k], "missed": int(counts[k]), "windows": int(sel.sum()),
+                         "max_severity_pct": round(100.0 * float(y[sel, r].max()), 2),
+                         "mean_error_pt": round(100.0 * float((pred[sel, r] - y[sel, r]).mean()), 3)})  # fmt: skip
+        out.append(rows)
+    return out
 
 
 def by_severity(y: npt.NDArray[Any], pred: npt.NDArray[Any]) -> list[dict[str, Any]]:

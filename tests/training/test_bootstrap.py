@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from training.evaluate import accuracy_metrics, flight_bootstrap
+from training.evaluate import accuracy_metrics, flight_bootstrap, misses_by_flight
 
 
 def flights(n_flights: int, windows: int, bad: set[int]) -> tuple[np.ndarray, ...]:
@@ -52,3 +52,15 @@ def test_windows_of_one_flight_are_not_independent_samples() -> None:
 def test_no_interval_from_one_flight() -> None:
     y, pred, flight = flights(1, 50, bad=set())
     assert flight_bootstrap(y, pred, flight) is None
+
+
+def test_misses_by_flight_names_the_flights_that_make_a_rotors_misses() -> None:
+    y, pred, flight = flights(6, 10, bad={4})
+    pred[np.flatnonzero(flight == 1)[:3], 0] = 0.049  # three windows 1.1 points low on flight 1
+    names = [f"f{k}" for k in range(6)]
+    rows = misses_by_flight(y, pred, flight, names)
+    assert [r["flight"] for r in rows[0]] == ["f4", "f1"]
+    assert rows[0][0] == {"flight": "f4", "missed": 10, "windows": 10, "max_severity_pct": 6.0,
+                          "mean_error_pt": -2.0}  # fmt: skip
+    assert rows[0][1]["missed"] == 3
+    assert [r["flight"] for r in rows[1]] == ["f4"] and rows[2] == []
