@@ -18,6 +18,7 @@ stretch of a flight's windows in one pass (training with ``TrainConfig.chunk``).
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -180,27 +181,103 @@ class CompactCNN(nn.Module):
         F)`` (window ``j`` of a chunk starts at its state ``STRIDE j``; rows in chunk order):
         ``forward`` on each window, with each convolution computed once per chunk (``valid``, or
         ``interior``: the outputs it keeps reach no padding, the window's or the chunk's)."""
-        if not (self.valid or self.interior):
-            raise ValueError("forward_chunks needs a valid network (unpadded convolutions) "
-                             "or an interior one")  # fmt: skip
         if x.shape[1] != self.window + STRIDE * (n - 1):
             raise ValueError(f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
                              f"states, not {x.shape[1]}")  # fmt: skip
         h = self.channels(x)
+        if not (self.valid or self.interior):
+            per = self._padded_chunks(h, n)
+        else:
+            per = self._shared_chunks(h, n)
+        skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
+        pooled = _pool(per, skip_path, self.last)  # (B, *, n)
+        z = self.head(pooled.transpose(1, 2).reshape(-1, pooled.shape[1]))
+        return self.mean(z), self.log_var(z)
+
+    def _shared_chunks(self, h: torch.Tensor, n: int) -> torch.Tensor:
+        """``valid`` or ``interior``: every output a window keeps is one of the stretch's."""
         c = self.conv(h[:, :, self.skip :])  # (B, W, P + n - 1)
         if self.interior:  # window j's kept outputs are the stretch's j + keep: no padding in them
             p = self.keep.stop - self.keep.start
             c = c[:, :, self.keep.start : self.keep.start + p + n - 1]
         else:
             p = c.shape[2] - n + 1  # positions per window
-        per = c.unfold(2, p, 1)  # (B, W, n, P)
-        skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
-        pooled = _pool(per, skip_path, self.last)  # (B, *, n)
-        z = self.head(pooled.transpose(1, 2).reshape(-1, pooled.shape[1]))
-        return self.mean(z), self.log_var(z)
+        return c.unfold(2, p, 1)  # (B, W, n, P)
+
+    def _padded_chunks(self, h: torch.Tensor, n: int) -> torch.Tensor:
+        """The padded network on ``n`` windows of a stretch ``h (B, C, L)``: each convolution runs
+        once over the stretch, which gives every window's outputs whose inputs are the window's
+        own (the stretch's output at the window's position plus its offset); the few outputs
+        that read the window's padding, or such outputs of the layer below (per layer 2, 3 and 3
+        of 50, 25 and 13: the window's first and last ones), are computed for each window from
+        its own inputs, gathered in one index per layer. Batch norm normalises both kinds
+        together, as window by window it normalises every output of the batch. Returns
+        ``(B, W, n, P)``."""
+        b = h.shape[0]
+        act, own = h, torch.empty(b, h.shape[1], 0, dtype=h.dtype, device=h.device)
+        plan = _edge_plan(self.window, n, tuple((c.kernel_size[0], int(c.padding[0]), c.stride[0])  # type: ignore[arg-type]
+                                                for c in self.conv if isinstance(c, nn.Conv1d)))  # fmt: skip
+        layers = list(self.conv)
+        for (gather_idx, n_own), li in zip(plan[:-1], range(0, len(layers), 3), strict=True):
+            conv, bn, relu = layers[li : li + 3]
+            assert isinstance(conv, nn.Conv1d)
+            # source: the stretch's activations, the windows' own ones, a zero (the padding)
+            src = torch.cat([act, own, act.new_zeros(b, act.shape[1], 1)], dim=2)
+            cols = src.index_select(2, gather_idx.to(h.device).flatten())  # index_add_ backward
+            cols = cols.reshape(b, src.shape[1], -1, gather_idx.shape[1])  # (B, C, n * A, k)
+            z_own = torch.einsum("bcak,wck->bwa", cols, conv.weight)
+            z_own = z_own + conv.bias[None, :, None]  # type: ignore[index]
+            z_all = conv(act)  # (B, W, L')
+            y = relu(bn(torch.cat([z_all, z_own], dim=2)))
+            act, own = y[:, :, : z_all.shape[2]], y[:, :, z_all.shape[2] :]
+            assert own.shape[2] == n * n_own
+        final_idx, _ = plan[-1]
+        out = torch.cat([act, own], dim=2).index_select(2, final_idx.to(h.device).flatten())
+        return out.reshape(b, act.shape[1], n, -1)  # (B, W, n, P)
 
     def l2_parameters(self) -> list[torch.Tensor]:
         return []
+
+
+@functools.lru_cache(maxsize=32)
+def _edge_plan(
+    window: int, n: int, convs: tuple[tuple[int, int, int], ...]
+) -> list[tuple[torch.Tensor, int]]:
+    """Index plan of ``CompactCNN._padded_chunks`` for ``n`` windows ``STRIDE`` states apart and
+    convolutions ``(kernel, padding, stride)``: per layer, the index ``(n * A, k)`` of each own
+    output's inputs into ``[stretch activations (L), own activations (n * A_below), zero]`` and
+    the count ``A`` of own outputs (the window's outputs that read its padding, or such outputs
+    below); last, the index ``(n, P)`` of every window's final outputs into
+    ``[stretch, own]``."""
+    plan: list[tuple[torch.Tensor, int]] = []
+    length, shift, below = window, STRIDE, []  # below: the own positions of the layer below
+    stretch = window + STRIDE * (n - 1)  # the stretch's length at this layer's input
+    for k, pad, st in convs:
+        out_len = (length + 2 * pad - k) // st + 1
+        slot = {j: a for a, j in enumerate(below)}
+        own = [i for i in range(out_len)
+               if any(j < 0 or j >= length or j in slot for j in range(st * i - pad, st * i - pad + k))]  # fmt: skip
+        zero = stretch + n * len(below)
+        rows = []
+        for m in range(n):
+            for i in own:
+                row = []
+                for j in range(st * i - pad, st * i - pad + k):
+                    if j < 0 or j >= length:
+                        row.append(zero)
+                    elif j in slot:
+                        row.append(stretch + m * len(below) + slot[j])
+                    else:
+                        row.append(j + shift * m)
+                rows.append(row)
+        plan.append((torch.tensor(rows, dtype=torch.long).reshape(-1, k), len(own)))
+        stretch = (stretch + 2 * pad - k) // st + 1
+        length, shift, below = out_len, shift // st, own
+    slot = {j: a for a, j in enumerate(below)}
+    final = [[stretch + m * len(below) + slot[i] if i in slot else i + shift * m
+              for i in range(length)] for m in range(n)]  # fmt: skip
+    plan.append((torch.tensor(final, dtype=torch.long), 0))
+    return plan
 
 
 def _pool(c: torch.Tensor, window_mean: torch.Tensor, last: bool) -> torch.Tensor:

@@ -72,11 +72,11 @@ class TrainConfig:
     train_only: list[str] | None = None
     device: str = "auto"  # auto (CUDA when present, else the CPU) | cpu | cuda
     # Windows per chunk (0: windows drawn one by one). A chunk is ``chunk`` consecutive windows of
-    # one flight, ``stride`` states apart, fed to a ``valid`` compact network as one stretch of
-    # states (``CompactCNN.forward_chunks``: each convolution output computed once, not once per
-    # window that holds it); a step is ``batch // chunk`` chunks drawn at random. Needs
-    # ``model_extra: {valid: true}`` (or ``interior: true``) and ``stride`` equal to
-    # ``training.model.STRIDE``.
+    # one flight, ``stride`` states apart, fed to a compact network as one stretch of states
+    # (``CompactCNN.forward_chunks``: each convolution output computed once, not once per window
+    # that holds it; a padded network computes the few outputs that read a window's padding for
+    # each window); a step is ``batch // chunk`` chunks drawn at random. Needs ``stride`` equal
+    # to ``training.model.STRIDE``.
     chunk: int = 0
 
     def __post_init__(self) -> None:
@@ -93,9 +93,8 @@ class TrainConfig:
             )
         if self.chunk:
             why = []
-            extra = self.model_extra or {}
-            if self.model != "compact" or not (extra.get("valid") or extra.get("interior")):
-                why.append("model compact with model_extra valid: true (or interior: true)")
+            if self.model != "compact":
+                why.append("model compact")
             if self.stride != STRIDE:
                 why.append(f"stride {STRIDE} (the network's, not {self.stride})")
             if self.split == "random":

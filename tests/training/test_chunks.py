@@ -32,8 +32,11 @@ def valid_net(**over: object) -> torch.nn.Module:
     return net.eval()
 
 
-@pytest.mark.parametrize("over", [{}, {"last": True}, {"valid": False, "interior": True}],
-                         ids=["valid", "valid-last", "interior"])  # fmt: skip
+@pytest.mark.parametrize(
+    "over", [{}, {"last": True}, {"valid": False, "interior": True}, {"valid": False},
+             {"valid": False, "last": True}],
+    ids=["valid", "valid-last", "interior", "padded", "padded-last"],
+)  # fmt: skip
 def test_forward_chunks_is_forward_on_each_window(over: dict[str, bool]) -> None:
     net = valid_net(**over)
     n = 9
@@ -66,8 +69,8 @@ def test_valid_network_reads_the_last_state_and_skips_the_first() -> None:
 
 
 def test_forward_chunks_refuses_what_it_cannot_compute() -> None:
-    with pytest.raises(ValueError, match="valid"):
-        valid_net(valid=False).forward_chunks(torch.randn(1, 108, 18), 2)
+    with pytest.raises(ValueError, match="states"):
+        valid_net(valid=False).forward_chunks(torch.randn(1, 110, 18), 2)
     with pytest.raises(ValueError, match="states"):
         valid_net().forward_chunks(torch.randn(1, 110, 18), 2)
 
@@ -115,7 +118,7 @@ def test_chunk_windows_breaks_where_the_states_do_not_overlap() -> None:
 
 @pytest.mark.parametrize(
     "over, match",
-    [({"model_extra": {}}, "valid: true"), ({"stride": 10}, "stride 8"),
+    [({"model": "paper"}, "model compact"), ({"stride": 10}, "stride 8"),
      ({"split": "random"}, "random"), ({"skip_transition": True}, "every training window"),
      ({"chunk": 1}, "2 or more")],
 )  # fmt: skip
@@ -125,14 +128,15 @@ def test_chunk_config_refuses_what_it_cannot_train(over: dict, match: str) -> No
         TrainConfig.from_file(None, **(cfg | over))
 
 
-@pytest.mark.parametrize("kind", ["valid", "interior"])
+@pytest.mark.parametrize("kind", ["valid", "interior", "padded"])
 def test_fit_in_chunks_exports_the_same_function(
     kind: str, flights_dir: Path, tmp_path: Path
 ) -> None:
     torch.set_num_threads(1)
     cfg = TrainConfig(model="compact", epochs=2, stride=STRIDE, chunk=4, batch=16, threads=1,
                       val_frac=0.2, test_frac=0.25, lr=3e-3,
-                      model_extra={kind: True, "cg_free": True, "width": 8, "hidden": 8,
+                      model_extra={"valid": kind == "valid", "interior": kind == "interior",
+                                   "cg_free": True, "width": 8, "hidden": 8,
                                    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     hist = json.loads((tmp_path / "run" / "history.json").read_text())
@@ -141,7 +145,7 @@ def test_fit_in_chunks_exports_the_same_function(
     )
     assert hist[1]["train_mse"] < hist[0]["train_mse"]
     run = load_run(tmp_path / "run")
-    assert getattr(run.model, kind) and run.cfg.chunk == 4
+    assert getattr(run.model, kind, True) and run.cfg.chunk == 4
     onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
     model = Model.load(onnx_path)
     x = np.random.default_rng(5).normal(5200, 50, (20, 100, 18)).astype(np.float32)
@@ -166,8 +170,8 @@ def test_chunks_refuse_a_network_that_reads_window_relative_columns(
 
 
 def test_a_config_made_in_code_is_checked_too() -> None:
-    with pytest.raises(ConfigError, match="valid: true"):
-        TrainConfig(model="compact", chunk=4, stride=STRIDE)
+    with pytest.raises(ConfigError, match="stride 8"):
+        TrainConfig(model="compact", chunk=4, stride=10)
 
 
 def test_interior_pools_only_the_outputs_windows_share() -> None:
