@@ -8,8 +8,10 @@ torch on all cores, subnormals flushed (as ``training.train``), each network at 
 (``training/configs/hexa-x-rpm-cgfree.yaml``: width 96, head 192, blind to the CG), windows drawn
 one by one; ``compact_chunked`` is the same network trained in chunks
 (``training/configs/hexa-x-rpm-chunk8-b512.yaml``: unpadded, 8 consecutive windows of a flight per
-chunk computed in one pass, ``CompactCNN.forward_chunks``, 64 chunks a step); ``compact_w48`` is
-the narrower default of ``CompactCNN``, for reference.
+chunk computed in one pass, ``CompactCNN.forward_chunks``, 64 chunks a step);
+``compact_padded_chunked`` is ``compact`` itself, padded, trained in chunks
+(``hexa-x-rpm-chunk8-padded.yaml``: the outputs that read a window's padding computed per
+window; session 7); ``compact_w48`` is the narrower default of ``CompactCNN``, for reference.
 Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
 window (median of repeated calls). Targets (issue 4): compact at least 50x
 paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
@@ -47,6 +49,7 @@ CONFIGS = ROOT / "training" / "configs"
 # in chunks, and the narrower width-48 default of CompactCNN for reference
 VARIANTS = {"paper": ("paper", None), "compact": ("compact", CONFIGS / "hexa-x-rpm-cgfree.yaml"),
             "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-b512.yaml"),
+            "compact_padded_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-padded.yaml"),
             "compact_w48": ("compact", None)}  # fmt: skip
 
 
@@ -205,6 +208,8 @@ def main() -> int:
     )
     result["targets"] = {
         "train_ratio_ge_50": result["compact_chunked_over_paper_train_throughput"] >= 50,
+        "padded_train_ratio_ge_50": result["compact_padded_chunked_over_paper_train_throughput"]
+        >= 50,
         "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,
         "compact_chunked_ms_le_0.2": ch["onnxruntime_ms_per_window_1thread"] <= 0.2,
         "compact_chunked_pair_ms_le_0.2": pair["one_network_ms"] <= 0.2,
