@@ -6,6 +6,7 @@
 #   bash training/protocols.sh explore   # the longer and wider runs that were not shipped
 #   bash training/protocols.sh chunks    # training in chunks against window by window (session 6)
 #   bash training/protocols.sh xl        # the chunked members on 1.9x the training flights (session 7)
+#   bash training/protocols.sh edges     # the padded network's edge outputs; it, trained in chunks (session 7)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -271,6 +272,18 @@ xl() {  # session 7: the chunked members on 1.9x the training flights (data/main
   $EVAL --model models/hexa-x-rpm.onnx --data data/main-val --out reports/val-shipped --no-plots
   $EVAL --model models/hexa-x-pwm.onnx --data data/main-val --out reports/val-shipped-pwm --no-plots; }
 
+edges() {  # session 7: what the padded network's outputs at the window's edges are worth (interior:
+  # pooling only the outputs that reach no padding), and the padded network trained in chunks
+  data_wide
+  [ -d data/main-val ] || "$BIN/python" -m training.protocols val-flights data/main-wide data/main-val
+  member x-rpm-interior-s1 data/main-wide training/configs/hexa-x-rpm-interior.yaml 1
+  member x-rpm-interior-s2 data/main-wide training/configs/hexa-x-rpm-interior.yaml 2
+  member x-rpm-chunk8p-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-padded.yaml 1
+  member x-rpm-chunk8p-s2 data/main-wide training/configs/hexa-x-rpm-chunk8-padded.yaml 2
+  "$BIN/fdi-train" ensemble runs/x-rpm-chunk8p-s1 runs/x-rpm-chunk8p-s2 --out runs/x-rpm-chunk8p-ens2
+  for r in x-rpm-interior-s1 x-rpm-interior-s2 x-rpm-chunk8p-s1 x-rpm-chunk8p-s2 x-rpm-chunk8p-ens2; do
+    val_eval "$r"; done; }
+
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
@@ -280,8 +293,9 @@ case "${1:-all}" in
   models) models ;;
   chunks) chunks ;;
   xl) xl ;;
+  edges) edges ;;
   explore) explore ;;
   real) real ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|explore|real|all" >&2; exit 2 ;;
 esac
