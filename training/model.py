@@ -310,6 +310,7 @@ class FusedCompact(nn.Module):
         feats = [int(i) for i in net.feat_idx.tolist()]
         r = len(rotor_idx)
         self.share = net.share
+        self.log_gain = self.log_floor = 1.0  # unused without share channels
         self._rotor_runs = net._rotor_runs
         g = n_features + (r if self.share else 0)
         rows = len(feats) + r * (2 if self.share else 1) + (1 if net.cg_free else 0)
@@ -351,15 +352,23 @@ class FusedCompact(nn.Module):
         self.log_var = net.log_var
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        g = x
-        if self.share:
-            rotors = _select(x, self._rotor_runs)
-            log_e = torch.log(torch.clamp(rotors * self.log_gain + 1.0, min=self.log_floor))
-            g = torch.cat([x, log_e], dim=2)
-        h = g.transpose(1, 2)  # (B, G, T)
+        h = _fused_input(x, self.share, self._rotor_runs, self.log_gain, self.log_floor)
         c = self.rest(self.conv1(h[:, :, self.skip :]))[:, :, self.keep]
         z = self.head_rest(self.head1(_pool(c, h.mean(dim=2), self.last)))
         return self.mean(z), self.log_var(z)
+
+
+def _fused_input(
+    x: torch.Tensor, share: bool, rotor_runs: Sequence[tuple[int, int]], log_gain: float,
+    log_floor: float,
+) -> torch.Tensor:  # fmt: skip
+    """The fused forms' input ``g = [x, L]`` as ``(B, G, T)``: every column, and each rotor's log
+    effort relative to ``E0`` (``FusedCompact``) when the network has share channels."""
+    if share:
+        rotors = _select(x, rotor_runs)
+        log_e = torch.log(torch.clamp(rotors * log_gain + 1.0, min=log_floor))
+        x = torch.cat([x, log_e], dim=2)
+    return x.transpose(1, 2)
 
 
 def _fold_bn(conv: nn.Conv1d, bn: nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:
@@ -390,8 +399,7 @@ class FusedEnsemble(nn.Module):
         self.k = k = len(fs)
         self.n_rotors = r = ens.n_rotors
         self.share, self._rotor_runs = f0.share, f0._rotor_runs
-        self.log_gain = getattr(f0, "log_gain", 1.0)
-        self.log_floor = getattr(f0, "log_floor", 1.0)
+        self.log_gain, self.log_floor = f0.log_gain, f0.log_floor
         self.skip, self.last, self.keep = f0.skip, f0.last, f0.keep
         convs: list[nn.Conv1d] = []
         for layer in range(len(CONV_KERNELS)):
@@ -446,12 +454,7 @@ class FusedEnsemble(nn.Module):
         return same_cg and all(shape(m) == shape(m0) for m in ms)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        g = x
-        if self.share:
-            rotors = _select(x, self._rotor_runs)
-            log_e = torch.log(torch.clamp(rotors * self.log_gain + 1.0, min=self.log_floor))
-            g = torch.cat([x, log_e], dim=2)
-        h = g.transpose(1, 2)  # (B, G, T)
+        h = _fused_input(x, self.share, self._rotor_runs, self.log_gain, self.log_floor)
         c = h[:, :, self.skip :]
         for conv in self.convs:
             c = torch.relu(conv(c))
