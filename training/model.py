@@ -221,12 +221,17 @@ class CompactCNN(nn.Module):
         for (gather_idx, n_own), li in zip(plan[:-1], range(0, len(layers), 3), strict=True):
             conv, bn, relu = layers[li : li + 3]
             assert isinstance(conv, nn.Conv1d)
-            # source: the stretch's activations, the windows' own ones, a zero (the padding)
+            # source: the stretch's activations, the windows' own ones, a zero (the padding),
+            # position-major so that each own output's inputs are one row (taps, channels) and
+            # all of them one matrix product with the kernel
             src = torch.cat([act, own, act.new_zeros(b, act.shape[1], 1)], dim=2)
-            cols = src.index_select(2, gather_idx.to(h.device).flatten())  # index_add_ backward
-            cols = cols.reshape(b, src.shape[1], -1, gather_idx.shape[1])  # (B, C, n * A, k)
-            z_own = torch.einsum("bcak,wck->bwa", cols, conv.weight)
-            z_own = z_own + conv.bias[None, :, None]  # type: ignore[index]
+            src = src.transpose(1, 2).contiguous()  # (B, L + n A + 1, C)
+            k = gather_idx.shape[1]
+            rows = src.index_select(1, gather_idx.to(h.device).flatten())  # index_add_ backward
+            rows = rows.reshape(-1, k * src.shape[2])  # (B n A, k C)
+            kernel = conv.weight.permute(0, 2, 1).reshape(conv.out_channels, -1)  # (W, k C)
+            z_own = torch.addmm(conv.bias, rows, kernel.t())  # type: ignore[arg-type]
+            z_own = z_own.reshape(b, -1, conv.out_channels).transpose(1, 2)  # (B, W, n A)
             z_all = conv(act)  # (B, W, L')
             y = relu(bn(torch.cat([z_all, z_own], dim=2)))
             act, own = y[:, :, : z_all.shape[2]], y[:, :, z_all.shape[2] :]
