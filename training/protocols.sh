@@ -48,6 +48,14 @@ data_wide() {  # data/main plus training-only flights with severities up to 28 %
     data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
     data/parts/wide-{calm,light,moderate}
 }
+data_valb() {  # session 7: 100 more validation flights of data/main's kind (never trained on), to
+  # choose between two RPM candidates that the 80 validation flights of the split left level
+  gen data/parts/valb-calm $MIX --flights "$(n 30)" --seed 141 --faults single --onset random --wind calm
+  gen data/parts/valb-light $MIX --flights "$(n 30)" --seed 142 --faults single --onset random --wind light
+  gen data/parts/valb-moderate $MIX --flights "$(n 30)" --seed 143 --faults single --onset random --wind moderate
+  gen data/parts/valb-healthy $MIX --flights "$(n 10)" --seed 144 --faults none --wind light
+  [ -f data/valb/manifest.json ] || merge data/valb data/parts/valb-{calm,light,moderate,healthy}
+}
 data_xl() {  # data/main-wide plus 480 training-only flights (prefix "xl-", config train_only;
   # session 7): 450 with one rotor damaged 1-20 % from a random onset, 30 healthy; the split's
   # validation and test flights stay those of data/main-wide
@@ -151,14 +159,14 @@ proto_f() { data_f
     --baseline runs/f-airframes-big/baseline.json --calibration data/af-cal
   # the single-airframe shipped model on the same unseen airframes, without and with calibration
   # (with the ridge baseline of its training run beside it, when that run is here)
-  ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 f-main-model
-  ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 f-main-model-calibrated --calibration data/af-cal
-  ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 f-main-model-baseline-only --calibration data/af-cal \
+  ship_eval models/hexa-x-rpm.onnx x-rpm-chunk8p-ens2 f-main-model
+  ship_eval models/hexa-x-rpm.onnx x-rpm-chunk8p-ens2 f-main-model-calibrated --calibration data/af-cal
+  ship_eval models/hexa-x-rpm.onnx x-rpm-chunk8p-ens2 f-main-model-baseline-only --calibration data/af-cal \
     --no-response-correction
   # calibrated from two healthy flights of each airframe, and from one in moderate wind
   for c in af-cal-2 af-cal-windy; do
-    ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 "f-main-model-$c" --calibration "data/$c"
-    ship_eval models/hexa-x-rpm.onnx a-rpm-cgfree-ens2 "f-main-model-$c-baseline-only" --calibration "data/$c" \
+    ship_eval models/hexa-x-rpm.onnx x-rpm-chunk8p-ens2 "f-main-model-$c" --calibration "data/$c"
+    ship_eval models/hexa-x-rpm.onnx x-rpm-chunk8p-ens2 "f-main-model-$c-baseline-only" --calibration "data/$c" \
       --no-response-correction
   done
   # the motor-output model, the same way
@@ -183,15 +191,24 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   # RPM (session 5): two width-96 runs blind to the CG (hexa-x-rpm-cgfree.yaml), chosen on the
   # validation flights over the session-2 pair below (99.07 against 98.63 % all rotors published;
   # docs/evaluation.md (a)). Two runs at a time, one core each (threads: 1 in the configs), as
-  # they were measured. Training is not bit-identical from one machine to the next: the file
-  # shipped since session 7 is session 6's rerun of these commands (99.20 % on the validation
-  # flights), exported as one network (training.model.FusedEnsemble).
+  # they were measured (session 5's pair, shipped in sessions 5-6).
   member a-rpm-cgfree-s1 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 1
   member a-rpm-cgfree-s2 data/main-wide training/configs/hexa-x-rpm-cgfree.yaml 2
   ensemble_eval a-rpm-cgfree-ens2 data/main-wide runs/a-rpm-cgfree-s1 runs/a-rpm-cgfree-s2
   $EVAL --model runs/a-rpm-cgfree-ens2/model.onnx --data data/main-wide --out reports/a-rpm-cgfree-ens2-window \
     --baseline runs/a-rpm-cgfree-ens2/baseline.json --smooth-s 0 --no-plots
-  "$BIN/fdi-train" export runs/a-rpm-cgfree-ens2 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/a-rpm-cgfree-ens2/metrics.json
+  # RPM since session 7: the same network trained in chunks (hexa-x-rpm-chunk8-padded.yaml),
+  # chosen over the pair above on the validation flights pooled with data/valb (100 more
+  # validation flights, never trained on: 99.18 against 98.95 % all rotors; docs/evaluation.md (a))
+  data_valb
+  member x-rpm-chunk8p-s1 data/main-wide training/configs/hexa-x-rpm-chunk8-padded.yaml 1
+  member x-rpm-chunk8p-s2 data/main-wide training/configs/hexa-x-rpm-chunk8-padded.yaml 2
+  ensemble_eval x-rpm-chunk8p-ens2 data/main-wide runs/x-rpm-chunk8p-s1 runs/x-rpm-chunk8p-s2
+  $EVAL --model runs/x-rpm-chunk8p-ens2/model.onnx --data data/main-wide --out reports/x-rpm-chunk8p-ens2-window \
+    --baseline runs/x-rpm-chunk8p-ens2/baseline.json --smooth-s 0 --no-plots
+  for r in a-rpm-cgfree-ens2 x-rpm-chunk8p-ens2; do
+    $EVAL --model "runs/$r/model.onnx" --data data/valb --out "reports/valb-$r" --no-plots; done
+  "$BIN/fdi-train" export runs/x-rpm-chunk8p-ens2 --out models/hexa-x-rpm.onnx --name hexa-x-rpm --metrics reports/x-rpm-chunk8p-ens2/metrics.json
   # the session-2 RPM model (shipped in sessions 2-4): a width-96 run and a width-64 run of 120
   # epochs (cut by its budget at 113), reading the rotor channels as they are
   member a-rpm-w96-s1 data/main-wide training/configs/hexa-x-rpm.yaml 1
