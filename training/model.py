@@ -180,7 +180,8 @@ class CompactCNN(nn.Module):
         """Outputs ``(B * n, R)`` of the ``n`` windows in each chunk ``x (B, T + STRIDE (n - 1),
         F)`` (window ``j`` of a chunk starts at its state ``STRIDE j``; rows in chunk order):
         ``forward`` on each window, with each convolution computed once per chunk (``valid``, or
-        ``interior``: the outputs it keeps reach no padding, the window's or the chunk's)."""
+        ``interior``: the outputs it keeps reach no padding, the window's or the chunk's; a padded
+        network computes the few outputs that read a window's padding for each window)."""
         if x.shape[1] != self.window + STRIDE * (n - 1):
             raise ValueError(f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
                              f"states, not {x.shape[1]}")  # fmt: skip
@@ -258,6 +259,8 @@ def _edge_plan(
     length, shift, below = window, STRIDE, []  # below: the own positions of the layer below
     stretch = window + STRIDE * (n - 1)  # the stretch's length at this layer's input
     for k, pad, st in convs:
+        if shift % st:
+            raise ValueError(f"windows {STRIDE} states apart do not share outputs at stride {st}")
         out_len = (length + 2 * pad - k) // st + 1
         slot = {j: a for a, j in enumerate(below)}
         own = [i for i in range(out_len)
