@@ -16,8 +16,8 @@ Inference: onnxruntime, one thread, one window per call (the daemon's case), mil
 window (median of repeated calls). Targets (issue 4): compact at least 50x
 paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
 shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds), and of a pair of
-``compact_chunked`` members (an ensemble, as shipped) exported as one network (``FusedEnsemble``)
-and as two graphs side by side (sessions 3-6).
+``compact`` members (an ensemble, as the RPM model is shipped) exported as one network
+(``FusedEnsemble``) and as two graphs side by side (sessions 3-6).
 """
 
 from __future__ import annotations
@@ -202,7 +202,7 @@ def main() -> int:
             )
     ch = result["compact_chunked"]
     assert isinstance(ch, dict)
-    pair = result["compact_chunked_pair"] = pair_ms("compact_chunked", args.seconds / 2)
+    pair = result["compact_pair"] = pair_ms("compact", args.seconds / 2)  # as shipped
     pair["side_by_side_over_one_network"] = round(
         pair["side_by_side_ms"] / pair["one_network_ms"], 2
     )
@@ -212,7 +212,7 @@ def main() -> int:
         >= 50,
         "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,
         "compact_chunked_ms_le_0.2": ch["onnxruntime_ms_per_window_1thread"] <= 0.2,
-        "compact_chunked_pair_ms_le_0.2": pair["one_network_ms"] <= 0.2,
+        "compact_pair_ms_le_0.2": pair["one_network_ms"] <= 0.2,
     }
     return _write(result, Path(args.out))
 
