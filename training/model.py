@@ -216,8 +216,9 @@ class CompactCNN(nn.Module):
         ``(B, W, n, P)``."""
         b = h.shape[0]
         act, own = h, torch.empty(b, h.shape[1], 0, dtype=h.dtype, device=h.device)
-        plan = _edge_plan(self.window, n, tuple((c.kernel_size[0], int(c.padding[0]), c.stride[0])  # type: ignore[arg-type]
-                                                for c in self.conv if isinstance(c, nn.Conv1d)))  # fmt: skip
+        convs = tuple((c.kernel_size[0], int(c.padding[0]), c.stride[0])  # type: ignore[arg-type]
+                      for c in self.conv if isinstance(c, nn.Conv1d))  # fmt: skip
+        plan = _edge_plan(self.window, n, convs, str(h.device))
         layers = list(self.conv)
         for (gather_idx, n_own), li in zip(plan[:-1], range(0, len(layers), 3), strict=True):
             conv, bn, relu = layers[li : li + 3]
@@ -227,9 +228,8 @@ class CompactCNN(nn.Module):
             # all of them one matrix product with the kernel
             src = torch.cat([act, own, act.new_zeros(b, act.shape[1], 1)], dim=2)
             src = src.transpose(1, 2).contiguous()  # (B, L + n A + 1, C)
-            k = gather_idx.shape[1]
-            rows = src.index_select(1, gather_idx.to(h.device).flatten())  # index_add_ backward
-            rows = rows.reshape(-1, k * src.shape[2])  # (B n A, k C)
+            rows = src.index_select(1, gather_idx)  # index_add_ backward
+            rows = rows.reshape(-1, conv.kernel_size[0] * src.shape[2])  # (B n A, k C)
             kernel = conv.weight.permute(0, 2, 1).reshape(conv.out_channels, -1)  # (W, k C)
             z_own = torch.addmm(conv.bias, rows, kernel.t())  # type: ignore[arg-type]
             z_own = z_own.reshape(b, -1, conv.out_channels).transpose(1, 2)  # (B, W, n A)
@@ -238,7 +238,7 @@ class CompactCNN(nn.Module):
             act, own = y[:, :, : z_all.shape[2]], y[:, :, z_all.shape[2] :]
             assert own.shape[2] == n * n_own
         final_idx, _ = plan[-1]
-        out = torch.cat([act, own], dim=2).index_select(2, final_idx.to(h.device).flatten())
+        out = torch.cat([act, own], dim=2).index_select(2, final_idx)
         return out.reshape(b, act.shape[1], n, -1)  # (B, W, n, P)
 
     def l2_parameters(self) -> list[torch.Tensor]:
@@ -247,14 +247,15 @@ class CompactCNN(nn.Module):
 
 @functools.lru_cache(maxsize=32)
 def _edge_plan(
-    window: int, n: int, convs: tuple[tuple[int, int, int], ...]
+    window: int, n: int, convs: tuple[tuple[int, int, int], ...], device: str = "cpu"
 ) -> list[tuple[torch.Tensor, int]]:
     """Index plan of ``CompactCNN._padded_chunks`` for ``n`` windows ``STRIDE`` states apart and
-    convolutions ``(kernel, padding, stride)``: per layer, the index ``(n * A, k)`` of each own
-    output's inputs into ``[stretch activations (L), own activations (n * A_below), zero]`` and
-    the count ``A`` of own outputs (the window's outputs that read its padding, or such outputs
-    below); last, the index ``(n, P)`` of every window's final outputs into
-    ``[stretch, own]``."""
+    convolutions ``(kernel, padding, stride)``: per layer, the index (flat, ``n * A`` rows of
+    ``k``) of each own output's inputs into ``[stretch activations (L), own activations
+    (n * A_below), zero]`` and the count ``A`` of own outputs (the window's outputs that read its
+    padding, or such outputs below); last, the index (flat, ``n`` rows of ``P``) of every
+    window's final outputs into ``[stretch, own]``. The indices are made on ``device`` once (the
+    cache's key), not copied there at every step."""
     plan: list[tuple[torch.Tensor, int]] = []
     length, shift, below = window, STRIDE, []  # below: the own positions of the layer below
     stretch = window + STRIDE * (n - 1)  # the stretch's length at this layer's input
@@ -278,13 +279,13 @@ def _edge_plan(
                     else:
                         row.append(j + shift * m)
                 rows.append(row)
-        plan.append((torch.tensor(rows, dtype=torch.long).reshape(-1, k), len(own)))
+        plan.append((torch.tensor(rows, dtype=torch.long, device=device).flatten(), len(own)))
         stretch = (stretch + 2 * pad - k) // st + 1
         length, shift, below = out_len, shift // st, own
     slot = {j: a for a, j in enumerate(below)}
     final = [[stretch + m * len(below) + slot[i] if i in slot else i + shift * m
               for i in range(length)] for m in range(n)]  # fmt: skip
-    plan.append((torch.tensor(final, dtype=torch.long), 0))
+    plan.append((torch.tensor(final, dtype=torch.long, device=device).flatten(), 0))
     return plan
 
 
