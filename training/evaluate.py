@@ -311,6 +311,8 @@ def evaluate(
     steady = s.cat("steady").astype(bool)
     base = s.cat("base") if ridge is not None else None
     n_windows = int(steady.sum())
+    # the scored windows' flights (names, CG shifts), for the per-flight figures
+    flight_of, scored = s.cat("flight"), list(used)
     if split_kind == "random":
         ds = build_dataset(d, None, meta.rate_hz, meta.window, int(model.meta.training.get("stride", 10)),
                            rotor_channel=meta.rotor_channel)  # fmt: skip
@@ -325,6 +327,8 @@ def evaluate(
         steady = np.ones(len(idx), bool)
         base = ridge.predict(xt) if ridge is not None else None
         n_windows = int(len(idx))
+        by_name = {lab.name: lab for lab in labels}
+        flight_of, scored = ds.flight[idx], [by_name[f["name"]] for f in ds.flights]
     acc = accuracy_metrics(y[steady], pred[steady])
     hours = healthy_s / 3600.0
     metrics: dict[str, Any] = {
@@ -357,7 +361,10 @@ def evaluate(
         "delays_s": [round(v, 2) for v in delays],
         "by_severity": by_severity(y[steady], pred[steady]),
         "misses_by_flight": misses_by_flight(
-            y[steady], pred[steady], s.cat("flight")[steady], [lab.name for lab in used]
+            y[steady], pred[steady], flight_of[steady], [lab.name for lab in scored]
+        ),
+        "cg_confound": cg_confound(
+            y[steady], pred[steady], flight_cg_mm(scored)[flight_of[steady]]
         ),
         "coverage_faulty_rotors": coverage(
             y[steady][y[steady] >= 0.005],
@@ -420,6 +427,58 @@ def misses_by_flight(
                          "mean_error_pt": round(100.0 * float((pred[sel, r] - y[sel, r]).mean()), 3)})  # fmt: skip
         out.append(rows)
     return out
+
+
+def flight_cg_mm(flights: Sequence[FlightLabel]) -> npt.NDArray[np.float64]:
+    """Each flight's horizontal CG shift in mm from its label (NaN where it has none: real logs)."""
+    out = np.full((len(flights), 2), np.nan)
+    for k, lab in enumerate(flights):
+        cg = (lab.raw.get("flight") or {}).get("cg_shift_m")
+        if cg is not None and len(cg) >= 2:
+            out[k] = 1000.0 * np.asarray(cg[:2], np.float64)
+    return out
+
+
+def cg_confound(
+    y: npt.NDArray[Any], pred: npt.NDArray[Any], cg_mm: npt.NDArray[Any], min_windows: int = 50
+) -> dict[str, Any] | None:
+    """How much of the error the flight's horizontal CG shift explains (simulated flights, whose
+    labels hold it; ``cg_mm (W, 2)``, None where a flight's label has none). Per group of steady
+    windows by the faulty rotor (0: none), each rotor's error is fitted by least squares as
+    linear in the CG (x, y and a constant): ``r2_by_rotor``, the share of its variance so
+    explained, and the all-rotors accuracy with the fit removed. An oracle (the fit is made on
+    the scored windows, with the CG no model is given): an upper bound on what knowing the CG
+    would be worth, beside the same with only each group's mean error removed."""
+    if y.shape[0] == 0 or not np.isfinite(cg_mm).all():
+        return None
+    err = 100.0 * (pred - y).astype(np.float64)
+    true_cls = np.where(y.max(axis=1) >= 0.005, np.argmax(y, axis=1) + 1, 0)
+    no_cg, no_bias = err.copy(), err.copy()
+    groups = []
+    for c in range(y.shape[1] + 1):
+        m = true_cls == c
+        if m.sum() < min_windows:
+            continue
+        a = np.c_[cg_mm[m], np.ones(m.sum())]
+        coef, *_ = np.linalg.lstsq(a, err[m], rcond=None)
+        no_cg[m] = err[m] - a @ coef
+        no_bias[m] = err[m] - err[m].mean(axis=0)
+        var = err[m].var(axis=0)
+        r2 = np.where(var > 1e-12, 1.0 - no_cg[m].var(axis=0) / np.maximum(var, 1e-12), 0.0)
+        groups.append({
+            "faulty_rotor": c, "windows": int(m.sum()),
+            "all_rotors_acc_1pt": round(float(100.0 * (np.abs(err[m]) <= 1.0 + 1e-9).all(axis=1).mean()), 2),
+            "all_rotors_acc_1pt_cg_removed": round(float(100.0 * (np.abs(no_cg[m]) <= 1.0 + 1e-9).all(axis=1).mean()), 2),
+            "mean_error_pt": [round(float(v), 3) for v in err[m].mean(axis=0)],
+            "r2_by_rotor": [round(float(v), 3) for v in r2],
+            "pt_per_mm": [[round(float(v), 4) for v in row] for row in coef[:2].T],
+        })  # fmt: skip
+
+    def acc(e: npt.NDArray[Any]) -> float:
+        return round(float(100.0 * (np.abs(e) <= 1.0 + 1e-9).all(axis=1).mean()), 3)
+
+    return {"all_rotors_acc_1pt": acc(err), "all_rotors_acc_1pt_cg_removed": acc(no_cg),
+            "all_rotors_acc_1pt_bias_removed": acc(no_bias), "groups": groups}  # fmt: skip
 
 
 def by_severity(y: npt.NDArray[Any], pred: npt.NDArray[Any]) -> list[dict[str, Any]]:
@@ -490,6 +549,7 @@ def report_md(
         f"alerts before onset: {extra['pre_onset_alerts'] or 'none'}.",
         f"Interval coverage on damaged rotors only: {fmt_value(extra['coverage_faulty_rotors'])}.",
         *bootstrap_md(extra.get("flight_bootstrap")),
+        *confound_md(extra.get("cg_confound")),
         "",
         "## Error by severity",
         "",
@@ -502,6 +562,15 @@ def report_md(
     lines += ["", "Plots: `damage_error.png`, `confusion.png`, `pred_vs_true.png`, "
               "`error_by_severity.png`, `detection_delay.png`.", ""]  # fmt: skip
     return "\n".join(lines)
+
+
+def confound_md(c: dict[str, Any] | None) -> list[str]:
+    if not c:
+        return []
+    return ["", f"CG confound (an oracle, `details.json` `cg_confound`): all rotors "
+            f"{fmt_value(c['all_rotors_acc_1pt'])} %, {fmt_value(c['all_rotors_acc_1pt_cg_removed'])} % "
+            "with each faulty-rotor group's error fitted as linear in the flight's CG shift removed "
+            f"({fmt_value(c['all_rotors_acc_1pt_bias_removed'])} % with only its mean error removed)."]  # fmt: skip
 
 
 def bootstrap_md(b: dict[str, Any] | None) -> list[str]:

@@ -216,7 +216,7 @@ class CompactCNN(nn.Module):
         ``(B, W, n, P)``."""
         b = h.shape[0]
         act, own = h, torch.empty(b, h.shape[1], 0, dtype=h.dtype, device=h.device)
-        convs = tuple((c.kernel_size[0], int(c.padding[0]), c.stride[0])  # type: ignore[arg-type]
+        convs = tuple((c.kernel_size[0], int(c.padding[0]), c.stride[0])
                       for c in self.conv if isinstance(c, nn.Conv1d))  # fmt: skip
         plan = _edge_plan(self.window, n, convs, str(h.device))
         layers = list(self.conv)

@@ -7,6 +7,7 @@
 #   bash training/protocols.sh chunks    # training in chunks against window by window (session 6)
 #   bash training/protocols.sh xl        # the chunked members on 1.9x the training flights (session 7)
 #   bash training/protocols.sh edges     # the padded network's edge outputs; it, trained in chunks (session 7)
+#   bash training/protocols.sh pwm-chunks # the motor-output network trained in chunks (session 8)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -301,6 +302,17 @@ edges() {  # session 7: what the padded network's outputs at the window's edges 
   for r in x-rpm-interior-s1 x-rpm-interior-s2 x-rpm-chunk8p-s1 x-rpm-chunk8p-s2 x-rpm-chunk8p-ens2; do
     val_eval "$r"; done; }
 
+pwm_chunks() {  # session 8: the motor-output members' (padded) network trained in chunks as the
+  # shipped RPM members since session 7, against the shipped motor-output model on the
+  # validation flights (88.68 against 90.82 % all rotors: not shipped; docs/evaluation.md (a))
+  data_wide
+  [ -d data/main-val ] || "$BIN/python" -m training.protocols val-flights data/main-wide data/main-val
+  member x-pwm-chunk8p-s1 data/main-wide training/configs/hexa-x-pwm-chunk8-padded.yaml 1
+  member x-pwm-chunk8p-s2 data/main-wide training/configs/hexa-x-pwm-chunk8-padded.yaml 2
+  "$BIN/fdi-train" ensemble runs/x-pwm-chunk8p-s1 runs/x-pwm-chunk8p-s2 --out runs/x-pwm-chunk8p-ens2
+  for r in x-pwm-chunk8p-s1 x-pwm-chunk8p-s2 x-pwm-chunk8p-ens2; do val_eval "$r"; done
+  $EVAL --model models/hexa-x-pwm.onnx --data data/main-val --out reports/val-shipped-pwm --no-plots; }
+
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
@@ -311,8 +323,9 @@ case "${1:-all}" in
   chunks) chunks ;;
   xl) xl ;;
   edges) edges ;;
+  pwm-chunks) pwm_chunks ;;
   explore) explore ;;
   real) real ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|explore|real|all" >&2; exit 2 ;;
 esac

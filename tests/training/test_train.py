@@ -172,6 +172,21 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
     assert "Flight bootstrap" in (report / "report.md").read_text()
 
 
+def test_evaluate_random_split_scores_its_test_windows(flights_dir: Path, tmp_path: Path) -> None:
+    """The paper's random window split: evaluate scores the split's own test windows, one by one,
+    with the per-flight figures of their flights."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1,
+                      split="random")  # fmt: skip
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    m = evaluate(onnx_path, flights_dir, tmp_path / "report", plots=False, threads=1)
+    details = json.loads((tmp_path / "report" / "details.json").read_text())
+    assert m["split"] == "random" and details["smooth_s"] == 0.0
+    assert details["flight_bootstrap"] is None
+    names = {row["flight"] for rows in details["misses_by_flight"] for row in rows}
+    assert names <= {p.stem for p in flights_dir.glob("*.bin")}
+
+
 def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) -> None:
     quad = make_test_model(tmp_path / "quad.onnx", frame="quad-x", rotor_count=4)
     with pytest.raises(ModelError, match="frame is 'hexa-x', the model is for 'quad-x'"):
