@@ -187,6 +187,35 @@ def test_evaluate_random_split_scores_its_test_windows(flights_dir: Path, tmp_pa
     assert names <= {p.stem for p in flights_dir.glob("*.bin")}
 
 
+def test_evaluate_scores_only_test_flights_of_a_copy_of_the_training_data(
+    flights_dir: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A copy of the model's data whose manifest differs (regenerated, merged anew) is not
+    unseen data: only the model's test flights in it are scored, never its training flights."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for p in flights_dir.iterdir():
+        if p.suffix in (".bin", ".json"):
+            (copy / p.name).symlink_to(p)
+    (copy / "manifest.json").write_text('{"regenerated": true}')
+    test = set(Model.load(onnx_path).meta.training["split"]["test_flights"])
+    with caplog.at_level("WARNING", logger="training.evaluate"):
+        m = evaluate(onnx_path, copy, tmp_path / "report", plots=False, threads=1)
+    assert m["n_flights"] == len(test) == 3 and "scoring those only" in caplog.text
+    # unseen data (none of its test flights): every flight
+    other = tmp_path / "other"
+    other.mkdir()
+    for p in sorted(flights_dir.glob("*.bin")):
+        if p.stem not in test:
+            for q in (p, p.with_suffix(".json")):
+                (other / q.name).symlink_to(q)
+    m2 = evaluate(onnx_path, other, tmp_path / "report2", plots=False, threads=1)
+    assert m2["n_flights"] == len(list(other.glob("*.bin"))) == 9
+
+
 def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) -> None:
     quad = make_test_model(tmp_path / "quad.onnx", frame="quad-x", rotor_count=4)
     with pytest.raises(ModelError, match="frame is 'hexa-x', the model is for 'quad-x'"):
