@@ -376,7 +376,7 @@ def evaluate(
             y[steady], pred[steady], flight_of[steady], [lab.name for lab in scored]
         ),
         "cg_confound": cg_confound(
-            y[steady], pred[steady], flight_cg_mm(scored)[flight_of[steady]]
+            y[steady], pred[steady], flight_variation(scored)[flight_of[steady]], flight_of[steady]
         ),
         "coverage_faulty_rotors": coverage(
             y[steady][y[steady] >= 0.005],
@@ -441,55 +441,99 @@ def misses_by_flight(
     return out
 
 
-def flight_cg_mm(flights: Sequence[FlightLabel]) -> npt.NDArray[np.float64]:
-    """Each flight's horizontal CG shift in mm from its label (NaN where it has none: real logs)."""
-    out = np.full((len(flights), 2), np.nan)
+FLIGHT_VARIATION = ("cg_shift_m", "payload_scale", "rho_kgm3", "soc0", "battery_r_scale",
+                    "noise_scale", "wind_mean_ned_mps")  # fmt: skip
+
+
+def flight_variation(flights: Sequence[FlightLabel]) -> npt.NDArray[np.float64]:
+    """Each flight's drawn variation from its label (``FLIGHT_VARIATION``, vectors spread: CG
+    x, y, z in mm first, then payload, air density, charge, battery resistance, noise, mean
+    wind N, E, D), NaN where a label has none (real logs)."""
+    out = np.full((len(flights), 11), np.nan)
     for k, lab in enumerate(flights):
-        cg = (lab.raw.get("flight") or {}).get("cg_shift_m")
-        if cg is not None and len(cg) >= 2:
-            out[k] = 1000.0 * np.asarray(cg[:2], np.float64)
+        fl = lab.raw.get("flight") or {}
+        try:
+            row = np.concatenate(
+                [np.ravel(np.asarray(fl[key], np.float64)) for key in FLIGHT_VARIATION]
+            )
+        except (KeyError, TypeError, ValueError):
+            continue
+        if row.shape == (11,):
+            out[k] = row
+            out[k, :3] *= 1000.0
     return out
 
 
 def cg_confound(
-    y: npt.NDArray[Any], pred: npt.NDArray[Any], cg_mm: npt.NDArray[Any], min_windows: int = 50
+    y: npt.NDArray[Any],
+    pred: npt.NDArray[Any],
+    variation: npt.NDArray[Any],
+    flight: npt.NDArray[Any],
+    min_windows: int = 50,
+    seed: int = 0,
+    deals: int = 10,
 ) -> dict[str, Any] | None:
-    """How much of the error the flight's horizontal CG shift explains (simulated flights, whose
-    labels hold it; ``cg_mm (W, 2)``, None where a flight's label has none). Per group of steady
-    windows by the faulty rotor (0: none), each rotor's error is fitted by least squares as
-    linear in the CG (x, y and a constant): ``r2_by_rotor``, the share of its variance so
-    explained, and the all-rotors accuracy with the fit removed. An oracle (the fit is made on
-    the scored windows, with the CG no model is given): an upper bound on what knowing the CG
-    would be worth, beside the same with only each group's mean error removed."""
-    if y.shape[0] == 0 or not np.isfinite(cg_mm).all():
+    """How much of the error each flight's drawn variation explains (simulated flights, whose
+    labels hold it; ``variation (W, 11)`` as ``flight_variation``, None where a flight has
+    none). Per group of steady windows by the faulty rotor (0: none), each rotor's error is
+    fitted by least squares as linear in the horizontal CG shift (x, y and a constant):
+    ``r2_by_rotor``, the share of its variance so explained, ``pt_per_mm`` and the all-rotors
+    accuracy with the fit removed; then the same with every variation of the flight. An oracle
+    (fitted on the scored windows, from what no model is given): an upper bound on what knowing
+    the CG, or the whole flight's variation, would be worth, beside the same with only each
+    group's mean error removed. A group holds few flights (a dozen or two), so a fit of many
+    numbers per flight explains some error by chance: ``..._shuffled`` is the same fit with the
+    flights' variations dealt to other flights of the group (``flight (W,)``; the mean of
+    ``deals`` deals), the figure to compare with."""
+    if y.shape[0] == 0 or not np.isfinite(variation).all():
         return None
+    rng = np.random.default_rng(seed)
     err = 100.0 * (pred - y).astype(np.float64)
     true_cls = np.where(y.max(axis=1) >= 0.005, np.argmax(y, axis=1) + 1, 0)
-    no_cg, no_bias = err.copy(), err.copy()
+    no_cg, no_var, no_bias = err.copy(), err.copy(), err.copy()
+    cg_sh, var_sh = np.repeat(err[None], deals, axis=0), np.repeat(err[None], deals, axis=0)
+
+    def acc(e: npt.NDArray[Any]) -> float:  # (W, R), or (deals, W, R): their mean
+        return round(float(100.0 * (np.abs(e) <= 1.0 + 1e-9).all(axis=-1).mean()), 3)
+
+    def fit(a: npt.NDArray[Any], e: npt.NDArray[Any]) -> tuple[npt.NDArray[Any], npt.NDArray[Any]]:
+        a = np.c_[a, np.ones(len(a))]
+        coef, *_ = np.linalg.lstsq(a, e, rcond=None)
+        return e - a @ coef, coef
+
+    def scaled(z: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        return (z - z.mean(axis=0)) / np.maximum(z.std(axis=0), 1e-9)  # a constant column: 0
+
     groups = []
     for c in range(y.shape[1] + 1):
         m = true_cls == c
         if m.sum() < min_windows:
             continue
-        a = np.c_[cg_mm[m], np.ones(m.sum())]
-        coef, *_ = np.linalg.lstsq(a, err[m], rcond=None)
-        no_cg[m] = err[m] - a @ coef
+        no_cg[m], coef = fit(variation[m, :2], err[m])
+        no_var[m], _ = fit(scaled(variation[m]), err[m])
+        ids, first, inverse = np.unique(flight[m], return_index=True, return_inverse=True)
+        for d in range(deals):
+            dealt = variation[m][first][rng.permutation(len(ids))][inverse]
+            cg_sh[d, m], _ = fit(dealt[:, :2], err[m])
+            var_sh[d, m], _ = fit(scaled(dealt), err[m])
         no_bias[m] = err[m] - err[m].mean(axis=0)
         var = err[m].var(axis=0)
         r2 = np.where(var > 1e-12, 1.0 - no_cg[m].var(axis=0) / np.maximum(var, 1e-12), 0.0)
         groups.append({
-            "faulty_rotor": c, "windows": int(m.sum()),
-            "all_rotors_acc_1pt": round(float(100.0 * (np.abs(err[m]) <= 1.0 + 1e-9).all(axis=1).mean()), 2),
-            "all_rotors_acc_1pt_cg_removed": round(float(100.0 * (np.abs(no_cg[m]) <= 1.0 + 1e-9).all(axis=1).mean()), 2),
+            "faulty_rotor": c, "windows": int(m.sum()), "flights": len(ids),
+            "all_rotors_acc_1pt": acc(err[m]),
+            "all_rotors_acc_1pt_cg_removed": acc(no_cg[m]),
+            "all_rotors_acc_1pt_variation_removed": acc(no_var[m]),
+            "all_rotors_acc_1pt_cg_removed_shuffled": acc(cg_sh[:, m]),
+            "all_rotors_acc_1pt_variation_removed_shuffled": acc(var_sh[:, m]),
             "mean_error_pt": [round(float(v), 3) for v in err[m].mean(axis=0)],
             "r2_by_rotor": [round(float(v), 3) for v in r2],
             "pt_per_mm": [[round(float(v), 4) for v in row] for row in coef[:2].T],
         })  # fmt: skip
-
-    def acc(e: npt.NDArray[Any]) -> float:
-        return round(float(100.0 * (np.abs(e) <= 1.0 + 1e-9).all(axis=1).mean()), 3)
-
     return {"all_rotors_acc_1pt": acc(err), "all_rotors_acc_1pt_cg_removed": acc(no_cg),
+            "all_rotors_acc_1pt_variation_removed": acc(no_var),
+            "all_rotors_acc_1pt_cg_removed_shuffled": acc(cg_sh),
+            "all_rotors_acc_1pt_variation_removed_shuffled": acc(var_sh),
             "all_rotors_acc_1pt_bias_removed": acc(no_bias), "groups": groups}  # fmt: skip
 
 
@@ -579,10 +623,13 @@ def report_md(
 def confound_md(c: dict[str, Any] | None) -> list[str]:
     if not c:
         return []
-    return ["", f"CG confound (an oracle, `details.json` `cg_confound`): all rotors "
-            f"{fmt_value(c['all_rotors_acc_1pt'])} %, {fmt_value(c['all_rotors_acc_1pt_cg_removed'])} % "
-            "with each faulty-rotor group's error fitted as linear in the flight's CG shift removed "
-            f"({fmt_value(c['all_rotors_acc_1pt_bias_removed'])} % with only its mean error removed)."]  # fmt: skip
+    return ["", f"Flight-variation confound (an oracle, `details.json` `cg_confound`): all rotors "
+            f"{fmt_value(c['all_rotors_acc_1pt'])} %; with each faulty-rotor group's error fitted "
+            f"as linear in the flight's CG shift removed {fmt_value(c['all_rotors_acc_1pt_cg_removed'])} % "
+            f"({fmt_value(c['all_rotors_acc_1pt_cg_removed_shuffled'])} % with the flights' CG shifts "
+            f"shuffled: chance), in all its drawn variation {fmt_value(c['all_rotors_acc_1pt_variation_removed'])} % "
+            f"({fmt_value(c['all_rotors_acc_1pt_variation_removed_shuffled'])} % shuffled), only its mean "
+            f"error {fmt_value(c['all_rotors_acc_1pt_bias_removed'])} %."]  # fmt: skip
 
 
 def bootstrap_md(b: dict[str, Any] | None) -> list[str]:

@@ -66,29 +66,38 @@ def test_misses_by_flight_names_the_flights_that_make_a_rotors_misses() -> None:
     assert [r["flight"] for r in rows[1]] == ["f4"] and rows[2] == []
 
 
-def test_cg_confound_finds_an_error_that_follows_the_cg() -> None:
+def test_cg_confound_finds_an_error_that_follows_the_flight() -> None:
     """Rotor 2 damaged on every flight; its estimate is off by 0.5 point per mm of the flight's
-    CG shift along y (as a motor-output model's is) and rotor 5's the other way: the fit
-    explains that error and its removal restores the accuracy; noise it cannot explain stays."""
+    CG shift along y (as a motor-output model's is), rotor 5's the other way, rotor 4's with
+    another of the flight's variations: the CG fit explains the first two, the fit on every
+    variation all three; noise neither can explain stays."""
     from training.evaluate import cg_confound
 
     rng = np.random.default_rng(4)
     n_flights, windows = 40, 60
     flight = np.repeat(np.arange(n_flights), windows)
-    cg = rng.normal(0.0, 2.0, (n_flights, 2))[flight]  # mm
+    var = rng.normal(0.0, 2.0, (n_flights, 11))[flight]  # CG x, y, z (mm), the rest
+    cg = var[:, :2]
     y = np.zeros((len(flight), 6), np.float32)
     y[:, 1] = 0.08
     pred = y.copy()
     pred[:, 1] += 0.005 * cg[:, 1]
     pred[:, 4] = np.clip(-0.005 * cg[:, 1], 0.0, None)
-    out = cg_confound(y, pred, cg)
+    pred[:, 3] = np.clip(0.004 * var[:, 7], 0.0, None)  # an error that follows no CG
+    out = cg_confound(y, pred, var, flight)
     assert out is not None and [g["faulty_rotor"] for g in out["groups"]] == [2]
     g = out["groups"][0]
     assert g["r2_by_rotor"][1] > 0.99 and g["r2_by_rotor"][4] > 0.5
     assert abs(g["pt_per_mm"][1][1] - 0.5) < 0.01 and abs(g["pt_per_mm"][1][0]) < 0.01
-    assert out["all_rotors_acc_1pt"] < 80.0 and out["all_rotors_acc_1pt_cg_removed"] > 99.0
+    assert g["r2_by_rotor"][3] < 0.05  # rotor 4's error is not the CG's
+    assert out["all_rotors_acc_1pt"] < 80.0 and out["all_rotors_acc_1pt_cg_removed"] < 95.0
+    assert out["all_rotors_acc_1pt_variation_removed"] > 99.0 and g["flights"] == 40
+    # the same fits with the flights' variations dealt to other flights: what chance explains
+    # (12 numbers fitted on 40 flights' errors: some), well below the real fit
+    assert out["all_rotors_acc_1pt_variation_removed_shuffled"] < 90.0
+    assert out["all_rotors_acc_1pt_cg_removed_shuffled"] < out["all_rotors_acc_1pt_cg_removed"]
     noisy = pred + rng.normal(0.0, 0.01, pred.shape).astype(np.float32)
-    noisy_out = cg_confound(y, noisy, cg)
-    assert noisy_out is not None and noisy_out["all_rotors_acc_1pt_cg_removed"] < 90.0
-    # no CG known (a real log): no figure
-    assert cg_confound(y, pred, np.full_like(cg, np.nan)) is None
+    noisy_out = cg_confound(y, noisy, var, flight)
+    assert noisy_out is not None and noisy_out["all_rotors_acc_1pt_variation_removed"] < 90.0
+    # no variation known (a real log): no figure
+    assert cg_confound(y, pred, np.full_like(var, np.nan), flight) is None
