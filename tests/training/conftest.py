@@ -84,3 +84,26 @@ def make_flights(folder: Path, n: int = 12, seed: int = 0) -> Path:
 @pytest.fixture(scope="session")
 def flights_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_flights(tmp_path_factory.mktemp("flights"), n=12)
+
+
+def check_export_parity(run_dir: Path, onnx_path: Path, seed: int = 5) -> None:
+    """The exported model (onnxruntime, ``monitor.infer``) gives the trained network's severities
+    (torch, on the CPU) within 1e-5 on 20 random windows of raw states."""
+    import torch
+
+    from monitor.infer import Model
+    from training.train import load_run
+
+    model = Model.load(onnx_path)
+    meta = model.meta
+    x = np.random.default_rng(seed).normal(5200, 50, (20, 100, 18)).astype(np.float32)
+    z = (x - np.asarray(meta.norm_offset, np.float32)) / np.asarray(meta.norm_scale, np.float32)
+    with torch.no_grad():
+        mean, _ = load_run(run_dir).model.eval()(torch.from_numpy(z))
+    expect = np.clip(mean.numpy() * meta.output_scale, 0, 1)
+    np.testing.assert_allclose(model.predict(x).severity, expect, atol=1e-5)
+
+
+@pytest.fixture
+def export_parity() -> object:
+    return check_export_parity

@@ -5,6 +5,7 @@ feeds it every training window, cut from the states the windows share."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,6 @@ import pytest
 import torch
 
 from monitor.errors import ConfigError, FdiError
-from monitor.infer import Model
 from training.export import export_run
 from training.model import RECEPTIVE, STRIDE, build_model, cg_basis, model_args
 from training.train import TrainConfig, chunk_windows, fit, load_run
@@ -130,7 +130,7 @@ def test_chunk_config_refuses_what_it_cannot_train(over: dict, match: str) -> No
 
 @pytest.mark.parametrize("kind", ["valid", "interior", "padded"])
 def test_fit_in_chunks_exports_the_same_function(
-    kind: str, flights_dir: Path, tmp_path: Path
+    kind: str, flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
 ) -> None:
     torch.set_num_threads(1)
     cfg = TrainConfig(model="compact", epochs=2, stride=STRIDE, chunk=4, batch=16, threads=1,
@@ -146,16 +146,7 @@ def test_fit_in_chunks_exports_the_same_function(
     assert hist[1]["train_mse"] < hist[0]["train_mse"]
     run = load_run(tmp_path / "run")
     assert getattr(run.model, kind, True) and run.cfg.chunk == 4
-    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
-    model = Model.load(onnx_path)
-    x = np.random.default_rng(5).normal(5200, 50, (20, 100, 18)).astype(np.float32)
-    z = (x - np.asarray(model.meta.norm_offset, np.float32)) / np.asarray(
-        model.meta.norm_scale, np.float32
-    )
-    with torch.no_grad():
-        mean, _ = run.model(torch.from_numpy(z))
-    expect = np.clip(mean.numpy() * model.meta.output_scale, 0, 1)
-    np.testing.assert_allclose(model.predict(x).severity, expect, atol=1e-5)
+    export_parity(tmp_path / "run", export_run(tmp_path / "run", tmp_path / "m.onnx"))
 
 
 def test_chunks_refuse_a_network_that_reads_window_relative_columns(

@@ -5,13 +5,12 @@ Skipped where torch sees no CUDA device (CI never has one); run on a machine wit
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
-from monitor.infer import Model
 from training.export import export_run
 from training.model import STRIDE, build_model, cg_basis, model_args
 from training.train import TrainConfig, fit, load_run
@@ -49,7 +48,9 @@ def test_chunks_on_cuda_are_the_cpu_windows(valid: bool) -> None:
 
 
 @pytest.mark.parametrize("chunk", [0, 4], ids=["windows", "chunks"])
-def test_fit_on_cuda_learns_and_exports(chunk: int, flights_dir: Path, tmp_path: Path) -> None:
+def test_fit_on_cuda_learns_and_exports(
+    chunk: int, flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
+) -> None:
     cfg = TrainConfig(model="compact", epochs=3, stride=STRIDE, chunk=chunk, batch=16,
                       val_frac=0.2, test_frac=0.25, lr=3e-3, device="cuda",
                       model_extra={"cg_free": True, "width": 8, "hidden": 8,
@@ -59,12 +60,4 @@ def test_fit_on_cuda_learns_and_exports(chunk: int, flights_dir: Path, tmp_path:
     assert len(hist) == 3 and hist[-1]["train_mse"] < hist[0]["train_mse"]
     run = load_run(tmp_path / "run")  # the checkpoint loads on the CPU
     assert next(run.model.parameters()).device.type == "cpu"
-    model = Model.load(export_run(tmp_path / "run", tmp_path / "m.onnx"))
-    x = np.random.default_rng(5).normal(5200, 50, (20, 100, 18)).astype(np.float32)
-    z = (x - np.asarray(model.meta.norm_offset, np.float32)) / np.asarray(
-        model.meta.norm_scale, np.float32
-    )
-    with torch.no_grad():
-        mean, _ = run.model(torch.from_numpy(z))
-    expect = np.clip(mean.numpy() * model.meta.output_scale, 0, 1)
-    np.testing.assert_allclose(model.predict(x).severity, expect, atol=1e-5)
+    export_parity(tmp_path / "run", export_run(tmp_path / "run", tmp_path / "m.onnx"))

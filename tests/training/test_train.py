@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -388,7 +388,9 @@ def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
                                           SHIPPED_EXTRA | {"cg_basis": basis}))  # fmt: skip
 
 
-def test_fit_cg_free_takes_the_frame_from_the_data(flights_dir: Path, tmp_path: Path) -> None:
+def test_fit_cg_free_takes_the_frame_from_the_data(
+    flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
+) -> None:
     """``cg_free: true`` in a config: the run's network gets the data's frame's CG patterns, and
     the exported graph (the projection folded into it) agrees with it."""
     cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25,
@@ -399,11 +401,4 @@ def test_fit_cg_free_takes_the_frame_from_the_data(flights_dir: Path, tmp_path: 
     assert run.model.cg_free and torch.allclose(
         run.model.proj @ torch.tensor([r[0] for r in cg_basis("hexa-x")]), torch.zeros(6), atol=1e-6
     )
-    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
-    x = np.random.default_rng(4).normal(5200, 50, (20, 100, 18)).astype(np.float32)
-    meta = Model.load(onnx_path).meta
-    z = (x - np.asarray(meta.norm_offset, np.float32)) / np.asarray(meta.norm_scale, np.float32)
-    with torch.no_grad():
-        mean, _ = run.model.eval()(torch.from_numpy(z))
-    expect = np.clip(mean.numpy() * meta.output_scale, 0, 1)
-    np.testing.assert_allclose(Model.load(onnx_path).predict(x).severity, expect, atol=1e-5)
+    export_parity(tmp_path / "run", export_run(tmp_path / "run", tmp_path / "m.onnx"), seed=4)
