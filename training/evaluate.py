@@ -102,12 +102,17 @@ def accuracy_metrics(
     }
 
 
+def within_1pt(err_pt: npt.NDArray[Any]) -> npt.NDArray[np.bool_]:
+    """The accuracy figures' test: an error (in points) within 1 point."""
+    return np.abs(err_pt) <= 1.0 + 1e-9
+
+
 def _hits(
     y: npt.NDArray[np.floating[Any]], pred: npt.NDArray[np.floating[Any]], threshold: float
 ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
     """Per window: each rotor within 1 point (W, R); exactly one rotor at ``threshold`` or more
     (W,); and that rotor predicted the most damaged (W,)."""
-    within = 100.0 * np.abs(pred - y) <= 1.0 + 1e-9
+    within = within_1pt(100.0 * (pred - y))
     single = (y >= threshold).sum(axis=1) == 1
     iso_ok = single & (np.argmax(pred, axis=1) == np.argmax(y, axis=1))
     return within, single, iso_ok
@@ -494,7 +499,7 @@ def cg_confound(
     cg_sh, var_sh = np.repeat(err[None], deals, axis=0), np.repeat(err[None], deals, axis=0)
 
     def acc(e: npt.NDArray[Any]) -> float:  # (W, R), or (deals, W, R): their mean
-        return round(float(100.0 * (np.abs(e) <= 1.0 + 1e-9).all(axis=-1).mean()), 3)
+        return round(float(100.0 * within_1pt(e).all(axis=-1).mean()), 3)
 
     def fit(a: npt.NDArray[Any], e: npt.NDArray[Any]) -> tuple[npt.NDArray[Any], npt.NDArray[Any]]:
         a = np.c_[a, np.ones(len(a))]
