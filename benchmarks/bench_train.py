@@ -122,7 +122,8 @@ def pair_ms(name: str, seconds: float) -> dict[str, float]:
     """Latency of an ensemble of two ``name`` members (as shipped) exported as one network
     (``FusedEnsemble``, session 7) and as two graphs side by side (each member fused alone, the
     form of the files shipped in sessions 3-6), in the same run: medians of interleaved rounds."""
-    member = {"arch": variant_args(name)[0], "args": variant_args(name)[1]}
+    arch, args = variant_args(name)
+    member = {"arch": arch, "args": args}
     pair = build_model("ensemble", {"members": [member, member]}).eval()
     apart = copy.deepcopy(pair)
     apart.members = torch.nn.ModuleList(fused(m) for m in pair.members)

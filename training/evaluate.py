@@ -202,30 +202,28 @@ def select_flights(
     test flights. Other data holding some of them by name (a regenerated or re-merged copy of
     its data, whose manifest differs): those test flights only, with a warning, since the other
     flights of such a folder may be the ones it trained on. Else every flight (unseen data)."""
-    tr = dict(model.meta.training)
-    split = dict(tr.get("split") or {})
+    split = dict(dict(model.meta.training).get("split") or {})
     kind = str(split.get("kind", "flight"))
     test = set(split.get("test_flights") or [])
     same = bool(model.meta.data_manifest_hash) and model.meta.data_manifest_hash == manifest_hash(
         data_dir
     )
-    if not same:
-        known = [lab for lab in labels if lab.name in test]
-        if known and kind != "random":
+    if same and kind == "random":
+        return labels, "random", False
+    # (a random split's "test flights" are every flight with a test window: no held-out flight)
+    known = [lab for lab in labels if lab.name in test] if kind != "random" else []
+    if known:
+        if not same:
             log.warning(
                 "%s is not the model's data (manifest %s, the model's %s) but holds %d of its "
                 "%d test flights: scoring those only (its other flights may have been trained on)",
                 data_dir, manifest_hash(data_dir), model.meta.data_manifest_hash, len(known),
                 len(test),
             )  # fmt: skip
-            return known, "flight", True
-        return labels, "flight", True
-    if kind == "random":
-        return labels, "random", False
-    chosen = [lab for lab in labels if lab.name in test]
-    if not chosen:
+        return known, "flight", True
+    if same:
         raise FdiError(f"{data_dir} is the model's training data but none of its test flights")
-    return chosen, "flight", True
+    return labels, "flight", True
 
 
 def evaluate(
