@@ -45,6 +45,15 @@
 ##  the published severity: the model's estimates averaged over this many seconds (0: the latest)
 #   smooth_s: 1.0
 
+# in_flight_baseline:
+##  learn each flight's healthy rotor shares in the air (its CG and trim) and judge the rest of the
+##  flight calibrated by them; recommended for motor-output (PWM) models (docs/evaluation.md)
+#   enabled: false
+##  steady states (at the model's rate) to learn from
+#   steady_states: 30
+##  the flight is judged without it if any rotor reads this much before it is learnt
+#   max_severity: 0.03
+
 # output:
 ##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR
 #   named_value_hz: 2.0

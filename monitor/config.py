@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from monitor.baseline import BaselineConfig
 from monitor.decision import DecisionConfig
 from monitor.errors import ConfigError
 
@@ -131,6 +132,7 @@ class MonitorConfig:
     link: LinkConfig = field(default_factory=LinkConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     decision: DecisionConfig = field(default_factory=DecisionConfig)
+    in_flight_baseline: BaselineConfig = field(default_factory=BaselineConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)

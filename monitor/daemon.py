@@ -56,6 +56,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--model", metavar="PATH", help="ONNX model (default: the shipped one that fits)"
     )
     p.add_argument("--calibration", metavar="FILE", help="airframe calibration YAML")
+    p.add_argument(
+        "--in-flight-baseline",
+        action="store_const",
+        const="true",
+        help="learn each flight's healthy baseline in the air (in_flight_baseline.enabled)",
+    )
     p.add_argument("--metrics", metavar="HOST:PORT", help="Prometheus exporter (127.0.0.1 default)")
     p.add_argument("--output", metavar="FILE.jsonl", help="one JSON line per evaluated state")
     p.add_argument("--speed", metavar="max|X", help="replay speed: max or X times real time")
@@ -68,6 +74,7 @@ def cli_pairs(args: argparse.Namespace) -> dict[str, str | None]:
         "link.url": args.connect,
         "model.path": args.model,
         "model.calibration": args.calibration,
+        "in_flight_baseline.enabled": args.in_flight_baseline,
         "metrics.listen": args.metrics,
         "output.jsonl": args.output,
         "replay.speed": args.speed,
@@ -125,6 +132,7 @@ class Daemon:
             stale_s=cfg.link.stale_s,
             live_detect=not self.replay,
             calibration=calibration,
+            in_flight_baseline=cfg.in_flight_baseline,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)
@@ -397,6 +405,7 @@ class Daemon:
             ("link.url", old.link.url, new.link.url),
             ("model.path", old.model.path, new.model.path),
             ("model.calibration", old.model.calibration, new.model.calibration),
+            ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
             ("metrics.listen", old.metrics.listen, new.metrics.listen),
             ("output.jsonl", old.output.jsonl, new.output.jsonl),
             ("link.signing_key_file", old.link.signing_key_file, new.link.signing_key_file),

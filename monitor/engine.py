@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from monitor.calibrate import Calibration
+from monitor.baseline import BaselineConfig, InFlightBaseline
+from monitor.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.decision import (
     AlertRule,
     DecisionConfig,
@@ -127,8 +128,13 @@ class Engine:
         stale_s: float = 1.0,
         live_detect: bool = True,
         calibration: Calibration | None = None,
+        in_flight_baseline: BaselineConfig | None = None,
     ) -> None:
         self.decision_cfg = decision
+        self.baseline_cfg = in_flight_baseline or BaselineConfig()
+        # the flight's own baseline (monitor.baseline), when enabled: replaces model_calibration
+        # once learnt, until the flight ends
+        self.baseline: InFlightBaseline | None = None
         self.picker = picker
         self.calibration = calibration  # the vehicle's, in its own motor numbering
         self.on_eval = on_eval
@@ -141,6 +147,7 @@ class Engine:
         self.rotor_count = rotor_count
         self.model: Model | None = None
         self.model_calibration: Calibration | None = None  # self.calibration in model order
+        self._vehicle_model_calibration: Calibration | None = None  # the same, kept for resets
         self.pipe: StreamingPipeline | None = None
         self.domain_error = ""  # set when no model fits the stream: UNKNOWN for good
         self.frame: Frame | None = None
@@ -201,7 +208,28 @@ class Engine:
             self.rotor_count = model.meta.rotor_count
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
-        self.model_calibration = model_cal
+        self.model_calibration = self._vehicle_model_calibration = model_cal
+        self.baseline = None
+        if self.baseline_cfg.enabled:
+            pwm_min = model_cal.pwm_min_us if model_cal is not None else float(
+                self.params.get("MOT_PWM_MIN", 0.0) or DEFAULT_PWM_MIN_US
+            )  # fmt: skip
+            names = list(pipe.feature_names)
+            self.baseline = InFlightBaseline(
+                self.baseline_cfg,
+                model.meta.frame,
+                str(channel),
+                names,
+                [names.index(f"rotor{k + 1}") for k in range(model.meta.rotor_count)],
+                pipe.cfg.rate_hz,
+                pwm_min,
+            )
+            log.info(
+                "in-flight baseline on: learnt from the first %d steady states of each flight "
+                "while every rotor reads below %.1f %%",
+                self.baseline_cfg.steady_states,
+                100 * self.baseline_cfg.max_severity,
+            )
         self.smoother.reset()
         self._period_s = 1.0 / pipe.cfg.rate_hz
         if order is not None:
@@ -446,28 +474,48 @@ class Engine:
         if n_win >= self.batch or (win is None and n_win == 0) or self.batch == 1:
             self.flush()
 
+    def _predict(
+        self, x: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """Windows (B, T, F) in model order -> (severity, lo, hi), rotors in vehicle order."""
+        assert self.model is not None
+        pred = self.model.predict(x, calibration=self.model_calibration)
+        sev, lo, hi = pred.severity, pred.lo, pred.hi
+        if self._out_cols is not None:  # back to vehicle motor numbers
+            sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
+        return np.array(sev), np.array(lo), np.array(hi)
+
+    def _end_flight(self) -> None:
+        """Disarmed, landed or a gap: the flight's baseline is forgotten."""
+        if self.baseline is not None and (self.baseline.state != "learning" or self.baseline.learnt):
+            self.baseline.reset()
+            self.model_calibration = self._vehicle_model_calibration
+
     def flush(self) -> None:
         pending, self._pending = self._pending, []
         if not pending:
             return
         wins = [p.window for p in pending if p.window is not None]
-        sev = lo = hi = None
+        sev = lo = hi = x = None
         per_eval_s = 0.0
         if wins and self.model is not None:
             x = np.stack(wins)  # (B, T, F), rotors in vehicle order
             t0 = time.perf_counter()
             if self._in_cols is not None:
                 x = x[:, :, self._in_cols]  # rotor columns in model order
-            pred = self.model.predict(x, calibration=self.model_calibration)
-            sev, lo, hi = pred.severity, pred.lo, pred.hi
-            if self._out_cols is not None:  # back to vehicle motor numbers
-                sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
+            sev, lo, hi = self._predict(x)
             per_eval_s = (time.perf_counter() - t0) / len(wins)
         j = 0
         for p in pending:
             self.stats.evaluations += 1
             if p.window is not None and sev is not None and lo is not None and hi is not None:
                 s_j, lo_j, hi_j = self.smoother.update(p.t_s, sev[j], lo[j], hi[j])
+                if self.baseline is not None and x is not None:
+                    cal = self.baseline.observe(p.t_s, x[j], s_j)
+                    if cal is not None:  # the windows after this one: judged by it
+                        self.model_calibration = cal
+                        if j + 1 < len(wins):
+                            sev[j + 1 :], lo[j + 1 :], hi[j + 1 :] = self._predict(x[j + 1 :])
                 s = tuple(float(v) for v in s_j)
                 iv = tuple((float(a), float(b)) for a, b in zip(lo_j, hi_j, strict=True))
                 j += 1
@@ -480,6 +528,8 @@ class Engine:
                                 most_damaged_rotor(s, d.rotor_states), per_eval_s)  # fmt: skip
             else:
                 self.smoother.reset()
+                if p.reason.startswith("no state"):
+                    self._end_flight()
                 d = self.rule.update(p.t_s, None, False)
                 self.stats.unknown += 1
                 held = self._held_severity

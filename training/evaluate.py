@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.calibrate import Calibration
+from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
+from monitor.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError
 from monitor.infer import Model
@@ -236,7 +237,10 @@ def evaluate(
     threads: int = 2,
     plots: bool = True,
     response: bool = True,
+    in_flight_baseline: BaselineConfig | None = None,
 ) -> dict[str, Any]:
+    """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
+    (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""
     from monitor.window import log_windows
 
     d, out = Path(data_dir), Path(out_dir)
@@ -261,6 +265,10 @@ def evaluate(
     wrong_rotor: list[str] = []
     pre_onset: list[str] = []
     used: list[FlightLabel] = []
+    ifb = in_flight_baseline if in_flight_baseline is not None and in_flight_baseline.enabled else None
+    ifb_ready: list[float] = []  # per flight: seconds after its first window the baseline was learnt
+    ifb_abandoned: list[str] = []
+    ifb_none: list[str] = []
     for k, lab in enumerate(flights):
         try:
             tl, w = log_windows(lab.log_path, cfg)
@@ -276,9 +284,21 @@ def evaluate(
         cal = calibration_for(cals, lab)
         t_end = np.asarray(w.t_end_s, np.float64)
         y, _, transition = window_labels(lab, t_end, cfg)
-        pr = model.predict(w.x, calibration=cal)
-        # what the daemon publishes: the estimates averaged over decision.smooth_s
-        published = smooth_series(decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi)
+        if ifb is None:
+            pr = model.predict(w.x, calibration=cal)
+            # what the daemon publishes: the estimates averaged over decision.smooth_s
+            published = smooth_series(decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi)
+        else:  # the daemon's rule with the flight's own baseline (monitor.baseline)
+            bl = InFlightBaseline(ifb, meta.frame, meta.rotor_channel, list(tl.feature_names),
+                                  list(meta.rotor_index), meta.rate_hz,
+                                  cal.pwm_min_us if cal is not None else DEFAULT_PWM_MIN_US)  # fmt: skip
+            published = flight_published(model, w.x, t_end, decision.smooth_s, cal, bl)
+            if bl.ready_t_s is not None:
+                ifb_ready.append(bl.ready_t_s - float(t_end[0]))
+            elif bl.state == "abandoned":
+                ifb_abandoned.append(lab.name)
+            else:
+                ifb_none.append(lab.name)
         s.y.append(y)
         s.pred.append(published[0])
         s.lo.append(published[1])
@@ -390,6 +410,16 @@ def evaluate(
         # the random split's windows are no sequence: scored one by one, not averaged
         "smooth_s": 0.0 if split_kind == "random" else decision.smooth_s,
         "response_slope": meta.response_slope if cals is not None else 0.0,
+        "in_flight_baseline": None if ifb is None else {
+            **asdict(ifb),
+            "flights_learnt": len(ifb_ready),
+            "learnt_after_first_window_s": {
+                "median": round(float(np.median(ifb_ready)), 2),
+                "max": round(float(np.max(ifb_ready)), 2),
+            } if ifb_ready else None,
+            "abandoned": ifb_abandoned,
+            "too_few_steady_states": ifb_none,
+        },
         "response_fit_overlap": response_fit_overlap(meta, used) if cals is not None else [],
         # random split: windows of one flight on both sides, no flight to resample
         "flight_bootstrap": None
@@ -589,6 +619,7 @@ def report_md(
             else ""
         )
         + ".",
+        *baseline_md(extra.get("in_flight_baseline")),
         "",
         "| metric | model | ridge baseline |",
         "|---|---|---|",
@@ -621,6 +652,19 @@ def report_md(
     lines += ["", "Plots: `damage_error.png`, `confusion.png`, `pred_vs_true.png`, "
               "`error_by_severity.png`, `detection_delay.png`.", ""]  # fmt: skip
     return "\n".join(lines)
+
+
+def baseline_md(b: dict[str, Any] | None) -> list[str]:
+    if not b:
+        return []
+    when = b["learnt_after_first_window_s"] or {}
+    return [
+        f"In-flight baseline ({b['steady_states']} steady states while every rotor reads below "
+        f"{100 * b['max_severity']:g} %; the ridge baseline without it): learnt on "
+        f"{b['flights_learnt']} flights (median {fmt_value(when.get('median'))} s, at most "
+        f"{fmt_value(when.get('max'))} s after the first window); abandoned on "
+        f"{len(b['abandoned'])}, too few steady states on {len(b['too_few_steady_states'])}."
+    ]
 
 
 def confound_md(c: dict[str, Any] | None) -> list[str]:
@@ -661,6 +705,10 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument(
+        "--in-flight-baseline", action="store_true",
+        help="judge each flight as the daemon with in_flight_baseline.enabled (monitor.baseline)",
+    )  # fmt: skip
+    parser.add_argument(
         "--no-response-correction", action="store_true",
         help="calibrate the baseline only, not the damage response (response_slope 0)",
     )  # fmt: skip
@@ -673,6 +721,7 @@ def main(argv: Sequence[str]) -> int:
     decision = DecisionConfig() if args.smooth_s is None else DecisionConfig(smooth_s=args.smooth_s)
     m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
                  decision=decision, threads=args.threads, plots=not args.no_plots,
-                 response=not args.no_response_correction)  # fmt: skip
+                 response=not args.no_response_correction,
+                 in_flight_baseline=BaselineConfig(enabled=args.in_flight_baseline))  # fmt: skip
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0

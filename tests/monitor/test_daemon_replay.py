@@ -243,3 +243,40 @@ def test_replay_publishes_what_evaluate_scores(models_dir: Path, tmp_path: Path)
         np.testing.assert_allclose(published[round(float(t[k]), 3)], sev[k], atol=2e-5)
     raw = model.predict(w.x).severity
     assert np.abs(raw - sev).max() > 1e-3  # the average is not a no-op on this flight
+
+
+@pytest.mark.parametrize("speed", ["max", "1000"], ids=["batch", "streaming"])
+def test_replay_with_in_flight_baseline_publishes_what_evaluate_scores(
+    models_dir: Path, tmp_path: Path, speed: str
+) -> None:
+    """``in_flight_baseline.enabled``: the daemon's published severity, through the batch path
+    (``--speed max``, batched model calls) and the streaming path (sample by sample), is the
+    series ``fdi-train evaluate --in-flight-baseline`` scores (``monitor.baseline.flight_published``
+    on the batch windows), and the baseline is learnt before the fault (at 15 s)."""
+    import numpy as np
+
+    from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
+    from monitor.decision import DecisionConfig
+    from monitor.infer import Model
+    from monitor.window import log_windows
+    from training.dataset import pipeline_cfg
+
+    d, lines, _ = _replay(
+        FAULT_LOG, models_dir, tmp_path, **{"in_flight_baseline.enabled": "true", "replay.speed": speed}
+    )
+    bl = d.engine.baseline
+    assert bl is not None and bl.state == "ready" and bl.ready_t_s is not None
+    assert bl.ready_t_s < 15.0
+    published = {round(float(ln["t_s"]), 3): ln["severity"] for ln in lines if ln["severity"]}
+    model = Model.load(models_dir / "hexa-x-rpm.onnx")
+    tl, w = log_windows(FAULT_LOG, pipeline_cfg(10.0, 100, 1, "auto"))
+    t = np.asarray(w.t_end_s, np.float64)
+    m = model.meta
+    ref = InFlightBaseline(BaselineConfig(enabled=True), m.frame, m.rotor_channel,
+                           list(tl.feature_names), m.rotor_index, m.rate_hz)  # fmt: skip
+    sev = flight_published(model, w.x, t, DecisionConfig().smooth_s, None, ref)[0]
+    assert ref.ready_t_s == pytest.approx(bl.ready_t_s)
+    assert len(published) == len(t) > 100
+    for k in range(len(t)):
+        np.testing.assert_allclose(published[round(float(t[k]), 3)], sev[k], atol=2e-5)
+    assert {a.rotor for a in d.summary.alerts} == {4}

@@ -402,3 +402,23 @@ def test_fit_cg_free_takes_the_frame_from_the_data(
         run.model.proj @ torch.tensor([r[0] for r in cg_basis("hexa-x")]), torch.zeros(6), atol=1e-6
     )
     export_parity(tmp_path / "run", export_run(tmp_path / "run", tmp_path / "m.onnx"), seed=4)
+
+
+def test_evaluate_with_the_in_flight_baseline(flights_dir: Path, tmp_path: Path) -> None:
+    """``in_flight_baseline``: each flight scored as the daemon with the option on publishes
+    (``monitor.baseline.flight_published``, checked against the daemon in
+    ``tests/monitor/test_daemon_replay.py``); the report says where it was learnt."""
+    from monitor.baseline import BaselineConfig
+
+    model = make_test_model(tmp_path / "hexa-x-rpm.onnx", gain=0.5)
+    plain = evaluate(model, flights_dir, tmp_path / "plain", plots=False, threads=1)
+    cfg = BaselineConfig(enabled=True)
+    m = evaluate(model, flights_dir, tmp_path / "ifb", plots=False, threads=1, in_flight_baseline=cfg)
+    b = json.loads((tmp_path / "ifb" / "details.json").read_text())["in_flight_baseline"]
+    assert b["enabled"] and b["steady_states"] == cfg.steady_states
+    assert b["flights_learnt"] + len(b["abandoned"]) + len(b["too_few_steady_states"]) == m["n_flights"]
+    assert b["flights_learnt"] >= m["n_flights"] - 2
+    assert "In-flight baseline" in (tmp_path / "ifb" / "report.md").read_text()
+    assert json.loads((tmp_path / "plain" / "details.json").read_text())["in_flight_baseline"] is None
+    assert m["n_windows"] == plain["n_windows"]
+    assert m["per_rotor_mae_pt"] != plain["per_rotor_mae_pt"]  # judged calibrated after it

@@ -1,0 +1,197 @@
+"""In-flight baseline: the flight's own healthy rotor shares, learned in the air, as a calibration.
+
+Why: a motor-output (PWM) model sees the mixer's outputs, which carry four numbers per state (roll,
+pitch, yaw and throttle demand), so a blade-tip loss on one rotor and a few millimetres of CG shift
+ask the same roll and pitch trim of it. On one airframe the CG moves from flight to flight (battery
+and payload placement), and a model that has to guess it splits a 1-5 % damage between the rotors
+of one spin direction (``docs/evaluation.md``, protocol (a)). A fault that starts in flight (a
+blade strike) comes after a stretch of healthy flight whose shares hold this flight's trim: learnt
+there, they are this flight's calibration (``monitor.calibrate``), and the roll and pitch that
+change after it are the damage's.
+
+The rule (``InFlightBaseline.observe``, fed every evaluated window in time order, by the engine of
+the daemon and replay and by ``training.evaluate``, the same code):
+
+* *learning*: each window's new states that are steady (``monitor.calibrate.steady_mask`` with
+  ``IN_FLIGHT_LIMITS``) are kept; with ``steady_states`` of them, their median log share is the flight's baseline (*ready*)
+  and the windows after it are judged calibrated by it.
+* the uncalibrated estimate published for a window must stay below ``max_severity`` on every rotor
+  while it learns: a vehicle that took off damaged (or damaged before the baseline is complete)
+  is *abandoned* and judged without a flight baseline for the rest of the flight, as it would be
+  with the option off. So a damage present at take-off and smaller than ``max_severity`` is
+  absorbed into the baseline: its estimate reads low by up to that much. That is the price.
+* an invalid update saying "no state" (disarmed, rotors stopped, a gap in the log) ends the
+  flight: the next one learns afresh (a new battery moves the CG). Stale inputs in flight keep it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.calibrate import (
+    DEFAULT_PWM_MIN_US,
+    Calibration,
+    SteadyLimits,
+    effort_log_share,
+    steady_mask,
+)
+from monitor.decision import SeverityFilter
+from monitor.errors import ConfigError
+from monitor.infer import Model
+
+log = logging.getLogger(__name__)
+
+LEARNING, READY, ABANDONED = "learning", "ready", "abandoned"
+# Steady enough to learn from: looser than a calibration flight's (``SteadyLimits()``), since a
+# flight may hover for a few seconds only; chosen on the validation flights with the step count
+# (``docs/evaluation.md``: 3 s of these, 96.0 % all rotors, against 94.2 % for 5 s of the
+# calibration's limits)
+IN_FLIGHT_LIMITS = SteadyLimits(max_rate_radps=0.3, max_tilt_rad=0.2, max_climb_mps=0.6)
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """The ``in_flight_baseline`` section of the daemon's config (and ``fdi-train evaluate``)."""
+
+    enabled: bool = False
+    steady_states: int = 30  # steady states to learn from (3 s at 10 Hz)
+    max_severity: float = 0.03  # the uncalibrated estimate stays below this while learning
+
+    def __post_init__(self) -> None:
+        key = "in_flight_baseline."
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"{key}enabled: must be true or false, got {self.enabled!r}")
+        n = self.steady_states
+        if isinstance(n, bool) or not isinstance(n, int) or not 10 <= n <= 100_000:
+            raise ConfigError(f"{key}steady_states: must be an integer in [10, 100000], got {n!r}")
+        v = self.max_severity
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
+            raise ConfigError(f"{key}max_severity: must be a number in (0, 1], got {v!r}")
+
+
+class InFlightBaseline:
+    """One vehicle's flight baseline, learnt from the windows it is shown (module docstring).
+
+    ``rotor_index``: the window columns of rotor 1..R in the order the model reads them (the
+    calibration it returns is in that order); ``rate_hz``: the window's state rate, which dates
+    each row from the window's end, so that a state shown in two windows counts once."""
+
+    def __init__(
+        self,
+        cfg: BaselineConfig,
+        frame: str,
+        rotor_channel: str,
+        feature_names: Sequence[str],
+        rotor_index: Sequence[int],
+        rate_hz: float,
+        pwm_min_us: float = DEFAULT_PWM_MIN_US,
+        limits: SteadyLimits = IN_FLIGHT_LIMITS,
+    ) -> None:
+        self.cfg = cfg
+        self.frame, self.rotor_channel = frame, rotor_channel
+        self.feature_names = tuple(feature_names)
+        self.rotor_index = np.asarray(rotor_index, dtype=np.intp)
+        self.period_s = 1.0 / rate_hz
+        self.pwm_min_us = pwm_min_us
+        self.limits = limits
+        self.flights = 0  # flights whose baseline was learnt
+        self.abandoned_flights = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """A new flight: learn afresh."""
+        self.state = LEARNING
+        self.calibration: Calibration | None = None
+        self.ready_t_s: float | None = None
+        self._last_t = -math.inf
+        self._rows: list[npt.NDArray[np.float64]] = []
+        self._n = 0
+
+    @property
+    def learnt(self) -> int:
+        return self._n
+
+    def observe(
+        self, t_end_s: float, window: npt.NDArray[np.floating], published: npt.ArrayLike | None
+    ) -> Calibration | None:
+        """One evaluated window (T, F) ending at ``t_end_s`` and the estimate published for it
+        without a flight baseline (R,); the flight's calibration when this window completes it,
+        else ``None``."""
+        if self.state != LEARNING:
+            return None
+        if published is not None and float(np.max(published)) >= self.cfg.max_severity:
+            self.state = ABANDONED
+            self.abandoned_flights += 1
+            log.warning(
+                "in-flight baseline abandoned at t = %.1f s: the estimate reads %.1f %% "
+                "(limit %.1f %%) before %d of %d steady states were learnt; this flight is judged "
+                "without it", t_end_s, 100 * float(np.max(published)),
+                100 * self.cfg.max_severity, self._n, self.cfg.steady_states,
+            )  # fmt: skip
+            return None
+        t_len = window.shape[0]
+        ages = np.arange(t_len - 1, -1, -1, dtype=np.float64) * self.period_s
+        new = t_end_s - ages > self._last_t + 0.5 * self.period_s
+        self._last_t = max(self._last_t, t_end_s)
+        rows = np.asarray(window[new], dtype=np.float64)
+        rows = rows[steady_mask(rows, self.feature_names, self.limits)]
+        rotor = rows[:, self.rotor_index]
+        rotor = rotor[np.all(np.isfinite(rotor), axis=1)]
+        if rotor.shape[0]:
+            self._rows.append(rotor)
+            self._n += rotor.shape[0]
+        if self._n < self.cfg.steady_states:
+            return None
+        rotor = np.concatenate(self._rows)[: self.cfg.steady_states]
+        effort = rotor - self.pwm_min_us if self.rotor_channel == "pwm" else rotor
+        share = effort_log_share(effort)
+        share -= share.mean()
+        self.calibration = Calibration(
+            frame=self.frame,
+            rotor_channel=self.rotor_channel,
+            share=tuple(float(v) for v in np.exp(share)),
+            pwm_min_us=self.pwm_min_us,
+            n_flights=1,
+            n_states=int(rotor.shape[0]),
+            sources=("in-flight baseline",),
+        )
+        self.state, self.ready_t_s, self._rows = READY, t_end_s, []
+        self.flights += 1
+        log.info(
+            "in-flight baseline learnt at t = %.1f s from %d steady states: shares %s",
+            t_end_s, rotor.shape[0], " ".join(f"{v:.4f}" for v in self.calibration.share),
+        )  # fmt: skip
+        return self.calibration
+
+
+def flight_published(
+    model: Model,
+    x: npt.NDArray[np.float32],
+    t_end_s: npt.ArrayLike,
+    smooth_s: float,
+    calibration: Calibration | None,
+    baseline: InFlightBaseline,
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """The published (severity, lo, hi), each (N, R), of one flight's windows ``x`` (N, T, F),
+    rotors in the model's order, ending at ``t_end_s`` (N,): the engine's rule (``Engine.flush``)
+    over a whole flight, for offline evaluation. ``calibration``: the vehicle's, used until the
+    flight's own baseline is learnt. ``baseline`` is reset first."""
+    t = np.asarray(t_end_s, dtype=np.float64).reshape(-1)
+    baseline.reset()
+    pr = model.predict(x, calibration=calibration)
+    sev, lo, hi = (np.array(a, dtype=np.float32) for a in (pr.severity, pr.lo, pr.hi))
+    filt = SeverityFilter(smooth_s)
+    out = np.empty((3,) + sev.shape, dtype=np.float32)
+    for i in range(t.shape[0]):
+        out[0, i], out[1, i], out[2, i] = filt.update(float(t[i]), sev[i], lo[i], hi[i])
+        cal = baseline.observe(float(t[i]), x[i], out[0, i])
+        if cal is not None and i + 1 < t.shape[0]:
+            rest = model.predict(x[i + 1 :], calibration=cal)
+            sev[i + 1 :], lo[i + 1 :], hi[i + 1 :] = rest.severity, rest.lo, rest.hi
+    return out[0], out[1], out[2]

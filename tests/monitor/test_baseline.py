@@ -1,0 +1,143 @@
+"""``monitor.baseline``: the flight's own baseline, learnt in the air, and the engine using it.
+
+The tiny test model reads a rotor spinning 1 % faster than the mean as about 5 % severity, so a
+trim of 0.5 % on one rotor (this flight's CG, say) reads 2 %: below the learning limit (3 %), and
+gone once the baseline is learnt; a damage after it still reads."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
+from monitor.config import cli_overrides, load_config
+from monitor.decision import DecisionConfig, smooth_series
+from monitor.engine import Engine, Evaluation
+from monitor.errors import ConfigError
+from monitor.frames import FRAMES
+from monitor.infer import Model
+from training.fixtures import make_test_model
+
+RATE = 10.0
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory: pytest.TempPathFactory) -> Model:
+    return Model.load(make_test_model(tmp_path_factory.mktemp("m") / "hexa-x-rpm.onnx"))
+
+
+def flight(model: Model, trim: float, damage_at: int | None = None, n: int = 120,
+           unsteady: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``n`` windows (stride 1) of a hover: rotor 2 ``trim`` faster than the rest, rotor 5 2 %
+    faster from state ``damage_at`` on; states in ``unsteady`` (first, last) rolling fast."""
+    meta = model.meta
+    t_len, f = meta.window, len(meta.feature_names)
+    states = np.zeros((t_len + n - 1, f), dtype=np.float32)
+    rotors = meta.rotor_index
+    states[:, rotors] = 5000.0
+    states[:, rotors[1]] = 5000.0 * (1.0 + trim)
+    if damage_at is not None:
+        states[damage_at:, rotors[4]] = 5100.0
+    if unsteady is not None:
+        states[unsteady[0] : unsteady[1], meta.feature_names.index("p")] = 0.5
+    x = np.stack([states[i : i + t_len] for i in range(n)])
+    t_end = (np.arange(n) + t_len) / RATE
+    return x, t_end
+
+
+def make_baseline(model: Model, cfg: BaselineConfig) -> InFlightBaseline:
+    meta = model.meta
+    return InFlightBaseline(cfg, meta.frame, meta.rotor_channel, meta.feature_names,
+                            meta.rotor_index, RATE)  # fmt: skip
+
+
+def test_learns_the_flight_trim_and_still_sees_a_later_damage(model: Model) -> None:
+    # 250 steady states: the first window holds 100, each later one adds one -> learnt at
+    # window 150; the rotor-2 trim (2 %) is gone after it, the rotor-5 damage (from state 300,
+    # in windows 201 on) is not
+    x, t = flight(model, 0.005, damage_at=300, n=260)
+    bl = make_baseline(model, BaselineConfig(enabled=True, steady_states=250))
+    sev = flight_published(model, x, t, 0.0, None, bl)[0]
+    assert bl.state == "ready" and bl.ready_t_s == pytest.approx(t[150])
+    assert sev[:151, 1].min() > 0.015  # the trim read as damage until then
+    assert np.abs(sev[151:, 1]).max() < 2e-3  # then removed
+    assert sev[-1, 4] > 0.04  # the later damage is seen (the tiny model reads the window mean)
+    assert sev[151:201, 4].max() < 2e-3  # and not before it
+
+
+def test_unsteady_states_do_not_count(model: Model) -> None:
+    x, t = flight(model, 0.005, unsteady=(0, 100))  # the first window rolls throughout
+    bl = make_baseline(model, BaselineConfig(enabled=True, steady_states=50))
+    flight_published(model, x, t, 0.0, None, bl)
+    assert bl.ready_t_s == pytest.approx(t[50])  # windows 1..50 add one steady state each
+
+
+def test_a_vehicle_that_reads_damaged_while_learning_is_judged_without_it(model: Model) -> None:
+    x, t = flight(model, 0.01)  # 4 %: above the 3 % limit from the first window
+    bl = make_baseline(model, BaselineConfig(enabled=True, steady_states=250))
+    sev = flight_published(model, x, t, 1.0, None, bl)[0]
+    assert bl.state == "abandoned" and bl.calibration is None
+    np.testing.assert_allclose(sev, smooth_series(1.0, t, model.predict(x).severity)[0], atol=1e-7)
+    assert sev[-1, 1] > 0.035
+
+
+@pytest.mark.parametrize("batch", [1, 7, 256])
+def test_engine_publishes_what_flight_published_computes(model: Model, batch: int) -> None:
+    """The daemon's engine (batched model calls or not) and the offline rule give one series;
+    "no state" ends the flight: the next learns afresh from the vehicle's own calibration."""
+    x, t = flight(model, 0.005, damage_at=300, n=260)
+    cfg = BaselineConfig(enabled=True, steady_states=250)
+    want = flight_published(model, x, t, 1.0, None, make_baseline(model, cfg))[0]
+    got: list[Evaluation] = []
+    eng = Engine(DecisionConfig(), lambda frame, channel: model, got.append, live_detect=False,
+                 batch=batch, in_flight_baseline=cfg)  # fmt: skip
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    for k in range(len(t)):
+        eng.push_window(float(t[k]), x[k])
+    eng.flush()
+    assert eng.baseline is not None and eng.baseline.state == "ready"
+    assert eng.model_calibration is eng.baseline.calibration
+    sev = np.array([ev.severity for ev in got])
+    np.testing.assert_allclose(sev, want, atol=1e-6)
+    eng.push_unknown(float(t[-1]) + 5.0, "no state (disarmed)")
+    eng.flush()
+    assert eng.baseline.state == "learning" and eng.model_calibration is None
+
+
+def test_stale_inputs_keep_the_baseline(model: Model) -> None:
+    x, t = flight(model, 0.005, n=60)
+    eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None,
+                 live_detect=False, in_flight_baseline=BaselineConfig(enabled=True))  # fmt: skip
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    eng.push_window(float(t[0]), x[0])
+    assert eng.baseline is not None and eng.baseline.state == "ready"
+    eng.push_unknown(float(t[1]), "stale: ekf")
+    assert eng.baseline.state == "ready" and eng.model_calibration is eng.baseline.calibration
+
+
+def test_off_by_default(model: Model) -> None:
+    eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None, live_detect=False)
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    assert eng.baseline is None
+
+
+def test_config_keys_and_bad_values() -> None:
+    cfg = load_config(None, environ={"FDI_IN_FLIGHT_BASELINE_STEADY_STATES": "80"},
+                      cli=cli_overrides({"in_flight_baseline.enabled": "true"}))  # fmt: skip
+    assert cfg.in_flight_baseline == BaselineConfig(enabled=True, steady_states=80)
+    for bad in ({"steady_states": 5}, {"max_severity": 0.0}, {"max_severity": True},
+                {"enabled": "yes"}):  # fmt: skip
+        with pytest.raises(ConfigError, match="in_flight_baseline"):
+            BaselineConfig(**bad)  # type: ignore[arg-type]
+
+
+def test_daemon_flag(tmp_path: Path) -> None:
+    from monitor.daemon import build_parser, cli_pairs
+
+    args = build_parser().parse_args(["--connect", "x.bin", "--in-flight-baseline"])
+    cfg = load_config(None, environ={}, cli=cli_overrides(cli_pairs(args)))
+    assert cfg.in_flight_baseline.enabled
+    args = build_parser().parse_args(["--connect", "x.bin"])
+    assert not load_config(None, environ={}, cli=cli_overrides(cli_pairs(args))).in_flight_baseline.enabled
