@@ -431,6 +431,7 @@ class Daemon:
         self._emit(ev)
         metrics.set_rotors(ev.severity, ev.rotor_states, ev.monitor_state)
         metrics.window_fill.set(self.engine.window_fill)
+        metrics.baseline_state.set(self.engine.baseline_state)
         if ev.severity is not None:
             metrics.inference.observe(ev.inference_s)
         for tr in ev.transitions:

@@ -320,6 +320,13 @@ class Engine:
         self.smoother = SeverityFilter(decision.smooth_s)
 
     @property
+    def baseline_state(self) -> int:
+        """``fdi_in_flight_baseline_state``: -1 off, 0 learning, 1 learnt, 2 abandoned."""
+        if self.baseline is None:
+            return -1
+        return {"learning": 0, "ready": 1, "abandoned": 2}[self.baseline.state]
+
+    @property
     def window_fill(self) -> float:
         if self.pipe is None:
             return 0.0

@@ -88,6 +88,11 @@ class Metrics:
             "fdi_alerts", "Alerts raised, by rotor and level", ["rotor", "level"], registry=registry
         )
         self.link_up = Gauge("fdi_link_up", "1 while the vehicle is heard", registry=registry)
+        self.baseline_state = Gauge(
+            "fdi_in_flight_baseline_state",
+            "In-flight baseline: -1 off, 0 learning, 1 learnt, 2 abandoned (judged without it)",
+            registry=registry,
+        )
         self._types = frozenset(MESSAGE_TYPES)
         self._msg_children = {t: self.messages.labels(type=t) for t in MESSAGE_TYPES}
         for r in range(1, rotor_count + 1):
@@ -100,6 +105,7 @@ class Metrics:
         self.monitor_state.set(MonitorState.UNKNOWN.value)
         self.window_fill.set(0.0)
         self.link_up.set(0)
+        self.baseline_state.set(-1)
         self._model_labels: tuple[str, str, str] | None = None
         # label children looked up once: set_rotors runs on every evaluated state
         self._sev = [self.severity.labels(rotor=str(r)) for r in range(1, rotor_count + 1)]

@@ -29,6 +29,7 @@ from training.dataset import build_dataset
 from training.model import build_model
 from training.train import (
     airframe_calibrations,
+    flight_baselines,
     interval_gain,
     load_run,
     load_windows,
@@ -82,9 +83,12 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(dm["rotor_count"]))]
     cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
+    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else {}
+    if cfg.calibrate_flights:
+        val_idx = val_idx[np.isin(ds.flight[val_idx], list(fcals))]
     off = np.asarray(first.norm_offset, np.float32)
     inv = (1.0 / np.asarray(first.norm_scale)).astype(np.float32)
-    zva = (load_windows(ds, val_idx, cals, rotor_index) - off) * inv
+    zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - off) * inv
     yva = ds.y[val_idx] / cfg.output_scale
     scores: dict[str, Any] = {"n_val_windows": int(val_idx.size), "members": {}}
     for r in loaded:

@@ -67,6 +67,10 @@ class TrainConfig:
     # Map every airframe onto share 1 with its own healthy baseline (monitor.calibrate, from its
     # healthy windows) before training: a model for calibrated use on unseen airframes.
     calibrate_airframes: bool = False
+    # Map every flight onto share 1 with its own in-flight baseline (monitor.baseline, learnt from
+    # its first steady states while its label reads below the baseline's limit) and train on the
+    # flights that have one only: a model for after the daemon's in-flight baseline is learnt.
+    calibrate_flights: bool = False
     lr_schedule: str = "cosine"  # cosine | none
     # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
     train_only: list[str] | None = None
@@ -277,7 +281,10 @@ def fit(
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(ds.meta["rotor_count"]))]
     cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
-    xtr = load_windows(ds, train_idx, cals, rotor_index)
+    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else {}
+    if cfg.calibrate_flights:
+        train_idx = train_idx[np.isin(ds.flight[train_idx], list(fcals))]
+    xtr = load_windows(ds, train_idx, cals, rotor_index, fcals)
     ckpt_path = out / "ckpt.pt"
     resume = (
         torch.load(ckpt_path, map_location="cpu", weights_only=False)
@@ -308,7 +315,9 @@ def fit(
     del xtr
     ytr = ds.y[train_idx] / cfg.output_scale
     val_idx = split.val[~ds.transition[split.val]]
-    zva = (load_windows(ds, val_idx, cals, rotor_index) - offa) * inva
+    if cfg.calibrate_flights:
+        val_idx = val_idx[np.isin(ds.flight[val_idx], list(fcals))]
+    zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - offa) * inva
     yva = ds.y[val_idx] / cfg.output_scale
     log.info("training on %s", device)
     model = build_model(cfg.model, args).to(device)
@@ -425,14 +434,16 @@ def fit(
     gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64))) if yva.size else 1.0
     ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
     ck["interval_gain"] = gain
-    ck["baseline_share"] = [1.0] * len(rotor_index) if cals else training_baseline(ds, split.train)
+    calibrated = bool(cals) or cfg.calibrate_flights
+    ck["baseline_share"] = [1.0] * len(rotor_index) if calibrated else training_baseline(ds, split.train)
     ck["airframe_calibrations"] = {k: c.to_dict() for k, c in cals.items()}
     torch.save(ck, ckpt_path)
     (out / "history.json").write_text(json.dumps(history, indent=1))
     _plot_history(history, out / "loss.png")
     from training.baseline import fit_ridge
 
-    ridge = fit_ridge(ds, train_idx, off, sc, load=lambda i: load_windows(ds, i, cals, rotor_index))
+    ridge = fit_ridge(ds, train_idx, off, sc,
+                      load=lambda i: load_windows(ds, i, cals, rotor_index, fcals))  # fmt: skip
     ridge.save(out / "baseline.json")
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     log.info("run %s: %d epochs, %d threads, interval gain %.3f", out, len(history), threads, gain)
@@ -562,11 +573,45 @@ def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
     return out
 
 
+def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
+    """Each flight's in-flight baseline (``monitor.baseline.InFlightBaseline`` with its default
+    rule, fed the flight's windows in time order), the label standing in for the uncalibrated
+    estimate the daemon guards it with; flights without one are left out."""
+    from monitor.baseline import BaselineConfig, InFlightBaseline
+
+    cfg = BaselineConfig(enabled=True)
+    out: dict[int, Any] = {}
+    for k in range(len(ds.flights)):
+        w = np.flatnonzero(ds.flight == k)
+        w = w[np.argsort(ds.t_end_s[w], kind="stable")]
+        bl = InFlightBaseline(cfg, str(ds.meta["frame"]), str(ds.meta["rotor_channel"]),
+                              ds.feature_names, rotor_index, float(ds.meta["rate_hz"]))  # fmt: skip
+        for i in w:
+            if bl.observe(float(ds.t_end_s[i]), np.asarray(ds.x[i]), ds.y[i]) is not None:
+                out[k] = bl.calibration
+                break
+            if bl.state != "learning":
+                break
+    log.info("in-flight baselines learnt on %d of %d flights", len(out), len(ds.flights))
+    return out
+
+
 def load_windows(
-    ds: Dataset, idx: npt.NDArray[np.int64], cals: dict[str, Any], rotor_index: Sequence[int]
+    ds: Dataset,
+    idx: npt.NDArray[np.int64],
+    cals: dict[str, Any],
+    rotor_index: Sequence[int],
+    flight_cals: dict[int, Any] | None = None,
 ) -> npt.NDArray[np.float32]:
-    """Raw windows ``idx`` (copied out of the memory map), each airframe's calibration applied."""
+    """Raw windows ``idx`` (copied out of the memory map), each airframe's calibration applied,
+    or each flight's (``flight_cals``, by flight index: ``flight_baselines``)."""
     x = np.asarray(ds.x[idx], dtype=np.float32)
+    if flight_cals:
+        fl = ds.flight[idx]
+        for k in np.unique(fl):
+            m = fl == k
+            x[m] = flight_cals[int(k)].apply(x[m], rotor_index)
+        return x
     if not cals:
         return x
     airframes = np.array([f["airframe"] for f in ds.flights])[ds.flight[idx]]

@@ -78,6 +78,7 @@ def test_dashboard_covers_the_metrics() -> None:
         "fdi_parse_errors_total",
         "fdi_messages_total",
         "fdi_window_fill_ratio",
+        "fdi_in_flight_baseline_state",
         "fdi_model_info",
         "fdi_alerts_total",
     ):

@@ -232,7 +232,8 @@ def test_replay_publishes_what_evaluate_scores(models_dir: Path, tmp_path: Path)
     from monitor.window import log_windows
     from training.dataset import pipeline_cfg
 
-    _, lines, _ = _replay(FAULT_LOG, models_dir, tmp_path)
+    d, lines, _ = _replay(FAULT_LOG, models_dir, tmp_path)
+    assert d.registry.get_sample_value("fdi_in_flight_baseline_state") == -1.0  # off
     published = {round(float(ln["t_s"]), 3): ln["severity"] for ln in lines if ln["severity"]}
     model = Model.load(models_dir / "hexa-x-rpm.onnx")
     _, w = log_windows(FAULT_LOG, pipeline_cfg(10.0, 100, 1, "auto"))
@@ -267,6 +268,7 @@ def test_replay_with_in_flight_baseline_publishes_what_evaluate_scores(
     bl = d.engine.baseline
     assert bl is not None and bl.state == "ready" and bl.ready_t_s is not None
     assert bl.ready_t_s < 15.0
+    assert d.registry.get_sample_value("fdi_in_flight_baseline_state") == 1.0  # learnt
     published = {round(float(ln["t_s"]), 3): ln["severity"] for ln in lines if ln["severity"]}
     model = Model.load(models_dir / "hexa-x-rpm.onnx")
     tl, w = log_windows(FAULT_LOG, pipeline_cfg(10.0, 100, 1, "auto"))

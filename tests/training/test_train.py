@@ -422,3 +422,29 @@ def test_evaluate_with_the_in_flight_baseline(flights_dir: Path, tmp_path: Path)
     assert json.loads((tmp_path / "plain" / "details.json").read_text())["in_flight_baseline"] is None
     assert m["n_windows"] == plain["n_windows"]
     assert m["per_rotor_mae_pt"] != plain["per_rotor_mae_pt"]  # judged calibrated after it
+
+
+def test_fit_on_flights_calibrated_by_their_in_flight_baseline(flights_dir: Path, tmp_path: Path) -> None:
+    """``calibrate_flights``: each flight's own in-flight baseline (the daemon's rule, fed its
+    windows in order) maps its windows onto equal rotor shares before training; the model says it
+    reads calibrated windows (``baseline_share`` ones)."""
+    from monitor.baseline import IN_FLIGHT_LIMITS
+    from monitor.calibrate import effort_log_share, steady_mask
+    from training.dataset import build_dataset
+    from training.train import flight_baselines, load_windows
+
+    ds = build_dataset(flights_dir, None, 10.0, 100, 10)
+    names = ds.feature_names
+    fc = flight_baselines(ds, ROTORS)
+    assert len(fc) >= len(ds.flights) - 2
+    k = next(iter(fc))
+    idx = np.flatnonzero(ds.flight == k)
+    x = load_windows(ds, idx, {}, ROTORS, fc)
+    raw = np.asarray(ds.x[idx])
+    steady = steady_mask(raw[0].astype(np.float64), names, IN_FLIGHT_LIMITS)
+    spread = np.abs(effort_log_share(raw[0][steady][:30, ROTORS].astype(np.float64))).max()
+    left = np.abs(effort_log_share(x[0][steady][:30, ROTORS].astype(np.float64))).max()
+    assert spread > 3e-4 and left < 1e-5  # the states it learnt from: onto equal shares
+    cfg = TrainConfig(model="compact", epochs=1, stride=10, threads=1, calibrate_flights=True)
+    run = fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    assert run.baseline_share == [1.0] * 6
