@@ -47,7 +47,13 @@ from monitor.frames import (
 )
 from monitor.infer import Model
 from monitor.logdata import Sample
-from monitor.timeline import PipelineConfig, RotorChannel, rotor_sources, unmapped_motors
+from monitor.timeline import (
+    PipelineConfig,
+    RotorChannel,
+    pwm_min_param,
+    rotor_sources,
+    unmapped_motors,
+)
 from monitor.window import StreamingPipeline
 
 log = logging.getLogger(__name__)
@@ -211,9 +217,11 @@ class Engine:
         self.model_calibration = self._vehicle_model_calibration = model_cal
         self.baseline = None
         if self.baseline_cfg.enabled:
-            pwm_min = model_cal.pwm_min_us if model_cal is not None else float(
-                self.params.get("MOT_PWM_MIN", 0.0) or DEFAULT_PWM_MIN_US
-            )  # fmt: skip
+            pwm_min = (
+                model_cal.pwm_min_us
+                if model_cal is not None
+                else pwm_min_param(self.params, DEFAULT_PWM_MIN_US)
+            )
             names = list(pipe.feature_names)
             self.baseline = InFlightBaseline(
                 self.baseline_cfg,

@@ -69,7 +69,11 @@ def rate_requests(
 
 
 # Parameters the monitor reads from the vehicle: the frame and the motor-to-output mapping.
-FRAME_PARAMS = ("FRAME_CLASS", "FRAME_TYPE", *(f"SERVO{n}_FUNCTION" for n in range(1, 13)))
+# asked of the vehicle at link-up: its frame, its motor outputs, and MOT_PWM_MIN (the zero of a
+# motor output's effort, for the in-flight baseline)
+FRAME_PARAMS = (
+    "FRAME_CLASS", "FRAME_TYPE", *(f"SERVO{n}_FUNCTION" for n in range(1, 13)), "MOT_PWM_MIN",
+)  # fmt: skip
 
 
 def param_requests(target_system: int, target_component: int) -> list[MAVLinkMessage]:

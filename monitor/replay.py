@@ -184,6 +184,8 @@ def _configure(engine: Engine, logdata: LogData) -> None:
     def make_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
         return StreamingPipeline(frame, channel, pcfg, sources=sources, armed_at_start=armed0)
 
+    if "MOT_PWM_MIN" in logdata.params:  # the in-flight baseline's zero of motor effort
+        engine.params["MOT_PWM_MIN"] = float(logdata.params["MOT_PWM_MIN"])
     engine.configure(frame, channel, make_pipe)
 
 

@@ -174,6 +174,12 @@ class Segment:
         return int(self.t_s.shape[0])
 
 
+def pwm_min_param(params: Mapping[str, float], default: float = 1000.0) -> float:
+    """MOT_PWM_MIN where the vehicle sets it (> 0), else ``default``."""
+    value = float(params.get("MOT_PWM_MIN", 0.0) or 0.0)
+    return value if math.isfinite(value) and value > 0 else default
+
+
 @dataclass
 class Timeline:
     frame: Frame
@@ -189,6 +195,7 @@ class Timeline:
     stream_rates_hz: dict[str, float] = field(default_factory=dict)  # canonical stream -> Hz
     dropped: dict[str, int] = field(default_factory=dict)  # reason -> samples dropped
     grid_points: int = 0  # points of the reference grid (in flight or not)
+    pwm_min_us: float = 1000.0  # MOT_PWM_MIN: a motor output's zero of effort (monitor.calibrate)
 
     @property
     def flight_s(self) -> float:
@@ -482,6 +489,7 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
         stream_rates_hz=rates,
         dropped=dropped,
         grid_points=int(t_grid.shape[0]),
+        pwm_min_us=pwm_min_param(log.params),
     )
     for w in warnings:
         logger.info("%s", w)

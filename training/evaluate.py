@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
-from monitor.calibrate import DEFAULT_PWM_MIN_US, Calibration
+from monitor.calibrate import Calibration
 from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError
 from monitor.infer import Model
@@ -291,7 +291,7 @@ def evaluate(
         else:  # the daemon's rule with the flight's own baseline (monitor.baseline)
             bl = InFlightBaseline(ifb, meta.frame, meta.rotor_channel, list(tl.feature_names),
                                   list(meta.rotor_index), meta.rate_hz,
-                                  cal.pwm_min_us if cal is not None else DEFAULT_PWM_MIN_US)  # fmt: skip
+                                  cal.pwm_min_us if cal is not None else tl.pwm_min_us)  # fmt: skip
             published = flight_published(model, w.x, t_end, decision.smooth_s, cal, bl)
             if bl.ready_t_s is not None:
                 ifb_ready.append(bl.ready_t_s - float(t_end[0]))
