@@ -31,6 +31,9 @@
 #   models_dir: ""
 ##  airframe calibration from `fdi-monitor calibrate`; "": none
 #   calibration: ""
+##  the model for after the in-flight baseline is learnt (in_flight_baseline below);
+##  "": the shipped one that fits (none when path is set)
+#   in_flight_path: ""
 ##  run the model on every Nth new state
 #   stride: 1
 
@@ -47,8 +50,10 @@
 
 # in_flight_baseline:
 ##  learn each flight's healthy rotor shares in the air (its CG and trim) and judge the rest of the
-##  flight calibrated by them; recommended for motor-output (PWM) models (docs/evaluation.md)
+##  flight calibrated by them (docs/evaluation.md, Design notes): for every vehicle
 #   enabled: false
+##  for a vehicle judged from its motor outputs (no ESC RPM), whatever `enabled` says
+#   motor_outputs: true
 ##  steady states (at the model's rate) to learn from
 #   steady_states: 30
 ##  the flight is judged without it if any rotor reads this much before it is learnt

@@ -14,7 +14,9 @@ the daemon and replay and by ``training.evaluate``, the same code):
 
 * *learning*: each window's new states that are steady (``monitor.calibrate.steady_mask`` with
   ``IN_FLIGHT_LIMITS``) are kept; with ``steady_states`` of them, their median log share is the flight's baseline (*ready*)
-  and the windows after it are judged calibrated by it.
+  and the windows after it are judged calibrated by it, by the model for after the baseline
+  where there is one (a network trained on flights so calibrated, ``calibrate_flights`` in
+  ``training.train``; ``models/hexa-x-pwm-inflight.onnx``), else by the same model.
 * the uncalibrated estimate published for a window must stay below ``max_severity`` on every rotor
   while it learns: a vehicle that took off damaged (or damaged before the baseline is complete)
   is *abandoned* and judged without a flight baseline for the rest of the flight, as it would be
@@ -59,14 +61,21 @@ IN_FLIGHT_LIMITS = SteadyLimits(max_rate_radps=0.3, max_tilt_rad=0.2, max_climb_
 class BaselineConfig:
     """The ``in_flight_baseline`` section of the daemon's config (and ``fdi-train evaluate``)."""
 
-    enabled: bool = False
+    enabled: bool = False  # on for every vehicle
+    motor_outputs: bool = True  # on for a vehicle judged from its motor outputs (no ESC RPM)
     steady_states: int = 30  # steady states to learn from (3 s at 10 Hz)
     max_severity: float = 0.03  # the uncalibrated estimate stays below this while learning
 
+    def active(self, rotor_channel: str) -> bool:
+        """Whether a vehicle whose rotors are read from ``rotor_channel`` learns one."""
+        return self.enabled or (self.motor_outputs and rotor_channel == "pwm")
+
     def __post_init__(self) -> None:
         key = "in_flight_baseline."
-        if not isinstance(self.enabled, bool):
-            raise ConfigError(f"{key}enabled: must be true or false, got {self.enabled!r}")
+        for name in ("enabled", "motor_outputs"):
+            v = getattr(self, name)
+            if not isinstance(v, bool):
+                raise ConfigError(f"{key}{name}: must be true or false, got {v!r}")
         n = self.steady_states
         if isinstance(n, bool) or not isinstance(n, int) or not 10 <= n <= 100_000:
             raise ConfigError(f"{key}steady_states: must be an integer in [10, 100000], got {n!r}")
@@ -177,11 +186,13 @@ def flight_published(
     smooth_s: float,
     calibration: Calibration | None,
     baseline: InFlightBaseline,
+    after: Model | None = None,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """The published (severity, lo, hi), each (N, R), of one flight's windows ``x`` (N, T, F),
     rotors in the model's order, ending at ``t_end_s`` (N,): the engine's rule (``Engine.flush``)
     over a whole flight, for offline evaluation. ``calibration``: the vehicle's, used until the
-    flight's own baseline is learnt. ``baseline`` is reset first."""
+    flight's own baseline is learnt; ``after``: the model for the windows after that (else
+    ``model``). ``baseline`` is reset first."""
     t = np.asarray(t_end_s, dtype=np.float64).reshape(-1)
     baseline.reset()
     pr = model.predict(x, calibration=calibration)
@@ -192,6 +203,6 @@ def flight_published(
         out[0, i], out[1, i], out[2, i] = filt.update(float(t[i]), sev[i], lo[i], hi[i])
         cal = baseline.observe(float(t[i]), x[i], out[0, i])
         if cal is not None and i + 1 < t.shape[0]:
-            rest = model.predict(x[i + 1 :], calibration=cal)
+            rest = (after or model).predict(x[i + 1 :], calibration=cal)
             sev[i + 1 :], lo[i + 1 :], hi[i + 1 :] = rest.severity, rest.lo, rest.hi
     return out[0], out[1], out[2]

@@ -80,10 +80,13 @@ class ModelConfig:
     path: str = ""  # an .onnx file; "": the shipped model that fits the stream
     models_dir: str = ""  # where shipped models live; "": the project's models/
     calibration: str = ""  # airframe calibration from `fdi-monitor calibrate`
+    # the model for after the in-flight baseline is learnt; "": the shipped one that fits (none
+    # with `path` set)
+    in_flight_path: str = ""
     stride: int = 1  # run the model on every Nth new state
 
     def __post_init__(self) -> None:
-        _string("model", self, "path", "models_dir", "calibration")
+        _string("model", self, "path", "models_dir", "calibration", "in_flight_path")
         _integer("model", self, "stride", 1, 10_000)
 
 

@@ -56,11 +56,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--model", metavar="PATH", help="ONNX model (default: the shipped one that fits)"
     )
     p.add_argument("--calibration", metavar="FILE", help="airframe calibration YAML")
-    p.add_argument(
+    baseline = p.add_mutually_exclusive_group()
+    baseline.add_argument(
         "--in-flight-baseline",
-        action="store_const",
-        const="true",
-        help="learn each flight's healthy baseline in the air (in_flight_baseline.enabled)",
+        action="store_true",
+        default=None,
+        help="learn each flight's healthy baseline in the air, ESC RPM vehicles too "
+        "(in_flight_baseline.enabled; motor-output vehicles learn one by default)",
+    )
+    baseline.add_argument(
+        "--no-in-flight-baseline",
+        action="store_false",
+        dest="in_flight_baseline",
+        help="never learn one, motor-output vehicles included",
     )
     p.add_argument("--metrics", metavar="HOST:PORT", help="Prometheus exporter (127.0.0.1 default)")
     p.add_argument("--output", metavar="FILE.jsonl", help="one JSON line per evaluated state")
@@ -74,7 +82,8 @@ def cli_pairs(args: argparse.Namespace) -> dict[str, str | None]:
         "link.url": args.connect,
         "model.path": args.model,
         "model.calibration": args.calibration,
-        "in_flight_baseline.enabled": args.in_flight_baseline,
+        "in_flight_baseline.enabled": None if args.in_flight_baseline is None else str(args.in_flight_baseline),
+        "in_flight_baseline.motor_outputs": "false" if args.in_flight_baseline is False else None,
         "metrics.listen": args.metrics,
         "output.jsonl": args.output,
         "replay.speed": args.speed,
@@ -122,7 +131,7 @@ class Daemon:
         self.stop = asyncio.Event()
         calibration = Calibration.load(cfg.model.calibration) if cfg.model.calibration else None
         self.replay = is_replay_source(cfg.link.url)
-        self.models = model_picker(cfg.model.path, cfg.model.models_dir)
+        self.models = model_picker(cfg.model.path, cfg.model.models_dir, cfg.model.in_flight_path)
         self.engine = Engine(
             cfg.decision,
             self.models,
@@ -133,6 +142,7 @@ class Daemon:
             live_detect=not self.replay,
             calibration=calibration,
             in_flight_baseline=cfg.in_flight_baseline,
+            in_flight_picker=self.models.in_flight,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)
@@ -405,6 +415,7 @@ class Daemon:
             ("link.url", old.link.url, new.link.url),
             ("model.path", old.model.path, new.model.path),
             ("model.calibration", old.model.calibration, new.model.calibration),
+            ("model.in_flight_path", old.model.in_flight_path, new.model.in_flight_path),
             ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
             ("metrics.listen", old.metrics.listen, new.metrics.listen),
             ("output.jsonl", old.output.jsonl, new.output.jsonl),

@@ -36,7 +36,7 @@ from monitor.decision import (
     Transition,
     most_damaged_rotor,
 )
-from monitor.errors import FdiError, FrameError
+from monitor.errors import FdiError, FrameError, ModelError
 from monitor.frames import (
     Frame,
     frame_by_name,
@@ -100,6 +100,7 @@ class Evaluation:
 
 
 ModelPicker = Callable[[Frame, RotorChannel], Model]
+InFlightPicker = Callable[[Frame, RotorChannel], "Model | None"]
 
 
 @dataclass
@@ -135,12 +136,16 @@ class Engine:
         live_detect: bool = True,
         calibration: Calibration | None = None,
         in_flight_baseline: BaselineConfig | None = None,
+        in_flight_picker: InFlightPicker | None = None,
     ) -> None:
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
+        self.in_flight_picker = in_flight_picker
         # the flight's own baseline (monitor.baseline), when enabled: replaces model_calibration
-        # once learnt, until the flight ends
+        # once learnt, until the flight ends, and the model for after it (if there is one)
+        # replaces the model
         self.baseline: InFlightBaseline | None = None
+        self.after_model: Model | None = None
         self.picker = picker
         self.calibration = calibration  # the vehicle's, in its own motor numbering
         self.on_eval = on_eval
@@ -198,6 +203,12 @@ class Engine:
         self.model_order = self._in_cols = self._out_cols = None
         try:
             model, model_frame, order = self._pick(frame, channel)
+            if model.meta.after_in_flight_baseline:
+                raise ModelError(
+                    f"model {model.meta.name} ({model.path.name}) judges windows calibrated by "
+                    "the in-flight baseline only: give it as model.in_flight_path, with "
+                    "in_flight_baseline.enabled"
+                )
             model_cal = self._calibration_for(frame, channel, model_frame, order)
             model.check_calibration(model_cal)
             pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
@@ -215,8 +226,9 @@ class Engine:
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
         self.model_calibration = self._vehicle_model_calibration = model_cal
-        self.baseline = None
-        if self.baseline_cfg.enabled:
+        self.baseline = self.after_model = None
+        if self.baseline_cfg.active(channel):
+            self.after_model = self._pick_after(model, model_frame, channel, pipe)
             pwm_min = (
                 model_cal.pwm_min_us
                 if model_cal is not None
@@ -292,6 +304,33 @@ class Engine:
             if by_position is not None:
                 return model, other, by_position
         return model, frame, None
+
+    def _pick_after(
+        self, model: Model, model_frame: Frame, channel: RotorChannel, pipe: StreamingPipeline
+    ) -> Model | None:
+        """The model for after the in-flight baseline is learnt, checked against the stream and
+        the model; without one (or with one that does not fit, logged) the model goes on."""
+        if self.in_flight_picker is None:
+            return None
+        try:
+            after = self.in_flight_picker(model_frame, channel)
+            if after is None:
+                return None
+            after.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+            if not after.meta.after_in_flight_baseline:
+                raise ModelError(
+                    f"model {after.meta.name} ({after.path.name}) was not trained on windows "
+                    "calibrated by the in-flight baseline"
+                )
+            if after.meta.window != model.meta.window or after.meta.rotor_count != model.meta.rotor_count:
+                raise ModelError(f"model {after.meta.name}: window or rotors differ from {model.meta.name}")
+        except FdiError as exc:
+            log.error("no model for after the in-flight baseline: %s; %s judges throughout",
+                      exc, model.meta.name)  # fmt: skip
+            return None
+        log.info("after the in-flight baseline is learnt: model %s %s (%s)",
+                 after.meta.name, after.meta.version, after.path.name)  # fmt: skip
+        return after
 
     def _calibration_for(
         self,
@@ -494,7 +533,10 @@ class Engine:
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         """Windows (B, T, F) in model order -> (severity, lo, hi), rotors in vehicle order."""
         assert self.model is not None
-        pred = self.model.predict(x, calibration=self.model_calibration)
+        model = self.model
+        if self.after_model is not None and self.baseline is not None and self.baseline.state == "ready":
+            model = self.after_model
+        pred = model.predict(x, calibration=self.model_calibration)
         sev, lo, hi = pred.severity, pred.lo, pred.hi
         if self._out_cols is not None:  # back to vehicle motor numbers
             sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]

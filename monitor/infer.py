@@ -13,7 +13,9 @@ daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
 ``response_slope`` (the damage-response correction on a calibrated vehicle, ``Model.predict``;
 0 = none; fitted on airframes apart from the test ones by ``fdi-train response``),
 ``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures),
-``training`` (the split and its held-out flights, so ``fdi-train evaluate`` scores only those).
+``training`` (the split and its held-out flights, so ``fdi-train evaluate`` scores only those;
+its ``config.calibrate_flights`` marks a model trained on windows calibrated by each flight's
+in-flight baseline: ``ModelMeta.after_in_flight_baseline``, used only once that is learnt).
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
@@ -92,6 +94,14 @@ class ModelMeta:
     @property
     def rotor_index(self) -> list[int]:
         return [self.feature_names.index(f"rotor{i + 1}") for i in range(self.rotor_count)]
+
+    @property
+    def after_in_flight_baseline(self) -> bool:
+        """Trained on windows calibrated by each flight's in-flight baseline (``monitor.baseline``,
+        ``calibrate_flights`` in its training config): it judges a flight only once its baseline
+        is learnt, never on its own."""
+        config = self.training.get("config") if isinstance(self.training, Mapping) else None
+        return bool(isinstance(config, Mapping) and config.get("calibrate_flights"))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -383,10 +393,15 @@ class Model:
 
 
 def find_model(
-    models_dir: str | Path, frame: str, rotor_channel: str, rate_hz: float | None = None
+    models_dir: str | Path,
+    frame: str,
+    rotor_channel: str,
+    rate_hz: float | None = None,
+    after_in_flight_baseline: bool = False,
 ) -> Path:
     """The ``.onnx`` in ``models_dir`` whose sidecar metadata fits the stream (newest name last
-    in sort order wins); ``ModelError`` when none fits."""
+    in sort order wins), of the role asked for (``after_in_flight_baseline``: the model for after
+    the in-flight baseline is learnt); ``ModelError`` when none fits."""
     d = Path(models_dir)
     fits: list[Path] = []
     for side in sorted(d.glob("*.json")):
@@ -400,12 +415,15 @@ def find_model(
             continue
         if meta.frame != frame or meta.rotor_channel != rotor_channel:
             continue
+        if meta.after_in_flight_baseline != after_in_flight_baseline:
+            continue
         if rate_hz is not None and abs(meta.rate_hz - rate_hz) > RATE_TOLERANCE * meta.rate_hz:
             continue
         fits.append(onnx_path)
     if not fits:
+        role = " for after the in-flight baseline" if after_in_flight_baseline else ""
         raise ModelError(
-            f"no model in {d} for frame {frame!r} with rotor channel {rotor_channel!r}"
+            f"no model{role} in {d} for frame {frame!r} with rotor channel {rotor_channel!r}"
         )
     return fits[-1]
 
@@ -415,14 +433,18 @@ PROJECT_MODELS = Path(__file__).resolve().parents[1] / "models"
 
 class ShippedModels:
     """``--model`` when given, else the shipped model that fits (frame, rotor channel), opened
-    once and kept. ``preload()`` opens the candidates ahead (the daemon runs it in a thread at
-    start, so choosing a model later never blocks the event loop on file reading)."""
+    once and kept; ``in_flight(frame, channel)`` likewise the model for after the in-flight
+    baseline is learnt (``model.in_flight_path``, else a shipped one: ``None`` where there is
+    none). ``preload()`` opens the candidates ahead (the daemon runs it in a thread at start, so
+    choosing a model later never blocks the event loop on file reading)."""
 
-    def __init__(self, model_path: str, models_dir: str) -> None:
+    def __init__(self, model_path: str, models_dir: str, in_flight_path: str = "") -> None:
         self.model_path = model_path
+        self.in_flight_path = in_flight_path
         self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
         self._cache: dict[Path, Model] = {}
-        self._by_kind: dict[tuple[str, str], Path] = {}  # (frame, rotor channel) -> preloaded
+        # (frame, rotor channel, after the in-flight baseline) -> preloaded
+        self._by_kind: dict[tuple[str, str, bool], Path] = {}
         self._preloaded = False
 
     def _open(self, path: Path) -> Model:
@@ -434,36 +456,53 @@ class ShippedModels:
 
     def preload(self) -> int:
         """Open every candidate; errors are left for the moment a model is picked."""
-        paths = (
-            [Path(self.model_path)] if self.model_path else sorted(self.models_dir.glob("*.onnx"))
-        )
+        paths = [Path(p) for p in (self.model_path, self.in_flight_path) if p]
+        shipped = not self.model_path
+        if shipped:
+            paths += [p for p in sorted(self.models_dir.glob("*.onnx")) if p not in paths]
         for path in paths:
             try:
                 model = self._open(path)
-                self._by_kind[(model.meta.frame, model.meta.rotor_channel)] = path  # last wins
+                m = model.meta
+                self._by_kind[(m.frame, m.rotor_channel, m.after_in_flight_baseline)] = path
                 # the first run of a session costs more: pay it here, off the event loop
                 shape = (1, model.meta.window, len(model.meta.feature_names))
                 model.run_raw(np.zeros(shape, dtype=np.float32))
             except FdiError as exc:
                 log.debug("preload of %s failed: %s", path, exc)
-        self._preloaded = not self.model_path and not any(
+        self._preloaded = shipped and not any(
             p not in self._cache for p in paths
         )  # every candidate opened: the table is complete
         return len(self._cache)
 
+    def _shipped(self, frame: Frame, channel: RotorChannel, after: bool) -> Model:
+        path = self._by_kind.get((frame.name, channel, after))  # preloaded: no file reading here
+        if path is None and self._preloaded:
+            role = " for after the in-flight baseline" if after else ""
+            raise ModelError(
+                f"no model{role} in {self.models_dir} for frame {frame.name!r} with rotor "
+                f"channel {channel!r}"
+            )
+        return self._open(
+            path if path is not None else find_model(self.models_dir, frame.name, channel,
+                                                     after_in_flight_baseline=after)  # fmt: skip
+        )
+
     def __call__(self, frame: Frame, channel: RotorChannel) -> Model:
         if self.model_path:
             return self._open(Path(self.model_path))
-        path = self._by_kind.get((frame.name, channel))  # preloaded: no file reading here
-        if path is None and self._preloaded:
-            raise ModelError(
-                f"no model in {self.models_dir} for frame {frame.name!r} with rotor channel "
-                f"{channel!r}"
-            )
-        return self._open(
-            path if path is not None else find_model(self.models_dir, frame.name, channel)
-        )
+        return self._shipped(frame, channel, False)
+
+    def in_flight(self, frame: Frame, channel: RotorChannel) -> Model | None:
+        if self.in_flight_path:
+            return self._open(Path(self.in_flight_path))
+        if self.model_path:  # a model of one's own: no shipped one beside it
+            return None
+        try:
+            return self._shipped(frame, channel, True)
+        except ModelError:
+            return None
 
 
-def model_picker(model_path: str, models_dir: str) -> ShippedModels:
-    return ShippedModels(model_path, models_dir)
+def model_picker(model_path: str, models_dir: str, in_flight_path: str = "") -> ShippedModels:
+    return ShippedModels(model_path, models_dir, in_flight_path)

@@ -34,8 +34,9 @@ import numpy.typing as npt
 from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
 from monitor.calibrate import Calibration
 from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
-from monitor.errors import ConfigError, FdiError
-from monitor.infer import Model
+from monitor.errors import ConfigError, FdiError, ModelError
+from monitor.frames import frame_by_name
+from monitor.infer import Model, ShippedModels
 from training.baseline import Ridge
 from training.dataset import (
     FlightLabel,
@@ -238,6 +239,7 @@ def evaluate(
     plots: bool = True,
     response: bool = True,
     in_flight_baseline: BaselineConfig | None = None,
+    in_flight_model: str | Path | None = "auto",
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
     (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""
@@ -249,6 +251,23 @@ def evaluate(
     if not response:  # the calibrated figures without the damage-response correction
         model.meta = replace(model.meta, response_slope=0.0)
     meta = model.meta
+    in_flight_model_arg = in_flight_model
+    if meta.after_in_flight_baseline:
+        raise ModelError(
+            f"{model_path} judges windows calibrated by the in-flight baseline only: give it as "
+            "--in-flight-model beside the model it follows, with --in-flight-baseline"
+        )
+    if in_flight_model == "auto":  # as the daemon: the one beside the model, if any
+        try:
+            found = ShippedModels("", str(Path(model_path).parent)).in_flight(
+                frame_by_name(meta.frame), meta.rotor_channel  # type: ignore[arg-type]
+            )
+        except FdiError:  # a frame the monitor does not serve: check_compatible says so
+            found = None
+        in_flight_model = found.path if found is not None else None
+    after = Model.load(in_flight_model, threads=threads) if in_flight_model else None
+    if after is not None and not after.meta.after_in_flight_baseline:
+        raise ModelError(f"{in_flight_model} was not trained for after the in-flight baseline")
     ridge = Ridge.load(baseline) if baseline else None
     cals = load_calibrations(calibration)
     decision = decision or DecisionConfig()
@@ -265,7 +284,13 @@ def evaluate(
     wrong_rotor: list[str] = []
     pre_onset: list[str] = []
     used: list[FlightLabel] = []
-    ifb = in_flight_baseline if in_flight_baseline is not None and in_flight_baseline.enabled else None
+    # as the daemon: by default a motor-output model's flights learn one (monitor.baseline)
+    ifb_cfg = in_flight_baseline if in_flight_baseline is not None else BaselineConfig()
+    ifb = ifb_cfg if ifb_cfg.active(meta.rotor_channel) else None
+    if after is not None and ifb is None:
+        if in_flight_model_arg not in (None, "auto"):
+            raise ConfigError("an in-flight model needs the in-flight baseline (--in-flight-baseline on)")
+        after = None
     ifb_ready: list[float] = []  # per flight: seconds after its first window the baseline was learnt
     ifb_abandoned: list[str] = []
     ifb_none: list[str] = []
@@ -275,9 +300,10 @@ def evaluate(
         except FdiError as exc:
             log.warning("%s skipped: %s", lab.name, exc)
             continue
-        model.check_compatible(
-            frame_name(tl.frame), str(tl.rotor_channel), tl.rate_hz, tl.feature_names
-        )
+        for m in (model, after) if after is not None else (model,):
+            m.check_compatible(
+                frame_name(tl.frame), str(tl.rotor_channel), tl.rate_hz, tl.feature_names
+            )
         if len(w) == 0:
             log.warning("%s: no window", lab.name)
             continue
@@ -292,7 +318,7 @@ def evaluate(
             bl = InFlightBaseline(ifb, meta.frame, meta.rotor_channel, list(tl.feature_names),
                                   list(meta.rotor_index), meta.rate_hz,
                                   cal.pwm_min_us if cal is not None else tl.pwm_min_us)  # fmt: skip
-            published = flight_published(model, w.x, t_end, decision.smooth_s, cal, bl)
+            published = flight_published(model, w.x, t_end, decision.smooth_s, cal, bl, after)
             if bl.ready_t_s is not None:
                 ifb_ready.append(bl.ready_t_s - float(t_end[0]))
             elif bl.state == "abandoned":
@@ -412,6 +438,7 @@ def evaluate(
         "response_slope": meta.response_slope if cals is not None else 0.0,
         "in_flight_baseline": None if ifb is None else {
             **asdict(ifb),
+            "after_model": str(in_flight_model) if in_flight_model else None,
             "flights_learnt": len(ifb_ready),
             "learnt_after_first_window_s": {
                 "median": round(float(np.median(ifb_ready)), 2),
@@ -660,7 +687,9 @@ def baseline_md(b: dict[str, Any] | None) -> list[str]:
     when = b["learnt_after_first_window_s"] or {}
     return [
         f"In-flight baseline ({b['steady_states']} steady states while every rotor reads below "
-        f"{100 * b['max_severity']:g} %; the ridge baseline without it): learnt on "
+        f"{100 * b['max_severity']:g} %; after it, model "
+        f"{'`' + b['after_model'] + '`' if b.get('after_model') else 'the same'}; the ridge "
+        "baseline without it): learnt on "
         f"{b['flights_learnt']} flights (median {fmt_value(when.get('median'))} s, at most "
         f"{fmt_value(when.get('max'))} s after the first window); abandoned on "
         f"{len(b['abandoned'])}, too few steady states on {len(b['too_few_steady_states'])}."
@@ -705,8 +734,14 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument(
-        "--in-flight-baseline", action="store_true",
-        help="judge each flight as the daemon with in_flight_baseline.enabled (monitor.baseline)",
+        "--in-flight-baseline", choices=("auto", "on", "off"), default="auto",
+        help="each flight's own baseline learnt in the air (monitor.baseline), as the daemon: "
+        "auto (its default: for a motor-output model), on (every model), off",
+    )  # fmt: skip
+    parser.add_argument(
+        "--in-flight-model", default="auto",
+        help="the model for after the in-flight baseline is learnt: auto (the one beside "
+        "--model, as the daemon picks it), none, or a file",
     )  # fmt: skip
     parser.add_argument(
         "--no-response-correction", action="store_true",
@@ -722,6 +757,8 @@ def main(argv: Sequence[str]) -> int:
     m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
                  decision=decision, threads=args.threads, plots=not args.no_plots,
                  response=not args.no_response_correction,
-                 in_flight_baseline=BaselineConfig(enabled=args.in_flight_baseline))  # fmt: skip
+                 in_flight_baseline=BaselineConfig(enabled=args.in_flight_baseline == "on",
+                                                   motor_outputs=args.in_flight_baseline != "off"),
+                 in_flight_model=None if args.in_flight_model == "none" else args.in_flight_model)  # fmt: skip
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0

@@ -31,6 +31,7 @@ def tiny_meta(
     rotor_scale: float | None = None,
     name: str = "tiny-test",
     response_slope: float = 0.0,
+    after_in_flight_baseline: bool = False,
 ) -> ModelMeta:
     names = BASE + tuple(f"rotor{i + 1}" for i in range(rotor_count))
     r_off = (
@@ -56,6 +57,7 @@ def tiny_meta(
         version="test",
         arch="tiny-linear",
         response_slope=response_slope,
+        training={"config": {"calibrate_flights": True}} if after_in_flight_baseline else {},
     )
 
 

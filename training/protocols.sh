@@ -2,12 +2,13 @@
 # The evaluation protocols of docs/evaluation.md and the shipped models, one command each:
 #   bash training/protocols.sh data      # generate the data sets (data/...)
 #   bash training/protocols.sh a|b|c|d|e|f
-#   bash training/protocols.sh models    # models/hexa-x-rpm.onnx and models/hexa-x-pwm.onnx
+#   bash training/protocols.sh models    # models/hexa-x-rpm.onnx, hexa-x-pwm.onnx, hexa-x-pwm-inflight.onnx
 #   bash training/protocols.sh explore   # the longer and wider runs that were not shipped
 #   bash training/protocols.sh chunks    # training in chunks against window by window (session 6)
 #   bash training/protocols.sh xl        # the chunked members on 1.9x the training flights (session 7)
 #   bash training/protocols.sh edges     # the padded network's edge outputs; it, trained in chunks (session 7)
 #   bash training/protocols.sh pwm-chunks # the motor-output network trained in chunks (session 8)
+#   bash training/protocols.sh pwm-inflight # the motor-output model for after the in-flight baseline (session 9)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -21,7 +22,10 @@ n() { echo $(( $1 * SCALE )); }
 GEN="$BIN/fdi-sitl generate --jobs $JOBS --no-progress"
 MIX="--duration 60 --mission mix"
 FIT="$BIN/fdi-train fit --no-progress"
-EVAL="$BIN/fdi-train evaluate"
+# Without the in-flight baseline (the figures of sessions 1-8; the daemon's default learns one for
+# a motor-output model since session 9): the commands that score with it say --in-flight-baseline
+# auto or on (the last flag wins).
+EVAL="$BIN/fdi-train evaluate --in-flight-baseline off"
 merge() { "$BIN/python" -m training.protocols merge "$@"; }
 gen() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --out "$out" "$@"; }
 
@@ -225,7 +229,41 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   member a-pwm-w96-s2 data/main-wide training/configs/hexa-x-pwm.yaml 2
   ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
   "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json
-  "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write; }
+  "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write
+  pwm_inflight; }
+pwm_inflight() {  # the motor-output model for after the in-flight baseline (session 9): two runs
+  # on flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
+  # the shipped PWM model's baseline is learnt; chosen on the validation flights over the shipped
+  # PWM model judging alone after it (98.36 against 96.03 % all rotors; docs/evaluation.md (a))
+  data_wide; data_valb
+  member x-pwm-inflight-s1 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 1
+  member x-pwm-inflight-s2 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 2
+  "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s1 runs/x-pwm-inflight-s2 --out runs/x-pwm-inflight-ens2
+  "$BIN/fdi-train" export runs/x-pwm-inflight-ens2 --out runs/x-pwm-inflight-ens2/model.onnx --name x-pwm-inflight-ens2
+  local pair=(--model models/hexa-x-pwm.onnx --in-flight-model runs/x-pwm-inflight-ens2/model.onnx --no-plots
+    --in-flight-baseline auto)
+  $EVAL "${pair[@]}" --data data/main-wide --out reports/test-pwm-inflight-ens2
+  $EVAL "${pair[@]}" --data data/main-val --out reports/val-pwm-inflight-ens2
+  $EVAL "${pair[@]}" --data data/valb --out reports/valb-pwm-inflight-ens2
+  # the shipped PWM model alone with the baseline, and without it
+  for d in main-wide:test main-val:val; do
+    $EVAL --model models/hexa-x-pwm.onnx --in-flight-model none --in-flight-baseline auto --data "data/${d%%:*}" \
+      --out "reports/${d##*:}-shipped-pwm-ifb" --no-plots; done
+  $EVAL --model models/hexa-x-rpm.onnx --in-flight-baseline on --data data/main-wide --out reports/test-shipped-rpm-ifb --no-plots
+  $EVAL --model models/hexa-x-pwm.onnx --data data/main-wide --out reports/test-shipped-pwm --no-plots
+  # the unseen airframes of (f): the RPM model learning each flight's baseline instead of a
+  # calibration flight; the PWM model (and the pair) with it, without and with a calibration file
+  data_f
+  ship_eval models/hexa-x-rpm.onnx x-rpm-chunk8p-ens2 f-main-model-ifb --in-flight-baseline on
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-ifb --in-flight-baseline auto --in-flight-model none
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-cal-ifb --in-flight-baseline auto --in-flight-model none \
+    --calibration data/af-cal-pwm
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-inflight --in-flight-baseline auto \
+    --in-flight-model runs/x-pwm-inflight-ens2/model.onnx
+  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-cal-inflight --in-flight-baseline auto \
+    --in-flight-model runs/x-pwm-inflight-ens2/model.onnx --calibration data/af-cal-pwm
+  "$BIN/fdi-train" export runs/x-pwm-inflight-ens2 --out models/hexa-x-pwm-inflight.onnx --name hexa-x-pwm-inflight \
+    --metrics reports/test-pwm-inflight-ens2/metrics.json; }
 
 explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): longer, wider
   data_wide
@@ -324,8 +362,9 @@ case "${1:-all}" in
   xl) xl ;;
   edges) edges ;;
   pwm-chunks) pwm_chunks ;;
+  pwm-inflight) pwm_inflight ;;
   explore) explore ;;
   real) real ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|explore|real|all" >&2; exit 2 ;;
 esac

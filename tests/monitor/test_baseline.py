@@ -117,10 +117,16 @@ def test_stale_inputs_keep_the_baseline(model: Model) -> None:
     assert eng.baseline.state == "ready" and eng.model_calibration is eng.baseline.calibration
 
 
-def test_off_by_default(model: Model) -> None:
+def test_on_by_default_for_motor_outputs_only(model: Model, tmp_path: Path) -> None:
     eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None, live_detect=False)
     eng.configure(FRAMES["hexa-x"], "rpm")
-    assert eng.baseline is None
+    assert eng.baseline is None and eng.baseline_state == -1
+    pwm = Model.load(make_test_model(tmp_path / "hexa-x-pwm.onnx", rotor_channel="pwm"))
+    for cfg, on in ((BaselineConfig(), True), (BaselineConfig(motor_outputs=False), False)):
+        eng = Engine(DecisionConfig(), lambda frame, channel: pwm, lambda ev: None,
+                     live_detect=False, in_flight_baseline=cfg)  # fmt: skip
+        eng.configure(FRAMES["hexa-x"], "pwm")
+        assert (eng.baseline is not None) == on
 
 
 def test_config_keys_and_bad_values() -> None:
@@ -128,7 +134,7 @@ def test_config_keys_and_bad_values() -> None:
                       cli=cli_overrides({"in_flight_baseline.enabled": "true"}))  # fmt: skip
     assert cfg.in_flight_baseline == BaselineConfig(enabled=True, steady_states=80)
     for bad in ({"steady_states": 5}, {"max_severity": 0.0}, {"max_severity": True},
-                {"enabled": "yes"}):  # fmt: skip
+                {"enabled": "yes"}, {"motor_outputs": 1}):  # fmt: skip
         with pytest.raises(ConfigError, match="in_flight_baseline"):
             BaselineConfig(**bad)  # type: ignore[arg-type]
 
@@ -136,8 +142,78 @@ def test_config_keys_and_bad_values() -> None:
 def test_daemon_flag(tmp_path: Path) -> None:
     from monitor.daemon import build_parser, cli_pairs
 
-    args = build_parser().parse_args(["--connect", "x.bin", "--in-flight-baseline"])
-    cfg = load_config(None, environ={}, cli=cli_overrides(cli_pairs(args)))
-    assert cfg.in_flight_baseline.enabled
-    args = build_parser().parse_args(["--connect", "x.bin"])
-    assert not load_config(None, environ={}, cli=cli_overrides(cli_pairs(args))).in_flight_baseline.enabled
+    def baseline(*flags: str) -> BaselineConfig:
+        args = build_parser().parse_args(["--connect", "x.bin", *flags])
+        return load_config(None, environ={}, cli=cli_overrides(cli_pairs(args))).in_flight_baseline
+
+    assert baseline() == BaselineConfig()  # motor outputs only
+    assert baseline("--in-flight-baseline").active("rpm")
+    off = baseline("--no-in-flight-baseline")
+    assert not off.active("rpm") and not off.active("pwm")
+    with pytest.raises(SystemExit):
+        baseline("--in-flight-baseline", "--no-in-flight-baseline")
+
+
+@pytest.fixture(scope="module")
+def after_model(tmp_path_factory: pytest.TempPathFactory) -> Model:
+    """A stand-in for a model trained for after the in-flight baseline: reads 1 point more."""
+    path = tmp_path_factory.mktemp("a") / "hexa-x-rpm-inflight.onnx"
+    return Model.load(make_test_model(path, bias=0.01, after_in_flight_baseline=True))
+
+
+def test_the_model_for_after_the_baseline_takes_over(model: Model, after_model: Model) -> None:
+    x, t = flight(model, 0.005, damage_at=300, n=260)
+    cfg = BaselineConfig(enabled=True, steady_states=250)
+    want = flight_published(model, x, t, 0.0, None, make_baseline(model, cfg), after_model)[0]
+    same = flight_published(model, x, t, 0.0, None, make_baseline(model, cfg))[0]
+    np.testing.assert_allclose(want[:151], same[:151], atol=1e-7)  # until it is learnt
+    # then the other model's: 1 point more (before the damage, and on the damaged rotor after it)
+    np.testing.assert_allclose(want[151:201] - same[151:201], 0.01, atol=2e-4)
+    np.testing.assert_allclose(want[-1, 4] - same[-1, 4], 0.01, atol=2e-4)
+    for batch in (1, 64):
+        got: list[Evaluation] = []
+        eng = Engine(DecisionConfig(smooth_s=0.0), lambda frame, channel: model, got.append,
+                     live_detect=False, batch=batch, in_flight_baseline=cfg,
+                     in_flight_picker=lambda frame, channel: after_model)  # fmt: skip
+        eng.configure(FRAMES["hexa-x"], "rpm")
+        assert eng.after_model is after_model
+        for k in range(len(t)):
+            eng.push_window(float(t[k]), x[k])
+        eng.flush()
+        np.testing.assert_allclose(np.array([ev.severity for ev in got]), want, atol=1e-6)
+
+
+def test_a_model_for_after_the_baseline_is_never_the_model(model: Model, after_model: Model) -> None:
+    eng = Engine(DecisionConfig(), lambda frame, channel: after_model, lambda ev: None,
+                 live_detect=False, in_flight_baseline=BaselineConfig(enabled=True))  # fmt: skip
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    assert eng.model is None and "in-flight baseline only" in eng.domain_error
+    # and a plain model offered for after it is refused (logged): the model judges throughout
+    eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None,
+                 live_detect=False, in_flight_baseline=BaselineConfig(enabled=True),
+                 in_flight_picker=lambda frame, channel: model)  # fmt: skip
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    assert eng.model is model and eng.after_model is None
+
+
+@pytest.mark.parametrize("preload", [True, False])
+def test_shipped_models_keep_the_two_roles_apart(tmp_path: Path, preload: bool) -> None:
+    from monitor.infer import ShippedModels
+
+    d = tmp_path / "models"
+    d.mkdir()
+    make_test_model(d / "hexa-x-pwm.onnx", rotor_channel="pwm")
+    make_test_model(d / "hexa-x-pwm-inflight.onnx", rotor_channel="pwm", after_in_flight_baseline=True)
+    make_test_model(d / "hexa-x-rpm.onnx", rotor_channel="rpm")
+    picker = ShippedModels("", str(d))
+    if preload:
+        assert picker.preload() == 3
+    hexa = FRAMES["hexa-x"]
+    assert not picker(hexa, "pwm").meta.after_in_flight_baseline
+    after = picker.in_flight(hexa, "pwm")
+    assert after is not None and after.path.name == "hexa-x-pwm-inflight.onnx"
+    assert picker.in_flight(hexa, "rpm") is None  # none shipped: the model judges throughout
+    own = ShippedModels(str(d / "hexa-x-pwm.onnx"), str(d))
+    assert own.in_flight(hexa, "pwm") is None  # a model of one's own: no shipped one beside it
+    both = ShippedModels(str(d / "hexa-x-pwm.onnx"), str(d), str(d / "hexa-x-pwm-inflight.onnx"))
+    assert both.in_flight(hexa, "pwm") is not None

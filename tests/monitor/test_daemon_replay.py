@@ -282,3 +282,19 @@ def test_replay_with_in_flight_baseline_publishes_what_evaluate_scores(
     for k in range(len(t)):
         np.testing.assert_allclose(published[round(float(t[k]), 3)], sev[k], atol=2e-5)
     assert {a.rotor for a in d.summary.alerts} == {4}
+
+
+def test_shipped_motor_output_pair_on_the_fixtures(tmp_path: Path) -> None:
+    """The shipped motor-output model as the daemon runs it by default (the in-flight baseline
+    on, then ``models/hexa-x-pwm-inflight.onnx``), scored by ``fdi-train evaluate`` on the
+    fixtures' motor outputs: both flights learn the baseline, rotor 4 is named, no false alarm."""
+    if not (MODELS / "hexa-x-pwm-inflight.onnx").exists():
+        pytest.skip("models/hexa-x-pwm-inflight.onnx is not shipped")
+    from training.evaluate import evaluate
+
+    m = evaluate(MODELS / "hexa-x-pwm.onnx", FIXTURES, tmp_path, plots=False, threads=1)
+    d = json.loads((tmp_path / "details.json").read_text())
+    b = d["in_flight_baseline"]
+    assert b["after_model"].endswith("hexa-x-pwm-inflight.onnx") and b["flights_learnt"] == 2
+    assert d["detections"] == 1 and not d["missed"] and d["false_alarms"] == 0
+    assert not d["wrong_rotor_alerts"] and m["isolation_acc"] == 100.0

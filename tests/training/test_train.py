@@ -411,7 +411,7 @@ def test_evaluate_with_the_in_flight_baseline(flights_dir: Path, tmp_path: Path)
     from monitor.baseline import BaselineConfig
 
     model = make_test_model(tmp_path / "hexa-x-rpm.onnx", gain=0.5)
-    plain = evaluate(model, flights_dir, tmp_path / "plain", plots=False, threads=1)
+    plain = evaluate(model, flights_dir, tmp_path / "plain", plots=False, threads=1)  # RPM: off
     cfg = BaselineConfig(enabled=True)
     m = evaluate(model, flights_dir, tmp_path / "ifb", plots=False, threads=1, in_flight_baseline=cfg)
     b = json.loads((tmp_path / "ifb" / "details.json").read_text())["in_flight_baseline"]
@@ -448,3 +448,29 @@ def test_fit_on_flights_calibrated_by_their_in_flight_baseline(flights_dir: Path
     cfg = TrainConfig(model="compact", epochs=1, stride=10, threads=1, calibrate_flights=True)
     run = fit(flights_dir, tmp_path / "run", cfg, progress=False)
     assert run.baseline_share == [1.0] * 6
+
+
+def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """Beside ``--model`` in its folder (the daemon's shipped pair), the model for after the
+    in-flight baseline judges the flight once it is learnt; never as the model itself, and a
+    given one without the baseline is an error."""
+    from monitor.baseline import BaselineConfig
+
+    d = tmp_path / "models"
+    d.mkdir()
+    model = make_test_model(d / "hexa-x-rpm.onnx", gain=0.5)
+    after = make_test_model(d / "hexa-x-rpm-inflight.onnx", gain=0.5, bias=0.02,
+                            after_in_flight_baseline=True)  # fmt: skip
+    on = BaselineConfig(enabled=True)
+    m = evaluate(model, flights_dir, tmp_path / "r", plots=False, threads=1, in_flight_baseline=on)
+    b = json.loads((tmp_path / "r" / "details.json").read_text())["in_flight_baseline"]
+    assert b["after_model"] == str(after) and "hexa-x-rpm-inflight.onnx" in (tmp_path / "r" / "report.md").read_text()
+    m0 = evaluate(model, flights_dir, tmp_path / "r0", plots=False, threads=1,
+                  in_flight_baseline=on, in_flight_model=None)  # fmt: skip
+    assert m["per_rotor_mae_pt"] != m0["per_rotor_mae_pt"]  # the other model judged
+    with pytest.raises(ModelError, match="in-flight baseline only"):
+        evaluate(after, flights_dir, tmp_path / "r1", plots=False, threads=1)
+    with pytest.raises(ConfigError, match="needs the in-flight baseline"):
+        evaluate(model, flights_dir, tmp_path / "r2", plots=False, threads=1, in_flight_model=after)
