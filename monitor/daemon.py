@@ -82,7 +82,9 @@ def cli_pairs(args: argparse.Namespace) -> dict[str, str | None]:
         "link.url": args.connect,
         "model.path": args.model,
         "model.calibration": args.calibration,
-        "in_flight_baseline.enabled": None if args.in_flight_baseline is None else str(args.in_flight_baseline),
+        "in_flight_baseline.enabled": None
+        if args.in_flight_baseline is None
+        else str(args.in_flight_baseline),
         "in_flight_baseline.motor_outputs": "false" if args.in_flight_baseline is False else None,
         "metrics.listen": args.metrics,
         "output.jsonl": args.output,

@@ -322,8 +322,13 @@ class Engine:
                     f"model {after.meta.name} ({after.path.name}) was not trained on windows "
                     "calibrated by the in-flight baseline"
                 )
-            if after.meta.window != model.meta.window or after.meta.rotor_count != model.meta.rotor_count:
-                raise ModelError(f"model {after.meta.name}: window or rotors differ from {model.meta.name}")
+            if (
+                after.meta.window != model.meta.window
+                or after.meta.rotor_count != model.meta.rotor_count
+            ):
+                raise ModelError(
+                    f"model {after.meta.name}: window or rotors differ from {model.meta.name}"
+                )
         except FdiError as exc:
             log.error("no model for after the in-flight baseline: %s; %s judges throughout",
                       exc, model.meta.name)  # fmt: skip
@@ -534,7 +539,11 @@ class Engine:
         """Windows (B, T, F) in model order -> (severity, lo, hi), rotors in vehicle order."""
         assert self.model is not None
         model = self.model
-        if self.after_model is not None and self.baseline is not None and self.baseline.state == "ready":
+        if (
+            self.after_model is not None
+            and self.baseline is not None
+            and self.baseline.state == "ready"
+        ):
             model = self.after_model
         pred = model.predict(x, calibration=self.model_calibration)
         sev, lo, hi = pred.severity, pred.lo, pred.hi
@@ -544,7 +553,9 @@ class Engine:
 
     def _end_flight(self) -> None:
         """Disarmed, landed or a gap: the flight's baseline is forgotten."""
-        if self.baseline is not None and (self.baseline.state != "learning" or self.baseline.learnt):
+        if self.baseline is not None and (
+            self.baseline.state != "learning" or self.baseline.learnt
+        ):
             self.baseline.reset()
             self.model_calibration = self._vehicle_model_calibration
 

@@ -484,8 +484,11 @@ class ShippedModels:
                 f"channel {channel!r}"
             )
         return self._open(
-            path if path is not None else find_model(self.models_dir, frame.name, channel,
-                                                     after_in_flight_baseline=after)  # fmt: skip
+            path
+            if path is not None
+            else find_model(
+                self.models_dir, frame.name, channel, after_in_flight_baseline=after
+            )  # fmt: skip
         )
 
     def __call__(self, frame: Frame, channel: RotorChannel) -> Model:

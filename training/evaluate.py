@@ -260,7 +260,8 @@ def evaluate(
     if in_flight_model == "auto":  # as the daemon: the one beside the model, if any
         try:
             found = ShippedModels("", str(Path(model_path).parent)).in_flight(
-                frame_by_name(meta.frame), meta.rotor_channel  # type: ignore[arg-type]
+                frame_by_name(meta.frame),
+                meta.rotor_channel,  # type: ignore[arg-type]
             )
         except FdiError:  # a frame the monitor does not serve: check_compatible says so
             found = None
@@ -289,9 +290,13 @@ def evaluate(
     ifb = ifb_cfg if ifb_cfg.active(meta.rotor_channel) else None
     if after is not None and ifb is None:
         if in_flight_model_arg not in (None, "auto"):
-            raise ConfigError("an in-flight model needs the in-flight baseline (--in-flight-baseline on)")
+            raise ConfigError(
+                "an in-flight model needs the in-flight baseline (--in-flight-baseline on)"
+            )
         after = None
-    ifb_ready: list[float] = []  # per flight: seconds after its first window the baseline was learnt
+    ifb_ready: list[
+        float
+    ] = []  # per flight: seconds after its first window the baseline was learnt
     ifb_abandoned: list[str] = []
     ifb_none: list[str] = []
     for k, lab in enumerate(flights):
@@ -337,6 +342,9 @@ def evaluate(
                 if cal is None
                 else cal.apply(w.x, meta.rotor_index, meta.baseline_share or None)
             )
+            if ifb is not None and bl.calibration is not None:  # as the model: calibrated after it
+                later = t_end > float(bl.ready_t_s or 0.0)
+                xb[later] = bl.calibration.apply(w.x[later], meta.rotor_index)
             s.base.append(smooth_series(decision.smooth_s, t_end, ridge.predict(xb))[0])
         used.append(lab)
         series = run_alert_rule(decision, t_end, published[0])
@@ -436,14 +444,18 @@ def evaluate(
         # the random split's windows are no sequence: scored one by one, not averaged
         "smooth_s": 0.0 if split_kind == "random" else decision.smooth_s,
         "response_slope": meta.response_slope if cals is not None else 0.0,
-        "in_flight_baseline": None if ifb is None else {
+        "in_flight_baseline": None
+        if ifb is None
+        else {
             **asdict(ifb),
             "after_model": str(in_flight_model) if in_flight_model else None,
             "flights_learnt": len(ifb_ready),
             "learnt_after_first_window_s": {
                 "median": round(float(np.median(ifb_ready)), 2),
                 "max": round(float(np.max(ifb_ready)), 2),
-            } if ifb_ready else None,
+            }
+            if ifb_ready
+            else None,
             "abandoned": ifb_abandoned,
             "too_few_steady_states": ifb_none,
         },
@@ -730,7 +742,11 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument(
         "--calibration", default=None, help="airframe.yaml, or a folder of <airframe id>.yaml"
     )
-    parser.add_argument("--baseline", default=None, help="ridge baseline JSON (RUN/baseline.json)")
+    parser.add_argument(
+        "--baseline", default=None,
+        help="ridge baseline JSON (RUN/baseline.json; with the in-flight baseline, the run of the "
+        "model for after it, applied to the windows it judges)",
+    )  # fmt: skip
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument(

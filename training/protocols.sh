@@ -241,6 +241,7 @@ pwm_inflight() {  # the motor-output model for after the in-flight baseline (ses
   "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s1 runs/x-pwm-inflight-s2 --out runs/x-pwm-inflight-ens2
   "$BIN/fdi-train" export runs/x-pwm-inflight-ens2 --out runs/x-pwm-inflight-ens2/model.onnx --name x-pwm-inflight-ens2
   local pair=(--model models/hexa-x-pwm.onnx --in-flight-model runs/x-pwm-inflight-ens2/model.onnx --no-plots
+    --baseline runs/x-pwm-inflight-ens2/baseline.json
     --in-flight-baseline auto)
   $EVAL "${pair[@]}" --data data/main-wide --out reports/test-pwm-inflight-ens2
   $EVAL "${pair[@]}" --data data/main-val --out reports/val-pwm-inflight-ens2

@@ -435,7 +435,9 @@ def fit(
     ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
     ck["interval_gain"] = gain
     calibrated = bool(cals) or cfg.calibrate_flights
-    ck["baseline_share"] = [1.0] * len(rotor_index) if calibrated else training_baseline(ds, split.train)
+    ck["baseline_share"] = (
+        [1.0] * len(rotor_index) if calibrated else training_baseline(ds, split.train)
+    )
     ck["airframe_calibrations"] = {k: c.to_dict() for k, c in cals.items()}
     torch.save(ck, ckpt_path)
     (out / "history.json").write_text(json.dumps(history, indent=1))

@@ -183,7 +183,9 @@ def test_the_model_for_after_the_baseline_takes_over(model: Model, after_model: 
         np.testing.assert_allclose(np.array([ev.severity for ev in got]), want, atol=1e-6)
 
 
-def test_a_model_for_after_the_baseline_is_never_the_model(model: Model, after_model: Model) -> None:
+def test_a_model_for_after_the_baseline_is_never_the_model(
+    model: Model, after_model: Model
+) -> None:
     eng = Engine(DecisionConfig(), lambda frame, channel: after_model, lambda ev: None,
                  live_detect=False, in_flight_baseline=BaselineConfig(enabled=True))  # fmt: skip
     eng.configure(FRAMES["hexa-x"], "rpm")
@@ -203,7 +205,9 @@ def test_shipped_models_keep_the_two_roles_apart(tmp_path: Path, preload: bool) 
     d = tmp_path / "models"
     d.mkdir()
     make_test_model(d / "hexa-x-pwm.onnx", rotor_channel="pwm")
-    make_test_model(d / "hexa-x-pwm-inflight.onnx", rotor_channel="pwm", after_in_flight_baseline=True)
+    make_test_model(
+        d / "hexa-x-pwm-inflight.onnx", rotor_channel="pwm", after_in_flight_baseline=True
+    )
     make_test_model(d / "hexa-x-rpm.onnx", rotor_channel="rpm")
     picker = ShippedModels("", str(d))
     if preload:

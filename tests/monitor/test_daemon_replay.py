@@ -263,7 +263,10 @@ def test_replay_with_in_flight_baseline_publishes_what_evaluate_scores(
     from training.dataset import pipeline_cfg
 
     d, lines, _ = _replay(
-        FAULT_LOG, models_dir, tmp_path, **{"in_flight_baseline.enabled": "true", "replay.speed": speed}
+        FAULT_LOG,
+        models_dir,
+        tmp_path,
+        **{"in_flight_baseline.enabled": "true", "replay.speed": speed},
     )
     bl = d.engine.baseline
     assert bl is not None and bl.state == "ready" and bl.ready_t_s is not None

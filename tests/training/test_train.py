@@ -413,18 +413,27 @@ def test_evaluate_with_the_in_flight_baseline(flights_dir: Path, tmp_path: Path)
     model = make_test_model(tmp_path / "hexa-x-rpm.onnx", gain=0.5)
     plain = evaluate(model, flights_dir, tmp_path / "plain", plots=False, threads=1)  # RPM: off
     cfg = BaselineConfig(enabled=True)
-    m = evaluate(model, flights_dir, tmp_path / "ifb", plots=False, threads=1, in_flight_baseline=cfg)
+    m = evaluate(
+        model, flights_dir, tmp_path / "ifb", plots=False, threads=1, in_flight_baseline=cfg
+    )
     b = json.loads((tmp_path / "ifb" / "details.json").read_text())["in_flight_baseline"]
     assert b["enabled"] and b["steady_states"] == cfg.steady_states
-    assert b["flights_learnt"] + len(b["abandoned"]) + len(b["too_few_steady_states"]) == m["n_flights"]
+    assert (
+        b["flights_learnt"] + len(b["abandoned"]) + len(b["too_few_steady_states"])
+        == m["n_flights"]
+    )
     assert b["flights_learnt"] >= m["n_flights"] - 2
     assert "In-flight baseline" in (tmp_path / "ifb" / "report.md").read_text()
-    assert json.loads((tmp_path / "plain" / "details.json").read_text())["in_flight_baseline"] is None
+    assert (
+        json.loads((tmp_path / "plain" / "details.json").read_text())["in_flight_baseline"] is None
+    )
     assert m["n_windows"] == plain["n_windows"]
     assert m["per_rotor_mae_pt"] != plain["per_rotor_mae_pt"]  # judged calibrated after it
 
 
-def test_fit_on_flights_calibrated_by_their_in_flight_baseline(flights_dir: Path, tmp_path: Path) -> None:
+def test_fit_on_flights_calibrated_by_their_in_flight_baseline(
+    flights_dir: Path, tmp_path: Path
+) -> None:
     """``calibrate_flights``: each flight's own in-flight baseline (the daemon's rule, fed its
     windows in order) maps its windows onto equal rotor shares before training; the model says it
     reads calibrated windows (``baseline_share`` ones)."""
@@ -466,7 +475,10 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
     on = BaselineConfig(enabled=True)
     m = evaluate(model, flights_dir, tmp_path / "r", plots=False, threads=1, in_flight_baseline=on)
     b = json.loads((tmp_path / "r" / "details.json").read_text())["in_flight_baseline"]
-    assert b["after_model"] == str(after) and "hexa-x-rpm-inflight.onnx" in (tmp_path / "r" / "report.md").read_text()
+    assert (
+        b["after_model"] == str(after)
+        and "hexa-x-rpm-inflight.onnx" in (tmp_path / "r" / "report.md").read_text()
+    )
     m0 = evaluate(model, flights_dir, tmp_path / "r0", plots=False, threads=1,
                   in_flight_baseline=on, in_flight_model=None)  # fmt: skip
     assert m["per_rotor_mae_pt"] != m0["per_rotor_mae_pt"]  # the other model judged
