@@ -237,3 +237,31 @@ def test_live_cw_x_vehicle_alert_names_its_own_motor(rpm_model: Path, tmp_path: 
     assert {r for r, _ in named} == {3}
     assert re.fullmatch(r"FDI: rotor 3 damage \d+% \((warning|critical)\)", named[0][1])
     assert [val for _, n, val in v.got.named if n == "FDI_ROTOR"][-1] == 3.0
+
+
+def test_live_motor_output_vehicle_learns_its_baseline(tmp_path: Path) -> None:
+    """A vehicle without ESC telemetry over UDP: the daemon learns the flight's in-flight baseline
+    (on by default for motor outputs), then judges with the model for after it, and names the
+    damaged rotor."""
+    models = tmp_path / "models"
+    models.mkdir()
+    make_test_model(models / "hexa-x-pwm.onnx", rotor_channel="pwm", name="stand-in-pwm")
+    make_test_model(models / "hexa-x-pwm-inflight.onnx", rotor_channel="pwm",
+                    name="stand-in-after", after_in_flight_baseline=True)  # fmt: skip
+    port = free_udp_port()
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}"], env={"FDI_MODEL_MODELS_DIR": str(models)}
+    )
+    _wait_listening(p, port)
+    v = FakeVehicle(port, speed=8.0, duration_s=36.0, esc_telemetry=False, fault_rotor=4,
+                    fault_onset_s=20.0).start()  # fmt: skip
+    v.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert "model stand-in-pwm test (hexa-x, pwm)" in err
+    assert "after the in-flight baseline is learnt: model stand-in-after" in err
+    m = re.search(r"in-flight baseline learnt at t = ([\d.]+) s", err)
+    assert m is not None and float(m.group(1)) < 20.0, err[-2000:]
+    named = {int(g.group(1)) for _, _, text in v.got.texts if (g := re.search(r"rotor (\d)", text))}
+    assert named == {4}, err[-2000:]
