@@ -56,8 +56,12 @@
 #   motor_outputs: true
 ##  steady states (at the model's rate) to learn from
 #   steady_states: 30
-##  the flight is judged without it if any rotor reads this much before it is learnt
+##  learning stops if any rotor reads this much before it is learnt
 #   max_severity: 0.03
+##  then the steady states learnt partial_margin_s before are the baseline if at least this many
+##  (0: the flight is judged without one)
+#   partial_min_states: 20
+#   partial_margin_s: 3.0
 
 # output:
 ##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR

@@ -18,10 +18,12 @@ the daemon and replay and by ``training.evaluate``, the same code):
   where there is one (a network trained on flights so calibrated, ``calibrate_flights`` in
   ``training.train``; ``models/hexa-x-pwm-inflight.onnx``), else by the same model.
 * the uncalibrated estimate published for a window must stay below ``max_severity`` on every rotor
-  while it learns: a vehicle that took off damaged (or damaged before the baseline is complete)
-  is *abandoned* and judged without a flight baseline for the rest of the flight, as it would be
-  with the option off. So a damage present at take-off and smaller than ``max_severity`` is
-  absorbed into the baseline: its estimate reads low by up to that much. That is the price.
+  while it learns. When it reads more, a fault came first: the steady states learnt more than
+  ``partial_margin_s`` before that are the baseline if there are ``partial_min_states`` of them
+  (the flight was healthy then); else (a vehicle that took off damaged) the flight is
+  *abandoned* and judged without a flight baseline, as it would be with the option off. So a
+  damage present at take-off and smaller than ``max_severity`` is absorbed into the baseline:
+  its estimate reads low by up to that much. That is the price.
 * an invalid update saying "no state" (disarmed, rotors stopped, a gap in the log) ends the
   flight: the next one learns afresh (a new battery moves the CG). Stale inputs in flight keep it.
 """
@@ -65,6 +67,10 @@ class BaselineConfig:
     motor_outputs: bool = True  # on for a vehicle judged from its motor outputs (no ESC RPM)
     steady_states: int = 30  # steady states to learn from (3 s at 10 Hz)
     max_severity: float = 0.03  # the uncalibrated estimate stays below this while learning
+    # when it does not: at least this many steady states learnt more than partial_margin_s before
+    # are the baseline (0: the flight is judged without one); chosen on data/valc
+    partial_min_states: int = 20
+    partial_margin_s: float = 3.0
 
     def active(self, rotor_channel: str) -> bool:
         """Whether a vehicle whose rotors are read from ``rotor_channel`` learns one."""
@@ -82,6 +88,15 @@ class BaselineConfig:
         v = self.max_severity
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
             raise ConfigError(f"{key}max_severity: must be a number in (0, 1], got {v!r}")
+        n = self.partial_min_states
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 100_000:
+            raise ConfigError(
+                f"{key}partial_min_states: must be an integer in [0, 100000], got {n!r}"
+            )
+        v = self.partial_margin_s
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if not (ok and 0.0 <= v <= 600.0):
+            raise ConfigError(f"{key}partial_margin_s: must be a number in [0, 600], got {v!r}")
 
 
 class InFlightBaseline:
@@ -119,7 +134,8 @@ class InFlightBaseline:
         self.calibration: Calibration | None = None
         self.ready_t_s: float | None = None
         self._last_t = -math.inf
-        self._rows: list[npt.NDArray[np.float64]] = []
+        self._rows: list[npt.NDArray[np.float64]] = []  # learnt steady states' rotor channels
+        self._times: list[npt.NDArray[np.float64]] = []  # and their times
         self._n = 0
 
     @property
@@ -135,29 +151,53 @@ class InFlightBaseline:
         if self.state != LEARNING:
             return None
         if published is not None and float(np.max(published)) >= self.cfg.max_severity:
-            self.state = ABANDONED
-            self.abandoned_flights += 1
-            log.warning(
-                "in-flight baseline abandoned at t = %.1f s: the estimate reads %.1f %% "
-                "(limit %.1f %%) before %d of %d steady states were learnt; this flight is judged "
-                "without it", t_end_s, 100 * float(np.max(published)),
-                100 * self.cfg.max_severity, self._n, self.cfg.steady_states,
-            )  # fmt: skip
-            return None
+            return self._tripped(t_end_s, float(np.max(published)))
         t_len = window.shape[0]
         ages = np.arange(t_len - 1, -1, -1, dtype=np.float64) * self.period_s
-        new = t_end_s - ages > self._last_t + 0.5 * self.period_s
+        t_rows = t_end_s - ages
+        new = t_rows > self._last_t + 0.5 * self.period_s
         self._last_t = max(self._last_t, t_end_s)
         rows = np.asarray(window[new], dtype=np.float64)
-        rows = rows[steady_mask(rows, self.feature_names, self.limits)]
-        rotor = rows[:, self.rotor_index]
-        rotor = rotor[np.all(np.isfinite(rotor), axis=1)]
+        t_rows = t_rows[new]
+        keep = steady_mask(rows, self.feature_names, self.limits)
+        rotor = rows[keep][:, self.rotor_index]
+        t_rows = t_rows[keep]
+        finite = np.all(np.isfinite(rotor), axis=1)
+        rotor, t_rows = rotor[finite], t_rows[finite]
         if rotor.shape[0]:
             self._rows.append(rotor)
+            self._times.append(t_rows)
             self._n += rotor.shape[0]
         if self._n < self.cfg.steady_states:
             return None
-        rotor = np.concatenate(self._rows)[: self.cfg.steady_states]
+        return self._learn(np.concatenate(self._rows)[: self.cfg.steady_states], t_end_s)
+
+    def _tripped(self, t_end_s: float, reading: float) -> Calibration | None:
+        """The estimate read ``max_severity`` or more while learning: the states learnt more than
+        ``partial_margin_s`` before, when at least ``partial_min_states``, are the baseline (the
+        flight was healthy then); else the flight is judged without one."""
+        cfg = self.cfg
+        if cfg.partial_min_states and self._rows:
+            t_rows = np.concatenate(self._times)
+            old = t_rows < t_end_s - cfg.partial_margin_s
+            if int(old.sum()) >= cfg.partial_min_states:
+                log.warning(
+                    "in-flight baseline: the estimate reads %.1f %% at t = %.1f s, before %d "
+                    "steady states were learnt; the %d learnt before t = %.1f s are the baseline",
+                    100 * reading, t_end_s, cfg.steady_states, int(old.sum()),
+                    t_end_s - cfg.partial_margin_s,
+                )  # fmt: skip
+                return self._learn(np.concatenate(self._rows)[old], t_end_s)
+        self.state = ABANDONED
+        self.abandoned_flights += 1
+        log.warning(
+            "in-flight baseline abandoned at t = %.1f s: the estimate reads %.1f %% (limit "
+            "%.1f %%) before %d of %d steady states were learnt; this flight is judged without "
+            "it", t_end_s, 100 * reading, 100 * cfg.max_severity, self._n, cfg.steady_states,
+        )  # fmt: skip
+        return None
+
+    def _learn(self, rotor: npt.NDArray[np.float64], t_end_s: float) -> Calibration:
         effort = rotor - self.pwm_min_us if self.rotor_channel == "pwm" else rotor
         share = effort_log_share(effort)
         share -= share.mean()
@@ -170,7 +210,7 @@ class InFlightBaseline:
             n_states=int(rotor.shape[0]),
             sources=("in-flight baseline",),
         )
-        self.state, self.ready_t_s, self._rows = READY, t_end_s, []
+        self.state, self.ready_t_s, self._rows, self._times = READY, t_end_s, [], []
         self.flights += 1
         log.info(
             "in-flight baseline learnt at t = %.1f s from %d steady states: shares %s",

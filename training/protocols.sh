@@ -53,6 +53,15 @@ data_wide() {  # data/main plus training-only flights with severities up to 28 %
     data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
     data/parts/wide-{calm,light,moderate}
 }
+data_valc() {  # session 9: 100 validation flights of random waypoint missions only (data/main's
+  # other kinds hover early and learn the in-flight baseline at once; these learn it slowly, so a
+  # fault often comes first: the rule for that case was chosen here), never trained on
+  local r="--duration 60 --mission random"
+  gen data/parts/valc-calm $r --flights "$(n 30)" --seed 151 --faults single --onset random --wind calm
+  gen data/parts/valc-light $r --flights "$(n 30)" --seed 152 --faults single --onset random --wind light
+  gen data/parts/valc-moderate $r --flights "$(n 30)" --seed 153 --faults single --onset random --wind moderate
+  gen data/parts/valc-healthy $r --flights "$(n 10)" --seed 154 --faults none --wind light
+  [ -f data/valc/manifest.json ] || merge data/valc data/parts/valc-{calm,light,moderate,healthy}; }
 data_valb() {  # session 7: 100 more validation flights of data/main's kind (never trained on), to
   # choose between two RPM candidates that the 80 validation flights of the split left level
   gen data/parts/valb-calm $MIX --flights "$(n 30)" --seed 141 --faults single --onset random --wind calm
@@ -235,7 +244,7 @@ pwm_inflight() {  # the motor-output model for after the in-flight baseline (ses
   # on flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
   # the shipped PWM model's baseline is learnt; chosen on the validation flights over the shipped
   # PWM model judging alone after it (98.36 against 96.03 % all rotors; docs/evaluation.md (a))
-  data_wide; data_valb
+  data_wide; data_valb; data_valc
   member x-pwm-inflight-s1 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 1
   member x-pwm-inflight-s2 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 2
   "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s1 runs/x-pwm-inflight-s2 --out runs/x-pwm-inflight-ens2

@@ -221,3 +221,25 @@ def test_shipped_models_keep_the_two_roles_apart(tmp_path: Path, preload: bool) 
     assert own.in_flight(hexa, "pwm") is None  # a model of one's own: no shipped one beside it
     both = ShippedModels(str(d / "hexa-x-pwm.onnx"), str(d), str(d / "hexa-x-pwm-inflight.onnx"))
     assert both.in_flight(hexa, "pwm") is not None
+
+
+def test_a_fault_before_the_baseline_is_learnt_keeps_the_states_before_it(model: Model) -> None:
+    """``partial_min_states``: the estimate reads the limit before ``steady_states`` are in; the
+    steady states learnt more than ``partial_margin_s`` before are the baseline, if enough."""
+    x, t = flight(model, 0.005, damage_at=130, n=120)  # rotor 5 +2 % from state 130 (13 s)
+    trip_cfg = {"enabled": True, "steady_states": 250, "max_severity": 0.03}
+    plain = make_baseline(model, BaselineConfig(**trip_cfg, partial_min_states=0))  # type: ignore[arg-type]
+    flight_published(model, x, t, 0.0, None, plain)
+    assert plain.state == "abandoned"
+    # the tiny model reads the window's mean: it trips 3.6 s after the onset, so 6 s of margin
+    for margin, kmin, ready in ((6.0, 100, True), (6.0, 200, False)):
+        bl = make_baseline(model, BaselineConfig(**trip_cfg, partial_min_states=kmin,
+                                                 partial_margin_s=margin))  # type: ignore[arg-type]  # fmt: skip
+        sev = flight_published(model, x, t, 0.0, None, bl)[0]
+        assert (bl.state == "ready") == ready
+        if ready:
+            assert bl.calibration is not None and bl.ready_t_s is not None
+            assert bl.calibration.n_states <= 130  # none of the damaged states
+            k = int(np.searchsorted(t, bl.ready_t_s))
+            assert np.abs(sev[k + 1 :, 1]).max() < 2e-3  # the rotor-2 trim gone, the damage not
+            assert sev[-1, 4] > 0.04
