@@ -255,6 +255,7 @@ pwm_inflight() {  # the motor-output model for after the in-flight baseline (ses
   $EVAL "${pair[@]}" --data data/main-wide --out reports/test-pwm-inflight-ens2
   $EVAL "${pair[@]}" --data data/main-val --out reports/val-pwm-inflight-ens2
   $EVAL "${pair[@]}" --data data/valb --out reports/valb-pwm-inflight-ens2
+  $EVAL "${pair[@]}" --data data/valc --out reports/valc-pwm-inflight-ens2
   # the shipped PWM model alone with the baseline, and without it
   for d in main-wide:test main-val:val; do
     $EVAL --model models/hexa-x-pwm.onnx --in-flight-model none --in-flight-baseline auto --data "data/${d%%:*}" \
