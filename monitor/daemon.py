@@ -162,6 +162,7 @@ class Daemon:
         self._reboots = 0
         self._next_nvf_s = -math.inf
         self._last_monitor = MonitorState.UNKNOWN
+        self._last_baseline = -1  # the in-flight baseline state last announced
         self._group_t: dict[str, float] = {}  # stream-age group -> newest sample time
         self._group_of: dict[str, str] = {}
         self._group_channel: str | None = None
@@ -444,7 +445,8 @@ class Daemon:
         self._emit(ev)
         metrics.set_rotors(ev.severity, ev.rotor_states, ev.monitor_state)
         metrics.window_fill.set(self.engine.window_fill)
-        metrics.baseline_state.set(self.engine.baseline_state)
+        baseline = self.engine.baseline_state
+        metrics.baseline_state.set(baseline)
         if ev.severity is not None:
             metrics.inference.observe(ev.inference_s)
         for tr in ev.transitions:
@@ -460,6 +462,11 @@ class Daemon:
             self._set_model_metric()
         for tr in ev.transitions:
             self.limiter.offer(f"rotor{tr.rotor}", *mavout.transition_text(tr))
+        if baseline != self._last_baseline:
+            self._last_baseline = baseline
+            news = mavout.baseline_text(baseline)
+            if news is not None:
+                self.limiter.offer("baseline", *news)
         was_unknown = self._last_monitor is MonitorState.UNKNOWN
         self._last_monitor = ev.monitor_state
         is_unknown = ev.monitor_state is MonitorState.UNKNOWN

@@ -116,6 +116,15 @@ def monitor_text(state: MonitorState, reason: str) -> tuple[int, str]:
     return mavlink2.MAV_SEVERITY_INFO, "FDI: monitor active"
 
 
+def baseline_text(state: int) -> tuple[int, str] | None:
+    """The in-flight baseline's news (``Engine.baseline_state``): learnt, or abandoned."""
+    if state == 1:
+        return mavlink2.MAV_SEVERITY_INFO, "FDI: in-flight baseline learnt"
+    if state == 2:
+        return mavlink2.MAV_SEVERITY_NOTICE, "FDI: no in-flight baseline (reads damaged)"
+    return None
+
+
 @dataclass
 class _Pending:
     key: str

@@ -265,3 +265,4 @@ def test_live_motor_output_vehicle_learns_its_baseline(tmp_path: Path) -> None:
     assert m is not None and float(m.group(1)) < 20.0, err[-2000:]
     named = {int(g.group(1)) for _, _, text in v.got.texts if (g := re.search(r"rotor (\d)", text))}
     assert named == {4}, err[-2000:]
+    assert any(text == "FDI: in-flight baseline learnt" for _, _, text in v.got.texts)
