@@ -576,12 +576,14 @@ def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
 
 
 def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
-    """Each flight's in-flight baseline (``monitor.baseline.InFlightBaseline`` with its default
-    rule, fed the flight's windows in time order), the label standing in for the uncalibrated
-    estimate the daemon guards it with; flights without one are left out."""
+    """Each flight's in-flight baseline (``monitor.baseline.InFlightBaseline``, fed the flight's
+    windows in time order), the label standing in for the uncalibrated estimate the daemon guards
+    it with; flights without one are left out."""
     from monitor.baseline import BaselineConfig, InFlightBaseline
 
-    cfg = BaselineConfig(enabled=True)
+    # the label is exact: a flight whose fault comes before its baseline is in is left out, not
+    # learnt from the states before it (the daemon's partial rule; the shipped runs were so made)
+    cfg = BaselineConfig(enabled=True, partial_min_states=0)
     out: dict[int, Any] = {}
     for k in range(len(ds.flights)):
         w = np.flatnonzero(ds.flight == k)
