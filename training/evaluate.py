@@ -287,7 +287,8 @@ def evaluate(
     used: list[FlightLabel] = []
     # as the daemon: by default a motor-output model's flights learn one (monitor.baseline)
     ifb_cfg = in_flight_baseline if in_flight_baseline is not None else BaselineConfig()
-    ifb = ifb_cfg if ifb_cfg.active(meta.rotor_channel) else None
+    # the paper's random split scores windows one by one: no flight to learn a baseline in
+    ifb = ifb_cfg if ifb_cfg.active(meta.rotor_channel) and split_kind != "random" else None
     if after is not None and ifb is None:
         if in_flight_model_arg not in (None, "auto"):
             raise ConfigError(
