@@ -240,22 +240,32 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json
   "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write
   pwm_inflight; }
-pwm_inflight() {  # the motor-output model for after the in-flight baseline (session 9): two runs
-  # on flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
-  # the shipped PWM model's baseline is learnt; chosen on the validation flights over the shipped
-  # PWM model judging alone after it (98.36 against 96.03 % all rotors; docs/evaluation.md (a))
+pwm_inflight() {  # the motor-output model for after the in-flight baseline (session 9): runs on
+  # flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
+  # the shipped PWM model's baseline is learnt. The pair was chosen on the validation flights over
+  # the shipped PWM model judging alone after it (98.36 against 96.03 % all rotors); the three
+  # runs over the pair and over the pair with a 120-epoch run, on data/main-val, valb and valc
+  # pooled (97.53 against 97.04 and 97.38 %; docs/evaluation.md (a))
   data_wide; data_valb; data_valc
   member x-pwm-inflight-s1 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 1
   member x-pwm-inflight-s2 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 2
-  "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s1 runs/x-pwm-inflight-s2 --out runs/x-pwm-inflight-ens2
-  "$BIN/fdi-train" export runs/x-pwm-inflight-ens2 --out runs/x-pwm-inflight-ens2/model.onnx --name x-pwm-inflight-ens2
-  local pair=(--model models/hexa-x-pwm.onnx --in-flight-model runs/x-pwm-inflight-ens2/model.onnx --no-plots
-    --baseline runs/x-pwm-inflight-ens2/baseline.json
-    --in-flight-baseline auto)
-  $EVAL "${pair[@]}" --data data/main-wide --out reports/test-pwm-inflight-ens2
-  $EVAL "${pair[@]}" --data data/main-val --out reports/val-pwm-inflight-ens2
-  $EVAL "${pair[@]}" --data data/valb --out reports/valb-pwm-inflight-ens2
-  $EVAL "${pair[@]}" --data data/valc --out reports/valc-pwm-inflight-ens2
+  member x-pwm-inflight-s3 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 3
+  member x-pwm-inflight-e120-s4 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 4 --epochs 120
+  local e r
+  for e in "ens2 1 2" "ens3 1 2 3" "ens3b 1 2 e120-s4"; do
+    set -- $e; local name="x-pwm-inflight-$1"; shift
+    local runs=(); for r in "$@"; do runs+=("runs/x-pwm-inflight-${r/#[0-9]/s&}"); done
+    "$BIN/fdi-train" ensemble "${runs[@]}" --out "runs/$name"
+    "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
+    local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx" --no-plots
+      --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
+    $EVAL "${pair[@]}" --data data/main-val --out "reports/val-$name"
+    $EVAL "${pair[@]}" --data data/valb --out "reports/valb-$name"
+    $EVAL "${pair[@]}" --data data/valc --out "reports/valc-$name"
+  done
+  local pair=(--model models/hexa-x-pwm.onnx --in-flight-model runs/x-pwm-inflight-ens3/model.onnx --no-plots
+    --baseline runs/x-pwm-inflight-ens3/baseline.json --in-flight-baseline auto)
+  $EVAL "${pair[@]}" --data data/main-wide --out reports/test-pwm-inflight-ens3
   # the shipped PWM model alone with the baseline, and without it
   for d in main-wide:test main-val:val; do
     $EVAL --model models/hexa-x-pwm.onnx --in-flight-model none --in-flight-baseline auto --data "data/${d%%:*}" \
@@ -269,12 +279,12 @@ pwm_inflight() {  # the motor-output model for after the in-flight baseline (ses
   ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-ifb --in-flight-baseline auto --in-flight-model none
   ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-cal-ifb --in-flight-baseline auto --in-flight-model none \
     --calibration data/af-cal-pwm
-  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-inflight --in-flight-baseline auto \
-    --in-flight-model runs/x-pwm-inflight-ens2/model.onnx
-  ship_eval models/hexa-x-pwm.onnx a-pwm-ens f-main-pwm-cal-inflight --in-flight-baseline auto \
-    --in-flight-model runs/x-pwm-inflight-ens2/model.onnx --calibration data/af-cal-pwm
-  "$BIN/fdi-train" export runs/x-pwm-inflight-ens2 --out models/hexa-x-pwm-inflight.onnx --name hexa-x-pwm-inflight \
-    --metrics reports/test-pwm-inflight-ens2/metrics.json; }
+  ship_eval models/hexa-x-pwm.onnx x-pwm-inflight-ens3 f-main-pwm-inflight --in-flight-baseline auto \
+    --in-flight-model runs/x-pwm-inflight-ens3/model.onnx
+  ship_eval models/hexa-x-pwm.onnx x-pwm-inflight-ens3 f-main-pwm-cal-inflight --in-flight-baseline auto \
+    --in-flight-model runs/x-pwm-inflight-ens3/model.onnx --calibration data/af-cal-pwm
+  "$BIN/fdi-train" export runs/x-pwm-inflight-ens3 --out models/hexa-x-pwm-inflight.onnx --name hexa-x-pwm-inflight \
+    --metrics reports/test-pwm-inflight-ens3/metrics.json; }
 
 explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): longer, wider
   data_wide
