@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from monitor.baseline import BaselineConfig, InFlightBaseline
+from monitor.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
 from monitor.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.decision import (
     AlertRule,
@@ -376,7 +376,7 @@ class Engine:
         """``fdi_in_flight_baseline_state``: -1 off, 0 learning, 1 learnt, 2 abandoned."""
         if self.baseline is None:
             return -1
-        return {"learning": 0, "ready": 1, "abandoned": 2}[self.baseline.state]
+        return {LEARNING: 0, READY: 1, ABANDONED: 2}[self.baseline.state]
 
     @property
     def window_fill(self) -> float:
@@ -542,7 +542,7 @@ class Engine:
         if (
             self.after_model is not None
             and self.baseline is not None
-            and self.baseline.state == "ready"
+            and self.baseline.state == READY
         ):
             model = self.after_model
         pred = model.predict(x, calibration=self.model_calibration)
@@ -553,9 +553,7 @@ class Engine:
 
     def _end_flight(self) -> None:
         """Disarmed, landed or a gap: the flight's baseline is forgotten."""
-        if self.baseline is not None and (
-            self.baseline.state != "learning" or self.baseline.learnt
-        ):
+        if self.baseline is not None and (self.baseline.state != LEARNING or self.baseline.learnt):
             self.baseline.reset()
             self.model_calibration = self._vehicle_model_calibration
 

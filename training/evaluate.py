@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
+from monitor.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
 from monitor.calibrate import Calibration
 from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError, ModelError
@@ -327,7 +327,7 @@ def evaluate(
             published = flight_published(model, w.x, t_end, decision.smooth_s, cal, bl, after)
             if bl.ready_t_s is not None:
                 ifb_ready.append(bl.ready_t_s - float(t_end[0]))
-            elif bl.state == "abandoned":
+            elif bl.state == ABANDONED:
                 ifb_abandoned.append(lab.name)
             else:
                 ifb_none.append(lab.name)

@@ -579,7 +579,7 @@ def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
     """Each flight's in-flight baseline (``monitor.baseline.InFlightBaseline``, fed the flight's
     windows in time order), the label standing in for the uncalibrated estimate the daemon guards
     it with; flights without one are left out."""
-    from monitor.baseline import BaselineConfig, InFlightBaseline
+    from monitor.baseline import LEARNING, BaselineConfig, InFlightBaseline
 
     # the label is exact: a flight whose fault comes before its baseline is in is left out, not
     # learnt from the states before it (the daemon's partial rule; the shipped runs were so made)
@@ -594,7 +594,7 @@ def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
             if bl.observe(float(ds.t_end_s[i]), np.asarray(ds.x[i]), ds.y[i]) is not None:
                 out[k] = bl.calibration
                 break
-            if bl.state != "learning":
+            if bl.state != LEARNING:
                 break
     log.info("in-flight baselines learnt on %d of %d flights", len(out), len(ds.flights))
     return out
