@@ -295,9 +295,8 @@ def evaluate(
                 "an in-flight model needs the in-flight baseline (--in-flight-baseline on)"
             )
         after = None
-    ifb_ready: list[
-        float
-    ] = []  # per flight: seconds after its first window the baseline was learnt
+    # per flight: seconds after its first window the baseline was learnt
+    ifb_ready: list[float] = []
     ifb_abandoned: list[str] = []
     ifb_none: list[str] = []
     for k, lab in enumerate(flights):
@@ -702,7 +701,7 @@ def baseline_md(b: dict[str, Any] | None) -> list[str]:
         f"In-flight baseline ({b['steady_states']} steady states while every rotor reads below "
         f"{100 * b['max_severity']:g} %; after it, model "
         f"{'`' + b['after_model'] + '`' if b.get('after_model') else 'the same'}; the ridge "
-        "baseline without it): learnt on "
+        "baseline calibrated alike): learnt on "
         f"{b['flights_learnt']} flights (median {fmt_value(when.get('median'))} s, at most "
         f"{fmt_value(when.get('max'))} s after the first window); abandoned on "
         f"{len(b['abandoned'])}, too few steady states on {len(b['too_few_steady_states'])}."
