@@ -302,7 +302,7 @@ def calibrate_logs(
     """Read healthy logs through the monitor pipeline and fit their baseline (``rotor_channel``
     "pwm" calibrates motor outputs even where the log has ESC RPM)."""
     from monitor.readers import load_log
-    from monitor.timeline import PipelineConfig, build_timeline
+    from monitor.timeline import PipelineConfig, build_timeline, pwm_min_param
 
     if rotor_channel not in ("auto", "rpm", "pwm"):
         raise ConfigError(f"rotor_channel must be auto, rpm or pwm, got {rotor_channel!r}")
@@ -321,10 +321,8 @@ def calibrate_logs(
                 f"{frame}/{channel}; calibrate one vehicle at a time"
             )
         frame, channel, names = tl_frame, str(tl.rotor_channel), tl.feature_names
-        if pwm_min_us is None and "MOT_PWM_MIN" in logdata.params:
-            value = float(logdata.params["MOT_PWM_MIN"])
-            if value > 0:
-                pwm_min = value
+        if pwm_min_us is None:
+            pwm_min = pwm_min_param(logdata.params, pwm_min)
         states = np.concatenate([np.asarray(s.states, dtype=np.float64) for s in tl.segments])
         flights.append((states, str(path)))
     return fit_calibration(flights, names, frame, channel, pwm_min, limits)

@@ -35,6 +35,7 @@ from training.train import (
     load_windows,
     predict_torch,
     test_split,
+    with_flight_baseline,
 )
 
 log = logging.getLogger(__name__)
@@ -83,9 +84,8 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(dm["rotor_count"]))]
     cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
-    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else {}
-    if cfg.calibrate_flights:
-        val_idx = val_idx[np.isin(ds.flight[val_idx], list(fcals))]
+    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else None
+    val_idx = with_flight_baseline(ds, val_idx, fcals)
     off = np.asarray(first.norm_offset, np.float32)
     inv = (1.0 / np.asarray(first.norm_scale)).astype(np.float32)
     zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - off) * inv

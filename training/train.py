@@ -281,9 +281,8 @@ def fit(
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(ds.meta["rotor_count"]))]
     cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
-    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else {}
-    if cfg.calibrate_flights:
-        train_idx = train_idx[np.isin(ds.flight[train_idx], list(fcals))]
+    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else None
+    train_idx = with_flight_baseline(ds, train_idx, fcals)
     xtr = load_windows(ds, train_idx, cals, rotor_index, fcals)
     ckpt_path = out / "ckpt.pt"
     resume = (
@@ -315,8 +314,7 @@ def fit(
     del xtr
     ytr = ds.y[train_idx] / cfg.output_scale
     val_idx = split.val[~ds.transition[split.val]]
-    if cfg.calibrate_flights:
-        val_idx = val_idx[np.isin(ds.flight[val_idx], list(fcals))]
+    val_idx = with_flight_baseline(ds, val_idx, fcals)
     zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - offa) * inva
     yva = ds.y[val_idx] / cfg.output_scale
     log.info("training on %s", device)
@@ -434,7 +432,7 @@ def fit(
     gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64))) if yva.size else 1.0
     ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
     ck["interval_gain"] = gain
-    calibrated = bool(cals) or cfg.calibrate_flights
+    calibrated = bool(cals) or fcals is not None
     ck["baseline_share"] = (
         [1.0] * len(rotor_index) if calibrated else training_baseline(ds, split.train)
     )
@@ -598,6 +596,16 @@ def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
                 break
     log.info("in-flight baselines learnt on %d of %d flights", len(out), len(ds.flights))
     return out
+
+
+def with_flight_baseline(
+    ds: Dataset, idx: npt.NDArray[np.int64], flight_cals: dict[int, Any] | None
+) -> npt.NDArray[np.int64]:
+    """The windows ``idx`` of flights that have an in-flight baseline in ``flight_cals``; all of
+    them when it is ``None`` (not training on flight-calibrated windows)."""
+    if flight_cals is None:
+        return idx
+    return idx[np.isin(ds.flight[idx], list(flight_cals))]
 
 
 def load_windows(
