@@ -83,6 +83,23 @@ data_xl() {  # data/main-wide plus 480 training-only flights (prefix "xl-", conf
     data/parts/wide-{calm,light,moderate} data/parts/xl-{calm,light,moderate,healthy}
 }
 
+data_xxl() {  # data/main-xl plus 960 more training-only flights of data/main's kind (prefix
+  # "xxl-"; session 10: the model for after the in-flight baseline gained from each doubling of its
+  # training flights); the split's validation and test flights stay those of data/main-wide
+  data_xl
+  local p
+  for p in "calm 161 165" "light 162 166" "moderate 163 167"; do set -- $p
+    gen "data/parts/xxl-$1" $MIX --flights "$(n 150)" --seed "$2" --faults single --onset random --wind "$1"
+    gen "data/parts/xxl-${1}2" $MIX --flights "$(n 150)" --seed "$3" --faults single --onset random --wind "$1"
+  done
+  gen data/parts/xxl-healthy $MIX --flights "$(n 30)" --seed 164 --faults none --wind light
+  gen data/parts/xxl-healthy2 $MIX --flights "$(n 30)" --seed 168 --faults none --wind light
+  [ -f data/main-xxl/manifest.json ] || merge data/main-xxl data/parts/main-{calm,light,moderate} \
+    data/parts/main2-{calm,light,moderate} data/parts/healthy-{calm,light,moderate} data/parts/healthy2-mix \
+    data/parts/wide-{calm,light,moderate} data/parts/xl-{calm,light,moderate,healthy} \
+    data/parts/xxl-{calm,light,moderate,healthy} data/parts/xxl-{calm,light,moderate,healthy}2
+}
+
 fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
   local name=$1 data=$2 cfg=$3 test=${4:-$2}; shift 4 || shift $#
   [ -f "runs/$name/baseline.json" ] || $FIT --data "$data" --out "runs/$name" --config "$cfg"
