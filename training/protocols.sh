@@ -9,6 +9,7 @@
 #   bash training/protocols.sh edges     # the padded network's edge outputs; it, trained in chunks (session 7)
 #   bash training/protocols.sh pwm-chunks # the motor-output network trained in chunks (session 8)
 #   bash training/protocols.sh pwm-inflight # the motor-output model for after the in-flight baseline (session 9)
+#   bash training/protocols.sh pwm-inflight-xl # the same on 1.9x and 3.6x the training flights (session 10; shipped)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -256,7 +257,7 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
   "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json
   "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write
-  pwm_inflight; }
+  pwm_inflight; pwm_inflight_xl; }
 pwm_inflight() {  # the motor-output model for after the in-flight baseline (session 9): runs on
   # flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
   # the shipped PWM model's baseline is learnt. The pair was chosen on the validation flights over
@@ -300,8 +301,45 @@ pwm_inflight() {  # the motor-output model for after the in-flight baseline (ses
     --in-flight-model runs/x-pwm-inflight-ens3/model.onnx
   ship_eval models/hexa-x-pwm.onnx x-pwm-inflight-ens3 f-main-pwm-cal-inflight --in-flight-baseline auto \
     --in-flight-model runs/x-pwm-inflight-ens3/model.onnx --calibration data/af-cal-pwm
-  "$BIN/fdi-train" export runs/x-pwm-inflight-ens3 --out models/hexa-x-pwm-inflight.onnx --name hexa-x-pwm-inflight \
-    --metrics reports/test-pwm-inflight-ens3/metrics.json; }
+  # x-pwm-inflight-ens3 was models/hexa-x-pwm-inflight.onnx in session 9; pwm_inflight_xl's
+  # model since session 10
+}
+pwm_inflight_xl() {  # session 10: the model for after the in-flight baseline on more training
+  # flights (the shipped hexa-x-pwm-inflight.onnx since). The same network and recipe on
+  # data/main-xl (1,034 training flights against 554) and data/main-xxl (1,994); judged as the
+  # daemon runs it, after the shipped PWM model's baseline is learnt, on data/main-val, valb and
+  # valc pooled (the rule fixed before scoring: the higher all-rotors figure there; a two-run
+  # xxl model would be shipped over the three-run xl model only if as good: fewer members, less
+  # time per window). docs/evaluation.md (a), session 10.
+  data_xxl; data_valb; data_valc
+  local s
+  for s in 1 2 3; do
+    member "x-pwm-inflight-xl-s$s" data/main-xl training/configs/hexa-x-pwm-inflight-xl.yaml "$s"; done
+  for s in 1 2; do
+    member "x-pwm-inflight-xxl-s$s" data/main-xxl training/configs/hexa-x-pwm-inflight-xxl.yaml "$s"; done
+  local e name r
+  for e in "xl-ens2 xl-s1 xl-s2" "xl-ens3 xl-s1 xl-s2 xl-s3" "xxl-ens2 xxl-s1 xxl-s2"; do
+    set -- $e; name="x-pwm-inflight-$1"; shift
+    local runs=(); for r in "$@"; do runs+=("runs/x-pwm-inflight-$r"); done
+    "$BIN/fdi-train" ensemble "${runs[@]}" --out "runs/$name"
+    "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
+    local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx" --no-plots
+      --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
+    $EVAL "${pair[@]}" --data data/main-val --out "reports/val-$name"
+    $EVAL "${pair[@]}" --data data/valb --out "reports/valb-$name"
+    $EVAL "${pair[@]}" --data data/valc --out "reports/valc-$name"
+  done
+  name=x-pwm-inflight-xl-ens3  # the choice
+  local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx"
+    --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
+  $EVAL "${pair[@]}" --data data/main-wide --out "reports/test-pwm-inflight-xl-ens3"
+  data_f
+  ship_eval models/hexa-x-pwm.onnx "$name" f-main-pwm-inflight-xl --in-flight-baseline auto \
+    --in-flight-model "runs/$name/model.onnx"
+  ship_eval models/hexa-x-pwm.onnx "$name" f-main-pwm-cal-inflight-xl --in-flight-baseline auto \
+    --in-flight-model "runs/$name/model.onnx" --calibration data/af-cal-pwm
+  "$BIN/fdi-train" export "runs/$name" --out models/hexa-x-pwm-inflight.onnx --name hexa-x-pwm-inflight \
+    --metrics reports/test-pwm-inflight-xl-ens3/metrics.json; }
 
 explore() {  # session 3's runs that were not shipped (docs/evaluation.md (a)): longer, wider
   data_wide
@@ -401,8 +439,9 @@ case "${1:-all}" in
   edges) edges ;;
   pwm-chunks) pwm_chunks ;;
   pwm-inflight) pwm_inflight ;;
+  pwm-inflight-xl) pwm_inflight_xl ;;
   explore) explore ;;
   real) real ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|all" >&2; exit 2 ;;
 esac
