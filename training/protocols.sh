@@ -257,7 +257,7 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   ensemble_eval a-pwm-ens data/main-wide runs/a-pwm-w96-s1 runs/a-pwm-w96-s2
   "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json
   "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write
-  pwm_inflight; pwm_inflight_xl; }
+  pwm_inflight_xl; }  # (it runs pwm_inflight first)
 pwm_inflight() {  # the motor-output model for after the in-flight baseline (session 9): runs on
   # flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
   # the shipped PWM model's baseline is learnt. The pair was chosen on the validation flights over
@@ -311,14 +311,16 @@ pwm_inflight_xl() {  # session 10: the model for after the in-flight baseline on
   # valc pooled (the rule fixed before scoring: the higher all-rotors figure there; a two-run
   # xxl model would be shipped over the three-run xl model only if as good: fewer members, less
   # time per window). docs/evaluation.md (a), session 10.
-  data_xxl; data_valb; data_valc
+  pwm_inflight  # session 9's runs
+  data_xxl
   local s
   for s in 1 2 3; do
     member "x-pwm-inflight-xl-s$s" data/main-xl training/configs/hexa-x-pwm-inflight-xl.yaml "$s"; done
   for s in 1 2; do
     member "x-pwm-inflight-xxl-s$s" data/main-xxl training/configs/hexa-x-pwm-inflight-xxl.yaml "$s"; done
   local e name r
-  for e in "xl-ens2 xl-s1 xl-s2" "xl-ens3 xl-s1 xl-s2 xl-s3" "xxl-ens2 xxl-s1 xxl-s2"; do
+  # session 9's runs with the 120-epoch one as a fourth member: what one more member gives
+  for e in "ens4 s1 s2 s3 e120-s4" "xl-ens2 xl-s1 xl-s2" "xl-ens3 xl-s1 xl-s2 xl-s3" "xxl-ens2 xxl-s1 xxl-s2"; do
     set -- $e; name="x-pwm-inflight-$1"; shift
     local runs=(); for r in "$@"; do runs+=("runs/x-pwm-inflight-$r"); done
     "$BIN/fdi-train" ensemble "${runs[@]}" --out "runs/$name"
