@@ -258,6 +258,18 @@ models() {  # the shipped models: ensembles of compact networks (the same split 
   "$BIN/fdi-train" export runs/a-pwm-ens --out models/hexa-x-pwm.onnx --name hexa-x-pwm --metrics reports/a-pwm-ens/metrics.json
   "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write
   pwm_inflight_xl; }  # (it runs pwm_inflight first)
+inflight_candidate() {  # NAME RUN...: runs/x-pwm-inflight-RUN... averaged in one graph
+  # (runs/x-pwm-inflight-NAME), judged as the daemon runs it after the shipped PWM model's
+  # baseline on the validation flights (data/main-val, valb, valc)
+  local name="x-pwm-inflight-$1" r; shift
+  local runs=(); for r in "$@"; do runs+=("runs/x-pwm-inflight-$r"); done
+  "$BIN/fdi-train" ensemble "${runs[@]}" --out "runs/$name"
+  "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
+  local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx" --no-plots
+    --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
+  $EVAL "${pair[@]}" --data data/main-val --out "reports/val-$name"
+  $EVAL "${pair[@]}" --data data/valb --out "reports/valb-$name"
+  $EVAL "${pair[@]}" --data data/valc --out "reports/valc-$name"; }
 pwm_inflight() {  # the motor-output model for after the in-flight baseline (session 9): runs on
   # flights calibrated by their own in-flight baseline (hexa-x-pwm-inflight.yaml), judged after
   # the shipped PWM model's baseline is learnt. The pair was chosen on the validation flights over
@@ -269,18 +281,9 @@ pwm_inflight() {  # the motor-output model for after the in-flight baseline (ses
   member x-pwm-inflight-s2 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 2
   member x-pwm-inflight-s3 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 3
   member x-pwm-inflight-e120-s4 data/main-wide training/configs/hexa-x-pwm-inflight.yaml 4 --epochs 120
-  local e r
-  for e in "ens2 1 2" "ens3 1 2 3" "ens3b 1 2 e120-s4"; do
-    set -- $e; local name="x-pwm-inflight-$1"; shift
-    local runs=(); for r in "$@"; do runs+=("runs/x-pwm-inflight-${r/#[0-9]/s&}"); done
-    "$BIN/fdi-train" ensemble "${runs[@]}" --out "runs/$name"
-    "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
-    local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx" --no-plots
-      --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
-    $EVAL "${pair[@]}" --data data/main-val --out "reports/val-$name"
-    $EVAL "${pair[@]}" --data data/valb --out "reports/valb-$name"
-    $EVAL "${pair[@]}" --data data/valc --out "reports/valc-$name"
-  done
+  inflight_candidate ens2 s1 s2
+  inflight_candidate ens3 s1 s2 s3
+  inflight_candidate ens3b s1 s2 e120-s4
   local pair=(--model models/hexa-x-pwm.onnx --in-flight-model runs/x-pwm-inflight-ens3/model.onnx --no-plots
     --baseline runs/x-pwm-inflight-ens3/baseline.json --in-flight-baseline auto)
   $EVAL "${pair[@]}" --data data/main-wide --out reports/test-pwm-inflight-ens3
@@ -318,20 +321,11 @@ pwm_inflight_xl() {  # session 10: the model for after the in-flight baseline on
     member "x-pwm-inflight-xl-s$s" data/main-xl training/configs/hexa-x-pwm-inflight-xl.yaml "$s"; done
   for s in 1 2; do
     member "x-pwm-inflight-xxl-s$s" data/main-xxl training/configs/hexa-x-pwm-inflight-xxl.yaml "$s"; done
-  local e name r
-  # session 9's runs with the 120-epoch one as a fourth member: what one more member gives
-  for e in "ens4 s1 s2 s3 e120-s4" "xl-ens2 xl-s1 xl-s2" "xl-ens3 xl-s1 xl-s2 xl-s3" "xxl-ens2 xxl-s1 xxl-s2"; do
-    set -- $e; name="x-pwm-inflight-$1"; shift
-    local runs=(); for r in "$@"; do runs+=("runs/x-pwm-inflight-$r"); done
-    "$BIN/fdi-train" ensemble "${runs[@]}" --out "runs/$name"
-    "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
-    local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx" --no-plots
-      --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
-    $EVAL "${pair[@]}" --data data/main-val --out "reports/val-$name"
-    $EVAL "${pair[@]}" --data data/valb --out "reports/valb-$name"
-    $EVAL "${pair[@]}" --data data/valc --out "reports/valc-$name"
-  done
-  name=x-pwm-inflight-xl-ens3  # the choice
+  inflight_candidate ens4 s1 s2 s3 e120-s4  # session 9's runs and the 120-epoch one: one more member
+  inflight_candidate xl-ens2 xl-s1 xl-s2
+  inflight_candidate xl-ens3 xl-s1 xl-s2 xl-s3
+  inflight_candidate xxl-ens2 xxl-s1 xxl-s2
+  local name=x-pwm-inflight-xl-ens3  # the choice
   local pair=(--model models/hexa-x-pwm.onnx --in-flight-model "runs/$name/model.onnx"
     --baseline "runs/$name/baseline.json" --in-flight-baseline auto)
   $EVAL "${pair[@]}" --data data/main-wide --out "reports/test-pwm-inflight-xl-ens3"
