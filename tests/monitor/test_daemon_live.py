@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import math
 import re
-import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process, wait_ready
@@ -26,21 +26,33 @@ def rpm_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_test_model(tmp_path_factory.mktemp("model") / "hexa-x-rpm.onnx")
 
 
-def _wait_listening(p: subprocess.Popen[str], port: int) -> None:
+def _fly(
+    args: list[str], port: int, join_s: float, env: dict[str, str] | None = None, **vehicle: Any
+) -> tuple[FakeVehicle, tuple[int, str, str, float]]:
+    """``fdi-monitor ARGS`` (listening on ``port``) against a ``FakeVehicle(port, **vehicle)``
+    flown for up to ``join_s`` seconds, then stopped: the vehicle and ``stop_process``'s
+    ``(rc, stdout, stderr, exit_s)``."""
+    p = start_monitor(args, env=env)
     wait_ready(p)  # READY=1: listening on the port, models open
+    v = FakeVehicle(port, **vehicle).start()
+    v.join(join_s)
+    stopped = stop_process(p)
+    v.stop()
+    return v, stopped
 
 
 def test_live_fault_alert_names_the_right_rotor(rpm_model: Path, tmp_path: Path) -> None:
     port = free_udp_port()
     out = tmp_path / "live.jsonl"
-    p = start_monitor(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)]
+    v, (rc, _, err, exit_s) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
+        port,
+        30.0,
+        speed=8.0,
+        duration_s=36.0,
+        fault_rotor=4,
+        fault_onset_s=20.0,
     )
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=8.0, duration_s=36.0, fault_rotor=4, fault_onset_s=20.0).start()
-    v.join(30.0)
-    rc, _, err, exit_s = stop_process(p)
-    v.stop()
     assert rc == 0, err
     assert exit_s < 2.0
     assert "assuming hexa-x from its HEARTBEAT type" in err  # this vehicle serves no parameters
@@ -80,15 +92,15 @@ def test_live_fault_alert_names_the_right_rotor(rpm_model: Path, tmp_path: Path)
 def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path: Path) -> None:
     port = free_udp_port()
     out = tmp_path / "loss.jsonl"
-    p = start_monitor(
+    v, (rc, _, err, _) = _fly(
         ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
+        port,
+        30.0,
         env={"FDI_LINK_LINK_TIMEOUT_S": "0.5"},
+        speed=10.0,
+        duration_s=45.0,
+        blackout=(15.0, 25.0),
     )
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=10.0, duration_s=45.0, blackout=(15.0, 25.0)).start()
-    v.join(30.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
     assert rc == 0, err
     lines = [json.loads(s) for s in out.read_text().splitlines()]
     valid_before = [x for x in lines if x["t_s"] < 15.0 and x["monitor_state"] == "HEALTHY"]
@@ -110,12 +122,14 @@ def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path
 
 def test_vehicle_reboot_asks_rates_again(rpm_model: Path, tmp_path: Path) -> None:
     port = free_udp_port()
-    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)])
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=10.0, duration_s=25.0, reboot_at_s=15.0).start()
-    v.join(20.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
+    v, (rc, _, err, _) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
+        port,
+        20.0,
+        speed=10.0,
+        duration_s=25.0,
+        reboot_at_s=15.0,
+    )
     assert rc == 0, err
     assert "vehicle rebooted" in err
     first = {mid for t, mid, _ in v.got.intervals if t < 15.0}
@@ -129,12 +143,14 @@ def test_vehicle_outside_the_model_domain_reads_unknown(rpm_model: Path, tmp_pat
 
     port = free_udp_port()
     out = tmp_path / "octo.jsonl"
-    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--output", str(out)])
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=10.0, duration_s=16.0, mav_type=mav2.MAV_TYPE_OCTOROTOR).start()
-    v.join(20.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
+    v, (rc, _, err, _) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--output", str(out)],
+        port,
+        20.0,
+        speed=10.0,
+        duration_s=16.0,
+        mav_type=mav2.MAV_TYPE_OCTOROTOR,
+    )
     assert rc == 0, err
     lines = [json.loads(s) for s in out.read_text().splitlines()]
     assert lines and all(x["monitor_state"] == "UNKNOWN" for x in lines)
@@ -149,15 +165,14 @@ def test_signed_output_with_a_key_file(rpm_model: Path, tmp_path: Path) -> None:
     key = tmp_path / "signing.key"
     key.write_text(bytes(range(32)).hex())
     port = free_udp_port()
-    p = start_monitor(
+    v, (rc, _, err, _) = _fly(
         ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
+        port,
+        15.0,
         env={"FDI_LINK_SIGNING_KEY_FILE": str(key)},
+        speed=8.0,
+        duration_s=16.0,
     )
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=8.0, duration_s=16.0).start()
-    v.join(15.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
     assert rc == 0, err
     assert v.frames_v2 > 10
     assert v.frames_signed == v.frames_v2  # every frame the companion sent is signed
@@ -172,14 +187,15 @@ def test_model_choice_follows_the_stream(esc: bool, channel: str, tmp_path: Path
     make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", name="stand-in-rpm")
     make_test_model(models / "hexa-x-pwm.onnx", rotor_channel="pwm", name="stand-in-pwm")
     port = free_udp_port()
-    p = start_monitor(
-        ["--connect", f"udpin:127.0.0.1:{port}"], env={"FDI_MODEL_MODELS_DIR": str(models)}
+    v, (rc, out, err, _) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}"],
+        port,
+        15.0,
+        env={"FDI_MODEL_MODELS_DIR": str(models)},
+        speed=8.0,
+        duration_s=14.0,
+        esc_telemetry=esc,
     )
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=8.0, duration_s=14.0, esc_telemetry=esc).start()
-    v.join(15.0)
-    rc, out, err, _ = stop_process(p)
-    v.stop()
     assert rc == 0, err
     assert f"model stand-in-{channel} test (hexa-x, {channel})" in err
     assert f"model: stand-in-{channel}" in out  # the summary at exit
@@ -190,14 +206,14 @@ def test_stale_stream_reads_unknown(rpm_model: Path, tmp_path: Path) -> None:
     """ESC telemetry stops for 6 s while everything else flows: UNKNOWN (stale), then back."""
     port = free_udp_port()
     out = tmp_path / "stale.jsonl"
-    p = start_monitor(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)]
+    v, (rc, _, err, _) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
+        port,
+        20.0,
+        speed=10.0,
+        duration_s=34.0,
+        esc_blackout=(15.0, 21.0),
     )
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=10.0, duration_s=34.0, esc_blackout=(15.0, 21.0)).start()
-    v.join(20.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
     assert rc == 0, err
     lines = [json.loads(s) for s in out.read_text().splitlines()]
     dark = [x for x in lines if 16.5 <= x["t_s"] < 21.0]
@@ -212,19 +228,16 @@ def test_live_cw_x_vehicle_alert_names_its_own_motor(rpm_model: Path, tmp_path: 
     the permutation by position; the STATUSTEXT names the vehicle's own motor 3 (the hexa-X
     model's rotor 4 position)."""
     port = free_udp_port()
-    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)])
-    _wait_listening(p, port)
-    v = FakeVehicle(
+    v, (rc, _, err, _) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
         port,
+        30.0,
         speed=8.0,
         duration_s=32.0,
         fault_rotor=3,
         fault_onset_s=16.0,
         params={"FRAME_CLASS": 2.0, "FRAME_TYPE": 14.0},
-    ).start()
-    v.join(30.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
+    )
     assert rc == 0, err
     assert "vehicle frame hexa-cw-x (from FRAME_CLASS / FRAME_TYPE)" in err
     assert "read vehicle motors 2,5,6,3,1,4" in err
@@ -249,15 +262,17 @@ def test_live_motor_output_vehicle_learns_its_baseline(tmp_path: Path) -> None:
     make_test_model(models / "hexa-x-pwm-inflight.onnx", rotor_channel="pwm",
                     name="stand-in-after", after_in_flight_baseline=True)  # fmt: skip
     port = free_udp_port()
-    p = start_monitor(
-        ["--connect", f"udpin:127.0.0.1:{port}"], env={"FDI_MODEL_MODELS_DIR": str(models)}
+    v, (rc, _, err, _) = _fly(
+        ["--connect", f"udpin:127.0.0.1:{port}"],
+        port,
+        30.0,
+        env={"FDI_MODEL_MODELS_DIR": str(models)},
+        speed=8.0,
+        duration_s=36.0,
+        esc_telemetry=False,
+        fault_rotor=4,
+        fault_onset_s=20.0,
     )
-    _wait_listening(p, port)
-    v = FakeVehicle(port, speed=8.0, duration_s=36.0, esc_telemetry=False, fault_rotor=4,
-                    fault_onset_s=20.0).start()  # fmt: skip
-    v.join(30.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
     assert rc == 0, err
     assert "model stand-in-pwm test (hexa-x, pwm)" in err
     assert "after the in-flight baseline is learnt: model stand-in-after" in err
