@@ -27,12 +27,12 @@ def rpm_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _fly(
-    args: list[str], port: int, join_s: float, env: dict[str, str] | None = None, **vehicle: Any
+    port: int, join_s: float, args: list[str], env: dict[str, str] | None = None, **vehicle: Any
 ) -> tuple[FakeVehicle, tuple[int, str, str, float]]:
-    """``fdi-monitor ARGS`` (listening on ``port``) against a ``FakeVehicle(port, **vehicle)``
-    flown for up to ``join_s`` seconds, then stopped: the vehicle and ``stop_process``'s
-    ``(rc, stdout, stderr, exit_s)``."""
-    p = start_monitor(args, env=env)
+    """``fdi-monitor --connect udpin:127.0.0.1:PORT ARGS`` against a ``FakeVehicle(port,
+    **vehicle)`` flown for up to ``join_s`` seconds, then stopped: the vehicle and
+    ``stop_process``'s ``(rc, stdout, stderr, exit_s)``."""
+    p = start_monitor(["--connect", f"udpin:127.0.0.1:{port}", *args], env=env)
     wait_ready(p)  # READY=1: listening on the port, models open
     v = FakeVehicle(port, **vehicle).start()
     v.join(join_s)
@@ -45,9 +45,9 @@ def test_live_fault_alert_names_the_right_rotor(rpm_model: Path, tmp_path: Path)
     port = free_udp_port()
     out = tmp_path / "live.jsonl"
     v, (rc, _, err, exit_s) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
         port,
         30.0,
+        ["--model", str(rpm_model), "--output", str(out)],
         speed=8.0,
         duration_s=36.0,
         fault_rotor=4,
@@ -93,9 +93,9 @@ def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path
     port = free_udp_port()
     out = tmp_path / "loss.jsonl"
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
         port,
         30.0,
+        ["--model", str(rpm_model), "--output", str(out)],
         env={"FDI_LINK_LINK_TIMEOUT_S": "0.5"},
         speed=10.0,
         duration_s=45.0,
@@ -123,12 +123,7 @@ def test_link_loss_unknown_then_recovery_without_alert(rpm_model: Path, tmp_path
 def test_vehicle_reboot_asks_rates_again(rpm_model: Path, tmp_path: Path) -> None:
     port = free_udp_port()
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
-        port,
-        20.0,
-        speed=10.0,
-        duration_s=25.0,
-        reboot_at_s=15.0,
+        port, 20.0, ["--model", str(rpm_model)], speed=10.0, duration_s=25.0, reboot_at_s=15.0
     )
     assert rc == 0, err
     assert "vehicle rebooted" in err
@@ -144,9 +139,9 @@ def test_vehicle_outside_the_model_domain_reads_unknown(rpm_model: Path, tmp_pat
     port = free_udp_port()
     out = tmp_path / "octo.jsonl"
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--output", str(out)],
         port,
         20.0,
+        ["--output", str(out)],
         speed=10.0,
         duration_s=16.0,
         mav_type=mav2.MAV_TYPE_OCTOROTOR,
@@ -166,9 +161,9 @@ def test_signed_output_with_a_key_file(rpm_model: Path, tmp_path: Path) -> None:
     key.write_text(bytes(range(32)).hex())
     port = free_udp_port()
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
         port,
         15.0,
+        ["--model", str(rpm_model)],
         env={"FDI_LINK_SIGNING_KEY_FILE": str(key)},
         speed=8.0,
         duration_s=16.0,
@@ -188,9 +183,9 @@ def test_model_choice_follows_the_stream(esc: bool, channel: str, tmp_path: Path
     make_test_model(models / "hexa-x-pwm.onnx", rotor_channel="pwm", name="stand-in-pwm")
     port = free_udp_port()
     v, (rc, out, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}"],
         port,
         15.0,
+        [],
         env={"FDI_MODEL_MODELS_DIR": str(models)},
         speed=8.0,
         duration_s=14.0,
@@ -207,9 +202,9 @@ def test_stale_stream_reads_unknown(rpm_model: Path, tmp_path: Path) -> None:
     port = free_udp_port()
     out = tmp_path / "stale.jsonl"
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model), "--output", str(out)],
         port,
         20.0,
+        ["--model", str(rpm_model), "--output", str(out)],
         speed=10.0,
         duration_s=34.0,
         esc_blackout=(15.0, 21.0),
@@ -229,9 +224,9 @@ def test_live_cw_x_vehicle_alert_names_its_own_motor(rpm_model: Path, tmp_path: 
     model's rotor 4 position)."""
     port = free_udp_port()
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(rpm_model)],
         port,
         30.0,
+        ["--model", str(rpm_model)],
         speed=8.0,
         duration_s=32.0,
         fault_rotor=3,
@@ -263,9 +258,9 @@ def test_live_motor_output_vehicle_learns_its_baseline(tmp_path: Path) -> None:
                     name="stand-in-after", after_in_flight_baseline=True)  # fmt: skip
     port = free_udp_port()
     v, (rc, _, err, _) = _fly(
-        ["--connect", f"udpin:127.0.0.1:{port}"],
         port,
         30.0,
+        [],
         env={"FDI_MODEL_MODELS_DIR": str(models)},
         speed=8.0,
         duration_s=36.0,
