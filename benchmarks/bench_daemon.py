@@ -39,9 +39,9 @@ sys.path.insert(0, str(ROOT / "tests" / "monitor"))
 from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process  # noqa: E402
 from prometheus_client import CollectorRegistry  # noqa: E402
 
-from monitor.config import cli_overrides, load_config  # noqa: E402
-from monitor.daemon import Daemon  # noqa: E402
-from monitor.sdnotify import Notifier  # noqa: E402
+from monitor.daemon.config import cli_overrides, load_config  # noqa: E402
+from monitor.daemon.live import Daemon  # noqa: E402
+from monitor.daemon.sdnotify import Notifier  # noqa: E402
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "bench_daemon.json"
 CACHE = ROOT / "bench_results" / "daemon_30min"

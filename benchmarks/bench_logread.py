@@ -1,7 +1,7 @@
 """Log reading speed: our reader against a plain pymavlink ``recv_match`` loop, in one run.
 
 For each real log (../shared/data/real_logs, or --logs DIR): the time to turn the file into
-canonical data (``monitor.readers.load_log``), and into windows (``monitor.window.log_windows``:
+canonical data (``monitor.logs.readers.load_log``), and into windows (``monitor.pipeline.window.log_windows``:
 read, timeline, windows), against a pymavlink loop that extracts the same messages and fields
 (ATT, RATE, XKF1/XKF4 or NKF1, ESC, RCOU, PARM, EV, ARM, MSG) into Python lists.
 
@@ -96,9 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     from monitor.errors import FdiError
-    from monitor.readers import load_log
+    from monitor.logs.readers import load_log
 
-    has_window = importlib.util.find_spec("monitor.window") is not None
+    has_window = importlib.util.find_spec("monitor.pipeline.window") is not None
     rows = []
     print(f"{'log':44s} {'MB':>5s} {'pymavlink s':>11s} {'ours s':>8s} {'ratio':>6s} "
           f"{'+windows s':>10s} {'ratio':>6s}")  # fmt: skip
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         }
         win_error = ""
         if has_window:
-            from monitor.window import log_windows
+            from monitor.pipeline.window import log_windows
 
             try:
                 log_windows(p)

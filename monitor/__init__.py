@@ -10,8 +10,6 @@ only, no pymavlink, onnxruntime or prometheus-client (the daemon's modules impor
 themselves).
 """
 
-from monitor.dataflash import DataFlashLog, DataFlashWriter, read_bin
-from monitor.decode import MavClock, decode_log, decode_mavlink, iter_samples
 from monitor.errors import (
     ConfigError,
     FdiError,
@@ -22,10 +20,12 @@ from monitor.errors import (
     ModelError,
     PipelineError,
 )
-from monitor.frames import FRAMES, Frame, Motor, frame_by_name, frame_from_params
-from monitor.logdata import LogData, Sample, Stream
-from monitor.readers import iter_log_samples, load_log, log_kind
-from monitor.timeline import (
+from monitor.logs.dataflash import DataFlashLog, DataFlashWriter
+from monitor.logs.decode import MavClock, decode_log, decode_mavlink, iter_samples
+from monitor.logs.logdata import LogData, Sample, Stream
+from monitor.logs.readers import iter_log_samples, load_log, log_kind, read_bin
+from monitor.pipeline.frames import FRAMES, Frame, Motor, frame_by_name, frame_from_params
+from monitor.pipeline.timeline import (
     FEATURES_BASE,
     NO_RPM_WARNING,
     PipelineConfig,
@@ -34,7 +34,13 @@ from monitor.timeline import (
     build_timeline,
     feature_names,
 )
-from monitor.window import StreamingPipeline, Windows, log_windows, relative_windows, windows
+from monitor.pipeline.window import (
+    StreamingPipeline,
+    Windows,
+    log_windows,
+    relative_windows,
+    windows,
+)
 
 __all__ = [
     "FEATURES_BASE",

@@ -5,14 +5,14 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from monitor._cli import dispatch
+from monitor.cli import dispatch
 
 # Subcommand -> "module:function" taking argv (without the subcommand) and returning an exit code.
 SUBCOMMANDS = {
     "inspect": "monitor.inspect:main",
-    "calibrate": "monitor.calibrate:main",
+    "calibrate": "monitor.model.calibrate:main",
 }
-DAEMON = "monitor.daemon:main"
+DAEMON = "monitor.daemon.live:main"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

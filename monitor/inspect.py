@@ -20,8 +20,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from monitor.timeline import PipelineConfig, Timeline, build_timeline
-from monitor.window import windows
+from monitor.pipeline.timeline import PipelineConfig, Timeline, build_timeline
+from monitor.pipeline.window import windows
 
 # Raw messages worth showing in the text report (all of them go into --json).
 KEY_MESSAGES = ("ATT", "RATE", "XKF1", "NKF1", "ESC", "RCOU", "EV", "ATTITUDE",
@@ -31,7 +31,7 @@ KEY_MESSAGES = ("ATT", "RATE", "XKF1", "NKF1", "ESC", "RCOU", "EV", "ATTITUDE",
 
 def report(path: str | Path, cfg: PipelineConfig) -> dict[str, Any]:
     """The inspect report of one log as a JSON-ready dict."""
-    from monitor.readers import load_log
+    from monitor.logs.readers import load_log
 
     log = load_log(path)
     tl = build_timeline(log, cfg)
@@ -113,7 +113,7 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("-v", "--verbose", action="store_true", help="log the pipeline's notes")
     args = parser.parse_args(list(argv))
     if not args.verbose:  # the report lists the warnings itself
-        logging.getLogger("monitor.timeline").setLevel(logging.WARNING)
+        logging.getLogger("monitor.pipeline.timeline").setLevel(logging.WARNING)
     cfg = PipelineConfig(
         rate_hz=args.rate_hz,
         window=args.window,

@@ -3,7 +3,7 @@
 Every number is derived in ``sitl/README.md`` (section "Airframe parameters"). Per-motor values are
 tuples in ArduPilot motor order (motor 1 first). Motor positions come from ArduPilot's
 ``AP_MotorsMatrix.cpp`` ``add_motor(motor, angle_deg, ...)`` angles, clockwise from the nose, so that
-the normalised roll/pitch factors they imply equal ``monitor.frames`` (checked by a test).
+the normalised roll/pitch factors they imply equal ``monitor.pipeline.frames`` (checked by a test).
 
 Two levels of variation:
 - between airframes (``draw_airframes(K, airframe_seed)``): mass, CG offset, per-motor thrust and
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from monitor.errors import ConfigError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 
 # add_motor angles (degrees clockwise from the nose) in motor-number order, AP_MotorsMatrix.cpp
 MOTOR_ANGLES_DEG: dict[str, tuple[float, ...]] = {

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from monitor.frames import Frame
+from monitor.pipeline.frames import Frame
 
 RCOU_CHANNELS = 14
 SERVO_FUNCTION_MOTOR1 = 33

@@ -1,6 +1,6 @@
 """Write a simulated flight as an ArduCopter DataFlash ``.bin`` log, in current (4.5-4.7) layouts.
 
-The encoder is ``monitor.dataflash.DataFlashWriter`` (one format-character table in the project);
+The encoder is ``monitor.logs.dataflash.DataFlashWriter`` (one format-character table in the project);
 the ArduCopter 4.7 message layouts and logged parameters are in ``sitl.dflayouts``; this module
 owns the logging rates and the mapping from a ``sitl.trace.FlightTrace`` to records.
 
@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.dataflash import DataFlashWriter
-from monitor.frames import frame_by_name
+from monitor.logs.dataflash import DataFlashWriter
+from monitor.pipeline.frames import frame_by_name
 from sitl.dflayouts import LAYOUTS, PARAM_DEFAULTS, frame_message, log_params
 from sitl.trace import FlightTrace
 

@@ -43,7 +43,7 @@ from typing import IO, Any
 import numpy as np
 
 from monitor.errors import ConfigError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 from sitl.dflog import FIRMWARE, LogRates, write_log
 from sitl.labels import FAULT_KINDS, MISSIONS, WIND_LEVELS, label_path, make_label, write_label
 from sitl.presets import PlannedFlight, flight_seed, preset_by_name

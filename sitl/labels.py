@@ -5,7 +5,7 @@ Schema (version 1)::
     {
       "schema": 1,
       "log": "flight_00003.bin",             # the log it describes (optional)
-      "frame": "hexa-x",                     # a monitor.frames name
+      "frame": "hexa-x",                     # a monitor.pipeline.frames name
       "rotor_count": 6,                      # follows the frame
       "faults": [                            # empty for a healthy flight
         {"rotor": 3,                         # ArduPilot motor number, 1-based
@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import FdiError, FrameError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 
 SCHEMA_VERSION = 1
 FAULT_KINDS = {"tip_loss": 0.30, "loe": 1.0}  # kind -> largest severity

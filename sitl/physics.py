@@ -48,7 +48,7 @@ class Vehicle:
         xyz = np.stack([a.motor_xyz_m() for a in airframes], axis=-1)  # (R, 3, F)
         xyz = xyz - cg_shift_m[None, :, :]
         self.rx, self.ry, self.rz = xyz[:, 0, :].copy(), xyz[:, 1, :].copy(), xyz[:, 2, :].copy()
-        from monitor.frames import frame_by_name
+        from monitor.pipeline.frames import frame_by_name
 
         frame = frame_by_name(airframes[0].frame)
         self.spin = np.array([m.rotation for m in frame.motors], float)[:, None]  # (R, 1) CCW +1

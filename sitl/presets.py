@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from monitor.errors import ConfigError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 
 PAPER_EXPERIMENT_SEVERITIES = (0.05, 0.10, 0.15, 0.20)
 PAPER_EXPERIMENT_REPEATS = 3

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from monitor.errors import ConfigError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import GRAVITY_MPS2, draw_variation
 from sitl.control import Controller, Mixer, hover_trim, ratio_to_speed
 from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine

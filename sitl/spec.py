@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from monitor.errors import ConfigError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import MOTOR_ANGLES_DEG, AirframeParams, reference_airframe
 from sitl.control import Gains
 from sitl.faults import FaultSpec

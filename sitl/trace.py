@@ -32,7 +32,7 @@ Array = npt.NDArray[np.float64]
 
 @dataclass
 class FlightTrace:
-    frame: str  # monitor.frames name, e.g. "hexa-x"
+    frame: str  # monitor.pipeline.frames name, e.g. "hexa-x"
     rate_hz: float
     t_s: Array  # (n,)
     # truth

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from monitor.frames import MAV_TYPE_HEXAROTOR, MAV_TYPE_QUADROTOR, Frame, frame_by_name
+from monitor.pipeline.frames import MAV_TYPE_HEXAROTOR, MAV_TYPE_QUADROTOR, Frame, frame_by_name
 from sitl.dflayouts import log_params
 from sitl.dflog import START_US, LogWriter, concat_traces
 from sitl.trace import FlightTrace

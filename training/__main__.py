@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from monitor._cli import dispatch
+from monitor.cli import dispatch
 
 SUBCOMMANDS = {
     "fit": "training.train:main",

@@ -9,8 +9,8 @@ of motor M3's propeller shortened by 1, 2 or 3 mm (about 4, 9 and 13 % of its ra
 motor commands it flew with. That checks the physical premise under the product on a real
 vehicle, without a network: a damaged rotor shows as a rise in its motor-output share, and a
 vehicle's own trim is as large as that rise, so the share must be read against the vehicle's
-healthy baseline (``monitor.calibrate``). The same code computes the shares here: each flight's
-log share of the motor commands over its steady hover (``monitor.calibrate.effort_log_share``),
+healthy baseline (``monitor.model.calibrate``). The same code computes the shares here: each flight's
+log share of the motor commands over its steady hover (``monitor.model.calibrate.effort_log_share``),
 baselines from healthy flights combined by their median (``combine_log_shares``).
 
 A flight's deviation is its log share less a baseline's, in percent of effort, under four
@@ -57,8 +57,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.calibrate import combine_log_shares, effort_log_share, spin_component
 from monitor.errors import FdiError
+from monitor.model.calibrate import combine_log_shares, effort_log_share, spin_component
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +92,7 @@ class SteadyHover:
     min_height_m: float = 0.2
     min_command: float = 6553.5  # every motor above 10 % of full command: airborne
     max_speed_mps: float = 0.1
-    max_roll_deg: float = 5.7  # monitor.calibrate.SteadyLimits' 0.10 rad tilt
+    max_roll_deg: float = 5.7  # monitor.model.calibrate.SteadyLimits' 0.10 rad tilt
     max_rate_radps: float = 0.15  # body rates (controller_data only), as SteadyLimits
     min_rows: int = 100  # 1 s; fewer: the flight has no share
 

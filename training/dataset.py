@@ -2,8 +2,8 @@
 
 Each ``NAME.bin`` (or ``.tlog``) with a label file ``NAME.json`` (``fdi-sitl generate``'s format:
 ``{"frame", "rotor_count", "faults": [{"rotor", "kind", "severity", "onset_s"}], "seed",
-"mission", "wind", "airframe": {"id", ...}}``) becomes windows with ``monitor.readers.load_log``,
-``monitor.timeline.build_timeline`` and ``monitor.window.windows``: there is no second feature code.
+"mission", "wind", "airframe": {"id", ...}}``) becomes windows with ``monitor.logs.readers.load_log``,
+``monitor.pipeline.timeline.build_timeline`` and ``monitor.pipeline.window.windows``: there is no second feature code.
 
 Labels: a window's label is the per-rotor severity in effect at its last state. A window whose span
 ``(t_first, t_last]`` contains a fault onset is a *transition* window: kept for training, scored by
@@ -149,13 +149,13 @@ class FlightWindows:
 
 
 def frame_name(frame: Any) -> str:
-    """``Timeline.frame`` is a ``monitor.frames.Frame``; accept a plain name too."""
+    """``Timeline.frame`` is a ``monitor.pipeline.frames.Frame``; accept a plain name too."""
     return frame if isinstance(frame, str) else str(frame.name)
 
 
 def flight_windows(label: FlightLabel, cfg: Any) -> FlightWindows:
     """One labelled log -> windows through the monitor batch path, with labels."""
-    from monitor.window import log_windows
+    from monitor.pipeline.window import log_windows
 
     tl, w = log_windows(label.log_path, cfg)
     x = np.asarray(w.x, dtype=np.float32)
@@ -201,7 +201,7 @@ class Dataset:
 
 
 def pipeline_cfg(rate_hz: float, window: int, stride: int, rotor_channel: str = "auto") -> Any:
-    from monitor.timeline import PipelineConfig
+    from monitor.pipeline.timeline import PipelineConfig
 
     return PipelineConfig(rate_hz=rate_hz, window=window, stride=stride,
                           rotor_channel=rotor_channel)  # type: ignore[arg-type]  # fmt: skip

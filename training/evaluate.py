@@ -1,5 +1,5 @@
 """``fdi-train evaluate --model models/NAME.onnx --data DIR --out REPORT [--calibration FILE|DIR]
-[--baseline RUN/baseline.json]``: honest scores of an exported model, through ``monitor.infer``.
+[--baseline RUN/baseline.json]``: honest scores of an exported model, through ``monitor.model.infer``.
 
 Which flights: when ``DIR`` is the model's own training data (same manifest hash), only the
 held-out test flights the model recorded (``training.split``); otherwise every flight in ``DIR``.
@@ -31,12 +31,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
-from monitor.calibrate import Calibration
 from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError, ModelError
-from monitor.frames import frame_by_name
-from monitor.infer import Model, ShippedModels
+from monitor.model.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
+from monitor.model.calibrate import Calibration
+from monitor.model.infer import Model, ShippedModels
+from monitor.pipeline.frames import frame_by_name
 from training.baseline import Ridge
 from training.dataset import (
     FlightLabel,
@@ -243,7 +243,7 @@ def evaluate(
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
     (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""
-    from monitor.window import log_windows
+    from monitor.pipeline.window import log_windows
 
     d, out = Path(data_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -285,7 +285,7 @@ def evaluate(
     wrong_rotor: list[str] = []
     pre_onset: list[str] = []
     used: list[FlightLabel] = []
-    # as the daemon: by default a motor-output model's flights learn one (monitor.baseline)
+    # as the daemon: by default a motor-output model's flights learn one (monitor.model.baseline)
     ifb_cfg = in_flight_baseline if in_flight_baseline is not None else BaselineConfig()
     # the paper's random split scores windows one by one: no flight to learn a baseline in
     ifb = ifb_cfg if ifb_cfg.active(meta.rotor_channel) and split_kind != "random" else None
@@ -319,7 +319,7 @@ def evaluate(
             pr = model.predict(w.x, calibration=cal)
             # what the daemon publishes: the estimates averaged over decision.smooth_s
             published = smooth_series(decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi)
-        else:  # the daemon's rule with the flight's own baseline (monitor.baseline)
+        else:  # the daemon's rule with the flight's own baseline (monitor.model.baseline)
             bl = InFlightBaseline(ifb, meta.frame, meta.rotor_channel, list(tl.feature_names),
                                   list(meta.rotor_index), meta.rate_hz,
                                   cal.pwm_min_us if cal is not None else tl.pwm_min_us)  # fmt: skip
@@ -751,7 +751,7 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument(
         "--in-flight-baseline", choices=("auto", "on", "off"), default="auto",
-        help="each flight's own baseline learnt in the air (monitor.baseline), as the daemon: "
+        help="each flight's own baseline learnt in the air (monitor.model.baseline), as the daemon: "
         "auto (its default: for a motor-output model), on (every model), off",
     )  # fmt: skip
     parser.add_argument(

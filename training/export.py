@@ -2,7 +2,7 @@
 
 Rebuilds the network from ``RUN/ckpt.pt``, exports it to ONNX (input ``x`` (B, T, F) normalised,
 outputs ``mean`` and ``log_var`` (B, R), dynamic batch) and writes the metadata the monitor needs
-(``monitor.infer.ModelMeta``): embedded in the file and as the sidecar ``NAME.json``.
+(``monitor.model.infer.ModelMeta``): embedded in the file and as the sidecar ``NAME.json``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import onnx.numpy_helper
 import torch
 
 from monitor.errors import FdiError
-from monitor.infer import ModelMeta
+from monitor.model.infer import ModelMeta
 from training.model import fused
 from training.onnx_meta import save_onnx
 from training.train import Z90, Run, load_run

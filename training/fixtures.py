@@ -1,6 +1,6 @@
 """A tiny valid model for tests (no torch): window mean of each rotor channel, relative to the
 mean of all rotors, times a gain. Gives a plausible severity on real data, and lets the daemon and
-``monitor.infer`` be tested without training anything.
+``monitor.model.infer`` be tested without training anything.
 
 ``severity_r = gain * (z_r - mean_j z_j) + bias`` where ``z`` is the normalised window mean of the
 rotor channels; ``log_var`` is a constant, so the interval has a fixed half width.
@@ -15,7 +15,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from monitor.infer import ModelMeta
+from monitor.model.infer import ModelMeta
 from training.onnx_meta import save_onnx
 
 BASE = ("pn", "pe", "pd", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")

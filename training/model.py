@@ -560,8 +560,8 @@ def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
 
 def cg_basis(frame: str) -> list[list[float]]:
     """The rotor patterns (R, 2) that a shift of the CG makes on ``frame``: its mixer's roll and
-    pitch factors (the thrust a moment about each axis asks of each rotor; ``monitor.frames``)."""
-    from monitor.frames import frame_by_name
+    pitch factors (the thrust a moment about each axis asks of each rotor; ``monitor.pipeline.frames``)."""
+    from monitor.pipeline.frames import frame_by_name
 
     return [[m.roll, m.pitch] for m in frame_by_name(frame).motors]
 

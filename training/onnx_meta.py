@@ -6,7 +6,7 @@ from pathlib import Path
 
 import onnx
 
-from monitor.infer import METADATA_KEY, ModelMeta, sidecar_path
+from monitor.model.infer import METADATA_KEY, ModelMeta, sidecar_path
 
 
 def save_onnx(model: onnx.ModelProto, meta: ModelMeta, path: str | Path) -> Path:

@@ -83,7 +83,7 @@ def calibrate_airframes(
     """``fdi-monitor calibrate`` on the first ``per_airframe`` healthy flights of every airframe in
     ``data``; writes ``OUT/<airframe id>.yaml`` (what ``fdi-train evaluate --calibration OUT``
     reads). ``rotor_channel`` "pwm": motor outputs (for a PWM model) even where ESC RPM exists."""
-    from monitor.calibrate import calibrate_logs
+    from monitor.model.calibrate import calibrate_logs
 
     o = Path(out)
     o.mkdir(parents=True, exist_ok=True)

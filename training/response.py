@@ -1,7 +1,7 @@
 """``fdi-train response --model M.onnx --data DIR --calibration DIR [--write]``: fit a model's
 damage-response correction on calibrated airframes that are not the test airframes.
 
-The baseline calibration (``monitor.calibrate``) maps a vehicle's healthy rotor shares onto the
+The baseline calibration (``monitor.model.calibrate``) maps a vehicle's healthy rotor shares onto the
 model's training airframe, but not how the vehicle responds to damage. On unseen airframes the
 damaged rotor's estimate is off by a fraction of the severity that repeats for each (airframe,
 rotor) and follows that rotor's calibrated log share: a rotor that runs above its share (the CG
@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import FdiError
-from monitor.infer import Model, response_factor
+from monitor.model.infer import Model, response_factor
 from training.dataset import list_flights, manifest_hash, pipeline_cfg, window_labels
 from training.evaluate import calibration_for, load_calibrations
 
@@ -81,7 +81,7 @@ class DamagedWindows:
 def collect(model: Model, data_dir: str | Path, calibration: str) -> DamagedWindows:
     """Predict every faulty flight of ``data_dir`` with its airframe's calibration (no
     correction) and keep the damaged rotor's steady windows."""
-    from monitor.window import log_windows
+    from monitor.pipeline.window import log_windows
 
     cals = load_calibrations(calibration)
     if cals is None:

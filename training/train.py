@@ -64,10 +64,10 @@ class TrainConfig:
     max_minutes: float = 0.0  # 0: no time budget
     max_train_windows: int = 0  # 0: all; else a random subset (the CPU budget)
     skip_transition: bool = False
-    # Map every airframe onto share 1 with its own healthy baseline (monitor.calibrate, from its
+    # Map every airframe onto share 1 with its own healthy baseline (monitor.model.calibrate, from its
     # healthy windows) before training: a model for calibrated use on unseen airframes.
     calibrate_airframes: bool = False
-    # Map every flight onto share 1 with its own in-flight baseline (monitor.baseline, learnt from
+    # Map every flight onto share 1 with its own in-flight baseline (monitor.model.baseline, learnt from
     # its first steady states while its label reads below the baseline's limit) and train on the
     # flights that have one only: a model for after the daemon's in-flight baseline is learnt.
     calibrate_flights: bool = False
@@ -505,8 +505,8 @@ class Chunks:
 
 def chunk_columns(args: dict[str, Any], names: Sequence[str]) -> list[int]:
     """The input columns a compact network reads, which must not be relative to each window's
-    first state (position and yaw are, ``monitor.window.relative_into``): chunks share states."""
-    from monitor.timeline import POSITION_IDX, YAW_IDX
+    first state (position and yaw are, ``monitor.pipeline.window.relative_into``): chunks share states."""
+    from monitor.pipeline.timeline import POSITION_IDX, YAW_IDX
 
     cols = sorted(set(args.get("feature_index") or range(len(names))) | set(args["rotor_index"]))
     relative = [names[i] for i in cols if i in (*POSITION_IDX, YAW_IDX)]
@@ -551,8 +551,8 @@ def chunk_windows(
 
 
 def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
-    """One ``monitor.calibrate.Calibration`` per airframe, from its healthy steady windows."""
-    from monitor.calibrate import SteadyLimits, fit_calibration
+    """One ``monitor.model.calibrate.Calibration`` per airframe, from its healthy steady windows."""
+    from monitor.model.calibrate import SteadyLimits, fit_calibration
 
     tail = max(1, int(ds.meta["stride"]))
     healthy = np.flatnonzero((ds.y.max(axis=1) == 0) & ~ds.transition)
@@ -574,10 +574,10 @@ def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
 
 
 def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
-    """Each flight's in-flight baseline (``monitor.baseline.InFlightBaseline``, fed the flight's
+    """Each flight's in-flight baseline (``monitor.model.baseline.InFlightBaseline``, fed the flight's
     windows in time order), the label standing in for the uncalibrated estimate the daemon guards
     it with; flights without one are left out."""
-    from monitor.baseline import LEARNING, BaselineConfig, InFlightBaseline
+    from monitor.model.baseline import LEARNING, BaselineConfig, InFlightBaseline
 
     # the label is exact: a flight whose fault comes before its baseline is in is left out, not
     # learnt from the states before it (the daemon's partial rule; the shipped runs were so made)
@@ -635,9 +635,9 @@ def load_windows(
 
 
 def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:
-    """The healthy rotor shares of the training airframe(s): ``monitor.calibrate`` on the last
+    """The healthy rotor shares of the training airframe(s): ``monitor.model.calibrate`` on the last
     ``stride`` states of every healthy training window (so each state counts once)."""
-    from monitor.calibrate import SteadyLimits, fit_calibration
+    from monitor.model.calibrate import SteadyLimits, fit_calibration
 
     healthy = idx[(ds.y[idx].max(axis=1) == 0) & ~ds.transition[idx]]
     tail = max(1, int(ds.meta["stride"]))

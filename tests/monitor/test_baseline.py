@@ -1,4 +1,4 @@
-"""``monitor.baseline``: the flight's own baseline, learnt in the air, and the engine using it.
+"""``monitor.model.baseline``: the flight's own baseline, learnt in the air, and the engine using it.
 
 The tiny test model reads a rotor spinning 1 % faster than the mean as about 5 % severity, so a
 trim of 0.5 % on one rotor (this flight's CG, say) reads 2 %: below the learning limit (3 %), and
@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
-from monitor.config import cli_overrides, load_config
+from monitor.daemon.config import cli_overrides, load_config
+from monitor.daemon.engine import Engine, Evaluation
 from monitor.decision import DecisionConfig, smooth_series
-from monitor.engine import Engine, Evaluation
 from monitor.errors import ConfigError
-from monitor.frames import FRAMES
-from monitor.infer import Model
+from monitor.model.baseline import BaselineConfig, InFlightBaseline, flight_published
+from monitor.model.infer import Model
+from monitor.pipeline.frames import FRAMES
 from training.fixtures import make_test_model
 
 RATE = 10.0
@@ -140,7 +140,7 @@ def test_config_keys_and_bad_values() -> None:
 
 
 def test_daemon_flag(tmp_path: Path) -> None:
-    from monitor.daemon import build_parser, cli_pairs
+    from monitor.daemon.live import build_parser, cli_pairs
 
     def baseline(*flags: str) -> BaselineConfig:
         args = build_parser().parse_args(["--connect", "x.bin", *flags])
@@ -200,7 +200,7 @@ def test_a_model_for_after_the_baseline_is_never_the_model(
 
 @pytest.mark.parametrize("preload", [True, False])
 def test_shipped_models_keep_the_two_roles_apart(tmp_path: Path, preload: bool) -> None:
-    from monitor.infer import ShippedModels
+    from monitor.model.infer import ShippedModels
 
     d = tmp_path / "models"
     d.mkdir()

@@ -1,4 +1,4 @@
-"""monitor.calibrate: baseline fitting on synthetic healthy states, the YAML round trip, apply."""
+"""monitor.model.calibrate: baseline fitting on synthetic healthy states, the YAML round trip, apply."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monitor.calibrate import Calibration, fit_calibration, steady_mask
 from monitor.errors import ConfigError, FdiError
+from monitor.model.calibrate import Calibration, fit_calibration, steady_mask
 
 NAMES = ("pn", "pe", "pd", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r") + tuple(
     f"rotor{i}" for i in range(1, 7)

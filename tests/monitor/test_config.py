@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from monitor.config import (
+from monitor.daemon.config import (
     MonitorConfig,
     as_dict,
     cli_overrides,

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from daemon_helpers import BIN, ROOT, free_udp_port, start_monitor, stop_process, wait_ready
 
-from monitor.dataflash import DataFlashLog
+from monitor.logs.dataflash import DataFlashLog
 from training.fixtures import make_test_model
 
 SHIPPED = ROOT / "models" / "hexa-x-rpm.onnx"

@@ -13,10 +13,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from monitor import mavout
-from monitor.decision import RotorState, Transition
-from monitor.errors import ConfigError, LinkError
-from monitor.link import (
+from monitor.daemon import mavout
+from monitor.daemon.link import (
     MavCodec,
     SerialTransport,
     TcpTransport,
@@ -24,6 +22,8 @@ from monitor.link import (
     parse_url,
     read_signing_key,
 )
+from monitor.decision import RotorState, Transition
+from monitor.errors import ConfigError, LinkError
 
 
 @pytest.mark.parametrize(

@@ -16,9 +16,9 @@ import pytest
 from daemon_helpers import ROOT, FakeVehicle, start_monitor
 from prometheus_client import CollectorRegistry
 
-from monitor.config import MonitorConfig, cli_overrides, load_config
-from monitor.daemon import Daemon
-from monitor.sdnotify import Notifier
+from monitor.daemon.config import MonitorConfig, cli_overrides, load_config
+from monitor.daemon.live import Daemon
+from monitor.daemon.sdnotify import Notifier
 from training.fixtures import make_test_model
 
 FIXTURES = ROOT / "tests" / "fixtures" / "daemon"
@@ -228,8 +228,8 @@ def test_replay_publishes_what_evaluate_scores(models_dir: Path, tmp_path: Path)
     import numpy as np
 
     from monitor.decision import DecisionConfig, smooth_series
-    from monitor.infer import Model
-    from monitor.window import log_windows
+    from monitor.model.infer import Model
+    from monitor.pipeline.window import log_windows
     from training.dataset import pipeline_cfg
 
     d, lines, _ = _replay(FAULT_LOG, models_dir, tmp_path)
@@ -252,14 +252,14 @@ def test_replay_with_in_flight_baseline_publishes_what_evaluate_scores(
 ) -> None:
     """``in_flight_baseline.enabled``: the daemon's published severity, through the batch path
     (``--speed max``, batched model calls) and the streaming path (sample by sample), is the
-    series ``fdi-train evaluate --in-flight-baseline`` scores (``monitor.baseline.flight_published``
+    series ``fdi-train evaluate --in-flight-baseline`` scores (``monitor.model.baseline.flight_published``
     on the batch windows), and the baseline is learnt before the fault (at 15 s)."""
     import numpy as np
 
-    from monitor.baseline import BaselineConfig, InFlightBaseline, flight_published
     from monitor.decision import DecisionConfig
-    from monitor.infer import Model
-    from monitor.window import log_windows
+    from monitor.model.baseline import BaselineConfig, InFlightBaseline, flight_published
+    from monitor.model.infer import Model
+    from monitor.pipeline.window import log_windows
     from training.dataset import pipeline_cfg
 
     d, lines, _ = _replay(

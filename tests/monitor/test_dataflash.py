@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from monitor._dfwalk import _fast_walk, _walk
-from monitor.dataflash import (
+from monitor.errors import LogFormatError
+from monitor.logs._dfwalk import _fast_walk, _walk
+from monitor.logs.dataflash import (
     FORMAT_CHARS,
     DataFlashLog,
     DataFlashWriter,
     record_size,
 )
-from monitor.errors import LogFormatError
 
 ALL_CHARS = "bBhHiIqQfdnNZcCeELMg"
 

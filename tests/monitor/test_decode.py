@@ -10,9 +10,15 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from monitor.dataflash import DataFlashLog, DataFlashWriter
-from monitor.decode import MavClock, decode_log, decode_mavlink, iter_samples, samples_to_streams
-from monitor.readers import iter_log_samples, load_log
+from monitor.logs.dataflash import DataFlashLog, DataFlashWriter
+from monitor.logs.decode import (
+    MavClock,
+    decode_log,
+    decode_mavlink,
+    iter_samples,
+    samples_to_streams,
+)
+from monitor.logs.readers import iter_log_samples, load_log
 
 T0_US = 50_000_000  # boot time of the first record
 N = 40  # 10 Hz records

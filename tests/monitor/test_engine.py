@@ -1,4 +1,4 @@
-"""``monitor.engine.Engine`` directly: what it keeps stays bounded in a long-running daemon."""
+"""``monitor.daemon.engine.Engine`` directly: what it keeps stays bounded in a long-running daemon."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import monitor.engine as engine_mod
+import monitor.daemon.engine as engine_mod
+from monitor.daemon.engine import Engine, Evaluation
 from monitor.decision import DecisionConfig
-from monitor.engine import Engine, Evaluation
 from monitor.errors import ModelError
-from monitor.frames import FRAMES
-from monitor.infer import Model, ShippedModels
+from monitor.model.infer import Model, ShippedModels
+from monitor.pipeline.frames import FRAMES
 from training.fixtures import make_test_model
 
 
@@ -48,7 +48,7 @@ def test_preloaded_models_are_picked_without_reading_files(tmp_path: Path) -> No
 def test_engines_sharing_one_model_keep_their_own_calibration(tmp_path: Path) -> None:
     """``ShippedModels`` caches one ``Model`` per file; two vehicles' engines on it must each
     apply their own airframe baseline, not whichever engine was configured last."""
-    from monitor.calibrate import Calibration
+    from monitor.model.calibrate import Calibration
 
     model = Model.load(make_test_model(tmp_path / "hexa-x-rpm.onnx"))
     win = np.zeros((model.meta.window, len(model.meta.feature_names)), dtype=np.float32)

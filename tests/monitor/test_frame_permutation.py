@@ -1,5 +1,5 @@
 """A hexa-X model serves a HEXA CW_X vehicle through the explicit permutation by motor position
-(``monitor.frames.position_permutation``, ``../shared/FRAMES.md``); alerts name the vehicle's own
+(``monitor.pipeline.frames.position_permutation``, ``../shared/FRAMES.md``); alerts name the vehicle's own
 motor numbers."""
 
 from __future__ import annotations
@@ -16,12 +16,12 @@ import pytest
 from daemon_helpers import ROOT
 from prometheus_client import CollectorRegistry
 
-from monitor import mavout
-from monitor.config import cli_overrides, load_config
-from monitor.daemon import Daemon
-from monitor.dataflash import DataFlashLog
-from monitor.frames import FRAMES, position_permutation, same_geometry
-from monitor.sdnotify import Notifier
+from monitor.daemon import mavout
+from monitor.daemon.config import cli_overrides, load_config
+from monitor.daemon.live import Daemon
+from monitor.daemon.sdnotify import Notifier
+from monitor.logs.dataflash import DataFlashLog
+from monitor.pipeline.frames import FRAMES, position_permutation, same_geometry
 
 FAULT_LOG = ROOT / "tests" / "fixtures" / "daemon" / "hover_r4_tip15_at15s.bin"
 MODELS = ROOT / "models"
@@ -118,7 +118,7 @@ def test_a_calibrated_cw_x_vehicle_is_served_with_its_baseline_reordered(tmp_pat
     baseline written in hexa-X numbers."""
     if not (MODELS / "hexa-x-rpm.onnx").exists():
         pytest.skip("models/hexa-x-rpm.onnx is not shipped yet (issue 4)")
-    from monitor.calibrate import Calibration
+    from monitor.model.calibrate import Calibration
 
     log = tmp_path / "cw_x_fault.bin"
     order = _as_cw_x(FAULT_LOG, log)

@@ -1,4 +1,4 @@
-"""monitor.infer: loading, metadata checks, prediction, calibration hook (a tiny real ONNX model)."""
+"""monitor.model.infer: loading, metadata checks, prediction, calibration hook (a tiny real ONNX model)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import onnx
 import pytest
 
-from monitor.calibrate import Calibration
 from monitor.errors import ModelError
-from monitor.infer import METADATA_KEY, Model, find_model, read_metadata, sidecar_path
+from monitor.model.calibrate import Calibration
+from monitor.model.infer import METADATA_KEY, Model, find_model, read_metadata, sidecar_path
 from training.fixtures import make_test_model
 
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from _helpers import LOGS, flight_profile
 
-from monitor.dataflash import DataFlashWriter
-from monitor.timeline import NO_RPM_WARNING
+from monitor.logs.dataflash import DataFlashWriter
+from monitor.pipeline.timeline import NO_RPM_WARNING
 
 BIN = Path(sys.executable).with_name("fdi-monitor")
 TIMEOUT_S = 60

@@ -43,10 +43,11 @@ def test_the_readers_and_pipeline_api_is_exported() -> None:
 @pytest.mark.parametrize(
     ("module", "names"),
     [
-        # names other packages import from these modules (sitl/dflog.py, monitor.replay, ...)
-        ("monitor.dataflash", ("DataFlashLog", "DataFlashWriter", "FORMAT_CHARS", "read_bin")),
+        # names other packages import from these modules (sitl/dflog.py, monitor.daemon.replay, ...)
+        ("monitor.logs.dataflash", ("DataFlashLog", "DataFlashWriter", "FORMAT_CHARS")),
+        ("monitor.logs.readers", ("read_bin", "load_log", "iter_log_samples")),
         (
-            "monitor.timeline",
+            "monitor.pipeline.timeline",
             (
                 "PipelineConfig",
                 "FEATURES_BASE",
@@ -60,7 +61,10 @@ def test_the_readers_and_pipeline_api_is_exported() -> None:
                 "NO_RPM_WARNING",
             ),
         ),  # fmt: skip
-        ("monitor.window", ("StreamingPipeline", "Windows", "relative_windows", "log_windows")),
+        (
+            "monitor.pipeline.window",
+            ("StreamingPipeline", "Windows", "relative_windows", "log_windows"),
+        ),
     ],
 )
 def test_modules_keep_their_public_names(module: str, names: tuple[str, ...]) -> None:
@@ -73,10 +77,12 @@ def test_modules_keep_their_public_names(module: str, names: tuple[str, ...]) ->
 
 
 def test_package_names_are_the_modules_objects() -> None:
-    from monitor import dataflash, timeline, window
+    from monitor.logs import dataflash, readers
+    from monitor.pipeline import config, window
 
     assert monitor.DataFlashWriter is dataflash.DataFlashWriter
-    assert monitor.PipelineConfig is timeline.PipelineConfig
+    assert monitor.read_bin is readers.read_bin
+    assert monitor.PipelineConfig is config.PipelineConfig
     assert monitor.StreamingPipeline is window.StreamingPipeline
 
 

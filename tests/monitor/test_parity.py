@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from monitor.dataflash import DataFlashLog
-from monitor.decode import DEG, decode_log
+from monitor.logs.dataflash import DataFlashLog
+from monitor.logs.decode import DEG, decode_log
 
 TYPES = ["ATT", "RATE", "XKF1", "XKF4", "NKF1", "ESC", "RCOU", "PARM", "EV", "MSG"]
 REAL_LOGS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real_logs"

@@ -15,8 +15,8 @@ import pytest
 from daemon_helpers import FakeVehicle, free_tcp_port, free_udp_port, start_monitor, stop_process
 from prometheus_client import CollectorRegistry, generate_latest
 
+from monitor.daemon.metrics import Metrics
 from monitor.decision import MonitorState, RotorState
-from monitor.metrics import Metrics
 from training.fixtures import make_test_model
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from monitor.dataflash import DataFlashLog, DataFlashWriter
-from monitor.decode import decode_log
 from monitor.errors import LogFormatError
-from monitor.logdata import LogData
-from monitor.readers import iter_log_samples, load_log
+from monitor.logs.dataflash import DataFlashLog, DataFlashWriter
+from monitor.logs.decode import decode_log
+from monitor.logs.logdata import LogData
+from monitor.logs.readers import iter_log_samples, load_log
 
 ROOT = Path(__file__).resolve().parents[2]
 N = 60

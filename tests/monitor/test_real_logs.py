@@ -13,18 +13,18 @@ import numpy as np
 import pytest
 from _helpers import LOGS
 
-from monitor.calibrate import spin_component
-from monitor.frames import Frame
-from monitor.logdata import LogData
-from monitor.timeline import NO_RPM_WARNING, PipelineConfig, Timeline, build_timeline
-from monitor.window import windows
+from monitor.logs.logdata import LogData
+from monitor.model.calibrate import spin_component
+from monitor.pipeline.frames import Frame
+from monitor.pipeline.timeline import NO_RPM_WARNING, PipelineConfig, Timeline, build_timeline
+from monitor.pipeline.window import windows
 
 _CACHE: dict[str, tuple[LogData, Timeline]] = {}
 
 
 def _load(real_logs_dir: Path, name: str) -> tuple[LogData, Timeline]:
     if name not in _CACHE:
-        from monitor.readers import load_log
+        from monitor.logs.readers import load_log
 
         log = load_log(real_logs_dir / name)
         _CACHE[name] = (log, build_timeline(log, PipelineConfig()))
@@ -142,7 +142,7 @@ RRC_CUTS = {
 def _deviation(real_logs_dir: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(the log's motor-output log shares less the good-prop hover flight's, percent; the motors'
     rotation, +1 CCW / -1 CW)."""
-    from monitor.calibrate import calibrate_logs
+    from monitor.model.calibrate import calibrate_logs
 
     base = calibrate_logs([real_logs_dir / "quad_rrc_real_goodprop_hover_1.bin"])
     cal = calibrate_logs([real_logs_dir / name])

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from _helpers import QUAD_PARAMS, flight_profile, synthetic_samples, to_logdata
 
-from monitor.logdata import LogData, Sample
-from monitor.timeline import PipelineConfig, build_timeline
-from monitor.window import StreamingPipeline, Windows, windows
+from monitor.logs.logdata import LogData, Sample
+from monitor.pipeline.timeline import PipelineConfig, build_timeline
+from monitor.pipeline.window import StreamingPipeline, Windows, windows
 
 SMALL = PipelineConfig(window=30)
 
@@ -85,7 +85,7 @@ REAL = [
 
 @pytest.mark.parametrize("name", REAL)
 def test_real_log_both_paths_identical(real_logs_dir: Path, name: str) -> None:
-    from monitor.readers import iter_log_samples, load_log
+    from monitor.logs.readers import iter_log_samples, load_log
 
     path = real_logs_dir / name
     cfg = PipelineConfig()
@@ -148,7 +148,7 @@ def write_tlog(path: Path, duration_s: float = 30.0, esc: bool = True) -> Path:
 @pytest.mark.parametrize("esc", [True, False], ids=["rpm", "pwm"])
 def test_tlog_live_messages_both_paths_identical(tmp_path: Path, esc: bool) -> None:
     """The live message set (what the daemon gets) through load_log and iter_log_samples."""
-    from monitor.readers import iter_log_samples, load_log
+    from monitor.logs.readers import iter_log_samples, load_log
 
     path = write_tlog(tmp_path / "flight.tlog", esc=esc)
     log = load_log(path)

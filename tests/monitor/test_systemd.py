@@ -8,7 +8,7 @@ from pathlib import Path
 
 from daemon_helpers import free_udp_port, start_monitor, stop_process
 
-from monitor.sdnotify import Notifier
+from monitor.daemon.sdnotify import Notifier
 
 
 def _collect(sock: socket.socket, until: float, want: str | None = None) -> list[str]:

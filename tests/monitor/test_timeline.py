@@ -1,4 +1,4 @@
-"""monitor.timeline on synthetic decoded logs (``_helpers.synthetic_samples``), with known answers."""
+"""monitor.pipeline.timeline on synthetic decoded logs (``_helpers.synthetic_samples``), with known answers."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 from _helpers import QUAD_PARAMS, flight_profile, hexa_log, synthetic_samples, to_logdata
 
 from monitor.errors import ConfigError, FrameError, MissingDataError
-from monitor.frames import FRAMES
-from monitor.logdata import Sample
-from monitor.timeline import (
+from monitor.logs.logdata import Sample
+from monitor.pipeline.frames import FRAMES
+from monitor.pipeline.timeline import (
     FEATURES_BASE,
     NO_RPM_WARNING,
     PipelineConfig,
@@ -125,7 +125,7 @@ def test_interpolated_values_are_right() -> None:
 
 def test_body_velocity_heading_east() -> None:
     # yaw 90 deg (nose east), moving north: the velocity points out of the left side (v < 0)
-    from monitor.timeline import ned_to_body
+    from monitor.pipeline.timeline import ned_to_body
 
     z = np.zeros(1)
     uvw = ned_to_body(z, z, np.full(1, math.pi / 2), np.array([[1.0, 0.0, 0.0]]))
@@ -291,8 +291,8 @@ def test_wrap_pi_inplace_is_wrap_pi_bit_for_bit() -> None:
 
 
 def test_unmapped_motors_names_motors_on_no_output_channel() -> None:
-    from monitor.frames import FRAMES
-    from monitor.timeline import unmapped_motors
+    from monitor.pipeline.frames import FRAMES
+    from monitor.pipeline.timeline import unmapped_motors
 
     hexa = FRAMES["hexa-x"]
     params = {f"SERVO{k}_FUNCTION": 32.0 + k for k in range(1, 7)}

@@ -1,4 +1,4 @@
-"""monitor.window: relative windows, batch windows and the streaming pipeline's own behaviour
+"""monitor.pipeline.window: relative windows, batch windows and the streaming pipeline's own behaviour
 (identity with the batch path is test_streaming_identity.py)."""
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import pytest
 from _helpers import HEXA_PARAMS, hexa_log, synthetic_samples, to_logdata
 
 from monitor.errors import ConfigError
-from monitor.frames import FRAMES
-from monitor.logdata import Sample
-from monitor.timeline import PipelineConfig, build_timeline
-from monitor.window import StreamingPipeline, relative_windows, windows
+from monitor.logs.logdata import Sample
+from monitor.pipeline.frames import FRAMES
+from monitor.pipeline.timeline import PipelineConfig, build_timeline
+from monitor.pipeline.window import StreamingPipeline, relative_windows, windows
 
 SMALL = PipelineConfig(window=20)
 
@@ -185,7 +185,7 @@ def test_for_log_matches_build_timeline_choices() -> None:
 
 
 def test_windows_in_chunks_equal_whole(monkeypatch: pytest.MonkeyPatch) -> None:
-    import monitor.window as mw
+    import monitor.pipeline.window as mw
 
     tl = build_timeline(hexa_log())
     whole = windows(tl, SMALL)

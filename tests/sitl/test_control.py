@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 from sitl.control import Gains, Mixer, lift_max, ratio_to_speed, thrust_to_ratio
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from monitor.dataflash import DataFlashLog
-from monitor.frames import frame_by_name
+from monitor.logs.dataflash import DataFlashLog
+from monitor.pipeline.frames import frame_by_name
 from sitl.dflog import FIRMWARE, START_US, LogRates, LogWriter, trace_slice, write_log
 from sitl.trace import FlightTrace
 

@@ -17,7 +17,7 @@ import pytest
 from pymavlink import DFReader
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from monitor.dataflash import DataFlashLog
+from monitor.logs.dataflash import DataFlashLog
 from sitl.dflog import START_US
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from pymavlink import DFReader
 
-from monitor.dataflash import read_bin
 from monitor.errors import ConfigError
-from monitor.timeline import PipelineConfig, build_timeline
+from monitor.logs.readers import read_bin
+from monitor.pipeline.timeline import PipelineConfig, build_timeline
 from sitl.generate import GenerateOptions, apply_preset, generate, options_from_args, plan_flights
 from sitl.labels import read_label
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from monitor.errors import ConfigError
-from monitor.frames import frame_by_name
+from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import MOTOR_ANGLES_DEG, draw_airframes, reference_airframe
 from sitl.sim import Simulator, simulate
 from sitl.spec import FlightSpec

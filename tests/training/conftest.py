@@ -87,11 +87,11 @@ def flights_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def check_export_parity(run_dir: Path, onnx_path: Path, seed: int = 5) -> None:
-    """The exported model (onnxruntime, ``monitor.infer``) gives the trained network's severities
+    """The exported model (onnxruntime, ``monitor.model.infer``) gives the trained network's severities
     (torch, on the CPU) within 1e-5 on 20 random windows of raw states."""
     import torch
 
-    from monitor.infer import Model
+    from monitor.model.infer import Model
     from training.train import load_run
 
     model = Model.load(onnx_path)

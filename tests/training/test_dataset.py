@@ -115,8 +115,8 @@ def test_calibrate_cli_round_trip(tmp_path: Path) -> None:
 
     from conftest import write_flight
 
-    from monitor.calibrate import Calibration
-    from monitor.window import log_windows
+    from monitor.model.calibrate import Calibration
+    from monitor.pipeline.window import log_windows
     from training.dataset import pipeline_cfg
 
     spread = (1.02, 0.99, 1.0, 0.985, 1.01, 0.995)
@@ -170,7 +170,7 @@ def test_val_flights_are_the_split_validation_side(flights_dir: Path, tmp_path: 
 def test_calibrate_airframes_and_table(tmp_path: Path) -> None:
     from conftest import write_flight
 
-    from monitor.calibrate import Calibration
+    from monitor.model.calibrate import Calibration
     from training.protocols import calibrate_airframes, table
 
     spreads = {

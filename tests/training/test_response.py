@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from monitor.errors import FdiError
-from monitor.infer import Model
+from monitor.model.infer import Model
 from training.fixtures import make_test_model
 from training.response import DamagedWindows, corrected, fit_response, fit_slope, write_response
 

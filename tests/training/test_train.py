@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from monitor.errors import ConfigError, ModelError
-from monitor.infer import Model
+from monitor.model.infer import Model
 from training.evaluate import METRIC_KEYS, evaluate
 from training.export import export_run, to_onnx
 from training.fixtures import make_test_model
@@ -143,7 +143,7 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
     meta = model.meta
     assert (meta.frame, meta.rotor_channel, meta.rate_hz, meta.window) == ("hexa-x", "rpm", 10, 100)
     assert meta.arch == "compact" and meta.data_manifest_hash and len(meta.norm_offset) == 18
-    # one window, one score: monitor.infer on raw windows == torch on normalised windows
+    # one window, one score: monitor.model.infer on raw windows == torch on normalised windows
     ds_x = np.random.default_rng(0).normal(5200, 50, (100, 100, 18)).astype(np.float32)
     z = (ds_x - np.asarray(meta.norm_offset, np.float32)) / np.asarray(meta.norm_scale, np.float32)
     with torch.no_grad():
@@ -406,9 +406,9 @@ def test_fit_cg_free_takes_the_frame_from_the_data(
 
 def test_evaluate_with_the_in_flight_baseline(flights_dir: Path, tmp_path: Path) -> None:
     """``in_flight_baseline``: each flight scored as the daemon with the option on publishes
-    (``monitor.baseline.flight_published``, checked against the daemon in
+    (``monitor.model.baseline.flight_published``, checked against the daemon in
     ``tests/monitor/test_daemon_replay.py``); the report says where it was learnt."""
-    from monitor.baseline import BaselineConfig
+    from monitor.model.baseline import BaselineConfig
 
     model = make_test_model(tmp_path / "hexa-x-rpm.onnx", gain=0.5)
     plain = evaluate(model, flights_dir, tmp_path / "plain", plots=False, threads=1)  # RPM: off
@@ -437,8 +437,8 @@ def test_fit_on_flights_calibrated_by_their_in_flight_baseline(
     """``calibrate_flights``: each flight's own in-flight baseline (the daemon's rule, fed its
     windows in order) maps its windows onto equal rotor shares before training; the model says it
     reads calibrated windows (``baseline_share`` ones)."""
-    from monitor.baseline import IN_FLIGHT_LIMITS
-    from monitor.calibrate import effort_log_share, steady_mask
+    from monitor.model.baseline import IN_FLIGHT_LIMITS
+    from monitor.model.calibrate import effort_log_share, steady_mask
     from training.dataset import build_dataset
     from training.train import flight_baselines, load_windows
 
@@ -465,7 +465,7 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
     """Beside ``--model`` in its folder (the daemon's shipped pair), the model for after the
     in-flight baseline judges the flight once it is learnt; never as the model itself, and a
     given one without the baseline is an error."""
-    from monitor.baseline import BaselineConfig
+    from monitor.model.baseline import BaselineConfig
 
     d = tmp_path / "models"
     d.mkdir()

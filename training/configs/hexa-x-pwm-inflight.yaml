@@ -1,5 +1,5 @@
 # A member of the motor-output model for after the daemon's in-flight baseline is learnt
-# (monitor.baseline; docs/evaluation.md (a), session 9): hexa-x-pwm.yaml with every training and
+# (monitor.model.baseline; docs/evaluation.md (a), session 9): hexa-x-pwm.yaml with every training and
 # validation flight mapped onto equal rotor shares by its own in-flight baseline, learnt from its
 # first steady states as the daemon learns it, and the flights without one left out.
 model: compact

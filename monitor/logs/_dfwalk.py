@@ -1,6 +1,6 @@
 """The record-boundary walk of a DataFlash log: where every record starts, per type.
 
-Private to ``monitor.dataflash`` (``DataFlashLog`` calls it once per file). ``_walk`` steps
+Private to ``monitor.logs.dataflash`` (``DataFlashLog`` calls it once per file). ``_walk`` steps
 through the bytes sequentially: header ``0xA3 0x95``, type byte, length from the FMT records seen
 so far; on corrupt bytes it resyncs at the next header of a known type. ``_fast_walk`` finds the
 same boundaries with numpy (Python only steps between runs of back-to-back records) and returns
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor._dfformat import FMT_FORMAT, FMT_LEN, FMT_TYPE, FORMAT_CHARS, Format, decode_text
+from monitor.logs._dfformat import FMT_FORMAT, FMT_LEN, FMT_TYPE, FORMAT_CHARS, Format, decode_text
 
 HEAD = b"\xa3\x95"
 

@@ -4,8 +4,8 @@ Features, in this order (``FEATURES_BASE`` then one channel per rotor, ArduPilot
 position N, E, D (m); roll, pitch, yaw (rad); body velocities u, v, w (m/s, FRD); body rates
 p, q, r (rad/s); ``rotor1 .. rotorN`` (ESC rpm, or motor output in microseconds).
 
-The batch path (``build_timeline``) and the streaming path (``monitor.window.StreamingPipeline``)
-share the arithmetic of ``monitor._resample`` (re-exported here): ``clean_stream`` (NaN /
+The batch path (``build_timeline``) and the streaming path (``monitor.pipeline.window.StreamingPipeline``)
+share the arithmetic of ``monitor.pipeline.resample`` (re-exported here): ``clean_stream`` (NaN /
 out-of-order samples dropped), ``unwrap_continue`` (angle unwrapping), ``grid_times`` (the
 reference grid) and ``assemble_states`` (bracketing, gap test, linear interpolation, body-frame
 rotation, in-flight test). Every grid row
@@ -17,15 +17,23 @@ from __future__ import annotations
 
 import logging
 import math
-import numbers
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 
-from monitor._resample import (
+from monitor.errors import FrameError, MissingDataError
+from monitor.logs.logdata import LogData, Stream
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.frames import (
+    FRAMES,
+    Frame,
+    frame_from_heartbeat,
+    frame_from_legacy,
+    frame_from_params,
+)
+from monitor.pipeline.resample import (
     ATTITUDE_FIELDS,
     DISARMED,
     EKF_FIELDS,
@@ -55,15 +63,6 @@ from monitor._resample import (
     wrap_pi,
     wrap_pi_inplace,
 )
-from monitor.errors import ConfigError, FrameError, MissingDataError
-from monitor.frames import (
-    FRAMES,
-    Frame,
-    frame_from_heartbeat,
-    frame_from_legacy,
-    frame_from_params,
-)
-from monitor.logdata import LogData, Stream
 
 __all__ = [
     "ARMED",
@@ -122,47 +121,6 @@ def feature_names(rotor_count: int) -> tuple[str, ...]:
     return FEATURES_BASE + tuple(f"rotor{i}" for i in range(1, rotor_count + 1))
 
 
-@dataclass(frozen=True)
-class PipelineConfig:
-    """How logs become states and windows. Checked on construction; errors name the field."""
-
-    rate_hz: float = 10.0  # reference grid rate
-    window: int = 100  # states per window
-    stride: int = 1  # states between consecutive batch windows
-    max_gap_s: float = 1.0  # a longer gap in any required stream splits the timeline
-    spin_pwm_us: float = 1250.0  # mean motor output above this: rotors turning (in flight)
-    spin_rpm: float = 2000.0  # mean ESC rpm above this: rotors turning (in flight)
-    rotor_channel: Literal["auto", "rpm", "pwm"] = "auto"  # auto: rpm where present, else pwm
-
-    def __post_init__(self) -> None:
-        def bad(name: str, why: str) -> ConfigError:
-            return ConfigError(f"pipeline.{name}: {why} (got {getattr(self, name)!r})")
-
-        for name in ("rate_hz", "max_gap_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise bad(name, "must be a number")
-            if not math.isfinite(value) or value <= 0:
-                raise bad(name, "must be a finite number > 0")
-            object.__setattr__(self, name, float(value))  # plain floats (numpy scalars too)
-        for name in ("spin_pwm_us", "spin_rpm"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise bad(name, "must be a number")
-            if not math.isfinite(value) or value < 0:
-                raise bad(name, "must be a finite number >= 0")
-            object.__setattr__(self, name, float(value))
-        for name, low in (("window", 2), ("stride", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise bad(name, "must be an integer")
-            if value < low:
-                raise bad(name, f"must be >= {low}")
-            object.__setattr__(self, name, int(value))
-        if self.rotor_channel not in ("auto", "rpm", "pwm"):
-            raise bad("rotor_channel", "must be 'auto', 'rpm' or 'pwm'")
-
-
 @dataclass
 class Segment:
     """A run of consecutive in-flight states on the grid, without gaps."""
@@ -195,7 +153,9 @@ class Timeline:
     stream_rates_hz: dict[str, float] = field(default_factory=dict)  # canonical stream -> Hz
     dropped: dict[str, int] = field(default_factory=dict)  # reason -> samples dropped
     grid_points: int = 0  # points of the reference grid (in flight or not)
-    pwm_min_us: float = 1000.0  # MOT_PWM_MIN: a motor output's zero of effort (monitor.calibrate)
+    pwm_min_us: float = (
+        1000.0  # MOT_PWM_MIN: a motor output's zero of effort (monitor.model.calibrate)
+    )
 
     @property
     def flight_s(self) -> float:
@@ -211,7 +171,7 @@ class Timeline:
 # Frame and rotor channel
 
 
-_FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> monitor.frames name
+_FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> monitor.pipeline.frames name
     "QUAD/X": "quad-x",
     "QUAD/CW_X": "quad-cw-x",
     "HEXA/PLUS": "hexa-plus",

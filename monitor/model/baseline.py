@@ -6,13 +6,13 @@ ask the same roll and pitch trim of it. On one airframe the CG moves from flight
 and payload placement), and a model that has to guess it splits a 1-5 % damage between the rotors
 of one spin direction (``docs/evaluation.md``, protocol (a)). A fault that starts in flight (a
 blade strike) comes after a stretch of healthy flight whose shares hold this flight's trim: learnt
-there, they are this flight's calibration (``monitor.calibrate``), and the roll and pitch that
+there, they are this flight's calibration (``monitor.model.calibrate``), and the roll and pitch that
 change after it are the damage's.
 
 The rule (``InFlightBaseline.observe``, fed every evaluated window in time order, by the engine of
 the daemon and replay and by ``training.evaluate``, the same code):
 
-* *learning*: each window's new states that are steady (``monitor.calibrate.steady_mask`` with
+* *learning*: each window's new states that are steady (``monitor.model.calibrate.steady_mask`` with
   ``IN_FLIGHT_LIMITS``) are kept; with ``steady_states`` of them, their median log share is the flight's baseline (*ready*)
   and the windows after it are judged calibrated by it, by the model for after the baseline
   where there is one (a network trained on flights so calibrated, ``calibrate_flights`` in
@@ -38,16 +38,16 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from monitor.calibrate import (
+from monitor.decision import SeverityFilter
+from monitor.errors import ConfigError
+from monitor.model.calibrate import (
     DEFAULT_PWM_MIN_US,
     Calibration,
     SteadyLimits,
     effort_log_share,
     steady_mask,
 )
-from monitor.decision import SeverityFilter
-from monitor.errors import ConfigError
-from monitor.infer import Model
+from monitor.model.infer import Model
 
 log = logging.getLogger(__name__)
 

@@ -9,7 +9,7 @@ daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
 (per feature, fitted on training data only: ``z = (x - offset) / scale``), ``output_scale`` /
 ``output_offset`` (``severity = raw * scale + offset``), ``interval_z`` and ``interval_gain``
 (the 90 % interval is ``severity +- z * gain * sigma``; ``gain`` is fitted on held-out flights),
-``baseline_share`` (the training airframe's healthy rotor shares, see ``monitor.calibrate``),
+``baseline_share`` (the training airframe's healthy rotor shares, see ``monitor.model.calibrate``),
 ``response_slope`` (the damage-response correction on a calibrated vehicle, ``Model.predict``;
 0 = none; fitted on airframes apart from the test ones by ``fdi-train response``),
 ``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures),
@@ -37,12 +37,12 @@ import numpy as np
 import numpy.typing as npt
 import onnxruntime as ort
 
-from monitor.calibrate import Calibration
 from monitor.errors import FdiError, ModelError
+from monitor.model.calibrate import Calibration
 
 if TYPE_CHECKING:
-    from monitor.frames import Frame
-    from monitor.timeline import RotorChannel
+    from monitor.pipeline.frames import Frame
+    from monitor.pipeline.timeline import RotorChannel
 
 log = logging.getLogger(__name__)
 
@@ -97,7 +97,7 @@ class ModelMeta:
 
     @property
     def after_in_flight_baseline(self) -> bool:
-        """Trained on windows calibrated by each flight's in-flight baseline (``monitor.baseline``,
+        """Trained on windows calibrated by each flight's in-flight baseline (``monitor.model.baseline``,
         ``calibrate_flights`` in its training config): it judges a flight only once its baseline
         is learnt, never on its own."""
         config = self.training.get("config") if isinstance(self.training, Mapping) else None
@@ -360,7 +360,7 @@ class Model:
         batch: int = 1024,
         calibration: Calibration | None = None,
     ) -> Prediction:
-        """Raw windows (B, T, F) float32, from ``monitor.window`` -> per-rotor severity and its
+        """Raw windows (B, T, F) float32, from ``monitor.pipeline.window`` -> per-rotor severity and its
         90 % interval as fractions, clipped to [0, 1]. ``calibration``: the airframe's healthy
         baseline in this model's rotor order (``check_calibration``), applied first; with it the
         severity is corrected for the vehicle's damage response (``response_gain``)."""

@@ -1,6 +1,6 @@
 """DataFlash format characters, ArduPilot's unit tables, the FMT layout and the log writer.
 
-Private: ``monitor.dataflash`` re-exports what is public (``FORMAT_CHARS``, ``Format``,
+Private: ``monitor.logs.dataflash`` re-exports what is public (``FORMAT_CHARS``, ``Format``,
 ``DataFlashWriter``, ...) and holds the reader. One table (``FORMAT_CHARS``, pymavlink's) serves
 both directions, so what the writer writes the reader reads back exactly.
 

@@ -1,6 +1,6 @@
 """The evaluation engine shared by the live daemon and replay: samples in, evaluated states out.
 
-``Engine.push(sample)`` feeds the streaming pipeline (``monitor.window``, the training code path),
+``Engine.push(sample)`` feeds the streaming pipeline (``monitor.pipeline.window``, the training code path),
 runs the model on every ``stride``-th new state, averages its estimates over the last
 ``decision.smooth_s`` seconds (``monitor.decision.SeverityFilter``) and runs the alert rule on that
 average, which is what every output publishes. Whenever no state can be judged (no model fits the
@@ -25,8 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from monitor.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
-from monitor.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.decision import (
     AlertRule,
     DecisionConfig,
@@ -37,7 +35,11 @@ from monitor.decision import (
     most_damaged_rotor,
 )
 from monitor.errors import FdiError, FrameError, ModelError
-from monitor.frames import (
+from monitor.logs.logdata import Sample
+from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
+from monitor.model.calibrate import DEFAULT_PWM_MIN_US, Calibration
+from monitor.model.infer import Model
+from monitor.pipeline.frames import (
     Frame,
     frame_by_name,
     frame_from_heartbeat,
@@ -45,16 +47,14 @@ from monitor.frames import (
     position_permutation,
     same_geometry,
 )
-from monitor.infer import Model
-from monitor.logdata import Sample
-from monitor.timeline import (
+from monitor.pipeline.timeline import (
     PipelineConfig,
     RotorChannel,
     pwm_min_param,
     rotor_sources,
     unmapped_motors,
 )
-from monitor.window import StreamingPipeline
+from monitor.pipeline.window import StreamingPipeline
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +141,7 @@ class Engine:
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
         self.in_flight_picker = in_flight_picker
-        # the flight's own baseline (monitor.baseline), when enabled: replaces model_calibration
+        # the flight's own baseline (monitor.model.baseline), when enabled: replaces model_calibration
         # once learnt, until the flight ends, and the model for after it (if there is one)
         # replaces the model
         self.baseline: InFlightBaseline | None = None
@@ -163,7 +163,7 @@ class Engine:
         self.domain_error = ""  # set when no model fits the stream: UNKNOWN for good
         self.frame: Frame | None = None
         self.channel: RotorChannel | None = None
-        # a model of another numbering, by motor position (monitor.frames.position_permutation):
+        # a model of another numbering, by motor position (monitor.pipeline.frames.position_permutation):
         # the window's feature columns in model order, and the model's rotors in vehicle order
         self.model_order: tuple[int, ...] | None = None  # model rotor k -> vehicle motor
         self._in_cols: npt.NDArray[np.intp] | None = None  # (F,)
@@ -408,7 +408,7 @@ class Engine:
 
     def motors_driven(self, frame: Frame, params: Mapping[str, float]) -> bool:
         """False, and the monitor out of domain for good, when SERVOn_FUNCTION leaves a motor on
-        no output channel (``monitor.timeline.unmapped_motors``). Replay only: a log holds all
+        no output channel (``monitor.pipeline.timeline.unmapped_motors``). Replay only: a log holds all
         its parameters, while a live link may have lost some PARAM_VALUEs."""
         missing = unmapped_motors(frame, params)
         if missing:

@@ -21,12 +21,12 @@ from typing import IO
 
 import numpy as np
 
+from monitor.daemon.engine import Engine, Evaluation
 from monitor.decision import Transition
-from monitor.engine import Engine, Evaluation
 from monitor.errors import FdiError, FrameError, LogFormatError
-from monitor.frames import Frame, frame_from_heartbeat
-from monitor.logdata import LogData, Sample
-from monitor.timeline import (
+from monitor.logs.logdata import LogData, Sample
+from monitor.pipeline.frames import Frame, frame_from_heartbeat
+from monitor.pipeline.timeline import (
     PipelineConfig,
     Segment,
     armed_at_start,
@@ -34,7 +34,7 @@ from monitor.timeline import (
     choose_rotor_channel,
     detect_frame,
 )
-from monitor.window import StreamingPipeline, relative_windows
+from monitor.pipeline.window import StreamingPipeline, relative_windows
 
 log = logging.getLogger(__name__)
 
@@ -139,8 +139,8 @@ class Summary:
 
 
 def _bin_source(path: Path, engine: Engine) -> Iterator[Sample]:
-    from monitor.dataflash import DataFlashLog
-    from monitor.decode import decode_log, iter_samples
+    from monitor.logs.dataflash import DataFlashLog
+    from monitor.logs.decode import decode_log, iter_samples
 
     df = DataFlashLog(path)
     logdata = decode_log(df)
@@ -149,7 +149,7 @@ def _bin_source(path: Path, engine: Engine) -> Iterator[Sample]:
 
 
 def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
-    from monitor.readers import iter_log_samples, load_log
+    from monitor.logs.readers import iter_log_samples, load_log
 
     _configure(engine, load_log(path))
     return iter(iter_log_samples(path))
@@ -214,10 +214,10 @@ def _read_log(p: Path) -> LogData:
         with p.open("rb") as f:
             head = f.read(2)
         if head == b"\xa3\x95":
-            from monitor.dataflash import read_bin
+            from monitor.logs.readers import read_bin
 
             return read_bin(p)
-    from monitor.readers import load_log
+    from monitor.logs.readers import load_log
 
     return load_log(p)
 

@@ -25,18 +25,24 @@ from typing import IO, Any, TextIO
 
 from prometheus_client import CollectorRegistry
 
-from monitor import mavout
-from monitor.calibrate import Calibration
-from monitor.config import MonitorConfig, cli_overrides, config_path, load_config
+from monitor.daemon import mavout
+from monitor.daemon.config import MonitorConfig, cli_overrides, config_path, load_config
+from monitor.daemon.engine import Engine, Evaluation
+from monitor.daemon.link import (
+    MavCodec,
+    MAVLinkMessage,
+    Transport,
+    open_transport,
+    read_signing_key,
+)
+from monitor.daemon.metrics import Metrics, MetricsServer
+from monitor.daemon.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay
+from monitor.daemon.sdnotify import Notifier
 from monitor.decision import MonitorState
-from monitor.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
-from monitor.engine import Engine, Evaluation
 from monitor.errors import ConfigError, FdiError
-from monitor.infer import model_picker
-from monitor.link import MavCodec, MAVLinkMessage, Transport, open_transport, read_signing_key
-from monitor.metrics import Metrics, MetricsServer
-from monitor.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay
-from monitor.sdnotify import Notifier
+from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
+from monitor.model.calibrate import Calibration
+from monitor.model.infer import model_picker
 
 log = logging.getLogger(__name__)
 

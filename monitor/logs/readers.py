@@ -2,7 +2,7 @@
 
 The kind is found by content: a DataFlash ``.bin`` holds FMT records (``0xA3 0x95 0x80``) near its
 start; a ``.tlog`` is MAVLink packets, each behind an 8-byte timestamp. Both go through the one
-decode table in ``monitor.decode`` (DataFlash columns at once; tlog messages one by one through
+decode table in ``monitor.logs.decode`` (DataFlash columns at once; tlog messages one by one through
 ``decode_mavlink``), so a ``.bin`` and a ``.tlog`` of one flight give the same streams.
 
 Bad input raises ``LogFormatError`` with a one-line message (missing or empty file, random bytes,
@@ -20,10 +20,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from monitor.dataflash import DataFlashLog
-from monitor.decode import MavClock, decode_log, decode_mavlink, iter_samples, samples_to_streams
 from monitor.errors import LogFormatError
-from monitor.logdata import LogData, Sample
+from monitor.logs.dataflash import DataFlashLog
+from monitor.logs.decode import (
+    MavClock,
+    decode_log,
+    decode_mavlink,
+    iter_samples,
+    samples_to_streams,
+)
+from monitor.logs.logdata import LogData, Sample
 
 log = logging.getLogger(__name__)
 
@@ -167,3 +173,9 @@ def _load_tlog(path: Path) -> LogData:
         skipped=state.bad + clock.dropped,
         truncated=False,
     )
+
+
+def read_bin(path: str | Path) -> LogData:
+    """A DataFlash ``.bin`` log decoded into canonical streams (``monitor.logs.decode.decode_log``)."""
+    data: LogData = decode_log(DataFlashLog(path))
+    return data

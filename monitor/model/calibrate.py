@@ -17,7 +17,7 @@ model's reference airframe: ``e_r <- e_r * ref_r / s_r`` where ``ref`` is the ba
 recorded for its own training airframe (ones when it recorded none).
 
 ``fdi-monitor calibrate LOG... --out airframe.yaml`` writes the YAML file read by
-``Calibration.load`` (used by ``monitor.infer``, the daemon's ``calibration`` key and
+``Calibration.load`` (used by ``monitor.model.infer``, the daemon's ``calibration`` key and
 ``fdi-train evaluate --calibration``).
 """
 
@@ -105,7 +105,7 @@ class Calibration:
     def in_model_order(self, order: Sequence[int], frame: str) -> Calibration:
         """This vehicle's baseline for a model of another motor numbering: ``order[k]`` is the
         vehicle motor (1-based) that the model's rotor ``k + 1`` reads
-        (``monitor.frames.position_permutation``), ``frame`` the model's frame."""
+        (``monitor.pipeline.frames.position_permutation``), ``frame`` the model's frame."""
         if sorted(order) != list(range(1, self.rotor_count + 1)):
             raise ModelError(
                 f"motor order {tuple(order)} is not a permutation of the calibration's "
@@ -239,7 +239,7 @@ def effort_log_share(effort: FloatArray) -> FloatArray:
 
 def spin_component(deviation: npt.ArrayLike, rotation: npt.ArrayLike) -> float:
     """The part of a log-share deviation (R,) that follows the rotors' spin directions
-    (``rotation``: +1 / -1 each, as ``monitor.frames.Motor.rotation``): the mean over the rotors
+    (``rotation``: +1 / -1 each, as ``monitor.pipeline.frames.Motor.rotation``): the mean over the rotors
     of one direction less the mean over the others. A yaw demand makes it, a CG shift does not on
     a frame whose spin directions alternate around it (quad-X, hexa-X); a blade-tip loss does,
     since it costs more torque than thrust."""
@@ -301,8 +301,8 @@ def calibrate_logs(
 ) -> Calibration:
     """Read healthy logs through the monitor pipeline and fit their baseline (``rotor_channel``
     "pwm" calibrates motor outputs even where the log has ESC RPM)."""
-    from monitor.readers import load_log
-    from monitor.timeline import PipelineConfig, build_timeline, pwm_min_param
+    from monitor.logs.readers import load_log
+    from monitor.pipeline.timeline import PipelineConfig, build_timeline, pwm_min_param
 
     if rotor_channel not in ("auto", "rpm", "pwm"):
         raise ConfigError(f"rotor_channel must be auto, rpm or pwm, got {rotor_channel!r}")

@@ -10,8 +10,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from monitor.daemon.link import MAVLinkMessage, mavlink2
 from monitor.decision import MonitorState, RotorState, Transition
-from monitor.link import MAVLinkMessage, mavlink2
 
 # What the monitor reads, asked for with SET_MESSAGE_INTERVAL.
 REQUESTED_MESSAGES = (

@@ -20,9 +20,9 @@ from typing import Any
 
 import yaml
 
-from monitor.baseline import BaselineConfig
 from monitor.decision import DecisionConfig
 from monitor.errors import ConfigError
+from monitor.model.baseline import BaselineConfig
 
 ETC_CONFIG = Path("/etc/fdi-monitor/fdi-monitor.yaml")
 ENV_PREFIX = "FDI_"

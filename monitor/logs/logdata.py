@@ -1,7 +1,7 @@
 """Decoded log data: what the readers produce and the timeline consumes (the readers' contract).
 
 Every reader (DataFlash ``.bin``, ``.tlog``, live MAVLink) turns its messages, through the one decode
-table in ``monitor.decode``, into *canonical streams* in SI units. Canonical stream names and fields:
+table in ``monitor.logs.decode``, into *canonical streams* in SI units. Canonical stream names and fields:
 
 =============  ==============================================  ===========================
 stream         fields (units)                                  sources

@@ -3,7 +3,7 @@
 Each ``Entry`` names a raw type, the canonical stream it feeds, and its fields as
 ``(canonical field, raw field, scale)``; the same entries decode whole DataFlash columns at once
 (``decode_log``, ``iter_samples``) and single pymavlink messages from a ``.tlog`` or a live link
-(``decode_mavlink``). Streams and units are those of ``monitor.logdata``; two auxiliary streams
+(``decode_mavlink``). Streams and units are those of ``monitor.logs.logdata``; two auxiliary streams
 ride along: ``battery`` (voltage_v, current_a; NaN where the vehicle does not report them) and
 ``vehicle`` (mav_type, live HEARTBEAT only).
 
@@ -47,8 +47,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor.dataflash import DataFlashLog
-from monitor.logdata import LogData, Sample, Stream
+from monitor.logs.dataflash import DataFlashLog
+from monitor.logs.logdata import LogData, Sample, Stream
 
 log = logging.getLogger(__name__)
 

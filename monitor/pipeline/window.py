@@ -1,9 +1,9 @@
 """Windows of states: the batch path (``windows``) and the streaming path (``StreamingPipeline``).
 
-Both use the same code: ``monitor.timeline``'s cleaning, unwrapping, grid and ``assemble_states``
+Both use the same code: ``monitor.pipeline.timeline``'s cleaning, unwrapping, grid and ``assemble_states``
 for the states, and ``relative_windows`` for the window transform (position N, E, D and yaw taken
 relative to the window's first state, yaw difference wrapped to [-pi, pi)). No normalisation here:
-its constants belong to the model (``monitor.infer``). ``tests/monitor/test_streaming_identity.py``
+its constants belong to the model (``monitor.model.infer``). ``tests/monitor/test_streaming_identity.py``
 feeds the same logs both ways and compares every window.
 """
 
@@ -20,9 +20,9 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import ConfigError
-from monitor.frames import Frame
-from monitor.logdata import LogData, Sample
-from monitor.timeline import (
+from monitor.logs.logdata import LogData, Sample
+from monitor.pipeline.frames import Frame
+from monitor.pipeline.timeline import (
     ARMED,
     GAP,
     OK,
@@ -130,7 +130,7 @@ def windows(timeline: Timeline, cfg: PipelineConfig | None = None) -> Windows:
 
 def log_windows(path: str | Path, cfg: PipelineConfig | None = None) -> tuple[Timeline, Windows]:
     """A log file -> its timeline and windows (training's dataset builder uses this)."""
-    from monitor.readers import load_log
+    from monitor.logs.readers import load_log
 
     cfg = cfg or PipelineConfig()
     timeline = build_timeline(load_log(path), cfg)

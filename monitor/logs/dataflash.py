@@ -4,7 +4,7 @@ Reading
 -------
 ``DataFlashLog(path_or_bytes)`` walks the record boundaries once (header ``0xA3 0x95``, type byte,
 length from the log's own FMT records, which may appear anywhere in the file), collects the file
-offsets of every record per type (the walk: ``monitor._dfwalk``), then decodes each type at once
+offsets of every record per type (the walk: ``monitor.logs._dfwalk``), then decodes each type at once
 with a numpy structured dtype. Every ArduCopter generation therefore works (3.4 NKF1 to 4.7 float
 ATT). Values follow pymavlink's ``DFReader`` exactly: ``c C e E`` are divided by 100, ``L`` by 1e7
 (degrees), ``f``/``g`` become float64 (exactly), integers stay integers, strings are decoded like
@@ -19,12 +19,12 @@ pymavlink (UTF-8, else Latin-1, cut at the first NUL), ``a`` is 32 int16.
   ``skipped_bytes``, one warning); a truncated final record sets ``truncated`` (every complete
   record is kept); records of a type whose FMT does not fit its length are counted in
   ``undecodable``; ``time_backwards`` counts per type records whose TimeUS is smaller than the
-  previous one (kept here; ``monitor.decode`` drops them from the canonical streams). Each problem is
+  previous one (kept here; ``monitor.logs.decode`` drops them from the canonical streams). Each problem is
   also a line in ``warnings``. No FMT at all raises ``LogFormatError``.
 
 Writing
 -------
-``DataFlashWriter`` (defined in ``monitor._dfformat`` with the format-character table, and
+``DataFlashWriter`` (defined in ``monitor.logs._dfformat`` with the format-character table, and
 importable from here) writes what ArduPilot writes; see its module docstring.
 """
 
@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from monitor._dfformat import (
+from monitor.errors import LogFormatError
+from monitor.logs._dfformat import (
     FMT_LEN,
     FMT_TYPE,
     FMTU_TYPE,
@@ -55,9 +56,7 @@ from monitor._dfformat import (
 )
 
 # HEAD is defined with the walk but stays part of this module's public API (__all__)
-from monitor._dfwalk import HEAD, _fast_walk, _walk
-from monitor.errors import LogFormatError
-from monitor.logdata import LogData
+from monitor.logs._dfwalk import HEAD, _fast_walk, _walk
 
 __all__ = [
     "FMTU_TYPE",
@@ -74,7 +73,6 @@ __all__ = [
     "DataFlashLog",
     "DataFlashWriter",
     "Format",
-    "read_bin",
     "record_size",
 ]
 
@@ -346,11 +344,3 @@ def _blank(like: npt.NDArray[Any], n: int) -> npt.NDArray[Any]:
     if like.dtype.kind == "O":
         return np.full(n, "", dtype=object)
     return np.zeros((n, *like.shape[1:]), dtype=like.dtype)
-
-
-def read_bin(path: str | Path) -> LogData:
-    """A DataFlash ``.bin`` log decoded into canonical streams (``monitor.decode.decode_log``)."""
-    from monitor.decode import decode_log  # decode imports this module
-
-    data: LogData = decode_log(DataFlashLog(path))
-    return data

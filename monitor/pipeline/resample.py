@@ -1,7 +1,7 @@
 """The shared arithmetic of both pipelines: grid, cleaning, unwrapping, brackets, interpolation.
 
-Private: ``monitor.timeline`` re-exports what is public. The batch path (``build_timeline``) and
-the streaming path (``monitor.window.StreamingPipeline``) both call ``clean_stream``,
+The batch path (``build_timeline``) and
+the streaming path (``monitor.pipeline.window.StreamingPipeline``) both call ``clean_stream``,
 ``unwrap_continue``, ``grid_times`` and ``assemble_states``; they differ only in how they find
 the samples that bracket each grid point (``find_brackets`` on whole streams, the streaming
 path's buffers). Every grid row depends only on the samples that bracket it, so both paths give
@@ -15,13 +15,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
-if TYPE_CHECKING:
-    from monitor.timeline import PipelineConfig
+from monitor.pipeline.config import PipelineConfig
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
