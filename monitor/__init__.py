@@ -24,11 +24,11 @@ from monitor.logs.dataflash import DataFlashLog, DataFlashWriter
 from monitor.logs.decode import MavClock, decode_log, decode_mavlink, iter_samples
 from monitor.logs.logdata import LogData, Sample, Stream
 from monitor.logs.readers import iter_log_samples, load_log, log_kind, read_bin
+from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import FRAMES, Frame, Motor, frame_by_name, frame_from_params
+from monitor.pipeline.resample import FEATURES_BASE
 from monitor.pipeline.timeline import (
-    FEATURES_BASE,
     NO_RPM_WARNING,
-    PipelineConfig,
     Segment,
     Timeline,
     build_timeline,

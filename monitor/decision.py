@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import ConfigError
+from monitor.validate import number
 
 MAX_SMOOTH_S = 30.0
 _TIME_EPS_S = 1e-6  # estimates exactly smooth_s old have left the average
@@ -83,22 +84,9 @@ class DecisionConfig:
     smooth_s: float = 1.0  # 0: each window's estimate alone
 
     def __post_init__(self) -> None:
-        for key in ("warning_severity", "critical_severity", "hysteresis"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise ConfigError(f"decision.{key}: must be a number in [0, 1], got {v!r}")
-        if not (
-            isinstance(self.smooth_s, (int, float))
-            and math.isfinite(self.smooth_s)
-            and 0.0 <= self.smooth_s <= MAX_SMOOTH_S
-        ):
-            raise ConfigError(
-                f"decision.smooth_s: must be a number in [0, {MAX_SMOOTH_S:g}], got {self.smooth_s!r}"
-            )
-        for key in ("warning_min_s", "critical_min_s", "clear_min_s"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
-                raise ConfigError(f"decision.{key}: must be a number >= 0, got {v!r}")
+        number(self, "decision", "warning_severity", "critical_severity", "hysteresis", lo=0, hi=1)
+        number(self, "decision", "smooth_s", lo=0.0, hi=MAX_SMOOTH_S)
+        number(self, "decision", "warning_min_s", "critical_min_s", "clear_min_s", lo=0.0)
         if self.warning_severity <= 0.0:
             raise ConfigError("decision.warning_severity: must be > 0")
         if self.critical_severity < self.warning_severity:

@@ -20,7 +20,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from monitor.pipeline.timeline import PipelineConfig, Timeline, build_timeline
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.timeline import Timeline, build_timeline
 from monitor.pipeline.window import windows
 
 # Raw messages worth showing in the text report (all of them go into --json).

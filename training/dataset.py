@@ -201,7 +201,7 @@ class Dataset:
 
 
 def pipeline_cfg(rate_hz: float, window: int, stride: int, rotor_channel: str = "auto") -> Any:
-    from monitor.pipeline.timeline import PipelineConfig
+    from monitor.pipeline.config import PipelineConfig
 
     return PipelineConfig(rate_hz=rate_hz, window=window, stride=stride,
                           rotor_channel=rotor_channel)  # type: ignore[arg-type]  # fmt: skip

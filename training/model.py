@@ -25,6 +25,8 @@ from typing import Any
 import torch
 from torch import nn
 
+from monitor.model.calibrate import rotor_log_effort, rotor_log_share
+
 
 class PaperCNN(nn.Module):
     """Conv2d(3x3) 32/64/128 + ReLU + batch norm + 2x1 max-pool (time), dense 256, dropout 0.3."""
@@ -161,11 +163,10 @@ class CompactCNN(nn.Module):
         parts = [*(x[:, :, a:b] for a, b in self._feat_runs), dev]
         if self.share:
             effort = rotors * self.rotor_scale + (self.rotor_offset - self.effort_zero)
-            log_e = torch.log(torch.clamp(effort, min=1.0))
             if self.cg_free:
-                parts.append((log_e @ self.proj) * 20.0)
+                parts.append((rotor_log_effort(effort) @ self.proj) * 20.0)
             else:
-                parts.append((log_e - log_e.mean(dim=2, keepdim=True)) * 20.0)
+                parts.append(rotor_log_share(effort) * 20.0)
         if self.cg_free:
             parts.append(rotors.mean(dim=2, keepdim=True))
         return torch.cat(parts, dim=2).transpose(1, 2)  # (B, C, T)
@@ -375,7 +376,7 @@ def _fused_input(
     effort relative to ``E0`` (``FusedCompact``) when the network has share channels."""
     if share:
         rotors = _select(x, rotor_runs)
-        log_e = torch.log(torch.clamp(rotors * log_gain + 1.0, min=log_floor))
+        log_e = rotor_log_effort(rotors * log_gain + 1.0, floor=log_floor)
         x = torch.cat([x, log_e], dim=2)
     return x.transpose(1, 2)
 

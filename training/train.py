@@ -29,13 +29,12 @@ import torch
 import yaml
 
 from monitor.errors import ConfigError, FdiError
+from monitor.model.infer import Z90
 from training.dataset import Dataset, build_dataset
 from training.model import ARCHS, STRIDE, build_model, model_args
 from training.splits import Split, make_split
 
 log = logging.getLogger(__name__)
-
-Z90 = 1.6448536269514722
 
 
 @dataclass
@@ -506,7 +505,7 @@ class Chunks:
 def chunk_columns(args: dict[str, Any], names: Sequence[str]) -> list[int]:
     """The input columns a compact network reads, which must not be relative to each window's
     first state (position and yaw are, ``monitor.pipeline.window.relative_into``): chunks share states."""
-    from monitor.pipeline.timeline import POSITION_IDX, YAW_IDX
+    from monitor.pipeline.resample import POSITION_IDX, YAW_IDX
 
     cols = sorted(set(args.get("feature_index") or range(len(names))) | set(args["rotor_index"]))
     relative = [names[i] for i in cols if i in (*POSITION_IDX, YAW_IDX)]

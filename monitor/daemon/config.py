@@ -23,35 +23,11 @@ import yaml
 from monitor.decision import DecisionConfig
 from monitor.errors import ConfigError
 from monitor.model.baseline import BaselineConfig
+from monitor.validate import choice, integer, number, positive, string
 
 ETC_CONFIG = Path("/etc/fdi-monitor/fdi-monitor.yaml")
 ENV_PREFIX = "FDI_"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
-
-
-def _check(cond: bool, key: str, msg: str, value: object) -> None:
-    if not cond:
-        raise ConfigError(f"{key}: {msg}, got {value!r}")
-
-
-def _positive(section: str, obj: object, *names: str, allow_zero: bool = False) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-        ok = ok and (v >= 0 if allow_zero else v > 0)
-        _check(ok, f"{section}.{n}", "must be a number " + (">= 0" if allow_zero else "> 0"), v)
-
-
-def _integer(section: str, obj: object, name: str, lo: int, hi: int) -> None:
-    v = getattr(obj, name)
-    ok = isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
-    _check(ok, f"{section}.{name}", f"must be an integer in [{lo}, {hi}]", v)
-
-
-def _string(section: str, obj: object, *names: str) -> None:
-    for n in names:
-        v = getattr(obj, n)
-        _check(isinstance(v, str), f"{section}.{n}", "must be a string", v)
 
 
 @dataclass(frozen=True)
@@ -67,12 +43,12 @@ class LinkConfig:
     signing_key_file: str = ""  # MAVLink 2 signing: 32-byte key file (raw, or hex/base64 text)
 
     def __post_init__(self) -> None:
-        _string("link", self, "url", "signing_key_file")
-        _integer("link", self, "baud", 1200, 12_000_000)
-        _integer("link", self, "component_id", 1, 255)
-        _integer("link", self, "queue_size", 16, 1_000_000)
-        _positive("link", self, "heartbeat_hz", "link_timeout_s", "stale_s")
-        _positive("link", self, "request_rate_hz", allow_zero=True)
+        string(self, "link", "url", "signing_key_file")
+        integer(self, "link", "baud", lo=1200, hi=12_000_000)
+        integer(self, "link", "component_id", lo=1, hi=255)
+        integer(self, "link", "queue_size", lo=16, hi=1_000_000)
+        positive(self, "link", "heartbeat_hz", "link_timeout_s", "stale_s")
+        number(self, "link", "request_rate_hz", lo=0.0)
 
 
 @dataclass(frozen=True)
@@ -86,8 +62,8 @@ class ModelConfig:
     stride: int = 1  # run the model on every Nth new state
 
     def __post_init__(self) -> None:
-        _string("model", self, "path", "models_dir", "calibration", "in_flight_path")
-        _integer("model", self, "stride", 1, 10_000)
+        string(self, "model", "path", "models_dir", "calibration", "in_flight_path")
+        integer(self, "model", "stride", lo=1, hi=10_000)
 
 
 @dataclass(frozen=True)
@@ -97,9 +73,9 @@ class OutputConfig:
     jsonl: str = ""  # one JSON line per evaluated state; "": none
 
     def __post_init__(self) -> None:
-        _positive("output", self, "named_value_hz")
-        _positive("output", self, "statustext_min_interval_s", allow_zero=True)
-        _string("output", self, "jsonl")
+        positive(self, "output", "named_value_hz")
+        number(self, "output", "statustext_min_interval_s", lo=0.0)
+        string(self, "output", "jsonl")
 
 
 @dataclass(frozen=True)
@@ -107,7 +83,7 @@ class MetricsConfig:
     listen: str = ""  # Prometheus HOST:PORT (or PORT, on 127.0.0.1); "": no metrics server
 
     def __post_init__(self) -> None:
-        _string("metrics", self, "listen")
+        string(self, "metrics", "listen")
         if self.listen:
             parse_listen(self.listen)
 
@@ -121,7 +97,7 @@ class ReplayConfig:
     speed: str = "max"  # "max" (as fast as possible) or a factor of real time, e.g. "5"
 
     def __post_init__(self) -> None:
-        _string("replay", self, "speed")
+        string(self, "replay", "speed")
         parse_speed(self.speed)
 
     @property
@@ -142,12 +118,7 @@ class MonitorConfig:
     log_level: str = "INFO"
 
     def __post_init__(self) -> None:
-        _check(
-            self.log_level in LOG_LEVELS,
-            "log_level",
-            f"must be one of {LOG_LEVELS}",
-            self.log_level,
-        )
+        choice(self, "", "log_level", LOG_LEVELS)
 
 
 def parse_listen(text: str) -> tuple[str, int]:

@@ -39,21 +39,17 @@ from monitor.logs.logdata import Sample
 from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
 from monitor.model.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.model.infer import Model
+from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
     Frame,
+    detect_frame,
     frame_by_name,
-    frame_from_heartbeat,
-    frame_from_params,
+    frame_configured,
     position_permutation,
     same_geometry,
 )
-from monitor.pipeline.timeline import (
-    PipelineConfig,
-    RotorChannel,
-    pwm_min_param,
-    rotor_sources,
-    unmapped_motors,
-)
+from monitor.pipeline.resample import RotorChannel
+from monitor.pipeline.timeline import pwm_min_param, rotor_sources, unmapped_motors
 from monitor.pipeline.window import StreamingPipeline
 
 log = logging.getLogger(__name__)
@@ -180,6 +176,7 @@ class Engine:
         self._spin_since: float | None = None
         self._esc_last: dict[str, tuple[float, float]] = {}
         self._armed = False
+        self._mav_type: int | None = None  # live: the HEARTBEAT's MAV_TYPE
         self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
 
     # -- set-up --------------------------------------------------------------------------
@@ -472,8 +469,9 @@ class Engine:
     def _detect(self, s: Sample) -> None:
         """Live: frame from the heartbeat; rotor channel once armed with rotors turning."""
         if s.stream == "vehicle" and self.frame is None:
+            self._mav_type = int(s.values["mav_type"])
             try:
-                self.frame = frame_from_heartbeat(int(s.values["mav_type"]))
+                self.frame = detect_frame(self.params, (), self._mav_type)
                 log.info("vehicle type %s (from HEARTBEAT)", self.frame.name)
             except FrameError as exc:
                 self.domain_error = f"out of domain: {exc}"
@@ -502,16 +500,14 @@ class Engine:
                 channel: RotorChannel = "rpm" if rpm_ok else "pwm"
                 if not rpm_ok:
                     log.warning("no ESC RPM: using motor outputs")
-                frame = self.frame
-                if "FRAME_CLASS" in self.params:
-                    try:
-                        frame = frame_from_params(
-                            int(self.params["FRAME_CLASS"]), int(self.params.get("FRAME_TYPE", 1))
-                        )
-                    except FrameError as exc:
-                        self.set_out_of_domain(str(exc))
-                        return
-                    log.info("vehicle frame %s (from FRAME_CLASS / FRAME_TYPE)", frame.name)
+                try:
+                    frame = detect_frame(self.params, (), self._mav_type)
+                except FrameError as exc:
+                    self.set_out_of_domain(str(exc))
+                    return
+                if frame_configured(self.params, ()):
+                    src = "FRAME_CLASS / FRAME_TYPE" if "FRAME_CLASS" in self.params else "FRAME"
+                    log.info("vehicle frame %s (from %s)", frame.name, src)
                 else:
                     log.warning(
                         "no FRAME_CLASS / FRAME_TYPE from the vehicle: assuming %s from its "

@@ -23,16 +23,16 @@ import numpy as np
 
 from monitor.daemon.engine import Engine, Evaluation
 from monitor.decision import Transition
-from monitor.errors import FdiError, FrameError, LogFormatError
+from monitor.errors import FdiError, LogFormatError
 from monitor.logs.logdata import LogData, Sample
-from monitor.pipeline.frames import Frame, frame_from_heartbeat
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.frames import detect_frame, frame_configured
 from monitor.pipeline.timeline import (
-    PipelineConfig,
     Segment,
     armed_at_start,
     build_timeline,
     choose_rotor_channel,
-    detect_frame,
+    heartbeat_type,
 )
 from monitor.pipeline.window import StreamingPipeline, relative_windows
 
@@ -155,27 +155,16 @@ def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
     return iter(iter_log_samples(path))
 
 
-def _frame(logdata: LogData) -> Frame:
-    """From the parameters (FRAME_CLASS / FRAME_TYPE); a .tlog without them: the HEARTBEAT type."""
-    try:
-        return detect_frame(logdata.params, logdata.messages)
-    except FrameError:
-        vehicle = logdata.streams.get("vehicle")
-        if vehicle is None or len(vehicle) == 0 or "mav_type" not in vehicle.values:
-            raise
-        frame = frame_from_heartbeat(int(vehicle.values["mav_type"][-1]))
-        log.info("no frame parameters: frame %s from the HEARTBEAT type", frame.name)
-        return frame
-
-
 def _configure(engine: Engine, logdata: LogData) -> None:
     try:
-        frame = _frame(logdata)
+        frame = detect_frame(logdata.params, logdata.messages, heartbeat_type(logdata))
         channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig())
         armed0, _ = armed_at_start(logdata)
     except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain
         engine.set_out_of_domain(str(exc))
         return
+    if not frame_configured(logdata.params, logdata.messages):
+        notes.insert(0, f"no frame parameters: frame {frame.name} from the HEARTBEAT type")
     for note in notes:
         log.info("%s", note)
     if not engine.motors_driven(frame, logdata.params):

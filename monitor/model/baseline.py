@@ -39,7 +39,6 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.decision import SeverityFilter
-from monitor.errors import ConfigError
 from monitor.model.calibrate import (
     DEFAULT_PWM_MIN_US,
     Calibration,
@@ -48,6 +47,7 @@ from monitor.model.calibrate import (
     steady_mask,
 )
 from monitor.model.infer import Model
+from monitor.validate import flag, integer, number
 
 log = logging.getLogger(__name__)
 
@@ -77,26 +77,12 @@ class BaselineConfig:
         return self.enabled or (self.motor_outputs and rotor_channel == "pwm")
 
     def __post_init__(self) -> None:
-        key = "in_flight_baseline."
-        for name in ("enabled", "motor_outputs"):
-            v = getattr(self, name)
-            if not isinstance(v, bool):
-                raise ConfigError(f"{key}{name}: must be true or false, got {v!r}")
-        n = self.steady_states
-        if isinstance(n, bool) or not isinstance(n, int) or not 10 <= n <= 100_000:
-            raise ConfigError(f"{key}steady_states: must be an integer in [10, 100000], got {n!r}")
-        v = self.max_severity
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
-            raise ConfigError(f"{key}max_severity: must be a number in (0, 1], got {v!r}")
-        n = self.partial_min_states
-        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 100_000:
-            raise ConfigError(
-                f"{key}partial_min_states: must be an integer in [0, 100000], got {n!r}"
-            )
-        v = self.partial_margin_s
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-        if not (ok and 0.0 <= v <= 600.0):
-            raise ConfigError(f"{key}partial_margin_s: must be a number in [0, 600], got {v!r}")
+        section = "in_flight_baseline"
+        flag(self, section, "enabled", "motor_outputs")
+        integer(self, section, "steady_states", lo=10, hi=100_000)
+        number(self, section, "max_severity", lo=0.0, hi=1.0, lo_open=True)
+        integer(self, section, "partial_min_states", lo=0, hi=100_000)
+        number(self, section, "partial_margin_s", lo=0.0, hi=600.0)
 
 
 class InFlightBaseline:

@@ -29,7 +29,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -40,6 +40,7 @@ from monitor.errors import ConfigError, FdiError, ModelError
 log = logging.getLogger(__name__)
 
 FloatArray = npt.NDArray[np.float64]
+ArrayT = TypeVar("ArrayT")  # a numpy array or a torch tensor (rotor_log_share)
 
 CALIBRATION_VERSION = 1
 DEFAULT_PWM_MIN_US = 1000.0
@@ -229,12 +230,27 @@ def flight_log_share(
     return effort_log_share(effort), int(rotor.shape[0])
 
 
+def rotor_log_effort(effort: ArrayT, floor: float = 1.0) -> ArrayT:
+    """``log(max(effort, floor))``, element by element: a numpy array or a torch tensor in, the
+    same kind out (only methods both have: ``training.model`` calls it on tensors)."""
+    clipped: Any = effort.clip(min=floor)  # type: ignore[attr-defined]
+    out: ArrayT = clipped.log() if hasattr(clipped, "log") else np.log(clipped)
+    return out
+
+
+def rotor_log_share(effort: ArrayT, floor: float = 1.0) -> ArrayT:
+    """A rotor's log share of each state (..., R): its log effort less the mean over rotors (the
+    last axis), so the shares' geometric mean is 1. The one formula, for numpy arrays (the
+    calibration, the in-flight baseline) and torch tensors (the network's share channels)."""
+    logs: Any = rotor_log_effort(effort, floor)
+    out: ArrayT = logs - logs.mean(axis=-1, keepdims=True)
+    return out
+
+
 def effort_log_share(effort: FloatArray) -> FloatArray:
-    """The log share (R,) of rotor efforts (n, R) of one flight's steady states: each state's log
-    effort less its mean over rotors (geometric mean 1), the median over states."""
-    logs = np.log(np.maximum(effort, 1.0))  # (n, R)
-    rel = logs - logs.mean(axis=1, keepdims=True)
-    return np.asarray(np.median(rel, axis=0), dtype=np.float64)
+    """The log share (R,) of rotor efforts (n, R) of one flight's steady states: each state's
+    ``rotor_log_share``, the median over states."""
+    return np.asarray(np.median(rotor_log_share(effort), axis=0), dtype=np.float64)
 
 
 def spin_component(deviation: npt.ArrayLike, rotation: npt.ArrayLike) -> float:
@@ -302,7 +318,8 @@ def calibrate_logs(
     """Read healthy logs through the monitor pipeline and fit their baseline (``rotor_channel``
     "pwm" calibrates motor outputs even where the log has ESC RPM)."""
     from monitor.logs.readers import load_log
-    from monitor.pipeline.timeline import PipelineConfig, build_timeline, pwm_min_param
+    from monitor.pipeline.config import PipelineConfig
+    from monitor.pipeline.timeline import build_timeline, pwm_min_param
 
     if rotor_channel not in ("auto", "rpm", "pwm"):
         raise ConfigError(f"rotor_channel must be auto, rpm or pwm, got {rotor_channel!r}")

@@ -25,9 +25,11 @@ optionally ``log_var`` (B, R), both in normalised target units.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
+import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +44,7 @@ from monitor.model.calibrate import Calibration
 
 if TYPE_CHECKING:
     from monitor.pipeline.frames import Frame
-    from monitor.pipeline.timeline import RotorChannel
+    from monitor.pipeline.resample import RotorChannel
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +53,7 @@ F32 = npt.NDArray[np.float32]
 METADATA_KEY = "fdi_metadata"
 FORMAT_VERSION = 1
 RATE_TOLERANCE = 1e-6  # relative
+Z90 = 1.6448536269514722  # the normal quantile of a two-sided 90 % interval
 MAX_SLOPE = 10.0  # |response_slope|
 RESPONSE_GAIN_LIMITS = (0.5, 2.0)  # the response correction's factor is kept within these
 
@@ -61,6 +64,32 @@ def response_factor(slope: float, log_share: npt.ArrayLike) -> npt.NDArray[np.fl
     is divided by it (``Model.response_gain``, and ``training.response`` when it fits ``slope``)."""
     rel = np.asarray(log_share, dtype=np.float64)
     return np.clip(1.0 + slope * rel, *RESPONSE_GAIN_LIMITS)
+
+
+_META_HEAD = ("format", "name", "version", "arch")  # ModelMeta.to_dict's first keys
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, Mapping):
+        return dict(value)
+    return value
+
+
+def _no_default(f: dataclasses.Field[Any]) -> bool:
+    return f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+
+
+def _from_json(typ: Any, value: Any) -> Any:
+    """A JSON value as the field type ``typ`` (str, int, float, tuple[X, ...], Mapping)."""
+    origin = typing.get_origin(typ)
+    if origin is tuple:
+        item = typing.get_args(typ)[0]
+        return tuple(item(v) for v in value)
+    if origin is not None and issubclass(origin, Mapping):
+        return dict(value)
+    return typ(value)
 
 
 @dataclass(frozen=True)
@@ -78,7 +107,7 @@ class ModelMeta:
     norm_scale: tuple[float, ...]
     output_scale: float = 1.0
     output_offset: float = 0.0
-    interval_z: float = 1.6448536269514722  # two-sided 90 %
+    interval_z: float = Z90
     interval_gain: float = 1.0
     baseline_share: tuple[float, ...] = ()
     response_slope: float = 0.0
@@ -104,74 +133,36 @@ class ModelMeta:
         return bool(isinstance(config, Mapping) and config.get("calibrate_flights"))
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "format": self.format,
-            "name": self.name,
-            "version": self.version,
-            "arch": self.arch,
-            "frame": self.frame,
-            "rotor_count": self.rotor_count,
-            "rotor_channel": self.rotor_channel,
-            "rate_hz": self.rate_hz,
-            "window": self.window,
-            "feature_names": list(self.feature_names),
-            "norm_offset": list(self.norm_offset),
-            "norm_scale": list(self.norm_scale),
-            "output_scale": self.output_scale,
-            "output_offset": self.output_offset,
-            "interval_z": self.interval_z,
-            "interval_gain": self.interval_gain,
-            "baseline_share": list(self.baseline_share),
-            "response_slope": self.response_slope,
-            "data_manifest_hash": self.data_manifest_hash,
-            "git_commit": self.git_commit,
-            "created_utc": self.created_utc,
-            "metrics": dict(self.metrics),
-            "training": dict(self.training),
-        }
+        """Every field, tuples as lists; ``format``, ``name``, ``version`` and ``arch`` first."""
+        names = [f.name for f in dataclasses.fields(self)]
+        order = [*_META_HEAD, *(n for n in names if n not in _META_HEAD)]
+        return {n: _json_value(getattr(self, n)) for n in order}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1, sort_keys=False)
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "model metadata") -> ModelMeta:
+        """The metadata of a JSON object: each field converted to its declared type, a missing
+        (or null) optional field at its default; unknown keys are ignored."""
         if not isinstance(data, dict):
             raise ModelError(f"{where}: expected a JSON object")
-        required = (
-            "name frame rotor_count rotor_channel rate_hz window feature_names norm_offset "
-            "norm_scale"
-        ).split()
+        fields = dataclasses.fields(cls)
+        required = [f.name for f in fields if _no_default(f)]
         missing = [k for k in required if k not in data]
         if missing:
             raise ModelError(f"{where}: missing key(s) {', '.join(missing)}")
         if int(data.get("format", FORMAT_VERSION)) > FORMAT_VERSION:
             raise ModelError(f"{where}: format {data['format']} is newer than this monitor")
+        hints = typing.get_type_hints(cls)
+        kwargs: dict[str, Any] = {}
         try:
-            meta = cls(
-                name=str(data["name"]),
-                frame=str(data["frame"]),
-                rotor_count=int(data["rotor_count"]),
-                rotor_channel=str(data["rotor_channel"]),
-                rate_hz=float(data["rate_hz"]),
-                window=int(data["window"]),
-                feature_names=tuple(str(n) for n in data["feature_names"]),
-                norm_offset=tuple(float(v) for v in data["norm_offset"]),
-                norm_scale=tuple(float(v) for v in data["norm_scale"]),
-                output_scale=float(data.get("output_scale", 1.0)),
-                output_offset=float(data.get("output_offset", 0.0)),
-                interval_z=float(data.get("interval_z", 1.6448536269514722)),
-                interval_gain=float(data.get("interval_gain", 1.0)),
-                baseline_share=tuple(float(v) for v in data.get("baseline_share", []) or []),
-                response_slope=float(data.get("response_slope", 0.0)),
-                version=str(data.get("version", "0")),
-                arch=str(data.get("arch", "")),
-                data_manifest_hash=str(data.get("data_manifest_hash", "")),
-                git_commit=str(data.get("git_commit", "")),
-                created_utc=str(data.get("created_utc", "")),
-                metrics=dict(data.get("metrics", {}) or {}),
-                training=dict(data.get("training", {}) or {}),
-                format=int(data.get("format", FORMAT_VERSION)),
-            )
+            for f in fields:
+                value = data.get(f.name)
+                if value is None and not _no_default(f):
+                    continue  # the field's default
+                kwargs[f.name] = _from_json(hints[f.name], value)
+            meta = cls(**kwargs)
         except (TypeError, ValueError) as exc:
             raise ModelError(f"{where}: bad value ({exc})") from None
         meta._validate(where)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass
 from typing import Literal
 
-from monitor.errors import ConfigError
+from monitor.validate import choice, integer, number, positive
 
 __all__ = ["PipelineConfig"]
 
@@ -25,29 +23,8 @@ class PipelineConfig:
     rotor_channel: Literal["auto", "rpm", "pwm"] = "auto"  # auto: rpm where present, else pwm
 
     def __post_init__(self) -> None:
-        def bad(name: str, why: str) -> ConfigError:
-            return ConfigError(f"pipeline.{name}: {why} (got {getattr(self, name)!r})")
-
-        for name in ("rate_hz", "max_gap_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise bad(name, "must be a number")
-            if not math.isfinite(value) or value <= 0:
-                raise bad(name, "must be a finite number > 0")
-            object.__setattr__(self, name, float(value))  # plain floats (numpy scalars too)
-        for name in ("spin_pwm_us", "spin_rpm"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise bad(name, "must be a number")
-            if not math.isfinite(value) or value < 0:
-                raise bad(name, "must be a finite number >= 0")
-            object.__setattr__(self, name, float(value))
-        for name, low in (("window", 2), ("stride", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise bad(name, "must be an integer")
-            if value < low:
-                raise bad(name, f"must be >= {low}")
-            object.__setattr__(self, name, int(value))
-        if self.rotor_channel not in ("auto", "rpm", "pwm"):
-            raise bad("rotor_channel", "must be 'auto', 'rpm' or 'pwm'")
+        positive(self, "pipeline", "rate_hz", "max_gap_s")
+        number(self, "pipeline", "spin_pwm_us", "spin_rpm", lo=0.0)
+        integer(self, "pipeline", "window", lo=2)
+        integer(self, "pipeline", "stride", lo=1)
+        choice(self, "pipeline", "rotor_channel", ("auto", "rpm", "pwm"))

@@ -8,6 +8,8 @@ Source: ArduPilot ``libraries/AP_Motors/AP_MotorsMatrix.cpp`` as exported to Mis
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from monitor.errors import FrameError
@@ -163,3 +165,62 @@ def same_geometry(vehicle: Frame) -> list[tuple[Frame, tuple[int, ...]]]:
         if perm is not None:
             found.append((other, perm))
     return found
+
+
+# --------------------------------------------------------------------------------------------
+# The vehicle's frame, from its parameters, its "Frame:" message or its HEARTBEAT: the one place
+# that detects it (batch timeline, log replay and the live daemon all call ``detect_frame``).
+
+_FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> FRAMES name
+    "QUAD/X": "quad-x",
+    "QUAD/CW_X": "quad-cw-x",
+    "HEXA/PLUS": "hexa-plus",
+    "HEXA/X": "hexa-x",
+    "HEXA/H": "hexa-h",
+    "HEXA/DJI_X": "hexa-dji-x",
+    "HEXA/CW_X": "hexa-cw-x",
+}
+_MSG_CLASS_ROTORS = {"QUAD": 4, "HEXA": 6, "OCTA": 8, "OCTAQUAD": 8, "Y6": 6, "TRI": 3}
+_FRAME_MSG = re.compile(r"^Frame:\s*([A-Z0-9_]+)(?:/([A-Z0-9_]+))?")
+
+
+def _frame_message(messages: Sequence[tuple[float, str]]) -> tuple[str, str] | None:
+    for _, text in messages:
+        m = _FRAME_MSG.match(text.strip())
+        if m:
+            return m.group(1), m.group(2) or ""
+    return None
+
+
+def frame_configured(params: Mapping[str, float], messages: Sequence[tuple[float, str]]) -> bool:
+    """Whether the frame comes from the vehicle's configuration (parameters or "Frame:" message)
+    rather than from the HEARTBEAT type alone."""
+    return (
+        any(k in params for k in ("FRAME_CLASS", "FRAME")) or _frame_message(messages) is not None
+    )
+
+
+def detect_frame(
+    params: Mapping[str, float],
+    messages: Sequence[tuple[float, str]] = (),
+    mav_type: int | None = None,
+) -> Frame:
+    """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message; a
+    telemetry log or a live vehicle without parameters: the HEARTBEAT type (X layout assumed)."""
+    if "FRAME_CLASS" in params:
+        cls = int(params["FRAME_CLASS"])
+        typ = int(params.get("FRAME_TYPE", 1))
+        if cls == 0:
+            raise FrameError("FRAME_CLASS=0 (undefined): the vehicle's frame is not configured")
+        return frame_from_params(cls, typ)
+    msg = _frame_message(messages)
+    if "FRAME" in params:
+        rotors = _MSG_CLASS_ROTORS.get(msg[0], 0) if msg else 4  # 3.4 builds: one per class
+        if msg and not rotors:
+            raise FrameError(f"unsupported legacy frame class {msg[0]!r}")
+        return frame_from_legacy(int(params["FRAME"]), rotors)
+    if msg and f"{msg[0]}/{msg[1]}" in _FRAME_NAMES:
+        return FRAMES[_FRAME_NAMES[f"{msg[0]}/{msg[1]}"]]
+    if mav_type is not None:
+        return frame_from_heartbeat(mav_type)
+    raise FrameError("no FRAME_CLASS / FRAME_TYPE (or FRAME) parameter and no 'Frame:' message")

@@ -5,7 +5,7 @@ position N, E, D (m); roll, pitch, yaw (rad); body velocities u, v, w (m/s, FRD)
 p, q, r (rad/s); ``rotor1 .. rotorN`` (ESC rpm, or motor output in microseconds).
 
 The batch path (``build_timeline``) and the streaming path (``monitor.pipeline.window.StreamingPipeline``)
-share the arithmetic of ``monitor.pipeline.resample`` (re-exported here): ``clean_stream`` (NaN /
+share the arithmetic of ``monitor.pipeline.resample``: ``clean_stream`` (NaN /
 out-of-order samples dropped), ``unwrap_continue`` (angle unwrapping), ``grid_times`` (the
 reference grid) and ``assemble_states`` (bracketing, gap test, linear interpolation, body-frame
 rotation, in-flight test). Every grid row
@@ -18,96 +18,49 @@ from __future__ import annotations
 import logging
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from monitor.errors import FrameError, MissingDataError
+from monitor.errors import MissingDataError
 from monitor.logs.logdata import LogData, Stream
 from monitor.pipeline.config import PipelineConfig
-from monitor.pipeline.frames import (
-    FRAMES,
-    Frame,
-    frame_from_heartbeat,
-    frame_from_legacy,
-    frame_from_params,
-)
+from monitor.pipeline.frames import Frame, detect_frame, frame_configured
 from monitor.pipeline.resample import (
-    ATTITUDE_FIELDS,
-    DISARMED,
-    EKF_FIELDS,
     FEATURES_BASE,
     GAP,
     OK,
-    POSITION_IDX,
-    RATES_FIELDS,
-    REASONS,
-    STOPPED,
-    YAW_IDX,
     BoolArray,
-    Brackets,
     FloatArray,
     RotorChannel,
     StatePlan,
-    armed_at,
     assemble_states,
     clean_stream,
     find_brackets,
     grid_index_first,
     grid_index_last,
     grid_times,
-    ned_to_body,
     prepare_attitude,
-    unwrap_continue,
-    wrap_pi,
-    wrap_pi_inplace,
 )
 
 __all__ = [
     "ARMED",
-    "ATTITUDE_FIELDS",
-    "DISARMED",
-    "EKF_FIELDS",
     "EVENT_STREAMS",
-    "FEATURES_BASE",
-    "GAP",
     "NO_RPM_WARNING",
-    "OK",
-    "POSITION_IDX",
-    "RATES_FIELDS",
-    "REASONS",
-    "STOPPED",
-    "YAW_IDX",
-    "BoolArray",
-    "Brackets",
-    "FloatArray",
-    "PipelineConfig",
-    "RotorChannel",
     "Segment",
-    "StatePlan",
     "Timeline",
-    "armed_at",
     "armed_at_start",
-    "assemble_states",
     "build_timeline",
     "choose_rotor_channel",
-    "clean_stream",
-    "detect_frame",
     "feature_names",
-    "find_brackets",
-    "grid_index_first",
-    "grid_index_last",
-    "grid_times",
     "heartbeat_type",
     "motor_outputs",
-    "ned_to_body",
-    "prepare_attitude",
+    "pwm_min_param",
     "rotor_sources",
+    "servo_functions",
     "stream_arrays",
-    "unwrap_continue",
-    "wrap_pi",
-    "wrap_pi_inplace",
+    "unmapped_motors",
 ]
 
 logger = logging.getLogger(__name__)
@@ -171,52 +124,7 @@ class Timeline:
 # Frame and rotor channel
 
 
-_FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> monitor.pipeline.frames name
-    "QUAD/X": "quad-x",
-    "QUAD/CW_X": "quad-cw-x",
-    "HEXA/PLUS": "hexa-plus",
-    "HEXA/X": "hexa-x",
-    "HEXA/H": "hexa-h",
-    "HEXA/DJI_X": "hexa-dji-x",
-    "HEXA/CW_X": "hexa-cw-x",
-}
-_CLASS_ROTORS = {"QUAD": 4, "HEXA": 6, "OCTA": 8, "OCTAQUAD": 8, "Y6": 6, "TRI": 3}
-_FRAME_MSG = re.compile(r"^Frame:\s*([A-Z0-9_]+)(?:/([A-Z0-9_]+))?")
 _SERVO_FUNCTION = re.compile(r"SERVO(\d+)_FUNCTION")
-
-
-def _frame_message(messages: Sequence[tuple[float, str]]) -> tuple[str, str] | None:
-    for _, text in messages:
-        m = _FRAME_MSG.match(text.strip())
-        if m:
-            return m.group(1), m.group(2) or ""
-    return None
-
-
-def detect_frame(
-    params: Mapping[str, float],
-    messages: Sequence[tuple[float, str]],
-    mav_type: int | None = None,
-) -> Frame:
-    """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message; a
-    telemetry log without parameters: the HEARTBEAT type (X layout assumed)."""
-    if "FRAME_CLASS" in params:
-        cls = int(params["FRAME_CLASS"])
-        typ = int(params.get("FRAME_TYPE", 1))
-        if cls == 0:
-            raise FrameError("FRAME_CLASS=0 (undefined): the vehicle's frame is not configured")
-        return frame_from_params(cls, typ)
-    msg = _frame_message(messages)
-    if "FRAME" in params:
-        rotors = _CLASS_ROTORS.get(msg[0], 0) if msg else 4  # 3.4 builds: one binary per class
-        if msg and not rotors:
-            raise FrameError(f"unsupported legacy frame class {msg[0]!r}")
-        return frame_from_legacy(int(params["FRAME"]), rotors)
-    if msg and f"{msg[0]}/{msg[1]}" in _FRAME_NAMES:
-        return FRAMES[_FRAME_NAMES[f"{msg[0]}/{msg[1]}"]]
-    if mav_type is not None:
-        return frame_from_heartbeat(mav_type)
-    raise FrameError("no FRAME_CLASS / FRAME_TYPE (or FRAME) parameter and no 'Frame:' message")
 
 
 def heartbeat_type(log: LogData) -> int | None:
@@ -392,9 +300,7 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     if log.truncated and not any("truncat" in w for w in warnings):
         warnings.append("log is truncated: using the records before the cut")
     frame = detect_frame(log.params, log.messages, heartbeat_type(log))
-    if not any(k in log.params for k in ("FRAME_CLASS", "FRAME")) and not _frame_message(
-        log.messages
-    ):
+    if not frame_configured(log.params, log.messages):
         warnings.append(f"no frame parameters: frame {frame.name} from the HEARTBEAT type")
     channel, sources, channel_warnings = choose_rotor_channel(log, frame, cfg)
     warnings += channel_warnings

@@ -21,9 +21,9 @@ import numpy.typing as npt
 
 from monitor.errors import ConfigError
 from monitor.logs.logdata import LogData, Sample
-from monitor.pipeline.frames import Frame
-from monitor.pipeline.timeline import (
-    ARMED,
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.frames import Frame, detect_frame
+from monitor.pipeline.resample import (
     GAP,
     OK,
     POSITION_IDX,
@@ -31,23 +31,24 @@ from monitor.pipeline.timeline import (
     YAW_IDX,
     Brackets,
     FloatArray,
-    PipelineConfig,
     RotorChannel,
     StatePlan,
-    Timeline,
     armed_at,
-    armed_at_start,
     assemble_states,
-    build_timeline,
-    choose_rotor_channel,
-    detect_frame,
-    feature_names,
     grid_index_first,
     grid_times,
-    heartbeat_type,
-    rotor_sources,
     unwrap_continue,
     wrap_pi_inplace,
+)
+from monitor.pipeline.timeline import (
+    ARMED,
+    Timeline,
+    armed_at_start,
+    build_timeline,
+    choose_rotor_channel,
+    feature_names,
+    heartbeat_type,
+    rotor_sources,
 )
 
 logger = logging.getLogger(__name__)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from monitor.logs.logdata import LogData, Sample, Stream
-from monitor.pipeline.timeline import wrap_pi
+from monitor.pipeline.resample import wrap_pi
 
 HEXA_PARAMS = {"FRAME_CLASS": 2.0, "FRAME_TYPE": 1.0, "LOG_DISARMED": 0.0} | {
     f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 7)

@@ -11,7 +11,15 @@ import pytest
 
 from monitor.errors import ModelError
 from monitor.model.calibrate import Calibration
-from monitor.model.infer import METADATA_KEY, Model, find_model, read_metadata, sidecar_path
+from monitor.model.infer import (
+    METADATA_KEY,
+    Z90,
+    Model,
+    ModelMeta,
+    find_model,
+    read_metadata,
+    sidecar_path,
+)
 from training.fixtures import make_test_model
 
 
@@ -157,3 +165,40 @@ def test_find_model_by_sidecar(tmp_path: Path) -> None:
     assert find_model(tmp_path, "hexa-x", "pwm", 10.0) == pwm
     with pytest.raises(ModelError, match="no model"):
         find_model(tmp_path, "hexa-plus", "rpm")
+
+
+SHIPPED = sorted((Path(__file__).resolve().parents[2] / "models").glob("*.json"))
+
+
+@pytest.mark.parametrize("sidecar", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_shipped_metadata_loads_and_writes_the_same_json(sidecar: Path) -> None:
+    data = json.loads(sidecar.read_text())
+    meta = ModelMeta.from_dict(data, str(sidecar))
+    assert meta.to_dict() == data  # every key, in the file's order, with its value
+    assert list(meta.to_dict()) == list(data)
+    assert ModelMeta.from_dict(json.loads(meta.to_json())) == meta
+    assert read_metadata(sidecar.with_suffix(".onnx")) == meta
+
+
+def test_metadata_defaults_and_types_from_the_fields() -> None:
+    data = {
+        "name": "m",
+        "frame": "hexa-x",
+        "rotor_count": "6",
+        "rotor_channel": "rpm",
+        "rate_hz": 10,
+        "window": 100.0,
+        "feature_names": [f"rotor{i}" for i in range(1, 7)],
+        "norm_offset": [0] * 6,
+        "norm_scale": [1] * 6,
+        "baseline_share": None,
+    }
+    meta = ModelMeta.from_dict(data)
+    assert (meta.rotor_count, meta.window, meta.rate_hz) == (6, 100, 10.0)
+    assert isinstance(meta.rate_hz, float) and meta.norm_scale == (1.0,) * 6
+    assert meta.baseline_share == () and meta.interval_z == Z90 and meta.metrics == {}
+    assert list(meta.to_dict())[:4] == ["format", "name", "version", "arch"]
+    with pytest.raises(ModelError, match="norm_scale"):
+        ModelMeta.from_dict({k: v for k, v in data.items() if k != "norm_scale"})
+    with pytest.raises(ModelError, match="bad value"):
+        ModelMeta.from_dict({**data, "window": "many"})

@@ -32,11 +32,11 @@ def test_every_public_name_is_in_all() -> None:
 
 
 def test_the_readers_and_pipeline_api_is_exported() -> None:
-    wanted = {
-        "DataFlashLog", "DataFlashWriter", "load_log", "iter_log_samples", "decode_log",
-        "decode_mavlink", "MavClock", "PipelineConfig", "FEATURES_BASE", "build_timeline",
-        "Timeline", "Windows", "windows", "log_windows", "StreamingPipeline",
-    }  # fmt: skip
+    wanted = set(
+        "DataFlashLog DataFlashWriter load_log iter_log_samples decode_log decode_mavlink MavClock"
+        " PipelineConfig FEATURES_BASE build_timeline Timeline Windows windows log_windows"
+        " StreamingPipeline".split()
+    )
     assert wanted <= set(monitor.__all__)
 
 
@@ -46,21 +46,15 @@ def test_the_readers_and_pipeline_api_is_exported() -> None:
         # names other packages import from these modules (sitl/dflog.py, monitor.daemon.replay, ...)
         ("monitor.logs.dataflash", ("DataFlashLog", "DataFlashWriter", "FORMAT_CHARS")),
         ("monitor.logs.readers", ("read_bin", "load_log", "iter_log_samples")),
+        ("monitor.pipeline.config", ("PipelineConfig",)),
+        (
+            "monitor.pipeline.resample",
+            ("FEATURES_BASE", "wrap_pi", "assemble_states", "StatePlan", "RotorChannel"),
+        ),
         (
             "monitor.pipeline.timeline",
-            (
-                "PipelineConfig",
-                "FEATURES_BASE",
-                "build_timeline",
-                "Timeline",
-                "Segment",
-                "wrap_pi",
-                "assemble_states",
-                "StatePlan",
-                "rotor_sources",
-                "NO_RPM_WARNING",
-            ),
-        ),  # fmt: skip
+            ("build_timeline", "Timeline", "Segment", "rotor_sources", "NO_RPM_WARNING"),
+        ),
         (
             "monitor.pipeline.window",
             ("StreamingPipeline", "Windows", "relative_windows", "log_windows"),

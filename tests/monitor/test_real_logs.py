@@ -15,8 +15,9 @@ from _helpers import LOGS
 
 from monitor.logs.logdata import LogData
 from monitor.model.calibrate import spin_component
+from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import Frame
-from monitor.pipeline.timeline import NO_RPM_WARNING, PipelineConfig, Timeline, build_timeline
+from monitor.pipeline.timeline import NO_RPM_WARNING, Timeline, build_timeline
 from monitor.pipeline.window import windows
 
 _CACHE: dict[str, tuple[LogData, Timeline]] = {}

@@ -13,7 +13,8 @@ import pytest
 from _helpers import QUAD_PARAMS, flight_profile, synthetic_samples, to_logdata
 
 from monitor.logs.logdata import LogData, Sample
-from monitor.pipeline.timeline import PipelineConfig, build_timeline
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.timeline import build_timeline
 from monitor.pipeline.window import StreamingPipeline, Windows, windows
 
 SMALL = PipelineConfig(window=30)

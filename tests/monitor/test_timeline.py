@@ -10,19 +10,20 @@ from _helpers import QUAD_PARAMS, flight_profile, hexa_log, synthetic_samples, t
 
 from monitor.errors import ConfigError, FrameError, MissingDataError
 from monitor.logs.logdata import Sample
-from monitor.pipeline.frames import FRAMES
-from monitor.pipeline.timeline import (
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.frames import FRAMES, detect_frame
+from monitor.pipeline.resample import (
     FEATURES_BASE,
-    NO_RPM_WARNING,
-    PipelineConfig,
-    build_timeline,
     clean_stream,
-    detect_frame,
-    feature_names,
-    motor_outputs,
     unwrap_continue,
     wrap_pi,
     wrap_pi_inplace,
+)
+from monitor.pipeline.timeline import (
+    NO_RPM_WARNING,
+    build_timeline,
+    feature_names,
+    motor_outputs,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -125,7 +126,7 @@ def test_interpolated_values_are_right() -> None:
 
 def test_body_velocity_heading_east() -> None:
     # yaw 90 deg (nose east), moving north: the velocity points out of the left side (v < 0)
-    from monitor.pipeline.timeline import ned_to_body
+    from monitor.pipeline.resample import ned_to_body
 
     z = np.zeros(1)
     uvw = ned_to_body(z, z, np.full(1, math.pi / 2), np.array([[1.0, 0.0, 0.0]]))

@@ -11,8 +11,9 @@ from _helpers import HEXA_PARAMS, hexa_log, synthetic_samples, to_logdata
 
 from monitor.errors import ConfigError
 from monitor.logs.logdata import Sample
+from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import FRAMES
-from monitor.pipeline.timeline import PipelineConfig, build_timeline
+from monitor.pipeline.timeline import build_timeline
 from monitor.pipeline.window import StreamingPipeline, relative_windows, windows
 
 SMALL = PipelineConfig(window=20)

@@ -14,7 +14,8 @@ from pymavlink import DFReader
 
 from monitor.errors import ConfigError
 from monitor.logs.readers import read_bin
-from monitor.pipeline.timeline import PipelineConfig, build_timeline
+from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.timeline import build_timeline
 from sitl.generate import GenerateOptions, apply_preset, generate, options_from_args, plan_flights
 from sitl.labels import read_label
 
