@@ -13,6 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 
 from monitor.errors import FdiError
 
+EXIT_INTERRUPTED = 130  # the shell's code for a process stopped by SIGINT
+
 
 def dispatch(
     prog: str,
@@ -38,4 +40,4 @@ def dispatch(
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED

@@ -14,10 +14,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from monitor.pipeline.frames import Frame
+from monitor.pipeline.frames import SERVO_FUNCTION_MOTOR1, Frame
 
 RCOU_CHANNELS = 14
-SERVO_FUNCTION_MOTOR1 = 33
 
 
 @dataclass(frozen=True)

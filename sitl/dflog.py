@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.logs.dataflash import DataFlashWriter
+from monitor.logs.decode import EV_ARMED, EV_DISARMED
 from monitor.pipeline.frames import frame_by_name
 from sitl.dflayouts import LAYOUTS, PARAM_DEFAULTS, frame_message, log_params
 from sitl.trace import FlightTrace
@@ -34,7 +35,6 @@ from sitl.trace import FlightTrace
 FIRMWARE = "ArduCopter V4.5.7 (fdi-sitl simulated)"
 START_US = 20_000_000  # the log starts 20 s after boot, as a log that starts at power-up does
 EKF_CORES = 2
-EV_ARMED, EV_DISARMED = 10, 11
 Array = npt.NDArray[np.float64]
 
 

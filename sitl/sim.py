@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from monitor.errors import ConfigError
-from monitor.pipeline.frames import frame_by_name
+from monitor.logs.decode import EV_ARMED, EV_DISARMED
+from monitor.pipeline.frames import frame_by_name, motor_function
 from sitl.airframe import GRAVITY_MPS2, draw_variation
 from sitl.control import Controller, Mixer, hover_trim, ratio_to_speed
 from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
@@ -35,7 +36,6 @@ log = logging.getLogger(__name__)
 
 SLOW_HZ = 100
 SLOW_NOISE = NOISE_DIMS + EKF_CORES * 12
-EV_ARMED, EV_DISARMED = 10, 11
 MODE_STABILIZE, MODE_AUTO, MODE_GUIDED, MODE_LAND = 0, 3, 4, 9
 LAND_DETECT_S = 1.0
 
@@ -237,7 +237,7 @@ class Simulator:
             "FRAME_TYPE": self.frame.frame_type,
         }
         for n in range(1, self.rotor_count + 1):
-            p[f"SERVO{n}_FUNCTION"] = 32 + n
+            p[f"SERVO{n}_FUNCTION"] = motor_function(n)
         p.update(self.gains.params())
         v = self.vehicle
         p["MOT_THST_HOVER"] = round(float(self.ctrl.hover_thr[i]), 4)

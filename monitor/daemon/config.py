@@ -28,13 +28,15 @@ from monitor.validate import choice, integer, number, positive, string
 ETC_CONFIG = Path("/etc/fdi-monitor/fdi-monitor.yaml")
 ENV_PREFIX = "FDI_"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+DEFAULT_BAUD = 57600
+MAV_COMP_ID_ONBOARD_COMPUTER = 191  # the monitor's MAVLink component id
 
 
 @dataclass(frozen=True)
 class LinkConfig:
     url: str = ""  # udpin:/udpout:/tcp:/tcpin:HOST:PORT, /dev/ttyX[,BAUD], or a .bin/.tlog file
-    baud: int = 57600  # serial devices whose URL gives no ",BAUD"
-    component_id: int = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+    baud: int = DEFAULT_BAUD  # serial devices whose URL gives no ",BAUD"
+    component_id: int = MAV_COMP_ID_ONBOARD_COMPUTER
     heartbeat_hz: float = 1.0
     request_rate_hz: float = 10.0  # SET_MESSAGE_INTERVAL asked for each stream; 0: never ask
     link_timeout_s: float = 3.0  # no vehicle message for this long (wall clock): link lost

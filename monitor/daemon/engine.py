@@ -37,7 +37,7 @@ from monitor.decision import (
 from monitor.errors import FdiError, FrameError, ModelError
 from monitor.logs.logdata import Sample
 from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
-from monitor.model.calibrate import DEFAULT_PWM_MIN_US, Calibration
+from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
@@ -49,7 +49,12 @@ from monitor.pipeline.frames import (
     same_geometry,
 )
 from monitor.pipeline.resample import RotorChannel
-from monitor.pipeline.timeline import pwm_min_param, rotor_sources, unmapped_motors
+from monitor.pipeline.timeline import (
+    DEFAULT_PWM_MIN_US,
+    pwm_min_param,
+    rotor_sources,
+    unmapped_motors,
+)
 from monitor.pipeline.window import StreamingPipeline
 
 log = logging.getLogger(__name__)

@@ -29,6 +29,7 @@ from typing import Any, Protocol, TypeAlias
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from monitor.daemon.config import DEFAULT_BAUD, MAV_COMP_ID_ONBOARD_COMPUTER
 from monitor.errors import ConfigError, LinkError
 
 log = logging.getLogger(__name__)
@@ -43,10 +44,10 @@ class Endpoint:
     host: str = ""
     port: int = 0
     device: str = ""
-    baud: int = 57600
+    baud: int = DEFAULT_BAUD
 
 
-def parse_url(url: str, default_baud: int = 57600) -> Endpoint:
+def parse_url(url: str, default_baud: int = DEFAULT_BAUD) -> Endpoint:
     """A pymavlink-style connection string; ``LinkError`` names what is wrong."""
     for kind in ("udpin", "udpout", "tcpin", "tcp", "udp"):
         if url.startswith(kind + ":"):
@@ -288,7 +289,9 @@ class SerialTransport:
             self._conn = None
 
 
-def open_transport(url: str, q: asyncio.Queue[bytes], default_baud: int = 57600) -> Transport:
+def open_transport(
+    url: str, q: asyncio.Queue[bytes], default_baud: int = DEFAULT_BAUD
+) -> Transport:
     ep = parse_url(url, default_baud)
     if ep.kind in ("udpin", "udpout"):
         return UdpTransport(ep, q)
@@ -327,7 +330,10 @@ class MavCodec:
     """Sans-IO MAVLink 2: ``feed(bytes) -> messages``; ``encode(msg) -> bytes`` as our component."""
 
     def __init__(
-        self, src_system: int = 1, src_component: int = 191, signing_key: bytes | None = None
+        self,
+        src_system: int = 1,
+        src_component: int = MAV_COMP_ID_ONBOARD_COMPUTER,
+        signing_key: bytes | None = None,
     ) -> None:
         self.mav = mavlink2.MAVLink(None, src_system, src_component)
         self.mav.robust_parsing = True

@@ -25,6 +25,7 @@ from typing import IO, Any, TextIO
 
 from prometheus_client import CollectorRegistry
 
+from monitor.cli import EXIT_INTERRUPTED
 from monitor.daemon import mavout
 from monitor.daemon.config import MonitorConfig, cli_overrides, config_path, load_config
 from monitor.daemon.engine import Engine, Evaluation
@@ -507,4 +508,4 @@ def main(argv: Sequence[str]) -> int:
 
     with contextlib.suppress(KeyboardInterrupt):
         return asyncio.run(go())
-    return 130
+    return EXIT_INTERRUPTED

@@ -24,6 +24,7 @@ import numpy as np
 from monitor.daemon.engine import Engine, Evaluation
 from monitor.decision import Transition
 from monitor.errors import FdiError, LogFormatError
+from monitor.logs.dataflash import HEAD
 from monitor.logs.logdata import LogData, Sample
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import detect_frame, frame_configured
@@ -187,7 +188,7 @@ def open_replay(path: str | Path, engine: Engine) -> Iterator[Sample]:
         return _other_source(p, engine)
     with p.open("rb") as f:
         head = f.read(3)
-    if head[:2] == b"\xa3\x95":
+    if head[:2] == HEAD:
         return _bin_source(p, engine)
     return _other_source(p, engine)
 
@@ -202,7 +203,7 @@ def _read_log(p: Path) -> LogData:
     if p.suffix.lower() != ".tlog":
         with p.open("rb") as f:
             head = f.read(2)
-        if head == b"\xa3\x95":
+        if head == HEAD:
             from monitor.logs.readers import read_bin
 
             return read_bin(p)

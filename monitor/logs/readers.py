@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from monitor.errors import LogFormatError
-from monitor.logs.dataflash import DataFlashLog
+from monitor.logs.dataflash import FMT_TYPE, HEAD, DataFlashLog
 from monitor.logs.decode import (
     MavClock,
     decode_log,
@@ -52,7 +52,7 @@ def _kind(p: Path, head: bytes) -> str:
     """``log_kind`` of a file whose first ``SNIFF_BYTES`` (or fewer) bytes are ``head``."""
     if not head:
         raise LogFormatError(f"{p}: empty file")
-    if b"\xa3\x95\x80" in head:
+    if HEAD + bytes([FMT_TYPE]) in head:
         return "bin"
     if _looks_like_tlog(head):
         return "tlog"

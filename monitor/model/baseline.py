@@ -40,13 +40,13 @@ import numpy.typing as npt
 
 from monitor.decision import SeverityFilter
 from monitor.model.calibrate import (
-    DEFAULT_PWM_MIN_US,
     Calibration,
     SteadyLimits,
     effort_log_share,
     steady_mask,
 )
 from monitor.model.infer import Model
+from monitor.pipeline.timeline import DEFAULT_PWM_MIN_US
 from monitor.validate import flag, integer, number
 
 log = logging.getLogger(__name__)

@@ -36,6 +36,7 @@ import numpy.typing as npt
 import yaml
 
 from monitor.errors import ConfigError, FdiError, ModelError
+from monitor.pipeline.timeline import DEFAULT_PWM_MIN_US, pwm_min_param
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +44,6 @@ FloatArray = npt.NDArray[np.float64]
 ArrayT = TypeVar("ArrayT")  # a numpy array or a torch tensor (rotor_log_share)
 
 CALIBRATION_VERSION = 1
-DEFAULT_PWM_MIN_US = 1000.0
 
 
 @dataclass(frozen=True)
@@ -319,7 +319,7 @@ def calibrate_logs(
     "pwm" calibrates motor outputs even where the log has ESC RPM)."""
     from monitor.logs.readers import load_log
     from monitor.pipeline.config import PipelineConfig
-    from monitor.pipeline.timeline import build_timeline, pwm_min_param
+    from monitor.pipeline.timeline import build_timeline
 
     if rotor_channel not in ("auto", "rpm", "pwm"):
         raise ConfigError(f"rotor_channel must be auto, rpm or pwm, got {rotor_channel!r}")

@@ -18,6 +18,7 @@ CW = -1
 CCW = 1
 
 # MAV_TYPE values from the HEARTBEAT, used to guess the frame on a live link.
+SERVO_FUNCTION_MOTOR1 = 33  # SERVOn_FUNCTION of motor 1; motor k is 32 + k
 MAV_TYPE_QUADROTOR = 2
 MAV_TYPE_HEXAROTOR = 13
 MAV_TYPE_OCTOROTOR = 14
@@ -25,7 +26,7 @@ MAV_TYPE_OCTOROTOR = 14
 
 @dataclass(frozen=True)
 class Motor:
-    number: int  # ArduPilot motor number, 1-based; SERVOn_FUNCTION = 32 + number
+    number: int  # ArduPilot motor number, 1-based; SERVOn_FUNCTION = motor_function(number)
     test_order: int
     rotation: int  # CW (-1) or CCW (+1)
     roll: float
@@ -90,6 +91,11 @@ _BY_CLASS_TYPE = {(f.frame_class, f.frame_type): f for f in FRAMES.values()}
 
 # FRAME_CLASS values with their rotor count, for classes whose type we do not tabulate.
 CLASS_ROTORS = {1: 4, 2: 6, 3: 8, 4: 8, 5: 6, 7: 3, 12: 12, 14: 10}
+
+
+def motor_function(number: int) -> int:
+    """The SERVOn_FUNCTION value that puts ArduPilot motor ``number`` (1-based) on an output."""
+    return SERVO_FUNCTION_MOTOR1 - 1 + number
 
 
 def frame_by_name(name: str) -> Frame:

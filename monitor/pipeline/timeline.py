@@ -26,7 +26,7 @@ import numpy as np
 from monitor.errors import MissingDataError
 from monitor.logs.logdata import LogData, Stream
 from monitor.pipeline.config import PipelineConfig
-from monitor.pipeline.frames import Frame, detect_frame, frame_configured
+from monitor.pipeline.frames import Frame, detect_frame, frame_configured, motor_function
 from monitor.pipeline.resample import (
     FEATURES_BASE,
     GAP,
@@ -46,6 +46,7 @@ from monitor.pipeline.resample import (
 
 __all__ = [
     "ARMED",
+    "DEFAULT_PWM_MIN_US",
     "EVENT_STREAMS",
     "NO_RPM_WARNING",
     "Segment",
@@ -66,6 +67,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 NO_RPM_WARNING = "no ESC RPM: using motor outputs"
+DEFAULT_PWM_MIN_US = 1000.0  # a motor output's zero of effort where MOT_PWM_MIN is unset
 ARMED = "armed"
 EVENT_STREAMS = frozenset({ARMED, "vehicle"})  # state changes, not sampled: no rate
 
@@ -85,7 +87,7 @@ class Segment:
         return int(self.t_s.shape[0])
 
 
-def pwm_min_param(params: Mapping[str, float], default: float = 1000.0) -> float:
+def pwm_min_param(params: Mapping[str, float], default: float = DEFAULT_PWM_MIN_US) -> float:
     """MOT_PWM_MIN where the vehicle sets it (> 0), else ``default``."""
     value = float(params.get("MOT_PWM_MIN", 0.0) or 0.0)
     return value if math.isfinite(value) and value > 0 else default
@@ -106,9 +108,7 @@ class Timeline:
     stream_rates_hz: dict[str, float] = field(default_factory=dict)  # canonical stream -> Hz
     dropped: dict[str, int] = field(default_factory=dict)  # reason -> samples dropped
     grid_points: int = 0  # points of the reference grid (in flight or not)
-    pwm_min_us: float = (
-        1000.0  # MOT_PWM_MIN: a motor output's zero of effort (monitor.model.calibrate)
-    )
+    pwm_min_us: float = DEFAULT_PWM_MIN_US  # MOT_PWM_MIN: a motor output's zero of effort
 
     @property
     def flight_s(self) -> float:
@@ -157,13 +157,13 @@ def motor_outputs(frame: Frame, params: Mapping[str, float]) -> tuple[tuple[int,
     warnings: list[str] = []
     channels: list[int] = []
     for motor in range(1, n + 1):
-        found = sorted(ch for ch, fn in functions.items() if fn == 32 + motor)
+        found = sorted(ch for ch, fn in functions.items() if fn == motor_function(motor))
         if found:
             channels.append(found[0])
         else:
             channels.append(motor)
             warnings.append(
-                f"no SERVOn_FUNCTION = {32 + motor} (motor {motor}): using output {motor} "
+                f"no SERVOn_FUNCTION = {motor_function(motor)} (motor {motor}): using output {motor} "
                 f"(SERVO{motor}_FUNCTION = {functions.get(motor, 0)})"
             )
     return tuple(channels), warnings
@@ -181,7 +181,7 @@ def unmapped_motors(frame: Frame, params: Mapping[str, float]) -> tuple[int, ...
     if not functions:
         return ()
     used = set(functions.values())
-    return tuple(k for k in range(1, frame.rotor_count + 1) if 32 + k not in used)
+    return tuple(k for k in range(1, frame.rotor_count + 1) if motor_function(k) not in used)
 
 
 def rotor_sources(
