@@ -25,9 +25,21 @@ from monitor.pipeline.timeline import Timeline, build_timeline
 from monitor.pipeline.window import windows
 
 # Raw messages worth showing in the text report (all of them go into --json).
-KEY_MESSAGES = ("ATT", "RATE", "XKF1", "NKF1", "ESC", "RCOU", "EV", "ATTITUDE",
-                "LOCAL_POSITION_NED", "ESC_TELEMETRY_1_TO_4", "ESC_TELEMETRY_5_TO_8",
-                "SERVO_OUTPUT_RAW", "HEARTBEAT")  # fmt: skip
+KEY_MESSAGES = (
+    "ATT",
+    "RATE",
+    "XKF1",
+    "NKF1",
+    "ESC",
+    "RCOU",
+    "EV",
+    "ATTITUDE",
+    "LOCAL_POSITION_NED",
+    "ESC_TELEMETRY_1_TO_4",
+    "ESC_TELEMETRY_5_TO_8",
+    "SERVO_OUTPUT_RAW",
+    "HEARTBEAT",
+)
 
 
 def report(path: str | Path, cfg: PipelineConfig) -> dict[str, Any]:

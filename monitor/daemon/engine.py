@@ -332,11 +332,18 @@ class Engine:
                     f"model {after.meta.name}: window or rotors differ from {model.meta.name}"
                 )
         except FdiError as exc:
-            log.error("no model for after the in-flight baseline: %s; %s judges throughout",
-                      exc, model.meta.name)  # fmt: skip
+            log.error(
+                "no model for after the in-flight baseline: %s; %s judges throughout",
+                exc,
+                model.meta.name,
+            )
             return None
-        log.info("after the in-flight baseline is learnt: model %s %s (%s)",
-                 after.meta.name, after.meta.version, after.path.name)  # fmt: skip
+        log.info(
+            "after the in-flight baseline is learnt: model %s %s (%s)",
+            after.meta.name,
+            after.meta.version,
+            after.path.name,
+        )
         return after
 
     def _calibration_for(
@@ -523,8 +530,9 @@ class Engine:
                 self.configure(frame, channel)
 
     # -- evaluation ----------------------------------------------------------------------
-    def _queue(self, t: float, win: npt.NDArray[np.float32] | None, reason: str,
-               force: bool = False) -> None:  # fmt: skip
+    def _queue(
+        self, t: float, win: npt.NDArray[np.float32] | None, reason: str, force: bool = False
+    ) -> None:
         if not force and t <= self._last_eval_t:
             return
         self._last_eval_t = max(self._last_eval_t, t)
@@ -590,9 +598,18 @@ class Engine:
                 self.stats.valid += 1
                 self.stats.inference_s.append(per_eval_s)
                 self._held_severity = s
-                ev = Evaluation(p.t_s, s, iv, d.rotor_states, d.monitor_state, d.transitions,
-                                d.monitor_changed, p.reason,
-                                most_damaged_rotor(s, d.rotor_states), per_eval_s)  # fmt: skip
+                ev = Evaluation(
+                    p.t_s,
+                    s,
+                    iv,
+                    d.rotor_states,
+                    d.monitor_state,
+                    d.transitions,
+                    d.monitor_changed,
+                    p.reason,
+                    most_damaged_rotor(s, d.rotor_states),
+                    per_eval_s,
+                )
             else:
                 self.smoother.reset()
                 if p.reason.startswith("no state"):
@@ -601,6 +618,15 @@ class Engine:
                 self.stats.unknown += 1
                 held = self._held_severity
                 md = most_damaged_rotor(held, d.rotor_states) if held is not None else 0
-                ev = Evaluation(p.t_s, None, None, d.rotor_states, d.monitor_state, (),
-                                d.monitor_changed, p.reason, md)  # fmt: skip
+                ev = Evaluation(
+                    p.t_s,
+                    None,
+                    None,
+                    d.rotor_states,
+                    d.monitor_state,
+                    (),
+                    d.monitor_changed,
+                    p.reason,
+                    md,
+                )
             self.on_eval(ev)

@@ -72,8 +72,11 @@ def rate_requests(
 # asked of the vehicle at link-up: its frame, its motor outputs, and MOT_PWM_MIN (the zero of a
 # motor output's effort, for the in-flight baseline)
 FRAME_PARAMS = (
-    "FRAME_CLASS", "FRAME_TYPE", *(f"SERVO{n}_FUNCTION" for n in range(1, 13)), "MOT_PWM_MIN",
-)  # fmt: skip
+    "FRAME_CLASS",
+    "FRAME_TYPE",
+    *(f"SERVO{n}_FUNCTION" for n in range(1, 13)),
+    "MOT_PWM_MIN",
+)
 
 
 def param_requests(target_system: int, target_component: int) -> list[MAVLinkMessage]:

@@ -68,17 +68,62 @@ STRING_CHARS = frozenset("nNZ")
 
 # ArduPilot's AP_Logger/LogStructure.h unit and multiplier tables (id -> label / multiplier).
 UNITS: dict[str, str] = {
-    "-": "", "?": "UNKNOWN", "A": "A", "a": "Ah", "d": "deg", "b": "B", "B": "B/s", "k": "deg/s",
-    "D": "deglatitude", "e": "deg/s/s", "E": "rad/s", "G": "Gauss", "h": "degheading",
-    "i": "A.s", "J": "W.s", "l": "l", "L": "rad/s/s", "m": "m", "n": "m/s", "N": "N",
-    "o": "m/s/s", "O": "degC", "%": "%", "S": "satellites", "s": "s", "q": "rpm", "r": "rad",
-    "U": "deglongitude", "u": "ppm", "v": "V", "P": "Pa", "w": "Ohm", "W": "Watt", "X": "W.h",
-    "y": "l/s", "Y": "us", "z": "Hz", "#": "instance",
-}  # fmt: skip
+    "-": "",
+    "?": "UNKNOWN",
+    "A": "A",
+    "a": "Ah",
+    "d": "deg",
+    "b": "B",
+    "B": "B/s",
+    "k": "deg/s",
+    "D": "deglatitude",
+    "e": "deg/s/s",
+    "E": "rad/s",
+    "G": "Gauss",
+    "h": "degheading",
+    "i": "A.s",
+    "J": "W.s",
+    "l": "l",
+    "L": "rad/s/s",
+    "m": "m",
+    "n": "m/s",
+    "N": "N",
+    "o": "m/s/s",
+    "O": "degC",
+    "%": "%",
+    "S": "satellites",
+    "s": "s",
+    "q": "rpm",
+    "r": "rad",
+    "U": "deglongitude",
+    "u": "ppm",
+    "v": "V",
+    "P": "Pa",
+    "w": "Ohm",
+    "W": "Watt",
+    "X": "W.h",
+    "y": "l/s",
+    "Y": "us",
+    "z": "Hz",
+    "#": "instance",
+}
 MULTIPLIERS: dict[str, float] = {
-    "-": 0.0, "?": 1.0, "2": 1e2, "1": 1e1, "0": 1e0, "A": 1e-1, "B": 1e-2, "C": 1e-3,
-    "D": 1e-4, "E": 1e-5, "F": 1e-6, "G": 1e-7, "I": 1e-9, "!": 3.6, "/": 3600.0,
-}  # fmt: skip
+    "-": 0.0,
+    "?": 1.0,
+    "2": 1e2,
+    "1": 1e1,
+    "0": 1e0,
+    "A": 1e-1,
+    "B": 1e-2,
+    "C": 1e-3,
+    "D": 1e-4,
+    "E": 1e-5,
+    "F": 1e-6,
+    "G": 1e-7,
+    "I": 1e-9,
+    "!": 3.6,
+    "/": 3600.0,
+}
 FMTU_TYPE, UNIT_TYPE, MULT_TYPE = 177, 178, 179  # the writer's own ids (ArduCopter 4.1 uses these)
 
 
@@ -144,8 +189,11 @@ FMT_FORMAT = Format(
 )
 
 # -- writer ---------------------------------------------------------------------------------------
-_INT_RANGES = {k: (np.iinfo(np.dtype(v[0])).min, np.iinfo(np.dtype(v[0])).max)
-               for k, v in FORMAT_CHARS.items() if k not in STRING_CHARS and k not in "afgd"}  # fmt: skip
+_INT_RANGES = {
+    k: (np.iinfo(np.dtype(v[0])).min, np.iinfo(np.dtype(v[0])).max)
+    for k, v in FORMAT_CHARS.items()
+    if k not in STRING_CHARS and k not in "afgd"
+}
 
 
 class DataFlashWriter:

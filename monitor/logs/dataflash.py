@@ -242,8 +242,10 @@ class DataFlashLog:
             cols = {}
             for c in versions[-1][0].columns:
                 last = decoded[-1][0][c]
-                parts = [d[c] if c in d and _compatible(d[c], last) else _blank(last, len(o))
-                         for d, o in decoded]  # fmt: skip
+                parts = [
+                    d[c] if c in d and _compatible(d[c], last) else _blank(last, len(o))
+                    for d, o in decoded
+                ]
                 cols[c] = np.concatenate(parts)[order]
         self._cache[name] = cols
         return cols

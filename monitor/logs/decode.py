@@ -93,7 +93,7 @@ DATAFLASH_TABLE: dict[str, tuple[Entry, ...]] = {
             "attitude",
             _fields(("roll", "Roll", DEG), ("pitch", "Pitch", DEG), ("yaw", "Yaw", DEG)),
         ),
-    ),  # fmt: skip
+    ),
     "RATE": (Entry("RATE", "rates", _fields(("p", "R", DEG), ("q", "P", DEG), ("r", "Y", DEG))),),
     "XKF1": (Entry("XKF1", "ekf", _EKF_DF, "core"),),
     "NKF1": (Entry("NKF1", "ekf", _EKF_DF, "core"),),
@@ -112,30 +112,36 @@ DATAFLASH_TABLE: dict[str, tuple[Entry, ...]] = {
             _fields(("voltage_v", "Volt", 1.0), ("current_a", "Curr", 1.0)),
             "bat0",
         ),
-    ),  # fmt: skip
+    ),
 }
-_EKF_MAV = _fields(("pn", "x", 1.0), ("pe", "y", 1.0), ("pd", "z", 1.0), ("vn", "vx", 1.0),
-                   ("ve", "vy", 1.0), ("vd", "vz", 1.0))  # fmt: skip
+_EKF_MAV = _fields(
+    ("pn", "x", 1.0),
+    ("pe", "y", 1.0),
+    ("pd", "z", 1.0),
+    ("vn", "vx", 1.0),
+    ("ve", "vy", 1.0),
+    ("vd", "vz", 1.0),
+)
 MAVLINK_TABLE: dict[str, tuple[Entry, ...]] = {
     "ATTITUDE": (
         Entry(
             "ATTITUDE",
             "attitude",
             _fields(("roll", "roll", 1.0), ("pitch", "pitch", 1.0), ("yaw", "yaw", 1.0)),
-        ),  # fmt: skip
+        ),
         Entry(
             "ATTITUDE",
             "rates",
             _fields(("p", "rollspeed", 1.0), ("q", "pitchspeed", 1.0), ("r", "yawspeed", 1.0)),
-        ),  # fmt: skip
+        ),
     ),
     "LOCAL_POSITION_NED": (Entry("LOCAL_POSITION_NED", "ekf", _EKF_MAV),),
     "ESC_TELEMETRY_1_TO_4": (
         Entry("ESC_TELEMETRY_1_TO_4", "esc{}", _fields(("rpm", "rpm", 1.0)), "esc_tel"),
-    ),  # fmt: skip
+    ),
     "ESC_TELEMETRY_5_TO_8": (
         Entry("ESC_TELEMETRY_5_TO_8", "esc{}", _fields(("rpm", "rpm", 1.0)), "esc_tel"),
-    ),  # fmt: skip
+    ),
     "SERVO_OUTPUT_RAW": (
         Entry(
             "SERVO_OUTPUT_RAW",
@@ -143,7 +149,7 @@ MAVLINK_TABLE: dict[str, tuple[Entry, ...]] = {
             _fields(*[(f"c{k}", f"servo{k}_raw", 1.0) for k in range(1, 17)]),
             "port0",
         ),
-    ),  # fmt: skip
+    ),
     "HEARTBEAT": (
         Entry("HEARTBEAT", "armed", _fields(("armed", "base_mode", 1.0)), "hb_armed"),
         Entry("HEARTBEAT", "vehicle", _fields(("mav_type", "type", 1.0)), "hb"),
@@ -155,7 +161,7 @@ MAVLINK_TABLE: dict[str, tuple[Entry, ...]] = {
             _fields(("voltage_v", "voltage_battery", 1e-3), ("current_a", "current_battery", 1e-2)),
             "sys",
         ),
-    ),  # fmt: skip
+    ),
 }
 _SELECT_COLUMNS = {"instance": ("Instance",), "ev": ("Id",)}  # read besides the fields
 
@@ -415,8 +421,16 @@ def _mav_esc(msg: Any, e: Entry, t: float) -> list[Sample]:
 def _mav_sys(msg: Any, e: Entry, t: float) -> list[Sample]:
     v = float(msg.voltage_battery)
     c = float(msg.current_battery)
-    return [Sample(e.stream, t, {"voltage_v": math.nan if v >= 65535 else v * 1e-3,
-                                 "current_a": math.nan if c < 0 else c * 1e-2})]  # fmt: skip
+    return [
+        Sample(
+            e.stream,
+            t,
+            {
+                "voltage_v": math.nan if v >= 65535 else v * 1e-3,
+                "current_a": math.nan if c < 0 else c * 1e-2,
+            },
+        )
+    ]
 
 
 _MAV_SPECIAL: dict[str, Callable[[Any, Entry, float], list[Sample]]] = {
@@ -424,7 +438,7 @@ _MAV_SPECIAL: dict[str, Callable[[Any, Entry, float], list[Sample]]] = {
     "sys": _mav_sys,
     "hb_armed": lambda m, e, t: [
         Sample(e.stream, t, {"armed": float(bool(int(m.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED))})
-    ],  # fmt: skip
+    ],
     "hb": lambda m, e, t: [Sample(e.stream, t, {"mav_type": float(m.type)})],
     "port0": lambda m, e, t: [Sample(e.stream, t, _values(m, e.fields))] if m.port == 0 else [],
 }

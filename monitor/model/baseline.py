@@ -170,17 +170,25 @@ class InFlightBaseline:
                 log.warning(
                     "in-flight baseline: the estimate reads %.1f %% at t = %.1f s, before %d "
                     "steady states were learnt; the %d learnt before t = %.1f s are the baseline",
-                    100 * reading, t_end_s, cfg.steady_states, int(old.sum()),
+                    100 * reading,
+                    t_end_s,
+                    cfg.steady_states,
+                    int(old.sum()),
                     t_end_s - cfg.partial_margin_s,
-                )  # fmt: skip
+                )
                 return self._learn(np.concatenate(self._rows)[old], t_end_s)
         self.state = ABANDONED
         self.abandoned_flights += 1
         log.warning(
             "in-flight baseline abandoned at t = %.1f s: the estimate reads %.1f %% (limit "
             "%.1f %%) before %d of %d steady states were learnt; this flight is judged without "
-            "it", t_end_s, 100 * reading, 100 * cfg.max_severity, self._n, cfg.steady_states,
-        )  # fmt: skip
+            "it",
+            t_end_s,
+            100 * reading,
+            100 * cfg.max_severity,
+            self._n,
+            cfg.steady_states,
+        )
         return None
 
     def _learn(self, rotor: npt.NDArray[np.float64], t_end_s: float) -> Calibration:
@@ -200,8 +208,10 @@ class InFlightBaseline:
         self.flights += 1
         log.info(
             "in-flight baseline learnt at t = %.1f s from %d steady states: shares %s",
-            t_end_s, rotor.shape[0], " ".join(f"{v:.4f}" for v in self.calibration.share),
-        )  # fmt: skip
+            t_end_s,
+            rotor.shape[0],
+            " ".join(f"{v:.4f}" for v in self.calibration.share),
+        )
         return self.calibration
 
 

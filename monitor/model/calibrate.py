@@ -354,9 +354,11 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--out", required=True, help="calibration YAML to write")
     parser.add_argument("--pwm-min-us", type=float, default=None, help="default: MOT_PWM_MIN")
     parser.add_argument(
-        "--rotor-channel", choices=("auto", "rpm", "pwm"), default="auto",
+        "--rotor-channel",
+        choices=("auto", "rpm", "pwm"),
+        default="auto",
         help="auto: ESC RPM where present, else motor outputs (as the model's pipeline)",
-    )  # fmt: skip
+    )
     args = parser.parse_args(list(argv))
     cal = calibrate_logs(args.logs, pwm_min_us=args.pwm_min_us, rotor_channel=args.rotor_channel)
     cal.save(args.out)

@@ -477,9 +477,7 @@ class ShippedModels:
         return self._open(
             path
             if path is not None
-            else find_model(
-                self.models_dir, frame.name, channel, after_in_flight_baseline=after
-            )  # fmt: skip
+            else find_model(self.models_dir, frame.name, channel, after_in_flight_baseline=after)
         )
 
     def __call__(self, frame: Frame, channel: RotorChannel) -> Model:

@@ -28,8 +28,13 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Model:
     return Model.load(make_test_model(tmp_path_factory.mktemp("m") / "hexa-x-rpm.onnx"))
 
 
-def flight(model: Model, trim: float, damage_at: int | None = None, n: int = 120,
-           unsteady: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def flight(
+    model: Model,
+    trim: float,
+    damage_at: int | None = None,
+    n: int = 120,
+    unsteady: tuple[int, int] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """``n`` windows (stride 1) of a hover: rotor 2 ``trim`` faster than the rest, rotor 5 2 %
     faster from state ``damage_at`` on; states in ``unsteady`` (first, last) rolling fast."""
     meta = model.meta
@@ -49,8 +54,9 @@ def flight(model: Model, trim: float, damage_at: int | None = None, n: int = 120
 
 def make_baseline(model: Model, cfg: BaselineConfig) -> InFlightBaseline:
     meta = model.meta
-    return InFlightBaseline(cfg, meta.frame, meta.rotor_channel, meta.feature_names,
-                            meta.rotor_index, RATE)  # fmt: skip
+    return InFlightBaseline(
+        cfg, meta.frame, meta.rotor_channel, meta.feature_names, meta.rotor_index, RATE
+    )
 
 
 def test_learns_the_flight_trim_and_still_sees_a_later_damage(model: Model) -> None:
@@ -91,8 +97,14 @@ def test_engine_publishes_what_flight_published_computes(model: Model, batch: in
     cfg = BaselineConfig(enabled=True, steady_states=250)
     want = flight_published(model, x, t, 1.0, None, make_baseline(model, cfg))[0]
     got: list[Evaluation] = []
-    eng = Engine(DecisionConfig(), lambda frame, channel: model, got.append, live_detect=False,
-                 batch=batch, in_flight_baseline=cfg)  # fmt: skip
+    eng = Engine(
+        DecisionConfig(),
+        lambda frame, channel: model,
+        got.append,
+        live_detect=False,
+        batch=batch,
+        in_flight_baseline=cfg,
+    )
     eng.configure(FRAMES["hexa-x"], "rpm")
     for k in range(len(t)):
         eng.push_window(float(t[k]), x[k])
@@ -108,8 +120,13 @@ def test_engine_publishes_what_flight_published_computes(model: Model, batch: in
 
 def test_stale_inputs_keep_the_baseline(model: Model) -> None:
     x, t = flight(model, 0.005, n=60)
-    eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None,
-                 live_detect=False, in_flight_baseline=BaselineConfig(enabled=True))  # fmt: skip
+    eng = Engine(
+        DecisionConfig(),
+        lambda frame, channel: model,
+        lambda ev: None,
+        live_detect=False,
+        in_flight_baseline=BaselineConfig(enabled=True),
+    )
     eng.configure(FRAMES["hexa-x"], "rpm")
     eng.push_window(float(t[0]), x[0])
     assert eng.baseline is not None and eng.baseline.state == "ready"
@@ -123,18 +140,31 @@ def test_on_by_default_for_motor_outputs_only(model: Model, tmp_path: Path) -> N
     assert eng.baseline is None and eng.baseline_state == -1
     pwm = Model.load(make_test_model(tmp_path / "hexa-x-pwm.onnx", rotor_channel="pwm"))
     for cfg, on in ((BaselineConfig(), True), (BaselineConfig(motor_outputs=False), False)):
-        eng = Engine(DecisionConfig(), lambda frame, channel: pwm, lambda ev: None,
-                     live_detect=False, in_flight_baseline=cfg)  # fmt: skip
+        eng = Engine(
+            DecisionConfig(),
+            lambda frame, channel: pwm,
+            lambda ev: None,
+            live_detect=False,
+            in_flight_baseline=cfg,
+        )
         eng.configure(FRAMES["hexa-x"], "pwm")
         assert (eng.baseline is not None) == on
 
 
 def test_config_keys_and_bad_values() -> None:
-    cfg = load_config(None, environ={"FDI_IN_FLIGHT_BASELINE_STEADY_STATES": "80"},
-                      cli=cli_overrides({"in_flight_baseline.enabled": "true"}))  # fmt: skip
+    cfg = load_config(
+        None,
+        environ={"FDI_IN_FLIGHT_BASELINE_STEADY_STATES": "80"},
+        cli=cli_overrides({"in_flight_baseline.enabled": "true"}),
+    )
     assert cfg.in_flight_baseline == BaselineConfig(enabled=True, steady_states=80)
-    for bad in ({"steady_states": 5}, {"max_severity": 0.0}, {"max_severity": True},
-                {"enabled": "yes"}, {"motor_outputs": 1}):  # fmt: skip
+    for bad in (
+        {"steady_states": 5},
+        {"max_severity": 0.0},
+        {"max_severity": True},
+        {"enabled": "yes"},
+        {"motor_outputs": 1},
+    ):
         with pytest.raises(ConfigError, match="in_flight_baseline"):
             BaselineConfig(**bad)  # type: ignore[arg-type]
 
@@ -172,9 +202,15 @@ def test_the_model_for_after_the_baseline_takes_over(model: Model, after_model: 
     np.testing.assert_allclose(want[-1, 4] - same[-1, 4], 0.01, atol=2e-4)
     for batch in (1, 64):
         got: list[Evaluation] = []
-        eng = Engine(DecisionConfig(smooth_s=0.0), lambda frame, channel: model, got.append,
-                     live_detect=False, batch=batch, in_flight_baseline=cfg,
-                     in_flight_picker=lambda frame, channel: after_model)  # fmt: skip
+        eng = Engine(
+            DecisionConfig(smooth_s=0.0),
+            lambda frame, channel: model,
+            got.append,
+            live_detect=False,
+            batch=batch,
+            in_flight_baseline=cfg,
+            in_flight_picker=lambda frame, channel: after_model,
+        )
         eng.configure(FRAMES["hexa-x"], "rpm")
         assert eng.after_model is after_model
         for k in range(len(t)):
@@ -186,14 +222,24 @@ def test_the_model_for_after_the_baseline_takes_over(model: Model, after_model: 
 def test_a_model_for_after_the_baseline_is_never_the_model(
     model: Model, after_model: Model
 ) -> None:
-    eng = Engine(DecisionConfig(), lambda frame, channel: after_model, lambda ev: None,
-                 live_detect=False, in_flight_baseline=BaselineConfig(enabled=True))  # fmt: skip
+    eng = Engine(
+        DecisionConfig(),
+        lambda frame, channel: after_model,
+        lambda ev: None,
+        live_detect=False,
+        in_flight_baseline=BaselineConfig(enabled=True),
+    )
     eng.configure(FRAMES["hexa-x"], "rpm")
     assert eng.model is None and "in-flight baseline only" in eng.domain_error
     # and a plain model offered for after it is refused (logged): the model judges throughout
-    eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None,
-                 live_detect=False, in_flight_baseline=BaselineConfig(enabled=True),
-                 in_flight_picker=lambda frame, channel: model)  # fmt: skip
+    eng = Engine(
+        DecisionConfig(),
+        lambda frame, channel: model,
+        lambda ev: None,
+        live_detect=False,
+        in_flight_baseline=BaselineConfig(enabled=True),
+        in_flight_picker=lambda frame, channel: model,
+    )
     eng.configure(FRAMES["hexa-x"], "rpm")
     assert eng.model is model and eng.after_model is None
 
@@ -233,8 +279,9 @@ def test_a_fault_before_the_baseline_is_learnt_keeps_the_states_before_it(model:
     assert plain.state == "abandoned"
     # the tiny model reads the window's mean: it trips 3.6 s after the onset, so 6 s of margin
     for margin, kmin, ready in ((6.0, 100, True), (6.0, 200, False)):
-        bl = make_baseline(model, BaselineConfig(**trip_cfg, partial_min_states=kmin,
-                                                 partial_margin_s=margin))  # type: ignore[arg-type]  # fmt: skip
+        bl = make_baseline(
+            model, BaselineConfig(**trip_cfg, partial_min_states=kmin, partial_margin_s=margin)
+        )  # type: ignore[arg-type]
         sev = flight_published(model, x, t, 0.0, None, bl)[0]
         assert (bl.state == "ready") == ready
         if ready:

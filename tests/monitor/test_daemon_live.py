@@ -254,8 +254,12 @@ def test_live_motor_output_vehicle_learns_its_baseline(tmp_path: Path) -> None:
     models = tmp_path / "models"
     models.mkdir()
     make_test_model(models / "hexa-x-pwm.onnx", rotor_channel="pwm", name="stand-in-pwm")
-    make_test_model(models / "hexa-x-pwm-inflight.onnx", rotor_channel="pwm",
-                    name="stand-in-after", after_in_flight_baseline=True)  # fmt: skip
+    make_test_model(
+        models / "hexa-x-pwm-inflight.onnx",
+        rotor_channel="pwm",
+        name="stand-in-after",
+        after_in_flight_baseline=True,
+    )
     port = free_udp_port()
     v, (rc, _, err, _) = _fly(
         port,

@@ -277,8 +277,14 @@ def test_replay_with_in_flight_baseline_publishes_what_evaluate_scores(
     tl, w = log_windows(FAULT_LOG, pipeline_cfg(10.0, 100, 1, "auto"))
     t = np.asarray(w.t_end_s, np.float64)
     m = model.meta
-    ref = InFlightBaseline(BaselineConfig(enabled=True), m.frame, m.rotor_channel,
-                           list(tl.feature_names), m.rotor_index, m.rate_hz)  # fmt: skip
+    ref = InFlightBaseline(
+        BaselineConfig(enabled=True),
+        m.frame,
+        m.rotor_channel,
+        list(tl.feature_names),
+        m.rotor_index,
+        m.rate_hz,
+    )
     sev = flight_published(model, w.x, t, DecisionConfig().smooth_s, None, ref)[0]
     assert ref.ready_t_s == pytest.approx(bl.ready_t_s)
     assert len(published) == len(t) > 100

@@ -26,14 +26,27 @@ def _write_all_chars(path: Path) -> dict[str, list[object]]:
     """A log with one message type using every numeric/string format char, three records."""
     cols = ["C" + ch if ch.isupper() else "L" + ch for ch in ALL_CHARS]
     values: dict[str, list[object]] = {
-        "Lb": [-128, 0, 127], "CB": [0, 1, 255], "Lh": [-32768, -1, 32767], "CH": [0, 2, 65535],
-        "Li": [-(2**31), 5, 2**31 - 1], "CI": [0, 7, 2**32 - 1], "Lq": [-(2**63), 0, 2**63 - 1],
-        "CQ": [0, 123456789012, 2**64 - 1], "Lf": [0.1, -1.5, float("nan")], "Ld": [1e-300, 2.5, -3.0],
-        "Ln": ["ab", "abcd", ""], "CN": ["PARAM_NAME_16CHR", "x", ""], "CZ": ["ArduCopter V4.7", "", "z"],
-        "Lc": [-327.68, 1.23, 327.67], "CC": [0.0, 359.99, 655.35], "Le": [-1.5, 0.01, 2e7],
-        "CE": [0.0, 4e7, 0.5], "CL": [-35.3632621, 149.1652374, 0.0], "CM": [0, 3, 127],
+        "Lb": [-128, 0, 127],
+        "CB": [0, 1, 255],
+        "Lh": [-32768, -1, 32767],
+        "CH": [0, 2, 65535],
+        "Li": [-(2**31), 5, 2**31 - 1],
+        "CI": [0, 7, 2**32 - 1],
+        "Lq": [-(2**63), 0, 2**63 - 1],
+        "CQ": [0, 123456789012, 2**64 - 1],
+        "Lf": [0.1, -1.5, float("nan")],
+        "Ld": [1e-300, 2.5, -3.0],
+        "Ln": ["ab", "abcd", ""],
+        "CN": ["PARAM_NAME_16CHR", "x", ""],
+        "CZ": ["ArduCopter V4.7", "", "z"],
+        "Lc": [-327.68, 1.23, 327.67],
+        "CC": [0.0, 359.99, 655.35],
+        "Le": [-1.5, 0.01, 2e7],
+        "CE": [0.0, 4e7, 0.5],
+        "CL": [-35.3632621, 149.1652374, 0.0],
+        "CM": [0, 3, 127],
         "Lg": [0.5, -2.0, 1024.0],
-    }  # fmt: skip
+    }
     with DataFlashWriter(path, start_time_us=5) as w:
         w.add_format(200, "ALL", "Q" + ALL_CHARS[:15], ["TimeUS", *cols[:15]])
         w.add_format(201, "ALL2", "Q" + ALL_CHARS[15:], ["TimeUS", *cols[15:]])
@@ -89,8 +102,11 @@ def test_writer_units_read_back_and_in_pymavlink(tmp_path: Path) -> None:
         w.write("RATE", 200, 1.0, 2.0, 3.0)
     df = DataFlashLog(path)
     assert df.units("RATE") == {
-        "TimeUS": ("s", 1e-6), "R": ("deg/s", 1.0), "P": ("deg/s", 1.0), "Y": ("deg/s", 1.0)
-    }  # fmt: skip
+        "TimeUS": ("s", 1e-6),
+        "R": ("deg/s", 1.0),
+        "P": ("deg/s", 1.0),
+        "Y": ("deg/s", 1.0),
+    }
     reader = DFReader.DFReader_binary(str(path), zero_time_base=False)
     m = reader.recv_match(type="RATE")
     reader.close()
@@ -196,10 +212,12 @@ def test_fmt_redefined_mid_log(tmp_path: Path) -> None:
     """A type id redefined with another layout: records follow the FMT in force (sequential walk)."""
     raw = (
         _fmt_record(100, "AAA", "QB", "TimeUS,V")
-        + b"\xa3\x95\x64" + struct.pack("<QB", 1, 7)
+        + b"\xa3\x95\x64"
+        + struct.pack("<QB", 1, 7)
         + _fmt_record(100, "AAA", "Qf", "TimeUS,V")
-        + b"\xa3\x95\x64" + struct.pack("<Qf", 2, 2.5)
-    )  # fmt: skip
+        + b"\xa3\x95\x64"
+        + struct.pack("<Qf", 2, 2.5)
+    )
     buf = np.frombuffer(raw, dtype=np.uint8)
     assert _fast_walk(raw, buf) is None  # the vectorised walk declines, the sequential one decides
     df = DataFlashLog(raw)
@@ -223,8 +241,11 @@ def _walks_agree(raw: bytes) -> None:
     slow = _walk(raw)
     assert fast is not None
     assert (fast.resyncs, fast.skipped_bytes, fast.trailing_bytes, fast.truncated) == (
-        slow.resyncs, slow.skipped_bytes, slow.trailing_bytes, slow.truncated
-    )  # fmt: skip
+        slow.resyncs,
+        slow.skipped_bytes,
+        slow.trailing_bytes,
+        slow.truncated,
+    )
     assert [f for f, _ in fast.versions] == [f for f, _ in slow.versions]
     for (_, a), (_, b) in zip(fast.versions, slow.versions, strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b))

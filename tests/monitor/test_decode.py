@@ -54,8 +54,21 @@ def _flight(path: Path, switch_at: int = 25, ekf: str = "XKF1") -> None:
             w.write("RATE", tk, 1.0 * k, 2.0, -3.0)
             for core in (0, 1):
                 if ekf == "XKF1":
-                    w.write("XKF1", tk + core, core, 0, 0, 0, 0.1 * k, 0.0, -0.5, 0.0,
-                            100.0 * core + k, 1.0, -2.0)  # fmt: skip
+                    w.write(
+                        "XKF1",
+                        tk + core,
+                        core,
+                        0,
+                        0,
+                        0,
+                        0.1 * k,
+                        0.0,
+                        -0.5,
+                        0.0,
+                        100.0 * core + k,
+                        1.0,
+                        -2.0,
+                    )
                     w.write("XKF4", tk + core, core, 0 if k < switch_at else 1)
                 elif core == 0:
                     w.write("NKF1", tk, 0, 0, 0, 0.1 * k, 0.0, -0.5, 0.0, float(k), 1.0, -2.0)

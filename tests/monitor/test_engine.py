@@ -66,7 +66,7 @@ def test_engines_sharing_one_model_keep_their_own_calibration(tmp_path: Path) ->
             got[name].append,
             live_detect=False,
             calibration=c,
-        )  # fmt: skip
+        )
         for name, c in (("cal", cal), ("raw", None))
     }
     for eng in engines.values():  # both configured before either evaluates
@@ -81,8 +81,9 @@ def test_engines_sharing_one_model_keep_their_own_calibration(tmp_path: Path) ->
 def test_engine_publishes_the_average_and_forgets_it_over_a_gap(tmp_path: Path) -> None:
     model = Model.load(make_test_model(tmp_path / "hexa-x-rpm.onnx"))
     got: list[Evaluation] = []
-    eng = Engine(DecisionConfig(smooth_s=1.0), lambda frame, channel: model, got.append,
-                 live_detect=False)  # fmt: skip
+    eng = Engine(
+        DecisionConfig(smooth_s=1.0), lambda frame, channel: model, got.append, live_detect=False
+    )
     eng.configure(FRAMES["hexa-x"], "rpm")
     healthy = np.zeros((model.meta.window, len(model.meta.feature_names)), dtype=np.float32)
     healthy[:, model.meta.rotor_index] = 5000.0

@@ -133,8 +133,18 @@ def write_tlog(path: Path, duration_s: float = 30.0, esc: bool = True) -> Path:
         if k % 10 == 0:
             armed = 128 if 2.0 <= t <= duration_s - 1.5 else 0
             put(t, mavlink.MAVLink_heartbeat_message(13, 3, 1 | armed, 4, 4, 3))
-        put(t, mavlink.MAVLink_attitude_message(ms, f["roll"], f["pitch"], f["yaw"], f["p"], f["q"], f["r"]))  # fmt: skip
-        put(t + 0.01, mavlink.MAVLink_local_position_ned_message(ms + 10, f["pn"], f["pe"], f["pd"], f["vn"], f["ve"], f["vd"]))  # fmt: skip
+        put(
+            t,
+            mavlink.MAVLink_attitude_message(
+                ms, f["roll"], f["pitch"], f["yaw"], f["p"], f["q"], f["r"]
+            ),
+        )
+        put(
+            t + 0.01,
+            mavlink.MAVLink_local_position_ned_message(
+                ms + 10, f["pn"], f["pe"], f["pd"], f["vn"], f["ve"], f["vd"]
+            ),
+        )
         pwm = [int(1000 + f["spin"] * (550 + 20 * math.sin(0.3 * t + i))) for i in range(1, 17)]
         put(t + 0.02, mavlink.MAVLink_servo_output_raw_message((ms + 20) * 1000, 0, *pwm))
         if esc:
