@@ -204,24 +204,9 @@ class Engine:
         build = make_pipe or live_pipe
         self.model_order = self._in_cols = self._out_cols = None
         try:
-            model, model_frame, order = self._pick(frame, channel)
-            if model.meta.after_in_flight_baseline:
-                raise ModelError(
-                    f"model {model.meta.name} ({model.path.name}) judges windows calibrated by "
-                    "the in-flight baseline only: give it as model.in_flight_path, with "
-                    "in_flight_baseline.enabled"
-                )
-            model_cal = self._calibration_for(frame, channel, model_frame, order)
-            model.check_calibration(model_cal)
-            pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
-            model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+            model, model_frame, order, model_cal, pipe = self._model_and_pipe(frame, channel, build)
         except FdiError as exc:
-            self.domain_error = f"out of domain: {exc}"
-            log.error("%s; the monitor stays UNKNOWN", self.domain_error)
-            self.model = self.model_calibration = None
-            self.pipe = build(PipelineConfig())
-            self._period_s = 1.0 / self.pipe.cfg.rate_hz
-            self._drain_backlog()
+            self._configure_out_of_domain(exc, build)
             return
         if model.meta.rotor_count != self.rotor_count:
             self.rotor_count = model.meta.rotor_count
@@ -230,28 +215,7 @@ class Engine:
         self.model_calibration = self._vehicle_model_calibration = model_cal
         self.baseline = self.after_model = None
         if self.baseline_cfg.active(channel):
-            self.after_model = self._pick_after(model, model_frame, channel, pipe)
-            pwm_min = (
-                model_cal.pwm_min_us
-                if model_cal is not None
-                else pwm_min_param(self.params, DEFAULT_PWM_MIN_US)
-            )
-            names = list(pipe.feature_names)
-            self.baseline = InFlightBaseline(
-                self.baseline_cfg,
-                model.meta.frame,
-                str(channel),
-                names,
-                [names.index(f"rotor{k + 1}") for k in range(model.meta.rotor_count)],
-                pipe.cfg.rate_hz,
-                pwm_min,
-            )
-            log.info(
-                "in-flight baseline on: learnt from the first %d steady states of each flight "
-                "while every rotor reads below %.1f %%",
-                self.baseline_cfg.steady_states,
-                100 * self.baseline_cfg.max_severity,
-            )
+            self._start_baseline(model, model_frame, channel, pipe, model_cal)
         self.smoother.reset()
         self._period_s = 1.0 / pipe.cfg.rate_hz
         if order is not None:
@@ -264,6 +228,75 @@ class Engine:
                 len(order),
                 ",".join(map(str, order)),
             )
+        self._log_model(model, model_cal)
+        self._drain_backlog()
+
+    def _model_and_pipe(
+        self,
+        frame: Frame,
+        channel: RotorChannel,
+        build: Callable[[PipelineConfig], StreamingPipeline],
+    ) -> tuple[Model, Frame, tuple[int, ...] | None, Calibration | None, StreamingPipeline]:
+        """The model for the vehicle, the frame it was trained on, the motor order that maps
+        them, the calibration in model order and the pipeline at the model's rate and window;
+        ``FdiError`` when no model can judge this stream."""
+        model, model_frame, order = self._pick(frame, channel)
+        if model.meta.after_in_flight_baseline:
+            raise ModelError(
+                f"model {model.meta.name} ({model.path.name}) judges windows calibrated by "
+                "the in-flight baseline only: give it as model.in_flight_path, with "
+                "in_flight_baseline.enabled"
+            )
+        model_cal = self._calibration_for(frame, channel, model_frame, order)
+        model.check_calibration(model_cal)
+        pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
+        model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+        return model, model_frame, order, model_cal, pipe
+
+    def _configure_out_of_domain(
+        self, exc: FdiError, build: Callable[[PipelineConfig], StreamingPipeline]
+    ) -> None:
+        """No model fits: UNKNOWN for good, with the reason, on a default pipeline."""
+        self.domain_error = f"out of domain: {exc}"
+        log.error("%s; the monitor stays UNKNOWN", self.domain_error)
+        self.model = self.model_calibration = None
+        self.pipe = build(PipelineConfig())
+        self._period_s = 1.0 / self.pipe.cfg.rate_hz
+        self._drain_backlog()
+
+    def _start_baseline(
+        self,
+        model: Model,
+        model_frame: Frame,
+        channel: RotorChannel,
+        pipe: StreamingPipeline,
+        model_cal: Calibration | None,
+    ) -> None:
+        """The in-flight baseline and the model that judges once it is learnt."""
+        self.after_model = self._pick_after(model, model_frame, channel, pipe)
+        pwm_min = (
+            model_cal.pwm_min_us
+            if model_cal is not None
+            else pwm_min_param(self.params, DEFAULT_PWM_MIN_US)
+        )
+        names = list(pipe.feature_names)
+        self.baseline = InFlightBaseline(
+            self.baseline_cfg,
+            model.meta.frame,
+            str(channel),
+            names,
+            [names.index(f"rotor{k + 1}") for k in range(model.meta.rotor_count)],
+            pipe.cfg.rate_hz,
+            pwm_min,
+        )
+        log.info(
+            "in-flight baseline on: learnt from the first %d steady states of each flight "
+            "while every rotor reads below %.1f %%",
+            self.baseline_cfg.steady_states,
+            100 * self.baseline_cfg.max_severity,
+        )
+
+    def _log_model(self, model: Model, model_cal: Calibration | None) -> None:
         log.info(
             "model %s %s (%s, %s) at %g Hz, window %d",
             model.meta.name,
@@ -280,7 +313,6 @@ class Engine:
                 " ".join(f"{g:.3f}" for g in gain),
                 len(gain),
             )
-        self._drain_backlog()
 
     def _pick(
         self, frame: Frame, channel: RotorChannel
@@ -611,22 +643,18 @@ class Engine:
                     per_eval_s,
                 )
             else:
-                self.smoother.reset()
-                if p.reason.startswith("no state"):
-                    self._end_flight()
-                d = self.rule.update(p.t_s, None, False)
-                self.stats.unknown += 1
-                held = self._held_severity
-                md = most_damaged_rotor(held, d.rotor_states) if held is not None else 0
-                ev = Evaluation(
-                    p.t_s,
-                    None,
-                    None,
-                    d.rotor_states,
-                    d.monitor_state,
-                    (),
-                    d.monitor_changed,
-                    p.reason,
-                    md,
-                )
+                ev = self._unknown(p)
             self.on_eval(ev)
+
+    def _unknown(self, p: _Pending) -> Evaluation:
+        """The evaluation of a state with no valid window: UNKNOWN, with its reason."""
+        self.smoother.reset()
+        if p.reason.startswith("no state"):
+            self._end_flight()
+        d = self.rule.update(p.t_s, None, False)
+        self.stats.unknown += 1
+        held = self._held_severity
+        md = most_damaged_rotor(held, d.rotor_states) if held is not None else 0
+        return Evaluation(
+            p.t_s, None, None, d.rotor_states, d.monitor_state, (), d.monitor_changed, p.reason, md
+        )

@@ -93,6 +93,10 @@ class Metrics:
             "In-flight baseline: -1 off, 0 learning, 1 learnt, 2 abandoned (judged without it)",
             registry=registry,
         )
+        self._set_initial_values(rotor_count)
+
+    def _set_initial_values(self, rotor_count: int) -> None:
+        """Every labelled child present from the start; UNKNOWN, +Inf ages, link down."""
         self._types = frozenset(MESSAGE_TYPES)
         self._msg_children = {t: self.messages.labels(type=t) for t in MESSAGE_TYPES}
         for r in range(1, rotor_count + 1):

@@ -125,19 +125,10 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
     n = len(buf)
     if n < FMT_LEN:
         return None
-    a3 = np.flatnonzero(arr[: n - 2] == 0xA3)
-    head = a3[arr[a3 + 1] == 0x95]  # (H,) every header signature
+    a3 = np.flatnonzero(arr[: n - 2] == HEAD[0])
+    head = a3[arr[a3 + 1] == HEAD[1]]  # (H,) every header signature
     head_t = arr[head + 2]  # (H,) their type bytes
-    fmts: dict[int, tuple[Format, int]] = {}  # type id -> (format, its first FMT's offset)
-    fmt_at = head[head_t == FMT_TYPE]
-    fmt_at = fmt_at[fmt_at <= n - FMT_LEN]  # complete FMT records
-    at = np.ndarray((n - FMT_LEN + 1,), dtype=_FMT_DTYPE, buffer=arr, offset=3, strides=(1,))
-    for p, body in zip(fmt_at.tolist(), at[fmt_at].tolist(), strict=True):
-        f = _make_fmt(*body)
-        if f is not None and f.type_id != FMT_TYPE:
-            if f.type_id in fmts and fmts[f.type_id][0] != f:
-                return None
-            fmts.setdefault(f.type_id, (f, p))
+    fmts = _fmt_table(arr, head[head_t == FMT_TYPE])
     if not fmts:
         return None
     lengths = np.zeros(256, dtype=np.int64)
@@ -147,15 +138,41 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
     head_len = lengths[head_t]  # (H,) record length of each header's type (0: unknown)
     known = head_len > 0
     cand = head[known]  # (M,) offsets of headers of known types
-    m = len(cand)
-    if m == 0:
+    if len(cand) == 0:
         return None
-    cand_t = head_t[known]  # (M,) their types
-    nxt = cand + head_len[known]  # (M,) where each record's successor starts
+    out = _Walk()
+    runs = _runs(cand, cand + head_len[known], n, out)
+    return _by_type(out, cand, head_t[known], runs, fmts)
+
+
+def _fmt_table(
+    arr: npt.NDArray[np.uint8], fmt_at: npt.NDArray[np.intp]
+) -> dict[int, tuple[Format, int]] | None:
+    """Type id -> (format, offset of its first FMT) from the FMT headers at ``fmt_at``; None when
+    a type is defined twice differently."""
+    n = arr.shape[0]
+    fmts: dict[int, tuple[Format, int]] = {}
+    fmt_at = fmt_at[fmt_at <= n - FMT_LEN]  # complete FMT records
+    at = np.ndarray((n - FMT_LEN + 1,), dtype=_FMT_DTYPE, buffer=arr, offset=3, strides=(1,))
+    for p, body in zip(fmt_at.tolist(), at[fmt_at].tolist(), strict=True):
+        f = _make_fmt(*body)
+        if f is not None and f.type_id != FMT_TYPE:
+            if f.type_id in fmts and fmts[f.type_id][0] != f:
+                return None
+            fmts.setdefault(f.type_id, (f, p))
+    return fmts
+
+
+def _runs(
+    cand: npt.NDArray[np.intp], nxt: npt.NDArray[np.int64], n: int, out: _Walk
+) -> list[tuple[int, int]]:
+    """Runs ``(first, last)`` of candidate headers ``cand`` (M,) that chain (each record ends,
+    at ``nxt``, where the next starts), in log order; resyncs, truncation and trailing bytes
+    are counted in ``out``."""
+    m = len(cand)
     good = np.zeros(m, dtype=bool)
     good[:-1] = nxt[:-1] == cand[1:]
     ends = np.flatnonzero(~good)  # (K,) last node of each run; good[-1] is False
-    out = _Walk()
     runs: list[tuple[int, int]] = []
     i = 0
     if cand[0] > 0:
@@ -181,6 +198,18 @@ def _fast_walk(buf: bytes, arr: npt.NDArray[np.uint8]) -> _Walk | None:
         out.resyncs += 1
         out.skipped_bytes += int(cand[k]) - q
         i = k
+    return runs
+
+
+def _by_type(
+    out: _Walk,
+    cand: npt.NDArray[np.intp],
+    cand_t: npt.NDArray[np.uint8],
+    runs: list[tuple[int, int]],
+    fmts: dict[int, tuple[Format, int]],
+) -> _Walk | None:
+    """``out`` with the record offsets of each format version, log order within a type; None
+    when a defining FMT is off the chain or a type's first record precedes its FMT."""
     idx = np.concatenate([np.arange(a, b + 1, dtype=np.int64) for a, b in runs])
     chain = cand[idx]  # (R,) record offsets in log order
     types = cand_t[idx]

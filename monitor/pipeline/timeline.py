@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from monitor.errors import MissingDataError
 from monitor.logs.logdata import LogData, Stream
@@ -307,32 +308,10 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     at_start, arm_warnings = armed_at_start(log)
     warnings += arm_warnings
     plan = StatePlan.make(channel, sources, cfg, at_start)
-
     dropped: dict[str, int] = {}
-    arrays = {name: stream_arrays(log, name, f, dropped) for name, f in plan.fields.items()}
-    for name, (t, _) in arrays.items():
-        if t.shape[0] == 0:
-            raise MissingDataError(_STREAM_HELP.get(name, f"no usable samples in stream {name!r}"))
-    armed = stream_arrays(log, ARMED, ("armed",), dropped)
-
-    t_ekf = arrays["ekf"][0]
-    k_first = grid_index_first(float(t_ekf[0]), cfg.rate_hz)
-    k_stop = grid_index_last(float(t_ekf[-1]), cfg.rate_hz) + 1
-    t_grid = grid_times(k_first, k_stop, cfg.rate_hz)
-    states, reason = assemble_states(t_grid, find_brackets(t_grid, arrays, armed, plan), plan)
-    ok = reason == OK
-    segments = _segments(t_grid, states, ok)
-
-    if not segments:
-        warnings.append("no in-flight part (armed with rotors turning) in this log")
-    elif len(segments) > 1:
-        inner = reason[np.flatnonzero(ok)[0] : np.flatnonzero(ok)[-1] + 1]
-        gap_runs = int(np.sum(np.diff(np.concatenate(([0], (inner == GAP).astype(np.int8)))) == 1))
-        if gap_runs:
-            warnings.append(
-                f"{gap_runs} data gap(s) longer than {cfg.max_gap_s:g} s split the flight "
-                f"into {len(segments)} segments"
-            )
+    t_grid, states, reason = _grid_states(log, plan, cfg, dropped)
+    segments = _segments(t_grid, states, reason == OK)
+    warnings += _segment_warnings(segments, reason, cfg)
     if any(dropped.values()):
         detail = ", ".join(f"{k} {v}" for k, v in sorted(dropped.items()) if v)
         warnings.append(f"dropped samples: {detail}")
@@ -360,3 +339,39 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     for w in warnings:
         logger.info("%s", w)
     return timeline
+
+
+def _grid_states(
+    log: LogData, plan: StatePlan, cfg: PipelineConfig, dropped: dict[str, int]
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int8]]:
+    """The reference grid over the EKF stream's span, the states on it and each row's reason
+    (``OK`` in flight); samples dropped in cleaning are counted in ``dropped``."""
+    arrays = {name: stream_arrays(log, name, f, dropped) for name, f in plan.fields.items()}
+    for name, (t, _) in arrays.items():
+        if t.shape[0] == 0:
+            raise MissingDataError(_STREAM_HELP.get(name, f"no usable samples in stream {name!r}"))
+    armed = stream_arrays(log, ARMED, ("armed",), dropped)
+    t_ekf = arrays["ekf"][0]
+    k_first = grid_index_first(float(t_ekf[0]), cfg.rate_hz)
+    k_stop = grid_index_last(float(t_ekf[-1]), cfg.rate_hz) + 1
+    t_grid = grid_times(k_first, k_stop, cfg.rate_hz)
+    states, reason = assemble_states(t_grid, find_brackets(t_grid, arrays, armed, plan), plan)
+    return t_grid, states, reason
+
+
+def _segment_warnings(
+    segments: list[Segment], reason: npt.NDArray[np.int8], cfg: PipelineConfig
+) -> list[str]:
+    if not segments:
+        return ["no in-flight part (armed with rotors turning) in this log"]
+    if len(segments) == 1:
+        return []
+    ok = np.flatnonzero(reason == OK)
+    inner = reason[ok[0] : ok[-1] + 1]
+    gap_runs = int(np.sum(np.diff(np.concatenate(([0], (inner == GAP).astype(np.int8)))) == 1))
+    if not gap_runs:
+        return []
+    return [
+        f"{gap_runs} data gap(s) longer than {cfg.max_gap_s:g} s split the flight "
+        f"into {len(segments)} segments"
+    ]
