@@ -6,7 +6,7 @@ import socket
 import time
 from pathlib import Path
 
-from daemon_helpers import free_udp_port, start_monitor, stop_process
+from daemon_helpers import free_udp_port, start_monitor, stop_process, wait_ready
 
 from monitor.daemon.sdnotify import Notifier
 
@@ -50,7 +50,7 @@ def test_sighup_reload_keeps_old_config_on_error(tmp_path: Path) -> None:
     cfg.write_text("decision:\n  warning_severity: 0.05\n")
     p = start_monitor(["--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--config", str(cfg)])
     try:
-        time.sleep(1.0)
+        wait_ready(p)  # its SIGHUP handler is installed
         cfg.write_text("decision:\n  warning_severity: lots\n")
         p.send_signal(1)  # SIGHUP
         time.sleep(0.5)
