@@ -11,6 +11,8 @@ from monitor.cli import dispatch
 SUBCOMMANDS = {
     "inspect": "monitor.inspect:main",
     "calibrate": "monitor.model.calibrate:main",
+    "report": "monitor.report.cli:main",
+    "fleet": "monitor.report.fleet:main",
 }
 DAEMON = "monitor.daemon.live:main"
 
