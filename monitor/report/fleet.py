@@ -14,6 +14,7 @@ import glob
 import html
 import logging
 import math
+import re
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -152,13 +153,22 @@ def run_rows(
         yield out.value if out.ok and out.value is not None else error_row(job.log, out.error)
 
 
+_PER_ROTOR = re.compile(r"^rotor(\d+)_(state|severity|lo|hi)$")
+_ROTOR_FIELDS = ("state", "severity", "lo", "hi")
+
+
 def _columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The rows' columns: the log's own first, then rotor 1's state, severity, lo, hi, ..."""
     cols: list[str] = []
+    per_rotor: set[tuple[int, int, str]] = set()
     for row in rows:
-        cols += [c for c in row if c not in cols and not c.startswith("rotor")]
-    rotor_cols = {c for row in rows for c in row if c.startswith("rotor") and c != "rotor_channel"}
-    by_rotor = sorted(rotor_cols, key=lambda c: (int(c[5 : c.index("_")]), c))
-    return cols + by_rotor
+        for c in row:
+            m = _PER_ROTOR.match(c)
+            if m:
+                per_rotor.add((int(m.group(1)), _ROTOR_FIELDS.index(m.group(2)), c))
+            elif c not in cols:
+                cols.append(c)
+    return cols + [c for _, _, c in sorted(per_rotor)]
 
 
 def write_table(rows: Sequence[dict[str, Any]], out: Path) -> tuple[Path, Path]:

@@ -48,6 +48,8 @@ def start_ray(address: str | None = None, num_cpus: int = LOCAL_CPUS) -> ModuleT
     """``ray`` initialised: connected to ``address`` (``ray://HOST:PORT`` or ``auto``) or a
     local Ray of ``num_cpus`` workers on the loopback; an initialised Ray is reused."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # never phone home
+    if not address:  # a local Ray: its node address is the loopback, so its servers bind there
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     os.environ.setdefault("RAY_DISABLE_IMPORT_WARNING", "1")
     ray = require("ray", "running on Ray")
     if ray.is_initialized():
