@@ -240,12 +240,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
-    from monitor.report import require
+    from monitor.report import FLEET_EXTRA, MissingExtraError, require
     from monitor.report.page import page_names
 
     require("pandas", "fdi-monitor fleet")
     if not args.serial:
-        require("ray", "fdi-monitor fleet")
+        from monitor.report.onray import available
+
+        if not available():
+            raise MissingExtraError(
+                f"fdi-monitor fleet needs ray, which is not installed: {FLEET_EXTRA}"
+            )
     logs = find_logs(args.sources)
     if not logs:
         raise ConfigError(f"no .bin / .tlog logs in {' '.join(args.sources)}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -49,9 +50,12 @@ def start_ray(address: str | None = None, num_cpus: int = LOCAL_CPUS) -> ModuleT
     local Ray of ``num_cpus`` workers on the loopback; an initialised Ray is reused."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # never phone home
     if not address:  # a local Ray: its node address is the loopback, so its servers bind there
-        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # read at import
     os.environ.setdefault("RAY_DISABLE_IMPORT_WARNING", "1")
+    imported = "ray" in sys.modules
     ray = require("ray", "running on Ray")
+    if not address and imported:  # imported before these settings: the same for this process
+        ray._private.ray_constants.ENABLE_RAY_CLUSTER = False
     if ray.is_initialized():
         return ray
     if address:
@@ -67,6 +71,13 @@ def start_ray(address: str | None = None, num_cpus: int = LOCAL_CPUS) -> ModuleT
             configure_logging=False,
         )
     return ray
+
+
+def available() -> bool:
+    """Whether Ray is installed (without importing it: its settings are read at import)."""
+    import importlib.util
+
+    return importlib.util.find_spec("ray") is not None
 
 
 def _describe(exc: BaseException) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import shutil
 from collections.abc import Iterator
@@ -9,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("ray", reason="fleet runs need the fleet extra: pip install '.[fleet]'")
+if importlib.util.find_spec("ray") is None:  # not imported here: onray sets Ray up first
+    pytest.skip("fleet runs need the fleet extra: pip install '.[fleet]'", allow_module_level=True)
 pd = pytest.importorskip("pandas", reason="the fleet table needs the fleet extra")
 
 from monitor.errors import FrameError  # noqa: E402
