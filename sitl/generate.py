@@ -53,7 +53,7 @@ log = logging.getLogger(__name__)
 BATCH = 50  # flights simulated together by default; fixed, so results never depend on --jobs
 SIM_FRAMES = ("hexa-x", "hexa-plus", "quad-x")
 MANIFEST_SCHEMA = 1
-_NOT_DATA = ("out", "jobs", "progress", "preset_applied")  # options that do not change the data
+_NOT_DATA = ("out", "jobs", "progress", "preset_applied", "ray")  # options not changing the data
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,8 @@ class GenerateOptions:
     jobs: int = 0  # 0: every core
     progress: bool = True
     preset_applied: bool = False  # set once the preset's defaults are merged in
+    # the batches on Ray: "" a local Ray of --jobs workers (2), else the cluster's address
+    ray: str | None = None
 
     def check(self) -> None:
         if self.flights < 1:
@@ -357,7 +359,14 @@ def generate(opts: GenerateOptions) -> dict[str, Any]:
     bar = Progress(len(plans), "generate") if opts.progress else None
     entries: list[dict[str, Any]] = []
     t0 = time.monotonic()
-    if jobs <= 1:
+    if opts.ray is not None:  # the same batches, so the same logs, on Ray
+        from monitor.report.onray import ray_map
+
+        for res in ray_map(_run_batch, batches, address=opts.ray or None, num_cpus=opts.jobs or 2):
+            entries += res.get()
+            if bar:
+                bar.update(len(res.get()))
+    elif jobs <= 1:
         for b in batches:
             entries += _run_batch(b)
             if bar:
@@ -449,6 +458,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, help=f"flights simulated together (default {BATCH})")
     p.add_argument("--preset", help="paper-sim or paper-experiment")
     p.add_argument("--jobs", type=int, help="worker processes (default: every core)")
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="batches on Ray: a local Ray of --jobs workers (default 2), or ADDRESS",
+    )
     p.add_argument("--no-progress", dest="progress", action="store_false", default=None)
     return p
 
