@@ -47,6 +47,7 @@ from training.dataset import (
     pipeline_cfg,
     window_labels,
 )
+from training.fleet import iter_log_windows
 from training.splits import make_split
 
 log = logging.getLogger(__name__)
@@ -240,10 +241,10 @@ def evaluate(
     response: bool = True,
     in_flight_baseline: BaselineConfig | None = None,
     in_flight_model: str | Path | None = "auto",
+    ray: str | None = None,  # logs read on Ray: "" a local Ray, else the cluster's address
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
     (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""
-    from monitor.pipeline.window import log_windows
 
     d, out = Path(data_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -299,9 +300,10 @@ def evaluate(
     ifb_ready: list[float] = []
     ifb_abandoned: list[str] = []
     ifb_none: list[str] = []
+    windows_of = iter_log_windows([lab.log_path for lab in flights], cfg, ray)
     for k, lab in enumerate(flights):
         try:
-            tl, w = log_windows(lab.log_path, cfg)
+            tl, w = next(windows_of).get()  # log_windows(lab.log_path, cfg), here or on Ray
         except FdiError as exc:
             log.warning("%s skipped: %s", lab.name, exc)
             continue
@@ -768,6 +770,13 @@ def main(argv: Sequence[str]) -> int:
         help="average of the estimates the daemon publishes (default: the daemon's, "
         f"{DecisionConfig().smooth_s:g} s; 0: each window alone)",
     )  # fmt: skip
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="read the logs on Ray: a local Ray of 2 workers, or ADDRESS",
+    )
     args = parser.parse_args(list(argv))
     decision = DecisionConfig() if args.smooth_s is None else DecisionConfig(smooth_s=args.smooth_s)
     m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
@@ -775,6 +784,7 @@ def main(argv: Sequence[str]) -> int:
                  response=not args.no_response_correction,
                  in_flight_baseline=BaselineConfig(enabled=args.in_flight_baseline == "on",
                                                    motor_outputs=args.in_flight_baseline != "off"),
-                 in_flight_model=None if args.in_flight_model == "none" else args.in_flight_model)  # fmt: skip
+                 in_flight_model=None if args.in_flight_model == "none" else args.in_flight_model,
+                 ray=args.ray)  # fmt: skip
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0
