@@ -29,6 +29,7 @@ import torch
 import yaml
 
 from monitor.errors import ConfigError, FdiError
+from training import distributed
 from training.dataset import Dataset, build_dataset
 from training.model import ARCHS, STRIDE, build_model, model_args
 from training.splits import Split, make_split
@@ -265,7 +266,9 @@ def fit(
 ) -> Run:
     """Train ``cfg.model`` on ``data_dir``; resumes from ``out/ckpt.pt`` when present."""
     device = training_device(cfg.device)  # before the data: a missing GPU fails at once
-    out = Path(out)
+    dctx = distributed.setup(device)  # under torchrun: this rank's device and shard
+    distributed.check_config(dctx, cfg.batch, cfg.chunk)
+    device, out = dctx.device, dctx.out_dir(Path(out))
     out.mkdir(parents=True, exist_ok=True)
     threads = set_threads(cfg.threads)
     init_seed = cfg.seed if cfg.init_seed is None else int(cfg.init_seed)
@@ -318,7 +321,8 @@ def fit(
     zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - offa) * inva
     yva = ds.y[val_idx] / cfg.output_scale
     log.info("training on %s", device)
-    model = build_model(cfg.model, args).to(device)
+    model = dctx.sync_batchnorm(build_model(cfg.model, args)).to(device)
+    net = dctx.wrap(model)  # DistributedDataParallel under torchrun, else the model itself
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: list[dict[str, float]] = []
     start_epoch = 0
@@ -377,13 +381,13 @@ def fit(
     best_state = resume.get("best_model") if resume is not None else None
     best_epoch = int(resume.get("best_epoch", 0)) if resume is not None else 0
     l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
-    bar = _bar(cfg.epochs, start_epoch, progress)
+    bar = _bar(cfg.epochs, start_epoch, progress and dctx.rank == 0)
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         tot, n = 0.0, 0
-        for xb, yb in batches(rng):
+        for xb, yb in dctx.shard(batches(rng)):
             xb, yb = xb.to(device), yb.to(device)
-            mean, log_var = model.forward_chunks(xb, cfg.chunk) if chunks else model(xb)
+            mean, log_var = model.forward_chunks(xb, cfg.chunk) if chunks else net(xb)
             mse = torch.mean((mean - yb) ** 2)
             lv = log_var.clamp(-12.0, 8.0)
             nll = torch.mean(0.5 * (lv + (mean.detach() - yb) ** 2 * torch.exp(-lv)))
@@ -391,11 +395,12 @@ def fit(
             if cfg.l2 > 0 and l2_params:
                 loss = loss + cfg.l2 * sum(torch.sum(w**2) for w in l2_params)
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            dctx.scaled(loss, yb.shape[0]).backward()
             opt.step()
             sched.step()
             tot += mse.item() * yb.shape[0]
             n += yb.shape[0]
+        tot, n = dctx.sum(tot, n)  # over the ranks
         mva, _ = predict_torch(model, zva)
         val_mse = float(np.mean((mva - yva) ** 2)) if yva.size else float("nan")
         elapsed = spent_s + time.monotonic() - t0
@@ -419,7 +424,7 @@ def fit(
             bar.set_postfix(train=f"{tot / max(n, 1):.4f}", val=f"{val_mse:.4f}")
         else:
             log.info("epoch %d train %.5f val %.5f", epoch + 1, tot / max(n, 1), val_mse)
-        if budget_s > 0 and elapsed > budget_s and epoch + 1 < cfg.epochs:
+        if budget_s > 0 and dctx.any(elapsed > budget_s) and epoch + 1 < cfg.epochs:
             log.info("time budget of %.1f min reached after epoch %d", cfg.max_minutes, epoch + 1)
             break
     if bar is not None:
