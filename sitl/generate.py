@@ -362,7 +362,8 @@ def generate(opts: GenerateOptions) -> dict[str, Any]:
     if opts.ray is not None:  # the same batches, so the same logs, on Ray
         from monitor.report.onray import ray_map
 
-        for res in ray_map(_run_batch, batches, address=opts.ray or None, num_cpus=opts.jobs or 2):
+        absolute = [replace(b, out=str(Path(b.out).resolve())) for b in batches]  # other cwds
+        for res in ray_map(_run_batch, absolute, address=opts.ray or None, num_cpus=opts.jobs or 2):
             entries += res.get()
             if bar:
                 bar.update(len(res.get()))

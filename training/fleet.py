@@ -27,7 +27,7 @@ def _windows(job: tuple[str, PipelineConfig]) -> Any:
 def iter_log_windows(
     paths: Sequence[str | Path], cfg: PipelineConfig, address: str | None = None
 ) -> Iterator[Outcome[Any]]:
-    jobs = [(str(p), cfg) for p in paths]
+    jobs = [(str(Path(p).resolve()), cfg) for p in paths]  # workers may run in another folder
     if address is None:
         for job in jobs:
             try:

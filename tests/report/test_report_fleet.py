@@ -5,7 +5,6 @@ from __future__ import annotations
 import importlib.util
 import math
 import shutil
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,13 +20,6 @@ from monitor.report.fleet import FleetJob, find_logs, fleet_row, main  # noqa: E
 
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures" / "daemon"
-
-
-@pytest.fixture(scope="module")
-def ray_local() -> Iterator[None]:
-    onray.start_ray(None, num_cpus=2)
-    yield
-    onray.shutdown()
 
 
 @pytest.fixture

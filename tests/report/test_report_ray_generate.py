@@ -12,7 +12,6 @@ import pytest
 if importlib.util.find_spec("ray") is None:
     pytest.skip("Ray runs need the fleet extra: pip install '.[fleet]'", allow_module_level=True)
 
-from monitor.report import onray  # noqa: E402
 from sitl.generate import main as generate  # noqa: E402
 
 ARGS = [
@@ -31,13 +30,10 @@ ARGS = [
 
 
 def test_generate_on_ray_writes_the_same_logs(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    ray_local: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.chdir(tmp_path)  # a relative --out: the workers write where the driver means
-    try:
-        assert generate(["--out", "ray", "--ray", "--jobs", "2", *ARGS]) == 0
-    finally:
-        onray.shutdown()
+    monkeypatch.chdir(tmp_path)  # a relative --out, Ray started elsewhere: still written here
+    assert generate(["--out", "ray", "--ray", "--jobs", "2", *ARGS]) == 0
     assert generate(["--out", "serial", "--jobs", "1", *ARGS]) == 0
     for name in ("flight_00000", "flight_00001"):
         for ext in (".bin", ".json"):
