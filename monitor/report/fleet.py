@@ -256,11 +256,11 @@ def main(argv: Sequence[str]) -> int:
         raise ConfigError(f"no .bin / .tlog logs in {' '.join(args.sources)}")
     if args.num_cpus < 1:
         raise ConfigError("--num-cpus: must be >= 1")
-    out = Path(args.out)
+    out = Path(args.out).resolve()  # Ray workers may run in another folder (or on other nodes)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
         FleetJob(
-            str(p),
+            str(p.resolve()),
             str(out),
             stem,
             args.config,
