@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from monitor.report import require
 from monitor.report.page import ROTOR_COLOURS, STATE_COLOURS, runs, verdict_words
 from monitor.report.record import FlightRecord
@@ -44,6 +46,10 @@ def _severity_axes(ax: Any, rec: FlightRecord, named: list[int]) -> None:
         )
     ax.axhline(100 * rec.decision.warning_severity, color=STATE_COLOURS["SUSPECT"], ls=":", lw=1)
     ax.axhline(100 * rec.decision.critical_severity, color=STATE_COLOURS["FAULT"], ls="--", lw=1)
+    if len(t) and not np.isfinite(rec.severity).any():
+        ax.set_xlim(float(t[0]), float(t[-1]))
+        ax.set_ylim(0, 20)
+        ax.text(0.5, 0.5, "no valid state", transform=ax.transAxes, ha="center", color="grey")
     ax.set_ylabel("severity (% of blade span)")
     ax.legend(fontsize=7, ncol=4, loc="upper left")
     ax.grid(alpha=0.3)

@@ -256,7 +256,11 @@ def _record(
     p: Path, daemon: Any, rec: _Recorder, summary: Any, text: str, logdata: LogData | None
 ) -> FlightRecord:
     engine = daemon.engine
-    r = engine.model.meta.rotor_count if engine.model is not None else engine.rotor_count
+    frame = engine.frame
+    if engine.model is not None:
+        r = engine.model.meta.rotor_count
+    else:  # out of domain: the vehicle's own rotors
+        r = frame.rotor_count if frame is not None else engine.rotor_count
     e = len(rec.evals)
     sev = np.full((e, r), np.nan)
     lo = np.full((e, r), np.nan)
@@ -269,7 +273,7 @@ def _record(
                 hi[i] = [b for _, b in ev.interval]
     states = [list(ev.reported_states)[:r] for ev in rec.evals]
     states = [s + ["UNKNOWN"] * (r - len(s)) for s in states]
-    frame, channel = engine.frame, str(engine.channel or "")
+    channel = str(engine.channel or "")
     return FlightRecord(
         log=str(p),
         rotor_count=r,
