@@ -102,6 +102,13 @@ def run(n: int, workers: int, repeat: int) -> dict[str, Any]:
     }
 
 
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text().strip()
+    except OSError:
+        return ""
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--logs", type=int, default=16)
@@ -114,6 +121,9 @@ def main() -> int:
         "cpus": os.cpu_count(),
         "python": platform.python_version(),
         "load_avg_1m": os.getloadavg()[0],
+        # 1: the kernel shares the CPUs between sessions first, so on a machine busy with other
+        # sessions this run's workers share one session's part of the CPUs
+        "sched_autogroup": _read("/proc/sys/kernel/sched_autogroup_enabled"),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(res, indent=1) + "\n")
