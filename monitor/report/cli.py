@@ -87,7 +87,7 @@ def main(argv: Sequence[str]) -> int:
     for path, stem in zip(logs, page_names(logs), strict=True):
         try:
             page, rec = report_one(path, out, stem, args, png=not args.no_png)
-        except FdiError as exc:
+        except (FdiError, OSError) as exc:  # this log has no page; the others go on
             failed += 1
             log.error("%s: no report: %s", path, exc)
             continue
