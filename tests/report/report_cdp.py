@@ -62,18 +62,26 @@ class Browser:
             stderr=subprocess.PIPE,
             text=True,
         )
-        self.port = self._port()
-        self.stderr_lines: list[str] = []
-        self._drain = threading.Thread(target=self._drain_stderr, daemon=True)
-        self._drain.start()
         self._stack = contextlib.ExitStack()
-        self.ws: ClientConnection = self._stack.enter_context(
-            connect(self._page_ws(), max_size=None, open_timeout=10)
-        )
+        self._drain: threading.Thread | None = None
+        self.stderr_lines: list[str] = []
         self._id = 0
         self.errors: list[str] = []
         self.events: list[dict[str, Any]] = []
         self.requests: list[str] = []  # every URL the page asked for
+        try:
+            self._connect(width, height)
+        except BaseException:
+            self.close()  # never leave a browser behind
+            raise
+
+    def _connect(self, width: int, height: int) -> None:
+        self.port = self._port()
+        self._drain = threading.Thread(target=self._drain_stderr, daemon=True)
+        self._drain.start()
+        self.ws: ClientConnection = self._stack.enter_context(
+            connect(self._page_ws(), max_size=None, open_timeout=10)
+        )
         for method in ("Page.enable", "Runtime.enable", "Log.enable", "Network.enable"):
             self.call(method)
         self.call(
@@ -178,10 +186,13 @@ class Browser:
         return path
 
     def close(self) -> None:
-        try:
-            self.call("Browser.close", timeout_s=5)
-        except (RuntimeError, TimeoutError, OSError, ConnectionClosed):
-            pass
+        if hasattr(self, "ws"):
+            try:
+                self.call("Browser.close", timeout_s=5)
+            except (RuntimeError, TimeoutError, OSError, ConnectionClosed):
+                pass
+        else:  # it never got as far as the protocol
+            self.proc.terminate()
         try:
             self._stack.close()
         except (OSError, ConnectionClosed):
@@ -191,7 +202,8 @@ class Browser:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(timeout=10)
-        self._drain.join(timeout=5)
+        if self._drain is not None:
+            self._drain.join(timeout=5)
         if self.proc.stderr is not None:
             self.proc.stderr.close()
         shutil.rmtree(self.profile, ignore_errors=True)

@@ -141,3 +141,8 @@ def test_chromium_flags_keep_it_off_the_network() -> None:
         assert flag in FLAGS
     assert "--remote-debugging-address=127.0.0.1" in FLAGS
     assert shutil.which("chromium") is None or chromium_path() is not None
+
+
+def test_a_browser_that_fails_to_start_is_an_error(tmp_path: Path) -> None:
+    with pytest.raises(RuntimeError, match="exited"):
+        Browser("/bin/false")
