@@ -19,7 +19,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,9 +51,9 @@ from monitor.pipeline.frames import (
 from monitor.pipeline.resample import RotorChannel
 from monitor.pipeline.timeline import (
     DEFAULT_PWM_MIN_US,
+    MotorEpoch,
     pwm_min_param,
     rotor_sources,
-    unmapped_motors,
 )
 from monitor.pipeline.window import StreamingPipeline
 
@@ -182,6 +182,8 @@ class Engine:
         self._esc_last: dict[str, tuple[float, float]] = {}
         self._armed = False
         self._mav_type: int | None = None  # live: the HEARTBEAT's MAV_TYPE
+        # replay: (from, to, reason) spans of the log in which a motor is on no output channel
+        self._undriven: list[tuple[float, float, str]] = []
         self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
 
     # -- set-up --------------------------------------------------------------------------
@@ -447,17 +449,25 @@ class Engine:
         """An invalid update at ``t_s`` from the batch path."""
         self._queue(t_s, None, reason)
 
-    def motors_driven(self, frame: Frame, params: Mapping[str, float]) -> bool:
-        """False, and the monitor out of domain for good, when SERVOn_FUNCTION leaves a motor on
-        no output channel (``monitor.pipeline.timeline.unmapped_motors``). Replay only: a log holds all
-        its parameters, while a live link may have lost some PARAM_VALUEs."""
-        missing = unmapped_motors(frame, params)
-        if missing:
-            self.set_out_of_domain(
-                f"motor {', '.join(map(str, missing))} on no output channel (SERVOn_FUNCTION): "
-                "the autopilot does not drive it"
-            )
-        return not missing
+    def set_motor_epochs(self, epochs: Sequence[MotorEpoch]) -> bool:
+        """Judge only while every motor is on an output channel: in an epoch where SERVOn_FUNCTION
+        puts a motor on none (``monitor.pipeline.timeline.unmapped_motors``), every evaluation is
+        UNKNOWN with that reason; the states before it are judged. False, and the monitor out of
+        domain for good, when no epoch drives every motor. Replay only: a log holds all its
+        parameters, while a live link may have lost some PARAM_VALUEs."""
+        spans: list[tuple[float, float, str]] = []
+        for e, nxt in zip(epochs, [*epochs[1:], None], strict=True):
+            if e.unmapped:
+                end = math.inf if nxt is None else nxt.t_start_s
+                since = "" if math.isinf(e.t_start_s) else f" from {e.t_start_s:.1f} s"
+                spans.append((e.t_start_s, end, _undriven_reason(e.unmapped, since)))
+        if epochs and len(spans) == len(epochs):
+            self.set_out_of_domain(_undriven_reason(epochs[0].unmapped, ""))
+            return False
+        self._undriven = spans
+        for _, _, why in spans:
+            log.warning("%s", why)
+        return True
 
     def set_out_of_domain(self, reason: str) -> None:
         """No model can judge this stream (e.g. an unsupported frame): UNKNOWN throughout."""
@@ -562,11 +572,17 @@ class Engine:
                 self.configure(frame, channel)
 
     # -- evaluation ----------------------------------------------------------------------
+    def _undriven_at(self, t: float) -> str:
+        return next((why for a, b, why in self._undriven if a <= t < b), "")
+
     def _queue(
         self, t: float, win: npt.NDArray[np.float32] | None, reason: str, force: bool = False
     ) -> None:
         if not force and t <= self._last_eval_t:
             return
+        undriven = self._undriven_at(t) if self._undriven else ""
+        if undriven:
+            win, reason = None, undriven
         self._last_eval_t = max(self._last_eval_t, t)
         self._now = max(self._now, t)
         self._pending.append(_Pending(t, win, reason))
@@ -658,3 +674,10 @@ class Engine:
         return Evaluation(
             p.t_s, None, None, d.rotor_states, d.monitor_state, (), d.monitor_changed, p.reason, md
         )
+
+
+def _undriven_reason(motors: tuple[int, ...], since: str) -> str:
+    return (
+        f"out of domain: motor {', '.join(map(str, motors))} on no output channel "
+        f"(SERVOn_FUNCTION){since}: the autopilot does not drive it"
+    )

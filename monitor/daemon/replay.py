@@ -28,12 +28,14 @@ from monitor.logs.dataflash import HEAD
 from monitor.logs.logdata import LogData, Sample
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import detect_frame, frame_configured
+from monitor.pipeline.params import ParamTimeline
 from monitor.pipeline.timeline import (
     Segment,
     armed_at_start,
     build_timeline,
     choose_rotor_channel,
     heartbeat_type,
+    motor_epochs,
 )
 from monitor.pipeline.window import StreamingPipeline, relative_windows
 
@@ -157,25 +159,30 @@ def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
 
 
 def _configure(engine: Engine, logdata: LogData) -> None:
+    params = ParamTimeline.from_log(logdata)
+    start = params.initial
     try:
-        frame = detect_frame(logdata.params, logdata.messages, heartbeat_type(logdata))
+        frame = detect_frame(start, logdata.messages, heartbeat_type(logdata))
         channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig())
+        epochs, epoch_notes = motor_epochs(frame, channel, params)
         armed0, _ = armed_at_start(logdata)
     except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain
         engine.set_out_of_domain(str(exc))
         return
-    if not frame_configured(logdata.params, logdata.messages):
+    if not frame_configured(start, logdata.messages):
         notes.insert(0, f"no frame parameters: frame {frame.name} from the HEARTBEAT type")
-    for note in notes:
+    for note in notes + epoch_notes:
         log.info("%s", note)
-    if not engine.motors_driven(frame, logdata.params):
+    if not engine.set_motor_epochs(epochs):
         return
 
     def make_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
-        return StreamingPipeline(frame, channel, pcfg, sources=sources, armed_at_start=armed0)
+        return StreamingPipeline(
+            frame, channel, pcfg, sources=sources, armed_at_start=armed0, motor_epochs=epochs
+        )
 
-    if "MOT_PWM_MIN" in logdata.params:  # the in-flight baseline's zero of motor effort
-        engine.params["MOT_PWM_MIN"] = float(logdata.params["MOT_PWM_MIN"])
+    if "MOT_PWM_MIN" in start:  # the in-flight baseline's zero of motor effort
+        engine.params["MOT_PWM_MIN"] = float(start["MOT_PWM_MIN"])
     engine.configure(frame, channel, make_pipe)
 
 

@@ -300,6 +300,17 @@ class DataFlashLog:
             raise KeyError(f"{name} has no TimeUS column")
         return (t.astype(np.int64) - np.int64(self.t0_us)) / 1e6
 
+    @property
+    def param_records(self) -> list[tuple[float, str, float]]:
+        """Every PARM record in log order as ``(t_s, name, value)``."""
+        if "PARM" not in self:
+            return []
+        c = self.columns("PARM")
+        values = c["Value"].astype(float).tolist()
+        t = self.time_s("PARM").tolist() if self._has_time("PARM") else []
+        times = t if len(t) == len(values) else [0.0] * len(values)
+        return list(zip(times, c["Name"].tolist(), values, strict=True))
+
     def _params(self) -> dict[str, float]:
         if "PARM" not in self:
             return {}

@@ -312,6 +312,7 @@ def decode_log(df: DataFlashLog) -> LogData:
     return LogData(
         streams=streams,
         params=dict(df.params),
+        param_records=df.param_records,
         messages=list(df.messages),
         firmware=df.firmware,
         message_counts=dict(df.counts),

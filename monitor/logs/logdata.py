@@ -56,7 +56,10 @@ class LogData:
     """Everything the timeline needs from one log, decoded and in SI units."""
 
     streams: dict[str, Stream]
-    params: dict[str, float] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)  # each parameter's last value
+    # every parameter record in log order, (t_s, name, value): when each value was set
+    # (monitor.pipeline.params.ParamTimeline); empty when the source gives no times
+    param_records: list[tuple[float, str, float]] = field(default_factory=list)
     messages: list[tuple[float, str]] = field(
         default_factory=list
     )  # (t_s, text) from MSG/STATUSTEXT

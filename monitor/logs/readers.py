@@ -133,6 +133,7 @@ def _load_tlog(path: Path) -> LogData:
     samples: list[Sample] = []
     counts: dict[str, int] = {}
     params: dict[str, float] = {}
+    records: list[tuple[float, str, float]] = []
     messages: list[tuple[float, str]] = []
     firmware = ""
     for msg in _tlog_messages(path, state):
@@ -141,6 +142,7 @@ def _load_tlog(path: Path) -> LogData:
         samples.extend(decode_mavlink(msg, clock))
         if kind == "PARAM_VALUE":
             params[str(msg.param_id)] = float(msg.param_value)
+            records.append((clock.now(), str(msg.param_id), float(msg.param_value)))
         elif kind == "STATUSTEXT":
             text = str(msg.text)
             messages.append((clock.now(), text))
@@ -165,6 +167,7 @@ def _load_tlog(path: Path) -> LogData:
     return LogData(
         streams=streams,
         params=params,
+        param_records=records,
         messages=messages,
         firmware=firmware,
         message_counts=counts,

@@ -12,8 +12,8 @@ here, next to the code that fills it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Literal
 
@@ -137,13 +137,16 @@ class StatePlan:
         sources: tuple[tuple[str, str], ...],
         cfg: PipelineConfig,
         armed_at_start: bool,
+        also: Sequence[tuple[tuple[str, str], ...]] = (),
     ) -> StatePlan:
+        """The plan for ``sources``; ``also``: the rotor sources of the log's later motor maps,
+        whose fields are read (and cleaned) too, so that ``with_sources`` can switch to them."""
         fields: dict[str, tuple[str, ...]] = {
             "attitude": ATTITUDE_FIELDS,
             "rates": RATES_FIELDS,
             "ekf": EKF_FIELDS,
         }
-        for stream, name in sources:
+        for stream, name in [*sources, *(src for later in also for src in later)]:
             if name not in fields.get(stream, ()):
                 fields[stream] = fields.get(stream, ()) + (name,)
         spin = cfg.spin_rpm if rotor_channel == "rpm" else cfg.spin_pwm_us
@@ -152,6 +155,13 @@ class StatePlan:
     @property
     def rotor_count(self) -> int:
         return len(self.rotor_sources)
+
+    def with_sources(self, sources: tuple[tuple[str, str], ...]) -> StatePlan:
+        """The same plan with another motor map (its sources among ``fields``)."""
+        missing = [src for src in sources if src[1] not in self.fields.get(src[0], ())]
+        if missing:
+            raise ValueError(f"rotor sources {missing} are not in the plan's fields")
+        return replace(self, rotor_sources=sources)
 
     @cached_property
     def widths(self) -> tuple[int, ...]:

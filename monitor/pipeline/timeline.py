@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +28,7 @@ from monitor.errors import MissingDataError
 from monitor.logs.logdata import LogData, Stream
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import Frame, detect_frame, frame_configured, motor_function
+from monitor.pipeline.params import ParamTimeline
 from monitor.pipeline.resample import (
     FEATURES_BASE,
     GAP,
@@ -49,6 +50,7 @@ __all__ = [
     "ARMED",
     "DEFAULT_PWM_MIN_US",
     "EVENT_STREAMS",
+    "MotorEpoch",
     "NO_RPM_WARNING",
     "Segment",
     "Timeline",
@@ -57,6 +59,7 @@ __all__ = [
     "choose_rotor_channel",
     "feature_names",
     "heartbeat_type",
+    "motor_epochs",
     "motor_outputs",
     "pwm_min_param",
     "rotor_sources",
@@ -94,6 +97,16 @@ def pwm_min_param(params: Mapping[str, float], default: float = DEFAULT_PWM_MIN_
     return value if math.isfinite(value) and value > 0 else default
 
 
+@dataclass(frozen=True)
+class MotorEpoch:
+    """A span of the log with one motor map: from ``t_start_s`` (``-inf`` for the first) to
+    the next epoch's start. ``unmapped``: motors that SERVOn_FUNCTION puts on no output."""
+
+    t_start_s: float
+    sources: tuple[tuple[str, str], ...]  # (stream, field) per rotor, motor order
+    unmapped: tuple[int, ...] = ()
+
+
 @dataclass
 class Timeline:
     frame: Frame
@@ -110,6 +123,8 @@ class Timeline:
     dropped: dict[str, int] = field(default_factory=dict)  # reason -> samples dropped
     grid_points: int = 0  # points of the reference grid (in flight or not)
     pwm_min_us: float = DEFAULT_PWM_MIN_US  # MOT_PWM_MIN: a motor output's zero of effort
+    # the motor maps in time order (SERVOn_FUNCTION as it changes); () or one: rotor_sources
+    motor_epochs: tuple[MotorEpoch, ...] = ()
 
     @property
     def flight_s(self) -> float:
@@ -197,6 +212,34 @@ def rotor_sources(
     return _sources(rotor_channel, channels), warnings
 
 
+def is_servo_function(name: str) -> bool:
+    return name.startswith("SERVO") and _SERVO_FUNCTION.fullmatch(name) is not None
+
+
+def motor_epochs(
+    frame: Frame, rotor_channel: RotorChannel, params: ParamTimeline
+) -> tuple[tuple[MotorEpoch, ...], list[str]]:
+    """The motor map of each span of the log (SERVOn_FUNCTION from the instant it is set), and a
+    warning for each change. A change that keeps the map (sources and unmapped motors) is none."""
+    epochs: list[MotorEpoch] = []
+    warnings: list[str] = []
+    for t_s, values in params.epochs(is_servo_function):
+        channels, _ = motor_outputs(frame, values)
+        epoch = MotorEpoch(t_s, _sources(rotor_channel, channels), unmapped_motors(frame, values))
+        if epochs and (epoch.sources, epoch.unmapped) == (epochs[-1].sources, epochs[-1].unmapped):
+            continue
+        if epochs:
+            lost = ""
+            if epoch.unmapped:
+                lost = f"; motor {', '.join(map(str, epoch.unmapped))} on no output"
+            warnings.append(
+                f"SERVOn_FUNCTION changes at {t_s:.1f} s: motors on outputs "
+                f"{','.join(map(str, channels))}{lost} from then on"
+            )
+        epochs.append(epoch)
+    return tuple(epochs), warnings
+
+
 def _sources(rotor_channel: RotorChannel, channels: tuple[int, ...]) -> tuple[tuple[str, str], ...]:
     if rotor_channel == "rpm":
         return tuple((f"esc{ch}", "rpm") for ch in channels)
@@ -214,7 +257,7 @@ def choose_rotor_channel(
     log: LogData, frame: Frame, cfg: PipelineConfig
 ) -> tuple[RotorChannel, tuple[tuple[str, str], ...], list[str]]:
     """ESC rpm where every rotor has non-zero rpm; else motor outputs, with a warning."""
-    channels, warnings = motor_outputs(frame, log.params)
+    channels, warnings = motor_outputs(frame, ParamTimeline.from_log(log).initial)
     rpm_sources, pwm_sources = _sources("rpm", channels), _sources("pwm", channels)
     escs = [log.streams.get(s) for s, _ in rpm_sources]
     missing = [s for (s, _), st in zip(rpm_sources, escs, strict=True) if st is None]
@@ -246,7 +289,7 @@ def armed_at_start(log: LogData) -> tuple[bool, list[str]]:
         first = stream.values["armed"][np.isfinite(stream.values["armed"])]
         if first.size:
             return not bool(first[0] > 0.5), []
-    if float(log.params.get("LOG_DISARMED", 0.0)) == 0.0:
+    if float(ParamTimeline.from_log(log).initial.get("LOG_DISARMED", 0.0)) == 0.0:
         return True, ["no arming events: LOG_DISARMED=0, so the whole log is taken as armed"]
     return False, ["no arming events and LOG_DISARMED=1: the vehicle is taken as never armed"]
 
@@ -300,17 +343,24 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     warnings = list(log.warnings)
     if log.truncated and not any("truncat" in w for w in warnings):
         warnings.append("log is truncated: using the records before the cut")
-    frame = detect_frame(log.params, log.messages, heartbeat_type(log))
-    if not frame_configured(log.params, log.messages):
+    params = ParamTimeline.from_log(log)
+    start = params.initial
+    frame = detect_frame(start, log.messages, heartbeat_type(log))
+    if not frame_configured(start, log.messages):
         warnings.append(f"no frame parameters: frame {frame.name} from the HEARTBEAT type")
     channel, sources, channel_warnings = choose_rotor_channel(log, frame, cfg)
-    warnings += channel_warnings
+    epochs, epoch_warnings = motor_epochs(frame, channel, params)
+    warnings += channel_warnings + epoch_warnings
     at_start, arm_warnings = armed_at_start(log)
     warnings += arm_warnings
-    plan = StatePlan.make(channel, sources, cfg, at_start)
+    plan = StatePlan.make(channel, sources, cfg, at_start, [e.sources for e in epochs[1:]])
     dropped: dict[str, int] = {}
-    t_grid, states, reason = _grid_states(log, plan, cfg, dropped)
-    segments = _segments(t_grid, states, reason == OK)
+    t_grid, states, reason, bounds = _grid_states(log, plan, epochs, cfg, dropped)
+    segments = [
+        seg
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        for seg in _segments(t_grid[a:b], states[a:b], reason[a:b] == OK)
+    ]
     warnings += _segment_warnings(segments, reason, cfg)
     if any(dropped.values()):
         detail = ", ".join(f"{k} {v}" for k, v in sorted(dropped.items()) if v)
@@ -334,18 +384,31 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
         stream_rates_hz=rates,
         dropped=dropped,
         grid_points=int(t_grid.shape[0]),
-        pwm_min_us=pwm_min_param(log.params),
+        pwm_min_us=pwm_min_param(start),
+        motor_epochs=epochs,
     )
     for w in warnings:
         logger.info("%s", w)
     return timeline
 
 
+def epoch_bounds(t_grid: FloatArray, epochs: Sequence[MotorEpoch]) -> list[int]:
+    """Grid indices where each motor epoch starts (its first point at or after its start), with
+    0 first and the grid's length last: epoch ``e`` holds rows ``bounds[e]:bounds[e + 1]``."""
+    starts = np.array([e.t_start_s for e in epochs[1:]], dtype=np.float64)
+    return [0, *np.searchsorted(t_grid, starts, side="left").tolist(), int(t_grid.shape[0])]
+
+
 def _grid_states(
-    log: LogData, plan: StatePlan, cfg: PipelineConfig, dropped: dict[str, int]
-) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int8]]:
-    """The reference grid over the EKF stream's span, the states on it and each row's reason
-    (``OK`` in flight); samples dropped in cleaning are counted in ``dropped``."""
+    log: LogData,
+    plan: StatePlan,
+    epochs: Sequence[MotorEpoch],
+    cfg: PipelineConfig,
+    dropped: dict[str, int],
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int8], list[int]]:
+    """The reference grid over the EKF stream's span, the states on it (each motor epoch's rows
+    through its own map), each row's reason (``OK`` in flight) and the epochs' bounds
+    (``epoch_bounds``); samples dropped in cleaning are counted in ``dropped``."""
     arrays = {name: stream_arrays(log, name, f, dropped) for name, f in plan.fields.items()}
     for name, (t, _) in arrays.items():
         if t.shape[0] == 0:
@@ -355,8 +418,21 @@ def _grid_states(
     k_first = grid_index_first(float(t_ekf[0]), cfg.rate_hz)
     k_stop = grid_index_last(float(t_ekf[-1]), cfg.rate_hz) + 1
     t_grid = grid_times(k_first, k_stop, cfg.rate_hz)
-    states, reason = assemble_states(t_grid, find_brackets(t_grid, arrays, armed, plan), plan)
-    return t_grid, states, reason
+    if len(epochs) <= 1 or t_grid.shape[0] == 0:
+        states, reason = assemble_states(t_grid, find_brackets(t_grid, arrays, armed, plan), plan)
+        return t_grid, states, reason, [0, int(t_grid.shape[0])]
+    bounds = epoch_bounds(t_grid, epochs)
+    parts = []
+    for e, a, b in zip(epochs, bounds[:-1], bounds[1:], strict=True):
+        if b == a:
+            continue
+        sub_plan, sub_grid = plan.with_sources(e.sources), t_grid[a:b]
+        parts.append(
+            assemble_states(sub_grid, find_brackets(sub_grid, arrays, armed, sub_plan), sub_plan)
+        )
+    states = np.concatenate([st for st, _ in parts])
+    reason = np.concatenate([rs for _, rs in parts])
+    return t_grid, states, reason, bounds
 
 
 def _segment_warnings(

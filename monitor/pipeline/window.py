@@ -12,7 +12,7 @@ from __future__ import annotations
 import bisect
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +23,7 @@ from monitor.errors import ConfigError
 from monitor.logs.logdata import LogData, Sample
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import Frame, detect_frame
+from monitor.pipeline.params import ParamTimeline
 from monitor.pipeline.resample import (
     GAP,
     OK,
@@ -42,12 +43,14 @@ from monitor.pipeline.resample import (
 )
 from monitor.pipeline.timeline import (
     ARMED,
+    MotorEpoch,
     Timeline,
     armed_at_start,
     build_timeline,
     choose_rotor_channel,
     feature_names,
     heartbeat_type,
+    motor_epochs,
     rotor_sources,
 )
 
@@ -177,8 +180,11 @@ class StreamingPipeline:
         params: Mapping[str, float] | None = None,
         sources: tuple[tuple[str, str], ...] | None = None,
         armed_at_start: bool = False,
+        motor_epochs: Sequence[MotorEpoch] = (),
     ) -> None:
         self.cfg = cfg or PipelineConfig()
+        if motor_epochs and sources is None:
+            sources = motor_epochs[0].sources
         if rotor_channel not in ("rpm", "pwm"):
             raise ConfigError(f"rotor_channel must be 'rpm' or 'pwm' (got {rotor_channel!r})")
         if sources is None:
@@ -192,7 +198,11 @@ class StreamingPipeline:
         self.frame = frame
         self.rotor_channel: RotorChannel = rotor_channel
         self.feature_names = feature_names(frame.rotor_count)
-        self._plan = StatePlan.make(rotor_channel, sources, self.cfg, armed_at_start)
+        later = [e.sources for e in motor_epochs[1:]]
+        self._plan = StatePlan.make(rotor_channel, sources, self.cfg, armed_at_start, later)
+        # the motor map of each epoch: grid points from _epoch_starts[e - 1] on use _plans[e]
+        self._plans = [self._plan, *(self._plan.with_sources(src) for src in later)]
+        self._epoch_starts = [e.t_start_s for e in motor_epochs[1:]]
         self._zeros = [[0.0] * len(f) for f in self._plan.fields.values()]
         self._capacity = 2 * self.cfg.window
         self.dropped: dict[str, int] = {
@@ -216,15 +226,25 @@ class StreamingPipeline:
             cfg,
             sources=timeline.rotor_sources,
             armed_at_start=timeline.armed_at_start,
+            motor_epochs=timeline.motor_epochs,
         )
 
     @classmethod
     def for_log(cls, log: LogData, cfg: PipelineConfig | None = None) -> StreamingPipeline:
         """For replaying a decoded log: frame, rotor channel and mapping as ``build_timeline``."""
         cfg = cfg or PipelineConfig()
-        frame = detect_frame(log.params, log.messages, heartbeat_type(log))
+        params = ParamTimeline.from_log(log)
+        frame = detect_frame(params.initial, log.messages, heartbeat_type(log))
         channel, sources, _ = choose_rotor_channel(log, frame, cfg)
-        return cls(frame, channel, cfg, sources=sources, armed_at_start=armed_at_start(log)[0])
+        epochs, _ = motor_epochs(frame, channel, params)
+        return cls(
+            frame,
+            channel,
+            cfg,
+            sources=sources,
+            armed_at_start=armed_at_start(log)[0],
+            motor_epochs=epochs,
+        )
 
     # -- state ---------------------------------------------------------------------------
 
@@ -239,6 +259,7 @@ class StreamingPipeline:
         self._ring_t = np.zeros(self._capacity)
         self._count = 0  # consecutive states held (may exceed capacity; the ring keeps the last)
         self._head = 0  # ring index of the next state
+        self._epoch = 0  # the motor map of the last decided grid point
         self.reason = "waiting"  # why the last grid point was or was not a state
 
     def _clear_ring(self) -> None:
@@ -367,10 +388,27 @@ class StreamingPipeline:
         self._t_next = float(grid_times(k, k + 1, self.cfg.rate_hz)[0])
 
     def _decide(self, t_grid: FloatArray) -> int:
+        """Decide the grid points ``t_grid``, each through the motor map of its epoch; a new
+        map starts a new run of states (as it splits the batch timeline's segments)."""
         if t_grid.shape[0] == 0:
             return 0
-        states, reason = assemble_states(t_grid, self._brackets(t_grid), self._plan)
+        if not self._epoch_starts:
+            return self._take(t_grid, self._plan, 0)
+        epoch = np.searchsorted(np.asarray(self._epoch_starts), t_grid, side="right")
+        cuts = [0, *(np.flatnonzero(np.diff(epoch)) + 1).tolist(), int(t_grid.shape[0])]
         new = 0
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            e = int(epoch[a])
+            if e != self._epoch:
+                self._epoch = e
+                self._clear_ring()
+                new = 0
+            new = self._take(t_grid[a:b], self._plans[e], new)
+        return new
+
+    def _take(self, t_grid: FloatArray, plan: StatePlan, new: int) -> int:
+        """States of ``t_grid`` into the ring; ``new`` counts the ring's new states so far."""
+        states, reason = assemble_states(t_grid, self._brackets(t_grid), plan)
         for i in range(t_grid.shape[0]):
             self.reason = REASONS[int(reason[i])]
             if reason[i] != OK:

@@ -137,22 +137,29 @@ def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
     """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus. Quads
-    and the hexa-plus are outside the models' domain. The two HEXA CW_X logs have the geometry of
-    hexa-X (the explicit permutation by motor position of tests/monitor/test_frame_permutation.py
-    would serve them), but their failed motors were taken from the autopilot (SERVOn_FUNCTION = 1,
-    passthrough): those rotors are not driven by the mixer, which no model was trained on, so
-    they are out of domain too. Every log: UNKNOWN throughout, no alert, no crash."""
+    and the hexa-plus are outside the models' domain: UNKNOWN throughout. The two HEXA CW_X logs
+    have the geometry of hexa-X (served through the explicit permutation by motor position of
+    tests/monitor/test_frame_permutation.py) until their failed motors are taken from the
+    autopilot at 17.0 s (SERVOn_FUNCTION = 1, passthrough): the healthy flight before is judged,
+    and from then on those rotors are not driven by the mixer, which no model was trained on,
+    so the monitor says UNKNOWN with that reason. Every log: no alert, no crash."""
     models = MODELS if (MODELS / "hexa-x-rpm.onnx").exists() else None
     for log in sorted(real_logs_dir.glob("*.bin")):
         d, lines, text = _replay(log, models or _stand_in(tmp_path), _mk(tmp_path / log.stem))
         assert lines, log.name
         assert d.summary.alerts == [], f"{log.name}: {text}"
+        if log.name.startswith("hexax_"):
+            judged = [x for x in lines if x["monitor_state"] != "UNKNOWN"]
+            after = [x for x in lines if float(x["t_s"]) >= 17.1]  # type: ignore[arg-type]
+            assert judged and all(float(x["t_s"]) < 17.1 for x in judged), text  # type: ignore[arg-type]
+            assert after and all(
+                "on no output channel (SERVOn_FUNCTION) from 1" in str(x["reason"]) for x in after
+            ), text
+            continue
         assert all(x["monitor_state"] == "UNKNOWN" for x in lines), log.name
         assert all(str(x["reason"]).startswith("out of domain") for x in lines), log.name
         assert all(s == "UNKNOWN" for x in lines for s in x["rotor_states"]), log.name  # type: ignore[attr-defined]
         assert "monitor UNKNOWN throughout: out of domain" in text
-        if log.name.startswith("hexax_"):
-            assert "on no output channel (SERVOn_FUNCTION)" in d.engine.domain_error, text
 
 
 def _stand_in(tmp_path: Path) -> Path:

@@ -1,0 +1,83 @@
+"""A vehicle's parameters through time: each value from the instant it applies.
+
+A DataFlash log writes every parameter once at its start (``PARM`` records at the first
+timestamps) and again whenever one is set; a telemetry log or a live link sends ``PARAM_VALUE``
+messages. ``ParamTimeline`` keeps them in log order: the first value of each parameter holds
+from the start of the log, each later record that changes it holds from its own time. A
+parameter's final value (``LogData.params``) is the last record's and says nothing of when it
+was set.
+
+What the pipeline reads, and when it applies:
+
+- ``SERVOn_FUNCTION`` (the motor map): from the instant it is set, so a motor switched to another
+  function mid-flight leaves the map then (``monitor.pipeline.timeline.motor_epochs``);
+- ``FRAME_CLASS`` / ``FRAME_TYPE`` / ``FRAME``: ArduPilot applies a frame change at the next boot,
+  so the value at the start of the log holds for the whole log;
+- ``MOT_PWM_MIN`` (a motor output's zero of effort) and ``LOG_DISARMED``: the value at the start.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+
+from monitor.logs.logdata import LogData
+
+__all__ = ["ParamTimeline"]
+
+
+@dataclass(frozen=True)
+class ParamTimeline:
+    """Parameters in force from the start (``initial``) and the later changes, in time order."""
+
+    initial: Mapping[str, float]
+    changes: tuple[tuple[float, str, float], ...] = ()  # (t_s, name, value), each a new value
+
+    @classmethod
+    def from_records(
+        cls, records: Iterable[tuple[float, str, float]], final: Mapping[str, float] | None = None
+    ) -> ParamTimeline:
+        """From ``(t_s, name, value)`` records in log order; ``final`` (the last values) fills
+        parameters the records lack (a log decoded without its records: constant parameters)."""
+        initial: dict[str, float] = {}
+        current: dict[str, float] = {}
+        changes: list[tuple[float, str, float]] = []
+        for t_s, name, value in records:
+            if name not in initial:
+                initial[name] = current[name] = float(value)
+            elif float(value) != current[name]:
+                current[name] = float(value)
+                changes.append((float(t_s), name, float(value)))
+        for name, value in (final or {}).items():
+            initial.setdefault(name, float(value))
+        changes.sort(key=lambda c: c[0])  # stable: records of one instant keep their order
+        return cls(initial, tuple(changes))
+
+    @classmethod
+    def from_log(cls, log: LogData) -> ParamTimeline:
+        """The parameter timeline of a decoded log (its records, else its final values)."""
+        return cls.from_records(log.param_records, log.params)
+
+    def at(self, t_s: float) -> dict[str, float]:
+        """The parameters in force at ``t_s`` (a change at ``t_s`` included)."""
+        out = dict(self.initial)
+        for t, name, value in self.changes:
+            if t > t_s:
+                break
+            out[name] = value
+        return out
+
+    def epochs(self, reads: Callable[[str], bool]) -> list[tuple[float, dict[str, float]]]:
+        """``(t_start_s, parameters)`` for each span over which every parameter that ``reads``
+        selects keeps its value: the first starts at ``-inf``, the others at a change."""
+        out: list[tuple[float, dict[str, float]]] = [(-float("inf"), dict(self.initial))]
+        for t, name, value in self.changes:
+            if not reads(name):
+                continue
+            params = dict(out[-1][1])
+            params[name] = value
+            if out[-1][0] == t:
+                out[-1] = (t, params)  # several records at one instant: one epoch
+            else:
+                out.append((t, params))
+        return out
