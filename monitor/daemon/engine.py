@@ -52,6 +52,7 @@ from monitor.pipeline.resample import RotorChannel
 from monitor.pipeline.timeline import (
     DEFAULT_PWM_MIN_US,
     MotorEpoch,
+    is_servo_function,
     pwm_min_param,
     rotor_sources,
 )
@@ -448,6 +449,31 @@ class Engine:
     def push_unknown(self, t_s: float, reason: str) -> None:
         """An invalid update at ``t_s`` from the batch path."""
         self._queue(t_s, None, reason)
+
+    def set_param(self, name: str, value: float) -> None:
+        """A live parameter value (PARAM_VALUE). A SERVOn_FUNCTION that moves a motor to another
+        output once the pipeline runs changes the motor map from now: the pipeline starts again
+        with the new map (the states so far are the old map's; none mixes the two)."""
+        old = self.params.get(name)
+        self.params[name] = value
+        pipe, frame, channel = self.pipe, self.frame, self.channel
+        if old == value or not is_servo_function(name) or pipe is None or self.domain_error:
+            return
+        if frame is None or channel is None:
+            return
+        sources, _ = rotor_sources(frame, channel, self.params)
+        if sources == pipe.rotor_sources:
+            return
+        log.warning(
+            "%s = %g: the motor map changes (rotors read %s from now on)",
+            name,
+            value,
+            ", ".join(f for _, f in sources),
+        )
+        self.pipe = StreamingPipeline(
+            frame, channel, pipe.cfg, sources=sources, armed_at_start=pipe.armed
+        )
+        self.smoother.reset()
 
     def set_motor_epochs(self, epochs: Sequence[MotorEpoch]) -> bool:
         """Judge only while every motor is on an output channel: in an epoch where SERVOn_FUNCTION

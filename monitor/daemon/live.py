@@ -341,7 +341,7 @@ class Daemon:
         pid = msg.param_id
         name = (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\x00")
         if name in mavout.FRAME_PARAMS and math.isfinite(float(msg.param_value)):
-            self.engine.params[name] = float(msg.param_value)
+            self.engine.set_param(name, float(msg.param_value))
 
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None

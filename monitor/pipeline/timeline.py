@@ -59,6 +59,7 @@ __all__ = [
     "choose_rotor_channel",
     "feature_names",
     "heartbeat_type",
+    "is_servo_function",
     "motor_epochs",
     "motor_outputs",
     "pwm_min_param",

@@ -267,6 +267,17 @@ class StreamingPipeline:
         self._head = 0
 
     @property
+    def rotor_sources(self) -> tuple[tuple[str, str], ...]:
+        """(stream, field) of each rotor, motor order, in the motor map of the newest state."""
+        return self._plans[self._epoch].rotor_sources
+
+    @property
+    def armed(self) -> bool:
+        """The newest arming state (before any arming sample: the plan's ``armed_at_start``)."""
+        rows = self._armed.rows
+        return bool(rows[-1][0] > 0.5) if rows else self._plan.armed_at_start
+
+    @property
     def states_available(self) -> int:
         return min(self._count, self._capacity)
 

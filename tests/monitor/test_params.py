@@ -159,3 +159,28 @@ def test_sitl_hexa_replay_judges_the_first_17_s(
     assert summary.valid > 0
     assert summary.last is not None and summary.last.t_s < 17.1
     assert any("from 17.0 s" in why for why in summary.reasons), summary.text()
+
+
+def test_a_live_param_value_moving_a_motor_changes_the_map_from_then(tmp_path: Path) -> None:
+    """Live: PARAM_VALUE SERVO1_FUNCTION = 0 then SERVO7_FUNCTION = 33 mid-flight: the motor map
+    follows from then on (rotor 1 read from output 7), the states before stay the old map's."""
+    from monitor.pipeline.frames import FRAMES
+
+    samples = synthetic_samples(duration_s=45.0, rpm=False)
+    engine, got = _engine(tmp_path)
+    for name, value in HEXA_PARAMS.items():
+        engine.set_param(name, value)
+    engine.configure(FRAMES["hexa-x"], "pwm")
+    assert engine.pipe is not None and engine.pipe.rotor_sources[0] == ("motors", "c1")
+    first = engine.pipe
+    for s in samples:
+        if s.t_s >= T_CHANGE_S and engine.pipe is first:
+            engine.set_param("SERVO9_FUNCTION", 0.0)  # no motor moves: the same pipeline
+            assert engine.pipe is first
+            engine.set_param("SERVO1_FUNCTION", 0.0)
+            engine.set_param("SERVO7_FUNCTION", 33.0)
+        engine.push(s)
+    engine.flush()
+    assert engine.pipe is not first and engine.pipe.rotor_sources[0] == ("motors", "c7")
+    valid = [e.t_s for e in got if e.severity is not None]
+    assert min(valid) < T_CHANGE_S < max(valid)  # judged with the old map, then the new one
