@@ -177,15 +177,18 @@ class Engine:
         self._pending: list[_Pending] = []
         self._held_severity: tuple[float, ...] | None = None
         self.stats = EngineStats()
-        # live channel detection
+        # replay: (from, to, reason) spans of the log in which a motor is on no output channel
+        self._undriven: list[tuple[float, float, str]] = []
+        self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
+        self._init_live_detection()
+
+    def _init_live_detection(self) -> None:
+        """Live: what frame and rotor channel detection has seen so far."""
         self._backlog: deque[Sample] = deque(maxlen=4000)
         self._spin_since: float | None = None
         self._esc_last: dict[str, tuple[float, float]] = {}
         self._armed = False
-        self._mav_type: int | None = None  # live: the HEARTBEAT's MAV_TYPE
-        # replay: (from, to, reason) spans of the log in which a motor is on no output channel
-        self._undriven: list[tuple[float, float, str]] = []
-        self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
+        self._mav_type: int | None = None  # the HEARTBEAT's MAV_TYPE
 
     # -- set-up --------------------------------------------------------------------------
     def configure(

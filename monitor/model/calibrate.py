@@ -36,6 +36,7 @@ import numpy.typing as npt
 import yaml
 
 from monitor.errors import ConfigError, FdiError, ModelError
+from monitor.pipeline.params import ParamTimeline
 from monitor.pipeline.timeline import DEFAULT_PWM_MIN_US, pwm_min_param
 
 log = logging.getLogger(__name__)
@@ -339,7 +340,7 @@ def calibrate_logs(
             )
         frame, channel, names = tl_frame, str(tl.rotor_channel), tl.feature_names
         if pwm_min_us is None:
-            pwm_min = pwm_min_param(logdata.params, pwm_min)
+            pwm_min = pwm_min_param(ParamTimeline.from_log(logdata).initial, pwm_min)
         states = np.concatenate([np.asarray(s.states, dtype=np.float64) for s in tl.segments])
         flights.append((states, str(path)))
     return fit_calibration(flights, names, frame, channel, pwm_min, limits)
