@@ -163,9 +163,9 @@ def _configure(engine: Engine, logdata: LogData) -> None:
     start = params.initial
     try:
         frame = detect_frame(start, logdata.messages, heartbeat_type(logdata))
-        channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig())
+        channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig(), params)
         epochs, epoch_notes = motor_epochs(frame, channel, params)
-        armed0, _ = armed_at_start(logdata)
+        armed0, _ = armed_at_start(logdata, params)
     except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain
         engine.set_out_of_domain(str(exc))
         return

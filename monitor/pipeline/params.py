@@ -43,11 +43,12 @@ class ParamTimeline:
         current: dict[str, float] = {}
         changes: list[tuple[float, str, float]] = []
         for t_s, name, value in records:
-            if name not in initial:
-                initial[name] = current[name] = float(value)
-            elif float(value) != current[name]:
-                current[name] = float(value)
-                changes.append((float(t_s), name, float(value)))
+            old = current.get(name)
+            if old is None:
+                initial[name] = current[name] = value
+            elif value != old:
+                current[name] = value
+                changes.append((t_s, name, value))
         for name, value in (final or {}).items():
             initial.setdefault(name, float(value))
         changes.sort(key=lambda c: c[0])  # stable: records of one instant keep their order

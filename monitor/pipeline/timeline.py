@@ -255,10 +255,12 @@ def _has_rpm(stream: Stream | None) -> bool:
 
 
 def choose_rotor_channel(
-    log: LogData, frame: Frame, cfg: PipelineConfig
+    log: LogData, frame: Frame, cfg: PipelineConfig, params: ParamTimeline | None = None
 ) -> tuple[RotorChannel, tuple[tuple[str, str], ...], list[str]]:
-    """ESC rpm where every rotor has non-zero rpm; else motor outputs, with a warning."""
-    channels, warnings = motor_outputs(frame, ParamTimeline.from_log(log).initial)
+    """ESC rpm where every rotor has non-zero rpm; else motor outputs, with a warning. The motor
+    map is the one at the log's start (``params``: the log's ``ParamTimeline``)."""
+    start = (params or ParamTimeline.from_log(log)).initial
+    channels, warnings = motor_outputs(frame, start)
     rpm_sources, pwm_sources = _sources("rpm", channels), _sources("pwm", channels)
     escs = [log.streams.get(s) for s, _ in rpm_sources]
     missing = [s for (s, _), st in zip(rpm_sources, escs, strict=True) if st is None]
@@ -282,7 +284,7 @@ def choose_rotor_channel(
     return "pwm", pwm_sources, warnings
 
 
-def armed_at_start(log: LogData) -> tuple[bool, list[str]]:
+def armed_at_start(log: LogData, params: ParamTimeline | None = None) -> tuple[bool, list[str]]:
     """Armed state before the first arming sample: the opposite of that sample; with none, the
     whole log is armed when LOG_DISARMED is 0 (ArduPilot then logs only while armed)."""
     stream = log.streams.get(ARMED)
@@ -290,7 +292,8 @@ def armed_at_start(log: LogData) -> tuple[bool, list[str]]:
         first = stream.values["armed"][np.isfinite(stream.values["armed"])]
         if first.size:
             return not bool(first[0] > 0.5), []
-    if float(ParamTimeline.from_log(log).initial.get("LOG_DISARMED", 0.0)) == 0.0:
+    start = (params or ParamTimeline.from_log(log)).initial
+    if float(start.get("LOG_DISARMED", 0.0)) == 0.0:
         return True, ["no arming events: LOG_DISARMED=0, so the whole log is taken as armed"]
     return False, ["no arming events and LOG_DISARMED=1: the vehicle is taken as never armed"]
 
@@ -349,10 +352,10 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     frame = detect_frame(start, log.messages, heartbeat_type(log))
     if not frame_configured(start, log.messages):
         warnings.append(f"no frame parameters: frame {frame.name} from the HEARTBEAT type")
-    channel, sources, channel_warnings = choose_rotor_channel(log, frame, cfg)
+    channel, sources, channel_warnings = choose_rotor_channel(log, frame, cfg, params)
     epochs, epoch_warnings = motor_epochs(frame, channel, params)
     warnings += channel_warnings + epoch_warnings
-    at_start, arm_warnings = armed_at_start(log)
+    at_start, arm_warnings = armed_at_start(log, params)
     warnings += arm_warnings
     plan = StatePlan.make(channel, sources, cfg, at_start, [e.sources for e in epochs[1:]])
     dropped: dict[str, int] = {}

@@ -235,14 +235,14 @@ class StreamingPipeline:
         cfg = cfg or PipelineConfig()
         params = ParamTimeline.from_log(log)
         frame = detect_frame(params.initial, log.messages, heartbeat_type(log))
-        channel, sources, _ = choose_rotor_channel(log, frame, cfg)
+        channel, sources, _ = choose_rotor_channel(log, frame, cfg, params)
         epochs, _ = motor_epochs(frame, channel, params)
         return cls(
             frame,
             channel,
             cfg,
             sources=sources,
-            armed_at_start=armed_at_start(log)[0],
+            armed_at_start=armed_at_start(log, params)[0],
             motor_epochs=epochs,
         )
 
