@@ -230,13 +230,10 @@ def motor_epochs(
         if epochs and (epoch.sources, epoch.unmapped) == (epochs[-1].sources, epochs[-1].unmapped):
             continue
         if epochs:
-            lost = ""
+            what = f"motors 1..{frame.rotor_count} on outputs {','.join(map(str, channels))}"
             if epoch.unmapped:
-                lost = f"; motor {', '.join(map(str, epoch.unmapped))} on no output"
-            warnings.append(
-                f"SERVOn_FUNCTION changes at {t_s:.1f} s: motors on outputs "
-                f"{','.join(map(str, channels))}{lost} from then on"
-            )
+                what = f"motor {', '.join(map(str, epoch.unmapped))} on no output channel"
+            warnings.append(f"SERVOn_FUNCTION changes at {t_s:.1f} s: {what} from then on")
         epochs.append(epoch)
     return tuple(epochs), warnings
 
