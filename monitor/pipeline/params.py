@@ -18,6 +18,7 @@ What the pipeline reads, and when it applies:
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
@@ -39,18 +40,20 @@ class ParamTimeline:
     ) -> ParamTimeline:
         """From ``(t_s, name, value)`` records in log order; ``final`` (the last values) fills
         parameters the records lack (a log decoded without its records: constant parameters)."""
-        initial: dict[str, float] = {}
-        current: dict[str, float] = {}
+        recs = list(records)
+        names = [name for _, name, _ in recs]
+        # the first value of each name (the reversed dict keeps each name's first record)
+        initial = dict(zip(reversed(names), (v for _, _, v in reversed(recs)), strict=True))
         changes: list[tuple[float, str, float]] = []
-        for t_s, name, value in records:
-            old = current.get(name)
-            if old is None:
-                initial[name] = current[name] = value
-            elif value != old:
-                current[name] = value
-                changes.append((t_s, name, value))
-        for name, value in (final or {}).items():
-            initial.setdefault(name, float(value))
+        if len(initial) < len(recs):  # some name written more than once: follow those
+            again = {name for name, n in Counter(names).items() if n > 1}
+            current = {name: initial[name] for name in again}
+            for t_s, name, value in recs:
+                if name in again and value != current[name]:
+                    current[name] = value
+                    changes.append((t_s, name, value))
+        if final:
+            initial = {**final, **initial}  # a record's first value wins over the final one
         changes.sort(key=lambda c: c[0])  # stable: records of one instant keep their order
         return cls(initial, tuple(changes))
 
@@ -70,8 +73,10 @@ class ParamTimeline:
 
     def epochs(self, reads: Callable[[str], bool]) -> list[tuple[float, dict[str, float]]]:
         """``(t_start_s, parameters)`` for each span over which every parameter that ``reads``
-        selects keeps its value: the first starts at ``-inf``, the others at a change."""
-        out: list[tuple[float, dict[str, float]]] = [(-float("inf"), dict(self.initial))]
+        selects keeps its value: the first starts at ``-inf``, the others at a change. Each
+        span's parameters are the selected ones only."""
+        chosen = {name: value for name, value in self.initial.items() if reads(name)}
+        out: list[tuple[float, dict[str, float]]] = [(-float("inf"), chosen)]
         for t, name, value in self.changes:
             if not reads(name):
                 continue

@@ -48,6 +48,7 @@ def test_param_timeline_takes_each_value_from_its_record() -> None:
     assert [t for t, _ in epochs] == [-math.inf, 17.0]  # one epoch per instant of change
     assert epochs[1][1]["SERVO1_FUNCTION"] == 1.0 and epochs[1][1]["SERVO2_FUNCTION"] == 0.0
     assert len(params.changes) == 2
+    assert set(epochs[0][1]) == {"SERVO1_FUNCTION", "SERVO2_FUNCTION"}  # the selected only
 
 
 def _changed_log(changes: dict[str, float]) -> tuple[LogData, list[Sample]]:
