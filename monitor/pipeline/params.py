@@ -18,8 +18,9 @@ What the pipeline reads, and when it applies:
 
 from __future__ import annotations
 
+import re
 from collections import Counter
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from monitor.logs.logdata import LogData
@@ -41,9 +42,9 @@ class ParamTimeline:
         """From ``(t_s, name, value)`` records in log order; ``final`` (the last values) fills
         parameters the records lack (a log decoded without its records: constant parameters)."""
         recs = list(records)
-        names = [name for _, name, _ in recs]
+        _, names, values = zip(*recs, strict=True) if recs else ((), (), ())
         # the first value of each name (the reversed dict keeps each name's first record)
-        initial = dict(zip(reversed(names), (v for _, _, v in reversed(recs)), strict=True))
+        initial: dict[str, float] = dict(zip(names[::-1], values[::-1], strict=True))
         changes: list[tuple[float, str, float]] = []
         if len(initial) < len(recs):  # some name written more than once: follow those
             again = {name for name, n in Counter(names).items() if n > 1}
@@ -71,14 +72,14 @@ class ParamTimeline:
             out[name] = value
         return out
 
-    def epochs(self, reads: Callable[[str], bool]) -> list[tuple[float, dict[str, float]]]:
-        """``(t_start_s, parameters)`` for each span over which every parameter that ``reads``
-        selects keeps its value: the first starts at ``-inf``, the others at a change. Each
+    def epochs(self, reads: re.Pattern[str]) -> list[tuple[float, dict[str, float]]]:
+        """``(t_start_s, parameters)`` for each span over which every parameter whose whole name
+        ``reads`` matches keeps its value: the first starts at ``-inf``, the others at a change. Each
         span's parameters are the selected ones only."""
-        chosen = {name: value for name, value in self.initial.items() if reads(name)}
+        chosen = {name: self.initial[name] for name in filter(reads.fullmatch, self.initial)}
         out: list[tuple[float, dict[str, float]]] = [(-float("inf"), chosen)]
         for t, name, value in self.changes:
-            if not reads(name):
+            if not reads.fullmatch(name):
                 continue
             params = dict(out[-1][1])
             params[name] = value

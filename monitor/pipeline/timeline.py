@@ -224,7 +224,7 @@ def motor_epochs(
     warning for each change. A change that keeps the map (sources and unmapped motors) is none."""
     epochs: list[MotorEpoch] = []
     warnings: list[str] = []
-    for t_s, values in params.epochs(is_servo_function):
+    for t_s, values in params.epochs(_SERVO_FUNCTION):
         channels, _ = motor_outputs(frame, values)
         epoch = MotorEpoch(t_s, _sources(rotor_channel, channels), unmapped_motors(frame, values))
         if epochs and (epoch.sources, epoch.unmapped) == (epochs[-1].sources, epochs[-1].unmapped):

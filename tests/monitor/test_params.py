@@ -5,6 +5,7 @@ SERVO1_FUNCTION changes from 33 to 1 at 17.0 s."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,7 @@ def test_param_timeline_takes_each_value_from_its_record() -> None:
     }
     assert params.at(16.9)["SERVO1_FUNCTION"] == 33.0
     assert params.at(17.0)["SERVO1_FUNCTION"] == 1.0
-    epochs = params.epochs(lambda name: name.endswith("_FUNCTION"))
+    epochs = params.epochs(re.compile(r"SERVO\d+_FUNCTION"))
     assert [t for t, _ in epochs] == [-math.inf, 17.0]  # one epoch per instant of change
     assert epochs[1][1]["SERVO1_FUNCTION"] == 1.0 and epochs[1][1]["SERVO2_FUNCTION"] == 0.0
     assert len(params.changes) == 2
