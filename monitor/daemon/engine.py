@@ -19,7 +19,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,9 +51,10 @@ from monitor.pipeline.frames import (
 from monitor.pipeline.resample import RotorChannel
 from monitor.pipeline.timeline import (
     DEFAULT_PWM_MIN_US,
+    MotorEpoch,
+    is_servo_function,
     pwm_min_param,
     rotor_sources,
-    unmapped_motors,
 )
 from monitor.pipeline.window import StreamingPipeline
 
@@ -176,13 +177,18 @@ class Engine:
         self._pending: list[_Pending] = []
         self._held_severity: tuple[float, ...] | None = None
         self.stats = EngineStats()
-        # live channel detection
+        # replay: (from, to, reason) spans of the log in which a motor is on no output channel
+        self._undriven: list[tuple[float, float, str]] = []
+        self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
+        self._init_live_detection()
+
+    def _init_live_detection(self) -> None:
+        """Live: what frame and rotor channel detection has seen so far."""
         self._backlog: deque[Sample] = deque(maxlen=4000)
         self._spin_since: float | None = None
         self._esc_last: dict[str, tuple[float, float]] = {}
         self._armed = False
-        self._mav_type: int | None = None  # live: the HEARTBEAT's MAV_TYPE
-        self.params: dict[str, float] = {}  # live: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION
+        self._mav_type: int | None = None  # the HEARTBEAT's MAV_TYPE
 
     # -- set-up --------------------------------------------------------------------------
     def configure(
@@ -447,17 +453,50 @@ class Engine:
         """An invalid update at ``t_s`` from the batch path."""
         self._queue(t_s, None, reason)
 
-    def motors_driven(self, frame: Frame, params: Mapping[str, float]) -> bool:
-        """False, and the monitor out of domain for good, when SERVOn_FUNCTION leaves a motor on
-        no output channel (``monitor.pipeline.timeline.unmapped_motors``). Replay only: a log holds all
-        its parameters, while a live link may have lost some PARAM_VALUEs."""
-        missing = unmapped_motors(frame, params)
-        if missing:
-            self.set_out_of_domain(
-                f"motor {', '.join(map(str, missing))} on no output channel (SERVOn_FUNCTION): "
-                "the autopilot does not drive it"
-            )
-        return not missing
+    def set_param(self, name: str, value: float) -> None:
+        """A live parameter value (PARAM_VALUE). A SERVOn_FUNCTION that moves a motor to another
+        output once the pipeline runs changes the motor map from now: the pipeline starts again
+        with the new map (the states so far are the old map's; none mixes the two)."""
+        old = self.params.get(name)
+        self.params[name] = value
+        pipe, frame, channel = self.pipe, self.frame, self.channel
+        if old == value or not is_servo_function(name) or pipe is None or self.domain_error:
+            return
+        if frame is None or channel is None:
+            return
+        sources, _ = rotor_sources(frame, channel, self.params)
+        if sources == pipe.rotor_sources:
+            return
+        log.warning(
+            "%s = %g: the motor map changes (rotors read %s from now on)",
+            name,
+            value,
+            ", ".join(f for _, f in sources),
+        )
+        self.pipe = StreamingPipeline(
+            frame, channel, pipe.cfg, sources=sources, armed_at_start=pipe.armed
+        )
+        self.smoother.reset()
+
+    def set_motor_epochs(self, epochs: Sequence[MotorEpoch]) -> bool:
+        """Judge only while every motor is on an output channel: in an epoch where SERVOn_FUNCTION
+        puts a motor on none (``monitor.pipeline.timeline.unmapped_motors``), every evaluation is
+        UNKNOWN with that reason; the states before it are judged. False, and the monitor out of
+        domain for good, when no epoch drives every motor. Replay only: a log holds all its
+        parameters, while a live link may have lost some PARAM_VALUEs."""
+        spans: list[tuple[float, float, str]] = []
+        for e, nxt in zip(epochs, [*epochs[1:], None], strict=True):
+            if e.unmapped:
+                end = math.inf if nxt is None else nxt.t_start_s
+                since = "" if math.isinf(e.t_start_s) else f" from {e.t_start_s:.1f} s"
+                spans.append((e.t_start_s, end, _undriven_reason(e.unmapped, since)))
+        if epochs and len(spans) == len(epochs):
+            self.set_out_of_domain(_undriven_reason(epochs[0].unmapped, ""))
+            return False
+        self._undriven = spans
+        for _, _, why in spans:
+            log.warning("%s", why)
+        return True
 
     def set_out_of_domain(self, reason: str) -> None:
         """No model can judge this stream (e.g. an unsupported frame): UNKNOWN throughout."""
@@ -562,11 +601,17 @@ class Engine:
                 self.configure(frame, channel)
 
     # -- evaluation ----------------------------------------------------------------------
+    def _undriven_at(self, t: float) -> str:
+        return next((why for a, b, why in self._undriven if a <= t < b), "")
+
     def _queue(
         self, t: float, win: npt.NDArray[np.float32] | None, reason: str, force: bool = False
     ) -> None:
         if not force and t <= self._last_eval_t:
             return
+        undriven = self._undriven_at(t) if self._undriven else ""
+        if undriven:
+            win, reason = None, undriven
         self._last_eval_t = max(self._last_eval_t, t)
         self._now = max(self._now, t)
         self._pending.append(_Pending(t, win, reason))
@@ -658,3 +703,10 @@ class Engine:
         return Evaluation(
             p.t_s, None, None, d.rotor_states, d.monitor_state, (), d.monitor_changed, p.reason, md
         )
+
+
+def _undriven_reason(motors: tuple[int, ...], since: str) -> str:
+    return (
+        f"out of domain: motor {', '.join(map(str, motors))} on no output channel "
+        f"(SERVOn_FUNCTION){since}: the autopilot does not drive it"
+    )
