@@ -110,7 +110,7 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
          "data_meta": dm, "split": first.split, "interval_gain": gain,
          "baseline_share": first.baseline_share,
          "airframe_calibrations": ck0.get("airframe_calibrations", {}),
-         "members": [str(r.path) for r in loaded]},
+         "members": [str(r.path) for r in loaded], "seen_flights": first.seen_flights},
         out / "ckpt.pt",
     )  # fmt: skip
     if (first.path / "baseline.json").is_file():

@@ -124,6 +124,8 @@ def run_meta(run: Run, name: str, metrics: dict[str, Any] | None = None) -> Mode
             "config": {k: v for k, v in asdict(run.cfg).items() if k != "model_extra"},
         }
         | ({"ensemble_members": len(run.args["members"])} if run.arch == "ensemble" else {}),
+        train_flights=dict(run.seen_flights.get("train", {})),
+        val_flights=dict(run.seen_flights.get("val", {})),
     )
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from monitor.errors import FdiError
 from training.dataset import LOG_SUFFIXES, list_flights
-from training.evaluate import fmt_value
+from training.evalreport import fmt_value
 
 
 def _link(src: Path, dst: Path) -> None:

@@ -30,6 +30,7 @@ import yaml
 
 from monitor.errors import ConfigError, FdiError
 from training.dataset import Dataset, build_dataset
+from training.heldout import seen_flights
 from training.model import ARCHS, STRIDE, build_model, model_args
 from training.splits import Split, make_split
 
@@ -220,6 +221,8 @@ class Run:
     interval_gain: float
     model: torch.nn.Module
     baseline_share: list[float]
+    # the flights trained and validated on: {"train": {name: log SHA-256}, "val": {...}}
+    seen_flights: dict[str, dict[str, str]]
 
 
 def load_run(run_dir: str | Path) -> Run:
@@ -233,7 +236,7 @@ def load_run(run_dir: str | Path) -> Run:
     return Run(
         Path(run_dir), TrainConfig(**ck["config"]), ck["arch"], ck["args"], ck["norm_offset"],
         ck["norm_scale"], ck["data_meta"], ck["split"], float(ck.get("interval_gain", 1.0)), model,
-        list(ck.get("baseline_share", [])),
+        list(ck.get("baseline_share", [])), dict(ck.get("seen_flights") or {}),
     )  # fmt: skip
 
 
@@ -274,6 +277,7 @@ def fit(
         data_dir, None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
     )
     split = make_split(ds, cfg.split, cfg.seed, cfg.val_frac, cfg.test_frac, cfg.train_only or ())
+    seen = seen_flights(ds, split, ds.meta["data_dir"])
     train_idx = split.train
     if cfg.skip_transition:
         train_idx = train_idx[~ds.transition[train_idx]]
@@ -411,7 +415,8 @@ def fit(
              "norm_offset": off, "norm_scale": sc, "data_meta": _data_meta(ds),
              "split": split.describe() | {"seed": cfg.seed, "val_frac": cfg.val_frac,
                                           "test_frac": cfg.test_frac,
-                                          "train_only": list(cfg.train_only or ())}},
+                                          "train_only": list(cfg.train_only or ())},
+             "seen_flights": seen},
             ckpt_path,
         )  # fmt: skip
         if bar is not None:

@@ -90,6 +90,9 @@ class ModelMeta:
     metrics: Mapping[str, Any] = field(default_factory=dict)
     training: Mapping[str, Any] = field(default_factory=dict)  # split, data folder, config
     format: int = FORMAT_VERSION
+    # the flights the model was trained and validated on: name -> SHA-256 of its log (hex)
+    train_flights: Mapping[str, str] = field(default_factory=dict)
+    val_flights: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def rotor_index(self) -> list[int]:
@@ -128,6 +131,8 @@ class ModelMeta:
             "created_utc": self.created_utc,
             "metrics": dict(self.metrics),
             "training": dict(self.training),
+            "train_flights": dict(self.train_flights),
+            "val_flights": dict(self.val_flights),
         }
 
     def to_json(self) -> str:
@@ -171,6 +176,12 @@ class ModelMeta:
                 metrics=dict(data.get("metrics", {}) or {}),
                 training=dict(data.get("training", {}) or {}),
                 format=int(data.get("format", FORMAT_VERSION)),
+                train_flights={
+                    str(k): str(v) for k, v in dict(data.get("train_flights") or {}).items()
+                },
+                val_flights={
+                    str(k): str(v) for k, v in dict(data.get("val_flights") or {}).items()
+                },
             )
         except (TypeError, ValueError) as exc:
             raise ModelError(f"{where}: bad value ({exc})") from None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from training.evaluate import accuracy_metrics, flight_bootstrap, misses_by_flight
+from training.scores import accuracy_metrics, flight_bootstrap, misses_by_flight
 
 
 def flights(n_flights: int, windows: int, bad: set[int]) -> tuple[np.ndarray, ...]:
@@ -71,7 +71,7 @@ def test_cg_confound_finds_an_error_that_follows_the_flight() -> None:
     CG shift along y (as a motor-output model's is), rotor 5's the other way, rotor 4's with
     another of the flight's variations: the CG fit explains the first two, the fit on every
     variation all three; noise neither can explain stays."""
-    from training.evaluate import cg_confound
+    from training.scores import cg_confound
 
     rng = np.random.default_rng(4)
     n_flights, windows = 40, 60

@@ -3,7 +3,9 @@ onnxruntime, evaluate's metrics and its refusal of a model that does not fit the
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -14,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from monitor.errors import ConfigError, ModelError
+from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.infer import Model
 from training.evaluate import METRIC_KEYS, evaluate
 from training.export import export_run, to_onnx
@@ -155,6 +157,11 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
     m = evaluate(onnx_path, flights_dir, report, baseline=run_dir / "baseline.json", threads=1)
     assert tuple(json.loads((report / "metrics.json").read_text())) == METRIC_KEYS
     assert m["split"] == "flight" and m["n_flights"] == 3  # only the held-out flights
+    # an all-zero predictor on the same windows, beside the model's figures
+    floor = m["zero_floor"]
+    assert len(floor["per_rotor_acc_1pt"]) == 6 and 0.0 <= floor["all_rotors_acc_1pt"] <= 100.0
+    assert "all-zero predictor" in (report / "report.md").read_text()
+    assert m["n_faults"] >= m["missed_faults"] >= 0 and m["healthy_flight_hours"] > 0
     assert len(m["per_rotor_acc_1pt"]) == 6 and len(m["isolation_confusion"]) == 7
     for png in (
         "damage_error",
@@ -201,19 +208,72 @@ def test_evaluate_scores_only_test_flights_of_a_copy_of_the_training_data(
         if p.suffix in (".bin", ".json"):
             (copy / p.name).symlink_to(p)
     (copy / "manifest.json").write_text('{"regenerated": true}')
-    test = set(Model.load(onnx_path).meta.training["split"]["test_flights"])
+    meta = Model.load(onnx_path).meta
+    test = set(meta.training["split"]["test_flights"])
     with caplog.at_level("WARNING", logger="training.evaluate"):
         m = evaluate(onnx_path, copy, tmp_path / "report", plots=False, threads=1)
     assert m["n_flights"] == len(test) == 3 and "scoring those only" in caplog.text
-    # unseen data (none of its test flights): every flight
+    proof = json.loads((tmp_path / "report" / "details.json").read_text())["held_out_proof"]
+    assert proof["check"] == "names and log SHA-256" and proof["scored_flights"] == 3
+    assert proof["train_flights"] == len(meta.train_flights) > 0
+    assert "none of the 3 scored flights" in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_metadata_records_the_flights_trained_and_validated_on(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """The exported metadata names every flight the run trained or validated on, with the
+    SHA-256 of its log; the test flights are neither."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    meta = Model.load(export_run(tmp_path / "run", tmp_path / "m.onnx")).meta
+    test = set(meta.training["split"]["test_flights"])
+    assert len(meta.train_flights) + len(meta.val_flights) + len(test) == 12
+    assert not (set(meta.train_flights) | set(meta.val_flights)) & test
+    name, digest = next(iter(meta.train_flights.items()))
+    assert digest == hashlib.sha256((flights_dir / f"{name}.bin").read_bytes()).hexdigest()
+    # the sidecar holds the same record
+    side = json.loads((tmp_path / "m.json").read_text())
+    assert side["train_flights"] == dict(meta.train_flights)
+
+
+def test_evaluate_refuses_flights_trained_or_validated_on(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """A folder of other flights that holds one the model trained on (by name), or a training
+    flight's log under another name (by hash), is refused, naming the flight."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    meta = Model.load(onnx_path).meta
+    test = set(meta.training["split"]["test_flights"])
     other = tmp_path / "other"
     other.mkdir()
     for p in sorted(flights_dir.glob("*.bin")):
         if p.stem not in test:
             for q in (p, p.with_suffix(".json")):
                 (other / q.name).symlink_to(q)
-    m2 = evaluate(onnx_path, other, tmp_path / "report2", plots=False, threads=1)
-    assert m2["n_flights"] == len(list(other.glob("*.bin"))) == 9
+    trained = sorted(meta.train_flights)[0]
+    with pytest.raises(FdiError, match=f"not held out from m: .*{trained} \\(trained on\\)"):
+        evaluate(onnx_path, other, tmp_path / "r1", plots=False, threads=1)
+    # one training flight's log, renamed, among new flights
+    from conftest import write_flight
+
+    renamed = tmp_path / "renamed"
+    renamed.mkdir()
+    for i in range(3):
+        write_flight(renamed, f"new{i}", 7000 + i, (i + 1, 0.1, 12.0) if i else None)
+    shutil.copyfile(flights_dir / f"{trained}.bin", renamed / "fresh.bin")
+    shutil.copyfile(flights_dir / f"{trained}.json", renamed / "fresh.json")
+    with pytest.raises(
+        FdiError, match=f"1 of the 4 flights .*fresh \\(trained on, the log of {trained}\\)"
+    ):
+        evaluate(onnx_path, renamed, tmp_path / "r2", plots=False, threads=1)
+    # new flights only: every one of them scored
+    (renamed / "fresh.bin").unlink()
+    (renamed / "fresh.json").unlink()
+    m = evaluate(onnx_path, renamed, tmp_path / "r3", plots=False, threads=1)
+    assert m["n_flights"] == 3
 
 
 def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) -> None:

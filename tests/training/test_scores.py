@@ -1,0 +1,56 @@
+"""evaluate's figures on hand-made arrays (training.scores): isolation that counts only a
+severity within the detection threshold, and the all-zero predictor's floor."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from monitor.decision import DecisionConfig
+from training.scores import ISOLATION_MIN, accuracy_metrics, zero_floor
+
+
+def damaged(n: int = 600, seed: int = 0) -> np.ndarray:
+    """``n`` windows, one rotor in three damaged 5-20 %, the rest healthy."""
+    rng = np.random.default_rng(seed)
+    y = np.zeros((n, 6), np.float32)
+    rows = np.arange(0, n, 3)
+    y[rows, rng.integers(0, 6, rows.size)] = rng.uniform(0.05, 0.20, rows.size)
+    return y
+
+
+def test_isolation_threshold_is_the_daemons_detection_threshold() -> None:
+    assert ISOLATION_MIN == DecisionConfig().warning_severity == 0.05
+
+
+def test_a_predictor_1000_times_too_small_isolates_nothing() -> None:
+    """It names the damaged rotor every time (the highest estimate), at a thousandth of its
+    severity: no window is isolated."""
+    y = damaged()
+    m = accuracy_metrics(y, y / 1000.0)
+    assert m["isolation_acc"] == 0.0
+    assert accuracy_metrics(y, y)["isolation_acc"] == 100.0
+    # 4 points low still isolates; 6 points low does not
+    low = y.copy()
+    low[y >= ISOLATION_MIN] -= 0.04
+    assert accuracy_metrics(y, low)["isolation_acc"] == 100.0
+    low[y >= ISOLATION_MIN] -= 0.02
+    assert accuracy_metrics(y, low)["isolation_acc"] == 0.0
+
+
+def test_isolation_needs_the_right_rotor() -> None:
+    y = damaged()
+    swapped = np.roll(y, 1, axis=1)  # the right severity on the next rotor
+    assert accuracy_metrics(y, swapped)["isolation_acc"] == 0.0
+
+
+def test_the_zero_floor_is_the_all_zero_predictors_score() -> None:
+    """Two windows in three healthy and five healthy rotors in the other: an all-zero predictor
+    is within 1 point on every healthy (window, rotor) pair."""
+    y = damaged()
+    floor = zero_floor(y)
+    zero = accuracy_metrics(y, np.zeros_like(y))
+    assert floor["all_rotors_acc_1pt"] == zero["all_rotors_acc_1pt"] == 66.667
+    assert floor["per_rotor_acc_1pt"] == zero["per_rotor_acc_1pt"]
+    assert all(v > 90.0 for v in floor["per_rotor_acc_1pt"])
+    assert floor["isolation_acc"] == 0.0
+    assert zero_floor(np.zeros((0, 6), np.float32))["all_rotors_acc_1pt"] is None
