@@ -122,11 +122,27 @@ def _thirty_minute_log() -> Path:
     if not log.exists():
         print("generating a 30-minute simulated flight (once; cached in bench_results/) ...")
         subprocess.run(
-            [str(ROOT / ".venv" / "bin" / "fdi-sitl"), "generate", "--out", str(CACHE),
-             "--flights", "1", "--seed", "3", "--duration", "1800", "--mission", "hover",
-             "--faults", "none", "--wind", "light", "--no-progress"],
+            [
+                str(ROOT / ".venv" / "bin" / "fdi-sitl"),
+                "generate",
+                "--out",
+                str(CACHE),
+                "--flights",
+                "1",
+                "--seed",
+                "3",
+                "--duration",
+                "1800",
+                "--mission",
+                "hover",
+                "--faults",
+                "none",
+                "--wind",
+                "light",
+                "--no-progress",
+            ],
             check=True,
-        )  # fmt: skip
+        )
     return log
 
 
@@ -155,8 +171,11 @@ def main() -> int:
     ap.add_argument("--live-s", type=float, default=60.0)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--model", type=Path, help="another model (a baseline), not the shipped one")
-    ap.add_argument("--no-replay", action="store_true",
-                    help="live part only (the 30-minute flight takes minutes to simulate)")  # fmt: skip
+    ap.add_argument(
+        "--no-replay",
+        action="store_true",
+        help="live part only (the 30-minute flight takes minutes to simulate)",
+    )
     args = ap.parse_args()
     tmp = ROOT / "bench_results" / "daemon_tmp"
     tmp.mkdir(parents=True, exist_ok=True)
@@ -179,7 +198,7 @@ def main() -> int:
             "python": platform.python_version(),
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
-        },  # fmt: skip
+        },
         "model": model_note,
         "live": live,
         "replay": replay,

@@ -100,8 +100,10 @@ def main(argv: list[str] | None = None) -> int:
 
     has_window = importlib.util.find_spec("monitor.pipeline.window") is not None
     rows = []
-    print(f"{'log':44s} {'MB':>5s} {'pymavlink s':>11s} {'ours s':>8s} {'ratio':>6s} "
-          f"{'+windows s':>10s} {'ratio':>6s}")  # fmt: skip
+    print(
+        f"{'log':44s} {'MB':>5s} {'pymavlink s':>11s} {'ours s':>8s} {'ratio':>6s} "
+        f"{'+windows s':>10s} {'ratio':>6s}"
+    )
     for p in paths:
         fns: dict[str, Callable[[], Any]] = {
             "pymavlink": lambda p=p: pymavlink_loop(p),
@@ -144,8 +146,11 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         tw = row.get("ours_windows_s")
         win_cols = f"{tw:10.4f} {t_pm / tw:6.1f}" if tw else f"{'n/a':>10s} {'':>6s}"
-        print(f"{p.name:44s} {row['size_mb']:5.2f} {t_pm:11.3f} {t_ours:8.4f} "
-              f"{t_pm / t_ours:6.1f} {win_cols}", flush=True)  # fmt: skip
+        print(
+            f"{p.name:44s} {row['size_mb']:5.2f} {t_pm:11.3f} {t_ours:8.4f} "
+            f"{t_pm / t_ours:6.1f} {win_cols}",
+            flush=True,
+        )
     ratios = [r["ratio_decode"] for r in rows]
     win_ratios = [r["ratio_windows"] for r in rows if r.get("ratio_windows")]
     total_pm = sum(r["pymavlink_s"] for r in rows)
@@ -168,12 +173,16 @@ def main(argv: list[str] | None = None) -> int:
         ],
         "target_ratio": 10.0,
     }
-    print(f"total: pymavlink {total_pm:.2f} s, ours {total_ours:.3f} s, "
-          f"ratio {summary['ratio_decode_total']:.1f}x (min {min(ratios):.1f}x)"
-          + (f"; with windows min {min(win_ratios):.1f}x" if win_ratios else ""))  # fmt: skip
+    print(
+        f"total: pymavlink {total_pm:.2f} s, ours {total_ours:.3f} s, "
+        f"ratio {summary['ratio_decode_total']:.1f}x (min {min(ratios):.1f}x)"
+        + (f"; with windows min {min(win_ratios):.1f}x" if win_ratios else "")
+    )
     if summary["ratio_windows_cpu_min"] is not None:
-        print(f"CPU time ratios: decode min {summary['ratio_decode_cpu_min']:.1f}x, "
-              f"with windows min {summary['ratio_windows_cpu_min']:.1f}x")  # fmt: skip
+        print(
+            f"CPU time ratios: decode min {summary['ratio_decode_cpu_min']:.1f}x, "
+            f"with windows min {summary['ratio_windows_cpu_min']:.1f}x"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     env = {
         "python": platform.python_version(),

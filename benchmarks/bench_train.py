@@ -47,10 +47,13 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "training" / "configs"
 # compact as the shipped models' members are configured (width, head, inputs), the same trained
 # in chunks, and the narrower width-48 default of CompactCNN for reference
-VARIANTS = {"paper": ("paper", None), "compact": ("compact", CONFIGS / "hexa-x-rpm-cgfree.yaml"),
-            "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-b512.yaml"),
-            "compact_padded_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-padded.yaml"),
-            "compact_w48": ("compact", None)}  # fmt: skip
+VARIANTS = {
+    "paper": ("paper", None),
+    "compact": ("compact", CONFIGS / "hexa-x-rpm-cgfree.yaml"),
+    "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-b512.yaml"),
+    "compact_padded_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-padded.yaml"),
+    "compact_w48": ("compact", None),
+}
 
 
 def rotor_normalisation() -> dict[str, float]:
@@ -127,8 +130,10 @@ def pair_ms(name: str, seconds: float) -> dict[str, float]:
     pair = build_model("ensemble", {"members": [member, member]}).eval()
     apart = copy.deepcopy(pair)
     apart.members = torch.nn.ModuleList(fused(m) for m in pair.members)
-    forms = {"one_network_ms": to_onnx(pair, T, F).SerializeToString(),
-             "side_by_side_ms": to_onnx(apart, T, F).SerializeToString()}  # fmt: skip
+    forms = {
+        "one_network_ms": to_onnx(pair, T, F).SerializeToString(),
+        "side_by_side_ms": to_onnx(apart, T, F).SerializeToString(),
+    }
     # interleaved rounds: this machine's speed drifts by tens of percent over seconds, which one
     # measurement after the other reads as a difference between the forms
     rounds: dict[str, list[float]] = {k: [] for k in forms}
@@ -161,22 +166,29 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="per measurement")
     parser.add_argument("--out", default="bench_results/bench_train.json")
-    parser.add_argument("--shipped-only", action="store_true",
-                        help="only the latency of the shipped models/*.onnx")  # fmt: skip
+    parser.add_argument(
+        "--shipped-only", action="store_true", help="only the latency of the shipped models/*.onnx"
+    )
     args = parser.parse_args()
     threads = os.cpu_count() or 1
     torch.set_num_threads(threads)
     torch.set_flush_denormal(True)
     result: dict[str, object] = {
-        "host": platform.node(), "cpu_count": threads, "torch": torch.__version__,
-        "onnxruntime": ort.__version__, "window": [T, F], "batch": 64,
-    }  # fmt: skip
+        "host": platform.node(),
+        "cpu_count": threads,
+        "torch": torch.__version__,
+        "onnxruntime": ort.__version__,
+        "window": [T, F],
+        "batch": 64,
+    }
     shipped = sorted((ROOT / "models").glob("*.onnx"))
     result["shipped"] = {
-        p.name: {"onnx_bytes": p.stat().st_size,
-                 "onnxruntime_ms_per_window_1thread": round(session_ms(str(p), args.seconds / 2), 4)}
+        p.name: {
+            "onnx_bytes": p.stat().st_size,
+            "onnxruntime_ms_per_window_1thread": round(session_ms(str(p), args.seconds / 2), 4),
+        }
         for p in shipped
-    }  # fmt: skip
+    }
     result["shipped_ms_le_0.2"] = all(
         v["onnxruntime_ms_per_window_1thread"] <= 0.2 for v in result["shipped"].values()
     )

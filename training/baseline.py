@@ -51,17 +51,29 @@ class Ridge:
         return np.clip(y, 0.0, 1.0).astype(np.float32)
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({
-            "kind": "ridge", "alpha": self.alpha, "rotor_index": self.rotor_index,
-            "norm_offset": self.norm_offset, "norm_scale": self.norm_scale,
-            "weights": self.weights.tolist(),
-        }))  # fmt: skip
+        Path(path).write_text(
+            json.dumps(
+                {
+                    "kind": "ridge",
+                    "alpha": self.alpha,
+                    "rotor_index": self.rotor_index,
+                    "norm_offset": self.norm_offset,
+                    "norm_scale": self.norm_scale,
+                    "weights": self.weights.tolist(),
+                }
+            )
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> Ridge:
         d = json.loads(Path(path).read_text())
-        return cls(np.asarray(d["weights"]), d["norm_offset"], d["norm_scale"], d["rotor_index"],
-                   float(d["alpha"]))  # fmt: skip
+        return cls(
+            np.asarray(d["weights"]),
+            d["norm_offset"],
+            d["norm_scale"],
+            d["rotor_index"],
+            float(d["alpha"]),
+        )
 
 
 def fit_ridge(

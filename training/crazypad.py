@@ -79,9 +79,13 @@ ROLL = "stateEstimate.roll"  # degrees
 # M1 and M3 (one diagonal) spin one way, M2 and M4 the other
 SPIN = np.array([1.0, -1.0, 1.0, -1.0])
 CONTROLLER = (
-    "controller.cmd_thrust", "controller.cmd_yaw", HEIGHT,
-    "controller.r_roll", "controller.r_pitch", "controller.r_yaw",
-)  # fmt: skip
+    "controller.cmd_thrust",
+    "controller.cmd_yaw",
+    HEIGHT,
+    "controller.r_roll",
+    "controller.r_pitch",
+    "controller.r_yaw",
+)
 MODES = ("uncalibrated", "series", "one_flight", "other_series")
 
 
@@ -210,8 +214,10 @@ def _by_series(pairs: Sequence[tuple[Flight, FloatArray]]) -> dict[str, list[Flo
 
 
 def _spread(values: FloatArray) -> dict[str, float]:
-    return {k: round(float(f(values)), 2) for k, f in (("mean", np.mean), ("min", np.min),
-                                                        ("max", np.max))}  # fmt: skip
+    return {
+        k: round(float(f(values)), 2)
+        for k, f in (("mean", np.mean), ("min", np.min), ("max", np.max))
+    }
 
 
 def _common(
@@ -275,9 +281,11 @@ def score_yaw(flights: Sequence[YawFlight]) -> dict[str, Any]:
         ref = [
             h.yaw_pct
             for h in flights
-            if h.series == f.series and h.cut_mm == 0.0 and h.name != f.name
+            if h.series == f.series
+            and h.cut_mm == 0.0
+            and h.name != f.name
             and h.yaw_pct is not None
-        ]  # fmt: skip
+        ]
         if not ref:
             continue
         rows.setdefault(f.cut_mm, []).append(
@@ -417,7 +425,7 @@ def summarise(
                     "yaw_pct": None if f.yaw_pct is None else round(f.yaw_pct, 2),
                 }
                 for f in yaw_flights
-            ],  # fmt: skip
+            ],
             **score_yaw(yaw_flights),
         },
     }

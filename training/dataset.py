@@ -161,8 +161,15 @@ def flight_windows(label: FlightLabel, cfg: Any) -> FlightWindows:
     x = np.asarray(w.x, dtype=np.float32)
     t_end = np.asarray(w.t_end_s, dtype=np.float64)
     y, t_end, transition = window_labels(label, t_end, cfg)
-    return FlightWindows(x, y, t_end, transition, frame_name(tl.frame), str(tl.rotor_channel),
-                         tuple(tl.feature_names))  # fmt: skip
+    return FlightWindows(
+        x,
+        y,
+        t_end,
+        transition,
+        frame_name(tl.frame),
+        str(tl.rotor_channel),
+        tuple(tl.feature_names),
+    )
 
 
 def window_labels(
@@ -203,8 +210,9 @@ class Dataset:
 def pipeline_cfg(rate_hz: float, window: int, stride: int, rotor_channel: str = "auto") -> Any:
     from monitor.pipeline.timeline import PipelineConfig
 
-    return PipelineConfig(rate_hz=rate_hz, window=window, stride=stride,
-                          rotor_channel=rotor_channel)  # type: ignore[arg-type]  # fmt: skip
+    return PipelineConfig(
+        rate_hz=rate_hz, window=window, stride=stride, rotor_channel=rotor_channel
+    )  # type: ignore[arg-type]
 
 
 def class_balance(y: npt.NDArray[np.float32], transition: npt.NDArray[np.bool_]) -> dict[str, Any]:
@@ -249,9 +257,10 @@ def build_dataset(
     }
     tag = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     cache = (
-        Path(cache_dir) if cache_dir is not None
+        Path(cache_dir)
+        if cache_dir is not None
         else d / ".cache" / f"{rotor_channel}-w{window}s{stride}-{tag}"
-    )  # fmt: skip
+    )
     if not rebuild and _cache_key(cache) == key:
         ds = open_dataset(cache)
         log.info("dataset cache %s (%d windows)", cache, len(ds))
@@ -412,8 +421,15 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--rotor-channel", choices=("auto", "rpm", "pwm"), default="auto")
     parser.add_argument("--rebuild", action="store_true")
     args = parser.parse_args(list(argv))
-    ds = build_dataset(args.data, args.cache, args.rate_hz, args.window, args.stride, args.rebuild,
-                       args.rotor_channel)  # fmt: skip
+    ds = build_dataset(
+        args.data,
+        args.cache,
+        args.rate_hz,
+        args.window,
+        args.stride,
+        args.rebuild,
+        args.rotor_channel,
+    )
     summary = {k: ds.meta[k] for k in ("frame", "rotor_channel", "n_windows", "class_balance")}
     summary["flights"] = len(ds.flights)
     summary["cache"] = str(ds.path)

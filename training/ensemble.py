@@ -75,8 +75,9 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     model.eval()
 
     cfg, dm = first.cfg, first.data_meta
-    ds = build_dataset(dm["data_dir"], None, cfg.rate_hz, cfg.window, cfg.stride,
-                       rotor_channel=cfg.rotor_channel)  # fmt: skip
+    ds = build_dataset(
+        dm["data_dir"], None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
+    )
     if ds.meta.get("manifest_hash") != dm.get("manifest_hash"):
         raise FdiError(f"{dm['data_dir']} changed since the runs were trained")
     split = test_split(ds, first.split)
@@ -104,15 +105,26 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     ck0 = torch.load(first.path / "ckpt.pt", map_location="cpu", weights_only=False)
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
     torch.save(
-        {"arch": "ensemble", "args": {"members": members}, "config": asdict(cfg),
-         "model": state, "best_model": state, "epoch": 0, "history": [],
-         "norm_offset": first.norm_offset, "norm_scale": first.norm_scale,
-         "data_meta": dm, "split": first.split, "interval_gain": gain,
-         "baseline_share": first.baseline_share,
-         "airframe_calibrations": ck0.get("airframe_calibrations", {}),
-         "members": [str(r.path) for r in loaded], "seen_flights": first.seen_flights},
+        {
+            "arch": "ensemble",
+            "args": {"members": members},
+            "config": asdict(cfg),
+            "model": state,
+            "best_model": state,
+            "epoch": 0,
+            "history": [],
+            "norm_offset": first.norm_offset,
+            "norm_scale": first.norm_scale,
+            "data_meta": dm,
+            "split": first.split,
+            "interval_gain": gain,
+            "baseline_share": first.baseline_share,
+            "airframe_calibrations": ck0.get("airframe_calibrations", {}),
+            "members": [str(r.path) for r in loaded],
+            "seen_flights": first.seen_flights,
+        },
         out / "ckpt.pt",
-    )  # fmt: skip
+    )
     if (first.path / "baseline.json").is_file():
         shutil.copyfile(first.path / "baseline.json", out / "baseline.json")
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
@@ -128,6 +140,8 @@ def main(argv: Sequence[str]) -> int:
     args = parser.parse_args(list(argv))
     scores = build_ensemble(args.runs, args.out)
     for name, s in [*scores["members"].items(), ("ensemble", scores["ensemble"])]:
-        print(f"{name}: val MSE {s['val_mse']:.6f}, all rotors {s['all_rotors_acc_1pt']:.2f} %, "
-              f"per rotor {s['per_rotor_acc_1pt']}")  # fmt: skip
+        print(
+            f"{name}: val MSE {s['val_mse']:.6f}, all rotors {s['all_rotors_acc_1pt']:.2f} %, "
+            f"per rotor {s['per_rotor_acc_1pt']}"
+        )
     return 0

@@ -122,13 +122,16 @@ def baseline_md(b: dict[str, Any] | None) -> list[str]:
 def confound_md(c: dict[str, Any] | None) -> list[str]:
     if not c:
         return []
-    return ["", f"Flight-variation confound (an oracle, `details.json` `cg_confound`): all rotors "
-            f"{fmt_value(c['all_rotors_acc_1pt'])} %; with each faulty-rotor group's error fitted "
-            f"as linear in the flight's CG shift removed {fmt_value(c['all_rotors_acc_1pt_cg_removed'])} % "
-            f"({fmt_value(c['all_rotors_acc_1pt_cg_removed_shuffled'])} % with the flights' CG shifts "
-            f"shuffled: chance), in all its drawn variation {fmt_value(c['all_rotors_acc_1pt_variation_removed'])} % "
-            f"({fmt_value(c['all_rotors_acc_1pt_variation_removed_shuffled'])} % shuffled), only its mean "
-            f"error {fmt_value(c['all_rotors_acc_1pt_bias_removed'])} %."]  # fmt: skip
+    return [
+        "",
+        f"Flight-variation confound (an oracle, `details.json` `cg_confound`): all rotors "
+        f"{fmt_value(c['all_rotors_acc_1pt'])} %; with each faulty-rotor group's error fitted "
+        f"as linear in the flight's CG shift removed {fmt_value(c['all_rotors_acc_1pt_cg_removed'])} % "
+        f"({fmt_value(c['all_rotors_acc_1pt_cg_removed_shuffled'])} % with the flights' CG shifts "
+        f"shuffled: chance), in all its drawn variation {fmt_value(c['all_rotors_acc_1pt_variation_removed'])} % "
+        f"({fmt_value(c['all_rotors_acc_1pt_variation_removed_shuffled'])} % shuffled), only its mean "
+        f"error {fmt_value(c['all_rotors_acc_1pt_bias_removed'])} %.",
+    ]
 
 
 def bootstrap_md(b: dict[str, Any] | None) -> list[str]:

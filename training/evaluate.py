@@ -594,8 +594,17 @@ def evaluate(
     model = load_model(model_path, threads, response)
     labels = list_flights(d)
     sel = select_flights(model, d, labels)
-    j = make_judge(model_path, model, sel, calibration, baseline, decision or DecisionConfig(),
-                   threads, in_flight_baseline, in_flight_model)  # fmt: skip
+    j = make_judge(
+        model_path,
+        model,
+        sel,
+        calibration,
+        baseline,
+        decision or DecisionConfig(),
+        threads,
+        in_flight_baseline,
+        in_flight_model,
+    )
     s, a, tally = Scores(), Alerts(), InFlightTally()
     used = [lab for k, lab in enumerate(sel.flights) if score_flight(j, k, lab, s, a, tally)]
     if not used:
@@ -631,38 +640,54 @@ def main(argv: Sequence[str]) -> int:
         "--calibration", default=None, help="airframe.yaml, or a folder of <airframe id>.yaml"
     )
     parser.add_argument(
-        "--baseline", default=None,
+        "--baseline",
+        default=None,
         help="ridge baseline JSON (RUN/baseline.json; with the in-flight baseline, the run of the "
         "model for after it, applied to the windows it judges)",
-    )  # fmt: skip
+    )
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument(
-        "--in-flight-baseline", choices=("auto", "on", "off"), default="auto",
+        "--in-flight-baseline",
+        choices=("auto", "on", "off"),
+        default="auto",
         help="each flight's own baseline learnt in the air (monitor.model.baseline), as the daemon: "
         "auto (its default: for a motor-output model), on (every model), off",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--in-flight-model", default="auto",
+        "--in-flight-model",
+        default="auto",
         help="the model for after the in-flight baseline is learnt: auto (the one beside "
         "--model, as the daemon picks it), none, or a file",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--no-response-correction", action="store_true",
+        "--no-response-correction",
+        action="store_true",
         help="calibrate the baseline only, not the damage response (response_slope 0)",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--smooth-s", type=float, default=None,
+        "--smooth-s",
+        type=float,
+        default=None,
         help="average of the estimates the daemon publishes (default: the daemon's, "
         f"{DecisionConfig().smooth_s:g} s; 0: each window alone)",
-    )  # fmt: skip
+    )
     args = parser.parse_args(list(argv))
     decision = DecisionConfig() if args.smooth_s is None else DecisionConfig(smooth_s=args.smooth_s)
-    m = evaluate(args.model, args.data, args.out, args.calibration, args.baseline,
-                 decision=decision, threads=args.threads, plots=not args.no_plots,
-                 response=not args.no_response_correction,
-                 in_flight_baseline=BaselineConfig(enabled=args.in_flight_baseline == "on",
-                                                   motor_outputs=args.in_flight_baseline != "off"),
-                 in_flight_model=None if args.in_flight_model == "none" else args.in_flight_model)  # fmt: skip
+    m = evaluate(
+        args.model,
+        args.data,
+        args.out,
+        args.calibration,
+        args.baseline,
+        decision=decision,
+        threads=args.threads,
+        plots=not args.no_plots,
+        response=not args.no_response_correction,
+        in_flight_baseline=BaselineConfig(
+            enabled=args.in_flight_baseline == "on", motor_outputs=args.in_flight_baseline != "off"
+        ),
+        in_flight_model=None if args.in_flight_model == "none" else args.in_flight_model,
+    )
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0

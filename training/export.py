@@ -32,15 +32,28 @@ from training.train import Z90, Run, load_run
 
 log = logging.getLogger(__name__)
 
-HEADLINE = ("per_rotor_acc_1pt", "all_rotors_acc_1pt", "isolation_acc", "per_rotor_mae_pt",
-            "healthy_false_alarm_per_hour", "detection_delay_s", "interval_coverage_90",
-            "n_flights", "split")  # fmt: skip
+HEADLINE = (
+    "per_rotor_acc_1pt",
+    "all_rotors_acc_1pt",
+    "isolation_acc",
+    "per_rotor_mae_pt",
+    "healthy_false_alarm_per_hour",
+    "detection_delay_s",
+    "interval_coverage_90",
+    "n_flights",
+    "split",
+)
 
 
 def git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True,
-                             text=True, timeout=5, cwd=Path(__file__).parent)  # fmt: skip
+        out = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).parent,
+        )
     except (OSError, subprocess.SubprocessError):
         return ""
     return out.stdout.strip() if out.returncode == 0 else ""
@@ -63,8 +76,9 @@ def flush_onnx_subnormals(proto: onnx.ModelProto) -> int:
         sub = (a != 0) & (np.abs(a) < tiny)
         if sub.any():
             n += int(sub.sum())
-            init.CopyFrom(onnx.numpy_helper.from_array(np.where(sub, 0, a).astype(np.float32),
-                                                       init.name))  # fmt: skip
+            init.CopyFrom(
+                onnx.numpy_helper.from_array(np.where(sub, 0, a).astype(np.float32), init.name)
+            )
     return n
 
 
@@ -130,9 +144,11 @@ def run_meta(run: Run, name: str, metrics: dict[str, Any] | None = None) -> Mode
 
 
 def export_run(
-    run_dir: str | Path, out: str | Path, name: str | None = None,
+    run_dir: str | Path,
+    out: str | Path,
+    name: str | None = None,
     metrics: dict[str, Any] | None = None,
-) -> Path:  # fmt: skip
+) -> Path:
     run = load_run(run_dir)
     out = Path(out)
     meta = run_meta(run, name or out.stem, metrics)

@@ -125,8 +125,11 @@ class CompactCNN(nn.Module):
         layers: list[nn.Module] = []
         ch = c_in
         for k in CONV_KERNELS:
-            layers += [nn.Conv1d(ch, width, k, stride=2, padding=0 if valid else k // 2),
-                       nn.BatchNorm1d(width), nn.ReLU()]  # fmt: skip
+            layers += [
+                nn.Conv1d(ch, width, k, stride=2, padding=0 if valid else k // 2),
+                nn.BatchNorm1d(width),
+                nn.ReLU(),
+            ]
             ch = width
         self.conv = nn.Sequential(*layers)
         self.skip = (self.window - RECEPTIVE) % STRIDE if valid else 0
@@ -143,8 +146,11 @@ class CompactCNN(nn.Module):
         if interior and valid:
             raise ValueError("interior: a valid network has no outputs that reach the padding")
         half = (RECEPTIVE - 1) // 2
-        self.keep = (slice(-(-half // STRIDE), (self.window - 1 - half) // STRIDE + 1)
-                     if interior else slice(None))  # fmt: skip
+        self.keep = (
+            slice(-(-half // STRIDE), (self.window - 1 - half) // STRIDE + 1)
+            if interior
+            else slice(None)
+        )
         self.head = nn.Sequential(
             nn.Linear((3 if last else 2) * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
@@ -183,8 +189,10 @@ class CompactCNN(nn.Module):
         ``interior``: the outputs it keeps reach no padding, the window's or the chunk's; a padded
         network computes the few outputs that read a window's padding for each window)."""
         if x.shape[1] != self.window + STRIDE * (n - 1):
-            raise ValueError(f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
-                             f"states, not {x.shape[1]}")  # fmt: skip
+            raise ValueError(
+                f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
+                f"states, not {x.shape[1]}"
+            )
         h = self.channels(x)
         if not (self.valid or self.interior):
             per = self._padded_chunks(h, n)
@@ -216,8 +224,11 @@ class CompactCNN(nn.Module):
         ``(B, W, n, P)``."""
         b = h.shape[0]
         act, own = h, torch.empty(b, h.shape[1], 0, dtype=h.dtype, device=h.device)
-        convs = tuple((c.kernel_size[0], int(c.padding[0]), c.stride[0])
-                      for c in self.conv if isinstance(c, nn.Conv1d))  # fmt: skip
+        convs = tuple(
+            (c.kernel_size[0], int(c.padding[0]), c.stride[0])
+            for c in self.conv
+            if isinstance(c, nn.Conv1d)
+        )
         plan = _edge_plan(self.window, n, convs, str(h.device))
         layers = list(self.conv)
         for (gather_idx, n_own), li in zip(plan[:-1], range(0, len(layers), 3), strict=True):
@@ -264,8 +275,11 @@ def _edge_plan(
             raise ValueError(f"windows {STRIDE} states apart do not share outputs at stride {st}")
         out_len = (length + 2 * pad - k) // st + 1
         slot = {j: a for a, j in enumerate(below)}
-        own = [i for i in range(out_len)
-               if any(j < 0 or j >= length or j in slot for j in range(st * i - pad, st * i - pad + k))]  # fmt: skip
+        own = [
+            i
+            for i in range(out_len)
+            if any(j < 0 or j >= length or j in slot for j in range(st * i - pad, st * i - pad + k))
+        ]
         zero = stretch + n * len(below)
         rows = []
         for m in range(n):
@@ -283,8 +297,10 @@ def _edge_plan(
         stretch = (stretch + 2 * pad - k) // st + 1
         length, shift, below = out_len, shift // st, own
     slot = {j: a for a, j in enumerate(below)}
-    final = [[stretch + m * len(below) + slot[i] if i in slot else i + shift * m
-              for i in range(length)] for m in range(n)]  # fmt: skip
+    final = [
+        [stretch + m * len(below) + slot[i] if i in slot else i + shift * m for i in range(length)]
+        for m in range(n)
+    ]
     plan.append((torch.tensor(final, dtype=torch.long, device=device).flatten(), 0))
     return plan
 
@@ -339,8 +355,13 @@ class FusedCompact(nn.Module):
             self.log_gain = net.rotor_scale / e0
             self.log_floor = 1.0 / e0
         w = conv1.weight.detach().double()  # (W, C, k)
-        self.conv1 = nn.Conv1d(g, conv1.out_channels, conv1.kernel_size[0],
-                               stride=conv1.stride[0], padding=conv1.padding[0])  # fmt: skip
+        self.conv1 = nn.Conv1d(
+            g,
+            conv1.out_channels,
+            conv1.kernel_size[0],
+            stride=conv1.stride[0],
+            padding=conv1.padding[0],
+        )
         with torch.no_grad():
             self.conv1.weight.copy_(torch.einsum("ock,cg->ogk", w, a).float())
             assert conv1.bias is not None
@@ -368,9 +389,12 @@ class FusedCompact(nn.Module):
 
 
 def _fused_input(
-    x: torch.Tensor, share: bool, rotor_runs: Sequence[tuple[int, int]], log_gain: float,
+    x: torch.Tensor,
+    share: bool,
+    rotor_runs: Sequence[tuple[int, int]],
+    log_gain: float,
     log_floor: float,
-) -> torch.Tensor:  # fmt: skip
+) -> torch.Tensor:
     """The fused forms' input ``g = [x, L]`` as ``(B, G, T)``: every column, and each rotor's log
     effort relative to ``E0`` (``FusedCompact``) when the network has share channels."""
     if share:
@@ -415,9 +439,14 @@ class FusedEnsemble(nn.Module):
             pairs = [_conv_bn(f, layer) for f in fs]
             ws, bs = zip(*(_fold_bn(c, b) for c, b in pairs), strict=True)
             c0 = pairs[0][0]
-            conv = nn.Conv1d(c0.in_channels * (1 if layer == 0 else k), c0.out_channels * k,
-                             c0.kernel_size[0], stride=c0.stride[0], padding=c0.padding[0],
-                             groups=1 if layer == 0 else k)  # fmt: skip
+            conv = nn.Conv1d(
+                c0.in_channels * (1 if layer == 0 else k),
+                c0.out_channels * k,
+                c0.kernel_size[0],
+                stride=c0.stride[0],
+                padding=c0.padding[0],
+                groups=1 if layer == 0 else k,
+            )
             with torch.no_grad():
                 conv.weight.copy_(torch.cat(ws).float())
                 conv.bias.copy_(torch.cat(bs).float())
@@ -443,8 +472,11 @@ class FusedEnsemble(nn.Module):
             self.head1.weight.copy_(head.float())
             self.head1.bias.copy_(torch.cat([f.head1.bias.detach() for f in fs]))
             self.out.weight.copy_(out.float())
-            self.out.bias.copy_(torch.cat([*(f.mean.bias.detach() for f in fs),
-                                           *(f.log_var.bias.detach() for f in fs)]))  # fmt: skip
+            self.out.bias.copy_(
+                torch.cat(
+                    [*(f.mean.bias.detach() for f in fs), *(f.log_var.bias.detach() for f in fs)]
+                )
+            )
 
     @staticmethod
     def fits(ens: Ensemble) -> bool:
@@ -454,9 +486,21 @@ class FusedEnsemble(nn.Module):
             return False
 
         def shape(m: CompactCNN) -> tuple[Any, ...]:
-            return (m.window, m.n_features, m.share, m.rotor_offset, m.rotor_scale, m.effort_zero,
-                    m.skip, m.last, m.keep, m._rotor_runs, m._feat_runs, m.cg_free,
-                    [tuple(p.shape) for p in m.parameters()])  # fmt: skip
+            return (
+                m.window,
+                m.n_features,
+                m.share,
+                m.rotor_offset,
+                m.rotor_scale,
+                m.effort_zero,
+                m.skip,
+                m.last,
+                m.keep,
+                m._rotor_runs,
+                m._feat_runs,
+                m.cg_free,
+                [tuple(p.shape) for p in m.parameters()],
+            )
 
         m0 = ms[0]
         same_cg = not m0.cg_free or all(torch.equal(m.proj, m0.proj) for m in ms)  # type: ignore[arg-type]
@@ -567,9 +611,14 @@ def cg_basis(frame: str) -> list[list[float]]:
 
 
 def model_args(
-    arch: str, window: int, n_features: int, n_rotors: int, rotor_index: Sequence[int],
-    extra: dict[str, Any] | None = None, frame: str | None = None,
-) -> dict[str, Any]:  # fmt: skip
+    arch: str,
+    window: int,
+    n_features: int,
+    n_rotors: int,
+    rotor_index: Sequence[int],
+    extra: dict[str, Any] | None = None,
+    frame: str | None = None,
+) -> dict[str, Any]:
     """The network's constructor arguments; a config's ``cg_free: true`` becomes the CG
     patterns of ``frame`` (``cg_basis``), the data's frame."""
     args: dict[str, Any] = {"window": window, "n_features": n_features, "n_rotors": n_rotors}

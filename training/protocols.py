@@ -45,8 +45,15 @@ def merge(out: str | Path, parts: Sequence[str | Path]) -> Path:
             label["log"] = name + lab.log_path.suffix
             (o / f"{name}.json").write_text(json.dumps(label, indent=1))
             _link(lab.log_path, o / label["log"])
-            flights.append({"name": name, "part": part.name, "airframe": lab.airframe,
-                            "wind": lab.wind, "healthy": lab.healthy})  # fmt: skip
+            flights.append(
+                {
+                    "name": name,
+                    "part": part.name,
+                    "airframe": lab.airframe,
+                    "wind": lab.wind,
+                    "healthy": lab.healthy,
+                }
+            )
     if not flights:
         raise FdiError("no flights to merge")
     manifest = {"generator": "training.protocols merge", "parts": entries, "flights": flights}
@@ -55,9 +62,13 @@ def merge(out: str | Path, parts: Sequence[str | Path]) -> Path:
 
 
 def val_flights(
-    data: str | Path, out: str | Path, seed: int = 0, val_frac: float = 0.15,
-    test_frac: float = 0.2, train_only: Sequence[str] = ("wide-",),
-) -> list[str]:  # fmt: skip
+    data: str | Path,
+    out: str | Path,
+    seed: int = 0,
+    val_frac: float = 0.15,
+    test_frac: float = 0.2,
+    train_only: Sequence[str] = ("wide-",),
+) -> list[str]:
     """Link the validation flights of a flight split of ``data`` (the split of a training config
     with these keys; the defaults are the shipped models') into ``out``: a folder that
     ``fdi-train evaluate`` scores whole, where variants are compared (the test flights untouched)."""
@@ -107,9 +118,11 @@ def _cell(v: object) -> str:
 
 def table(reports: Sequence[str | Path]) -> str:
     """A markdown table of ``metrics.json`` (and the ridge baseline) of each report folder."""
-    head = ("| report | flights | windows | split | per-rotor within 1 pt (%) | all rotors (%) "
-            "| MAE (pt) | isolation (%) | false alarms /h | delay median / p90 (s) "
-            "| 90 % coverage (%) | ridge: all rotors / isolation (%) |")  # fmt: skip
+    head = (
+        "| report | flights | windows | split | per-rotor within 1 pt (%) | all rotors (%) "
+        "| MAE (pt) | isolation (%) | false alarms /h | delay median / p90 (s) "
+        "| 90 % coverage (%) | ridge: all rotors / isolation (%) |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in map(Path, reports):
         m = json.loads((r / "metrics.json").read_text())
@@ -155,8 +168,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.cmd == "table":
             print(table(args.reports))
         elif args.cmd == "val-flights":
-            names = val_flights(args.data, args.out, args.seed, args.val_frac, args.test_frac,
-                                args.train_only)  # fmt: skip
+            names = val_flights(
+                args.data, args.out, args.seed, args.val_frac, args.test_frac, args.train_only
+            )
             print(f"{args.out}: {len(names)} validation flights")
         elif args.cmd == "merge":
             out = merge(args.out, args.parts)

@@ -124,9 +124,12 @@ def collect(model: Model, data_dir: str | Path, calibration: str) -> DamagedWind
     if not pred:
         raise FdiError(f"{data_dir}: no faulty flight of severity >= {MIN_SEVERITY} to fit on")
     return DamagedWindows(
-        np.concatenate(pred), np.concatenate(true), np.concatenate(rel), n_flights,
+        np.concatenate(pred),
+        np.concatenate(true),
+        np.concatenate(rel),
+        n_flights,
         tuple(sorted(airframes)),
-    )  # fmt: skip
+    )
 
 
 def corrected(w: DamagedWindows, slope: float) -> npt.NDArray[np.float64]:

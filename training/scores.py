@@ -178,9 +178,12 @@ def coverage(y: npt.NDArray[Any], lo: npt.NDArray[Any], hi: npt.NDArray[Any]) ->
 
 
 def misses_by_flight(
-    y: npt.NDArray[Any], pred: npt.NDArray[Any], flight: npt.NDArray[Any], names: Sequence[str],
+    y: npt.NDArray[Any],
+    pred: npt.NDArray[Any],
+    flight: npt.NDArray[Any],
+    names: Sequence[str],
     top: int = 5,
-) -> list[list[dict[str, Any]]]:  # fmt: skip
+) -> list[list[dict[str, Any]]]:
     """Per rotor, the ``top`` flights with the most steady windows more than 1 point off (how
     many, and the flight's true severity and mean error on that rotor): whether a rotor's misses
     are one flight or many."""
@@ -193,9 +196,15 @@ def misses_by_flight(
             if counts[k] == 0:
                 break
             sel = flight == k
-            rows.append({"flight": names[k], "missed": int(counts[k]), "windows": int(sel.sum()),
-                         "max_severity_pct": round(100.0 * float(y[sel, r].max()), 2),
-                         "mean_error_pt": round(100.0 * float((pred[sel, r] - y[sel, r]).mean()), 3)})  # fmt: skip
+            rows.append(
+                {
+                    "flight": names[k],
+                    "missed": int(counts[k]),
+                    "windows": int(sel.sum()),
+                    "max_severity_pct": round(100.0 * float(y[sel, r].max()), 2),
+                    "mean_error_pt": round(100.0 * float((pred[sel, r] - y[sel, r]).mean()), 3),
+                }
+            )
         out.append(rows)
     return out
 
@@ -325,7 +334,12 @@ def by_severity(y: npt.NDArray[Any], pred: npt.NDArray[Any]) -> list[dict[str, A
         if not m.any():
             continue
         e = 100.0 * np.abs(pt[m] - yt[m])
-        rows.append({"bin": f"{100 * a:g}-{100 * b:g} %", "n": int(m.sum()),
-                     "mae_pt": round(float(e.mean()), 3),
-                     "acc_1pt": round(float(100 * np.mean(e <= 1.0)), 2)})  # fmt: skip
+        rows.append(
+            {
+                "bin": f"{100 * a:g}-{100 * b:g} %",
+                "n": int(m.sum()),
+                "mae_pt": round(float(e.mean()), 3),
+                "acc_1pt": round(float(100 * np.mean(e <= 1.0)), 2),
+            }
+        )
     return rows

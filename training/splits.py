@@ -97,8 +97,14 @@ def split_random(
     return Split("random", np.sort(train), np.sort(val), np.sort(test), tuple(names))
 
 
-def make_split(ds: Dataset, kind: str, seed: int = 0, val_frac: float = 0.15,
-               test_frac: float = 0.2, train_only: Sequence[str] = ()) -> Split:  # fmt: skip
+def make_split(
+    ds: Dataset,
+    kind: str,
+    seed: int = 0,
+    val_frac: float = 0.15,
+    test_frac: float = 0.2,
+    train_only: Sequence[str] = (),
+) -> Split:
     if kind == "random":
         if train_only:
             raise FdiError("train_only needs a flight or airframe split, not random")

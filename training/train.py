@@ -18,8 +18,8 @@ import logging
 import math
 import os
 import time
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -234,10 +234,19 @@ def load_run(run_dir: str | Path) -> Run:
     model.load_state_dict(ck.get("best_model") or ck["model"])
     model.eval()
     return Run(
-        Path(run_dir), TrainConfig(**ck["config"]), ck["arch"], ck["args"], ck["norm_offset"],
-        ck["norm_scale"], ck["data_meta"], ck["split"], float(ck.get("interval_gain", 1.0)), model,
-        list(ck.get("baseline_share", [])), dict(ck.get("seen_flights") or {}),
-    )  # fmt: skip
+        Path(run_dir),
+        TrainConfig(**ck["config"]),
+        ck["arch"],
+        ck["args"],
+        ck["norm_offset"],
+        ck["norm_scale"],
+        ck["data_meta"],
+        ck["split"],
+        float(ck.get("interval_gain", 1.0)),
+        model,
+        list(ck.get("baseline_share", [])),
+        dict(ck.get("seen_flights") or {}),
+    )
 
 
 def _plot_history(history: list[dict[str, float]], path: Path) -> None:
@@ -259,6 +268,54 @@ def _plot_history(history: list[dict[str, float]], path: Path) -> None:
     plt.close(fig)
 
 
+@dataclass
+class FitData:
+    """What a run trains and validates on: the split, the normalised windows and targets (in
+    output units), the calibrations applied and the network's arguments."""
+
+    ds: Dataset
+    split: Split
+    seen: dict[str, dict[str, str]]
+    train_idx: npt.NDArray[np.int64]
+    rotor_index: list[int]
+    cals: dict[str, Any]
+    fcals: dict[int, Any] | None
+    off: list[float]
+    sc: list[float]
+    args: dict[str, Any]
+    ztr: npt.NDArray[np.float32]
+    ytr: npt.NDArray[np.float32]
+    zva: npt.NDArray[np.float32]
+    yva: npt.NDArray[np.float32]
+
+    def load(self, idx: npt.NDArray[np.int64]) -> npt.NDArray[np.float32]:
+        """Raw windows ``idx``, calibrated as the run's."""
+        return load_windows(self.ds, idx, self.cals, self.rotor_index, self.fcals)
+
+
+@dataclass
+class Progress:
+    """A run's training state across epochs (and a resume)."""
+
+    history: list[dict[str, float]] = field(default_factory=list)
+    start_epoch: int = 0
+    best_val: float = math.inf
+    best_state: dict[str, Any] | None = None
+    best_epoch: int = 0
+
+    @classmethod
+    def resumed(cls, resume: dict[str, Any] | None) -> Progress:
+        if resume is None:
+            return cls()
+        return cls(
+            resume["history"],
+            int(resume["epoch"]),
+            float(resume.get("best_val", math.inf)),
+            resume.get("best_model"),
+            int(resume.get("best_epoch", 0)),
+        )
+
+
 def fit(
     data_dir: str | Path,
     out: str | Path,
@@ -273,6 +330,33 @@ def fit(
     threads = set_threads(cfg.threads)
     init_seed = cfg.seed if cfg.init_seed is None else int(cfg.init_seed)
     torch.manual_seed(init_seed)
+    ckpt_path = out / "ckpt.pt"
+    resume = (
+        torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        if ckpt_path.is_file()
+        else None
+    )
+    fd = fit_data(data_dir, cfg, dataset, resume)
+    log.info("training on %s", device)
+    model = build_model(cfg.model, fd.args).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    state = Progress.resumed(resume)
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+    train_epochs(model, opt, fd, cfg, state, device, ckpt_path, init_seed, progress)
+    gain = finish_run(model, fd, cfg, state, out)
+    log.info(
+        "run %s: %d epochs, %d threads, interval gain %.3f", out, len(state.history), threads, gain
+    )
+    return load_run(out)
+
+
+def fit_data(
+    data_dir: str | Path, cfg: TrainConfig, dataset: Dataset | None, resume: dict[str, Any] | None
+) -> FitData:
+    """The split, its training windows (``skip_transition``, ``max_train_windows``, the
+    calibrations), the normalisation and network arguments (a resumed run's own)."""
     ds = dataset or build_dataset(
         data_dir, None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
     )
@@ -288,85 +372,100 @@ def fit(
     fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else None
     train_idx = with_flight_baseline(ds, train_idx, fcals)
     xtr = load_windows(ds, train_idx, cals, rotor_index, fcals)
-    ckpt_path = out / "ckpt.pt"
-    resume = (
-        torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        if ckpt_path.is_file()
-        else None
-    )
     if resume is not None:
-        off, sc = resume["norm_offset"], resume["norm_scale"]
-        args = resume["args"]
-        log.info("resuming %s at epoch %d", ckpt_path, resume["epoch"])
+        off, sc, args = resume["norm_offset"], resume["norm_scale"], resume["args"]
+        log.info("resuming at epoch %d", resume["epoch"])
     else:
         off, sc = fit_normalisation(xtr, names)
-        extra = dict(cfg.model_extra or {})
-        if cfg.model == "compact" and extra.pop("share_channels", True):
-            extra.update(rotor_offset=off[rotor_index[0]], rotor_scale=sc[rotor_index[0]],
-                         effort_zero=1000.0 if ds.meta["rotor_channel"] == "pwm" else 0.0)  # fmt: skip
-        args = model_args(
-            cfg.model,
-            cfg.window,
-            len(names),
-            len(rotor_index),
-            rotor_index,
-            extra,
-            frame=str(ds.meta["frame"]),
-        )
+        args = network_args(cfg, ds, off, sc, rotor_index)
     offa, inva = np.asarray(off, np.float32), (1.0 / np.asarray(sc)).astype(np.float32)
     ztr = (xtr - offa) * inva  # the same affine map on every state: overlaps stay equal
     del xtr
-    ytr = ds.y[train_idx] / cfg.output_scale
-    val_idx = split.val[~ds.transition[split.val]]
-    val_idx = with_flight_baseline(ds, val_idx, fcals)
+    val_idx = with_flight_baseline(ds, split.val[~ds.transition[split.val]], fcals)
     zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - offa) * inva
-    yva = ds.y[val_idx] / cfg.output_scale
-    log.info("training on %s", device)
-    model = build_model(cfg.model, args).to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    history: list[dict[str, float]] = []
-    start_epoch = 0
-    if resume is not None:
-        model.load_state_dict(resume["model"])
-        opt.load_state_dict(resume["optimizer"])
-        history = resume["history"]
-        start_epoch = int(resume["epoch"])
-    chunks = None
-    if cfg.chunk:
-        chunks = chunk_windows(ztr, ds.flight[train_idx], ds.t_end_s[train_idx],
-                               cfg.stride / cfg.rate_hz, chunk_columns(args, names))  # fmt: skip
-    if chunks is not None:
-        del ztr  # the chunks hold every training state once
-        per_step = max(1, cfg.batch // cfg.chunk)
-        steps_per_epoch = max(1, math.ceil(chunks.per_epoch(cfg.chunk) / per_step))
-        log.info("chunks of %d windows, %d per step: %d segments, %d windows in none (shorter "
-                 "than a chunk)", cfg.chunk, per_step, len(chunks.seg_len),
-                 chunks.unused(cfg.chunk))  # fmt: skip
-    else:
-        steps_per_epoch = max(1, math.ceil(len(train_idx) / cfg.batch))
-    zt = torch.from_numpy(ztr) if chunks is None else torch.zeros(0)
-    yt = torch.from_numpy(ytr.astype(np.float32))
+    return FitData(
+        ds,
+        split,
+        seen,
+        train_idx,
+        rotor_index,
+        cals,
+        fcals,
+        off,
+        sc,
+        args,
+        ztr,
+        ds.y[train_idx] / cfg.output_scale,
+        zva,
+        ds.y[val_idx] / cfg.output_scale,
+    )
 
-    def batches(rng: np.random.Generator) -> Any:
-        """One epoch's (inputs, targets): windows drawn one by one, or chunks of them."""
-        if chunks is not None:
+
+def network_args(
+    cfg: TrainConfig, ds: Dataset, off: list[float], sc: list[float], rotor_index: list[int]
+) -> dict[str, Any]:
+    """The network's arguments: a compact network's derived rotor channels take the rotor
+    normalisation and the effort's zero (``MOT_PWM_MIN``'s default for motor outputs)."""
+    extra = dict(cfg.model_extra or {})
+    if cfg.model == "compact":
+        extra.update(
+            rotor_offset=off[rotor_index[0]],
+            rotor_scale=sc[rotor_index[0]],
+            effort_zero=1000.0 if ds.meta["rotor_channel"] == "pwm" else 0.0,
+        )
+    n_features = len(ds.feature_names)
+    frame = str(ds.meta["frame"])
+    return model_args(
+        cfg.model, cfg.window, n_features, len(rotor_index), rotor_index, extra, frame=frame
+    )
+
+
+def epoch_batches(
+    fd: FitData, cfg: TrainConfig
+) -> tuple[Callable[[np.random.Generator], Iterator[tuple[torch.Tensor, torch.Tensor]]], int]:
+    """One epoch's (inputs, targets) as a function of the batch order's generator (windows drawn
+    one by one, or ``cfg.chunk`` consecutive windows at a time), and the steps per epoch."""
+    yt = torch.from_numpy(fd.ytr.astype(np.float32))
+    if cfg.chunk:
+        cols = chunk_columns(fd.args, fd.ds.feature_names)
+        dt_s = cfg.stride / cfg.rate_hz
+        ds, idx = fd.ds, fd.train_idx
+        chunks = chunk_windows(fd.ztr, ds.flight[idx], ds.t_end_s[idx], dt_s, cols)
+        fd.ztr = np.zeros((0, 1, 1), np.float32)  # the chunks hold every training state once
+        per_step = max(1, cfg.batch // cfg.chunk)
+        log.info(
+            "chunks of %d windows, %d per step: %d segments, %d windows in none (shorter "
+            "than a chunk)",
+            cfg.chunk,
+            per_step,
+            len(chunks.seg_len),
+            chunks.unused(cfg.chunk),
+        )
+
+        def chunked(rng: np.random.Generator) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
             yield from chunks.batches(rng, cfg.chunk, per_step, yt)
-            return
-        perm = torch.from_numpy(rng.permutation(len(train_idx)))
+
+        return chunked, max(1, math.ceil(chunks.per_epoch(cfg.chunk) / per_step))
+    zt = torch.from_numpy(fd.ztr)
+
+    def windows(rng: np.random.Generator) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        perm = torch.from_numpy(rng.permutation(len(fd.train_idx)))
         for s in range(0, len(perm), cfg.batch):
             b = perm[s : s + cfg.batch]
             if b.numel() >= 2:
                 yield zt[b], yt[b]
 
-    total_steps = steps_per_epoch * cfg.epochs
-    first_step = start_epoch * steps_per_epoch
+    return windows, max(1, math.ceil(len(fd.train_idx) / cfg.batch))
 
-    spent_s = float(history[-1]["seconds"]) if history else 0.0
+
+def lr_schedule(
+    cfg: TrainConfig, first_step: int, total_steps: int, spent_s: float, t0: float
+) -> Callable[[int], float]:
+    """Cosine decay over the run, measured by steps or by the time budget, whichever ends first
+    (so a run cut by its CPU budget still ends at a small learning rate)."""
     budget_s = 60.0 * cfg.max_minutes
 
-    def lr_factor(step: int) -> float:
-        """Cosine decay over the run, measured by steps or by the time budget, whichever ends
-        first (so a run cut by its CPU budget still ends at a small learning rate)."""
+    def factor(step: int) -> float:
         if cfg.lr_schedule != "cosine":
             return 1.0
         p = min(step + first_step, total_steps) / total_steps
@@ -374,85 +473,157 @@ def fit(
             p = max(p, (spent_s + time.monotonic() - t0) / budget_s)
         return 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
 
+    return factor
+
+
+def train_epochs(
+    model: torch.nn.Module,
+    opt: torch.optim.Optimizer,
+    fd: FitData,
+    cfg: TrainConfig,
+    state: Progress,
+    device: torch.device,
+    ckpt_path: Path,
+    init_seed: int,
+    progress: bool,
+) -> None:
+    """The epochs left, each scored on the validation windows and checkpointed; stops at the
+    time budget (``cfg.max_minutes``)."""
+    batches, steps_per_epoch = epoch_batches(fd, cfg)
+    spent_s = float(state.history[-1]["seconds"]) if state.history else 0.0
     t0 = time.monotonic()
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
-    rng = np.random.default_rng(init_seed + start_epoch)
-    best_val = float(resume.get("best_val", math.inf)) if resume is not None else math.inf
-    best_state = resume.get("best_model") if resume is not None else None
-    best_epoch = int(resume.get("best_epoch", 0)) if resume is not None else 0
-    l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
-    bar = _bar(cfg.epochs, start_epoch, progress)
-    for epoch in range(start_epoch, cfg.epochs):
-        model.train()
-        tot, n = 0.0, 0
-        for xb, yb in batches(rng):
-            xb, yb = xb.to(device), yb.to(device)
-            mean, log_var = model.forward_chunks(xb, cfg.chunk) if chunks else model(xb)
-            mse = torch.mean((mean - yb) ** 2)
-            lv = log_var.clamp(-12.0, 8.0)
-            nll = torch.mean(0.5 * (lv + (mean.detach() - yb) ** 2 * torch.exp(-lv)))
-            loss = mse + cfg.nll_weight * nll
-            if cfg.l2 > 0 and l2_params:
-                loss = loss + cfg.l2 * sum(torch.sum(w**2) for w in l2_params)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            tot += mse.item() * yb.shape[0]
-            n += yb.shape[0]
-        mva, _ = predict_torch(model, zva)
-        val_mse = float(np.mean((mva - yva) ** 2)) if yva.size else float("nan")
+    first_step = state.start_epoch * steps_per_epoch
+    factor = lr_schedule(cfg, first_step, steps_per_epoch * cfg.epochs, spent_s, t0)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+    rng = np.random.default_rng(init_seed + state.start_epoch)
+    bar = _bar(cfg.epochs, state.start_epoch, progress)
+    for epoch in range(state.start_epoch, cfg.epochs):
+        tot, n = train_epoch(model, opt, sched, batches(rng), cfg, device)
+        mva, _ = predict_torch(model, fd.zva)
+        val_mse = float(np.mean((mva - fd.yva) ** 2)) if fd.yva.size else float("nan")
         elapsed = spent_s + time.monotonic() - t0
-        if not val_mse >= best_val:  # NaN (no validation windows) keeps the last epoch
-            best_val, best_epoch = val_mse, epoch + 1
-            best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
-        history.append({"epoch": epoch + 1, "train_mse": tot / max(n, 1), "val_mse": val_mse,
-                        "seconds": elapsed, "windows_per_s": n / max((time.monotonic() - t0) / (epoch + 1 - start_epoch), 1e-9)})  # fmt: skip
-        torch.save(
-            {"arch": cfg.model, "args": args, "config": asdict(cfg), "model": model.state_dict(),
-             "optimizer": opt.state_dict(), "epoch": epoch + 1, "history": history,
-             "best_model": best_state, "best_val": best_val, "best_epoch": best_epoch,
-             "norm_offset": off, "norm_scale": sc, "data_meta": _data_meta(ds),
-             "split": split.describe() | {"seed": cfg.seed, "val_frac": cfg.val_frac,
-                                          "test_frac": cfg.test_frac,
-                                          "train_only": list(cfg.train_only or ())},
-             "seen_flights": seen},
-            ckpt_path,
-        )  # fmt: skip
+        if not val_mse >= state.best_val:  # NaN (no validation windows) keeps the last epoch
+            state.best_val, state.best_epoch = val_mse, epoch + 1
+            state.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+        per_s = n / max((time.monotonic() - t0) / (epoch + 1 - state.start_epoch), 1e-9)
+        state.history.append(
+            {
+                "epoch": epoch + 1,
+                "train_mse": tot / max(n, 1),
+                "val_mse": val_mse,
+                "seconds": elapsed,
+                "windows_per_s": per_s,
+            }
+        )
+        save_checkpoint(ckpt_path, model, opt, fd, cfg, state, epoch + 1)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(train=f"{tot / max(n, 1):.4f}", val=f"{val_mse:.4f}")
         else:
             log.info("epoch %d train %.5f val %.5f", epoch + 1, tot / max(n, 1), val_mse)
-        if budget_s > 0 and elapsed > budget_s and epoch + 1 < cfg.epochs:
+        if cfg.max_minutes > 0 and elapsed > 60.0 * cfg.max_minutes and epoch + 1 < cfg.epochs:
             log.info("time budget of %.1f min reached after epoch %d", cfg.max_minutes, epoch + 1)
             break
     if bar is not None:
         bar.close()
-    # The best epoch on the validation flights, then its interval gain on them (steady windows).
-    if best_state is not None:
-        model.load_state_dict(best_state)
-        log.info("best validation MSE %.5f at epoch %d", best_val, best_epoch)
-    mva, lva = predict_torch(model, zva)
-    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64))) if yva.size else 1.0
+
+
+def train_epoch(
+    model: torch.nn.Module,
+    opt: torch.optim.Optimizer,
+    sched: Any,
+    batches: Iterator[tuple[torch.Tensor, torch.Tensor]],
+    cfg: TrainConfig,
+    device: torch.device,
+) -> tuple[float, int]:
+    """One pass over the training windows: MSE plus ``nll_weight`` times the Gaussian NLL of the
+    log-variance head (on the detached mean), plus ``l2``; returns (summed MSE, windows)."""
+    model.train()
+    l2_params = model.l2_parameters() if hasattr(model, "l2_parameters") else []
+    tot, n = 0.0, 0
+    for xb, yb in batches:
+        xb, yb = xb.to(device), yb.to(device)
+        mean, log_var = model.forward_chunks(xb, cfg.chunk) if cfg.chunk else model(xb)
+        mse = torch.mean((mean - yb) ** 2)
+        lv = log_var.clamp(-12.0, 8.0)
+        nll = torch.mean(0.5 * (lv + (mean.detach() - yb) ** 2 * torch.exp(-lv)))
+        loss = mse + cfg.nll_weight * nll
+        if cfg.l2 > 0 and l2_params:
+            loss = loss + cfg.l2 * sum(torch.sum(w**2) for w in l2_params)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        tot += mse.item() * yb.shape[0]
+        n += yb.shape[0]
+    return tot, n
+
+
+def save_checkpoint(
+    path: Path,
+    model: torch.nn.Module,
+    opt: torch.optim.Optimizer,
+    fd: FitData,
+    cfg: TrainConfig,
+    state: Progress,
+    epoch: int,
+) -> None:
+    split = fd.split.describe() | {
+        "seed": cfg.seed,
+        "val_frac": cfg.val_frac,
+        "test_frac": cfg.test_frac,
+        "train_only": list(cfg.train_only or ()),
+    }
+    torch.save(
+        {
+            "arch": cfg.model,
+            "args": fd.args,
+            "config": asdict(cfg),
+            "model": model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "epoch": epoch,
+            "history": state.history,
+            "best_model": state.best_state,
+            "best_val": state.best_val,
+            "best_epoch": state.best_epoch,
+            "norm_offset": fd.off,
+            "norm_scale": fd.sc,
+            "data_meta": _data_meta(fd.ds),
+            "split": split,
+            "seen_flights": fd.seen,
+        },
+        path,
+    )
+
+
+def finish_run(
+    model: torch.nn.Module, fd: FitData, cfg: TrainConfig, state: Progress, out: Path
+) -> float:
+    """The best epoch on the validation flights, its interval gain on them (steady windows),
+    the baseline shares, the loss curves, the ridge baseline; returns the gain."""
+    if state.best_state is not None:
+        model.load_state_dict(state.best_state)
+        log.info("best validation MSE %.5f at epoch %d", state.best_val, state.best_epoch)
+    mva, lva = predict_torch(model, fd.zva)
+    sigma = np.exp(0.5 * lva.astype(np.float64))
+    gain = interval_gain(mva - fd.yva, sigma) if fd.yva.size else 1.0
+    ckpt_path = out / "ckpt.pt"
     ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
     ck["interval_gain"] = gain
-    calibrated = bool(cals) or fcals is not None
+    calibrated = bool(fd.cals) or fd.fcals is not None
     ck["baseline_share"] = (
-        [1.0] * len(rotor_index) if calibrated else training_baseline(ds, split.train)
+        [1.0] * len(fd.rotor_index) if calibrated else training_baseline(fd.ds, fd.split.train)
     )
-    ck["airframe_calibrations"] = {k: c.to_dict() for k, c in cals.items()}
+    ck["airframe_calibrations"] = {k: c.to_dict() for k, c in fd.cals.items()}
     torch.save(ck, ckpt_path)
-    (out / "history.json").write_text(json.dumps(history, indent=1))
-    _plot_history(history, out / "loss.png")
+    (out / "history.json").write_text(json.dumps(state.history, indent=1))
+    _plot_history(state.history, out / "loss.png")
     from training.baseline import fit_ridge
 
-    ridge = fit_ridge(ds, train_idx, off, sc,
-                      load=lambda i: load_windows(ds, i, cals, rotor_index, fcals))  # fmt: skip
+    ridge = fit_ridge(fd.ds, fd.train_idx, fd.off, fd.sc, load=fd.load)
     ridge.save(out / "baseline.json")
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
-    log.info("run %s: %d epochs, %d threads, interval gain %.3f", out, len(history), threads, gain)
-    return load_run(out)
+    return gain
 
 
 @dataclass
@@ -570,9 +741,13 @@ def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
             states = np.asarray(ds.x[w][:, -tail:], np.float64).reshape(-1, ds.x.shape[-1])
             flights.append((states, ds.flights[int(k)]["name"]))
         try:
-            out[af] = fit_calibration(flights, ds.feature_names, str(ds.meta["frame"]),
-                                      str(ds.meta["rotor_channel"]),
-                                      limits=SteadyLimits(min_states=20))  # fmt: skip
+            out[af] = fit_calibration(
+                flights,
+                ds.feature_names,
+                str(ds.meta["frame"]),
+                str(ds.meta["rotor_channel"]),
+                limits=SteadyLimits(min_states=20),
+            )
         except FdiError as exc:
             raise FdiError(f"airframe {af}: no healthy baseline ({exc})") from None
     return out
@@ -591,8 +766,14 @@ def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
     for k in range(len(ds.flights)):
         w = np.flatnonzero(ds.flight == k)
         w = w[np.argsort(ds.t_end_s[w], kind="stable")]
-        bl = InFlightBaseline(cfg, str(ds.meta["frame"]), str(ds.meta["rotor_channel"]),
-                              ds.feature_names, rotor_index, float(ds.meta["rate_hz"]))  # fmt: skip
+        bl = InFlightBaseline(
+            cfg,
+            str(ds.meta["frame"]),
+            str(ds.meta["rotor_channel"]),
+            ds.feature_names,
+            rotor_index,
+            float(ds.meta["rate_hz"]),
+        )
         for i in w:
             if bl.observe(float(ds.t_end_s[i]), np.asarray(ds.x[i]), ds.y[i]) is not None:
                 out[k] = bl.calibration
@@ -652,9 +833,13 @@ def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:
         states = np.asarray(ds.x[w][:, -tail:], np.float64).reshape(-1, ds.x.shape[-1])
         flights.append((states, ds.flights[int(k)]["name"]))
     try:
-        cal = fit_calibration(flights, ds.feature_names, str(ds.meta["frame"]),
-                              str(ds.meta["rotor_channel"]),
-                              limits=SteadyLimits(min_states=20))  # fmt: skip
+        cal = fit_calibration(
+            flights,
+            ds.feature_names,
+            str(ds.meta["frame"]),
+            str(ds.meta["rotor_channel"]),
+            limits=SteadyLimits(min_states=20),
+        )
     except FdiError as exc:
         log.warning("no training baseline: %s", exc)
         return []
@@ -662,8 +847,18 @@ def training_baseline(ds: Dataset, idx: npt.NDArray[np.int64]) -> list[float]:
 
 
 def _data_meta(ds: Dataset) -> dict[str, Any]:
-    keys = ("frame", "rotor_channel", "rotor_count", "feature_names", "rate_hz", "window",
-            "stride", "manifest_hash", "data_dir", "n_windows")  # fmt: skip
+    keys = (
+        "frame",
+        "rotor_channel",
+        "rotor_count",
+        "feature_names",
+        "rate_hz",
+        "window",
+        "stride",
+        "manifest_hash",
+        "data_dir",
+        "n_windows",
+    )
     return {k: ds.meta[k] for k in keys} | {"n_flights": len(ds.flights)}
 
 
@@ -677,9 +872,14 @@ def _bar(total: int, initial: int, progress: bool) -> Any:
 
 def test_split(ds: Dataset, split_info: dict[str, Any]) -> Split:
     """The split a run recorded, rebuilt on ``ds`` (the same data)."""
-    return make_split(ds, split_info["kind"], int(split_info["seed"]),
-                      float(split_info["val_frac"]), float(split_info["test_frac"]),
-                      split_info.get("train_only") or ())  # fmt: skip
+    return make_split(
+        ds,
+        split_info["kind"],
+        int(split_info["seed"]),
+        float(split_info["val_frac"]),
+        float(split_info["test_frac"]),
+        split_info.get("train_only") or (),
+    )
 
 
 def main(argv: Sequence[str]) -> int:
@@ -690,21 +890,38 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--config", default=None, help="YAML training config")
     parser.add_argument("--epochs", type=int, default=None)
     parser.add_argument("--seed", type=int, default=None)
-    parser.add_argument("--init-seed", type=int, default=None,
-                        help="initialisation and batch order only (ensemble members)")  # fmt: skip
+    parser.add_argument(
+        "--init-seed",
+        type=int,
+        default=None,
+        help="initialisation and batch order only (ensemble members)",
+    )
     parser.add_argument("--split", choices=("flight", "airframe", "random"), default=None)
     parser.add_argument("--max-minutes", type=float, default=None)
     parser.add_argument("--threads", type=int, default=None, help="torch threads (0: all cores)")
-    parser.add_argument("--device", choices=DEVICES, default=None,
-                        help="auto (default): CUDA when present, else the CPU")  # fmt: skip
+    parser.add_argument(
+        "--device",
+        choices=DEVICES,
+        default=None,
+        help="auto (default): CUDA when present, else the CPU",
+    )
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(list(argv))
-    cfg = TrainConfig.from_file(args.config, model=args.model, epochs=args.epochs, seed=args.seed,
-                                init_seed=args.init_seed, split=args.split,
-                                max_minutes=args.max_minutes, threads=args.threads,
-                                device=args.device)  # fmt: skip
+    cfg = TrainConfig.from_file(
+        args.config,
+        model=args.model,
+        epochs=args.epochs,
+        seed=args.seed,
+        init_seed=args.init_seed,
+        split=args.split,
+        max_minutes=args.max_minutes,
+        threads=args.threads,
+        device=args.device,
+    )
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
     last = json.loads((run.path / "history.json").read_text())[-1]
-    print(f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "
-          f"interval gain {run.interval_gain:.3f}")  # fmt: skip
+    print(
+        f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "
+        f"interval gain {run.interval_gain:.3f}"
+    )
     return 0

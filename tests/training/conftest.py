@@ -40,29 +40,61 @@ def fake_trace(
     pwm = 1000.0 + 500.0 * rpm / 5200.0
     two = np.stack([walk, walk + 0.01])
     return FlightTrace(
-        frame="hexa-x", rate_hz=RATE_HZ, t_s=t, pos_ned_m=walk, vel_ned_mps=vel, euler_rad=euler,
-        rates_body_radps=rates, ekf_pos_ned_m=two, ekf_vel_ned_mps=np.stack([vel, vel]),
-        ekf_euler_rad=np.stack([euler, euler]), ekf_gyro_bias_radps=np.zeros((2, n, 3)),
-        des_euler_rad=euler, des_rates_radps=rates, rates_meas_radps=rates,
-        rate_out=np.zeros((n, 4)), gyro_radps=rates, accel_body_mps2=np.tile([0, 0, -9.8], (n, 1)),
-        vibe_mps2=np.full((n, 3), 0.5), rotor_rpm=rpm, esc_rpm=np.round(rpm), pwm_us=pwm,
-        battery_v=np.full(n, 15.8), battery_a=np.full(n, 12.0), battery_mah=np.linspace(0, 80, n),
-        armed=np.ones(n, dtype=bool), params={"FRAME_CLASS": 2.0, "FRAME_TYPE": 1.0},
-    )  # fmt: skip
+        frame="hexa-x",
+        rate_hz=RATE_HZ,
+        t_s=t,
+        pos_ned_m=walk,
+        vel_ned_mps=vel,
+        euler_rad=euler,
+        rates_body_radps=rates,
+        ekf_pos_ned_m=two,
+        ekf_vel_ned_mps=np.stack([vel, vel]),
+        ekf_euler_rad=np.stack([euler, euler]),
+        ekf_gyro_bias_radps=np.zeros((2, n, 3)),
+        des_euler_rad=euler,
+        des_rates_radps=rates,
+        rates_meas_radps=rates,
+        rate_out=np.zeros((n, 4)),
+        gyro_radps=rates,
+        accel_body_mps2=np.tile([0, 0, -9.8], (n, 1)),
+        vibe_mps2=np.full((n, 3), 0.5),
+        rotor_rpm=rpm,
+        esc_rpm=np.round(rpm),
+        pwm_us=pwm,
+        battery_v=np.full(n, 15.8),
+        battery_a=np.full(n, 12.0),
+        battery_mah=np.linspace(0, 80, n),
+        armed=np.ones(n, dtype=bool),
+        params={"FRAME_CLASS": 2.0, "FRAME_TYPE": 1.0},
+    )
 
 
 def write_flight(
-    folder: Path, name: str, seed: int, fault: tuple[int, float, float] | None = None,
-    airframe: str = "0", spread: tuple[float, ...] = (1.0,) * 6, duration_s: float = 24.0,
+    folder: Path,
+    name: str,
+    seed: int,
+    fault: tuple[int, float, float] | None = None,
+    airframe: str = "0",
+    spread: tuple[float, ...] = (1.0,) * 6,
+    duration_s: float = 24.0,
     response: float = 0.0,
-) -> Path:  # fmt: skip
+) -> Path:
     path = folder / f"{name}.bin"
     write_log(fake_trace(seed, duration_s, fault, spread, response), path)
-    faults = [] if fault is None else [
-        {"rotor": fault[0], "kind": "tip_loss", "severity": fault[1], "onset_s": fault[2]}
-    ]  # fmt: skip
-    label = make_label(frame="hexa-x", faults=faults, seed=seed, mission="hover", wind="calm",
-                       airframe={"id": airframe}, duration_s=duration_s)  # fmt: skip
+    faults = (
+        []
+        if fault is None
+        else [{"rotor": fault[0], "kind": "tip_loss", "severity": fault[1], "onset_s": fault[2]}]
+    )
+    label = make_label(
+        frame="hexa-x",
+        faults=faults,
+        seed=seed,
+        mission="hover",
+        wind="calm",
+        airframe={"id": airframe},
+        duration_s=duration_s,
+    )
     write_label(label_path(path), label)
     return path
 
@@ -75,8 +107,11 @@ def make_flights(folder: Path, n: int = 12, seed: int = 0) -> Path:
     for i in range(n):
         fault = None
         if i % 3:
-            fault = (int(rng.integers(1, 7)), float(rng.uniform(0.02, 0.15)),
-                     float(rng.choice([0.0, 12.0])))  # fmt: skip
+            fault = (
+                int(rng.integers(1, 7)),
+                float(rng.uniform(0.02, 0.15)),
+                float(rng.choice([0.0, 12.0])),
+            )
         write_flight(folder, f"flight{i:03d}", seed * 1000 + i, fault)
     return folder
 

@@ -60,8 +60,13 @@ def test_misses_by_flight_names_the_flights_that_make_a_rotors_misses() -> None:
     names = [f"f{k}" for k in range(6)]
     rows = misses_by_flight(y, pred, flight, names)
     assert [r["flight"] for r in rows[0]] == ["f4", "f1"]
-    assert rows[0][0] == {"flight": "f4", "missed": 10, "windows": 10, "max_severity_pct": 6.0,
-                          "mean_error_pt": -2.0}  # fmt: skip
+    assert rows[0][0] == {
+        "flight": "f4",
+        "missed": 10,
+        "windows": 10,
+        "max_severity_pct": 6.0,
+        "mean_error_pt": -2.0,
+    }
     assert rows[0][1]["missed"] == 3
     assert [r["flight"] for r in rows[1]] == ["f4"] and rows[2] == []
 

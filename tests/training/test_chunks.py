@@ -18,9 +18,15 @@ from training.model import RECEPTIVE, STRIDE, build_model, cg_basis, model_args
 from training.train import TrainConfig, chunk_windows, fit, load_run
 
 ROTORS = list(range(12, 18))
-EXTRA = {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11], "rotor_offset": 4500.0,
-         "rotor_scale": 400.0, "width": 16, "hidden": 24, "cg_basis": cg_basis("hexa-x"),
-         "valid": True}  # fmt: skip
+EXTRA = {
+    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+    "rotor_offset": 4500.0,
+    "rotor_scale": 400.0,
+    "width": 16,
+    "hidden": 24,
+    "cg_basis": cg_basis("hexa-x"),
+    "valid": True,
+}
 
 
 def valid_net(**over: object) -> torch.nn.Module:
@@ -33,10 +39,16 @@ def valid_net(**over: object) -> torch.nn.Module:
 
 
 @pytest.mark.parametrize(
-    "over", [{}, {"last": True}, {"valid": False, "interior": True}, {"valid": False},
-             {"valid": False, "last": True}],
+    "over",
+    [
+        {},
+        {"last": True},
+        {"valid": False, "interior": True},
+        {"valid": False},
+        {"valid": False, "last": True},
+    ],
     ids=["valid", "valid-last", "interior", "padded", "padded-last"],
-)  # fmt: skip
+)
 def test_forward_chunks_is_forward_on_each_window(over: dict[str, bool]) -> None:
     net = valid_net(**over)
     n = 9
@@ -118,10 +130,14 @@ def test_chunk_windows_breaks_where_the_states_do_not_overlap() -> None:
 
 @pytest.mark.parametrize(
     "over, match",
-    [({"model": "paper"}, "model compact"), ({"stride": 10}, "stride 8"),
-     ({"split": "random"}, "random"), ({"skip_transition": True}, "every training window"),
-     ({"chunk": 1}, "2 or more")],
-)  # fmt: skip
+    [
+        ({"model": "paper"}, "model compact"),
+        ({"stride": 10}, "stride 8"),
+        ({"split": "random"}, "random"),
+        ({"skip_transition": True}, "every training window"),
+        ({"chunk": 1}, "2 or more"),
+    ],
+)
 def test_chunk_config_refuses_what_it_cannot_train(over: dict, match: str) -> None:
     cfg = {"model": "compact", "chunk": 4, "stride": STRIDE, "model_extra": {"valid": True}}
     with pytest.raises(ConfigError, match=match):
@@ -133,11 +149,25 @@ def test_fit_in_chunks_exports_the_same_function(
     kind: str, flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
 ) -> None:
     torch.set_num_threads(1)
-    cfg = TrainConfig(model="compact", epochs=2, stride=STRIDE, chunk=4, batch=16, threads=1,
-                      val_frac=0.2, test_frac=0.25, lr=3e-3,
-                      model_extra={"valid": kind == "valid", "interior": kind == "interior",
-                                   "cg_free": True, "width": 8, "hidden": 8,
-                                   "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
+    cfg = TrainConfig(
+        model="compact",
+        epochs=2,
+        stride=STRIDE,
+        chunk=4,
+        batch=16,
+        threads=1,
+        val_frac=0.2,
+        test_frac=0.25,
+        lr=3e-3,
+        model_extra={
+            "valid": kind == "valid",
+            "interior": kind == "interior",
+            "cg_free": True,
+            "width": 8,
+            "hidden": 8,
+            "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+        },
+    )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     hist = json.loads((tmp_path / "run" / "history.json").read_text())
     assert len(hist) == 2 and all(
@@ -154,8 +184,14 @@ def test_chunks_refuse_a_network_that_reads_window_relative_columns(
 ) -> None:
     """Position and yaw are taken relative to each window's first state: windows do not share
     them, so a chunk cannot hold them."""
-    cfg = TrainConfig(model="compact", epochs=1, stride=STRIDE, chunk=4, threads=1,
-                      model_extra={"valid": True, "width": 8, "hidden": 8})  # fmt: skip
+    cfg = TrainConfig(
+        model="compact",
+        epochs=1,
+        stride=STRIDE,
+        chunk=4,
+        threads=1,
+        model_extra={"valid": True, "width": 8, "hidden": 8},
+    )
     with pytest.raises(ConfigError, match="pn, pe, pd, yaw"):
         fit(flights_dir, tmp_path / "run", cfg, progress=False)
 
@@ -175,8 +211,9 @@ def test_interior_pools_only_the_outputs_windows_share() -> None:
         first, second = (net.conv(net.channels(x[:, s : s + 100])) for s in (0, STRIDE))
     kept = net.keep
     assert (kept.start, kept.stop) == (2, 12) and first.shape[2] == 13
-    torch.testing.assert_close(first[:, :, kept][:, :, 1:], second[:, :, kept][:, :, :-1],
-                               atol=1e-5, rtol=0)  # fmt: skip
+    torch.testing.assert_close(
+        first[:, :, kept][:, :, 1:], second[:, :, kept][:, :, :-1], atol=1e-5, rtol=0
+    )
     # the edge outputs see the padding: the shifted window's are not the same function
     assert not torch.allclose(first[:, :, kept.stop], second[:, :, kept.stop - 1], atol=1e-3)
     with pytest.raises(ValueError, match="interior"):

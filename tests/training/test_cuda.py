@@ -18,8 +18,14 @@ from training.train import TrainConfig, fit, load_run
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="torch sees no CUDA device")
 
 ROTORS = list(range(12, 18))
-EXTRA = {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11], "rotor_offset": 4500.0,
-         "rotor_scale": 400.0, "width": 16, "hidden": 24, "cg_basis": cg_basis("hexa-x")}  # fmt: skip
+EXTRA = {
+    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+    "rotor_offset": 4500.0,
+    "rotor_scale": 400.0,
+    "width": 16,
+    "hidden": 24,
+    "cg_basis": cg_basis("hexa-x"),
+}
 
 
 @pytest.fixture(autouse=True)
@@ -51,10 +57,23 @@ def test_chunks_on_cuda_are_the_cpu_windows(valid: bool) -> None:
 def test_fit_on_cuda_learns_and_exports(
     chunk: int, flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
 ) -> None:
-    cfg = TrainConfig(model="compact", epochs=3, stride=STRIDE, chunk=chunk, batch=16,
-                      val_frac=0.2, test_frac=0.25, lr=3e-3, device="cuda",
-                      model_extra={"cg_free": True, "width": 8, "hidden": 8,
-                                   "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
+    cfg = TrainConfig(
+        model="compact",
+        epochs=3,
+        stride=STRIDE,
+        chunk=chunk,
+        batch=16,
+        val_frac=0.2,
+        test_frac=0.25,
+        lr=3e-3,
+        device="cuda",
+        model_extra={
+            "cg_free": True,
+            "width": 8,
+            "hidden": 8,
+            "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+        },
+    )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     hist = json.loads((tmp_path / "run" / "history.json").read_text())
     assert len(hist) == 3 and hist[-1]["train_mse"] < hist[0]["train_mse"]

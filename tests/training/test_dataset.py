@@ -86,8 +86,10 @@ def test_two_processes_building_one_cache(flights_dir: Path, tmp_path: Path) -> 
 
     cache = tmp_path / "cache"
     ctx = mp.get_context("fork")
-    procs = [ctx.Process(target=build_dataset, args=(flights_dir, cache, 10.0, 100, 20))
-             for _ in range(2)]  # fmt: skip
+    procs = [
+        ctx.Process(target=build_dataset, args=(flights_dir, cache, 10.0, 100, 20))
+        for _ in range(2)
+    ]
     for p in procs:
         p.start()
     for p in procs:
@@ -123,9 +125,20 @@ def test_calibrate_cli_round_trip(tmp_path: Path) -> None:
     logs = [write_flight(tmp_path, f"h{i}", 40 + i, spread=spread, airframe="7") for i in range(3)]
     out = tmp_path / "airframe.yaml"
     proc = subprocess.run(
-        [sys.executable, "-m", "monitor", "calibrate", str(logs[0]), str(logs[1]), "--out", str(out)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "monitor",
+            "calibrate",
+            str(logs[0]),
+            str(logs[1]),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     cal = Calibration.load(out)
     assert cal.n_flights == 2 and cal.rotor_channel == "rpm" and cal.frame == "hexa-x"
@@ -136,8 +149,12 @@ def test_calibrate_cli_round_trip(tmp_path: Path) -> None:
     before = np.log(w.x[..., 12:]).mean(axis=(0, 1))
     after = np.log(fixed[..., 12:]).mean(axis=(0, 1))
     assert np.ptp(after) < 0.004 < np.ptp(before)
-    bad = subprocess.run([sys.executable, "-m", "monitor", "calibrate", str(tmp_path / "x.bin"),
-                          "--out", str(out)], capture_output=True, text=True, timeout=60)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, "-m", "monitor", "calibrate", str(tmp_path / "x.bin"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode == 2 and "error" in bad.stderr.splitlines()[-1]
 
 
@@ -187,10 +204,18 @@ def test_calibrate_airframes_and_table(tmp_path: Path) -> None:
     assert np.argmax(share_b) == 3 and np.argmin(share_b) == 0
     rep = tmp_path / "rep"
     rep.mkdir()
-    metrics = {"n_flights": 2, "n_windows": 10, "split": "flight", "per_rotor_acc_1pt": [99.0] * 6,
-               "all_rotors_acc_1pt": 95.0, "per_rotor_mae_pt": [0.2] * 6, "isolation_acc": 100.0,
-               "healthy_false_alarm_per_hour": 0.0, "detection_delay_s": {"median": 2.0, "p90": 3.0},
-               "interval_coverage_90": 90.0}  # fmt: skip
+    metrics = {
+        "n_flights": 2,
+        "n_windows": 10,
+        "split": "flight",
+        "per_rotor_acc_1pt": [99.0] * 6,
+        "all_rotors_acc_1pt": 95.0,
+        "per_rotor_mae_pt": [0.2] * 6,
+        "isolation_acc": 100.0,
+        "healthy_false_alarm_per_hour": 0.0,
+        "detection_delay_s": {"median": 2.0, "p90": 3.0},
+        "interval_coverage_90": 90.0,
+    }
     (rep / "metrics.json").write_text(__import__("json").dumps(metrics))
     row = table([rep]).splitlines()[-1]
     assert row.startswith("| rep | 2 | 10 | flight |") and "| 95.00 |" in row

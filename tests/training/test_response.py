@@ -46,8 +46,15 @@ def _fleet(folder: Path) -> Path:
     for i, (af, spread) in enumerate(SPREADS.items()):
         write_flight(healthy, f"h{af}", 500 + i, airframe=af, spread=spread)
         for k, rotor in enumerate((1, 2, 4, 6)):
-            write_flight(data, f"{af}{rotor}", 510 + 10 * i + k, fault=(rotor, 0.1, 4.0),
-                         airframe=af, spread=spread, response=RESPONSE)  # fmt: skip
+            write_flight(
+                data,
+                f"{af}{rotor}",
+                510 + 10 * i + k,
+                fault=(rotor, 0.1, 4.0),
+                airframe=af,
+                spread=spread,
+                response=RESPONSE,
+            )
     calibrate_airframes(healthy, folder / "cal")
     return data
 
@@ -80,8 +87,15 @@ def test_response_fit_needs_two_airframes(tmp_path: Path) -> None:
     with pytest.raises(FdiError, match="1 airframe"):
         fit_response(Model.load(path), data, str(tmp_path / "cal"))
     write_flight(data, "b9", 599, fault=(3, 0.1, 4.0), airframe="c")
-    argv = ["response", "--model", str(path), "--data", str(data), "--calibration",
-            str(tmp_path / "cal")]  # fmt: skip
+    argv = [
+        "response",
+        "--model",
+        str(path),
+        "--data",
+        str(data),
+        "--calibration",
+        str(tmp_path / "cal"),
+    ]
     assert main(argv) == 2  # no calibration for airframe c: a clear error, not a crash
 
 

@@ -72,25 +72,46 @@ def test_paper_network_matches_paper_size() -> None:
     assert flops(compact, 100, 18) * 50 < flops(model, 100, 18)
 
 
-SHIPPED_EXTRA = {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17],
-                 "rotor_offset": 4500.0, "rotor_scale": 400.0, "width": 16, "hidden": 24}  # fmt: skip
+SHIPPED_EXTRA = {
+    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17],
+    "rotor_offset": 4500.0,
+    "rotor_scale": 400.0,
+    "width": 16,
+    "hidden": 24,
+}
 
 
-CG_FREE_EXTRA = SHIPPED_EXTRA | {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
-                                 "cg_basis": cg_basis("hexa-x")}  # fmt: skip
+CG_FREE_EXTRA = SHIPPED_EXTRA | {
+    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+    "cg_basis": cg_basis("hexa-x"),
+}
 
 
 @pytest.mark.parametrize(
     "arch, extra",
-    [("compact", {}), ("compact", SHIPPED_EXTRA), ("compact", CG_FREE_EXTRA),
-     ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA),
-     ("compact", CG_FREE_EXTRA | {"interior": True}),
-     ("ensemble", CG_FREE_EXTRA | {"valid": True, "last": True}),
-     ("ensemble", SHIPPED_EXTRA | {"mixed": True})],
-    ids=["compact", "compact-shares", "compact-cg-free", "compact-valid", "paper", "ensemble",
-         "compact-interior",
-         "ensemble-cg-free-valid", "ensemble-mixed-widths"],
-)  # fmt: skip
+    [
+        ("compact", {}),
+        ("compact", SHIPPED_EXTRA),
+        ("compact", CG_FREE_EXTRA),
+        ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}),
+        ("paper", {}),
+        ("ensemble", SHIPPED_EXTRA),
+        ("compact", CG_FREE_EXTRA | {"interior": True}),
+        ("ensemble", CG_FREE_EXTRA | {"valid": True, "last": True}),
+        ("ensemble", SHIPPED_EXTRA | {"mixed": True}),
+    ],
+    ids=[
+        "compact",
+        "compact-shares",
+        "compact-cg-free",
+        "compact-valid",
+        "paper",
+        "ensemble",
+        "compact-interior",
+        "ensemble-cg-free-valid",
+        "ensemble-mixed-widths",
+    ],
+)
 def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
     """The exported graph (the fused inference form of ``compact``; of an ensemble of members of
     one shape, ``FusedEnsemble``, else each member fused alone) against the PyTorch network as
@@ -182,8 +203,9 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
 def test_evaluate_random_split_scores_its_test_windows(flights_dir: Path, tmp_path: Path) -> None:
     """The paper's random window split: evaluate scores the split's own test windows, one by one,
     with the per-flight figures of their flights."""
-    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1,
-                      split="random")  # fmt: skip
+    cfg = TrainConfig(
+        model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1, split="random"
+    )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
     m = evaluate(onnx_path, flights_dir, tmp_path / "report", plots=False, threads=1)
@@ -282,10 +304,23 @@ def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) ->
         evaluate(quad, flights_dir, tmp_path / "r1", plots=False)
     # the CLI turns it into one line and exit code 2
     proc = subprocess.run(
-        [sys.executable, "-m", "training", "evaluate", "--model", str(quad), "--data",
-         str(flights_dir), "--out", str(tmp_path / "r2"), "--no-plots"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "training",
+            "evaluate",
+            "--model",
+            str(quad),
+            "--data",
+            str(flights_dir),
+            "--out",
+            str(tmp_path / "r2"),
+            "--no-plots",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].startswith("fdi-train: error: model")
 
@@ -300,8 +335,12 @@ def test_rpm_model_refuses_log_without_rpm(tmp_path: Path) -> None:
     tr = fake_trace(5)
     tr.esc_rpm[:] = 0.0
     write_log(tr, data / "f.bin")
-    write_label(label_path(data / "f.bin"), make_label(frame="hexa-x", faults=[], seed=5,
-                mission="hover", wind="calm", airframe={"id": "0"}))  # fmt: skip
+    write_label(
+        label_path(data / "f.bin"),
+        make_label(
+            frame="hexa-x", faults=[], seed=5, mission="hover", wind="calm", airframe={"id": "0"}
+        ),
+    )
     rpm_model = make_test_model(tmp_path / "rpm.onnx")
     with pytest.raises(ModelError, match="rotor channel is 'pwm', the model needs 'rpm'"):
         evaluate(rpm_model, data, tmp_path / "r", plots=False)
@@ -370,9 +409,10 @@ def test_export_flushes_subnormal_weights() -> None:
 
 
 @pytest.mark.parametrize(
-    "path", sorted((Path(__file__).parents[2] / "training" / "configs").glob("*.yaml")),
+    "path",
+    sorted((Path(__file__).parents[2] / "training" / "configs").glob("*.yaml")),
     ids=lambda p: p.name,
-)  # fmt: skip
+)
 def test_committed_configs_load_and_build(path: Path) -> None:
     """Every committed training config parses (no unknown key) and builds its network."""
     cfg = TrainConfig.from_file(path)
@@ -435,17 +475,23 @@ def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
     other = 0.03 * torch.tensor([-1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
     with torch.no_grad():
         base_free, base_plain = free(x)[0], plain(x)[0]
-        moved = {k: (m(scaled(p))[0] - b).abs().max().item()
-                 for k, m, p, b in (("free-cg", free, cg, base_free),
-                                    ("plain-cg", plain, cg, base_plain),
-                                    ("free-other", free, other, base_free))}  # fmt: skip
+        moved = {
+            k: (m(scaled(p))[0] - b).abs().max().item()
+            for k, m, p, b in (
+                ("free-cg", free, cg, base_free),
+                ("plain-cg", plain, cg, base_plain),
+                ("free-other", free, other, base_free),
+            )
+        }
     assert moved["free-cg"] < 0.05 * moved["plain-cg"], moved
     assert moved["free-cg"] < 0.05 * moved["free-other"], moved
     with pytest.raises(ValueError, match="needs the data's frame"):
         model_args("compact", 100, 18, 6, ROTORS, {"cg_free": True})
     with pytest.raises(ValueError, match="rotor columns"):
-        build_model("compact", model_args("compact", 100, 18, 6, ROTORS,
-                                          SHIPPED_EXTRA | {"cg_basis": basis}))  # fmt: skip
+        build_model(
+            "compact",
+            model_args("compact", 100, 18, 6, ROTORS, SHIPPED_EXTRA | {"cg_basis": basis}),
+        )
 
 
 def test_fit_cg_free_takes_the_frame_from_the_data(
@@ -453,9 +499,20 @@ def test_fit_cg_free_takes_the_frame_from_the_data(
 ) -> None:
     """``cg_free: true`` in a config: the run's network gets the data's frame's CG patterns, and
     the exported graph (the projection folded into it) agrees with it."""
-    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25,
-                      threads=1, model_extra={"cg_free": True, "width": 8, "hidden": 8,
-                                              "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
+    cfg = TrainConfig(
+        model="compact",
+        epochs=1,
+        stride=5,
+        val_frac=0.2,
+        test_frac=0.25,
+        threads=1,
+        model_extra={
+            "cg_free": True,
+            "width": 8,
+            "hidden": 8,
+            "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+        },
+    )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     run = load_run(tmp_path / "run")
     assert run.model.cg_free and torch.allclose(
@@ -530,8 +587,9 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
     d = tmp_path / "models"
     d.mkdir()
     model = make_test_model(d / "hexa-x-rpm.onnx", gain=0.5)
-    after = make_test_model(d / "hexa-x-rpm-inflight.onnx", gain=0.5, bias=0.02,
-                            after_in_flight_baseline=True)  # fmt: skip
+    after = make_test_model(
+        d / "hexa-x-rpm-inflight.onnx", gain=0.5, bias=0.02, after_in_flight_baseline=True
+    )
     on = BaselineConfig(enabled=True)
     m = evaluate(model, flights_dir, tmp_path / "r", plots=False, threads=1, in_flight_baseline=on)
     b = json.loads((tmp_path / "r" / "details.json").read_text())["in_flight_baseline"]
@@ -539,8 +597,15 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
         b["after_model"] == str(after)
         and "hexa-x-rpm-inflight.onnx" in (tmp_path / "r" / "report.md").read_text()
     )
-    m0 = evaluate(model, flights_dir, tmp_path / "r0", plots=False, threads=1,
-                  in_flight_baseline=on, in_flight_model=None)  # fmt: skip
+    m0 = evaluate(
+        model,
+        flights_dir,
+        tmp_path / "r0",
+        plots=False,
+        threads=1,
+        in_flight_baseline=on,
+        in_flight_model=None,
+    )
     assert m["per_rotor_mae_pt"] != m0["per_rotor_mae_pt"]  # the other model judged
     with pytest.raises(ModelError, match="in-flight baseline only"):
         evaluate(after, flights_dir, tmp_path / "r1", plots=False, threads=1)
