@@ -3,21 +3,18 @@
     .venv/bin/python benchmarks/bench_train.py [--seconds S] [--out FILE] [--shipped-only]
 
 Training: windows per second of Adam steps (MSE + NLL, as ``training.train``) on random inputs,
-torch on all cores, subnormals flushed (as ``training.train``), each network at its config's batch
-(64 windows; 512 for ``compact_chunked``). ``compact`` is configured as the shipped RPM model's members
-(``training/configs/hexa-x-rpm-cgfree.yaml``: width 96, head 192, blind to the CG), windows drawn
-one by one; ``compact_chunked`` is the same network trained in chunks
-(``training/configs/hexa-x-rpm-chunk8-b512.yaml``: unpadded, 8 consecutive windows of a flight per
-chunk computed in one pass, ``CompactCNN.forward_chunks``, 64 chunks a step);
-``compact_padded_chunked`` is ``compact`` itself, padded, trained in chunks
-(``hexa-x-rpm-chunk8-padded.yaml``: the outputs that read a window's padding computed per
-window; session 7); ``compact_w48`` is the narrower default of ``CompactCNN``, for reference.
+torch on all cores, subnormals flushed (as ``training.train``). ``compact`` is the shipped RPM
+model's member network (``training/configs/hexa-x-rpm.yaml``: width 96, head 192, blind to the
+CG) with windows drawn one by one, 64 a step; ``compact_chunked`` the same network as that config
+trains it (chunks of 8 consecutive windows of a flight, each convolution computed once per chunk
+and the outputs that read a window's padding per window, ``CompactCNN.forward_chunks``, 512
+windows a step); ``compact_w48`` the narrower default of ``CompactCNN``, for reference.
 Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
-window (median of repeated calls). Targets (issue 4): compact at least 50x
-paper's training throughput, and 0.2 ms or less per window. Also the latency and size of every
-shipped ``models/*.onnx`` (``--shipped-only``: only those, in seconds), and of a pair of
-``compact`` members (an ensemble, as the RPM model is shipped) exported as one network
-(``FusedEnsemble``) and as two graphs side by side (sessions 3-6).
+window (median of repeated calls). Targets (issue 4): compact at least 50x paper's training
+throughput, and 0.2 ms or less per window. Also the latency and size of every shipped
+``models/*.onnx`` (``--shipped-only``: only those, in seconds), and of a pair of ``compact``
+members (an ensemble, as the RPM model is shipped) exported as one network (``FusedEnsemble``)
+and as two graphs side by side, in the same run.
 """
 
 from __future__ import annotations
@@ -38,6 +35,7 @@ import yaml
 
 from training.export import to_onnx
 from training.model import STRIDE, build_model, count_parameters, flops, fused, model_args
+from training.train import feature_columns
 
 T, F, R = 100, 18, 6
 ROUNDS = 10  # interleaved rounds of the ensemble-pair comparison
@@ -45,14 +43,15 @@ ROUNDS = 10  # interleaved rounds of the ensemble-pair comparison
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "training" / "configs"
-# compact as the shipped models' members are configured (width, head, inputs), the same trained
-# in chunks, and the narrower width-48 default of CompactCNN for reference
+FEATURES = tuple("pn pe pd roll pitch yaw u v w p q r".split()) + tuple(
+    f"rotor{i}" for i in range(1, 7)
+)
+# (arch, config, windows drawn one by one at batch 64 instead of the config's chunks)
 VARIANTS = {
-    "paper": ("paper", None),
-    "compact": ("compact", CONFIGS / "hexa-x-rpm-cgfree.yaml"),
-    "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-b512.yaml"),
-    "compact_padded_chunked": ("compact", CONFIGS / "hexa-x-rpm-chunk8-padded.yaml"),
-    "compact_w48": ("compact", None),
+    "paper": ("paper", None, False),
+    "compact": ("compact", CONFIGS / "hexa-x-rpm.yaml", True),
+    "compact_chunked": ("compact", CONFIGS / "hexa-x-rpm.yaml", False),
+    "compact_w48": ("compact", None, False),
 }
 
 
@@ -68,13 +67,16 @@ def rotor_normalisation() -> dict[str, float]:
 
 
 def variant_config(name: str) -> dict[str, Any]:
-    path = VARIANTS[name][1]
-    return dict(yaml.safe_load(path.read_text())) if path is not None else {}
+    _, path, windows = VARIANTS[name]
+    cfg = dict(yaml.safe_load(path.read_text())) if path is not None else {}
+    return cfg | {"chunk": 0, "batch": 64} if windows else cfg
 
 
 def variant_args(name: str) -> tuple[str, dict[str, Any]]:
     arch = VARIANTS[name][0]
     extra = dict(variant_config(name).get("model_extra") or {})
+    if "features" in extra:  # chosen by name, as training.train reads them
+        extra["feature_index"] = feature_columns(extra.pop("features"), FEATURES)
     if arch == "compact":  # the log-share channels, as training.train enables them
         extra |= rotor_normalisation()
     return arch, model_args(arch, T, F, R, list(range(12, 18)), extra, frame="hexa-x")
@@ -123,8 +125,8 @@ def infer_ms(name: str, seconds: float) -> tuple[float, int]:
 
 def pair_ms(name: str, seconds: float) -> dict[str, float]:
     """Latency of an ensemble of two ``name`` members (as shipped) exported as one network
-    (``FusedEnsemble``, session 7) and as two graphs side by side (each member fused alone, the
-    form of the files shipped in sessions 3-6), in the same run: medians of interleaved rounds."""
+    (``FusedEnsemble``) and as two graphs side by side (each member fused alone), in the same
+    run: medians of interleaved rounds."""
     arch, args = variant_args(name)
     member = {"arch": arch, "args": args}
     pair = build_model("ensemble", {"members": [member, member]}).eval()
@@ -173,7 +175,7 @@ def main() -> int:
     threads = os.cpu_count() or 1
     torch.set_num_threads(threads)
     torch.set_flush_denormal(True)
-    result: dict[str, object] = {
+    result: dict[str, Any] = {
         "host": platform.node(),
         "cpu_count": threads,
         "torch": torch.__version__,
@@ -204,33 +206,32 @@ def main() -> int:
             "train_windows_per_s": round(train_rate(name, args.seconds), 1),
             "onnxruntime_ms_per_window_1thread": round(ms, 4),
         }
-    p, c = result["paper"], result["compact"]
-    assert isinstance(p, dict) and isinstance(c, dict)
+    result["compact_pair"] = pair_ms("compact", args.seconds / 2)  # as shipped
+    result["targets"] = targets(result)
+    return _write(result, Path(args.out))
+
+
+def targets(result: dict[str, Any]) -> dict[str, bool]:
+    """Each variant's training throughput over paper's (written into ``result``) and the
+    targets: 50x paper's throughput, 0.2 ms per window."""
+    p, c, ch = result["paper"], result["compact"], result["compact_chunked"]
     for name in VARIANTS:
         if name != "paper":
-            v = result[name]
-            assert isinstance(v, dict)
-            result[f"{name}_over_paper_train_throughput"] = round(
-                v["train_windows_per_s"] / p["train_windows_per_s"], 1
-            )
-    ch = result["compact_chunked"]
-    assert isinstance(ch, dict)
-    pair = result["compact_pair"] = pair_ms("compact", args.seconds / 2)  # as shipped
+            ratio = result[name]["train_windows_per_s"] / p["train_windows_per_s"]
+            result[f"{name}_over_paper_train_throughput"] = round(ratio, 1)
+    pair = result["compact_pair"]
     pair["side_by_side_over_one_network"] = round(
         pair["side_by_side_ms"] / pair["one_network_ms"], 2
     )
-    result["targets"] = {
+    return {
         "train_ratio_ge_50": result["compact_chunked_over_paper_train_throughput"] >= 50,
-        "padded_train_ratio_ge_50": result["compact_padded_chunked_over_paper_train_throughput"]
-        >= 50,
         "compact_ms_le_0.2": c["onnxruntime_ms_per_window_1thread"] <= 0.2,
         "compact_chunked_ms_le_0.2": ch["onnxruntime_ms_per_window_1thread"] <= 0.2,
         "compact_pair_ms_le_0.2": pair["one_network_ms"] <= 0.2,
     }
-    return _write(result, Path(args.out))
 
 
-def _write(result: dict[str, object], out: Path) -> int:
+def _write(result: dict[str, Any], out: Path) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))

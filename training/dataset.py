@@ -266,10 +266,21 @@ def build_dataset(
         log.info("dataset cache %s (%d windows)", cache, len(ds))
         return ds
     cfg = pipeline_cfg(rate_hz, window, stride, rotor_channel)
+    parts, flights, skipped = flights_windows(labels, cfg)
+    if not parts:
+        raise FdiError(f"no usable flight in {d} ({len(skipped)} skipped)")
+    return write_dataset(cache, parts, flights, key, d, skipped, replace=rebuild)
+
+
+def flights_windows(
+    labels: Sequence[FlightLabel], cfg: Any
+) -> tuple[list[FlightWindows], list[dict[str, Any]], list[str]]:
+    """Each flight's windows and its entry in the dataset's ``flights``; a flight that cannot be
+    read, or whose frame, rotor channel or features differ from the first one's, is skipped
+    (logged, and listed as ``"NAME: why"``)."""
     parts: list[FlightWindows] = []
     flights: list[dict[str, Any]] = []
     skipped: list[str] = []
-    ref: FlightWindows | None = None
     for lab in _progress(labels, "windows"):
         try:
             fw = flight_windows(lab, cfg)
@@ -277,16 +288,16 @@ def build_dataset(
             log.warning("%s skipped: %s", lab.log_path.name, exc)
             skipped.append(f"{lab.name}: {exc}")
             continue
-        if ref is not None and (
-            fw.frame != ref.frame
-            or fw.rotor_channel != ref.rotor_channel
-            or fw.feature_names != ref.feature_names
+        ref = parts[0] if parts else fw
+        if (fw.frame, fw.rotor_channel, fw.feature_names) != (
+            ref.frame,
+            ref.rotor_channel,
+            ref.feature_names,
         ):
             msg = f"{fw.frame}/{fw.rotor_channel} differs from {ref.frame}/{ref.rotor_channel}"
             log.warning("%s skipped: %s", lab.name, msg)
             skipped.append(f"{lab.name}: {msg}")
             continue
-        ref = ref or fw
         flights.append(
             {
                 "name": lab.name,
@@ -300,9 +311,7 @@ def build_dataset(
             }
         )
         parts.append(fw)
-    if ref is None:
-        raise FdiError(f"no usable flight in {d} ({len(skipped)} skipped)")
-    return write_dataset(cache, parts, flights, key, d, skipped, replace=rebuild)
+    return parts, flights, skipped
 
 
 def write_dataset(
@@ -324,10 +333,49 @@ def write_dataset(
     final = cache
     cache = final.with_name(f"{final.name}.tmp{os.getpid()}")
     shutil.rmtree(cache, ignore_errors=True)
-    ref = parts[0]
     cache.mkdir(parents=True, exist_ok=True)
+    y, tr = _write_arrays(cache, parts, int(key["window"]))
+    ref = parts[0]
+    meta = {
+        "key": key,
+        "data_dir": str(data_dir.resolve()),
+        "manifest_hash": key["manifest"],
+        "frame": ref.frame,
+        "rotor_channel": ref.rotor_channel,
+        "rotor_count": int(y.shape[1]),
+        "feature_names": list(ref.feature_names),
+        "rate_hz": float(key["rate_hz"]),
+        "window": int(key["window"]),
+        "stride": int(key["stride"]),
+        "n_windows": int(y.shape[0]),
+        "flights": list(flights),
+        "skipped": list(skipped),
+        "class_balance": class_balance(y, tr),
+    }
+    (cache / "meta.json").write_text(json.dumps(meta, indent=1))
+    if not replace and _cache_key(final) == key:  # another process finished the same first:
+        shutil.rmtree(cache, ignore_errors=True)  # its cache stays (it may be reading it)
+        log.info("dataset %s: built by another process meanwhile", final)
+        return open_dataset(final)
+    _rename_into_place(cache, final)
+    log.info(
+        "dataset %s: %d flights, %d windows (%d skipped)",
+        final,
+        len(parts),
+        y.shape[0],
+        len(skipped),
+    )
+    return open_dataset(final)
+
+
+def _write_arrays(
+    cache: Path, parts: Sequence[FlightWindows], window: int
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """The windows (memory-mapped ``x.npy``), labels, end times, transition flags and flight
+    indices of ``parts`` end to end; returns the labels and transition flags."""
+    ref = parts[0]
     n = sum(p.y.shape[0] for p in parts)
-    t, f = int(ref.x.shape[1]) if ref.x.ndim == 3 else int(key["window"]), len(ref.feature_names)
+    t, f = int(ref.x.shape[1]) if ref.x.ndim == 3 else window, len(ref.feature_names)
     xm = np.lib.format.open_memmap(cache / "x.npy", mode="w+", dtype=np.float32, shape=(n, t, f))
     i = 0
     for p in parts:
@@ -342,27 +390,12 @@ def write_dataset(
     np.save(cache / "transition.npy", tr)
     fl = np.concatenate([np.full(p.y.shape[0], k, np.int32) for k, p in enumerate(parts)])
     np.save(cache / "flight.npy", fl)
-    meta = {
-        "key": key,
-        "data_dir": str(data_dir.resolve()),
-        "manifest_hash": key["manifest"],
-        "frame": ref.frame,
-        "rotor_channel": ref.rotor_channel,
-        "rotor_count": int(y.shape[1]),
-        "feature_names": list(ref.feature_names),
-        "rate_hz": float(key["rate_hz"]),
-        "window": int(key["window"]),
-        "stride": int(key["stride"]),
-        "n_windows": int(n),
-        "flights": list(flights),
-        "skipped": list(skipped),
-        "class_balance": class_balance(y, tr),
-    }
-    (cache / "meta.json").write_text(json.dumps(meta, indent=1))
-    if not replace and _cache_key(final) == key:  # another process finished the same first:
-        shutil.rmtree(cache, ignore_errors=True)  # its cache stays (it may be reading it)
-        log.info("dataset %s: built by another process meanwhile", final)
-        return open_dataset(final)
+    return y, tr
+
+
+def _rename_into_place(cache: Path, final: Path) -> None:
+    """``cache`` renamed to ``final``, replacing a stale cache there; where another process's
+    cache lands in between, that one stays and ``cache`` goes."""
     if final.exists():  # a rebuild, or a stale cache of other data
         stale = final.with_name(f"{final.name}.old{os.getpid()}")
         try:
@@ -374,8 +407,6 @@ def write_dataset(
         os.replace(cache, final)
     except OSError:  # another process's cache landed in between: use that one
         shutil.rmtree(cache, ignore_errors=True)
-    log.info("dataset %s: %d flights, %d windows (%d skipped)", final, len(parts), n, len(skipped))
-    return open_dataset(final)
 
 
 def _cache_key(cache: Path) -> Any:

@@ -28,6 +28,7 @@ from monitor.errors import FdiError
 from training.dataset import build_dataset
 from training.model import build_model
 from training.train import (
+    Run,
     airframe_calibrations,
     flight_baselines,
     interval_gain,
@@ -56,6 +57,31 @@ def val_scores(pred: npt.NDArray[Any], y: npt.NDArray[Any], output_scale: float)
 
 def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
     """Write the ensemble run ``out`` from the finished runs; returns the validation scores."""
+    loaded = load_members(runs)
+    members = [{"arch": r.arch, "args": r.args} for r in loaded]
+    model = build_model("ensemble", {"members": members})
+    for m, r in zip(model.members, loaded, strict=True):  # type: ignore[attr-defined]
+        m.load_state_dict(r.model.state_dict())
+    model.eval()
+    first = loaded[0]
+    zva, yva = validation_windows(first)
+    cfg = first.cfg
+    scores: dict[str, Any] = {"n_val_windows": int(yva.shape[0]), "members": {}}
+    for r in loaded:
+        m, _ = predict_torch(r.model, zva)
+        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
+    mva, lva = predict_torch(model, zva)
+    scores["ensemble"] = val_scores(mva, yva, cfg.output_scale)
+    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64)))
+    scores["interval_gain"] = gain
+    write_ensemble(Path(out), model, members, loaded, gain, scores)
+    log.info("ensemble of %d runs -> %s (interval gain %.3f)", len(loaded), out, gain)
+    return scores
+
+
+def load_members(runs: Sequence[str | Path]) -> list[Run]:
+    """The finished runs, refused unless they are single networks of one data, split and
+    normalisation."""
     if len(runs) < 2:
         raise FdiError("an ensemble needs at least two runs")
     loaded = [load_run(r) for r in runs]
@@ -68,12 +94,12 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
             raise FdiError(f"runs {first.path} and {r.path} were trained on different data")
         if r.arch == "ensemble" or first.arch == "ensemble":
             raise FdiError("an ensemble member must be a single network")
-    members = [{"arch": r.arch, "args": r.args} for r in loaded]
-    model = build_model("ensemble", {"members": members})
-    for m, r in zip(model.members, loaded, strict=True):  # type: ignore[attr-defined]
-        m.load_state_dict(r.model.state_dict())
-    model.eval()
+    return loaded
 
+
+def validation_windows(first: Run) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """The runs' validation windows (steady ones, calibrated and normalised as in training)
+    and their targets in output units, from the runs' data (refused if it changed)."""
     cfg, dm = first.cfg, first.data_meta
     ds = build_dataset(
         dm["data_dir"], None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
@@ -90,17 +116,21 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     off = np.asarray(first.norm_offset, np.float32)
     inv = (1.0 / np.asarray(first.norm_scale)).astype(np.float32)
     zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - off) * inv
-    yva = ds.y[val_idx] / cfg.output_scale
-    scores: dict[str, Any] = {"n_val_windows": int(val_idx.size), "members": {}}
-    for r in loaded:
-        m, _ = predict_torch(r.model, zva)
-        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
-    mva, lva = predict_torch(model, zva)
-    scores["ensemble"] = val_scores(mva, yva, cfg.output_scale)
-    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64)))
-    scores["interval_gain"] = gain
+    return zva, ds.y[val_idx] / cfg.output_scale
 
-    out = Path(out)
+
+def write_ensemble(
+    out: Path,
+    model: torch.nn.Module,
+    members: list[dict[str, Any]],
+    loaded: list[Run],
+    gain: float,
+    scores: dict[str, Any],
+) -> None:
+    """The ensemble's run folder: ``ckpt.pt``, the first member's ridge baseline, the config
+    and the validation scores."""
+    first = loaded[0]
+    cfg = first.cfg
     out.mkdir(parents=True, exist_ok=True)
     ck0 = torch.load(first.path / "ckpt.pt", map_location="cpu", weights_only=False)
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
@@ -115,7 +145,7 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
             "history": [],
             "norm_offset": first.norm_offset,
             "norm_scale": first.norm_scale,
-            "data_meta": dm,
+            "data_meta": first.data_meta,
             "split": first.split,
             "interval_gain": gain,
             "baseline_share": first.baseline_share,
@@ -129,8 +159,6 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
         shutil.copyfile(first.path / "baseline.json", out / "baseline.json")
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     (out / "ensemble.json").write_text(json.dumps(scores, indent=1))
-    log.info("ensemble of %d runs -> %s (interval gain %.3f)", len(loaded), out, gain)
-    return scores
 
 
 def main(argv: Sequence[str]) -> int:

@@ -68,10 +68,12 @@ def proof_md(p: dict[str, Any] | None) -> list[str]:
         return []
     if "train_flights" not in p:
         return [f"Held out: checked by {p['check']}."]
+    left = p.get("left_out", 0)
     return [
         f"Held out: none of the {p['scored_flights']} scored flights is among the model's "
         f"{p['train_flights']} training or {p['val_flights']} validation flights (checked by "
-        f"{p['check']})."
+        f"{p['check']})"
+        + (f"; {left} flights of the folder that are were left out." if left else ".")
     ]
 
 

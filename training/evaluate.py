@@ -54,7 +54,7 @@ from training.dataset import (
     window_labels,
 )
 from training.evalreport import report_md
-from training.heldout import refuse_seen
+from training.heldout import describe, refuse_seen, seen_by
 from training.scores import (
     ISOLATION_MIN,
     Scores,
@@ -167,11 +167,15 @@ def calibration_for(
 
 
 def select_flights(model: Model, data_dir: Path, labels: list[FlightLabel]) -> Selection:
-    """The flights to score. The model's own data (its manifest hash): its test flights. Other
-    data holding some of them by name (a regenerated or re-merged copy of its data): those test
-    flights only, with a warning. Else every flight (unseen data). Then none of them may be a
-    flight the model was trained or validated on, by name or by log hash (``FdiError`` naming
-    them). The paper's random split on its own data: its windows, not held out."""
+    """The flights to score, none of them one the model was trained or validated on.
+
+    The model's own data (its manifest hash), or a copy of it (a folder that holds some of its
+    test flights by name: regenerated, merged anew, with other flights added): every flight but
+    those it trained or validated on, which are left out and named in a warning; a model that
+    records no training flights, only its test flights. Any other folder is unseen data: every
+    flight, and a folder that holds a flight the model trained or validated on (by name or by
+    log hash) is refused (``FdiError`` naming them). The paper's random split on its own data:
+    its windows, not held out."""
     meta = model.meta
     split = dict(dict(meta.training).get("split") or {})
     kind = str(split.get("kind", "flight"))
@@ -181,39 +185,43 @@ def select_flights(model: Model, data_dir: Path, labels: list[FlightLabel]) -> S
         return Selection(labels, "random", False, {"check": "none (random windows)"})
     # (a random split's "test flights" are every flight with a test window: no held-out flight)
     known = [lab for lab in labels if lab.name in test] if kind != "random" else []
-    if known and not same:
-        log.warning(
-            "%s is not the model's data (manifest %s, the model's %s) but holds %d of its %d "
-            "test flights: scoring those only (its other flights may have been trained on)",
-            data_dir,
-            manifest_hash(data_dir),
-            meta.data_manifest_hash,
-            len(known),
-            len(test),
-        )
     if same and not known:
         raise FdiError(f"{data_dir} is the model's training data but none of its test flights")
-    flights = known or labels
-    return Selection(flights, "flight", True, held_out_proof(model, flights))
-
-
-def held_out_proof(model: Model, flights: list[FlightLabel]) -> dict[str, Any]:
-    """Refuse any of ``flights`` that the model was trained or validated on; say how that was
-    checked (the report's held-out proof)."""
-    train, val = model.meta.train_flights, model.meta.val_flights
-    if not train:
+    if not meta.train_flights:
         log.warning(
             "%s records no training flights: held out only by its test flights' names",
-            model.meta.name,
+            meta.name,
         )
-        return {"check": "test-flight names only (no training flights recorded)"}
-    refuse_seen(flights, train, val, model.meta.name)
+        proof = {"check": "test-flight names only (no training flights recorded)"}
+        return Selection(known or labels, "flight", True, proof)
+    if not known:
+        refuse_seen(labels, meta.train_flights, meta.val_flights, meta.name)
+        return Selection(labels, "flight", True, held_out_proof(meta, labels, {}))
+    seen = seen_by(labels, meta.train_flights, meta.val_flights)
+    if seen and not same:
+        log.warning(
+            "%s holds %d of the model's %d test flights and %d flights it trained or validated "
+            "on, left out: %s",
+            data_dir,
+            len(known),
+            len(test),
+            len(seen),
+            describe(seen),
+        )
+    flights = [lab for lab in labels if lab.name not in seen]
+    return Selection(flights, "flight", True, held_out_proof(meta, flights, seen))
+
+
+def held_out_proof(meta: Any, flights: list[FlightLabel], seen: dict[str, str]) -> dict[str, Any]:
+    """How the scored flights are known to be held out (the report's held-out proof)."""
+    by_hash = sum(1 for why in seen.values() if "the log of" in why)
     return {
         "check": "names and log SHA-256",
-        "train_flights": len(train),
-        "val_flights": len(val),
+        "train_flights": len(meta.train_flights),
+        "val_flights": len(meta.val_flights),
         "scored_flights": len(flights),
-        "seen_scored": 0,
+        "left_out": len(seen),
+        "left_out_by_hash": by_hash,
     }
 
 

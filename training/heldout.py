@@ -50,23 +50,29 @@ def seen_flights(ds: Any, split: Any, data_dir: str | Path) -> dict[str, dict[st
 
 def seen_by(
     labels: Sequence[FlightLabel], train: Mapping[str, str], val: Mapping[str, str]
-) -> list[str]:
-    """Each of ``labels`` that is one of the training or validation flights, by name or by its
-    log's hash, as ``"NAME (trained on)"``, ``"NAME (validated on, the log of TRAIN_NAME)"``."""
+) -> dict[str, str]:
+    """Those of ``labels`` that are training or validation flights, by name or by their log's
+    hash: name -> why (``"trained on"``, ``"validated on, the log of NAME"``)."""
     by_hash = {h: ("trained on", n) for n, h in train.items()}
     by_hash.update({h: ("validated on", n) for n, h in val.items() if h not in by_hash})
-    found = []
+    found = {}
     for lab in labels:
         if lab.name in train:
-            found.append(f"{lab.name} (trained on)")
-            continue
-        if lab.name in val:
-            found.append(f"{lab.name} (validated on)")
-            continue
-        role, name = by_hash.get(log_sha256(lab.log_path), ("", ""))
-        if role:
-            found.append(f"{lab.name} ({role}, the log of {name})")
+            found[lab.name] = "trained on"
+        elif lab.name in val:
+            found[lab.name] = "validated on"
+        else:
+            role, name = by_hash.get(log_sha256(lab.log_path), ("", ""))
+            if role:
+                found[lab.name] = f"{role}, the log of {name}"
     return found
+
+
+def describe(found: Mapping[str, str]) -> str:
+    """``"A (trained on), B (validated on) and 3 more"``."""
+    items = [f"{n} ({why})" for n, why in found.items()]
+    more = f" and {len(items) - SHOWN} more" if len(items) > SHOWN else ""
+    return ", ".join(items[:SHOWN]) + more
 
 
 def refuse_seen(
@@ -76,9 +82,7 @@ def refuse_seen(
     on (by name or log hash): none of them may be scored as held out."""
     found = seen_by(labels, train, val)
     if found:
-        more = f" and {len(found) - SHOWN} more" if len(found) > SHOWN else ""
         raise FdiError(
             f"{len(found)} of the {len(labels)} flights to score are not held out from {model}: "
-            + ", ".join(found[:SHOWN])
-            + more
+            + describe(found)
         )

@@ -10,9 +10,9 @@ and the interval is fitted on its own; its scale is then calibrated on held-out 
 ``compact`` is a temporal 1D CNN over the feature channels with global pooling, plus the rotor
 channels relative to their mean (the physical signal of a damaged rotor: it spins faster and gets
 more output than the others) and a skip path of window means: about 100x fewer multiply-adds than
-``paper`` (``flops()``). With ``valid`` its convolutions are unpadded and end on the window's last
-state, so windows ``STRIDE`` states apart share their outputs: ``forward_chunks`` computes a
-stretch of a flight's windows in one pass (training with ``TrainConfig.chunk``).
+``paper`` (``flops()``). Windows ``STRIDE`` states apart share most of their convolution outputs:
+``forward_chunks`` computes a stretch of a flight's windows in one pass, the few outputs that read
+a window's padding for each window (training with ``TrainConfig.chunk``).
 """
 
 from __future__ import annotations
@@ -79,9 +79,6 @@ class CompactCNN(nn.Module):
         effort_zero: float = 0.0,
         feature_index: Sequence[int] | None = None,
         cg_basis: Sequence[Sequence[float]] | None = None,
-        valid: bool = False,
-        last: bool = False,
-        interior: bool = False,
     ) -> None:
         super().__init__()
         self.n_features = int(n_features)
@@ -116,43 +113,18 @@ class CompactCNN(nn.Module):
             proj = torch.eye(n_rotors, dtype=torch.float64) - b @ torch.linalg.pinv(b)
             self.register_buffer("proj", proj.float())
         c_in = len(feats) + n_rotors * (2 if self.share else 1) + (1 if self.cg_free else 0)
-        # ``valid``: unpadded convolutions that skip the window's first ``skip`` states, so that
-        # the last output ends on the window's last state. Every convolution output is then a
-        # function of the states under it alone, and the windows of a flight that start
-        # ``STRIDE`` states apart share them: ``forward_chunks`` computes the outputs of ``n``
-        # such windows in one pass (training with ``chunk``), the same function as ``forward``.
-        self.valid = bool(valid)
         layers: list[nn.Module] = []
         ch = c_in
         for k in CONV_KERNELS:
             layers += [
-                nn.Conv1d(ch, width, k, stride=2, padding=0 if valid else k // 2),
+                nn.Conv1d(ch, width, k, stride=2, padding=k // 2),
                 nn.BatchNorm1d(width),
                 nn.ReLU(),
             ]
             ch = width
         self.conv = nn.Sequential(*layers)
-        self.skip = (self.window - RECEPTIVE) % STRIDE if valid else 0
-        if valid and self.window < RECEPTIVE:
-            raise ValueError(f"valid: a window of {window} is shorter than {RECEPTIVE} states")
-        # ``last``: the last convolution output (the window's last 21 states) joins the pooled
-        # ones in the head, so the network sees where the window ends.
-        self.last = bool(last)
-        # ``interior`` (an experiment of session 7, padded networks only): pool only the outputs
-        # whose receptive field lies inside the window (none of its padding), the outputs that
-        # windows 8 states apart share: does the padded network owe its edge over ``valid`` to
-        # the outputs at the window's edges?
-        self.interior = bool(interior)
-        if interior and valid:
-            raise ValueError("interior: a valid network has no outputs that reach the padding")
-        half = (RECEPTIVE - 1) // 2
-        self.keep = (
-            slice(-(-half // STRIDE), (self.window - 1 - half) // STRIDE + 1)
-            if interior
-            else slice(None)
-        )
         self.head = nn.Sequential(
-            nn.Linear((3 if last else 2) * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
+            nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
         self.mean = nn.Linear(hidden, n_rotors)
         self.log_var = nn.Linear(hidden, n_rotors)
@@ -178,43 +150,29 @@ class CompactCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.channels(x)
-        c = self.conv(h[:, :, self.skip :])[:, :, self.keep]  # (B, W, T/8)
-        z = self.head(_pool(c, h.mean(dim=2), self.last))
+        c = self.conv(h)  # (B, W, T/8)
+        z = self.head(_pool(c, h.mean(dim=2)))
         return self.mean(z), self.log_var(z)
 
     def forward_chunks(self, x: torch.Tensor, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Outputs ``(B * n, R)`` of the ``n`` windows in each chunk ``x (B, T + STRIDE (n - 1),
         F)`` (window ``j`` of a chunk starts at its state ``STRIDE j``; rows in chunk order):
-        ``forward`` on each window, with each convolution computed once per chunk (``valid``, or
-        ``interior``: the outputs it keeps reach no padding, the window's or the chunk's; a padded
-        network computes the few outputs that read a window's padding for each window)."""
+        ``forward`` on each window, with each convolution computed once per chunk and the few
+        outputs that read a window's padding computed for each window)."""
         if x.shape[1] != self.window + STRIDE * (n - 1):
             raise ValueError(
                 f"a chunk of {n} windows has {self.window + STRIDE * (n - 1)} "
                 f"states, not {x.shape[1]}"
             )
         h = self.channels(x)
-        if not (self.valid or self.interior):
-            per = self._padded_chunks(h, n)
-        else:
-            per = self._shared_chunks(h, n)
+        per = self._padded_chunks(h, n)
         skip_path = nn.functional.avg_pool1d(h, self.window, STRIDE)  # (B, C, n)
-        pooled = _pool(per, skip_path, self.last)  # (B, *, n)
+        pooled = _pool(per, skip_path)  # (B, *, n)
         z = self.head(pooled.transpose(1, 2).reshape(-1, pooled.shape[1]))
         return self.mean(z), self.log_var(z)
 
-    def _shared_chunks(self, h: torch.Tensor, n: int) -> torch.Tensor:
-        """``valid`` or ``interior``: every output a window keeps is one of the stretch's."""
-        c = self.conv(h[:, :, self.skip :])  # (B, W, P + n - 1)
-        if self.interior:  # window j's kept outputs are the stretch's j + keep: no padding in them
-            p = self.keep.stop - self.keep.start
-            c = c[:, :, self.keep.start : self.keep.start + p + n - 1]
-        else:
-            p = c.shape[2] - n + 1  # positions per window
-        return c.unfold(2, p, 1)  # (B, W, n, P)
-
     def _padded_chunks(self, h: torch.Tensor, n: int) -> torch.Tensor:
-        """The padded network on ``n`` windows of a stretch ``h (B, C, L)``: each convolution runs
+        """The network on ``n`` windows of a stretch ``h (B, C, L)``: each convolution runs
         once over the stretch, which gives every window's outputs whose inputs are the window's
         own (the stretch's output at the window's position plus its offset); the few outputs
         that read the window's padding, or such outputs of the layer below (per layer 2, 3 and 3
@@ -305,11 +263,10 @@ def _edge_plan(
     return plan
 
 
-def _pool(c: torch.Tensor, window_mean: torch.Tensor, last: bool) -> torch.Tensor:
+def _pool(c: torch.Tensor, window_mean: torch.Tensor) -> torch.Tensor:
     """The head's input: mean and max of the convolution outputs ``c (B, W, ..., P)`` over their
-    ``P`` positions (and the last one, with ``last``), then the window mean of the channels."""
-    ends = [c[..., -1]] if last else []
-    return torch.cat([c.mean(dim=-1), c.amax(dim=-1), *ends, window_mean], dim=1)
+    ``P`` positions, then the window mean of the channels."""
+    return torch.cat([c.mean(dim=-1), c.amax(dim=-1), window_mean], dim=1)
 
 
 class FusedCompact(nn.Module):
@@ -367,12 +324,9 @@ class FusedCompact(nn.Module):
             assert conv1.bias is not None
             self.conv1.bias.copy_(conv1.bias.detach())
         self.rest = nn.Sequential(*list(net.conv)[1:])
-        self.skip = net.skip
-        self.last = net.last
-        self.keep = net.keep
         width = conv1.out_channels
-        pooled = (3 if net.last else 2) * width  # the head's columns that read the convolutions
-        wh = head1.weight.detach().double()  # (hidden, 2W (+ W) + C)
+        pooled = 2 * width  # the head's columns that read the convolutions
+        wh = head1.weight.detach().double()  # (hidden, 2W + C)
         self.head1 = nn.Linear(pooled + g, head1.out_features)
         with torch.no_grad():
             self.head1.weight.copy_(torch.cat([wh[:, :pooled], wh[:, pooled:] @ a], 1).float())
@@ -383,8 +337,8 @@ class FusedCompact(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = _fused_input(x, self.share, self._rotor_runs, self.log_gain, self.log_floor)
-        c = self.rest(self.conv1(h[:, :, self.skip :]))[:, :, self.keep]
-        z = self.head_rest(self.head1(_pool(c, h.mean(dim=2), self.last)))
+        c = self.rest(self.conv1(h))
+        z = self.head_rest(self.head1(_pool(c, h.mean(dim=2))))
         return self.mean(z), self.log_var(z)
 
 
@@ -421,8 +375,7 @@ class FusedEnsemble(nn.Module):
     only its own channels); batch norm is folded into each convolution; the head's first layer
     is one block matrix over the pooled channels of all members and the shared window mean, and
     the output layers one block-diagonal matrix giving every member's mean and log-variance.
-    Measured (session 7, ``benchmarks/bench_train.py``, interleaved): a pair of width-96 members
-    0.200 ms per window against 0.215 ms as two graphs side by side, one member 0.113 ms: the
+    ``benchmarks/bench_train.py`` measures it against the members' graphs side by side: the
     convolutions' arithmetic, the same in both forms, is most of the time."""
 
     def __init__(self, ens: Ensemble) -> None:
@@ -433,7 +386,6 @@ class FusedEnsemble(nn.Module):
         self.n_rotors = r = ens.n_rotors
         self.share, self._rotor_runs = f0.share, f0._rotor_runs
         self.log_gain, self.log_floor = f0.log_gain, f0.log_floor
-        self.skip, self.last, self.keep = f0.skip, f0.last, f0.keep
         convs: list[nn.Conv1d] = []
         for layer in range(len(CONV_KERNELS)):
             pairs = [_conv_bn(f, layer) for f in fs]
@@ -454,14 +406,14 @@ class FusedEnsemble(nn.Module):
         self.convs = nn.ModuleList(convs)
         w = convs[0].out_channels // k  # one member's width
         hidden = f0.head1.out_features
-        g = f0.head1.in_features - (3 if self.last else 2) * w  # the window mean's columns
-        parts = 3 if self.last else 2
+        g = f0.head1.in_features - 2 * w  # the window mean's columns
+        parts = 2
         head = torch.zeros(k * hidden, parts * k * w + g, dtype=torch.float64)
         out = torch.zeros(2 * k * r, k * hidden, dtype=torch.float64)
         for j, f in enumerate(fs):
             wh = f.head1.weight.detach().double()
             rows = slice(j * hidden, (j + 1) * hidden)
-            for p in range(parts):  # mean, max (, last) of member j's channels
+            for p in range(parts):  # mean and max of member j's channels
                 head[rows, p * k * w + j * w : p * k * w + (j + 1) * w] = wh[:, p * w : (p + 1) * w]
             head[rows, parts * k * w :] = wh[:, parts * w :]
             out[j * r : (j + 1) * r, rows] = f.mean.weight.detach().double()
@@ -493,9 +445,6 @@ class FusedEnsemble(nn.Module):
                 m.rotor_offset,
                 m.rotor_scale,
                 m.effort_zero,
-                m.skip,
-                m.last,
-                m.keep,
                 m._rotor_runs,
                 m._feat_runs,
                 m.cg_free,
@@ -508,11 +457,10 @@ class FusedEnsemble(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = _fused_input(x, self.share, self._rotor_runs, self.log_gain, self.log_floor)
-        c = h[:, :, self.skip :]
+        c = h
         for conv in self.convs:
             c = torch.relu(conv(c))
-        c = c[:, :, self.keep]
-        z = torch.relu(self.head1(_pool(c, h.mean(dim=2), self.last)))
+        z = torch.relu(self.head1(_pool(c, h.mean(dim=2))))
         o = self.out(z).reshape(-1, 2, self.k, self.n_rotors)  # (B, mean | log_var, K, R)
         means = o[:, 0]
         mean = means.mean(dim=1)

@@ -3,6 +3,14 @@
 ``python -m training.protocols merge OUT PART...`` joins generated data sets (each a folder from
 ``fdi-sitl generate``) into one folder of hard links, flights renamed ``<part>-<flight>``, with a
 ``manifest.json`` that names every part's manifest hash (so the merged set has its own identity).
+
+``python -m training.protocols record-flights MODEL.onnx DATA [--write]`` records in a model's
+metadata the flights it was trained and validated on (names and log SHA-256,
+``ModelMeta.train_flights``, ``val_flights``) from its training data regenerated from the seeds:
+the split is drawn again from the flight names with the model's recorded split (seed, fractions,
+training-only prefixes) and refused unless it gives the model's recorded test flights; ``DATA``'s
+manifest hash is compared with the model's (equal: the logs are byte for byte those it trained
+on). The network is not touched.
 """
 
 from __future__ import annotations
@@ -14,11 +22,55 @@ import os
 import shutil
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from monitor.errors import FdiError
-from training.dataset import LOG_SUFFIXES, list_flights
+from training.dataset import LOG_SUFFIXES, list_flights, manifest_hash
 from training.evalreport import fmt_value
+from training.splits import split_flights
+
+
+def record_flights(model_path: str | Path, data: str | Path, write: bool = False) -> dict[str, Any]:
+    """The training and validation flights of the model at ``model_path`` in ``data`` (its
+    training data, regenerated), checked against its recorded test flights; written into its
+    metadata (embedded and sidecar) with ``write``. Returns a summary."""
+    import onnx
+
+    from monitor.model.infer import Model
+    from training.heldout import log_sha256
+    from training.onnx_meta import save_onnx
+
+    meta = Model.load(model_path).meta
+    sp = dict(meta.training["split"])
+    if sp.get("kind", "flight") != "flight":
+        raise FdiError(f"{model_path}: a {sp.get('kind')} split holds no held-out flights")
+    labels = {lab.name: lab for lab in list_flights(data)}
+    names = sorted(labels)
+    tr, va, te = split_flights(
+        names,
+        names,
+        float(sp["val_frac"]),
+        float(sp["test_frac"]),
+        int(sp["seed"]),
+        sp.get("train_only") or (),
+    )
+    if sorted(te) != sorted(sp["test_flights"]):
+        raise FdiError(f"{data}: the split drawn again does not give {model_path}'s test flights")
+    same = manifest_hash(data) == meta.data_manifest_hash
+    train = {n: log_sha256(labels[n].log_path) for n in sorted(tr)}
+    val = {n: log_sha256(labels[n].log_path) for n in sorted(va)}
+    if write:
+        new = replace(meta, train_flights=train, val_flights=val)
+        save_onnx(onnx.load(str(model_path)), new, model_path)
+    return {
+        "model": str(model_path),
+        "train": len(train),
+        "val": len(val),
+        "test": len(te),
+        "manifest_matches": same,
+    }
 
 
 def _link(src: Path, dst: Path) -> None:
@@ -161,11 +213,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     v.add_argument("--val-frac", type=float, default=0.15)
     v.add_argument("--test-frac", type=float, default=0.2)
     v.add_argument("--train-only", nargs="*", default=["wide-"], help="flight-name prefixes")
+    r = sub.add_parser("record-flights", help="record a model's training and validation flights")
+    r.add_argument("model")
+    r.add_argument("data")
+    r.add_argument("--write", action="store_true")
     t = sub.add_parser("table", help="markdown table of report folders")
     t.add_argument("reports", nargs="+")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
-        if args.cmd == "table":
+        if args.cmd == "record-flights":
+            print(json.dumps(record_flights(args.model, args.data, args.write)))
+        elif args.cmd == "table":
             print(table(args.reports))
         elif args.cmd == "val-flights":
             names = val_flights(

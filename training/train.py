@@ -92,6 +92,11 @@ class TrainConfig:
             raise ConfigError(
                 f"training config: device must be one of {DEVICES}, got {self.device!r}"
             )
+        if "feature_index" in (self.model_extra or {}):
+            raise ConfigError(
+                "training config: model_extra.feature_index: choose features by name "
+                "(model_extra.features: [roll, pitch, ...])"
+            )
         if self.chunk < 0 or self.chunk == 1:
             raise ConfigError(
                 f"training config: chunk must be 0 (off) or 2 or more, got {self.chunk}"
@@ -407,6 +412,8 @@ def network_args(
     """The network's arguments: a compact network's derived rotor channels take the rotor
     normalisation and the effort's zero (``MOT_PWM_MIN``'s default for motor outputs)."""
     extra = dict(cfg.model_extra or {})
+    if "features" in extra:
+        extra["feature_index"] = feature_columns(extra.pop("features"), ds.feature_names)
     if cfg.model == "compact":
         extra.update(
             rotor_offset=off[rotor_index[0]],
@@ -418,6 +425,19 @@ def network_args(
     return model_args(
         cfg.model, cfg.window, n_features, len(rotor_index), rotor_index, extra, frame=frame
     )
+
+
+def feature_columns(features: Any, names: Sequence[str]) -> list[int]:
+    """The columns of the features a config names (``model_extra.features``)."""
+    if not isinstance(features, list) or not all(isinstance(f, str) for f in features):
+        raise ConfigError("training config: model_extra.features must be a list of feature names")
+    unknown = [f for f in features if f not in names]
+    if unknown:
+        raise ConfigError(
+            f"training config: model_extra.features: no feature {', '.join(unknown)} "
+            f"(the data's: {', '.join(names)})"
+        )
+    return [list(names).index(f) for f in features]
 
 
 def epoch_batches(

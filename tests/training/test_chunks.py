@@ -1,6 +1,7 @@
-"""Chunk training (``TrainConfig.chunk``): a ``valid`` compact network computes the windows of a
-stretch of flight in one pass, the same function as window by window, and the training loop
-feeds it every training window, cut from the states the windows share."""
+"""Chunk training (``TrainConfig.chunk``): a compact network computes the windows of a stretch of
+flight in one pass (the few outputs that read a window's padding for each window), the same
+function as window by window, and the training loop feeds it every training window, cut from the
+states the windows share."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import torch
 
 from monitor.errors import ConfigError, FdiError
 from training.export import export_run
-from training.model import RECEPTIVE, STRIDE, build_model, cg_basis, model_args
+from training.model import STRIDE, build_model, cg_basis, model_args
 from training.train import TrainConfig, chunk_windows, fit, load_run
 
 ROTORS = list(range(12, 18))
@@ -25,11 +26,10 @@ EXTRA = {
     "width": 16,
     "hidden": 24,
     "cg_basis": cg_basis("hexa-x"),
-    "valid": True,
 }
 
 
-def valid_net(**over: object) -> torch.nn.Module:
+def chunk_net(**over: object) -> torch.nn.Module:
     torch.manual_seed(3)
     net = build_model("compact", model_args("compact", 100, 18, 6, ROTORS, EXTRA | over))
     with torch.no_grad():  # batch norm statistics that are not the identity
@@ -39,18 +39,10 @@ def valid_net(**over: object) -> torch.nn.Module:
 
 
 @pytest.mark.parametrize(
-    "over",
-    [
-        {},
-        {"last": True},
-        {"valid": False, "interior": True},
-        {"valid": False},
-        {"valid": False, "last": True},
-    ],
-    ids=["valid", "valid-last", "interior", "padded", "padded-last"],
+    "over", [{}, {"cg_basis": None, "feature_index": None}], ids=["cg-free", "all-columns"]
 )
-def test_forward_chunks_is_forward_on_each_window(over: dict[str, bool]) -> None:
-    net = valid_net(**over)
+def test_forward_chunks_is_forward_on_each_window(over: dict[str, object]) -> None:
+    net = chunk_net(**over)
     n = 9
     x = torch.randn(4, 100 + STRIDE * (n - 1), 18)
     windows = torch.stack([x[:, STRIDE * j : STRIDE * j + 100] for j in range(n)], 1)
@@ -62,29 +54,9 @@ def test_forward_chunks_is_forward_on_each_window(over: dict[str, bool]) -> None
     torch.testing.assert_close(log_var, want_lv, atol=1e-5, rtol=0)
 
 
-def test_valid_network_reads_the_last_state_and_skips_the_first() -> None:
-    """The convolutions end on the window's last state (the one the label is for); the first
-    ``skip`` states reach the output only through the window mean."""
-    net = valid_net()
-    assert net.skip == (100 - RECEPTIVE) % STRIDE == 7
-    x = torch.randn(1, 100, 18)
-    with torch.no_grad():
-        conv = net.conv(net.channels(x)[:, :, net.skip :])
-        last = x.clone()
-        last[0, -1, 3:] += 1.0
-        first = x.clone()
-        first[0, 0, 3:] += 1.0
-        conv_last = net.conv(net.channels(last)[:, :, net.skip :])
-        conv_first = net.conv(net.channels(first)[:, :, net.skip :])
-    assert not torch.allclose(conv[..., -1], conv_last[..., -1])
-    assert torch.equal(conv, conv_first)
-
-
 def test_forward_chunks_refuses_what_it_cannot_compute() -> None:
     with pytest.raises(ValueError, match="states"):
-        valid_net(valid=False).forward_chunks(torch.randn(1, 110, 18), 2)
-    with pytest.raises(ValueError, match="states"):
-        valid_net().forward_chunks(torch.randn(1, 110, 18), 2)
+        chunk_net().forward_chunks(torch.randn(1, 110, 18), 2)
 
 
 def flight_windows(rng: np.random.Generator, n: int, t: int = 100, f: int = 3) -> np.ndarray:
@@ -139,14 +111,13 @@ def test_chunk_windows_breaks_where_the_states_do_not_overlap() -> None:
     ],
 )
 def test_chunk_config_refuses_what_it_cannot_train(over: dict, match: str) -> None:
-    cfg = {"model": "compact", "chunk": 4, "stride": STRIDE, "model_extra": {"valid": True}}
+    cfg = {"model": "compact", "chunk": 4, "stride": STRIDE}
     with pytest.raises(ConfigError, match=match):
         TrainConfig.from_file(None, **(cfg | over))
 
 
-@pytest.mark.parametrize("kind", ["valid", "interior", "padded"])
 def test_fit_in_chunks_exports_the_same_function(
-    kind: str, flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
+    flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
 ) -> None:
     torch.set_num_threads(1)
     cfg = TrainConfig(
@@ -160,12 +131,10 @@ def test_fit_in_chunks_exports_the_same_function(
         test_frac=0.25,
         lr=3e-3,
         model_extra={
-            "valid": kind == "valid",
-            "interior": kind == "interior",
             "cg_free": True,
             "width": 8,
             "hidden": 8,
-            "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+            "features": ["roll", "pitch", "u", "v", "w", "p", "q", "r"],
         },
     )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
@@ -175,7 +144,7 @@ def test_fit_in_chunks_exports_the_same_function(
     )
     assert hist[1]["train_mse"] < hist[0]["train_mse"]
     run = load_run(tmp_path / "run")
-    assert getattr(run.model, kind, True) and run.cfg.chunk == 4
+    assert run.cfg.chunk == 4
     export_parity(tmp_path / "run", export_run(tmp_path / "run", tmp_path / "m.onnx"))
 
 
@@ -190,7 +159,7 @@ def test_chunks_refuse_a_network_that_reads_window_relative_columns(
         stride=STRIDE,
         chunk=4,
         threads=1,
-        model_extra={"valid": True, "width": 8, "hidden": 8},
+        model_extra={"width": 8, "hidden": 8},
     )
     with pytest.raises(ConfigError, match="pn, pe, pd, yaw"):
         fit(flights_dir, tmp_path / "run", cfg, progress=False)
@@ -199,22 +168,3 @@ def test_chunks_refuse_a_network_that_reads_window_relative_columns(
 def test_a_config_made_in_code_is_checked_too() -> None:
     with pytest.raises(ConfigError, match="stride 8"):
         TrainConfig(model="compact", chunk=4, stride=10)
-
-
-def test_interior_pools_only_the_outputs_windows_share() -> None:
-    """``interior`` (a padded network pooling only outputs that reach no padding): two windows
-    8 states apart have the same kept outputs where they overlap, which the padded outputs at the
-    window's edges are not; and a valid network has no such outputs to drop."""
-    net = valid_net(valid=False, interior=True)
-    x = torch.randn(2, 100 + STRIDE, 18)
-    with torch.no_grad():
-        first, second = (net.conv(net.channels(x[:, s : s + 100])) for s in (0, STRIDE))
-    kept = net.keep
-    assert (kept.start, kept.stop) == (2, 12) and first.shape[2] == 13
-    torch.testing.assert_close(
-        first[:, :, kept][:, :, 1:], second[:, :, kept][:, :, :-1], atol=1e-5, rtol=0
-    )
-    # the edge outputs see the padding: the shifted window's are not the same function
-    assert not torch.allclose(first[:, :, kept.stop], second[:, :, kept.stop - 1], atol=1e-3)
-    with pytest.raises(ValueError, match="interior"):
-        valid_net(interior=True)

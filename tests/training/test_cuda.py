@@ -34,12 +34,9 @@ def _exact_matmul() -> None:
     torch.backends.cudnn.allow_tf32 = False
 
 
-@pytest.mark.parametrize("valid", [True, False], ids=["valid", "padded"])
-def test_chunks_on_cuda_are_the_cpu_windows(valid: bool) -> None:
+def test_chunks_on_cuda_are_the_cpu_windows() -> None:
     torch.manual_seed(3)
-    net = build_model(
-        "compact", model_args("compact", 100, 18, 6, ROTORS, EXTRA | {"valid": valid})
-    )
+    net = build_model("compact", model_args("compact", 100, 18, 6, ROTORS, EXTRA))
     with torch.no_grad():
         net.train()
         net(torch.randn(64, 100, 18) * 2.0 + 0.3)
@@ -71,7 +68,7 @@ def test_fit_on_cuda_learns_and_exports(
             "cg_free": True,
             "width": 8,
             "hidden": 8,
-            "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+            "features": ["roll", "pitch", "u", "v", "w", "p", "q", "r"],
         },
     )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)

@@ -93,22 +93,18 @@ CG_FREE_EXTRA = SHIPPED_EXTRA | {
         ("compact", {}),
         ("compact", SHIPPED_EXTRA),
         ("compact", CG_FREE_EXTRA),
-        ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}),
         ("paper", {}),
         ("ensemble", SHIPPED_EXTRA),
-        ("compact", CG_FREE_EXTRA | {"interior": True}),
-        ("ensemble", CG_FREE_EXTRA | {"valid": True, "last": True}),
+        ("ensemble", CG_FREE_EXTRA),
         ("ensemble", SHIPPED_EXTRA | {"mixed": True}),
     ],
     ids=[
         "compact",
         "compact-shares",
         "compact-cg-free",
-        "compact-valid",
         "paper",
         "ensemble",
-        "compact-interior",
-        "ensemble-cg-free-valid",
+        "ensemble-cg-free",
         "ensemble-mixed-widths",
     ],
 )
@@ -219,8 +215,11 @@ def test_evaluate_random_split_scores_its_test_windows(flights_dir: Path, tmp_pa
 def test_evaluate_scores_only_test_flights_of_a_copy_of_the_training_data(
     flights_dir: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """A copy of the model's data whose manifest differs (regenerated, merged anew) is not
-    unseen data: only the model's test flights in it are scored, never its training flights."""
+    """A copy of the model's data whose manifest differs (regenerated, merged anew, a new
+    flight added) is not unseen data: its test flights and the new flight are scored, never the
+    flights it trained or validated on, which are named."""
+    from conftest import write_flight
+
     cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
@@ -230,15 +229,17 @@ def test_evaluate_scores_only_test_flights_of_a_copy_of_the_training_data(
         if p.suffix in (".bin", ".json"):
             (copy / p.name).symlink_to(p)
     (copy / "manifest.json").write_text('{"regenerated": true}')
+    write_flight(copy, "new-healthy", 9001)
     meta = Model.load(onnx_path).meta
     test = set(meta.training["split"]["test_flights"])
     with caplog.at_level("WARNING", logger="training.evaluate"):
         m = evaluate(onnx_path, copy, tmp_path / "report", plots=False, threads=1)
-    assert m["n_flights"] == len(test) == 3 and "scoring those only" in caplog.text
+    assert m["n_flights"] == len(test) + 1 == 4
+    assert "9 flights it trained or validated on, left out" in caplog.text
     proof = json.loads((tmp_path / "report" / "details.json").read_text())["held_out_proof"]
-    assert proof["check"] == "names and log SHA-256" and proof["scored_flights"] == 3
-    assert proof["train_flights"] == len(meta.train_flights) > 0
-    assert "none of the 3 scored flights" in (tmp_path / "report" / "report.md").read_text()
+    assert proof["check"] == "names and log SHA-256" and proof["scored_flights"] == 4
+    assert proof["train_flights"] == len(meta.train_flights) > 0 and proof["left_out"] == 9
+    assert "none of the 4 scored flights" in (tmp_path / "report" / "report.md").read_text()
 
 
 def test_metadata_records_the_flights_trained_and_validated_on(
@@ -414,12 +415,33 @@ def test_export_flushes_subnormal_weights() -> None:
     ids=lambda p: p.name,
 )
 def test_committed_configs_load_and_build(path: Path) -> None:
-    """Every committed training config parses (no unknown key) and builds its network."""
+    """Every committed training config parses (no unknown key) and builds its network, its
+    features chosen by name."""
+    from types import SimpleNamespace
+
+    from training.train import network_args
+
     cfg = TrainConfig.from_file(path)
-    args = model_args(cfg.model, cfg.window, 18, 6, ROTORS, dict(cfg.model_extra or {}), "hexa-x")
+    names = "pn pe pd roll pitch yaw u v w p q r " + " ".join(f"rotor{i}" for i in range(1, 7))
+    ds = SimpleNamespace(
+        feature_names=tuple(names.split()), meta={"rotor_channel": "rpm", "frame": "hexa-x"}
+    )
+    args = network_args(cfg, ds, [0.0] * 18, [1.0] * 18, ROTORS)  # type: ignore[arg-type]
+    if cfg.model == "compact":
+        assert "features" in (cfg.model_extra or {}) and 5 not in args["feature_index"]  # no yaw
     model = build_model(cfg.model, args)
     mean, log_var = model(torch.zeros(2, cfg.window, 18))
     assert mean.shape == log_var.shape == (2, 6)
+
+
+def test_features_are_chosen_by_name() -> None:
+    with pytest.raises(ConfigError, match="choose features by name"):
+        TrainConfig(model_extra={"feature_index": [3, 4]})
+    from training.train import feature_columns
+
+    assert feature_columns(["roll", "rotor1"], ("pn", "roll", "rotor1")) == [1, 2]
+    with pytest.raises(ConfigError, match="no feature wind"):
+        feature_columns(["roll", "wind"], ("pn", "roll", "rotor1"))
 
 
 def test_column_runs_select_what_the_index_does() -> None:
@@ -510,7 +532,7 @@ def test_fit_cg_free_takes_the_frame_from_the_data(
             "cg_free": True,
             "width": 8,
             "hidden": 8,
-            "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+            "features": ["roll", "pitch", "u", "v", "w", "p", "q", "r"],
         },
     )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)

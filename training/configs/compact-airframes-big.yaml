@@ -3,7 +3,7 @@
 # healthy baseline; the network of the shipped models. Validation by flight (the unseen airframes
 # of data/af-test are the test); 40 epochs on one core.
 model: compact
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1, width: 96, hidden: 192}
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4, rotor5, rotor6], dropout: 0.1, width: 96, hidden: 192}
 weight_decay: 0.0001
 epochs: 40
 batch: 64

@@ -1,7 +1,7 @@
-# Protocol (b): the shipped members' network (hexa-x-rpm.yaml: width 96, 60 epochs, the same CPU
-# budget) on the paper's random window split of data/main (only to compare with the paper).
+# Protocol (b): the shipped members' width (96, head 192), 60 epochs, on the paper's random
+# window split of data/main (only to compare with the paper).
 model: compact
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1, width: 96, hidden: 192}
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4, rotor5, rotor6], dropout: 0.1, width: 96, hidden: 192}
 weight_decay: 0.0001
 rotor_channel: rpm
 epochs: 60
@@ -15,4 +15,4 @@ val_frac: 0.15
 test_frac: 0.2
 seed: 0
 threads: 1           # beside another run, one core each
-max_minutes: 25.0    # as hexa-x-rpm.yaml (60 epochs)
+max_minutes: 25.0    # as a shipped member

@@ -1,6 +1,6 @@
-# The compact temporal CNN at the shipped members' width (96 / head 192), for protocols (c)-(e).
+# The compact temporal CNN at the shipped members' width (96, head 192), for protocols (c) and (d).
 model: compact
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1, width: 96, hidden: 192}
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4, rotor5, rotor6], dropout: 0.1, width: 96, hidden: 192}
 weight_decay: 0.0001
 epochs: 40
 batch: 64
@@ -13,4 +13,4 @@ val_frac: 0.15
 test_frac: 0.2
 seed: 0
 threads: 0           # all cores
-max_minutes: 10.0     # protocols (c)-(e) with the shipped width (session 2)
+max_minutes: 10.0    # the CPU budget of a protocol run

@@ -1,9 +1,9 @@
-# A member of the motor-output model for after the daemon's in-flight baseline is learnt
-# (monitor.model.baseline; docs/evaluation.md (a), session 9): hexa-x-pwm.yaml with every training and
-# validation flight mapped onto equal rotor shares by its own in-flight baseline, learnt from its
-# first steady states as the daemon learns it, and the flights without one left out.
+# models/hexa-x-pwm-inflight.onnx (three runs, init seeds 1, 2 and 3, averaged): the motor-output
+# model for after the in-flight baseline, trained on flights each mapped onto equal rotor shares
+# by its own in-flight baseline (calibrate_flights), on data/main-xl: data/main-wide plus 480
+# training-only flights (prefix "xl-"); the validation and test flights are data/main-wide's.
 model: compact
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1, width: 96, hidden: 192}
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4, rotor5, rotor6], dropout: 0.1, width: 96, hidden: 192}
 weight_decay: 0.0001
 rotor_channel: pwm
 calibrate_flights: true
@@ -17,6 +17,6 @@ split: flight
 val_frac: 0.15
 test_frac: 0.2
 seed: 0
-train_only: ["wide-"]
+train_only: ["wide-", "xl-"]
 threads: 1
-max_minutes: 25.0
+max_minutes: 30.0

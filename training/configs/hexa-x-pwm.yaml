@@ -1,11 +1,11 @@
-# A member of the shipped hexa-X motor-output model (models/hexa-x-pwm.onnx), for vehicles
-# without ESC telemetry: hexa-x-rpm.yaml on the motor outputs (RCOU / SERVO_OUTPUT_RAW).
+# models/hexa-x-pwm.onnx (two runs, init seeds 1 and 2, averaged): hexa-X without ESC telemetry,
+# judged from the motor outputs (RCOU / SERVO_OUTPUT_RAW) until the flight's in-flight baseline
+# is learnt.
 model: compact
-# Direct inputs: roll, pitch, u, v, w, p, q, r and the rotor channels (plus the rotor deviations and
-# log shares the network derives); relative position and yaw identify the manoeuvre, not the fault.
-# Width 96 / head 192: on the validation flights a single network scored 88.4 % all rotors within
-# 1 point at width 48, 93.9 % at 64 and 95.9 % at 96 (60 epochs each, docs/evaluation.md (a)).
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17], dropout: 0.1, width: 96, hidden: 192}
+# Direct inputs: attitude, body velocities and rates and the rotor channels (plus the rotor
+# deviations and log shares the network derives); relative position and yaw describe the
+# manoeuvre, not the fault.
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4, rotor5, rotor6], dropout: 0.1, width: 96, hidden: 192}
 weight_decay: 0.0001
 rotor_channel: pwm
 epochs: 60
@@ -18,9 +18,6 @@ split: flight
 val_frac: 0.15
 test_frac: 0.2
 seed: 0
-# data/main-wide = data/main + 210 flights with severities up to 28 % that only train: the tested
-# range (0-20 %) then ends inside the training distribution (the top bin was underestimated).
-# The split of data/main's own flights, and so its test flights, stay as without them.
-train_only: ["wide-"]
+train_only: ["wide-"]  # as hexa-x-rpm.yaml
 threads: 1           # two runs side by side, one core each
 max_minutes: 25.0    # 60 epochs take about 20 min on one core beside another run

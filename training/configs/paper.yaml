@@ -1,5 +1,5 @@
-# The paper's 2D CNN (PAPER.md) on the same data and under the same CPU budget as one member of
-# the shipped RPM model (hexa-x-rpm.yaml: data/main-wide, one core beside another run, 20 minutes).
+# The paper's 2D CNN (PAPER.md) on the same data and CPU budget as one shipped member (data/main-wide,
+# one core beside another run, 20 minutes).
 # Deviations, forced by the budget: Adam at 1e-4 (the paper's 1e-5 / 1e-6 for 300-1000 epochs does
 # not move in a few CPU minutes); the log-variance head (NLL on a detached mean) is extra and
 # leaves the MSE fit of the mean as in the paper.
