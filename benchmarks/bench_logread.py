@@ -94,63 +94,83 @@ def main(argv: list[str] | None = None) -> int:
     if not paths:
         print(f"no .bin logs in {args.logs}")
         return 2
-
-    from monitor.errors import FdiError
-    from monitor.logs.readers import load_log
-
     has_window = importlib.util.find_spec("monitor.pipeline.window") is not None
-    rows = []
     print(
         f"{'log':44s} {'MB':>5s} {'pymavlink s':>11s} {'ours s':>8s} {'ratio':>6s} "
         f"{'+windows s':>10s} {'ratio':>6s}"
     )
-    for p in paths:
-        fns: dict[str, Callable[[], Any]] = {
-            "pymavlink": lambda p=p: pymavlink_loop(p),
-            "decode": lambda p=p: load_log(p),
-        }
-        win_error = ""
-        if has_window:
-            from monitor.pipeline.window import log_windows
+    rows = [measure_log(p, args.repeat, has_window) for p in paths]
+    summary = summarise(rows)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    env = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_average": os.getloadavg(),
+        "repeat": args.repeat,
+        "timing": "best of interleaved rounds",
+    }
+    args.out.write_text(json.dumps({"summary": summary, "logs": rows, "env": env}, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    return 0
 
-            try:
-                log_windows(p)
-                fns["windows"] = lambda p=p: log_windows(p)
-            except FdiError as exc:
-                win_error = str(exc)
-        best = _rounds(fns, args.repeat)
-        t_pm, c_pm, _ = best["pymavlink"]
-        t_ours, c_ours, data = best["decode"]
-        row: dict[str, Any] = {
-            "log": p.name,
-            "size_mb": round(p.stat().st_size / 1e6, 3),
-            "pymavlink_s": t_pm,
-            "ours_decode_s": t_ours,
-            "ratio_decode": t_pm / t_ours,
-            "pymavlink_cpu_s": c_pm,
-            "ours_decode_cpu_s": c_ours,
-            "ratio_decode_cpu": c_pm / c_ours,
-            "samples": sum(len(s) for s in data.streams.values()),
-        }
-        if "windows" in best:
-            t_win, c_win, (_, win) = best["windows"]
-            row.update(
-                ours_windows_s=t_win,
-                ratio_windows=t_pm / t_win,
-                ours_windows_cpu_s=c_win,
-                ratio_windows_cpu=c_pm / c_win,
-                windows=len(win.x),
-            )
-        elif has_window:
-            row.update(ours_windows_s=None, ratio_windows=None, windows_error=win_error)
-        rows.append(row)
-        tw = row.get("ours_windows_s")
-        win_cols = f"{tw:10.4f} {t_pm / tw:6.1f}" if tw else f"{'n/a':>10s} {'':>6s}"
-        print(
-            f"{p.name:44s} {row['size_mb']:5.2f} {t_pm:11.3f} {t_ours:8.4f} "
-            f"{t_pm / t_ours:6.1f} {win_cols}",
-            flush=True,
+
+def measure_log(p: Path, repeat: int, has_window: bool) -> dict[str, Any]:
+    """pymavlink's read loop against ours (decode, and decode plus windows) on one log: best of
+    ``repeat`` interleaved rounds; printed as a row."""
+    from monitor.errors import FdiError
+    from monitor.logs.readers import load_log
+
+    fns: dict[str, Callable[[], Any]] = {
+        "pymavlink": lambda p=p: pymavlink_loop(p),
+        "decode": lambda p=p: load_log(p),
+    }
+    win_error = ""
+    if has_window:
+        from monitor.pipeline.window import log_windows
+
+        try:
+            log_windows(p)
+            fns["windows"] = lambda p=p: log_windows(p)
+        except FdiError as exc:
+            win_error = str(exc)
+    best = _rounds(fns, repeat)
+    t_pm, c_pm, _ = best["pymavlink"]
+    t_ours, c_ours, data = best["decode"]
+    row: dict[str, Any] = {
+        "log": p.name,
+        "size_mb": round(p.stat().st_size / 1e6, 3),
+        "pymavlink_s": t_pm,
+        "ours_decode_s": t_ours,
+        "ratio_decode": t_pm / t_ours,
+        "pymavlink_cpu_s": c_pm,
+        "ours_decode_cpu_s": c_ours,
+        "ratio_decode_cpu": c_pm / c_ours,
+        "samples": sum(len(s) for s in data.streams.values()),
+    }
+    if "windows" in best:
+        t_win, c_win, (_, win) = best["windows"]
+        row.update(
+            ours_windows_s=t_win,
+            ratio_windows=t_pm / t_win,
+            ours_windows_cpu_s=c_win,
+            ratio_windows_cpu=c_pm / c_win,
+            windows=len(win.x),
         )
+    elif has_window:
+        row.update(ours_windows_s=None, ratio_windows=None, windows_error=win_error)
+    tw = row.get("ours_windows_s")
+    win_cols = f"{tw:10.4f} {t_pm / tw:6.1f}" if tw else f"{'n/a':>10s} {'':>6s}"
+    print(
+        f"{p.name:44s} {row['size_mb']:5.2f} {t_pm:11.3f} {t_ours:8.4f} "
+        f"{t_pm / t_ours:6.1f} {win_cols}",
+        flush=True,
+    )
+    return row
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The ratios over every log (printed), against the target of 10x."""
     ratios = [r["ratio_decode"] for r in rows]
     win_ratios = [r["ratio_windows"] for r in rows if r.get("ratio_windows")]
     total_pm = sum(r["pymavlink_s"] for r in rows)
@@ -183,18 +203,7 @@ def main(argv: list[str] | None = None) -> int:
             f"CPU time ratios: decode min {summary['ratio_decode_cpu_min']:.1f}x, "
             f"with windows min {summary['ratio_windows_cpu_min']:.1f}x"
         )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    env = {
-        "python": platform.python_version(),
-        "machine": platform.machine(),
-        "cpus": os.cpu_count(),
-        "load_average": os.getloadavg(),
-        "repeat": args.repeat,
-        "timing": "best of interleaved rounds",
-    }
-    args.out.write_text(json.dumps({"summary": summary, "logs": rows, "env": env}, indent=2) + "\n")
-    print(f"wrote {args.out}")
-    return 0
+    return summary
 
 
 if __name__ == "__main__":
