@@ -69,11 +69,19 @@ def proof_md(p: dict[str, Any] | None) -> list[str]:
     if "train_flights" not in p:
         return [f"Held out: checked by {p['check']}."]
     left = p.get("left_out", 0)
+    after = p.get("after_model")
+    also = (
+        f" Nor among the {after['train_flights']} training or {after['val_flights']} validation "
+        "flights of the model for after the in-flight baseline."
+        if isinstance(after, dict)
+        else ""
+    )
     return [
         f"Held out: none of the {p['scored_flights']} scored flights is among the model's "
         f"{p['train_flights']} training or {p['val_flights']} validation flights (checked by "
         f"{p['check']})"
         + (f"; {left} flights of the folder that are were left out." if left else ".")
+        + also
     ]
 
 

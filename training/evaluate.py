@@ -296,6 +296,22 @@ def make_judge(
     )
 
 
+def check_after_model(j: Judge, sel: Selection) -> None:
+    """The model for after the in-flight baseline judges the same flights: none of them may be
+    one it trained or validated on either (``FdiError``); the proof says so."""
+    if j.after is None or sel.kind == "random":
+        return
+    am = j.after.meta
+    if not am.train_flights:
+        sel.proof["after_model"] = "records no training flights"
+        return
+    refuse_seen(sel.flights, am.train_flights, am.val_flights, am.name)
+    sel.proof["after_model"] = {
+        "train_flights": len(am.train_flights),
+        "val_flights": len(am.val_flights),
+    }
+
+
 def published_series(
     j: Judge,
     name: str,
@@ -613,6 +629,7 @@ def evaluate(
         in_flight_baseline,
         in_flight_model,
     )
+    check_after_model(j, sel)
     s, a, tally = Scores(), Alerts(), InFlightTally()
     used = [lab for k, lab in enumerate(sel.flights) if score_flight(j, k, lab, s, a, tally)]
     if not used:

@@ -62,12 +62,12 @@ data_xl() {  # data/main-wide plus 480 training-only flights (prefix "xl-"): 450
   [ -f data/main-xl/manifest.json ] || merge data/main-xl $MAIN_PARTS $WIDE_PARTS $XL_PARTS
 }
 data_heldout() {  # the shipped models' published test set: data/main's held-out test flights (the
-  # split leaves them out) and 60 more healthy flights (seeds no training set uses), so that the
+  # split leaves them out) and 75 more healthy flights (seeds no training set uses), so that the
   # false-alarm figure rests on more than an hour of healthy flight
   data_wide
-  gen data/parts/heldout-healthy-calm $MIX --flights "$(n 20)" --seed 701 --faults none --wind calm
-  gen data/parts/heldout-healthy-light $MIX --flights "$(n 20)" --seed 702 --faults none --wind light
-  gen data/parts/heldout-healthy-moderate $MIX --flights "$(n 20)" --seed 703 --faults none --wind moderate
+  gen data/parts/heldout-healthy-calm $MIX --flights "$(n 25)" --seed 701 --faults none --wind calm
+  gen data/parts/heldout-healthy-light $MIX --flights "$(n 25)" --seed 702 --faults none --wind light
+  gen data/parts/heldout-healthy-moderate $MIX --flights "$(n 25)" --seed 703 --faults none --wind moderate
   # shellcheck disable=SC2086
   [ -f data/heldout/manifest.json ] || merge data/heldout $MAIN_PARTS \
     data/parts/heldout-healthy-{calm,light,moderate}
