@@ -215,8 +215,9 @@ def select_flights(model: Model, data_dir: Path, labels: list[FlightLabel]) -> S
 def held_out_proof(meta: Any, flights: list[FlightLabel], seen: dict[str, str]) -> dict[str, Any]:
     """How the scored flights are known to be held out (the report's held-out proof)."""
     by_hash = sum(1 for why in seen.values() if "the log of" in why)
+    hashed = all(meta.train_flights.values()) and all(meta.val_flights.values())
     return {
-        "check": "names and log SHA-256",
+        "check": "names and log SHA-256" if hashed else "names (no log hashes recorded)",
         "train_flights": len(meta.train_flights),
         "val_flights": len(meta.val_flights),
         "scored_flights": len(flights),

@@ -52,9 +52,9 @@ def seen_by(
     labels: Sequence[FlightLabel], train: Mapping[str, str], val: Mapping[str, str]
 ) -> dict[str, str]:
     """Those of ``labels`` that are training or validation flights, by name or by their log's
-    hash: name -> why (``"trained on"``, ``"validated on, the log of NAME"``)."""
-    by_hash = {h: ("trained on", n) for n, h in train.items()}
-    by_hash.update({h: ("validated on", n) for n, h in val.items() if h not in by_hash})
+    hash (where one is recorded): name -> why (``"trained on"``, ``"validated on, the log of NAME"``)."""
+    by_hash = {h: ("trained on", n) for n, h in train.items() if h}
+    by_hash.update({h: ("validated on", n) for n, h in val.items() if h and h not in by_hash})
     found = {}
     for lab in labels:
         if lab.name in train:

@@ -8,9 +8,10 @@
 metadata the flights it was trained and validated on (names and log SHA-256,
 ``ModelMeta.train_flights``, ``val_flights``) from its training data regenerated from the seeds:
 the split is drawn again from the flight names with the model's recorded split (seed, fractions,
-training-only prefixes) and refused unless it gives the model's recorded test flights; ``DATA``'s
-manifest hash is compared with the model's (equal: the logs are byte for byte those it trained
-on). The network is not touched.
+training-only prefixes) and refused unless it gives the model's recorded test flights. The logs'
+SHA-256 are recorded only when ``DATA``'s manifest hash is the model's (the logs are byte for byte
+those it trained on); else the names alone, and ``training.flights_record`` says so. The
+network is not touched.
 """
 
 from __future__ import annotations
@@ -59,10 +60,19 @@ def record_flights(model_path: str | Path, data: str | Path, write: bool = False
     if sorted(te) != sorted(sp["test_flights"]):
         raise FdiError(f"{data}: the split drawn again does not give {model_path}'s test flights")
     same = manifest_hash(data) == meta.data_manifest_hash
-    train = {n: log_sha256(labels[n].log_path) for n in sorted(tr)}
-    val = {n: log_sha256(labels[n].log_path) for n in sorted(va)}
+    # the logs' hashes only where the regenerated data is the data trained on, byte for byte
+    # (its manifest, which holds every log's SHA-256, is the model's); else the names alone
+    digest = (lambda n: log_sha256(labels[n].log_path)) if same else (lambda n: "")
+    train = {n: digest(n) for n in sorted(tr)}
+    val = {n: digest(n) for n in sorted(va)}
+    record = {
+        "from": f"{Path(data).name} regenerated from its seeds (training/protocols.sh)",
+        "manifest": manifest_hash(data),
+        "hashes": same,
+    }
     if write:
-        new = replace(meta, train_flights=train, val_flights=val)
+        training = dict(meta.training) | {"flights_record": record}
+        new = replace(meta, train_flights=train, val_flights=val, training=training)
         save_onnx(onnx.load(str(model_path)), new, model_path)
     return {
         "model": str(model_path),
