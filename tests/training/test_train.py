@@ -633,3 +633,42 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
         evaluate(after, flights_dir, tmp_path / "r1", plots=False, threads=1)
     with pytest.raises(ConfigError, match="needs the in-flight baseline"):
         evaluate(model, flights_dir, tmp_path / "r2", plots=False, threads=1, in_flight_model=after)
+
+
+def test_record_flights_from_regenerated_data(flights_dir: Path, tmp_path: Path) -> None:
+    """``record-flights`` draws the split again from the flight names: the training and
+    validation flights it records are the run's own; with the model's manifest the log hashes
+    too, with another one the names alone; a folder whose split misses the test flights is
+    refused."""
+    from dataclasses import replace
+
+    import onnx
+
+    from training.onnx_meta import save_onnx
+    from training.protocols import record_flights
+
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    meta = Model.load(path).meta
+    blank = replace(meta, train_flights={}, val_flights={})
+    save_onnx(onnx.load(str(path)), blank, path)
+    out = record_flights(path, flights_dir, write=True)
+    assert out["manifest_matches"] and (out["train"], out["val"], out["test"]) == (7, 2, 3)
+    again = Model.load(path).meta
+    assert dict(again.train_flights) == dict(meta.train_flights)
+    assert dict(again.val_flights) == dict(meta.val_flights)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for p in flights_dir.iterdir():
+        if p.suffix in (".bin", ".json"):
+            (copy / p.name).symlink_to(p)
+    (copy / "manifest.json").write_text('{"regenerated": true}')
+    record_flights(path, copy, write=True)
+    names_only = Model.load(path).meta
+    assert set(names_only.train_flights) == set(meta.train_flights)
+    assert not any(names_only.train_flights.values())
+    assert names_only.training["flights_record"]["hashes"] is False
+    (copy / "flight000.json").unlink()
+    with pytest.raises(FdiError, match="does not give"):
+        record_flights(path, copy)
