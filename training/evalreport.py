@@ -80,7 +80,7 @@ def proof_md(p: dict[str, Any] | None) -> list[str]:
         f"Held out: none of the {p['scored_flights']} scored flights is among the model's "
         f"{p['train_flights']} training or {p['val_flights']} validation flights (checked by "
         f"{p['check']})"
-        + (f"; {left} flights of the folder that are were left out." if left else ".")
+        + (f"; the folder's {left} training or validation flights were left out." if left else ".")
         + also
     ]
 

@@ -217,7 +217,7 @@ def held_out_proof(meta: Any, flights: list[FlightLabel], seen: dict[str, str]) 
     by_hash = sum(1 for why in seen.values() if "the log of" in why)
     hashed = all(meta.train_flights.values()) and all(meta.val_flights.values())
     return {
-        "check": "names and log SHA-256" if hashed else "names (no log hashes recorded)",
+        "check": "names and log SHA-256" if hashed else "names only, no log hashes recorded",
         "train_flights": len(meta.train_flights),
         "val_flights": len(meta.val_flights),
         "scored_flights": len(flights),
