@@ -38,8 +38,12 @@ HEADLINE = (
     "isolation_acc",
     "per_rotor_mae_pt",
     "healthy_false_alarm_per_hour",
+    "healthy_flight_hours",
     "detection_delay_s",
+    "n_faults",
+    "missed_faults",
     "interval_coverage_90",
+    "zero_floor",
     "n_flights",
     "split",
 )
