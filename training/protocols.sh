@@ -147,6 +147,9 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
   [ -f data/af-test/manifest.json ] || merge data/af-test data/parts/af-test data/parts/af-test-healthy
   cal_af data/parts/af-cal data/af-cal 1 auto
   cal_af data/parts/af-cal data/af-cal-pwm 1 pwm
+  # false alarms on the unseen airframes: the 8 healthy test flights and 75 more (over an hour)
+  gen data/parts/af-heldout-healthy $MIX --flights "$(n 75)" --seed 704 --faults none --wind light --airframes 4 --airframe-seed 99
+  [ -f data/af-healthy/manifest.json ] || merge data/af-healthy data/parts/af-test-healthy data/parts/af-heldout-healthy
   # the training airframes' calibrations (their own healthy flights): what the shipped models'
   # damage-response correction is fitted on (fdi-train response), never the test airframes
   cal_af data/parts/af-train-healthy data/af-train-cal 2 auto
@@ -166,8 +169,14 @@ proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calib
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-rpm --no-plots
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-rpm-calibrated --no-plots \
     --calibration data/af-cal
+  local pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
   $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-pwm-calibrated --no-plots \
-    --calibration data/af-cal-pwm --in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx
+    --calibration data/af-cal-pwm "${pair[@]}"
+  $EVAL --model models/hexa-x-rpm.onnx --data data/af-healthy --out reports/f-rpm-healthy --no-plots
+  $EVAL --model models/hexa-x-rpm.onnx --data data/af-healthy --out reports/f-rpm-calibrated-healthy \
+    --no-plots --calibration data/af-cal
+  $EVAL --model models/hexa-x-pwm.onnx --data data/af-healthy --out reports/f-pwm-calibrated-healthy \
+    --no-plots --calibration data/af-cal-pwm "${pair[@]}"
   fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
   $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
     --baseline runs/f-airframes/baseline.json --calibration data/af-cal

@@ -672,3 +672,27 @@ def test_record_flights_from_regenerated_data(flights_dir: Path, tmp_path: Path)
     (copy / "flight000.json").unlink()
     with pytest.raises(FdiError, match="does not give"):
         record_flights(path, copy)
+
+
+def test_the_model_for_after_the_baseline_is_checked_too(flights_dir: Path) -> None:
+    """A flight the model for after the in-flight baseline trained on is refused, though the
+    model it follows never saw it; the proof counts that model's flights."""
+    from types import SimpleNamespace
+
+    from training.dataset import list_flights
+    from training.evaluate import Selection, check_after_model
+
+    labels = list_flights(flights_dir)[:3]
+    after = SimpleNamespace(
+        meta=SimpleNamespace(
+            name="after", train_flights={labels[1].name: "x"}, val_flights={"other": "y"}
+        )
+    )
+    sel = Selection(labels, "flight", True, {})
+    with pytest.raises(
+        FdiError, match=f"not held out from after: {labels[1].name} \\(trained on\\)"
+    ):
+        check_after_model(SimpleNamespace(after=after), sel)  # type: ignore[arg-type]
+    after.meta.train_flights = {"unrelated": "z"}
+    check_after_model(SimpleNamespace(after=after), sel)  # type: ignore[arg-type]
+    assert sel.proof["after_model"] == {"train_flights": 1, "val_flights": 1}
