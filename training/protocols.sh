@@ -100,14 +100,17 @@ pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-in
   "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s{1,2,3} --out runs/x-pwm-inflight-ens3
   ship hexa-x-pwm-inflight x-pwm-inflight-ens3; }
 
-shipped() {  # the published figures: each shipped model as the daemon runs it by default, on its
-  # held-out test flights and the 60 extra healthy flights (data/heldout; evaluate leaves out
-  # every flight a model trained or validated on, by name and by log hash)
+shipped() {  # the published figures (docs/results): each shipped model as the daemon runs it by
+  # default; accuracy on its 106 held-out test flights (test-*), false alarms with the 75 extra
+  # healthy flights (shipped-*, data/heldout). evaluate leaves out every flight a model trained or
+  # validated on, by name and by log hash, and names them.
   data_heldout
-  $EVAL --model models/hexa-x-rpm.onnx --data data/heldout --out reports/shipped-rpm
-  $EVAL --model models/hexa-x-pwm.onnx --data data/heldout --out reports/shipped-pwm \
-    --in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx
-  $EVAL --model models/hexa-x-pwm.onnx --data data/heldout --out reports/shipped-pwm-alone --no-plots; }
+  local pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx) d
+  for d in main-wide:test heldout:shipped; do
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-rpm"
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-pwm" "${pair[@]}"
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-pwm-alone" --no-plots
+  done; }
 
 fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
   local name=$1 data=$2 cfg=$3 test=${4:-$2}; shift 4 || shift $#
