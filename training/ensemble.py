@@ -28,6 +28,7 @@ from monitor.errors import FdiError
 from training.dataset import build_dataset
 from training.model import build_model
 from training.train import (
+    Run,
     airframe_calibrations,
     flight_baselines,
     interval_gain,
@@ -56,6 +57,31 @@ def val_scores(pred: npt.NDArray[Any], y: npt.NDArray[Any], output_scale: float)
 
 def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
     """Write the ensemble run ``out`` from the finished runs; returns the validation scores."""
+    loaded = load_members(runs)
+    members = [{"arch": r.arch, "args": r.args} for r in loaded]
+    model = build_model("ensemble", {"members": members})
+    for m, r in zip(model.members, loaded, strict=True):  # type: ignore[attr-defined]
+        m.load_state_dict(r.model.state_dict())
+    model.eval()
+    first = loaded[0]
+    zva, yva = validation_windows(first)
+    cfg = first.cfg
+    scores: dict[str, Any] = {"n_val_windows": int(yva.shape[0]), "members": {}}
+    for r in loaded:
+        m, _ = predict_torch(r.model, zva)
+        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
+    mva, lva = predict_torch(model, zva)
+    scores["ensemble"] = val_scores(mva, yva, cfg.output_scale)
+    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64)))
+    scores["interval_gain"] = gain
+    write_ensemble(Path(out), model, members, loaded, gain, scores)
+    log.info("ensemble of %d runs -> %s (interval gain %.3f)", len(loaded), out, gain)
+    return scores
+
+
+def load_members(runs: Sequence[str | Path]) -> list[Run]:
+    """The finished runs, refused unless they are single networks of one data, split and
+    normalisation."""
     if len(runs) < 2:
         raise FdiError("an ensemble needs at least two runs")
     loaded = [load_run(r) for r in runs]
@@ -68,15 +94,16 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
             raise FdiError(f"runs {first.path} and {r.path} were trained on different data")
         if r.arch == "ensemble" or first.arch == "ensemble":
             raise FdiError("an ensemble member must be a single network")
-    members = [{"arch": r.arch, "args": r.args} for r in loaded]
-    model = build_model("ensemble", {"members": members})
-    for m, r in zip(model.members, loaded, strict=True):  # type: ignore[attr-defined]
-        m.load_state_dict(r.model.state_dict())
-    model.eval()
+    return loaded
 
+
+def validation_windows(first: Run) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """The runs' validation windows (steady ones, calibrated and normalised as in training)
+    and their targets in output units, from the runs' data (refused if it changed)."""
     cfg, dm = first.cfg, first.data_meta
-    ds = build_dataset(dm["data_dir"], None, cfg.rate_hz, cfg.window, cfg.stride,
-                       rotor_channel=cfg.rotor_channel)  # fmt: skip
+    ds = build_dataset(
+        dm["data_dir"], None, cfg.rate_hz, cfg.window, cfg.stride, rotor_channel=cfg.rotor_channel
+    )
     if ds.meta.get("manifest_hash") != dm.get("manifest_hash"):
         raise FdiError(f"{dm['data_dir']} changed since the runs were trained")
     split = test_split(ds, first.split)
@@ -89,36 +116,49 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     off = np.asarray(first.norm_offset, np.float32)
     inv = (1.0 / np.asarray(first.norm_scale)).astype(np.float32)
     zva = (load_windows(ds, val_idx, cals, rotor_index, fcals) - off) * inv
-    yva = ds.y[val_idx] / cfg.output_scale
-    scores: dict[str, Any] = {"n_val_windows": int(val_idx.size), "members": {}}
-    for r in loaded:
-        m, _ = predict_torch(r.model, zva)
-        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
-    mva, lva = predict_torch(model, zva)
-    scores["ensemble"] = val_scores(mva, yva, cfg.output_scale)
-    gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64)))
-    scores["interval_gain"] = gain
+    return zva, ds.y[val_idx] / cfg.output_scale
 
-    out = Path(out)
+
+def write_ensemble(
+    out: Path,
+    model: torch.nn.Module,
+    members: list[dict[str, Any]],
+    loaded: list[Run],
+    gain: float,
+    scores: dict[str, Any],
+) -> None:
+    """The ensemble's run folder: ``ckpt.pt``, the first member's ridge baseline, the config
+    and the validation scores."""
+    first = loaded[0]
+    cfg = first.cfg
     out.mkdir(parents=True, exist_ok=True)
     ck0 = torch.load(first.path / "ckpt.pt", map_location="cpu", weights_only=False)
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
     torch.save(
-        {"arch": "ensemble", "args": {"members": members}, "config": asdict(cfg),
-         "model": state, "best_model": state, "epoch": 0, "history": [],
-         "norm_offset": first.norm_offset, "norm_scale": first.norm_scale,
-         "data_meta": dm, "split": first.split, "interval_gain": gain,
-         "baseline_share": first.baseline_share,
-         "airframe_calibrations": ck0.get("airframe_calibrations", {}),
-         "members": [str(r.path) for r in loaded]},
+        {
+            "arch": "ensemble",
+            "args": {"members": members},
+            "config": asdict(cfg),
+            "model": state,
+            "best_model": state,
+            "epoch": 0,
+            "history": [],
+            "norm_offset": first.norm_offset,
+            "norm_scale": first.norm_scale,
+            "data_meta": first.data_meta,
+            "split": first.split,
+            "interval_gain": gain,
+            "baseline_share": first.baseline_share,
+            "airframe_calibrations": ck0.get("airframe_calibrations", {}),
+            "members": [str(r.path) for r in loaded],
+            "seen_flights": first.seen_flights,
+        },
         out / "ckpt.pt",
-    )  # fmt: skip
+    )
     if (first.path / "baseline.json").is_file():
         shutil.copyfile(first.path / "baseline.json", out / "baseline.json")
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     (out / "ensemble.json").write_text(json.dumps(scores, indent=1))
-    log.info("ensemble of %d runs -> %s (interval gain %.3f)", len(loaded), out, gain)
-    return scores
 
 
 def main(argv: Sequence[str]) -> int:
@@ -128,6 +168,8 @@ def main(argv: Sequence[str]) -> int:
     args = parser.parse_args(list(argv))
     scores = build_ensemble(args.runs, args.out)
     for name, s in [*scores["members"].items(), ("ensemble", scores["ensemble"])]:
-        print(f"{name}: val MSE {s['val_mse']:.6f}, all rotors {s['all_rotors_acc_1pt']:.2f} %, "
-              f"per rotor {s['per_rotor_acc_1pt']}")  # fmt: skip
+        print(
+            f"{name}: val MSE {s['val_mse']:.6f}, all rotors {s['all_rotors_acc_1pt']:.2f} %, "
+            f"per rotor {s['per_rotor_acc_1pt']}"
+        )
     return 0

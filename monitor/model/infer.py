@@ -119,6 +119,9 @@ class ModelMeta:
     metrics: Mapping[str, Any] = field(default_factory=dict)
     training: Mapping[str, Any] = field(default_factory=dict)  # split, data folder, config
     format: int = FORMAT_VERSION
+    # the flights the model was trained and validated on: name -> SHA-256 of its log (hex)
+    train_flights: Mapping[str, str] = field(default_factory=dict)
+    val_flights: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def rotor_index(self) -> list[int]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from training.evaluate import accuracy_metrics, flight_bootstrap, misses_by_flight
+from training.scores import accuracy_metrics, flight_bootstrap, misses_by_flight
 
 
 def flights(n_flights: int, windows: int, bad: set[int]) -> tuple[np.ndarray, ...]:
@@ -60,8 +60,13 @@ def test_misses_by_flight_names_the_flights_that_make_a_rotors_misses() -> None:
     names = [f"f{k}" for k in range(6)]
     rows = misses_by_flight(y, pred, flight, names)
     assert [r["flight"] for r in rows[0]] == ["f4", "f1"]
-    assert rows[0][0] == {"flight": "f4", "missed": 10, "windows": 10, "max_severity_pct": 6.0,
-                          "mean_error_pt": -2.0}  # fmt: skip
+    assert rows[0][0] == {
+        "flight": "f4",
+        "missed": 10,
+        "windows": 10,
+        "max_severity_pct": 6.0,
+        "mean_error_pt": -2.0,
+    }
     assert rows[0][1]["missed"] == 3
     assert [r["flight"] for r in rows[1]] == ["f4"] and rows[2] == []
 
@@ -71,7 +76,7 @@ def test_cg_confound_finds_an_error_that_follows_the_flight() -> None:
     CG shift along y (as a motor-output model's is), rotor 5's the other way, rotor 4's with
     another of the flight's variations: the CG fit explains the first two, the fit on every
     variation all three; noise neither can explain stays."""
-    from training.evaluate import cg_confound
+    from training.scores import cg_confound
 
     rng = np.random.default_rng(4)
     n_flights, windows = 40, 60

@@ -3,7 +3,9 @@ onnxruntime, evaluate's metrics and its refusal of a model that does not fit the
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -14,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from monitor.errors import ConfigError, ModelError
+from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.infer import Model
 from training.evaluate import METRIC_KEYS, evaluate
 from training.export import export_run, to_onnx
@@ -70,25 +72,42 @@ def test_paper_network_matches_paper_size() -> None:
     assert flops(compact, 100, 18) * 50 < flops(model, 100, 18)
 
 
-SHIPPED_EXTRA = {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17],
-                 "rotor_offset": 4500.0, "rotor_scale": 400.0, "width": 16, "hidden": 24}  # fmt: skip
+SHIPPED_EXTRA = {
+    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17],
+    "rotor_offset": 4500.0,
+    "rotor_scale": 400.0,
+    "width": 16,
+    "hidden": 24,
+}
 
 
-CG_FREE_EXTRA = SHIPPED_EXTRA | {"feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
-                                 "cg_basis": cg_basis("hexa-x")}  # fmt: skip
+CG_FREE_EXTRA = SHIPPED_EXTRA | {
+    "feature_index": [3, 4, 6, 7, 8, 9, 10, 11],
+    "cg_basis": cg_basis("hexa-x"),
+}
 
 
 @pytest.mark.parametrize(
     "arch, extra",
-    [("compact", {}), ("compact", SHIPPED_EXTRA), ("compact", CG_FREE_EXTRA),
-     ("compact", CG_FREE_EXTRA | {"valid": True, "last": True}), ("paper", {}), ("ensemble", SHIPPED_EXTRA),
-     ("compact", CG_FREE_EXTRA | {"interior": True}),
-     ("ensemble", CG_FREE_EXTRA | {"valid": True, "last": True}),
-     ("ensemble", SHIPPED_EXTRA | {"mixed": True})],
-    ids=["compact", "compact-shares", "compact-cg-free", "compact-valid", "paper", "ensemble",
-         "compact-interior",
-         "ensemble-cg-free-valid", "ensemble-mixed-widths"],
-)  # fmt: skip
+    [
+        ("compact", {}),
+        ("compact", SHIPPED_EXTRA),
+        ("compact", CG_FREE_EXTRA),
+        ("paper", {}),
+        ("ensemble", SHIPPED_EXTRA),
+        ("ensemble", CG_FREE_EXTRA),
+        ("ensemble", SHIPPED_EXTRA | {"mixed": True}),
+    ],
+    ids=[
+        "compact",
+        "compact-shares",
+        "compact-cg-free",
+        "paper",
+        "ensemble",
+        "ensemble-cg-free",
+        "ensemble-mixed-widths",
+    ],
+)
 def test_export_parity_onnxruntime(arch: str, extra: dict[str, Any]) -> None:
     """The exported graph (the fused inference form of ``compact``; of an ensemble of members of
     one shape, ``FusedEnsemble``, else each member fused alone) against the PyTorch network as
@@ -155,6 +174,11 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
     m = evaluate(onnx_path, flights_dir, report, baseline=run_dir / "baseline.json", threads=1)
     assert tuple(json.loads((report / "metrics.json").read_text())) == METRIC_KEYS
     assert m["split"] == "flight" and m["n_flights"] == 3  # only the held-out flights
+    # an all-zero predictor on the same windows, beside the model's figures
+    floor = m["zero_floor"]
+    assert len(floor["per_rotor_acc_1pt"]) == 6 and 0.0 <= floor["all_rotors_acc_1pt"] <= 100.0
+    assert "all-zero predictor" in (report / "report.md").read_text()
+    assert m["n_faults"] >= m["missed_faults"] >= 0 and m["healthy_flight_hours"] > 0
     assert len(m["per_rotor_acc_1pt"]) == 6 and len(m["isolation_confusion"]) == 7
     for png in (
         "damage_error",
@@ -175,8 +199,9 @@ def test_fit_resume_export_evaluate(flights_dir: Path, tmp_path: Path) -> None:
 def test_evaluate_random_split_scores_its_test_windows(flights_dir: Path, tmp_path: Path) -> None:
     """The paper's random window split: evaluate scores the split's own test windows, one by one,
     with the per-flight figures of their flights."""
-    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1,
-                      split="random")  # fmt: skip
+    cfg = TrainConfig(
+        model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1, split="random"
+    )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
     m = evaluate(onnx_path, flights_dir, tmp_path / "report", plots=False, threads=1)
@@ -190,8 +215,11 @@ def test_evaluate_random_split_scores_its_test_windows(flights_dir: Path, tmp_pa
 def test_evaluate_scores_only_test_flights_of_a_copy_of_the_training_data(
     flights_dir: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """A copy of the model's data whose manifest differs (regenerated, merged anew) is not
-    unseen data: only the model's test flights in it are scored, never its training flights."""
+    """A copy of the model's data whose manifest differs (regenerated, merged anew, a new
+    flight added) is not unseen data: its test flights and the new flight are scored, never the
+    flights it trained or validated on, which are named."""
+    from conftest import write_flight
+
     cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
@@ -201,19 +229,74 @@ def test_evaluate_scores_only_test_flights_of_a_copy_of_the_training_data(
         if p.suffix in (".bin", ".json"):
             (copy / p.name).symlink_to(p)
     (copy / "manifest.json").write_text('{"regenerated": true}')
-    test = set(Model.load(onnx_path).meta.training["split"]["test_flights"])
+    write_flight(copy, "new-healthy", 9001)
+    meta = Model.load(onnx_path).meta
+    test = set(meta.training["split"]["test_flights"])
     with caplog.at_level("WARNING", logger="training.evaluate"):
         m = evaluate(onnx_path, copy, tmp_path / "report", plots=False, threads=1)
-    assert m["n_flights"] == len(test) == 3 and "scoring those only" in caplog.text
-    # unseen data (none of its test flights): every flight
+    assert m["n_flights"] == len(test) + 1 == 4
+    assert "9 flights it trained or validated on, left out" in caplog.text
+    proof = json.loads((tmp_path / "report" / "details.json").read_text())["held_out_proof"]
+    assert proof["check"] == "names and log SHA-256" and proof["scored_flights"] == 4
+    assert proof["train_flights"] == len(meta.train_flights) > 0 and proof["left_out"] == 9
+    assert "none of the 4 scored flights" in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_metadata_records_the_flights_trained_and_validated_on(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """The exported metadata names every flight the run trained or validated on, with the
+    SHA-256 of its log; the test flights are neither."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    meta = Model.load(export_run(tmp_path / "run", tmp_path / "m.onnx")).meta
+    test = set(meta.training["split"]["test_flights"])
+    assert len(meta.train_flights) + len(meta.val_flights) + len(test) == 12
+    assert not (set(meta.train_flights) | set(meta.val_flights)) & test
+    name, digest = next(iter(meta.train_flights.items()))
+    assert digest == hashlib.sha256((flights_dir / f"{name}.bin").read_bytes()).hexdigest()
+    # the sidecar holds the same record
+    side = json.loads((tmp_path / "m.json").read_text())
+    assert side["train_flights"] == dict(meta.train_flights)
+
+
+def test_evaluate_refuses_flights_trained_or_validated_on(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """A folder of other flights that holds one the model trained on (by name), or a training
+    flight's log under another name (by hash), is refused, naming the flight."""
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    onnx_path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    meta = Model.load(onnx_path).meta
+    test = set(meta.training["split"]["test_flights"])
     other = tmp_path / "other"
     other.mkdir()
     for p in sorted(flights_dir.glob("*.bin")):
         if p.stem not in test:
             for q in (p, p.with_suffix(".json")):
                 (other / q.name).symlink_to(q)
-    m2 = evaluate(onnx_path, other, tmp_path / "report2", plots=False, threads=1)
-    assert m2["n_flights"] == len(list(other.glob("*.bin"))) == 9
+    trained = sorted(meta.train_flights)[0]
+    with pytest.raises(FdiError, match=f"not held out from m: .*{trained} \\(trained on\\)"):
+        evaluate(onnx_path, other, tmp_path / "r1", plots=False, threads=1)
+    # one training flight's log, renamed, among new flights
+    from conftest import write_flight
+
+    renamed = tmp_path / "renamed"
+    renamed.mkdir()
+    for i in range(3):
+        write_flight(renamed, f"new{i}", 7000 + i, (i + 1, 0.1, 12.0) if i else None)
+    shutil.copyfile(flights_dir / f"{trained}.bin", renamed / "fresh.bin")
+    shutil.copyfile(flights_dir / f"{trained}.json", renamed / "fresh.json")
+    with pytest.raises(
+        FdiError, match=f"1 of the 4 flights .*fresh \\(trained on, the log of {trained}\\)"
+    ):
+        evaluate(onnx_path, renamed, tmp_path / "r2", plots=False, threads=1)
+    # new flights only: every one of them scored
+    (renamed / "fresh.bin").unlink()
+    (renamed / "fresh.json").unlink()
+    m = evaluate(onnx_path, renamed, tmp_path / "r3", plots=False, threads=1)
+    assert m["n_flights"] == 3
 
 
 def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) -> None:
@@ -222,10 +305,23 @@ def test_evaluate_refuses_mismatched_model(flights_dir: Path, tmp_path: Path) ->
         evaluate(quad, flights_dir, tmp_path / "r1", plots=False)
     # the CLI turns it into one line and exit code 2
     proc = subprocess.run(
-        [sys.executable, "-m", "training", "evaluate", "--model", str(quad), "--data",
-         str(flights_dir), "--out", str(tmp_path / "r2"), "--no-plots"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "training",
+            "evaluate",
+            "--model",
+            str(quad),
+            "--data",
+            str(flights_dir),
+            "--out",
+            str(tmp_path / "r2"),
+            "--no-plots",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].startswith("fdi-train: error: model")
 
@@ -240,8 +336,12 @@ def test_rpm_model_refuses_log_without_rpm(tmp_path: Path) -> None:
     tr = fake_trace(5)
     tr.esc_rpm[:] = 0.0
     write_log(tr, data / "f.bin")
-    write_label(label_path(data / "f.bin"), make_label(frame="hexa-x", faults=[], seed=5,
-                mission="hover", wind="calm", airframe={"id": "0"}))  # fmt: skip
+    write_label(
+        label_path(data / "f.bin"),
+        make_label(
+            frame="hexa-x", faults=[], seed=5, mission="hover", wind="calm", airframe={"id": "0"}
+        ),
+    )
     rpm_model = make_test_model(tmp_path / "rpm.onnx")
     with pytest.raises(ModelError, match="rotor channel is 'pwm', the model needs 'rpm'"):
         evaluate(rpm_model, data, tmp_path / "r", plots=False)
@@ -310,16 +410,38 @@ def test_export_flushes_subnormal_weights() -> None:
 
 
 @pytest.mark.parametrize(
-    "path", sorted((Path(__file__).parents[2] / "training" / "configs").glob("*.yaml")),
+    "path",
+    sorted((Path(__file__).parents[2] / "training" / "configs").glob("*.yaml")),
     ids=lambda p: p.name,
-)  # fmt: skip
+)
 def test_committed_configs_load_and_build(path: Path) -> None:
-    """Every committed training config parses (no unknown key) and builds its network."""
+    """Every committed training config parses (no unknown key) and builds its network, its
+    features chosen by name."""
+    from types import SimpleNamespace
+
+    from training.train import network_args
+
     cfg = TrainConfig.from_file(path)
-    args = model_args(cfg.model, cfg.window, 18, 6, ROTORS, dict(cfg.model_extra or {}), "hexa-x")
+    names = "pn pe pd roll pitch yaw u v w p q r " + " ".join(f"rotor{i}" for i in range(1, 7))
+    ds = SimpleNamespace(
+        feature_names=tuple(names.split()), meta={"rotor_channel": "rpm", "frame": "hexa-x"}
+    )
+    args = network_args(cfg, ds, [0.0] * 18, [1.0] * 18, ROTORS)  # type: ignore[arg-type]
+    if cfg.model == "compact":
+        assert "features" in (cfg.model_extra or {}) and 5 not in args["feature_index"]  # no yaw
     model = build_model(cfg.model, args)
     mean, log_var = model(torch.zeros(2, cfg.window, 18))
     assert mean.shape == log_var.shape == (2, 6)
+
+
+def test_features_are_chosen_by_name() -> None:
+    with pytest.raises(ConfigError, match="choose features by name"):
+        TrainConfig(model_extra={"feature_index": [3, 4]})
+    from training.train import feature_columns
+
+    assert feature_columns(["roll", "rotor1"], ("pn", "roll", "rotor1")) == [1, 2]
+    with pytest.raises(ConfigError, match="no feature wind"):
+        feature_columns(["roll", "wind"], ("pn", "roll", "rotor1"))
 
 
 def test_column_runs_select_what_the_index_does() -> None:
@@ -375,17 +497,23 @@ def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
     other = 0.03 * torch.tensor([-1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
     with torch.no_grad():
         base_free, base_plain = free(x)[0], plain(x)[0]
-        moved = {k: (m(scaled(p))[0] - b).abs().max().item()
-                 for k, m, p, b in (("free-cg", free, cg, base_free),
-                                    ("plain-cg", plain, cg, base_plain),
-                                    ("free-other", free, other, base_free))}  # fmt: skip
+        moved = {
+            k: (m(scaled(p))[0] - b).abs().max().item()
+            for k, m, p, b in (
+                ("free-cg", free, cg, base_free),
+                ("plain-cg", plain, cg, base_plain),
+                ("free-other", free, other, base_free),
+            )
+        }
     assert moved["free-cg"] < 0.05 * moved["plain-cg"], moved
     assert moved["free-cg"] < 0.05 * moved["free-other"], moved
     with pytest.raises(ValueError, match="needs the data's frame"):
         model_args("compact", 100, 18, 6, ROTORS, {"cg_free": True})
     with pytest.raises(ValueError, match="rotor columns"):
-        build_model("compact", model_args("compact", 100, 18, 6, ROTORS,
-                                          SHIPPED_EXTRA | {"cg_basis": basis}))  # fmt: skip
+        build_model(
+            "compact",
+            model_args("compact", 100, 18, 6, ROTORS, SHIPPED_EXTRA | {"cg_basis": basis}),
+        )
 
 
 def test_fit_cg_free_takes_the_frame_from_the_data(
@@ -393,9 +521,20 @@ def test_fit_cg_free_takes_the_frame_from_the_data(
 ) -> None:
     """``cg_free: true`` in a config: the run's network gets the data's frame's CG patterns, and
     the exported graph (the projection folded into it) agrees with it."""
-    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25,
-                      threads=1, model_extra={"cg_free": True, "width": 8, "hidden": 8,
-                                              "feature_index": [3, 4, 6, 7, 8, 9, 10, 11]})  # fmt: skip
+    cfg = TrainConfig(
+        model="compact",
+        epochs=1,
+        stride=5,
+        val_frac=0.2,
+        test_frac=0.25,
+        threads=1,
+        model_extra={
+            "cg_free": True,
+            "width": 8,
+            "hidden": 8,
+            "features": ["roll", "pitch", "u", "v", "w", "p", "q", "r"],
+        },
+    )
     fit(flights_dir, tmp_path / "run", cfg, progress=False)
     run = load_run(tmp_path / "run")
     assert run.model.cg_free and torch.allclose(
@@ -470,8 +609,9 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
     d = tmp_path / "models"
     d.mkdir()
     model = make_test_model(d / "hexa-x-rpm.onnx", gain=0.5)
-    after = make_test_model(d / "hexa-x-rpm-inflight.onnx", gain=0.5, bias=0.02,
-                            after_in_flight_baseline=True)  # fmt: skip
+    after = make_test_model(
+        d / "hexa-x-rpm-inflight.onnx", gain=0.5, bias=0.02, after_in_flight_baseline=True
+    )
     on = BaselineConfig(enabled=True)
     m = evaluate(model, flights_dir, tmp_path / "r", plots=False, threads=1, in_flight_baseline=on)
     b = json.loads((tmp_path / "r" / "details.json").read_text())["in_flight_baseline"]
@@ -479,10 +619,80 @@ def test_evaluate_picks_the_model_for_after_the_baseline_as_the_daemon(
         b["after_model"] == str(after)
         and "hexa-x-rpm-inflight.onnx" in (tmp_path / "r" / "report.md").read_text()
     )
-    m0 = evaluate(model, flights_dir, tmp_path / "r0", plots=False, threads=1,
-                  in_flight_baseline=on, in_flight_model=None)  # fmt: skip
+    m0 = evaluate(
+        model,
+        flights_dir,
+        tmp_path / "r0",
+        plots=False,
+        threads=1,
+        in_flight_baseline=on,
+        in_flight_model=None,
+    )
     assert m["per_rotor_mae_pt"] != m0["per_rotor_mae_pt"]  # the other model judged
     with pytest.raises(ModelError, match="in-flight baseline only"):
         evaluate(after, flights_dir, tmp_path / "r1", plots=False, threads=1)
     with pytest.raises(ConfigError, match="needs the in-flight baseline"):
         evaluate(model, flights_dir, tmp_path / "r2", plots=False, threads=1, in_flight_model=after)
+
+
+def test_record_flights_from_regenerated_data(flights_dir: Path, tmp_path: Path) -> None:
+    """``record-flights`` draws the split again from the flight names: the training and
+    validation flights it records are the run's own; with the model's manifest the log hashes
+    too, with another one the names alone; a folder whose split misses the test flights is
+    refused."""
+    from dataclasses import replace
+
+    import onnx
+
+    from training.onnx_meta import save_onnx
+    from training.protocols import record_flights
+
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    path = export_run(tmp_path / "run", tmp_path / "m.onnx")
+    meta = Model.load(path).meta
+    blank = replace(meta, train_flights={}, val_flights={})
+    save_onnx(onnx.load(str(path)), blank, path)
+    out = record_flights(path, flights_dir, write=True)
+    assert out["manifest_matches"] and (out["train"], out["val"], out["test"]) == (7, 2, 3)
+    again = Model.load(path).meta
+    assert dict(again.train_flights) == dict(meta.train_flights)
+    assert dict(again.val_flights) == dict(meta.val_flights)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for p in flights_dir.iterdir():
+        if p.suffix in (".bin", ".json"):
+            (copy / p.name).symlink_to(p)
+    (copy / "manifest.json").write_text('{"regenerated": true}')
+    record_flights(path, copy, write=True)
+    names_only = Model.load(path).meta
+    assert set(names_only.train_flights) == set(meta.train_flights)
+    assert not any(names_only.train_flights.values())
+    assert names_only.training["flights_record"]["hashes"] is False
+    (copy / "flight000.json").unlink()
+    with pytest.raises(FdiError, match="does not give"):
+        record_flights(path, copy)
+
+
+def test_the_model_for_after_the_baseline_is_checked_too(flights_dir: Path) -> None:
+    """A flight the model for after the in-flight baseline trained on is refused, though the
+    model it follows never saw it; the proof counts that model's flights."""
+    from types import SimpleNamespace
+
+    from training.dataset import list_flights
+    from training.evaluate import Selection, check_after_model
+
+    labels = list_flights(flights_dir)[:3]
+    after = SimpleNamespace(
+        meta=SimpleNamespace(
+            name="after", train_flights={labels[1].name: "x"}, val_flights={"other": "y"}
+        )
+    )
+    sel = Selection(labels, "flight", True, {})
+    with pytest.raises(
+        FdiError, match=f"not held out from after: {labels[1].name} \\(trained on\\)"
+    ):
+        check_after_model(SimpleNamespace(after=after), sel)  # type: ignore[arg-type]
+    after.meta.train_flights = {"unrelated": "z"}
+    check_after_model(SimpleNamespace(after=after), sel)  # type: ignore[arg-type]
+    assert sel.proof["after_model"] == {"train_flights": 1, "val_flights": 1}
