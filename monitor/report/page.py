@@ -85,7 +85,9 @@ def truth_words(truth: Sequence[TruthFault]) -> str:
 
 # -- figures --------------------------------------------------------------------------------
 def severity_figure(rec: FlightRecord) -> Any:
-    go, r = _go(), rec.rotor_count
+    """One row per rotor: the published severity, its 90 % band, the alert thresholds and, for a
+    simulated log, the truth."""
+    r = rec.rotor_count
     fig = _subplots()(
         rows=r,
         cols=1,
@@ -95,79 +97,10 @@ def severity_figure(rec: FlightRecord) -> Any:
     )
     keep = _thin(len(rec.t_s))
     t = rec.t_s[keep]
-    warn, crit = 100 * rec.decision.warning_severity, 100 * rec.decision.critical_severity
     for k in range(r):
-        row, c = k + 1, ROTOR_COLOURS[k % len(ROTOR_COLOURS)]
-        show = k == 0
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=100 * rec.hi[keep, k],
-                mode="lines",
-                line={"width": 0},
-                showlegend=False,
-                hoverinfo="skip",
-            ),
-            row=row,
-            col=1,
-        )
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=100 * rec.lo[keep, k],
-                mode="lines",
-                line={"width": 0},
-                fill="tonexty",
-                fillcolor="rgba(31,119,180,0.2)",
-                name="90 % interval",
-                legendgroup="band",
-                showlegend=show,
-            ),
-            row=row,
-            col=1,
-        )
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=100 * rec.severity[keep, k],
-                mode="lines",
-                line={"color": c},
-                name=f"rotor {k + 1} severity",
-            ),
-            row=row,
-            col=1,
-        )
-        for level, y, dash in (("SUSPECT", warn, "dot"), ("FAULT", crit, "dash")):
-            fig.add_trace(
-                go.Scatter(
-                    x=[t[0], t[-1]] if len(t) else [],
-                    y=[y, y],
-                    mode="lines",
-                    line={"color": STATE_COLOURS[level], "dash": dash, "width": 1},
-                    name=f"{level} threshold {y:g} %",
-                    legendgroup=level,
-                    showlegend=show,
-                    hoverinfo="skip",
-                ),
-                row=row,
-                col=1,
-            )
-        if rec.truth is not None:
-            y_true = _truth_series(rec.truth, k + 1, t)
-            fig.add_trace(
-                go.Scatter(
-                    x=t,
-                    y=100 * y_true,
-                    mode="lines",
-                    line={"color": "black", "dash": "longdash", "width": 1.5},
-                    name="truth",
-                    legendgroup="truth",
-                    showlegend=show,
-                ),
-                row=row,
-                col=1,
-            )
-        fig.update_yaxes(title_text="%", row=row, col=1)
+        for trace in _rotor_severity_traces(rec, k, keep, t):
+            fig.add_trace(trace, row=k + 1, col=1)
+        fig.update_yaxes(title_text="%", row=k + 1, col=1)
     fig.update_xaxes(title_text="log time (s)", row=r, col=1)
     fig.update_layout(
         height=170 * r + 120,
@@ -175,6 +108,67 @@ def severity_figure(rec: FlightRecord) -> Any:
         margin={"t": 70, "b": 40},
     )
     return fig
+
+
+def _rotor_severity_traces(rec: FlightRecord, k: int, keep: Any, t: Any) -> list[Any]:
+    """Rotor ``k``'s traces: band edges, severity, thresholds, truth (legend on the first rotor)."""
+    go, show = _go(), k == 0
+    warn, crit = 100 * rec.decision.warning_severity, 100 * rec.decision.critical_severity
+    colour = ROTOR_COLOURS[k % len(ROTOR_COLOURS)]
+    traces = [
+        go.Scatter(
+            x=t,
+            y=100 * rec.hi[keep, k],
+            mode="lines",
+            line={"width": 0},
+            showlegend=False,
+            hoverinfo="skip",
+        ),
+        go.Scatter(
+            x=t,
+            y=100 * rec.lo[keep, k],
+            mode="lines",
+            line={"width": 0},
+            fill="tonexty",
+            fillcolor="rgba(31,119,180,0.2)",
+            name="90 % interval",
+            legendgroup="band",
+            showlegend=show,
+        ),
+        go.Scatter(
+            x=t,
+            y=100 * rec.severity[keep, k],
+            mode="lines",
+            line={"color": colour},
+            name=f"rotor {k + 1} severity",
+        ),
+    ]
+    for level, y, dash in (("SUSPECT", warn, "dot"), ("FAULT", crit, "dash")):
+        traces.append(
+            go.Scatter(
+                x=[t[0], t[-1]] if len(t) else [],
+                y=[y, y],
+                mode="lines",
+                line={"color": STATE_COLOURS[level], "dash": dash, "width": 1},
+                name=f"{level} threshold {y:g} %",
+                legendgroup=level,
+                showlegend=show,
+                hoverinfo="skip",
+            )
+        )
+    if rec.truth is not None:
+        traces.append(
+            go.Scatter(
+                x=t,
+                y=100 * _truth_series(rec.truth, k + 1, t),
+                mode="lines",
+                line={"color": "black", "dash": "longdash", "width": 1.5},
+                name="truth",
+                legendgroup="truth",
+                showlegend=show,
+            )
+        )
+    return traces
 
 
 def _truth_series(truth: Sequence[TruthFault], rotor: int, t: Any) -> Any:

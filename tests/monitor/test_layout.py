@@ -9,8 +9,6 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[2]
 MONITOR = ROOT / "monitor"
 MAX_FUNCTION_LINES = 80
@@ -114,9 +112,5 @@ def test_no_long_function_in_monitor() -> None:
     assert _long_functions(MONITOR) == []
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="training's evaluate and fit are split into steps in the metrics work (issue 17)",
-)
 def test_no_long_function_in_training() -> None:
     assert _long_functions(ROOT / "training") == []
