@@ -1,6 +1,7 @@
 """``fdi-sitl fly``: one simulated vehicle, live over MAVLink 2, as ArduCopter presents itself.
 
-    fdi-sitl fly --connect udpout:127.0.0.1:14550 [--fault 3:0.12@20] [--speed X] [--duration SEC]
+    fdi-sitl fly --connect udpout:127.0.0.1:14550 [--fault 3:0.12@20] [--fault 4:dead@25]
+                 [--speed X] [--duration SEC]
                  [--log out.bin] [--frame hexa-x] [--mission hover] [--wind calm] [--seed S]
 
 The stepping simulator (``sitl.sim.Simulator``, one flight) runs at ``--speed`` times real time;
@@ -18,6 +19,14 @@ interval -1 stops, 0 restores the default), ``GET_MESSAGE_INTERVAL`` (510), ``RE
 (512) and ``REQUEST_DATA_STREAM`` (ArduPilot's groups: POSITION, EXTRA1, EXTRA3, RC_CHANNELS,
 EXTENDED_STATUS, ALL) are honoured. PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET serve
 FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION, MOT_*, SYSID_THISMAV and the fault parameters.
+
+``--fault`` (repeatable, one rotor each; ``sitl.faults`` describes the kinds):
+
+* ``ROTOR:SEVERITY[@ONSET_S]``: blade tip loss of that span fraction (``4:0.15@20``);
+* ``ROTOR:KIND[@ONSET_S]`` with KIND ``dead``, ``stuck`` or ``intermittent`` (``3:dead@20``);
+* ``ROTOR:forced[=PWM_US][@ONSET_S]``: the output held at PWM_US, default 1000 (``3:forced=1500@17``);
+* ``ROTOR:loe=FRACTION[@ONSET_S]``: partial loss of effectiveness (``2:loe=0.3@10``);
+* ``ROTOR:tip=FRACTION[@ONSET_S]``: blade tip loss, as the first form.
 
 Fault injection at run time (both forms are logged as a MSG and recorded in the label file):
 
@@ -78,7 +87,8 @@ class SimSource:
 
         self.frame = frame
         specs = tuple(FaultSpec(rotor=f.rotor, kind=f.kind, severity=f.severity,
-                                onset_s=f.onset_s, blades=f.blades) for f in faults)  # fmt: skip
+                                onset_s=f.onset_s, blades=f.blades, pwm_us=f.pwm_us)
+                      for f in faults)  # fmt: skip
         self.spec = FlightSpec(frame=frame, mission=mission, duration_s=duration_s, wind=wind,
                                seed=seed, faults=specs)  # fmt: skip
         self.sim = Simulator([self.spec])
@@ -161,22 +171,46 @@ def run(
     return stats
 
 
+FAULT_SYNTAX = "ROTOR:SEVERITY|dead|stuck|intermittent|forced[=PWM_US]|loe=F|tip=F[@ONSET_S]"
+
+
 def _parse_fault(text: str) -> Fault:
+    """``--fault`` (module docstring): ``3:0.12@20``, ``3:dead@20``, ``3:forced=1500@17``..."""
     try:
         head, _, at = text.partition("@")
-        rotor, sev = head.split(":")
-        return Fault(int(rotor), "tip_loss", float(sev), float(at) if at else 0.0)
+        rotor_s, what = head.split(":")
+        rotor, onset = int(rotor_s), float(at) if at else 0.0
+        kind, _, value = what.partition("=")
+        if kind in ("dead", "stuck", "intermittent") and not value:
+            return Fault(rotor, kind, 1.0, onset)
+        if kind == "forced":
+            return Fault(rotor, kind, 1.0, onset, pwm_us=float(value) if value else 1000.0)
+        if kind in ("loe", "tip") and value:
+            return Fault(rotor, "loe" if kind == "loe" else "tip_loss", float(value), onset)
+        return Fault(rotor, "tip_loss", float(what), onset)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected ROTOR:SEVERITY[@ONSET_S], got {text!r}"
-        ) from None
+        raise argparse.ArgumentTypeError(f"expected {FAULT_SYNTAX}, got {text!r}") from None
+
+
+def _fault_label(f: Fault) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "rotor": f.rotor,
+        "kind": f.kind,
+        "severity": f.severity,
+        "onset_s": f.onset_s,
+    }
+    if f.kind == "forced":
+        out["pwm_us"] = f.pwm_us
+    elif f.kind in ("tip_loss", "loe"):
+        out["blades"] = f.blades
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fdi-sitl fly", description=__doc__.split("\n\n")[0])
     p.add_argument("--connect", default="udpout:127.0.0.1:14550", help="pymavlink connection")
     p.add_argument("--fault", type=_parse_fault, action="append", default=[],
-                   metavar="ROTOR:SEVERITY[@ONSET_S]", help="tip loss from ONSET_S (repeatable)")  # fmt: skip
+                   metavar=FAULT_SYNTAX, help="a rotor's fault from ONSET_S (repeatable)")  # fmt: skip
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument(
         "--duration", type=float, default=None, help="vehicle seconds (default: until stopped)"
@@ -223,9 +257,7 @@ def main(argv: Sequence[str]) -> int:
         if writer is not None:
             vehicle.flush_log()
             writer.close()
-            faults = [{"rotor": f.rotor, "kind": f.kind, "severity": f.severity,
-                       "onset_s": f.onset_s, "blades": f.blades}
-                      for f in vehicle.faults if f.onset_s <= vehicle.t_s]  # fmt: skip
+            faults = [_fault_label(f) for f in vehicle.faults if f.onset_s <= vehicle.t_s]
             write_label(label_path(args.log), make_label(frame=args.frame, faults=faults,
                         duration_s=vehicle.t_s + 1.0 / source.rate_hz, log=args.log.name, **source.label_base()))  # fmt: skip
         conn.close()

@@ -1,13 +1,19 @@
 """``fdi-sitl generate``: simulated flights as DataFlash logs with label files, plus a manifest.
 
     fdi-sitl generate --out DIR --flights N --seed S [--duration SEC] [--frame F] [--mission M]
-        [--faults none|single|random] [--severities 0,0.05,...] [--max-severity F]
+        [--faults none|single|double|triple|random] [--kind KIND] [--severities 0,0.05,...]
+        [--max-severity F]
         [--fault ROTOR:SEVERITY[@ONSET_S]]... [--onset start|random] [--wind LEVEL]
         [--airframes K] [--airframe-seed S] [--cg-spread-mm SD] [--preset NAME] [--jobs J]
 
-Faults: ``none``; ``single`` (one rotor drawn per flight); ``random`` (every rotor damaged). The
-severity comes from ``--severities`` (a choice per rotor) or, without it, uniformly from 0.01 to
-``--max-severity``. ``--fault`` (repeatable) fixes the faults of every flight instead. Onsets:
+Faults: ``none``; ``single``, ``double``, ``triple`` (one, two or three distinct rotors drawn per
+flight); ``random`` (every rotor damaged). ``--kind`` is the fault kind (``sitl.faults``):
+``tip_loss`` (default), ``loe``, a motor/ESC failure (``dead``, ``forced`` (output held at 1000 us),
+``stuck``, ``intermittent``), or ``motor``: a kind drawn per rotor from dead, forced, stuck,
+intermittent and loe. The severity of tip_loss and loe comes from ``--severities`` (a choice per
+rotor) or, without it, uniformly from 0.01 to ``--max-severity``; a motor/ESC failure has severity 1.
+With ``--onset random`` the faults of one flight start apart: the first uniform in 25-65 % of the
+flight, each further one 1-3 s after the one before. ``--fault`` (repeatable) fixes the faults of every flight instead. Onsets:
 ``start`` (0 s) or ``random`` (uniform in 25-65 % of the flight); ``--fault ...@T`` fixes it.
 ``--mission mix`` draws hover/paper/trajectory/random per flight. ``--airframes K`` draws K
 airframes with ``--airframe-seed`` and assigns flight i to airframe i mod K (without it: the
@@ -45,7 +51,15 @@ import numpy as np
 from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 from sitl.dflog import FIRMWARE, LogRates, write_log
-from sitl.labels import FAULT_KINDS, MISSIONS, WIND_LEVELS, label_path, make_label, write_label
+from sitl.labels import (
+    FAULT_KINDS,
+    MISSIONS,
+    MOTOR_FAILURES,
+    WIND_LEVELS,
+    label_path,
+    make_label,
+    write_label,
+)
 from sitl.presets import PlannedFlight, flight_seed, preset_by_name
 
 log = logging.getLogger(__name__)
@@ -54,6 +68,10 @@ BATCH = 50  # flights simulated together by default; fixed, so results never dep
 SIM_FRAMES = ("hexa-x", "hexa-plus", "quad-x")
 MANIFEST_SCHEMA = 1
 _NOT_DATA = ("out", "jobs", "progress", "preset_applied")  # options that do not change the data
+FAULT_COUNTS = {"single": 1, "double": 2, "triple": 3}
+DRAWN_KINDS = (*MOTOR_FAILURES, "loe")  # --kind motor draws one of these per rotor
+GENERATE_KINDS = (*FAULT_KINDS, "motor")
+ONSET_GAP_S = (1.0, 3.0)  # between the onsets of one flight's faults (--onset random)
 
 
 @dataclass(frozen=True)
@@ -90,15 +108,17 @@ class GenerateOptions:
             raise ConfigError(f"frame: {self.frame!r}; choose {', '.join(SIM_FRAMES)}")
         if self.mission not in (*MISSIONS, "mix"):
             raise ConfigError(f"mission: {self.mission!r}; choose {', '.join(MISSIONS)} or mix")
-        if self.faults not in ("none", "single", "random"):
-            raise ConfigError(f"faults: {self.faults!r}; choose none, single or random")
+        if self.faults not in ("none", *FAULT_COUNTS, "random"):
+            raise ConfigError(
+                f"faults: {self.faults!r}; choose none, single, double, triple or random"
+            )
         if self.onset not in ("start", "random"):
             raise ConfigError(f"onset: {self.onset!r}; choose start or random")
         if self.wind not in WIND_LEVELS:
             raise ConfigError(f"wind: {self.wind!r}; choose {', '.join(WIND_LEVELS)}")
-        if self.kind not in FAULT_KINDS:
-            raise ConfigError(f"kind: {self.kind!r}; choose {', '.join(FAULT_KINDS)}")
-        top = FAULT_KINDS[self.kind]
+        if self.kind not in GENERATE_KINDS:
+            raise ConfigError(f"kind: {self.kind!r}; choose {', '.join(GENERATE_KINDS)}")
+        top = FAULT_KINDS.get(self.kind, 1.0)
         if not 0.01 <= self.max_severity <= top:
             raise ConfigError(f"max-severity: {self.max_severity} not in 0.01..{top}")
         for s in self.severities or ():
@@ -143,9 +163,7 @@ def plan_flights(opts: GenerateOptions) -> list[PlannedFlight]:
             for rotor, sev, at in opts.fixed_faults:
                 faults.append((rotor, opts.kind, sev, onset if at is None else float(at)))
         elif opts.faults != "none":
-            chosen = [int(rng.integers(1, rotors + 1))] if opts.faults == "single" else None
-            for rotor in chosen or range(1, rotors + 1):
-                faults.append((rotor, opts.kind, _severity(opts, rng), onset))
+            faults = _drawn_faults(opts, rng, rotors, onset)
         n_af = max(opts.airframes, 1)
         out.append(
             PlannedFlight(
@@ -159,6 +177,27 @@ def plan_flights(opts: GenerateOptions) -> list[PlannedFlight]:
                 tuple(faults),
             )  # fmt: skip
         )
+    return out
+
+
+def _drawn_faults(
+    opts: GenerateOptions, rng: np.random.Generator, rotors: int, onset: float
+) -> list[tuple[int, str, float, float]]:
+    """The faults of one flight: rotors, kinds, severities and onsets (apart when random)."""
+    if opts.faults == "single":  # one integer draw: single-fault data sets stay reproducible
+        chosen = [int(rng.integers(1, rotors + 1))]
+    elif opts.faults in FAULT_COUNTS:
+        picked = rng.choice(rotors, FAULT_COUNTS[opts.faults], replace=False)
+        chosen = [int(r) + 1 for r in picked]
+    else:
+        chosen = list(range(1, rotors + 1))
+    out = []
+    for k, rotor in enumerate(chosen):
+        kind = str(rng.choice(DRAWN_KINDS)) if opts.kind == "motor" else opts.kind
+        sev = 1.0 if kind in MOTOR_FAILURES else _severity(opts, rng)
+        if opts.onset == "random" and k > 0 and opts.faults in FAULT_COUNTS:
+            onset = round(onset + float(rng.uniform(*ONSET_GAP_S)), 2)
+        out.append((rotor, kind, sev, min(onset, 0.95 * opts.duration_s)))
     return out
 
 
@@ -212,7 +251,7 @@ def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
         label = make_label(
             frame=f.frame,
             faults=[
-                {"rotor": r, "kind": k, "severity": s, "onset_s": o, **_blades(tr, r)}
+                {"rotor": r, "kind": k, "severity": s, "onset_s": o, **_blades(tr, r, k)}
                 for r, k, s, o in f.faults
             ],  # fmt: skip
             seed=f.seed,
@@ -228,10 +267,11 @@ def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
     return out
 
 
-def _blades(tr: Any, rotor: int) -> dict[str, Any]:
+def _blades(tr: Any, rotor: int, kind: str) -> dict[str, Any]:
+    """The simulator's extra keys of a fault: cut blades, a forced output's value."""
     for fault in tr.label.get("faults", []):
-        if fault.get("rotor") == rotor and "blades" in fault:
-            return {"blades": fault["blades"]}
+        if fault.get("rotor") == rotor and fault.get("kind") == kind:
+            return {k: fault[k] for k in ("blades", "pwm_us") if k in fault}
     return {}
 
 
@@ -432,12 +472,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--frame", choices=SIM_FRAMES)
     p.add_argument("--mission", choices=(*MISSIONS, "mix"))
-    p.add_argument("--faults", choices=("none", "single", "random"))
+    p.add_argument("--faults", choices=("none", *FAULT_COUNTS, "random"))
     p.add_argument("--severities", type=_floats, help="severities to choose from, e.g. 0,0.05,0.1")
     p.add_argument("--max-severity", dest="max_severity", type=float, help="default 0.20")
     p.add_argument("--fault", dest="fixed_faults", type=parse_fault, action="append",
                    metavar="ROTOR:SEVERITY[@ONSET_S]", help="a fixed fault for every flight")  # fmt: skip
-    p.add_argument("--kind", choices=tuple(FAULT_KINDS), help="fault kind (default tip_loss)")
+    p.add_argument(
+        "--kind",
+        choices=GENERATE_KINDS,
+        help="fault kind (default tip_loss; motor: drawn per rotor)",
+    )
     p.add_argument("--onset", choices=("start", "random"))
     p.add_argument("--wind", choices=WIND_LEVELS)
     p.add_argument("--airframes", type=int, help="draw K airframes (default: the reference one)")

@@ -9,9 +9,12 @@ Schema (version 1)::
       "rotor_count": 6,                      # follows the frame
       "faults": [                            # empty for a healthy flight
         {"rotor": 3,                         # ArduPilot motor number, 1-based
-         "kind": "tip_loss",                 # "tip_loss" or "loe" (motor loss of effectiveness)
+         "kind": "tip_loss",                 # "tip_loss", "loe" (motor loss of effectiveness),
+                                             # or a motor/ESC failure: "dead", "forced" (output
+                                             # held at "pwm_us"), "stuck", "intermittent"
          "severity": 0.12,                   # tip_loss: fraction of blade span cut off (0..0.30)
                                              # loe: fraction of effectiveness lost (0..1)
+                                             # a motor/ESC failure: 1
          "onset_s": 20.0}                    # log time: seconds from the log's first record
       ],
       "seed": 1234,                          # the flight's own seed
@@ -21,7 +24,9 @@ Schema (version 1)::
       "duration_s": 30.0                     # optional
     }
 
-A fault entry may carry extra keys (``"blades"``: ``"one"`` or ``"all"`` cut blades); unknown top-level keys are kept.
+A fault entry may carry extra keys (``"blades"``: ``"one"`` or ``"all"`` cut blades; ``"pwm_us"``: a
+forced output's value); unknown top-level keys are kept. A flight may carry faults on several rotors,
+each with its own kind and onset.
 ``validate_label`` raises ``LabelError`` with a message naming the offending key.
 """
 
@@ -40,7 +45,15 @@ from monitor.errors import FdiError, FrameError
 from monitor.pipeline.frames import frame_by_name
 
 SCHEMA_VERSION = 1
-FAULT_KINDS = {"tip_loss": 0.30, "loe": 1.0}  # kind -> largest severity
+FAULT_KINDS = {  # kind -> largest severity (sitl.faults)
+    "tip_loss": 0.30,
+    "loe": 1.0,
+    "dead": 1.0,
+    "forced": 1.0,
+    "stuck": 1.0,
+    "intermittent": 1.0,
+}
+MOTOR_FAILURES = ("dead", "forced", "stuck", "intermittent")
 MISSIONS = ("hover", "paper", "trajectory", "random")
 WIND_LEVELS = ("calm", "light", "moderate", "strong")
 REQUIRED = ("frame", "rotor_count", "faults", "seed", "mission", "wind", "airframe")
@@ -215,3 +228,12 @@ def severity_at(
             active = t >= float(fault["onset_s"])
             out[active, int(fault["rotor"]) - 1] = float(fault["severity"])
     return out
+
+
+def failed_at(label: Mapping[str, Any], t_s: float) -> dict[int, str]:
+    """Motor -> kind of each motor/ESC failure in effect at ``t_s`` (label time)."""
+    return {
+        int(f["rotor"]): str(f["kind"])
+        for f in label["faults"]
+        if f["kind"] in MOTOR_FAILURES and float(f["onset_s"]) <= t_s
+    }

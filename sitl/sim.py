@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import GRAVITY_MPS2, draw_variation
 from sitl.control import Controller, Mixer, hover_trim, ratio_to_speed
-from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
+from sitl.faults import MOTOR_KINDS, FaultSpec, MotorFaults, PhysicalFaults, RotorFactors, combine
 from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
 from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
 from sitl.sensors import EKF_CORES, NOISE_WINDOW_MAX, PHYS_NOISE, Ekf, Imu, esc_rpm, noise_table
@@ -134,6 +135,7 @@ class Simulator:
             key=lambda x: (x[0], x[1]),
         )
         self.faults: list[list[FaultSpec]] = [list(s.faults) for s in specs]
+        self.motor_faults = MotorFaults(r, f)  # dead / forced / stuck / intermittent (sitl.faults)
         # noise blocks
         self._phys_noise = np.zeros((0, PHYS_NOISE, f))
         self._slow_noise = np.zeros((0, SLOW_NOISE, f))
@@ -164,7 +166,7 @@ class Simulator:
         """Inject a fault at run time (at ``fault.onset_s``, or now if that has passed)."""
         fault.check(self.rotor_count)
         onset = max(fault.onset_s, self.t_s)
-        fault = FaultSpec(fault.rotor, fault.kind, fault.severity, round(onset, 6), fault.blades)
+        fault = replace(fault, onset_s=round(onset, 6))
         self.faults[flight].append(fault)
         self._pending.append((onset, flight, fault))
         self._pending.sort(key=lambda x: (x[0], x[1]))
@@ -190,6 +192,7 @@ class Simulator:
                 self.omega_ss = ratio_to_speed(
                     ratio, vn, v.speed_max, self.armed, flying, self.gains
                 )
+                self.motor_faults.apply(self.t_s, self.omega_ss)
             physics_step(st, v, self.omega_ss, self.wind.wind_ned, dt, self.alpha)
             self.step_count = k = k + 1
             if k % sps == 0:
@@ -310,6 +313,9 @@ class Simulator:
         changed = False
         while self._pending and self._pending[0][0] <= t:
             _, i, fs = self._pending.pop(0)
+            if fs.kind in MOTOR_KINDS:
+                self._start_motor_fault(i, fs)
+                continue
             af = self.airframes[i]
             rf = self._model.factors(fs, af.blades, af.blade_mass_kg, af.prop_d_m / 2)
             j = fs.rotor - 1
@@ -329,6 +335,28 @@ class Simulator:
         if changed:
             self.vehicle.update_faults()
             log.debug("faults applied at t=%.3f", self.t_s)
+
+    def _start_motor_fault(self, i: int, fs: FaultSpec) -> None:
+        g, j = self.gains, fs.rotor - 1
+        act = (fs.pwm_us - g.pwm_min) / (g.pwm_max - g.pwm_min)  # the forced output's speed
+        vn = self.state.voltage_v[i] * self.vehicle.inv_v_max[i]
+        if act < g.spin_arm:
+            speed = 0.0
+        else:
+            ratio = np.clip((act - g.spin_min) / (g.spin_max - g.spin_min), 0.0, 1.0)
+            speed = float(
+                ratio_to_speed(
+                    np.array(ratio),
+                    vn,
+                    self.vehicle.speed_max[j, i],
+                    np.array(True),
+                    np.array(True),
+                    g,
+                )
+            )
+        omega = float(self.state.omega[j, i])
+        self.motor_faults.start(i, fs, self.t_s, omega, speed, self.specs[i].seed)
+        log.debug("motor fault %s on rotor %d at t=%.3f", fs.kind, fs.rotor, self.t_s)
 
     def _update_phases(self) -> None:
         t = self.t_s
@@ -448,8 +476,9 @@ class Simulator:
             "vibe_mps2": imu.vibe,
             "rotor_rpm": st.omega * (60.0 / (2 * math.pi)),
             "esc_rpm": self.esc,
-            "pwm_us": g.pwm_min
-            + (g.pwm_max - g.pwm_min) * c.actuator_now(self.armed, self._flying),
+            "pwm_us": self.motor_faults.outputs(
+                g.pwm_min + (g.pwm_max - g.pwm_min) * c.actuator_now(self.armed, self._flying)
+            ),
             "battery_v": self.batt_meas[0],
             "battery_a": self.batt_meas[1],
             "battery_mah": st.used_mah,

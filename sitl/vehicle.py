@@ -71,6 +71,7 @@ class Fault:
     severity: float
     onset_s: float
     blades: str = "all"
+    pwm_us: float = 1000.0  # a forced output's value (sitl.faults)
 
 
 class Vehicle:
