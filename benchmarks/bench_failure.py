@@ -1,0 +1,228 @@
+"""Motor-failure detector (``monitor.model.failure``) on simulated flights: detection delay, the
+motor named, the kind, and false alarms per hour of healthy flight.
+
+    .venv/bin/python benchmarks/bench_failure.py DIR [DIR ...] [--no-rpm] [--out FILE.json]
+    .venv/bin/python benchmarks/bench_failure.py --generate WORK [--hours H] [--out FILE.json]
+
+Each DIR holds ``fdi-sitl generate`` logs with their label files. Every log is read as the monitor
+reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through the detector.
+``--no-rpm`` drops the ESC telemetry, so the outputs-only rules decide. ``--generate WORK`` first
+writes the data sets the figures in ``docs/multi-fault.md`` come from: healthy flights of every
+mission in light and strong wind (``--hours`` per frame, default 1), and flights with one dead motor
+and with a motor fault of each kind, on quad-X and hexa-X (about 20 minutes on 2 cores per hour).
+
+A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
+failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "bench_failure.json"
+MOTOR_KINDS = ("dead", "forced", "stuck", "intermittent")
+
+
+def run_log(path: Path, rpm: bool = True) -> tuple[dict[str, Any], list[Any], float]:
+    """(label, failures in order, flown seconds) of one simulated log."""
+    from monitor.logs.readers import iter_log_samples, load_log
+    from monitor.model.failure import FailureDetector
+    from monitor.pipeline.frames import frame_by_name
+
+    label = json.loads(path.with_suffix(".json").read_text())
+    params = load_log(path).params
+    det = FailureDetector(frame_by_name(label["frame"]), params=params)
+    found = []
+    t_end = 0.0
+    for s in iter_log_samples(path):
+        t_end = max(t_end, s.t_s)
+        if not rpm and s.stream.startswith("esc"):
+            continue
+        found += det.push(s)
+    return label, found, t_end
+
+
+def judge(label: dict[str, Any], found: list[Any]) -> dict[str, Any]:
+    failures = [f for f in label["faults"] if f["kind"] in MOTOR_KINDS]
+    onsets = {f["rotor"]: f["onset_s"] for f in failures}
+    first = next((f for f in found), None)
+    row: dict[str, Any] = {
+        "faults": [(f["rotor"], f["kind"], f["onset_s"]) for f in label["faults"]],
+        "named": [(f.motor, f.kind, f.t_s, f.rule) for f in found],
+    }
+    if not failures:
+        row["false_alarm"] = bool(found)
+        return row
+    if first is None or first.motor not in onsets or first.t_s < onsets[first.motor] - 0.05:
+        row["detected"] = False
+        row["wrong_motor"] = first is not None
+        return row
+    row["detected"] = True
+    row["delay_s"] = round(first.t_s - onsets[first.motor], 3)
+    truth = {f["rotor"]: f["kind"] for f in failures}
+    row["kind_ok"] = first.kind == truth[first.motor]
+    row["all_named"] = set(truth) <= {f.motor for f in found}
+    return row
+
+
+def evaluate(dirs: list[Path], rpm: bool) -> dict[str, Any]:
+    rows = []
+    healthy_s = 0.0
+    for d in dirs:
+        for p in sorted(d.glob("flight_*.bin")):
+            label, found, t_end = run_log(p, rpm)
+            row = judge(label, found)
+            row.update(
+                log=str(p.relative_to(d.parent)),
+                frame=label["frame"],
+                mission=label["mission"],
+                wind=label["wind"]["level"],
+            )
+            if "false_alarm" in row:
+                healthy_s += t_end
+            rows.append(row)
+    return {"rpm": rpm, "summary": summarise(rows, healthy_s), "flights": rows}
+
+
+def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    healthy = [r for r in rows if "false_alarm" in r]
+    out["healthy_hours"] = round(healthy_s / 3600, 3)
+    out["false_alarm_flights"] = sum(r["false_alarm"] for r in healthy)
+    out["false_alarms_per_hour"] = (
+        round(out["false_alarm_flights"] / (healthy_s / 3600), 3) if healthy_s else None
+    )
+    for kind in (*MOTOR_KINDS, "all"):
+        sel = [r for r in rows if "detected" in r and (kind == "all" or r["faults"][0][1] == kind)]
+        if not sel:
+            continue
+        delays = np.array([r["delay_s"] for r in sel if r["detected"]])
+        out[kind] = {
+            "flights": len(sel),
+            "detected": int(sum(r["detected"] for r in sel)),
+            "wrong_motor_first": int(sum(r.get("wrong_motor", False) for r in sel)),
+            "kind_ok": int(sum(r.get("kind_ok", False) for r in sel)),
+            "within_0_5_s": int(np.sum(delays <= 0.5)),
+            "delay_s": None
+            if delays.size == 0
+            else {
+                q: round(float(np.quantile(delays, v)), 3)
+                for q, v in (("min", 0), ("p50", 0.5), ("p90", 0.9), ("max", 1.0))
+            },
+        }
+    return out
+
+
+def generate(work: Path, hours: float) -> list[Path]:
+    gen = [sys.executable, "-m", "sitl", "generate", "--no-progress", "--jobs", "2"]
+    n_healthy = max(1, int(round(hours * 60 / 2)))  # 60 s flights, half per wind level
+    sets = []
+    for frame in ("hexa-x", "quad-x"):
+        for wind, seed in (("strong", 11), ("light", 12)):
+            sets.append(
+                (
+                    f"healthy_{frame}_{wind}",
+                    [
+                        "--flights",
+                        str(n_healthy),
+                        "--duration",
+                        "60",
+                        "--faults",
+                        "none",
+                        "--wind",
+                        wind,
+                        "--seed",
+                        str(seed),
+                    ],
+                    frame,
+                )
+            )
+        sets.append(
+            (
+                f"dead_{frame}",
+                [
+                    "--flights",
+                    "24",
+                    "--duration",
+                    "40",
+                    "--faults",
+                    "single",
+                    "--kind",
+                    "dead",
+                    "--onset",
+                    "random",
+                    "--wind",
+                    "strong",
+                    "--seed",
+                    "21",
+                ],
+                frame,
+            )
+        )
+        sets.append(
+            (
+                f"motor_{frame}",
+                [
+                    "--flights",
+                    "24",
+                    "--duration",
+                    "40",
+                    "--faults",
+                    "single",
+                    "--kind",
+                    "motor",
+                    "--onset",
+                    "random",
+                    "--wind",
+                    "moderate",
+                    "--seed",
+                    "22",
+                ],
+                frame,
+            )
+        )
+    out = []
+    for name, args, frame in sets:
+        d = work / name
+        if not (d / "manifest.json").exists():
+            cmd = [*gen, "--out", str(d), "--frame", frame, "--mission", "mix", *args]
+            subprocess.run(cmd, check=True, cwd=ROOT)
+        out.append(d)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dirs", nargs="*", type=Path)
+    ap.add_argument("--generate", type=Path, default=None, metavar="WORK")
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--no-rpm", dest="rpm", action="store_false")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = ap.parse_args()
+    dirs = list(args.dirs)
+    if args.generate is not None:
+        dirs += generate(args.generate, args.hours)
+    if not dirs:
+        ap.error("give data folders or --generate WORK")
+    t0 = time.monotonic()
+    res = {"with_rpm": evaluate(dirs, True), "outputs_only": evaluate(dirs, False)}
+    if not args.rpm:
+        res.pop("with_rpm")
+    res["wall_s"] = round(time.monotonic() - t0, 1)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(res, indent=1) + "\n")
+    print(json.dumps({k: v["summary"] for k, v in res.items() if isinstance(v, dict)}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,385 @@
+"""Motor and ESC failure detection: a physics rule on every sample of the motor outputs, ESC RPM
+and body rates, beside the damage model (which sizes blade damage over seconds).
+
+A failed motor is named with its kind:
+
+* ``dead``: the rotor gives no thrust. Seen as the RPM collapsing while the output asks for at
+  least what the other motors get (where ESC telemetry reports RPM), or, from the outputs alone, as the controller's sustained
+  demand for the moment that motor no longer gives: the outputs, decomposed on the frame's mixer
+  factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
+  and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
+  mixer gives it up first when an output saturates). The flight controller only commands moments,
+  so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it.
+  Once a motor has failed this rule names no other (the loop then fights the known failure).
+* ``forced``: the motor's output no longer comes from the mixer: it reads below anything
+  ArduPilot's mixer sends a flying motor (``MOT_SPIN_MIN``), or holds one exact value between the
+  mixer's limits (MOT_SPIN_MIN, MOT_SPIN_MAX) for ``held_samples`` samples while the other outputs
+  move, or its ``SERVOn_FUNCTION`` is switched
+  away from the motor while flying (the channel taken from the autopilot). The motor is read on the
+  output channel the parameters gave it when the detector was built, whatever happens to them.
+* ``stuck``: the RPM stays put while the output moves and the other rotors' RPM moves.
+* ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
+  ``intermittent_window_s``, or a ``dead`` motor recovers.
+
+A failure is latched until the vehicle disarms; a change of kind is reported again. The rules run
+only while flying: armed (or no arming stream) with the mean output above ``flying_min`` for
+``flying_s``. ``docs/multi-fault.md`` has the measured delays and false alarms.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.errors import ConfigError
+from monitor.logs.dataflash import DataFlashLog
+from monitor.logs.logdata import Sample
+from monitor.logs.readers import iter_log_samples, load_log, log_kind
+from monitor.pipeline.frames import Frame
+
+log = logging.getLogger(__name__)
+
+KINDS = ("dead", "forced", "stuck", "intermittent")
+KIND_CODE = {"dead": 1, "stuck": 2, "intermittent": 3, "forced": 4}  # fdi_rotor_failure_kind
+
+
+@dataclass(frozen=True)
+class FailureConfig:
+    """Thresholds of the rules (module docstring); outputs as fractions of MOT_PWM_MIN..MAX."""
+
+    enabled: bool = True
+    flying_min: float = 0.25  # mean output fraction above which the vehicle is flying
+    flying_s: float = 1.0
+    rpm_collapse_ratio: float = 0.35  # RPM below this fraction of the others' median: collapsed
+    rpm_recover_ratio: float = 0.6
+    confirm_samples: int = 2  # consecutive samples for dead (RPM) and forced (cut)
+    cut_fraction: float = 0.5  # output below this fraction of MOT_SPIN_MIN while flying: cut
+    held_samples: int = 5
+    held_others_move: float = 0.04  # another output moved this much while one held its value
+    demand_min: float = 0.3  # moment demand along one motor's factors (output fraction)
+    demand_cos: float = 0.9
+    demand_samples: int = 3
+    stuck_samples: int = 10
+    stuck_rpm_ratio: float = 0.005  # RPM range / mean below this: not moving
+    stuck_output_move: float = 0.06
+    intermittent_window_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "enabled":
+                if not isinstance(v, bool):
+                    raise ConfigError(f"failure.{f.name}: expected true or false, got {v!r}")
+            elif isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+                raise ConfigError(f"failure.{f.name}: expected a positive number, got {v!r}")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, object]) -> FailureConfig:
+        known = {f.name for f in fields(cls)}
+        for key in data:
+            if key not in known:
+                raise ConfigError(f"failure.{key}: unknown key; known: {', '.join(sorted(known))}")
+        return cls(**data)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Failure:
+    motor: int  # ArduPilot motor number, 1-based
+    kind: str  # one of KINDS
+    t_s: float  # vehicle time of the sample that decided it
+    rule: str  # what showed it, for the log
+
+    @property
+    def text(self) -> str:
+        """The STATUSTEXT (50 characters at most)."""
+        return f"FDI: motor {self.motor} failed ({self.kind})"
+
+
+@dataclass
+class _Motor:
+    cut: int = 0
+    collapsed: int = 0
+    recovered: int = 0
+    demand: int = 0
+    held: int = 0
+    held_value: float = math.nan
+    held_others_lo: npt.NDArray[np.float64] | None = None
+    held_others_hi: npt.NDArray[np.float64] | None = None
+    rpm: float = math.nan
+    rpm_hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
+    collapses: deque[float] = field(default_factory=lambda: deque(maxlen=8))
+    kind: str = ""
+
+
+def motor_channels(frame: Frame, params: Mapping[str, float]) -> tuple[int, ...]:
+    """Output channel of each motor from SERVOn_FUNCTION (= 32 + motor); 1..N where absent."""
+    by_motor: dict[int, int] = {}
+    for n in range(1, 17):
+        fn = params.get(f"SERVO{n}_FUNCTION")
+        if fn is not None and 33 <= int(fn) <= 32 + frame.rotor_count:
+            by_motor.setdefault(int(fn) - 32, n)
+    return tuple(by_motor.get(k, k) for k in range(1, frame.rotor_count + 1))
+
+
+class FailureDetector:
+    """Samples in (``push``), failures out, as they are decided."""
+
+    def __init__(
+        self,
+        frame: Frame,
+        cfg: FailureConfig | None = None,
+        params: Mapping[str, float] | None = None,
+    ) -> None:
+        p = dict(params or {})
+        self.cfg = cfg or FailureConfig()
+        self.frame = frame
+        self.channels = motor_channels(frame, p)
+        # MOT_PWM_MIN/MAX 0: ArduPilot takes the throttle channel's range (RC3_MIN/MAX)
+        self.pwm_min = float(p.get("MOT_PWM_MIN", 0.0)) or float(p.get("RC3_MIN", 1000.0))
+        self.pwm_max = float(p.get("MOT_PWM_MAX", 0.0)) or float(p.get("RC3_MAX", 2000.0))
+        if self.pwm_max <= self.pwm_min:
+            self.pwm_min, self.pwm_max = 1000.0, 2000.0
+        self.spin_min = float(p.get("MOT_SPIN_MIN", 0.15))
+        self.spin_max = float(p.get("MOT_SPIN_MAX", 0.95))
+        # roll and pitch only: ArduPilot's mixer gives yaw up first when an output saturates, and
+        # every motor of a frame has its own direction in the roll-pitch plane
+        b = np.array([[m.roll, m.pitch] for m in frame.motors])  # (R, 2)
+        self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
+        self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
+        self.failed: dict[int, Failure] = {}
+        self._m = [_Motor() for _ in frame.motors]
+        self._armed: bool | None = None
+        self._flying_since: float | None = None
+        self._u: npt.NDArray[np.float64] | None = None
+        self._t = -math.inf
+
+    # -- input ---------------------------------------------------------------------------
+    def push(self, s: Sample) -> list[Failure]:
+        self._t = max(self._t, s.t_s)
+        if s.stream == "armed":
+            armed = s.values.get("armed", 0.0) > 0.5
+            if self._armed and not armed:
+                self.reset()
+            self._armed = armed
+            return []
+        if s.stream.startswith("esc") and s.stream[3:].isdigit():
+            return self._esc(int(s.stream[3:]), s)
+        if s.stream == "motors":
+            return self._outputs(s)
+        return []
+
+    def set_param(self, t_s: float, name: str, value: float) -> list[Failure]:
+        """A parameter seen while running: a motor's output switched away from it is forced."""
+        if not (name.startswith("SERVO") and name.endswith("_FUNCTION")):
+            return []
+        try:
+            ch = int(name[5:-9])
+        except ValueError:
+            return []
+        if ch not in self.channels:
+            return []
+        motor = self.channels.index(ch) + 1
+        if int(value) == 32 + motor or not self._flying(t_s):
+            return []
+        return self._fail(motor, "forced", t_s, f"{name} set to {value:g} while flying")
+
+    def reset(self) -> None:
+        """A new flight: every latched failure and rule state forgotten."""
+        self.failed.clear()
+        self._m = [_Motor() for _ in self.frame.motors]
+        self._flying_since = None
+
+    # -- rules ---------------------------------------------------------------------------
+    def _flying(self, t_s: float) -> bool:
+        return self._flying_since is not None and t_s - self._flying_since >= self.cfg.flying_s
+
+    def _outputs(self, s: Sample) -> list[Failure]:
+        pwm = np.array([s.values.get(f"c{ch}", math.nan) for ch in self.channels])
+        if not np.all(np.isfinite(pwm)):
+            return []
+        u = (pwm - self.pwm_min) / (self.pwm_max - self.pwm_min)
+        self._u = u
+        cfg = self.cfg
+        ok = [k for k in range(len(u)) if k + 1 not in self.failed]
+        spinning = (
+            self._armed is not False and len(ok) > 0 and float(np.mean(u[ok])) > cfg.flying_min
+        )
+        if not spinning:
+            self._flying_since = None
+            return []
+        if self._flying_since is None:
+            self._flying_since = s.t_s
+        if not self._flying(s.t_s):
+            return []
+        out = self._cut_and_held(s.t_s, pwm, u)
+        out += self._demand(s.t_s, u)
+        return out
+
+    def _cut_and_held(
+        self, t: float, pwm: npt.NDArray[np.float64], u: npt.NDArray[np.float64]
+    ) -> list[Failure]:
+        cfg, out = self.cfg, []
+        for k, m in enumerate(self._m):
+            m.cut = m.cut + 1 if u[k] < cfg.cut_fraction * self.spin_min else 0
+            if m.cut >= cfg.confirm_samples:
+                out += self._fail(k + 1, "forced", t, f"output {pwm[k]:.0f} us while flying")
+            others = np.delete(u, k)
+            mid = self.spin_min + 0.01 < u[k] < self.spin_max - 0.01  # not clamped by the mixer
+            if mid and abs(pwm[k] - m.held_value) < 0.5:
+                m.held += 1
+                assert m.held_others_lo is not None and m.held_others_hi is not None
+                m.held_others_lo = np.minimum(m.held_others_lo, others)
+                m.held_others_hi = np.maximum(m.held_others_hi, others)
+                moved = float(np.max(m.held_others_hi - m.held_others_lo))
+                if m.held >= cfg.held_samples and moved >= cfg.held_others_move:
+                    out += self._fail(k + 1, "forced", t, f"output held at {pwm[k]:.0f} us")
+            else:
+                m.held, m.held_value = 1, float(pwm[k])
+                m.held_others_lo, m.held_others_hi = others.copy(), others.copy()
+        return out
+
+    def _demand(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
+        """The outputs' roll/pitch/yaw demand along one motor's factors, lasting."""
+        cfg = self.cfg
+        if self.failed:  # the loop now fights a known failure: its demand names no other motor
+            return []
+        a = self._pinv @ (u - u.mean())  # (2,)
+        norm = float(np.linalg.norm(a))
+        score = self._dirs @ a  # (R,)
+        k = int(np.argmax(score))
+        hit = score[k] >= cfg.demand_min and score[k] >= cfg.demand_cos * norm
+        out = []
+        for j, m in enumerate(self._m):
+            m.demand = m.demand + 1 if hit and j == k else 0
+            if m.demand >= cfg.demand_samples and not self._has_rpm():
+                out += self._fail(j + 1, "dead", t, f"moment demand {score[j]:.2f} along it")
+        return out
+
+    def _has_rpm(self) -> bool:
+        return all(m.rpm_hist and max(r for _, r in m.rpm_hist) > 0 for m in self._m)
+
+    def _esc(self, channel: int, s: Sample) -> list[Failure]:
+        if channel not in self.channels:
+            return []
+        k = self.channels.index(channel)
+        rpm = s.values.get("rpm", math.nan)
+        if not math.isfinite(rpm):
+            return []
+        m = self._m[k]
+        m.rpm = rpm
+        m.rpm_hist.append((s.t_s, rpm))
+        if self._u is None or not self._flying(s.t_s) or not self._has_rpm():
+            return []
+        others = [o.rpm for j, o in enumerate(self._m) if j != k and j + 1 not in self.failed]
+        if not others:
+            return []
+        ref = float(np.median(others))
+        if ref <= 0:
+            return []
+        out = self._collapse(k, s.t_s, rpm / ref)
+        out += self._stuck(k, s.t_s)
+        return out
+
+    def _collapse(self, k: int, t: float, ratio: float) -> list[Failure]:
+        cfg, m, motor = self.cfg, self._m[k], k + 1
+        assert self._u is not None
+        u = self._u
+        asks = u[k] >= self.spin_min + 0.1 and u[k] >= float(np.median(np.delete(u, k))) - 0.05
+        if ratio < cfg.rpm_collapse_ratio and asks:
+            if m.collapsed == 0:
+                m.collapses.append(t)
+            m.collapsed += 1
+            m.recovered = 0
+        elif ratio >= cfg.rpm_recover_ratio:
+            m.recovered += 1
+            m.collapsed = 0
+        out: list[Failure] = []
+        if m.collapsed >= cfg.confirm_samples and m.kind not in ("dead", "intermittent"):
+            out += self._fail(motor, "dead", t, f"RPM at {ratio:.0%} of the others")
+        recent = [c for c in m.collapses if t - c <= cfg.intermittent_window_s]
+        back_again = m.kind == "dead" and m.recovered >= cfg.confirm_samples
+        if back_again or (len(recent) >= 2 and m.recovered >= 1 and m.kind != "intermittent"):
+            out += self._fail(motor, "intermittent", t, f"RPM collapsed {len(recent)}x, recovers")
+        return out
+
+    def _stuck(self, k: int, t: float) -> list[Failure]:
+        cfg, m = self.cfg, self._m[k]
+        n = cfg.stuck_samples
+        if len(m.rpm_hist) < n or m.kind:
+            return []
+        rpm = np.array([r for _, r in list(m.rpm_hist)[-n:]])
+        mean = float(rpm.mean())
+        if mean <= 0 or float(np.ptp(rpm)) > cfg.stuck_rpm_ratio * mean:
+            return []
+        moving = []
+        for j, o in enumerate(self._m):
+            if j != k and len(o.rpm_hist) >= n:
+                r = np.array([x for _, x in list(o.rpm_hist)[-n:]])
+                moving.append(float(np.ptp(r)) / max(float(r.mean()), 1.0))
+        if not moving or float(np.median(moving)) < 4 * cfg.stuck_rpm_ratio:
+            return []
+        return self._fail(k + 1, "stuck", t, f"RPM held at {mean:.0f} while the others move")
+
+    def _fail(self, motor: int, kind: str, t: float, rule: str) -> list[Failure]:
+        m = self._m[motor - 1]
+        if m.kind and not (m.kind == "dead" and kind == "intermittent"):
+            return []  # latched; only a dead motor that recovers changes its kind
+        m.kind = kind
+        f = Failure(motor, kind, round(t, 4), rule)
+        self.failed[motor] = f
+        log.warning("motor %d failed (%s) at %.2f s: %s", motor, kind, t, rule)
+        return [f]
+
+
+def _param_timeline(path: Path) -> tuple[dict[str, float], list[tuple[float, str, float]]]:
+    """A DataFlash log's first value of every parameter, and every later change (t_s, name, v)."""
+    df = DataFlashLog(path)
+    if "PARM" not in df:
+        return {}, []
+    c = df.columns("PARM")
+    first: dict[str, float] = {}
+    changes = []
+    times = df.time_s("PARM").tolist()
+    for t, name, v in zip(
+        times, c["Name"].tolist(), c["Value"].astype(float).tolist(), strict=True
+    ):
+        if name not in first:
+            first[name] = v
+        elif v != first.get(name) and (not changes or changes[-1][1:] != (name, v)):
+            changes.append((float(t), str(name), float(v)))
+    return first, changes
+
+
+def detect_log(
+    path: str | Path,
+    frame: Frame,
+    cfg: FailureConfig | None = None,
+    rpm: bool = True,
+    follow_params: bool = True,
+) -> list[Failure]:
+    """The failures a recorded log shows, in order: the samples as the monitor reads them, and a
+    DataFlash log's parameter changes at their times (a motor's output switched away; not with
+    ``follow_params`` False). ``rpm`` False leaves out the ESC telemetry."""
+    p = Path(path)
+    if log_kind(p) == "bin":
+        params, changes = _param_timeline(p)
+        changes = changes if follow_params else []
+    else:
+        params, changes = load_log(p).params, []
+    det = FailureDetector(frame, cfg, params)
+    out: list[Failure] = []
+    i = 0
+    for s in iter_log_samples(p):
+        while i < len(changes) and changes[i][0] <= s.t_s:
+            out += det.set_param(*changes[i])
+            i += 1
+        if rpm or not s.stream.startswith("esc"):
+            out += det.push(s)
+    return out
