@@ -28,6 +28,7 @@ from prometheus_client import CollectorRegistry
 from monitor.daemon import mavout
 from monitor.daemon.config import MonitorConfig, cli_overrides, config_path, load_config
 from monitor.daemon.engine import Engine, Evaluation
+from monitor.daemon.failures import FailureWatch
 from monitor.daemon.link import (
     MavCodec,
     MAVLinkMessage,
@@ -42,6 +43,7 @@ from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
 from monitor.model.calibrate import Calibration
+from monitor.model.failure import KIND_CODE, Failure, FailureConfig
 from monitor.model.infer import model_picker
 
 log = logging.getLogger(__name__)
@@ -153,6 +155,7 @@ class Daemon:
             in_flight_picker=self.models.in_flight,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
+        self.failures = FailureWatch(FailureConfig(), self._on_failure, self._on_failures_cleared)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)
         self._jsonl: IO[str] | None = None
         self._emit: Callable[[Evaluation], None] = lambda ev: None
@@ -331,6 +334,7 @@ class Daemon:
             if group:
                 self._group_t[group] = s.t_s
             self.engine.push(s)
+            self.failures.push(s, self.engine)
         if self.clock.reboots != self._reboots:
             self._reboots = self.clock.reboots
             log.warning("vehicle rebooted: asking for message rates again")
@@ -341,6 +345,7 @@ class Daemon:
         name = (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\x00")
         if name in mavout.FRAME_PARAMS and math.isfinite(float(msg.param_value)):
             self.engine.params[name] = float(msg.param_value)
+            self.failures.param(name, float(msg.param_value))
 
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None
@@ -485,6 +490,22 @@ class Daemon:
             self._next_nvf_s = max(self._next_nvf_s + period, ev.t_s + period / 2)
             for m in mavout.named_values(self.boot_ms, ev.severity, ev.most_damaged):
                 self._send(m)
+            for m in mavout.failure_values(self.boot_ms, self.failures.failed):
+                self._send(m)
+
+    def _on_failure(self, f: Failure) -> None:
+        """A motor named failed (``monitor.daemon.failures``): out at once, past the limiter."""
+        self.metrics.set_failed(f.motor, KIND_CODE[f.kind])
+        if self.replay:
+            return
+        self._send(mavout.statustext(*mavout.failure_text(f.text)))
+        for m in mavout.failure_values(self.boot_ms, self.failures.failed or [f.motor]):
+            self._send(m)
+
+    def _on_failures_cleared(self, motors: list[int]) -> None:
+        log.info("disarmed: motors %s no longer named failed", ",".join(map(str, motors)))
+        for motor in motors:
+            self.metrics.set_failed(motor, 0)
 
     def _stream_ages(self, now_s: float) -> None:
         for name, child in self.metrics.stream_ages.items():

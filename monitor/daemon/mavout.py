@@ -100,6 +100,21 @@ def named_values(
     return out
 
 
+def failure_values(time_boot_ms: int, failed: Sequence[int]) -> list[MAVLinkMessage]:
+    """FDI_FAIL: the first motor named failed (0 for none); FDI_FAILN: how many are."""
+    t = int(time_boot_ms) & 0xFFFFFFFF
+    first = float(failed[0]) if failed else 0.0
+    return [
+        mavlink2.MAVLink_named_value_float_message(t, b"FDI_FAIL", first),
+        mavlink2.MAVLink_named_value_float_message(t, b"FDI_FAILN", float(len(failed))),
+    ]
+
+
+def failure_text(text: str) -> tuple[int, str]:
+    """``FDI: motor 3 failed (dead)``, critical: sent at once, outside the rate limit."""
+    return mavlink2.MAV_SEVERITY_CRITICAL, text[:50]
+
+
 def statustext(severity: int, text: str) -> MAVLinkMessage:
     return mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0)
 

@@ -93,6 +93,18 @@ class Metrics:
             "In-flight baseline: -1 off, 0 learning, 1 learnt, 2 abandoned (judged without it)",
             registry=registry,
         )
+        self.failed = Gauge(
+            "fdi_rotor_failed",
+            "1 while the motor is named failed (motor/ESC failure, monitor.model.failure)",
+            ["rotor"],
+            registry=registry,
+        )
+        self.failure_kind = Gauge(
+            "fdi_rotor_failure_kind",
+            "Motor failure kind: 0 none, 1 dead, 2 stuck, 3 intermittent, 4 output forced",
+            ["rotor"],
+            registry=registry,
+        )
         self._types = frozenset(MESSAGE_TYPES)
         self._msg_children = {t: self.messages.labels(type=t) for t in MESSAGE_TYPES}
         for r in range(1, rotor_count + 1):
@@ -100,6 +112,8 @@ class Metrics:
             self.rotor_state.labels(rotor=str(r)).set(-1)
             for lvl in LEVELS:
                 self.alerts.labels(rotor=str(r), level=lvl)
+            self.failed.labels(rotor=str(r)).set(0)
+            self.failure_kind.labels(rotor=str(r)).set(0)
         for s in STREAMS:
             self.stream_age.labels(stream=s).set(float("inf"))
         self.monitor_state.set(MonitorState.UNKNOWN.value)
@@ -133,6 +147,12 @@ class Metrics:
                 st = -1  # missing data never reads healthy
             self._state[r].set(st)
         self.monitor_state.set(monitor.value)
+
+    def set_failed(self, rotor: int, kind_code: int) -> None:
+        """A motor named failed (kind code of ``monitor.model.failure.KIND_CODE``); 0 clears."""
+        if 1 <= rotor <= self.rotor_count:
+            self.failed.labels(rotor=str(rotor)).set(1 if kind_code else 0)
+            self.failure_kind.labels(rotor=str(rotor)).set(kind_code)
 
     def alert(self, rotor: int, level: str) -> None:
         if level in LEVELS and 1 <= rotor <= self.rotor_count:

@@ -345,7 +345,7 @@ def _param_timeline(path: Path) -> tuple[dict[str, float], list[tuple[float, str
         return {}, []
     c = df.columns("PARM")
     first: dict[str, float] = {}
-    changes = []
+    changes: list[tuple[float, str, float]] = []
     times = df.time_s("PARM").tolist()
     for t, name, v in zip(
         times, c["Name"].tolist(), c["Value"].astype(float).tolist(), strict=True

@@ -81,8 +81,30 @@ def test_dashboard_covers_the_metrics() -> None:
         "fdi_in_flight_baseline_state",
         "fdi_model_info",
         "fdi_alerts_total",
+        "fdi_rotor_failed",
+        "fdi_rotor_failure_kind",
     ):
         assert re.search(rf"\b{metric}\b", exprs), metric
+
+
+def test_dashboard_names_each_failure_kind() -> None:
+    dash = json.loads((DEPLOY / "grafana-dashboard.json").read_text())
+    panel = next(p for p in dash["panels"] if p["targets"][0]["expr"] == "fdi_rotor_failure_kind")
+    names = panel["fieldConfig"]["defaults"]["mappings"][0]["options"]
+    assert {k: v["text"] for k, v in names.items()} == {
+        "0": "OK",
+        "1": "DEAD",
+        "2": "STUCK",
+        "3": "INTERMITTENT",
+        "4": "FORCED",
+    }
+    from monitor.model.failure import KIND_CODE
+
+    assert {str(c): k.upper() for k, c in KIND_CODE.items()} == {
+        k: v for k, v in ((k, v["text"]) for k, v in names.items()) if k != "0"
+    }
+    ids = [p["id"] for p in dash["panels"]]
+    assert len(ids) == len(set(ids))
 
 
 def test_scrape_config_targets_loopback() -> None:

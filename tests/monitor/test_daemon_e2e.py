@@ -26,7 +26,7 @@ FAULT_ROTOR, FAULT_SEVERITY, ONSET_S = 4, 0.15, 20.0
 DURATION_S, SPEED = 32.0, 5.0
 DETECTION_DELAY_TARGET_S = 5.0  # issue 4's median target for severities of 5 % or more
 STATUSTEXT_SLACK_S = 1.5  # the STATUSTEXT rate limit and the 1 s decision dwell on top
-NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR"}
+NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR", "FDI_FAIL", "FDI_FAILN"}
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_proce
 
 from training.fixtures import make_test_model
 
-NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR"}
+NVF_NAMES = {f"FDI_R{i}" for i in range(1, 7)} | {"FDI_MAX", "FDI_ROTOR", "FDI_FAIL", "FDI_FAILN"}
 
 
 @pytest.fixture(scope="module")
