@@ -59,8 +59,11 @@ def judge(label: dict[str, Any], found: list[Any]) -> dict[str, Any]:
         "faults": [(f["rotor"], f["kind"], f["onset_s"]) for f in label["faults"]],
         "named": [(f.motor, f.kind, f.t_s, f.rule) for f in found],
     }
-    if not failures:
+    if not label["faults"]:
         row["false_alarm"] = bool(found)
+        return row
+    if not failures:  # partial loss of effectiveness or blade damage: not a failure
+        row["named_failed"] = bool(found)
         return row
     if first is None or first.motor not in onsets or first.t_s < onsets[first.motor] - 0.05:
         row["detected"] = False
@@ -70,6 +73,8 @@ def judge(label: dict[str, Any], found: list[Any]) -> dict[str, Any]:
     row["delay_s"] = round(first.t_s - onsets[first.motor], 3)
     truth = {f["rotor"]: f["kind"] for f in failures}
     row["kind_ok"] = first.kind == truth[first.motor]
+    last = {f.motor: f.kind for f in found}
+    row["final_kind_ok"] = last[first.motor] == truth[first.motor]
     row["all_named"] = set(truth) <= {f.motor for f in found}
     return row
 
@@ -101,6 +106,9 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
     out["false_alarms_per_hour"] = (
         round(out["false_alarm_flights"] / (healthy_s / 3600), 3) if healthy_s else None
     )
+    partial = [r for r in rows if "named_failed" in r]
+    out["partial_loss_flights"] = len(partial)
+    out["partial_loss_named_failed"] = sum(r["named_failed"] for r in partial)
     for kind in (*MOTOR_KINDS, "all"):
         sel = [r for r in rows if "detected" in r and (kind == "all" or r["faults"][0][1] == kind)]
         if not sel:
@@ -111,6 +119,7 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
             "detected": int(sum(r["detected"] for r in sel)),
             "wrong_motor_first": int(sum(r.get("wrong_motor", False) for r in sel)),
             "kind_ok": int(sum(r.get("kind_ok", False) for r in sel)),
+            "final_kind_ok": int(sum(r.get("final_kind_ok", False) for r in sel)),
             "within_0_5_s": int(np.sum(delays <= 0.5)),
             "delay_s": None
             if delays.size == 0

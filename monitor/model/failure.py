@@ -17,7 +17,8 @@ A failed motor is named with its kind:
   move, or its ``SERVOn_FUNCTION`` is switched
   away from the motor while flying (the channel taken from the autopilot). The motor is read on the
   output channel the parameters gave it when the detector was built, whatever happens to them.
-* ``stuck``: the RPM stays put while the output moves and the other rotors' RPM moves.
+* ``stuck``: the RPM stays put (within ``stuck_rpm_ratio``) for ``stuck_samples`` ESC samples
+  while the motor's own output moves by ``stuck_output_move`` and the other rotors' RPM moves.
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers.
 
@@ -114,6 +115,7 @@ class _Motor:
     held_others_hi: npt.NDArray[np.float64] | None = None
     rpm: float = math.nan
     rpm_hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
+    u_hist: deque[float] = field(default_factory=lambda: deque(maxlen=64))
     collapses: deque[float] = field(default_factory=lambda: deque(maxlen=8))
     kind: str = ""
 
@@ -206,6 +208,8 @@ class FailureDetector:
             return []
         u = (pwm - self.pwm_min) / (self.pwm_max - self.pwm_min)
         self._u = u
+        for k, m in enumerate(self._m):
+            m.u_hist.append(float(u[k]))
         cfg = self.cfg
         ok = [k for k in range(len(u)) if k + 1 not in self.failed]
         spinning = (
@@ -312,8 +316,10 @@ class FailureDetector:
     def _stuck(self, k: int, t: float) -> list[Failure]:
         cfg, m = self.cfg, self._m[k]
         n = cfg.stuck_samples
-        if len(m.rpm_hist) < n or m.kind:
+        if len(m.rpm_hist) < n or len(m.u_hist) < n or m.kind:
             return []
+        if max(list(m.u_hist)[-n:]) - min(list(m.u_hist)[-n:]) < cfg.stuck_output_move:
+            return []  # the output asked for no change the RPM could have shown
         rpm = np.array([r for _, r in list(m.rpm_hist)[-n:]])
         mean = float(rpm.mean())
         if mean <= 0 or float(np.ptp(rpm)) > cfg.stuck_rpm_ratio * mean:

@@ -1,0 +1,223 @@
+"""Motor-failure detector (monitor.model.failure): each rule on made-up samples, simulated flights
+read back from their logs (dead motors named in time, healthy flights quiet), and the ArduPilot
+SITL motor-loss logs (the lost motor named first, before ArduPilot's "Potential Thrust Loss")."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from monitor.errors import ConfigError
+from monitor.logs.dataflash import DataFlashLog
+from monitor.logs.logdata import Sample
+from monitor.model.failure import Failure, FailureConfig, FailureDetector, detect_log
+from monitor.pipeline.frames import frame_by_name
+
+ROOT = Path(__file__).resolve().parents[2]
+REAL = ROOT.parent / "shared" / "data" / "real_logs"
+HEXA = frame_by_name("hexa-x")
+RATE_HZ = 10.0
+
+
+def _fly(
+    det: FailureDetector,
+    pwm_at: object,
+    rpm_at: object | None = None,
+    seconds: float = 8.0,
+    seed: int = 0,
+) -> list[Failure]:
+    """Push 10 Hz outputs (and ESC RPM) from functions of (t, rng) -> (R,) into the detector."""
+    rng = np.random.default_rng(seed)
+    out = det.push(Sample("armed", 0.0, {"armed": 1.0}))
+    for i in range(int(seconds * RATE_HZ)):
+        t = i / RATE_HZ
+        pwm = pwm_at(t, rng)  # type: ignore[operator]
+        values = {f"c{k + 1}": float(v) for k, v in enumerate(pwm)}
+        out += det.push(Sample("motors", t, values))
+        if rpm_at is not None:
+            for k, r in enumerate(rpm_at(t, rng)):  # type: ignore[operator]
+                out += det.push(Sample(f"esc{k + 1}", t + 0.002, {"rpm": float(r)}))
+    return out
+
+
+def _hover(t: float, rng: np.random.Generator) -> np.ndarray:
+    return np.round(1550 + 25 * np.sin(t + np.arange(6)) + rng.normal(0, 8, 6))
+
+
+def _hover_rpm(t: float, rng: np.random.Generator) -> np.ndarray:
+    return 4500 + 40 * np.sin(t + np.arange(6)) + rng.normal(0, 20, 6)
+
+
+def test_healthy_outputs_and_rpm_name_nothing() -> None:
+    for seed in range(5):
+        assert _fly(FailureDetector(HEXA), _hover, _hover_rpm, 30.0, seed) == []
+
+
+def test_rpm_collapse_under_a_high_output_is_a_dead_motor() -> None:
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        if t >= 4.0:
+            p[2] = 1900
+        return p
+
+    def rpm(t: float, rng: np.random.Generator) -> np.ndarray:
+        r = _hover_rpm(t, rng)
+        if t >= 4.0:
+            r[2] = 0.0
+        return r
+
+    found = _fly(FailureDetector(HEXA), pwm, rpm)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")]
+    assert 4.0 <= found[0].t_s <= 4.15
+    assert found[0].text == "FDI: motor 3 failed (dead)"
+
+
+def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> None:
+    """The mixer's answer to losing motor 3 (front right): motor 3 up, its opposite 4 at the floor."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        if t >= 4.0:
+            p[2], p[3] = 1950, 1150
+        return p
+
+    found = _fly(FailureDetector(HEXA), pwm)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")]
+    assert 4.0 <= found[0].t_s <= 4.35
+
+
+def test_a_cut_or_held_output_is_forced_and_a_recovering_motor_intermittent() -> None:
+    def cut(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        if t >= 4.0:
+            p[0] = 1000
+        return p
+
+    found = _fly(FailureDetector(HEXA), cut)
+    assert [(f.motor, f.kind) for f in found] == [(1, "forced")] and found[0].t_s <= 4.15
+
+    def held(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng) + (80 * np.sin(3 * t) if t >= 4.0 else 0)
+        if t >= 4.0:
+            p[4] = 1500
+        return p
+
+    found = _fly(FailureDetector(HEXA), held)
+    assert [(f.motor, f.kind) for f in found] == [(5, "forced")] and found[0].t_s <= 4.45
+
+    def stall(t: float, rng: np.random.Generator) -> np.ndarray:
+        r = _hover_rpm(t, rng)
+        if 4.0 <= t < 4.3 or 5.0 <= t < 5.2:
+            r[1] = 0.0
+        return r
+
+    found = _fly(FailureDetector(HEXA), _hover, stall)
+    assert [(f.motor, f.kind) for f in found] == [(2, "dead"), (2, "intermittent")]
+
+
+def test_a_motor_output_taken_away_while_flying_is_forced_and_disarm_clears() -> None:
+    det = FailureDetector(HEXA, params={f"SERVO{n}_FUNCTION": 32.0 + n for n in range(1, 7)})
+    assert det.set_param(0.0, "SERVO2_FUNCTION", 1.0) == []  # not flying yet
+    _fly(det, _hover, seconds=3.0)
+    assert det.set_param(3.0, "SERVO2_FUNCTION", 34.0) == []  # still its motor
+    found = det.set_param(3.0, "SERVO2_FUNCTION", 1.0)
+    assert [(f.motor, f.kind) for f in found] == [(2, "forced")]
+    det.push(Sample("armed", 4.0, {"armed": 0.0}))
+    assert det.failed == {}
+
+
+def test_the_motor_is_read_on_its_own_channel() -> None:
+    """Motor 1 on output 7: a cut on output 7 names motor 1; output 1 is not a motor."""
+    params = {"SERVO1_FUNCTION": 0.0, "SERVO7_FUNCTION": 33.0}
+    params.update({f"SERVO{n}_FUNCTION": 32.0 + n for n in range(2, 7)})
+    det = FailureDetector(HEXA, params=params)
+    assert det.channels == (7, 2, 3, 4, 5, 6)
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        p = np.concatenate([p, [p[0]]])  # c7 carries motor 1
+        p[0] = 1000.0  # output 1: no motor
+        if t >= 4.0:
+            p[6] = 1000.0
+        return p
+
+    found = _fly(det, pwm)
+    assert [(f.motor, f.kind) for f in found] == [(1, "forced")]
+
+
+def test_bad_failure_config_is_refused_by_key() -> None:
+    with pytest.raises(ConfigError, match="failure.demand_min"):
+        FailureConfig(demand_min=-0.1)
+    with pytest.raises(ConfigError, match="failure.bogus"):
+        FailureConfig.from_mapping({"bogus": 1})
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    """Quad-X and hexa-X in strong wind, on every mission: a dead motor each, and healthy twins."""
+    from sitl.generate import GenerateOptions, generate
+
+    out = []
+    for frame in ("quad-x", "hexa-x"):
+        for faults in ("single", "none"):
+            d = tmp_path_factory.mktemp(f"{frame}-{faults}")
+            opts = GenerateOptions(
+                out=d,
+                flights=4,
+                seed=5,
+                duration_s=24.0,
+                frame=frame,
+                mission="mix",
+                faults=faults,
+                kind="dead",
+                onset="random",
+                wind="strong",
+                jobs=1,
+                progress=False,
+            )
+            generate(opts)
+            out += sorted(d.glob("flight_*.bin"))
+    return out
+
+
+@pytest.mark.parametrize("rpm", [True, False], ids=["rpm", "outputs-only"])
+def test_simulated_dead_motors_named_within_half_a_second(simulated: list[Path], rpm: bool) -> None:
+    missions = set()
+    for log in simulated:
+        label = json.loads(log.with_suffix(".json").read_text())
+        found = detect_log(log, frame_by_name(label["frame"]), rpm=rpm)
+        if not label["faults"]:
+            assert found == [], (log, found)
+            continue
+        (fault,) = label["faults"]
+        missions.add(label["mission"])
+        assert found, (log, label["mission"])
+        first = found[0]
+        assert (first.motor, first.kind) == (fault["rotor"], "dead"), (log, found)
+        assert 0.0 <= first.t_s - fault["onset_s"] <= 0.5, (log, found)
+    assert len(missions) >= 2
+
+
+SITL_LOGS = {  # log: (frame, lost motors)
+    "hexax_rrc_sitl_m1_fail_crash.bin": ("hexa-x", {1}),
+    "hexax_rrc_sitl_m1m4_fail.bin": ("hexa-x", {1, 4}),
+    "hexaplus_rrc_sitl_m3_fail_crash.bin": ("hexa-plus", {3}),
+}
+
+
+@pytest.mark.parametrize("follow_params", [True, False], ids=["params", "outputs-only"])
+@pytest.mark.parametrize("name", sorted(SITL_LOGS))
+def test_ardupilot_sitl_motor_loss_named_before_ardupilot(name: str, follow_params: bool) -> None:
+    path = REAL / name
+    if not path.exists():
+        pytest.skip(f"{path} absent (the real logs live in ../shared/data/real_logs)")
+    frame, lost = SITL_LOGS[name]
+    t_ardupilot = min(t for t, m in DataFlashLog(path).messages if "Potential Thrust Loss" in m)
+    found = detect_log(path, frame_by_name(frame), follow_params=follow_params)
+    before = [f for f in found if f.t_s < t_ardupilot]
+    assert before and before[0].motor in lost, found
+    assert {f.motor for f in before} == lost, found
+    assert all(f.motor in lost for f in found if f.t_s < t_ardupilot + 5.0), found
