@@ -1,0 +1,129 @@
+"""Several damaged rotors at once: what a shipped damage model publishes, flight by flight, as the
+daemon replays each log (``fdi-monitor --connect LOG --output JSONL``).
+
+    .venv/bin/python benchmarks/bench_multi_damage.py DIR [--model models/hexa-x-rpm.onnx]
+        [--calibration FILE] [--jobs 2] [--out FILE.json]
+
+For every flight of DIR (``fdi-sitl generate`` logs and labels, tip loss from the start): the
+published estimates (1 s average) of every valid state after the window has filled, against the
+label. Figures: per rotor, the share of states within 1 point of the true severity; all rotors
+within 1 point at once; every rotor damaged by 5 % or more named (SUSPECT or FAULT) in the flight's
+last state and at any time; a rotor below 2 % named (a false naming).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = ROOT / ".venv" / "bin"
+NAMED = ("SUSPECT", "FAULT")
+
+
+def replay(log: Path, model: Path, calibration: Path | None, work: Path) -> list[dict[str, Any]]:
+    out = work / f"{log.parent.name}-{log.stem}.jsonl"
+    cmd = [
+        str(BIN / "fdi-monitor"),
+        "--connect",
+        str(log),
+        "--model",
+        str(model),
+        "--output",
+        str(out),
+    ]
+    if calibration is not None:
+        cmd += ["--calibration", str(calibration)]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=600, cwd=ROOT)
+    return [json.loads(line) for line in out.read_text().splitlines()]
+
+
+def judge(log: Path, states: list[dict[str, Any]]) -> dict[str, Any]:
+    label = json.loads(log.with_suffix(".json").read_text())
+    true = np.zeros(label["rotor_count"])
+    for f in label["faults"]:
+        if f["kind"] == "tip_loss":
+            true[f["rotor"] - 1] = f["severity"]
+    valid = [s for s in states if s["severity"] is not None]
+    if not valid:
+        return {"log": log.name, "valid": 0}
+    est = np.array([s["severity"] for s in valid])
+    named = np.array([[r in NAMED for r in s["rotor_states"]] for s in valid])
+    within = np.abs(est - true) <= 0.01
+    big, small = true >= 0.05, true < 0.02
+    return {
+        "log": log.name,
+        "valid": len(valid),
+        "true_pct": [round(100 * x, 2) for x in true],
+        "final_pct": [round(100 * x, 2) for x in est[-1]],
+        "per_rotor_within_1pt": within.mean(axis=0).tolist(),
+        "all_within_1pt": float(within.all(axis=1).mean()),
+        "damaged_5pct": int(big.sum()),
+        "all_damaged_named_final": bool(named[-1][big].all()) if big.any() else None,
+        "all_damaged_named_ever": bool(named[:, big].any(axis=0).all()) if big.any() else None,
+        "damaged_named_final": int(named[-1][big].sum()),
+        "healthy_named_ever": int(named[:, small].any(axis=0).sum()),
+    }
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    ok = [r for r in rows if r["valid"]]
+    per_rotor = np.array([r["per_rotor_within_1pt"] for r in ok])
+    w = np.array([r["valid"] for r in ok], float)
+    with_big = [r for r in ok if r["damaged_5pct"]]
+    return {
+        "flights": len(ok),
+        "per_rotor_within_1pt_pct": [round(100 * x, 1) for x in (per_rotor.T @ w) / w.sum()],
+        "all_rotors_within_1pt_pct": round(
+            100 * float(np.dot([r["all_within_1pt"] for r in ok], w) / w.sum()), 1
+        ),
+        "flights_with_a_rotor_at_5pct": len(with_big),
+        "every_damaged_rotor_named_final_pct": round(
+            100 * np.mean([r["all_damaged_named_final"] for r in with_big]), 1
+        )
+        if with_big
+        else None,
+        "every_damaged_rotor_named_ever_pct": round(
+            100 * np.mean([r["all_damaged_named_ever"] for r in with_big]), 1
+        )
+        if with_big
+        else None,
+        "damaged_rotors_named_final": f"{sum(r['damaged_named_final'] for r in with_big)} / {sum(r['damaged_5pct'] for r in with_big)}",
+        "flights_naming_a_rotor_below_2pct": sum(r["healthy_named_ever"] > 0 for r in ok),
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("data", type=Path)
+    ap.add_argument("--model", type=Path, default=ROOT / "models" / "hexa-x-rpm.onnx")
+    ap.add_argument("--calibration", type=Path, default=None)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    logs = sorted(args.data.glob("flight_*.bin"))
+    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
+        states = list(pool.map(lambda p: replay(p, args.model, args.calibration, Path(tmp)), logs))
+    rows = [judge(p, s) for p, s in zip(logs, states, strict=True)]
+    res = {
+        "data": str(args.data),
+        "model": str(args.model),
+        "calibration": None if args.calibration is None else str(args.calibration),
+        "summary": summarise(rows),
+        "flights": rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(res, indent=1) + "\n")
+    print(json.dumps(res["summary"], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
