@@ -1,8 +1,9 @@
 """Motor-failure detector (``monitor.model.failure``) on simulated flights: detection delay, the
-motor named, the kind, and false alarms per hour of healthy flight.
+motor named, the kind, and false alarms per hour of healthy flight. An evaluation, not a speed
+benchmark (``make bench`` runs ``bench_*.py`` only).
 
-    .venv/bin/python benchmarks/bench_failure.py DIR [DIR ...] [--no-rpm] [--out FILE.json]
-    .venv/bin/python benchmarks/bench_failure.py --generate WORK [--hours H] [--out FILE.json]
+    .venv/bin/python benchmarks/eval_failure.py DIR [DIR ...] [--no-rpm] [--out FILE.json]
+    .venv/bin/python benchmarks/eval_failure.py --generate WORK [--hours H] [--out FILE.json]
 
 Each DIR holds ``fdi-sitl generate`` logs with their label files. Every log is read as the monitor
 reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through the detector.
@@ -28,7 +29,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_OUT = ROOT / "benchmarks" / "results" / "bench_failure.json"
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "eval_failure.json"
 MOTOR_KINDS = ("dead", "forced", "stuck", "intermittent")
 
 

@@ -1,7 +1,7 @@
 """Several damaged rotors at once: what a shipped damage model publishes, flight by flight, as the
 daemon replays each log (``fdi-monitor --connect LOG --output JSONL``).
 
-    .venv/bin/python benchmarks/bench_multi_damage.py DIR [--model models/hexa-x-rpm.onnx]
+    .venv/bin/python benchmarks/eval_multi_damage.py DIR [--model models/hexa-x-rpm.onnx]
         [--calibration FILE] [--jobs 2] [--out FILE.json]
 
 For every flight of DIR (``fdi-sitl generate`` logs and labels, tip loss from the start): the
