@@ -70,9 +70,11 @@ def rate_requests(
 
 # Parameters the monitor reads from the vehicle: the frame and the motor-to-output mapping.
 # asked of the vehicle at link-up: its frame, its motor outputs, and MOT_PWM_MIN (the zero of a
-# motor output's effort, for the in-flight baseline)
+# motor output's effort, for the in-flight baseline); the output range and the mixer's limits for
+# the motor-failure rules (monitor.model.failure)
 FRAME_PARAMS = (
     "FRAME_CLASS", "FRAME_TYPE", *(f"SERVO{n}_FUNCTION" for n in range(1, 13)), "MOT_PWM_MIN",
+    "MOT_PWM_MAX", "MOT_SPIN_MIN", "MOT_SPIN_MAX",
 )  # fmt: skip
 
 
