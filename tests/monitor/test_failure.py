@@ -157,7 +157,8 @@ def test_bad_failure_config_is_refused_by_key() -> None:
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    """Quad-X and hexa-X in strong wind, on every mission: a dead motor each, and healthy twins."""
+    """Quad-X and hexa-X in strong wind, missions drawn from all four: a dead motor each, and
+    healthy twins (the hour-long figures: benchmarks/eval_failure.py)."""
     from sitl.generate import GenerateOptions, generate
 
     out = []
