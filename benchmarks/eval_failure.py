@@ -122,6 +122,7 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
             "kind_ok": int(sum(r.get("kind_ok", False) for r in sel)),
             "final_kind_ok": int(sum(r.get("final_kind_ok", False) for r in sel)),
             "within_0_5_s": int(np.sum(delays <= 0.5)),
+            "every_failed_motor_named": int(sum(r.get("all_named", False) for r in sel)),
             "delay_s": None
             if delays.size == 0
             else {

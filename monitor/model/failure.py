@@ -179,7 +179,9 @@ class FailureDetector:
 
     def set_param(self, t_s: float, name: str, value: float) -> list[Failure]:
         """A parameter seen while running: a motor's output switched away from it is forced."""
-        if not (name.startswith("SERVO") and name.endswith("_FUNCTION")):
+        if not (name.startswith("SERVO") and name.endswith("_FUNCTION")) or not math.isfinite(
+            value
+        ):
             return []
         try:
             ch = int(name[5:-9])

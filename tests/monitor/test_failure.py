@@ -123,6 +123,7 @@ def test_a_motor_output_taken_away_while_flying_is_forced_and_disarm_clears() ->
     assert det.set_param(0.0, "SERVO2_FUNCTION", 1.0) == []  # not flying yet
     _fly(det, _hover, seconds=3.0)
     assert det.set_param(3.0, "SERVO2_FUNCTION", 34.0) == []  # still its motor
+    assert det.set_param(3.0, "SERVO2_FUNCTION", float("nan")) == []
     found = det.set_param(3.0, "SERVO2_FUNCTION", 1.0)
     assert [(f.motor, f.kind) for f in found] == [(2, "forced")]
     det.push(Sample("armed", 4.0, {"armed": 0.0}))
