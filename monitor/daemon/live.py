@@ -43,7 +43,7 @@ from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
 from monitor.model.calibrate import Calibration
-from monitor.model.failure import KIND_CODE, Failure, FailureConfig
+from monitor.model.failure import KIND_CODE, Failure, FailureConfig, detect_log
 from monitor.model.infer import model_picker
 
 log = logging.getLogger(__name__)
@@ -248,7 +248,26 @@ class Daemon:
         self._tasks.discard(task)
         self._set_model_metric()
         print(self.summary.text(), file=self.stdout, flush=True)
+        await self._replay_failures()
         return 0
+
+    async def _replay_failures(self) -> None:
+        """The motor-failure rules over the whole log (``monitor.model.failure.detect_log``),
+        after the summary: one line per motor named failed."""
+        if self.stop.is_set() or not FailureConfig().enabled:
+            return
+        try:
+            found = await asyncio.to_thread(detect_log, self.cfg.link.url, self.engine.frame)
+        except FdiError as exc:
+            log.warning("motor failure rules not run on the replay: %s", exc)
+            return
+        for f in found:
+            self._on_failure(f)
+        lines = [
+            f"  t = {f.t_s:6.1f} s  motor {f.motor} failed ({f.kind}): {f.rule}" for f in found
+        ]
+        head = f"motor failures ({len(found)}):" if found else "motor failures: none"
+        print("\n".join([head, *lines]), file=self.stdout, flush=True)
 
     async def _run_live(self) -> int:
         cfg = self.cfg

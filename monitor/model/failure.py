@@ -44,6 +44,7 @@ from monitor.logs.dataflash import DataFlashLog
 from monitor.logs.logdata import Sample
 from monitor.logs.readers import iter_log_samples, load_log, log_kind
 from monitor.pipeline.frames import Frame
+from monitor.pipeline.timeline import detect_frame
 
 log = logging.getLogger(__name__)
 
@@ -367,20 +368,27 @@ def _param_timeline(path: Path) -> tuple[dict[str, float], list[tuple[float, str
 
 def detect_log(
     path: str | Path,
-    frame: Frame,
+    frame: Frame | None = None,
     cfg: FailureConfig | None = None,
     rpm: bool = True,
     follow_params: bool = True,
 ) -> list[Failure]:
     """The failures a recorded log shows, in order: the samples as the monitor reads them, and a
     DataFlash log's parameter changes at their times (a motor's output switched away; not with
-    ``follow_params`` False). ``rpm`` False leaves out the ESC telemetry."""
+    ``follow_params`` False). ``rpm`` False leaves out the ESC telemetry. ``frame`` None: from the
+    log's FRAME_CLASS / FRAME_TYPE (``FrameError`` without them)."""
     p = Path(path)
+    messages: list[tuple[float, str]] = []
     if log_kind(p) == "bin":
         params, changes = _param_timeline(p)
         changes = changes if follow_params else []
+        if frame is None:
+            messages = DataFlashLog(p).messages
     else:
-        params, changes = load_log(p).params, []
+        data = load_log(p)
+        params, changes, messages = data.params, [], data.messages
+    if frame is None:
+        frame = detect_frame(params, messages)
     det = FailureDetector(frame, cfg, params)
     out: list[Failure] = []
     i = 0

@@ -5,6 +5,7 @@ SITL motor-loss logs (the lost motor named first, before ArduPilot's "Potential 
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -223,3 +224,15 @@ def test_ardupilot_sitl_motor_loss_named_before_ardupilot(name: str, follow_para
     assert before and before[0].motor in lost, found
     assert {f.motor for f in before} == lost, found
     assert all(f.motor in lost for f in found if f.t_s < t_ardupilot + 5.0), found
+
+
+def test_replay_prints_the_motor_failures() -> None:
+    path = REAL / "hexax_rrc_sitl_m1m4_fail.bin"
+    if not path.exists():
+        pytest.skip(f"{path} absent (the real logs live in ../shared/data/real_logs)")
+    exe = ROOT / ".venv" / "bin" / "fdi-monitor"
+    cmd = [str(exe), "--connect", str(path)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    tail = r.stdout.split("motor failures (2):", 1)[1].splitlines()
+    assert "motor 1 failed (forced)" in tail[1] and "motor 4 failed (forced)" in tail[2]
