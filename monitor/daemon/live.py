@@ -29,6 +29,7 @@ from monitor.cli import EXIT_INTERRUPTED
 from monitor.daemon import mavout
 from monitor.daemon.config import MonitorConfig, cli_overrides, config_path, load_config
 from monitor.daemon.engine import Engine, Evaluation
+from monitor.daemon.failures import FailureWatch
 from monitor.daemon.link import (
     MavCodec,
     MAVLinkMessage,
@@ -43,6 +44,7 @@ from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
 from monitor.model.calibrate import Calibration
+from monitor.model.failure import KIND_CODE, Failure, FailureConfig, detect_log
 from monitor.model.infer import model_picker
 
 log = logging.getLogger(__name__)
@@ -154,6 +156,7 @@ class Daemon:
             in_flight_picker=self.models.in_flight,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
+        self.failures = FailureWatch(FailureConfig(), self._on_failure, self._on_failures_cleared)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)
         self._jsonl: IO[str] | None = None
         self._emit: Callable[[Evaluation], None] = lambda ev: None
@@ -246,7 +249,26 @@ class Daemon:
         self._tasks.discard(task)
         self._set_model_metric()
         print(self.summary.text(), file=self.stdout, flush=True)
+        await self._replay_failures()
         return 0
+
+    async def _replay_failures(self) -> None:
+        """The motor-failure rules over the whole log (``monitor.model.failure.detect_log``),
+        after the summary: one line per motor named failed."""
+        if self.stop.is_set() or not FailureConfig().enabled:
+            return
+        try:
+            found = await asyncio.to_thread(detect_log, self.cfg.link.url, self.engine.frame)
+        except FdiError as exc:
+            log.warning("motor failure rules not run on the replay: %s", exc)
+            return
+        for f in found:
+            self._on_failure(f)
+        lines = [
+            f"  t = {f.t_s:6.1f} s  motor {f.motor} failed ({f.kind}): {f.rule}" for f in found
+        ]
+        head = f"motor failures ({len(found)}):" if found else "motor failures: none"
+        print("\n".join([head, *lines]), file=self.stdout, flush=True)
 
     async def _run_live(self) -> int:
         cfg = self.cfg
@@ -332,6 +354,7 @@ class Daemon:
             if group:
                 self._group_t[group] = s.t_s
             self.engine.push(s)
+            self.failures.push(s, self.engine)
         if self.clock.reboots != self._reboots:
             self._reboots = self.clock.reboots
             log.warning("vehicle rebooted: asking for message rates again")
@@ -342,6 +365,7 @@ class Daemon:
         name = (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\x00")
         if name in mavout.FRAME_PARAMS and math.isfinite(float(msg.param_value)):
             self.engine.set_param(name, float(msg.param_value))
+            self.failures.param(name, float(msg.param_value))
 
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None
@@ -486,6 +510,22 @@ class Daemon:
             self._next_nvf_s = max(self._next_nvf_s + period, ev.t_s + period / 2)
             for m in mavout.named_values(self.boot_ms, ev.severity, ev.most_damaged):
                 self._send(m)
+            for m in mavout.failure_values(self.boot_ms, self.failures.failed):
+                self._send(m)
+
+    def _on_failure(self, f: Failure) -> None:
+        """A motor named failed (``monitor.daemon.failures``): out at once, past the limiter."""
+        self.metrics.set_failed(f.motor, KIND_CODE[f.kind])
+        if self.replay:
+            return
+        self._send(mavout.statustext(*mavout.failure_text(f.text)))
+        for m in mavout.failure_values(self.boot_ms, self.failures.failed or [f.motor]):
+            self._send(m)
+
+    def _on_failures_cleared(self, motors: list[int]) -> None:
+        log.info("disarmed: motors %s no longer named failed", ",".join(map(str, motors)))
+        for motor in motors:
+            self.metrics.set_failed(motor, 0)
 
     def _stream_ages(self, now_s: float) -> None:
         for name, child in self.metrics.stream_ages.items():

@@ -70,12 +70,16 @@ def rate_requests(
 
 # Parameters the monitor reads from the vehicle: the frame and the motor-to-output mapping.
 # asked of the vehicle at link-up: its frame, its motor outputs, and MOT_PWM_MIN (the zero of a
-# motor output's effort, for the in-flight baseline)
+# motor output's effort, for the in-flight baseline); the output range and the mixer's limits for
+# the motor-failure rules (monitor.model.failure)
 FRAME_PARAMS = (
     "FRAME_CLASS",
     "FRAME_TYPE",
     *(f"SERVO{n}_FUNCTION" for n in range(1, 13)),
     "MOT_PWM_MIN",
+    "MOT_PWM_MAX",
+    "MOT_SPIN_MIN",
+    "MOT_SPIN_MAX",
 )
 
 
@@ -101,6 +105,21 @@ def named_values(
     out.append(mavlink2.MAVLink_named_value_float_message(t, b"FDI_MAX", peak))
     out.append(mavlink2.MAVLink_named_value_float_message(t, b"FDI_ROTOR", float(most_damaged)))
     return out
+
+
+def failure_values(time_boot_ms: int, failed: Sequence[int]) -> list[MAVLinkMessage]:
+    """FDI_FAIL: the first motor named failed (0 for none); FDI_FAILN: how many are."""
+    t = int(time_boot_ms) & 0xFFFFFFFF
+    first = float(failed[0]) if failed else 0.0
+    return [
+        mavlink2.MAVLink_named_value_float_message(t, b"FDI_FAIL", first),
+        mavlink2.MAVLink_named_value_float_message(t, b"FDI_FAILN", float(len(failed))),
+    ]
+
+
+def failure_text(text: str) -> tuple[int, str]:
+    """``FDI: motor 3 failed (dead)``, critical: sent at once, outside the rate limit."""
+    return mavlink2.MAV_SEVERITY_CRITICAL, text[:50]
 
 
 def statustext(severity: int, text: str) -> MAVLinkMessage:
