@@ -10,6 +10,7 @@ from monitor.cli import dispatch
 SUBCOMMANDS = {
     "generate": "sitl.generate:main",
     "fly": "sitl.fly:main",
+    "realism": "sitl.realism:main",
 }
 
 
