@@ -213,6 +213,10 @@ class Controller:
         self.actuator = np.zeros((mixer.rf.shape[0], f))
         self.ratio = np.zeros((mixer.rf.shape[0], f))
         self._k_dt = -1.0
+        # per-flight rate-loop tune: P, I, D scale factors (3, F) on the gains; None: the gains
+        self.rate_scale: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # per flight: voltage compensation on (MOT_BAT_VOLT_MAX set); None: on for every flight
+        self.compensate: np.ndarray | None = None
 
     # ------------------------------------------------------------------ position (100 Hz)
     def position(
@@ -342,6 +346,9 @@ class Controller:
         self._ki_dt = np.array(g.rate_i)[:, None] * dt
         self._kp = np.array(g.rate_p)[:, None]
         self._kd = np.array(g.rate_d)[:, None]
+        if self.rate_scale is not None:
+            p, i, d = self.rate_scale
+            self._kp, self._ki_dt, self._kd = self._kp * p, self._ki_dt * i, self._kd * d
         self._p_ang = np.array(g.ang_p)[:, None]
 
     def motors(
@@ -354,6 +361,8 @@ class Controller:
         thr = self.out[3]
         avg_max = np.maximum(thr, thr * (1 - g.thr_mix) + self.hover_thr * g.thr_mix)
         vf = np.minimum(np.maximum(self.v_filt, 0.5), 1.0)
+        if self.compensate is not None:  # MOT_BAT_VOLT_MAX 0: no compensation
+            vf = np.where(self.compensate, vf, 1.0)
         thrust, ratio = self.mixer.mix(self.out[0], self.out[1], self.out[2], thr, avg_max, vf)
         self.thrust, self.ratio = thrust, ratio
         return ratio

@@ -70,17 +70,29 @@ log = logging.getLogger(__name__)
 class SimSource:
     """``sitl.sim.Simulator`` for one flight, as a ``VehicleSource``: trace rows as chunks."""
 
-    def __init__(self, frame: str, mission: str, wind: str, seed: int, duration_s: float,
-                 faults: Sequence[Fault]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        frame: str,
+        mission: str,
+        wind: str,
+        seed: int,
+        duration_s: float,
+        faults: Sequence[Fault],
+    ) -> None:
         from sitl.faults import FaultSpec
         from sitl.sim import Simulator
         from sitl.spec import FlightSpec
 
         self.frame = frame
-        specs = tuple(FaultSpec(rotor=f.rotor, kind=f.kind, severity=f.severity,
-                                onset_s=f.onset_s, blades=f.blades) for f in faults)  # fmt: skip
-        self.spec = FlightSpec(frame=frame, mission=mission, duration_s=duration_s, wind=wind,
-                               seed=seed, faults=specs)  # fmt: skip
+        specs = tuple(
+            FaultSpec(
+                rotor=f.rotor, kind=f.kind, severity=f.severity, onset_s=f.onset_s, blades=f.blades
+            )
+            for f in faults
+        )
+        self.spec = FlightSpec(
+            frame=frame, mission=mission, duration_s=duration_s, wind=wind, seed=seed, faults=specs
+        )
         self.sim = Simulator([self.spec])
         self.rate_hz = float(self.sim.trace_hz)
         self._per_row = self.sim.physics_hz // self.sim.trace_hz
@@ -106,10 +118,16 @@ class SimSource:
         for k in [k for k in cols if k.startswith("ekf_")]:
             cols[k] = np.moveaxis(cols[k], 0, 1)  # (n, cores, 3) -> (cores, n, 3)
         cols["armed"] = cols["armed"].astype(bool)
-        return FlightTrace(frame=self.frame, rate_hz=self.rate_hz,
-                           t_s=np.round(np.asarray(times), 9), events=list(self.sim.events[0]),
-                           modes=sorted(self.sim.modes[0]), params=self.params, label={},
-                           **cols)  # fmt: skip
+        return FlightTrace(
+            frame=self.frame,
+            rate_hz=self.rate_hz,
+            t_s=np.round(np.asarray(times), 9),
+            events=list(self.sim.events[0]),
+            modes=sorted(self.sim.modes[0]),
+            params=self.params,
+            label={},
+            **cols,
+        )
 
     def inject(self, rotor: int, kind: str, severity: float, blades: str) -> None:
         fault = self._faultspec(
@@ -175,8 +193,14 @@ def _parse_fault(text: str) -> Fault:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fdi-sitl fly", description=__doc__.split("\n\n")[0])
     p.add_argument("--connect", default="udpout:127.0.0.1:14550", help="pymavlink connection")
-    p.add_argument("--fault", type=_parse_fault, action="append", default=[],
-                   metavar="ROTOR:SEVERITY[@ONSET_S]", help="tip loss from ONSET_S (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--fault",
+        type=_parse_fault,
+        action="append",
+        default=[],
+        metavar="ROTOR:SEVERITY[@ONSET_S]",
+        help="tip loss from ONSET_S (repeatable)",
+    )
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument(
         "--duration", type=float, default=None, help="vehicle seconds (default: until stopped)"
@@ -202,8 +226,9 @@ def main(argv: Sequence[str]) -> int:
     sim_s = args.duration if args.duration is not None else 3600.0
     source = SimSource(args.frame, args.mission, args.wind, args.seed, sim_s + 1.0, args.fault)
     try:
-        conn = mavutil.mavlink_connection(args.connect, source_system=args.sysid, source_component=1,
-                                          autoreconnect=True)  # fmt: skip
+        conn = mavutil.mavlink_connection(
+            args.connect, source_system=args.sysid, source_component=1, autoreconnect=True
+        )
     except (OSError, ValueError) as exc:
         raise LinkError(f"connect {args.connect}: {exc}") from exc
     writer = LogWriter(args.log, args.frame, source.params) if args.log else None
@@ -223,13 +248,36 @@ def main(argv: Sequence[str]) -> int:
         if writer is not None:
             vehicle.flush_log()
             writer.close()
-            faults = [{"rotor": f.rotor, "kind": f.kind, "severity": f.severity,
-                       "onset_s": f.onset_s, "blades": f.blades}
-                      for f in vehicle.faults if f.onset_s <= vehicle.t_s]  # fmt: skip
-            write_label(label_path(args.log), make_label(frame=args.frame, faults=faults,
-                        duration_s=vehicle.t_s + 1.0 / source.rate_hz, log=args.log.name, **source.label_base()))  # fmt: skip
+            faults = [
+                {
+                    "rotor": f.rotor,
+                    "kind": f.kind,
+                    "severity": f.severity,
+                    "onset_s": f.onset_s,
+                    "blades": f.blades,
+                }
+                for f in vehicle.faults
+                if f.onset_s <= vehicle.t_s
+            ]
+            write_label(
+                label_path(args.log),
+                make_label(
+                    frame=args.frame,
+                    faults=faults,
+                    duration_s=vehicle.t_s + 1.0 / source.rate_hz,
+                    log=args.log.name,
+                    **source.label_base(),
+                ),
+            )
         conn.close()
-    log.info("flew %.1f s of vehicle time in %.1f s (x%.1f); step mean %.2f ms, max %.2f ms; "
-             "max lag %.1f ms", stats.vehicle_s, stats.wall_s, stats.vehicle_s / max(stats.wall_s, 1e-9),
-             stats.step_s_mean * 1e3, stats.step_s_max * 1e3, stats.max_lag_s * 1e3)  # fmt: skip
+    log.info(
+        "flew %.1f s of vehicle time in %.1f s (x%.1f); step mean %.2f ms, max %.2f ms; "
+        "max lag %.1f ms",
+        stats.vehicle_s,
+        stats.wall_s,
+        stats.vehicle_s / max(stats.wall_s, 1e-9),
+        stats.step_s_mean * 1e3,
+        stats.step_s_max * 1e3,
+        stats.max_lag_s * 1e3,
+    )
     return 0

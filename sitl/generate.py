@@ -3,7 +3,8 @@
     fdi-sitl generate --out DIR --flights N --seed S [--duration SEC] [--frame F] [--mission M]
         [--faults none|single|random] [--severities 0,0.05,...] [--max-severity F]
         [--fault ROTOR:SEVERITY[@ONSET_S]]... [--onset start|random] [--wind LEVEL]
-        [--airframes K] [--airframe-seed S] [--cg-spread-mm SD] [--preset NAME] [--jobs J]
+        [--airframes K] [--airframe-seed S] [--cg-spread-mm SD] [--realism-off LIST]
+        [--preset NAME] [--jobs J]
 
 Faults: ``none``; ``single`` (one rotor drawn per flight); ``random`` (every rotor damaged). The
 severity comes from ``--severities`` (a choice per rotor) or, without it, uniformly from 0.01 to
@@ -12,7 +13,8 @@ severity comes from ``--severities`` (a choice per rotor) or, without it, unifor
 ``--mission mix`` draws hover/paper/trajectory/random per flight. ``--airframes K`` draws K
 airframes with ``--airframe-seed`` and assigns flight i to airframe i mod K (without it: the
 reference airframe). ``--cg-spread-mm SD`` draws each flight's horizontal CG shift with standard
-deviation SD (clipped at 2 SD) instead of the default 2 mm.
+deviation SD (clipped at 2 SD) instead of the default 2 mm. The realism effects of
+``sitl.effects`` are on unless ``--realism-off`` names them (``all``: every one).
 
 Deterministic: flight i's plan and seed come from (seed, i) alone, flights are simulated in fixed
 batches (``--batch``, default ``BATCH`` flights, in index order), and ``--jobs`` only changes how many batches run at
@@ -75,6 +77,7 @@ class GenerateOptions:
     cg_spread_mm: float | None = None  # per-flight horizontal CG shift sd; None: the default 2 mm
     kind: str = "tip_loss"
     fast_rates: bool = False
+    realism_off: str = ""  # realism effects switched off (sitl.effects names, comma-separated)
     batch: int = BATCH  # flights per simulated batch (part of the data's definition)
     preset: str | None = None
     jobs: int = 0  # 0: every core
@@ -82,6 +85,9 @@ class GenerateOptions:
     preset_applied: bool = False  # set once the preset's defaults are merged in
 
     def check(self) -> None:
+        from sitl.effects import Effects
+
+        Effects.without(self.realism_off)  # names a bad effect
         if self.flights < 1:
             raise ConfigError(f"flights: need at least 1, got {self.flights}")
         if not 0.0 < self.duration_s <= 3600.0:
@@ -157,7 +163,7 @@ def plan_flights(opts: GenerateOptions) -> list[PlannedFlight]:
                 opts.wind,
                 i % n_af,
                 tuple(faults),
-            )  # fmt: skip
+            )
         )
     return out
 
@@ -176,6 +182,7 @@ class _Batch:
     airframes: tuple[Any, ...]  # sitl.airframe.AirframeParams, one per flight
     fast_rates: bool
     cg_spread_m: float | None = None
+    realism_off: str = ""
 
 
 def _flight_name(index: int) -> str:
@@ -183,10 +190,12 @@ def _flight_name(index: int) -> str:
 
 
 def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
+    from sitl.effects import Effects
     from sitl.faults import FaultSpec
     from sitl.sim import simulate
     from sitl.spec import FlightSpec
 
+    effects = Effects.without(batch.realism_off)
     specs = [
         FlightSpec(
             frame=f.frame,
@@ -196,6 +205,7 @@ def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
             seed=f.seed,
             airframe=af,
             cg_spread_m=batch.cg_spread_m,
+            effects=effects,
             faults=tuple(
                 FaultSpec(rotor=r, kind=k, severity=s, onset_s=o) for r, k, s, o in f.faults
             ),
@@ -214,7 +224,7 @@ def _run_batch(batch: _Batch) -> list[dict[str, Any]]:
             faults=[
                 {"rotor": r, "kind": k, "severity": s, "onset_s": o, **_blades(tr, r)}
                 for r, k, s, o in f.faults
-            ],  # fmt: skip
+            ],
             seed=f.seed,
             mission=f.mission,
             wind=tr.label.get("wind", f.wind),
@@ -310,7 +320,8 @@ def _batches(opts: GenerateOptions, plans: list[PlannedFlight]) -> list[_Batch]:
                     tuple(afs[f.airframe] for f in chunk),
                     opts.fast_rates,
                     None if opts.cg_spread_mm is None else opts.cg_spread_mm / 1000.0,
-                )  # fmt: skip
+                    opts.realism_off,
+                )
             )
     return out
 
@@ -435,17 +446,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--faults", choices=("none", "single", "random"))
     p.add_argument("--severities", type=_floats, help="severities to choose from, e.g. 0,0.05,0.1")
     p.add_argument("--max-severity", dest="max_severity", type=float, help="default 0.20")
-    p.add_argument("--fault", dest="fixed_faults", type=parse_fault, action="append",
-                   metavar="ROTOR:SEVERITY[@ONSET_S]", help="a fixed fault for every flight")  # fmt: skip
+    p.add_argument(
+        "--fault",
+        dest="fixed_faults",
+        type=parse_fault,
+        action="append",
+        metavar="ROTOR:SEVERITY[@ONSET_S]",
+        help="a fixed fault for every flight",
+    )
     p.add_argument("--kind", choices=tuple(FAULT_KINDS), help="fault kind (default tip_loss)")
     p.add_argument("--onset", choices=("start", "random"))
     p.add_argument("--wind", choices=WIND_LEVELS)
     p.add_argument("--airframes", type=int, help="draw K airframes (default: the reference one)")
     p.add_argument("--airframe-seed", dest="airframe_seed", type=int)
-    p.add_argument("--cg-spread-mm", dest="cg_spread_mm", type=float,
-                   help="per-flight horizontal CG shift, standard deviation (default 2 mm)")  # fmt: skip
-    p.add_argument("--fast-rates", dest="fast_rates", action="store_true", default=None,
-                   help="log every stream at the trace rate")  # fmt: skip
+    p.add_argument(
+        "--cg-spread-mm",
+        dest="cg_spread_mm",
+        type=float,
+        help="per-flight horizontal CG shift, standard deviation (default 2 mm)",
+    )
+    p.add_argument(
+        "--fast-rates",
+        dest="fast_rates",
+        action="store_true",
+        default=None,
+        help="log every stream at the trace rate",
+    )
+    p.add_argument(
+        "--realism-off",
+        dest="realism_off",
+        help="realism effects to switch off: all or some of "
+        "vibration,asymmetry,battery,estimator,log_format,pilot,cut (default: all on)",
+    )
     p.add_argument("--batch", type=int, help=f"flights simulated together (default {BATCH})")
     p.add_argument("--preset", help="paper-sim or paper-experiment")
     p.add_argument("--jobs", type=int, help="worker processes (default: every core)")

@@ -77,6 +77,13 @@ class Vehicle:
         self.speed_f = np.ones((r, f))
         self.imb_kgm = self.imb_base.copy()
         self.aero_imb = np.zeros((r, f))
+        # healthy asymmetry (sitl.effects): ESC gain, yaw moment per newton of a tilted motor
+        self.esc_gain = np.ones((r, f))
+        self.tilt_yaw_m = np.zeros((r, f))
+        self.has_tilt = False
+        # battery polarisation (RC element beside the internal resistance)
+        self.polar_r = np.zeros(f)
+        self.polar_tau_s = np.full(f, 60.0)
         # derived, for the step
         self.inv_m = 1.0 / self.mass
         self.inv_i = 1.0 / self.inertia
@@ -115,7 +122,8 @@ class Vehicle:
         self.neg_inv_kt_sum = -1.0 / self.kt_eff.sum(axis=0)
         self.has_aero_imb = bool(np.any(self.aero_imb))
         self.kq_eff = self.kq * self.torque_f
-        self.speed_max = self.omega_max[None, :] * self.speed_f
+        self.speed_max = self.omega_max[None, :] * self.speed_f * self.esc_gain
+        self.has_tilt = bool(np.any(self.tilt_yaw_m))
 
 
 class State:
@@ -141,6 +149,9 @@ class State:
         self.specific_force_b = np.zeros((3, f))  # what an ideal accelerometer reads
         self.thrust_n = np.zeros((r, f))
         self.om2_mean = np.zeros(f)
+        self.om2 = np.zeros((r, f))  # rotor speeds squared, of the last step
+        self.cos_phase = np.ones((r, f), np.float32)  # cosines of the rotor phases, last step
+        self.v_polar = np.zeros(f)  # voltage across the pack's polarisation element
         self._rot = np.zeros((3, 3, f))
 
     def rotation_matrix(self) -> np.ndarray:
@@ -185,16 +196,20 @@ def physics_step(
     if v.has_aero_imb:
         fimb += v.aero_imb * thrust
     ph = s.phase.astype(np.float32)
+    cos_ph = np.cos(ph)
+    s.om2, s.cos_phase = om2, cos_ph
     drag_rotor = v.kd * np.add.reduce(om, axis=0)
     m = np.einsum("crf,rf->cf", v.arms, thrust)  # roll and pitch moments, -sum T
     fb = vb * np.abs(vb)
     fb *= v.neg_half_rho_cda
-    fb[0] += np.einsum("rf,rf->f", fimb, np.cos(ph)) - drag_rotor * ub
+    fb[0] += np.einsum("rf,rf->f", fimb, cos_ph) - drag_rotor * ub
     fb[1] += np.einsum("rf,rf->f", fimb, np.sin(ph)) - drag_rotor * vb_
     fb[2] += m[2]
     s.om2_mean = m[2] * v.neg_inv_kt_sum  # mean Omega^2 (near enough) from the thrust sum
     fb *= v.inv_m
     m[2] = np.einsum("rf,rf->f", v.spin_f, torque)
+    if v.has_tilt:
+        m[2] += np.einsum("rf,rf->f", v.tilt_yaw_m, thrust)
     # rigid body: Euler's equations with diagonal inertia, Newton in NED
     w = s.w
     wdot = m - v.idiff * w[_I1] * w[_I2]
@@ -229,15 +244,17 @@ def physics_step(
 
 
 def battery_step(s: State, v: Vehicle, dt: float) -> None:
-    """Update current, voltage (sag on the internal resistance) and charge used, over dt."""
+    """Update current, voltage (sag on the internal resistance and the polarisation element) and
+    charge used, over dt."""
     shaft_w = (v.kq_eff * s.omega**3).sum(axis=0)
     v_oc = v.cells * cell_ocv(s.soc)
-    # solve V = Voc - R P/(eta V) - R I_av for V (quadratic), the physical root
+    # solve V = Voc - V_polar - R P/(eta V) - R I_av for V (quadratic), the physical root
     pe = shaft_w / v.eff
-    b = v_oc - v.batt_r * v.avionics_a
+    b = v_oc - s.v_polar - v.batt_r * v.avionics_a
     disc = np.maximum(b * b - 4 * v.batt_r * pe, 0.0)
     s.voltage_v = 0.5 * (b + np.sqrt(disc))
     s.current_a = pe / s.voltage_v + v.avionics_a
+    s.v_polar += (1.0 - np.exp(-dt / v.polar_tau_s)) * (s.current_a * v.polar_r - s.v_polar)
     s.used_mah += s.current_a * dt / 3.6
     s.soc = np.maximum(s.soc - s.current_a * dt / 3600.0 / v.capacity_ah, 0.0)
 

@@ -102,7 +102,7 @@ PRESETS: dict[str, Preset] = {
                 "onset": "start",
                 "wind": "calm",
             },
-        ),  # fmt: skip
+        ),
         Preset(
             "paper-experiment",
             "single-rotor tip loss 0/5/10/15/20 % on each rotor, hover and full trajectory, "

@@ -37,6 +37,9 @@ EKF_ERRORS = {
     "gbias": (0.0005, 60.0),
 }
 PHYS_NOISE = 6
+VIB_NOISE = 6  # more standard normals per physics step with frame vibration
+ACCEL_FILTER_HZ = 20.0  # INS_ACCEL_FILTER
+EKF_FAST_TAU_S = 0.1  # the fast velocity error's time constant
 
 
 class Imu:
@@ -61,20 +64,54 @@ class Imu:
         dt = 1.0 / physics_hz
         self.a_floor = dt / (dt + 1 / (2 * math.pi * 5.0))
         self.a_vibe = dt / (dt + 1 / (2 * math.pi * 2.0))
+        self.biquad = biquad_coeffs(physics_hz, ACCEL_FILTER_HZ)
+        self.filter_accel = False  # report the INS_ACCEL_FILTER output (with frame vibration)
+        self.accel_raw = self.accel
+        self._x = np.zeros((2, 3, f))  # the filter's last two inputs and outputs
+        self._y = np.zeros((2, 3, f))
 
     def sample(
-        self, w: np.ndarray, sf: np.ndarray, mean_om2: np.ndarray, noise: np.ndarray
+        self,
+        w: np.ndarray,
+        sf: np.ndarray,
+        mean_om2: np.ndarray,
+        noise: np.ndarray,
+        vib: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
-        """noise (6, F): gyro then accel standard normals."""
-        self.gyro = w + self.gyro_bias + self.sg * noise[:3]
-        self.accel = sf + self.accel_bias + (self.sa + self.svib * mean_om2) * noise[3:]
-        self.acc_floor += self.a_floor * (self.accel - self.acc_floor)
-        d = self.accel - self.acc_floor
+        """noise (6, F): gyro then accel standard normals; vib: the frame's gyro and accel
+        vibration (``sitl.effects.FrameVibration``), added to the readings."""
+        gyro = w + self.gyro_bias + self.sg * noise[:3]
+        raw = sf + self.accel_bias + (self.sa + self.svib * mean_om2) * noise[3:6]
+        if vib is not None:
+            gyro += vib[0]
+            raw += vib[1]
+        self.gyro = gyro
+        self.accel_raw = raw
+        self.acc_floor += self.a_floor * (raw - self.acc_floor)
+        d = raw - self.acc_floor
         self.vibe_sq += self.a_vibe * (d * d - self.vibe_sq)
+        if self.filter_accel:
+            b0, b1, b2, a1, a2 = self.biquad
+            x, y = self._x, self._y
+            out = b0 * raw + b1 * x[0] + b2 * x[1] - a1 * y[0] - a2 * y[1]
+            x[1], x[0], y[1], y[0] = x[0], raw, y[0], out
+            self.accel = out
+        else:
+            self.accel = raw
 
     @property
     def vibe(self) -> np.ndarray:
         return np.sqrt(self.vibe_sq)
+
+
+def biquad_coeffs(sample_hz: float, cutoff_hz: float) -> tuple[float, ...]:
+    """ArduPilot's LowPassFilter2p (DigitalBiquadFilter): b0, b1, b2, a1, a2."""
+    ohm = math.tan(math.pi * cutoff_hz / sample_hz)
+    c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
+    b0 = ohm * ohm / c
+    a1 = 2.0 * (ohm * ohm - 1.0) / c
+    a2 = (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+    return b0, 2.0 * b0, b0, a1, a2
 
 
 class Ekf:
@@ -105,12 +142,18 @@ class Ekf:
         self.state = (self.sigma * init).astype(f32)  # (C, 12, F), stationary start
         self.err = self.state.copy()  # the smoothed error the outputs carry
         self.k_smooth = f32(dt / (dt + EKF_SMOOTH_S))
+        self.a_fast = f32(math.exp(-dt / EKF_FAST_TAU_S))
+        self.fast_sigma: np.ndarray | None = None  # (F,) sigma of the fast velocity error
+        self.fast = np.zeros((init.shape[0], 3, f), f32)  # (C, 3, F)
 
-    def step(self, noise: np.ndarray) -> None:
-        """noise (C, 12, F)."""
+    def step(self, noise: np.ndarray, fast_noise: np.ndarray | None = None) -> None:
+        """noise (C, 12, F); fast_noise (C, 3, F) for the fast velocity error."""
         self.state *= self.a
         self.state += self.sb * noise
         self.err += self.k_smooth * (self.state - self.err)
+        if fast_noise is not None and self.fast_sigma is not None:
+            self.fast *= self.a_fast
+            self.fast += (self.fast_sigma * math.sqrt(1 - self.a_fast**2)) * fast_noise
 
 
 def esc_rpm(rpm: np.ndarray, noise: np.ndarray, spinning: np.ndarray) -> np.ndarray:

@@ -21,10 +21,29 @@ from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import GRAVITY_MPS2, draw_variation
 from sitl.control import Controller, Mixer, hover_trim, ratio_to_speed
-from sitl.faults import FaultSpec, PhysicalFaults, RotorFactors, combine
+from sitl.effects import (
+    FrameVibration,
+    TaperedBladeFaults,
+    apply_asymmetry,
+    apply_battery,
+    draw_realism,
+    pilot_offsets,
+    pilot_table,
+    vehicle_rng,
+)
+from sitl.faults import FaultModel, FaultSpec, PhysicalFaults, RotorFactors, combine
 from sitl.mission import T_ARM_S, T_TAKEOFF_S, MissionTable, build_plan
 from sitl.physics import CELL_V_MAX, State, Vehicle, battery_step, euler_from_quat, physics_step
-from sitl.sensors import EKF_CORES, NOISE_WINDOW_MAX, PHYS_NOISE, Ekf, Imu, esc_rpm, noise_table
+from sitl.sensors import (
+    EKF_CORES,
+    NOISE_WINDOW_MAX,
+    PHYS_NOISE,
+    VIB_NOISE,
+    Ekf,
+    Imu,
+    esc_rpm,
+    noise_table,
+)
 
 # FlightSpec (defined with its checks in sitl.spec) stays part of this module's API (__all__)
 from sitl.spec import CONTROL_HZ, NOISE_BLOCK_S, FlightSpec
@@ -39,112 +58,50 @@ EV_ARMED, EV_DISARMED = 10, 11
 MODE_STABILIZE, MODE_AUTO, MODE_GUIDED, MODE_LAND = 0, 3, 4, 9
 LAND_DETECT_S = 1.0
 
-TRACE_FIELDS = (
-    "pos_ned_m", "vel_ned_mps", "euler_rad", "rates_body_radps",
-    "ekf_pos_ned_m", "ekf_vel_ned_mps", "ekf_euler_rad", "ekf_gyro_bias_radps",
-    "des_euler_rad", "des_rates_radps", "rates_meas_radps", "rate_out",
-    "gyro_radps", "accel_body_mps2", "vibe_mps2",
-    "rotor_rpm", "esc_rpm", "pwm_us", "battery_v", "battery_a", "battery_mah", "armed",
-)  # fmt: skip
+TRACE_FIELDS = tuple(
+    (
+        "pos_ned_m vel_ned_mps euler_rad rates_body_radps ekf_pos_ned_m ekf_vel_ned_mps "
+        "ekf_euler_rad ekf_gyro_bias_radps des_euler_rad des_rates_radps rates_meas_radps "
+        "rate_out gyro_radps accel_body_mps2 vibe_mps2 rotor_rpm esc_rpm pwm_us battery_v "
+        "battery_a battery_mah armed"
+    ).split()
+)
+
+
+def _batch_key(s: FlightSpec) -> tuple[Any, ...]:
+    """What all flights of one batch share."""
+    return (s.frame, s.physics_hz, s.trace_hz, s.gains, s.effects)
+
+
+def _vehicle_rng(s: FlightSpec) -> np.random.Generator:
+    """The realism draws of the vehicle: one drawn airframe's flights share them; flights of the
+    reference airframe each draw their own (each is another build of the reference design)."""
+    return vehicle_rng(s.seed, None if s.airframe is None else s.airframe.id)
 
 
 class Simulator:
     """F flights stepped together. All specs must share frame, physics_hz and trace_hz."""
 
     def __init__(self, specs: Sequence[FlightSpec], record: bool = False):
-        if not specs:
-            raise ConfigError("simulate: no flights given")
-        for s in specs:
-            s.check()
-        s0 = specs[0]
-        for s in specs:
-            if (s.frame, s.physics_hz, s.trace_hz, s.gains) != (
-                s0.frame,
-                s0.physics_hz,
-                s0.trace_hz,
-                s0.gains,
-            ):
-                raise ConfigError(
-                    "Simulator: all flights of one batch need the same frame, rates and gains"
-                )
+        self._check_batch(specs)
         self.specs = list(specs)
-        f = len(specs)
-        self.flights = f
+        s0 = specs[0]
+        self.flights = len(specs)
         self.frame = frame_by_name(s0.frame)
-        r = self.rotor_count = self.frame.rotor_count
+        self.rotor_count = self.frame.rotor_count
         self.physics_hz = s0.physics_hz
         self.trace_hz = s0.trace_hz
         self.dt = 1.0 / self.physics_hz
-        self.gains = g = s0.gains
+        self.gains = s0.gains
+        self.effects = s0.effects
         self.step_count = 0
         self._rngs = [[np.random.default_rng([s.seed, k, 0x51]) for k in range(4)] for s in specs]
-        self.variation = [
-            draw_variation(rr[0], s.cg_spread_m) for rr, s in zip(self._rngs, specs, strict=True)
-        ]
-        airframes = [s.airframe_params() for s in specs]
-        self.airframes = airframes
-        va = self.variation
-        self.vehicle = v = Vehicle(
-            airframes,
-            payload_scale=np.array([x.payload_scale for x in va]),
-            cg_shift_m=np.array([x.cg_shift_m for x in va]).T,
-            rho=np.array([x.rho_kgm3 for x in va]),
-            battery_r_scale=np.array([x.battery_r_scale for x in va]),
-        )
-        plans = [
-            build_plan(s.mission, s.duration_s, rr[1])
-            for s, rr in zip(specs, self._rngs, strict=True)
-        ]
-        self.mission = MissionTable(plans)
-        yaw0 = self.mission.heading
-        phase0 = np.stack([rr[0].uniform(0, 2 * math.pi, r) for rr in self._rngs], axis=-1)
-        gyro_bias = np.stack([rr[0].normal(0, 0.002, 3) for rr in self._rngs], axis=-1)
-        accel_bias = np.stack([rr[0].normal(0, 0.05, 3) for rr in self._rngs], axis=-1)
-        ekf_init = np.stack([rr[0].standard_normal((EKF_CORES, 12)) for rr in self._rngs], axis=-1)
-        self.state = State(v, yaw0, np.array([x.soc0 for x in va]), phase0)
-        self.wind = WindField(
-            [s.wind for s in specs], [rr[2] for rr in self._rngs], max(s.duration_s for s in specs)
-        )
-        hover_thrust = v.mass * GRAVITY_MPS2 / (v.kt * v.omega_max[None, :] ** 2).sum(axis=0)
-        self.omega_hover = np.sqrt(v.mass * GRAVITY_MPS2 / v.kt.sum(axis=0))
-        noise_scale = np.array([x.noise_scale for x in va])
-        self.imu = Imu(f, self.physics_hz, noise_scale, gyro_bias, accel_bias, self.omega_hover)
-        self.ekf = Ekf(f, noise_scale, SLOW_HZ, ekf_init)
-        m = self.frame.motors
-        self.mixer = Mixer(
-            np.array([x.roll for x in m]),
-            np.array([x.pitch for x in m]),
-            np.array([x.yaw for x in m]),
-            g,
-        )
-        self.ctrl = Controller(f, self.mixer, g, hover_thrust, yaw0)
-        self.alpha = 1.0 - np.exp(-self.dt / v.tau)
-        self.omega_ss = np.zeros((r, f))
-        # phases
-        self.armed = np.zeros(f, bool)
-        self.disarmed_for_good = np.zeros(f, bool)
-        self.grounded_s = np.zeros(f)
-        self._land_mode = np.zeros(f, bool)
-        self.events: list[list[tuple[float, int]]] = [[] for _ in specs]
-        self.modes: list[list[tuple[float, int]]] = [[(0.0, MODE_STABILIZE)] for _ in specs]
-        # faults, applied at their onsets
-        self._model = PhysicalFaults()
-        self._pending: list[tuple[float, int, FaultSpec]] = sorted(
-            ((fs.onset_s, i, fs) for i, s in enumerate(specs) for fs in s.faults),
-            key=lambda x: (x[0], x[1]),
-        )
-        self.faults: list[list[FaultSpec]] = [list(s.faults) for s in specs]
-        # noise blocks
-        self._phys_noise = np.zeros((0, PHYS_NOISE, f))
-        self._slow_noise = np.zeros((0, SLOW_NOISE, f))
-        self._trace_noise = np.zeros((0, r + 2, f))
-        self._block_start = -1
-        self.ekf_pos = np.zeros((EKF_CORES, 3, f))
-        self.ekf_vel = np.zeros((EKF_CORES, 3, f))
-        self.ekf_euler = np.zeros((EKF_CORES, 3, f))
-        self.ekf_gbias = np.zeros((EKF_CORES, 3, f))
-        self.esc = np.zeros((r, f))
-        self.batt_meas = np.zeros((2, f))
+        self._draw_flights()
+        self._build_vehicle()
+        self._build_sensors()
+        self._build_control()
+        self._init_phases()
+        self._init_noise()
         self.record = record
         # a function t -> (pos (3, F), vel (3, F), acc (3, F), yaw (F,)) that replaces the mission's
         # reference (for step responses and a live vehicle taking guided commands)
@@ -154,6 +111,145 @@ class Simulator:
         self._capacity = int(round(max(x.duration_s for x in specs) * self.trace_hz)) + 1
         self._slow_tick()  # estimator and controller outputs valid before the first step
         self._trace_tick()
+
+    @staticmethod
+    def _check_batch(specs: Sequence[FlightSpec]) -> None:
+        if not specs:
+            raise ConfigError("simulate: no flights given")
+        for s in specs:
+            s.check()
+        key = _batch_key(specs[0])
+        if any(_batch_key(s) != key for s in specs):
+            raise ConfigError(
+                "Simulator: all flights of one batch need the same frame, rates, gains and effects"
+            )
+
+    def _draw_flights(self) -> None:
+        """Per-flight variation, airframes, missions and realism draws (``sitl.effects``)."""
+        specs = self.specs
+        self.variation = [
+            draw_variation(rr[0], s.cg_spread_m) for rr, s in zip(self._rngs, specs, strict=True)
+        ]
+        self.airframes = [s.airframe_params() for s in specs]
+        plans = [
+            build_plan(s.mission, s.duration_s, rr[1])
+            for s, rr in zip(specs, self._rngs, strict=True)
+        ]
+        self.mission = MissionTable(plans)
+        self.realism = [
+            draw_realism(
+                np.random.default_rng([s.seed, 4, 0x51]),
+                _vehicle_rng(s),
+                s.effects,
+                self.rotor_count,
+                s.duration_s,
+            )
+            for s in specs
+        ]
+
+    def _build_vehicle(self) -> None:
+        va, r = self.variation, self.rotor_count
+        cg = (
+            np.array([x.cg_shift_m for x in va]).T
+            + np.array([d.cg_offset_m for d in self.realism]).T
+        )
+        self.vehicle = v = Vehicle(
+            self.airframes,
+            payload_scale=np.array([x.payload_scale for x in va]),
+            cg_shift_m=cg,
+            rho=np.array([x.rho_kgm3 for x in va]),
+            battery_r_scale=np.array([x.battery_r_scale for x in va]),
+        )
+        apply_asymmetry(v, self.realism, self.airframes)
+        apply_battery(v, self.realism)
+        yaw0 = self.mission.heading
+        phase0 = np.stack([rr[0].uniform(0, 2 * math.pi, r) for rr in self._rngs], axis=-1)
+        self.state = State(v, yaw0, np.array([x.soc0 for x in va]), phase0)
+        self.wind = WindField(
+            [s.wind for s in self.specs],
+            [rr[2] for rr in self._rngs],
+            max(s.duration_s for s in self.specs),
+        )
+        self.alpha = 1.0 - np.exp(-self.dt / v.tau)
+        self.omega_ss = np.zeros((r, self.flights))
+
+    def _build_sensors(self) -> None:
+        v, f = self.vehicle, self.flights
+        rngs = self._rngs
+        gyro_bias = np.stack([rr[0].normal(0, 0.002, 3) for rr in rngs], axis=-1)
+        accel_bias = np.stack([rr[0].normal(0, 0.05, 3) for rr in rngs], axis=-1)
+        ekf_init = np.stack([rr[0].standard_normal((EKF_CORES, 12)) for rr in rngs], axis=-1)
+        self.omega_hover = np.sqrt(v.mass * GRAVITY_MPS2 / v.kt.sum(axis=0))
+        noise_scale = np.array([x.noise_scale for x in self.variation])
+        self.imu = Imu(f, self.physics_hz, noise_scale, gyro_bias, accel_bias, self.omega_hover)
+        self.ekf = Ekf(f, noise_scale, SLOW_HZ, ekf_init)
+        self.vibration: FrameVibration | None = None
+        if self.effects.vibration:
+            self.vibration = FrameVibration(
+                self.realism, self.dt, self.rotor_count, self.specs[0].seed
+            )
+            self.imu.svib = np.zeros(f)  # the frame's vibration replaces the broadband term
+            self.imu.filter_accel = True
+            self._inv_om2_hover = 1.0 / self.omega_hover**2
+        if self.effects.estimator:
+            self.ekf.fast_sigma = np.array([d.ekf_vel_fast_mps for d in self.realism], np.float32)
+            self._core_corr = np.array([d.ekf_core_corr for d in self.realism])
+
+    def _build_control(self) -> None:
+        v, g, m = self.vehicle, self.gains, self.frame.motors
+        hover_thrust = v.mass * GRAVITY_MPS2 / (v.kt * v.omega_max[None, :] ** 2).sum(axis=0)
+        self.mixer = Mixer(
+            np.array([x.roll for x in m]),
+            np.array([x.pitch for x in m]),
+            np.array([x.yaw for x in m]),
+            g,
+        )
+        self.ctrl = Controller(self.flights, self.mixer, g, hover_thrust, self.mission.heading)
+        rz = self.realism
+        if self.effects.vibration:
+            self.ctrl.rate_scale = tuple(  # type: ignore[assignment]
+                np.array([[getattr(d, k)] * 3 for d in rz]).T
+                for k in ("rate_p_scale", "rate_i_scale", "rate_d_scale")
+            )
+        if self.effects.battery:
+            self.ctrl.compensate = np.array([d.compensation for d in rz])
+        self._esc_ratio_offset: np.ndarray | None = None
+        if self.effects.asymmetry:  # an ESC offset of o us reads the output o us low
+            scale = (g.pwm_max - g.pwm_min) * (g.spin_max - g.spin_min)
+            self._esc_ratio_offset = np.array([d.esc_offset_us for d in rz]).T / scale
+        self._pilot = pilot_table(rz) if self.effects.pilot else None
+        self._hover_mask = np.array([s.mission == "hover" for s in self.specs])
+
+    def _init_phases(self) -> None:
+        f = self.flights
+        self.armed = np.zeros(f, bool)
+        self.disarmed_for_good = np.zeros(f, bool)
+        self.grounded_s = np.zeros(f)
+        self._land_mode = np.zeros(f, bool)
+        self.events: list[list[tuple[float, int]]] = [[] for _ in self.specs]
+        self.modes: list[list[tuple[float, int]]] = [[(0.0, MODE_STABILIZE)] for _ in self.specs]
+        # faults, applied at their onsets
+        self._model: FaultModel = TaperedBladeFaults() if self.effects.cut else PhysicalFaults()
+        self._pending: list[tuple[float, int, FaultSpec]] = sorted(
+            ((fs.onset_s, i, fs) for i, s in enumerate(self.specs) for fs in s.faults),
+            key=lambda x: (x[0], x[1]),
+        )
+        self.faults: list[list[FaultSpec]] = [list(s.faults) for s in self.specs]
+
+    def _init_noise(self) -> None:
+        f, r = self.flights, self.rotor_count
+        self._n_phys = PHYS_NOISE + (VIB_NOISE if self.vibration is not None else 0)
+        self._n_slow = SLOW_NOISE + (EKF_CORES * 3 if self.effects.estimator else 0)
+        self._phys_noise = np.zeros((0, self._n_phys, f))
+        self._slow_noise = np.zeros((0, self._n_slow, f))
+        self._trace_noise = np.zeros((0, r + 2, f))
+        self._block_start = -1
+        self.ekf_pos = np.zeros((EKF_CORES, 3, f))
+        self.ekf_vel = np.zeros((EKF_CORES, 3, f))
+        self.ekf_euler = np.zeros((EKF_CORES, 3, f))
+        self.ekf_gbias = np.zeros((EKF_CORES, 3, f))
+        self.esc = np.zeros((r, f))
+        self.batt_meas = np.zeros((2, f))
 
     # ------------------------------------------------------------------ public
     @property
@@ -180,13 +276,19 @@ class Simulator:
         for _ in range(n):
             k = self.step_count
             noise = self._phys_noise[k - self._block_start * self.physics_hz * NOISE_BLOCK_S]
-            imu.sample(st.w, st.specific_force_b, st.om2_mean, noise)
+            vib = None
+            if self.vibration is not None:
+                om2_ratio = st.om2 * self._inv_om2_hover
+                vib = self.vibration.step(st.cos_phase, om2_ratio, noise[PHYS_NOISE:])
+            imu.sample(st.w, st.specific_force_b, st.om2_mean, noise, vib)
             if k % spc == 0:
                 flying = self._flying
                 integ = flying & ~st.grounded
                 c.attitude_rate(self._q_estimate(), imu.gyro, flying, integ, dtc)
                 vn = st.voltage_v * v.inv_v_max
                 ratio = c.motors(vn, self.armed, flying, dtc)
+                if self._esc_ratio_offset is not None:
+                    ratio = np.maximum(ratio - self._esc_ratio_offset, 0.0)
                 self.omega_ss = ratio_to_speed(
                     ratio, vn, v.speed_max, self.armed, flying, self.gains
                 )
@@ -243,9 +345,22 @@ class Simulator:
         p["MOT_THST_HOVER"] = round(float(self.ctrl.hover_thr[i]), 4)
         p["MOT_BAT_VOLT_MAX"] = float(v.v_max[i])
         p["MOT_BAT_VOLT_MIN"] = float(v.cells[i] * 3.3)
-        p["BATT_CAPACITY"] = float(v.capacity_ah[i] * 1000)
+        p["BATT_CAPACITY"] = float(round(v.capacity_ah[i] * 1000))
         p["BATT_MONITOR"] = 4.0
         p["SCHED_LOOP_RATE"] = float(CONTROL_HZ)
+        return self._realism_params(i, p)
+
+    def _realism_params(self, i: int, p: dict[str, float]) -> dict[str, float]:
+        """The vehicle's own tune and battery settings in its PARM records."""
+        d = self.realism[i]
+        if self.effects.vibration:
+            for ax, n in (("RLL", 0), ("PIT", 1)):
+                p[f"ATC_RAT_{ax}_P"] = round(self.gains.rate_p[n] * d.rate_p_scale, 4)
+                p[f"ATC_RAT_{ax}_I"] = round(self.gains.rate_i[n] * d.rate_i_scale, 4)
+                p[f"ATC_RAT_{ax}_D"] = round(self.gains.rate_d[n] * d.rate_d_scale, 5)
+        if self.effects.battery and not d.compensation:
+            p["MOT_BAT_VOLT_MAX"] = 0.0
+            p["MOT_BAT_VOLT_MIN"] = 0.0
         return p
 
     def label(self, i: int) -> dict[str, Any]:
@@ -267,6 +382,7 @@ class Simulator:
                 "cg_shift_m": list(self.variation[i].cg_shift_m),
                 "wind_mean_ned_mps": [round(float(x), 4) for x in self.wind.mean_ned[:, i]],
             },
+            "realism": self.realism[i].to_label(),
         }
 
     # ------------------------------------------------------------------ internals
@@ -277,8 +393,8 @@ class Simulator:
     def _refill_noise(self, block: int) -> None:
         """The next second of standard normal noise for every flight, from the shared noise table
         at offsets drawn from the flight's own generator (see ``sitl.sensors.noise_table``)."""
-        ph = self.physics_hz * NOISE_BLOCK_S * PHYS_NOISE
-        sl = SLOW_HZ * NOISE_BLOCK_S * SLOW_NOISE
+        ph = self.physics_hz * NOISE_BLOCK_S * self._n_phys
+        sl = SLOW_HZ * NOISE_BLOCK_S * self._n_slow
         tr = self.trace_hz * NOISE_BLOCK_S * (self.rotor_count + 2)
         n = ph + sl + tr
         table = noise_table()
@@ -291,11 +407,11 @@ class Simulator:
         buf *= np.float32(math.sqrt(0.5))
         f = self.flights
         # slow-rate noise first, so that it does not depend on the physics rate
-        self._slow_noise = buf[:, :sl].reshape(f, -1, SLOW_NOISE).transpose(1, 2, 0)
+        self._slow_noise = buf[:, :sl].reshape(f, -1, self._n_slow).transpose(1, 2, 0)
         self._trace_noise = (
             buf[:, sl : sl + tr].reshape(f, -1, self.rotor_count + 2).transpose(1, 2, 0)
         )
-        self._phys_noise = buf[:, sl + tr :].reshape(f, -1, PHYS_NOISE).transpose(1, 2, 0)
+        self._phys_noise = buf[:, sl + tr :].reshape(f, -1, self._n_phys).transpose(1, 2, 0)
         self._block_start = block
         # keep rotor phases small so their float32 cosines stay accurate
         np.remainder(self.state.phase, 2 * math.pi, out=self.state.phase)
@@ -373,11 +489,11 @@ class Simulator:
         self.wind.step(t, dts, sn[:NOISE_DIMS])
         st, v = self.state, self.vehicle
         battery_step(st, v, dts)
-        self.ekf.step(sn[NOISE_DIMS:].reshape(12, EKF_CORES, self.flights).transpose(1, 0, 2))
+        self._estimator_step(sn)
         e = self.ekf.err  # (C, 12, F)
         eul = euler_from_quat(st.q)
         self.ekf_pos = st.pos[None] + e[:, 0:3]
-        self.ekf_vel = st.vel[None] + e[:, 3:6]
+        self.ekf_vel = st.vel[None] + e[:, 3:6] + self.ekf.fast
         self.ekf_euler = eul[None] + e[:, 6:9]
         yaw = self.ekf_euler[:, 2]
         yaw -= (2 * math.pi) * np.rint(yaw * (0.5 / math.pi))
@@ -398,12 +514,52 @@ class Simulator:
             ref_pos, ref_vel, ref_acc, ref_yaw = self.reference_override(t)
         else:
             ref_pos, ref_vel, ref_acc, ref_yaw = self.mission.reference(t)
+            if self._pilot is not None:
+                ref_pos, ref_vel, ref_yaw = pilot_offsets(
+                    self._pilot, t, self._hover_mask, ref_pos, ref_vel, ref_yaw
+                )
         flying = self._flying
-        accel_meas = st.accel_ned  # the EKF's earth-frame acceleration (bias-corrected)
+        accel_meas = self._accel_estimate()
         self.ctrl.position(
-            ref_pos, ref_vel, ref_acc, ref_yaw, self.ekf_pos[0], self.ekf_vel[0], accel_meas,
-            self.ekf_euler[0], flying, flying & ~st.grounded, dts,
-        )  # fmt: skip
+            ref_pos,
+            ref_vel,
+            ref_acc,
+            ref_yaw,
+            self.ekf_pos[0],
+            self.ekf_vel[0],
+            accel_meas,
+            self.ekf_euler[0],
+            flying,
+            flying & ~st.grounded,
+            dts,
+        )
+
+    def _accel_estimate(self) -> np.ndarray:
+        """The EKF's earth-frame acceleration (bias-corrected): the truth, plus, with frame
+        vibration, what of it passes the accelerometer filter (the vertical loop feels it)."""
+        st = self.state
+        if self.vibration is None:
+            return st.accel_ned
+        err_b = self.imu.accel - st.specific_force_b - self.imu.accel_bias
+        return st.accel_ned + np.einsum("ijf,jf->if", st.rotation_matrix(), err_b)
+
+    def _estimator_step(self, sn: np.ndarray) -> None:
+        """The EKF cores' errors, one slow tick (``sn``: the tick's standard normals). With the
+        estimator effect, core 1's noise shares ``ekf_core_corr`` of core 0's (both fuse the same
+        GPS and barometer) and a fast velocity error is added."""
+        f = self.flights
+        base = sn[NOISE_DIMS : NOISE_DIMS + EKF_CORES * 12]
+        noise = base.reshape(12, EKF_CORES, f).transpose(1, 0, 2)
+        if not self.effects.estimator:
+            self.ekf.step(noise)
+            return
+        fast = sn[NOISE_DIMS + EKF_CORES * 12 :].reshape(EKF_CORES, 3, f)
+        rho = self._core_corr
+        mixed = noise.copy()
+        mixed[1] = rho * noise[0] + np.sqrt(1 - rho**2) * noise[1]
+        fast_mixed = fast.copy()
+        fast_mixed[1] = rho * fast[0] + np.sqrt(1 - rho**2) * fast[1]
+        self.ekf.step(mixed, fast_mixed)
 
     def _trace_tick(self) -> None:
         k = self.step_count - self._block_start * self.physics_hz * NOISE_BLOCK_S
@@ -470,7 +626,7 @@ def simulate(specs: Sequence[FlightSpec]) -> list[FlightTrace]:
     groups: dict[tuple[Any, ...], list[int]] = {}
     for i, s in enumerate(specs):
         s.check()
-        groups.setdefault((s.frame, s.physics_hz, s.trace_hz, s.gains), []).append(i)
+        groups.setdefault(_batch_key(s), []).append(i)
     out: list[FlightTrace | None] = [None] * len(specs)
     for idx in groups.values():
         sim = Simulator([specs[i] for i in idx], record=True)

@@ -1,7 +1,7 @@
 """``FlightSpec``: what one simulated flight is, and the checks that refuse a bad one.
 
 Frame, duration, mission, faults, wind level, seed, airframe (None: the frame's reference
-airframe), physics and trace rates, controller gains. ``check()`` raises ``ConfigError`` naming the
+airframe), physics and trace rates, controller gains, realism effects. ``check()`` raises ``ConfigError`` naming the
 field. The rates must fit the simulator's grid, defined here and used by ``sitl.sim``: controllers
 and mixer at ``CONTROL_HZ``, noise drawn in blocks of ``NOISE_BLOCK_S`` seconds.
 """
@@ -14,6 +14,7 @@ from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import MOTOR_ANGLES_DEG, AirframeParams, reference_airframe
 from sitl.control import Gains
+from sitl.effects import Effects
 from sitl.faults import FaultSpec
 from sitl.wind import check_level
 
@@ -34,6 +35,7 @@ class FlightSpec:
     physics_hz: int = 400
     trace_hz: int = 100
     gains: Gains = field(default_factory=Gains)
+    effects: Effects = field(default_factory=Effects)  # realism effects (sitl.effects), all on
 
     def check(self) -> None:
         if self.frame not in MOTOR_ANGLES_DEG:

@@ -76,8 +76,14 @@ class Fault:
 class Vehicle:
     """The MAVLink side: streams from the latest simulated state, handlers for what comes in."""
 
-    def __init__(self, conn: Any, source: VehicleSource, writer: LogWriter | None,
-                 sysid: int = 1, compid: int = 1) -> None:  # fmt: skip
+    def __init__(
+        self,
+        conn: Any,
+        source: VehicleSource,
+        writer: LogWriter | None,
+        sysid: int = 1,
+        compid: int = 1,
+    ) -> None:
         self.conn, self.src, self.writer = conn, source, writer
         self.mav = conn.mav
         self.frame: Frame = frame_by_name(source.frame)
@@ -91,8 +97,13 @@ class Vehicle:
         if self.frame.rotor_count <= 4:
             self._set_rate("ESC_TELEMETRY_5_TO_8", 0.0)
         self.params: dict[str, float] = log_params(self.frame, source.params)
-        self.params.update(SYSID_THISMAV=float(sysid), SIM_FDI_ROTOR=0.0, SIM_FDI_SEV=0.0,
-                           SIM_FDI_KIND=0.0, SIM_FDI_BLADES=0.0)  # fmt: skip
+        self.params.update(
+            SYSID_THISMAV=float(sysid),
+            SIM_FDI_ROTOR=0.0,
+            SIM_FDI_SEV=0.0,
+            SIM_FDI_KIND=0.0,
+            SIM_FDI_BLADES=0.0,
+        )
         self.faults: list[Fault] = []
         self.received: dict[str, int] = {}
         self.esc_count = 0
@@ -192,8 +203,9 @@ class Vehicle:
 
     def _param_send(self, name: str) -> None:
         names = list(self.params)
-        self.mav.param_value_send(name.encode(), self.params[name], PARAM_REAL32, len(names),
-                                  names.index(name))  # fmt: skip
+        self.mav.param_value_send(
+            name.encode(), self.params[name], PARAM_REAL32, len(names), names.index(name)
+        )
 
     def _on_param_list(self, msg: Any) -> None:
         for name in self.params:
@@ -298,8 +310,21 @@ class Vehicle:
         sensors = 0x0020_FC2F  # gyro, accel, mag, baro, GPS, AHRS, motor outputs, battery
         cap = self.params.get("BATT_CAPACITY", 3300.0)
         rem = int(np.clip(100.0 - s.battery_mah[i] / cap * 100.0, 0, 100))
-        self.mav.sys_status_send(sensors, sensors, sensors, 150, int(s.battery_v[i] * 1000),
-                                 int(s.battery_a[i] * 100), rem, 0, 0, 0, 0, 0, 0)  # fmt: skip
+        self.mav.sys_status_send(
+            sensors,
+            sensors,
+            sensors,
+            150,
+            int(s.battery_v[i] * 1000),
+            int(s.battery_a[i] * 100),
+            rem,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
 
     def _send_attitude(self, s: FlightTrace, i: int) -> None:
         e, w = s.ekf_euler_rad[0, i], s.rates_body_radps[i]
@@ -320,9 +345,17 @@ class Vehicle:
         lat = HOME_LAT_DEG + math.degrees(p[0] / 6378137.0)
         lon = HOME_LON_DEG + math.degrees(p[1] / (6378137.0 * math.cos(math.radians(HOME_LAT_DEG))))
         hdg = int(math.degrees(s.ekf_euler_rad[0, i, 2]) % 360.0 * 100)
-        self.mav.global_position_int_send(self._ms(), int(lat * 1e7), int(lon * 1e7),
-                                          int((HOME_ALT_M - p[2]) * 1000), int(-p[2] * 1000),
-                                          int(v[0] * 100), int(v[1] * 100), int(v[2] * 100), hdg)  # fmt: skip
+        self.mav.global_position_int_send(
+            self._ms(),
+            int(lat * 1e7),
+            int(lon * 1e7),
+            int((HOME_ALT_M - p[2]) * 1000),
+            int(-p[2] * 1000),
+            int(v[0] * 100),
+            int(v[1] * 100),
+            int(v[2] * 100),
+            hdg,
+        )
 
     def _esc(self, s: FlightTrace, i: int, first: int) -> tuple[list[int], ...]:
         idx = [first + k for k in range(4)]
@@ -352,8 +385,9 @@ class Vehicle:
     def _send_version(self) -> None:
         caps = 8192 | 4 | 128  # MAVLINK2, PARAM_FLOAT, SET_ATTITUDE_TARGET... as ArduPilot sets
         sw = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
-        self.mav.autopilot_version_send(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209,
-                                        0x5741, 0x46444953494C)  # fmt: skip
+        self.mav.autopilot_version_send(
+            caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209, 0x5741, 0x46444953494C
+        )
 
 
 def _msg_id(name: str) -> int:
@@ -376,5 +410,9 @@ def _quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, fl
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)  # fmt: skip
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )

@@ -24,8 +24,17 @@ def test_every_public_name_is_in_all() -> None:
 
 
 def test_the_api_the_other_packages_use_is_exported() -> None:
-    wanted = {"FlightSpec", "FaultSpec", "simulate", "Simulator", "GenerateOptions", "generate",
-              "PRESETS", "read_label", "write_log"}  # fmt: skip
+    wanted = {
+        "FlightSpec",
+        "FaultSpec",
+        "simulate",
+        "Simulator",
+        "GenerateOptions",
+        "generate",
+        "PRESETS",
+        "read_label",
+        "write_log",
+    }
     assert wanted <= set(sitl.__all__)
     assert set(sitl.PRESETS) == {"paper-sim", "paper-experiment"}
 

@@ -78,8 +78,18 @@ class _Gcs:
 def test_fly_streams_to_pymavlink_and_logs_what_it_receives(tmp_path: Path) -> None:
     gcs = _Gcs()
     log_path = tmp_path / "vehicle.bin"
-    proc = _fly("--connect", f"udpout:127.0.0.1:{gcs.port}", "--speed", "10", "--duration", "16",
-                "--log", str(log_path), "--fault", "2:0.1@5")  # fmt: skip
+    proc = _fly(
+        "--connect",
+        f"udpout:127.0.0.1:{gcs.port}",
+        "--speed",
+        "10",
+        "--duration",
+        "16",
+        "--log",
+        str(log_path),
+        "--fault",
+        "2:0.1@5",
+    )
     try:
         deadline = time.monotonic() + 30
         while not gcs.of("HEARTBEAT") and time.monotonic() < deadline:

@@ -76,10 +76,17 @@ def test_presets() -> None:
 
 @pytest.mark.parametrize(
     "change",
-    [{"flights": 0}, {"frame": "octa"}, {"mission": "loop"}, {"max_severity": 0.5},
-     {"fixed_faults": ((7, 0.1, None),)}, {"fixed_faults": ((1, 0.1, 99.0),)}, {"wind": "gale"},
-     {"cg_spread_mm": -1.0}],
-)  # fmt: skip
+    [
+        {"flights": 0},
+        {"frame": "octa"},
+        {"mission": "loop"},
+        {"max_severity": 0.5},
+        {"fixed_faults": ((7, 0.1, None),)},
+        {"fixed_faults": ((1, 0.1, 99.0),)},
+        {"wind": "gale"},
+        {"cg_spread_mm": -1.0},
+    ],
+)
 def test_bad_options_raise(change: dict, tmp_path: Path) -> None:
     with pytest.raises(ConfigError):
         generate(GenerateOptions(out=tmp_path, progress=False, **change))
@@ -90,8 +97,16 @@ def _files(d: Path) -> dict[str, bytes]:
 
 
 def test_generate_is_deterministic_for_any_jobs(tmp_path: Path) -> None:
-    common = dict(flights=4, seed=11, duration_s=6.0, mission="hover", faults="single",
-                  onset="random", batch=2, progress=False)  # fmt: skip
+    common = dict(
+        flights=4,
+        seed=11,
+        duration_s=6.0,
+        mission="hover",
+        faults="single",
+        onset="random",
+        batch=2,
+        progress=False,
+    )
     m1 = generate(GenerateOptions(out=tmp_path / "a", jobs=1, **common))
     m2 = generate(GenerateOptions(out=tmp_path / "b", jobs=2, **common))
     a, b = _files(tmp_path / "a"), _files(tmp_path / "b")
@@ -115,9 +130,26 @@ def test_generate_is_deterministic_for_any_jobs(tmp_path: Path) -> None:
 
 def test_cli_logs_parse_with_pymavlink_and_inspect(tmp_path: Path) -> None:
     out = tmp_path / "data"
-    cmd = [sys.executable, "-m", "sitl", "generate", "--out", str(out), "--flights", "2",
-           "--seed", "5", "--duration", "20", "--mission", "paper", "--fault", "3:0.12@10",
-           "--jobs", "1"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "sitl",
+        "generate",
+        "--out",
+        str(out),
+        "--flights",
+        "2",
+        "--seed",
+        "5",
+        "--duration",
+        "20",
+        "--mission",
+        "paper",
+        "--fault",
+        "3:0.12@10",
+        "--jobs",
+        "1",
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     assert "generate 2/2" in res.stderr  # the progress bar
@@ -138,8 +170,11 @@ def test_cli_logs_parse_with_pymavlink_and_inspect(tmp_path: Path) -> None:
     for e in manifest["flights"]:
         res = subprocess.run(
             [sys.executable, "-m", "monitor", "inspect", "--json", str(out / e["log"])],
-            capture_output=True, text=True, timeout=60, cwd=ROOT,
-        )  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=ROOT,
+        )
         assert res.returncode == 0, res.stderr
         info = json.loads(res.stdout)
         assert info["frame"] == "hexa-x" and info["rotor_count"] == 6
@@ -149,8 +184,17 @@ def test_cli_logs_parse_with_pymavlink_and_inspect(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("frame", "rotors"), [("quad-x", 4), ("hexa-plus", 6)])
 def test_other_frames_read_back_as_their_frame(tmp_path: Path, frame: str, rotors: int) -> None:
-    m = generate(GenerateOptions(out=tmp_path, flights=1, seed=2, duration_s=8.0, frame=frame,
-                                 mission="hover", progress=False))  # fmt: skip
+    m = generate(
+        GenerateOptions(
+            out=tmp_path,
+            flights=1,
+            seed=2,
+            duration_s=8.0,
+            frame=frame,
+            mission="hover",
+            progress=False,
+        )
+    )
     timeline = build_timeline(read_bin(tmp_path / m["flights"][0]["log"]), PipelineConfig())
     assert timeline.frame.name == frame and timeline.rotor_count == rotors
     assert timeline.rotor_channel == "rpm" and not timeline.warnings
@@ -158,8 +202,9 @@ def test_other_frames_read_back_as_their_frame(tmp_path: Path, frame: str, rotor
 
 
 def test_cg_spread_widens_only_the_horizontal_cg_shift(tmp_path: Path) -> None:
-    common = dict(flights=6, seed=21, duration_s=3.0, mission="hover", faults="none",
-                  progress=False, jobs=1)  # fmt: skip
+    common = dict(
+        flights=6, seed=21, duration_s=3.0, mission="hover", faults="none", progress=False, jobs=1
+    )
     base = generate(GenerateOptions(out=tmp_path / "a", **common))
     wide = generate(GenerateOptions(out=tmp_path / "b", cg_spread_mm=20.0, **common))
     assert "cg_spread_mm" not in base["arguments"]  # default data sets keep their manifests

@@ -31,7 +31,7 @@ def test_good_label_validates_and_round_trips(tmp_path: Path) -> None:
         faults=[
             {"rotor": 3, "kind": "tip_loss", "severity": np.float64(0.12), "onset_s": 20.0},
             {"rotor": 5, "kind": "tip_loss", "severity": 0.0, "onset_s": 0.0},
-        ],  # fmt: skip
+        ],
         seed=7,
         mission="paper",
         wind="calm",
