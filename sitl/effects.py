@@ -78,6 +78,7 @@ class Realism:
     frame_zeta: float = 0.0
     gyro_vib_dps: tuple[float, float, float] = (0.0, 0.0, 0.0)  # broadband, rms at hover
     gyro_harm_dps: float = 0.0  # rotor-harmonic gyro amplitude at hover, per rotor
+    coupling_seed: int = 0  # draws the coupling of each rotor's harmonics into each axis
     accel_vib_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rms at hover, per axis
     rate_p_scale: float = 1.0
     rate_i_scale: float = 1.0
@@ -119,6 +120,7 @@ def _vibration(rng: np.random.Generator, r: Realism) -> None:
     r.rate_p_scale = float(rng.uniform(0.7, 1.3))
     r.rate_i_scale = r.rate_p_scale
     r.rate_d_scale = float(rng.uniform(0.35, 1.3))
+    r.coupling_seed = int(rng.integers(0, 2**31))
 
 
 def _asymmetry(rng: np.random.Generator, r: Realism, rotors: int) -> None:
@@ -234,7 +236,7 @@ class FrameVibration:
     Accelerometer: the rotor harmonics and broadband (``ACCEL_POWER_SHARE``), at a per-axis
     level."""
 
-    def __init__(self, draws: list[Realism], dt: float, rotors: int, seed: int) -> None:
+    def __init__(self, draws: list[Realism], dt: float, rotors: int) -> None:
         f = len(draws)
         hz = np.array([d.frame_hz or 40.0 for d in draws])
         zeta = np.array([d.frame_zeta or 0.1 for d in draws])
@@ -242,12 +244,17 @@ class FrameVibration:
         self.b = (b * np.radians(np.array([d.gyro_vib_dps for d in draws]).T)).astype(np.float32)
         self.y1 = np.zeros((3, f), np.float32)
         self.y2 = np.zeros((3, f), np.float32)
-        rng = np.random.default_rng([seed, 0xF1B])
         harm = np.radians(np.array([d.gyro_harm_dps for d in draws]))
         acc = np.array([d.accel_vib_mps2 for d in draws]).T  # (3, F)
         # coupling of each rotor's 1x and blade-pass terms (columns r and R + r) into the gyro
         # axes (rows 0-2) and the accelerometer axes (rows 3-5)
-        w = rng.normal(0, 1, (6, 2 * rotors, f)) / math.sqrt(rotors)
+        w = np.stack(
+            [
+                np.random.default_rng([d.coupling_seed, 0xF1B]).normal(0, 1, (6, 2 * rotors))
+                for d in draws
+            ],
+            axis=-1,
+        ) / math.sqrt(rotors)
         w[:3] *= harm
         w[3:] *= acc[:, None, :]
         w[3:, :rotors] *= math.sqrt(2 * ACCEL_POWER_SHARE[0])  # each term has variance 1/2
@@ -256,11 +263,13 @@ class FrameVibration:
         self.accel_white = (acc * math.sqrt(ACCEL_POWER_SHARE[2])).astype(np.float32)
 
     def step(
-        self, cos_ph: np.ndarray, om2_ratio: np.ndarray, noise: np.ndarray
+        self, cos_ph: np.ndarray, load: np.ndarray, noise: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """cos_ph (R, F) rotor phases' cosines, om2_ratio (R, F) speed^2 over hover speed^2,
-        noise (6, F) standard normals. Returns gyro (3, F) rad/s and accel (3, F) m/s^2."""
-        scale = om2_ratio.mean(axis=0)
+        """cos_ph (R, F) rotor phases' cosines, load (R, F) each rotor's thrust over its share of
+        the weight (the blade loading drives the vibration), noise (6, F) standard normals.
+        Returns gyro (3, F) rad/s and accel (3, F) m/s^2."""
+        om2_ratio = load
+        scale = load.mean(axis=0)
         y = self.a1 * self.y1 + self.a2 * self.y2 + self.b * noise[:3]
         self.y2, self.y1 = self.y1, y
         c = cos_ph * om2_ratio
@@ -275,8 +284,8 @@ ACCEL_POWER_SHARE = (0.10, 0.85, 0.05)
 
 
 # -- the cut propeller as the real logs show it ------------------------------------------------
-TAPER_THRUST_EXP = 1.0  # thrust kept by a blade cut at fraction f: (1-f)^k (constant chord: 3)
-TAPER_TORQUE_EXP = 1.4
+TAPER_THRUST_EXP = 1.7  # thrust kept by a blade cut at fraction f: (1-f)^k (constant chord: 3)
+TAPER_TORQUE_EXP = 2.0  # (constant chord: 4)
 
 
 class TaperedBladeFaults:

@@ -472,3 +472,46 @@ def main(argv: Sequence[str]) -> int:
             f"{c['cut_motor_offset_us']:+.0f} us"
         )
     return 0
+
+
+# -- the issue's targets for simulated healthy hovers -------------------------------------------
+REAL_VIBE_MPS2 = {"x": (2.8, 3.1), "y": (5.2, 5.5), "z": (9.6, 10.7)}  # rrc good-prop hovers
+REAL_CURRENT_A = 14.4  # the rrc quad's hover current: battery drift is compared at it
+
+
+def _all_in(values: list[float], lo: float, hi: float) -> bool:
+    return bool(values) and all(lo <= v <= hi for v in values)
+
+
+def targets(flights: list[dict[str, Any]]) -> dict[str, bool]:
+    """Each target of the realism issue (section 3) over the statistics of a group of simulated
+    healthy hovers (``log_stats`` of each): True where met."""
+    f = [flat(s) for s in flights]
+
+    def col(k: str) -> list[float]:
+        return [x[k] for x in f if k in x and math.isfinite(x[k])]
+
+    spread = col("spread_us")
+    out = {
+        "rcou_step_median_25us": bool(col("rcou_step_us")) and np.median(col("rcou_step_us")) >= 25,
+        "rcou_std_12_47us": _all_in(col("rcou_std_us"), 12, 47),
+        "rcou_share_above_1hz_55pct": _all_in(col("rcou_share_above_1hz"), 0.55, 1.0),
+        "rate_rp_std_4_9dps": _all_in(col("rate_rp_std_dps"), 4, 9),
+        "rate_band_2dps": _all_in(col("rate_roll_band_dps"), 2, math.inf),
+        "imu_share_above_2hz_70pct": _all_in(col("imu_gyro_share_above_2hz"), 0.70, 1.0),
+        "spread_median_30us": bool(spread) and np.median(spread) >= 30,
+        "spread_p90_60us": bool(spread) and np.percentile(spread, 90) >= 60,
+        "xkf1_step_0.009_0.035": _all_in(col("ekf_vel_step_std_mps"), 0.009, 0.035),
+        "stream_rate_9.5_10hz": _all_in(col("rcou_rate_hz"), 9.5, 10.0),
+        "jitter_1_2ms": _all_in(col("rcou_jitter_ms"), 1.0, 2.0),
+    }
+    for ax, (lo, hi) in REAL_VIBE_MPS2.items():
+        v = col(f"vibe_{ax}_mps2")
+        out[f"vibe_{ax}_within_2x"] = bool(v) and lo / 2 <= float(np.median(v)) <= hi * 2
+    off = [x for x in f if x.get("mot_bat_volt_max", 1.0) == 0.0 and "batt_current_a" in x]
+    drift = [x["batt_drift_v_per_min"] * REAL_CURRENT_A / x["batt_current_a"] for x in off]
+    out["drift_compensation_off"] = _all_in(drift, -0.35, -0.25)
+    out["slope_compensation_off"] = _all_in(
+        [x["rcou_per_volt_us"] for x in off if "rcou_per_volt_us" in x], -170, -65
+    )
+    return {k: bool(v) for k, v in out.items()}

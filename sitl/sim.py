@@ -185,12 +185,10 @@ class Simulator:
         self.ekf = Ekf(f, noise_scale, SLOW_HZ, ekf_init)
         self.vibration: FrameVibration | None = None
         if self.effects.vibration:
-            self.vibration = FrameVibration(
-                self.realism, self.dt, self.rotor_count, self.specs[0].seed
-            )
+            self.vibration = FrameVibration(self.realism, self.dt, self.rotor_count)
             self.imu.svib = np.zeros(f)  # the frame's vibration replaces the broadband term
             self.imu.filter_accel = True
-            self._inv_om2_hover = 1.0 / self.omega_hover**2
+            self._inv_thrust_share = self.rotor_count / (v.mass * GRAVITY_MPS2)
         if self.effects.estimator:
             self.ekf.fast_sigma = np.array([d.ekf_vel_fast_mps for d in self.realism], np.float32)
             self._core_corr = np.array([d.ekf_core_corr for d in self.realism])
@@ -278,8 +276,8 @@ class Simulator:
             noise = self._phys_noise[k - self._block_start * self.physics_hz * NOISE_BLOCK_S]
             vib = None
             if self.vibration is not None:
-                om2_ratio = st.om2 * self._inv_om2_hover
-                vib = self.vibration.step(st.cos_phase, om2_ratio, noise[PHYS_NOISE:])
+                load = st.thrust_n * self._inv_thrust_share
+                vib = self.vibration.step(st.cos_phase, load, noise[PHYS_NOISE:])
             imu.sample(st.w, st.specific_force_b, st.om2_mean, noise, vib)
             if k % spc == 0:
                 flying = self._flying

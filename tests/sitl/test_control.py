@@ -9,8 +9,11 @@ import pytest
 
 from monitor.pipeline.frames import frame_by_name
 from sitl.control import Gains, Mixer, lift_max, ratio_to_speed, thrust_to_ratio
+from sitl.effects import Effects
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec
+
+CLEAN = Effects.none()  # the physics without the realism effects
 
 G = Gains()
 
@@ -67,7 +70,7 @@ def test_thrust_linearisation_inverts_the_motor_curve_at_any_battery_voltage(vol
 
 @pytest.fixture
 def hovering() -> Simulator:
-    sim = Simulator([FlightSpec(duration_s=30.0, mission="hover", seed=21)])
+    sim = Simulator([FlightSpec(effects=CLEAN, duration_s=30.0, mission="hover", seed=21)])
     sim.step(int(7.0 * sim.physics_hz))
     return sim
 

@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 
 from monitor.errors import ConfigError
+from sitl.effects import Effects
 from sitl.faults import FaultSpec, PhysicalFaults
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec
 from sitl.trace import FlightTrace
+
+CLEAN = Effects.none()  # the physics without the realism effects
 
 SEVERITIES = (0.05, 0.10, 0.20, 0.30)
 HOVER_S = 12.0
@@ -51,6 +54,7 @@ def tip_loss() -> tuple[Simulator, list[FlightTrace], list[tuple[int, float]]]:
     cases = [(0, 0.0)] + [(r, s) for r in range(1, 7) for s in SEVERITIES]
     specs = [
         FlightSpec(
+            effects=CLEAN,
             duration_s=HOVER_S,
             mission="hover",
             seed=11,
@@ -108,10 +112,22 @@ def test_labels_record_the_faults(
 
 def test_mid_flight_onset_one_blade_imbalance_and_loss_of_effectiveness() -> None:
     specs = [
-        FlightSpec(duration_s=12.0, seed=4),
-        FlightSpec(duration_s=12.0, seed=4, faults=(FaultSpec(2, "tip_loss", 0.15, onset_s=7.0),)),
-        FlightSpec(duration_s=12.0, seed=4, faults=(FaultSpec(2, "tip_loss", 0.15, 7.0, "one"),)),
-        FlightSpec(duration_s=12.0, seed=4, faults=(FaultSpec(5, "loe", 0.3, onset_s=7.0),)),
+        FlightSpec(effects=CLEAN, duration_s=12.0, seed=4),
+        FlightSpec(
+            effects=CLEAN,
+            duration_s=12.0,
+            seed=4,
+            faults=(FaultSpec(2, "tip_loss", 0.15, onset_s=7.0),),
+        ),
+        FlightSpec(
+            effects=CLEAN,
+            duration_s=12.0,
+            seed=4,
+            faults=(FaultSpec(2, "tip_loss", 0.15, 7.0, "one"),),
+        ),
+        FlightSpec(
+            effects=CLEAN, duration_s=12.0, seed=4, faults=(FaultSpec(5, "loe", 0.3, onset_s=7.0),)
+        ),
     ]
     sim = Simulator(specs, record=True)
     sim.step(int(12.0 * sim.physics_hz))
@@ -135,7 +151,7 @@ def test_mid_flight_onset_one_blade_imbalance_and_loss_of_effectiveness() -> Non
 
 
 def test_set_fault_at_run_time_takes_effect_and_is_labelled() -> None:
-    sim = Simulator([FlightSpec(duration_s=10.0, seed=2)], record=True)
+    sim = Simulator([FlightSpec(effects=CLEAN, duration_s=10.0, seed=2)], record=True)
     sim.step(int(6.0 * sim.physics_hz))
     rpm_before = sim.snapshot()["esc_rpm"][0].copy()
     sim.set_fault(0, FaultSpec(4, "tip_loss", 0.2))

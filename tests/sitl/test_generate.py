@@ -197,7 +197,9 @@ def test_other_frames_read_back_as_their_frame(tmp_path: Path, frame: str, rotor
     )
     timeline = build_timeline(read_bin(tmp_path / m["flights"][0]["log"]), PipelineConfig())
     assert timeline.frame.name == frame and timeline.rotor_count == rotors
-    assert timeline.rotor_channel == "rpm" and not timeline.warnings
+    assert timeline.rotor_channel == "rpm"
+    # a simulated log may have a gap (the log-format effect); nothing else is amiss
+    assert not [w for w in timeline.warnings if "data gap" not in w]
     assert read_label(tmp_path / m["flights"][0]["label"])["rotor_count"] == rotors
 
 

@@ -6,9 +6,12 @@ import math
 
 import numpy as np
 
+from sitl.effects import Effects
 from sitl.mission import build_plan
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec
+
+CLEAN = Effects.none()  # the physics without the realism effects
 
 
 def test_random_missions_vary_waypoints_speed_and_heading() -> None:
@@ -28,7 +31,9 @@ def test_random_missions_vary_waypoints_speed_and_heading() -> None:
 
 def test_random_missions_are_flown_on_track() -> None:
     duration = 25.0
-    specs = [FlightSpec(duration_s=duration, mission="random", seed=s) for s in (1, 3)]
+    specs = [
+        FlightSpec(effects=CLEAN, duration_s=duration, mission="random", seed=s) for s in (1, 3)
+    ]
     sim = Simulator(specs, record=True)
     sim.step(int(duration * sim.physics_hz))
     for i, tr in enumerate(sim.traces()):

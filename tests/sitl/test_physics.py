@@ -10,8 +10,11 @@ import pytest
 from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 from sitl.airframe import MOTOR_ANGLES_DEG, draw_airframes, reference_airframe
+from sitl.effects import Effects
 from sitl.sim import Simulator, simulate
 from sitl.spec import FlightSpec
+
+CLEAN = Effects.none()  # the physics without the realism effects
 
 
 @pytest.mark.parametrize("frame", sorted(MOTOR_ANGLES_DEG))
@@ -26,7 +29,9 @@ def test_motor_geometry_gives_arducopter_mixer_factors(frame: str) -> None:
 
 @pytest.fixture(scope="module")
 def hover() -> tuple[Simulator, object]:
-    sim = Simulator([FlightSpec(duration_s=16.0, mission="hover", seed=3)], record=True)
+    sim = Simulator(
+        [FlightSpec(effects=CLEAN, duration_s=16.0, mission="hover", seed=3)], record=True
+    )
     sim.step(int(16.0 * sim.physics_hz))
     return sim, sim.traces()[0]
 
@@ -69,7 +74,10 @@ def test_flight_starts_disarmed_on_the_ground_then_arms_and_takes_off(
 
 def test_halving_the_physics_step_barely_changes_a_flight() -> None:
     a, b = simulate(
-        [FlightSpec(duration_s=10.0, mission="paper", seed=5, physics_hz=hz) for hz in (400, 800)]
+        [
+            FlightSpec(effects=CLEAN, duration_s=10.0, mission="paper", seed=5, physics_hz=hz)
+            for hz in (400, 800)
+        ]
     )
     flying = a.t_s >= 3.0
     assert np.abs(a.pos_ned_m - b.pos_ned_m).max() < 0.005  # measured 0.7 mm
@@ -79,7 +87,10 @@ def test_halving_the_physics_step_barely_changes_a_flight() -> None:
 
 
 def test_same_specs_give_bit_identical_flights_and_seeds_differ() -> None:
-    specs = [FlightSpec(duration_s=4.0, mission="random", wind="moderate", seed=s) for s in (1, 2)]
+    specs = [
+        FlightSpec(effects=CLEAN, duration_s=4.0, mission="random", wind="moderate", seed=s)
+        for s in (1, 2)
+    ]
     a, b = simulate(specs), simulate(specs)
     for name in ("pos_ned_m", "esc_rpm", "accel_body_mps2", "ekf_euler_rad", "battery_v"):
         assert np.array_equal(getattr(a[0], name), getattr(b[0], name))
@@ -88,7 +99,7 @@ def test_same_specs_give_bit_identical_flights_and_seeds_differ() -> None:
 
 
 def test_trajectory_takes_off_cruises_lands_and_disarms() -> None:
-    (tr,) = simulate([FlightSpec(duration_s=36.0, mission="trajectory", seed=2)])
+    (tr,) = simulate([FlightSpec(effects=CLEAN, duration_s=36.0, mission="trajectory", seed=2)])
     ev = [e for _, e in tr.events]
     assert ev == [10, 11]
     assert not tr.armed[-1] and tr.pos_ned_m[-1, 2] == 0.0
@@ -112,16 +123,16 @@ def test_airframe_fleet_is_deterministic_and_varied() -> None:
 
 def test_bad_specs_are_refused_with_a_clear_error() -> None:
     with pytest.raises(ConfigError, match="physics_hz"):
-        simulate([FlightSpec(physics_hz=300)])
+        simulate([FlightSpec(effects=CLEAN, physics_hz=300)])
     with pytest.raises(ConfigError, match="mission"):
-        simulate([FlightSpec(mission="loop", duration_s=1.0)])
+        simulate([FlightSpec(effects=CLEAN, mission="loop", duration_s=1.0)])
     with pytest.raises(ConfigError, match="airframe"):
-        simulate([FlightSpec(frame="quad-x", airframe=reference_airframe("hexa-x"))])
+        simulate([FlightSpec(effects=CLEAN, frame="quad-x", airframe=reference_airframe("hexa-x"))])
 
 
 @pytest.mark.parametrize("frame", ["hexa-plus", "quad-x"])
 def test_other_frames_take_off_and_hover_level(frame: str) -> None:
-    (tr,) = simulate([FlightSpec(frame=frame, duration_s=8.0, wind="light", seed=8)])
+    (tr,) = simulate([FlightSpec(effects=CLEAN, frame=frame, duration_s=8.0, wind="light", seed=8)])
     n = frame_by_name(frame).rotor_count
     assert tr.esc_rpm.shape == (tr.t_s.size, n) and tr.label["rotor_count"] == n
     assert tr.params["FRAME_CLASS"] == frame_by_name(frame).frame_class
@@ -131,7 +142,7 @@ def test_other_frames_take_off_and_hover_level(frame: str) -> None:
 
 def test_simulate_batches_by_frame_and_keeps_the_order() -> None:
     specs = [
-        FlightSpec(frame=f, duration_s=1.5, seed=i)
+        FlightSpec(effects=CLEAN, frame=f, duration_s=1.5, seed=i)
         for i, f in enumerate(["hexa-x", "quad-x", "hexa-x"])
     ]
     traces = simulate(specs)

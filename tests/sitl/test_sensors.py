@@ -8,11 +8,14 @@ import math
 import numpy as np
 import pytest
 
+from sitl.effects import Effects
 from sitl.faults import FaultSpec
 from sitl.sensors import EKF_CORES, EKF_ERRORS, ESC_RPM_NOISE, POLE_PAIRS, Ekf, esc_rpm
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec
 from sitl.trace import FlightTrace
+
+CLEAN = Effects.none()  # the physics without the realism effects
 
 RPM_STEP = 100.0 / POLE_PAIRS
 
@@ -57,8 +60,9 @@ def test_ekf_cores_carry_gauss_markov_errors_of_the_configured_sigma_and_time() 
 def imbalance() -> tuple[FlightTrace, FlightTrace]:
     """A healthy hover and one with 15 % off one blade of rotor 2, IMU rows at the physics rate."""
     specs = [
-        FlightSpec(duration_s=8.0, mission="hover", seed=21, trace_hz=400),
+        FlightSpec(effects=CLEAN, duration_s=8.0, mission="hover", seed=21, trace_hz=400),
         FlightSpec(
+            effects=CLEAN,
             duration_s=8.0,
             mission="hover",
             seed=21,
@@ -101,7 +105,9 @@ def test_one_blade_imbalance_rotates_at_the_damaged_rotor_speed(
 
 
 def test_battery_sags_on_its_internal_resistance() -> None:
-    sim = Simulator([FlightSpec(duration_s=20.0, mission="paper", seed=8)], record=True)
+    sim = Simulator(
+        [FlightSpec(effects=CLEAN, duration_s=20.0, mission="paper", seed=8)], record=True
+    )
     sim.step(int(20.0 * sim.physics_hz))
     (tr,) = sim.traces()
     air = tr.t_s >= 3.0

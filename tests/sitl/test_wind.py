@@ -8,9 +8,12 @@ import numpy as np
 import pytest
 
 from monitor.errors import ConfigError
+from sitl.effects import Effects
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec
 from sitl.wind import FT, LEVELS, NOISE_DIMS, WindField, dryden_params
+
+CLEAN = Effects.none()  # the physics without the realism effects
 
 FLIGHTS = 40
 DURATION_S = 400.0
@@ -109,7 +112,9 @@ def test_each_level_draws_its_documented_wind(level: str) -> None:
 
 
 def test_strong_wind_flight_stays_on_track() -> None:
-    sim = Simulator([FlightSpec(duration_s=16.0, mission="paper", wind="strong", seed=4)], True)
+    sim = Simulator(
+        [FlightSpec(effects=CLEAN, duration_s=16.0, mission="paper", wind="strong", seed=4)], True
+    )
     sim.step(int(16.0 * sim.physics_hz))
     (tr,) = sim.traces()
     rows = np.flatnonzero(tr.t_s >= 4.0)[::10]
