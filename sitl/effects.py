@@ -32,6 +32,7 @@ import numpy as np
 from monitor.errors import ConfigError
 from sitl.faults import REBALANCE_RESIDUAL, SPEED_GAIN, FaultSpec, PhysicalFaults, RotorFactors
 
+GYRO_FILTER_HZ = 20.0  # INS_GYRO_FILTER default
 EFFECT_NAMES = ("vibration", "asymmetry", "battery", "estimator", "log_format", "pilot", "cut")
 
 
@@ -113,13 +114,16 @@ class Realism:
 def _vibration(rng: np.random.Generator, r: Realism) -> None:
     r.frame_hz = float(rng.uniform(25.0, 60.0))
     r.frame_zeta = float(rng.uniform(0.05, 0.2))
-    level = float(np.exp(rng.uniform(np.log(7.0), np.log(14.0))))
-    r.gyro_vib_dps = (level * rng.uniform(0.8, 1.2), level * rng.uniform(0.8, 1.2), 0.5 * level)
+    # the level is drawn as the rate the rate controller sees (a share of RATE R/P), then
+    # raised by what INS_GYRO_FILTER takes off at the frame's frequency
+    seen = float(rng.uniform(3.6, 6.3))
+    level = seen * math.hypot(1.0, r.frame_hz / GYRO_FILTER_HZ)
+    r.gyro_vib_dps = (level * rng.uniform(0.9, 1.1), level * rng.uniform(0.9, 1.1), 0.5 * level)
     r.gyro_harm_dps = float(rng.uniform(2.0, 8.0))
-    r.accel_vib_mps2 = (rng.uniform(2.0, 4.5), rng.uniform(3.0, 6.0), rng.uniform(4.0, 12.0))
+    r.accel_vib_mps2 = (rng.uniform(2.0, 4.5), rng.uniform(3.0, 6.0), rng.uniform(5.0, 13.0))
     r.rate_p_scale = float(rng.uniform(0.7, 1.3))
     r.rate_i_scale = r.rate_p_scale
-    r.rate_d_scale = float(rng.uniform(0.35, 1.3))
+    r.rate_d_scale = float(rng.uniform(0.35, 1.1))
     r.coupling_seed = int(rng.integers(0, 2**31))
 
 
@@ -152,7 +156,7 @@ def _log_format(rng: np.random.Generator, r: Realism, duration_s: float) -> None
 
 def _pilot(rng: np.random.Generator, r: Realism) -> None:
     comps = []
-    for amp in (0.08, 0.08, math.radians(2.0)):  # vn, ve (m/s), yaw rate (rad/s) per component
+    for amp in (0.08, 0.08, math.radians(0.8)):  # vn, ve (m/s), yaw rate (rad/s) per component
         for _ in range(3):
             comps.append(
                 (

@@ -1,0 +1,123 @@
+"""Simulated healthy hovers against the realism targets (issue 18, section 3), measured by the
+same ``sitl.realism`` code that reads the real logs. With the effects on the targets are met; with
+them off (the simulator's clean physics) they are not, so the test can fail."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitl.dflog import LogWriter, write_log
+from sitl.effects import EFFECT_NAMES, Effects
+from sitl.faults import FaultSpec
+from sitl.realism import cut_effect, log_stats, targets
+from sitl.sim import FlightSpec, Simulator, simulate
+
+# targets a few short flights can show (the battery and spread ones need many flights: slow test)
+QUICK = (
+    "rcou_step_median_25us",
+    "rcou_std_12_47us",
+    "rcou_share_above_1hz_55pct",
+    "rate_rp_std_4_9dps",
+    "rate_band_2dps",
+    "xkf1_step_0.009_0.035",
+    "stream_rate_9.5_10hz",
+    "jitter_1_2ms",
+    "vibe_x_within_2x",
+    "vibe_y_within_2x",
+    "vibe_z_within_2x",
+)
+
+
+def _hovers(
+    tmp: Path, frame: str, n: int, effects: Effects, duration_s: float = 30.0, seed: int = 500
+) -> list[dict]:
+    specs = [
+        FlightSpec(
+            frame=frame, mission="hover", duration_s=duration_s, seed=seed + i, effects=effects
+        )
+        for i in range(n)
+    ]
+    return [
+        log_stats(write_log(tr, tmp / f"{frame}_{i}.bin")) for i, tr in enumerate(simulate(specs))
+    ]
+
+
+CUT = (FaultSpec(1, "tip_loss", 0.2, 0.0, "all"),)  # 20 % of the span: 25 mm of a 10-inch prop
+QUICK_S = 26.0
+
+
+@pytest.fixture(scope="module")
+def quad(tmp_path_factory: pytest.TempPathFactory) -> list[dict]:
+    """Four healthy quad hovers, then two healthy/cut pairs of one vehicle each: one batch."""
+    specs = [
+        FlightSpec(frame="quad-x", mission="hover", duration_s=QUICK_S, seed=500 + i)
+        for i in range(4)
+    ]
+    for seed in (700, 701):
+        specs.append(FlightSpec(frame="quad-x", mission="hover", duration_s=QUICK_S, seed=seed))
+        specs.append(
+            FlightSpec(frame="quad-x", mission="hover", duration_s=QUICK_S, seed=seed, faults=CUT)
+        )
+    tmp = tmp_path_factory.mktemp("quad")
+    return [log_stats(write_log(tr, tmp / f"{i}.bin")) for i, tr in enumerate(simulate(specs))]
+
+
+def test_default_quad_hovers_meet_the_targets(quad: list[dict]) -> None:
+    got = targets(quad[:4])
+    assert {k: got[k] for k in QUICK if not got[k]} == {}
+
+
+def test_default_hexa_hovers_meet_the_targets(tmp_path: Path) -> None:
+    got = targets(_hovers(tmp_path, "hexa-x", 4, Effects(), duration_s=QUICK_S))
+    assert {k: got[k] for k in QUICK if not got[k]} == {}
+
+
+def test_without_the_effects_the_targets_are_missed(tmp_path: Path) -> None:
+    got = targets(_hovers(tmp_path, "quad-x", 3, Effects.none(), duration_s=QUICK_S))
+    missed = [k for k in QUICK if not got[k]]
+    assert len(missed) >= 8, missed
+
+
+def test_a_cut_propeller_looks_like_the_real_25mm_cut(quad: list[dict]) -> None:
+    for k in (4, 6):
+        eff = cut_effect(quad[k], quad[k + 1])
+        assert 0.8 <= eff["rate_std_ratio"] <= 1.25, eff
+        assert eff["vibe_ratio"] <= 1.1, eff
+        assert eff["cut_motor"] == 1 and 45 <= eff["cut_motor_offset_us"] <= 90, eff
+
+
+@pytest.mark.parametrize("name", EFFECT_NAMES)
+def test_each_switch_turns_its_effect_off(name: str) -> None:
+    spec = FlightSpec(frame="quad-x", duration_s=2.0, seed=3, effects=Effects.without(name))
+    sim = Simulator([spec], record=True)
+    sim.step(sim.physics_hz)
+    draws = sim.realism[0]
+    assert draws.effects[name] is False
+    if name == "vibration":
+        assert sim.vibration is None and draws.frame_hz == 0.0
+    if name == "asymmetry":
+        assert not sim.vehicle.has_tilt and not draws.esc_offset_us
+    if name == "battery":
+        assert sim.ctrl.compensate is None and draws.polar_r_ohm == 0.0
+    if name == "estimator":
+        assert draws.ekf_vel_fast_mps == 0.0 and not sim.ekf.fast.any()
+    if name == "pilot":
+        assert sim._pilot is None
+    if name == "cut":
+        assert type(sim._model).__name__ == "PhysicalFaults"
+    if name == "log_format":
+        with LogWriter(Path("/dev/null"), "quad-x", realism=sim.label(0)["realism"]) as w:
+            assert w.realism is None
+    on = Simulator([FlightSpec(frame="quad-x", duration_s=2.0, seed=3)])
+    assert on.realism[0].effects[name] is True
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("frame", ["quad-x", "hexa-x"])
+def test_twenty_hovers_meet_every_target(tmp_path: Path, frame: str) -> None:
+    got = targets(_hovers(tmp_path, frame, 20, Effects(), duration_s=45.0, seed=900))
+    assert {k: v for k, v in got.items() if not v} == {}
+    assert np.all(list(got.values()))
