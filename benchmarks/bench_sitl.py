@@ -5,7 +5,9 @@ of ``fdi-sitl generate --preset paper-sim`` with its logs written.
         [--no-experiment] [--out FILE.json]
 
 A flight-step is one physics step (400 Hz) of one flight with its controllers, sensors, wind and
-estimator, as ``sitl.sim.Simulator.step`` runs it (no trace recording). Batched numbers are for one
+estimator and the realism effects (``sitl.effects``, on by default), as ``sitl.sim.Simulator.step``
+runs it (no trace recording). ``realism_cost`` times the largest batch again without the effects,
+in the same run, and paper-sim is timed with and without them. Batched numbers are for one
 process; ``two_processes`` runs two processes of half the flights each, as ``generate`` does on this
 2-core machine. Rates per wall second and per CPU second of the process are both given: on a
 shared machine the second is the one that says what the code does.
@@ -38,13 +40,15 @@ TARGET_PAPER_SIM_S = 30.0
 
 
 def steps_per_second(
-    flights: int, sim_seconds: float, seed0: int = 0, repeat: int = 3
+    flights: int, sim_seconds: float, seed0: int = 0, repeat: int = 3, realism: bool = True
 ) -> dict[str, float]:
+    from sitl.effects import Effects
     from sitl.sim import Simulator
     from sitl.spec import FlightSpec
 
+    effects = Effects() if realism else Effects.none()
     specs = [
-        FlightSpec(duration_s=600.0, mission="paper", wind="light", seed=seed0 + i)
+        FlightSpec(duration_s=600.0, mission="paper", wind="light", seed=seed0 + i, effects=effects)
         for i in range(flights)
     ]
     sim = Simulator(specs)
@@ -58,6 +62,7 @@ def steps_per_second(
         cpu = min(cpu, time.process_time() - c0)
     return {
         "flights": flights,
+        "realism": realism,
         "steps": n,
         "repeat": repeat,
         "wall_s": round(wall, 4),
@@ -88,13 +93,13 @@ def two_processes(flights: int, sim_seconds: float) -> dict[str, Any]:
     }
 
 
-def run_preset(name: str, target_s: float | None) -> dict[str, Any]:
+def run_preset(name: str, target_s: float | None, extra: tuple[str, ...] = ()) -> dict[str, Any]:
     """Wall time of ``fdi-sitl generate --preset NAME`` end to end, logs written."""
     exe = Path(sys.executable).with_name("fdi-sitl")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [str(exe), "generate", "--preset", name, "--out", tmp, "--seed", "1"],
+            [str(exe), "generate", "--preset", name, "--out", tmp, "--seed", "1", *extra],
             capture_output=True,
             text=True,
             timeout=1800,
@@ -153,6 +158,19 @@ def main(argv: list[str] | None = None) -> int:
             f"flight-steps/s, {r['flight_steps_per_cpu_s']:11.0f} per CPU second"
         )
     big = max(sizes)
+    bare = steps_per_second(big, a.seconds, realism=False)
+    with_effects = next(r for r in result["batched"] if r["flights"] == big)
+    result["realism_cost"] = {
+        "flights": big,
+        "flight_steps_per_s_with": with_effects["flight_steps_per_s"],
+        "flight_steps_per_s_without": bare["flight_steps_per_s"],
+        "flight_steps_per_cpu_s_with": with_effects["flight_steps_per_cpu_s"],
+        "flight_steps_per_cpu_s_without": bare["flight_steps_per_cpu_s"],
+        "cpu_time_ratio": round(
+            bare["flight_steps_per_cpu_s"] / with_effects["flight_steps_per_cpu_s"], 3
+        ),
+    }
+    print(f"realism effects cost: CPU time x{result['realism_cost']['cpu_time_ratio']}")
     result["two_processes"] = two_processes(big, a.seconds)
     best = max(
         [r["flight_steps_per_s"] for r in result["batched"]]
@@ -190,6 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     if has_generate and not a.no_generate:
         result["paper_sim"] = paper_sim()
         print(f"paper-sim: {result['paper_sim']['wall_s']} s (rc {result['paper_sim']['rc']})")
+        result["paper_sim_without_realism"] = run_preset(
+            "paper-sim", None, ("--realism-off", "all")
+        )
+        print(
+            f"paper-sim without the realism effects: {result['paper_sim_without_realism']['wall_s']} s"
+        )
         if not a.no_experiment:  # no target in issue 3: it must generate; its time is recorded
             result["paper_experiment"] = run_preset("paper-experiment", None)
             r = result["paper_experiment"]

@@ -233,6 +233,23 @@ class Controller:
         integrate: np.ndarray,
         dt: float,
     ) -> None:
+        self._horizontal(ref_pos, ref_vel, ref_acc, pos, vel, euler, flying, integrate, dt)
+        self.cmd_euler[2] = ref_yaw
+        self._vertical(ref_pos, ref_vel, ref_acc, pos, vel, accel_ned, euler, flying, integrate, dt)
+
+    def _horizontal(
+        self,
+        ref_pos: np.ndarray,
+        ref_vel: np.ndarray,
+        ref_acc: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        euler: np.ndarray,
+        flying: np.ndarray,
+        integrate: np.ndarray,
+        dt: float,
+    ) -> None:
+        """Position P, velocity PID, acceleration to lean angles (ANGLE_MAX)."""
         g = self.g
         vt = ref_vel[:2] + g.pos_xy_p * (ref_pos[:2] - pos[:2])
         err = vt - vel[:2]
@@ -261,7 +278,24 @@ class Controller:
         roll = np.arctan((right * np.cos(pitch) / GRAVITY_MPS2).astype(np.float32))
         self.cmd_euler[0] = np.where(flying, roll, 0.0)
         self.cmd_euler[1] = np.where(flying, pitch, 0.0)
-        self.cmd_euler[2] = ref_yaw
+
+    def _vertical(
+        self,
+        ref_pos: np.ndarray,
+        ref_vel: np.ndarray,
+        ref_acc: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        accel_ned: np.ndarray,
+        euler: np.ndarray,
+        flying: np.ndarray,
+        integrate: np.ndarray,
+        dt: float,
+    ) -> None:
+        """Altitude P, climb-rate P, acceleration PID around the hover throttle, angle boost and
+        hover-throttle learning."""
+        g = self.g
+        e32 = euler.astype(np.float32)
         # vertical (NED down); ArduPilot's accel loop works in cm/s^2 upwards
         vz_t = np.clip(ref_vel[2] + g.pos_z_p * (ref_pos[2] - pos[2]), -3.0, 2.0)
         az_t = ref_acc[2] + g.vel_z_p * (vz_t - vel[2])

@@ -248,27 +248,7 @@ def main(argv: Sequence[str]) -> int:
         if writer is not None:
             vehicle.flush_log()
             writer.close()
-            faults = [
-                {
-                    "rotor": f.rotor,
-                    "kind": f.kind,
-                    "severity": f.severity,
-                    "onset_s": f.onset_s,
-                    "blades": f.blades,
-                }
-                for f in vehicle.faults
-                if f.onset_s <= vehicle.t_s
-            ]
-            write_label(
-                label_path(args.log),
-                make_label(
-                    frame=args.frame,
-                    faults=faults,
-                    duration_s=vehicle.t_s + 1.0 / source.rate_hz,
-                    log=args.log.name,
-                    **source.label_base(),
-                ),
-            )
+            _write_label(args, vehicle, source)
         conn.close()
     log.info(
         "flew %.1f s of vehicle time in %.1f s (x%.1f); step mean %.2f ms, max %.2f ms; "
@@ -281,3 +261,28 @@ def main(argv: Sequence[str]) -> int:
         stats.max_lag_s * 1e3,
     )
     return 0
+
+
+def _write_label(args: argparse.Namespace, vehicle: Vehicle, source: SimSource) -> None:
+    """The label file beside the log: the faults that took effect before the end."""
+    faults = [
+        {
+            "rotor": f.rotor,
+            "kind": f.kind,
+            "severity": f.severity,
+            "onset_s": f.onset_s,
+            "blades": f.blades,
+        }
+        for f in vehicle.faults
+        if f.onset_s <= vehicle.t_s
+    ]
+    write_label(
+        label_path(args.log),
+        make_label(
+            frame=args.frame,
+            faults=faults,
+            duration_s=vehicle.t_s + 1.0 / source.rate_hz,
+            log=args.log.name,
+            **source.label_base(),
+        ),
+    )

@@ -95,42 +95,53 @@ def build_plan(mission: str, duration_s: float, rng: np.random.Generator) -> Pla
             p.go(p.here + [0, 0, 2.0], SPEED_DN_MPS, ACCEL_Z_MPS2)
         return p
     if mission == "trajectory":
-        alt = float(rng.uniform(5.0, float(np.clip(duration_s / 4.0, 6.0, 15.0))))
-        p.go(np.array([0, 0, -alt]), SPEED_UP_MPS, ACCEL_Z_MPS2, hold_s=2.0)
-        descent_s = (alt - 2.0) / SPEED_DN_MPS + 2.0 / LAND_SPEED_MPS + 3.0
-        yaw = heading
-        while True:
-            speed = float(rng.uniform(3.0, 8.0))
-            yaw = yaw + float(rng.choice([-1, 1]) * rng.uniform(math.pi / 4, math.pi * 0.75))
-            leg = float(rng.uniform(10.0, 40.0))
-            placed = False
-            while leg >= 5.0 and not placed:
-                to = p.here + leg * np.array([math.cos(yaw), math.sin(yaw), 0.0])
-                home = np.array([0.0, 0.0, p.here[2]])
-                back = _seg_time(float(np.linalg.norm(home - to)), 4.0, ACCEL_XY_MPS2) + 2.0
-                if (
-                    _elapsed(p) + _seg_time(leg, speed, ACCEL_XY_MPS2) + 1.0 + back + descent_s
-                    <= budget
-                ):
-                    p.go(to, speed, ACCEL_XY_MPS2, hold_s=1.0, yaw=yaw)
-                    placed = True
-                leg *= 0.5
-            if not placed:
-                break
-        home = np.array([0.0, 0.0, p.here[2]])
-        d = home - p.here
-        p.go(
-            home,
-            4.0,
-            ACCEL_XY_MPS2,
-            hold_s=2.0,
-            yaw=math.atan2(d[1], d[0]) if np.linalg.norm(d) > 1 else None,
-        )
-        p.go(np.array([0, 0, -2.0]), SPEED_DN_MPS, ACCEL_Z_MPS2, hold_s=0.0, yaw=p.yaw[-1])
-        p.go(np.array([0, 0, 0.5]), LAND_SPEED_MPS, ACCEL_Z_MPS2, hold_s=1e6, yaw=p.yaw[-1])
-        p.lands = True
-        return p
-    # random
+        return _trajectory(p, duration_s, budget, heading, rng)
+    return _random(p, budget, rng)
+
+
+def _trajectory(
+    p: Plan, duration_s: float, budget: float, heading: float, rng: np.random.Generator
+) -> Plan:
+    """Climb, cruise legs of 5-40 m that leave time to return and land, return, land."""
+    alt = float(rng.uniform(5.0, float(np.clip(duration_s / 4.0, 6.0, 15.0))))
+    p.go(np.array([0, 0, -alt]), SPEED_UP_MPS, ACCEL_Z_MPS2, hold_s=2.0)
+    descent_s = (alt - 2.0) / SPEED_DN_MPS + 2.0 / LAND_SPEED_MPS + 3.0
+    yaw = heading
+    while True:
+        speed = float(rng.uniform(3.0, 8.0))
+        yaw = yaw + float(rng.choice([-1, 1]) * rng.uniform(math.pi / 4, math.pi * 0.75))
+        leg = float(rng.uniform(10.0, 40.0))
+        placed = False
+        while leg >= 5.0 and not placed:
+            to = p.here + leg * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+            home = np.array([0.0, 0.0, p.here[2]])
+            back = _seg_time(float(np.linalg.norm(home - to)), 4.0, ACCEL_XY_MPS2) + 2.0
+            if (
+                _elapsed(p) + _seg_time(leg, speed, ACCEL_XY_MPS2) + 1.0 + back + descent_s
+                <= budget
+            ):
+                p.go(to, speed, ACCEL_XY_MPS2, hold_s=1.0, yaw=yaw)
+                placed = True
+            leg *= 0.5
+        if not placed:
+            break
+    home = np.array([0.0, 0.0, p.here[2]])
+    d = home - p.here
+    p.go(
+        home,
+        4.0,
+        ACCEL_XY_MPS2,
+        hold_s=2.0,
+        yaw=math.atan2(d[1], d[0]) if np.linalg.norm(d) > 1 else None,
+    )
+    p.go(np.array([0, 0, -2.0]), SPEED_DN_MPS, ACCEL_Z_MPS2, hold_s=0.0, yaw=p.yaw[-1])
+    p.go(np.array([0, 0, 0.5]), LAND_SPEED_MPS, ACCEL_Z_MPS2, hold_s=1e6, yaw=p.yaw[-1])
+    p.lands = True
+    return p
+
+
+def _random(p: Plan, budget: float, rng: np.random.Generator) -> Plan:
+    """3-10 waypoints at 1-8 m/s and 3-20 m, yaw along each leg."""
     alt = float(rng.uniform(3.0, 20.0))
     p.go(np.array([0, 0, -alt]), SPEED_UP_MPS, ACCEL_Z_MPS2, hold_s=1.0)
     for _ in range(int(rng.integers(3, 11))):

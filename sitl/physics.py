@@ -71,6 +71,10 @@ class Vehicle:
         self.avionics_a = np.array([a.avionics_a for a in airframes])
         self.eff = np.array([a.motor_efficiency for a in airframes])
         self.radius = np.array([a.prop_d_m / 2 for a in airframes])
+        self._init_factors(r, f)
+
+    def _init_factors(self, r: int, f: int) -> None:
+        """Fault and asymmetry factors at their healthy values, and the constants of the step."""
         # fault factors in effect (R, F); the simulator updates them at onsets
         self.thrust_f = np.ones((r, f))
         self.torque_f = np.ones((r, f))
@@ -176,8 +180,22 @@ def physics_step(
     ``alpha`` (R, F) = 1 - exp(-dt/tau)."""
     rot = s.rotation_matrix()  # (3, 3, F) body to NED
     vb = np.einsum("jif,jf->if", rot, s.vel - wind_ned)  # airspeed in body axes (3, F)
+    thrust, torque = _rotors(s, v, omega_ss, vb, dt, alpha)
+    fb, m = _body_loads(s, v, vb, thrust, torque, dt)
+    _rigid_body(s, v, rot, fb, m, dt)
+    _integrate_attitude(s, dt)
+
+
+def _rotors(
+    s: State,
+    v: Vehicle,
+    omega_ss: np.ndarray,
+    vb: np.ndarray,
+    dt: float,
+    alpha: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Motor lag, rotor thrust (translational lift) and torque (with the spin-up reaction)."""
     ub, vb_ = vb[0], vb[1]
-    # motors
     dom = omega_ss - s.omega
     dom *= alpha
     s.omega += dom
@@ -189,15 +207,26 @@ def physics_step(
     s.omega_dot = dom  # per step here; divided by dt where it is read (``omega_dot_radps2``)
     torque = v.kq_eff * om2
     torque += (v.jr * (1.0 / dt)) * dom
+    s.om2 = om2
+    return thrust, torque
+
+
+def _body_loads(
+    s: State, v: Vehicle, vb: np.ndarray, thrust: np.ndarray, torque: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Specific force in body axes (3, F) and moments (3, F): rotor thrust, imbalance, rotor and
+    body drag, reaction torques and tilted motors."""
+    ub, vb_ = vb[0], vb[1]
+    om = s.omega
     # imbalance: rotating in-plane force at the rotor phase (CCW from above = -angle in FRD);
     # float32 trigonometry (10x faster in numpy) is ample for a vibration phase
     s.phase -= v.spin_dt(dt) * om
-    fimb = v.imb_kgm * om2
+    fimb = v.imb_kgm * s.om2
     if v.has_aero_imb:
         fimb += v.aero_imb * thrust
     ph = s.phase.astype(np.float32)
     cos_ph = np.cos(ph)
-    s.om2, s.cos_phase = om2, cos_ph
+    s.cos_phase = cos_ph
     drag_rotor = v.kd * np.add.reduce(om, axis=0)
     m = np.einsum("crf,rf->cf", v.arms, thrust)  # roll and pitch moments, -sum T
     fb = vb * np.abs(vb)
@@ -210,7 +239,13 @@ def physics_step(
     m[2] = np.einsum("rf,rf->f", v.spin_f, torque)
     if v.has_tilt:
         m[2] += np.einsum("rf,rf->f", v.tilt_yaw_m, thrust)
-    # rigid body: Euler's equations with diagonal inertia, Newton in NED
+    return fb, m
+
+
+def _rigid_body(
+    s: State, v: Vehicle, rot: np.ndarray, fb: np.ndarray, m: np.ndarray, dt: float
+) -> None:
+    """Euler's equations with diagonal inertia, Newton in NED, and the ground plane at D = 0."""
     w = s.w
     wdot = m - v.idiff * w[_I1] * w[_I2]
     wdot *= v.inv_i
@@ -230,7 +265,10 @@ def physics_step(
         fb = np.where(g, -GRAVITY_MPS2 * rot[2], fb)
     s.accel_ned = acc
     s.specific_force_b = fb
-    # quaternion: q <- q + q (x) (0, w dt/2), renormalised
+
+
+def _integrate_attitude(s: State, dt: float) -> None:
+    """q <- q + q (x) (0, w dt/2), renormalised."""
     wh = s.w * (0.5 * dt)
     q = s.q
     qv = q[1:]

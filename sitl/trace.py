@@ -4,9 +4,8 @@ All arrays are sampled at ``rate_hz`` (the trace rate, default 100 Hz, a divisor
 rate); the log writer decimates them to ArduPilot's logging rates. SI units, NED world frame,
 FRD body frame, radians. ``t_s`` is log time: 0 at the log's first record.
 
-Note to sitl-io (owner of this file: the physics engineer). Producer: ``sitl.sim.simulate(specs)``
-and ``sitl.sim.Simulator(specs).snapshot()`` (same field names, flight axis first). Fields unchanged
-from the original contract; what they hold:
+Producer: ``sitl.sim.simulate(specs)`` and ``sitl.sim.Simulator(specs).snapshot()`` (same field
+names, flight axis first). What the fields hold:
 - ``armed`` is False for the first ~1 s (on the ground, disarmed), then True; trajectory flights
   land and disarm (EV 11) before the end. ``events``: (t_s, 10 armed / 11 disarmed).
 - ``modes``: (t_s, mode) with 0 STABILIZE at t=0, 4 GUIDED (hover, paper) or 3 AUTO (trajectory,
@@ -16,7 +15,9 @@ from the original contract; what they hold:
 - ``params``: FRAME_CLASS, FRAME_TYPE, SERVOn_FUNCTION (33..), MOT_*, ATC_*, PSC_*, BATT_*, ...
 - ``label``: frame, rotor_count, faults [{rotor, kind, severity, onset_s, blades}], seed, mission,
   wind, duration_s, physics_hz, airframe (AirframeParams.to_dict(), with ``id``), flight (per-flight
-  variation draws).
+  variation draws), realism (``sitl.effects.Realism``: the effects on and their draws).
+- ``accel_body_mps2``: with frame vibration, the accelerometer as ArduCopter reports and logs it
+  (after INS_ACCEL_FILTER); VIBE comes from the unfiltered one.
 """
 
 from __future__ import annotations
