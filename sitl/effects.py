@@ -116,7 +116,7 @@ def _vibration(rng: np.random.Generator, r: Realism) -> None:
     r.frame_zeta = float(rng.uniform(0.05, 0.2))
     # the level is drawn as the rate the rate controller sees (a share of RATE R/P), then
     # raised by what INS_GYRO_FILTER takes off at the frame's frequency
-    seen = float(rng.uniform(3.6, 6.3))
+    seen = float(rng.uniform(3.8, 5.8))
     level = seen * math.hypot(1.0, r.frame_hz / GYRO_FILTER_HZ)
     r.gyro_vib_dps = (level * rng.uniform(0.9, 1.1), level * rng.uniform(0.9, 1.1), 0.5 * level)
     r.gyro_harm_dps = float(rng.uniform(2.0, 8.0))
@@ -141,9 +141,9 @@ def _asymmetry(rng: np.random.Generator, r: Realism, rotors: int) -> None:
 
 def _battery(rng: np.random.Generator, r: Realism) -> None:
     r.compensation = bool(rng.uniform() < 0.5)
-    r.polar_r_ohm = float(rng.uniform(0.003, 0.012))
+    r.polar_r_ohm = float(rng.uniform(0.008, 0.015))
     r.polar_tau_s = float(rng.uniform(60.0, 180.0))
-    r.capacity_scale = float(rng.uniform(0.75, 1.0))
+    r.capacity_scale = float(rng.uniform(0.8, 0.95))
 
 
 def _log_format(rng: np.random.Generator, r: Realism, duration_s: float) -> None:
@@ -156,7 +156,7 @@ def _log_format(rng: np.random.Generator, r: Realism, duration_s: float) -> None
 
 def _pilot(rng: np.random.Generator, r: Realism) -> None:
     comps = []
-    for amp in (0.08, 0.08, math.radians(0.8)):  # vn, ve (m/s), yaw rate (rad/s) per component
+    for amp in (0.08, 0.08, math.radians(0.5)):  # vn, ve (m/s), yaw rate (rad/s) per component
         for _ in range(3):
             comps.append(
                 (
@@ -284,7 +284,7 @@ class FrameVibration:
 
 # shares of the accelerometer's vibration power: 1x (residual imbalance), blade pass, broadband
 # (most of a frame's vibration is at the blade-pass frequency; little of it passes the filters)
-ACCEL_POWER_SHARE = (0.10, 0.85, 0.05)
+ACCEL_POWER_SHARE = (0.05, 0.92, 0.03)
 
 
 # -- the cut propeller as the real logs show it ------------------------------------------------

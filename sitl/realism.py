@@ -91,6 +91,7 @@ def hover_segments(
 
 
 PIECE_MAX_S = 20.0
+GAP_S = 1.0  # a longer interval between records is a gap, not a slow stream
 
 
 def _pieces(seg: Segment) -> list[Segment]:
@@ -233,8 +234,9 @@ def _stream_timing(dfl: DataFlashLog, name: str) -> dict[str, float]:
         return {}
     med = float(np.median(dt))
     regular = dt[np.abs(dt - med) < 0.5 * med]
+    steady = dt[dt < GAP_S]
     return {
-        "rate_hz": float(len(dt) / (t[-1] - t[0])),
+        "rate_hz": float(1.0 / steady.mean()),  # between gaps
         "jitter_ms": float(regular.std() * 1e3),
         "longest_gap_s": float(dt.max()),
     }
@@ -442,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(argv: Sequence[str]) -> dict[str, Any]:
     ns = build_parser().parse_args(list(argv))
-    report: dict[str, Any] = {"real": [], "sim": {}, "cut": []}
+    report: dict[str, Any] = {"real": [], "sim": {}, "cut": [], "targets": {}}
     groups: dict[str, list[dict[str, float]]] = {}
     for text in ns.real:
         path, end = _real_arg(text)
@@ -452,6 +454,7 @@ def run(argv: Sequence[str]) -> dict[str, Any]:
     for folder in ns.sim:
         stats = [log_stats(p) for p in sim_logs(folder)]
         report["sim"][str(folder)] = stats
+        report["targets"][str(folder)] = targets(stats)
         groups[f"sim {folder.name}"] = [flat(s) for s in stats]
     for pair in ns.cut:
         a, _, b = pair.partition(",")
@@ -465,6 +468,11 @@ def run(argv: Sequence[str]) -> dict[str, Any]:
 def main(argv: Sequence[str]) -> int:
     report = run(argv)
     print(report["table"])
+    for folder, met in report["targets"].items():
+        missed = [k for k, v in met.items() if not v]
+        print(
+            f"targets {folder}: {len(met) - len(missed)} of {len(met)} met; missed: {missed or 'none'}"
+        )
     for c in report["cut"]:
         print(
             f"cut {Path(c['cut']).name} against {Path(c['healthy']).name}: RATE std x"
