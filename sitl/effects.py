@@ -156,7 +156,7 @@ def _log_format(rng: np.random.Generator, r: Realism, duration_s: float) -> None
 
 def _pilot(rng: np.random.Generator, r: Realism) -> None:
     comps = []
-    for amp in (0.08, 0.08, math.radians(0.5)):  # vn, ve (m/s), yaw rate (rad/s) per component
+    for amp in (0.05, 0.05, math.radians(0.5)):  # vn, ve (m/s), yaw rate (rad/s) per component
         for _ in range(3):
             comps.append(
                 (
