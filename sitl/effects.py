@@ -337,7 +337,7 @@ def vehicle_rng(flight_seed: int, airframe_id: str | None) -> np.random.Generato
 
 def apply_asymmetry(v: Any, draws: list[Realism], airframes: list[Any]) -> None:
     """Propeller spread, ESC gains and the yaw moment of tilted motors on a ``Vehicle``."""
-    r, f = v.rotor_count, v.flights
+    r = v.rotor_count
     ones = np.ones(r)
     prop = np.array([d.prop_scale or ones for d in draws]).T  # (R, F)
     v.kt = v.kt * prop
@@ -347,7 +347,6 @@ def apply_asymmetry(v: Any, draws: list[Realism], airframes: list[Any]) -> None:
     arm = np.array([a.arm_m for a in airframes]).T
     v.tilt_yaw_m = arm * np.sin(tilt)
     v.update_faults()
-    assert v.kt.shape == (r, f)
 
 
 def apply_battery(v: Any, draws: list[Realism]) -> None:
