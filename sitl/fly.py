@@ -78,7 +78,9 @@ class SimSource:
         seed: int,
         duration_s: float,
         faults: Sequence[Fault],
+        realism_off: str = "",
     ) -> None:
+        from sitl.effects import Effects
         from sitl.faults import FaultSpec
         from sitl.sim import Simulator
         from sitl.spec import FlightSpec
@@ -91,7 +93,13 @@ class SimSource:
             for f in faults
         )
         self.spec = FlightSpec(
-            frame=frame, mission=mission, duration_s=duration_s, wind=wind, seed=seed, faults=specs
+            frame=frame,
+            mission=mission,
+            duration_s=duration_s,
+            wind=wind,
+            seed=seed,
+            faults=specs,
+            effects=Effects.without(realism_off),
         )
         self.sim = Simulator([self.spec])
         self.rate_hz = float(self.sim.trace_hz)
@@ -211,6 +219,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind", default="calm", choices=("calm", "light", "moderate", "strong"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sysid", type=int, default=1)
+    p.add_argument(
+        "--realism-off",
+        dest="realism_off",
+        default="",
+        help="realism effects to switch off (sitl.effects names, or all; default: all on)",
+    )
     return p
 
 
@@ -224,7 +238,9 @@ def main(argv: Sequence[str]) -> int:
     mavutil.set_dialect("ardupilotmega")
     # the simulation runs long enough for --duration; without one, an hour, then it stops
     sim_s = args.duration if args.duration is not None else 3600.0
-    source = SimSource(args.frame, args.mission, args.wind, args.seed, sim_s + 1.0, args.fault)
+    source = SimSource(
+        args.frame, args.mission, args.wind, args.seed, sim_s + 1.0, args.fault, args.realism_off
+    )
     try:
         conn = mavutil.mavlink_connection(
             args.connect, source_system=args.sysid, source_component=1, autoreconnect=True
