@@ -2,6 +2,10 @@
 
     fdi-sitl fly --connect udpout:127.0.0.1:14550 [--fault 3:0.12@20] [--speed X] [--duration SEC]
                  [--log out.bin] [--frame hexa-x] [--mission hover] [--wind calm] [--seed S]
+                 [--realism-off LIST]
+
+The realism effects of ``sitl.effects`` are on (``--realism-off`` names those to leave out, or
+``all``); the log it writes has the layout of ``sitl.dflog`` without the log-format effect.
 
 The stepping simulator (``sitl.sim.Simulator``, one flight) runs at ``--speed`` times real time;
 every message carries vehicle time (``time_boot_ms``/``time_usec`` since the simulated boot, the
