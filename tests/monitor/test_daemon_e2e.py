@@ -53,6 +53,10 @@ def _fly(connect: str, log: Path) -> subprocess.CompletedProcess[str]:
         str(DURATION_S),
         "--log",
         str(log),
+        # the shipped models were trained without the realism effects and read a realistic
+        # healthy vehicle as damaged (docs/realism.md): this test checks the pipeline end to end
+        "--realism-off",
+        "all",
     ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
 
