@@ -116,7 +116,7 @@ def _vibration(rng: np.random.Generator, r: Realism) -> None:
     r.frame_zeta = float(rng.uniform(0.05, 0.2))
     # the level is drawn as the rate the rate controller sees (a share of RATE R/P), then
     # raised by what INS_GYRO_FILTER takes off at the frame's frequency
-    seen = float(rng.uniform(3.8, 5.8))
+    seen = float(rng.uniform(3.8, 5.6))
     level = seen * math.hypot(1.0, r.frame_hz / GYRO_FILTER_HZ)
     r.gyro_vib_dps = (level * rng.uniform(0.9, 1.1), level * rng.uniform(0.9, 1.1), 0.5 * level)
     r.gyro_harm_dps = float(rng.uniform(2.0, 8.0))
@@ -148,7 +148,7 @@ def _battery(rng: np.random.Generator, r: Realism) -> None:
 
 def _log_format(rng: np.random.Generator, r: Realism, duration_s: float) -> None:
     r.log_slip_p = float(rng.uniform(0.1, 0.3))
-    r.log_jitter_ms = float(rng.uniform(0.05, 0.3))
+    r.log_jitter_ms = float(rng.uniform(0.05, 0.2))
     if rng.uniform() < 0.05:
         r.log_gap_s = (float(rng.uniform(0.3, 0.8) * duration_s), float(rng.uniform(1.0, 10.0)))
     r.log_seed = int(rng.integers(0, 2**31))
