@@ -213,6 +213,10 @@ class Controller:
         self.actuator = np.zeros((mixer.rf.shape[0], f))
         self.ratio = np.zeros((mixer.rf.shape[0], f))
         self._k_dt = -1.0
+        # per-flight rate-loop tune: P, I, D scale factors (3, F) on the gains; None: the gains
+        self.rate_scale: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # per flight: voltage compensation on (MOT_BAT_VOLT_MAX set); None: on for every flight
+        self.compensate: np.ndarray | None = None
 
     # ------------------------------------------------------------------ position (100 Hz)
     def position(
@@ -229,6 +233,23 @@ class Controller:
         integrate: np.ndarray,
         dt: float,
     ) -> None:
+        self._horizontal(ref_pos, ref_vel, ref_acc, pos, vel, euler, flying, integrate, dt)
+        self.cmd_euler[2] = ref_yaw
+        self._vertical(ref_pos, ref_vel, ref_acc, pos, vel, accel_ned, euler, flying, integrate, dt)
+
+    def _horizontal(
+        self,
+        ref_pos: np.ndarray,
+        ref_vel: np.ndarray,
+        ref_acc: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        euler: np.ndarray,
+        flying: np.ndarray,
+        integrate: np.ndarray,
+        dt: float,
+    ) -> None:
+        """Position P, velocity PID, acceleration to lean angles (ANGLE_MAX)."""
         g = self.g
         vt = ref_vel[:2] + g.pos_xy_p * (ref_pos[:2] - pos[:2])
         err = vt - vel[:2]
@@ -257,7 +278,24 @@ class Controller:
         roll = np.arctan((right * np.cos(pitch) / GRAVITY_MPS2).astype(np.float32))
         self.cmd_euler[0] = np.where(flying, roll, 0.0)
         self.cmd_euler[1] = np.where(flying, pitch, 0.0)
-        self.cmd_euler[2] = ref_yaw
+
+    def _vertical(
+        self,
+        ref_pos: np.ndarray,
+        ref_vel: np.ndarray,
+        ref_acc: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        accel_ned: np.ndarray,
+        euler: np.ndarray,
+        flying: np.ndarray,
+        integrate: np.ndarray,
+        dt: float,
+    ) -> None:
+        """Altitude P, climb-rate P, acceleration PID around the hover throttle, angle boost and
+        hover-throttle learning."""
+        g = self.g
+        e32 = euler.astype(np.float32)
         # vertical (NED down); ArduPilot's accel loop works in cm/s^2 upwards
         vz_t = np.clip(ref_vel[2] + g.pos_z_p * (ref_pos[2] - pos[2]), -3.0, 2.0)
         az_t = ref_acc[2] + g.vel_z_p * (vz_t - vel[2])
@@ -342,6 +380,9 @@ class Controller:
         self._ki_dt = np.array(g.rate_i)[:, None] * dt
         self._kp = np.array(g.rate_p)[:, None]
         self._kd = np.array(g.rate_d)[:, None]
+        if self.rate_scale is not None:
+            p, i, d = self.rate_scale
+            self._kp, self._ki_dt, self._kd = self._kp * p, self._ki_dt * i, self._kd * d
         self._p_ang = np.array(g.ang_p)[:, None]
 
     def motors(
@@ -354,6 +395,8 @@ class Controller:
         thr = self.out[3]
         avg_max = np.maximum(thr, thr * (1 - g.thr_mix) + self.hover_thr * g.thr_mix)
         vf = np.minimum(np.maximum(self.v_filt, 0.5), 1.0)
+        if self.compensate is not None:  # MOT_BAT_VOLT_MAX 0: no compensation
+            vf = np.where(self.compensate, vf, 1.0)
         thrust, ratio = self.mixer.mix(self.out[0], self.out[1], self.out[2], thr, avg_max, vf)
         self.thrust, self.ratio = thrust, ratio
         return ratio

@@ -3,6 +3,10 @@
     fdi-sitl fly --connect udpout:127.0.0.1:14550 [--fault 3:0.12@20] [--fault 4:dead@25]
                  [--speed X] [--duration SEC]
                  [--log out.bin] [--frame hexa-x] [--mission hover] [--wind calm] [--seed S]
+                 [--realism-off LIST]
+
+The realism effects of ``sitl.effects`` are on (``--realism-off`` names those to leave out, or
+``all``); the log it writes has the layout of ``sitl.dflog`` without the log-format effect.
 
 The stepping simulator (``sitl.sim.Simulator``, one flight) runs at ``--speed`` times real time;
 every message carries vehicle time (``time_boot_ms``/``time_usec`` since the simulated boot, the
@@ -79,18 +83,42 @@ log = logging.getLogger(__name__)
 class SimSource:
     """``sitl.sim.Simulator`` for one flight, as a ``VehicleSource``: trace rows as chunks."""
 
-    def __init__(self, frame: str, mission: str, wind: str, seed: int, duration_s: float,
-                 faults: Sequence[Fault]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        frame: str,
+        mission: str,
+        wind: str,
+        seed: int,
+        duration_s: float,
+        faults: Sequence[Fault],
+        realism_off: str = "",
+    ) -> None:
+        from sitl.effects import Effects
         from sitl.faults import FaultSpec
         from sitl.sim import Simulator
         from sitl.spec import FlightSpec
 
         self.frame = frame
-        specs = tuple(FaultSpec(rotor=f.rotor, kind=f.kind, severity=f.severity,
-                                onset_s=f.onset_s, blades=f.blades, pwm_us=f.pwm_us)
-                      for f in faults)  # fmt: skip
-        self.spec = FlightSpec(frame=frame, mission=mission, duration_s=duration_s, wind=wind,
-                               seed=seed, faults=specs)  # fmt: skip
+        specs = tuple(
+            FaultSpec(
+                rotor=f.rotor,
+                kind=f.kind,
+                severity=f.severity,
+                onset_s=f.onset_s,
+                blades=f.blades,
+                pwm_us=f.pwm_us,
+            )
+            for f in faults
+        )
+        self.spec = FlightSpec(
+            frame=frame,
+            mission=mission,
+            duration_s=duration_s,
+            wind=wind,
+            seed=seed,
+            faults=specs,
+            effects=Effects.without(realism_off),
+        )
         self.sim = Simulator([self.spec])
         self.rate_hz = float(self.sim.trace_hz)
         self._per_row = self.sim.physics_hz // self.sim.trace_hz
@@ -116,10 +144,16 @@ class SimSource:
         for k in [k for k in cols if k.startswith("ekf_")]:
             cols[k] = np.moveaxis(cols[k], 0, 1)  # (n, cores, 3) -> (cores, n, 3)
         cols["armed"] = cols["armed"].astype(bool)
-        return FlightTrace(frame=self.frame, rate_hz=self.rate_hz,
-                           t_s=np.round(np.asarray(times), 9), events=list(self.sim.events[0]),
-                           modes=sorted(self.sim.modes[0]), params=self.params, label={},
-                           **cols)  # fmt: skip
+        return FlightTrace(
+            frame=self.frame,
+            rate_hz=self.rate_hz,
+            t_s=np.round(np.asarray(times), 9),
+            events=list(self.sim.events[0]),
+            modes=sorted(self.sim.modes[0]),
+            params=self.params,
+            label={},
+            **cols,
+        )
 
     def inject(self, rotor: int, kind: str, severity: float, blades: str) -> None:
         fault = self._faultspec(
@@ -209,8 +243,14 @@ def _fault_label(f: Fault) -> dict[str, Any]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fdi-sitl fly", description=__doc__.split("\n\n")[0])
     p.add_argument("--connect", default="udpout:127.0.0.1:14550", help="pymavlink connection")
-    p.add_argument("--fault", type=_parse_fault, action="append", default=[],
-                   metavar=FAULT_SYNTAX, help="a rotor's fault from ONSET_S (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--fault",
+        type=_parse_fault,
+        action="append",
+        default=[],
+        metavar=FAULT_SYNTAX,
+        help="a rotor's fault from ONSET_S (repeatable)",
+    )
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument(
         "--duration", type=float, default=None, help="vehicle seconds (default: until stopped)"
@@ -221,6 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind", default="calm", choices=("calm", "light", "moderate", "strong"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sysid", type=int, default=1)
+    p.add_argument(
+        "--realism-off",
+        dest="realism_off",
+        default="",
+        help="realism effects to switch off (sitl.effects names, or all; default: all on)",
+    )
     return p
 
 
@@ -234,10 +280,13 @@ def main(argv: Sequence[str]) -> int:
     mavutil.set_dialect("ardupilotmega")
     # the simulation runs long enough for --duration; without one, an hour, then it stops
     sim_s = args.duration if args.duration is not None else 3600.0
-    source = SimSource(args.frame, args.mission, args.wind, args.seed, sim_s + 1.0, args.fault)
+    source = SimSource(
+        args.frame, args.mission, args.wind, args.seed, sim_s + 1.0, args.fault, args.realism_off
+    )
     try:
-        conn = mavutil.mavlink_connection(args.connect, source_system=args.sysid, source_component=1,
-                                          autoreconnect=True)  # fmt: skip
+        conn = mavutil.mavlink_connection(
+            args.connect, source_system=args.sysid, source_component=1, autoreconnect=True
+        )
     except (OSError, ValueError) as exc:
         raise LinkError(f"connect {args.connect}: {exc}") from exc
     writer = LogWriter(args.log, args.frame, source.params) if args.log else None
@@ -257,11 +306,31 @@ def main(argv: Sequence[str]) -> int:
         if writer is not None:
             vehicle.flush_log()
             writer.close()
-            faults = [_fault_label(f) for f in vehicle.faults if f.onset_s <= vehicle.t_s]
-            write_label(label_path(args.log), make_label(frame=args.frame, faults=faults,
-                        duration_s=vehicle.t_s + 1.0 / source.rate_hz, log=args.log.name, **source.label_base()))  # fmt: skip
+            _write_label(args, vehicle, source)
         conn.close()
-    log.info("flew %.1f s of vehicle time in %.1f s (x%.1f); step mean %.2f ms, max %.2f ms; "
-             "max lag %.1f ms", stats.vehicle_s, stats.wall_s, stats.vehicle_s / max(stats.wall_s, 1e-9),
-             stats.step_s_mean * 1e3, stats.step_s_max * 1e3, stats.max_lag_s * 1e3)  # fmt: skip
+    log.info(
+        "flew %.1f s of vehicle time in %.1f s (x%.1f); step mean %.2f ms, max %.2f ms; "
+        "max lag %.1f ms",
+        stats.vehicle_s,
+        stats.wall_s,
+        stats.vehicle_s / max(stats.wall_s, 1e-9),
+        stats.step_s_mean * 1e3,
+        stats.step_s_max * 1e3,
+        stats.max_lag_s * 1e3,
+    )
     return 0
+
+
+def _write_label(args: argparse.Namespace, vehicle: Vehicle, source: SimSource) -> None:
+    """The label file beside the log: the faults that took effect before the end."""
+    faults = [_fault_label(f) for f in vehicle.faults if f.onset_s <= vehicle.t_s]
+    write_label(
+        label_path(args.log),
+        make_label(
+            frame=args.frame,
+            faults=faults,
+            duration_s=vehicle.t_s + 1.0 / source.rate_hz,
+            log=args.log.name,
+            **source.label_base(),
+        ),
+    )

@@ -71,12 +71,23 @@ class Vehicle:
         self.avionics_a = np.array([a.avionics_a for a in airframes])
         self.eff = np.array([a.motor_efficiency for a in airframes])
         self.radius = np.array([a.prop_d_m / 2 for a in airframes])
+        self._init_factors(r, f)
+
+    def _init_factors(self, r: int, f: int) -> None:
+        """Fault and asymmetry factors at their healthy values, and the constants of the step."""
         # fault factors in effect (R, F); the simulator updates them at onsets
         self.thrust_f = np.ones((r, f))
         self.torque_f = np.ones((r, f))
         self.speed_f = np.ones((r, f))
         self.imb_kgm = self.imb_base.copy()
         self.aero_imb = np.zeros((r, f))
+        # healthy asymmetry (sitl.effects): ESC gain, yaw moment per newton of a tilted motor
+        self.esc_gain = np.ones((r, f))
+        self.tilt_yaw_m = np.zeros((r, f))
+        self.has_tilt = False
+        # battery polarisation (RC element beside the internal resistance)
+        self.polar_r = np.zeros(f)
+        self.polar_tau_s = np.full(f, 60.0)
         # derived, for the step
         self.inv_m = 1.0 / self.mass
         self.inv_i = 1.0 / self.inertia
@@ -115,7 +126,8 @@ class Vehicle:
         self.neg_inv_kt_sum = -1.0 / self.kt_eff.sum(axis=0)
         self.has_aero_imb = bool(np.any(self.aero_imb))
         self.kq_eff = self.kq * self.torque_f
-        self.speed_max = self.omega_max[None, :] * self.speed_f
+        self.speed_max = self.omega_max[None, :] * self.speed_f * self.esc_gain
+        self.has_tilt = bool(np.any(self.tilt_yaw_m))
 
 
 class State:
@@ -141,6 +153,9 @@ class State:
         self.specific_force_b = np.zeros((3, f))  # what an ideal accelerometer reads
         self.thrust_n = np.zeros((r, f))
         self.om2_mean = np.zeros(f)
+        self.om2 = np.zeros((r, f))  # rotor speeds squared, of the last step
+        self.cos_phase = np.ones((r, f), np.float32)  # cosines of the rotor phases, last step
+        self.v_polar = np.zeros(f)  # voltage across the pack's polarisation element
         self._rot = np.zeros((3, 3, f))
 
     def rotation_matrix(self) -> np.ndarray:
@@ -165,8 +180,22 @@ def physics_step(
     ``alpha`` (R, F) = 1 - exp(-dt/tau)."""
     rot = s.rotation_matrix()  # (3, 3, F) body to NED
     vb = np.einsum("jif,jf->if", rot, s.vel - wind_ned)  # airspeed in body axes (3, F)
+    thrust, torque = _rotors(s, v, omega_ss, vb, dt, alpha)
+    fb, m = _body_loads(s, v, vb, thrust, torque, dt)
+    _rigid_body(s, v, rot, fb, m, dt)
+    _integrate_attitude(s, dt)
+
+
+def _rotors(
+    s: State,
+    v: Vehicle,
+    omega_ss: np.ndarray,
+    vb: np.ndarray,
+    dt: float,
+    alpha: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Motor lag, rotor thrust (translational lift) and torque (with the spin-up reaction)."""
     ub, vb_ = vb[0], vb[1]
-    # motors
     dom = omega_ss - s.omega
     dom *= alpha
     s.omega += dom
@@ -178,24 +207,45 @@ def physics_step(
     s.omega_dot = dom  # per step here; divided by dt where it is read (``omega_dot_radps2``)
     torque = v.kq_eff * om2
     torque += (v.jr * (1.0 / dt)) * dom
+    s.om2 = om2
+    return thrust, torque
+
+
+def _body_loads(
+    s: State, v: Vehicle, vb: np.ndarray, thrust: np.ndarray, torque: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Specific force in body axes (3, F) and moments (3, F): rotor thrust, imbalance, rotor and
+    body drag, reaction torques and tilted motors."""
+    ub, vb_ = vb[0], vb[1]
+    om = s.omega
     # imbalance: rotating in-plane force at the rotor phase (CCW from above = -angle in FRD);
     # float32 trigonometry (10x faster in numpy) is ample for a vibration phase
     s.phase -= v.spin_dt(dt) * om
-    fimb = v.imb_kgm * om2
+    fimb = v.imb_kgm * s.om2
     if v.has_aero_imb:
         fimb += v.aero_imb * thrust
     ph = s.phase.astype(np.float32)
+    cos_ph = np.cos(ph)
+    s.cos_phase = cos_ph
     drag_rotor = v.kd * np.add.reduce(om, axis=0)
     m = np.einsum("crf,rf->cf", v.arms, thrust)  # roll and pitch moments, -sum T
     fb = vb * np.abs(vb)
     fb *= v.neg_half_rho_cda
-    fb[0] += np.einsum("rf,rf->f", fimb, np.cos(ph)) - drag_rotor * ub
+    fb[0] += np.einsum("rf,rf->f", fimb, cos_ph) - drag_rotor * ub
     fb[1] += np.einsum("rf,rf->f", fimb, np.sin(ph)) - drag_rotor * vb_
     fb[2] += m[2]
     s.om2_mean = m[2] * v.neg_inv_kt_sum  # mean Omega^2 (near enough) from the thrust sum
     fb *= v.inv_m
     m[2] = np.einsum("rf,rf->f", v.spin_f, torque)
-    # rigid body: Euler's equations with diagonal inertia, Newton in NED
+    if v.has_tilt:
+        m[2] += np.einsum("rf,rf->f", v.tilt_yaw_m, thrust)
+    return fb, m
+
+
+def _rigid_body(
+    s: State, v: Vehicle, rot: np.ndarray, fb: np.ndarray, m: np.ndarray, dt: float
+) -> None:
+    """Euler's equations with diagonal inertia, Newton in NED, and the ground plane at D = 0."""
     w = s.w
     wdot = m - v.idiff * w[_I1] * w[_I2]
     wdot *= v.inv_i
@@ -215,7 +265,10 @@ def physics_step(
         fb = np.where(g, -GRAVITY_MPS2 * rot[2], fb)
     s.accel_ned = acc
     s.specific_force_b = fb
-    # quaternion: q <- q + q (x) (0, w dt/2), renormalised
+
+
+def _integrate_attitude(s: State, dt: float) -> None:
+    """q <- q + q (x) (0, w dt/2), renormalised."""
     wh = s.w * (0.5 * dt)
     q = s.q
     qv = q[1:]
@@ -229,15 +282,17 @@ def physics_step(
 
 
 def battery_step(s: State, v: Vehicle, dt: float) -> None:
-    """Update current, voltage (sag on the internal resistance) and charge used, over dt."""
+    """Update current, voltage (sag on the internal resistance and the polarisation element) and
+    charge used, over dt."""
     shaft_w = (v.kq_eff * s.omega**3).sum(axis=0)
     v_oc = v.cells * cell_ocv(s.soc)
-    # solve V = Voc - R P/(eta V) - R I_av for V (quadratic), the physical root
+    # solve V = Voc - V_polar - R P/(eta V) - R I_av for V (quadratic), the physical root
     pe = shaft_w / v.eff
-    b = v_oc - v.batt_r * v.avionics_a
+    b = v_oc - s.v_polar - v.batt_r * v.avionics_a
     disc = np.maximum(b * b - 4 * v.batt_r * pe, 0.0)
     s.voltage_v = 0.5 * (b + np.sqrt(disc))
     s.current_a = pe / s.voltage_v + v.avionics_a
+    s.v_polar += (1.0 - np.exp(-dt / v.polar_tau_s)) * (s.current_a * v.polar_r - s.v_polar)
     s.used_mah += s.current_a * dt / 3.6
     s.soc = np.maximum(s.soc - s.current_a * dt / 3600.0 / v.capacity_ah, 0.0)
 
