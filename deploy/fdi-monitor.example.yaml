@@ -63,6 +63,33 @@
 #   partial_min_states: 20
 #   partial_margin_s: 3.0
 
+# plausibility:
+##  per-channel input checks: an implausible input makes the state UNKNOWN with the reason
+##  (docs/reliability.md); false: only missing and stale inputs do
+#   enabled: true
+##  a rotor channel / the body rates unchanged this long while flying is frozen (real logs:
+##  longest unchanged motor output 3.4 s, body rate 0.2 s)
+#   frozen_rotor_s: 5.0
+#   frozen_rates_s: 1.0
+##  changes up to these count as unchanged
+#   quantum_rpm: 0.5
+#   quantum_pwm_us: 0.5
+#   quantum_rad_s: 0.0
+##  an ESC below stopped_rpm for stopped_s while the other rotors spin
+#   stopped_rpm: 500.0
+#   stopped_s: 0.5
+##  motor outputs may leave MOT_PWM_MIN..MOT_PWM_MAX by this much
+#   pwm_margin_us: 25.0
+##  rpm ceiling; with the motor KV (rpm per volt, 0: unknown) KV x battery voltage x kv_margin
+#   rpm_max: 60000.0
+#   kv_rpm_per_v: 0.0
+#   kv_margin: 1.1
+##  the mean rotor channel in flight beyond the model's offset +- domain_z scales for domain_s
+#   domain_z: 5.0
+#   domain_s: 1.0
+##  a fault holds this long after it ends (0: one window span)
+#   hold_s: 0.0
+
 # output:
 ##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR
 #   named_value_hz: 2.0

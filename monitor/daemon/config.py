@@ -23,6 +23,7 @@ import yaml
 from monitor.decision import DecisionConfig
 from monitor.errors import ConfigError
 from monitor.model.baseline import BaselineConfig
+from monitor.pipeline.plausibility import PlausibilityConfig
 
 ETC_CONFIG = Path("/etc/fdi-monitor/fdi-monitor.yaml")
 ENV_PREFIX = "FDI_"
@@ -136,6 +137,7 @@ class MonitorConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     decision: DecisionConfig = field(default_factory=DecisionConfig)
     in_flight_baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)

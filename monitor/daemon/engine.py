@@ -35,7 +35,7 @@ from monitor.decision import (
     most_damaged_rotor,
 )
 from monitor.errors import FdiError, FrameError, ModelError
-from monitor.logs.logdata import Sample
+from monitor.logs.logdata import LogData, Sample
 from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
 from monitor.model.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.model.infer import Model
@@ -47,6 +47,7 @@ from monitor.pipeline.frames import (
     position_permutation,
     same_geometry,
 )
+from monitor.pipeline.plausibility import InputCheck, PlausibilityConfig
 from monitor.pipeline.timeline import (
     PipelineConfig,
     RotorChannel,
@@ -137,7 +138,12 @@ class Engine:
         calibration: Calibration | None = None,
         in_flight_baseline: BaselineConfig | None = None,
         in_flight_picker: InFlightPicker | None = None,
+        plausibility: PlausibilityConfig | None = None,
     ) -> None:
+        # per-channel input checks (monitor.pipeline.plausibility): an implausible input makes
+        # the state UNKNOWN with its reason; built with the pipeline in configure()
+        self.plausibility = plausibility or PlausibilityConfig()
+        self.check: InputCheck | None = None
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
         self.in_flight_picker = in_flight_picker
@@ -225,6 +231,7 @@ class Engine:
             self.rotor_count = model.meta.rotor_count
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
+        self.check = self._make_check(pipe, model)
         self.model_calibration = self._vehicle_model_calibration = model_cal
         self.baseline = self.after_model = None
         if self.baseline_cfg.active(channel):
@@ -361,6 +368,35 @@ class Engine:
         self._in_cols = cols
         self._out_cols = np.array([order.index(m + 1) for m in range(len(order))], dtype=np.intp)
 
+    def _make_check(
+        self, pipe: StreamingPipeline, model: Model, keep_all: bool = False
+    ) -> InputCheck:
+        k = model.meta.rotor_index[0]
+        return InputCheck(
+            pipe.plan.rotor_sources,
+            pipe.rotor_channel,
+            self.plausibility,
+            params=self.params,
+            norm=(model.meta.norm_offset[k], model.meta.norm_scale[k]),
+            window_s=pipe.cfg.window / pipe.cfg.rate_hz,
+            max_gap_s=pipe.cfg.max_gap_s,
+            spin=pipe.plan.spin_threshold,
+            armed_at_start=pipe.plan.armed_at_start,
+            keep_all=keep_all,
+        )
+
+    def check_log(self, logdata: LogData) -> None:
+        """Batch: the input checks over the whole log before its windows (``reason_at`` uses the
+        samples up to each state only, as in the streaming path)."""
+        if self.pipe is not None and self.model is not None:
+            self.check = self._make_check(self.pipe, self.model, keep_all=True)
+            self.check.feed_log(logdata)
+
+    def note_input(self, t_s: float, key: str, reason: str) -> None:
+        """An event that makes the inputs implausible for a window span (a vehicle reboot)."""
+        if self.check is not None:
+            self.check.note(t_s, key, reason)
+
     def _drain_backlog(self) -> None:
         backlog, self._backlog = list(self._backlog), deque(maxlen=1)
         for s in backlog:
@@ -425,6 +461,8 @@ class Engine:
 
     def _feed(self, sample: Sample) -> None:
         assert self.pipe is not None
+        if self.check is not None:
+            self.check.push(sample)
         new = self.pipe.push(sample)
         t = sample.t_s
         if new:
@@ -526,6 +564,10 @@ class Engine:
                force: bool = False) -> None:  # fmt: skip
         if not force and t <= self._last_eval_t:
             return
+        if self.check is not None and not self.domain_error and not force:
+            why = self.check.reason_at(t)
+            if why:
+                win, reason = None, why
         self._last_eval_t = max(self._last_eval_t, t)
         self._now = max(self._now, t)
         self._pending.append(_Pending(t, win, reason))

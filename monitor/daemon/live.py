@@ -36,7 +36,14 @@ from monitor.daemon.link import (
     read_signing_key,
 )
 from monitor.daemon.metrics import Metrics, MetricsServer
-from monitor.daemon.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay
+from monitor.daemon.replay import (
+    EXIT_NOTHING_JUDGED,
+    REPLAY_BATCH,
+    Summary,
+    emitter,
+    is_replay_source,
+    run_replay,
+)
 from monitor.daemon.sdnotify import Notifier
 from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
@@ -151,6 +158,7 @@ class Daemon:
             calibration=calibration,
             in_flight_baseline=cfg.in_flight_baseline,
             in_flight_picker=self.models.in_flight,
+            plausibility=cfg.plausibility,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)
@@ -245,6 +253,13 @@ class Daemon:
         self._tasks.discard(task)
         self._set_model_metric()
         print(self.summary.text(), file=self.stdout, flush=True)
+        if self.summary.valid == 0 and not self.stop.is_set():
+            log.error(
+                "replay judged no state (%s): exit %d",
+                self.summary.judgement(),
+                EXIT_NOTHING_JUDGED,
+            )
+            return EXIT_NOTHING_JUDGED
         return 0
 
     async def _run_live(self) -> int:
@@ -334,6 +349,9 @@ class Daemon:
         if self.clock.reboots != self._reboots:
             self._reboots = self.clock.reboots
             log.warning("vehicle rebooted: asking for message rates again")
+            self.engine.note_input(
+                self.clock.now(), "reboot", "vehicle rebooted (time_boot_ms went back)"
+            )
             self._request_rates()
 
     def _on_param(self, msg: MAVLinkMessage) -> None:

@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 REPLAY_SUFFIXES = (".bin", ".tlog", ".log")
 YIELD_EVERY = 2000  # samples between yields to the event loop at --speed max
 REPLAY_BATCH = 256
+EXIT_NOTHING_JUDGED = 3  # a replay that could judge no state: exit code, with the reason
 
 
 def is_replay_source(url: str) -> bool:
@@ -66,24 +67,50 @@ class Summary:
     replay: bool = True
 
     last: Evaluation | None = None  # the newest valid evaluation
+    final: Evaluation | None = None  # the newest evaluation, valid or not
+    stopped: Evaluation | None = None  # the first UNKNOWN after the newest valid evaluation
 
     def add(self, ev: Evaluation) -> None:
         self.evaluations += 1
         self.duration_s = max(self.duration_s, ev.t_s)
         self.transitions.extend(ev.transitions)
+        self.final = ev
         if ev.severity is None:
             self.reasons[re.sub(r" \d+/\d+$", "", ev.reason)] += 1  # "window filling 12/100"
+            if self.stopped is None:
+                self.stopped = ev
             return
         self.valid += 1
         self.last = ev
+        self.stopped = None
         if len(self.peak) != len(ev.severity):
             self.peak = [(-1.0, 0.0)] * len(ev.severity)
         for r, s in enumerate(ev.severity):
             if s > self.peak[r][0]:
                 self.peak[r] = (s, ev.t_s)
 
+    def judgement(self) -> str:
+        """When the last state was judged and, where judgement stopped before the end, why."""
+        if self.last is None:
+            why = self.domain_error or (self.reasons.most_common(1)[0][0] if self.reasons else "")
+            return "no state judged" + (f": {why}" if why else "")
+        text = f"last judged state at t = {self.last.t_s:.1f} s"
+        if self.stopped is not None:
+            text += (
+                f"; UNKNOWN from t = {self.stopped.t_s:.1f} s to the end "
+                f"(t = {self.duration_s:.1f} s): {self.stopped.reason}"
+            )
+        return text
+
     def verdict(self) -> str:
-        """The rotors not HEALTHY at the last valid state, with their damage, or why none."""
+        """The rotors not HEALTHY at the last valid state, with their damage, or why none; and
+        when judgement stopped before the end, since when and why."""
+        text = self._verdict()
+        if self.last is not None and self.stopped is not None:
+            text += f" (the last judged state); UNKNOWN from t = {self.stopped.t_s:.1f} s: {self.stopped.reason}"
+        return text
+
+    def _verdict(self) -> str:
         ev = self.last
         if ev is None or ev.severity is None:
             return "no valid state: the monitor could not judge this flight"
@@ -124,6 +151,7 @@ class Summary:
             lines.append("peak severity per rotor:")
             for r, (s, t) in enumerate(self.peak):
                 lines.append(f"  rotor {r + 1}: {100.0 * s:5.1f} % at t = {t:.1f} s")
+        lines.append("judgement: " + self.judgement())
         lines.append("verdict: " + self.verdict())
         alerts = self.alerts
         if alerts:
@@ -229,6 +257,7 @@ async def _run_batch(p: Path, engine: Engine, stop: asyncio.Event) -> None:
     every ``max(grid period, stale_s)``; while a segment's window fills, one per state."""
     logdata = await asyncio.to_thread(_read_log, p)  # the loop stays free for signals
     _configure(engine, logdata)
+    engine.check_log(logdata)  # the input checks, sample by sample as the streaming path
     t_first, t_last = _log_span(logdata)
     pcfg = engine.pipe.cfg if engine.pipe is not None else PipelineConfig()
     tick = max(1.0 / pcfg.rate_hz, engine.stale_s)

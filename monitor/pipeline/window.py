@@ -245,6 +245,11 @@ class StreamingPipeline:
         self._head = 0
 
     @property
+    def plan(self) -> StatePlan:
+        """What the state reads: its streams, rotor sources and arming state at the start."""
+        return self._plan
+
+    @property
     def states_available(self) -> int:
         return min(self._count, self._capacity)
 

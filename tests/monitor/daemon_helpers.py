@@ -151,7 +151,9 @@ class FakeVehicle:
         rpm = self.rpm(t)
         pwm = [int(1550 + (r - 5000.0) * 0.1) for r in rpm]
         out = [
-            mav2.MAVLink_attitude_message(boot_ms, roll, pitch, yaw, 0.001, -0.002, 0.0005),
+            mav2.MAVLink_attitude_message(  # body rates never exactly still, as a real gyro
+                boot_ms, roll, pitch, yaw, 0.001 + 1e-4 * math.sin(3.1 * t), -0.002, 0.0005
+            ),
             mav2.MAVLink_local_position_ned_message(
                 boot_ms, 0.02 * math.sin(0.3 * t), 0.01 * math.cos(0.2 * t), -5.0, 0.0, 0.0, 0.0
             ),
