@@ -19,7 +19,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +35,7 @@ from monitor.decision import (
     most_damaged_rotor,
 )
 from monitor.errors import FdiError, FrameError, ModelError
-from monitor.logs.logdata import LogData, Sample
+from monitor.logs.logdata import Sample
 from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
 from monitor.model.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.model.infer import Model
@@ -385,12 +385,14 @@ class Engine:
             keep_all=keep_all,
         )
 
-    def check_log(self, logdata: LogData) -> None:
-        """Batch: the input checks over the whole log before its windows (``reason_at`` uses the
-        samples up to each state only, as in the streaming path)."""
+    def check_log(self, samples: Iterable[Sample]) -> None:
+        """Batch: the input checks over all the log's samples before its windows (``reason_at``
+        uses the samples up to each state only, as in the streaming path)."""
         if self.pipe is not None and self.model is not None:
-            self.check = self._make_check(self.pipe, self.model, keep_all=True)
-            self.check.feed_log(logdata)
+            check = self._make_check(self.pipe, self.model, keep_all=True)
+            for s in samples:
+                check.push(s)
+            self.check = check
 
     def note_input(self, t_s: float, key: str, reason: str) -> None:
         """An event that makes the inputs implausible for a window span (a vehicle reboot)."""

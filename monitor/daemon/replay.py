@@ -97,8 +97,8 @@ class Summary:
         text = f"last judged state at t = {self.last.t_s:.1f} s"
         if self.stopped is not None:
             text += (
-                f"; UNKNOWN from t = {self.stopped.t_s:.1f} s to the end "
-                f"(t = {self.duration_s:.1f} s): {self.stopped.reason}"
+                f"; not judged after it to the end (t = {self.duration_s:.1f} s; first UNKNOWN "
+                f"state at t = {self.stopped.t_s:.1f} s): {self.stopped.reason}"
             )
         return text
 
@@ -107,7 +107,7 @@ class Summary:
         when judgement stopped before the end, since when and why."""
         text = self._verdict()
         if self.last is not None and self.stopped is not None:
-            text += f" (the last judged state); UNKNOWN from t = {self.stopped.t_s:.1f} s: {self.stopped.reason}"
+            text += f" (the last judged state); UNKNOWN after it: {self.stopped.reason}"
         return text
 
     def _verdict(self) -> str:
@@ -173,7 +173,7 @@ def _bin_source(path: Path, engine: Engine) -> Iterator[Sample]:
     df = DataFlashLog(path)
     logdata = decode_log(df)
     _configure(engine, logdata)
-    return iter_samples(df)
+    return iter_samples(df, nonfinite=True)
 
 
 def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
@@ -231,6 +231,21 @@ def open_replay(path: str | Path, engine: Engine) -> Iterator[Sample]:
     return _other_source(p, engine)
 
 
+def _check_samples(p: Path) -> Iterator[Sample]:
+    """The samples the streaming path replays, NaN ones included (``open_replay``)."""
+    from monitor.logs.decode import iter_samples
+    from monitor.logs.readers import iter_log_samples
+
+    if p.suffix.lower() != ".tlog":
+        with p.open("rb") as f:
+            head = f.read(2)
+        if head == b"\xa3\x95":
+            from monitor.logs.dataflash import DataFlashLog
+
+            return iter_samples(DataFlashLog(p), nonfinite=True)
+    return iter(iter_log_samples(p))
+
+
 def _log_span(logdata: LogData) -> tuple[float, float]:
     starts = [float(st.t_s[0]) for st in logdata.streams.values() if len(st)]
     ends = [float(st.t_s[-1]) for st in logdata.streams.values() if len(st)]
@@ -257,7 +272,8 @@ async def _run_batch(p: Path, engine: Engine, stop: asyncio.Event) -> None:
     every ``max(grid period, stale_s)``; while a segment's window fills, one per state."""
     logdata = await asyncio.to_thread(_read_log, p)  # the loop stays free for signals
     _configure(engine, logdata)
-    engine.check_log(logdata)  # the input checks, sample by sample as the streaming path
+    if engine.model is not None and not engine.domain_error:  # the input checks, on the
+        await asyncio.to_thread(engine.check_log, _check_samples(p))  # streaming path's samples
     t_first, t_last = _log_span(logdata)
     pcfg = engine.pipe.cfg if engine.pipe is not None else PipelineConfig()
     tick = max(1.0 / pcfg.rate_hz, engine.stale_s)

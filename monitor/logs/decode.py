@@ -174,6 +174,7 @@ class _Decoded:
     blocks: dict[str, _Block]
     warnings: list[str] = field(default_factory=list)
     dropped: int = 0
+    nonfinite: dict[str, _Block] = field(default_factory=dict)  # the dropped NaN samples
 
 
 def _scaled(
@@ -243,6 +244,9 @@ def _clean(b: _Block, out: _Decoded) -> _Block:
             ok &= np.isfinite(v)
     if n - int(ok.sum()):
         out.warnings.append(f"{b.stream}: dropped {n - int(ok.sum())} samples with NaN fields")
+        nf = np.flatnonzero(~ok & np.isfinite(b.t_s))
+        vals = {k: v[nf] for k, v in b.values.items()}
+        out.nonfinite[b.stream] = _Block(b.stream, b.t_s[nf], b.offsets[nf], vals)
     t = b.t_s[ok]
     mono = t >= np.maximum.accumulate(t) if len(t) else np.ones(0, dtype=bool)
     back = len(t) - int(mono.sum())
@@ -316,9 +320,12 @@ def decode_log(df: DataFlashLog) -> LogData:
     )
 
 
-def iter_samples(df: DataFlashLog) -> Iterator[Sample]:
-    """The samples of ``decode_log(df)``, one by one in file (log) order: the streaming path."""
-    blocks = list(_decode_df(df).blocks.values())
+def iter_samples(df: DataFlashLog, nonfinite: bool = False) -> Iterator[Sample]:
+    """The samples of ``decode_log(df)``, one by one in file (log) order: the streaming path.
+    ``nonfinite``: with the samples dropped for NaN fields too, in their place (the input checks
+    of ``monitor.pipeline.plausibility`` see them; the pipeline drops them)."""
+    dec = _decode_df(df)
+    blocks = list(dec.blocks.values()) + (list(dec.nonfinite.values()) if nonfinite else [])
     if not blocks:
         return
     offs = np.concatenate([b.offsets for b in blocks])

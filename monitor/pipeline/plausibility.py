@@ -272,9 +272,11 @@ class InputCheck:
                 f"{name} {v:.0f} us outside MOT_PWM_MIN..MAX ({self.pwm_min:.0f}-{self.pwm_max:.0f} us)",
             )
             q, bound = cfg.quantum_pwm_us, cfg.frozen_rotor_s
-        saturated = self.channel == "pwm" and (
-            v <= self.pwm_min + 1 or v >= self.pwm_max - 1 or abs(v - self.pwm_spin_min) <= 1
-        )
+        if self.channel == "pwm":  # pinned at a limit: saturated, not frozen
+            saturated = v <= self.pwm_min + 1 or v >= self.pwm_max - 1
+            saturated = saturated or abs(v - self.pwm_spin_min) <= 1
+        else:  # a stopped rotor: the stopped check names it
+            saturated = v < cfg.stopped_rpm
         run = self._runs[k]
         frozen = flying and not saturated and self._frozen(run, t, v, q, bound)
         if not flying or saturated:

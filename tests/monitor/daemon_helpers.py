@@ -308,6 +308,19 @@ def wait_ready(p: subprocess.Popen[str], timeout_s: float = 30.0) -> None:
     raise AssertionError(f"fdi-monitor not ready within {timeout_s} s (exit code {p.poll()})")
 
 
+def wait_udp_bound(port: int, timeout_s: float = 30.0) -> None:
+    """Until some process has bound UDP ``port`` on 127.0.0.1 (our own bind then fails)."""
+    until = time.monotonic() + timeout_s
+    while time.monotonic() < until:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return
+        time.sleep(0.05)  # a poll interval, not a wait for the process
+    raise AssertionError(f"nothing bound udp 127.0.0.1:{port} within {timeout_s} s")
+
+
 def stop_process(p: subprocess.Popen[str], timeout: float = 5.0) -> tuple[int, str, str, float]:
     """SIGTERM, then wait; returns (rc, stdout, stderr, seconds to exit)."""
     t0 = time.monotonic()

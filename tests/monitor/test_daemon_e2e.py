@@ -12,11 +12,18 @@ from __future__ import annotations
 
 import re
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
-from daemon_helpers import BIN, ROOT, free_udp_port, start_monitor, stop_process, wait_ready
+from daemon_helpers import (
+    BIN,
+    ROOT,
+    free_udp_port,
+    start_monitor,
+    stop_process,
+    wait_ready,
+    wait_udp_bound,
+)
 
 from monitor.logs.dataflash import DataFlashLog
 from training.fixtures import make_test_model
@@ -118,7 +125,8 @@ def test_e2e_through_mavproxy(model: Path, tmp_path: Path) -> None:
     )
     mon = start_monitor(["--connect", f"udpin:127.0.0.1:{monitor_port}", "--model", str(model)])
     try:
-        time.sleep(1.5)  # MAVProxy's start-up
+        wait_udp_bound(vehicle_port)  # MAVProxy listens for the vehicle
+        wait_ready(mon)  # the monitor listens for MAVProxy
         log = tmp_path / "vehicle.bin"
         fly = _fly(f"udpout:127.0.0.1:{vehicle_port}", log)
     finally:

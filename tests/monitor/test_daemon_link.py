@@ -123,7 +123,10 @@ def test_udp_queue_full_drops_and_counts() -> None:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
             for _ in range(40):
                 peer.sendto(b"x", ("127.0.0.1", tr.local_port))
-        await asyncio.sleep(0.2)
+        for _ in range(1000):  # until all 40 datagrams are queued or dropped (10 s at most)
+            if q.qsize() + tr.dropped >= 40:
+                break
+            await asyncio.sleep(0.01)
         await tr.close()
         return tr.dropped
 

@@ -18,6 +18,7 @@ from prometheus_client import CollectorRegistry
 
 from monitor.daemon.config import MonitorConfig, cli_overrides, load_config
 from monitor.daemon.live import Daemon
+from monitor.daemon.replay import EXIT_NOTHING_JUDGED
 from monitor.daemon.sdnotify import Notifier
 from training.fixtures import make_test_model
 
@@ -47,7 +48,7 @@ def _replay(
     stdout = io.StringIO()
     d = Daemon(cfg, registry=CollectorRegistry(), notifier=Notifier(None), stdout=stdout)
     rc = asyncio.run(d.run())
-    assert rc == 0
+    assert rc == (0 if d.summary.valid else EXIT_NOTHING_JUDGED)  # judged nothing: exit 3
     lines = [json.loads(s) for s in out.read_text().splitlines()]
     return d, lines, stdout.getvalue()
 

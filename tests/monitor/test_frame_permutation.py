@@ -107,7 +107,7 @@ def _replay_severities(log: Path, out: Path, calibration: Path | None) -> tuple[
         pairs["model.calibration"] = str(calibration)
     cfg = load_config(None, environ={}, cli=cli_overrides(pairs))
     d = Daemon(cfg, registry=CollectorRegistry(), notifier=Notifier(None), stdout=io.StringIO())
-    assert asyncio.run(d.run()) == 0
+    assert asyncio.run(d.run()) == (0 if d.summary.valid else 3)  # 3: judged nothing
     lines = [json.loads(s) for s in out.read_text().splitlines()]
     return d, np.array([x["severity"] for x in lines if x["severity"] is not None])
 

@@ -46,21 +46,32 @@ def test_notify_ready_watchdog_stopping(tmp_path: Path) -> None:
 
 
 def test_sighup_reload_keeps_old_config_on_error(tmp_path: Path) -> None:
+    """Each SIGHUP is sent once the daemon said READY=1 (its handlers are installed), and the
+    test waits for the READY=1 that ends each reload: no fixed sleep."""
     cfg = tmp_path / "fdi.yaml"
     cfg.write_text("decision:\n  warning_severity: 0.05\n")
-    p = start_monitor(["--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--config", str(cfg)])
+    path = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--config", str(cfg)],
+        env={"NOTIFY_SOCKET": str(path)},
+    )
     try:
-        time.sleep(1.0)
+        assert "READY=1" in _collect(sock, time.monotonic() + 30.0, "READY=1")
         cfg.write_text("decision:\n  warning_severity: lots\n")
         p.send_signal(1)  # SIGHUP
-        time.sleep(0.5)
+        got = _collect(sock, time.monotonic() + 30.0, "READY=1")
+        assert "RELOADING=1" in got and "READY=1" in got, got
         assert p.poll() is None, "a bad config on SIGHUP must not stop the daemon"
         cfg.write_text("decision:\n  warning_severity: 0.07\nmetrics:\n  listen: '0'\n")
         p.send_signal(1)
-        time.sleep(0.5)
+        got = _collect(sock, time.monotonic() + 30.0, "READY=1")
+        assert "READY=1" in got, got
         assert p.poll() is None
     finally:
         rc, _, err, exit_s = stop_process(p)
+        sock.close()
     assert rc == 0, err
     assert exit_s < 2.0
     assert "reload failed, keeping the old configuration: decision.warning_severity" in err
