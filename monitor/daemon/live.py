@@ -45,6 +45,7 @@ from monitor.daemon.replay import (
     run_replay,
 )
 from monitor.daemon.sdnotify import Notifier
+from monitor.daemon.startup import check_models
 from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
@@ -519,6 +520,7 @@ def main(argv: Sequence[str]) -> int:
         raise ConfigError("link.url: no connection given (--connect URL, FDI_LINK_URL or the file)")
     if is_replay_source(cfg.link.url) and not Path(cfg.link.url).is_file():
         raise ConfigError(f"link.url: {cfg.link.url}: no such log file")
+    check_models(cfg.model)  # a missing or corrupt model: refuse to start (exit 2)
 
     async def go() -> int:
         return await Daemon(cfg, loader).run()
