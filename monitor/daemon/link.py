@@ -19,8 +19,11 @@ from __future__ import annotations
 import asyncio
 import base64
 import binascii
+import hashlib
+import hmac
 import logging
 import queue
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -324,7 +327,12 @@ def read_signing_key(path: str | Path) -> bytes:
 
 
 class MavCodec:
-    """Sans-IO MAVLink 2: ``feed(bytes) -> messages``; ``encode(msg) -> bytes`` as our component."""
+    """Sans-IO MAVLink 2: ``feed(bytes) -> messages``; ``encode(msg) -> bytes`` as our component.
+
+    With a signing key every message we send is signed, and every message received must carry a
+    valid signature: unsigned (MAVLink 1 included), forged, tampered and replayed messages are
+    dropped and counted in ``parse_errors``. A forged message cannot move a stream's timestamp
+    (the signature is checked before the timestamp is taken, unlike pymavlink's own check)."""
 
     def __init__(
         self, src_system: int = 1, src_component: int = 191, signing_key: bytes | None = None
@@ -338,7 +346,29 @@ class MavCodec:
             s.sign_outgoing = True
             s.link_id = 0
             s.timestamp = int((time.time() - SIGNING_EPOCH_S) * 100_000)
-            s.allow_unsigned_callback = lambda _mav, _msgid: True  # the vehicle may not sign
+            s.allow_unsigned_callback = None  # an unsigned message is rejected
+            self.mav.check_signature = self._check_signature
+
+    def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """pymavlink's rule (timestamps of a stream only go up; a new stream at most a minute
+        behind ours), with the signature checked first."""
+        s = self.mav.signing
+        h = hashlib.sha256()
+        h.update(s.secret_key)
+        h.update(msgbuf[:-6])
+        if not hmac.compare_digest(h.digest()[:6], bytes(msgbuf[-6:])):
+            return False
+        tlow, thigh = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+        timestamp = tlow + (thigh << 32)
+        key = (msgbuf[-13], src_system, src_component)
+        last = s.stream_timestamps.get(key)
+        if last is not None and timestamp <= last:
+            return False  # replayed or reordered
+        if last is None and timestamp + 6_000_000 < s.timestamp:
+            return False  # a new stream too far in the past
+        s.stream_timestamps[key] = timestamp
+        s.timestamp = max(s.timestamp, timestamp)
+        return True
 
     @property
     def src_system(self) -> int:

@@ -25,7 +25,7 @@ from typing import IO, Any, TextIO
 
 from prometheus_client import CollectorRegistry
 
-from monitor.daemon import mavout
+from monitor.daemon import egress, mavout
 from monitor.daemon.config import MonitorConfig, cli_overrides, config_path, load_config
 from monitor.daemon.engine import Engine, Evaluation
 from monitor.daemon.link import (
@@ -182,6 +182,7 @@ class Daemon:
         self._group_of: dict[str, str] = {}
         self._group_channel: str | None = None
         self.sent: dict[str, int] = {}  # message type -> count sent
+        self.refused = 0  # messages monitor.daemon.egress would not let out
 
     # -- task bookkeeping ------------------------------------------------------------------
     def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
@@ -384,6 +385,10 @@ class Daemon:
 
     def _send(self, msg: MAVLinkMessage) -> None:
         if self.transport is None or self.codec is None:
+            return
+        if not egress.allowed(msg):  # the monitor never commands the vehicle
+            self.refused += 1
+            log.error("refused to send %s: not a message the monitor may send", msg.get_type())
             return
         self.transport.send(self.codec.encode(msg))
         kind = msg.get_type()

@@ -49,6 +49,7 @@ class Received:
     )  # t, sys, comp, type
     intervals: list[tuple[float, int, float]] = field(default_factory=list)  # t, msg id, us
     named_rx: list[tuple[float, int, str]] = field(default_factory=list)  # perf_counter, boot ms
+    ids: set[tuple[int, int]] = field(default_factory=set)  # (msg id, COMMAND_LONG command or -1)
 
 
 class FakeVehicle:
@@ -212,6 +213,7 @@ class FakeVehicle:
                 self.frames_signed += bool(data[2] & 0x01)  # MAVLINK_IFLAG_SIGNED
             for m in self.rx.parse_buffer(data) or []:
                 kind = m.get_type()
+                self.got.ids.add((m.get_msgId(), int(getattr(m, "command", -1))))
                 if kind == "NAMED_VALUE_FLOAT":
                     name = m.name if isinstance(m.name, str) else m.name.decode()
                     self.got.named.append((t, name.rstrip("\x00"), float(m.value)))
