@@ -71,6 +71,7 @@ class FakeVehicle:
         esc_telemetry: bool = True,
         esc_blackout: tuple[float, float] | None = None,
         params: dict[str, float] | None = None,
+        signing_key: bytes | None = None,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -94,6 +95,11 @@ class FakeVehicle:
         self.sock.setblocking(False)
         self.mav = mav2.MAVLink(None, system_id, 1)
         self.mav.robust_parsing = True
+        if signing_key is not None:  # sign what it sends, as ArduPilot with signing set up
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
         self.rx = mav2.MAVLink(None, 255, 0)
         self.rx.robust_parsing = True
         self.got = Received()

@@ -167,6 +167,7 @@ def test_signed_output_with_a_key_file(rpm_model: Path, tmp_path: Path) -> None:
         env={"FDI_LINK_SIGNING_KEY_FILE": str(key)},
         speed=8.0,
         duration_s=16.0,
+        signing_key=bytes(range(32)),  # the vehicle signs too: unsigned input is rejected
     )
     assert rc == 0, err
     assert v.frames_v2 > 10

@@ -265,3 +265,35 @@ def test_metrics_server_is_not_reachable_on_other_addresses(tmp_path: Path) -> N
             pass
     finally:
         stop_process(p)
+
+
+@pytest.mark.parametrize("vehicle_key", [KEY, None, bytes(32)])
+def test_live_signing_rejects_unsigned_and_forged_vehicles(
+    tmp_path: Path, vehicle_key: bytes | None
+) -> None:
+    """With link.signing_key_file set, a vehicle signing with the key is monitored; one sending
+    unsigned or signed with another key is never taken for the vehicle."""
+    keyfile = tmp_path / "signing.key"
+    keyfile.write_text(KEY.hex())
+    port = free_udp_port()
+    p = start_monitor(
+        [
+            "--connect",
+            f"udpin:127.0.0.1:{port}",
+            "--model",
+            str(_models(tmp_path) / "hexa-x-rpm.onnx"),
+        ],
+        env={"FDI_LINK_SIGNING_KEY_FILE": str(keyfile)},
+    )
+    wait_ready(p)
+    v = FakeVehicle(port, speed=8.0, duration_s=12.0, signing_key=vehicle_key).start()
+    v.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    if vehicle_key == KEY:
+        assert "vehicle: system 1" in err
+        assert v.got.named, "no NAMED_VALUE_FLOAT from the monitor"
+    else:
+        assert "vehicle: system" not in err
+        assert not v.got.named
