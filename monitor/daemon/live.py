@@ -183,6 +183,7 @@ class Daemon:
         self._group_channel: str | None = None
         self.sent: dict[str, int] = {}  # message type -> count sent
         self.refused = 0  # messages monitor.daemon.egress would not let out
+        self.other_systems: set[int] = set()  # autopilots heard that are not the vehicle
 
     # -- task bookkeeping ------------------------------------------------------------------
     def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
@@ -325,10 +326,13 @@ class Daemon:
     def _handle(self, msg: MAVLinkMessage) -> None:
         mtype = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if mtype == "HEARTBEAT" and self.vehicle is None and msg.autopilot != MAV_AUTOPILOT_INVALID:
-            self._identify(src)
+        if mtype == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID:
+            if self.vehicle is None:
+                self._identify(src)
+            elif src[0] != self.vehicle[0] and src[0] not in self.other_systems:
+                self._other_system(src)
         if self.vehicle is None or src != self.vehicle:
-            return  # a ground station, a router, our own echo
+            return  # a ground station, a router, our own echo, another vehicle
         self.metrics.count_message(mtype)
         self.last_rx = time.monotonic()
         if not self.link_up:
@@ -361,6 +365,22 @@ class Daemon:
         name = (pid.decode(errors="replace") if isinstance(pid, bytes) else str(pid)).rstrip("\x00")
         if name in mavout.FRAME_PARAMS and math.isfinite(float(msg.param_value)):
             self.engine.params[name] = float(msg.param_value)
+
+    def _other_system(self, src: tuple[int, int]) -> None:
+        """An autopilot of another system id: another vehicle, or ours with a changed
+        SYSID_THISMAV. Never followed (its data would be judged as our vehicle's); the monitor
+        says so while our vehicle is silent."""
+        assert self.vehicle is not None
+        self.other_systems.add(src[0])
+        log.warning(
+            "an autopilot of system %d is on the link; monitoring system %d only (a changed "
+            "system id is not followed: restart the monitor to monitor it)",
+            src[0],
+            self.vehicle[0],
+        )
+        self.engine.note_input(
+            self.clock.now(), f"sysid{src[0]}", f"another autopilot (system {src[0]}) on the link"
+        )
 
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None
@@ -410,7 +430,11 @@ class Daemon:
                     "no message from the vehicle for %.1f s: link lost",
                     self.cfg.link.link_timeout_s,
                 )
-                self.engine.tick_wall("link lost")
+                why = "link lost"
+                if self.other_systems:
+                    ids = ", ".join(map(str, sorted(self.other_systems)))
+                    why += f" (an autopilot of system {ids} is heard: a changed system id?)"
+                self.engine.tick_wall(why)
 
     async def _watchdog(self) -> None:
         interval = self.notifier.watchdog_interval_s or 1.0
@@ -500,7 +524,11 @@ class Daemon:
         was_unknown = self._last_monitor is MonitorState.UNKNOWN
         self._last_monitor = ev.monitor_state
         is_unknown = ev.monitor_state is MonitorState.UNKNOWN
-        if ev.monitor_changed and was_unknown != is_unknown and ev.reason != "link lost":
+        if (
+            ev.monitor_changed
+            and was_unknown != is_unknown
+            and not ev.reason.startswith("link lost")
+        ):
             self.limiter.offer("monitor", *mavout.monitor_text(ev.monitor_state, ev.reason))
         for sev, text in self.limiter.due(ev.t_s):
             self._send(mavout.statustext(sev, text))

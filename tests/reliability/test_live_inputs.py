@@ -1,0 +1,74 @@
+"""Live inputs that are not to be trusted: a vehicle reboot (time_boot_ms starts again) and a
+changed system id. Both through the daemon as a subprocess against a MAVLink vehicle on UDP."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process, wait_ready
+
+from training.fixtures import make_test_model
+
+
+def _model(tmp: Path) -> Path:
+    return make_test_model(tmp / "hexa-x-rpm.onnx", rotor_channel="rpm")
+
+
+def test_reboot_is_unknown_for_a_window(tmp_path: Path) -> None:
+    port, out = free_udp_port(), tmp_path / "live.jsonl"
+    p = start_monitor(
+        [
+            "--connect",
+            f"udpin:127.0.0.1:{port}",
+            "--model",
+            str(_model(tmp_path)),
+            "--output",
+            str(out),
+        ]
+    )
+    wait_ready(p)
+    v = FakeVehicle(port, speed=8.0, duration_s=50.0, reboot_at_s=25.0).start()
+    v.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    assert "vehicle rebooted" in err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    before = [x for x in lines if 20.0 < x["t_s"] < 25.0]
+    assert before and all(x["monitor_state"] != "UNKNOWN" for x in before)  # judged before
+    reboot = [x for x in lines if "vehicle rebooted" in x["reason"]]
+    assert reboot, "no state said the reboot"
+    t0 = reboot[0]["t_s"]
+    held = [x for x in lines if t0 <= x["t_s"] < t0 + 9.5]
+    assert all(x["monitor_state"] == "UNKNOWN" for x in held)
+
+
+def test_changed_system_id_is_not_followed(tmp_path: Path) -> None:
+    """The vehicle (system 1) falls silent and an autopilot of system 2 streams: the monitor
+    stays on system 1, UNKNOWN with the reason naming system 2."""
+    port, out = free_udp_port(), tmp_path / "live.jsonl"
+    p = start_monitor(
+        [
+            "--connect",
+            f"udpin:127.0.0.1:{port}",
+            "--model",
+            str(_model(tmp_path)),
+            "--output",
+            str(out),
+        ]
+    )
+    wait_ready(p)
+    first = FakeVehicle(port, speed=8.0, duration_s=24.0, system_id=1).start()
+    first.join(30.0)
+    first.stop()
+    second = FakeVehicle(port, speed=1.0, duration_s=5.0, system_id=2).start()
+    second.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    second.stop()
+    assert rc == 0, err
+    assert "an autopilot of system 2 is on the link" in err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    last = lines[-1]
+    assert last["monitor_state"] == "UNKNOWN"
+    assert "system 2" in last["reason"], last
