@@ -257,7 +257,8 @@ class DataFlashLog:
             if div is not None:
                 out[col] = raw.astype(np.float64) / div
             elif ch in "fgd":
-                out[col] = raw.astype(np.float64)
+                with np.errstate(invalid="ignore"):  # a signalling NaN reads as NaN
+                    out[col] = raw.astype(np.float64)
             elif ch in STRING_CHARS:
                 out[col] = _strings(raw)
             else:
@@ -296,13 +297,19 @@ class DataFlashLog:
         t = self.time_us(name)
         if t is None:
             raise KeyError(f"{name} has no TimeUS column")
+        if self.t0_us > np.iinfo(np.int64).max:  # a corrupt first TimeUS: no int64 difference
+            return (t.astype(np.float64) - float(self.t0_us)) / 1e6
         return (t.astype(np.int64) - np.int64(self.t0_us)) / 1e6
 
     def _params(self) -> dict[str, float]:
         if "PARM" not in self:
             return {}
         c = self.columns("PARM")
-        return dict(zip(c["Name"].tolist(), c["Value"].astype(float).tolist(), strict=True))
+        name, value = c.get("Name"), c.get("Value")
+        if name is None or value is None or value.dtype.kind not in "biuf":
+            self.warnings.append("PARM records without a Name and a numeric Value: ignored")
+            return {}
+        return dict(zip(name.tolist(), value.astype(float).tolist(), strict=True))
 
     def _messages(self) -> list[tuple[float, str]]:
         if "MSG" not in self or "Message" not in self.formats["MSG"].columns:

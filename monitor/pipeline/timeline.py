@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from monitor.errors import FrameError, MissingDataError
+from monitor.errors import FrameError, MissingDataError, PipelineError
 from monitor.logs.logdata import LogData, Stream
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
@@ -115,6 +115,7 @@ logger = logging.getLogger(__name__)
 NO_RPM_WARNING = "no ESC RPM: using motor outputs"
 ARMED = "armed"
 EVENT_STREAMS = frozenset({ARMED, "vehicle"})  # state changes, not sampled: no rate
+GRID_PER_EKF_SAMPLE = 20  # more grid points per EKF sample than this: a corrupt timestamp
 
 
 def feature_names(rotor_count: int) -> tuple[str, ...]:
@@ -233,7 +234,7 @@ def servo_functions(params: Mapping[str, float]) -> dict[int, int]:
     functions: dict[int, int] = {}
     for name, value in params.items():
         m = _SERVO_FUNCTION.fullmatch(name) if name.startswith("SERVO") else None
-        if m:
+        if m and math.isfinite(value) and abs(value) < 2**31:  # a corrupt value: no function
             functions[int(m.group(1))] = int(value)
     return functions
 
@@ -412,7 +413,14 @@ def build_timeline(log: LogData, cfg: PipelineConfig | None = None) -> Timeline:
     t_ekf = arrays["ekf"][0]
     k_first = grid_index_first(float(t_ekf[0]), cfg.rate_hz)
     k_stop = grid_index_last(float(t_ekf[-1]), cfg.rate_hz) + 1
+    if k_stop - k_first > GRID_PER_EKF_SAMPLE * t_ekf.shape[0] + 1000:  # memory and time bound
+        raise PipelineError(
+            f"log time spans {float(t_ekf[-1] - t_ekf[0]):.0f} s for {t_ekf.shape[0]} EKF "
+            f"samples: a corrupt timestamp (grid of {k_stop - k_first} points refused)"
+        )
     t_grid = grid_times(k_first, k_stop, cfg.rate_hz)
+    if t_grid.shape[0] == 0:
+        raise MissingDataError("the EKF samples span no point of the reference grid")
     states, reason = assemble_states(t_grid, find_brackets(t_grid, arrays, armed, plan), plan)
     ok = reason == OK
     segments = _segments(t_grid, states, ok)

@@ -344,6 +344,13 @@ class StreamingPipeline:
             if horizon - last > gap_s:
                 lost_min = min(lost_min, last)
         new = 0
+        if t_min - self._t_next > 2 * gap_s + 1.0:
+            # every stream jumped ahead at once (a gap, or a corrupt time): the points more than
+            # a gap before the slowest stream's newest sample cannot be bracketed; skip them
+            # without making each one (bounded time and memory whatever the jump)
+            self._clear_ring()
+            self.reason = REASONS[GAP]
+            self._set_next(max(self._k_next, grid_index_first(t_min - 2 * gap_s, rate)))
         if t_min >= self._t_next:
             k_hi = math.floor(t_min * rate) + 2
             t_grid = grid_times(self._k_next, k_hi, rate)
