@@ -378,9 +378,6 @@ class Daemon:
             src[0],
             self.vehicle[0],
         )
-        self.engine.note_input(
-            self.clock.now(), f"sysid{src[0]}", f"another autopilot (system {src[0]}) on the link"
-        )
 
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None
