@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from daemon_helpers import free_udp_port, start_monitor
 
+from monitor.daemon.config import load_config
+from monitor.errors import ConfigError
 from training.fixtures import make_test_model, save_onnx, tiny_meta, tiny_onnx
 
 
@@ -97,10 +99,20 @@ def test_empty_models_folder(tmp_path: Path) -> None:
     ],
 )
 def test_bad_yaml_refused(tmp_path: Path, yaml_text: str, words: str) -> None:
+    """In process: the loader the daemon runs at start and on SIGHUP (the CLI's exit code 2 for
+    a ConfigError is the test below and tests/monitor/test_config.py)."""
     cfg = tmp_path / "fdi.yaml"
     cfg.write_text(yaml_text)
+    with pytest.raises(ConfigError) as exc:
+        load_config(cfg, environ={}, cli={})
+    assert words in str(exc.value)
+
+
+def test_bad_yaml_exits_2(tmp_path: Path) -> None:
+    cfg = tmp_path / "fdi.yaml"
+    cfg.write_text("decision:\n  warning_severty: 0.05\n")
     rc, err = run(["--config", str(cfg)], tmp_path)
-    assert_refused(rc, err, words)
+    assert_refused(rc, err, "decision.warning_severty: unknown key")
 
 
 def test_yaml_is_loaded_safely(tmp_path: Path) -> None:
