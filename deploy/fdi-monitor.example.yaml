@@ -68,7 +68,7 @@
 ##  (docs/reliability.md); false: only missing and stale inputs do
 #   enabled: true
 ##  a rotor channel / the body rates unchanged this long while flying is frozen (real logs:
-##  longest unchanged motor output 3.4 s, body rate 0.2 s)
+##  longest unchanged motor output 3.1 s; no body rate repeats exactly)
 #   frozen_rotor_s: 5.0
 #   frozen_rates_s: 1.0
 ##  changes up to these count as unchanged

@@ -9,7 +9,7 @@ intervals of log time in which that channel is implausible, each with its reason
 - **frozen**: a rotor channel or the body rates unchanged (within ``quantum``) for longer than
   ``frozen_rotor_s`` / ``frozen_rates_s`` while flying. The bounds lie above the longest runs of
   unchanged values in the healthy flights of the real logs (``docs/reliability.md``, measured by
-  ``tests/reliability/frozen_runs.py``); a motor output pinned at MOT_PWM_MIN, MOT_PWM_MAX or
+  ``tests/reliability/figures.py``); a motor output pinned at MOT_PWM_MIN, MOT_PWM_MAX or
   the spin minimum is saturated, not frozen;
 - **stopped**: ESC rpm below ``stopped_rpm`` for ``stopped_s`` while the other rotors spin (an
   ESC telemetry fault, or a stopped motor: neither can be judged by a model of turning rotors);
@@ -54,8 +54,8 @@ class PlausibilityConfig:
     """Bounds of the input checks (see the module docstring); errors name the field."""
 
     enabled: bool = True
-    frozen_rotor_s: float = 5.0  # real logs: longest unchanged motor output in flight 3.4 s
-    frozen_rates_s: float = 1.0  # real logs: longest unchanged body rate in flight 0.2 s
+    frozen_rotor_s: float = 5.0  # real logs: longest unchanged motor output in flight 3.1 s
+    frozen_rates_s: float = 1.0  # real logs: no body rate repeats exactly in flight
     quantum_rpm: float = 0.5  # rpm within this of a run's first value count as unchanged
     quantum_pwm_us: float = 0.5
     quantum_rad_s: float = 0.0
