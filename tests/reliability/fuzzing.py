@@ -258,6 +258,7 @@ def campaign(
     n: int,
     seed: int,
     memory_every: int,
+    progress: Callable[[dict[str, object]], None] | None = None,
 ) -> dict[str, object]:
     outcomes: Counter[str] = Counter()
     failures: list[str] = []
@@ -270,6 +271,21 @@ def campaign(
         except Exception as exc:  # a failure of the reader: recorded with the input's index
             failures.append(f"input {k}: {type(exc).__name__}: {exc}"[:300])
         slowest = max(slowest, time.perf_counter() - t)
+        if progress is not None and (k + 1) % 5000 == 0 and k + 1 < n:
+            progress(_result(name, k + 1, seed, seeds, outcomes, failures, slowest, t0))
+    return _result(name, n, seed, seeds, outcomes, failures, slowest, t0)
+
+
+def _result(
+    name: str,
+    n: int,
+    seed: int,
+    seeds: list[bytes],
+    outcomes: Counter[str],
+    failures: list[str],
+    slowest: float,
+    t0: float,
+) -> dict[str, object]:
     wall = time.perf_counter() - t0
     return {
         "target": name,
@@ -288,24 +304,27 @@ def campaign(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--inputs", type=int, default=100_000, help="inputs per target")
+    ap.add_argument("--inputs", type=int, default=100_000, help="DataFlash inputs")
+    ap.add_argument("--mavlink-inputs", type=int, default=100_000, help="MAVLink inputs")
     ap.add_argument("--seed", type=int, default=20261218)
     ap.add_argument("--memory-every", type=int, default=50, help="trace memory every Nth input")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "fuzz.json")
     args = ap.parse_args(argv)
     logging.disable(logging.WARNING)  # every mutated log warns; the outcomes are counted
-    results = [
-        campaign(
-            "dataflash", run_dataflash, dataflash_seeds(), args.inputs, args.seed, args.memory_every
-        ),
-        campaign(
-            "mavlink", run_mavlink, mavlink_seeds(), args.inputs, args.seed, args.memory_every
-        ),
-    ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    for r in results:
-        print(json.dumps(r))
+    results: list[dict[str, object]] = []
+
+    def save(partial: dict[str, object] | None = None) -> None:  # a long run may be cut short
+        rows = results + ([{**partial, "partial": True}] if partial else [])
+        args.out.write_text(json.dumps(rows, indent=2) + "\n")
+
+    for name, target, seeds, n in (
+        ("dataflash", run_dataflash, dataflash_seeds(), args.inputs),
+        ("mavlink", run_mavlink, mavlink_seeds(), args.mavlink_inputs),
+    ):
+        results.append(campaign(name, target, seeds, n, args.seed, args.memory_every, save))
+        save()
+        print(json.dumps(results[-1]), flush=True)
     return 1 if any(r["failures"] for r in results) else 0
 
 

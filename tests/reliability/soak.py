@@ -168,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--live-s", type=float, default=3600.0, help="vehicle seconds flown live")
     ap.add_argument("--speed", type=float, default=50.0, help="live: times real time")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "soak.json")
+    ap.add_argument("--parts", nargs="+", default=["live", "replay_batch", "replay_streaming"])
     args = ap.parse_args(argv)
     from training.fixtures import make_test_model
 
@@ -181,7 +182,10 @@ def main(argv: list[str] | None = None) -> int:
         "replay_batch": lambda: replay_soak(args.hours, tmp, "max"),
         "replay_streaming": lambda: replay_soak(args.hours, tmp, "100000"),
     }
-    for name, run in runs.items():  # written after each part: a long run may be cut short
+    if args.out.exists() and args.parts != list(runs):  # keep the parts not run this time
+        results.update(json.loads(args.out.read_text()))
+    for name in args.parts:  # written after each part: a long run may be cut short
+        run = runs[name]
         results[name] = run()
         args.out.write_text(json.dumps(results, indent=2) + "\n")
         print(json.dumps({name: results[name]}), flush=True)
