@@ -33,7 +33,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import deque
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,7 +138,9 @@ class InputCheck:
         self.cfg = cfg or PlausibilityConfig()
         self.channel = channel
         self.sources = tuple(rotor_sources)
-        self.rotor_of = {src: k for k, src in enumerate(self.sources)}
+        self._by_stream: dict[str, list[tuple[int, str]]] = {}  # stream -> (rotor, field)
+        for k, (stream, name) in enumerate(self.sources):
+            self._by_stream.setdefault(stream, []).append((k, name))
         self.norm = norm
         self.hold_s = self.cfg.hold_s or window_s
         self.max_gap_s = max_gap_s
@@ -177,8 +179,8 @@ class InputCheck:
             self._voltage_v = float(v) if v is not None else math.nan
             return
         fields = _STREAM_FIELDS.get(s.stream)
-        rotors = [(k, f) for (st, f), k in self.rotor_of.items() if st == s.stream]
-        if fields is None and not rotors:
+        rotors = self._by_stream.get(s.stream)
+        if fields is None and rotors is None:
             return
         last = self._last_t.get(s.stream)
         if last is not None and t < last:
@@ -193,7 +195,7 @@ class InputCheck:
             self._check_finite(s, fields, s.stream, t)
             if s.stream == "rates":
                 self._check_rates(s, t)
-        for k, f in rotors:
+        for k, f in rotors or ():
             self._rotor(k, f, s, t)
 
     def note(self, t_s: float, key: str, reason: str) -> None:
@@ -231,7 +233,7 @@ class InputCheck:
 
     def _check_finite(self, s: Sample, fields: tuple[str, ...], name: str, t: float) -> None:
         bad = [f for f in fields if f in s.values and not _finite(s.values[f])]
-        self._set(f"nan:{name}", t, bool(bad), f"{name} {','.join(bad)} not finite")
+        self._set(f"nan:{name}", t, bool(bad), lambda: f"{name} {','.join(bad)} not finite")
 
     def _check_rates(self, s: Sample, t: float) -> None:
         vals = [s.values.get(f, math.nan) for f in RATES_FIELDS]
@@ -245,16 +247,16 @@ class InputCheck:
             "frozen:rates",
             t,
             frozen,
-            f"body rates unchanged for more than {self.cfg.frozen_rates_s:g} s",
+            lambda: f"body rates unchanged for more than {self.cfg.frozen_rates_s:g} s",
         )
 
     def _rotor(self, k: int, field: str, s: Sample, t: float) -> None:
         raw = s.values.get(field)
         name = f"rotor {k + 1} {'ESC rpm' if self.channel == 'rpm' else 'motor output'}"
         if raw is None or not _finite(raw):
-            self._set(f"nan:rotor{k + 1}", t, raw is not None, f"{name} not finite")
+            self._set(f"nan:rotor{k + 1}", t, raw is not None, lambda: f"{name} not finite")
             return
-        self._set(f"nan:rotor{k + 1}", t, False, "")
+        self._set(f"nan:rotor{k + 1}", t, False, lambda: "")
         v = float(raw)
         self.latest[k] = (t, v)
         flying = self._flying()
@@ -269,7 +271,9 @@ class InputCheck:
                 f"range:rotor{k + 1}",
                 t,
                 out,
-                f"{name} {v:.0f} us outside MOT_PWM_MIN..MAX ({self.pwm_min:.0f}-{self.pwm_max:.0f} us)",
+                lambda: (
+                    f"{name} {v:.0f} us outside MOT_PWM_MIN..MAX ({self.pwm_min:.0f}-{self.pwm_max:.0f} us)"
+                ),
             )
             q, bound = cfg.quantum_pwm_us, cfg.frozen_rotor_s
         if self.channel == "pwm":  # pinned at a limit: saturated, not frozen
@@ -285,7 +289,7 @@ class InputCheck:
             f"frozen:rotor{k + 1}",
             t,
             frozen,
-            f"{name} unchanged at {run.ref:.0f} for more than {bound:g} s",
+            lambda: f"{name} unchanged at {run.ref:.0f} for more than {bound:g} s",
         )
         self._domain(t, flying)
 
@@ -295,7 +299,7 @@ class InputCheck:
         if cfg.kv_rpm_per_v > 0 and math.isfinite(self._voltage_v) and self._voltage_v > 0:
             top = cfg.kv_rpm_per_v * self._voltage_v * cfg.kv_margin
             why = f"KV {cfg.kv_rpm_per_v:g} x {self._voltage_v:.1f} V"
-        self._set(f"range:rotor{k + 1}", t, v > top or v < 0, f"{name} {v:.0f} above {why}")
+        self._set(f"range:rotor{k + 1}", t, v > top or v < 0, lambda: f"{name} {v:.0f} above {why}")
         others = [
             ov
             for j, (ot, ov) in enumerate(self.latest)
@@ -313,7 +317,9 @@ class InputCheck:
             f"stopped:rotor{k + 1}",
             t,
             stopped,
-            f"{name} {v:.0f} while the other rotors spin (ESC telemetry lost or motor stopped)",
+            lambda: (
+                f"{name} {v:.0f} while the other rotors spin (ESC telemetry lost or motor stopped)"
+            ),
         )
 
     def _domain(self, t: float, flying: bool) -> None:
@@ -336,7 +342,9 @@ class InputCheck:
             "domain:rotors",
             t,
             held,
-            f"mean rotor channel {mean:.0f} {unit} outside the model's range ({offset:.0f} +- {self.cfg.domain_z:g} x {scale:.0f}): wrong ESC pole count or scaling?",
+            lambda: (
+                f"mean rotor channel {mean:.0f} {unit} outside the model's range ({offset:.0f} +- {self.cfg.domain_z:g} x {scale:.0f}): wrong ESC pole count or scaling?"
+            ),
         )
 
     @staticmethod
@@ -347,10 +355,11 @@ class InputCheck:
         return t - run.t0 > bound_s
 
     # -- intervals -----------------------------------------------------------------------
-    def _set(self, key: str, t: float, bad: bool, reason: str) -> None:
+    def _set(self, key: str, t: float, bad: bool, reason: Callable[[], str]) -> None:
+        """The fault ``key`` begins (``bad``) or ends at ``t``; ``reason`` made only when it begins."""
         iv = self._open.get(key)
         if bad and iv is None:
-            self._open[key] = _Interval(t, math.inf, reason)
+            self._open[key] = _Interval(t, math.inf, reason())
             self.counts[key] = self.counts.get(key, 0) + 1
         elif not bad and iv is not None:
             iv.t_off = t
