@@ -88,10 +88,16 @@ def test_frozen_rpm_ends_unknown(models_dir: Path, tmp_path: Path, speed: str) -
     assert d.summary.last is not None and d.summary.last.t_s <= 15.5
 
 
+@pytest.mark.parametrize("shipped", [False, True], ids=["test-model", "shipped-model"])
 @pytest.mark.parametrize("speed", PATHS)
-def test_one_esc_at_zero_names_that_rotor(models_dir: Path, tmp_path: Path, speed: str) -> None:
+def test_one_esc_at_zero_names_that_rotor(
+    models_dir: Path, tmp_path: Path, speed: str, shipped: bool
+) -> None:
     """ESC 3 reads 0 rpm from 18 s while its motor turns: UNKNOWN naming rotor 3, and no alert
     on the five others (the model reads every rotor channel, so none is judged)."""
+    if shipped and not (SHIPPED / "hexa-x-rpm.onnx").exists():
+        pytest.skip("the shipped models are absent")
+    models_dir = SHIPPED if shipped else models_dir
     log = mutate(
         HEALTHY_LOG,
         tmp_path / "esc3zero.bin",
