@@ -314,6 +314,9 @@ class DataFlashLog:
     def _messages(self) -> list[tuple[float, str]]:
         if "MSG" not in self or "Message" not in self.formats["MSG"].columns:
             return []
+        if self.time_us("MSG") is None:  # a corrupt FMT for MSG without TimeUS
+            self.warnings.append("MSG records without TimeUS: ignored")
+            return []
         return list(
             zip(self.time_s("MSG").tolist(), self.columns("MSG")["Message"].tolist(), strict=True)
         )
