@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 import warnings
+from collections.abc import Iterator
 
 import pytest
 from fuzzing import (
@@ -38,7 +39,7 @@ SHORT = settings(
 
 
 @pytest.fixture(autouse=True)
-def quiet() -> None:
+def quiet() -> Iterator[None]:
     logging.disable(logging.WARNING)  # every mutated log warns; outcomes are what is checked
     yield
     logging.disable(logging.NOTSET)
