@@ -202,8 +202,8 @@ def detect_frame(
     """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message; a
     telemetry log without parameters: the HEARTBEAT type (X layout assumed)."""
     if "FRAME_CLASS" in params:
-        cls = int(params["FRAME_CLASS"])
-        typ = int(params.get("FRAME_TYPE", 1))
+        cls = _frame_param(params, "FRAME_CLASS", 0)
+        typ = _frame_param(params, "FRAME_TYPE", 1)
         if cls == 0:
             raise FrameError("FRAME_CLASS=0 (undefined): the vehicle's frame is not configured")
         return frame_from_params(cls, typ)
@@ -212,12 +212,20 @@ def detect_frame(
         rotors = _CLASS_ROTORS.get(msg[0], 0) if msg else 4  # 3.4 builds: one binary per class
         if msg and not rotors:
             raise FrameError(f"unsupported legacy frame class {msg[0]!r}")
-        return frame_from_legacy(int(params["FRAME"]), rotors)
+        return frame_from_legacy(_frame_param(params, "FRAME", 0), rotors)
     if msg and f"{msg[0]}/{msg[1]}" in _FRAME_NAMES:
         return FRAMES[_FRAME_NAMES[f"{msg[0]}/{msg[1]}"]]
     if mav_type is not None:
         return frame_from_heartbeat(mav_type)
     raise FrameError("no FRAME_CLASS / FRAME_TYPE (or FRAME) parameter and no 'Frame:' message")
+
+
+def _frame_param(params: Mapping[str, float], name: str, default: int) -> int:
+    """A frame parameter as an integer; ``FrameError`` for a value no autopilot writes."""
+    value = float(params.get(name, default))
+    if not math.isfinite(value) or not 0 <= value < 256:
+        raise FrameError(f"{name} = {value!r}: not a frame parameter value (a corrupt log?)")
+    return int(value)
 
 
 def heartbeat_type(log: LogData) -> int | None:
