@@ -101,15 +101,17 @@ def render() -> str:
         f"`frozen_rotor_s` {cfg.frozen_rotor_s:g} s, `frozen_rates_s` {cfg.frozen_rates_s:g} s.",
         "",
     ]
-    fuzz_p = RESULTS / "fuzz.json"
-    if fuzz_p.exists():
+    fuzz_rows = [r for f in sorted(RESULTS.glob("fuzz*.json")) for r in json.loads(f.read_text())]
+    if fuzz_rows:
         out += [
             "**Fuzzing** (`python tests/reliability/fuzzing.py`):",
             "",
             "| target | inputs | failures | outcomes | slowest input s | mean ms | wall s |",
             "|---|---|---|---|---|---|---|",
         ]
-        for r in json.loads(fuzz_p.read_text()):
+        for r in fuzz_rows:
+            if r["inputs"] == 0:
+                continue
             oc = ", ".join(f"{k} {v}" for k, v in r["outcomes"].items())
             out.append(
                 f"| {r['target']} | {r['inputs']} | {r['failures']} | {oc} | "
