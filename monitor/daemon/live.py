@@ -471,6 +471,7 @@ class Daemon:
             ("model.calibration", old.model.calibration, new.model.calibration),
             ("model.in_flight_path", old.model.in_flight_path, new.model.in_flight_path),
             ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
+            ("plausibility", old.plausibility, new.plausibility),
             ("metrics.listen", old.metrics.listen, new.metrics.listen),
             ("output.jsonl", old.output.jsonl, new.output.jsonl),
             ("link.signing_key_file", old.link.signing_key_file, new.link.signing_key_file),
