@@ -19,30 +19,28 @@ intervals of log time in which that channel is implausible, each with its reason
   +- ``domain_z`` scales, held ``domain_s``: a wrong pole count reads x4 or x0.5 of hover);
 - **not finite**: a NaN or infinite value in a field the state reads;
 - **time going backwards** within a stream, and events the caller reports (``note``: a vehicle
-  reboot, a changed system id).
+  reboot).
 
 An interval starts at the sample that shows the fault and ends ``hold_s`` (one window span by
 default) after the channel is plausible again, so no window holding a bad value is judged.
 ``reason_at(t)`` uses only intervals begun at or before ``t``: the answer at ``t`` depends on the
 samples up to ``t`` only, so the streaming path (samples one by one) and the batch path
-(``feed_log`` before the windows) give the same reason for every state.
+(``Engine.check_log``: the streaming path's samples, before the windows) give the same reason
+for every state.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from monitor.errors import ConfigError
-from monitor.logs.logdata import LogData, Sample
+from monitor.logs.logdata import Sample
 from monitor.pipeline.resample import ATTITUDE_FIELDS, EKF_FIELDS, RATES_FIELDS
 
-__all__ = ["InputCheck", "PlausibilityConfig", "log_samples"]
+__all__ = ["InputCheck", "PlausibilityConfig"]
 
 ARMED = "armed"
 KEEP_S = 120.0  # streaming: intervals ended this long before the newest sample are forgotten
@@ -201,11 +199,6 @@ class InputCheck:
     def note(self, t_s: float, key: str, reason: str) -> None:
         """An event the caller sees (a vehicle reboot, another system id): ``hold_s`` of UNKNOWN."""
         self._pulse(key, t_s, reason)
-
-    def feed_log(self, logdata: LogData) -> None:
-        """Batch: every sample of the log, in time order (as a log or a live link delivers them)."""
-        for s in log_samples(logdata):
-            self.push(s)
 
     # -- output --------------------------------------------------------------------------
     def reason_at(self, t_s: float) -> str:
@@ -398,19 +391,3 @@ def _finite(v: object) -> bool:
 def _positive(value: float | None, default: float) -> float:
     v = float(value or 0.0)
     return v if math.isfinite(v) and v > 0 else default
-
-
-def log_samples(logdata: LogData) -> Iterator[Sample]:
-    """The samples of a decoded log's streams merged in time order (stable within a stream)."""
-
-    def one(order: int, name: str) -> Iterator[tuple[float, int, Sample]]:
-        st = logdata.streams[name]
-        cols = list(st.values)
-        arr = np.stack([st.values[c] for c in cols], axis=1) if cols else np.zeros((len(st), 0))
-        for i, t in enumerate(st.t_s.tolist()):
-            row = arr[i].tolist()
-            yield t, order, Sample(name, t, dict(zip(cols, row, strict=True)))
-
-    iters = [one(order, name) for order, name in enumerate(sorted(logdata.streams))]
-    for _, _, s in heapq.merge(*iters, key=lambda x: (x[0], x[1])):
-        yield s
