@@ -154,9 +154,15 @@ def test_flood_of_foreign_traffic(model: Path, tmp_path: Path) -> None:
     stop, sent = threading.Event(), [0]
     v = FakeVehicle(port, speed=SPEED, duration_s=36.0, fault_rotor=3, fault_onset_s=20.0)
     flood = threading.Thread(target=_junk, args=(stop, port, 20 * normal, sent), daemon=True)
+    v.start()
+    # the first autopilot heard is the vehicle: the flood starts once the monitor has taken
+    # this one (it asks it for message rates), as a flood would meet a running monitor
+    deadline = time.monotonic() + 20.0
+    while not v.got.intervals and time.monotonic() < deadline:
+        time.sleep(0.01)  # polling what the vehicle received, not waiting for a process
+    assert v.got.intervals, "the monitor never took the vehicle"
     cpu0, t0 = _cpu_s(p.pid), time.perf_counter()
     flood.start()
-    v.start()
     v.join(30.0)
     cpu, wall = _cpu_s(p.pid) - cpu0, time.perf_counter() - t0
     stop.set()
