@@ -26,7 +26,7 @@ from typing import IO, Any, TextIO
 from prometheus_client import CollectorRegistry
 
 from monitor.cli import EXIT_INTERRUPTED
-from monitor.daemon import mavout
+from monitor.daemon import egress, mavout
 from monitor.daemon.config import MonitorConfig, cli_overrides, config_path, load_config
 from monitor.daemon.engine import Engine, Evaluation
 from monitor.daemon.failures import FailureWatch
@@ -38,8 +38,16 @@ from monitor.daemon.link import (
     read_signing_key,
 )
 from monitor.daemon.metrics import Metrics, MetricsServer
-from monitor.daemon.replay import REPLAY_BATCH, Summary, emitter, is_replay_source, run_replay
+from monitor.daemon.replay import (
+    EXIT_NOTHING_JUDGED,
+    REPLAY_BATCH,
+    Summary,
+    emitter,
+    is_replay_source,
+    run_replay,
+)
 from monitor.daemon.sdnotify import Notifier
+from monitor.daemon.startup import check_models
 from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
@@ -154,6 +162,7 @@ class Daemon:
             calibration=calibration,
             in_flight_baseline=cfg.in_flight_baseline,
             in_flight_picker=self.models.in_flight,
+            plausibility=cfg.plausibility,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
         self.failures = FailureWatch(FailureConfig(), self._on_failure, self._on_failures_cleared)
@@ -177,6 +186,8 @@ class Daemon:
         self._group_of: dict[str, str] = {}
         self._group_channel: str | None = None
         self.sent: dict[str, int] = {}  # message type -> count sent
+        self.refused = 0  # messages monitor.daemon.egress would not let out
+        self.other_systems: set[int] = set()  # autopilots heard that are not the vehicle
 
     # -- task bookkeeping ------------------------------------------------------------------
     def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
@@ -250,6 +261,13 @@ class Daemon:
         self._set_model_metric()
         print(self.summary.text(), file=self.stdout, flush=True)
         await self._replay_failures()
+        if self.summary.valid == 0 and not self.stop.is_set():
+            log.error(
+                "replay judged no state (%s): exit %d",
+                self.summary.judgement(),
+                EXIT_NOTHING_JUDGED,
+            )
+            return EXIT_NOTHING_JUDGED
         return 0
 
     async def _replay_failures(self) -> None:
@@ -331,10 +349,13 @@ class Daemon:
     def _handle(self, msg: MAVLinkMessage) -> None:
         mtype = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        if mtype == "HEARTBEAT" and self.vehicle is None and msg.autopilot != MAV_AUTOPILOT_INVALID:
-            self._identify(src)
+        if mtype == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID:
+            if self.vehicle is None:
+                self._identify(src)
+            elif src[0] != self.vehicle[0] and src[0] not in self.other_systems:
+                self._other_system(src)
         if self.vehicle is None or src != self.vehicle:
-            return  # a ground station, a router, our own echo
+            return  # a ground station, a router, our own echo, another vehicle
         self.metrics.count_message(mtype)
         self.last_rx = time.monotonic()
         if not self.link_up:
@@ -358,6 +379,9 @@ class Daemon:
         if self.clock.reboots != self._reboots:
             self._reboots = self.clock.reboots
             log.warning("vehicle rebooted: asking for message rates again")
+            self.engine.note_input(
+                self.clock.now(), "reboot", "vehicle rebooted (time_boot_ms went back)"
+            )
             self._request_rates()
 
     def _on_param(self, msg: MAVLinkMessage) -> None:
@@ -366,6 +390,19 @@ class Daemon:
         if name in mavout.FRAME_PARAMS and math.isfinite(float(msg.param_value)):
             self.engine.set_param(name, float(msg.param_value))
             self.failures.param(name, float(msg.param_value))
+
+    def _other_system(self, src: tuple[int, int]) -> None:
+        """An autopilot of another system id: another vehicle, or ours with a changed
+        SYSID_THISMAV. Never followed (its data would be judged as our vehicle's); the monitor
+        says so while our vehicle is silent."""
+        assert self.vehicle is not None
+        self.other_systems.add(src[0])
+        log.warning(
+            "an autopilot of system %d is on the link; monitoring system %d only (a changed "
+            "system id is not followed: restart the monitor to monitor it)",
+            src[0],
+            self.vehicle[0],
+        )
 
     def _identify(self, src: tuple[int, int]) -> None:
         assert self.codec is not None
@@ -391,6 +428,10 @@ class Daemon:
     def _send(self, msg: MAVLinkMessage) -> None:
         if self.transport is None or self.codec is None:
             return
+        if not egress.allowed(msg):  # the monitor never commands the vehicle
+            self.refused += 1
+            log.error("refused to send %s: not a message the monitor may send", msg.get_type())
+            return
         self.transport.send(self.codec.encode(msg))
         kind = msg.get_type()
         self.sent[kind] = self.sent.get(kind, 0) + 1
@@ -411,7 +452,11 @@ class Daemon:
                     "no message from the vehicle for %.1f s: link lost",
                     self.cfg.link.link_timeout_s,
                 )
-                self.engine.tick_wall("link lost")
+                why = "link lost"
+                if self.other_systems:
+                    ids = ", ".join(map(str, sorted(self.other_systems)))
+                    why += f" (an autopilot of system {ids} is heard: a changed system id?)"
+                self.engine.tick_wall(why)
 
     async def _watchdog(self) -> None:
         interval = self.notifier.watchdog_interval_s or 1.0
@@ -451,6 +496,7 @@ class Daemon:
             ("model.calibration", old.model.calibration, new.model.calibration),
             ("model.in_flight_path", old.model.in_flight_path, new.model.in_flight_path),
             ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
+            ("plausibility", old.plausibility, new.plausibility),
             ("metrics.listen", old.metrics.listen, new.metrics.listen),
             ("output.jsonl", old.output.jsonl, new.output.jsonl),
             ("link.signing_key_file", old.link.signing_key_file, new.link.signing_key_file),
@@ -501,7 +547,11 @@ class Daemon:
         was_unknown = self._last_monitor is MonitorState.UNKNOWN
         self._last_monitor = ev.monitor_state
         is_unknown = ev.monitor_state is MonitorState.UNKNOWN
-        if ev.monitor_changed and was_unknown != is_unknown and ev.reason != "link lost":
+        if (
+            ev.monitor_changed
+            and was_unknown != is_unknown
+            and not ev.reason.startswith("link lost")
+        ):
             self.limiter.offer("monitor", *mavout.monitor_text(ev.monitor_state, ev.reason))
         for sev, text in self.limiter.due(ev.t_s):
             self._send(mavout.statustext(sev, text))
@@ -542,6 +592,7 @@ def main(argv: Sequence[str]) -> int:
         raise ConfigError("link.url: no connection given (--connect URL, FDI_LINK_URL or the file)")
     if is_replay_source(cfg.link.url) and not Path(cfg.link.url).is_file():
         raise ConfigError(f"link.url: {cfg.link.url}: no such log file")
+    check_models(cfg.model)  # a missing or corrupt model: refuse to start (exit 2)
 
     async def go() -> int:
         return await Daemon(cfg, loader).run()

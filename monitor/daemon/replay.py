@@ -44,6 +44,7 @@ log = logging.getLogger(__name__)
 REPLAY_SUFFIXES = (".bin", ".tlog", ".log")
 YIELD_EVERY = 2000  # samples between yields to the event loop at --speed max
 REPLAY_BATCH = 256
+EXIT_NOTHING_JUDGED = 3  # a replay that could judge no state: exit code, with the reason
 
 
 def is_replay_source(url: str) -> bool:
@@ -69,24 +70,50 @@ class Summary:
     replay: bool = True
 
     last: Evaluation | None = None  # the newest valid evaluation
+    final: Evaluation | None = None  # the newest evaluation, valid or not
+    stopped: Evaluation | None = None  # the first UNKNOWN after the newest valid evaluation
 
     def add(self, ev: Evaluation) -> None:
         self.evaluations += 1
         self.duration_s = max(self.duration_s, ev.t_s)
         self.transitions.extend(ev.transitions)
+        self.final = ev
         if ev.severity is None:
             self.reasons[re.sub(r" \d+/\d+$", "", ev.reason)] += 1  # "window filling 12/100"
+            if self.stopped is None:
+                self.stopped = ev
             return
         self.valid += 1
         self.last = ev
+        self.stopped = None
         if len(self.peak) != len(ev.severity):
             self.peak = [(-1.0, 0.0)] * len(ev.severity)
         for r, s in enumerate(ev.severity):
             if s > self.peak[r][0]:
                 self.peak[r] = (s, ev.t_s)
 
+    def judgement(self) -> str:
+        """When the last state was judged and, where judgement stopped before the end, why."""
+        if self.last is None:
+            why = self.domain_error or (self.reasons.most_common(1)[0][0] if self.reasons else "")
+            return "no state judged" + (f": {why}" if why else "")
+        text = f"last judged state at t = {self.last.t_s:.1f} s"
+        if self.stopped is not None:
+            text += (
+                f"; not judged after it to the end (t = {self.duration_s:.1f} s; first UNKNOWN "
+                f"state at t = {self.stopped.t_s:.1f} s): {self.stopped.reason}"
+            )
+        return text
+
     def verdict(self) -> str:
-        """The rotors not HEALTHY at the last valid state, with their damage, or why none."""
+        """The rotors not HEALTHY at the last valid state, with their damage, or why none; and
+        when judgement stopped before the end, since when and why."""
+        text = self._verdict()
+        if self.last is not None and self.stopped is not None:
+            text += f" (the last judged state); UNKNOWN after it: {self.stopped.reason}"
+        return text
+
+    def _verdict(self) -> str:
         ev = self.last
         if ev is None or ev.severity is None:
             return "no valid state: the monitor could not judge this flight"
@@ -127,6 +154,7 @@ class Summary:
             lines.append("peak severity per rotor:")
             for r, (s, t) in enumerate(self.peak):
                 lines.append(f"  rotor {r + 1}: {100.0 * s:5.1f} % at t = {t:.1f} s")
+        lines.append("judgement: " + self.judgement())
         lines.append("verdict: " + self.verdict())
         alerts = self.alerts
         if alerts:
@@ -148,7 +176,7 @@ def _bin_source(path: Path, engine: Engine) -> Iterator[Sample]:
     df = DataFlashLog(path)
     logdata = decode_log(df)
     _configure(engine, logdata)
-    return iter_samples(df)
+    return iter_samples(df, nonfinite=True)
 
 
 def _other_source(path: Path, engine: Engine) -> Iterator[Sample]:
@@ -200,6 +228,21 @@ def open_replay(path: str | Path, engine: Engine) -> Iterator[Sample]:
     return _other_source(p, engine)
 
 
+def _check_samples(p: Path) -> Iterator[Sample]:
+    """The samples the streaming path replays, NaN ones included (``open_replay``)."""
+    from monitor.logs.decode import iter_samples
+    from monitor.logs.readers import iter_log_samples
+
+    if p.suffix.lower() != ".tlog":
+        with p.open("rb") as f:
+            head = f.read(2)
+        if head == b"\xa3\x95":
+            from monitor.logs.dataflash import DataFlashLog
+
+            return iter_samples(DataFlashLog(p), nonfinite=True)
+    return iter(iter_log_samples(p))
+
+
 def _log_span(logdata: LogData) -> tuple[float, float]:
     starts = [float(st.t_s[0]) for st in logdata.streams.values() if len(st)]
     ends = [float(st.t_s[-1]) for st in logdata.streams.values() if len(st)]
@@ -226,6 +269,8 @@ async def _run_batch(p: Path, engine: Engine, stop: asyncio.Event) -> None:
     every ``max(grid period, stale_s)``; while a segment's window fills, one per state."""
     logdata = await asyncio.to_thread(_read_log, p)  # the loop stays free for signals
     _configure(engine, logdata)
+    if engine.model is not None and not engine.domain_error:  # the input checks, on the
+        await asyncio.to_thread(engine.check_log, _check_samples(p))  # streaming path's samples
     t_first, t_last = _log_span(logdata)
     pcfg = engine.pipe.cfg if engine.pipe is not None else PipelineConfig()
     tick = max(1.0 / pcfg.rate_hz, engine.stale_s)

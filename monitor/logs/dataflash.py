@@ -259,7 +259,8 @@ class DataFlashLog:
             if div is not None:
                 out[col] = raw.astype(np.float64) / div
             elif ch in "fgd":
-                out[col] = raw.astype(np.float64)
+                with np.errstate(invalid="ignore"):  # a signalling NaN reads as NaN
+                    out[col] = raw.astype(np.float64)
             elif ch in STRING_CHARS:
                 out[col] = _strings(raw)
             else:
@@ -298,6 +299,8 @@ class DataFlashLog:
         t = self.time_us(name)
         if t is None:
             raise KeyError(f"{name} has no TimeUS column")
+        if self.t0_us > np.iinfo(np.int64).max:  # a corrupt first TimeUS: no int64 difference
+            return (t.astype(np.float64) - float(self.t0_us)) / 1e6
         return (t.astype(np.int64) - np.int64(self.t0_us)) / 1e6
 
     @property
@@ -315,10 +318,17 @@ class DataFlashLog:
         if "PARM" not in self:
             return {}
         c = self.columns("PARM")
-        return dict(zip(c["Name"].tolist(), c["Value"].astype(float).tolist(), strict=True))
+        name, value = c.get("Name"), c.get("Value")
+        if name is None or value is None or value.dtype.kind not in "biuf":
+            self.warnings.append("PARM records without a Name and a numeric Value: ignored")
+            return {}
+        return dict(zip(name.tolist(), value.astype(float).tolist(), strict=True))
 
     def _messages(self) -> list[tuple[float, str]]:
         if "MSG" not in self or "Message" not in self.formats["MSG"].columns:
+            return []
+        if self.time_us("MSG") is None:  # a corrupt FMT for MSG without TimeUS
+            self.warnings.append("MSG records without TimeUS: ignored")
             return []
         return list(
             zip(self.time_s("MSG").tolist(), self.columns("MSG")["Message"].tolist(), strict=True)

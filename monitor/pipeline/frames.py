@@ -8,6 +8,7 @@ Source: ArduPilot ``libraries/AP_Motors/AP_MotorsMatrix.cpp`` as exported to Mis
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -273,8 +274,8 @@ def detect_frame(
     """The frame from FRAME_CLASS / FRAME_TYPE; old logs: FRAME and the "Frame:" message; a
     telemetry log or a live vehicle without parameters: the HEARTBEAT type (X layout assumed)."""
     if "FRAME_CLASS" in params:
-        cls = int(params["FRAME_CLASS"])
-        typ = int(params.get("FRAME_TYPE", 1))
+        cls = _frame_param(params, "FRAME_CLASS", 0)
+        typ = _frame_param(params, "FRAME_TYPE", 1)
         if cls == 0:
             raise FrameError("FRAME_CLASS=0 (undefined): the vehicle's frame is not configured")
         return frame_from_params(cls, typ)
@@ -283,9 +284,17 @@ def detect_frame(
         rotors = _MSG_CLASS_ROTORS.get(msg[0], 0) if msg else 4  # 3.4 builds: one per class
         if msg and not rotors:
             raise FrameError(f"unsupported legacy frame class {msg[0]!r}")
-        return frame_from_legacy(int(params["FRAME"]), rotors)
+        return frame_from_legacy(_frame_param(params, "FRAME", 0), rotors)
     if msg and f"{msg[0]}/{msg[1]}" in _FRAME_NAMES:
         return FRAMES[_FRAME_NAMES[f"{msg[0]}/{msg[1]}"]]
     if mav_type is not None:
         return frame_from_heartbeat(mav_type)
     raise FrameError("no FRAME_CLASS / FRAME_TYPE (or FRAME) parameter and no 'Frame:' message")
+
+
+def _frame_param(params: Mapping[str, float], name: str, default: int) -> int:
+    """A frame parameter as an integer; ``FrameError`` for a value no autopilot writes."""
+    value = float(params.get(name, default))
+    if not math.isfinite(value) or not 0 <= value < 256:
+        raise FrameError(f"{name} = {value!r}: not a frame parameter value (a corrupt log?)")
+    return int(value)

@@ -49,6 +49,7 @@ class Received:
     )  # t, sys, comp, type
     intervals: list[tuple[float, int, float]] = field(default_factory=list)  # t, msg id, us
     named_rx: list[tuple[float, int, str]] = field(default_factory=list)  # perf_counter, boot ms
+    ids: set[tuple[int, int]] = field(default_factory=set)  # (msg id, COMMAND_LONG command or -1)
 
 
 class FakeVehicle:
@@ -70,6 +71,7 @@ class FakeVehicle:
         esc_telemetry: bool = True,
         esc_blackout: tuple[float, float] | None = None,
         params: dict[str, float] | None = None,
+        signing_key: bytes | None = None,
     ) -> None:
         self.target = ("127.0.0.1", target_port)
         self.speed, self.duration_s = speed, duration_s
@@ -93,6 +95,11 @@ class FakeVehicle:
         self.sock.setblocking(False)
         self.mav = mav2.MAVLink(None, system_id, 1)
         self.mav.robust_parsing = True
+        if signing_key is not None:  # sign what it sends, as ArduPilot with signing set up
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
         self.rx = mav2.MAVLink(None, 255, 0)
         self.rx.robust_parsing = True
         self.got = Received()
@@ -151,7 +158,9 @@ class FakeVehicle:
         rpm = self.rpm(t)
         pwm = [int(1550 + (r - 5000.0) * 0.1) for r in rpm]
         out = [
-            mav2.MAVLink_attitude_message(boot_ms, roll, pitch, yaw, 0.001, -0.002, 0.0005),
+            mav2.MAVLink_attitude_message(  # body rates never exactly still, as a real gyro
+                boot_ms, roll, pitch, yaw, 0.001 + 1e-4 * math.sin(3.1 * t), -0.002, 0.0005
+            ),
             mav2.MAVLink_local_position_ned_message(
                 boot_ms, 0.02 * math.sin(0.3 * t), 0.01 * math.cos(0.2 * t), -5.0, 0.0, 0.0, 0.0
             ),
@@ -210,6 +219,7 @@ class FakeVehicle:
                 self.frames_signed += bool(data[2] & 0x01)  # MAVLINK_IFLAG_SIGNED
             for m in self.rx.parse_buffer(data) or []:
                 kind = m.get_type()
+                self.got.ids.add((m.get_msgId(), int(getattr(m, "command", -1))))
                 if kind == "NAMED_VALUE_FLOAT":
                     name = m.name if isinstance(m.name, str) else m.name.decode()
                     self.got.named.append((t, name.rstrip("\x00"), float(m.value)))
@@ -304,6 +314,19 @@ def wait_ready(p: subprocess.Popen[str], timeout_s: float = 30.0) -> None:
         except TimeoutError:
             continue
     raise AssertionError(f"fdi-monitor not ready within {timeout_s} s (exit code {p.poll()})")
+
+
+def wait_udp_bound(port: int, timeout_s: float = 30.0) -> None:
+    """Until some process has bound UDP ``port`` on 127.0.0.1 (our own bind then fails)."""
+    until = time.monotonic() + timeout_s
+    while time.monotonic() < until:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return
+        time.sleep(0.05)  # a poll interval, not a wait for the process
+    raise AssertionError(f"nothing bound udp 127.0.0.1:{port} within {timeout_s} s")
 
 
 def stop_process(p: subprocess.Popen[str], timeout: float = 5.0) -> tuple[int, str, str, float]:
