@@ -11,6 +11,8 @@
 #   bash training/protocols.sh pwm-inflight # the motor-output model for after the in-flight baseline (session 9)
 #   bash training/protocols.sh pwm-inflight-xl # the same on 1.9x and 3.6x the training flights (session 10; shipped)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
+#   bash training/protocols.sh quad      # models/quad-x-pwm.onnx on the realistic simulator (data/quad)
+#   bash training/protocols.sh realflights # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
 # Sizes are the CPU budget of this project (2 cores): SCALE=2 doubles every data set.
@@ -426,6 +428,27 @@ pwm_chunks() {  # session 8: the motor-output members' (padded) network trained 
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
+data_quad() {  # quad-X on the realistic simulator (every realism effect on, drawn per vehicle and
+  # flight): 50 drawn airframes (10 per part), severities 0-20 % from a random onset, 40 healthy
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
+  gen data/parts/q-calm $q --flights "$(n 50)" --seed 601 --airframe-seed 61 --faults single --onset random --wind calm
+  gen data/parts/q-light $q --flights "$(n 50)" --seed 602 --airframe-seed 62 --faults single --onset random --wind light
+  gen data/parts/q-moderate $q --flights "$(n 40)" --seed 603 --airframe-seed 63 --faults single --onset random --wind moderate
+  gen data/parts/q-healthy-light $q --flights "$(n 20)" --seed 604 --airframe-seed 64 --faults none --wind light
+  gen data/parts/q-healthy-moderate $q --flights "$(n 20)" --seed 605 --airframe-seed 65 --faults none --wind moderate
+  [ -f data/quad/manifest.json ] || merge data/quad data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate}
+}
+quad() {  # models/quad-x-pwm.onnx: one compact network on data/quad's training flights, scored on its
+  # held-out test flights (the split's), with and without the in-flight baseline
+  data_quad
+  fit_eval quad-x-pwm data/quad training/configs/quad-x-pwm.yaml data/quad --no-plots --in-flight-baseline auto
+  $EVAL --model runs/quad-x-pwm/model.onnx --data data/quad --out reports/quad-x-pwm-noifb \
+    --baseline runs/quad-x-pwm/baseline.json --no-plots
+  "$BIN/fdi-train" export runs/quad-x-pwm --out models/quad-x-pwm.onnx --name quad-x-pwm \
+    --metrics reports/quad-x-pwm/metrics.json; }
+realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
+  "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --out docs/real-flights.md; }
+
 case "${1:-all}" in
   data) data_main; data_wide; data_c; data_d; data_e; data_f ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
@@ -438,6 +461,9 @@ case "${1:-all}" in
   pwm-inflight-xl) pwm_inflight_xl ;;
   explore) explore ;;
   real) real ;;
+  quad-data) data_quad ;;
+  quad) quad ;;
+  realflights) realflights ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|quad-data|quad|realflights|all" >&2; exit 2 ;;
 esac

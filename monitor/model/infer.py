@@ -428,7 +428,7 @@ def find_model(
     return fits[-1]
 
 
-PROJECT_MODELS = Path(__file__).resolve().parents[1] / "models"
+PROJECT_MODELS = Path(__file__).resolve().parents[2] / "models"  # the repository's models/
 
 
 class ShippedModels:
