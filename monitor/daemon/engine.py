@@ -36,7 +36,14 @@ from monitor.decision import (
 )
 from monitor.errors import FdiError, FrameError, ModelError
 from monitor.logs.logdata import Sample
-from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
+from monitor.model.baseline import (
+    ABANDONED,
+    LEARNING,
+    READY,
+    BaselineConfig,
+    BaselineStore,
+    InFlightBaseline,
+)
 from monitor.model.calibrate import DEFAULT_PWM_MIN_US, Calibration
 from monitor.model.infer import Model
 from monitor.pipeline.frames import (
@@ -145,6 +152,7 @@ class Engine:
         # once learnt, until the flight ends, and the model for after it (if there is one)
         # replaces the model
         self.baseline: InFlightBaseline | None = None
+        self.store: BaselineStore | None = None  # the vehicle's earlier flights' baselines
         self.after_model: Model | None = None
         self.picker = picker
         self.calibration = calibration  # the vehicle's, in its own motor numbering
@@ -225,8 +233,15 @@ class Engine:
             self.rotor_count = model.meta.rotor_count
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
-        self.model_calibration = self._vehicle_model_calibration = model_cal
         self.baseline = self.after_model = None
+        self.store = None
+        if self.baseline_cfg.active(channel) and self.baseline_cfg.store:
+            self.store = BaselineStore(self.baseline_cfg.store)
+            if model_cal is None:  # the vehicle's earlier flights are its reference
+                model_cal = self.store.reference(model.meta.frame, str(channel))
+                if model_cal is not None:
+                    log.info("reference: %s", model_cal.sources[0])
+        self.model_calibration = self._vehicle_model_calibration = model_cal
         if self.baseline_cfg.active(channel):
             self.after_model = self._pick_after(model, model_frame, channel, pipe)
             pwm_min = (
@@ -244,11 +259,13 @@ class Engine:
                 pipe.cfg.rate_hz,
                 pwm_min,
             )
+            self.baseline.referenced = model_cal is not None
             log.info(
                 "in-flight baseline on: learnt from the first %d steady states of each flight "
-                "while every rotor reads below %.1f %%",
+                "while every rotor reads below %.1f %% (%s)",
                 self.baseline_cfg.steady_states,
-                100 * self.baseline_cfg.max_severity,
+                100 * self.baseline.limit,
+                "calibrated by the reference" if model_cal is not None else "no reference",
             )
         self.smoother.reset()
         self._period_s = 1.0 / pipe.cfg.rate_hz
@@ -580,6 +597,8 @@ class Engine:
                     cal = self.baseline.observe(p.t_s, x[j], s_j)
                     if cal is not None:  # the windows after this one: judged by it
                         self.model_calibration = cal
+                        if self.store is not None:
+                            self.store.add(cal, p.t_s)
                         if j + 1 < len(wins):
                             sev[j + 1 :], lo[j + 1 :], hi[j + 1 :] = self._predict(x[j + 1 :])
                 s = tuple(float(v) for v in s_j)

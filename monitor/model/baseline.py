@@ -17,15 +17,32 @@ the daemon and replay and by ``training.evaluate``, the same code):
   and the windows after it are judged calibrated by it, by the model for after the baseline
   where there is one (a network trained on flights so calibrated, ``calibrate_flights`` in
   ``training.train``; ``models/hexa-x-pwm-inflight.onnx``), else by the same model.
-* the uncalibrated estimate published for a window must stay below ``max_severity`` on every rotor
-  while it learns. When it reads more, a fault came first: the steady states learnt more than
-  ``partial_margin_s`` before that are the baseline if there are ``partial_min_states`` of them
-  (the flight was healthy then); else (a vehicle that took off damaged) the flight is
-  *abandoned* and judged without a flight baseline, as it would be with the option off. So a
-  damage present at take-off and smaller than ``max_severity`` is absorbed into the baseline:
-  its estimate reads low by up to that much. That is the price.
+* the take-off check: while it learns, the estimate published for a window must stay below a
+  limit on every rotor. With a *reference* (the vehicle's airframe calibration, or the median
+  baseline of its earlier flights kept on disk by ``BaselineStore``, ``in_flight_baseline.store``)
+  the published estimate is calibrated by it and the limit is ``max_severity``: a healthy vehicle
+  reads near 0 there, and a damage present at take-off reads as itself. Without a reference the
+  estimate is uncalibrated and reads the vehicle's own healthy spread (a real quad's 30-60 us
+  between motors reads several percent), so the limit is ``unreferenced_max_severity``: a healthy
+  vehicle always learns its baseline, and only a damage above that limit at take-off is caught.
+* when the estimate reads the limit or more while learning, a fault came first: the steady states
+  learnt more than ``partial_margin_s`` before that are the baseline if there are
+  ``partial_min_states`` of them (the flight was healthy then); else (a vehicle that took off
+  damaged) the flight is *abandoned* and judged without a flight baseline (with its reference
+  where there is one), as it would be with the option off.
 * an invalid update saying "no state" (disarmed, rotors stopped, a gap in the log) ends the
   flight: the next one learns afresh (a new battery moves the CG). Stale inputs in flight keep it.
+  A learnt baseline is added to the store, where there is one, so the vehicle's next flight has
+  a reference even without a calibration file.
+
+Failure modes, by construction: (1) without a reference, a damage present at take-off and below
+``unreferenced_max_severity`` is absorbed into the flight's baseline (it reads low by that much
+for the whole flight), and the vehicle's first flights with such a damage put it into the store;
+the median of ``BaselineStore.keep`` flights outvotes it only once most of them are healthy.
+(2) With a reference, a vehicle whose healthy trim moved since (a new battery position, a new
+propeller) may read up to ``max_severity`` at take-off and have its flight judged without a
+baseline (``partial_min_states`` keeps the states before); its calibration should then be made
+again. (3) A damage that grows slowly from take-off on is learnt as healthy in both cases.
 """
 
 from __future__ import annotations
@@ -34,9 +51,12 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import yaml
 
 from monitor.decision import SeverityFilter
 from monitor.errors import ConfigError
@@ -66,7 +86,11 @@ class BaselineConfig:
     enabled: bool = False  # on for every vehicle
     motor_outputs: bool = True  # on for a vehicle judged from its motor outputs (no ESC RPM)
     steady_states: int = 30  # steady states to learn from (3 s at 10 Hz)
-    max_severity: float = 0.03  # the uncalibrated estimate stays below this while learning
+    max_severity: float = 0.03  # with a reference: the calibrated estimate stays below this
+    # without one: the uncalibrated estimate (the vehicle's own healthy spread) stays below this;
+    # the critical level: a healthy vehicle never reaches it, a take-off damage above it trips
+    unreferenced_max_severity: float = 0.15
+    store: str = ""  # file of the vehicle's earlier flights' baselines ("": none)
     # when it does not: at least this many steady states learnt more than partial_margin_s before
     # are the baseline (0: the flight is judged without one); chosen on data/valc
     partial_min_states: int = 20
@@ -85,9 +109,12 @@ class BaselineConfig:
         n = self.steady_states
         if isinstance(n, bool) or not isinstance(n, int) or not 10 <= n <= 100_000:
             raise ConfigError(f"{key}steady_states: must be an integer in [10, 100000], got {n!r}")
-        v = self.max_severity
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
-            raise ConfigError(f"{key}max_severity: must be a number in (0, 1], got {v!r}")
+        for name in ("max_severity", "unreferenced_max_severity"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
+                raise ConfigError(f"{key}{name}: must be a number in (0, 1], got {v!r}")
+        if not isinstance(self.store, str):
+            raise ConfigError(f"{key}store: must be a file path, got {self.store!r}")
         n = self.partial_min_states
         if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 100_000:
             raise ConfigError(
@@ -124,6 +151,7 @@ class InFlightBaseline:
         self.period_s = 1.0 / rate_hz
         self.pwm_min_us = pwm_min_us
         self.limits = limits
+        self.referenced = False  # the published estimate is calibrated by a reference
         self.flights = 0  # flights whose baseline was learnt
         self.abandoned_flights = 0
         self.reset()
@@ -142,6 +170,13 @@ class InFlightBaseline:
     def learnt(self) -> int:
         return self._n
 
+    @property
+    def limit(self) -> float:
+        """The take-off check's limit: ``max_severity`` with a reference, else
+        ``unreferenced_max_severity``."""
+        cfg = self.cfg
+        return cfg.max_severity if self.referenced else cfg.unreferenced_max_severity
+
     def observe(
         self, t_end_s: float, window: npt.NDArray[np.floating], published: npt.ArrayLike | None
     ) -> Calibration | None:
@@ -150,7 +185,7 @@ class InFlightBaseline:
         else ``None``."""
         if self.state != LEARNING:
             return None
-        if published is not None and float(np.max(published)) >= self.cfg.max_severity:
+        if published is not None and float(np.max(published)) >= self.limit:
             return self._tripped(t_end_s, float(np.max(published)))
         t_len = window.shape[0]
         ages = np.arange(t_len - 1, -1, -1, dtype=np.float64) * self.period_s
@@ -193,7 +228,7 @@ class InFlightBaseline:
         log.warning(
             "in-flight baseline abandoned at t = %.1f s: the estimate reads %.1f %% (limit "
             "%.1f %%) before %d of %d steady states were learnt; this flight is judged without "
-            "it", t_end_s, 100 * reading, 100 * cfg.max_severity, self._n, cfg.steady_states,
+            "it", t_end_s, 100 * reading, 100 * self.limit, self._n, cfg.steady_states,
         )  # fmt: skip
         return None
 
@@ -232,9 +267,10 @@ def flight_published(
     rotors in the model's order, ending at ``t_end_s`` (N,): the engine's rule (``Engine.flush``)
     over a whole flight, for offline evaluation. ``calibration``: the vehicle's, used until the
     flight's own baseline is learnt; ``after``: the model for the windows after that (else
-    ``model``). ``baseline`` is reset first."""
+    ``model``; ``calibration`` is the take-off check's reference). ``baseline`` is reset first."""
     t = np.asarray(t_end_s, dtype=np.float64).reshape(-1)
     baseline.reset()
+    baseline.referenced = calibration is not None
     pr = model.predict(x, calibration=calibration)
     sev, lo, hi = (np.array(a, dtype=np.float32) for a in (pr.severity, pr.lo, pr.hi))
     filt = SeverityFilter(smooth_s)
@@ -246,3 +282,74 @@ def flight_published(
             rest = (after or model).predict(x[i + 1 :], calibration=cal)
             sev[i + 1 :], lo[i + 1 :], hi[i + 1 :] = rest.severity, rest.lo, rest.hi
     return out[0], out[1], out[2]
+
+
+class BaselineStore:
+    """The baselines of one vehicle's earlier flights, kept in a YAML file (``in_flight_baseline.store``):
+    their median is the vehicle's reference when it has no airframe calibration. ``keep``: the
+    newest flights kept. A missing file is an empty store; an unreadable one is logged and
+    treated as empty (never a crash), and written afresh by the next learnt baseline."""
+
+    keep = 10
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def _read(self) -> list[dict[str, Any]]:
+        if not self.path.is_file():
+            return []
+        try:
+            data = yaml.safe_load(self.path.read_text())
+            flights = data["flights"] if isinstance(data, dict) else None
+            if not isinstance(flights, list):
+                raise ValueError("no 'flights' list")
+            return [f for f in flights if isinstance(f, dict)]
+        except (OSError, ValueError, KeyError, yaml.YAMLError) as exc:
+            log.warning("baseline store %s unreadable (%s): treated as empty", self.path, exc)
+            return []
+
+    def reference(self, frame: str, rotor_channel: str) -> Calibration | None:
+        """The median of the stored baselines of this frame and rotor channel; ``None`` if none."""
+        rows: list[list[float]] = []
+        pwm_min = DEFAULT_PWM_MIN_US
+        for f in self._read():
+            share = f.get("share")
+            if f.get("frame") != frame or f.get("rotor_channel") != rotor_channel:
+                continue
+            if not isinstance(share, list) or not all(isinstance(v, (int, float)) for v in share):
+                continue
+            if all(v > 0 and math.isfinite(v) for v in share):
+                rows.append([float(v) for v in share])
+                pwm_min = float(f.get("pwm_min_us", pwm_min))
+        if not rows or len({len(r) for r in rows}) != 1:
+            return None
+        logs = np.median(np.log(np.asarray(rows)), axis=0)
+        logs -= logs.mean()
+        return Calibration(
+            frame=frame,
+            rotor_channel=rotor_channel,
+            share=tuple(float(v) for v in np.exp(logs)),
+            pwm_min_us=pwm_min,
+            n_flights=len(rows),
+            sources=(f"in-flight baselines of {len(rows)} earlier flights ({self.path.name})",),
+        )
+
+    def add(self, cal: Calibration, t_s: float) -> None:
+        """Keep one flight's learnt baseline (the newest ``keep``)."""
+        flights = self._read()
+        flights.append(
+            {
+                "frame": cal.frame,
+                "rotor_channel": cal.rotor_channel,
+                "share": [round(v, 6) for v in cal.share],
+                "pwm_min_us": cal.pwm_min_us,
+                "learnt_at_s": round(t_s, 2),
+            }
+        )
+        text = yaml.safe_dump({"flights": flights[-self.keep :]}, sort_keys=False)
+        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+        try:
+            tmp.write_text(text)
+            tmp.replace(self.path)
+        except OSError as exc:
+            log.warning("baseline store %s not written: %s", self.path, exc)

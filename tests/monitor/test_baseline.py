@@ -15,7 +15,8 @@ from monitor.daemon.config import cli_overrides, load_config
 from monitor.daemon.engine import Engine, Evaluation
 from monitor.decision import DecisionConfig, smooth_series
 from monitor.errors import ConfigError
-from monitor.model.baseline import BaselineConfig, InFlightBaseline, flight_published
+from monitor.model.baseline import BaselineConfig, BaselineStore, InFlightBaseline, flight_published
+from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model
 from monitor.pipeline.frames import FRAMES
 from training.fixtures import make_test_model
@@ -74,13 +75,40 @@ def test_unsteady_states_do_not_count(model: Model) -> None:
     assert bl.ready_t_s == pytest.approx(t[50])  # windows 1..50 add one steady state each
 
 
-def test_a_vehicle_that_reads_damaged_while_learning_is_judged_without_it(model: Model) -> None:
+def reference(model: Model) -> Calibration:
+    """A reference of equal shares: the vehicle's calibration says every rotor is alike."""
+    return Calibration(model.meta.frame, model.meta.rotor_channel, (1.0,) * model.meta.rotor_count)
+
+
+def test_a_vehicle_that_reads_damaged_against_its_reference_is_judged_without_it(
+    model: Model,
+) -> None:
     x, t = flight(model, 0.01)  # 4 %: above the 3 % limit from the first window
     bl = make_baseline(model, BaselineConfig(enabled=True, steady_states=250))
-    sev = flight_published(model, x, t, 1.0, None, bl)[0]
-    assert bl.state == "abandoned" and bl.calibration is None
-    np.testing.assert_allclose(sev, smooth_series(1.0, t, model.predict(x).severity)[0], atol=1e-7)
+    ref = reference(model)
+    sev = flight_published(model, x, t, 1.0, ref, bl)[0]
+    assert bl.referenced and bl.state == "abandoned" and bl.calibration is None
+    want = smooth_series(1.0, t, model.predict(x, calibration=ref).severity)[0]
+    np.testing.assert_allclose(sev, want, atol=1e-7)
     assert sev[-1, 1] > 0.035
+
+
+def test_without_a_reference_a_healthy_spread_is_learnt_and_a_large_damage_trips(
+    model: Model,
+) -> None:
+    """No calibration, no earlier flights: the uncalibrated estimate reads the vehicle's own
+    spread (here 4 %), which must not stop it learning; only ``unreferenced_max_severity``
+    (15 %) at take-off does."""
+    cfg = BaselineConfig(enabled=True, steady_states=150)
+    x, t = flight(model, 0.01)
+    bl = make_baseline(model, cfg)
+    sev = flight_published(model, x, t, 1.0, None, bl)[0]
+    assert not bl.referenced and bl.state == "ready" and bl.abandoned_flights == 0
+    assert np.abs(sev[-1]).max() < 2e-3  # the spread is the flight's baseline
+    x, t = flight(model, 0.04)  # 16 %: a damage at take-off above the limit
+    bl = make_baseline(model, cfg)
+    flight_published(model, x, t, 1.0, None, bl)
+    assert bl.state == "abandoned"
 
 
 @pytest.mark.parametrize("batch", [1, 7, 256])
@@ -229,13 +257,13 @@ def test_a_fault_before_the_baseline_is_learnt_keeps_the_states_before_it(model:
     x, t = flight(model, 0.005, damage_at=130, n=120)  # rotor 5 +2 % from state 130 (13 s)
     trip_cfg = {"enabled": True, "steady_states": 250, "max_severity": 0.03}
     plain = make_baseline(model, BaselineConfig(**trip_cfg, partial_min_states=0))  # type: ignore[arg-type]
-    flight_published(model, x, t, 0.0, None, plain)
+    flight_published(model, x, t, 0.0, reference(model), plain)
     assert plain.state == "abandoned"
     # the tiny model reads the window's mean: it trips 3.6 s after the onset, so 6 s of margin
     for margin, kmin, ready in ((6.0, 100, True), (6.0, 200, False)):
         bl = make_baseline(model, BaselineConfig(**trip_cfg, partial_min_states=kmin,
                                                  partial_margin_s=margin))  # type: ignore[arg-type]  # fmt: skip
-        sev = flight_published(model, x, t, 0.0, None, bl)[0]
+        sev = flight_published(model, x, t, 0.0, reference(model), bl)[0]
         assert (bl.state == "ready") == ready
         if ready:
             assert bl.calibration is not None and bl.ready_t_s is not None
@@ -243,3 +271,34 @@ def test_a_fault_before_the_baseline_is_learnt_keeps_the_states_before_it(model:
             k = int(np.searchsorted(t, bl.ready_t_s))
             assert np.abs(sev[k + 1 :, 1]).max() < 2e-3  # the rotor-2 trim gone, the damage not
             assert sev[-1, 4] > 0.04
+
+
+def test_the_store_gives_later_flights_a_reference(model: Model, tmp_path: Path) -> None:
+    """``in_flight_baseline.store``: a learnt baseline is kept on disk; the vehicle's next flight
+    (a new engine: the daemon restarted) uses the stored baselines' median as its reference, so
+    a damage present at take-off reads against it and trips the 3 % check."""
+    store = tmp_path / "vehicle-baselines.yaml"
+    cfg = BaselineConfig(enabled=True, steady_states=100, store=str(store))
+
+    def fly(x: np.ndarray, t: np.ndarray) -> Engine:
+        eng = Engine(DecisionConfig(), lambda frame, channel: model, lambda ev: None,
+                     live_detect=False, in_flight_baseline=cfg)  # fmt: skip
+        eng.configure(FRAMES["hexa-x"], "rpm")
+        for k in range(len(t)):
+            eng.push_window(float(t[k]), x[k])
+        eng.flush()
+        return eng
+
+    first = fly(*flight(model, 0.01, n=60))  # a healthy 4 % spread: no reference yet, learnt
+    assert first.baseline is not None and first.baseline.state == "ready"
+    assert not first.baseline.referenced and store.is_file()
+    ref = BaselineStore(store).reference("hexa-x", "rpm")
+    assert ref is not None and ref.share[1] == pytest.approx(max(ref.share))
+    healthy = fly(*flight(model, 0.01, n=60))  # the same spread against the reference: learnt
+    assert healthy.baseline is not None and healthy.baseline.referenced
+    assert healthy.baseline.state == "ready"
+    x, t = flight(model, 0.01, damage_at=0, n=60)  # rotor 5 damaged from take-off
+    damaged = fly(x, t)
+    assert damaged.baseline is not None and damaged.baseline.state == "abandoned"
+    store.write_text("flights: [oops")  # unreadable: treated as empty, never a crash
+    assert BaselineStore(store).reference("hexa-x", "rpm") is None
