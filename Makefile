@@ -1,4 +1,5 @@
 # The README's two commands: `make demo` and `make test`.
+# `make demo FRAME=quad-x` flies a quad-X without ESC telemetry (models/quad-x-pwm.onnx).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -29,7 +30,7 @@ pytest: setup
 test: lint typecheck pytest
 
 demo: setup
-	PATH=$(abspath $(BIN)):$$PATH bash scripts/demo
+	FRAME=$(or $(FRAME),hexa-x) PATH=$(abspath $(BIN)):$$PATH bash scripts/demo
 
 bench: setup
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done

@@ -211,6 +211,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind", default="calm", choices=("calm", "light", "moderate", "strong"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sysid", type=int, default=1)
+    p.add_argument(
+        "--no-esc",
+        dest="esc_telemetry",
+        action="store_false",
+        help="no ESC telemetry (a vehicle without it: the monitor reads its motor outputs)",
+    )
     return p
 
 
@@ -232,7 +238,7 @@ def main(argv: Sequence[str]) -> int:
     except (OSError, ValueError) as exc:
         raise LinkError(f"connect {args.connect}: {exc}") from exc
     writer = LogWriter(args.log, args.frame, source.params) if args.log else None
-    vehicle = Vehicle(conn, source, writer, sysid=args.sysid)
+    vehicle = Vehicle(conn, source, writer, sysid=args.sysid, esc_telemetry=args.esc_telemetry)
     vehicle.faults = list(args.fault)
     stopping: list[int] = []
 

@@ -83,8 +83,13 @@ class Vehicle:
         writer: LogWriter | None,
         sysid: int = 1,
         compid: int = 1,
+        esc_telemetry: bool = True,
     ) -> None:
         self.conn, self.src, self.writer = conn, source, writer
+        # streams this vehicle has no hardware for (no ESC telemetry: the common vehicle)
+        self.silent = frozenset(
+            () if esc_telemetry else ("ESC_TELEMETRY_1_TO_4", "ESC_TELEMETRY_5_TO_8")
+        )
         self.mav = conn.mav
         self.frame: Frame = frame_by_name(source.frame)
         self.sysid, self.compid = sysid, compid
@@ -121,6 +126,7 @@ class Vehicle:
 
     # -- rates --------------------------------------------------------------------------------
     def _set_rate(self, name: str, hz: float) -> None:
+        hz = 0.0 if name in self.silent else hz
         self.interval_s[name] = 1.0 / hz if hz > 0 else 0.0
         self.next_s[name] = self.t_s
 
