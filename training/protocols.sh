@@ -438,6 +438,18 @@ data_quad() {  # quad-X on the realistic simulator (every realism effect on, dra
   gen data/parts/q-healthy-moderate $q --flights "$(n 20)" --seed 605 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad/manifest.json ] || merge data/quad data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate}
 }
+data_quad_xl() {  # data/quad plus 260 training-only flights (prefix "q2-", config train_only): the
+  # split's validation and test flights stay those of data/quad; 50 more drawn airframes
+  data_quad
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
+  gen data/parts/q2-calm $q --flights "$(n 70)" --seed 611 --airframe-seed 71 --faults single --onset random --wind calm
+  gen data/parts/q2-light $q --flights "$(n 70)" --seed 612 --airframe-seed 72 --faults single --onset random --wind light
+  gen data/parts/q2-moderate $q --flights "$(n 60)" --seed 613 --airframe-seed 73 --faults single --onset random --wind moderate
+  gen data/parts/q2-healthy-light $q --flights "$(n 30)" --seed 614 --airframe-seed 74 --faults none --wind light
+  gen data/parts/q2-healthy-moderate $q --flights "$(n 30)" --seed 615 --airframe-seed 75 --faults none --wind moderate
+  [ -f data/quad-xl/manifest.json ] || merge data/quad-xl data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate} \
+    data/parts/q2-{calm,light,moderate,healthy-light,healthy-moderate}
+}
 quad() {  # models/quad-x-pwm.onnx: one compact network on data/quad's training flights, scored on its
   # held-out test flights (the split's), with and without the in-flight baseline
   data_quad
@@ -462,8 +474,9 @@ case "${1:-all}" in
   explore) explore ;;
   real) real ;;
   quad-data) data_quad ;;
+  quad-data-xl) data_quad_xl ;;
   quad) quad ;;
   realflights) realflights ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|quad-data|quad|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|quad-data|quad-data-xl|quad|realflights|all" >&2; exit 2 ;;
 esac

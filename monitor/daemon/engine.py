@@ -297,6 +297,15 @@ class Engine:
             )
         self._drain_backlog()
 
+    def has_model(self, frame: Frame, channel: RotorChannel) -> bool:
+        """Whether a model serves (frame, channel): a vehicle with ESC rpm and no rpm model for
+        its frame is read from its motor outputs where a model serves those."""
+        try:
+            self._pick(frame, channel)
+        except FdiError:
+            return False
+        return True
+
     def _pick(
         self, frame: Frame, channel: RotorChannel
     ) -> tuple[Model, Frame, tuple[int, ...] | None]:
@@ -536,6 +545,12 @@ class Engine:
                         frame.name,
                         frame.rotor_count,
                     )
+                if channel == "rpm" and not self.has_model(frame, "rpm"):
+                    if self.has_model(frame, "pwm"):
+                        log.warning(
+                            "no ESC rpm model for frame %s: using motor outputs", frame.name
+                        )
+                        channel = "pwm"
                 self.configure(frame, channel)
 
     # -- evaluation ----------------------------------------------------------------------

@@ -172,6 +172,12 @@ def _configure(engine: Engine, logdata: LogData) -> None:
     try:
         frame = _frame(logdata)
         channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig())
+        if channel == "rpm" and not engine.has_model(frame, "rpm"):
+            if engine.has_model(frame, "pwm"):  # a model for the motor outputs serves it
+                channel, sources, notes = choose_rotor_channel(
+                    logdata, frame, PipelineConfig(rotor_channel="pwm")
+                )
+                notes = [*notes, f"no ESC rpm model for frame {frame.name}: motor outputs read"]
         armed0, _ = armed_at_start(logdata)
     except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain
         engine.set_out_of_domain(str(exc))

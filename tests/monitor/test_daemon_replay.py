@@ -136,14 +136,14 @@ def test_tlog_replay(models_dir: Path, tmp_path: Path) -> None:
 def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
-    """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus. Quads
-    and the hexa-plus are outside the models' domain. The two HEXA CW_X logs have the geometry of
+    """The hexa logs: a hexa CW-X or a hexa-plus (the quads are judged by models/quad-x-pwm.onnx:
+    tests/training/test_realflights.py). The hexa-plus is outside the models' domain. The two HEXA CW_X logs have the geometry of
     hexa-X (the explicit permutation by motor position of tests/monitor/test_frame_permutation.py
     would serve them), but their failed motors were taken from the autopilot (SERVOn_FUNCTION = 1,
     passthrough): those rotors are not driven by the mixer, which no model was trained on, so
     they are out of domain too. Every log: UNKNOWN throughout, no alert, no crash."""
     models = MODELS if (MODELS / "hexa-x-rpm.onnx").exists() else None
-    for log in sorted(real_logs_dir.glob("*.bin")):
+    for log in sorted(real_logs_dir.glob("hexa*.bin")):
         d, lines, text = _replay(log, models or _stand_in(tmp_path), _mk(tmp_path / log.stem))
         assert lines, log.name
         assert d.summary.alerts == [], f"{log.name}: {text}"
