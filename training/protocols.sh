@@ -11,7 +11,7 @@
 #   bash training/protocols.sh pwm-inflight # the motor-output model for after the in-flight baseline (session 9)
 #   bash training/protocols.sh pwm-inflight-xl # the same on 1.9x and 3.6x the training flights (session 10; shipped)
 #   bash training/protocols.sh real      # the method check on real flights (CrazyPAD, ../shared)
-#   bash training/protocols.sh quad      # models/quad-x-pwm.onnx on the realistic simulator (data/quad)
+#   bash training/protocols.sh quad      # models/quad-x-pwm.onnx, quad-x-pwm-inflight.onnx (realistic simulator)
 #   bash training/protocols.sh realflights # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -438,26 +438,25 @@ data_quad() {  # quad-X on the realistic simulator (every realism effect on, dra
   gen data/parts/q-healthy-moderate $q --flights "$(n 20)" --seed 605 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad/manifest.json ] || merge data/quad data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate}
 }
-data_quad_xl() {  # data/quad plus 260 training-only flights (prefix "q2-", config train_only): the
-  # split's validation and test flights stay those of data/quad; 50 more drawn airframes
+quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact network on data/quad's
+  # training flights as they are (the daemon's model until the in-flight baseline is learnt, and
+  # with an airframe calibration), one on the same flights calibrated by their own in-flight
+  # baseline (for after it), scored on the split's held-out test flights
   data_quad
-  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
-  gen data/parts/q2-calm $q --flights "$(n 70)" --seed 611 --airframe-seed 71 --faults single --onset random --wind calm
-  gen data/parts/q2-light $q --flights "$(n 70)" --seed 612 --airframe-seed 72 --faults single --onset random --wind light
-  gen data/parts/q2-moderate $q --flights "$(n 60)" --seed 613 --airframe-seed 73 --faults single --onset random --wind moderate
-  gen data/parts/q2-healthy-light $q --flights "$(n 30)" --seed 614 --airframe-seed 74 --faults none --wind light
-  gen data/parts/q2-healthy-moderate $q --flights "$(n 30)" --seed 615 --airframe-seed 75 --faults none --wind moderate
-  [ -f data/quad-xl/manifest.json ] || merge data/quad-xl data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate} \
-    data/parts/q2-{calm,light,moderate,healthy-light,healthy-moderate}
-}
-quad() {  # models/quad-x-pwm.onnx: one compact network on data/quad's training flights, scored on its
-  # held-out test flights (the split's), with and without the in-flight baseline
-  data_quad
-  fit_eval quad-x-pwm data/quad training/configs/quad-x-pwm.yaml data/quad --no-plots --in-flight-baseline auto
+  fit_eval quad-x-pwm data/quad training/configs/quad-x-pwm.yaml data/quad --no-plots --in-flight-baseline auto \
+    --in-flight-model none
   $EVAL --model runs/quad-x-pwm/model.onnx --data data/quad --out reports/quad-x-pwm-noifb \
     --baseline runs/quad-x-pwm/baseline.json --no-plots
+  local inf=runs/quad-x-pwm-inflight
+  [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
+  "$BIN/fdi-train" export "$inf" --out "$inf/model.onnx" --name quad-x-pwm-inflight
+  $EVAL --model runs/quad-x-pwm/model.onnx --in-flight-model "$inf/model.onnx" --in-flight-baseline auto \
+    --data data/quad --out reports/quad-x-pwm-pair --baseline "$inf/baseline.json" --no-plots
   "$BIN/fdi-train" export runs/quad-x-pwm --out models/quad-x-pwm.onnx --name quad-x-pwm \
-    --metrics reports/quad-x-pwm/metrics.json; }
+    --metrics reports/quad-x-pwm-pair/metrics.json
+  "$BIN/fdi-train" export "$inf" --out models/quad-x-pwm-inflight.onnx --name quad-x-pwm-inflight \
+    --metrics reports/quad-x-pwm-pair/metrics.json
+  "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
 realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
   "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --out docs/real-flights.md; }
 
@@ -474,9 +473,8 @@ case "${1:-all}" in
   explore) explore ;;
   real) real ;;
   quad-data) data_quad ;;
-  quad-data-xl) data_quad_xl ;;
   quad) quad ;;
   realflights) realflights ;;
   all) models; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|quad-data|quad-data-xl|quad|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|a|b|c|d|e|f|models|chunks|xl|edges|pwm-chunks|pwm-inflight|pwm-inflight-xl|explore|real|quad-data|quad|realflights|all" >&2; exit 2 ;;
 esac
