@@ -180,6 +180,10 @@ def main() -> int:
     result["shipped_ms_le_0.2"] = all(
         v["onnxruntime_ms_per_window_1thread"] <= 0.2 for v in result["shipped"].values()
     )
+    paper_ms = infer_ms("paper", args.seconds / 2)[0]  # the baseline, in the same run
+    result["paper_ms_per_window_1thread"] = round(paper_ms, 4)
+    for v in result["shipped"].values():
+        v["over_paper"] = round(v["onnxruntime_ms_per_window_1thread"] / paper_ms, 4)
     if args.shipped_only:
         return _write(result, Path(args.out))
     for name in VARIANTS:

@@ -145,15 +145,21 @@ def vehicle_calibration(
 
 def judge(
     path: Path, calibration: Calibration | None, models_dir: Path, decision: DecisionConfig
-) -> tuple[Summary, list[Evaluation], Engine]:
-    """One replay at full speed, as ``fdi-monitor --connect LOG`` runs it."""
+) -> tuple[Summary, list[Evaluation], Engine, list[float]]:
+    """One replay at full speed, as ``fdi-monitor --connect LOG`` runs it; and the times the
+    in-flight baseline was learnt."""
     evals: list[Evaluation] = []
     summary = Summary(str(path.name), 4)
     models = model_picker("", str(models_dir))
 
+    learnt: list[float] = []
+
     def on_eval(ev: Evaluation) -> None:
         summary.add(ev)
         evals.append(ev)
+        b = engine.baseline
+        if b is not None and b.ready_t_s is not None and (not learnt or learnt[-1] != b.ready_t_s):
+            learnt.append(b.ready_t_s)
 
     engine = Engine(
         decision,
@@ -166,18 +172,19 @@ def judge(
         in_flight_picker=models.in_flight,
     )
     asyncio.run(run_replay(path, engine, summary, None, asyncio.Event()))
-    return summary, evals, engine
+    return summary, evals, engine, learnt
 
 
-def _baseline_text(engine: Engine) -> str:
+def _baseline_text(engine: Engine, learnt: list[float]) -> str:
+    """Where each flight of the log learnt its baseline (a log may hold several flights)."""
     b = engine.baseline
     if b is None:
         return "off"
-    if b.ready_t_s is not None:
-        return f"learnt at {b.ready_t_s:.1f} s"
+    parts = [f"learnt at {t:.1f} s" for t in learnt]
     if b.abandoned_flights:
-        return "abandoned"
-    return f"not learnt ({b.learnt} steady states)"
+        parts.append(f"abandoned on {b.abandoned_flights} flight(s)")
+    ref = "against the calibration" if b.referenced else "no reference"
+    return (", ".join(parts) or "never learnt") + f" ({ref})"
 
 
 def outcome(
@@ -186,7 +193,7 @@ def outcome(
     cal, cal_text = vehicle_calibration(logs_dir, vehicle, rl)
     out = Outcome(rl, cal_text)
     try:
-        summary, evals, engine = judge(logs_dir / rl.name, cal, models_dir, decision)
+        summary, evals, engine, learnt = judge(logs_dir / rl.name, cal, models_dir, decision)
     except FdiError as exc:
         out.error = str(exc)
         return out
@@ -200,7 +207,7 @@ def outcome(
     out.peak = list(summary.peak)
     sev = np.array([ev.severity for ev in evals if ev.severity is not None], dtype=np.float64)
     out.median = [float(v) for v in np.median(sev, axis=0)] if sev.size else []
-    out.baseline = _baseline_text(engine)
+    out.baseline = _baseline_text(engine, learnt)
     return out
 
 
