@@ -75,6 +75,11 @@ class TrainConfig:
     # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
     train_only: list[str] | None = None
     device: str = "auto"  # auto (CUDA when present, else the CPU) | cpu | cuda
+    # Training windows only: white noise added to each rotor channel, its standard deviation drawn
+    # per window and rotor from 0..rotor_noise (channel units: us for motor outputs), so that one
+    # motor's noise level, which differs between the motors of a healthy real vehicle, reads as
+    # no damage (0: none; windows drawn one by one only)
+    rotor_noise: float = 0.0
     # Windows per chunk (0: windows drawn one by one). A chunk is ``chunk`` consecutive windows of
     # one flight, ``stride`` states apart, fed to a compact network as one stretch of states
     # (``CompactCNN.forward_chunks``: each convolution output computed once, not once per window
@@ -349,10 +354,11 @@ def fit(
             yield from chunks.batches(rng, cfg.chunk, per_step, yt)
             return
         perm = torch.from_numpy(rng.permutation(len(train_idx)))
+        gen = torch.Generator().manual_seed(int(rng.integers(2**31)))
         for s in range(0, len(perm), cfg.batch):
             b = perm[s : s + cfg.batch]
             if b.numel() >= 2:
-                yield zt[b], yt[b]
+                yield (_rotor_noise(zt[b], rotor_index, sc, cfg.rotor_noise, gen), yt[b])
 
     total_steps = steps_per_epoch * cfg.epochs
     first_step = start_epoch * steps_per_epoch
@@ -703,3 +709,19 @@ def main(argv: Sequence[str]) -> int:
     print(f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "
           f"interval gain {run.interval_gain:.3f}")  # fmt: skip
     return 0
+
+
+def _rotor_noise(
+    z: torch.Tensor, rotor_index: list[int], scale: Any, sd_max: float, gen: torch.Generator
+) -> torch.Tensor:
+    """``TrainConfig.rotor_noise``: normalised windows (B, T, F) with white noise on each rotor
+    channel, its standard deviation drawn per window and rotor from 0..``sd_max`` (channel units)."""
+    if sd_max <= 0:
+        return z
+    b, t = z.shape[0], z.shape[1]
+    r = len(rotor_index)
+    inv = torch.tensor([1.0 / float(scale[k]) for k in rotor_index], dtype=z.dtype)
+    sd = torch.rand((b, 1, r), generator=gen, dtype=z.dtype) * sd_max * inv
+    out = z.clone()
+    out[:, :, rotor_index] += sd * torch.randn((b, t, r), generator=gen, dtype=z.dtype)
+    return out

@@ -15,7 +15,7 @@ import re
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO
 
@@ -188,6 +188,7 @@ def _configure(engine: Engine, logdata: LogData) -> None:
         return
 
     def make_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
+        pcfg = replace(pcfg, rotor_channel=channel)  # the batch path's timeline reads it too
         return StreamingPipeline(frame, channel, pcfg, sources=sources, armed_at_start=armed0)
 
     if "MOT_PWM_MIN" in logdata.params:  # the in-flight baseline's zero of motor effort
