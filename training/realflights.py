@@ -33,6 +33,8 @@ from monitor.model.infer import PROJECT_MODELS, model_picker
 
 log = logging.getLogger(__name__)
 
+CAL_ONLY = ":calibration-only"  # outcomes with the in-flight baseline off
+
 DEFAULT_LOGS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real_logs"
 
 
@@ -144,7 +146,11 @@ def vehicle_calibration(
 
 
 def judge(
-    path: Path, calibration: Calibration | None, models_dir: Path, decision: DecisionConfig
+    path: Path,
+    calibration: Calibration | None,
+    models_dir: Path,
+    decision: DecisionConfig,
+    baseline: BaselineConfig,
 ) -> tuple[Summary, list[Evaluation], Engine, list[float]]:
     """One replay at full speed, as ``fdi-monitor --connect LOG`` runs it; and the times the
     in-flight baseline was learnt."""
@@ -168,7 +174,7 @@ def judge(
         batch=REPLAY_BATCH,
         live_detect=False,
         calibration=calibration,
-        in_flight_baseline=BaselineConfig(),
+        in_flight_baseline=baseline,
         in_flight_picker=models.in_flight,
     )
     asyncio.run(run_replay(path, engine, summary, None, asyncio.Event()))
@@ -188,12 +194,19 @@ def _baseline_text(engine: Engine, learnt: list[float]) -> str:
 
 
 def outcome(
-    logs_dir: Path, vehicle: Vehicle, rl: RealLog, models_dir: Path, decision: DecisionConfig
+    logs_dir: Path,
+    vehicle: Vehicle,
+    rl: RealLog,
+    models_dir: Path,
+    decision: DecisionConfig,
+    baseline: BaselineConfig | None = None,
 ) -> Outcome:
     cal, cal_text = vehicle_calibration(logs_dir, vehicle, rl)
     out = Outcome(rl, cal_text)
     try:
-        summary, evals, engine, learnt = judge(logs_dir / rl.name, cal, models_dir, decision)
+        summary, evals, engine, learnt = judge(
+            logs_dir / rl.name, cal, models_dir, decision, baseline or BaselineConfig()
+        )
     except FdiError as exc:
         out.error = str(exc)
         return out
@@ -282,14 +295,33 @@ def render(outcomes: dict[str, list[Outcome]], models_dir: Path) -> str:
         lines += [_row(o) for o in outcomes[v.key]]
         met = [f"{o.log.name.removesuffix('.bin')}: {verdict(o)}" for o in outcomes[v.key]]
         lines += ["", "Against the targets: " + "; ".join(met) + ".", ""]
+        plain = outcomes.get(f"{v.key}{CAL_ONLY}")
+        if plain:
+            lines += [
+                "The same flights with the in-flight baseline off (`--no-in-flight-baseline`: "
+                "the calibration alone, the model before the baseline throughout):",
+                "",
+                HEADER,
+                *[_row(o) for o in plain],
+                "",
+                "Against the targets: "
+                + "; ".join(f"{o.log.name.removesuffix('.bin')}: {verdict(o)}" for o in plain)
+                + ".",
+                "",
+            ]
     return "\n".join(lines) + "\n"
 
 
 def run(logs_dir: Path, models_dir: Path) -> dict[str, list[Outcome]]:
     decision = DecisionConfig()
     out: dict[str, list[Outcome]] = {}
+    off = BaselineConfig(motor_outputs=False)
     for v in VEHICLES:
         out[v.key] = [outcome(logs_dir, v, rl, models_dir, decision) for rl in v.logs]
+        if any(lg.healthy for lg in v.logs):  # a vehicle with a calibration: it alone too
+            out[v.key + CAL_ONLY] = [
+                outcome(logs_dir, v, rl, models_dir, decision, off) for rl in v.logs
+            ]
     return out
 
 

@@ -1,0 +1,30 @@
+# Not shipped: quad-x-pwm.yaml with rotor_noise (docs/frames.md compares the two on the validation
+# flights and the real healthy flights).
+# The quad-X motor-output model for after the in-flight baseline (models/quad-x-pwm-inflight.onnx):
+# quad-x-pwm.yaml with every training and validation flight mapped onto equal rotor shares by its
+# own in-flight baseline, learnt from its first steady states as the daemon learns it. For a quad
+# without ESC telemetry. hexa-x-pwm.yaml's network on data/quad (the realistic simulator, every
+# realism effect drawn per vehicle and flight, 50 drawn airframes), sized for this project's CPU
+# budget: width 64, 30 epochs, at most 25 minutes on one core beside other jobs.
+model: compact
+# roll, pitch, u, v, w, p, q, r and the four rotor channels (relative position and yaw name the
+# manoeuvre, not the fault)
+model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15], dropout: 0.1, width: 64, hidden: 128}
+weight_decay: 0.0001
+rotor_channel: pwm
+calibrate_flights: true
+epochs: 30
+batch: 64
+lr: 0.002
+nll_weight: 0.1
+output_scale: 0.1
+stride: 10           # one training window per second of flight
+split: flight
+val_frac: 0.15
+test_frac: 0.2
+seed: 0
+threads: 1
+# rotor-channel noise in training (TrainConfig.rotor_noise): a real healthy quad's motor outputs
+# differ in noise from motor to motor (rrc: 44-70 us sd in hover, the simulator 26-31 us)
+rotor_noise: 60.0
+max_minutes: 25.0
