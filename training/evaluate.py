@@ -699,7 +699,8 @@ def baseline_md(b: dict[str, Any] | None) -> list[str]:
     when = b["learnt_after_first_window_s"] or {}
     return [
         f"In-flight baseline ({b['steady_states']} steady states while every rotor reads below "
-        f"{100 * b['max_severity']:g} %; after it, model "
+        f"{100 * b['max_severity']:g} % against a calibration, "
+        f"{100 * b.get('unreferenced_max_severity', b['max_severity']):g} % without; after it, model "
         f"{'`' + b['after_model'] + '`' if b.get('after_model') else 'the same'}; the ridge "
         "baseline calibrated alike): learnt on "
         f"{b['flights_learnt']} flights (median {fmt_value(when.get('median'))} s, at most "

@@ -44,10 +44,31 @@ def _outcomes(real_logs_dir: Path, key: str) -> list[object]:
 
 
 def test_every_real_quad_is_judged_by_the_quad_model(real_logs_dir: Path) -> None:
-    """No real quad log is left UNKNOWN for want of a model; each is judged for most of its
-    states by models/quad-x-pwm.onnx."""
+    """No real quad log is left UNKNOWN for want of a model; each is judged by
+    models/quad-x-pwm.onnx for most of its states after the first window."""
     for v in VEHICLES:
         for o in _outcomes(real_logs_dir, v.key):
             assert not o.error, o.error  # type: ignore[attr-defined]
             assert "quad-x-pwm" in o.model, o.unknown_why  # type: ignore[attr-defined]
-            assert o.valid > 0.5 * o.evaluations, o.unknown_why  # type: ignore[attr-defined]
+            # judged for most of its states but the first window's (10 s)
+            assert o.valid >= 0.5 * (o.evaluations - 100), o.unknown_why  # type: ignore[attr-defined]
+
+
+def test_rrc_cut_m1_named_and_every_healthy_flight_learns_its_baseline(
+    real_logs_dir: Path,
+) -> None:
+    """The targets this model meets on the real vehicles (docs/real-flights.md has the rest):
+    the 20 mm and 25 mm cuts on M1 named, their take-off damage caught against the calibration
+    (the in-flight baseline is not learnt on them); every healthy flight learns its baseline;
+    the andy quad raises nothing before its thrust loss at 29.7 s."""
+    by_name = {o.log.name: o for o in _outcomes(real_logs_dir, "rrc")}  # type: ignore[attr-defined]
+    for cut in ("20mm_straight", "25mm_hover"):
+        o = by_name[f"quad_rrc_real_propcut{cut}_1.bin"]
+        assert 1 in {r for _, r, lv, _ in o.alerts if lv != "healthy"}, o.alerts
+        assert o.baseline.startswith("abandoned") and "against the calibration" in o.baseline
+    healthy = [o for o in by_name.values() if o.log.healthy]
+    healthy += _outcomes(real_logs_dir, "discuss-0036") + _outcomes(real_logs_dir, "discuss-0039")
+    for o in healthy:
+        assert o.baseline.startswith("learnt at"), (o.log.name, o.baseline)  # type: ignore[attr-defined]
+    (andy,) = _outcomes(real_logs_dir, "andy")
+    assert all(t >= 29.7 for t, *_ in andy.alerts), andy.alerts  # type: ignore[attr-defined]
