@@ -56,8 +56,14 @@
 #   motor_outputs: true
 ##  steady states (at the model's rate) to learn from
 #   steady_states: 30
-##  learning stops if any rotor reads this much before it is learnt
+##  learning stops if any rotor reads this much before it is learnt, read against a reference
+##  (the calibration, or the stored baselines of the vehicle's earlier flights)
 #   max_severity: 0.03
+##  the same without a reference (the estimate then reads the vehicle's own healthy spread)
+#   unreferenced_max_severity: 0.15
+##  a file keeping the baselines of this vehicle's last 10 flights: their median is the reference
+##  of its next flights when there is no calibration ("": none)
+#   store: ""
 ##  then the steady states learnt partial_margin_s before are the baseline if at least this many
 ##  (0: the flight is judged without one)
 #   partial_min_states: 20
