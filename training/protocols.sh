@@ -5,6 +5,8 @@
 #   bash training/protocols.sh shipped       # score the shipped models on held-out flights
 #   bash training/protocols.sh a|b|c|d|e|f   # the protocols
 #   bash training/protocols.sh real          # the method check on real flights (CrazyPAD, ../shared)
+#   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/experimental/quad-x-pwm*.onnx
+#   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
 # Sizes are the CPU budget of this project (2 cores): SCALE=2 doubles every data set.
@@ -21,7 +23,11 @@ FIT="$BIN/fdi-train fit --no-progress"
 # the last flag wins); the daemon learns one by default for a motor-output model.
 EVAL="$BIN/fdi-train evaluate --in-flight-baseline off"
 merge() { "$BIN/python" -m training.protocols merge "$@"; }
-gen() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --out "$out" "$@"; }
+# The hexa-X data sets of the shipped hexa models come from the simulator without its realism
+# effects (--realism-off all: the data those models were trained and tested on, byte for byte);
+# the quad-X data from the realistic simulator (gen_realistic).
+gen() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --realism-off all --out "$out" "$@"; }
+gen_realistic() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --out "$out" "$@"; }
 MAIN_PARTS="data/parts/main-calm data/parts/main-light data/parts/main-moderate
   data/parts/main2-calm data/parts/main2-light data/parts/main2-moderate data/parts/healthy-calm
   data/parts/healthy-light data/parts/healthy-moderate data/parts/healthy2-mix"
@@ -194,12 +200,47 @@ proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calib
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
+data_quad() {  # quad-X on the realistic simulator (every realism effect on, drawn per vehicle and
+  # flight): 50 drawn airframes (10 per part), severities 0-20 % from a random onset, 40 healthy
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
+  gen_realistic data/parts/q-calm $q --flights "$(n 50)" --seed 601 --airframe-seed 61 --faults single --onset random --wind calm
+  gen_realistic data/parts/q-light $q --flights "$(n 50)" --seed 602 --airframe-seed 62 --faults single --onset random --wind light
+  gen_realistic data/parts/q-moderate $q --flights "$(n 40)" --seed 603 --airframe-seed 63 --faults single --onset random --wind moderate
+  gen_realistic data/parts/q-healthy-light $q --flights "$(n 20)" --seed 604 --airframe-seed 64 --faults none --wind light
+  gen_realistic data/parts/q-healthy-moderate $q --flights "$(n 20)" --seed 605 --airframe-seed 65 --faults none --wind moderate
+  [ -f data/quad/manifest.json ] || merge data/quad data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate}
+}
+quad() {  # models/experimental/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact network on data/quad's
+  # training flights as they are (the daemon's model until the in-flight baseline is learnt, and
+  # with an airframe calibration), one on the same flights calibrated by their own in-flight
+  # baseline (for after it), scored on the split's held-out test flights
+  data_quad
+  fit_eval quad-x-pwm data/quad training/configs/quad-x-pwm.yaml data/quad --no-plots --in-flight-baseline auto \
+    --in-flight-model none
+  $EVAL --model runs/quad-x-pwm/model.onnx --data data/quad --out reports/quad-x-pwm-noifb \
+    --baseline runs/quad-x-pwm/baseline.json --no-plots
+  local inf=runs/quad-x-pwm-inflight
+  [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
+  "$BIN/fdi-train" export "$inf" --out "$inf/model.onnx" --name quad-x-pwm-inflight
+  $EVAL --model runs/quad-x-pwm/model.onnx --in-flight-model "$inf/model.onnx" --in-flight-baseline auto \
+    --data data/quad --out reports/quad-x-pwm-pair --baseline "$inf/baseline.json" --no-plots
+  "$BIN/fdi-train" export runs/quad-x-pwm --out models/experimental/quad-x-pwm.onnx --name quad-x-pwm \
+    --metrics reports/quad-x-pwm-pair/metrics.json
+  "$BIN/fdi-train" export "$inf" --out models/experimental/quad-x-pwm-inflight.onnx --name quad-x-pwm-inflight \
+    --metrics reports/quad-x-pwm-pair/metrics.json
+  "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
+realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
+  "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models/experimental --out docs/real-flights.md; }
+
 case "${1:-all}" in
   data) data_xl; data_heldout; data_c; data_d; data_e; data_f ;;
   rpm) rpm ;; pwm) pwm ;; pwm-inflight) pwm_inflight ;;
   shipped) shipped ;;
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   real) real ;;
-  all) rpm; pwm; pwm_inflight; shipped; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|shipped|a|b|c|d|e|f|real|all" >&2; exit 2 ;;
+  quad-data) data_quad ;;
+  quad) quad ;;
+  realflights) realflights ;;
+  all) rpm; pwm; pwm_inflight; quad; shipped; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|shipped|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

@@ -36,7 +36,14 @@ from monitor.decision import (
 )
 from monitor.errors import FdiError, FrameError, ModelError
 from monitor.logs.logdata import Sample
-from monitor.model.baseline import ABANDONED, LEARNING, READY, BaselineConfig, InFlightBaseline
+from monitor.model.baseline import (
+    ABANDONED,
+    LEARNING,
+    READY,
+    BaselineConfig,
+    BaselineStore,
+    InFlightBaseline,
+)
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model
 from monitor.pipeline.config import PipelineConfig
@@ -153,6 +160,7 @@ class Engine:
         # once learnt, until the flight ends, and the model for after it (if there is one)
         # replaces the model
         self.baseline: InFlightBaseline | None = None
+        self.store: BaselineStore | None = None  # the vehicle's earlier flights' baselines
         self.after_model: Model | None = None
         self.picker = picker
         self.calibration = calibration  # the vehicle's, in its own motor numbering
@@ -225,8 +233,9 @@ class Engine:
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
         self.check = self._make_check(pipe, model)
-        self.model_calibration = self._vehicle_model_calibration = model_cal
         self.baseline = self.after_model = None
+        model_cal = self._reference(model, channel, model_cal)
+        self.model_calibration = self._vehicle_model_calibration = model_cal
         if self.baseline_cfg.active(channel):
             self._start_baseline(model, model_frame, channel, pipe, model_cal)
         self.smoother.reset()
@@ -277,6 +286,20 @@ class Engine:
         self._period_s = 1.0 / self.pipe.cfg.rate_hz
         self._drain_backlog()
 
+    def _reference(
+        self, model: Model, channel: RotorChannel, model_cal: Calibration | None
+    ) -> Calibration | None:
+        """The calibration the flight is judged against: the airframe's, else (with the in-flight
+        baseline's store) the median baseline of the vehicle's earlier flights, else none."""
+        self.store = None
+        if self.baseline_cfg.active(channel) and self.baseline_cfg.store:
+            self.store = BaselineStore(self.baseline_cfg.store)
+            if model_cal is None:  # the vehicle's earlier flights are its reference
+                model_cal = self.store.reference(model.meta.frame, str(channel))
+                if model_cal is not None:
+                    log.info("reference: %s", model_cal.sources[0])
+        return model_cal
+
     def _start_baseline(
         self,
         model: Model,
@@ -302,11 +325,13 @@ class Engine:
             pipe.cfg.rate_hz,
             pwm_min,
         )
+        self.baseline.referenced = model_cal is not None
         log.info(
             "in-flight baseline on: learnt from the first %d steady states of each flight "
-            "while every rotor reads below %.1f %%",
+            "while every rotor reads below %.1f %% (%s)",
             self.baseline_cfg.steady_states,
-            100 * self.baseline_cfg.max_severity,
+            100 * self.baseline.limit,
+            "calibrated by the reference" if model_cal is not None else "no reference",
         )
 
     def _log_model(self, model: Model, model_cal: Calibration | None) -> None:
@@ -326,6 +351,15 @@ class Engine:
                 " ".join(f"{g:.3f}" for g in gain),
                 len(gain),
             )
+
+    def has_model(self, frame: Frame, channel: RotorChannel) -> bool:
+        """Whether a model serves (frame, channel): a vehicle with ESC rpm and no rpm model for
+        its frame is read from its motor outputs where a model serves those."""
+        try:
+            self._pick(frame, channel)
+        except FdiError:
+            return False
+        return True
 
     def _pick(
         self, frame: Frame, channel: RotorChannel
@@ -638,6 +672,12 @@ class Engine:
                         frame.name,
                         frame.rotor_count,
                     )
+                if channel == "rpm" and not self.has_model(frame, "rpm"):
+                    if self.has_model(frame, "pwm"):
+                        log.warning(
+                            "no ESC rpm model for frame %s: using motor outputs", frame.name
+                        )
+                        channel = "pwm"
                 self.configure(frame, channel)
 
     # -- evaluation ----------------------------------------------------------------------
@@ -710,6 +750,8 @@ class Engine:
                     cal = self.baseline.observe(p.t_s, x[j], s_j)
                     if cal is not None:  # the windows after this one: judged by it
                         self.model_calibration = cal
+                        if self.store is not None:
+                            self.store.add(cal, p.t_s)
                         if j + 1 < len(wins):
                             sev[j + 1 :], lo[j + 1 :], hi[j + 1 :] = self._predict(x[j + 1 :])
                 s = tuple(float(v) for v in s_j)

@@ -15,7 +15,7 @@ import re
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO
 
@@ -192,6 +192,12 @@ def _configure(engine: Engine, logdata: LogData) -> None:
     try:
         frame = detect_frame(start, logdata.messages, heartbeat_type(logdata))
         channel, sources, notes = choose_rotor_channel(logdata, frame, PipelineConfig(), params)
+        if channel == "rpm" and not engine.has_model(frame, "rpm"):
+            if engine.has_model(frame, "pwm"):  # a model for the motor outputs serves it
+                channel, sources, notes = choose_rotor_channel(
+                    logdata, frame, PipelineConfig(rotor_channel="pwm"), params
+                )
+                notes = [*notes, f"no ESC rpm model for frame {frame.name}: motor outputs read"]
         epochs, epoch_notes = motor_epochs(frame, channel, params)
         armed0, _ = armed_at_start(logdata, params)
     except FdiError as exc:  # FrameError, MissingDataError: this log is outside the domain
@@ -205,6 +211,7 @@ def _configure(engine: Engine, logdata: LogData) -> None:
         return
 
     def make_pipe(pcfg: PipelineConfig) -> StreamingPipeline:
+        pcfg = replace(pcfg, rotor_channel=channel)  # the batch path's timeline reads it too
         return StreamingPipeline(
             frame, channel, pcfg, sources=sources, armed_at_start=armed0, motor_epochs=epochs
         )

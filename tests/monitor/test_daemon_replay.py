@@ -137,15 +137,16 @@ def test_tlog_replay(models_dir: Path, tmp_path: Path) -> None:
 def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
-    """The shipped models are hexa-X; every real log is a quad, a hexa CW-X or a hexa-plus. Quads
-    and the hexa-plus are outside the models' domain: UNKNOWN throughout. The two HEXA CW_X logs
-    have the geometry of hexa-X (served through the explicit permutation by motor position of
-    tests/monitor/test_frame_permutation.py) until their failed motors are taken from the
-    autopilot at 17.0 s (SERVOn_FUNCTION = 1, passthrough): the healthy flight before is judged,
-    and from then on those rotors are not driven by the mixer, which no model was trained on,
-    so the monitor says UNKNOWN with that reason. Every log: no alert, no crash."""
+    """The hexa logs (the quads are judged by models/experimental/quad-x-pwm.onnx:
+    tests/training/test_realflights.py). The hexa-plus is outside the models' domain: UNKNOWN
+    throughout. The two HEXA CW_X logs have the geometry of hexa-X (served through the explicit
+    permutation by motor position of tests/monitor/test_frame_permutation.py) until their failed
+    motors are taken from the autopilot at 17.0 s (SERVOn_FUNCTION = 1, passthrough): the healthy
+    flight before is judged, and from then on those rotors are not driven by the mixer, which no
+    model was trained on, so the monitor says UNKNOWN with that reason. Every log: no alert, no
+    crash."""
     models = MODELS if (MODELS / "hexa-x-rpm.onnx").exists() else None
-    for log in sorted(real_logs_dir.glob("*.bin")):
+    for log in sorted(real_logs_dir.glob("hexa*.bin")):
         d, lines, text = _replay(log, models or _stand_in(tmp_path), _mk(tmp_path / log.stem))
         assert lines, log.name
         assert d.summary.alerts == [], f"{log.name}: {text}"
