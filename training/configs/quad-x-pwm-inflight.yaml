@@ -1,4 +1,4 @@
-# The quad-X motor-output model for after the in-flight baseline (models/quad-x-pwm-inflight.onnx):
+# The quad-X motor-output model for after the in-flight baseline (models/experimental/quad-x-pwm-inflight.onnx):
 # quad-x-pwm.yaml with every training and validation flight mapped onto equal rotor shares by its
 # own in-flight baseline, learnt from its first steady states as the daemon learns it. For a quad
 # without ESC telemetry. hexa-x-pwm.yaml's network on data/quad (the realistic simulator, every
@@ -7,7 +7,7 @@
 model: compact
 # roll, pitch, u, v, w, p, q, r and the four rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15], dropout: 0.1, width: 64, hidden: 128}
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4], dropout: 0.1, width: 64, hidden: 128}
 weight_decay: 0.0001
 rotor_channel: pwm
 calibrate_flights: true

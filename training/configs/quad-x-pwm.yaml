@@ -1,11 +1,11 @@
-# The shipped quad-X motor-output model (models/quad-x-pwm.onnx), for the common vehicle: a quad
+# The quad-X motor-output model (models/experimental/quad-x-pwm.onnx), for the common vehicle: a quad
 # without ESC telemetry. hexa-x-pwm.yaml's network on data/quad (the realistic simulator, every
 # realism effect drawn per vehicle and flight, 50 drawn airframes), sized for this project's CPU
 # budget: width 64, 30 epochs, at most 25 minutes on one core beside other jobs.
 model: compact
 # roll, pitch, u, v, w, p, q, r and the four rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)
-model_extra: {feature_index: [3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15], dropout: 0.1, width: 64, hidden: 128}
+model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4], dropout: 0.1, width: 64, hidden: 128}
 weight_decay: 0.0001
 rotor_channel: pwm
 epochs: 30
