@@ -61,13 +61,9 @@ LINK_WATCH_S = 0.25
 SHUTDOWN_GRACE_S = 1.5
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="fdi-monitor",
-        description="Rotor fault detection daemon: live MAVLink (udpin:, udpout:, tcp:, tcpin:, "
-        "serial) or replay of a recorded .bin/.tlog.",
-    )
-    p.add_argument("--connect", metavar="URL", help="MAVLink connection or a .bin/.tlog to replay")
+def add_replay_options(p: argparse.ArgumentParser) -> None:
+    """The options that choose how a log or a vehicle is judged (config, model, calibration,
+    in-flight baseline): ``fdi-monitor --connect`` and ``fdi-monitor report`` take them alike."""
     p.add_argument("--config", metavar="FILE", help="YAML config (default $FDI_CONFIG or /etc)")
     p.add_argument(
         "--model", metavar="PATH", help="ONNX model (default: the shipped one that fits)"
@@ -87,6 +83,16 @@ def build_parser() -> argparse.ArgumentParser:
         dest="in_flight_baseline",
         help="never learn one, motor-output vehicles included",
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fdi-monitor",
+        description="Rotor fault detection daemon: live MAVLink (udpin:, udpout:, tcp:, tcpin:, "
+        "serial) or replay of a recorded .bin/.tlog.",
+    )
+    p.add_argument("--connect", metavar="URL", help="MAVLink connection or a .bin/.tlog to replay")
+    add_replay_options(p)
     p.add_argument("--metrics", metavar="HOST:PORT", help="Prometheus exporter (127.0.0.1 default)")
     p.add_argument("--output", metavar="FILE.jsonl", help="one JSON line per evaluated state")
     p.add_argument("--speed", metavar="max|X", help="replay speed: max or X times real time")

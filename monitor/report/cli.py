@@ -8,32 +8,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from monitor.daemon.live import add_replay_options
 from monitor.errors import ConfigError, FdiError
 
 if TYPE_CHECKING:
     from monitor.report.record import FlightRecord
 
 log = logging.getLogger(__name__)
-
-
-def add_replay_options(p: argparse.ArgumentParser) -> None:
-    """The replay's own options, as ``fdi-monitor --connect`` takes them."""
-    p.add_argument("--config", metavar="FILE", help="YAML config (default $FDI_CONFIG or /etc)")
-    p.add_argument("--model", metavar="PATH", help="ONNX model (default: the shipped one)")
-    p.add_argument("--calibration", metavar="FILE", help="airframe calibration YAML")
-    baseline = p.add_mutually_exclusive_group()
-    baseline.add_argument(
-        "--in-flight-baseline",
-        action="store_true",
-        default=None,
-        help="learn each flight's healthy baseline in the air",
-    )
-    baseline.add_argument(
-        "--no-in-flight-baseline",
-        action="store_false",
-        dest="in_flight_baseline",
-        help="never learn one",
-    )
 
 
 def build_parser() -> argparse.ArgumentParser:

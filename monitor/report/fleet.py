@@ -217,7 +217,7 @@ def write_index(rows: Sequence[dict[str, Any]], out: Path, wall_s: float) -> Pat
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from monitor.report.cli import add_replay_options
+    from monitor.daemon.live import add_replay_options
 
     p = argparse.ArgumentParser(
         prog="fdi-monitor fleet",
