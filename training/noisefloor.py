@@ -30,7 +30,7 @@ import numpy.typing as npt
 from monitor.errors import FdiError
 from monitor.logs.readers import load_log
 from monitor.model.baseline import IN_FLIGHT_LIMITS
-from monitor.model.calibrate import steady_mask
+from monitor.model.calibrate import rotor_log_share, steady_mask
 from monitor.pipeline.timeline import PipelineConfig, build_timeline, pwm_min_param
 
 log = logging.getLogger(__name__)
@@ -66,17 +66,10 @@ def flight_shares(path: Path, end_s: float | None = None) -> tuple[Array, Array]
             if sel.mean() < MIN_STEADY:
                 continue
             eff = np.maximum(st[start : start + STRETCH][sel][:, cols] - pwm_min, 1.0)
-            shares.append(_share(eff))
+            shares.append(rotor_log_share(eff).mean(axis=0))
             times.append(float(t[start]))
     r = len(cols)
     return (np.array(shares).reshape(-1, r), np.array(times))
-
-
-def _share(effort: Array) -> Array:
-    """The mean log share of a stretch (geometric mean over motors 1)."""
-    lg = np.log(effort)
-    s: Array = (lg - lg.mean(axis=1, keepdims=True)).mean(axis=0)
-    return s
 
 
 def within_between(flights: Sequence[Array]) -> tuple[float, float]:

@@ -44,6 +44,7 @@ from monitor.logs.logdata import Sample
 from monitor.logs.readers import iter_log_samples, load_log
 from monitor.pipeline.frames import Frame, detect_frame
 from monitor.pipeline.params import ParamTimeline
+from monitor.validate import flag, integer, positive
 
 log = logging.getLogger(__name__)
 
@@ -73,13 +74,10 @@ class FailureConfig:
     intermittent_window_s: float = 10.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == "enabled":
-                if not isinstance(v, bool):
-                    raise ConfigError(f"failure.{f.name}: expected true or false, got {v!r}")
-            elif isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
-                raise ConfigError(f"failure.{f.name}: expected a positive number, got {v!r}")
+        flag(self, "failure", "enabled")
+        counts = [f.name for f in fields(self) if f.type in (int, "int")]
+        integer(self, "failure", *counts, lo=1)
+        positive(self, "failure", *(f.name for f in fields(self) if f.type in (float, "float")))
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, object]) -> FailureConfig:

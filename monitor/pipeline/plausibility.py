@@ -35,10 +35,11 @@ import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 
-from monitor.errors import ConfigError
 from monitor.logs.logdata import Sample
 from monitor.pipeline.resample import ATTITUDE_FIELDS, EKF_FIELDS, RATES_FIELDS
+from monitor.validate import flag, number
 
 __all__ = ["InputCheck", "PlausibilityConfig"]
 
@@ -68,32 +69,9 @@ class PlausibilityConfig:
     hold_s: float = 0.0  # how long a fault holds after it ends; 0: one window span
 
     def __post_init__(self) -> None:
-        for name in (
-            "frozen_rotor_s",
-            "frozen_rates_s",
-            "quantum_rpm",
-            "quantum_pwm_us",
-            "quantum_rad_s",
-            "stopped_rpm",
-            "stopped_s",
-            "pwm_margin_us",
-            "rpm_max",
-            "kv_margin",
-            "domain_z",
-            "domain_s",
-            "kv_rpm_per_v",
-            "hold_s",
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"plausibility.{name}: must be a number (got {value!r})")
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(
-                    f"plausibility.{name}: must be a finite number >= 0 (got {value!r})"
-                )
-            object.__setattr__(self, name, float(value))
-        if not isinstance(self.enabled, bool):
-            raise ConfigError(f"plausibility.enabled: must be true or false (got {self.enabled!r})")
+        flag(self, "plausibility", "enabled")
+        numbers = [f.name for f in dataclass_fields(self) if f.name != "enabled"]
+        number(self, "plausibility", *numbers, lo=0.0)
 
 
 @dataclass
