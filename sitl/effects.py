@@ -3,7 +3,7 @@ shows, each with a switch (``Effects``), drawn per vehicle and per flight (``dra
 the range of the real logs in ``../shared/data/real_logs`` (``fdi-sitl realism`` measures them).
 
 - ``vibration``: rotor-harmonic excitation (1x from imbalance, blade-pass) and broadband rotor
-  turbulence through a lightly damped frame mode, reaching the gyro and the accelerometer at the
+  turbulence through the frame's lightly damped modes (one per axis), reaching the gyro and the accelerometer at the
   IMU rate (``FrameVibration``), then ArduCopter's filters and the rate loop, so that the motor
   outputs carry the noise the rate controller makes of it; the rate-loop tune differs per vehicle
   (ATC_RAT_*_P/I/D as tuning leaves them).
@@ -75,7 +75,7 @@ class Realism:
     """One flight's realism draws (recorded in its label under ``realism``)."""
 
     effects: dict[str, bool]
-    frame_hz: float = 0.0  # frame mode seen by the IMU
+    frame_hz: tuple[float, ...] = ()  # the frame's roll, pitch and yaw modes seen by the IMU
     frame_zeta: float = 0.0
     gyro_vib_dps: tuple[float, float, float] = (0.0, 0.0, 0.0)  # broadband, rms at hover
     gyro_harm_dps: float = 0.0  # rotor-harmonic gyro amplitude at hover, per rotor
@@ -112,19 +112,24 @@ class Realism:
 
 
 def _vibration(rng: np.random.Generator, r: Realism) -> None:
-    r.frame_hz = float(rng.uniform(25.0, 60.0))
+    roll_hz = float(rng.uniform(40.0, 80.0))
     r.frame_zeta = float(rng.uniform(0.05, 0.2))
     # the level is drawn as the rate the rate controller sees (a share of RATE R/P), then
-    # raised by what INS_GYRO_FILTER takes off at the frame's frequency
+    # raised by what INS_GYRO_FILTER takes off at each mode's frequency
     seen = float(rng.uniform(3.8, 5.6))
-    level = seen * math.hypot(1.0, r.frame_hz / GYRO_FILTER_HZ)
-    r.gyro_vib_dps = (level * rng.uniform(0.9, 1.1), level * rng.uniform(0.9, 1.1), 0.5 * level)
+    spread = rng.uniform(0.9, 1.1, 2)
     r.gyro_harm_dps = float(rng.uniform(2.0, 8.0))
     r.accel_vib_mps2 = (rng.uniform(2.0, 4.5), rng.uniform(3.0, 6.0), rng.uniform(5.0, 13.0))
     r.rate_p_scale = float(rng.uniform(0.7, 1.3))
     r.rate_i_scale = r.rate_p_scale
     r.rate_d_scale = float(rng.uniform(0.35, 1.1))
     r.coupling_seed = int(rng.integers(0, 2**31))
+    # a frame is not symmetric (arm lengths, battery and landing-gear mounts): its roll, pitch
+    # and yaw modes lie apart, so the IMU log's aliases of them (a mode near a multiple of the
+    # 25 Hz log rate folds to below 2 Hz) rarely coincide on every axis
+    r.frame_hz = (roll_hz, *(float(x) for x in roll_hz * rng.uniform(0.75, 1.33, 2)))
+    gain = [seen * math.hypot(1.0, hz / GYRO_FILTER_HZ) for hz in r.frame_hz]
+    r.gyro_vib_dps = (gain[0] * spread[0], gain[1] * spread[1], 0.5 * gain[2])
 
 
 def _asymmetry(rng: np.random.Generator, r: Realism, rotors: int) -> None:
@@ -242,9 +247,10 @@ class FrameVibration:
 
     def __init__(self, draws: list[Realism], dt: float, rotors: int) -> None:
         f = len(draws)
-        hz = np.array([d.frame_hz or 40.0 for d in draws])
+        hz = np.array([d.frame_hz or (40.0, 40.0, 40.0) for d in draws]).T  # (3, F)
         zeta = np.array([d.frame_zeta or 0.1 for d in draws])
-        self.a1, self.a2, b = resonator_coeffs(hz, zeta, dt)
+        a1, a2, b = resonator_coeffs(hz, zeta, dt)
+        self.a1, self.a2 = a1.astype(np.float32), a2.astype(np.float32)  # float32: fast, ample
         self.b = (b * np.radians(np.array([d.gyro_vib_dps for d in draws]).T)).astype(np.float32)
         self.y1 = np.zeros((3, f), np.float32)
         self.y2 = np.zeros((3, f), np.float32)
@@ -272,8 +278,9 @@ class FrameVibration:
         """cos_ph (R, F) rotor phases' cosines, load (R, F) each rotor's thrust over its share of
         the weight (the blade loading drives the vibration), noise (6, F) standard normals.
         Returns gyro (3, F) rad/s and accel (3, F) m/s^2."""
-        om2_ratio = load
-        scale = load.mean(axis=0)
+        om2_ratio = load.astype(np.float32)
+        cos_ph = cos_ph.astype(np.float32)
+        scale = om2_ratio.mean(axis=0)
         y = self.a1 * self.y1 + self.a2 * self.y2 + self.b * noise[:3]
         self.y2, self.y1 = self.y1, y
         c = cos_ph * om2_ratio
@@ -368,20 +375,22 @@ def pilot_table(draws: list[Realism]) -> np.ndarray:
 def pilot_offsets(
     table: np.ndarray,
     t: float,
-    mask: np.ndarray,
+    idx: np.ndarray,
     ref_pos: np.ndarray,
     ref_vel: np.ndarray,
     ref_yaw: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The reference moved by the pilot's stick inputs (hover flights in ``mask``): a velocity
-    and yaw rate of a few slow sines, and their integrals on position and yaw."""
+    """The reference of the flights ``idx`` (the hover flights; ``table`` holds their columns)
+    moved by the pilot's stick inputs: a velocity and yaw rate of a few slow sines, and their
+    integrals on position and yaw."""
     amp, hz, ph = table
     w = 2 * math.pi * np.maximum(hz, 1e-6)
-    rate = (amp * np.sin(w * t + ph)).reshape(3, 3, -1).sum(axis=1)  # (3, F)
+    rate = (amp * np.sin(w * t + ph)).reshape(3, 3, -1).sum(axis=1)  # (3, H)
     integ = (amp / w * (np.cos(ph) - np.cos(w * t + ph))).reshape(3, 3, -1).sum(axis=1)
     lo, hi = PILOT_RAMP_S
-    k = min(1.0, max(0.0, (t - lo) / (hi - lo))) * mask
-    ref_pos, ref_vel = ref_pos.copy(), ref_vel.copy()
-    ref_vel[:2] += k * rate[:2]
-    ref_pos[:2] += k * integ[:2]
-    return ref_pos, ref_vel, ref_yaw + k * integ[2]
+    k = min(1.0, max(0.0, (t - lo) / (hi - lo)))
+    ref_pos, ref_vel, ref_yaw = ref_pos.copy(), ref_vel.copy(), ref_yaw.copy()
+    ref_vel[:2, idx] += k * rate[:2]
+    ref_pos[:2, idx] += k * integ[:2]
+    ref_yaw[idx] += k * integ[2]
+    return ref_pos, ref_vel, ref_yaw

@@ -224,8 +224,13 @@ class Simulator:
         if self.effects.asymmetry:  # an ESC offset of o us reads the output o us low
             scale = (g.pwm_max - g.pwm_min) * (g.spin_max - g.spin_min)
             self._esc_ratio_offset = np.array([d.esc_offset_us for d in rz]).T / scale
-        self._pilot = pilot_table(rz) if self.effects.pilot else None
-        self._hover_mask = np.array([s.mission == "hover" for s in self.specs])
+        # stick activity on the hover flights only: the pilot holds position there
+        self._pilot_idx = np.flatnonzero([s.mission == "hover" for s in self.specs])
+        self._pilot = (
+            pilot_table([rz[i] for i in self._pilot_idx])
+            if self.effects.pilot and self._pilot_idx.size
+            else None
+        )
 
     def _init_phases(self) -> None:
         f = self.flights
@@ -551,7 +556,7 @@ class Simulator:
             ref_pos, ref_vel, ref_acc, ref_yaw = self.mission.reference(t)
             if self._pilot is not None:
                 ref_pos, ref_vel, ref_yaw = pilot_offsets(
-                    self._pilot, t, self._hover_mask, ref_pos, ref_vel, ref_yaw
+                    self._pilot, t, self._pilot_idx, ref_pos, ref_vel, ref_yaw
                 )
         flying = self._flying
         accel_meas = self._accel_estimate()

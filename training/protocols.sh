@@ -6,6 +6,8 @@
 #   bash training/protocols.sh a|b|c|d|e|f   # the protocols
 #   bash training/protocols.sh real          # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/experimental/quad-x-pwm*.onnx
+#   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
+#   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -129,10 +131,14 @@ fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
 data_c() { gen data/paper-sim --preset paper-sim --seed 301
   # five times the flights (does more data make damage on every rotor learnable?)
   gen data/parts/paper-sim-2 --preset paper-sim --seed 302 --flights "$(n 800)"
-  [ -f data/paper-sim-big/manifest.json ] || merge data/paper-sim-big data/paper-sim data/parts/paper-sim-2; }
+  [ -f data/paper-sim-big/manifest.json ] || merge data/paper-sim-big data/paper-sim data/parts/paper-sim-2
+  # 200 healthy flights of the paper's mission (1.7 h): the false-alarm figure
+  gen data/paper-sim-healthy --duration 30 --mission paper --wind calm --faults none --flights "$(n 200)" --seed 303; }
 data_d() {  # train on the paper's five levels, test on unseen ones (between and beyond)
   gen data/parts/sev-train $MIX --flights "$(n 100)" --seed 401 --faults single --onset random --wind light --severities 0,0.05,0.1,0.15,0.2
   gen data/parts/sev-test $MIX --flights "$(n 40)" --seed 402 --faults single --onset random --wind light --severities 0.075,0.125,0.25,0.3 --max-severity 0.3
+  gen data/parts/sev-healthy $MIX --flights "$(n 80)" --seed 403 --faults none --wind light
+  [ -f data/sev-test/manifest.json ] || merge data/sev-test data/parts/sev-test data/parts/sev-healthy
 }
 data_e() {  # train calm + light, test moderate + strong
   data_main
@@ -140,8 +146,9 @@ data_e() {  # train calm + light, test moderate + strong
     data/parts/main2-{calm,light} data/parts/healthy-{calm,light} data/parts/healthy2-mix
   gen data/parts/wind-moderate $MIX --flights "$(n 15)" --seed 501 --faults single --onset random --wind moderate
   gen data/parts/wind-strong $MIX --flights "$(n 15)" --seed 502 --faults single --onset random --wind strong
-  gen data/parts/wind-healthy-strong $MIX --flights "$(n 5)" --seed 503 --faults none --wind strong
-  [ -f data/wind-test/manifest.json ] || merge data/wind-test data/parts/wind-{moderate,strong,healthy-strong} data/parts/healthy-moderate
+  gen data/parts/wind-healthy-strong $MIX --flights "$(n 45)" --seed 503 --faults none --wind strong
+  gen data/parts/wind-healthy-moderate $MIX --flights "$(n 35)" --seed 504 --faults none --wind moderate
+  [ -f data/wind-test/manifest.json ] || merge data/wind-test data/parts/wind-{moderate,strong,healthy-strong,healthy-moderate} data/parts/healthy-moderate
 }
 cal_af() {  # HEALTHY_DATA OUT PER_AIRFRAME ROTOR_CHANNEL: one calibration file per airframe
   [ -d "$2" ] || "$BIN/python" -m training.protocols calibrate-airframes "$1" "$2" --per-airframe "$3" \
@@ -167,9 +174,29 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
 
 proto_a() { data_wide  # the paper's network on the shipped models' data and one member's CPU budget
   fit_eval a-paper-w data/main-wide training/configs/paper.yaml; }
-proto_b() { data_main; fit_eval b-compact-w96-random data/main training/configs/compact-random.yaml; }
-proto_c() { data_c; fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml; }
-proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/parts/sev-test; }
+data_proto_healthy() {  # 90 healthy flights of data/main's kind (1.25 h; seeds no training set
+  # uses): the false-alarm figures of protocol (b)
+  gen data/parts/proto-healthy-calm $MIX --flights "$(n 30)" --seed 711 --faults none --wind calm
+  gen data/parts/proto-healthy-light $MIX --flights "$(n 30)" --seed 712 --faults none --wind light
+  gen data/parts/proto-healthy-moderate $MIX --flights "$(n 30)" --seed 713 --faults none --wind moderate
+  [ -f data/proto-healthy/manifest.json ] || merge data/proto-healthy data/parts/proto-healthy-{calm,light,moderate}
+}
+healthy_eval() {  # NAME DATA [evaluate args...]: run NAME's model on healthy flights (false alarms)
+  local name=$1 data=$2; shift 2
+  $EVAL --model "runs/$name/model.onnx" --data "$data" --out "reports/$name-healthy" --no-plots "$@"
+}
+proto_b() {  # the same network and budget on a random window split and on a split by flight
+  data_main; data_proto_healthy
+  local b
+  for b in random:random flight:flight; do
+    [ -f "runs/b-${b%%:*}/baseline.json" ] || $FIT --data data/main --out "runs/b-${b%%:*}" \
+      --config training/configs/compact-random.yaml --split "${b##*:}"
+    fit_eval "b-${b%%:*}" data/main training/configs/compact-random.yaml data/main --no-plots
+    healthy_eval "b-${b%%:*}" data/proto-healthy
+  done; }
+proto_c() { data_c; fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml
+  healthy_eval c-paper-sim-big data/paper-sim-healthy; }
+proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/sev-test; }
 proto_e() { data_e; fit_eval e-wind-w96-cgfree data/wind-train training/configs/compact-w96-cgfree.yaml data/wind-test; }
 proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calibrated from one
   # healthy flight of each (the motor-output pair learning each flight's baseline, its default);
@@ -189,13 +216,15 @@ proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calib
   fit_eval f-airframes data/af-train training/configs/compact-airframes.yaml data/af-test
   $EVAL --model runs/f-airframes/model.onnx --data data/af-test --out reports/f-airframes-calibrated \
     --baseline runs/f-airframes/baseline.json --calibration data/af-cal
+  healthy_eval f-airframes data/af-healthy --calibration data/af-cal
   data_wide  # more data: the same 8 airframes plus the reference airframe's flights of data/main-wide
   # shellcheck disable=SC2086
   [ -f data/af-train-big/manifest.json ] || merge data/af-train-big $MAIN_PARTS $WIDE_PARTS \
     data/parts/af-train data/parts/af-train-healthy
   fit_eval f-airframes-big data/af-train-big training/configs/compact-airframes-big.yaml data/af-test
   $EVAL --model runs/f-airframes-big/model.onnx --data data/af-test --out reports/f-airframes-big-calibrated \
-    --baseline runs/f-airframes-big/baseline.json --calibration data/af-cal; }
+    --baseline runs/f-airframes-big/baseline.json --calibration data/af-cal
+  healthy_eval f-airframes-big data/af-healthy --calibration data/af-cal; }
 
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
@@ -229,6 +258,29 @@ quad() {  # models/experimental/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a 
   "$BIN/fdi-train" export "$inf" --out models/experimental/quad-x-pwm-inflight.onnx --name quad-x-pwm-inflight \
     --metrics reports/quad-x-pwm-pair/metrics.json
   "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
+realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out flights (the paper's
+  # experiment, 52 flights) and on 80 healthy ones (1.1 h), each with and without the effects
+  local off pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
+  gen_realistic data/realism-exp --preset paper-experiment --flights 1 --seed 4242
+  gen data/realism-exp-off --preset paper-experiment --flights 1 --seed 4242
+  gen_realistic data/realism-healthy $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
+  gen data/realism-healthy-off $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
+  for off in exp exp-off healthy healthy-off; do
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/realism-$off" --out "reports/realism-$off-rpm" --no-plots
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$off" --out "reports/realism-$off-pwm" --no-plots \
+      "${pair[@]}"
+  done; }
+quad_healthy() {  # the experimental quad-X models on 80 more healthy flights of data/quad's airframes
+  # (the healthy parts' airframe seeds, other flight seeds): 1.1 h for the false-alarm figure
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10" m=models/experimental
+  gen_realistic data/parts/q-heldout-light $q --flights "$(n 40)" --seed 606 --airframe-seed 64 --faults none --wind light
+  gen_realistic data/parts/q-heldout-moderate $q --flights "$(n 40)" --seed 607 --airframe-seed 65 --faults none --wind moderate
+  [ -f data/quad-healthy/manifest.json ] || merge data/quad-healthy data/parts/q-heldout-{light,moderate}
+  $EVAL --model $m/quad-x-pwm.onnx --in-flight-model $m/quad-x-pwm-inflight.onnx --in-flight-baseline auto \
+    --data data/quad-healthy --out reports/quad-x-pwm-pair-healthy --no-plots
+  $EVAL --model $m/quad-x-pwm.onnx --in-flight-model none --in-flight-baseline auto \
+    --data data/quad-healthy --out reports/quad-x-pwm-healthy --no-plots
+  $EVAL --model $m/quad-x-pwm.onnx --data data/quad-healthy --out reports/quad-x-pwm-noifb-healthy --no-plots; }
 realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
   "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models/experimental --out docs/real-flights.md; }
 
@@ -239,8 +291,10 @@ case "${1:-all}" in
   a) proto_a ;; b) proto_b ;; c) proto_c ;; d) proto_d ;; e) proto_e ;; f) proto_f ;;
   real) real ;;
   quad-data) data_quad ;;
-  quad) quad ;;
+  quad) quad; quad_healthy ;;
+  quad-healthy) quad_healthy ;;
+  realism) realism ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; shipped; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|shipped|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

@@ -97,7 +97,7 @@ def test_each_switch_turns_its_effect_off(name: str) -> None:
     draws = sim.realism[0]
     assert draws.effects[name] is False
     if name == "vibration":
-        assert sim.vibration is None and draws.frame_hz == 0.0
+        assert sim.vibration is None and draws.frame_hz == ()
     if name == "asymmetry":
         assert not sim.vehicle.has_tilt and not draws.esc_offset_us
     if name == "battery":
