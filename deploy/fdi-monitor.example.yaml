@@ -22,6 +22,9 @@
 #   queue_size: 2048
 ##  MAVLink 2 signing key: a file holding 32 bytes (raw, hex or base64); "": unsigned
 #   signing_key_file: ""
+##  the vehicle's system id (SYSID_THISMAV); 0: the first autopilot heard. Set it where other
+##  vehicles or a second autopilot share the link: their heartbeats are then never followed
+#   system_id: 0
 
 # model:
 ##  an .onnx model; "": the shipped model that fits the stream (frame and rotor channel kind)

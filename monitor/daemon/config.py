@@ -44,10 +44,12 @@ class LinkConfig:
     stale_s: float = 1.0  # a stream older than this (vehicle time): inputs stale, UNKNOWN
     queue_size: int = 2048  # bound of the queue between transport and decoder
     signing_key_file: str = ""  # MAVLink 2 signing: 32-byte key file (raw, or hex/base64 text)
+    system_id: int = 0  # the vehicle's SYSID_THISMAV; 0: the first autopilot heard
 
     def __post_init__(self) -> None:
         string(self, "link", "url", "signing_key_file")
         integer(self, "link", "baud", lo=1200, hi=12_000_000)
+        integer(self, "link", "system_id", lo=0, hi=255)
         integer(self, "link", "component_id", lo=1, hi=255)
         integer(self, "link", "queue_size", lo=16, hi=1_000_000)
         positive(self, "link", "heartbeat_hz", "link_timeout_s", "stale_s")

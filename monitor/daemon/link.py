@@ -12,6 +12,11 @@ the chunk and counts it):
 
 UDP and TCP use asyncio protocols (nothing blocks the loop); decoding is ``MavCodec.feed``, which
 calls pymavlink's ``MAVLink.parse_buffer`` on whatever bytes arrived.
+
+A UDP socket asks the kernel for a receive buffer of ``UDP_RCVBUF_BYTES`` (the kernel caps it at
+``net.core.rmem_max``); datagrams the kernel still drops for a full buffer (the daemon starved of
+CPU) never reach the queue, so ``kernel_dropped()`` reads the socket's drop counter from
+``/proc/net/udp`` (Linux; 0 elsewhere and for TCP and serial links).
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ import binascii
 import hashlib
 import hmac
 import logging
+import os
 import queue
+import socket
 import struct
 import threading
 import time
@@ -39,6 +46,7 @@ log = logging.getLogger(__name__)
 
 MAVLinkMessage: TypeAlias = Any  # pymavlink message classes carry no type hints
 SIGNING_EPOCH_S = 1420070400  # MAVLink 2 signing timestamps count 10 us from 2015-01-01
+UDP_RCVBUF_BYTES = 4 << 20
 
 
 @dataclass(frozen=True)
@@ -90,6 +98,8 @@ class Transport(Protocol):
 
     async def open(self) -> None: ...
 
+    def kernel_dropped(self) -> int: ...
+
     def send(self, data: bytes) -> None: ...
 
     async def close(self) -> None: ...
@@ -139,6 +149,17 @@ class UdpTransport:
                 f"cannot open {self.ep.kind}:{self.ep.host}:{self.ep.port}: {exc}"
             ) from None
         self._tr = tr
+        sock = tr.get_extra_info("socket")
+        if sock is not None:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
+            except OSError as exc:  # a platform without it: the default buffer
+                log.debug("SO_RCVBUF not set: %s", exc)
+
+    def kernel_dropped(self) -> int:
+        """Datagrams the kernel dropped for this socket (a full receive buffer)."""
+        sock = self._tr.get_extra_info("socket") if self._tr is not None else None
+        return udp_socket_drops(sock.fileno()) if sock is not None else 0
 
     @property
     def local_port(self) -> int:
@@ -215,6 +236,9 @@ class TcpTransport:
             await proto.lost
             await asyncio.sleep(self.retry_s)
 
+    def kernel_dropped(self) -> int:
+        return 0  # TCP does not drop: a slow reader slows the sender
+
     def send(self, data: bytes) -> None:
         cur = self._current
         if cur is not None and cur.transport is not None and not cur.transport.is_closing():
@@ -279,6 +303,9 @@ class SerialTransport:
             else:
                 time.sleep(0.005)
 
+    def kernel_dropped(self) -> int:
+        return 0  # bytes lost on a serial line show as parse errors
+
     def send(self, data: bytes) -> None:
         self._out.put(data)
 
@@ -290,6 +317,28 @@ class SerialTransport:
         if self._conn is not None:
             self._conn.close()
             self._conn = None
+
+
+def udp_socket_drops(fd: int, proc: Path = Path("/proc/net")) -> int:
+    """The kernel's drop counter of the UDP socket ``fd`` (the last column of its row in
+    ``/proc/net/udp`` or ``udp6``, found by the socket's inode); 0 where there is none."""
+    try:
+        inode = os.fstat(fd).st_ino
+    except OSError:
+        return 0
+    for name in ("udp", "udp6"):
+        try:
+            lines = (proc / name).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            cols = line.split()
+            if len(cols) >= 13 and cols[9] == str(inode):
+                try:
+                    return int(cols[-1])
+                except ValueError:
+                    return 0
+    return 0
 
 
 def open_transport(

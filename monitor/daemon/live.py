@@ -194,6 +194,8 @@ class Daemon:
         self.sent: dict[str, int] = {}  # message type -> count sent
         self.refused = 0  # messages monitor.daemon.egress would not let out
         self.other_systems: set[int] = set()  # autopilots heard that are not the vehicle
+        self._kernel_checked = -math.inf  # time.monotonic() of the last kernel drop count
+        self._kernel_seen = 0
 
     # -- task bookkeeping ------------------------------------------------------------------
     def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
@@ -351,13 +353,37 @@ class Daemon:
             if self.transport.dropped != seen_drops:
                 metrics.dropped.inc(self.transport.dropped - seen_drops)
                 seen_drops = self.transport.dropped
+            self._count_kernel_drops()
+
+    def _count_kernel_drops(self) -> None:
+        """At most once a second: datagrams the kernel dropped before the daemon read them."""
+        now = time.monotonic()
+        if self.transport is None or now - self._kernel_checked < 1.0:
+            return
+        self._kernel_checked = now
+        n = self.transport.kernel_dropped()
+        if n > self._kernel_seen:
+            if self._kernel_seen == 0 or n // 1000 > self._kernel_seen // 1000:
+                log.warning("the kernel dropped %d datagrams so far (the daemon fell behind)", n)
+            self.metrics.kernel_dropped.inc(n - self._kernel_seen)
+            self._kernel_seen = n
 
     def _handle(self, msg: MAVLinkMessage) -> None:
         mtype = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID:
-            if self.vehicle is None:
+            wanted = self.cfg.link.system_id
+            if self.vehicle is None and wanted in (0, src[0]):
                 self._identify(src)
+            elif self.vehicle is None:
+                if src[0] not in self.other_systems:
+                    self.other_systems.add(src[0])
+                    log.warning(
+                        "an autopilot of system %d is on the link; waiting for system %d "
+                        "(link.system_id)",
+                        src[0],
+                        wanted,
+                    )
             elif src[0] != self.vehicle[0] and src[0] not in self.other_systems:
                 self._other_system(src)
         if self.vehicle is None or src != self.vehicle:
@@ -374,7 +400,7 @@ class Daemon:
             self.boot_ms = int(tb)
         if self.engine.channel != self._group_channel:
             self._group_channel, self._group_of = self.engine.channel, {}
-        for s in decode_mavlink(msg, self.clock):
+        for s in decode_mavlink(msg, self.clock, nonfinite=True):
             group = self._group_of.get(s.stream)
             if group is None:
                 group = self._group_of[s.stream] = _stream_group(s.stream, self.engine.channel)

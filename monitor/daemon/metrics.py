@@ -69,6 +69,11 @@ class Metrics:
         self.dropped = Counter(
             "fdi_dropped_chunks", "Received chunks dropped on a full queue", registry=registry
         )
+        self.kernel_dropped = Counter(
+            "fdi_kernel_dropped_datagrams",
+            "UDP datagrams the kernel dropped for a full receive buffer",
+            registry=registry,
+        )
         self.stream_age = Gauge(
             "fdi_stream_age_seconds",
             "Vehicle-time age of the newest sample of each input stream (+Inf before the first)",

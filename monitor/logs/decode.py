@@ -356,7 +356,8 @@ class MavClock:
     A boot time more than ``reboot_s`` older than the latest one is a vehicle reboot: log time goes
     on from where it was. ``time_usec`` fields that are 32-bit microseconds (SERVO_OUTPUT_RAW) are
     unwrapped against the latest boot time. ``accept`` drops per stream samples going back in
-    time; ``dropped`` counts them and the non-finite ones."""
+    time and, unless asked to keep them, the non-finite ones; ``dropped`` counts what it drops,
+    ``nonfinite`` the non-finite samples it kept."""
 
     WRAP_US_S = 2**32 * 1e-6
 
@@ -369,6 +370,7 @@ class MavClock:
         self._last: dict[str, float] = {}
         self.reboots = 0
         self.dropped = 0
+        self.nonfinite = 0
 
     def now(self) -> float:
         """Latest log time (0.0 before the first timed message)."""
@@ -397,14 +399,16 @@ class MavClock:
             s += round((self._last_boot - s) / self.WRAP_US_S) * self.WRAP_US_S
         return self.from_boot_s(s)
 
-    def accept(self, sample: Sample) -> bool:
-        """False (and counted) for a sample with NaN fields or older than its stream's last one."""
+    def accept(self, sample: Sample, nonfinite: bool = False) -> bool:
+        """False (and counted) for a sample older than its stream's last one, and for one with
+        NaN fields unless ``nonfinite`` (then kept for the input checks to name, and counted)."""
         bad = sample.stream not in AUXILIARY_STREAMS and not all(
             math.isfinite(v) for v in sample.values.values()
         )
-        if bad or sample.t_s < self._last.get(sample.stream, -math.inf):
+        if (bad and not nonfinite) or sample.t_s < self._last.get(sample.stream, -math.inf):
             self.dropped += 1
             return False
+        self.nonfinite += bad
         self._last[sample.stream] = sample.t_s
         return True
 
@@ -452,8 +456,10 @@ _MAV_SPECIAL: dict[str, Callable[[Any, Entry, float], list[Sample]]] = {
 }
 
 
-def decode_mavlink(msg: Any, clock: MavClock) -> list[Sample]:
-    """One pymavlink message -> its canonical samples ([] for types outside the table)."""
+def decode_mavlink(msg: Any, clock: MavClock, nonfinite: bool = False) -> list[Sample]:
+    """One pymavlink message -> its canonical samples ([] for types outside the table).
+    ``nonfinite``: samples with NaN or infinite fields too (the live daemon's input checks name
+    them, as ``iter_samples(..., nonfinite=True)`` does for a replayed log)."""
     entries = MAVLINK_TABLE.get(msg.get_type())
     if entries is None:
         return []
@@ -464,7 +470,7 @@ def decode_mavlink(msg: Any, clock: MavClock) -> list[Sample]:
     for e in entries:
         special = _MAV_SPECIAL.get(e.select)
         samples = special(msg, e, t) if special else [Sample(e.stream, t, _values(msg, e.fields))]
-        out.extend(s for s in samples if clock.accept(s))
+        out.extend(s for s in samples if clock.accept(s, nonfinite))
     return out
 
 

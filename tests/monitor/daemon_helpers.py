@@ -67,6 +67,7 @@ class FakeVehicle:
         rate_hz: float = 10.0,
         boot_offset_s: float = 12.3,
         reboot_at_s: float | None = None,
+        nan_rates_at_s: float | None = None,
         mav_type: int = mav2.MAV_TYPE_HEXAROTOR,
         esc_telemetry: bool = True,
         esc_blackout: tuple[float, float] | None = None,
@@ -84,6 +85,7 @@ class FakeVehicle:
         self.rate_hz = rate_hz
         self.boot_offset_s = boot_offset_s
         self.reboot_at_s = reboot_at_s
+        self.nan_rates_at_s = nan_rates_at_s  # ATTITUDE's roll rate NaN from then on
         self.mav_type = mav_type
         self.esc_telemetry = esc_telemetry
         self.esc_blackout = esc_blackout  # vehicle-time interval without ESC telemetry
@@ -150,6 +152,11 @@ class FakeVehicle:
             return int((t - self.reboot_at_s + 1.0) * 1000)
         return int((t + self.boot_offset_s) * 1000)
 
+    def _roll_rate(self, t: float) -> float:
+        if self.nan_rates_at_s is not None and t >= self.nan_rates_at_s:
+            return math.nan
+        return 0.001 + 1e-4 * math.sin(3.1 * t)
+
     def _messages(self, k: int, t: float) -> list[mav2.MAVLink_message]:
         boot_ms = self.boot_ms(t)
         roll = 0.01 * math.sin(0.5 * t)
@@ -159,7 +166,7 @@ class FakeVehicle:
         pwm = [int(1550 + (r - 5000.0) * 0.1) for r in rpm]
         out = [
             mav2.MAVLink_attitude_message(  # body rates never exactly still, as a real gyro
-                boot_ms, roll, pitch, yaw, 0.001 + 1e-4 * math.sin(3.1 * t), -0.002, 0.0005
+                boot_ms, roll, pitch, yaw, self._roll_rate(t), -0.002, 0.0005
             ),
             mav2.MAVLink_local_position_ned_message(
                 boot_ms, 0.02 * math.sin(0.3 * t), 0.01 * math.cos(0.2 * t), -5.0, 0.0, 0.0, 0.0

@@ -7,6 +7,7 @@ import asyncio
 import base64
 import contextlib
 import math
+import os
 import socket
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from monitor.daemon.link import (
     UdpTransport,
     parse_url,
     read_signing_key,
+    udp_socket_drops,
 )
 from monitor.decision import RotorState, Transition
 from monitor.errors import ConfigError, LinkError
@@ -131,6 +133,43 @@ def test_udp_queue_full_drops_and_counts() -> None:
         return tr.dropped
 
     assert asyncio.run(go()) == 24
+
+
+def test_udp_kernel_drops_are_counted() -> None:
+    """A starved reader (the loop blocked while a peer floods) loses datagrams in the kernel's
+    socket buffer before they reach the queue: ``kernel_dropped`` reads the kernel's count."""
+
+    async def go() -> tuple[int, int]:
+        q: asyncio.Queue[bytes] = asyncio.Queue(maxsize=16)
+        tr = UdpTransport(parse_url("udpin:127.0.0.1:0"), q)
+        await tr.open()
+        before = tr.kernel_dropped()
+        payload = b"x" * 1400
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+            for _ in range(20_000):  # 28 MB: more than any receive buffer the kernel grants
+                peer.sendto(payload, ("127.0.0.1", tr.local_port))
+        after = tr.kernel_dropped()
+        await tr.close()
+        return before, after
+
+    if not Path("/proc/net/udp").exists():
+        pytest.skip("no /proc/net/udp on this system")
+    before, after = asyncio.run(go())
+    assert before == 0
+    assert after > 0
+
+
+def test_udp_socket_drops_reads_the_socket_row(tmp_path: Path) -> None:
+    """The drop counter is the last column of the socket's row, found by its inode."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        inode = os.fstat(sock.fileno()).st_ino
+        head = "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode ref pointer drops"
+        row = f" 1: 0100007F:3039 00000000:0000 07 00000000:00000000 00:00000000 00000000  1000        0 {inode} 2 0000000000000000 37"
+        other = " 2: 0100007F:3040 00000000:0000 07 00000000:00000000 00:00000000 00000000  1000        0 1 2 0000000000000000 99"
+        (tmp_path / "udp").write_text("\n".join([head, other, row]) + "\n")
+        assert udp_socket_drops(sock.fileno(), proc=tmp_path) == 37
+        (tmp_path / "udp").write_text(head + "\n" + other + "\n")
+        assert udp_socket_drops(sock.fileno(), proc=tmp_path) == 0
 
 
 def test_tcp_client_reconnects_to_a_real_server() -> None:

@@ -72,3 +72,58 @@ def test_changed_system_id_is_not_followed(tmp_path: Path) -> None:
     last = lines[-1]
     assert last["monitor_state"] == "UNKNOWN"
     assert "system 2" in last["reason"], last
+
+
+def test_link_system_id_names_the_vehicle(tmp_path: Path) -> None:
+    """With ``link.system_id`` 3, an autopilot of system 2 heard first is never followed: the
+    monitor waits for system 3 and judges it."""
+    port, out = free_udp_port(), tmp_path / "live.jsonl"
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(_model(tmp_path))]
+        + ["--output", str(out)],
+        env={"FDI_LINK_SYSTEM_ID": "3"},
+    )
+    wait_ready(p)
+    foreign = FakeVehicle(port, speed=8.0, duration_s=200.0, system_id=2).start()
+    ours = None
+    try:
+        for _ in range(200):  # until the monitor has heard the foreign autopilot (20 s at most)
+            if foreign.sent > 50:
+                break
+            foreign.join(0.1)
+        ours = FakeVehicle(port, speed=8.0, duration_s=24.0, system_id=3).start()
+        ours.join(30.0)
+    finally:
+        rc, _, err, _ = stop_process(p)
+        foreign.stop()
+        if ours is not None:
+            ours.stop()
+    assert rc == 0, err
+    assert "waiting for system 3 (link.system_id)" in err
+    assert "vehicle: system 3" in err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    judged = [x for x in lines if x["monitor_state"] != "UNKNOWN"]
+    assert judged, "system 3 never judged"
+
+
+def test_nan_in_a_mavlink_float_is_named(tmp_path: Path) -> None:
+    """ATTITUDE's roll rate NaN from 20 s: UNKNOWN from then on with the reason naming the
+    non-finite field (not read as a stale stream)."""
+    port, out = free_udp_port(), tmp_path / "live.jsonl"
+    p = start_monitor(
+        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(_model(tmp_path))]
+        + ["--output", str(out)]
+    )
+    wait_ready(p)
+    v = FakeVehicle(port, speed=8.0, duration_s=30.0, nan_rates_at_s=20.0).start()
+    v.join(30.0)
+    rc, _, err, _ = stop_process(p)
+    v.stop()
+    assert rc == 0, err
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    before = [x for x in lines if 15.0 < x["t_s"] < 19.5]
+    assert before and all(x["monitor_state"] != "UNKNOWN" for x in before)
+    after = [x for x in lines if x["t_s"] >= 20.5]
+    assert after and all(x["monitor_state"] == "UNKNOWN" for x in after)
+    assert all("not finite" in x["reason"] for x in after), after[-1]
+    assert not any("stale" in x["reason"] for x in after), after[-1]
