@@ -8,11 +8,12 @@ A flight-step is one physics step (400 Hz) of one flight with its controllers, s
 estimator and the realism effects (``sitl.effects``, on by default), as ``sitl.sim.Simulator.step``
 runs it (no trace recording). ``realism_cost`` times the largest batch again without the effects,
 in the same run, and paper-sim is timed with and without them. Batched numbers are for one
-process; ``two_processes`` runs two processes of half the flights each, as ``generate`` does on this
-2-core machine. Rates per wall second and per CPU second of the process are both given: on a
-shared machine the second is the one that says what the code does.
+process; ``two_processes`` runs two processes side by side on this 2-core machine, each with the
+largest batch (``two_processes_half_batch``: each with half of it). Rates per wall second and per
+CPU second of the process are both given: on a shared machine the second is the one that says
+what the code does.
 
-Targets (issue 3): at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or less
+Targets: at least 1,000,000 flight-steps/s batched; paper-sim in 30 s or less
 (``paper-experiment``, 156 flights of 60 s, is timed too; it has no target). The
 flight-step target is judged twice, and both verdicts are written: ``one_process`` (the best
 single-process rate, per wall and per CPU second) and ``two_processes`` (both cores). The load
@@ -78,6 +79,7 @@ def _worker(args: tuple[int, float, int]) -> dict[str, float]:
 
 
 def two_processes(flights: int, sim_seconds: float) -> dict[str, Any]:
+    """Two processes of ``flights`` // 2 flights each, side by side."""
     half = flights // 2
     ctx = mp.get_context("fork")
     t0 = time.perf_counter()
@@ -171,7 +173,10 @@ def main(argv: list[str] | None = None) -> int:
         ),
     }
     print(f"realism effects cost: CPU time x{result['realism_cost']['cpu_time_ratio']}")
-    result["two_processes"] = two_processes(big, a.seconds)
+    # both cores, each process at the batch of the one-process figure; and the same flights
+    # shared out (half the batch each: the fixed cost of a step weighs twice as much)
+    result["two_processes"] = two_processes(2 * big, a.seconds)
+    result["two_processes_half_batch"] = two_processes(big, a.seconds)
     best = max(
         [r["flight_steps_per_s"] for r in result["batched"]]
         + [result["two_processes"]["flight_steps_per_s"]]
@@ -214,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"paper-sim without the realism effects: {result['paper_sim_without_realism']['wall_s']} s"
         )
-        if not a.no_experiment:  # no target in issue 3: it must generate; its time is recorded
+        if not a.no_experiment:  # no target: it must generate; its time is recorded
             result["paper_experiment"] = run_preset("paper-experiment", None)
             r = result["paper_experiment"]
             print(f"paper-experiment: {r['logs']} logs in {r['wall_s']} s (rc {r['rc']})")

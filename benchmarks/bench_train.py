@@ -10,7 +10,7 @@ trains it (chunks of 8 consecutive windows of a flight, each convolution compute
 and the outputs that read a window's padding per window, ``CompactCNN.forward_chunks``, 512
 windows a step); ``compact_w48`` the narrower default of ``CompactCNN``, for reference.
 Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
-window (median of repeated calls). Targets (issue 4): compact at least 50x paper's training
+window (median of repeated calls). Targets: compact at least 50x paper's training
 throughput, and 0.2 ms or less per window. Also the latency and size of every shipped
 ``models/*.onnx`` (``--shipped-only``: only those, in seconds), and of a pair of ``compact``
 members (an ensemble, as the RPM model is shipped) exported as one network (``FusedEnsemble``)

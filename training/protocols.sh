@@ -193,7 +193,9 @@ proto_b() {  # the same network and budget on a random window split and on a spl
       --config training/configs/compact-random.yaml --split "${b##*:}"
     fit_eval "b-${b%%:*}" data/main training/configs/compact-random.yaml data/main --no-plots
     healthy_eval "b-${b%%:*}" data/proto-healthy
-  done; }
+  done
+  # the random split scores each window alone: the split by flight scored alike
+  $EVAL --model runs/b-flight/model.onnx --data data/main --out reports/b-flight-alone --smooth-s 0 --no-plots; }
 proto_c() { data_c; fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml
   healthy_eval c-paper-sim-big data/paper-sim-healthy; }
 proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/sev-test; }
