@@ -99,6 +99,37 @@
 ##  a fault holds this long after it ends (0: one window span)
 #   hold_s: 0.0
 
+# failure:
+##  motor/ESC failure rules (monitor.model.failure; docs/multi-fault.md): outputs as fractions of
+##  MOT_PWM_MIN..MOT_PWM_MAX; false: no "FDI: motor N failed". Read at start (a reload names
+##  a change as needing a restart)
+#   enabled: true
+##  flying: the mean output above this fraction for flying_s
+#   flying_min: 0.25
+#   flying_s: 1.0
+##  dead (ESC rpm): below rpm_collapse_ratio of the others' median for confirm_samples, back
+##  above rpm_recover_ratio
+#   rpm_collapse_ratio: 0.35
+#   rpm_recover_ratio: 0.6
+#   confirm_samples: 2
+##  forced/cut (outputs): an output below cut_fraction of MOT_SPIN_MIN while flying
+#   cut_fraction: 0.5
+##  held: an output unchanged for held_samples while another moves by held_others_move
+#   held_samples: 5
+#   held_others_move: 0.04
+##  dead (outputs): a moment demand of demand_min along one motor's mixer factors (cosine
+##  demand_cos) for demand_samples
+#   demand_min: 0.3
+#   demand_cos: 0.9
+#   demand_samples: 3
+##  stuck: the ESC rpm range below stuck_rpm_ratio of its mean for stuck_samples while its output
+##  moves by stuck_output_move
+#   stuck_samples: 10
+#   stuck_rpm_ratio: 0.005
+#   stuck_output_move: 0.06
+##  intermittent: the rpm collapsing and coming back twice within this window
+#   intermittent_window_s: 10.0
+
 # output:
 ##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR
 #   named_value_hz: 2.0

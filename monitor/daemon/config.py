@@ -23,6 +23,7 @@ import yaml
 from monitor.decision import DecisionConfig
 from monitor.errors import ConfigError
 from monitor.model.baseline import BaselineConfig
+from monitor.model.failure import FailureConfig
 from monitor.pipeline.plausibility import PlausibilityConfig
 from monitor.validate import choice, integer, number, positive, string
 
@@ -118,6 +119,7 @@ class MonitorConfig:
     decision: DecisionConfig = field(default_factory=DecisionConfig)
     in_flight_baseline: BaselineConfig = field(default_factory=BaselineConfig)
     plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
+    failure: FailureConfig = field(default_factory=FailureConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)

@@ -52,7 +52,7 @@ from monitor.decision import MonitorState
 from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
 from monitor.model.calibrate import Calibration
-from monitor.model.failure import KIND_CODE, Failure, FailureConfig, detect_log
+from monitor.model.failure import KIND_CODE, Failure, detect_log
 from monitor.model.infer import model_picker
 
 log = logging.getLogger(__name__)
@@ -171,7 +171,7 @@ class Daemon:
             plausibility=cfg.plausibility,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
-        self.failures = FailureWatch(FailureConfig(), self._on_failure, self._on_failures_cleared)
+        self.failures = FailureWatch(cfg.failure, self._on_failure, self._on_failures_cleared)
         self.summary = Summary(cfg.link.url, 6, replay=self.replay)
         self._jsonl: IO[str] | None = None
         self._emit: Callable[[Evaluation], None] = lambda ev: None
@@ -281,10 +281,12 @@ class Daemon:
     async def _replay_failures(self) -> None:
         """The motor-failure rules over the whole log (``monitor.model.failure.detect_log``),
         after the summary: one line per motor named failed."""
-        if self.stop.is_set() or not FailureConfig().enabled:
+        if self.stop.is_set() or not self.cfg.failure.enabled:
             return
         try:
-            found = await asyncio.to_thread(detect_log, self.cfg.link.url, self.engine.frame)
+            found = await asyncio.to_thread(
+                detect_log, self.cfg.link.url, self.engine.frame, self.cfg.failure
+            )
         except FdiError as exc:
             log.warning("motor failure rules not run on the replay: %s", exc)
             return
@@ -529,6 +531,7 @@ class Daemon:
             ("model.in_flight_path", old.model.in_flight_path, new.model.in_flight_path),
             ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
             ("plausibility", old.plausibility, new.plausibility),
+            ("failure", old.failure, new.failure),
             ("metrics.listen", old.metrics.listen, new.metrics.listen),
             ("output.jsonl", old.output.jsonl, new.output.jsonl),
             ("link.signing_key_file", old.link.signing_key_file, new.link.signing_key_file),

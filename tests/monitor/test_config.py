@@ -82,6 +82,10 @@ def test_precedence_cli_env_file(tmp_path: Path) -> None:
         ("model:\n  stride: 0\n", "model.stride"),
         ("log_level: LOUD\n", "log_level"),
         ("link: 3\n", "link"),
+        ("link:\n  system_id: 256\n", "link.system_id"),
+        ("failure:\n  rpm_collapse_ratio: -0.1\n", "failure.rpm_collapse_ratio"),
+        ("failure:\n  confirm_samples: 0\n", "failure.confirm_samples"),
+        ("failure:\n  nope: 1\n", "failure.nope"),
     ],
 )
 def test_bad_values_name_their_key(tmp_path: Path, text: str, key: str) -> None:
@@ -89,6 +93,18 @@ def test_bad_values_name_their_key(tmp_path: Path, text: str, key: str) -> None:
     f.write_text(text)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(f, environ={})
+
+
+def test_failure_rules_are_configured(tmp_path: Path) -> None:
+    """The motor-failure thresholds come from the config's ``failure`` section (and the
+    environment), as the daemon hands them to its detector."""
+    f = tmp_path / "f.yaml"
+    f.write_text("failure:\n  rpm_collapse_ratio: 0.3\n  held_samples: 8\n")
+    cfg = load_config(f, environ={"FDI_FAILURE_ENABLED": "false"})
+    assert cfg.failure.rpm_collapse_ratio == 0.3
+    assert cfg.failure.held_samples == 8
+    assert cfg.failure.enabled is False
+    assert load_config(None, environ={}).failure.confirm_samples == 2
 
 
 def test_bad_env_and_file(tmp_path: Path) -> None:
