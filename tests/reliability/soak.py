@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=24.0, help="flight-hours replayed per path")
     ap.add_argument("--live-s", type=float, default=3600.0, help="vehicle seconds flown live")
-    ap.add_argument("--speed", type=float, default=50.0, help="live: times real time")
+    ap.add_argument("--speed", type=float, default=20.0, help="live: times real time")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "soak.json")
     ap.add_argument("--parts", nargs="+", default=["live", "replay_batch", "replay_streaming"])
     args = ap.parse_args(argv)
