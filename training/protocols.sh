@@ -172,8 +172,12 @@ data_f() {  # 8 training airframes; 4 unseen ones, each with separate healthy ca
   cal_af data/parts/af-train-healthy data/af-train-cal-pwm 2 pwm
 }
 
-proto_a() { data_wide  # the paper's network on the shipped models' data and one member's CPU budget
-  fit_eval a-paper-w data/main-wide training/configs/paper.yaml; }
+proto_a() {  # the paper's network on the shipped models' data and one member's CPU budget; its
+  # false alarms with the shipped models' 75 extra healthy flights (data/heldout)
+  data_heldout
+  fit_eval a-paper-w data/main-wide training/configs/paper.yaml
+  $EVAL --model runs/a-paper-w/model.onnx --data data/heldout --out reports/a-paper-w-heldout \
+    --baseline runs/a-paper-w/baseline.json --no-plots; }
 data_proto_healthy() {  # 90 healthy flights of data/main's kind (1.25 h; seeds no training set
   # uses): the false-alarm figures of protocol (b)
   gen data/parts/proto-healthy-calm $MIX --flights "$(n 30)" --seed 711 --faults none --wind calm
@@ -198,8 +202,13 @@ proto_b() {  # the same network and budget on a random window split and on a spl
   $EVAL --model runs/b-flight/model.onnx --data data/main --out reports/b-flight-alone --smooth-s 0 --no-plots; }
 proto_c() { data_c; fit_eval c-paper-sim-big data/paper-sim-big training/configs/compact-w96.yaml
   healthy_eval c-paper-sim-big data/paper-sim-healthy; }
-proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/sev-test; }
-proto_e() { data_e; fit_eval e-wind-w96-cgfree data/wind-train training/configs/compact-w96-cgfree.yaml data/wind-test; }
+# (d) and (e): alerts on the test sets with their healthy flights; accuracy on the damaged ones
+proto_d() { data_d; fit_eval d-severities-w96 data/parts/sev-train training/configs/compact-w96.yaml data/sev-test
+  [ -f data/sev-test-damaged/manifest.json ] || merge data/sev-test-damaged data/parts/sev-test
+  $EVAL --model runs/d-severities-w96/model.onnx --data data/sev-test-damaged --out reports/d-severities-w96-damaged --no-plots; }
+proto_e() { data_e; fit_eval e-wind-w96-cgfree data/wind-train training/configs/compact-w96-cgfree.yaml data/wind-test
+  [ -f data/wind-test-damaged/manifest.json ] || merge data/wind-test-damaged data/parts/wind-{moderate,strong}
+  $EVAL --model runs/e-wind-w96-cgfree/model.onnx --data data/wind-test-damaged --out reports/e-wind-w96-cgfree-damaged --no-plots; }
 proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calibrated from one
   # healthy flight of each (the motor-output pair learning each flight's baseline, its default);
   # and a network trained on 8 airframes
