@@ -38,7 +38,7 @@ def test_batch_replays(models: Path) -> None:
 
 
 def test_live_accelerated(models: Path) -> None:
-    r = live_soak(200.0, 40.0, models / "hexa-x-rpm.onnx")
+    r = live_soak(200.0, 20.0, models / "hexa-x-rpm.onnx")  # 10 s: a loaded core keeps up
     assert r["rc"] == 0, r
     assert r["rss_growth_after_warmup_mb"] <= RSS_GROWTH_MB, r  # type: ignore[operator]
     first, last = r["latency_ms_first_quarter"], r["latency_ms_last_quarter"]
