@@ -4,6 +4,7 @@ changed system id. Both through the daemon as a subprocess against a MAVLink veh
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process, wait_ready
@@ -15,19 +16,19 @@ def _model(tmp: Path) -> Path:
     return make_test_model(tmp / "hexa-x-rpm.onnx", rotor_channel="rpm")
 
 
-def test_reboot_is_unknown_for_a_window(tmp_path: Path) -> None:
-    port, out = free_udp_port(), tmp_path / "live.jsonl"
-    p = start_monitor(
-        [
-            "--connect",
-            f"udpin:127.0.0.1:{port}",
-            "--model",
-            str(_model(tmp_path)),
-            "--output",
-            str(out),
-        ]
-    )
+def _monitor(
+    tmp: Path, env: dict[str, str] | None = None
+) -> tuple[int, Path, subprocess.Popen[str]]:
+    """``fdi-monitor`` on a free UDP port, ready, writing its states to ``tmp/live.jsonl``."""
+    port, out = free_udp_port(), tmp / "live.jsonl"
+    args = ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(_model(tmp))]
+    p = start_monitor([*args, "--output", str(out)], env=env)
     wait_ready(p)
+    return port, out, p
+
+
+def test_reboot_is_unknown_for_a_window(tmp_path: Path) -> None:
+    port, out, p = _monitor(tmp_path)
     v = FakeVehicle(port, speed=8.0, duration_s=50.0, reboot_at_s=25.0).start()
     v.join(30.0)
     rc, _, err, _ = stop_process(p)
@@ -47,18 +48,7 @@ def test_reboot_is_unknown_for_a_window(tmp_path: Path) -> None:
 def test_changed_system_id_is_not_followed(tmp_path: Path) -> None:
     """The vehicle (system 1) falls silent and an autopilot of system 2 streams: the monitor
     stays on system 1, UNKNOWN with the reason naming system 2."""
-    port, out = free_udp_port(), tmp_path / "live.jsonl"
-    p = start_monitor(
-        [
-            "--connect",
-            f"udpin:127.0.0.1:{port}",
-            "--model",
-            str(_model(tmp_path)),
-            "--output",
-            str(out),
-        ]
-    )
-    wait_ready(p)
+    port, out, p = _monitor(tmp_path)
     first = FakeVehicle(port, speed=8.0, duration_s=24.0, system_id=1).start()
     first.join(30.0)
     first.stop()
@@ -77,13 +67,7 @@ def test_changed_system_id_is_not_followed(tmp_path: Path) -> None:
 def test_link_system_id_names_the_vehicle(tmp_path: Path) -> None:
     """With ``link.system_id`` 3, an autopilot of system 2 heard first is never followed: the
     monitor waits for system 3 and judges it."""
-    port, out = free_udp_port(), tmp_path / "live.jsonl"
-    p = start_monitor(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(_model(tmp_path))]
-        + ["--output", str(out)],
-        env={"FDI_LINK_SYSTEM_ID": "3"},
-    )
-    wait_ready(p)
+    port, out, p = _monitor(tmp_path, env={"FDI_LINK_SYSTEM_ID": "3"})
     foreign = FakeVehicle(port, speed=8.0, duration_s=200.0, system_id=2).start()
     ours = None
     try:
@@ -109,12 +93,7 @@ def test_link_system_id_names_the_vehicle(tmp_path: Path) -> None:
 def test_nan_in_a_mavlink_float_is_named(tmp_path: Path) -> None:
     """ATTITUDE's roll rate NaN from 20 s: UNKNOWN from then on with the reason naming the
     non-finite field (not read as a stale stream)."""
-    port, out = free_udp_port(), tmp_path / "live.jsonl"
-    p = start_monitor(
-        ["--connect", f"udpin:127.0.0.1:{port}", "--model", str(_model(tmp_path))]
-        + ["--output", str(out)]
-    )
-    wait_ready(p)
+    port, out, p = _monitor(tmp_path)
     v = FakeVehicle(port, speed=8.0, duration_s=30.0, nan_rates_at_s=20.0).start()
     v.join(30.0)
     rc, _, err, _ = stop_process(p)
