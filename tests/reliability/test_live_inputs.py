@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 from pathlib import Path
+from typing import Any
 
 from daemon_helpers import FakeVehicle, free_udp_port, start_monitor, stop_process, wait_ready
 
@@ -27,15 +28,20 @@ def _monitor(
     return port, out, p
 
 
-def test_reboot_is_unknown_for_a_window(tmp_path: Path) -> None:
-    port, out, p = _monitor(tmp_path)
-    v = FakeVehicle(port, speed=8.0, duration_s=50.0, reboot_at_s=25.0).start()
+def _fly(tmp: Path, **vehicle: Any) -> tuple[list[dict[str, Any]], str]:
+    """One FakeVehicle at 8x against the monitor: the states it wrote and its stderr."""
+    port, out, p = _monitor(tmp)
+    v = FakeVehicle(port, speed=8.0, **vehicle).start()
     v.join(30.0)
     rc, _, err, _ = stop_process(p)
     v.stop()
     assert rc == 0, err
+    return [json.loads(s) for s in out.read_text().splitlines()], err
+
+
+def test_reboot_is_unknown_for_a_window(tmp_path: Path) -> None:
+    lines, err = _fly(tmp_path, duration_s=50.0, reboot_at_s=25.0)
     assert "vehicle rebooted" in err
-    lines = [json.loads(s) for s in out.read_text().splitlines()]
     before = [x for x in lines if 20.0 < x["t_s"] < 25.0]
     assert before and all(x["monitor_state"] != "UNKNOWN" for x in before)  # judged before
     reboot = [x for x in lines if "vehicle rebooted" in x["reason"]]
@@ -93,13 +99,7 @@ def test_link_system_id_names_the_vehicle(tmp_path: Path) -> None:
 def test_nan_in_a_mavlink_float_is_named(tmp_path: Path) -> None:
     """ATTITUDE's roll rate NaN from 20 s: UNKNOWN from then on with the reason naming the
     non-finite field (not read as a stale stream)."""
-    port, out, p = _monitor(tmp_path)
-    v = FakeVehicle(port, speed=8.0, duration_s=30.0, nan_rates_at_s=20.0).start()
-    v.join(30.0)
-    rc, _, err, _ = stop_process(p)
-    v.stop()
-    assert rc == 0, err
-    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    lines, _ = _fly(tmp_path, duration_s=30.0, nan_rates_at_s=20.0)
     before = [x for x in lines if 15.0 < x["t_s"] < 19.5]
     assert before and all(x["monitor_state"] != "UNKNOWN" for x in before)
     after = [x for x in lines if x["t_s"] >= 20.5]
