@@ -183,7 +183,9 @@ def main() -> int:
         "window": [T, F],
         "batch": 64,
     }
-    shipped = sorted((ROOT / "models").glob("*.onnx"))
+    shipped = sorted((ROOT / "models").glob("*.onnx")) + sorted(
+        (ROOT / "models" / "experimental").glob("*.onnx")
+    )
     result["shipped"] = {
         p.name: {
             "onnx_bytes": p.stat().st_size,
