@@ -3,8 +3,8 @@ shows, each with a switch (``Effects``), drawn per vehicle and per flight (``dra
 the range of the real logs in ``../shared/data/real_logs`` (``fdi-sitl realism`` measures them).
 
 - ``vibration``: rotor-harmonic excitation (1x from imbalance, blade-pass) and broadband rotor
-  turbulence through the frame's lightly damped modes (one per axis), reaching the gyro and the accelerometer at the
-  IMU rate (``FrameVibration``), then ArduCopter's filters and the rate loop, so that the motor
+  turbulence through the frame's lightly damped modes (one per axis), reaching the gyro and the
+  accelerometer at the IMU rate (``FrameVibration``), then ArduCopter's filters and the rate loop, so that the motor
   outputs carry the noise the rate controller makes of it; the rate-loop tune differs per vehicle
   (ATC_RAT_*_P/I/D as tuning leaves them).
 - ``asymmetry``: per-motor ESC offset and gain, tangential motor tilt and a frame twist (yaw

@@ -271,14 +271,14 @@ quad() {  # models/experimental/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a 
   "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
 realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out flights (the paper's
   # experiment, 52 flights) and on 80 healthy ones (1.1 h), each with and without the effects
-  local off pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
+  local set pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
   gen_realistic data/realism-exp --preset paper-experiment --flights 1 --seed 4242
   gen data/realism-exp-off --preset paper-experiment --flights 1 --seed 4242
   gen_realistic data/realism-healthy $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
   gen data/realism-healthy-off $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
-  for off in exp exp-off healthy healthy-off; do
-    $EVAL --model models/hexa-x-rpm.onnx --data "data/realism-$off" --out "reports/realism-$off-rpm" --no-plots
-    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$off" --out "reports/realism-$off-pwm" --no-plots \
+  for set in exp exp-off healthy healthy-off; do
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/realism-$set" --out "reports/realism-$set-rpm" --no-plots
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm" --no-plots \
       "${pair[@]}"
   done; }
 quad_healthy() {  # the experimental quad-X models on 80 more healthy flights of data/quad's airframes

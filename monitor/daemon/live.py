@@ -58,6 +58,7 @@ from monitor.model.infer import model_picker
 log = logging.getLogger(__name__)
 
 LINK_WATCH_S = 0.25
+KERNEL_DROPS_S = 1.0
 SHUTDOWN_GRACE_S = 1.5
 
 
@@ -194,8 +195,6 @@ class Daemon:
         self.sent: dict[str, int] = {}  # message type -> count sent
         self.refused = 0  # messages monitor.daemon.egress would not let out
         self.other_systems: set[int] = set()  # autopilots heard that are not the vehicle
-        self._kernel_checked = -math.inf  # time.monotonic() of the last kernel drop count
-        self._kernel_seen = 0
 
     # -- task bookkeeping ------------------------------------------------------------------
     def _spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> asyncio.Task[Any]:
@@ -311,6 +310,7 @@ class Daemon:
             self._spawn(self._rx(q), "rx"),
             self._spawn(self._heartbeat(), "heartbeat"),
             self._spawn(self._link_watch(), "link-watch"),
+            self._spawn(self._kernel_drop_watch(), "kernel-drops"),
         }
         self.notifier.ready(f"connected to {cfg.link.url}")
         stopper = self._spawn(self.stop.wait(), "stop")
@@ -355,38 +355,32 @@ class Daemon:
             if self.transport.dropped != seen_drops:
                 metrics.dropped.inc(self.transport.dropped - seen_drops)
                 seen_drops = self.transport.dropped
-            self._count_kernel_drops()
 
-    def _count_kernel_drops(self) -> None:
-        """At most once a second: datagrams the kernel dropped before the daemon read them."""
-        now = time.monotonic()
-        if self.transport is None or now - self._kernel_checked < 1.0:
-            return
-        self._kernel_checked = now
-        n = self.transport.kernel_dropped()
-        if n > self._kernel_seen:
-            if self._kernel_seen == 0 or n // 1000 > self._kernel_seen // 1000:
-                log.warning("the kernel dropped %d datagrams so far (the daemon fell behind)", n)
-            self.metrics.kernel_dropped.inc(n - self._kernel_seen)
-            self._kernel_seen = n
+    async def _kernel_drop_watch(self) -> None:
+        """Once a second: datagrams the kernel dropped before the daemon read them (a daemon
+        starved of CPU), into ``fdi_kernel_dropped_datagrams_total`` and the log."""
+        assert self.transport is not None
+        seen = 0
+        while True:
+            await asyncio.sleep(KERNEL_DROPS_S)
+            n = self.transport.kernel_dropped()
+            if n > seen:
+                if seen == 0 or n // 1000 > seen // 1000:
+                    log.warning(
+                        "the kernel dropped %d datagrams so far (the daemon fell behind)", n
+                    )
+                self.metrics.kernel_dropped.inc(n - seen)
+                seen = n
 
     def _handle(self, msg: MAVLinkMessage) -> None:
         mtype = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if mtype == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID:
-            wanted = self.cfg.link.system_id
-            if self.vehicle is None and wanted in (0, src[0]):
-                self._identify(src)
-            elif self.vehicle is None:
-                if src[0] not in self.other_systems:
-                    self.other_systems.add(src[0])
-                    log.warning(
-                        "an autopilot of system %d is on the link; waiting for system %d "
-                        "(link.system_id)",
-                        src[0],
-                        wanted,
-                    )
-            elif src[0] != self.vehicle[0] and src[0] not in self.other_systems:
+            ours = self.vehicle[0] if self.vehicle is not None else self.cfg.link.system_id
+            if ours in (0, src[0]):
+                if self.vehicle is None:
+                    self._identify(src)
+            elif src[0] not in self.other_systems:
                 self._other_system(src)
         if self.vehicle is None or src != self.vehicle:
             return  # a ground station, a router, our own echo, another vehicle
@@ -426,11 +420,18 @@ class Daemon:
             self.failures.param(name, float(msg.param_value))
 
     def _other_system(self, src: tuple[int, int]) -> None:
-        """An autopilot of another system id: another vehicle, or ours with a changed
-        SYSID_THISMAV. Never followed (its data would be judged as our vehicle's); the monitor
-        says so while our vehicle is silent."""
-        assert self.vehicle is not None
+        """An autopilot of another system id than the vehicle's (or than ``link.system_id``
+        before the vehicle is heard): another vehicle, or ours with a changed SYSID_THISMAV.
+        Never followed (its data would be judged as our vehicle's); the monitor says so while
+        our vehicle is silent."""
         self.other_systems.add(src[0])
+        if self.vehicle is None:
+            log.warning(
+                "an autopilot of system %d is on the link; waiting for system %d (link.system_id)",
+                src[0],
+                self.cfg.link.system_id,
+            )
+            return
         log.warning(
             "an autopilot of system %d is on the link; monitoring system %d only (a changed "
             "system id is not followed: restart the monitor to monitor it)",
