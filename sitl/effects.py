@@ -16,6 +16,11 @@ the range of the real logs in ``../shared/data/real_logs`` (``fdi-sitl realism``
 - ``log_format``: three IMU instances and VIBE per IMU, log instants that slip by a scheduler tick
   (9.5-9.9 Hz streams), 1-2 ms timing jitter, an occasional gap, an ArduCopter 4.x parameter set.
 - ``pilot``: stick activity in position-hold hovers (slow velocity and yaw-rate inputs).
+- ``airflow``: the unsteady aerodynamic moments of a real airframe (its own recirculating wake,
+  rotor-airframe interference, the air moving round it): a slow roll, pitch and yaw moment of a
+  few seconds' correlation that the rate loop's I term follows, so that each motor's share of the
+  effort wanders over tens of seconds as a real vehicle's does (8-12 us of 10 s mean on the real
+  quads, against 1-2 us without it).
 - ``cut``: a cut propeller as the real logs show it (``TaperedBladeFaults``): a tapered, twisted
   blade loses less thrust than a constant-chord one, so a 25 mm cut on a 10-inch propeller raises
   its motor's output by about 65-75 us, and a cut on all blades is rebalanced (no VIBE rise).
@@ -33,7 +38,16 @@ from monitor.errors import ConfigError
 from sitl.faults import REBALANCE_RESIDUAL, SPEED_GAIN, FaultSpec, PhysicalFaults, RotorFactors
 
 GYRO_FILTER_HZ = 20.0  # INS_GYRO_FILTER default
-EFFECT_NAMES = ("vibration", "asymmetry", "battery", "estimator", "log_format", "pilot", "cut")
+EFFECT_NAMES = (
+    "vibration",
+    "asymmetry",
+    "battery",
+    "estimator",
+    "log_format",
+    "pilot",
+    "cut",
+    "airflow",
+)
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,7 @@ class Effects:
     log_format: bool = True
     pilot: bool = True
     cut: bool = True
+    airflow: bool = True
 
     @staticmethod
     def none() -> Effects:
@@ -84,6 +99,7 @@ class Realism:
     rate_p_scale: float = 1.0
     rate_i_scale: float = 1.0
     rate_d_scale: float = 1.0
+    quiet: bool = False  # a vehicle with a fraction of the others' vibration (``QUIET_SHARE``)
     esc_offset_us: tuple[float, ...] = ()
     esc_gain: tuple[float, ...] = ()
     motor_tilt_deg: tuple[float, ...] = ()  # tangential, twist included
@@ -100,6 +116,10 @@ class Realism:
     log_gap_s: tuple[float, float] = (0.0, 0.0)  # start, length
     log_seed: int = 0
     pilot: tuple[tuple[float, float, float], ...] = ()  # (amplitude, hz, phase) of vn, ve, yaw
+    # slow aerodynamic moments: rms of roll, pitch (over m g arm) and yaw (over the rotors'
+    # reaction torque at hover), and their correlation time
+    airflow_moment: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    airflow_tau_s: float = 1.0
 
     def to_label(self) -> dict[str, Any]:
         d = asdict(self)
@@ -128,8 +148,22 @@ def _vibration(rng: np.random.Generator, r: Realism) -> None:
     # and yaw modes lie apart, so the IMU log's aliases of them (a mode near a multiple of the
     # 25 Hz log rate folds to below 2 Hz) rarely coincide on every axis
     r.frame_hz = (roll_hz, *(float(x) for x in roll_hz * rng.uniform(0.75, 1.33, 2)))
+    # a quiet vehicle (a soft-mounted flight controller, balanced propellers: the andy and
+    # discuss 0036 quads, RCOU steps of 7-10 us) has a fraction of the vibration; drawn from
+    # the vehicle's coupling seed, so the draws that follow are those of every other vehicle
+    qrng = np.random.default_rng([r.coupling_seed, 0x9E7])
+    r.quiet = bool(qrng.uniform() < QUIET_SHARE)
+    if r.quiet:
+        k = float(qrng.uniform(*QUIET_LEVEL))
+        seen *= k
+        r.gyro_harm_dps *= k
+        r.accel_vib_mps2 = tuple(k * x for x in r.accel_vib_mps2)
     gain = [seen * math.hypot(1.0, hz / GYRO_FILTER_HZ) for hz in r.frame_hz]
     r.gyro_vib_dps = (gain[0] * spread[0], gain[1] * spread[1], 0.5 * gain[2])
+
+
+QUIET_SHARE = 0.15  # of vehicles
+QUIET_LEVEL = (0.15, 0.4)  # of the vibration the others see
 
 
 def _asymmetry(rng: np.random.Generator, r: Realism, rotors: int) -> None:
@@ -200,7 +234,19 @@ def draw_realism(
     corr = float(flight_rng.uniform(0.6, 0.9))
     if effects.estimator:
         r.ekf_vel_fast_mps, r.ekf_core_corr = vel, corr
+    level = float(np.exp(flight_rng.uniform(math.log(0.6), math.log(1.6))))  # per flight
+    moment = AIRFLOW_MOMENT * level * flight_rng.uniform(0.7, 1.3, 3)
+    tau = float(flight_rng.uniform(*AIRFLOW_TAU_S))
+    if effects.airflow:
+        r.airflow_moment, r.airflow_tau_s = tuple(float(x) for x in moment), tau
     return r
+
+
+# rms of the slow aerodynamic moments at the middle of the draw: roll and pitch over m g arm,
+# yaw over the rotors' summed reaction torque at hover (fitted so that the 10 s means of the
+# motor outputs wander by the real quads' 8-12 us, ``fdi-sitl realism``)
+AIRFLOW_MOMENT = np.array([0.028, 0.028, 0.033])
+AIRFLOW_TAU_S = (2.0, 8.0)
 
 
 _GROUPS = {
@@ -213,6 +259,7 @@ _GROUPS = {
         "rate_p_scale",
         "rate_i_scale",
         "rate_d_scale",
+        "quiet",
     ),
     "asymmetry": ("esc_offset_us", "esc_gain", "motor_tilt_deg", "prop_scale", "cg_offset_m"),
     "battery": ("compensation", "polar_r_ohm", "polar_tau_s", "capacity_scale"),
@@ -394,3 +441,31 @@ def pilot_offsets(
     ref_pos[:2, idx] += k * integ[:2]
     ref_yaw[idx] += k * integ[2]
     return ref_pos, ref_vel, ref_yaw
+
+
+class AirflowMoments:
+    """The slow aerodynamic moments of F flights (body roll, pitch, yaw in N m): per axis, a
+    first-order Gauss-Markov process (exact discretisation) through a second first-order lag of
+    the same time constant, so that the moment has a bounded rate of change (the air does not
+    jerk the frame: the rate loop sees a smooth load, not white torque noise), scaled to unit
+    variance (the cascade of two equal lags on unit-variance noise keeps half of it) and per
+    flight. ``step`` takes (3, F) standard normals."""
+
+    def __init__(self, draws: list[Realism], v: Any, airframes: list[Any], dt: float) -> None:
+        weight = v.mass * 9.80665
+        arm = np.array([a.arm_m for a in airframes]).mean(axis=-1) if airframes else 0.0
+        yaw_torque = v.kq.sum(axis=0) * weight / v.kt.sum(axis=0)  # reaction torque at hover
+        level = np.array([d.airflow_moment for d in draws]).T  # (3, F)
+        self.scale = math.sqrt(2.0) * level * np.stack([weight * arm, weight * arm, yaw_torque])
+        tau = np.array([d.airflow_tau_s for d in draws])
+        self.a = np.exp(-dt / tau)
+        self.b = np.sqrt(1.0 - self.a**2)
+        self.x = np.zeros_like(self.scale)
+        self.y = np.zeros_like(self.scale)
+
+    def step(self, noise: np.ndarray, airborne: np.ndarray) -> np.ndarray:
+        """The moments after one step (zero on the ground: the air acts on a flying vehicle)."""
+        self.x *= self.a
+        self.x += self.b * noise
+        self.y += (1.0 - self.a) * (self.x - self.y)
+        return self.scale * self.y * airborne

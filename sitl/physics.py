@@ -85,6 +85,8 @@ class Vehicle:
         self.esc_gain = np.ones((r, f))
         self.tilt_yaw_m = np.zeros((r, f))
         self.has_tilt = False
+        # external moments (body axes, N m), set by the simulator's slow tick (sitl.effects)
+        self.ext_moment: np.ndarray | None = None
         # battery polarisation (RC element beside the internal resistance)
         self.polar_r = np.zeros(f)
         self.polar_tau_s = np.full(f, 60.0)
@@ -239,6 +241,8 @@ def _body_loads(
     m[2] = np.einsum("rf,rf->f", v.spin_f, torque)
     if v.has_tilt:
         m[2] += np.einsum("rf,rf->f", v.tilt_yaw_m, thrust)
+    if v.ext_moment is not None:
+        m += v.ext_moment
     return fb, m
 
 

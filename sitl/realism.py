@@ -8,6 +8,9 @@ Real and simulated logs go through the same code (``log_stats``): hover segments
 
 - RCOU: per-motor standard deviation and mean step-to-step change (us), the share of each motor's
   variance above 1 Hz, and the healthy spread (max - min of the motors' mean outputs);
+- RCOU wander: each motor's output less the motors' mean, averaged over consecutive 10 s blocks;
+  the rms of those block means about their segment's mean (us), on segments of two blocks or
+  more (the slow moments that move a motor's share of the effort);
 - RATE roll/pitch and yaw standard deviation, roll rms in the 3.5-5 Hz band (deg/s);
 - IMU (instance 0) gyro variance above 2 Hz; VIBE X/Y/Z (instance 0);
 - XKF1 (core 0) velocity step standard deviation at the log rate (m/s);
@@ -207,6 +210,23 @@ def _ekf_stats(dfl: DataFlashLog, seg: Segment) -> dict[str, float]:
     return {"ekf_vel_step_std_mps": float(np.mean(steps))}
 
 
+WANDER_BLOCK_S = 10.0
+
+
+def _wander_stats(dfl: DataFlashLog, seg: Segment) -> dict[str, float]:
+    t, c = _window(dfl, "RCOU", seg)
+    blocks = int(seg.length_s // WANDER_BLOCK_S)
+    if blocks < 2 or len(t) < 10:
+        return {}
+    m = np.stack([c[f"C{i}"] for i in range(1, _motor_count(dfl) + 1)])
+    d = m - m.mean(axis=0)
+    k = ((t - seg.start_s) // WANDER_BLOCK_S).astype(int)
+    means = np.array([d[:, k == b].mean(axis=1) for b in range(blocks) if np.any(k == b)])
+    if means.shape[0] < 2:
+        return {}
+    return {"rcou_wander_us": float(np.sqrt(np.mean((means - means.mean(axis=0)) ** 2)))}
+
+
 def _battery_stats(dfl: DataFlashLog, seg: Segment) -> dict[str, float]:
     name = "BAT" if "BAT" in dfl else "CURR"
     cols = dfl.formats[name].columns if name in dfl else ()
@@ -269,7 +289,7 @@ def _first_rcou_s(dfl: DataFlashLog) -> float:
 
 
 NOISE_STATS = (_rcou_stats, _rate_stats, _imu_stats, _ekf_stats)  # on pieces of <= 20 s
-DRIFT_STATS = (_battery_stats,)  # on whole segments
+DRIFT_STATS = (_battery_stats, _wander_stats)  # on whole segments
 
 
 def log_stats(path: str | Path, end_s: float | None = None) -> dict[str, Any]:
@@ -328,6 +348,7 @@ ROWS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("RCOU std / mean step (us)", ("rcou_std_us", "rcou_step_us"), "{:.1f}"),
     ("RCOU share of variance above 1 Hz", ("rcou_share_above_1hz",), "{:.0%}"),
     ("healthy spread of motor means (us)", ("spread_us",), "{:.1f}"),
+    ("RCOU wander of 10 s means (us)", ("rcou_wander_us",), "{:.1f}"),
     ("RATE roll/pitch std; yaw std (deg/s)", ("rate_rp_std_dps", "rate_y_std_dps"), "{:.2f}"),
     ("RATE roll rms 3.5-5 Hz (deg/s)", ("rate_roll_band_dps",), "{:.2f}"),
     ("IMU gyro variance above 2 Hz", ("imu_gyro_share_above_2hz",), "{:.0%}"),
@@ -417,6 +438,13 @@ def sim_logs(folder: Path, healthy_only: bool = True) -> list[Path]:
     return out
 
 
+def _quiet(log: Path) -> bool:
+    """Whether a simulated log's vehicle is a quiet one (its label's realism draws)."""
+    lab = log.with_suffix(".json")
+    realism = json.loads(lab.read_text()).get("realism", {}) if lab.exists() else {}
+    return bool(realism.get("quiet", False))
+
+
 def _real_arg(text: str) -> tuple[Path, float | None]:
     head, sep, tail = text.rpartition("@")
     if sep and head:
@@ -452,7 +480,7 @@ def run(argv: Sequence[str]) -> dict[str, Any]:
         report["real"].append(st)
         groups[path.stem] = [flat(st)]
     for folder in ns.sim:
-        stats = [log_stats(p) for p in sim_logs(folder)]
+        stats = [{**log_stats(p), "quiet": _quiet(p)} for p in sim_logs(folder)]
         report["sim"][str(folder)] = stats
         report["targets"][str(folder)] = targets(stats)
         groups[f"sim {folder.name}"] = [flat(s) for s in stats]
@@ -485,28 +513,49 @@ def main(argv: Sequence[str]) -> int:
 # -- the issue's targets for simulated healthy hovers -------------------------------------------
 REAL_VIBE_MPS2 = {"x": (2.8, 3.1), "y": (5.2, 5.5), "z": (9.6, 10.7)}  # rrc good-prop hovers
 REAL_CURRENT_A = 14.4  # the rrc quad's hover current: battery drift is compared at it
+REAL_WANDER_US = (7.9, 12.3)  # the real quads' RCOU wander of 10 s means (rrc, discuss)
 
 
 def _all_in(values: list[float], lo: float, hi: float) -> bool:
     return bool(values) and all(lo <= v <= hi for v in values)
 
 
+QUIET_STEP_US = 10.0  # the drawn RCOU step must reach below this (andy 10, discuss 0036 7.7)
+LOUD_STEP_US = 40.0  # and above this (rrc 42)
+
+
 def targets(flights: list[dict[str, Any]]) -> dict[str, bool]:
     """Each target of the realism issue (section 3) over the statistics of a group of simulated
-    healthy hovers (``log_stats`` of each): True where met."""
-    f = [flat(s) for s in flights]
+    healthy hovers (``log_stats`` of each, with ``quiet`` from its label): True where met.
 
-    def col(k: str) -> list[float]:
-        return [x[k] for x in f if k in x and math.isfinite(x[k])]
+    The per-flight noise targets are those of the loud real vehicles (rrc, discuss 0039); the
+    quiet ones (andy: RCOU std 9.1 us, RATE 2.0 deg/s; discuss 0036: 32 % of its RCOU variance
+    above 1 Hz) miss them, and so do the simulator's quiet vehicles, drawn to cover the real
+    range of the RCOU step: those targets are checked on the flights of the other vehicles, the
+    medians and the step's range on every flight."""
+    f = [flat(s) for s in flights]
+    loud = [x for x, s in zip(f, flights, strict=True) if not s.get("quiet")]
+
+    def col(k: str, rows: list[dict[str, float]] | None = None) -> list[float]:
+        return [x[k] for x in (f if rows is None else rows) if k in x and math.isfinite(x[k])]
 
     spread = col("spread_us")
     out = {
         "rcou_step_median_25us": bool(col("rcou_step_us")) and np.median(col("rcou_step_us")) >= 25,
-        "rcou_std_12_47us": _all_in(col("rcou_std_us"), 12, 47),
-        "rcou_share_above_1hz_55pct": _all_in(col("rcou_share_above_1hz"), 0.55, 1.0),
-        "rate_rp_std_4_9dps": _all_in(col("rate_rp_std_dps"), 4, 9),
-        "rate_band_2dps": _all_in(col("rate_roll_band_dps"), 2, math.inf),
-        "imu_share_above_2hz_70pct": _all_in(col("imu_gyro_share_above_2hz"), 0.70, 1.0),
+        "rcou_step_range_covers_real": bool(col("rcou_step_us"))
+        and min(col("rcou_step_us")) <= QUIET_STEP_US
+        and max(col("rcou_step_us")) >= LOUD_STEP_US,
+        "rcou_std_12_47us": _all_in(col("rcou_std_us", loud), 12, 47),
+        "rcou_share_above_1hz_55pct": _all_in(col("rcou_share_above_1hz", loud), 0.55, 1.0),
+        "rate_rp_std_4_9dps": _all_in(col("rate_rp_std_dps", loud), 4, 9),
+        "rate_band_2dps": _all_in(col("rate_roll_band_dps", loud), 2, math.inf),
+        "imu_share_above_2hz_70pct": _all_in(col("imu_gyro_share_above_2hz", loud), 0.70, 1.0),
+        "rcou_share_above_1hz_median_55pct": bool(col("rcou_share_above_1hz"))
+        and np.median(col("rcou_share_above_1hz")) >= 0.55,
+        "rate_rp_std_median_4_9dps": bool(col("rate_rp_std_dps"))
+        and 4 <= np.median(col("rate_rp_std_dps")) <= 9,
+        "rcou_wander_median_within_2x": bool(col("rcou_wander_us"))
+        and REAL_WANDER_US[0] / 2 <= np.median(col("rcou_wander_us")) <= REAL_WANDER_US[1] * 2,
         "spread_median_30us": bool(spread) and np.median(spread) >= 30,
         "spread_p90_60us": bool(spread) and np.percentile(spread, 90) >= 60,
         "xkf1_step_0.009_0.035": _all_in(col("ekf_vel_step_std_mps"), 0.009, 0.035),

@@ -24,6 +24,7 @@ from monitor.pipeline.frames import frame_by_name, motor_function
 from sitl.airframe import GRAVITY_MPS2, draw_variation
 from sitl.control import Controller, Mixer, hover_trim, ratio_to_speed
 from sitl.effects import (
+    AirflowMoments,
     FrameVibration,
     TaperedBladeFaults,
     apply_asymmetry,
@@ -198,6 +199,9 @@ class Simulator:
             self.imu.svib = np.zeros(f)  # the frame's vibration replaces the broadband term
             self.imu.filter_accel = True
             self._inv_thrust_share = self.rotor_count / (v.mass * GRAVITY_MPS2)
+        self.airflow: AirflowMoments | None = None
+        if self.effects.airflow:
+            self.airflow = AirflowMoments(self.realism, v, self.airframes, 1.0 / SLOW_HZ)
         if self.effects.estimator:
             self.ekf.fast_sigma = np.array([d.ekf_vel_fast_mps for d in self.realism], np.float32)
             self._core_corr = np.array([d.ekf_core_corr for d in self.realism])
@@ -254,6 +258,8 @@ class Simulator:
         f, r = self.flights, self.rotor_count
         self._n_phys = PHYS_NOISE + (VIB_NOISE if self.vibration is not None else 0)
         self._n_slow = SLOW_NOISE + (EKF_CORES * 3 if self.effects.estimator else 0)
+        self._airflow_noise = self._n_slow
+        self._n_slow += 3 if self.airflow is not None else 0
         self._phys_noise = np.zeros((0, self._n_phys, f))
         self._slow_noise = np.zeros((0, self._n_slow, f))
         self._trace_noise = np.zeros((0, r + 2, f))
@@ -528,6 +534,9 @@ class Simulator:
         dts = 1.0 / SLOW_HZ
         self.wind.step(t, dts, sn[:NOISE_DIMS])
         st, v = self.state, self.vehicle
+        if self.airflow is not None:
+            a = self._airflow_noise
+            v.ext_moment = self.airflow.step(sn[a : a + 3], self._flying & ~st.grounded)
         battery_step(st, v, dts)
         self._estimator_step(sn)
         e = self.ekf.err  # (C, 12, F)
@@ -593,7 +602,7 @@ class Simulator:
         if not self.effects.estimator:
             self.ekf.step(noise)
             return
-        fast = sn[NOISE_DIMS + EKF_CORES * 12 :].reshape(EKF_CORES, 3, f)
+        fast = sn[SLOW_NOISE : SLOW_NOISE + EKF_CORES * 3].reshape(EKF_CORES, 3, f)
         rho = self._core_corr
         mixed = noise.copy()
         mixed[1] = rho * noise[0] + np.sqrt(1 - rho**2) * noise[1]

@@ -1,4 +1,4 @@
-"""Simulated healthy hovers against the realism targets (issue 18, section 3), measured by the
+"""Simulated healthy hovers against the realism targets (docs/realism.md), measured by the
 same ``sitl.realism`` code that reads the real logs. With the effects on the targets are met; with
 them off (the simulator's clean physics) they are not, so the test can fail."""
 
@@ -40,9 +40,13 @@ def _hovers(
         )
         for i in range(n)
     ]
-    return [
-        log_stats(write_log(tr, tmp / f"{frame}_{i}.bin")) for i, tr in enumerate(simulate(specs))
-    ]
+    return [_stats(tr, tmp / f"{frame}_{i}.bin") for i, tr in enumerate(simulate(specs))]
+
+
+def _stats(tr, path: Path) -> dict:
+    """A flight's realism statistics with its vehicle's ``quiet`` draw (as ``fdi-sitl realism``
+    reads it from the label)."""
+    return {**log_stats(write_log(tr, path)), "quiet": bool(tr.label["realism"].get("quiet"))}
 
 
 CUT = (FaultSpec(1, "tip_loss", 0.2, 0.0, "all"),)  # 20 % of the span: 25 mm of a 10-inch prop
@@ -62,7 +66,7 @@ def quad(tmp_path_factory: pytest.TempPathFactory) -> list[dict]:
             FlightSpec(frame="quad-x", mission="hover", duration_s=QUICK_S, seed=seed, faults=CUT)
         )
     tmp = tmp_path_factory.mktemp("quad")
-    return [log_stats(write_log(tr, tmp / f"{i}.bin")) for i, tr in enumerate(simulate(specs))]
+    return [_stats(tr, tmp / f"{i}.bin") for i, tr in enumerate(simulate(specs))]
 
 
 def test_default_quad_hovers_meet_the_targets(quad: list[dict]) -> None:
@@ -79,6 +83,17 @@ def test_without_the_effects_the_targets_are_missed(tmp_path: Path) -> None:
     got = targets(_hovers(tmp_path, "quad-x", 3, Effects.none(), duration_s=QUICK_S))
     missed = [k for k in QUICK if not got[k]]
     assert len(missed) >= 8, missed
+
+
+def test_the_airflow_moments_make_the_real_wander(tmp_path: Path) -> None:
+    """The slow share wander of the real quads (10 s means, 8-12 us) comes from the airflow
+    effect: with it the median of four 45 s hovers is inside the target, without it below."""
+    on = targets(_hovers(tmp_path, "quad-x", 4, Effects(), duration_s=45.0, seed=520))
+    off = targets(
+        _hovers(tmp_path, "quad-x", 4, Effects.without("airflow"), duration_s=45.0, seed=520)
+    )
+    assert on["rcou_wander_median_within_2x"]
+    assert not off["rcou_wander_median_within_2x"]
 
 
 def test_a_cut_propeller_looks_like_the_real_25mm_cut(quad: list[dict]) -> None:
@@ -106,6 +121,8 @@ def test_each_switch_turns_its_effect_off(name: str) -> None:
         assert draws.ekf_vel_fast_mps == 0.0 and not sim.ekf.fast.any()
     if name == "pilot":
         assert sim._pilot is None
+    if name == "airflow":
+        assert sim.airflow is None and draws.airflow_moment == (0.0, 0.0, 0.0)
     if name == "cut":
         assert type(sim._model).__name__ == "PhysicalFaults"
     if name == "log_format":
@@ -130,12 +147,13 @@ PER_FLIGHT = {  # target -> (statistic, low, high), each flight
 @pytest.mark.slow
 @pytest.mark.parametrize("frame", ["quad-x", "hexa-x"])
 def test_twenty_hovers_meet_every_target(tmp_path: Path, frame: str) -> None:
-    """The medians exactly; each per-flight target on at least 18 of the 20 flights (a draw of
-    20 vehicles has its tails: docs/realism.md gives the figures of its 20 + 20)."""
+    """The medians exactly; each per-flight target on all but at most 2 of the flights of the
+    vehicles that are not quiet (a draw of 20 vehicles has its tails: docs/realism.md gives the
+    figures of its 20 + 20)."""
     stats = _hovers(tmp_path, frame, 20, Effects(), duration_s=45.0, seed=900)
     got = targets(stats)
     assert {k: v for k, v in got.items() if not v and k not in PER_FLIGHT} == {}
-    flat_stats = [flat(s) for s in stats]
+    flat_stats = [flat(s) for s in stats if not s["quiet"]]
     for key, (stat, lo, hi) in PER_FLIGHT.items():
         inside = sum(lo <= x[stat] <= hi for x in flat_stats)
-        assert inside >= 18, (key, sorted(round(x[stat], 3) for x in flat_stats))
+        assert inside >= len(flat_stats) - 2, (key, sorted(round(x[stat], 3) for x in flat_stats))
