@@ -111,7 +111,11 @@ def validation_windows(first: Run) -> tuple[npt.NDArray[np.float32], npt.NDArray
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(dm["rotor_count"]))]
     cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
-    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else None
+    fcals = (
+        flight_baselines(ds, rotor_index, cfg.baseline_steady_states)
+        if cfg.calibrate_flights
+        else None
+    )
     val_idx = with_flight_baseline(ds, val_idx, fcals)
     off = np.asarray(first.norm_offset, np.float32)
     inv = (1.0 / np.asarray(first.norm_scale)).astype(np.float32)

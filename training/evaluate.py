@@ -278,6 +278,7 @@ def make_judge(
     ifb_cfg = in_flight_baseline if in_flight_baseline is not None else BaselineConfig()
     # the paper's random split scores windows one by one: no flight to learn a baseline in
     ifb = ifb_cfg if ifb_cfg.active(meta.rotor_channel) and sel.kind != "random" else None
+    ifb = ifb.for_after_model(after) if ifb is not None else None
     if after is not None and ifb is None:
         if in_flight_model not in (None, "auto"):
             raise ConfigError(

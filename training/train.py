@@ -72,6 +72,10 @@ class TrainConfig:
     # its first steady states while its label reads below the baseline's limit) and train on the
     # flights that have one only: a model for after the daemon's in-flight baseline is learnt.
     calibrate_flights: bool = False
+    # steady states each training flight's in-flight baseline learns from; recorded in the card,
+    # the daemon learns its baseline from as many for this model (a short one carries the slow
+    # wander of a real vehicle's motor shares into every estimate after it)
+    baseline_steady_states: int = 30
     lr_schedule: str = "cosine"  # cosine | none
     # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
     train_only: list[str] | None = None
@@ -376,7 +380,11 @@ def fit_data(
     names = ds.feature_names
     rotor_index = [names.index(f"rotor{i + 1}") for i in range(int(ds.meta["rotor_count"]))]
     cals = airframe_calibrations(ds) if cfg.calibrate_airframes else {}
-    fcals = flight_baselines(ds, rotor_index) if cfg.calibrate_flights else None
+    fcals = (
+        flight_baselines(ds, rotor_index, cfg.baseline_steady_states)
+        if cfg.calibrate_flights
+        else None
+    )
     train_idx = with_flight_baseline(ds, train_idx, fcals)
     xtr = load_windows(ds, train_idx, cals, rotor_index, fcals)
     if resume is not None:
@@ -782,7 +790,9 @@ def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
     return out
 
 
-def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
+def flight_baselines(
+    ds: Dataset, rotor_index: Sequence[int], steady_states: int = 30
+) -> dict[int, Any]:
     """Each flight's in-flight baseline (``monitor.model.baseline.InFlightBaseline``, fed the flight's
     windows in time order), the label standing in for the uncalibrated estimate the daemon guards
     it with; flights without one are left out."""
@@ -790,7 +800,7 @@ def flight_baselines(ds: Dataset, rotor_index: Sequence[int]) -> dict[int, Any]:
 
     # the label is exact: a flight whose fault comes before its baseline is in is left out, not
     # learnt from the states before it (the daemon's partial rule; the shipped runs were so made)
-    cfg = BaselineConfig(enabled=True, partial_min_states=0)
+    cfg = BaselineConfig(enabled=True, partial_min_states=0, steady_states=steady_states)
     out: dict[int, Any] = {}
     for k in range(len(ds.flights)):
         w = np.flatnonzero(ds.flight == k)

@@ -316,8 +316,9 @@ class Engine:
             else pwm_min_param(self.params, DEFAULT_PWM_MIN_US)
         )
         names = list(pipe.feature_names)
+        cfg = self.baseline_cfg.for_after_model(self.after_model)
         self.baseline = InFlightBaseline(
-            self.baseline_cfg,
+            cfg,
             model.meta.frame,
             str(channel),
             names,
@@ -329,7 +330,7 @@ class Engine:
         log.info(
             "in-flight baseline on: learnt from the first %d steady states of each flight "
             "while every rotor reads below %.1f %% (%s)",
-            self.baseline_cfg.steady_states,
+            cfg.steady_states,
             100 * self.baseline.limit,
             "calibrated by the reference" if model_cal is not None else "no reference",
         )

@@ -50,7 +50,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +99,13 @@ class BaselineConfig:
     def active(self, rotor_channel: str) -> bool:
         """Whether a vehicle whose rotors are read from ``rotor_channel`` learns one."""
         return self.enabled or (self.motor_outputs and rotor_channel == "pwm")
+
+    def for_after_model(self, after: Model | None) -> BaselineConfig:
+        """This config with the steady-state count the model for after the baseline was trained
+        with (its card's ``baseline_steady_states``), where it names one: a baseline learnt from
+        fewer states than the training flights' carries more of the flight's slow wander."""
+        n = after.meta.baseline_steady_states if after is not None else None
+        return self if n is None or n == self.steady_states else replace(self, steady_states=n)
 
     def __post_init__(self) -> None:
         section = "in_flight_baseline"

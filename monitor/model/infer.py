@@ -135,6 +135,15 @@ class ModelMeta:
         config = self.training.get("config") if isinstance(self.training, Mapping) else None
         return bool(isinstance(config, Mapping) and config.get("calibrate_flights"))
 
+    @property
+    def baseline_steady_states(self) -> int | None:
+        """For a model for after the in-flight baseline: the steady states its training flights'
+        baselines were learnt from (``baseline_steady_states`` of its training config), which the
+        daemon's baseline learns from too; None where the card does not say."""
+        config = self.training.get("config") if isinstance(self.training, Mapping) else None
+        n = config.get("baseline_steady_states") if isinstance(config, Mapping) else None
+        return int(n) if isinstance(n, int | float) and n >= 10 else None
+
     def to_dict(self) -> dict[str, Any]:
         """Every field, tuples as lists; ``format``, ``name``, ``version`` and ``arch`` first."""
         names = [f.name for f in dataclasses.fields(self)]

@@ -340,7 +340,7 @@ def _calibration_info(daemon: Any) -> dict[str, str]:
 
 
 def _baseline_info(engine: Any, states: Sequence[int]) -> dict[str, str]:
-    bc = engine.baseline_cfg
+    bc = engine.baseline.cfg if engine.baseline is not None else engine.baseline_cfg
     final = states[-1] if states else -1
     ever = sorted({BASELINE_NAMES.get(s, str(s)) for s in states})
     return {

@@ -6,6 +6,7 @@ gone once the baseline is learnt; a damage after it still reads."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -245,6 +246,44 @@ def test_the_model_for_after_the_baseline_takes_over(model: Model, after_model: 
             eng.push_window(float(t[k]), x[k])
         eng.flush()
         np.testing.assert_allclose(np.array([ev.severity for ev in got]), want, atol=1e-6)
+
+
+def test_the_baseline_learns_from_as_many_states_as_the_after_model_was_trained_with(
+    model: Model, after_model: Model
+) -> None:
+    """The after-model's card names its training flights' baseline length: the daemon learns
+    from as many steady states, whatever its config says."""
+    training = {"config": {"calibrate_flights": True, "baseline_steady_states": 150}}
+    after = Model(
+        after_model.session, replace(after_model.meta, training=training), after_model.path
+    )
+    assert (
+        after.meta.baseline_steady_states == 150 and after_model.meta.baseline_steady_states is None
+    )
+    x, t = flight(model, 0.005, n=200)
+    cfg = BaselineConfig(enabled=True, steady_states=250)
+    want_cfg = replace(cfg, steady_states=150)
+    assert cfg.for_after_model(after) == want_cfg and cfg.for_after_model(after_model) is cfg
+    want = flight_published(model, x, t, 0.0, None, make_baseline(model, want_cfg), after)[0]
+    got: list[Evaluation] = []
+    eng = Engine(
+        DecisionConfig(smooth_s=0.0),
+        lambda frame, channel: model,
+        got.append,
+        live_detect=False,
+        in_flight_baseline=cfg,
+        in_flight_picker=lambda frame, channel: after,
+    )
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    assert eng.baseline is not None and eng.baseline.cfg.steady_states == 150
+    for k in range(len(t)):
+        eng.push_window(float(t[k]), x[k])
+    eng.flush()
+    got_sev = np.array([ev.severity for ev in got])
+    np.testing.assert_allclose(got_sev, want, atol=1e-6)
+    # learnt at 150 states (window 50): then the after-model's 1 point more on the untrimmed rotors
+    untrimmed = [0, 2, 3, 4, 5]
+    np.testing.assert_allclose(got_sev[60, untrimmed] - got_sev[40, untrimmed], 0.01, atol=2e-4)
 
 
 def test_a_model_for_after_the_baseline_is_never_the_model(

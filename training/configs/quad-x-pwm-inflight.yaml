@@ -11,6 +11,9 @@ model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, 
 weight_decay: 0.0001
 rotor_channel: pwm
 calibrate_flights: true
+# each flight's baseline from 10 s of steady flight (the daemon then learns from as many): a 3 s
+# baseline carries the slow wander of the motor shares (docs/frames.md)
+baseline_steady_states: 100
 epochs: 30
 batch: 64
 lr: 0.002
