@@ -54,6 +54,26 @@ def _frame(name: str, cls: int, typ: int, rows: list[tuple[int, int, int, float,
     return Frame(name, cls, typ, tuple(Motor(*r) for r in rows))
 
 
+def _by_angle(name: str, cls: int, typ: int, rows: list[tuple[float, int, int]]) -> Frame:
+    """A frame from ArduPilot's ``add_motor`` rows in motor order: (arm angle in degrees clockwise
+    from the nose, rotation, test order). Roll factor cos(a + 90), pitch factor cos(a), each axis
+    normalised to a largest magnitude of 0.5 as ArduPilot's ``normalise_rpy_factors`` does."""
+    roll = [math.cos(math.radians(a + 90.0)) for a, _, _ in rows]
+    pitch = [math.cos(math.radians(a)) for a, _, _ in rows]
+    r_max, p_max = max(abs(x) for x in roll), max(abs(x) for x in pitch)
+    return Frame(
+        name,
+        cls,
+        typ,
+        tuple(
+            Motor(
+                k + 1, test, rot, round(0.5 * r / r_max, 4) + 0.0, round(0.5 * q / p_max, 4) + 0.0
+            )
+            for k, ((_, rot, test), r, q) in enumerate(zip(rows, roll, pitch, strict=True))
+        ),
+    )
+
+
 FRAMES: dict[str, Frame] = {
     f.name: f
     for f in (
@@ -142,6 +162,99 @@ FRAMES: dict[str, Frame] = {
                 (4, 4, CW, 0.25, -0.5),
                 (5, 5, CCW, 0.5, 0.0),
                 (6, 6, CW, 0.25, 0.5),
+            ],
+        ),
+        # octa (FRAME_CLASS 3) and octa-quad (4, coaxial pairs: top and bottom motor of an arm
+        # share its position and spin apart): AP_MotorsMatrix::setup_octa_matrix and
+        # setup_octaquad_matrix
+        _by_angle(
+            "octa-plus",
+            3,
+            0,
+            [
+                (0, CW, 1),
+                (180, CW, 5),
+                (45, CCW, 2),
+                (135, CCW, 4),
+                (-45, CCW, 8),
+                (-135, CCW, 6),
+                (-90, CW, 7),
+                (90, CW, 3),
+            ],
+        ),
+        _by_angle(
+            "octa-x",
+            3,
+            1,
+            [
+                (22.5, CW, 1),
+                (-157.5, CW, 5),
+                (67.5, CCW, 2),
+                (157.5, CCW, 4),
+                (-22.5, CCW, 8),
+                (-112.5, CCW, 6),
+                (-67.5, CW, 7),
+                (112.5, CW, 3),
+            ],
+        ),
+        _by_angle(
+            "octa-cw-x",
+            3,
+            14,
+            [
+                (22.5, CCW, 1),
+                (67.5, CW, 2),
+                (112.5, CCW, 3),
+                (157.5, CW, 4),
+                (-157.5, CCW, 5),
+                (-112.5, CW, 6),
+                (-67.5, CCW, 7),
+                (-22.5, CW, 8),
+            ],
+        ),
+        _by_angle(
+            "octa-quad-plus",
+            4,
+            0,
+            [
+                (0, CCW, 1),
+                (-90, CW, 7),
+                (180, CCW, 5),
+                (90, CW, 3),
+                (-90, CCW, 8),
+                (0, CW, 2),
+                (90, CCW, 4),
+                (180, CW, 6),
+            ],
+        ),
+        _by_angle(
+            "octa-quad-x",
+            4,
+            1,
+            [
+                (45, CCW, 1),
+                (-45, CW, 7),
+                (-135, CCW, 5),
+                (135, CW, 3),
+                (-45, CCW, 8),
+                (45, CW, 2),
+                (135, CCW, 4),
+                (-135, CW, 6),
+            ],
+        ),
+        _by_angle(
+            "octa-quad-cw-x",
+            4,
+            14,
+            [
+                (45, CCW, 1),
+                (45, CW, 2),
+                (135, CW, 3),
+                (135, CCW, 4),
+                (-135, CCW, 5),
+                (-135, CW, 6),
+                (-45, CW, 7),
+                (-45, CCW, 8),
             ],
         ),
     )
@@ -245,6 +358,12 @@ _FRAME_NAMES = {  # "Frame: HEXA/CW_X" as ArduCopter prints it -> FRAMES name
     "HEXA/H": "hexa-h",
     "HEXA/DJI_X": "hexa-dji-x",
     "HEXA/CW_X": "hexa-cw-x",
+    "OCTA/PLUS": "octa-plus",
+    "OCTA/X": "octa-x",
+    "OCTA/CW_X": "octa-cw-x",
+    "OCTAQUAD/PLUS": "octa-quad-plus",
+    "OCTAQUAD/X": "octa-quad-x",
+    "OCTAQUAD/CW_X": "octa-quad-cw-x",
 }
 _MSG_CLASS_ROTORS = {"QUAD": 4, "HEXA": 6, "OCTA": 8, "OCTAQUAD": 8, "Y6": 6, "TRI": 3}
 _FRAME_MSG = re.compile(r"^Frame:\s*([A-Z0-9_]+)(?:/([A-Z0-9_]+))?")
