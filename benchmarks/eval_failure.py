@@ -10,7 +10,8 @@ reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through th
 ``--no-rpm`` drops the ESC telemetry, so the outputs-only rules decide. ``--generate WORK`` first
 writes the data sets the figures in ``docs/multi-fault.md`` come from: healthy flights of every
 mission in light and strong wind (``--hours`` per frame, default 1), and flights with one dead motor
-and with a motor fault of each kind, on quad-X and hexa-X (about 20 minutes on 2 cores per hour).
+and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 20 minutes on 2
+cores per hour).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
@@ -133,11 +134,13 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
     return out
 
 
-def generate(work: Path, hours: float) -> list[Path]:
+def generate(
+    work: Path, hours: float, frames: tuple[str, ...] = ("hexa-x", "quad-x")
+) -> list[Path]:
     gen = [sys.executable, "-m", "sitl", "generate", "--no-progress", "--jobs", "2"]
     n_healthy = max(1, int(round(hours * 60 / 2)))  # 60 s flights, half per wind level
     sets = []
-    for frame in ("hexa-x", "quad-x"):
+    for frame in frames:
         for wind, seed in (("strong", 11), ("light", 12)):
             sets.append(
                 (
@@ -216,12 +219,15 @@ def main() -> int:
     ap.add_argument("dirs", nargs="*", type=Path)
     ap.add_argument("--generate", type=Path, default=None, metavar="WORK")
     ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument(
+        "--frames", default="hexa-x,quad-x", help="frames to generate (comma-separated)"
+    )
     ap.add_argument("--no-rpm", dest="rpm", action="store_false")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = ap.parse_args()
     dirs = list(args.dirs)
     if args.generate is not None:
-        dirs += generate(args.generate, args.hours)
+        dirs += generate(args.generate, args.hours, tuple(args.frames.split(",")))
     if not dirs:
         ap.error("give data folders or --generate WORK")
     t0 = time.monotonic()

@@ -28,6 +28,10 @@ MOTOR_ANGLES_DEG: dict[str, tuple[float, ...]] = {
     "quad-x": (45.0, -135.0, -45.0, 135.0),
     "hexa-x": (90.0, -90.0, -30.0, 150.0, 30.0, -150.0),
     "hexa-plus": (0.0, 180.0, -120.0, 60.0, -60.0, 120.0),
+    "octa-x": (22.5, -157.5, 67.5, 157.5, -22.5, -112.5, -67.5, 112.5),
+    # coaxial pairs (motors 1-4 on top, 5-8 below, sharing an arm): the lower rotor's loss in
+    # the upper one's wake is not modelled
+    "octa-quad-x": (45.0, -45.0, -135.0, 135.0, -45.0, 45.0, 135.0, -135.0),
 }
 
 GRAVITY_MPS2 = 9.80665
@@ -103,7 +107,7 @@ def reference_airframe(frame: str = "hexa-x") -> AirframeParams:
         raise ConfigError(f"frame: {frame!r} not simulated; choose {', '.join(MOTOR_ANGLES_DEG)}")
     n = frame_by_name(frame).rotor_count
     angles = MOTOR_ANGLES_DEG[frame]
-    mass = 2.0 if n == 6 else 1.6
+    mass = {4: 1.6, 6: 2.0, 8: 2.6}[n]
     # six 80 g motor+ESC+prop stations at 0.275 m plus a 0.008/0.012 kg m^2 central body
     ring = (0.080 * n) * 0.275**2
     inertia = (0.5 * ring + 0.008, 0.5 * ring + 0.008, ring + 0.012)

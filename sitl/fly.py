@@ -66,6 +66,7 @@ import numpy as np
 
 from monitor.errors import ConfigError, LinkError
 from sitl.dflog import LogWriter
+from sitl.generate import SIM_FRAMES
 from sitl.labels import label_path, make_label, write_label
 from sitl.trace import FlightTrace
 from sitl.vehicle import (  # noqa: F401  (re-exported: the API before the split)
@@ -256,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, default=None, help="vehicle seconds (default: until stopped)"
     )
     p.add_argument("--log", type=Path, default=None, help="DataFlash log of the flight")
-    p.add_argument("--frame", default="hexa-x", choices=("hexa-x", "hexa-plus", "quad-x"))
+    p.add_argument("--frame", default="hexa-x", choices=SIM_FRAMES)
     p.add_argument("--mission", default="hover", choices=("hover", "paper", "trajectory", "random"))
     p.add_argument("--wind", default="calm", choices=("calm", "light", "moderate", "strong"))
     p.add_argument("--seed", type=int, default=0)

@@ -67,7 +67,7 @@ from sitl.presets import PlannedFlight, flight_seed, preset_by_name
 log = logging.getLogger(__name__)
 
 BATCH = 50  # flights simulated together by default; fixed, so results never depend on --jobs
-SIM_FRAMES = ("hexa-x", "hexa-plus", "quad-x")
+SIM_FRAMES = ("hexa-x", "hexa-plus", "quad-x", "octa-x", "octa-quad-x")
 MANIFEST_SCHEMA = 1
 _NOT_DATA = ("out", "jobs", "progress", "preset_applied", "ray")  # options not changing the data
 FAULT_COUNTS = {"single": 1, "double": 2, "triple": 3}

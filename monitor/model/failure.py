@@ -10,7 +10,10 @@ A failed motor is named with its kind:
   and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
   mixer gives it up first when an output saturates). The flight controller only commands moments,
   so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it.
-  Once a motor has failed this rule names no other (the loop then fights the known failure).
+  Where two motors share a position (the coaxial pairs of an octa-quad, spinning apart) the
+  outputs' yaw demand tells them apart: the loop asks for more of the lost motor's own reaction
+  torque. Once a motor has failed this rule names no other (the loop then fights the known
+  failure).
 * ``forced``: the motor's output no longer comes from the mixer: it reads below anything
   ArduPilot's mixer sends a flying motor (``MOT_SPIN_MIN``), or holds one exact value between the
   mixer's limits (MOT_SPIN_MIN, MOT_SPIN_MAX) for ``held_samples`` samples while the other outputs
@@ -153,6 +156,11 @@ class FailureDetector:
         b = np.array([[m.roll, m.pitch] for m in frame.motors])  # (R, 2)
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
         self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
+        self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
+        # the motors at the same position as each (coaxial twins), itself included
+        self._twins = [
+            [j for j in range(len(b)) if np.allclose(b[j], b[i], atol=1e-6)] for i in range(len(b))
+        ]
         self.failed: dict[int, Failure] = {}
         self._m = [_Motor() for _ in frame.motors]
         self._armed: bool | None = None
@@ -258,6 +266,9 @@ class FailureDetector:
         norm = float(np.linalg.norm(a))
         score = self._dirs @ a  # (R,)
         k = int(np.argmax(score))
+        if len(self._twins[k]) > 1:  # a coaxial pair: the one whose reaction torque is asked for
+            yaw = float(self._spin @ (u - u.mean()))
+            k = next((j for j in self._twins[k] if self._spin[j] * yaw > 0), k)
         hit = score[k] >= cfg.demand_min and score[k] >= cfg.demand_cos * norm
         out = []
         for j, m in enumerate(self._m):

@@ -67,7 +67,7 @@ def _by_angle(name: str, cls: int, typ: int, rows: list[tuple[float, int, int]])
         typ,
         tuple(
             Motor(
-                k + 1, test, rot, round(0.5 * r / r_max, 4) + 0.0, round(0.5 * q / p_max, 4) + 0.0
+                k + 1, test, rot, round(0.5 * r / r_max, 12) + 0.0, round(0.5 * q / p_max, 12) + 0.0
             )
             for k, ((_, rot, test), r, q) in enumerate(zip(rows, roll, pitch, strict=True))
         ),

@@ -139,3 +139,29 @@ def test_a_calibrated_cw_x_vehicle_is_served_with_its_baseline_reordered(tmp_pat
     assert np.abs(plain - sev_cw).max() > 0.002
     d_bad, _ = _replay_severities(log, tmp_path / "bad.jsonl", tmp_path / "x.yaml")
     assert "calibration is for frame 'hexa-x'" in d_bad.engine.domain_error
+
+
+def test_octa_layouts_are_arducopters() -> None:
+    """Octa X and octa-quad X as AP_MotorsMatrix lays them out: motor 1 of octa X front right at
+    22.5 deg, CW; octa-quad X's coaxial pairs share an arm and spin apart."""
+    octa = FRAMES["octa-x"].motors
+    assert [m.rotation for m in octa] == [-1, -1, 1, 1, 1, 1, -1, -1]
+    assert (octa[0].roll, octa[0].pitch) == pytest.approx((-0.2071068, 0.5))
+    assert (octa[2].roll, octa[2].pitch) == pytest.approx((-0.5, 0.2071068))
+    assert [m.test_order for m in octa] == [1, 5, 2, 4, 8, 6, 7, 3]
+    quad = FRAMES["octa-quad-x"].motors
+    for top, bottom in ((1, 6), (2, 5), (3, 8), (4, 7)):  # ArduPilot's numbering of the pairs
+        a, b = quad[top - 1], quad[bottom - 1]
+        assert (a.roll, a.pitch) == (b.roll, b.pitch) and a.rotation == -b.rotation
+    assert same_geometry(FRAMES["octa-x"]) == []  # octa CW_X spins the other way round
+    # a CW_X model serves an octa-quad X vehicle: its motor k reads the vehicle motor at entry k
+    assert position_permutation(FRAMES["octa-quad-x"], FRAMES["octa-quad-cw-x"]) == (
+        1,
+        6,
+        4,
+        7,
+        3,
+        8,
+        2,
+        5,
+    )

@@ -199,8 +199,8 @@ def test_no_ekf_is_a_one_line_error(tmp_path: Path) -> None:
 
 
 def test_unsupported_frame_is_a_one_line_error(tmp_path: Path) -> None:
-    proc = run_inspect(write_bin(tmp_path / "octa.bin", frame=(3, 1)))
-    assert_one_line_error(proc, "FRAME_CLASS=3")
+    proc = run_inspect(write_bin(tmp_path / "tri.bin", frame=(7, 0)))
+    assert_one_line_error(proc, "FRAME_CLASS=7")
 
 
 # -- bad inputs ----------------------------------------------------------------------------------

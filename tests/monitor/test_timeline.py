@@ -68,7 +68,10 @@ def test_detect_frame_variants() -> None:
     assert detect_frame({"FRAME": 1}, []).name == "quad-x"  # 3.4 quad build, no message
     assert detect_frame({"FRAME": 0}, [(1.0, "Frame: HEXA")]).name == "hexa-plus"
     assert detect_frame({}, [(1.0, "Frame: HEXA/CW_X")]).name == "hexa-cw-x"
-    for params in ({"FRAME_CLASS": 3, "FRAME_TYPE": 1}, {"FRAME_CLASS": 0}, {}):
+    assert detect_frame({"FRAME_CLASS": 3, "FRAME_TYPE": 1}, []).name == "octa-x"
+    assert detect_frame({"FRAME_CLASS": 4, "FRAME_TYPE": 1}, []).name == "octa-quad-x"
+    assert detect_frame({}, [(1.0, "Frame: OCTAQUAD/X")]).name == "octa-quad-x"
+    for params in ({"FRAME_CLASS": 7, "FRAME_TYPE": 0}, {"FRAME_CLASS": 0}, {}):
         with pytest.raises(FrameError):
             detect_frame(params, [])
 
