@@ -7,6 +7,7 @@
 #   bash training/protocols.sh real          # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/experimental/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
+#   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
@@ -292,6 +293,35 @@ quad_healthy() {  # the experimental quad-X models on 80 more healthy flights of
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model none --in-flight-baseline auto \
     --data data/quad-healthy --out reports/quad-x-pwm-healthy --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --data data/quad-healthy --out reports/quad-x-pwm-noifb-healthy --no-plots; }
+data_hexa_real() {  # hexa-X on the realistic simulator, as data_quad for quad-X
+  local h="--frame hexa-x --duration 60 --mission mix --airframes 10"
+  gen_realistic data/parts/h-calm $h --flights "$(n 50)" --seed 701 --airframe-seed 71 --faults single --onset random --wind calm
+  gen_realistic data/parts/h-light $h --flights "$(n 50)" --seed 702 --airframe-seed 72 --faults single --onset random --wind light
+  gen_realistic data/parts/h-moderate $h --flights "$(n 40)" --seed 703 --airframe-seed 73 --faults single --onset random --wind moderate
+  gen_realistic data/parts/h-healthy-light $h --flights "$(n 20)" --seed 704 --airframe-seed 74 --faults none --wind light
+  gen_realistic data/parts/h-healthy-moderate $h --flights "$(n 20)" --seed 705 --airframe-seed 75 --faults none --wind moderate
+  [ -f data/hexa-real/manifest.json ] || merge data/hexa-real data/parts/h-{calm,light,moderate,healthy-light,healthy-moderate}
+  # 80 more healthy flights of the healthy parts' airframes (other flight seeds): the false alarms
+  gen_realistic data/parts/h-heldout-light $h --flights 40 --seed 706 --airframe-seed 74 --faults none --wind light
+  gen_realistic data/parts/h-heldout-moderate $h --flights 40 --seed 707 --airframe-seed 75 --faults none --wind moderate
+  [ -f data/hexa-real-healthy/manifest.json ] || merge data/hexa-real-healthy data/parts/h-heldout-{light,moderate}
+}
+hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real
+  data_hexa_real
+  local m=models/experimental r
+  for r in hexa-x-pwm hexa-x-pwm-inflight hexa-x-rpm; do
+    [ -f "runs/$r-real/baseline.json" ] || $FIT --data data/hexa-real --out "runs/$r-real" --config "training/configs/$r-realistic.yaml"
+    "$BIN/fdi-train" export "runs/$r-real" --out "runs/$r-real/model.onnx" --name "$r"
+  done
+  local pair=(--model runs/hexa-x-pwm-real/model.onnx --in-flight-model runs/hexa-x-pwm-inflight-real/model.onnx --in-flight-baseline auto)
+  $EVAL "${pair[@]}" --data data/hexa-real --out reports/hexa-x-pwm-real-pair --baseline runs/hexa-x-pwm-inflight-real/baseline.json --no-plots
+  $EVAL "${pair[@]}" --data data/hexa-real-healthy --out reports/hexa-x-pwm-real-pair-healthy --no-plots
+  $EVAL --model runs/hexa-x-rpm-real/model.onnx --data data/hexa-real --out reports/hexa-x-rpm-real --baseline runs/hexa-x-rpm-real/baseline.json --no-plots
+  $EVAL --model runs/hexa-x-rpm-real/model.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
+  for r in hexa-x-pwm hexa-x-pwm-inflight; do
+    "$BIN/fdi-train" export "runs/$r-real" --out "$m/$r.onnx" --name "$r" --metrics reports/hexa-x-pwm-real-pair/metrics.json
+  done
+  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out "$m/hexa-x-rpm.onnx" --name hexa-x-rpm --metrics reports/hexa-x-rpm-real/metrics.json; }
 realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
   "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models/experimental --out docs/real-flights.md; }
 
@@ -304,8 +334,10 @@ case "${1:-all}" in
   quad-data) data_quad ;;
   quad) quad; quad_healthy ;;
   quad-healthy) quad_healthy ;;
+  hexa-real-data) data_hexa_real ;;
+  hexa-real) hexa_real ;;
   realism) realism ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; hexa_real; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
