@@ -45,7 +45,7 @@ import numpy.typing as npt
 from monitor.errors import ConfigError
 from monitor.logs.logdata import Sample
 from monitor.logs.readers import iter_log_samples, load_log
-from monitor.pipeline.frames import Frame, detect_frame
+from monitor.pipeline.frames import FRAMES, Frame, detect_frame
 from monitor.pipeline.params import ParamTimeline
 from monitor.validate import flag, integer, positive
 
@@ -53,6 +53,27 @@ log = logging.getLogger(__name__)
 
 KINDS = ("dead", "forced", "stuck", "intermittent")
 KIND_CODE = {"dead": 1, "stuck": 2, "intermittent": 3, "forced": 4}  # fdi_rotor_failure_kind
+
+
+def lost_motor_demand(frame: Frame) -> float:
+    """The roll/pitch demand (in output fractions, per unit of a motor's output) that the loss of
+    one motor asks of the others, the median over the frame's motors: |(B^T B)^-1 b_j| for the
+    mixer's roll and pitch factors B. More motors share a lost one's moment, so it asks less."""
+    b = np.array([[m.roll, m.pitch] for m in frame.motors])
+    per = np.linalg.norm(np.linalg.solve(b.T @ b, b.T), axis=0)
+    return float(np.median(per))
+
+
+# the outputs' demand threshold was set on hexa-X, the validated frame whose lost motor asks the
+# least (quad-X 0.71, hexa-X 0.60); a frame whose lost motor asks less (octa-X 0.46, octa-quad-X
+# 0.35) has the threshold scaled by the ratio: its healthy demands shrink alike, for the same
+# disturbance moment shared by more motors
+_REFERENCE_DEMAND = lost_motor_demand(FRAMES["hexa-x"])
+
+
+def demand_scale(frame: Frame) -> float:
+    """The factor on ``demand_min`` for a frame (1 for quad-X and hexa-X)."""
+    return min(1.0, lost_motor_demand(frame) / _REFERENCE_DEMAND)
 
 
 @dataclass(frozen=True)
@@ -155,6 +176,7 @@ class FailureDetector:
         # every motor of a frame has its own direction in the roll-pitch plane
         b = np.array([[m.roll, m.pitch] for m in frame.motors])  # (R, 2)
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
+        self._demand_min = self.cfg.demand_min * demand_scale(frame)
         self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the motors at the same position as each (coaxial twins), itself included
@@ -269,7 +291,7 @@ class FailureDetector:
         if len(self._twins[k]) > 1:  # a coaxial pair: the one whose reaction torque is asked for
             yaw = float(self._spin @ (u - u.mean()))
             k = next((j for j in self._twins[k] if self._spin[j] * yaw > 0), k)
-        hit = score[k] >= cfg.demand_min and score[k] >= cfg.demand_cos * norm
+        hit = score[k] >= self._demand_min and score[k] >= cfg.demand_cos * norm
         out = []
         for j, m in enumerate(self._m):
             m.demand = m.demand + 1 if hit and j == k else 0

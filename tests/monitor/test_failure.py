@@ -90,6 +90,33 @@ def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> No
     assert 4.0 <= found[0].t_s <= 4.35
 
 
+@pytest.mark.parametrize("lost", range(1, 9))
+def test_a_lost_coaxial_motor_of_an_octa_quad_is_told_from_its_twin(lost: int) -> None:
+    """Octa-quad X: a lost motor's twin on the same arm sits at the same position; the outputs'
+    yaw demand (the lost motor's reaction torque asked of the others) names the right one. The
+    demand an octa-quad's loss asks (0.35 of a motor's output spread over seven) is under
+    hexa-X's threshold: the rule scales it by the frame (``demand_scale``)."""
+    frame = frame_by_name("octa-quad-x")
+    b = np.array([[m.roll, m.pitch] for m in frame.motors])
+    spin = np.array([m.rotation for m in frame.motors], dtype=float)
+    j = lost - 1
+    # the loop's answer to a lost motor giving 0.45 of the output range: the others make up its
+    # roll/pitch moment and its yaw torque, the lost one's output rises with its demand
+    moment = np.linalg.solve(b.T @ b, b[j]) * 0.45
+    dyaw = 0.45 * spin[j] / 8
+    delta = b @ moment + dyaw * spin
+    delta[j] = 0.45
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = np.round(1450 + 15 * np.sin(t + np.arange(8)) + rng.normal(0, 5, 8))
+        return p + (1000 * delta if t >= 4.0 else 0.0)
+
+    assert _fly(FailureDetector(frame), lambda t, rng: pwm(0.0, rng), seconds=20.0) == []
+    found = _fly(FailureDetector(frame), pwm)
+    assert [(f.motor, f.kind) for f in found] == [(lost, "dead")]
+    assert 4.0 <= found[0].t_s <= 4.35
+
+
 def test_a_cut_or_held_output_is_forced_and_a_recovering_motor_intermittent() -> None:
     def cut(t: float, rng: np.random.Generator) -> np.ndarray:
         p = _hover(t, rng)
