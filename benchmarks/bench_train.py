@@ -187,7 +187,7 @@ def main() -> int:
         (ROOT / "models" / "experimental").glob("*.onnx")
     )
     result["shipped"] = {
-        p.name: {
+        str(p.relative_to(ROOT / "models")): {
             "onnx_bytes": p.stat().st_size,
             "onnxruntime_ms_per_window_1thread": round(session_ms(str(p), args.seconds / 2), 4),
         }
