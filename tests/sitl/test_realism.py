@@ -1,5 +1,5 @@
-"""The realism report's statistics: on the shared real logs they give the real column of the
-issue's table (regression), and the command writes its table and JSON."""
+"""The realism report's statistics: on the shared real logs they give the real column of
+docs/realism.md (regression), and the command writes its table and JSON."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ RRC_HOVER = [
     ("rcou_step_us", 35, 50),
     ("rcou_share_above_1hz", 0.65, 0.80),
     ("spread_us", 30, 65),
+    ("rcou_wander_us", 9.0, 16.0),
     ("rate_rp_std_dps", 7.0, 9.0),
     ("rate_y_std_dps", 3.0, 4.5),
     ("imu_gyro_share_above_2hz", 0.70, 0.90),
@@ -49,6 +50,8 @@ def test_andy_before_its_failure_and_discuss_0039(real_logs_dir: Path) -> None:
     _check(andy, [("rcou_std_us", 7, 14), ("rcou_step_us", 8, 12), ("spread_us", 60, 90)])
     d39 = flat(log_stats(real_logs_dir / "quad_discuss_real_ac346_nkf1_0039.bin"))
     _check(d39, [("rcou_std_us", 30, 50), ("rcou_step_us", 30, 46), ("spread_us", 22, 34)])
+    d36 = flat(log_stats(real_logs_dir / "quad_discuss_real_ac344_nkf1_0036.bin"))
+    _check(d36, [("rcou_step_us", 6, 10), ("rcou_wander_us", 7, 12)])  # the quiet end
 
 
 def test_a_gap_is_found_and_a_cut_propeller_measured(real_logs_dir: Path) -> None:
