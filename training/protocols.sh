@@ -8,6 +8,7 @@
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/experimental/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
+#   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors (docs/multi-fault.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
@@ -322,6 +323,27 @@ hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the qua
     "$BIN/fdi-train" export "runs/$r-real" --out "$m/$r.onnx" --name "$r" --metrics reports/hexa-x-pwm-real-pair/metrics.json
   done
   "$BIN/fdi-train" export runs/hexa-x-rpm-real --out "$m/hexa-x-rpm.onnx" --name hexa-x-rpm --metrics reports/hexa-x-rpm-real/metrics.json; }
+multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
+  # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
+  # held-out sets of the shipped model's figures (data/multi/double, triple, healthy)
+  local g="--frame hexa-x --mission mix --duration 60"
+  gen data/parts/m-single $g --faults single --onset random --wind light --flights "$(n 90)" --seed 401
+  gen data/parts/m-double $g --faults double --onset random --wind light --flights "$(n 100)" --seed 402
+  gen data/parts/m-triple $g --faults triple --onset random --wind moderate --flights "$(n 100)" --seed 403
+  gen data/parts/m-start $g --faults double --onset start --wind calm --flights "$(n 40)" --seed 404
+  gen data/parts/m-healthy $g --faults none --wind light --flights "$(n 40)" --seed 405
+  [ -f data/multi-train/manifest.json ] || merge data/multi-train data/parts/m-{single,double,triple,start,healthy}
+  local h="$g --wind light --onset start"
+  gen data/multi/double $h --faults double --flights 30 --seed 31
+  gen data/multi/triple $h --faults triple --flights 30 --seed 32
+  gen data/multi/healthy $g --wind light --faults none --flights 80 --seed 36
+  [ -f runs/hexa-x-rpm-multi/baseline.json ] || $FIT --data data/multi-train --out runs/hexa-x-rpm-multi --config training/configs/hexa-x-rpm-multi.yaml
+  "$BIN/fdi-train" export runs/hexa-x-rpm-multi --out runs/hexa-x-rpm-multi/model.onnx --name hexa-x-rpm-multi
+  local set
+  for set in double triple healthy; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model runs/hexa-x-rpm-multi/model.onnx \
+      --out "reports/multi-model-$set.json"
+  done; }
 realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
   "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models/experimental --out docs/real-flights.md; }
 
@@ -334,10 +356,11 @@ case "${1:-all}" in
   quad-data) data_quad ;;
   quad) quad; quad_healthy ;;
   quad-healthy) quad_healthy ;;
+  multi) multi ;;
   hexa-real-data) data_hexa_real ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; hexa_real; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|multi|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
