@@ -12,7 +12,7 @@ import pytest
 from sitl.dflog import LogWriter, write_log
 from sitl.effects import EFFECT_NAMES, Effects
 from sitl.faults import FaultSpec
-from sitl.realism import cut_effect, flat, log_stats, targets
+from sitl.realism import LOUD_STEP_US, QUIET_STEP_US, cut_effect, flat, log_stats, targets
 from sitl.sim import FlightSpec, Simulator, simulate
 
 # the per-flight targets, which a few short flights can show (the medians of the RCOU step,
@@ -96,6 +96,29 @@ def test_the_airflow_moments_make_the_real_wander(tmp_path: Path) -> None:
     assert not off["rcou_wander_median_within_2x"]
 
 
+def test_the_drawn_rcou_step_covers_the_real_range(tmp_path: Path) -> None:
+    """The draw reaches the real vehicles' 6.6-46 us: of 200 drawn quad-X vehicles, the quiet one
+    with the least vibration steps by 10 us or less, one of the five with the most by 40 us or
+    more."""
+    specs = [
+        FlightSpec(frame="quad-x", mission="hover", duration_s=30.0, seed=s) for s in range(200)
+    ]
+    draws = Simulator(specs).realism
+
+    def level(i: int) -> float:
+        return float(sum(draws[i].accel_vib_mps2))
+
+    quiet = min((i for i in range(200) if draws[i].quiet), key=level)
+    loud = sorted(range(200), key=level)[-5:]
+    picked = [specs[quiet]] + [specs[i] for i in loud]
+    steps = [flat(x)["rcou_step_us"] for x in _hovers_of(tmp_path, picked)]
+    assert steps[0] <= QUIET_STEP_US and max(steps[1:]) >= LOUD_STEP_US, steps
+
+
+def _hovers_of(tmp: Path, specs: list[FlightSpec]) -> list[dict]:
+    return [_stats(tr, tmp / f"v{i}.bin") for i, tr in enumerate(simulate(specs))]
+
+
 def test_a_cut_propeller_looks_like_the_real_25mm_cut(quad: list[dict]) -> None:
     for k in (4, 6):
         eff = cut_effect(quad[k], quad[k + 1])
@@ -152,7 +175,10 @@ def test_twenty_hovers_meet_every_target(tmp_path: Path, frame: str) -> None:
     figures of its 20 + 20)."""
     stats = _hovers(tmp_path, frame, 20, Effects(), duration_s=45.0, seed=900)
     got = targets(stats)
-    assert {k: v for k, v in got.items() if not v and k not in PER_FLIGHT} == {}
+    # the step's range is the draw's (test_the_drawn_rcou_step_covers_the_real_range): 20
+    # vehicles hold one quiet one at most, at any level of its range
+    skip = {*PER_FLIGHT, "rcou_step_range_covers_real"}
+    assert {k: v for k, v in got.items() if not v and k not in skip} == {}
     flat_stats = [flat(s) for s in stats if not s["quiet"]]
     for key, (stat, lo, hi) in PER_FLIGHT.items():
         inside = sum(lo <= x[stat] <= hi for x in flat_stats)
