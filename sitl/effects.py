@@ -325,8 +325,8 @@ class FrameVibration:
         """cos_ph (R, F) rotor phases' cosines, load (R, F) each rotor's thrust over its share of
         the weight (the blade loading drives the vibration), noise (6, F) standard normals.
         Returns gyro (3, F) rad/s and accel (3, F) m/s^2."""
-        om2_ratio = load.astype(np.float32)
-        cos_ph = cos_ph.astype(np.float32)
+        om2_ratio = load.astype(np.float32, copy=False)
+        cos_ph = cos_ph.astype(np.float32, copy=False)  # float32 already from the physics step
         scale = om2_ratio.mean(axis=0)
         y = self.a1 * self.y1 + self.a2 * self.y2 + self.b * noise[:3]
         self.y2, self.y1 = self.y1, y
