@@ -242,14 +242,19 @@ proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calib
 real() {  # motor-output shares of a real quadcopter with a cut propeller (training/crazypad.py)
   "$BIN/fdi-train" crazypad --data ../shared/data/fault_datasets/crazypad --out reports/crazypad; }
 
-data_quad() {  # quad-X on the realistic simulator (every realism effect on, drawn per vehicle and
-  # flight): 50 drawn airframes (10 per part), severities 0-20 % from a random onset, 40 healthy
-  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
-  gen_realistic data/parts/q-calm $q --flights "$(n 50)" --seed 601 --airframe-seed 61 --faults single --onset random --wind calm
-  gen_realistic data/parts/q-light $q --flights "$(n 50)" --seed 602 --airframe-seed 62 --faults single --onset random --wind light
-  gen_realistic data/parts/q-moderate $q --flights "$(n 40)" --seed 603 --airframe-seed 63 --faults single --onset random --wind moderate
-  gen_realistic data/parts/q-healthy-light $q --flights "$(n 20)" --seed 604 --airframe-seed 64 --faults none --wind light
-  gen_realistic data/parts/q-healthy-moderate $q --flights "$(n 20)" --seed 605 --airframe-seed 65 --faults none --wind moderate
+realistic_parts() {  # FRAME PREFIX SEED: five parts on the realistic simulator (every realism effect
+  # on, drawn per vehicle and flight), 10 drawn airframes each, flight seeds SEED+1..5 and airframe
+  # seeds SEED/10+1..5: severities 0-20 % from a random onset in calm, light and moderate wind,
+  # and healthy flights in light and moderate wind
+  local f="--frame $1 --duration 60 --mission mix --airframes 10" p=data/parts/$2 s=$3 a=$(( $3 / 10 ))
+  gen_realistic "$p-calm" $f --flights "$(n 50)" --seed $((s + 1)) --airframe-seed $((a + 1)) --faults single --onset random --wind calm
+  gen_realistic "$p-light" $f --flights "$(n 50)" --seed $((s + 2)) --airframe-seed $((a + 2)) --faults single --onset random --wind light
+  gen_realistic "$p-moderate" $f --flights "$(n 40)" --seed $((s + 3)) --airframe-seed $((a + 3)) --faults single --onset random --wind moderate
+  gen_realistic "$p-healthy-light" $f --flights "$(n 20)" --seed $((s + 4)) --airframe-seed $((a + 4)) --faults none --wind light
+  gen_realistic "$p-healthy-moderate" $f --flights "$(n 20)" --seed $((s + 5)) --airframe-seed $((a + 5)) --faults none --wind moderate
+}
+data_quad() {  # quad-X on the realistic simulator: 50 drawn airframes, 40 healthy flights (x SCALE)
+  realistic_parts quad-x q 600
   [ -f data/quad/manifest.json ] || merge data/quad data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate}
 }
 quad() {  # models/experimental/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact network on data/quad's
@@ -295,14 +300,10 @@ quad_healthy() {  # the experimental quad-X models on 80 more healthy flights of
     --data data/quad-healthy --out reports/quad-x-pwm-healthy --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --data data/quad-healthy --out reports/quad-x-pwm-noifb-healthy --no-plots; }
 data_hexa_real() {  # hexa-X on the realistic simulator, as data_quad for quad-X
-  local h="--frame hexa-x --duration 60 --mission mix --airframes 10"
-  gen_realistic data/parts/h-calm $h --flights "$(n 50)" --seed 701 --airframe-seed 71 --faults single --onset random --wind calm
-  gen_realistic data/parts/h-light $h --flights "$(n 50)" --seed 702 --airframe-seed 72 --faults single --onset random --wind light
-  gen_realistic data/parts/h-moderate $h --flights "$(n 40)" --seed 703 --airframe-seed 73 --faults single --onset random --wind moderate
-  gen_realistic data/parts/h-healthy-light $h --flights "$(n 20)" --seed 704 --airframe-seed 74 --faults none --wind light
-  gen_realistic data/parts/h-healthy-moderate $h --flights "$(n 20)" --seed 705 --airframe-seed 75 --faults none --wind moderate
+  realistic_parts hexa-x h 700
   [ -f data/hexa-real/manifest.json ] || merge data/hexa-real data/parts/h-{calm,light,moderate,healthy-light,healthy-moderate}
   # 80 more healthy flights of the healthy parts' airframes (other flight seeds): the false alarms
+  local h="--frame hexa-x --duration 60 --mission mix --airframes 10"
   gen_realistic data/parts/h-heldout-light $h --flights 40 --seed 706 --airframe-seed 74 --faults none --wind light
   gen_realistic data/parts/h-heldout-moderate $h --flights 40 --seed 707 --airframe-seed 75 --faults none --wind moderate
   [ -f data/hexa-real-healthy/manifest.json ] || merge data/hexa-real-healthy data/parts/h-heldout-{light,moderate}

@@ -230,22 +230,31 @@ def test_the_model_for_after_the_baseline_takes_over(model: Model, after_model: 
     np.testing.assert_allclose(want[151:201] - same[151:201], 0.01, atol=2e-4)
     np.testing.assert_allclose(want[-1, 4] - same[-1, 4], 0.01, atol=2e-4)
     for batch in (1, 64):
-        got: list[Evaluation] = []
-        eng = Engine(
-            DecisionConfig(smooth_s=0.0),
-            lambda frame, channel: model,
-            got.append,
-            live_detect=False,
-            batch=batch,
-            in_flight_baseline=cfg,
-            in_flight_picker=lambda frame, channel: after_model,
-        )
-        eng.configure(FRAMES["hexa-x"], "rpm")
+        eng, got_sev = _engine_run(model, after_model, cfg, x, t, batch)
         assert eng.after_model is after_model
-        for k in range(len(t)):
-            eng.push_window(float(t[k]), x[k])
-        eng.flush()
-        np.testing.assert_allclose(np.array([ev.severity for ev in got]), want, atol=1e-6)
+        np.testing.assert_allclose(got_sev, want, atol=1e-6)
+
+
+def _engine_run(
+    model: Model, after: Model, cfg: BaselineConfig, x: np.ndarray, t: np.ndarray, batch: int = 1
+) -> tuple[Engine, np.ndarray]:
+    """The engine fed a flight's windows with ``after`` for after the baseline: it and the
+    severities it published."""
+    got: list[Evaluation] = []
+    eng = Engine(
+        DecisionConfig(smooth_s=0.0),
+        lambda frame, channel: model,
+        got.append,
+        live_detect=False,
+        batch=batch,
+        in_flight_baseline=cfg,
+        in_flight_picker=lambda frame, channel: after,
+    )
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    for k in range(len(t)):
+        eng.push_window(float(t[k]), x[k])
+    eng.flush()
+    return eng, np.array([ev.severity for ev in got])
 
 
 def test_the_baseline_learns_from_as_many_states_as_the_after_model_was_trained_with(
@@ -265,21 +274,9 @@ def test_the_baseline_learns_from_as_many_states_as_the_after_model_was_trained_
     want_cfg = replace(cfg, steady_states=150)
     assert cfg.for_after_model(after) == want_cfg and cfg.for_after_model(after_model) is cfg
     want = flight_published(model, x, t, 0.0, None, make_baseline(model, want_cfg), after)[0]
-    got: list[Evaluation] = []
-    eng = Engine(
-        DecisionConfig(smooth_s=0.0),
-        lambda frame, channel: model,
-        got.append,
-        live_detect=False,
-        in_flight_baseline=cfg,
-        in_flight_picker=lambda frame, channel: after,
-    )
-    eng.configure(FRAMES["hexa-x"], "rpm")
+    eng, got_sev = _engine_run(model, after, cfg, x, t)
     assert eng.baseline is not None and eng.baseline.cfg.steady_states == 150
-    for k in range(len(t)):
-        eng.push_window(float(t[k]), x[k])
-    eng.flush()
-    got_sev = np.array([ev.severity for ev in got])
+
     np.testing.assert_allclose(got_sev, want, atol=1e-6)
     # learnt at 150 states (window 50): then the after-model's 1 point more on the untrimmed rotors
     untrimmed = [0, 2, 3, 4, 5]
