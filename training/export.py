@@ -8,6 +8,7 @@ outputs ``mean`` and ``log_var`` (B, R), dynamic batch) and writes the metadata 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 import io
 import json
@@ -147,16 +148,51 @@ def run_meta(run: Run, name: str, metrics: dict[str, Any] | None = None) -> Mode
     )
 
 
+def for_frame(model: Any, meta: ModelMeta, frame: str) -> tuple[Any, ModelMeta]:
+    """A ``shared`` network and its card for another frame: the same weights with that frame's
+    geometry, its rotor columns normalised as the training frame's were."""
+    from monitor.pipeline.frames import frame_by_name
+    from training.model import RotorShared, retarget
+
+    if not isinstance(model, RotorShared):
+        raise FdiError(f"--frame: only a shared network serves another frame, not {meta.arch!r}")
+    n = frame_by_name(frame).rotor_count
+    base = [i for i, f in enumerate(meta.feature_names) if not f.startswith("rotor")]
+    r0 = meta.rotor_index[0]
+    names = tuple(meta.feature_names[i] for i in base) + tuple(f"rotor{k + 1}" for k in range(n))
+    offset = tuple(meta.norm_offset[i] for i in base) + (meta.norm_offset[r0],) * n
+    scale = tuple(meta.norm_scale[i] for i in base) + (meta.norm_scale[r0],) * n
+    rotor_index = list(range(len(base), len(base) + n))
+    new = dataclasses.replace(
+        meta,
+        frame=frame,
+        rotor_count=n,
+        feature_names=names,
+        norm_offset=offset,
+        norm_scale=scale,
+        baseline_share=(1.0,) * n,
+        training={**meta.training, "trained_on_frame": meta.frame},
+    )
+    body = [names.index(f) for f in ("roll", "pitch", "u", "v", "w", "p", "q", "r")]
+    net = retarget(model, frame, rotor_index, len(names))
+    net.body_idx = torch.tensor(body, dtype=torch.long)
+    return net, new
+
+
 def export_run(
     run_dir: str | Path,
     out: str | Path,
     name: str | None = None,
     metrics: dict[str, Any] | None = None,
+    frame: str | None = None,
 ) -> Path:
     run = load_run(run_dir)
     out = Path(out)
     meta = run_meta(run, name or out.stem, metrics)
-    proto = to_onnx(run.model, meta.window, len(meta.feature_names))
+    model = run.model
+    if frame is not None and frame != meta.frame:
+        model, meta = for_frame(model, meta, frame)
+    proto = to_onnx(model, meta.window, len(meta.feature_names))
     path = save_onnx(proto, meta, out)
     log.info("exported %s (%.1f kB)", path, path.stat().st_size / 1024)
     return path
@@ -168,6 +204,9 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--out", required=True, help="models/NAME.onnx")
     parser.add_argument("--name", default=None)
     parser.add_argument("--metrics", default=None, help="metrics.json to embed as headline")
+    parser.add_argument(
+        "--frame", default=None, help="a shared network's weights for another frame (its geometry)"
+    )
     args = parser.parse_args(list(argv))
     metrics = None
     if args.metrics:
@@ -175,6 +214,6 @@ def main(argv: Sequence[str]) -> int:
             metrics = json.loads(Path(args.metrics).read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise FdiError(f"metrics file {args.metrics}: {exc}") from None
-    path = export_run(args.run, args.out, args.name, metrics)
+    path = export_run(args.run, args.out, args.name, metrics, args.frame)
     print(f"{path} ({path.stat().st_size / 1024:.0f} kB) + {path.with_suffix('.json').name}")
     return 0

@@ -537,7 +537,145 @@ class Ensemble(nn.Module):
         return []
 
 
-ARCHS = ("paper", "compact")
+SHARED_BODY = ("roll", "pitch", "u", "v", "w", "p", "q", "r")  # the features ``shared`` reads
+
+
+class RotorShared(nn.Module):
+    """One network for every frame: the same weights judge each rotor from what that rotor sees.
+
+    Per rotor and state, channels made with the frame's geometry (each motor's mixer roll and
+    pitch factors and its spin, ``monitor.pipeline.frames``): its log share of the motor effort;
+    the outputs' roll/pitch demand along its own direction (the loop asks for the moment a weak
+    rotor no longer gives) and the yaw demand times its spin; attitude, body rates and
+    velocities projected on its direction (roll and p on its roll factor, pitch and q on its
+    pitch factor, yaw rate times its spin); the climb rate and the throttle (the mean log
+    effort). A temporal CNN with weights shared by every rotor maps each rotor's channels to its
+    severity. The geometry is a buffer: ``retarget`` gives the same weights for another frame,
+    so a new frame needs no new training (``fdi-train export --frame``).
+    """
+
+    def __init__(
+        self,
+        window: int,
+        n_features: int,
+        n_rotors: int,
+        rotor_index: Sequence[int],
+        geometry: Sequence[Sequence[float]],
+        feature_index: Sequence[int],
+        width: int = 48,
+        hidden: int = 64,
+        dropout: float = 0.1,
+        rotor_offset: float = 0.0,
+        rotor_scale: float = 1.0,
+        effort_zero: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if len(feature_index) != len(SHARED_BODY):
+            raise ValueError(f"shared: features must be {', '.join(SHARED_BODY)} in that order")
+        if len(geometry) != n_rotors or len(rotor_index) != n_rotors:
+            raise ValueError(f"shared: {len(geometry)} motors of geometry for {n_rotors} rotors")
+        self.window, self.n_features = int(window), int(n_features)
+        self.hparams = {"width": width, "hidden": hidden, "dropout": dropout}
+        self.rotor_offset, self.rotor_scale = float(rotor_offset), float(rotor_scale)
+        self.effort_zero = float(effort_zero)
+        self.register_buffer("rotor_idx", torch.tensor(list(rotor_index), dtype=torch.long))
+        self.register_buffer("body_idx", torch.tensor(list(feature_index), dtype=torch.long))
+        g = torch.tensor([list(m) for m in geometry], dtype=torch.float64)  # (R, 3)
+        b = g[:, :2]
+        self.register_buffer("b", b.float())  # (R, 2) roll and pitch factors
+        self.register_buffer("spin", g[:, 2].float())  # (R,)
+        # outputs' log shares -> roll/pitch demand (2,), then along each rotor's unit direction
+        self.register_buffer(
+            "along", (b / b.norm(dim=1, keepdim=True) @ torch.linalg.pinv(b)).float()
+        )
+        c_in = 10
+        layers: list[nn.Module] = []
+        ch = c_in
+        for k in CONV_KERNELS:
+            layers += [
+                nn.Conv1d(ch, width, k, stride=2, padding=k // 2),
+                nn.BatchNorm1d(width),
+                nn.ReLU(),
+            ]
+            ch = width
+        self.conv = nn.Sequential(*layers)
+        self.head = nn.Sequential(
+            nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
+        )
+        self.mean = nn.Linear(hidden, 1)
+        self.log_var = nn.Linear(hidden, 1)
+
+    def channels(self, x: torch.Tensor) -> torch.Tensor:
+        """Each rotor's channels ``(B R, C, T)`` of ``x (B, T, F)``."""
+        bsz, t, _ = x.shape
+        r = self.rotor_idx.shape[0]
+        rotors = x.index_select(2, self.rotor_idx)  # (B, T, R)
+        effort = rotors * self.rotor_scale + (self.rotor_offset - self.effort_zero)
+        log_e = torch.log(torch.clamp(effort, min=1.0))
+        share = log_e - log_e.mean(dim=2, keepdim=True)  # (B, T, R)
+        demand = share @ self.along.t()  # (B, T, R): roll/pitch demand along each rotor
+        yaw = (share * self.spin).mean(dim=2, keepdim=True) * self.spin
+        body = x.index_select(2, self.body_idx)  # (B, T, 8): roll pitch u v w p q r
+        rf, pf = self.b[:, 0], self.b[:, 1]
+        roll, pitch, u, v, w, p, q, rr = (body[:, :, k : k + 1] for k in range(8))
+        parts = [
+            share * 20.0,
+            demand * 20.0,
+            yaw * 20.0,
+            roll * rf + pitch * pf,
+            p * rf + q * pf,
+            rr * self.spin,
+            v * rf + u * pf,
+            w.expand(bsz, t, r),
+            (log_e.mean(dim=2, keepdim=True) - 6.0).expand(bsz, t, r),
+            (share * 20.0).mean(dim=1, keepdim=True).expand(bsz, t, r),  # the window's share
+        ]
+        h = torch.stack(parts, dim=3)  # (B, T, R, C)
+        return h.permute(0, 2, 3, 1).reshape(bsz * r, len(parts), t)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        r = self.rotor_idx.shape[0]
+        h = self.channels(x)
+        z = self.head(_pool(self.conv(h), h.mean(dim=2)))
+        return self.mean(z).reshape(-1, r), self.log_var(z).reshape(-1, r)
+
+    def l2_parameters(self) -> list[torch.Tensor]:
+        return []
+
+
+def retarget(
+    model: RotorShared, frame: str, rotor_index: Sequence[int], n_features: int
+) -> RotorShared:
+    """The same trained weights for another frame (its geometry and rotor columns)."""
+    out = RotorShared(
+        model.window,
+        n_features,
+        len(rotor_index),
+        rotor_index,
+        shared_geometry(frame),
+        model.body_idx.tolist(),
+        rotor_offset=model.rotor_offset,
+        rotor_scale=model.rotor_scale,
+        effort_zero=model.effort_zero,
+        **model.hparams,
+    )
+    state = {
+        k: v
+        for k, v in model.state_dict().items()
+        if k not in {"rotor_idx", "body_idx", "b", "spin", "along"}
+    }
+    out.load_state_dict(state, strict=False)
+    return out.eval()
+
+
+def shared_geometry(frame: str) -> list[list[float]]:
+    """Each motor's mixer roll and pitch factors and its spin (+1 CCW), in motor order."""
+    from monitor.pipeline.frames import frame_by_name
+
+    return [[m.roll, m.pitch, float(m.rotation)] for m in frame_by_name(frame).motors]
+
+
+ARCHS = ("paper", "compact", "shared")
 
 
 def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
@@ -546,6 +684,8 @@ def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
         return PaperCNN(**args)
     if arch == "compact":
         return CompactCNN(**args)
+    if arch == "shared":
+        return RotorShared(**args)
     if arch == "ensemble":
         return Ensemble(args["members"])
     raise ValueError(f"unknown model {arch!r} (paper or compact)")
@@ -571,8 +711,12 @@ def model_args(
     """The network's constructor arguments; a config's ``cg_free: true`` becomes the CG
     patterns of ``frame`` (``cg_basis``), the data's frame."""
     args: dict[str, Any] = {"window": window, "n_features": n_features, "n_rotors": n_rotors}
-    if arch == "compact":
+    if arch in ("compact", "shared"):
         args["rotor_index"] = list(rotor_index)
+    if arch == "shared":
+        if frame is None:
+            raise ValueError("shared needs the data's frame")
+        args["geometry"] = shared_geometry(frame)
     extra = dict(extra or {})
     if extra.pop("cg_free", False):
         if frame is None:

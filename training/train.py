@@ -424,7 +424,7 @@ def network_args(
     extra = dict(cfg.model_extra or {})
     if "features" in extra:
         extra["feature_index"] = feature_columns(extra.pop("features"), ds.feature_names)
-    if cfg.model == "compact":
+    if cfg.model in ("compact", "shared"):
         extra.update(
             rotor_offset=off[rotor_index[0]],
             rotor_scale=sc[rotor_index[0]],
