@@ -9,6 +9,7 @@
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors (docs/multi-fault.md)
+#   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
@@ -345,6 +346,21 @@ multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors 
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model runs/hexa-x-rpm-multi/model.onnx \
       --out "reports/multi-model-$set.json"
   done; }
+shared() {  # docs/frames.md "One network for every frame": the shared network (training.model.RotorShared)
+  # against a per-frame compact network of the same width on one hexa-X data set, then the shared
+  # one exported for quad-X and hexa-plus (never trained on them) and scored there
+  local g="--mission mix --duration 60" f
+  gen data/parts/s-hexa-a $g --frame hexa-x --faults single --onset random --wind light --flights "$(n 120)" --seed 501 --airframes 20 --airframe-seed 51
+  gen data/parts/s-hexa-b $g --frame hexa-x --faults single --onset random --wind moderate --flights "$(n 100)" --seed 502 --airframes 20 --airframe-seed 52
+  gen data/parts/s-hexa-h $g --frame hexa-x --faults none --wind light --flights "$(n 40)" --seed 503 --airframes 20 --airframe-seed 53
+  [ -f data/shared-hexa/manifest.json ] || merge data/shared-hexa data/parts/s-hexa-{a,b,h}
+  gen data/shared-quad $g --frame quad-x --faults single --onset random --wind light --flights 60 --seed 504 --airframes 10 --airframe-seed 54
+  gen data/shared-hexa-plus $g --frame hexa-plus --faults single --onset random --wind light --flights 60 --seed 505 --airframes 10 --airframe-seed 55
+  for f in shared-rpm shared-rpm-compact; do fit_eval "$f" data/shared-hexa "training/configs/$f.yaml" data/shared-hexa --no-plots; done
+  for f in quad:quad-x hexa-plus:hexa-plus; do
+    "$BIN/fdi-train" export runs/shared-rpm --out "runs/shared-rpm/${f#*:}-rpm.onnx" --name "shared-rpm-${f#*:}" --frame "${f#*:}"
+    $EVAL --model "runs/shared-rpm/${f#*:}-rpm.onnx" --data "data/shared-${f%%:*}" --out "reports/shared-rpm-${f#*:}" --no-plots
+  done; }
 realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
   "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models/experimental --out docs/real-flights.md; }
 
@@ -358,10 +374,11 @@ case "${1:-all}" in
   quad) quad; quad_healthy ;;
   quad-healthy) quad_healthy ;;
   multi) multi ;;
+  shared) shared ;;
   hexa-real-data) data_hexa_real ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; hexa_real; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|multi|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|multi|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
