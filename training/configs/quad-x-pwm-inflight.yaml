@@ -2,7 +2,7 @@
 # quad-x-pwm.yaml with every training and validation flight mapped onto equal rotor shares by its
 # own in-flight baseline, learnt from its first steady states as the daemon learns it. For a quad
 # without ESC telemetry. hexa-x-pwm.yaml's network on data/quad (the realistic simulator, every
-# realism effect drawn per vehicle and flight, 50 drawn airframes), sized for this project's CPU
+# realism effect drawn per vehicle and flight, 100 drawn airframes at the SCALE=2 of the published figures), sized for this project's CPU
 # budget: width 64, 30 epochs, at most 25 minutes on one core beside other jobs.
 model: compact
 # roll, pitch, u, v, w, p, q, r and the four rotor channels (relative position and yaw name the
