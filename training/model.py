@@ -64,6 +64,21 @@ STRIDE = 2 ** len(CONV_KERNELS)  # states between two outputs of the last convol
 RECEPTIVE = 1 + sum((k - 1) * 2**i for i, k in enumerate(CONV_KERNELS))  # states under one
 
 
+def conv_stack(c_in: int, width: int) -> nn.Sequential:
+    """The temporal convolutions of ``compact`` and ``shared``: ``CONV_KERNELS``, each of stride 2,
+    with batch norm and ReLU."""
+    layers: list[nn.Module] = []
+    ch = c_in
+    for k in CONV_KERNELS:
+        layers += [
+            nn.Conv1d(ch, width, k, stride=2, padding=k // 2),
+            nn.BatchNorm1d(width),
+            nn.ReLU(),
+        ]
+        ch = width
+    return nn.Sequential(*layers)
+
+
 class CompactCNN(nn.Module):
     """Temporal 1D CNN: channels = features + rotor deviations from the rotor mean."""
 
@@ -115,16 +130,7 @@ class CompactCNN(nn.Module):
             proj = torch.eye(n_rotors, dtype=torch.float64) - b @ torch.linalg.pinv(b)
             self.register_buffer("proj", proj.float())
         c_in = len(feats) + n_rotors * (2 if self.share else 1) + (1 if self.cg_free else 0)
-        layers: list[nn.Module] = []
-        ch = c_in
-        for k in CONV_KERNELS:
-            layers += [
-                nn.Conv1d(ch, width, k, stride=2, padding=k // 2),
-                nn.BatchNorm1d(width),
-                nn.ReLU(),
-            ]
-            ch = width
-        self.conv = nn.Sequential(*layers)
+        self.conv = conv_stack(c_in, width)
         self.head = nn.Sequential(
             nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
@@ -589,16 +595,7 @@ class RotorShared(nn.Module):
             "along", (b / b.norm(dim=1, keepdim=True) @ torch.linalg.pinv(b)).float()
         )
         c_in = 10
-        layers: list[nn.Module] = []
-        ch = c_in
-        for k in CONV_KERNELS:
-            layers += [
-                nn.Conv1d(ch, width, k, stride=2, padding=k // 2),
-                nn.BatchNorm1d(width),
-                nn.ReLU(),
-            ]
-            ch = width
-        self.conv = nn.Sequential(*layers)
+        self.conv = conv_stack(c_in, width)
         self.head = nn.Sequential(
             nn.Linear(2 * width + c_in, hidden), nn.ReLU(), nn.Dropout(dropout)
         )
