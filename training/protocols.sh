@@ -123,9 +123,10 @@ shipped() {  # the published figures (docs/results): each shipped model as the d
     $EVAL --model models/hexa-x-pwm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-pwm-alone" --no-plots
   done; }
 
-fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]
+fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]; FIT_FLAGS: more fdi-train fit flags
   local name=$1 data=$2 cfg=$3 test=${4:-$2}; shift 4 || shift $#
-  [ -f "runs/$name/baseline.json" ] || $FIT --data "$data" --out "runs/$name" --config "$cfg"
+  # shellcheck disable=SC2086  # FIT_FLAGS is a list of flags
+  [ -f "runs/$name/baseline.json" ] || $FIT --data "$data" --out "runs/$name" --config "$cfg" ${FIT_FLAGS:-}
   "$BIN/fdi-train" export "runs/$name" --out "runs/$name/model.onnx" --name "$name"
   $EVAL --model "runs/$name/model.onnx" --data "$test" --out "reports/$name" \
     --baseline "runs/$name/baseline.json" "$@"
@@ -196,9 +197,7 @@ proto_b() {  # the same network and budget on a random window split and on a spl
   data_main; data_proto_healthy
   local b
   for b in random:random flight:flight; do
-    [ -f "runs/b-${b%%:*}/baseline.json" ] || $FIT --data data/main --out "runs/b-${b%%:*}" \
-      --config training/configs/compact-random.yaml --split "${b##*:}"
-    fit_eval "b-${b%%:*}" data/main training/configs/compact-random.yaml data/main --no-plots
+    FIT_FLAGS="--split ${b##*:}" fit_eval "b-${b%%:*}" data/main training/configs/compact-random.yaml data/main --no-plots
     healthy_eval "b-${b%%:*}" data/proto-healthy
   done
   # the random split scores each window alone: the split by flight scored alike
