@@ -23,15 +23,23 @@ import numpy as np
 from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 
+
+def _table_angles(frame: str) -> tuple[float, ...]:
+    """The arm angles of a frame whose table is built from them (``monitor.pipeline.frames``)."""
+    angles = [m.angle_deg for m in frame_by_name(frame).motors]
+    if any(a is None for a in angles):
+        raise ConfigError(f"frame {frame!r}: its table gives no motor angles")
+    return tuple(float(a) for a in angles if a is not None)
+
+
 # add_motor angles (degrees clockwise from the nose) in motor-number order, AP_MotorsMatrix.cpp
 MOTOR_ANGLES_DEG: dict[str, tuple[float, ...]] = {
     "quad-x": (45.0, -135.0, -45.0, 135.0),
     "hexa-x": (90.0, -90.0, -30.0, 150.0, 30.0, -150.0),
     "hexa-plus": (0.0, 180.0, -120.0, 60.0, -60.0, 120.0),
-    "octa-x": (22.5, -157.5, 67.5, 157.5, -22.5, -112.5, -67.5, 112.5),
-    # coaxial pairs (motors 1-4 on top, 5-8 below, sharing an arm): the lower rotor's loss in
-    # the upper one's wake is not modelled
-    "octa-quad-x": (45.0, -45.0, -135.0, 135.0, -45.0, 45.0, 135.0, -135.0),
+    # the octa frames' table gives the angles (``monitor.pipeline.frames``); octa-quad-X's coaxial
+    # pairs share an arm, the lower rotor's loss in the upper one's wake not modelled
+    **{name: _table_angles(name) for name in ("octa-x", "octa-quad-x")},
 }
 
 GRAVITY_MPS2 = 9.80665

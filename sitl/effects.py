@@ -4,9 +4,10 @@ the range of the real logs in ``../shared/data/real_logs`` (``fdi-sitl realism``
 
 - ``vibration``: rotor-harmonic excitation (1x from imbalance, blade-pass) and broadband rotor
   turbulence through the frame's lightly damped modes (one per axis), reaching the gyro and the
-  accelerometer at the IMU rate (``FrameVibration``), then ArduCopter's filters and the rate loop, so that the motor
-  outputs carry the noise the rate controller makes of it; the rate-loop tune differs per vehicle
-  (ATC_RAT_*_P/I/D as tuning leaves them).
+  accelerometer at the IMU rate (``FrameVibration``), then ArduCopter's filters and the rate
+  loop, so that the motor outputs carry the noise the rate controller makes of it; the rate-loop
+  tune differs per vehicle (ATC_RAT_*_P/I/D as tuning leaves them); a share of the vehicles is
+  quiet (``QUIET_SHARE``).
 - ``asymmetry``: per-motor ESC offset and gain, tangential motor tilt and a frame twist (yaw
   moments), propeller spread, a vehicle CG offset.
 - ``battery``: voltage compensation off on some vehicles (MOT_BAT_VOLT_MAX 0), a polarisation
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from monitor.errors import ConfigError
+from sitl.airframe import GRAVITY_MPS2
 from sitl.faults import REBALANCE_RESIDUAL, SPEED_GAIN, FaultSpec, PhysicalFaults, RotorFactors
 
 GYRO_FILTER_HZ = 20.0  # INS_GYRO_FILTER default
@@ -131,6 +133,10 @@ class Realism:
         }
 
 
+QUIET_SHARE = 0.15  # of vehicles
+QUIET_LEVEL = (0.15, 0.4)  # of the vibration the others see
+
+
 def _vibration(rng: np.random.Generator, r: Realism) -> None:
     roll_hz = float(rng.uniform(40.0, 80.0))
     r.frame_zeta = float(rng.uniform(0.05, 0.2))
@@ -160,10 +166,6 @@ def _vibration(rng: np.random.Generator, r: Realism) -> None:
         r.accel_vib_mps2 = tuple(k * x for x in r.accel_vib_mps2)
     gain = [seen * math.hypot(1.0, hz / GYRO_FILTER_HZ) for hz in r.frame_hz]
     r.gyro_vib_dps = (gain[0] * spread[0], gain[1] * spread[1], 0.5 * gain[2])
-
-
-QUIET_SHARE = 0.15  # of vehicles
-QUIET_LEVEL = (0.15, 0.4)  # of the vibration the others see
 
 
 def _asymmetry(rng: np.random.Generator, r: Realism, rotors: int) -> None:
@@ -207,6 +209,13 @@ def _pilot(rng: np.random.Generator, r: Realism) -> None:
     r.pilot = tuple(comps)
 
 
+# rms of the slow aerodynamic moments at the middle of the draw: roll and pitch over m g arm,
+# yaw over the rotors' summed reaction torque at hover (fitted so that the 10 s means of the
+# motor outputs wander by the real quads' 8-12 us, ``fdi-sitl realism``)
+AIRFLOW_MOMENT = np.array([0.028, 0.028, 0.033])
+AIRFLOW_TAU_S = (2.0, 8.0)
+
+
 def draw_realism(
     flight_rng: np.random.Generator,
     vehicle_rng: np.random.Generator,
@@ -240,13 +249,6 @@ def draw_realism(
     if effects.airflow:
         r.airflow_moment, r.airflow_tau_s = tuple(float(x) for x in moment), tau
     return r
-
-
-# rms of the slow aerodynamic moments at the middle of the draw: roll and pitch over m g arm,
-# yaw over the rotors' summed reaction torque at hover (fitted so that the 10 s means of the
-# motor outputs wander by the real quads' 8-12 us, ``fdi-sitl realism``)
-AIRFLOW_MOMENT = np.array([0.028, 0.028, 0.033])
-AIRFLOW_TAU_S = (2.0, 8.0)
 
 
 _GROUPS = {
@@ -452,8 +454,8 @@ class AirflowMoments:
     flight. ``step`` takes (3, F) standard normals."""
 
     def __init__(self, draws: list[Realism], v: Any, airframes: list[Any], dt: float) -> None:
-        weight = v.mass * 9.80665
-        arm = np.array([a.arm_m for a in airframes]).mean(axis=-1) if airframes else 0.0
+        weight = v.mass * GRAVITY_MPS2
+        arm = np.array([a.arm_m for a in airframes]).mean(axis=-1)
         yaw_torque = v.kq.sum(axis=0) * weight / v.kt.sum(axis=0)  # reaction torque at hover
         level = np.array([d.airflow_moment for d in draws]).T  # (3, F)
         self.scale = math.sqrt(2.0) * level * np.stack([weight * arm, weight * arm, yaw_torque])

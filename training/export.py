@@ -152,7 +152,7 @@ def for_frame(model: Any, meta: ModelMeta, frame: str) -> tuple[Any, ModelMeta]:
     """A ``shared`` network and its card for another frame: the same weights with that frame's
     geometry, its rotor columns normalised as the training frame's were."""
     from monitor.pipeline.frames import frame_by_name
-    from training.model import RotorShared, retarget
+    from training.model import SHARED_BODY, RotorShared, retarget
 
     if not isinstance(model, RotorShared):
         raise FdiError(f"--frame: only a shared network serves another frame, not {meta.arch!r}")
@@ -173,10 +173,8 @@ def for_frame(model: Any, meta: ModelMeta, frame: str) -> tuple[Any, ModelMeta]:
         baseline_share=(1.0,) * n,
         training={**meta.training, "trained_on_frame": meta.frame},
     )
-    body = [names.index(f) for f in ("roll", "pitch", "u", "v", "w", "p", "q", "r")]
-    net = retarget(model, frame, rotor_index, len(names))
-    net.body_idx = torch.tensor(body, dtype=torch.long)
-    return net, new
+    body = [names.index(f) for f in SHARED_BODY]
+    return retarget(model, frame, rotor_index, body, len(names)), new
 
 
 def export_run(

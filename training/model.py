@@ -560,6 +560,8 @@ class RotorShared(nn.Module):
     so a new frame needs no new training (``fdi-train export --frame``).
     """
 
+    FRAME_BUFFERS = frozenset({"rotor_idx", "body_idx", "b", "spin", "along"})  # not weights
+
     def __init__(
         self,
         window: int,
@@ -641,26 +643,26 @@ class RotorShared(nn.Module):
 
 
 def retarget(
-    model: RotorShared, frame: str, rotor_index: Sequence[int], n_features: int
+    model: RotorShared,
+    frame: str,
+    rotor_index: Sequence[int],
+    feature_index: Sequence[int],
+    n_features: int,
 ) -> RotorShared:
-    """The same trained weights for another frame (its geometry and rotor columns)."""
+    """The same trained weights for another frame (its geometry, rotor and body columns)."""
     out = RotorShared(
         model.window,
         n_features,
         len(rotor_index),
         rotor_index,
         shared_geometry(frame),
-        model.body_idx.tolist(),
+        feature_index,
         rotor_offset=model.rotor_offset,
         rotor_scale=model.rotor_scale,
         effort_zero=model.effort_zero,
         **model.hparams,
     )
-    state = {
-        k: v
-        for k, v in model.state_dict().items()
-        if k not in {"rotor_idx", "body_idx", "b", "spin", "along"}
-    }
+    state = {k: v for k, v in model.state_dict().items() if k not in RotorShared.FRAME_BUFFERS}
     out.load_state_dict(state, strict=False)
     return out.eval()
 
@@ -685,7 +687,7 @@ def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
         return RotorShared(**args)
     if arch == "ensemble":
         return Ensemble(args["members"])
-    raise ValueError(f"unknown model {arch!r} (paper or compact)")
+    raise ValueError(f"unknown model {arch!r} ({', '.join(ARCHS)})")
 
 
 def cg_basis(frame: str) -> list[list[float]]:

@@ -29,6 +29,7 @@ import torch
 import yaml
 
 from monitor.errors import ConfigError, FdiError
+from monitor.model.baseline import BaselineConfig
 from monitor.model.infer import Z90
 from training import distributed
 from training.dataset import Dataset, build_dataset
@@ -75,7 +76,7 @@ class TrainConfig:
     # steady states each training flight's in-flight baseline learns from; recorded in the card,
     # the daemon learns its baseline from as many for this model (a short one carries the slow
     # wander of a real vehicle's motor shares into every estimate after it)
-    baseline_steady_states: int = 30
+    baseline_steady_states: int = BaselineConfig.steady_states
     lr_schedule: str = "cosine"  # cosine | none
     # Flight-name prefixes (merged parts) that only ever train (training.dataset.split_flights).
     train_only: list[str] | None = None
@@ -791,12 +792,12 @@ def airframe_calibrations(ds: Dataset) -> dict[str, Any]:
 
 
 def flight_baselines(
-    ds: Dataset, rotor_index: Sequence[int], steady_states: int = 30
+    ds: Dataset, rotor_index: Sequence[int], steady_states: int = BaselineConfig.steady_states
 ) -> dict[int, Any]:
     """Each flight's in-flight baseline (``monitor.model.baseline.InFlightBaseline``, fed the flight's
     windows in time order), the label standing in for the uncalibrated estimate the daemon guards
     it with; flights without one are left out."""
-    from monitor.model.baseline import LEARNING, BaselineConfig, InFlightBaseline
+    from monitor.model.baseline import LEARNING, InFlightBaseline
 
     # the label is exact: a flight whose fault comes before its baseline is in is left out, not
     # learnt from the states before it (the daemon's partial rule; the shipped runs were so made)

@@ -132,17 +132,20 @@ class ModelMeta:
         """Trained on windows calibrated by each flight's in-flight baseline (``monitor.model.baseline``,
         ``calibrate_flights`` in its training config): it judges a flight only once its baseline
         is learnt, never on its own."""
-        config = self.training.get("config") if isinstance(self.training, Mapping) else None
-        return bool(isinstance(config, Mapping) and config.get("calibrate_flights"))
+        return bool(self._training_config().get("calibrate_flights"))
 
     @property
     def baseline_steady_states(self) -> int | None:
         """For a model for after the in-flight baseline: the steady states its training flights'
         baselines were learnt from (``baseline_steady_states`` of its training config), which the
         daemon's baseline learns from too; None where the card does not say."""
-        config = self.training.get("config") if isinstance(self.training, Mapping) else None
-        n = config.get("baseline_steady_states") if isinstance(config, Mapping) else None
+        n = self._training_config().get("baseline_steady_states")
         return int(n) if isinstance(n, int | float) and n >= 10 else None
+
+    def _training_config(self) -> Mapping[str, Any]:
+        """The training config recorded in the card (empty where there is none)."""
+        config = self.training.get("config") if isinstance(self.training, Mapping) else None
+        return config if isinstance(config, Mapping) else {}
 
     def to_dict(self) -> dict[str, Any]:
         """Every field, tuples as lists; ``format``, ``name``, ``version`` and ``arch`` first."""

@@ -32,6 +32,7 @@ class Motor:
     rotation: int  # CW (-1) or CCW (+1)
     roll: float
     pitch: float
+    angle_deg: float | None = None  # arm angle clockwise from the nose, where the table gives it
 
     @property
     def yaw(self) -> float:
@@ -54,22 +55,31 @@ def _frame(name: str, cls: int, typ: int, rows: list[tuple[int, int, int, float,
     return Frame(name, cls, typ, tuple(Motor(*r) for r in rows))
 
 
-def _by_angle(name: str, cls: int, typ: int, rows: list[tuple[float, int, int]]) -> Frame:
-    """A frame from ArduPilot's ``add_motor`` rows in motor order: (arm angle in degrees clockwise
-    from the nose, rotation, test order). Roll factor cos(a + 90), pitch factor cos(a), each axis
-    normalised to a largest magnitude of 0.5 as ArduPilot's ``normalise_rpy_factors`` does."""
-    roll = [math.cos(math.radians(a + 90.0)) for a, _, _ in rows]
-    pitch = [math.cos(math.radians(a)) for a, _, _ in rows]
-    r_max, p_max = max(abs(x) for x in roll), max(abs(x) for x in pitch)
+def _by_angle(
+    name: str,
+    cls: int,
+    typ: int,
+    angles: tuple[float, ...],
+    spins: tuple[int, ...],
+    tests: tuple[int, ...],
+) -> Frame:
+    """A frame from ArduPilot's ``add_motor`` rows in motor order: each motor's arm angle (degrees
+    clockwise from the nose), rotation and test order. Roll factor cos(a + 90), pitch factor
+    cos(a), each axis normalised to a largest magnitude of 0.5 as ArduPilot's
+    ``normalise_rpy_factors`` does."""
+    roll = [math.cos(math.radians(a + 90.0)) for a in angles]
+    pitch = [math.cos(math.radians(a)) for a in angles]
+    r_max, p_max = max(map(abs, roll)), max(map(abs, pitch))
+    rows = zip(angles, spins, tests, roll, pitch, strict=True)
     return Frame(
         name,
         cls,
         typ,
         tuple(
             Motor(
-                k + 1, test, rot, round(0.5 * r / r_max, 12) + 0.0, round(0.5 * q / p_max, 12) + 0.0
+                k + 1, t, s, round(0.5 * r / r_max, 12) + 0.0, round(0.5 * q / p_max, 12) + 0.0, a
             )
-            for k, ((_, rot, test), r, q) in enumerate(zip(rows, roll, pitch, strict=True))
+            for k, (a, s, t, r, q) in enumerate(rows)
         ),
     )
 
@@ -171,91 +181,49 @@ FRAMES: dict[str, Frame] = {
             "octa-plus",
             3,
             0,
-            [
-                (0, CW, 1),
-                (180, CW, 5),
-                (45, CCW, 2),
-                (135, CCW, 4),
-                (-45, CCW, 8),
-                (-135, CCW, 6),
-                (-90, CW, 7),
-                (90, CW, 3),
-            ],
+            angles=(0.0, 180.0, 45.0, 135.0, -45.0, -135.0, -90.0, 90.0),
+            spins=(CW, CW, CCW, CCW, CCW, CCW, CW, CW),
+            tests=(1, 5, 2, 4, 8, 6, 7, 3),
         ),
         _by_angle(
             "octa-x",
             3,
             1,
-            [
-                (22.5, CW, 1),
-                (-157.5, CW, 5),
-                (67.5, CCW, 2),
-                (157.5, CCW, 4),
-                (-22.5, CCW, 8),
-                (-112.5, CCW, 6),
-                (-67.5, CW, 7),
-                (112.5, CW, 3),
-            ],
+            angles=(22.5, -157.5, 67.5, 157.5, -22.5, -112.5, -67.5, 112.5),
+            spins=(CW, CW, CCW, CCW, CCW, CCW, CW, CW),
+            tests=(1, 5, 2, 4, 8, 6, 7, 3),
         ),
         _by_angle(
             "octa-cw-x",
             3,
             14,
-            [
-                (22.5, CCW, 1),
-                (67.5, CW, 2),
-                (112.5, CCW, 3),
-                (157.5, CW, 4),
-                (-157.5, CCW, 5),
-                (-112.5, CW, 6),
-                (-67.5, CCW, 7),
-                (-22.5, CW, 8),
-            ],
+            angles=(22.5, 67.5, 112.5, 157.5, -157.5, -112.5, -67.5, -22.5),
+            spins=(CCW, CW, CCW, CW, CCW, CW, CCW, CW),
+            tests=(1, 2, 3, 4, 5, 6, 7, 8),
         ),
         _by_angle(
             "octa-quad-plus",
             4,
             0,
-            [
-                (0, CCW, 1),
-                (-90, CW, 7),
-                (180, CCW, 5),
-                (90, CW, 3),
-                (-90, CCW, 8),
-                (0, CW, 2),
-                (90, CCW, 4),
-                (180, CW, 6),
-            ],
+            angles=(0.0, -90.0, 180.0, 90.0, -90.0, 0.0, 90.0, 180.0),
+            spins=(CCW, CW, CCW, CW, CCW, CW, CCW, CW),
+            tests=(1, 7, 5, 3, 8, 2, 4, 6),
         ),
         _by_angle(
             "octa-quad-x",
             4,
             1,
-            [
-                (45, CCW, 1),
-                (-45, CW, 7),
-                (-135, CCW, 5),
-                (135, CW, 3),
-                (-45, CCW, 8),
-                (45, CW, 2),
-                (135, CCW, 4),
-                (-135, CW, 6),
-            ],
+            angles=(45.0, -45.0, -135.0, 135.0, -45.0, 45.0, 135.0, -135.0),
+            spins=(CCW, CW, CCW, CW, CCW, CW, CCW, CW),
+            tests=(1, 7, 5, 3, 8, 2, 4, 6),
         ),
         _by_angle(
             "octa-quad-cw-x",
             4,
             14,
-            [
-                (45, CCW, 1),
-                (45, CW, 2),
-                (135, CW, 3),
-                (135, CCW, 4),
-                (-135, CCW, 5),
-                (-135, CW, 6),
-                (-45, CW, 7),
-                (-45, CCW, 8),
-            ],
+            angles=(45.0, 45.0, 135.0, 135.0, -135.0, -135.0, -45.0, -45.0),
+            spins=(CCW, CW, CW, CCW, CCW, CW, CW, CCW),
+            tests=(1, 2, 3, 4, 5, 6, 7, 8),
         ),
     )
 }
