@@ -52,6 +52,12 @@ class Gains:
     rate_flte_hz: tuple[float, float, float] = (0.0, 0.0, 2.5)
     rate_fltd_hz: tuple[float, float, float] = (20.0, 20.0, 0.0)
     gyro_filter_hz: float = 20.0  # INS_GYRO_FILTER
+    # the harmonic notch on the gyro, tracking the blade-pass frequency of the ESC-reported rotor
+    # speed (INS_HNTCH_MODE 3); off as on the real logs of ../shared (INS_HNTCH_ENABLE 0)
+    hntch_enable: bool = False  # INS_HNTCH_ENABLE
+    hntch_freq_hz: float = 80.0  # INS_HNTCH_FREQ: the lowest centre
+    hntch_bw_hz: float = 40.0  # INS_HNTCH_BW
+    hntch_att_db: float = 40.0  # INS_HNTCH_ATT
     thr_mix: float = 0.5  # ATC_THR_MIX_MAX
     hover_learn_tc_s: float = 2.0
     # motors
@@ -100,7 +106,53 @@ class Gains:
             "MOT_PWM_MIN": self.pwm_min,
             "MOT_PWM_MAX": self.pwm_max,
             "MOT_HOVER_LEARN": 2.0,
+        } | (self._notch_params() if self.hntch_enable else {})
+
+    def _notch_params(self) -> dict[str, float]:
+        return {
+            "INS_HNTCH_ENABLE": 1.0,
+            "INS_HNTCH_MODE": 3.0,  # ESC telemetry
+            "INS_HNTCH_FREQ": self.hntch_freq_hz,
+            "INS_HNTCH_BW": self.hntch_bw_hz,
+            "INS_HNTCH_ATT": self.hntch_att_db,
         }
+
+
+class HarmonicNotch:
+    """ArduPilot's gyro notch (``NotchFilter``, a biquad) on (3, F) gyro samples, its centre set
+    per flight by ``set_center`` (the slow tick, from the rotor speed); quality from the bandwidth
+    (Q = centre / bandwidth), depth ``att_db`` at the centre."""
+
+    def __init__(self, flights: int, g: Gains) -> None:
+        self.g = g
+        self.x1 = np.zeros((3, flights))
+        self.x2 = np.zeros((3, flights))
+        self.y1 = np.zeros((3, flights))
+        self.y2 = np.zeros((3, flights))
+        self.b = np.tile(np.array([[1.0], [0.0], [0.0]]), (1, flights))  # (3 taps, F): pass-through
+        self.a = np.zeros((2, flights))
+        self.center_hz = np.zeros(flights)
+
+    def set_center(self, hz: np.ndarray, dt: float) -> None:
+        """The notch at ``hz`` (F,) (no lower than INS_HNTCH_FREQ, below the Nyquist rate)."""
+        g = self.g
+        f = np.clip(hz, g.hntch_freq_hz, 0.45 / dt)
+        self.center_hz = f
+        w = 2 * math.pi * f * dt
+        alpha = np.sin(w) * g.hntch_bw_hz / (2 * f)
+        depth = 10 ** (-g.hntch_att_db / 40.0)
+        a0 = 1 + alpha
+        cw = -2 * np.cos(w)
+        self.b = np.stack([1 + alpha * depth**2, cw, 1 - alpha * depth**2]) / a0
+        self.a = np.stack([cw, 1 - alpha]) / a0
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        b0, b1, b2 = self.b
+        a1, a2 = self.a
+        y = b0 * x + b1 * self.x1 + b2 * self.x2 - a1 * self.y1 - a2 * self.y2
+        self.x2, self.x1 = self.x1, x.copy()
+        self.y2, self.y1 = self.y1, y
+        return y
 
 
 def _lpf_alpha(hz: float, dt: float) -> float:
@@ -207,6 +259,7 @@ class Controller:
         self.rate_err_prev = z3.copy()
         self.rate_i = z3.copy()
         self.gyro_f = z3.copy()
+        self.notch = HarmonicNotch(f, g) if g.hntch_enable else None
         self.out = np.zeros((4, f))  # roll, pitch, yaw, throttle mixer inputs
         self.v_filt = np.ones(f)
         self.thrust = np.zeros((mixer.rf.shape[0], f))
@@ -327,6 +380,8 @@ class Controller:
         g = self.g
         if self._k_dt != dt:
             self._set_rate_consts(dt)
+        if self.notch is not None:
+            gyro = self.notch.apply(gyro)
         self.gyro_f += self._a_gyro * (gyro - self.gyro_f)
         k = dt / g.input_tc_s
         sh = self.shaped

@@ -216,6 +216,7 @@ class Simulator:
             g,
         )
         self.ctrl = Controller(self.flights, self.mixer, g, hover_thrust, self.mission.heading)
+        self._blades = np.array([a.blades for a in self.airframes], float)
         rz = self.realism
         if self.effects.vibration:
             self.ctrl.rate_scale = tuple(  # type: ignore[assignment]
@@ -534,6 +535,9 @@ class Simulator:
         dts = 1.0 / SLOW_HZ
         self.wind.step(t, dts, sn[:NOISE_DIMS])
         st, v = self.state, self.vehicle
+        if self.ctrl.notch is not None:  # its centre follows the blade-pass frequency
+            blade_hz = st.omega.mean(axis=0) * self._blades / (2 * math.pi)
+            self.ctrl.notch.set_center(blade_hz, 1.0 / CONTROL_HZ)
         if self.airflow is not None:
             a = self._airflow_noise
             v.ext_moment = self.airflow.step(sn[a : a + 3], self._flying & ~st.grounded)

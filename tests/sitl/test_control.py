@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from monitor.pipeline.frames import frame_by_name
-from sitl.control import Gains, Mixer, lift_max, ratio_to_speed, thrust_to_ratio
+from sitl.control import Gains, HarmonicNotch, Mixer, lift_max, ratio_to_speed, thrust_to_ratio
 from sitl.effects import Effects
 from sitl.sim import Simulator
 from sitl.spec import FlightSpec
@@ -126,3 +127,29 @@ def test_velocity_step_response_is_stable_with_bounded_overshoot(hovering: Simul
 
 
 SAMPLE_HZ = 50
+
+
+def test_the_harmonic_notch_takes_out_its_centre_and_passes_the_rest() -> None:
+    """INS_HNTCH_*: 40 dB deep at its centre, the rate loop's band (a tenth of it) untouched."""
+    dt = 1.0 / 400.0
+    t = np.arange(4000) * dt
+    notch = HarmonicNotch(2, Gains(hntch_enable=True))
+    notch.set_center(np.array([150.0, 120.0]), dt)
+    out = []
+    for k in range(len(t)):
+        x = np.sin(2 * np.pi * np.array([150.0, 15.0]) * t[k])
+        out.append(notch.apply(np.tile(x, (3, 1))))
+    y = np.array(out)[2000:, 0]  # (T, flights) of axis 0, after the transient
+    assert np.sqrt(np.mean(y[:, 0] ** 2)) < 0.05 * np.sqrt(0.5)  # at the centre: below -26 dB
+    assert abs(np.sqrt(np.mean(y[:, 1] ** 2)) / np.sqrt(0.5) - 1) < 0.05  # 15 Hz passes
+
+
+def test_the_notch_follows_the_blade_pass_frequency_and_is_logged() -> None:
+    spec = FlightSpec(frame="quad-x", mission="hover", duration_s=8.0, seed=1)
+    on = Simulator([replace(spec, gains=Gains(hntch_enable=True))])
+    on.step(on.physics_hz * 6)
+    blade_hz = on.state.omega.mean(axis=0) * 2 / (2 * np.pi)
+    np.testing.assert_allclose(on.ctrl.notch.center_hz, np.maximum(blade_hz, 80.0), rtol=0.02)
+    assert on.params(0)["INS_HNTCH_ENABLE"] == 1.0
+    off = Simulator([spec])
+    assert off.ctrl.notch is None and off.params(0).get("INS_HNTCH_ENABLE", 0.0) == 0.0
