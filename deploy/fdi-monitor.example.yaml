@@ -50,6 +50,9 @@
 #   clear_min_s: 5.0
 ##  the published severity: the model's estimates averaged over this many seconds (0: the latest)
 #   smooth_s: 1.0
+##  a model card's own levels (alert_levels: warning_severity, smooth_s, chosen on its validation
+##  flights by training.alertlevels) replace those above; false: the values above throughout
+#   from_model: true
 
 # in_flight_baseline:
 ##  learn each flight's healthy rotor shares in the air (its CG and trim) and judge the rest of the

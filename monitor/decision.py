@@ -23,20 +23,28 @@ the average of the estimates of the last second (ten windows at 10 Hz) is what t
 scores (``fdi-train evaluate`` calls :func:`smooth_series`, the same filter) and what the pilot
 sees. An invalid update, or time
 going backwards, empties the filter: no estimate outlives a gap.
+
+A model whose estimates are noisier than the default levels allow (motor outputs on a real
+vehicle: docs/frames.md, "The noise floor of motor outputs") carries its own levels on its card
+(``alert_levels``: ``warning_severity``, ``smooth_s``, chosen on its validation flights by
+``training.alertlevels``). :meth:`DecisionConfig.for_model` applies them, unless the config says
+``from_model: false``; the critical level is raised to the warning level where that is higher.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from enum import Enum
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from monitor.errors import ConfigError
-from monitor.validate import number
+from monitor.validate import flag, number
 
 MAX_SMOOTH_S = 30.0
 _TIME_EPS_S = 1e-6  # estimates exactly smooth_s old have left the average
@@ -82,11 +90,13 @@ class DecisionConfig:
     critical_min_s: float = 2.0
     clear_min_s: float = 5.0
     smooth_s: float = 1.0  # 0: each window's estimate alone
+    from_model: bool = True  # the model card's alert_levels replace MODEL_LEVELS (for_model)
 
     def __post_init__(self) -> None:
         number(self, "decision", "warning_severity", "critical_severity", "hysteresis", lo=0, hi=1)
         number(self, "decision", "smooth_s", lo=0.0, hi=MAX_SMOOTH_S)
         number(self, "decision", "warning_min_s", "critical_min_s", "clear_min_s", lo=0.0)
+        flag(self, "decision", "from_model")
         if self.warning_severity <= 0.0:
             raise ConfigError("decision.warning_severity: must be > 0")
         if self.critical_severity < self.warning_severity:
@@ -99,6 +109,24 @@ class DecisionConfig:
                 f"decision.hysteresis: {self.hysteresis} must be below "
                 f"decision.warning_severity {self.warning_severity}"
             )
+
+    def for_model(self, levels: Mapping[str, Any]) -> DecisionConfig:
+        """The rule for a model whose card names ``levels`` (its ``alert_levels``): those of
+        ``MODEL_LEVELS`` it holds replace this config's, unless ``from_model`` is false; the
+        critical level is at least the warning level. A bad card value is a ``ConfigError``."""
+        given = {k: levels[k] for k in MODEL_LEVELS if levels.get(k) is not None}
+        if not self.from_model or not given:
+            return self
+        try:
+            new = {k: float(v) for k, v in given.items()}
+        except (TypeError, ValueError):
+            raise ConfigError(f"model alert_levels: expected numbers, got {given!r}") from None
+        warning = new.get("warning_severity", self.warning_severity)
+        critical = max(new.get("critical_severity", self.critical_severity), warning)
+        return replace(self, **new | {"critical_severity": critical})
+
+
+MODEL_LEVELS = ("warning_severity", "critical_severity", "smooth_s")  # what a card may set
 
 
 @dataclass(frozen=True)

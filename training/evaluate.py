@@ -294,7 +294,7 @@ def make_judge(
         after_path,
         Ridge.load(baseline) if baseline else None,
         load_calibrations(calibration),
-        decision,
+        decision.for_model(meta.alert_levels),
         pipeline_cfg(meta.rate_hz, meta.window, 1, channel),
         ifb,
     )
@@ -671,6 +671,18 @@ def response_fit_overlap(meta: Any, flights: Sequence[FlightLabel]) -> list[str]
     return []
 
 
+def decision_of_args(smooth_s: float | None, warning: float | None) -> DecisionConfig:
+    """The daemon's rule (the model card's levels applied by ``make_judge``), or the levels given
+    on the command line instead of the card's."""
+    given = {"smooth_s": smooth_s, "warning_severity": warning}
+    given = {k: v for k, v in given.items() if v is not None}
+    if not given:
+        return DecisionConfig()
+    base = DecisionConfig()
+    critical = max(base.critical_severity, given.get("warning_severity", 0.0))
+    return DecisionConfig(**given, critical_severity=critical, from_model=False)
+
+
 def main(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(prog="fdi-train evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("--model", required=True, help="models/NAME.onnx")
@@ -710,7 +722,16 @@ def main(argv: Sequence[str]) -> int:
         type=float,
         default=None,
         help="average of the estimates the daemon publishes (default: the daemon's, "
-        f"{DecisionConfig().smooth_s:g} s; 0: each window alone)",
+        f"{DecisionConfig().smooth_s:g} s, or the model card's alert_levels; 0: each window "
+        "alone); with it, the card's levels are not used",
+    )
+    parser.add_argument(
+        "--warning-severity",
+        type=float,
+        default=None,
+        help="the alert rule's warning level (default: the daemon's, "
+        f"{DecisionConfig().warning_severity:g}, or the model card's alert_levels); with it, "
+        "the card's levels are not used",
     )
     parser.add_argument(
         "--ray",
@@ -720,7 +741,7 @@ def main(argv: Sequence[str]) -> int:
         help="read the logs on Ray: a local Ray of 2 workers, or ADDRESS",
     )
     args = parser.parse_args(list(argv))
-    decision = DecisionConfig() if args.smooth_s is None else DecisionConfig(smooth_s=args.smooth_s)
+    decision = decision_of_args(args.smooth_s, args.warning_severity)
     m = evaluate(
         args.model,
         args.data,

@@ -153,6 +153,7 @@ class Engine:
         # the state UNKNOWN with its reason; built with the pipeline in configure()
         self.plausibility = plausibility or PlausibilityConfig()
         self.check: InputCheck | None = None
+        self.config_decision = decision  # as configured; decision_cfg: as used (for_model)
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
         self.in_flight_picker = in_flight_picker
@@ -228,6 +229,7 @@ class Engine:
         except FdiError as exc:
             self._configure_out_of_domain(exc, build)
             return
+        self._use_decision(model)
         if model.meta.rotor_count != self.rotor_count:
             self.rotor_count = model.meta.rotor_count
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
@@ -487,9 +489,29 @@ class Engine:
             self._feed(s)
 
     def reconfigure(self, decision: DecisionConfig, stride: int, stale_s: float) -> None:
-        self.decision_cfg, self.stride, self.stale_s = decision, stride, stale_s
-        self.rule.reconfigure(decision)
-        self.smoother = SeverityFilter(decision.smooth_s)
+        self.config_decision, self.stride, self.stale_s = decision, stride, stale_s
+        self.decision_cfg = decision
+        if self.model is not None:
+            self._use_decision(self.model)
+        self.rule.reconfigure(self.decision_cfg)
+        self.smoother = SeverityFilter(self.decision_cfg.smooth_s)
+
+    def _use_decision(self, model: Model) -> None:
+        """The alert rule and smoothing for ``model``: the config's, with the levels its card
+        names (``DecisionConfig.for_model``); rotor states are kept, dwell timers restart."""
+        cfg = self.config_decision.for_model(model.meta.alert_levels)
+        if cfg == self.decision_cfg:
+            return
+        log.info(
+            "%s: alert levels of its card (warning %.3g, critical %.3g, averaged over %g s)",
+            model.meta.name,
+            cfg.warning_severity,
+            cfg.critical_severity,
+            cfg.smooth_s,
+        )
+        self.decision_cfg = cfg
+        self.rule.reconfigure(cfg)
+        self.smoother = SeverityFilter(cfg.smooth_s)
 
     @property
     def baseline_state(self) -> int:

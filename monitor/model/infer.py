@@ -15,7 +15,11 @@ daemon pick a model without opening every file). Metadata keys (``ModelMeta``):
 ``data_manifest_hash``, ``git_commit``, ``created_utc``, ``metrics`` (headline figures),
 ``training`` (the split and its held-out flights, so ``fdi-train evaluate`` scores only those;
 its ``config.calibrate_flights`` marks a model trained on windows calibrated by each flight's
-in-flight baseline: ``ModelMeta.after_in_flight_baseline``, used only once that is learnt).
+in-flight baseline: ``ModelMeta.after_in_flight_baseline``, used only once that is learnt),
+``alert_levels`` (optional: the alert rule's levels chosen for this model on its validation
+flights by ``python -m training.alertlevels``, ``warning_severity`` and ``smooth_s`` and how they
+were chosen; the daemon uses them unless its config says ``decision.from_model: false``,
+``monitor.decision.DecisionConfig.for_model``).
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
@@ -67,6 +71,7 @@ def response_factor(slope: float, log_share: npt.ArrayLike) -> npt.NDArray[np.fl
 
 
 _META_HEAD = ("format", "name", "version", "arch")  # ModelMeta.to_dict's first keys
+_META_OPTIONAL = ("alert_levels",)  # written only where the card has them
 
 
 def _json_value(value: Any) -> Any:
@@ -122,6 +127,8 @@ class ModelMeta:
     # the flights the model was trained and validated on: name -> SHA-256 of its log (hex)
     train_flights: Mapping[str, str] = field(default_factory=dict)
     val_flights: Mapping[str, str] = field(default_factory=dict)
+    # the alert rule's levels chosen on the validation flights (training.alertlevels), or empty
+    alert_levels: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def rotor_index(self) -> list[int]:
@@ -148,8 +155,10 @@ class ModelMeta:
         return config if isinstance(config, Mapping) else {}
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field, tuples as lists; ``format``, ``name``, ``version`` and ``arch`` first."""
+        """Every field, tuples as lists; ``format``, ``name``, ``version`` and ``arch`` first;
+        ``alert_levels`` only where there are some."""
         names = [f.name for f in dataclasses.fields(self)]
+        names = [n for n in names if n not in _META_OPTIONAL or getattr(self, n)]
         order = [*_META_HEAD, *(n for n in names if n not in _META_HEAD)]
         return {n: _json_value(getattr(self, n)) for n in order}
 

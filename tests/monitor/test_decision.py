@@ -176,3 +176,19 @@ def test_filter_resets_on_request_and_when_time_goes_back() -> None:
     f.reset()
     assert f.update(0.2, one, one, one)[0][0] == pytest.approx(0.1)
     assert f.update(0.1, two, two, two)[0][0] == pytest.approx(0.3)  # a new segment
+
+
+def test_a_model_card_raises_the_levels_unless_the_config_says_not() -> None:
+    """``alert_levels`` on a card replace the config's warning level and averaging; the critical
+    level is lifted to the warning level; ``from_model: false`` keeps the config's."""
+    cfg = DecisionConfig(hysteresis=0.01)
+    got = cfg.for_model({"warning_severity": 0.2, "smooth_s": 10, "chosen_on": "validation"})
+    assert (got.warning_severity, got.critical_severity, got.smooth_s) == (0.2, 0.2, 10.0)
+    assert got.hysteresis == 0.01 and got.warning_min_s == cfg.warning_min_s
+    assert cfg.for_model({}) is cfg
+    off = DecisionConfig(from_model=False)
+    assert off.for_model({"warning_severity": 0.2}) is off
+    with pytest.raises(ConfigError, match="alert_levels"):
+        cfg.for_model({"warning_severity": "high"})
+    with pytest.raises(ConfigError, match="smooth_s"):
+        cfg.for_model({"smooth_s": 100.0})

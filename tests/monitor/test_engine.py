@@ -100,3 +100,43 @@ def test_engine_publishes_the_average_and_forgets_it_over_a_gap(tmp_path: Path) 
     eng.push_unknown(2.6, "stale")
     eng.push_window(2.7, healthy)
     assert got[-1].severity is not None and got[-1].severity[2] == 0.0  # nothing carried over
+
+
+def _states_with_card(model: Model, levels: dict[str, float], decision: DecisionConfig) -> Engine:
+    """The engine on 30 s of a vehicle whose rotor 5 spins 2 % fast (about 0.1 severity), with
+    ``levels`` on the model's card."""
+    from dataclasses import replace
+
+    carded = Model(model.session, replace(model.meta, alert_levels=levels), model.path)
+    eng = Engine(decision, lambda frame, channel: carded, lambda ev: None, live_detect=False)
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    win = np.zeros((model.meta.window, len(model.meta.feature_names)), dtype=np.float32)
+    rotors = model.meta.rotor_index
+    win[:, rotors] = 5000.0
+    win[:, rotors[4]] = 5100.0
+    for k in range(300):
+        eng.push_window(0.1 * (k + 1), win)
+    eng.flush()
+    return eng
+
+
+def test_the_engine_judges_with_the_levels_of_the_model_card(tmp_path: Path) -> None:
+    """A card's ``alert_levels`` (chosen on its validation flights) are the daemon's rule: a
+    0.1 severity alerts at the default 5 % but not under a card's 15 %, unless the config
+    says ``from_model: false``."""
+    from monitor.decision import RotorState
+
+    model = Model.load(make_test_model(tmp_path / "hexa-x-rpm.onnx"))
+    card = {"warning_severity": 0.15, "smooth_s": 5.0}
+    plain = _states_with_card(model, {}, DecisionConfig())
+    assert plain.rule.rotor_states[4] == RotorState.SUSPECT
+    carded = _states_with_card(model, card, DecisionConfig())
+    assert carded.decision_cfg.warning_severity == 0.15 and carded.decision_cfg.smooth_s == 5.0
+    assert carded.rule.rotor_states[4] == RotorState.HEALTHY
+    assert carded.smoother.smooth_s == 5.0
+    kept = _states_with_card(model, card, DecisionConfig(from_model=False))
+    assert kept.decision_cfg == DecisionConfig(from_model=False)
+    assert kept.rule.rotor_states[4] == RotorState.SUSPECT
+    # a new config (SIGHUP) is applied with the card's levels again
+    carded.reconfigure(DecisionConfig(warning_min_s=1.0), 1, 1.0)
+    assert carded.decision_cfg.warning_severity == 0.15 and carded.decision_cfg.warning_min_s == 1.0
