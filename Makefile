@@ -1,5 +1,5 @@
 # The README's two commands: `make demo` and `make test`.
-# `make demo FRAME=quad-x` flies a quad-X without ESC telemetry (models/experimental/quad-x-pwm.onnx).
+# `make demo FRAME=quad-x` flies a quad-X without ESC telemetry (models/quad-x-pwm.onnx).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin

@@ -16,7 +16,7 @@ import logging
 import subprocess
 import warnings
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -183,10 +183,13 @@ def export_run(
     name: str | None = None,
     metrics: dict[str, Any] | None = None,
     frame: str | None = None,
+    alert_levels: dict[str, Any] | None = None,
 ) -> Path:
     run = load_run(run_dir)
     out = Path(out)
     meta = run_meta(run, name or out.stem, metrics)
+    if alert_levels:
+        meta = replace(meta, alert_levels=alert_levels)
     model = run.model
     if frame is not None and frame != meta.frame:
         model, meta = for_frame(model, meta, frame)
@@ -194,6 +197,16 @@ def export_run(
     path = save_onnx(proto, meta, out)
     log.info("exported %s (%.1f kB)", path, path.stat().st_size / 1024)
     return path
+
+
+def _json_file(path: str, what: str) -> dict[str, Any]:
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise FdiError(f"{what} file {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise FdiError(f"{what} file {path}: expected a JSON object")
+    return data
 
 
 def main(argv: Sequence[str]) -> int:
@@ -205,13 +218,24 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument(
         "--frame", default=None, help="a shared network's weights for another frame (its geometry)"
     )
+    parser.add_argument(
+        "--alert-levels",
+        default=None,
+        help="the alert levels chosen on the validation flights (python -m training.alertlevels "
+        "--out FILE) to write into the card",
+    )
     args = parser.parse_args(list(argv))
-    metrics = None
-    if args.metrics:
-        try:
-            metrics = json.loads(Path(args.metrics).read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise FdiError(f"metrics file {args.metrics}: {exc}") from None
-    path = export_run(args.run, args.out, args.name, metrics, args.frame)
+    metrics = _json_file(args.metrics, "metrics") if args.metrics else None
+    levels = _json_file(args.alert_levels, "alert levels") if args.alert_levels else None
+    if levels is not None and not isinstance(levels.get("alert_levels"), dict):
+        raise FdiError(f"alert levels file {args.alert_levels}: no 'alert_levels' object")
+    path = export_run(
+        args.run,
+        args.out,
+        args.name,
+        metrics,
+        args.frame,
+        levels["alert_levels"] if levels is not None else None,
+    )
     print(f"{path} ({path.stat().st_size / 1024:.0f} kB) + {path.with_suffix('.json').name}")
     return 0

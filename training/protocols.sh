@@ -5,7 +5,7 @@
 #   bash training/protocols.sh shipped       # score the shipped models on held-out flights
 #   bash training/protocols.sh a|b|c|d|e|f   # the protocols
 #   bash training/protocols.sh real          # the method check on real flights (CrazyPAD, ../shared)
-#   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/experimental/quad-x-pwm*.onnx
+#   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors (docs/multi-fault.md)
@@ -257,10 +257,11 @@ data_quad() {  # quad-X on the realistic simulator: 50 drawn airframes, 40 healt
   realistic_parts quad-x q 600
   [ -f data/quad/manifest.json ] || merge data/quad data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate}
 }
-quad() {  # models/experimental/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact network on data/quad's
+quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact network on data/quad's
   # training flights as they are (the daemon's model until the in-flight baseline is learnt, and
   # with an airframe calibration), one on the same flights calibrated by their own in-flight
-  # baseline (for after it), scored on the split's held-out test flights
+  # baseline (for after it); their alert levels chosen on the validation flights
+  # (training.alertlevels), then scored on the split's held-out test flights
   data_quad
   fit_eval quad-x-pwm data/quad training/configs/quad-x-pwm.yaml data/quad --no-plots --in-flight-baseline auto \
     --in-flight-model none
@@ -268,14 +269,22 @@ quad() {  # models/experimental/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a 
     --baseline runs/quad-x-pwm/baseline.json --no-plots
   local inf=runs/quad-x-pwm-inflight
   [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
-  "$BIN/fdi-train" export "$inf" --out "$inf/model.onnx" --name quad-x-pwm-inflight
-  $EVAL --model runs/quad-x-pwm/model.onnx --in-flight-model "$inf/model.onnx" --in-flight-baseline auto \
-    --data data/quad --out reports/quad-x-pwm-pair --baseline "$inf/baseline.json" --no-plots
-  "$BIN/fdi-train" export runs/quad-x-pwm --out models/experimental/quad-x-pwm.onnx --name quad-x-pwm \
-    --metrics reports/quad-x-pwm-pair/metrics.json
-  "$BIN/fdi-train" export "$inf" --out models/experimental/quad-x-pwm-inflight.onnx --name quad-x-pwm-inflight \
-    --metrics reports/quad-x-pwm-pair/metrics.json
+  levelled_pair quad-x-pwm runs/quad-x-pwm "$inf" data/quad models quad-x-pwm-pair
   "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
+levelled_pair() {  # NAME RUN INFLIGHT_RUN DATA DIR REPORT: DIR/NAME.onnx and DIR/NAME-inflight.onnx
+  # exported, their alert levels chosen on the validation flights of DATA (reports/alertlevels/REPORT.json)
+  # and written into both cards, the pair scored on DATA's test flights (reports/REPORT), and the
+  # cards given those figures
+  local name=$1 run=$2 inf=$3 data=$4 dir=$5 report=$6 levels="reports/alertlevels/$6.json"
+  "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name"
+  "$BIN/fdi-train" export "$inf" --out "$dir/$name-inflight.onnx" --name "$name-inflight"
+  "$BIN/python" -m training.alertlevels --model "$dir/$name.onnx" --data "$data" --out "$levels" --apply
+  $EVAL --model "$dir/$name.onnx" --in-flight-baseline auto --data "$data" --out "reports/$report" \
+    --baseline "$inf/baseline.json" --no-plots
+  "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name" \
+    --metrics "reports/$report/metrics.json" --alert-levels "$levels"
+  "$BIN/fdi-train" export "$inf" --out "$dir/$name-inflight.onnx" --name "$name-inflight" \
+    --metrics "reports/$report/metrics.json" --alert-levels "$levels"; }
 realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out flights (the paper's
   # experiment, 52 flights) and on 80 healthy ones (1.1 h), each with and without the effects
   local set pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
@@ -288,9 +297,9 @@ realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out 
     $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm" --no-plots \
       "${pair[@]}"
   done; }
-quad_healthy() {  # the experimental quad-X models on 80 more healthy flights of data/quad's airframes
+quad_healthy() {  # the quad-X models on 80 more healthy flights of data/quad's airframes
   # (the healthy parts' airframe seeds, other flight seeds): 1.1 h for the false-alarm figure
-  local q="--frame quad-x --duration 60 --mission mix --airframes 10" m=models/experimental
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10" m=models
   gen_realistic data/parts/q-heldout-light $q --flights "$(n 40)" --seed 606 --airframe-seed 64 --faults none --wind light
   gen_realistic data/parts/q-heldout-moderate $q --flights "$(n 40)" --seed 607 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad-healthy/manifest.json ] || merge data/quad-healthy data/parts/q-heldout-{light,moderate}
@@ -299,31 +308,22 @@ quad_healthy() {  # the experimental quad-X models on 80 more healthy flights of
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model none --in-flight-baseline auto \
     --data data/quad-healthy --out reports/quad-x-pwm-healthy --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --data data/quad-healthy --out reports/quad-x-pwm-noifb-healthy --no-plots; }
-data_hexa_real() {  # hexa-X on the realistic simulator, as data_quad for quad-X
-  realistic_parts hexa-x h 700
-  [ -f data/hexa-real/manifest.json ] || merge data/hexa-real data/parts/h-{calm,light,moderate,healthy-light,healthy-moderate}
-  # 80 more healthy flights of the healthy parts' airframes (other flight seeds): the false alarms
-  local h="--frame hexa-x --duration 60 --mission mix --airframes 10"
-  gen_realistic data/parts/h-heldout-light $h --flights 40 --seed 706 --airframe-seed 74 --faults none --wind light
-  gen_realistic data/parts/h-heldout-moderate $h --flights 40 --seed 707 --airframe-seed 75 --faults none --wind moderate
-  [ -f data/hexa-real-healthy/manifest.json ] || merge data/hexa-real-healthy data/parts/h-heldout-{light,moderate}
-}
-hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real
+data_hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real
   data_hexa_real
   local m=models/experimental r
   for r in hexa-x-pwm hexa-x-pwm-inflight hexa-x-rpm; do
     [ -f "runs/$r-real/baseline.json" ] || $FIT --data data/hexa-real --out "runs/$r-real" --config "training/configs/$r-realistic.yaml"
-    "$BIN/fdi-train" export "runs/$r-real" --out "runs/$r-real/model.onnx" --name "$r"
   done
-  local pair=(--model runs/hexa-x-pwm-real/model.onnx --in-flight-model runs/hexa-x-pwm-inflight-real/model.onnx --in-flight-baseline auto)
-  $EVAL "${pair[@]}" --data data/hexa-real --out reports/hexa-x-pwm-real-pair --baseline runs/hexa-x-pwm-inflight-real/baseline.json --no-plots
-  $EVAL "${pair[@]}" --data data/hexa-real-healthy --out reports/hexa-x-pwm-real-pair-healthy --no-plots
-  $EVAL --model runs/hexa-x-rpm-real/model.onnx --data data/hexa-real --out reports/hexa-x-rpm-real --baseline runs/hexa-x-rpm-real/baseline.json --no-plots
-  $EVAL --model runs/hexa-x-rpm-real/model.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
-  for r in hexa-x-pwm hexa-x-pwm-inflight; do
-    "$BIN/fdi-train" export "runs/$r-real" --out "$m/$r.onnx" --name "$r" --metrics reports/hexa-x-pwm-real-pair/metrics.json
-  done
-  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out "$m/hexa-x-rpm.onnx" --name hexa-x-rpm --metrics reports/hexa-x-rpm-real/metrics.json; }
+  levelled_pair hexa-x-pwm runs/hexa-x-pwm-real runs/hexa-x-pwm-inflight-real data/hexa-real $m hexa-x-pwm-real-pair
+  $EVAL --model $m/hexa-x-pwm.onnx --in-flight-baseline auto --data data/hexa-real-healthy \
+    --out reports/hexa-x-pwm-real-pair-healthy --no-plots
+  local levels=reports/alertlevels/hexa-x-rpm-real.json
+  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $m/hexa-x-rpm.onnx --name hexa-x-rpm
+  "$BIN/python" -m training.alertlevels --model $m/hexa-x-rpm.onnx --data data/hexa-real --out $levels --apply
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real --out reports/hexa-x-rpm-real --baseline runs/hexa-x-rpm-real/baseline.json --no-plots
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
+  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $m/hexa-x-rpm.onnx --name hexa-x-rpm \
+    --metrics reports/hexa-x-rpm-real/metrics.json --alert-levels $levels; }
 multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
   # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
   # held-out sets of the shipped model's figures (data/multi/double, triple, healthy)
@@ -361,7 +361,7 @@ shared() {  # docs/frames.md "One network for every frame": the shared network (
     $EVAL --model "runs/shared-rpm/${f#*:}-rpm.onnx" --data "data/shared-${f%%:*}" --out "reports/shared-rpm-${f#*:}" --no-plots
   done; }
 realflights() {  # docs/real-flights.md, real vehicles: the rrc, andy and discuss logs (../shared)
-  "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models/experimental --out docs/real-flights.md; }
+  "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models models --out docs/real-flights.md; }
 
 case "${1:-all}" in
   data) data_xl; data_heldout; data_c; data_d; data_e; data_f ;;

@@ -284,7 +284,7 @@ def render(outcomes: dict[str, list[Outcome]], models_dir: Path) -> str:
         "Regenerate: `python -m training.realflights` (or `bash training/protocols.sh "
         "realflights`). Every real vehicle's log in `../shared/data/real_logs` replayed by the "
         f"daemon's engine with the models of `{models_dir.name}/` and the daemon's default "
-        "decision rule and in-flight baseline. A flight is calibrated from its vehicle's "
+        "decision rule (with the alert levels of the model's card) and in-flight baseline. A flight is calibrated from its vehicle's "
         "healthy flights other than itself (never from the flight judged); a vehicle with no "
         "other healthy flight is judged without a calibration. Severities are percent of "
         "blade span; times are seconds of log time.",
@@ -328,7 +328,7 @@ def run(logs_dir: Path, models_dir: Path) -> dict[str, list[Outcome]]:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m training.realflights", description=__doc__)
     p.add_argument("--logs", type=Path, default=DEFAULT_LOGS)
-    p.add_argument("--models", type=Path, default=PROJECT_MODELS / "experimental")
+    p.add_argument("--models", type=Path, default=PROJECT_MODELS)
     p.add_argument("--out", type=Path, default=Path("docs/real-flights.md"))
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")

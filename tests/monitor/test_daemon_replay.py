@@ -137,7 +137,7 @@ def test_tlog_replay(models_dir: Path, tmp_path: Path) -> None:
 def test_real_logs_never_crash_and_never_read_healthy_out_of_domain(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
-    """The hexa logs (the quads are judged by models/experimental/quad-x-pwm.onnx:
+    """The hexa logs (the quads are judged by models/quad-x-pwm.onnx:
     tests/training/test_realflights.py). The hexa-plus is outside the models' domain: UNKNOWN
     throughout. The two HEXA CW_X logs have the geometry of hexa-X (served through the explicit
     permutation by motor position of tests/monitor/test_frame_permutation.py) until their failed

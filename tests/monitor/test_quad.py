@@ -1,5 +1,5 @@
 """A quad-X is served: a simulated quad-X log without ESC rpm is judged by the shipped
-``models/experimental/quad-x-pwm.onnx`` (picked by frame and rotor channel), not left UNKNOWN; its damaged rotor
+``models/quad-x-pwm.onnx`` (picked by frame and rotor channel), not left UNKNOWN; its damaged rotor
 is named. A frame with no model stays UNKNOWN with that reason."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from monitor.daemon.live import Daemon
 from monitor.daemon.sdnotify import Notifier
 from sitl.generate import GenerateOptions, generate
 
-MODELS = ROOT / "models" / "experimental"  # never picked by default (models/README.md)
+MODELS = ROOT / "models"
 QUAD_MODEL = MODELS / "quad-x-pwm.onnx"
 
 
@@ -62,7 +62,7 @@ def test_a_quad_x_log_is_served_by_the_quad_model(
     quad_logs: Path, name: str, rotors: set[int], tmp_path: Path
 ) -> None:
     if not QUAD_MODEL.exists():
-        pytest.skip("models/experimental/quad-x-pwm.onnx is not shipped")
+        pytest.skip("models/quad-x-pwm.onnx is not shipped")
     log = quad_logs / name / "flight_00000.bin"
     d, lines, text = _replay(log, tmp_path)
     assert "quad-x-pwm.onnx" in d.summary.model, text

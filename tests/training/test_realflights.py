@@ -12,7 +12,7 @@ from monitor.decision import DecisionConfig
 from monitor.model.infer import PROJECT_MODELS
 from training.realflights import BEGIN, END, VEHICLES, outcome, vehicle_calibration, write_section
 
-QUAD_MODEL = PROJECT_MODELS / "experimental" / "quad-x-pwm.onnx"
+QUAD_MODEL = PROJECT_MODELS / "quad-x-pwm.onnx"
 RRC = next(v for v in VEHICLES if v.key == "rrc")
 
 
@@ -38,17 +38,17 @@ def test_a_flight_is_never_calibrated_on_itself(real_logs_dir: Path) -> None:
 
 def _outcomes(real_logs_dir: Path, key: str) -> list[object]:
     if not QUAD_MODEL.exists():
-        pytest.skip("models/experimental/quad-x-pwm.onnx is not shipped")
+        pytest.skip("models/quad-x-pwm.onnx is not shipped")
     v = next(v for v in VEHICLES if v.key == key)
     return [
-        outcome(real_logs_dir, v, rl, PROJECT_MODELS / "experimental", DecisionConfig())
+        outcome(real_logs_dir, v, rl, PROJECT_MODELS, DecisionConfig())
         for rl in v.logs
     ]
 
 
 def test_every_real_quad_is_judged_by_the_quad_model(real_logs_dir: Path) -> None:
     """No real quad log is left UNKNOWN for want of a model; each is judged by
-    models/experimental/quad-x-pwm.onnx for most of its states after the first window."""
+    models/quad-x-pwm.onnx for most of its states after the first window."""
     for v in VEHICLES:
         for o in _outcomes(real_logs_dir, v.key):
             assert not o.error, o.error  # type: ignore[attr-defined]
@@ -62,8 +62,9 @@ def test_rrc_cut_m1_named_and_every_healthy_flight_learns_its_baseline(
 ) -> None:
     """The targets this model meets on the real vehicles (docs/real-flights.md has the rest):
     the 20 mm and 25 mm cuts on M1 named, their take-off damage caught against the calibration
-    (the in-flight baseline is not learnt on them); every healthy flight learns its baseline;
-    the andy quad raises nothing before its thrust loss at 29.7 s."""
+    (the in-flight baseline is not learnt on them); every healthy flight learns its baseline and
+    raises no alert (the model card's levels, chosen on simulated validation flights); the andy
+    quad raises nothing before its thrust loss at 29.7 s."""
     by_name = {o.log.name: o for o in _outcomes(real_logs_dir, "rrc")}  # type: ignore[attr-defined]
     for cut in ("20mm_straight", "25mm_hover"):
         o = by_name[f"quad_rrc_real_propcut{cut}_1.bin"]
@@ -73,5 +74,6 @@ def test_rrc_cut_m1_named_and_every_healthy_flight_learns_its_baseline(
     healthy += _outcomes(real_logs_dir, "discuss-0036") + _outcomes(real_logs_dir, "discuss-0039")
     for o in healthy:
         assert o.baseline.startswith("learnt at"), (o.log.name, o.baseline)  # type: ignore[attr-defined]
+        assert not [a for a in o.alerts if a[2] != "healthy"], (o.log.name, o.alerts)  # type: ignore[attr-defined]
     (andy,) = _outcomes(real_logs_dir, "andy")
     assert all(t >= 29.7 for t, *_ in andy.alerts), andy.alerts  # type: ignore[attr-defined]

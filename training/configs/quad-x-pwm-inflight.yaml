@@ -1,4 +1,4 @@
-# The quad-X motor-output model for after the in-flight baseline (models/experimental/quad-x-pwm-inflight.onnx):
+# The quad-X motor-output model for after the in-flight baseline (models/quad-x-pwm-inflight.onnx):
 # quad-x-pwm.yaml with every training and validation flight mapped onto equal rotor shares by its
 # own in-flight baseline, learnt from its first steady states as the daemon learns it. For a quad
 # without ESC telemetry. hexa-x-pwm.yaml's network on data/quad (the realistic simulator, every

@@ -1,4 +1,4 @@
-# The quad-X motor-output model (models/experimental/quad-x-pwm.onnx), for the common vehicle: a quad
+# The quad-X motor-output model (models/quad-x-pwm.onnx), for the common vehicle: a quad
 # without ESC telemetry. hexa-x-pwm.yaml's network on data/quad (the realistic simulator, every
 # realism effect drawn per vehicle and flight, 100 drawn airframes at the SCALE=2 of the published figures), sized for this project's CPU
 # budget: width 64, 30 epochs, at most 25 minutes on one core beside other jobs.
