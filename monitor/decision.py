@@ -123,7 +123,12 @@ class DecisionConfig:
             raise ConfigError(f"model alert_levels: expected numbers, got {given!r}") from None
         warning = new.get("warning_severity", self.warning_severity)
         critical = max(new.get("critical_severity", self.critical_severity), warning)
-        return replace(self, **new | {"critical_severity": critical})
+        return replace(
+            self,
+            warning_severity=warning,
+            critical_severity=critical,
+            smooth_s=new.get("smooth_s", self.smooth_s),
+        )
 
 
 MODEL_LEVELS = ("warning_severity", "critical_severity", "smooth_s")  # what a card may set

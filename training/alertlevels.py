@@ -111,7 +111,8 @@ def validation_flights(model: Model, data_dir: Path) -> list[FlightLabel]:
 def read_flights(j: Judge, flights: Sequence[FlightLabel]) -> list[Flight]:
     """Each flight's windows at stride 1; an unreadable flight is logged and left out."""
     out: list[Flight] = []
-    for lab, windows in zip(flights, iter_log_windows([f.log_path for f in flights], j.cfg)):
+    paths = [f.log_path for f in flights]
+    for lab, windows in zip(flights, iter_log_windows(paths, j.cfg), strict=True):
         try:
             tl, w = windows.get()
         except FdiError as exc:
@@ -218,9 +219,10 @@ def choose(
 
 
 def healthy_hours(flights: Sequence[Flight], rate_hz: float) -> float:
-    return sum(
-        float(f.t_end[-1] - f.t_end[0]) + 1.0 / rate_hz for f in flights if f.lab.healthy
-    ) / 3600.0
+    return (
+        sum(float(f.t_end[-1] - f.t_end[0]) + 1.0 / rate_hz for f in flights if f.lab.healthy)
+        / 3600.0
+    )
 
 
 def detected_faults(flights: Sequence[Flight]) -> int:
@@ -317,7 +319,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     after = None if args.in_flight_model == "none" else args.in_flight_model
     res = alert_levels(
-        args.model, args.data, after, _floats(args.smooth_s), margin=args.margin,
+        args.model,
+        args.data,
+        after,
+        _floats(args.smooth_s),
+        margin=args.margin,
         threads=args.threads,
     )
     out = Path(args.out)

@@ -2,15 +2,32 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import numpy as np
 import pytest
 
 from monitor.errors import FdiError
-from training.alertlevels import Row, choose, quiet_level
+from monitor.model.infer import Model
+from training.alertlevels import LEVEL_GRID, Row, alert_levels, apply, choose, quiet_level
+from training.evaluate import evaluate
+from training.export import export_run
+from training.fixtures import make_test_model
+from training.train import TrainConfig, fit
 
 
 def _rows(smooth: float, alarms: dict[float, int], detected: dict[float, int]) -> list[Row]:
     return [
-        Row(smooth, w, alarms.get(w, 0), 0, detected.get(w, 0), 20, 10.0 if detected.get(w) else None)
+        Row(
+            smooth,
+            w,
+            alarms.get(w, 0),
+            0,
+            detected.get(w, 0),
+            20,
+            10.0 if detected.get(w) else None,
+        )
         for w in (0.05, 0.06, 0.07, 0.08, 0.09, 0.10)
     ]
 
@@ -40,3 +57,44 @@ def test_a_quiet_default_rule_is_kept() -> None:
 def test_no_quiet_level_is_an_error() -> None:
     with pytest.raises(FdiError, match="no level"):
         choose(_rows(1.0, {0.10: 1}, {}), margin=0.01)
+
+
+def test_levels_chosen_on_the_validation_flights_are_the_rule_evaluate_then_uses(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """The sweep judges the model's validation flights only; ``apply`` writes the chosen levels
+    into the card (the weights untouched), and ``fdi-train evaluate`` judges with them."""
+    run_dir = tmp_path / "run"
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, run_dir, cfg, progress=False)
+    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-rpm.onnx")
+    before = Model.load(onnx_path)
+    res = alert_levels(onnx_path, flights_dir, None, smooths=(1.0, 5.0), threads=1)
+    rows = res["sweep"]
+    assert len(rows) == 2 * len(LEVEL_GRID) and {r["smooth_s"] for r in rows} == {1.0, 5.0}
+    n_val = len(before.meta.val_flights)
+    assert f"{n_val} validation flights" in res["alert_levels"]["chosen_on"]
+    levels = res["alert_levels"]
+    assert levels["warning_severity"] in LEVEL_GRID and levels["smooth_s"] in (1.0, 5.0)
+    chosen = next(
+        r
+        for r in rows
+        if r["smooth_s"] == levels["smooth_s"] and r["warning"] == levels["warning_severity"]
+    )
+    assert chosen["quiet"] and levels["critical_severity"] >= levels["warning_severity"]
+
+    apply([onnx_path], levels)
+    after = Model.load(onnx_path)
+    assert after.meta.alert_levels == levels
+    x = np.random.default_rng(0).normal(5200, 50, (8, 100, 18)).astype(np.float32)
+    np.testing.assert_array_equal(after.predict(x).severity, before.predict(x).severity)
+    evaluate(onnx_path, flights_dir, tmp_path / "report", plots=False, threads=1)
+    used = json.loads((tmp_path / "report" / "details.json").read_text())["decision"]
+    assert used["warning_severity"] == levels["warning_severity"]
+    assert used["smooth_s"] == levels["smooth_s"]
+
+
+def test_a_model_without_validation_flights_is_refused(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "hexa-x-rpm.onnx")
+    with pytest.raises(FdiError, match="no validation flights"):
+        alert_levels(path, tmp_path, None)

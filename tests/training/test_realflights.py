@@ -40,10 +40,7 @@ def _outcomes(real_logs_dir: Path, key: str) -> list[object]:
     if not QUAD_MODEL.exists():
         pytest.skip("models/quad-x-pwm.onnx is not shipped")
     v = next(v for v in VEHICLES if v.key == key)
-    return [
-        outcome(real_logs_dir, v, rl, PROJECT_MODELS, DecisionConfig())
-        for rl in v.logs
-    ]
+    return [outcome(real_logs_dir, v, rl, PROJECT_MODELS, DecisionConfig()) for rl in v.logs]
 
 
 def test_every_real_quad_is_judged_by_the_quad_model(real_logs_dir: Path) -> None:
