@@ -125,11 +125,15 @@
 #   demand_min: 0.3
 #   demand_cos: 0.9
 #   demand_samples: 3
-##  stuck: the ESC rpm range below stuck_rpm_ratio of its mean for stuck_samples while its output
-##  moves by stuck_output_move
-#   stuck_samples: 10
-#   stuck_rpm_ratio: 0.005
-#   stuck_output_move: 0.06
+##  stuck: over stuck_samples ESC samples (averaged in blocks of stuck_block), the slope of the
+##  motor's log rpm on its output below stuck_slope_ratio of the other motors' (at least
+##  stuck_min_slope), its output varying by stuck_output_std, for stuck_confirm samples in a row
+#   stuck_samples: 40
+#   stuck_block: 5
+#   stuck_output_std: 0.015
+#   stuck_slope_ratio: 0.1
+#   stuck_min_slope: 0.2
+#   stuck_confirm: 15
 ##  intermittent: the rpm collapsing and coming back twice within this window
 #   intermittent_window_s: 10.0
 

@@ -20,8 +20,20 @@ A failed motor is named with its kind:
   move, or its ``SERVOn_FUNCTION`` is switched
   away from the motor while flying (the channel taken from the autopilot). The motor is read on the
   output channel the parameters gave it when the detector was built, whatever happens to them.
-* ``stuck``: the RPM stays put (within ``stuck_rpm_ratio``) for ``stuck_samples`` ESC samples
-  while the motor's own output moves by ``stuck_output_move`` and the other rotors' RPM moves.
+* ``stuck``: the RPM no longer follows the output. Over the last ``stuck_samples`` ESC samples
+  each motor's log RPM is regressed on its output (the output at the sample's time), both
+  averaged in blocks of ``stuck_block`` samples (the output's fast noise, which no motor follows,
+  averaged out): a healthy motor's speed rises with its output, a frozen one's does not. A sample
+  is a hit when the motor's output varied (block means' standard deviation at least
+  ``stuck_output_std`` of the output range), its slope is below ``stuck_slope_ratio`` of the
+  median slope of the other motors whose outputs varied, that median is at least
+  ``stuck_min_slope`` (their speeds do follow), and its log RPM varied less than
+  ``stuck_flat_ratio`` of the others' median (a healthy motor whose output only answers a
+  disturbance of its speed, as in a gust, has a slope near zero too, but its speed moves);
+  ``stuck_confirm`` hits in a row name it. The other
+  motors are the reference, so what every ESC's telemetry shares (its lag, its filtering, the
+  motors' time constant) cancels; the ESC's measurement noise is uncorrelated with the output
+  and leaves the slope near zero.
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers.
 
@@ -92,9 +104,13 @@ class FailureConfig:
     demand_min: float = 0.3  # moment demand along one motor's factors (output fraction)
     demand_cos: float = 0.9
     demand_samples: int = 3
-    stuck_samples: int = 10
-    stuck_rpm_ratio: float = 0.005  # RPM range / mean below this: not moving
-    stuck_output_move: float = 0.06
+    stuck_samples: int = 40  # ESC samples regressed (4 s at 10 Hz)
+    stuck_block: int = 5  # samples averaged into one point of the regression
+    stuck_output_std: float = 0.01  # output sd (fraction of the range) that the RPM must show
+    stuck_slope_ratio: float = 0.1  # log-RPM-on-output slope below this of the others': a hit
+    stuck_min_slope: float = 0.2  # the others' median slope (log RPM per output range) at least
+    stuck_flat_ratio: float = 0.3  # and its log-RPM sd below this of the others' median sd
+    stuck_confirm: int = 10  # hits in a row
     intermittent_window_s: float = 10.0
 
     def __post_init__(self) -> None:
@@ -138,6 +154,9 @@ class _Motor:
     rpm: float = math.nan
     rpm_hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
     u_hist: deque[float] = field(default_factory=lambda: deque(maxlen=64))
+    # (time, output, log RPM) at each ESC sample while flying: the stuck rule's regression
+    tracking: deque[tuple[float, float, float]] = field(default_factory=lambda: deque(maxlen=256))
+    stuck_hits: int = 0
     collapses: deque[float] = field(default_factory=lambda: deque(maxlen=8))
     kind: str = ""
 
@@ -313,7 +332,10 @@ class FailureDetector:
         m.rpm = rpm
         m.rpm_hist.append((s.t_s, rpm))
         if self._u is None or not self._flying(s.t_s) or not self._has_rpm():
+            m.tracking.clear()
             return []
+        if rpm > 0:
+            m.tracking.append((s.t_s, float(self._u[k]), math.log(rpm)))
         others = [o.rpm for j, o in enumerate(self._m) if j != k and j + 1 not in self.failed]
         if not others:
             return []
@@ -348,23 +370,55 @@ class FailureDetector:
 
     def _stuck(self, k: int, t: float) -> list[Failure]:
         cfg, m = self.cfg, self._m[k]
-        n = cfg.stuck_samples
-        if len(m.rpm_hist) < n or len(m.u_hist) < n or m.kind:
+        if m.kind or m.collapsed:
             return []
-        if max(list(m.u_hist)[-n:]) - min(list(m.u_hist)[-n:]) < cfg.stuck_output_move:
-            return []  # the output asked for no change the RPM could have shown
-        rpm = np.array([r for _, r in list(m.rpm_hist)[-n:]])
-        mean = float(rpm.mean())
-        if mean <= 0 or float(np.ptp(rpm)) > cfg.stuck_rpm_ratio * mean:
+        if m.collapses and len(m.tracking) >= cfg.stuck_samples:
+            if m.collapses[-1] >= m.tracking[-cfg.stuck_samples][0]:
+                m.stuck_hits = 0
+                return []  # a collapse in the window: the intermittent rule's, not a slope
+        slope, spread = self._tracking(m)
+        if slope is None:
+            m.stuck_hits = 0
+            return []  # too few samples, or the output asked for no change the RPM could show
+        others = [
+            self._tracking(o) for j, o in enumerate(self._m) if j != k and j + 1 not in self.failed
+        ]
+        slopes = [b for b, _ in others if b is not None]
+        spreads = [sd for _, sd in others if sd is not None]
+        if not slopes or not spreads:
             return []
-        moving = []
-        for j, o in enumerate(self._m):
-            if j != k and len(o.rpm_hist) >= n:
-                r = np.array([x for _, x in list(o.rpm_hist)[-n:]])
-                moving.append(float(np.ptp(r)) / max(float(r.mean()), 1.0))
-        if not moving or float(np.median(moving)) < 4 * cfg.stuck_rpm_ratio:
+        ref = float(np.median(slopes))
+        flat = spread is not None and spread < cfg.stuck_flat_ratio * float(np.median(spreads))
+        if ref < cfg.stuck_min_slope or slope > cfg.stuck_slope_ratio * ref or not flat:
+            m.stuck_hits = 0
             return []
-        return self._fail(k + 1, "stuck", t, f"RPM held at {mean:.0f} while the others move")
+        m.stuck_hits += 1
+        if m.stuck_hits < cfg.stuck_confirm:
+            return []
+        return self._fail(
+            k + 1,
+            "stuck",
+            t,
+            f"RPM does not follow the output (slope {slope:.2f}, others {ref:.2f})",
+        )
+
+    def _tracking(self, m: _Motor) -> tuple[float | None, float | None]:
+        """Over a motor's last ``stuck_samples`` ESC samples in blocks of ``stuck_block``: the
+        slope of its log RPM on its output (None where its output varied too little) and the
+        standard deviation of its log RPM; both None with fewer samples."""
+        cfg = self.cfg
+        b = cfg.stuck_block
+        n = cfg.stuck_samples // b * b
+        if n < 2 * b or len(m.tracking) < n:
+            return None, None
+        blocks = np.array(list(m.tracking)[-n:])[:, 1:].reshape(n // b, b, 2).mean(axis=1)
+        u = blocks[:, 0] - blocks[:, 0].mean()
+        r = blocks[:, 1] - blocks[:, 1].mean()
+        spread = math.sqrt(float(r @ r) / len(r))
+        var = float(u @ u) / len(u)
+        if var < cfg.stuck_output_std**2:
+            return None, spread
+        return float(u @ r) / len(u) / var, spread
 
     def _fail(self, motor: int, kind: str, t: float, rule: str) -> list[Failure]:
         m = self._m[motor - 1]

@@ -76,6 +76,29 @@ def test_rpm_collapse_under_a_high_output_is_a_dead_motor() -> None:
     assert found[0].text == "FDI: motor 3 failed (dead)"
 
 
+def test_an_rpm_that_no_longer_follows_its_output_is_a_stuck_motor() -> None:
+    """From 10 s motor 4's speed is frozen (its telemetry noise goes on) while its output moves
+    as the others' do: their speeds follow their outputs, its does not. Before, nothing."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        return np.round(1550 + 60 * np.sin(0.7 * t + np.arange(6)) + rng.normal(0, 8, 6))
+
+    def following(t: float, rng: np.random.Generator) -> np.ndarray:
+        return 4500 + 100 * np.sin(0.7 * t + np.arange(6)) + rng.normal(0, 15, 6)
+
+    def rpm(t: float, rng: np.random.Generator) -> np.ndarray:
+        r = following(t, rng)
+        if t >= 10.0:
+            r[3] = 4500 + 100 * np.sin(0.7 * 10.0 + 3) + rng.normal(0, 15)
+        return r
+
+    for seed in range(3):
+        found = _fly(FailureDetector(HEXA), pwm, rpm, 30.0, seed)
+        assert [(f.motor, f.kind) for f in found] == [(4, "stuck")], found
+        assert 10.0 < found[0].t_s < 16.0 and "does not follow" in found[0].rule
+        assert _fly(FailureDetector(HEXA), pwm, following, 30.0, seed) == []
+
+
 def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> None:
     """The mixer's answer to losing motor 3 (front right): motor 3 up, its opposite 4 at the floor."""
 
