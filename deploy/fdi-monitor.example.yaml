@@ -127,13 +127,15 @@
 #   demand_samples: 3
 ##  stuck: over stuck_samples ESC samples (averaged in blocks of stuck_block), the slope of the
 ##  motor's log rpm on its output below stuck_slope_ratio of the other motors' (at least
-##  stuck_min_slope), its output varying by stuck_output_std, for stuck_confirm samples in a row
+##  stuck_min_slope), its output varying by stuck_output_std, its log rpm spread below
+##  stuck_flat_ratio of the others', for stuck_confirm samples in a row
 #   stuck_samples: 40
 #   stuck_block: 5
-#   stuck_output_std: 0.015
+#   stuck_output_std: 0.01
 #   stuck_slope_ratio: 0.1
 #   stuck_min_slope: 0.2
-#   stuck_confirm: 15
+#   stuck_flat_ratio: 0.3
+#   stuck_confirm: 10
 ##  intermittent: the rpm collapsing and coming back twice within this window
 #   intermittent_window_s: 10.0
 
