@@ -94,17 +94,18 @@ def test_a_bad_log_fails_its_page_only(tmp_path: Path, capsys: pytest.CaptureFix
 def test_a_real_log_out_of_the_models_domain_has_a_page(
     real_logs_dir: Path, tmp_path: Path
 ) -> None:
-    """A real quad log (no shipped quad model): the page says why there is no verdict, in the
-    vehicle's own four rotors, and never calls a rotor healthy."""
+    """A real log of a frame that no shipped model serves (ArduPilot SITL's hexa-plus): the page
+    says why there is no verdict, in the vehicle's own six rotors, and never calls a rotor
+    healthy."""
     pytest.importorskip("plotly", reason="the report needs the fleet extra")
     from monitor.report.page import verdict_words, write_page
     from monitor.report.record import replay_log
 
-    rec = replay_log(real_logs_dir / "quad_rrc_real_propcut20mm_straight_1.bin")
-    assert rec.rotor_count == 4 and rec.frame is not None and rec.frame.name == "quad-x"
+    rec = replay_log(real_logs_dir / "hexaplus_rrc_sitl_m3_fail_crash.bin")
+    assert rec.rotor_count == 6 and rec.frame is not None and rec.frame.name == "hexa-plus"
     assert set(rec.monitor_state) == {"UNKNOWN"} and rec.unknown_share == 1.0
     words, named = verdict_words(rec)
     assert words.startswith("No verdict") and "out of domain" in words and named == []
     assert {v.state for v in rec.final()} == {"UNKNOWN"}
-    page = write_page(rec, tmp_path, "quad").read_text()
+    page = write_page(rec, tmp_path, "hexa-plus").read_text()
     assert "class='UNKNOWN'" in page
