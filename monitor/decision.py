@@ -121,13 +121,23 @@ class DecisionConfig:
             new = {k: float(v) for k, v in given.items()}
         except (TypeError, ValueError):
             raise ConfigError(f"model alert_levels: expected numbers, got {given!r}") from None
-        warning = new.get("warning_severity", self.warning_severity)
-        critical = max(new.get("critical_severity", self.critical_severity), warning)
+        return self.with_levels(**new)
+
+    def with_levels(
+        self,
+        warning_severity: float | None = None,
+        critical_severity: float | None = None,
+        smooth_s: float | None = None,
+    ) -> DecisionConfig:
+        """This rule with the levels given replaced; the critical level is at least the
+        warning level."""
+        warning = self.warning_severity if warning_severity is None else warning_severity
+        critical = self.critical_severity if critical_severity is None else critical_severity
         return replace(
             self,
             warning_severity=warning,
-            critical_severity=critical,
-            smooth_s=new.get("smooth_s", self.smooth_s),
+            critical_severity=max(critical, warning),
+            smooth_s=self.smooth_s if smooth_s is None else smooth_s,
         )
 
 

@@ -47,10 +47,9 @@ import numpy.typing as npt
 from monitor.decision import DecisionConfig
 from monitor.errors import FdiError
 from monitor.model.baseline import BaselineConfig
-from monitor.model.infer import Model
+from monitor.model.infer import Model, read_metadata
 from training.dataset import FlightLabel, list_flights
 from training.evaluate import (
-    ISOLATION_MIN,
     Alerts,
     InFlightTally,
     Judge,
@@ -91,6 +90,7 @@ class Row:
     detected: int
     faults: int
     median_delay_s: float | None
+    healthy_h: float  # hours of healthy flight judged
 
     @property
     def quiet(self) -> bool:
@@ -153,12 +153,8 @@ def rule_row(
         len(a.delays),
         a.n_faults,
         float(np.median(a.delays)) if a.delays else None,
+        a.healthy_s / 3600.0,
     )
-
-
-def rule_at(base: DecisionConfig, smooth_s: float, warning: float) -> DecisionConfig:
-    critical = max(base.critical_severity, warning)
-    return replace(base, smooth_s=smooth_s, warning_severity=warning, critical_severity=critical)
 
 
 def sweep(
@@ -171,7 +167,8 @@ def sweep(
     for s in smooths:
         series = published(replace(j, decision=replace(j.decision, smooth_s=s)), flights)
         for w in levels:
-            rows.append(rule_row(rule_at(j.decision, s, w), flights, series, j.model.meta.rate_hz))
+            rule = j.decision.with_levels(warning_severity=w, smooth_s=s)
+            rows.append(rule_row(rule, flights, series, j.model.meta.rate_hz))
         log.info("smooth_s %g: %s", s, quiet_level([r for r in rows if r.smooth_s == s]))
     return rows
 
@@ -218,22 +215,6 @@ def choose(
     return best[1], best[2]
 
 
-def healthy_hours(flights: Sequence[Flight], rate_hz: float) -> float:
-    return (
-        sum(float(f.t_end[-1] - f.t_end[0]) + 1.0 / rate_hz for f in flights if f.lab.healthy)
-        / 3600.0
-    )
-
-
-def detected_faults(flights: Sequence[Flight]) -> int:
-    return sum(
-        1
-        for f in flights
-        for fault in f.lab.faults
-        if float(fault["severity"]) >= ISOLATION_MIN and float(fault.get("onset_s") or 0) > 0
-    )
-
-
 def alert_levels(
     model_path: str | Path,
     data_dir: str | Path,
@@ -262,14 +243,13 @@ def alert_levels(
     read = read_flights(j, flights)
     rows = sweep(j, read, smooths, levels)
     row, quiet = choose(rows, margin)
-    rate = model.meta.rate_hz
     chosen = {
         "warning_severity": row.warning,
         "critical_severity": max(DecisionConfig().critical_severity, row.warning),
         "smooth_s": row.smooth_s,
         "chosen_on": (
-            f"{len(read)} validation flights of {d.name} ({healthy_hours(read, rate):.2f} h "
-            f"healthy, {detected_faults(read)} faults of 5 % and more): quiet from "
+            f"{len(read)} validation flights of {d.name} ({row.healthy_h:.2f} h "
+            f"healthy, {row.faults} faults of 5 % and more): quiet from "
             f"{quiet:.3f}, plus a margin of {margin:g} (training.alertlevels)"
         ),
         "validation_detected": f"{row.detected} of {row.faults}",
@@ -291,7 +271,7 @@ def apply(paths: Sequence[str | Path], levels: dict[str, Any]) -> None:
     from training.onnx_meta import save_onnx
 
     for p in paths:
-        meta = Model.load(p, threads=1).meta
+        meta = read_metadata(p)
         save_onnx(onnx.load(str(p)), replace(meta, alert_levels=levels), p)
         log.info("%s: alert levels written", p)
 

@@ -674,13 +674,9 @@ def response_fit_overlap(meta: Any, flights: Sequence[FlightLabel]) -> list[str]
 def decision_of_args(smooth_s: float | None, warning: float | None) -> DecisionConfig:
     """The daemon's rule (the model card's levels applied by ``make_judge``), or the levels given
     on the command line instead of the card's."""
-    given = {"smooth_s": smooth_s, "warning_severity": warning}
-    given = {k: v for k, v in given.items() if v is not None}
-    if not given:
+    if smooth_s is None and warning is None:
         return DecisionConfig()
-    base = DecisionConfig()
-    critical = max(base.critical_severity, given.get("warning_severity", 0.0))
-    return DecisionConfig(**given, critical_severity=critical, from_model=False)
+    return DecisionConfig(from_model=False).with_levels(warning_severity=warning, smooth_s=smooth_s)
 
 
 def main(argv: Sequence[str]) -> int:

@@ -153,10 +153,12 @@ class _Motor:
     held_others_hi: npt.NDArray[np.float64] | None = None
     rpm: float = math.nan
     rpm_hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
-    u_hist: deque[float] = field(default_factory=lambda: deque(maxlen=64))
     # (time, output, log RPM) at each ESC sample while flying: the stuck rule's regression
     tracking: deque[tuple[float, float, float]] = field(default_factory=lambda: deque(maxlen=256))
     stuck_hits: int = 0
+    # the stuck rule's regression of ``tracking`` as it stands (None: not computed since the
+    # last sample), read by every motor's rule until this motor's next ESC sample
+    fit: tuple[float | None, float | None] | None = None
     collapses: deque[float] = field(default_factory=lambda: deque(maxlen=8))
     kind: str = ""
 
@@ -257,8 +259,6 @@ class FailureDetector:
             return []
         u = (pwm - self.pwm_min) / (self.pwm_max - self.pwm_min)
         self._u = u
-        for k, m in enumerate(self._m):
-            m.u_hist.append(float(u[k]))
         cfg = self.cfg
         ok = [k for k in range(len(u)) if k + 1 not in self.failed]
         spinning = (
@@ -333,9 +333,11 @@ class FailureDetector:
         m.rpm_hist.append((s.t_s, rpm))
         if self._u is None or not self._flying(s.t_s) or not self._has_rpm():
             m.tracking.clear()
+            m.fit = None
             return []
         if rpm > 0:
             m.tracking.append((s.t_s, float(self._u[k]), math.log(rpm)))
+            m.fit = None
         others = [o.rpm for j, o in enumerate(self._m) if j != k and j + 1 not in self.failed]
         if not others:
             return []
@@ -406,6 +408,11 @@ class FailureDetector:
         """Over a motor's last ``stuck_samples`` ESC samples in blocks of ``stuck_block``: the
         slope of its log RPM on its output (None where its output varied too little) and the
         standard deviation of its log RPM; both None with fewer samples."""
+        if m.fit is None:
+            m.fit = self._fit(m)
+        return m.fit
+
+    def _fit(self, m: _Motor) -> tuple[float | None, float | None]:
         cfg = self.cfg
         b = cfg.stuck_block
         n = cfg.stuck_samples // b * b

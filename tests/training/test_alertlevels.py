@@ -27,6 +27,7 @@ def _rows(smooth: float, alarms: dict[float, int], detected: dict[float, int]) -
             detected.get(w, 0),
             20,
             10.0 if detected.get(w) else None,
+            0.2,
         )
         for w in (0.05, 0.06, 0.07, 0.08, 0.09, 0.10)
     ]
