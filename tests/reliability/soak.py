@@ -5,7 +5,8 @@ accelerated vehicle: memory (RSS) growth, latency drift and counters.
 ``Daemon`` engine, in both paths (the batch path of ``--speed max`` and the streaming path), RSS
 sampled after each pass. ``live_soak(vehicle_s, speed)``: ``fdi-monitor`` against a
 ``FakeVehicle`` at ``speed`` x real time, NAMED_VALUE_FLOAT latency (vehicle send -> receive,
-wall clock) and the monitor's RSS over the run. ``python tests/reliability/soak.py --hours 24
+wall clock), the monitor's CPU time per vehicle second and its RSS over the run. Drift is judged
+in CPU time: wall time and latency also count the time a loaded machine gives to others. ``python tests/reliability/soak.py --hours 24
 --live-s 3600`` is the long form (docs/reliability.md); tests/reliability/test_soak.py the short.
 """
 
@@ -17,6 +18,7 @@ import gc
 import io
 import json
 import logging
+import os
 import statistics
 import sys
 import time
@@ -47,6 +49,13 @@ def rss_mb(pid: int | str = "self") -> float:
     return float("nan")
 
 
+def cpu_s(pid: int | str = "self") -> float:
+    """The process's user + system CPU seconds (all its threads): a cost that, unlike wall
+    time, a loaded machine does not inflate, so drift is measured in it."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def replay_soak(hours: float, models_dir: Path, speed: str = "max") -> dict[str, object]:
     """``hours`` of flights replayed by one process. ``--speed max`` (batch): the fixture
     replayed again and again, a fresh engine each time with the models opened once, as a
@@ -56,6 +65,7 @@ def replay_soak(hours: float, models_dir: Path, speed: str = "max") -> dict[str,
     passes = max(1, round(hours * 3600 / LOG_S))
     rss: list[float] = []
     walls: list[float] = []
+    cpus: list[float] = []
     evals = valid = alerts = 0
     logging.disable(logging.WARNING)
     try:
@@ -63,7 +73,7 @@ def replay_soak(hours: float, models_dir: Path, speed: str = "max") -> dict[str,
         summary = Summary(str(FAULT_LOG), 6)
         samples = None
         for k in range(passes):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             if speed == "max":  # a fresh engine, the models opened once (as a fleet worker)
                 summary = Summary(str(FAULT_LOG), 6)
                 d.engine = Engine(
@@ -86,6 +96,7 @@ def replay_soak(hours: float, models_dir: Path, speed: str = "max") -> dict[str,
                 for smp in samples:
                     d.engine.push(Sample(smp.stream, smp.t_s + shift, smp.values))
             walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             if k % max(1, passes // 50) == 0 or k == passes - 1:
                 gc.collect()
                 rss.append(rss_mb())
@@ -106,6 +117,8 @@ def replay_soak(hours: float, models_dir: Path, speed: str = "max") -> dict[str,
         "rss_growth_after_warmup_mb": round(rss[-1] - warm, 2),
         "pass_s_first_quarter": round(statistics.median(walls[:q]), 4),
         "pass_s_last_quarter": round(statistics.median(walls[-q:]), 4),
+        "pass_cpu_s_first_quarter": round(statistics.median(cpus[:q]), 4),
+        "pass_cpu_s_last_quarter": round(statistics.median(cpus[-q:]), 4),
         "evaluations": evals,
         "valid": valid,
         "alerts": alerts,
@@ -131,9 +144,11 @@ def live_soak(vehicle_s: float, speed: float, model: Path) -> dict[str, object]:
         port, speed=speed, duration_s=vehicle_s, fault_rotor=2, fault_onset_s=vehicle_s / 2
     ).start()
     rss: list[tuple[float, float]] = []
+    cpu: list[tuple[float, float]] = []  # (vehicle s, monitor CPU s)
     t0 = time.perf_counter()
     while not v.done:
         rss.append((v.t_s, rss_mb(p.pid)))
+        cpu.append((v.t_s, cpu_s(p.pid)))
         v.join(max(0.5, vehicle_s / speed / 40))
     rc, out, err, _ = stop_process(p)
     v.stop()
@@ -155,11 +170,21 @@ def live_soak(vehicle_s: float, speed: float, model: Path) -> dict[str, object]:
         "rss_growth_after_warmup_mb": round(rss[-1][1] - warm[0], 2),
         "latency_ms_first_quarter": round(statistics.median(lat[:q]), 2) if lat else None,
         "latency_ms_last_quarter": round(statistics.median(lat[-q:]), 2) if lat else None,
+        "cpu_ms_per_vehicle_s_first_quarter": _cpu_rate(cpu, 0.0, vehicle_s / 4),
+        "cpu_ms_per_vehicle_s_last_quarter": _cpu_rate(cpu, vehicle_s * 3 / 4, vehicle_s),
         "named_values": len(v.got.named),
         "alert_texts": sum("FDI: rotor" in t[2] for t in v.got.texts),
         "messages_sent_by_vehicle": v.sent,
         "summary_tail": out.strip().splitlines()[-6:],
     }
+
+
+def _cpu_rate(cpu: list[tuple[float, float]], t0: float, t1: float) -> float | None:
+    """The monitor's CPU milliseconds per vehicle second between the samples nearest ``t0`` and
+    ``t1`` (None where they coincide)."""
+    a = min(cpu, key=lambda c: abs(c[0] - t0))
+    b = min(cpu, key=lambda c: abs(c[0] - t1))
+    return round((b[1] - a[1]) * 1000 / (b[0] - a[0]), 2) if b[0] > a[0] else None
 
 
 def main(argv: list[str] | None = None) -> int:

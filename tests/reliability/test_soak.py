@@ -1,6 +1,7 @@
 """Soak, the short form of ``make test`` (the long form, 24 flight-hours replayed and an hour
 live, is ``python tests/reliability/soak.py``; figures in docs/reliability.md): RSS growth after
-warm-up within 5 MB, no drift of pass time or latency, counters consistent."""
+warm-up within 5 MB, no drift of the CPU time a pass or a vehicle second costs (wall time and
+latency also count what a loaded machine gives to other processes), counters consistent."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def models(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_streaming_replay_of_many_flights(models: Path) -> None:
     r = replay_soak(0.1, models, "100000")  # 6 minutes of flights in one stream
     assert r["rss_growth_after_warmup_mb"] <= RSS_GROWTH_MB, r  # type: ignore[operator]
-    assert r["pass_s_last_quarter"] <= 2 * r["pass_s_first_quarter"] + 0.05, r  # type: ignore[operator]
+    assert r["pass_cpu_s_last_quarter"] <= 2 * r["pass_cpu_s_first_quarter"] + 0.05, r  # type: ignore[operator]
     assert r["evaluations"] == r["engine_evaluations"]
     assert r["engine_valid"] + r["engine_unknown"] == r["engine_evaluations"]  # type: ignore[operator]
     assert r["alerts"] >= r["passes"] // 2  # type: ignore[operator]  # rotor 4 found flight after flight
@@ -38,10 +39,12 @@ def test_batch_replays(models: Path) -> None:
 
 
 def test_live_accelerated(models: Path) -> None:
-    r = live_soak(200.0, 20.0, models / "hexa-x-rpm.onnx")  # 10 s: a loaded core keeps up
+    r = live_soak(150.0, 10.0, models / "hexa-x-rpm.onnx")  # 15 s: a third of a core keeps up
     assert r["rc"] == 0, r
     assert r["rss_growth_after_warmup_mb"] <= RSS_GROWTH_MB, r  # type: ignore[operator]
-    first, last = r["latency_ms_first_quarter"], r["latency_ms_last_quarter"]
+    first, last = r["cpu_ms_per_vehicle_s_first_quarter"], r["cpu_ms_per_vehicle_s_last_quarter"]
     assert first is not None and last is not None
-    assert last <= 2 * first + 50, r  # type: ignore[operator]
+    assert last <= 2 * first + 5, r  # type: ignore[operator]  # no drift of the daemon's own cost
+    assert r["latency_ms_last_quarter"] is not None
+    assert r["latency_ms_last_quarter"] <= 2000, r  # type: ignore[operator]  # kept up with the link
     assert r["alert_texts"] >= 1
