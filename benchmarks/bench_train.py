@@ -12,9 +12,11 @@ windows a step); ``compact_w48`` the narrower default of ``CompactCNN``, for ref
 Inference: onnxruntime, one thread, one window per call (the daemon's case), milliseconds per
 window (median of repeated calls). Targets: compact at least 50x paper's training
 throughput, and 0.2 ms or less per window. Also the latency and size of every shipped
-``models/*.onnx`` (``--shipped-only``: only those, in seconds), and of a pair of ``compact``
-members (an ensemble, as the RPM model is shipped) exported as one network (``FusedEnsemble``)
-and as two graphs side by side, in the same run.
+``models/*.onnx`` beside the paper CNN in interleaved rounds (``--shipped-only``: only those, in
+seconds), and of a pair of ``compact``
+members (an ensemble, as the RPM model is shipped) exported as one network (``FusedEnsemble``),
+as two graphs side by side, and as one network with its convolutions left 1-D (without
+``training.onnxform.conv2d_form``), in the same run.
 """
 
 from __future__ import annotations
@@ -125,8 +127,8 @@ def infer_ms(name: str, seconds: float) -> tuple[float, int]:
 
 def pair_ms(name: str, seconds: float) -> dict[str, float]:
     """Latency of an ensemble of two ``name`` members (as shipped) exported as one network
-    (``FusedEnsemble``) and as two graphs side by side (each member fused alone), in the same
-    run: medians of interleaved rounds."""
+    (``FusedEnsemble``), as two graphs side by side (each member fused alone), and as one network
+    with 1-D convolutions, in the same run: medians of interleaved rounds."""
     arch, args = variant_args(name)
     member = {"arch": arch, "args": args}
     pair = build_model("ensemble", {"members": [member, member]}).eval()
@@ -135,12 +137,18 @@ def pair_ms(name: str, seconds: float) -> dict[str, float]:
     forms = {
         "one_network_ms": to_onnx(pair, T, F).SerializeToString(),
         "side_by_side_ms": to_onnx(apart, T, F).SerializeToString(),
+        "one_network_conv1d_ms": to_onnx(pair, T, F, conv2d=False).SerializeToString(),
     }
-    # interleaved rounds: this machine's speed drifts by tens of percent over seconds, which one
-    # measurement after the other reads as a difference between the forms
-    rounds: dict[str, list[float]] = {k: [] for k in forms}
+    return interleaved_ms(forms, seconds)
+
+
+def interleaved_ms(models: dict[str, bytes | str], seconds: float) -> dict[str, float]:
+    """``session_ms`` of each model in ``ROUNDS`` interleaved rounds, the median of each: this
+    machine's speed drifts by tens of percent over seconds, which one measurement after the
+    other reads as a difference between the models."""
+    rounds: dict[str, list[float]] = {k: [] for k in models}
     for _ in range(ROUNDS):
-        for k, proto in forms.items():
+        for k, proto in models.items():
             rounds[k].append(session_ms(proto, seconds / ROUNDS))
     return {k: round(float(np.median(v)), 4) for k, v in rounds.items()}
 
@@ -186,17 +194,21 @@ def main() -> int:
     shipped = sorted((ROOT / "models").glob("*.onnx")) + sorted(
         (ROOT / "models" / "experimental").glob("*.onnx")
     )
+    paper = build_model(*variant_args("paper")).eval()
+    names = {str(p.relative_to(ROOT / "models")): p for p in shipped}
+    ms = interleaved_ms(  # the paper's CNN, the baseline, in the same rounds
+        {k: str(p) for k, p in names.items()}
+        | {"paper_cnn": to_onnx(paper, T, F).SerializeToString()},
+        args.seconds / 2,
+    )
     result["shipped"] = {
-        str(p.relative_to(ROOT / "models")): {
-            "onnx_bytes": p.stat().st_size,
-            "onnxruntime_ms_per_window_1thread": round(session_ms(str(p), args.seconds / 2), 4),
-        }
-        for p in shipped
+        k: {"onnx_bytes": p.stat().st_size, "onnxruntime_ms_per_window_1thread": ms[k]}
+        for k, p in names.items()
     }
     result["shipped_ms_le_0.2"] = all(
         v["onnxruntime_ms_per_window_1thread"] <= 0.2 for v in result["shipped"].values()
     )
-    paper_ms = infer_ms("paper", args.seconds / 2)[0]  # the baseline, in the same run
+    paper_ms = ms["paper_cnn"]
     result["paper_ms_per_window_1thread"] = round(paper_ms, 4)
     for v in result["shipped"].values():
         v["over_paper"] = round(v["onnxruntime_ms_per_window_1thread"] / paper_ms, 4)
@@ -228,6 +240,9 @@ def targets(result: dict[str, Any]) -> dict[str, bool]:
     pair = result["compact_pair"]
     pair["side_by_side_over_one_network"] = round(
         pair["side_by_side_ms"] / pair["one_network_ms"], 2
+    )
+    pair["conv1d_over_conv2d_form"] = round(
+        pair["one_network_conv1d_ms"] / pair["one_network_ms"], 2
     )
     return {
         "train_ratio_ge_50": result["compact_chunked_over_paper_train_throughput"] >= 50,

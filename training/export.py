@@ -29,6 +29,7 @@ from monitor.errors import FdiError
 from monitor.model.infer import ModelMeta
 from training.model import fused
 from training.onnx_meta import save_onnx
+from training.onnxform import conv2d_form
 from training.train import Z90, Run, load_run
 
 log = logging.getLogger(__name__)
@@ -87,10 +88,14 @@ def flush_onnx_subnormals(proto: onnx.ModelProto) -> int:
     return n
 
 
-def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelProto:
+def to_onnx(
+    model: torch.nn.Module, window: int, n_features: int, *, conv2d: bool = True
+) -> onnx.ModelProto:
     """The network as an ONNX model (opset 17, TorchScript exporter, dynamic batch): its
     inference form (``training.model.fused``: the same function in fewer nodes), subnormal weights
-    flushed to zero (``flush_onnx_subnormals``). The caller's network is not changed."""
+    flushed to zero (``flush_onnx_subnormals``), its convolutions written in two dimensions
+    (``training.onnxform.conv2d_form``; ``conv2d=False`` keeps them as exported, for the
+    benchmark's side-by-side). The caller's network is not changed."""
     model.eval()
     model = fused(model)
     buf = io.BytesIO()
@@ -109,6 +114,8 @@ def to_onnx(model: torch.nn.Module, window: int, n_features: int) -> onnx.ModelP
     proto = onnx.load_from_string(buf.getvalue())
     if n := flush_onnx_subnormals(proto):
         log.info("flushed %d subnormal weights to zero", n)
+    if conv2d:
+        conv2d_form(proto)
     return proto
 
 
