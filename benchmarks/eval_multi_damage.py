@@ -2,7 +2,10 @@
 daemon replays each log (``fdi-monitor --connect LOG --output JSONL``).
 
     .venv/bin/python benchmarks/eval_multi_damage.py DIR [--model models/hexa-x-rpm.onnx]
-        [--calibration FILE] [--jobs 2] [--out FILE.json]
+        [--several models/hexa-x-rpm-several.onnx] [--calibration FILE] [--jobs 2] [--out FILE.json]
+
+``--several FILE``: the daemon runs FILE beside the model, for several damaged rotors
+(``model.several_path``, ``monitor.model.several``); without it the model judges alone.
 
 For every flight of DIR (``fdi-sitl generate`` logs and labels, tip loss from the start): the
 published estimates (1 s average) of every valid state after the window has filled, against the
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
@@ -28,7 +32,9 @@ BIN = ROOT / ".venv" / "bin"
 NAMED = ("SUSPECT", "FAULT")
 
 
-def replay(log: Path, model: Path, calibration: Path | None, work: Path) -> list[dict[str, Any]]:
+def replay(
+    log: Path, model: Path, calibration: Path | None, work: Path, several: Path | None = None
+) -> list[dict[str, Any]]:
     out = work / f"{log.parent.name}-{log.stem}.jsonl"
     cmd = [
         str(BIN / "fdi-monitor"),
@@ -41,7 +47,8 @@ def replay(log: Path, model: Path, calibration: Path | None, work: Path) -> list
     ]
     if calibration is not None:
         cmd += ["--calibration", str(calibration)]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=600, cwd=ROOT)
+    env = os.environ | {"FDI_MODEL_SEVERAL_PATH": str(several) if several else "off"}
+    subprocess.run(cmd, check=True, capture_output=True, timeout=600, cwd=ROOT, env=env)
     return [json.loads(line) for line in out.read_text().splitlines()]
 
 
@@ -104,17 +111,23 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("data", type=Path)
     ap.add_argument("--model", type=Path, default=ROOT / "models" / "hexa-x-rpm.onnx")
+    ap.add_argument("--several", type=Path, default=None, help="a model for several rotors")
     ap.add_argument("--calibration", type=Path, default=None)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     logs = sorted(args.data.glob("flight_*.bin"))
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
-        states = list(pool.map(lambda p: replay(p, args.model, args.calibration, Path(tmp)), logs))
+        states = list(
+            pool.map(
+                lambda p: replay(p, args.model, args.calibration, Path(tmp), args.several), logs
+            )
+        )
     rows = [judge(p, s) for p, s in zip(logs, states, strict=True)]
     res = {
         "data": str(args.data),
         "model": str(args.model),
+        "several": None if args.several is None else str(args.several),
         "calibration": None if args.calibration is None else str(args.calibration),
         "summary": summarise(rows),
         "flights": rows,

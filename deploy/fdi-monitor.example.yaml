@@ -37,6 +37,10 @@
 ##  the model for after the in-flight baseline is learnt (in_flight_baseline below);
 ##  "": the shipped one that fits (none when path is set)
 #   in_flight_path: ""
+##  the model for several damaged rotors, run beside the vehicle's model: its estimates are
+##  published where it reads two or more rotors damaged; "": the shipped one that fits (none
+##  when path is set); "off": none
+#   several_path: ""
 ##  run the model on every Nth new state
 #   stride: 1
 

@@ -42,6 +42,7 @@ from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model, ShippedModels
+from monitor.model.several import gate_series
 from monitor.pipeline.frames import frame_by_name
 from monitor.report.onray import Outcome
 from training.baseline import Ridge
@@ -132,6 +133,7 @@ class Judge:
     decision: DecisionConfig
     cfg: Any  # the pipeline's (stride 1)
     ifb: BaselineConfig | None
+    several: Model | None = None  # the model for several damaged rotors beside it
 
 
 @dataclass
@@ -268,7 +270,11 @@ def make_judge(
     threads: int,
     in_flight_baseline: BaselineConfig | None,
     in_flight_model: str | Path | None,
+    several_model: str | Path | None = None,
 ) -> Judge:
+    """The daemon's way of judging ``model``'s flights. ``in_flight_model`` and
+    ``several_model``: "auto" (the one beside ``model_path`` that fits, as the daemon picks the
+    shipped ones), ``None`` (none) or a file."""
     meta = model.meta
     after_path = in_flight_model_path(model_path, model, in_flight_model)
     after = Model.load(after_path, threads=threads) if after_path else None
@@ -288,6 +294,7 @@ def make_judge(
     # As the daemon: ESC RPM where the log has it (an RPM model refuses a log without); a motor
     # output model reads motor outputs even where RPM exists.
     channel = "pwm" if meta.rotor_channel == "pwm" else "auto"
+    several = _several_model(model_path, model, several_model, threads)
     return Judge(
         model,
         after,
@@ -297,12 +304,42 @@ def make_judge(
         decision.for_model(meta.alert_levels),
         pipeline_cfg(meta.rate_hz, meta.window, 1, channel),
         ifb,
+        several,
     )
 
 
+def _several_model(
+    model_path: str | Path, model: Model, several_model: str | Path | None, threads: int
+) -> Model | None:
+    if several_model is None:
+        return None
+    if several_model == "auto":
+        try:
+            found = ShippedModels("", str(Path(model_path).parent)).several(
+                frame_by_name(model.meta.frame),
+                model.meta.rotor_channel,  # type: ignore[arg-type]
+            )
+        except FdiError:
+            found = None
+        return Model.load(found.path, threads=threads) if found is not None else None
+    several = Model.load(several_model, threads=threads)
+    if several.meta.several_level is None:
+        raise ModelError(f"{several_model} is not a model for several damaged rotors")
+    return several
+
+
 def check_after_model(j: Judge, sel: Selection) -> None:
-    """The model for after the in-flight baseline judges the same flights: none of them may be
-    one it trained or validated on either (``FdiError``); the proof says so."""
+    """The model for after the in-flight baseline and the model for several damaged rotors judge
+    the same flights: none of them may be one they trained or validated on either
+    (``FdiError``); the proof says so."""
+    if j.several is not None and sel.kind != "random":
+        sm = j.several.meta
+        refuse_seen(sel.flights, sm.train_flights, sm.val_flights, sm.name)
+        sel.proof["several_model"] = {
+            "name": sm.name,
+            "train_flights": len(sm.train_flights),
+            "val_flights": len(sm.val_flights),
+        }
     if j.after is None or sel.kind == "random":
         return
     am = j.after.meta
@@ -330,7 +367,8 @@ def published_series(
     meta = j.model.meta
     if j.ifb is None:
         pr = j.model.predict(x, calibration=cal)
-        return smooth_series(j.decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi), None
+        own = smooth_series(j.decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi)
+        return _gated(j, x, t_end, cal, own), None
     bl = InFlightBaseline(
         j.ifb,
         meta.frame,
@@ -341,6 +379,7 @@ def published_series(
         cal.pwm_min_us if cal is not None else tl.pwm_min_us,
     )
     published = flight_published(j.model, x, t_end, j.decision.smooth_s, cal, bl, j.after)
+    published = _gated(j, x, t_end, cal, published)
     if bl.ready_t_s is not None:
         tally.ready.append(bl.ready_t_s - float(t_end[0]))
     elif bl.state == ABANDONED:
@@ -348,6 +387,23 @@ def published_series(
     else:
         tally.none.append(name)
     return published, bl
+
+
+def _gated(
+    j: Judge,
+    x: npt.NDArray[np.float32],
+    t_end: npt.NDArray[np.float64],
+    cal: Calibration | None,
+    own: tuple[npt.NDArray[np.float32], ...],
+) -> tuple[npt.NDArray[np.float32], ...]:
+    """With a model for several damaged rotors, what the daemon publishes state by state
+    (``monitor.model.several.gate_series``); else ``own``."""
+    if j.several is None or j.several.meta.several_level is None:
+        return own
+    pr = j.several.predict(x, calibration=cal)
+    return gate_series(
+        j.several.meta.several_level, j.decision.smooth_s, t_end, own, (pr.severity, pr.lo, pr.hi)
+    )
 
 
 def ridge_series(
@@ -619,7 +675,10 @@ def evaluate(
     response: bool = True,
     in_flight_baseline: BaselineConfig | None = None,
     in_flight_model: str | Path | None = "auto",
-    ray: str | None = None,  # logs read on Ray: "" a local Ray, else the cluster's address
+    ray: str | None = None,
+    several_model: str
+    | Path
+    | None = "auto",  # logs read on Ray: "" a local Ray, else the cluster's address
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
     (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""
@@ -638,6 +697,7 @@ def evaluate(
         threads,
         in_flight_baseline,
         in_flight_model,
+        several_model,
     )
     check_after_model(j, sel)
     s, a, tally = Scores(), Alerts(), InFlightTally()
@@ -654,7 +714,12 @@ def evaluate(
     if sel.kind == "random":
         sc = scored_random_windows(j, d, labels)
     metrics = headline_metrics(sc, a, len(used), sel.kind)
-    where = {"model": str(model_path), "data": str(d), "calibration": calibration}
+    where = {
+        "model": str(model_path),
+        "data": str(d),
+        "calibration": calibration,
+        "several_model": None if j.several is None else str(j.several.path),
+    }
     extra = details(j, sel, sc, a, tally, used, where)
     write_outputs(out, model.meta.name, metrics, extra, sc, a, plots)
     return metrics
@@ -677,6 +742,9 @@ def decision_of_args(smooth_s: float | None, warning: float | None) -> DecisionC
     if smooth_s is None and warning is None:
         return DecisionConfig()
     return DecisionConfig(from_model=False).with_levels(warning_severity=warning, smooth_s=smooth_s)
+
+
+MODEL_ARGS = ("in_flight_model", "several_model")  # auto, none or a file
 
 
 def main(argv: Sequence[str]) -> int:
@@ -702,12 +770,15 @@ def main(argv: Sequence[str]) -> int:
         help="each flight's own baseline learnt in the air (monitor.model.baseline), as the daemon: "
         "auto (its default: for a motor-output model), on (every model), off",
     )
-    parser.add_argument(
-        "--in-flight-model",
-        default="auto",
-        help="the model for after the in-flight baseline is learnt: auto (the one beside "
-        "--model, as the daemon picks it), none, or a file",
-    )
+    for flag, what in (
+        ("--in-flight-model", "the model for after the in-flight baseline is learnt"),
+        ("--several-model", "the model for several damaged rotors beside it (model.several)"),
+    ):
+        parser.add_argument(
+            flag,
+            default="auto",
+            help=f"{what}: auto (the one beside --model, as the daemon picks it), none, or a file",
+        )
     parser.add_argument(
         "--no-response-correction",
         action="store_true",
@@ -737,21 +808,20 @@ def main(argv: Sequence[str]) -> int:
         help="read the logs on Ray: a local Ray of 2 workers, or ADDRESS",
     )
     args = parser.parse_args(list(argv))
-    decision = decision_of_args(args.smooth_s, args.warning_severity)
     m = evaluate(
         args.model,
         args.data,
         args.out,
         args.calibration,
         args.baseline,
-        decision=decision,
+        decision=decision_of_args(args.smooth_s, args.warning_severity),
         threads=args.threads,
         plots=not args.no_plots,
         response=not args.no_response_correction,
         in_flight_baseline=BaselineConfig(
             enabled=args.in_flight_baseline == "on", motor_outputs=args.in_flight_baseline != "off"
         ),
-        in_flight_model=None if args.in_flight_model == "none" else args.in_flight_model,
+        **{k: None if getattr(args, k) == "none" else getattr(args, k) for k in MODEL_ARGS},
         ray=args.ray,
     )
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))

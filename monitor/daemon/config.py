@@ -65,10 +65,13 @@ class ModelConfig:
     # the model for after the in-flight baseline is learnt; "": the shipped one that fits (none
     # with `path` set)
     in_flight_path: str = ""
+    # the model for several damaged rotors, run beside the vehicle's model; "": the shipped one
+    # that fits (none with `path` set); "off": none
+    several_path: str = ""
     stride: int = 1  # run the model on every Nth new state
 
     def __post_init__(self) -> None:
-        string(self, "model", "path", "models_dir", "calibration", "in_flight_path")
+        string(self, "model", "path", "models_dir", "calibration", "in_flight_path", "several_path")
         integer(self, "model", "stride", lo=1, hi=10_000)
 
 

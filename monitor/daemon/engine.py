@@ -46,6 +46,7 @@ from monitor.model.baseline import (
 )
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model
+from monitor.model.several import SeveralGate
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
     Frame,
@@ -147,6 +148,7 @@ class Engine:
         calibration: Calibration | None = None,
         in_flight_baseline: BaselineConfig | None = None,
         in_flight_picker: InFlightPicker | None = None,
+        several_picker: InFlightPicker | None = None,
         plausibility: PlausibilityConfig | None = None,
     ) -> None:
         # per-channel input checks (monitor.pipeline.plausibility): an implausible input makes
@@ -163,6 +165,10 @@ class Engine:
         self.baseline: InFlightBaseline | None = None
         self.store: BaselineStore | None = None  # the vehicle's earlier flights' baselines
         self.after_model: Model | None = None
+        # the model for several damaged rotors beside the vehicle's (monitor.model.several)
+        self.several_picker = several_picker
+        self.several_model: Model | None = None
+        self.several: SeveralGate | None = None
         self.picker = picker
         self.calibration = calibration  # the vehicle's, in its own motor numbering
         self.on_eval = on_eval
@@ -240,7 +246,13 @@ class Engine:
         self.model_calibration = self._vehicle_model_calibration = model_cal
         if self.baseline_cfg.active(channel):
             self._start_baseline(model, model_frame, channel, pipe, model_cal)
-        self.smoother.reset()
+        self.several_model = self._pick_several(model, model_frame, channel, pipe)
+        self.several = (
+            SeveralGate(self.several_model.meta.several_level or 1.0, self.decision_cfg.smooth_s)
+            if self.several_model is not None
+            else None
+        )
+        self._reset_smoothing()
         self._period_s = 1.0 / pipe.cfg.rate_hz
         if order is not None:
             self._use_order(order, pipe.feature_names)
@@ -283,7 +295,7 @@ class Engine:
         """No model fits: UNKNOWN for good, with the reason, on a default pipeline."""
         self.domain_error = f"out of domain: {exc}"
         log.error("%s; the monitor stays UNKNOWN", self.domain_error)
-        self.model = self.model_calibration = None
+        self.model = self.model_calibration = self.several_model = self.several = None
         self.pipe = build(PipelineConfig())
         self._period_s = 1.0 / self.pipe.cfg.rate_hz
         self._drain_backlog()
@@ -428,6 +440,46 @@ class Engine:
         )
         return after
 
+    def _pick_several(
+        self, model: Model, model_frame: Frame, channel: RotorChannel, pipe: StreamingPipeline
+    ) -> Model | None:
+        """The model for several damaged rotors beside ``model``, checked against the stream and
+        the model; without one (or with one that does not fit, logged) ``model`` judges alone."""
+        if self.several_picker is None:
+            return None
+        try:
+            several = self.several_picker(model_frame, channel)
+            if several is None:
+                return None
+            several.check_compatible(
+                model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names
+            )
+            if several.meta.several_level is None:
+                raise ModelError(
+                    f"model {several.meta.name} ({several.path.name}) is not a model for several "
+                    "damaged rotors (its card has no several_rotors.level)"
+                )
+            if (
+                several.meta.window != model.meta.window
+                or several.meta.rotor_count != model.meta.rotor_count
+            ):
+                raise ModelError(
+                    f"model {several.meta.name}: window or rotors differ from {model.meta.name}"
+                )
+        except FdiError as exc:
+            log.error(
+                "no model for several damaged rotors: %s; %s judges alone", exc, model.meta.name
+            )
+            return None
+        log.info(
+            "beside it, for several damaged rotors: model %s %s (%s), at two rotors of %.3g or more",
+            several.meta.name,
+            several.meta.version,
+            several.path.name,
+            several.meta.several_level,
+        )
+        return several
+
     def _calibration_for(
         self,
         frame: Frame,
@@ -494,7 +546,7 @@ class Engine:
         if self.model is not None:
             self._use_decision(self.model)
         self.rule.reconfigure(self.decision_cfg)
-        self.smoother = SeverityFilter(self.decision_cfg.smooth_s)
+        self._resmooth(self.decision_cfg.smooth_s)
 
     def _use_decision(self, model: Model) -> None:
         """The alert rule and smoothing for ``model``: the config's, with the levels its card
@@ -511,7 +563,17 @@ class Engine:
         )
         self.decision_cfg = cfg
         self.rule.reconfigure(cfg)
-        self.smoother = SeverityFilter(cfg.smooth_s)
+        self._resmooth(cfg.smooth_s)
+
+    def _resmooth(self, smooth_s: float) -> None:
+        self.smoother = SeverityFilter(smooth_s)
+        if self.several is not None:
+            self.several.resmooth(smooth_s)
+
+    def _reset_smoothing(self) -> None:
+        self.smoother.reset()
+        if self.several is not None:
+            self.several.reset()
 
     @property
     def baseline_state(self) -> int:
@@ -571,7 +633,7 @@ class Engine:
         self.pipe = StreamingPipeline(
             frame, channel, pipe.cfg, sources=sources, armed_at_start=pipe.armed
         )
-        self.smoother.reset()
+        self._reset_smoothing()
 
     def set_motor_epochs(self, epochs: Sequence[MotorEpoch]) -> bool:
         """Judge only while every motor is on an output channel: in an epoch where SERVOn_FUNCTION
@@ -744,6 +806,18 @@ class Engine:
             sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
         return np.array(sev), np.array(lo), np.array(hi)
 
+    def _predict_several(
+        self, x: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """The several-rotor model's (severity, lo, hi) of windows in model order, rotors in
+        vehicle order; it reads the vehicle's calibration, never the in-flight baseline's."""
+        assert self.several_model is not None
+        pred = self.several_model.predict(x, calibration=self._vehicle_model_calibration)
+        sev, lo, hi = pred.severity, pred.lo, pred.hi
+        if self._out_cols is not None:
+            sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
+        return np.array(sev), np.array(lo), np.array(hi)
+
     def _end_flight(self) -> None:
         """Disarmed, landed or a gap: the flight's baseline is forgotten."""
         if self.baseline is not None and (self.baseline.state != LEARNING or self.baseline.learnt):
@@ -755,7 +829,7 @@ class Engine:
         if not pending:
             return
         wins = [p.window for p in pending if p.window is not None]
-        sev = lo = hi = x = None
+        sev = lo = hi = x = several = None
         per_eval_s = 0.0
         if wins and self.model is not None:
             x = np.stack(wins)  # (B, T, F), rotors in vehicle order
@@ -763,6 +837,8 @@ class Engine:
             if self._in_cols is not None:
                 x = x[:, :, self._in_cols]  # rotor columns in model order
             sev, lo, hi = self._predict(x)
+            if self.several is not None:
+                several = self._predict_several(x)
             per_eval_s = (time.perf_counter() - t0) / len(wins)
         j = 0
         for p in pending:
@@ -777,6 +853,10 @@ class Engine:
                             self.store.add(cal, p.t_s)
                         if j + 1 < len(wins):
                             sev[j + 1 :], lo[j + 1 :], hi[j + 1 :] = self._predict(x[j + 1 :])
+                if self.several is not None and several is not None:
+                    s_j, lo_j, hi_j = self.several.choose(
+                        p.t_s, (s_j, lo_j, hi_j), (several[0][j], several[1][j], several[2][j])
+                    )
                 s = tuple(float(v) for v in s_j)
                 iv = tuple((float(a), float(b)) for a, b in zip(lo_j, hi_j, strict=True))
                 j += 1
@@ -802,7 +882,7 @@ class Engine:
 
     def _unknown(self, p: _Pending) -> Evaluation:
         """The evaluation of a state with no valid window: UNKNOWN, with its reason."""
-        self.smoother.reset()
+        self._reset_smoothing()
         if p.reason.startswith("no state"):
             self._end_flight()
         d = self.rule.update(p.t_s, None, False)

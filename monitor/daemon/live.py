@@ -157,7 +157,9 @@ class Daemon:
         self.stop = asyncio.Event()
         calibration = Calibration.load(cfg.model.calibration) if cfg.model.calibration else None
         self.replay = is_replay_source(cfg.link.url)
-        self.models = model_picker(cfg.model.path, cfg.model.models_dir, cfg.model.in_flight_path)
+        self.models = model_picker(
+            cfg.model.path, cfg.model.models_dir, cfg.model.in_flight_path, cfg.model.several_path
+        )
         self.engine = Engine(
             cfg.decision,
             self.models,
@@ -169,6 +171,7 @@ class Daemon:
             calibration=calibration,
             in_flight_baseline=cfg.in_flight_baseline,
             in_flight_picker=self.models.in_flight,
+            several_picker=self.models.several,
             plausibility=cfg.plausibility,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
@@ -530,6 +533,7 @@ class Daemon:
             ("model.path", old.model.path, new.model.path),
             ("model.calibration", old.model.calibration, new.model.calibration),
             ("model.in_flight_path", old.model.in_flight_path, new.model.in_flight_path),
+            ("model.several_path", old.model.several_path, new.model.several_path),
             ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
             ("plausibility", old.plausibility, new.plausibility),
             ("failure", old.failure, new.failure),

@@ -16,7 +16,7 @@ import numpy as np
 
 from monitor.daemon.config import ModelConfig
 from monitor.errors import ConfigError, ModelError
-from monitor.model.infer import PROJECT_MODELS, Model
+from monitor.model.infer import PROJECT_MODELS, SEVERAL_OFF, Model
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +48,12 @@ def check_model(path: Path, key: str) -> Model:
 def check_models(cfg: ModelConfig) -> int:
     """Every model the daemon may load; returns how many were checked."""
     n = 0
-    for key, value in (("model.path", cfg.path), ("model.in_flight_path", cfg.in_flight_path)):
+    own = (
+        ("model.path", cfg.path),
+        ("model.in_flight_path", cfg.in_flight_path),
+        ("model.several_path", "" if cfg.several_path == SEVERAL_OFF else cfg.several_path),
+    )
+    for key, value in own:
         if value:
             check_model(Path(value), key)
             n += 1

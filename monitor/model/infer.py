@@ -19,7 +19,11 @@ in-flight baseline: ``ModelMeta.after_in_flight_baseline``, used only once that 
 ``alert_levels`` (optional: the alert rule's levels chosen for this model on its validation
 flights by ``python -m training.alertlevels``, ``warning_severity`` and ``smooth_s`` and how they
 were chosen; the daemon uses them unless its config says ``decision.from_model: false``,
-``monitor.decision.DecisionConfig.for_model``).
+``monitor.decision.DecisionConfig.for_model``), ``several_rotors`` (optional: the card of a
+model trained on flights with one to three damaged rotors, which the daemon runs beside the
+single-rotor model of its vehicle and whose estimates it publishes for a window where it reads
+two or more rotors at ``level`` or above; ``level`` and how it was chosen,
+``training.severallevel``).
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
@@ -71,7 +75,7 @@ def response_factor(slope: float, log_share: npt.ArrayLike) -> npt.NDArray[np.fl
 
 
 _META_HEAD = ("format", "name", "version", "arch")  # ModelMeta.to_dict's first keys
-_META_OPTIONAL = ("alert_levels",)  # written only where the card has them
+_META_OPTIONAL = ("alert_levels", "several_rotors")  # written only where the card has them
 
 
 def _json_value(value: Any) -> Any:
@@ -129,6 +133,8 @@ class ModelMeta:
     val_flights: Mapping[str, str] = field(default_factory=dict)
     # the alert rule's levels chosen on the validation flights (training.alertlevels), or empty
     alert_levels: Mapping[str, Any] = field(default_factory=dict)
+    # a model for several damaged rotors: its gate level (training.severallevel), or empty
+    several_rotors: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def rotor_index(self) -> list[int]:
@@ -140,6 +146,21 @@ class ModelMeta:
         ``calibrate_flights`` in its training config): it judges a flight only once its baseline
         is learnt, never on its own."""
         return bool(self._training_config().get("calibrate_flights"))
+
+    @property
+    def several_level(self) -> float | None:
+        """A model for several damaged rotors: the level at which two or more of its estimates
+        make the daemon publish its estimates; None for any other model."""
+        level = self.several_rotors.get("level") if self.several_rotors else None
+        return float(level) if isinstance(level, int | float) else None
+
+    @property
+    def role(self) -> str:
+        """What the model is for: "" the vehicle's model, "after" the model for after the
+        in-flight baseline, "several" the model for several damaged rotors."""
+        if self.several_level is not None:
+            return "several"
+        return "after" if self.after_in_flight_baseline else ""
 
     @property
     def baseline_steady_states(self) -> int | None:
@@ -209,6 +230,15 @@ class ModelMeta:
             raise ModelError(f"{where}: baseline_share must have {self.rotor_count} values")
         if not (math.isfinite(self.response_slope) and abs(self.response_slope) <= MAX_SLOPE):
             raise ModelError(f"{where}: response_slope must be finite and within +-{MAX_SLOPE}")
+        if self.several_rotors:
+            level = self.several_level
+            if level is None or not (0.0 < level < 1.0):
+                raise ModelError(f"{where}: several_rotors.level must be a fraction in (0, 1)")
+            if self.after_in_flight_baseline:
+                raise ModelError(
+                    f"{where}: a model for several damaged rotors reads the vehicle's windows, "
+                    "not windows calibrated by the in-flight baseline"
+                )
 
 
 @dataclass(frozen=True)
@@ -413,10 +443,14 @@ def find_model(
     rotor_channel: str,
     rate_hz: float | None = None,
     after_in_flight_baseline: bool = False,
+    role: str | None = None,
 ) -> Path:
     """The ``.onnx`` in ``models_dir`` whose sidecar metadata fits the stream (newest name last
-    in sort order wins), of the role asked for (``after_in_flight_baseline``: the model for after
-    the in-flight baseline is learnt); ``ModelError`` when none fits."""
+    in sort order wins), of the role asked for (``ModelMeta.role``: "" the vehicle's model,
+    "after" the model for after the in-flight baseline is learnt, "several" the model for several
+    damaged rotors; ``after_in_flight_baseline`` asks for "after"); ``ModelError`` when none
+    fits."""
+    want = role if role is not None else ("after" if after_in_flight_baseline else "")
     d = Path(models_dir)
     fits: list[Path] = []
     for side in sorted(d.glob("*.json")):
@@ -430,17 +464,24 @@ def find_model(
             continue
         if meta.frame != frame or meta.rotor_channel != rotor_channel:
             continue
-        if meta.after_in_flight_baseline != after_in_flight_baseline:
+        if meta.role != want:
             continue
         if rate_hz is not None and abs(meta.rate_hz - rate_hz) > RATE_TOLERANCE * meta.rate_hz:
             continue
         fits.append(onnx_path)
     if not fits:
-        role = " for after the in-flight baseline" if after_in_flight_baseline else ""
         raise ModelError(
-            f"no model{role} in {d} for frame {frame!r} with rotor channel {rotor_channel!r}"
+            f"no model{ROLE_WORDS[want]} in {d} for frame {frame!r} with rotor channel "
+            f"{rotor_channel!r}"
         )
     return fits[-1]
+
+
+ROLE_WORDS = {
+    "": "",
+    "after": " for after the in-flight baseline",
+    "several": " for several rotors",
+}
 
 
 PROJECT_MODELS = Path(__file__).resolve().parents[2] / "models"
@@ -450,16 +491,21 @@ class ShippedModels:
     """``--model`` when given, else the shipped model that fits (frame, rotor channel), opened
     once and kept; ``in_flight(frame, channel)`` likewise the model for after the in-flight
     baseline is learnt (``model.in_flight_path``, else a shipped one: ``None`` where there is
-    none). ``preload()`` opens the candidates ahead (the daemon runs it in a thread at start, so
+    none), and ``several(frame, channel)`` the model for several damaged rotors
+    (``model.several_path``, else a shipped one; ``None`` where there is none, or where
+    ``model.several_path`` is "off"). ``preload()`` opens the candidates ahead (the daemon runs it in a thread at start, so
     choosing a model later never blocks the event loop on file reading)."""
 
-    def __init__(self, model_path: str, models_dir: str, in_flight_path: str = "") -> None:
+    def __init__(
+        self, model_path: str, models_dir: str, in_flight_path: str = "", several_path: str = ""
+    ) -> None:
         self.model_path = model_path
         self.in_flight_path = in_flight_path
+        self.several_path = several_path
         self.models_dir = Path(models_dir) if models_dir else PROJECT_MODELS
         self._cache: dict[Path, Model] = {}
-        # (frame, rotor channel, after the in-flight baseline) -> preloaded
-        self._by_kind: dict[tuple[str, str, bool], Path] = {}
+        # (frame, rotor channel, ModelMeta.role) -> preloaded
+        self._by_kind: dict[tuple[str, str, str], Path] = {}
         self._preloaded = False
 
     def _open(self, path: Path) -> Model:
@@ -471,7 +517,8 @@ class ShippedModels:
 
     def preload(self) -> int:
         """Open every candidate; errors are left for the moment a model is picked."""
-        paths = [Path(p) for p in (self.model_path, self.in_flight_path) if p]
+        own = (self.model_path, self.in_flight_path, self.several_path)
+        paths = [Path(p) for p in own if p and p != SEVERAL_OFF]
         shipped = not self.model_path
         if shipped:
             paths += [p for p in sorted(self.models_dir.glob("*.onnx")) if p not in paths]
@@ -479,7 +526,7 @@ class ShippedModels:
             try:
                 model = self._open(path)
                 m = model.meta
-                self._by_kind[(m.frame, m.rotor_channel, m.after_in_flight_baseline)] = path
+                self._by_kind[(m.frame, m.rotor_channel, m.role)] = path
                 # the first run of a session costs more: pay it here, off the event loop
                 shape = (1, model.meta.window, len(model.meta.feature_names))
                 model.run_raw(np.zeros(shape, dtype=np.float32))
@@ -490,24 +537,23 @@ class ShippedModels:
         )  # every candidate opened: the table is complete
         return len(self._cache)
 
-    def _shipped(self, frame: Frame, channel: RotorChannel, after: bool) -> Model:
-        path = self._by_kind.get((frame.name, channel, after))  # preloaded: no file reading here
+    def _shipped(self, frame: Frame, channel: RotorChannel, role: str) -> Model:
+        path = self._by_kind.get((frame.name, channel, role))  # preloaded: no file reading here
         if path is None and self._preloaded:
-            role = " for after the in-flight baseline" if after else ""
             raise ModelError(
-                f"no model{role} in {self.models_dir} for frame {frame.name!r} with rotor "
-                f"channel {channel!r}"
+                f"no model{ROLE_WORDS[role]} in {self.models_dir} for frame {frame.name!r} with "
+                f"rotor channel {channel!r}"
             )
         return self._open(
             path
             if path is not None
-            else find_model(self.models_dir, frame.name, channel, after_in_flight_baseline=after)
+            else find_model(self.models_dir, frame.name, channel, role=role)
         )
 
     def __call__(self, frame: Frame, channel: RotorChannel) -> Model:
         if self.model_path:
             return self._open(Path(self.model_path))
-        return self._shipped(frame, channel, False)
+        return self._shipped(frame, channel, "")
 
     def in_flight(self, frame: Frame, channel: RotorChannel) -> Model | None:
         if self.in_flight_path:
@@ -515,10 +561,27 @@ class ShippedModels:
         if self.model_path:  # a model of one's own: no shipped one beside it
             return None
         try:
-            return self._shipped(frame, channel, True)
+            return self._shipped(frame, channel, "after")
+        except ModelError:
+            return None
+
+    def several(self, frame: Frame, channel: RotorChannel) -> Model | None:
+        if self.several_path == SEVERAL_OFF:
+            return None
+        if self.several_path:
+            return self._open(Path(self.several_path))
+        if self.model_path:  # a model of one's own: no shipped one beside it
+            return None
+        try:
+            return self._shipped(frame, channel, "several")
         except ModelError:
             return None
 
 
-def model_picker(model_path: str, models_dir: str, in_flight_path: str = "") -> ShippedModels:
-    return ShippedModels(model_path, models_dir, in_flight_path)
+SEVERAL_OFF = "off"  # model.several_path: run no model for several damaged rotors
+
+
+def model_picker(
+    model_path: str, models_dir: str, in_flight_path: str = "", several_path: str = ""
+) -> ShippedModels:
+    return ShippedModels(model_path, models_dir, in_flight_path, several_path)

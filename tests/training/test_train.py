@@ -692,7 +692,7 @@ def test_the_model_for_after_the_baseline_is_checked_too(flights_dir: Path) -> N
     with pytest.raises(
         FdiError, match=f"not held out from after: {labels[1].name} \\(trained on\\)"
     ):
-        check_after_model(SimpleNamespace(after=after), sel)  # type: ignore[arg-type]
+        check_after_model(SimpleNamespace(after=after, several=None), sel)  # type: ignore[arg-type]
     after.meta.train_flights = {"unrelated": "z"}
-    check_after_model(SimpleNamespace(after=after), sel)  # type: ignore[arg-type]
+    check_after_model(SimpleNamespace(after=after, several=None), sel)  # type: ignore[arg-type]
     assert sel.proof["after_model"] == {"train_flights": 1, "val_flights": 1}

@@ -1,0 +1,132 @@
+"""``python -m training.severallevel --model FILE --data DIR --out FILE.json [--apply]``: the gate
+level of a model for several damaged rotors (``monitor.model.several``), chosen on its validation
+flights.
+
+The daemon publishes such a model's estimates, averaged as the vehicle's model's are (1 s unless
+its card or config says otherwise), where two or more of them are at the level or above. The
+level should therefore be one that a state with fewer than two damaged rotors does not reach:
+
+1. every validation flight that the card names is judged as the daemon judges it
+   (``training.evaluate``'s judge, the model alone), its estimates averaged over ``smooth_s``;
+2. in every state where fewer than two rotors are damaged by 2 % or more at that time (healthy
+   flights, single faults, the time before a second onset), the second-largest estimate;
+3. the level is the smallest of a 0.5 % grid above every one of those, plus ``margin`` (1 point,
+   as ``training.alertlevels``: the validation set is small).
+
+``FILE.json`` holds the level, the largest such estimate, and how many states with two or more
+damaged rotors open the gate at the level. ``--apply`` writes ``several_rotors`` into the model's
+card (embedded and sidecar); the weights are not touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from monitor.decision import DecisionConfig
+from monitor.model.baseline import BaselineConfig
+from monitor.model.infer import read_metadata
+from training.alertlevels import published, read_flights, validation_flights
+from training.evaluate import Selection, load_model, make_judge
+
+log = logging.getLogger(__name__)
+
+GRID = 0.005
+MARGIN = 0.01
+DAMAGED = 0.02  # a rotor counts as damaged from this severity
+
+
+def several_level(
+    model_path: str | Path,
+    data_dir: str | Path,
+    smooth_s: float = DecisionConfig().smooth_s,
+    margin: float = MARGIN,
+    threads: int = 2,
+) -> dict[str, Any]:
+    """The level and its evidence (module doc), as ``FILE.json`` holds them."""
+    d = Path(data_dir)
+    model = load_model(model_path, threads, True)
+    flights = validation_flights(model, d)
+    sel = Selection(flights, "flight", False, {"check": "validation flights"})
+    decision = DecisionConfig(smooth_s=smooth_s, from_model=False)
+    j = make_judge(model_path, model, sel, None, None, decision, threads, BaselineConfig(), None)
+    read = read_flights(j, flights)
+    few: list[float] = []  # second-largest estimate, fewer than two damaged rotors
+    many: list[float] = []  # the same, two or more
+    for f, sev in zip(read, published(j, read), strict=True):
+        t = f.t_end[: len(sev)]
+        damaged = (f.lab.severity_at(t) >= DAMAGED).sum(axis=1)
+        ok = np.isfinite(sev).all(axis=1)
+        second = np.sort(sev, axis=1)[:, -2]
+        few += second[ok & (damaged < 2)].tolist()
+        many += second[ok & (damaged >= 2)].tolist()
+    if not few:
+        raise ValueError("no validation state with fewer than two damaged rotors")
+    top = max(few)
+    quiet = math.floor(top / GRID + 1e-9) * GRID + GRID  # the grid level above every one
+    level = round(quiet + margin, 4)
+    opens = float(np.mean(np.array(many) >= level)) if many else None
+    return {
+        "model": str(model_path),
+        "data": str(d),
+        "several_rotors": {
+            "level": level,
+            "smooth_s": smooth_s,
+            "chosen_on": (
+                f"{len(read)} validation flights of {d.name}: the second-largest estimate of "
+                f"{len(few)} states with fewer than two rotors damaged by {DAMAGED:.0%} or more "
+                f"at most {top:.4f}, below {quiet:.3f}; plus a margin of {margin:g} "
+                "(training.severallevel)"
+            ),
+            "validation_states_with_several_opening": (
+                None if opens is None else f"{opens:.1%} of {len(many)}"
+            ),
+        },
+        "second_largest_few_max": round(top, 5),
+        "second_largest_few_p99": round(float(np.percentile(few, 99)), 5),
+        "second_largest_many_median": round(float(np.median(many)), 5) if many else None,
+    }
+
+
+def apply(path: str | Path, several: dict[str, Any]) -> None:
+    """Write ``several_rotors`` into the card of the model file (embedded and sidecar)."""
+    import onnx  # the train extra
+
+    from training.onnx_meta import save_onnx
+
+    meta = read_metadata(path)
+    save_onnx(onnx.load(str(path)), replace(meta, several_rotors=several), path)
+    log.info("%s: several_rotors written", path)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    parser = argparse.ArgumentParser(prog="python -m training.severallevel", description=__doc__)
+    parser.add_argument("--model", required=True, help="the model for several damaged rotors")
+    parser.add_argument("--data", required=True, help="the model's data (its validation flights)")
+    parser.add_argument("--out", required=True, help="the level and its evidence (JSON)")
+    parser.add_argument("--smooth-s", type=float, default=DecisionConfig().smooth_s)
+    parser.add_argument("--margin", type=float, default=MARGIN)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--apply", action="store_true", help="write the level into the card")
+    args = parser.parse_args(argv)
+    res = several_level(args.model, args.data, args.smooth_s, args.margin, args.threads)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1) + "\n")
+    print(json.dumps(res["several_rotors"], indent=1))
+    if args.apply:
+        apply(args.model, res["several_rotors"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
