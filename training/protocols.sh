@@ -8,7 +8,7 @@
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
-#   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors (docs/multi-fault.md)
+#   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
@@ -344,6 +344,15 @@ multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors 
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model runs/hexa-x-rpm-multi/model.onnx \
       --out "reports/multi-model-$set.json"
+  done
+  # shipped beside hexa-x-rpm (monitor.model.several): its gate level chosen on its validation
+  # flights, then the held-out sets judged by the pair as the daemon runs it
+  "$BIN/fdi-train" export runs/hexa-x-rpm-multi --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
+  "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train \
+    --out docs/results/several/hexa-x-rpm-several.json --apply
+  for set in double triple healthy; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several models/hexa-x-rpm-several.onnx \
+      --out "reports/several-$set.json"
   done; }
 shared() {  # docs/frames.md "One network for every frame": the shared network (training.model.RotorShared)
   # against a per-frame compact network of the same width on one hexa-X data set, then the shared
