@@ -806,6 +806,16 @@ class Engine:
             sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
         return np.array(sev), np.array(lo), np.array(hi)
 
+    def _log_gate(self, t_s: float, opened: bool) -> None:
+        """Which model publishes from ``t_s`` on: logged where the gate opens or closes."""
+        if self.model is None or self.several_model is None:
+            return
+        if opened:
+            who, why = self.several_model.meta.name, "two or more rotors read damaged"
+        else:
+            who, why = self.model.meta.name, "fewer than two rotors read damaged"
+        log.info("t = %.1f s: %s publishes (%s)", t_s, who, why)
+
     def _predict_several(
         self, x: npt.NDArray[np.float32]
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
@@ -854,9 +864,12 @@ class Engine:
                         if j + 1 < len(wins):
                             sev[j + 1 :], lo[j + 1 :], hi[j + 1 :] = self._predict(x[j + 1 :])
                 if self.several is not None and several is not None:
+                    was = self.several.open
                     s_j, lo_j, hi_j = self.several.choose(
                         p.t_s, (s_j, lo_j, hi_j), (several[0][j], several[1][j], several[2][j])
                     )
+                    if self.several.open != was:
+                        self._log_gate(p.t_s, self.several.open)
                 s = tuple(float(v) for v in s_j)
                 iv = tuple((float(a), float(b)) for a, b in zip(lo_j, hi_j, strict=True))
                 j += 1
