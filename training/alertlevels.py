@@ -108,6 +108,24 @@ def validation_flights(model: Model, data_dir: Path) -> list[FlightLabel]:
     return flights
 
 
+def validation_judge(
+    model_path: str | Path,
+    data_dir: Path,
+    decision: DecisionConfig,
+    threads: int,
+    in_flight_model: str | None,
+) -> tuple[Judge, list[Flight]]:
+    """The daemon's judge of the model (``decision``'s averaging, its in-flight model as given)
+    and the model's validation flights in ``data_dir``, read."""
+    model = load_model(model_path, threads, True)
+    flights = validation_flights(model, data_dir)
+    sel = Selection(flights, "flight", False, {"check": "validation flights"})
+    j = make_judge(
+        model_path, model, sel, None, None, decision, threads, BaselineConfig(), in_flight_model
+    )
+    return j, read_flights(j, flights)
+
+
 def read_flights(j: Judge, flights: Sequence[FlightLabel]) -> list[Flight]:
     """Each flight's windows at stride 1; an unreadable flight is logged and left out."""
     out: list[Flight] = []
@@ -226,21 +244,9 @@ def alert_levels(
 ) -> dict[str, Any]:
     """The sweep and the chosen levels (module doc), as the JSON ``FILE`` holds them."""
     d = Path(data_dir)
-    model = load_model(model_path, threads, True)
-    flights = validation_flights(model, d)
-    sel = Selection(flights, "flight", False, {"check": "validation flights"})
-    j = make_judge(
-        model_path,
-        model,
-        sel,
-        None,
-        None,
-        DecisionConfig(from_model=False),
-        threads,
-        BaselineConfig(),
-        in_flight_model,
+    j, read = validation_judge(
+        model_path, d, DecisionConfig(from_model=False), threads, in_flight_model
     )
-    read = read_flights(j, flights)
     rows = sweep(j, read, smooths, levels)
     row, quiet = choose(rows, margin)
     chosen = {

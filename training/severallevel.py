@@ -32,10 +32,8 @@ from typing import Any
 import numpy as np
 
 from monitor.decision import DecisionConfig
-from monitor.model.baseline import BaselineConfig
 from monitor.model.infer import read_metadata
-from training.alertlevels import published, read_flights, validation_flights
-from training.evaluate import Selection, load_model, make_judge
+from training.alertlevels import published, validation_judge
 
 log = logging.getLogger(__name__)
 
@@ -53,12 +51,8 @@ def several_level(
 ) -> dict[str, Any]:
     """The level and its evidence (module doc), as ``FILE.json`` holds them."""
     d = Path(data_dir)
-    model = load_model(model_path, threads, True)
-    flights = validation_flights(model, d)
-    sel = Selection(flights, "flight", False, {"check": "validation flights"})
     decision = DecisionConfig(smooth_s=smooth_s, from_model=False)
-    j = make_judge(model_path, model, sel, None, None, decision, threads, BaselineConfig(), None)
-    read = read_flights(j, flights)
+    j, read = validation_judge(model_path, d, decision, threads, None)
     few: list[float] = []  # second-largest estimate, fewer than two damaged rotors
     many: list[float] = []  # the same, two or more
     for f, sev in zip(read, published(j, read), strict=True):

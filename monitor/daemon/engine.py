@@ -412,19 +412,12 @@ class Engine:
             after = self.in_flight_picker(model_frame, channel)
             if after is None:
                 return None
-            after.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
             if not after.meta.after_in_flight_baseline:
                 raise ModelError(
                     f"model {after.meta.name} ({after.path.name}) was not trained on windows "
                     "calibrated by the in-flight baseline"
                 )
-            if (
-                after.meta.window != model.meta.window
-                or after.meta.rotor_count != model.meta.rotor_count
-            ):
-                raise ModelError(
-                    f"model {after.meta.name}: window or rotors differ from {model.meta.name}"
-                )
+            _check_beside(after, model, model_frame, channel, pipe)
         except FdiError as exc:
             log.error(
                 "no model for after the in-flight baseline: %s; %s judges throughout",
@@ -451,21 +444,12 @@ class Engine:
             several = self.several_picker(model_frame, channel)
             if several is None:
                 return None
-            several.check_compatible(
-                model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names
-            )
             if several.meta.several_level is None:
                 raise ModelError(
                     f"model {several.meta.name} ({several.path.name}) is not a model for several "
                     "damaged rotors (its card has no several_rotors.level)"
                 )
-            if (
-                several.meta.window != model.meta.window
-                or several.meta.rotor_count != model.meta.rotor_count
-            ):
-                raise ModelError(
-                    f"model {several.meta.name}: window or rotors differ from {model.meta.name}"
-                )
+            _check_beside(several, model, model_frame, channel, pipe)
         except FdiError as exc:
             log.error(
                 "no model for several damaged rotors: %s; %s judges alone", exc, model.meta.name
@@ -912,3 +896,13 @@ def _undriven_reason(motors: tuple[int, ...], since: str) -> str:
         f"out of domain: motor {', '.join(map(str, motors))} on no output channel "
         f"(SERVOn_FUNCTION){since}: the autopilot does not drive it"
     )
+
+
+def _check_beside(
+    other: Model, model: Model, model_frame: Frame, channel: RotorChannel, pipe: StreamingPipeline
+) -> None:
+    """``other``, a model that judges beside ``model`` or after it, fits the stream and reads
+    ``model``'s windows and rotors (``ModelError`` where it does not)."""
+    other.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+    if other.meta.window != model.meta.window or other.meta.rotor_count != model.meta.rotor_count:
+        raise ModelError(f"model {other.meta.name}: window or rotors differ from {model.meta.name}")

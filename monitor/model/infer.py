@@ -556,24 +556,22 @@ class ShippedModels:
         return self._shipped(frame, channel, "")
 
     def in_flight(self, frame: Frame, channel: RotorChannel) -> Model | None:
-        if self.in_flight_path:
-            return self._open(Path(self.in_flight_path))
-        if self.model_path:  # a model of one's own: no shipped one beside it
-            return None
-        try:
-            return self._shipped(frame, channel, "after")
-        except ModelError:
-            return None
+        return self._beside(self.in_flight_path, "after", frame, channel)
 
     def several(self, frame: Frame, channel: RotorChannel) -> Model | None:
         if self.several_path == SEVERAL_OFF:
             return None
-        if self.several_path:
-            return self._open(Path(self.several_path))
-        if self.model_path:  # a model of one's own: no shipped one beside it
+        return self._beside(self.several_path, "several", frame, channel)
+
+    def _beside(self, given: str, role: str, frame: Frame, channel: RotorChannel) -> Model | None:
+        """The model of ``role`` beside the vehicle's: the file ``given``, else the shipped one
+        that fits; none beside a model of one's own (``--model``) or where none fits."""
+        if given:
+            return self._open(Path(given))
+        if self.model_path:
             return None
         try:
-            return self._shipped(frame, channel, "several")
+            return self._shipped(frame, channel, role)
         except ModelError:
             return None
 
