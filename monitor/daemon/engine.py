@@ -567,6 +567,14 @@ class Engine:
         return {LEARNING: 0, READY: 1, ABANDONED: 2}[self.baseline.state]
 
     @property
+    def several_state(self) -> int:
+        """``fdi_several_rotors_state``: -1 no model for several damaged rotors, 0 beside the
+        vehicle's model, 1 publishing."""
+        if self.several is None:
+            return -1
+        return int(self.several.open)
+
+    @property
     def window_fill(self) -> float:
         if self.pipe is None:
             return 0.0

@@ -564,6 +564,7 @@ class Daemon:
         metrics.window_fill.set(self.engine.window_fill)
         baseline = self.engine.baseline_state
         metrics.baseline_state.set(baseline)
+        metrics.several_state.set(self.engine.several_state)
         if ev.severity is not None:
             metrics.inference.observe(ev.inference_s)
         for tr in ev.transitions:

@@ -98,6 +98,12 @@ class Metrics:
             "In-flight baseline: -1 off, 0 learning, 1 learnt, 2 abandoned (judged without it)",
             registry=registry,
         )
+        self.several_state = Gauge(
+            "fdi_several_rotors_state",
+            "The model for several damaged rotors: -1 none, 0 beside (the vehicle's model "
+            "publishes), 1 publishing (two or more rotors read damaged)",
+            registry=registry,
+        )
         self.failed = Gauge(
             "fdi_rotor_failed",
             "1 while the motor is named failed (motor/ESC failure, monitor.model.failure)",
@@ -129,6 +135,7 @@ class Metrics:
         self.window_fill.set(0.0)
         self.link_up.set(0)
         self.baseline_state.set(-1)
+        self.several_state.set(-1)
         self._model_labels: tuple[str, str, str] | None = None
         # label children looked up once: set_rotors runs on every evaluated state
         self._sev = [self.severity.labels(rotor=str(r)) for r in range(1, rotor_count + 1)]

@@ -140,6 +140,7 @@ def test_replay_publishes_what_evaluate_scores_with_the_gate(tmp_path: Path, spe
     _several(models / "hexa-x-rpm-several.onnx", bias=0.03, level=0.06)
     d, published = _replay(models, tmp_path, **{"replay.speed": speed})
     assert d.engine.several is not None
+    assert d.registry.get_sample_value("fdi_several_rotors_state") in (0.0, 1.0)
     judged = d.engine.several.judged
     model = Model.load(own)
     sel = Selection([], "flight", False, {})
@@ -152,7 +153,8 @@ def test_replay_publishes_what_evaluate_scores_with_the_gate(tmp_path: Path, spe
     for k in range(len(t)):
         np.testing.assert_allclose(published[round(float(t[k]), 3)], sev[k], atol=2e-5)
     assert 0 < judged < len(t)  # the gate opened on part of the flight only
-    _, alone = _replay(models, tmp_path, **{"replay.speed": speed, "model.several_path": "off"})
+    off, alone = _replay(models, tmp_path, **{"replay.speed": speed, "model.several_path": "off"})
+    assert off.registry.get_sample_value("fdi_several_rotors_state") == -1.0
     plain = smooth_series(DecisionConfig().smooth_s, t, model.predict(w.x).severity)[0]
     for k in range(len(t)):
         np.testing.assert_allclose(alone[round(float(t[k]), 3)], plain[k], atol=2e-5)
