@@ -159,23 +159,19 @@ class Engine:
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
         self.in_flight_picker = in_flight_picker
-        # the flight's own baseline (monitor.model.baseline), when enabled: replaces model_calibration
-        # once learnt, until the flight ends, and the model for after it (if there is one)
-        # replaces the model
+        # the flight's own baseline (monitor.model.baseline), when enabled: once learnt and until
+        # the flight ends it replaces model_calibration, and the model for after it the model
         self.baseline: InFlightBaseline | None = None
         self.store: BaselineStore | None = None  # the vehicle's earlier flights' baselines
         self.after_model: Model | None = None
-        # the model for several damaged rotors beside the vehicle's (monitor.model.several)
-        self.several_picker = several_picker
+        self.several_picker = several_picker  # several damaged rotors: monitor.model.several
         self.several_model: Model | None = None
         self.several: SeveralGate | None = None
         self.picker = picker
         self.calibration = calibration  # the vehicle's, in its own motor numbering
         self.on_eval = on_eval
-        self.stride = stride
-        self.batch = max(1, batch)
-        self.stale_s = stale_s
-        self.live_detect = live_detect
+        self.stride, self.batch = stride, max(1, batch)
+        self.stale_s, self.live_detect = stale_s, live_detect
         self.rule = AlertRule(decision, rotor_count)
         self.smoother = SeverityFilter(decision.smooth_s)  # what the rule and the pilot see
         self.rotor_count = rotor_count

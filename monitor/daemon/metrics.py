@@ -92,6 +92,11 @@ class Metrics:
         self.alerts = Counter(
             "fdi_alerts", "Alerts raised, by rotor and level", ["rotor", "level"], registry=registry
         )
+        self._add_state_gauges(registry)
+        self._set_initial_values(rotor_count)
+
+    def _add_state_gauges(self, registry: CollectorRegistry) -> None:
+        """The link's, the in-flight baseline's, the several-rotor model's and the motors'."""
         self.link_up = Gauge("fdi_link_up", "1 while the vehicle is heard", registry=registry)
         self.baseline_state = Gauge(
             "fdi_in_flight_baseline_state",
@@ -100,8 +105,7 @@ class Metrics:
         )
         self.several_state = Gauge(
             "fdi_several_rotors_state",
-            "The model for several damaged rotors: -1 none, 0 beside (the vehicle's model "
-            "publishes), 1 publishing (two or more rotors read damaged)",
+            "Model for several damaged rotors: -1 none, 0 beside the vehicle's, 1 publishing",
             registry=registry,
         )
         self.failed = Gauge(
@@ -116,7 +120,6 @@ class Metrics:
             ["rotor"],
             registry=registry,
         )
-        self._set_initial_values(rotor_count)
 
     def _set_initial_values(self, rotor_count: int) -> None:
         """Every labelled child present from the start; UNKNOWN, +Inf ages, link down."""
