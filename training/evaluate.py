@@ -243,18 +243,18 @@ def load_model(path: str | Path, threads: int, response: bool) -> Model:
     return model
 
 
-def in_flight_model_path(
-    model_path: str | Path, model: Model, in_flight_model: str | Path | None
+def model_beside_path(
+    model_path: str | Path, model: Model, given: str | Path | None, role: str
 ) -> str | None:
-    """The model for after the in-flight baseline: ``auto`` as the daemon picks it (the one
-    beside ``model_path`` that fits), ``None``, or the file given."""
-    if in_flight_model != "auto":
-        return None if in_flight_model is None else str(in_flight_model)
+    """The model of ``role`` beside ``model`` ("after": for after the in-flight baseline,
+    "several": for several damaged rotors): ``auto`` as the daemon picks it (the one beside
+    ``model_path`` that fits), ``None``, or the file given."""
+    if given != "auto":
+        return None if given is None else str(given)
+    picker = ShippedModels("", str(Path(model_path).parent))
+    pick = picker.in_flight if role == "after" else picker.several
     try:
-        found = ShippedModels("", str(Path(model_path).parent)).in_flight(
-            frame_by_name(model.meta.frame),
-            model.meta.rotor_channel,  # type: ignore[arg-type]
-        )
+        found = pick(frame_by_name(model.meta.frame), model.meta.rotor_channel)  # type: ignore[arg-type]
     except FdiError:  # a frame the monitor does not serve: check_compatible says so
         found = None
     return str(found.path) if found is not None else None
@@ -276,7 +276,7 @@ def make_judge(
     ``several_model``: "auto" (the one beside ``model_path`` that fits, as the daemon picks the
     shipped ones), ``None`` (none) or a file."""
     meta = model.meta
-    after_path = in_flight_model_path(model_path, model, in_flight_model)
+    after_path = model_beside_path(model_path, model, in_flight_model, "after")
     after = Model.load(after_path, threads=threads) if after_path else None
     if after is not None and not after.meta.after_in_flight_baseline:
         raise ModelError(f"{after_path} was not trained for after the in-flight baseline")
@@ -311,20 +311,12 @@ def make_judge(
 def _several_model(
     model_path: str | Path, model: Model, several_model: str | Path | None, threads: int
 ) -> Model | None:
-    if several_model is None:
+    path = model_beside_path(model_path, model, several_model, "several")
+    if path is None:
         return None
-    if several_model == "auto":
-        try:
-            found = ShippedModels("", str(Path(model_path).parent)).several(
-                frame_by_name(model.meta.frame),
-                model.meta.rotor_channel,  # type: ignore[arg-type]
-            )
-        except FdiError:
-            found = None
-        return Model.load(found.path, threads=threads) if found is not None else None
-    several = Model.load(several_model, threads=threads)
+    several = Model.load(path, threads=threads)
     if several.meta.several_level is None:
-        raise ModelError(f"{several_model} is not a model for several damaged rotors")
+        raise ModelError(f"{path} is not a model for several damaged rotors")
     return several
 
 
@@ -675,10 +667,8 @@ def evaluate(
     response: bool = True,
     in_flight_baseline: BaselineConfig | None = None,
     in_flight_model: str | Path | None = "auto",
-    ray: str | None = None,
-    several_model: str
-    | Path
-    | None = "auto",  # logs read on Ray: "" a local Ray, else the cluster's address
+    ray: str | None = None,  # logs read on Ray: "" a local Ray, else the cluster's address
+    several_model: str | Path | None = "auto",
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
     (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""

@@ -45,7 +45,7 @@ from monitor.model.baseline import (
     InFlightBaseline,
 )
 from monitor.model.calibrate import Calibration
-from monitor.model.infer import Model
+from monitor.model.infer import Model, Prediction
 from monitor.model.several import SeveralGate
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
@@ -788,9 +788,14 @@ class Engine:
             and self.baseline.state == READY
         ):
             model = self.after_model
-        pred = model.predict(x, calibration=self.model_calibration)
+        return self._in_vehicle_order(model.predict(x, calibration=self.model_calibration))
+
+    def _in_vehicle_order(
+        self, pred: Prediction
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """(severity, lo, hi) of a prediction, rotors back in vehicle motor numbers."""
         sev, lo, hi = pred.severity, pred.lo, pred.hi
-        if self._out_cols is not None:  # back to vehicle motor numbers
+        if self._out_cols is not None:
             sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
         return np.array(sev), np.array(lo), np.array(hi)
 
@@ -811,10 +816,7 @@ class Engine:
         vehicle order; it reads the vehicle's calibration, never the in-flight baseline's."""
         assert self.several_model is not None
         pred = self.several_model.predict(x, calibration=self._vehicle_model_calibration)
-        sev, lo, hi = pred.severity, pred.lo, pred.hi
-        if self._out_cols is not None:
-            sev, lo, hi = sev[:, self._out_cols], lo[:, self._out_cols], hi[:, self._out_cols]
-        return np.array(sev), np.array(lo), np.array(hi)
+        return self._in_vehicle_order(pred)
 
     def _end_flight(self) -> None:
         """Disarmed, landed or a gap: the flight's baseline is forgotten."""

@@ -442,15 +442,12 @@ def find_model(
     frame: str,
     rotor_channel: str,
     rate_hz: float | None = None,
-    after_in_flight_baseline: bool = False,
-    role: str | None = None,
+    role: str = "",
 ) -> Path:
     """The ``.onnx`` in ``models_dir`` whose sidecar metadata fits the stream (newest name last
     in sort order wins), of the role asked for (``ModelMeta.role``: "" the vehicle's model,
     "after" the model for after the in-flight baseline is learnt, "several" the model for several
-    damaged rotors; ``after_in_flight_baseline`` asks for "after"); ``ModelError`` when none
-    fits."""
-    want = role if role is not None else ("after" if after_in_flight_baseline else "")
+    damaged rotors); ``ModelError`` when none fits."""
     d = Path(models_dir)
     fits: list[Path] = []
     for side in sorted(d.glob("*.json")):
@@ -464,14 +461,14 @@ def find_model(
             continue
         if meta.frame != frame or meta.rotor_channel != rotor_channel:
             continue
-        if meta.role != want:
+        if meta.role != role:
             continue
         if rate_hz is not None and abs(meta.rate_hz - rate_hz) > RATE_TOLERANCE * meta.rate_hz:
             continue
         fits.append(onnx_path)
     if not fits:
         raise ModelError(
-            f"no model{ROLE_WORDS[want]} in {d} for frame {frame!r} with rotor channel "
+            f"no model{ROLE_WORDS[role]} in {d} for frame {frame!r} with rotor channel "
             f"{rotor_channel!r}"
         )
     return fits[-1]
