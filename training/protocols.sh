@@ -8,6 +8,7 @@
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
+#   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
@@ -308,7 +309,16 @@ quad_healthy() {  # the quad-X models on 80 more healthy flights of data/quad's 
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model none --in-flight-baseline auto \
     --data data/quad-healthy --out reports/quad-x-pwm-healthy --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --data data/quad-healthy --out reports/quad-x-pwm-noifb-healthy --no-plots; }
-data_hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real
+data_hexa_real() {  # hexa-X on the realistic simulator, as data_quad for quad-X
+  realistic_parts hexa-x h 700
+  [ -f data/hexa-real/manifest.json ] || merge data/hexa-real data/parts/h-{calm,light,moderate,healthy-light,healthy-moderate}
+  # 80 more healthy flights of the healthy parts' airframes (other flight seeds): the false alarms
+  local h="--frame hexa-x --duration 60 --mission mix --airframes 10"
+  gen_realistic data/parts/h-heldout-light $h --flights 40 --seed 706 --airframe-seed 74 --faults none --wind light
+  gen_realistic data/parts/h-heldout-moderate $h --flights 40 --seed 707 --airframe-seed 75 --faults none --wind moderate
+  [ -f data/hexa-real-healthy/manifest.json ] || merge data/hexa-real-healthy data/parts/h-heldout-{light,moderate}
+}
+hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real
   data_hexa_real
   local m=models/experimental r
   for r in hexa-x-pwm hexa-x-pwm-inflight hexa-x-rpm; do
@@ -324,6 +334,31 @@ data_hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: th
   $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
   "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $m/hexa-x-rpm.onnx --name hexa-x-rpm \
     --metrics reports/hexa-x-rpm-real/metrics.json --alert-levels $levels; }
+data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_quad (data/FRAME), and
+  # 80 more healthy flights of the healthy parts' airframes, other flight seeds (data/FRAME-healthy)
+  local f=$1 p=$2 s=$3 a=$(( $3 / 10 ))
+  local h="--frame $f --duration 60 --mission mix --airframes 10"
+  realistic_parts "$f" "$p" "$s"
+  [ -f "data/$f/manifest.json" ] || merge "data/$f" "data/parts/$p"-{calm,light,moderate,healthy-light,healthy-moderate}
+  gen_realistic "data/parts/$p-heldout-light" $h --flights 40 --seed $((s + 6)) --airframe-seed $((a + 4)) --faults none --wind light
+  gen_realistic "data/parts/$p-heldout-moderate" $h --flights 40 --seed $((s + 7)) --airframe-seed $((a + 5)) --faults none --wind moderate
+  [ -f "data/$f-healthy/manifest.json" ] || merge "data/$f-healthy" "data/parts/$p-heldout"-{light,moderate}
+}
+frame_pair() {  # FRAME PREFIX SEED: models/FRAME-pwm.onnx and FRAME-pwm-inflight.onnx, the quad-X
+  # recipe on data/FRAME (training/configs/FRAME-pwm*.yaml), their alert levels chosen on its
+  # validation flights, scored on its test flights and on data/FRAME-healthy
+  local f=$1 r
+  data_frame "$@"
+  for r in "$f-pwm" "$f-pwm-inflight"; do
+    [ -f "runs/$r/baseline.json" ] || $FIT --data "data/$f" --out "runs/$r" --config "training/configs/$r.yaml"
+  done
+  levelled_pair "$f-pwm" "runs/$f-pwm" "runs/$f-pwm-inflight" "data/$f" models "$f-pwm-pair"
+  $EVAL --model "models/$f-pwm.onnx" --in-flight-model "models/$f-pwm-inflight.onnx" --in-flight-baseline auto \
+    --data "data/$f-healthy" --out "reports/$f-pwm-pair-healthy" --no-plots; }
+frames() {  # models/{hexa-plus,octa-x,octa-quad-x}-pwm*.onnx: the frames served by the quad-X recipe alone
+  frame_pair hexa-plus hp 800
+  frame_pair octa-x ox 900
+  frame_pair octa-quad-x oqx 1000; }
 multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
   # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
   # held-out sets of the shipped model's figures (data/multi/double, triple, healthy)
@@ -384,9 +419,13 @@ case "${1:-all}" in
   multi) multi ;;
   shared) shared ;;
   hexa-real-data) data_hexa_real ;;
+  hexa-plus) frame_pair hexa-plus hp 800 ;;
+  octa-x) frame_pair octa-x ox 900 ;;
+  octa-quad-x) frame_pair octa-quad-x oqx 1000 ;;
+  frames) frames ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; hexa_real; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|multi|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

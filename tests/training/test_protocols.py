@@ -1,0 +1,76 @@
+"""``training/protocols.sh`` run dry: every protocol reaches its commands.
+
+The script is run in a scratch copy with ``BIN`` pointing at stand-ins for ``fdi-sitl``,
+``fdi-train`` and ``python`` that only record their arguments. A protocol that calls a function
+the script no longer defines, or a config that is not in ``training/configs``, fails here rather
+than an hour into a run.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+STAND_IN = '#!/bin/sh\necho "$(basename "$0") $*" >> "$CALLS"\n'
+
+
+@pytest.fixture()
+def dry(tmp_path: Path):
+    (tmp_path / "training").mkdir()
+    shutil.copy(ROOT / "training" / "protocols.sh", tmp_path / "training" / "protocols.sh")
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    for name in ("fdi-sitl", "fdi-train", "python"):
+        (bin_dir / name).write_text(STAND_IN)
+        (bin_dir / name).chmod(0o755)
+    calls = tmp_path / "calls.txt"
+
+    def run(protocol: str) -> list[str]:
+        calls.write_text("")
+        proc = subprocess.run(
+            ["bash", str(tmp_path / "training" / "protocols.sh"), protocol],
+            env={"PATH": "/usr/bin:/bin", "BIN": str(bin_dir), "CALLS": str(calls)},
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.returncode == 0, f"protocols.sh {protocol}: {proc.stderr[-2000:]}"
+        return calls.read_text().splitlines()
+
+    return run
+
+
+def test_every_protocol_reaches_its_commands(dry) -> None:
+    lines = dry("all")
+    assert any(line.startswith("fdi-sitl generate") for line in lines)
+    configs = {m for line in lines for m in re.findall(r"--config (\S+)", line)}
+    assert configs, "no fit ran"
+    missing = sorted(c for c in configs if not (ROOT / c).is_file())
+    assert not missing, f"configs the protocols name but the repository lacks: {missing}"
+
+
+@pytest.mark.parametrize("frame", ["hexa-plus", "octa-x", "octa-quad-x"])
+def test_frame_protocol_makes_its_pair(dry, frame: str) -> None:
+    lines = dry(frame)
+    gens = [line for line in lines if line.startswith("fdi-sitl generate")]
+    assert gens and all(f"--frame {frame} " in line for line in gens)
+    exports = [line for line in lines if line.startswith("fdi-train export")]
+    for name in (f"{frame}-pwm", f"{frame}-pwm-inflight"):
+        assert any(f"--out models/{name}.onnx --name {name} " in line for line in exports)
+    assert any(f"--data data/{frame}-healthy" in line for line in lines)
+
+
+def test_unknown_protocol_is_refused(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        ["bash", str(ROOT / "training" / "protocols.sh"), "no-such-protocol"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "usage:" in proc.stderr
