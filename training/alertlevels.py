@@ -24,6 +24,12 @@ its test flights:
 Where the daemon's default rule is itself quiet on the validation flights, it is kept: the levels
 are only ever raised above the default, never lowered below it.
 
+A split's validation flights hold a few tenths of an hour of healthy flight: a level quiet there
+is not quiet for an hour. ``--healthy DIR`` adds healthy flights to the sweep (steps 1 and 2):
+flights that no model trained on, that no test set holds and that the card does not name (each is
+checked by name against the card's training and validation flights; a damaged flight there is an
+error), generated for this choice with seeds of their own.
+
 The critical level is the daemon's (15 %), or the warning level where that is higher. ``--apply``
 writes the levels into the card of the model and of the model for after its in-flight baseline
 (``alert_levels``, ``monitor.model.infer.ModelMeta``), which the daemon and ``fdi-train
@@ -61,6 +67,7 @@ from training.evaluate import (
     tally_alerts,
 )
 from training.fleet import iter_log_windows
+from training.heldout import describe, seen_by
 
 log = logging.getLogger(__name__)
 
@@ -114,16 +121,30 @@ def validation_judge(
     decision: DecisionConfig,
     threads: int,
     in_flight_model: str | None,
+    healthy: Sequence[str | Path] = (),
 ) -> tuple[Judge, list[Flight]]:
     """The daemon's judge of the model (``decision``'s averaging, its in-flight model as given)
-    and the model's validation flights in ``data_dir``, read."""
+    and the model's validation flights in ``data_dir``, with the ``healthy`` ones, read."""
     model = load_model(model_path, threads, True)
-    flights = validation_flights(model, data_dir)
+    flights = validation_flights(model, data_dir) + extra_healthy_flights(model, healthy)
     sel = Selection(flights, "flight", False, {"check": "validation flights"})
     j = make_judge(
         model_path, model, sel, None, None, decision, threads, BaselineConfig(), in_flight_model
     )
     return j, read_flights(j, flights)
+
+
+def extra_healthy_flights(model: Model, dirs: Sequence[str | Path]) -> list[FlightLabel]:
+    """The flights of ``dirs`` (module doc): every one healthy, none the card names (by name or
+    by its log's hash)."""
+    flights = [lab for d in dirs for lab in list_flights(Path(d))]
+    damaged = [lab.name for lab in flights if not lab.healthy]
+    if damaged:
+        raise FdiError(f"--healthy holds damaged flights: {', '.join(damaged[:5])}")
+    seen = seen_by(flights, model.meta.train_flights, model.meta.val_flights)
+    if seen:
+        raise FdiError(f"--healthy holds flights {model.meta.name} has seen: {describe(seen)}")
+    return flights
 
 
 def read_flights(j: Judge, flights: Sequence[FlightLabel]) -> list[Flight]:
@@ -241,20 +262,24 @@ def alert_levels(
     levels: Sequence[float] = LEVEL_GRID,
     margin: float = MARGIN,
     threads: int = 2,
+    healthy: Sequence[str | Path] = (),
 ) -> dict[str, Any]:
     """The sweep and the chosen levels (module doc), as the JSON ``FILE`` holds them."""
     d = Path(data_dir)
     j, read = validation_judge(
-        model_path, d, DecisionConfig(from_model=False), threads, in_flight_model
+        model_path, d, DecisionConfig(from_model=False), threads, in_flight_model, healthy
     )
     rows = sweep(j, read, smooths, levels)
     row, quiet = choose(rows, margin)
+    n_val = len(set(j.model.meta.val_flights).intersection(f.lab.name for f in read))
+    extra = len(read) - n_val
+    more = f" and {extra} healthy flights of {', '.join(Path(h).name for h in healthy)}"
     chosen = {
         "warning_severity": row.warning,
         "critical_severity": max(DecisionConfig().critical_severity, row.warning),
         "smooth_s": row.smooth_s,
         "chosen_on": (
-            f"{len(read)} validation flights of {d.name} ({row.healthy_h:.2f} h "
+            f"{n_val} validation flights of {d.name}{more if extra else ''} ({row.healthy_h:.2f} h "
             f"healthy, {row.faults} faults of 5 % and more): quiet from "
             f"{quiet:.3f}, plus a margin of {margin:g} (training.alertlevels)"
         ),
@@ -297,6 +322,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--in-flight-model", default="auto", help="auto (as the daemon picks it), none, or a file"
     )
     parser.add_argument("--smooth-s", default=",".join(f"{v:g}" for v in SMOOTH_GRID))
+    parser.add_argument(
+        "--healthy",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="more healthy flights for the sweep, none the model trained, validated or is tested on",
+    )
     parser.add_argument("--margin", type=float, default=MARGIN)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument(
@@ -311,6 +343,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _floats(args.smooth_s),
         margin=args.margin,
         threads=args.threads,
+        healthy=args.healthy,
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -8,7 +8,7 @@
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
-#   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/FRAME-pwm*.onnx
+#   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
@@ -344,18 +344,18 @@ data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_qu
   gen_realistic "data/parts/$p-heldout-moderate" $h --flights 40 --seed $((s + 7)) --airframe-seed $((a + 5)) --faults none --wind moderate
   [ -f "data/$f-healthy/manifest.json" ] || merge "data/$f-healthy" "data/parts/$p-heldout"-{light,moderate}
 }
-frame_pair() {  # FRAME PREFIX SEED: models/FRAME-pwm.onnx and FRAME-pwm-inflight.onnx, the quad-X
-  # recipe on data/FRAME (training/configs/FRAME-pwm*.yaml), their alert levels chosen on its
-  # validation flights, scored on its test flights and on data/FRAME-healthy
-  local f=$1 r
+frame_pair() {  # FRAME PREFIX SEED: models/experimental/FRAME-pwm.onnx and FRAME-pwm-inflight.onnx,
+  # the quad-X recipe on data/FRAME (training/configs/FRAME-pwm*.yaml), their alert levels chosen
+  # on its validation flights, scored on its test flights and on data/FRAME-healthy
+  local f=$1 r m=models/experimental
   data_frame "$@"
   for r in "$f-pwm" "$f-pwm-inflight"; do
     [ -f "runs/$r/baseline.json" ] || $FIT --data "data/$f" --out "runs/$r" --config "training/configs/$r.yaml"
   done
-  levelled_pair "$f-pwm" "runs/$f-pwm" "runs/$f-pwm-inflight" "data/$f" models "$f-pwm-pair"
-  $EVAL --model "models/$f-pwm.onnx" --in-flight-model "models/$f-pwm-inflight.onnx" --in-flight-baseline auto \
+  levelled_pair "$f-pwm" "runs/$f-pwm" "runs/$f-pwm-inflight" "data/$f" $m "$f-pwm-pair"
+  $EVAL --model "$m/$f-pwm.onnx" --in-flight-model "$m/$f-pwm-inflight.onnx" --in-flight-baseline auto \
     --data "data/$f-healthy" --out "reports/$f-pwm-pair-healthy" --no-plots; }
-frames() {  # models/{hexa-plus,octa-x,octa-quad-x}-pwm*.onnx: the frames served by the quad-X recipe alone
+frames() {  # models/experimental/{hexa-plus,octa-x,octa-quad-x}-pwm*.onnx: the quad-X recipe for the other frames
   frame_pair hexa-plus hp 800
   frame_pair octa-x ox 900
   frame_pair octa-quad-x oqx 1000; }

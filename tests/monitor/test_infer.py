@@ -167,10 +167,11 @@ def test_find_model_by_sidecar(tmp_path: Path) -> None:
         find_model(tmp_path, "hexa-plus", "rpm")
 
 
-SHIPPED = sorted((Path(__file__).resolve().parents[2] / "models").glob("*.json"))
+MODELS = Path(__file__).resolve().parents[2] / "models"
+SHIPPED = sorted([*MODELS.glob("*.json"), *MODELS.glob("experimental/*.json")])
 
 
-@pytest.mark.parametrize("sidecar", SHIPPED, ids=[p.name for p in SHIPPED])
+@pytest.mark.parametrize("sidecar", SHIPPED, ids=[str(p.relative_to(MODELS)) for p in SHIPPED])
 def test_shipped_metadata_loads_and_writes_the_same_json(sidecar: Path) -> None:
     data = json.loads(sidecar.read_text())
     meta = ModelMeta.from_dict(data, str(sidecar))
@@ -202,3 +203,22 @@ def test_metadata_defaults_and_types_from_the_fields() -> None:
         ModelMeta.from_dict({k: v for k, v in data.items() if k != "norm_scale"})
     with pytest.raises(ModelError, match="bad value"):
         ModelMeta.from_dict({**data, "window": "many"})
+
+
+@pytest.mark.skipif(not (MODELS / "hexa-x-rpm.onnx").exists(), reason="no shipped models")
+def test_the_frames_of_the_experimental_folder_only_with_it() -> None:
+    """hexa-plus and the octa frames read UNKNOWN with the shipped models ("no model"); with
+    ``model.models_dir: models/experimental`` their experimental pair judges them (an octa-quad
+    CW_X through the permutation by motor position)."""
+    from monitor.model.infer import ShippedModels
+    from monitor.pipeline.frames import FRAMES, same_geometry
+
+    default = ShippedModels("", "")
+    experimental = ShippedModels("", str(MODELS / "experimental"))
+    for frame in ("hexa-plus", "octa-x", "octa-quad-x"):
+        with pytest.raises(ModelError, match="no model"):
+            default(FRAMES[frame], "pwm")
+        model = experimental(FRAMES[frame], "pwm")
+        assert model.meta.name == f"{frame}-pwm" and model.meta.alert_levels, frame
+        assert len(model.meta.rotor_index) == FRAMES[frame].rotor_count
+    assert "octa-quad-x" in [f.name for f, _ in same_geometry(FRAMES["octa-quad-cw-x"])]

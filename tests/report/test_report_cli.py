@@ -92,16 +92,23 @@ def test_a_bad_log_fails_its_page_only(tmp_path: Path, capsys: pytest.CaptureFix
 
 
 def test_a_real_log_out_of_the_models_domain_has_a_page(
-    real_logs_dir: Path, tmp_path: Path
+    real_logs_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A real log of a frame that no shipped model serves (ArduPilot SITL's hexa-plus): the page
-    says why there is no verdict, in the vehicle's own six rotors, and never calls a rotor
-    healthy."""
+    """A real log of a frame that no model of the models folder serves (ArduPilot SITL's
+    hexa-plus, judged against hexa-X models only): the page says why there is no verdict, in the
+    vehicle's own six rotors, and never calls a rotor healthy."""
     pytest.importorskip("plotly", reason="the report needs the fleet extra")
     from monitor.report.page import verdict_words, write_page
-    from monitor.report.record import replay_log
+    from monitor.report.record import monitor_config, replay_log
+    from training.fixtures import make_test_model
 
-    rec = replay_log(real_logs_dir / "hexaplus_rrc_sitl_m3_fail_crash.bin")
+    models = tmp_path / "hexa-x-models"
+    models.mkdir()
+    make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm")
+    make_test_model(models / "hexa-x-pwm.onnx", rotor_channel="pwm")
+    log = real_logs_dir / "hexaplus_rrc_sitl_m3_fail_crash.bin"
+    monkeypatch.setenv("FDI_MODEL_MODELS_DIR", str(models))
+    rec = replay_log(log, monitor_config(log))
     assert rec.rotor_count == 6 and rec.frame is not None and rec.frame.name == "hexa-plus"
     assert set(rec.monitor_state) == {"UNKNOWN"} and rec.unknown_share == 1.0
     words, named = verdict_words(rec)

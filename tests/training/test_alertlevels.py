@@ -99,3 +99,54 @@ def test_a_model_without_validation_flights_is_refused(tmp_path: Path) -> None:
     path = make_test_model(tmp_path / "hexa-x-rpm.onnx")
     with pytest.raises(FdiError, match="no validation flights"):
         alert_levels(path, tmp_path, None)
+
+
+def test_more_healthy_flights_join_the_sweep_and_seen_or_damaged_ones_are_refused(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """``--healthy``: flights the card does not name join the quiet-level choice (a healthy
+    vehicle whose rotor 2 spins 20 % fast reads as damage, so the level rises); a damaged flight
+    there, or one the model trained on (by its log's hash under another name), is an error."""
+    import shutil
+
+    from conftest import write_flight
+
+    from sitl.labels import label_path
+    from training.alertlevels import extra_healthy_flights
+    from training.dataset import list_flights
+
+    run_dir = tmp_path / "run"
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, run_dir, cfg, progress=False)
+    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-rpm.onnx")
+    loud = tmp_path / "loud"
+    loud.mkdir()
+    spread = (1.0, 1.2, 1.0, 1.0, 1.0, 1.0)
+    for i in range(3):
+        write_flight(loud, f"loud{i}", 9000 + i, spread=spread, duration_s=40.0)
+    plain = alert_levels(onnx_path, flights_dir, None, smooths=(1.0,), threads=1)
+    more = alert_levels(onnx_path, flights_dir, None, smooths=(1.0,), threads=1, healthy=[loud])
+    assert "and 3 healthy flights of loud" in more["alert_levels"]["chosen_on"]
+    rows_plain, rows_more = plain["sweep"], more["sweep"]
+    assert all(m["healthy_h"] > p["healthy_h"] for p, m in zip(rows_plain, rows_more, strict=True))
+    assert sum(r["false_alarms"] for r in rows_more) > sum(r["false_alarms"] for r in rows_plain)
+    assert more["alert_levels"]["warning_severity"] >= plain["alert_levels"]["warning_severity"]
+
+    model = Model.load(onnx_path)
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    write_flight(damaged, "hurt", 9100, fault=(3, 0.1, 5.0))
+    with pytest.raises(FdiError, match="damaged flights: hurt"):
+        extra_healthy_flights(model, [damaged])
+    seen = tmp_path / "seen"
+    seen.mkdir()
+    healthy_trained = next(
+        lab
+        for lab in list_flights(flights_dir)
+        if lab.healthy and lab.name in model.meta.train_flights
+    )
+    shutil.copy(healthy_trained.log_path, seen / "renamed.bin")
+    label = json.loads(label_path(healthy_trained.log_path).read_text())
+    (seen / "renamed.json").write_text(json.dumps({**label, "log": "renamed.bin"}))
+    with pytest.raises(FdiError, match="has seen: renamed"):
+        extra_healthy_flights(model, [seen])

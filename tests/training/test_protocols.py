@@ -61,7 +61,9 @@ def test_frame_protocol_makes_its_pair(dry, frame: str) -> None:
     assert gens and all(f"--frame {frame} " in line for line in gens)
     exports = [line for line in lines if line.startswith("fdi-train export")]
     for name in (f"{frame}-pwm", f"{frame}-pwm-inflight"):
-        assert any(f"--out models/{name}.onnx --name {name} " in line for line in exports)
+        assert any(
+            f"--out models/experimental/{name}.onnx --name {name} " in line for line in exports
+        )
     assert any(f"--data data/{frame}-healthy" in line for line in lines)
 
 

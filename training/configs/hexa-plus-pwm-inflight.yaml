@@ -1,6 +1,7 @@
-# The hexa-plus motor-output model for after the in-flight baseline (models/hexa-plus-pwm-inflight.onnx):
-# hexa-plus-pwm.yaml with every training and validation flight mapped onto equal rotor shares by its own
-# in-flight baseline, learnt from its first 10 s of steady flight as the daemon learns it.
+# The hexa-plus motor-output model for after the in-flight baseline (models/hexa-plus-pwm-
+# inflight.onnx): hexa-plus-pwm.yaml with every training and validation flight mapped onto equal
+# rotor shares by its own in-flight baseline, learnt from its first 10 s of steady flight as the
+# daemon learns it.
 model: compact
 # roll, pitch, u, v, w, p, q, r and the 6 rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)

@@ -1,7 +1,8 @@
-# The hexa-plus motor-output model (models/hexa-plus-pwm.onnx): quad-x-pwm.yaml's recipe on data/hexa-plus
-# (the realistic simulator, every realism effect drawn per vehicle and flight, 100 drawn airframes
-# at SCALE=2; `bash training/protocols.sh hexa-plus`), for a hexa-plus without ESC telemetry (or with it:
-# the daemon then reads its motor outputs) until the flight's in-flight baseline is learnt.
+# The hexa-plus motor-output model (models/hexa-plus-pwm.onnx): quad-x-pwm.yaml's recipe on
+# data/hexa-plus (the realistic simulator, every realism effect drawn per vehicle and flight, 100
+# drawn airframes at SCALE=2; `bash training/protocols.sh hexa-plus`), for a hexa-plus without ESC
+# telemetry (or with it: the daemon then reads its motor outputs) until the flight's in-flight
+# baseline is learnt.
 model: compact
 # roll, pitch, u, v, w, p, q, r and the 6 rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)

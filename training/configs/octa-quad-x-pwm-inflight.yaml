@@ -1,6 +1,7 @@
-# The octa-quad-X (X8, coaxial pairs) motor-output model for after the in-flight baseline (models/octa-quad-x-pwm-inflight.onnx):
-# octa-quad-x-pwm.yaml with every training and validation flight mapped onto equal rotor shares by its own
-# in-flight baseline, learnt from its first 10 s of steady flight as the daemon learns it.
+# The octa-quad-X (X8, coaxial pairs) motor-output model for after the in-flight baseline
+# (models/octa-quad-x-pwm-inflight.onnx): octa-quad-x-pwm.yaml with every training and validation
+# flight mapped onto equal rotor shares by its own in-flight baseline, learnt from its first 10 s of
+# steady flight as the daemon learns it.
 model: compact
 # roll, pitch, u, v, w, p, q, r and the 8 rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)

@@ -1,7 +1,8 @@
-# The octa-quad-X (X8, coaxial pairs) motor-output model (models/octa-quad-x-pwm.onnx): quad-x-pwm.yaml's recipe on data/octa-quad-x
-# (the realistic simulator, every realism effect drawn per vehicle and flight, 100 drawn airframes
-# at SCALE=2; `bash training/protocols.sh octa-quad-x`), for a octa-quad-X (X8, coaxial pairs) without ESC telemetry (or with it:
-# the daemon then reads its motor outputs) until the flight's in-flight baseline is learnt.
+# The octa-quad-X (X8, coaxial pairs) motor-output model (models/octa-quad-x-pwm.onnx): quad-x-
+# pwm.yaml's recipe on data/octa-quad-x (the realistic simulator, every realism effect drawn per
+# vehicle and flight, 100 drawn airframes at SCALE=2; `bash training/protocols.sh octa-quad-x`), for
+# a octa-quad-X (X8, coaxial pairs) without ESC telemetry (or with it: the daemon then reads its
+# motor outputs) until the flight's in-flight baseline is learnt.
 model: compact
 # roll, pitch, u, v, w, p, q, r and the 8 rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)
