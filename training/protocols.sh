@@ -7,6 +7,7 @@
 #   bash training/protocols.sh real          # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
+#   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
@@ -272,14 +273,50 @@ quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact netwo
   [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
   levelled_pair quad-x-pwm runs/quad-x-pwm "$inf" data/quad models quad-x-pwm-pair
   "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
-levelled_pair() {  # NAME RUN INFLIGHT_RUN DATA DIR REPORT: DIR/NAME.onnx and DIR/NAME-inflight.onnx
-  # exported, their alert levels chosen on the validation flights of DATA (reports/alertlevels/REPORT.json)
-  # and written into both cards, the pair scored on DATA's test flights (reports/REPORT), and the
-  # cards given those figures
-  local name=$1 run=$2 inf=$3 data=$4 dir=$5 report=$6 levels="reports/alertlevels/$6.json"
+quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes, flight seeds of
+  # their own: more healthy hours for the choice of alert levels (training.alertlevels --healthy),
+  # never a test set
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
+  gen_realistic data/parts/q-valhealthy-light $q --flights 40 --seed 608 --airframe-seed 64 --faults none --wind light
+  gen_realistic data/parts/q-valhealthy-moderate $q --flights 40 --seed 609 --airframe-seed 65 --faults none --wind moderate
+  [ -f data/quad-valhealthy/manifest.json ] || merge data/quad-valhealthy data/parts/q-valhealthy-{light,moderate}
+}
+quad_xl() {  # docs/frames.md "More flights for quad-X": the quad-X pair on data/quad plus 1080
+  # training-only flights of 150 more airframes (data/quad-xl), its levels chosen with
+  # data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only: not shipped)
+  data_quad; quad_valhealthy
+  local q="--frame quad-x --duration 60 --mission mix --airframes 30" p=data/parts/qx m=runs/quad-xl-models r
+  gen_realistic $p-calm $q --flights 300 --seed 661 --airframe-seed 161 --faults single --onset random --wind calm
+  gen_realistic $p-light $q --flights 300 --seed 662 --airframe-seed 162 --faults single --onset random --wind light
+  gen_realistic $p-moderate $q --flights 240 --seed 663 --airframe-seed 163 --faults single --onset random --wind moderate
+  gen_realistic $p-healthy-light $q --flights 120 --seed 664 --airframe-seed 164 --faults none --wind light
+  gen_realistic $p-healthy-moderate $q --flights 120 --seed 665 --airframe-seed 165 --faults none --wind moderate
+  [ -f data/quad-xl/manifest.json ] || merge data/quad-xl data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate} \
+    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+  for r in quad-x-pwm-xl quad-x-pwm-inflight-xl; do
+    [ -f "runs/$r/baseline.json" ] || $FIT --data data/quad-xl --out "runs/$r" --config "training/configs/$r.yaml"
+  done
+  mkdir -p $m
+  "$BIN/fdi-train" export runs/quad-x-pwm-xl --out $m/quad-x-pwm.onnx --name quad-x-pwm
+  "$BIN/fdi-train" export runs/quad-x-pwm-inflight-xl --out $m/quad-x-pwm-inflight.onnx --name quad-x-pwm-inflight
+  "$BIN/python" -m training.alertlevels --model $m/quad-x-pwm.onnx --data data/quad-xl --healthy data/quad-valhealthy \
+    --out reports/alertlevels/quad-x-pwm-xl-pair.json --apply
+  # the shipped pair's sweep on the same healthy hours (its card's levels are kept: docs/frames.md)
+  "$BIN/python" -m training.alertlevels --model models/quad-x-pwm.onnx --data data/quad --healthy data/quad-valhealthy \
+    --out reports/alertlevels/quad-x-pwm-pair-valhealthy.json
+  $EVAL --model $m/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad-xl --out reports/quad-x-pwm-xl-pair \
+    --baseline runs/quad-x-pwm-inflight-xl/baseline.json --no-plots
+  $EVAL --model $m/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad-healthy --out reports/quad-x-pwm-xl-pair-healthy --no-plots
+  "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models $m --out reports/quad-x-pwm-xl-real-flights.md; }
+levelled_pair() {  # NAME RUN INFLIGHT_RUN DATA DIR REPORT [HEALTHY]: DIR/NAME.onnx and DIR/NAME-inflight.onnx
+  # exported, their alert levels chosen on the validation flights of DATA (and the healthy flights
+  # of HEALTHY: reports/alertlevels/REPORT.json) and written into both cards, the pair scored on
+  # DATA's test flights (reports/REPORT), and the cards given those figures
+  local name=$1 run=$2 inf=$3 data=$4 dir=$5 report=$6 levels="reports/alertlevels/$6.json" more=()
+  [ -z "${7:-}" ] || more=(--healthy "$7")
   "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name"
   "$BIN/fdi-train" export "$inf" --out "$dir/$name-inflight.onnx" --name "$name-inflight"
-  "$BIN/python" -m training.alertlevels --model "$dir/$name.onnx" --data "$data" --out "$levels" --apply
+  "$BIN/python" -m training.alertlevels --model "$dir/$name.onnx" --data "$data" --out "$levels" --apply "${more[@]}"
   $EVAL --model "$dir/$name.onnx" --in-flight-baseline auto --data "$data" --out "reports/$report" \
     --baseline "$inf/baseline.json" --no-plots
   "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name" \
@@ -343,6 +380,10 @@ data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_qu
   gen_realistic "data/parts/$p-heldout-light" $h --flights 40 --seed $((s + 6)) --airframe-seed $((a + 4)) --faults none --wind light
   gen_realistic "data/parts/$p-heldout-moderate" $h --flights 40 --seed $((s + 7)) --airframe-seed $((a + 5)) --faults none --wind moderate
   [ -f "data/$f-healthy/manifest.json" ] || merge "data/$f-healthy" "data/parts/$p-heldout"-{light,moderate}
+  # and 80 more for the choice of the alert levels alone (data/FRAME-valhealthy, never a test set)
+  gen_realistic "data/parts/$p-valhealthy-light" $h --flights 40 --seed $((s + 8)) --airframe-seed $((a + 4)) --faults none --wind light
+  gen_realistic "data/parts/$p-valhealthy-moderate" $h --flights 40 --seed $((s + 9)) --airframe-seed $((a + 5)) --faults none --wind moderate
+  [ -f "data/$f-valhealthy/manifest.json" ] || merge "data/$f-valhealthy" "data/parts/$p-valhealthy"-{light,moderate}
 }
 frame_pair() {  # FRAME PREFIX SEED: models/experimental/FRAME-pwm.onnx and FRAME-pwm-inflight.onnx,
   # the quad-X recipe on data/FRAME (training/configs/FRAME-pwm*.yaml), their alert levels chosen
@@ -352,7 +393,7 @@ frame_pair() {  # FRAME PREFIX SEED: models/experimental/FRAME-pwm.onnx and FRAM
   for r in "$f-pwm" "$f-pwm-inflight"; do
     [ -f "runs/$r/baseline.json" ] || $FIT --data "data/$f" --out "runs/$r" --config "training/configs/$r.yaml"
   done
-  levelled_pair "$f-pwm" "runs/$f-pwm" "runs/$f-pwm-inflight" "data/$f" $m "$f-pwm-pair"
+  levelled_pair "$f-pwm" "runs/$f-pwm" "runs/$f-pwm-inflight" "data/$f" $m "$f-pwm-pair" "data/$f-valhealthy"
   $EVAL --model "$m/$f-pwm.onnx" --in-flight-model "$m/$f-pwm-inflight.onnx" --in-flight-baseline auto \
     --data "data/$f-healthy" --out "reports/$f-pwm-pair-healthy" --no-plots; }
 frames() {  # models/experimental/{hexa-plus,octa-x,octa-quad-x}-pwm*.onnx: the quad-X recipe for the other frames
@@ -416,6 +457,7 @@ case "${1:-all}" in
   quad-data) data_quad ;;
   quad) quad; quad_healthy ;;
   quad-healthy) quad_healthy ;;
+  quad-xl) quad_xl ;;
   multi) multi ;;
   shared) shared ;;
   hexa-real-data) data_hexa_real ;;
@@ -426,6 +468,6 @@ case "${1:-all}" in
   hexa-real) hexa_real ;;
   realism) realism ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

@@ -65,6 +65,8 @@ def test_frame_protocol_makes_its_pair(dry, frame: str) -> None:
             f"--out models/experimental/{name}.onnx --name {name} " in line for line in exports
         )
     assert any(f"--data data/{frame}-healthy" in line for line in lines)
+    levels = [line for line in lines if "-m training.alertlevels" in line]
+    assert levels and all(f"--healthy data/{frame}-valhealthy" in line for line in levels)
 
 
 def test_unknown_protocol_is_refused(tmp_path: Path) -> None:
