@@ -365,12 +365,13 @@ class Engine:
 
     def has_model(self, frame: Frame, channel: RotorChannel) -> bool:
         """Whether a model serves (frame, channel): a vehicle with ESC rpm and no rpm model for
-        its frame is read from its motor outputs where a model serves those."""
+        its frame is read from its motor outputs where a model serves those (a motor-output model
+        given with ``--model`` included)."""
         try:
-            self._pick(frame, channel)
+            model, _, _ = self._pick(frame, channel)
         except FdiError:
             return False
-        return True
+        return model.meta.rotor_channel == channel
 
     def _pick(
         self, frame: Frame, channel: RotorChannel

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import io
 import json
+import logging
 import math
 import struct
 import time
@@ -316,3 +317,20 @@ def test_shipped_motor_output_pair_on_the_fixtures(tmp_path: Path) -> None:
     assert b["after_model"].endswith("hexa-x-pwm-inflight.onnx") and b["flights_learnt"] == 2
     assert d["detections"] == 1 and not d["missed"] and d["false_alarms"] == 0
     assert not d["wrong_rotor_alerts"] and m["isolation_acc"] == 100.0
+
+
+def test_a_motor_output_model_given_reads_the_motor_outputs_of_an_esc_vehicle(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """``--model`` a motor-output model on a log with ESC rpm: the daemon reads the log's motor
+    outputs (the model's channel), not ESC rpm that the model cannot judge (UNKNOWN throughout)."""
+    model = make_test_model(tmp_path / "mine-pwm.onnx", rotor_channel="pwm")
+    caplog.set_level(logging.INFO, logger="monitor.daemon.replay")
+    d, lines, text = _replay(
+        FAULT_LOG, _mk(tmp_path / "none"), tmp_path, **{"model.path": str(model)}
+    )
+    assert d.summary.valid > 0, text
+    assert "motor outputs read" in caplog.text
+    judged = [x for x in lines if x["monitor_state"] != "UNKNOWN"]
+    assert judged and all(x["severity"] is not None for x in judged)
+    assert "the model needs 'pwm'" not in text
