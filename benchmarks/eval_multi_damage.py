@@ -6,6 +6,9 @@ daemon replays each log (``fdi-monitor --connect LOG --output JSONL``).
 
 ``--several FILE``: the daemon runs FILE beside the model, for several damaged rotors
 (``model.several_path``, ``monitor.model.several``); without it the model judges alone.
+``--in-flight FILE``: a motor-output model's model for after the in-flight baseline
+(``model.in_flight_path``: the daemon's motor-output pair, ``models/hexa-x-pwm-inflight.onnx``
+beside ``models/hexa-x-pwm.onnx``); a log with ESC rpm is then read from its motor outputs.
 
 For every flight of DIR (``fdi-sitl generate`` logs and labels, tip loss from the start): the
 published estimates (1 s average) of every valid state after the window has filled, against the
@@ -33,7 +36,12 @@ NAMED = ("SUSPECT", "FAULT")
 
 
 def replay(
-    log: Path, model: Path, calibration: Path | None, work: Path, several: Path | None = None
+    log: Path,
+    model: Path,
+    calibration: Path | None,
+    work: Path,
+    several: Path | None = None,
+    in_flight: Path | None = None,
 ) -> list[dict[str, Any]]:
     out = work / f"{log.parent.name}-{log.stem}.jsonl"
     cmd = [
@@ -48,6 +56,8 @@ def replay(
     if calibration is not None:
         cmd += ["--calibration", str(calibration)]
     env = os.environ | {"FDI_MODEL_SEVERAL_PATH": str(several) if several else "off"}
+    if in_flight is not None:
+        env["FDI_MODEL_IN_FLIGHT_PATH"] = str(in_flight)
     subprocess.run(cmd, check=True, capture_output=True, timeout=600, cwd=ROOT, env=env)
     return [json.loads(line) for line in out.read_text().splitlines()]
 
@@ -112,6 +122,7 @@ def main() -> int:
     ap.add_argument("data", type=Path)
     ap.add_argument("--model", type=Path, default=ROOT / "models" / "hexa-x-rpm.onnx")
     ap.add_argument("--several", type=Path, default=None, help="a model for several rotors")
+    ap.add_argument("--in-flight", type=Path, default=None, help="the model for after the baseline")
     ap.add_argument("--calibration", type=Path, default=None)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
@@ -120,7 +131,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
         states = list(
             pool.map(
-                lambda p: replay(p, args.model, args.calibration, Path(tmp), args.several), logs
+                lambda p: replay(
+                    p, args.model, args.calibration, Path(tmp), args.several, args.in_flight
+                ),
+                logs,
             )
         )
     rows = [judge(p, s) for p, s in zip(logs, states, strict=True)]
@@ -128,6 +142,7 @@ def main() -> int:
         "data": str(args.data),
         "model": str(args.model),
         "several": None if args.several is None else str(args.several),
+        "in_flight": None if args.in_flight is None else str(args.in_flight),
         "calibration": None if args.calibration is None else str(args.calibration),
         "summary": summarise(rows),
         "flights": rows,

@@ -11,6 +11,7 @@
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
+#   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
@@ -400,9 +401,8 @@ frames() {  # models/experimental/{hexa-plus,octa-x,octa-quad-x}-pwm*.onnx: the 
   frame_pair hexa-plus hp 800
   frame_pair octa-x ox 900
   frame_pair octa-quad-x oqx 1000; }
-multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
-  # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
-  # held-out sets of the shipped model's figures (data/multi/double, triple, healthy)
+multi_data() {  # data/multi-train (one, two and three damaged rotors) and the held-out sets of
+  # the shipped model's figures (data/multi/double, triple, healthy)
   local g="--frame hexa-x --mission mix --duration 60"
   gen data/parts/m-single $g --faults single --onset random --wind light --flights "$(n 90)" --seed 401
   gen data/parts/m-double $g --faults double --onset random --wind light --flights "$(n 100)" --seed 402
@@ -414,6 +414,11 @@ multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors 
   gen data/multi/double $h --faults double --flights 30 --seed 31
   gen data/multi/triple $h --faults triple --flights 30 --seed 32
   gen data/multi/healthy $g --wind light --faults none --flights 80 --seed 36
+}
+multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
+  # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
+  # held-out sets of the shipped model's figures
+  multi_data
   [ -f runs/hexa-x-rpm-multi/baseline.json ] || $FIT --data data/multi-train --out runs/hexa-x-rpm-multi --config training/configs/hexa-x-rpm-multi.yaml
   "$BIN/fdi-train" export runs/hexa-x-rpm-multi --out runs/hexa-x-rpm-multi/model.onnx --name hexa-x-rpm-multi
   local set
@@ -429,6 +434,20 @@ multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors 
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several models/hexa-x-rpm-several.onnx \
       --out "reports/several-$set.json"
+  done; }
+multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe from the motor outputs
+  # (runs/hexa-x-pwm-multi, not shipped), judged beside the daemon's motor-output pair
+  multi_data
+  local r=runs/hexa-x-pwm-multi set
+  [ -f $r/baseline.json ] || $FIT --data data/multi-train --out $r --config training/configs/hexa-x-pwm-multi.yaml
+  "$BIN/fdi-train" export $r --out $r/several.onnx --name hexa-x-pwm-several
+  "$BIN/python" -m training.severallevel --model $r/several.onnx --data data/multi-train \
+    --out docs/results/several/hexa-x-pwm-several.json --apply
+  for set in double triple healthy; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
+      --in-flight models/hexa-x-pwm-inflight.onnx --several $r/several.onnx --out "benchmarks/results/eval_multi_damage_pwm_$set.json"
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
+      --in-flight models/hexa-x-pwm-inflight.onnx --out "benchmarks/results/eval_multi_damage_pwm_${set}_alone.json"
   done; }
 shared() {  # docs/frames.md "One network for every frame": the shared network (training.model.RotorShared)
   # against a per-frame compact network of the same width on one hexa-X data set, then the shared
@@ -459,6 +478,7 @@ case "${1:-all}" in
   quad-healthy) quad_healthy ;;
   quad-xl) quad_xl ;;
   multi) multi ;;
+  multi-pwm) multi_pwm ;;
   shared) shared ;;
   hexa-real-data) data_hexa_real ;;
   hexa-plus) frame_pair hexa-plus hp 800 ;;
@@ -468,6 +488,6 @@ case "${1:-all}" in
   hexa-real) hexa_real ;;
   realism) realism ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
