@@ -959,9 +959,13 @@ def main(argv: Sequence[str]) -> int:
         device=args.device,
     )
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
-    last = json.loads((run.path / "history.json").read_text())[-1]
+    history = json.loads((run.path / "history.json").read_text())
+    last = history[-1]
+    scored = [e for e in history if math.isfinite(e["val_mse"])]  # the epoch fit keeps
+    kept = min(scored, key=lambda e: e["val_mse"]) if scored else last
     print(
-        f"{run.path}: {cfg.model}, epoch {last['epoch']}, val MSE {last['val_mse']:.5f}, "
+        f"{run.path}: {cfg.model}, {last['epoch']} epochs, kept epoch {kept['epoch']} "
+        f"(val MSE {kept['val_mse']:.5f}; last {last['val_mse']:.5f}), "
         f"interval gain {run.interval_gain:.3f}"
     )
     return 0

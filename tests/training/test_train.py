@@ -696,3 +696,19 @@ def test_the_model_for_after_the_baseline_is_checked_too(flights_dir: Path) -> N
     after.meta.train_flights = {"unrelated": "z"}
     check_after_model(SimpleNamespace(after=after, several=None), sel)  # type: ignore[arg-type]
     assert sel.proof["after_model"] == {"train_flights": 1, "val_flights": 1}
+
+
+def test_fit_names_the_epoch_it_keeps(
+    flights_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``fdi-train fit`` prints the epoch whose weights the run keeps (the best validation MSE),
+    not only the last one."""
+    from training.train import main
+
+    out = tmp_path / "run"
+    args = ["--data", str(flights_dir), "--out", str(out), "--model", "compact", "--epochs", "3"]
+    assert main([*args, "--threads", "1", "--no-progress"]) == 0
+    history = json.loads((out / "history.json").read_text())
+    best = min(history, key=lambda e: e["val_mse"])
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert f"3 epochs, kept epoch {best['epoch']} (val MSE {best['val_mse']:.5f};" in line
