@@ -25,10 +25,10 @@ Where the daemon's default rule is itself quiet on the validation flights, it is
 are only ever raised above the default, never lowered below it.
 
 A split's validation flights hold a few tenths of an hour of healthy flight: a level quiet there
-is not quiet for an hour. ``--healthy DIR`` adds healthy flights to the sweep (steps 1 and 2):
-flights that no model trained on, that no test set holds and that the card does not name (each is
-checked by name against the card's training and validation flights; a damaged flight there is an
-error), generated for this choice with seeds of their own.
+is not quiet for an hour. ``--healthy DIR`` adds healthy flights to the sweep (steps 1 and 2),
+generated for this choice with seeds of their own so that no test set holds them. Each is
+checked against the card's training and validation flights, by name and by its log's hash; a
+flight the model has seen, or a damaged one, is an error.
 
 The critical level is the daemon's (15 %), or the warning level where that is higher. ``--apply``
 writes the levels into the card of the model and of the model for after its in-flight baseline
