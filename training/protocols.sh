@@ -282,7 +282,7 @@ quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes
   gen_realistic data/parts/q-valhealthy-moderate $q --flights 40 --seed 609 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad-valhealthy/manifest.json ] || merge data/quad-valhealthy data/parts/q-valhealthy-{light,moderate}
 }
-quad_xl() {  # docs/frames.md "More flights for quad-X": the quad-X pair on data/quad plus 1080
+quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X pair on data/quad plus 1080
   # training-only flights of 150 more airframes (data/quad-xl), its levels chosen with
   # data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only: not shipped)
   data_quad; quad_valhealthy
@@ -388,7 +388,8 @@ data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_qu
 }
 frame_pair() {  # FRAME PREFIX SEED: models/experimental/FRAME-pwm.onnx and FRAME-pwm-inflight.onnx,
   # the quad-X recipe on data/FRAME (training/configs/FRAME-pwm*.yaml), their alert levels chosen
-  # on its validation flights, scored on its test flights and on data/FRAME-healthy
+  # on its validation flights and data/FRAME-valhealthy, scored on its test flights and on
+  # data/FRAME-healthy
   local f=$1 r m=models/experimental
   data_frame "$@"
   for r in "$f-pwm" "$f-pwm-inflight"; do
