@@ -282,9 +282,10 @@ quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes
   gen_realistic data/parts/q-valhealthy-moderate $q --flights 40 --seed 609 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad-valhealthy/manifest.json ] || merge data/quad-valhealthy data/parts/q-valhealthy-{light,moderate}
 }
-quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X pair on data/quad plus 1080
-  # training-only flights of 150 more airframes (data/quad-xl), its levels chosen with
-  # data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only: not shipped)
+quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X
+  # pair on data/quad plus 1080 training-only flights of 150 more airframes (data/quad-xl), its
+  # levels chosen with data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only:
+  # not shipped)
   data_quad; quad_valhealthy
   local q="--frame quad-x --duration 60 --mission mix --airframes 30" p=data/parts/qx m=runs/quad-xl-models r
   gen_realistic $p-calm $q --flights 300 --seed 661 --airframe-seed 161 --faults single --onset random --wind calm
