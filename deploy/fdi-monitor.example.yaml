@@ -30,7 +30,8 @@
 ##  an .onnx model; "": the shipped model that fits the stream (frame and rotor channel kind)
 #   path: ""
 ##  folder of shipped models; "": models/ of the source checkout the package runs from
-##  (for a non-editable install, set it, e.g. /opt/fdi-monitor/models)
+##  (for a non-editable install, set it, e.g. /opt/fdi-monitor/models); models/experimental
+##  holds the realistic hexa-X set and the pairs for hexa-plus, octa-X and octa-quad-X
 #   models_dir: ""
 ##  airframe calibration from `fdi-monitor calibrate`; "": none
 #   calibration: ""
