@@ -422,16 +422,20 @@ def test_committed_configs_load_and_build(path: Path) -> None:
     from training.train import network_args
 
     cfg = TrainConfig.from_file(path)
-    names = "pn pe pd roll pitch yaw u v w p q r " + " ".join(f"rotor{i}" for i in range(1, 7))
+    # the data of the config's frame: an octa config reads rotor7 and rotor8
+    n = 8 if "rotor8" in (cfg.model_extra or {}).get("features", ()) else 6
+    names = "pn pe pd roll pitch yaw u v w p q r " + " ".join(f"rotor{i}" for i in range(1, n + 1))
+    frame = "octa-x" if n == 8 else "hexa-x"
     ds = SimpleNamespace(
-        feature_names=tuple(names.split()), meta={"rotor_channel": "rpm", "frame": "hexa-x"}
+        feature_names=tuple(names.split()), meta={"rotor_channel": "rpm", "frame": frame}
     )
-    args = network_args(cfg, ds, [0.0] * 18, [1.0] * 18, ROTORS)  # type: ignore[arg-type]
+    f = 12 + n
+    args = network_args(cfg, ds, [0.0] * f, [1.0] * f, list(range(12, f)))  # type: ignore[arg-type]
     if cfg.model == "compact":
         assert "features" in (cfg.model_extra or {}) and 5 not in args["feature_index"]  # no yaw
     model = build_model(cfg.model, args)
-    mean, log_var = model(torch.zeros(2, cfg.window, 18))
-    assert mean.shape == log_var.shape == (2, 6)
+    mean, log_var = model(torch.zeros(2, cfg.window, f))
+    assert mean.shape == log_var.shape == (2, n)
 
 
 def test_features_are_chosen_by_name() -> None:
