@@ -398,8 +398,20 @@ frame_pair() {  # FRAME PREFIX SEED: models/experimental/FRAME-pwm.onnx and FRAM
   done
   levelled_pair "$f-pwm" "runs/$f-pwm" "runs/$f-pwm-inflight" "data/$f" $m "$f-pwm-pair" "data/$f-valhealthy"
   $EVAL --model "$m/$f-pwm.onnx" --in-flight-model "$m/$f-pwm-inflight.onnx" --in-flight-baseline auto \
-    --data "data/$f-healthy" --out "reports/$f-pwm-pair-healthy" --no-plots; }
-frames() {  # models/experimental/{hexa-plus,octa-x,octa-quad-x}-pwm*.onnx: the quad-X recipe for the other frames
+    --data "data/$f-healthy" --out "reports/$f-pwm-pair-healthy" --no-plots
+  frame_rpm "$f"; }
+frame_rpm() {  # FRAME: models/experimental/FRAME-rpm.onnx, the same recipe on the same flights' ESC
+  # rpm (training/configs/FRAME-rpm.yaml), its alert levels chosen as the pair's, scored alike
+  local f=$1 m=models/experimental levels="reports/alertlevels/$1-rpm.json"
+  [ -f "runs/$f-rpm/baseline.json" ] || $FIT --data "data/$f" --out "runs/$f-rpm" --config "training/configs/$f-rpm.yaml"
+  "$BIN/fdi-train" export "runs/$f-rpm" --out "$m/$f-rpm.onnx" --name "$f-rpm"
+  "$BIN/python" -m training.alertlevels --model "$m/$f-rpm.onnx" --data "data/$f" --healthy "data/$f-valhealthy" \
+    --out "$levels" --apply
+  $EVAL --model "$m/$f-rpm.onnx" --data "data/$f" --out "reports/$f-rpm" --baseline "runs/$f-rpm/baseline.json" --no-plots
+  "$BIN/fdi-train" export "runs/$f-rpm" --out "$m/$f-rpm.onnx" --name "$f-rpm" --metrics "reports/$f-rpm/metrics.json" \
+    --alert-levels "$levels"
+  $EVAL --model "$m/$f-rpm.onnx" --data "data/$f-healthy" --out "reports/$f-rpm-healthy" --no-plots; }
+frames() {  # models/experimental/{hexa-plus,octa-x,octa-quad-x}-{pwm*,rpm}.onnx: the quad-X recipe for the other frames
   frame_pair hexa-plus hp 800
   frame_pair octa-x ox 900
   frame_pair octa-quad-x oqx 1000; }

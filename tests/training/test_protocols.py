@@ -60,7 +60,7 @@ def test_frame_protocol_makes_its_pair(dry, frame: str) -> None:
     gens = [line for line in lines if line.startswith("fdi-sitl generate")]
     assert gens and all(f"--frame {frame} " in line for line in gens)
     exports = [line for line in lines if line.startswith("fdi-train export")]
-    for name in (f"{frame}-pwm", f"{frame}-pwm-inflight"):
+    for name in (f"{frame}-pwm", f"{frame}-pwm-inflight", f"{frame}-rpm"):
         assert any(
             f"--out models/experimental/{name}.onnx --name {name} " in line for line in exports
         )
