@@ -208,8 +208,8 @@ def test_metadata_defaults_and_types_from_the_fields() -> None:
 @pytest.mark.skipif(not (MODELS / "hexa-x-rpm.onnx").exists(), reason="no shipped models")
 def test_the_frames_of_the_experimental_folder_only_with_it() -> None:
     """hexa-plus and the octa frames read UNKNOWN with the shipped models ("no model"); with
-    ``model.models_dir: models/experimental`` their experimental pair judges them (an octa-quad
-    CW_X through the permutation by motor position)."""
+    ``model.models_dir: models/experimental`` their experimental models judge them, from motor
+    outputs or ESC rpm (an octa-quad CW_X through the permutation by motor position)."""
     from monitor.model.infer import ShippedModels
     from monitor.pipeline.frames import FRAMES, same_geometry
 
@@ -221,4 +221,6 @@ def test_the_frames_of_the_experimental_folder_only_with_it() -> None:
         model = experimental(FRAMES[frame], "pwm")
         assert model.meta.name == f"{frame}-pwm" and model.meta.alert_levels, frame
         assert len(model.meta.rotor_index) == FRAMES[frame].rotor_count
+        rpm = experimental(FRAMES[frame], "rpm")
+        assert rpm.meta.name == f"{frame}-rpm" and rpm.meta.alert_levels, frame
     assert "octa-quad-x" in [f.name for f, _ in same_geometry(FRAMES["octa-quad-cw-x"])]
