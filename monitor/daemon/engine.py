@@ -403,31 +403,22 @@ class Engine:
     ) -> Model | None:
         """The model for after the in-flight baseline is learnt, checked against the stream and
         the model; without one (or with one that does not fit, logged) the model goes on."""
-        if self.in_flight_picker is None:
-            return None
-        try:
-            after = self.in_flight_picker(model_frame, channel)
-            if after is None:
-                return None
-            if not after.meta.after_in_flight_baseline:
-                raise ModelError(
-                    f"model {after.meta.name} ({after.path.name}) was not trained on windows "
-                    "calibrated by the in-flight baseline"
-                )
-            _check_beside(after, model, model_frame, channel, pipe)
-        except FdiError as exc:
-            log.error(
-                "no model for after the in-flight baseline: %s; %s judges throughout",
-                exc,
-                model.meta.name,
-            )
-            return None
-        log.info(
-            "after the in-flight baseline is learnt: model %s %s (%s)",
-            after.meta.name,
-            after.meta.version,
-            after.path.name,
+        after = self._pick_beside(
+            self.in_flight_picker,
+            _trained_after_baseline,
+            ("after the in-flight baseline", "judges throughout"),
+            model,
+            model_frame,
+            channel,
+            pipe,
         )
+        if after is not None:
+            log.info(
+                "after the in-flight baseline is learnt: model %s %s (%s)",
+                after.meta.name,
+                after.meta.version,
+                after.path.name,
+            )
         return after
 
     def _pick_several(
@@ -435,31 +426,51 @@ class Engine:
     ) -> Model | None:
         """The model for several damaged rotors beside ``model``, checked against the stream and
         the model; without one (or with one that does not fit, logged) ``model`` judges alone."""
-        if self.several_picker is None:
+        several = self._pick_beside(
+            self.several_picker,
+            _for_several_rotors,
+            ("several damaged rotors", "judges alone"),
+            model,
+            model_frame,
+            channel,
+            pipe,
+        )
+        if several is not None:
+            log.info(
+                "beside it, for several damaged rotors: model %s %s (%s), "
+                "at two rotors of %.3g or more",
+                several.meta.name,
+                several.meta.version,
+                several.path.name,
+                several.meta.several_level,
+            )
+        return several
+
+    @staticmethod
+    def _pick_beside(
+        picker: InFlightPicker | None,
+        check_role: Callable[[Model], None],
+        words: tuple[str, str],
+        model: Model,
+        model_frame: Frame,
+        channel: RotorChannel,
+        pipe: StreamingPipeline,
+    ) -> Model | None:
+        """A model of ``picker`` beside ``model``: its role checked (``check_role`` raises), then
+        its fit to the stream and the model; none, or one refused (logged with ``words``: what
+        it is for, and what ``model`` does without it), is None."""
+        if picker is None:
             return None
         try:
-            several = self.several_picker(model_frame, channel)
-            if several is None:
+            beside = picker(model_frame, channel)
+            if beside is None:
                 return None
-            if several.meta.several_level is None:
-                raise ModelError(
-                    f"model {several.meta.name} ({several.path.name}) is not a model for several "
-                    "damaged rotors (its card has no several_rotors.level)"
-                )
-            _check_beside(several, model, model_frame, channel, pipe)
+            check_role(beside)
+            _check_beside(beside, model, model_frame, channel, pipe)
         except FdiError as exc:
-            log.error(
-                "no model for several damaged rotors: %s; %s judges alone", exc, model.meta.name
-            )
+            log.error("no model for %s: %s; %s %s", words[0], exc, model.meta.name, words[1])
             return None
-        log.info(
-            "beside it, for several damaged rotors: model %s %s (%s), at two rotors of %.3g or more",
-            several.meta.name,
-            several.meta.version,
-            several.path.name,
-            several.meta.several_level,
-        )
-        return several
+        return beside
 
     def _calibration_for(
         self,
@@ -903,6 +914,22 @@ def _undriven_reason(motors: tuple[int, ...], since: str) -> str:
         f"out of domain: motor {', '.join(map(str, motors))} on no output channel "
         f"(SERVOn_FUNCTION){since}: the autopilot does not drive it"
     )
+
+
+def _trained_after_baseline(after: Model) -> None:
+    if not after.meta.after_in_flight_baseline:
+        raise ModelError(
+            f"model {after.meta.name} ({after.path.name}) was not trained on windows "
+            "calibrated by the in-flight baseline"
+        )
+
+
+def _for_several_rotors(several: Model) -> None:
+    if several.meta.several_level is None:
+        raise ModelError(
+            f"model {several.meta.name} ({several.path.name}) is not a model for several "
+            "damaged rotors (its card has no several_rotors.level)"
+        )
 
 
 def _check_beside(
