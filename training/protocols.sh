@@ -299,15 +299,11 @@ quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": 
     [ -f "runs/$r/baseline.json" ] || $FIT --data data/quad-xl --out "runs/$r" --config "training/configs/$r.yaml"
   done
   mkdir -p $m
-  "$BIN/fdi-train" export runs/quad-x-pwm-xl --out $m/quad-x-pwm.onnx --name quad-x-pwm
-  "$BIN/fdi-train" export runs/quad-x-pwm-inflight-xl --out $m/quad-x-pwm-inflight.onnx --name quad-x-pwm-inflight
-  "$BIN/python" -m training.alertlevels --model $m/quad-x-pwm.onnx --data data/quad-xl --healthy data/quad-valhealthy \
-    --out reports/alertlevels/quad-x-pwm-xl-pair.json --apply
+  levelled_pair quad-x-pwm runs/quad-x-pwm-xl runs/quad-x-pwm-inflight-xl data/quad-xl $m quad-x-pwm-xl-pair \
+    data/quad-valhealthy
   # the shipped pair's sweep on the same healthy hours (its card's levels are kept: docs/frames.md)
   "$BIN/python" -m training.alertlevels --model models/quad-x-pwm.onnx --data data/quad --healthy data/quad-valhealthy \
     --out reports/alertlevels/quad-x-pwm-pair-valhealthy.json
-  $EVAL --model $m/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad-xl --out reports/quad-x-pwm-xl-pair \
-    --baseline runs/quad-x-pwm-inflight-xl/baseline.json --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad-healthy --out reports/quad-x-pwm-xl-pair-healthy --no-plots
   "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models $m --out reports/quad-x-pwm-xl-real-flights.md; }
 levelled_pair() {  # NAME RUN INFLIGHT_RUN DATA DIR REPORT [HEALTHY]: DIR/NAME.onnx and DIR/NAME-inflight.onnx
@@ -324,6 +320,15 @@ levelled_pair() {  # NAME RUN INFLIGHT_RUN DATA DIR REPORT [HEALTHY]: DIR/NAME.o
   "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name" \
     --metrics "reports/$report/metrics.json" --alert-levels "$levels"
   "$BIN/fdi-train" export "$inf" --out "$dir/$name-inflight.onnx" --name "$name-inflight" \
+    --metrics "reports/$report/metrics.json" --alert-levels "$levels"; }
+levelled_model() {  # NAME RUN DATA DIR REPORT [HEALTHY]: levelled_pair for a model without a model
+  # for after the in-flight baseline (ESC RPM): DIR/NAME.onnx, its levels, DATA's test flights
+  local name=$1 run=$2 data=$3 dir=$4 report=$5 levels="reports/alertlevels/$5.json" more=()
+  [ -z "${6:-}" ] || more=(--healthy "$6")
+  "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name"
+  "$BIN/python" -m training.alertlevels --model "$dir/$name.onnx" --data "$data" --out "$levels" --apply "${more[@]}"
+  $EVAL --model "$dir/$name.onnx" --data "$data" --out "reports/$report" --baseline "$run/baseline.json" --no-plots
+  "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name" \
     --metrics "reports/$report/metrics.json" --alert-levels "$levels"; }
 realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out flights (the paper's
   # experiment, 52 flights) and on 80 healthy ones (1.1 h), each with and without the effects
@@ -366,13 +371,8 @@ hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the qua
   levelled_pair hexa-x-pwm runs/hexa-x-pwm-real runs/hexa-x-pwm-inflight-real data/hexa-real $m hexa-x-pwm-real-pair
   $EVAL --model $m/hexa-x-pwm.onnx --in-flight-baseline auto --data data/hexa-real-healthy \
     --out reports/hexa-x-pwm-real-pair-healthy --no-plots
-  local levels=reports/alertlevels/hexa-x-rpm-real.json
-  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $m/hexa-x-rpm.onnx --name hexa-x-rpm
-  "$BIN/python" -m training.alertlevels --model $m/hexa-x-rpm.onnx --data data/hexa-real --out $levels --apply
-  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real --out reports/hexa-x-rpm-real --baseline runs/hexa-x-rpm-real/baseline.json --no-plots
-  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
-  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $m/hexa-x-rpm.onnx --name hexa-x-rpm \
-    --metrics reports/hexa-x-rpm-real/metrics.json --alert-levels $levels; }
+  levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots; }
 data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_quad (data/FRAME), and
   # 80 more healthy flights of the healthy parts' airframes, other flight seeds (data/FRAME-healthy)
   local f=$1 p=$2 s=$3 a=$(( $3 / 10 ))
@@ -402,19 +402,19 @@ frame_pair() {  # FRAME PREFIX SEED: models/experimental/FRAME-pwm.onnx and FRAM
   frame_rpm "$f"; }
 frame_rpm() {  # FRAME: models/experimental/FRAME-rpm.onnx, the same recipe on the same flights' ESC
   # rpm (training/configs/FRAME-rpm.yaml), its alert levels chosen as the pair's, scored alike
-  local f=$1 m=models/experimental levels="reports/alertlevels/$1-rpm.json"
+  local f=$1 m=models/experimental
   [ -f "runs/$f-rpm/baseline.json" ] || $FIT --data "data/$f" --out "runs/$f-rpm" --config "training/configs/$f-rpm.yaml"
-  "$BIN/fdi-train" export "runs/$f-rpm" --out "$m/$f-rpm.onnx" --name "$f-rpm"
-  "$BIN/python" -m training.alertlevels --model "$m/$f-rpm.onnx" --data "data/$f" --healthy "data/$f-valhealthy" \
-    --out "$levels" --apply
-  $EVAL --model "$m/$f-rpm.onnx" --data "data/$f" --out "reports/$f-rpm" --baseline "runs/$f-rpm/baseline.json" --no-plots
-  "$BIN/fdi-train" export "runs/$f-rpm" --out "$m/$f-rpm.onnx" --name "$f-rpm" --metrics "reports/$f-rpm/metrics.json" \
-    --alert-levels "$levels"
+  levelled_model "$f-rpm" "runs/$f-rpm" "data/$f" $m "$f-rpm" "data/$f-valhealthy"
   $EVAL --model "$m/$f-rpm.onnx" --data "data/$f-healthy" --out "reports/$f-rpm-healthy" --no-plots; }
+frame() {  # FRAME: frame_pair with the frame's part prefix and seeds
+  case $1 in
+    hexa-plus) frame_pair hexa-plus hp 800 ;;
+    octa-x) frame_pair octa-x ox 900 ;;
+    octa-quad-x) frame_pair octa-quad-x oqx 1000 ;;
+  esac; }
 frames() {  # models/experimental/{hexa-plus,octa-x,octa-quad-x}-{pwm*,rpm}.onnx: the quad-X recipe for the other frames
-  frame_pair hexa-plus hp 800
-  frame_pair octa-x ox 900
-  frame_pair octa-quad-x oqx 1000; }
+  local f
+  for f in hexa-plus octa-x octa-quad-x; do frame "$f"; done; }
 multi_data() {  # data/multi-train (one, two and three damaged rotors) and the held-out sets of
   # the shipped model's figures (data/multi/double, triple, healthy)
   local g="--frame hexa-x --mission mix --duration 60"
@@ -495,9 +495,7 @@ case "${1:-all}" in
   multi-pwm) multi_pwm ;;
   shared) shared ;;
   hexa-real-data) data_hexa_real ;;
-  hexa-plus) frame_pair hexa-plus hp 800 ;;
-  octa-x) frame_pair octa-x ox 900 ;;
-  octa-quad-x) frame_pair octa-quad-x oqx 1000 ;;
+  hexa-plus|octa-x|octa-quad-x) frame "$1" ;;
   frames) frames ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
