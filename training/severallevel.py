@@ -13,6 +13,11 @@ level should therefore be one that a state with fewer than two damaged rotors do
 3. the level is the smallest of a 0.5 % grid above every one of those, plus ``margin`` (1 point,
    as ``training.alertlevels``: the validation set is small).
 
+A split's validation flights hold a few tenths of an hour of healthy flight. ``--healthy DIR``
+adds healthy flights to step 2, generated for this choice with seeds of their own so that no
+test set holds them; as in ``training.alertlevels``, a damaged flight there, or one the model has
+seen (by name or by its log's hash), is an error.
+
 ``FILE.json`` holds the level, the largest such estimate, and how many states with two or more
 damaged rotors open the gate at the level. ``--apply`` writes ``several_rotors`` into the model's
 card (embedded and sidecar); the weights are not touched.
@@ -48,11 +53,15 @@ def several_level(
     smooth_s: float = DecisionConfig().smooth_s,
     margin: float = MARGIN,
     threads: int = 2,
+    healthy: Sequence[str | Path] = (),
 ) -> dict[str, Any]:
-    """The level and its evidence (module doc), as ``FILE.json`` holds them."""
+    """The level and its evidence (module doc), as ``FILE.json`` holds them; ``healthy``: the
+    folders of more healthy flights (``--healthy``)."""
     d = Path(data_dir)
     decision = DecisionConfig(smooth_s=smooth_s, from_model=False)
-    j, read = validation_judge(model_path, d, decision, threads, None)
+    j, read = validation_judge(model_path, d, decision, threads, None, healthy)
+    n_val = len(set(j.model.meta.val_flights).intersection(f.lab.name for f in read))
+    extra = len(read) - n_val
     few: list[float] = []  # second-largest estimate, fewer than two damaged rotors
     many: list[float] = []  # the same, two or more
     for f, sev in zip(read, published(j, read), strict=True):
@@ -68,6 +77,8 @@ def several_level(
     quiet = math.floor(top / GRID + 1e-9) * GRID + GRID  # the grid level above every one
     level = round(quiet + margin, 4)
     opens = float(np.mean(np.array(many) >= level)) if many else None
+    names = ", ".join(Path(h).name for h in healthy)
+    more = f" and {extra} healthy flights of {names}" if extra else ""
     return {
         "model": str(model_path),
         "data": str(d),
@@ -75,7 +86,8 @@ def several_level(
             "level": level,
             "smooth_s": smooth_s,
             "chosen_on": (
-                f"{len(read)} validation flights of {d.name}: the second-largest estimate of "
+                f"{n_val} validation flights of {d.name}{more}: the second-largest "
+                "estimate of "
                 f"{len(few)} states with fewer than two rotors damaged by {DAMAGED:.0%} or more "
                 f"at most {top:.4f}, below {quiet:.3f}; plus a margin of {margin:g} "
                 "(training.severallevel)"
@@ -110,9 +122,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--smooth-s", type=float, default=DecisionConfig().smooth_s)
     parser.add_argument("--margin", type=float, default=MARGIN)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument(
+        "--healthy",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="more healthy flights for the choice, none the model trained, validated or is tested on",
+    )
     parser.add_argument("--apply", action="store_true", help="write the level into the card")
     args = parser.parse_args(argv)
-    res = several_level(args.model, args.data, args.smooth_s, args.margin, args.threads)
+    res = several_level(
+        args.model, args.data, args.smooth_s, args.margin, args.threads, args.healthy
+    )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")

@@ -1,0 +1,42 @@
+"""``training.severallevel``: the gate level of a model for several damaged rotors, chosen on its
+validation flights and, with ``--healthy``, on more healthy flights."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import write_flight
+
+from monitor.errors import FdiError
+from training.export import export_run
+from training.severallevel import several_level
+from training.train import TrainConfig, fit
+
+
+def test_more_healthy_flights_raise_the_level_and_damaged_ones_are_refused(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """Healthy vehicles whose rotors 2 and 4 spin 20 % fast read as two damaged rotors: with them
+    the largest second estimate of the states with fewer than two damaged rotors rises, and the
+    level with it; a damaged flight among them is an error."""
+    run_dir = tmp_path / "run"
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, run_dir, cfg, progress=False)
+    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-rpm.onnx")
+    loud = tmp_path / "loud"
+    loud.mkdir()
+    for i in range(3):
+        write_flight(loud, f"loud{i}", 9000 + i, spread=(1.0, 1.2, 1.0, 1.2, 1.0, 1.0))
+    plain = several_level(onnx_path, flights_dir, threads=1)
+    more = several_level(onnx_path, flights_dir, threads=1, healthy=[loud])
+    assert "and 3 healthy flights of loud" in more["several_rotors"]["chosen_on"]
+    assert "healthy flights of" not in plain["several_rotors"]["chosen_on"]
+    assert more["second_largest_few_max"] > plain["second_largest_few_max"]
+    assert more["several_rotors"]["level"] >= plain["several_rotors"]["level"]
+
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    write_flight(damaged, "hurt", 9100, fault=(3, 0.1, 5.0))
+    with pytest.raises(FdiError, match="damaged flights: hurt"):
+        several_level(onnx_path, flights_dir, threads=1, healthy=[damaged])
