@@ -122,15 +122,16 @@ def validation_judge(
     threads: int,
     in_flight_model: str | None,
     healthy: Sequence[str | Path] = (),
+    in_flight_baseline: BaselineConfig | None = None,
 ) -> tuple[Judge, list[Flight]]:
-    """The daemon's judge of the model (``decision``'s averaging, its in-flight model as given)
-    and the model's validation flights in ``data_dir``, with the ``healthy`` ones, read."""
+    """The daemon's judge of the model (``decision``'s averaging, its in-flight model as given,
+    the daemon's in-flight baseline unless ``in_flight_baseline`` says otherwise) and the model's
+    validation flights in ``data_dir``, with the ``healthy`` ones, read."""
     model = load_model(model_path, threads, True)
     flights = validation_flights(model, data_dir) + extra_healthy_flights(model, healthy)
     sel = Selection(flights, "flight", False, {"check": "validation flights"})
-    j = make_judge(
-        model_path, model, sel, None, None, decision, threads, BaselineConfig(), in_flight_model
-    )
+    ifb = in_flight_baseline if in_flight_baseline is not None else BaselineConfig()
+    j = make_judge(model_path, model, sel, None, None, decision, threads, ifb, in_flight_model)
     return j, read_flights(j, flights)
 
 

@@ -6,11 +6,16 @@ interval gain fitted again on the validation flights, the first member's ridge b
 ``fdi-train export`` turns it into one ONNX file with the single model's input and outputs.
 Prints the validation scores of each member and of the ensemble (the evidence for the choice;
 the test flights are not touched).
+
+``--members K`` keeps K of the runs: of every K of them, the ones whose average has the lowest
+validation MSE (a smaller ensemble for a latency budget, chosen on validation flights only; the
+MSE of every combination is in ``ensemble.json``).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import shutil
@@ -55,21 +60,30 @@ def val_scores(pred: npt.NDArray[Any], y: npt.NDArray[Any], output_scale: float)
     }
 
 
-def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any]:
-    """Write the ensemble run ``out`` from the finished runs; returns the validation scores."""
+def build_ensemble(
+    runs: Sequence[str | Path], out: str | Path, keep: int | None = None
+) -> dict[str, Any]:
+    """Write the ensemble run ``out`` from the finished runs (``keep`` of them: module doc);
+    returns the validation scores."""
     loaded = load_members(runs)
+    if keep is not None and not 2 <= keep <= len(loaded):
+        raise FdiError(f"--members {keep}: between 2 and the {len(loaded)} runs given")
+    first = loaded[0]
+    zva, yva = validation_windows(first)
+    cfg = first.cfg
+    scores: dict[str, Any] = {"n_val_windows": int(yva.shape[0]), "members": {}}
+    preds = []
+    for r in loaded:
+        m, _ = predict_torch(r.model, zva)
+        preds.append(m)
+        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
+    if keep is not None:
+        loaded, scores["choice"] = choose_members(loaded, preds, yva, keep)
     members = [{"arch": r.arch, "args": r.args} for r in loaded]
     model = build_model("ensemble", {"members": members})
     for m, r in zip(model.members, loaded, strict=True):  # type: ignore[attr-defined]
         m.load_state_dict(r.model.state_dict())
     model.eval()
-    first = loaded[0]
-    zva, yva = validation_windows(first)
-    cfg = first.cfg
-    scores: dict[str, Any] = {"n_val_windows": int(yva.shape[0]), "members": {}}
-    for r in loaded:
-        m, _ = predict_torch(r.model, zva)
-        scores["members"][str(r.path)] = val_scores(m, yva, cfg.output_scale)
     mva, lva = predict_torch(model, zva)
     scores["ensemble"] = val_scores(mva, yva, cfg.output_scale)
     gain = interval_gain(mva - yva, np.exp(0.5 * lva.astype(np.float64)))
@@ -77,6 +91,30 @@ def build_ensemble(runs: Sequence[str | Path], out: str | Path) -> dict[str, Any
     write_ensemble(Path(out), model, members, loaded, gain, scores)
     log.info("ensemble of %d runs -> %s (interval gain %.3f)", len(loaded), out, gain)
     return scores
+
+
+def choose_members(
+    loaded: Sequence[Run], preds: Sequence[npt.NDArray[Any]], y: npt.NDArray[Any], keep: int
+) -> tuple[list[Run], dict[str, Any]]:
+    """The ``keep`` runs whose averaged validation predictions ``preds`` have the lowest MSE
+    against ``y``, and the MSE of every combination."""
+    combos = {
+        c: float(np.mean((np.mean([preds[i] for i in c], axis=0) - y) ** 2))
+        for c in itertools.combinations(range(len(loaded)), keep)
+    }
+    best = min(combos, key=combos.__getitem__)
+
+    def name(c: tuple[int, ...]) -> str:
+        return " + ".join(loaded[i].path.name for i in c)
+
+    choice = {
+        "keep": keep,
+        "of": len(loaded),
+        "kept": [str(loaded[i].path) for i in best],
+        "val_mse": {name(c): round(v, 8) for c, v in combos.items()},
+    }
+    log.info("kept %s (validation MSE %.6f)", name(best), combos[best])
+    return [loaded[i] for i in best], choice
 
 
 def load_members(runs: Sequence[str | Path]) -> list[Run]:
@@ -169,11 +207,20 @@ def main(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(prog="fdi-train ensemble", description=__doc__.split("\n")[0])
     parser.add_argument("runs", nargs="+", help="finished run folders (same config and split)")
     parser.add_argument("--out", required=True, help="the ensemble's run folder")
+    parser.add_argument(
+        "--members",
+        type=int,
+        default=None,
+        metavar="K",
+        help="keep the K runs whose average has the lowest validation MSE",
+    )
     args = parser.parse_args(list(argv))
-    scores = build_ensemble(args.runs, args.out)
+    scores = build_ensemble(args.runs, args.out, args.members)
     for name, s in [*scores["members"].items(), ("ensemble", scores["ensemble"])]:
         print(
             f"{name}: val MSE {s['val_mse']:.6f}, all rotors {s['all_rotors_acc_1pt']:.2f} %, "
             f"per rotor {s['per_rotor_acc_1pt']}"
         )
+    if "choice" in scores:
+        print(f"kept {', '.join(scores['choice']['kept'])} of {scores['choice']['of']} runs")
     return 0

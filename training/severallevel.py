@@ -8,6 +8,9 @@ level should therefore be one that a state with fewer than two damaged rotors do
 
 1. every validation flight that the card names is judged as the daemon judges it
    (``training.evaluate``'s judge, the model alone), its estimates averaged over ``smooth_s``;
+   as the daemon runs a model for several rotors (``monitor.daemon.engine``), on the windows as
+   they are, never calibrated by an in-flight baseline (which a motor-output model alone would
+   learn: its series would then not be the one the daemon gates on);
 2. in every state where fewer than two rotors are damaged by 2 % or more at that time (healthy
    flights, single faults, the time before a second onset), the second-largest estimate;
 3. the level is the smallest of a 0.5 % grid above every one of those, plus ``margin`` (1 point,
@@ -37,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from monitor.decision import DecisionConfig
+from monitor.model.baseline import BaselineConfig
 from monitor.model.infer import read_metadata
 from training.alertlevels import published, validation_judge
 
@@ -59,7 +63,8 @@ def several_level(
     folders of more healthy flights (``--healthy``)."""
     d = Path(data_dir)
     decision = DecisionConfig(smooth_s=smooth_s, from_model=False)
-    j, read = validation_judge(model_path, d, decision, threads, None, healthy)
+    raw = BaselineConfig(enabled=False, motor_outputs=False)
+    j, read = validation_judge(model_path, d, decision, threads, None, healthy, raw)
     n_val = len(set(j.model.meta.val_flights).intersection(f.lab.name for f in read))
     extra = len(read) - n_val
     few: list[float] = []  # second-largest estimate, fewer than two damaged rotors

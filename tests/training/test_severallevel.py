@@ -40,3 +40,48 @@ def test_more_healthy_flights_raise_the_level_and_damaged_ones_are_refused(
     write_flight(damaged, "hurt", 9100, fault=(3, 0.1, 5.0))
     with pytest.raises(FdiError, match="damaged flights: hurt"):
         several_level(onnx_path, flights_dir, threads=1, healthy=[damaged])
+
+
+def test_a_motor_output_model_is_judged_without_the_in_flight_baseline(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """The daemon gates on a several-rotor model's estimates of the windows as they are (it never
+    gives that model the in-flight baseline's calibration), so the level of a motor-output model
+    is chosen on that series, not on the one its own in-flight baseline would calibrate."""
+    import numpy as np
+
+    from monitor.decision import DecisionConfig
+    from monitor.model.baseline import BaselineConfig
+    from training.alertlevels import published, validation_judge
+
+    run_dir = tmp_path / "run"
+    cfg = TrainConfig(
+        model="compact",
+        epochs=1,
+        stride=5,
+        val_frac=0.2,
+        test_frac=0.25,
+        threads=1,
+        rotor_channel="pwm",
+    )
+    fit(flights_dir, run_dir, cfg, progress=False)
+    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-pwm.onnx")
+    loud = tmp_path / "loud"
+    loud.mkdir()
+    for i in range(3):
+        write_flight(loud, f"loud{i}", 9200 + i, spread=(1.0, 1.2, 1.0, 1.2, 1.0, 1.0))
+
+    def top_second(ifb: BaselineConfig) -> float:
+        decision = DecisionConfig(from_model=False)
+        j, read = validation_judge(onnx_path, flights_dir, decision, 1, None, [loud], ifb)
+        return max(
+            float(np.nanmax(np.sort(s, axis=1)[:, -2]))
+            for f, s in zip(read, published(j, read), strict=True)
+            if f.lab.healthy
+        )
+
+    raw = top_second(BaselineConfig(enabled=False, motor_outputs=False))
+    calibrated = top_second(BaselineConfig())
+    assert abs(raw - calibrated) > 1e-3  # the baseline changes the series
+    got = several_level(onnx_path, flights_dir, threads=1, healthy=[loud])
+    assert got["second_largest_few_max"] == pytest.approx(raw, abs=1e-5)

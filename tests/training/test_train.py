@@ -361,7 +361,7 @@ def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
         return TrainConfig(**(base | kw))  # type: ignore[arg-type]
 
     runs = [tmp_path / f"m{i}" for i in range(2)]
-    for i, r in enumerate(runs):
+    for i, r in enumerate([*runs, tmp_path / "m2"]):
         fit(flights_dir, r, cfg(init_seed=i + 1), progress=False)
     a, b = load_run(runs[0]), load_run(runs[1])
     assert a.split == b.split and a.norm_offset == b.norm_offset  # init_seed keeps the split
@@ -385,6 +385,15 @@ def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
     np.testing.assert_allclose(got_mean, mean.numpy(), atol=1e-5, rtol=0)
     np.testing.assert_allclose(got_lv, log_var.numpy(), atol=1e-5, rtol=0)
     assert Model.load(path).meta.arch == "ensemble"
+    # --members 2 of three runs: the pair whose average has the lowest validation MSE
+    three = [*runs, tmp_path / "m2"]
+    chosen = build_ensemble(three, tmp_path / "ens-best", keep=2)["choice"]
+    assert len(chosen["val_mse"]) == 3 and chosen["of"] == 3
+    best = min(chosen["val_mse"], key=chosen["val_mse"].__getitem__)
+    assert best == " + ".join(Path(k).name for k in chosen["kept"])
+    assert len(load_run(tmp_path / "ens-best").model.members) == 2
+    with pytest.raises(FdiError, match="between 2 and the 3 runs"):
+        build_ensemble(three, tmp_path / "ens4", keep=4)
     # a member on another split is refused with a clear message
     fit(flights_dir, tmp_path / "other", cfg(seed=5), progress=False)
     with pytest.raises(FdiError, match="differ in"):
