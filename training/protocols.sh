@@ -107,12 +107,13 @@ pwm() {  # models/hexa-x-pwm.onnx: two runs of hexa-x-pwm.yaml, the response fit
   "$BIN/fdi-train" ensemble runs/x-pwm-s1 runs/x-pwm-s2 --out runs/x-pwm-ens2
   ship hexa-x-pwm x-pwm-ens2
   "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write; }
-pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-inflight.yaml on data/main-xl
+pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-inflight.yaml on
+  # data/main-xl, the two whose average has the lowest validation MSE kept (two members: 0.2 ms)
   data_xl
   local s
   for s in 1 2 3; do member "x-pwm-inflight-s$s" data/main-xl training/configs/hexa-x-pwm-inflight.yaml "$s"; done
-  "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s{1,2,3} --out runs/x-pwm-inflight-ens3
-  ship hexa-x-pwm-inflight x-pwm-inflight-ens3; }
+  "$BIN/fdi-train" ensemble runs/x-pwm-inflight-s{1,2,3} --members 2 --out runs/x-pwm-inflight-ens2
+  ship hexa-x-pwm-inflight x-pwm-inflight-ens2; }
 
 shipped() {  # the published figures (docs/results): each shipped model as the daemon runs it by
   # default; accuracy on its 106 held-out test flights (test-*), false alarms with the 75 extra
@@ -124,7 +125,10 @@ shipped() {  # the published figures (docs/results): each shipped model as the d
     $EVAL --model models/hexa-x-rpm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-rpm"
     $EVAL --model models/hexa-x-pwm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-pwm" "${pair[@]}"
     $EVAL --model models/hexa-x-pwm.onnx --data "data/${d%%:*}" --out "reports/${d##*:}-pwm-alone" --no-plots
-  done; }
+  done
+  # the pair's row on its test flights, in the card of the model for after the baseline
+  "$BIN/fdi-train" export runs/x-pwm-inflight-ens2 --out models/hexa-x-pwm-inflight.onnx \
+    --name hexa-x-pwm-inflight --metrics reports/test-pwm/metrics.json; }
 
 fit_eval() {  # NAME DATA CONFIG [TEST_DATA] [evaluate args...]; FIT_FLAGS: more fdi-train fit flags
   local name=$1 data=$2 cfg=$3 test=${4:-$2}; shift 4 || shift $#
@@ -222,6 +226,7 @@ proto_f() {  # the shipped models on 4 unseen airframes: uncalibrated, and calib
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-test --out reports/f-rpm-calibrated --no-plots \
     --calibration data/af-cal
   local pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
+  $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-pwm --no-plots "${pair[@]}"
   $EVAL --model models/hexa-x-pwm.onnx --data data/af-test --out reports/f-pwm-calibrated --no-plots \
     --calibration data/af-cal-pwm "${pair[@]}"
   $EVAL --model models/hexa-x-rpm.onnx --data data/af-healthy --out reports/f-rpm-healthy --no-plots
@@ -428,6 +433,8 @@ multi_data() {  # data/multi-train (one, two and three damaged rotors) and the h
   gen data/multi/double $h --faults double --flights 30 --seed 31
   gen data/multi/triple $h --faults triple --flights 30 --seed 32
   gen data/multi/healthy $g --wind light --faults none --flights 80 --seed 36
+  # healthy flights for the motor-output model's gate level alone (training.severallevel --healthy)
+  gen data/multi-valhealthy $g --wind light --faults none --flights 80 --seed 406
 }
 multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
   # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
@@ -456,7 +463,7 @@ multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe f
   [ -f $r/baseline.json ] || $FIT --data data/multi-train --out $r --config training/configs/hexa-x-pwm-multi.yaml
   "$BIN/fdi-train" export $r --out $r/several.onnx --name hexa-x-pwm-several
   "$BIN/python" -m training.severallevel --model $r/several.onnx --data data/multi-train \
-    --out docs/results/several/hexa-x-pwm-several.json --apply
+    --healthy data/multi-valhealthy --out docs/results/several/hexa-x-pwm-several.json --apply
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
       --in-flight models/hexa-x-pwm-inflight.onnx --several $r/several.onnx --out "benchmarks/results/eval_multi_damage_pwm_$set.json"

@@ -1,4 +1,5 @@
-# models/hexa-x-pwm-inflight.onnx (three runs, init seeds 1, 2 and 3, averaged): the motor-output
+# models/hexa-x-pwm-inflight.onnx (three runs, init seeds 1, 2, 3; the two whose average has the
+# lowest validation MSE kept and averaged: training/protocols.sh pwm-inflight): the motor-output
 # model for after the in-flight baseline, trained on flights each mapped onto equal rotor shares
 # by its own in-flight baseline (calibrate_flights), on data/main-xl: data/main-wide plus 480
 # training-only flights (prefix "xl-"); the validation and test flights are data/main-wide's.
