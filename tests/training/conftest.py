@@ -12,6 +12,7 @@ import pytest
 from sitl.dflog import write_log
 from sitl.labels import label_path, make_label, write_label
 from sitl.trace import FlightTrace
+from training.train import TrainConfig
 
 RATE_HZ = 20.0
 
@@ -114,6 +115,14 @@ def make_flights(folder: Path, n: int = 12, seed: int = 0) -> Path:
             )
         write_flight(folder, f"flight{i:03d}", seed * 1000 + i, fault)
     return folder
+
+
+def tiny_config(**kw: object) -> TrainConfig:
+    """A one-epoch ``compact`` config on the test flights' split, with ``kw``."""
+    base: dict[str, object] = dict(
+        model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1
+    )
+    return TrainConfig(**(base | kw))  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="session")

@@ -6,12 +6,26 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import write_flight
+from conftest import tiny_config, write_flight
 
 from monitor.errors import FdiError
 from training.export import export_run
 from training.severallevel import several_level
-from training.train import TrainConfig, fit
+from training.train import fit
+
+
+def _model_and_loud_flights(
+    flights_dir: Path, tmp_path: Path, rotor_channel: str
+) -> tuple[Path, Path]:
+    """A one-epoch model of ``rotor_channel`` on ``flights_dir``, and a folder of three healthy
+    flights whose rotors 2 and 4 spin 20 % fast (two rotors that read as damaged)."""
+    fit(flights_dir, tmp_path / "run", tiny_config(rotor_channel=rotor_channel), progress=False)
+    onnx_path = export_run(tmp_path / "run", tmp_path / "models" / f"hexa-x-{rotor_channel}.onnx")
+    loud = tmp_path / "loud"
+    loud.mkdir()
+    for i in range(3):
+        write_flight(loud, f"loud{i}", 9000 + i, spread=(1.0, 1.2, 1.0, 1.2, 1.0, 1.0))
+    return onnx_path, loud
 
 
 def test_more_healthy_flights_raise_the_level_and_damaged_ones_are_refused(
@@ -20,14 +34,7 @@ def test_more_healthy_flights_raise_the_level_and_damaged_ones_are_refused(
     """Healthy vehicles whose rotors 2 and 4 spin 20 % fast read as two damaged rotors: with them
     the largest second estimate of the states with fewer than two damaged rotors rises, and the
     level with it; a damaged flight among them is an error."""
-    run_dir = tmp_path / "run"
-    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
-    fit(flights_dir, run_dir, cfg, progress=False)
-    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-rpm.onnx")
-    loud = tmp_path / "loud"
-    loud.mkdir()
-    for i in range(3):
-        write_flight(loud, f"loud{i}", 9000 + i, spread=(1.0, 1.2, 1.0, 1.2, 1.0, 1.0))
+    onnx_path, loud = _model_and_loud_flights(flights_dir, tmp_path, "rpm")
     plain = several_level(onnx_path, flights_dir, threads=1)
     more = several_level(onnx_path, flights_dir, threads=1, healthy=[loud])
     assert "and 3 healthy flights of loud" in more["several_rotors"]["chosen_on"]
@@ -54,22 +61,7 @@ def test_a_motor_output_model_is_judged_without_the_in_flight_baseline(
     from monitor.model.baseline import BaselineConfig
     from training.alertlevels import published, validation_judge
 
-    run_dir = tmp_path / "run"
-    cfg = TrainConfig(
-        model="compact",
-        epochs=1,
-        stride=5,
-        val_frac=0.2,
-        test_frac=0.25,
-        threads=1,
-        rotor_channel="pwm",
-    )
-    fit(flights_dir, run_dir, cfg, progress=False)
-    onnx_path = export_run(run_dir, tmp_path / "models" / "hexa-x-pwm.onnx")
-    loud = tmp_path / "loud"
-    loud.mkdir()
-    for i in range(3):
-        write_flight(loud, f"loud{i}", 9200 + i, spread=(1.0, 1.2, 1.0, 1.2, 1.0, 1.0))
+    onnx_path, loud = _model_and_loud_flights(flights_dir, tmp_path, "pwm")
 
     def top_second(ifb: BaselineConfig) -> float:
         decision = DecisionConfig(from_model=False)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from conftest import tiny_config
 
 from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.infer import Model
@@ -534,13 +535,7 @@ def test_fit_cg_free_takes_the_frame_from_the_data(
 ) -> None:
     """``cg_free: true`` in a config: the run's network gets the data's frame's CG patterns, and
     the exported graph (the projection folded into it) agrees with it."""
-    cfg = TrainConfig(
-        model="compact",
-        epochs=1,
-        stride=5,
-        val_frac=0.2,
-        test_frac=0.25,
-        threads=1,
+    cfg = tiny_config(
         model_extra={
             "cg_free": True,
             "width": 8,
