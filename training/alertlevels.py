@@ -130,9 +130,21 @@ def validation_judge(
     model = load_model(model_path, threads, True)
     flights = validation_flights(model, data_dir) + extra_healthy_flights(model, healthy)
     sel = Selection(flights, "flight", False, {"check": "validation flights"})
-    ifb = in_flight_baseline if in_flight_baseline is not None else BaselineConfig()
-    j = make_judge(model_path, model, sel, None, None, decision, threads, ifb, in_flight_model)
+    j = make_judge(
+        model_path, model, sel, None, None, decision, threads, in_flight_baseline, in_flight_model
+    )
     return j, read_flights(j, flights)
+
+
+def judged_flights(
+    j: Judge, read: Sequence[Flight], data_dir: Path, healthy: Sequence[str | Path]
+) -> str:
+    """The flights a choice was made on, for its ``chosen_on``: "N validation flights of DATA",
+    and "M healthy flights of DIR, ..." for the ``healthy`` ones."""
+    n_val = len(set(j.model.meta.val_flights).intersection(f.lab.name for f in read))
+    extra = len(read) - n_val
+    more = f" and {extra} healthy flights of {', '.join(Path(h).name for h in healthy)}"
+    return f"{n_val} validation flights of {data_dir.name}{more if extra else ''}"
 
 
 def extra_healthy_flights(model: Model, dirs: Sequence[str | Path]) -> list[FlightLabel]:
@@ -272,15 +284,12 @@ def alert_levels(
     )
     rows = sweep(j, read, smooths, levels)
     row, quiet = choose(rows, margin)
-    n_val = len(set(j.model.meta.val_flights).intersection(f.lab.name for f in read))
-    extra = len(read) - n_val
-    more = f" and {extra} healthy flights of {', '.join(Path(h).name for h in healthy)}"
     chosen = {
         "warning_severity": row.warning,
         "critical_severity": max(DecisionConfig().critical_severity, row.warning),
         "smooth_s": row.smooth_s,
         "chosen_on": (
-            f"{n_val} validation flights of {d.name}{more if extra else ''} ({row.healthy_h:.2f} h "
+            f"{judged_flights(j, read, d, healthy)} ({row.healthy_h:.2f} h "
             f"healthy, {row.faults} faults of 5 % and more): quiet from "
             f"{quiet:.3f}, plus a margin of {margin:g} (training.alertlevels)"
         ),

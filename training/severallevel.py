@@ -42,7 +42,7 @@ import numpy as np
 from monitor.decision import DecisionConfig
 from monitor.model.baseline import BaselineConfig
 from monitor.model.infer import read_metadata
-from training.alertlevels import published, validation_judge
+from training.alertlevels import judged_flights, published, validation_judge
 
 log = logging.getLogger(__name__)
 
@@ -63,10 +63,8 @@ def several_level(
     folders of more healthy flights (``--healthy``)."""
     d = Path(data_dir)
     decision = DecisionConfig(smooth_s=smooth_s, from_model=False)
-    raw = BaselineConfig(enabled=False, motor_outputs=False)
+    raw = BaselineConfig(motor_outputs=False)
     j, read = validation_judge(model_path, d, decision, threads, None, healthy, raw)
-    n_val = len(set(j.model.meta.val_flights).intersection(f.lab.name for f in read))
-    extra = len(read) - n_val
     few: list[float] = []  # second-largest estimate, fewer than two damaged rotors
     many: list[float] = []  # the same, two or more
     for f, sev in zip(read, published(j, read), strict=True):
@@ -82,8 +80,6 @@ def several_level(
     quiet = math.floor(top / GRID + 1e-9) * GRID + GRID  # the grid level above every one
     level = round(quiet + margin, 4)
     opens = float(np.mean(np.array(many) >= level)) if many else None
-    names = ", ".join(Path(h).name for h in healthy)
-    more = f" and {extra} healthy flights of {names}" if extra else ""
     return {
         "model": str(model_path),
         "data": str(d),
@@ -91,8 +87,7 @@ def several_level(
             "level": level,
             "smooth_s": smooth_s,
             "chosen_on": (
-                f"{n_val} validation flights of {d.name}{more}: the second-largest "
-                "estimate of "
+                f"{judged_flights(j, read, d, healthy)}: the second-largest estimate of "
                 f"{len(few)} states with fewer than two rotors damaged by {DAMAGED:.0%} or more "
                 f"at most {top:.4f}, below {quiet:.3f}; plus a margin of {margin:g} "
                 "(training.severallevel)"

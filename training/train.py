@@ -959,13 +959,14 @@ def main(argv: Sequence[str]) -> int:
         device=args.device,
     )
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
-    history = json.loads((run.path / "history.json").read_text())
-    last = history[-1]
-    scored = [e for e in history if math.isfinite(e["val_mse"])]  # the epoch fit keeps
-    kept = min(scored, key=lambda e: e["val_mse"]) if scored else last
+    last = json.loads((run.path / "history.json").read_text())[-1]
+    ck = torch.load(run.path / "ckpt.pt", map_location="cpu", weights_only=False)
+    kept_epoch, kept_val = ck["best_epoch"], ck["best_val"]  # the epoch fit kept
+    if not kept_epoch:  # no validation windows: fit keeps the last epoch
+        kept_epoch, kept_val = last["epoch"], last["val_mse"]
     print(
-        f"{run.path}: {cfg.model}, {last['epoch']} epochs, kept epoch {kept['epoch']} "
-        f"(val MSE {kept['val_mse']:.5f}; last {last['val_mse']:.5f}), "
+        f"{run.path}: {cfg.model}, {last['epoch']} epochs, kept epoch {kept_epoch} "
+        f"(val MSE {kept_val:.5f}; last {last['val_mse']:.5f}), "
         f"interval gain {run.interval_gain:.3f}"
     )
     return 0

@@ -357,13 +357,10 @@ def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
     from monitor.errors import FdiError
     from training.ensemble import build_ensemble
 
-    def cfg(**kw: object) -> TrainConfig:
-        base = dict(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
-        return TrainConfig(**(base | kw))  # type: ignore[arg-type]
-
-    runs = [tmp_path / f"m{i}" for i in range(2)]
-    for i, r in enumerate([*runs, tmp_path / "m2"]):
-        fit(flights_dir, r, cfg(init_seed=i + 1), progress=False)
+    three = [tmp_path / f"m{i}" for i in range(3)]
+    for i, r in enumerate(three):
+        fit(flights_dir, r, tiny_config(init_seed=i + 1), progress=False)
+    runs = three[:2]
     a, b = load_run(runs[0]), load_run(runs[1])
     assert a.split == b.split and a.norm_offset == b.norm_offset  # init_seed keeps the split
     wa, wb = (r.model.state_dict()["conv.0.weight"] for r in (a, b))
@@ -387,7 +384,6 @@ def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
     np.testing.assert_allclose(got_lv, log_var.numpy(), atol=1e-5, rtol=0)
     assert Model.load(path).meta.arch == "ensemble"
     # --members 2 of three runs: the pair whose average has the lowest validation MSE
-    three = [*runs, tmp_path / "m2"]
     chosen = build_ensemble(three, tmp_path / "ens-best", keep=2)["choice"]
     assert len(chosen["val_mse"]) == 3 and chosen["of"] == 3
     best = min(chosen["val_mse"], key=chosen["val_mse"].__getitem__)
@@ -396,7 +392,7 @@ def test_ensemble_of_runs_one_graph(flights_dir: Path, tmp_path: Path) -> None:
     with pytest.raises(FdiError, match="between 2 and the 3 runs"):
         build_ensemble(three, tmp_path / "ens4", keep=4)
     # a member on another split is refused with a clear message
-    fit(flights_dir, tmp_path / "other", cfg(seed=5), progress=False)
+    fit(flights_dir, tmp_path / "other", tiny_config(seed=5), progress=False)
     with pytest.raises(FdiError, match="differ in"):
         build_ensemble([runs[0], tmp_path / "other"], tmp_path / "ens2")
 
