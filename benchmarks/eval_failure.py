@@ -3,7 +3,8 @@ motor named, the kind, and false alarms per hour of healthy flight. An evaluatio
 benchmark (``make bench`` runs ``bench_*.py`` only).
 
     .venv/bin/python benchmarks/eval_failure.py DIR [DIR ...] [--no-rpm] [--out FILE.json]
-    .venv/bin/python benchmarks/eval_failure.py --generate WORK [--hours H] [--out FILE.json]
+    .venv/bin/python benchmarks/eval_failure.py --generate WORK [--hours H] [--frames LIST]
+        [--realism-off LIST] [--double-dead] [--out FILE.json]
 
 Each DIR holds ``fdi-sitl generate`` logs with their label files. Every log is read as the monitor
 reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through the detector.
@@ -11,7 +12,8 @@ reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through th
 writes the data sets the figures in ``docs/multi-fault.md`` come from: healthy flights of every
 mission in light and strong wind (``--hours`` per frame, default 1), and flights with one dead motor
 and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 20 minutes on 2
-cores per hour).
+cores per hour); ``--realism-off`` is passed to the simulator, and ``--double-dead`` writes only
+flights with two dead motors instead (16 per frame, moderate wind, onsets 1-3 s apart).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
@@ -78,6 +80,7 @@ def judge(label: dict[str, Any], found: list[Any]) -> dict[str, Any]:
     last = {f.motor: f.kind for f in found}
     row["final_kind_ok"] = last[first.motor] == truth[first.motor]
     row["all_named"] = set(truth) <= {f.motor for f in found}
+    row["healthy_named"] = bool({f.motor for f in found} - set(truth))
     return row
 
 
@@ -124,6 +127,7 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
             "final_kind_ok": int(sum(r.get("final_kind_ok", False) for r in sel)),
             "within_0_5_s": int(np.sum(delays <= 0.5)),
             "every_failed_motor_named": int(sum(r.get("all_named", False) for r in sel)),
+            "a_healthy_motor_named": int(sum(r.get("healthy_named", False) for r in sel)),
             "delay_s": None
             if delays.size == 0
             else {
@@ -135,12 +139,27 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
 
 
 def generate(
-    work: Path, hours: float, frames: tuple[str, ...] = ("hexa-x", "quad-x")
+    work: Path,
+    hours: float,
+    frames: tuple[str, ...] = ("hexa-x", "quad-x"),
+    realism_off: str = "",
+    double_dead: bool = False,
 ) -> list[Path]:
     gen = [sys.executable, "-m", "sitl", "generate", "--no-progress", "--jobs", "2"]
+    if realism_off:
+        gen += ["--realism-off", realism_off]
     n_healthy = max(1, int(round(hours * 60 / 2)))  # 60 s flights, half per wind level
     sets = []
-    for frame in frames:
+    for frame in frames if double_dead else ():
+        sets.append(
+            (
+                f"double_dead_{frame}",
+                "--flights 16 --duration 40 --faults double --kind dead --onset random "
+                "--wind moderate --seed 23".split(),
+                frame,
+            )
+        )
+    for frame in () if double_dead else frames:
         for wind, seed in (("strong", 11), ("light", 12)):
             sets.append(
                 (
@@ -222,12 +241,19 @@ def main() -> int:
     ap.add_argument(
         "--frames", default="hexa-x,quad-x", help="frames to generate (comma-separated)"
     )
+    ap.add_argument("--realism-off", default="", metavar="LIST", help="passed to fdi-sitl generate")
+    ap.add_argument(
+        "--double-dead",
+        action="store_true",
+        help="generate only flights with two dead motors (16 per frame, onsets 1-3 s apart)",
+    )
     ap.add_argument("--no-rpm", dest="rpm", action="store_false")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = ap.parse_args()
     dirs = list(args.dirs)
     if args.generate is not None:
-        dirs += generate(args.generate, args.hours, tuple(args.frames.split(",")))
+        frames = tuple(args.frames.split(","))
+        dirs += generate(args.generate, args.hours, frames, args.realism_off, args.double_dead)
     if not dirs:
         ap.error("give data folders or --generate WORK")
     t0 = time.monotonic()

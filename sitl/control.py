@@ -22,6 +22,10 @@ import numpy as np
 
 from sitl.airframe import GRAVITY_MPS2
 
+# the speed the ESC gives MOT_SPIN_MIN, over the speed at full drive (ground idle at MOT_SPIN_ARM
+# scales from it with the output)
+SPIN_MIN_SPEED = 0.25
+
 
 @dataclass(frozen=True)
 class Gains:
@@ -471,17 +475,23 @@ def ratio_to_speed(
     armed: np.ndarray,
     flying: np.ndarray,
     g: Gains,
+    idle: bool = False,
 ) -> np.ndarray:
     """The ESC and motor at steady state: throttle ratio (R, F) to rotor speed (rad/s).
 
     Above MOT_SPIN_MIN thrust follows ArduPilot's curve (1-e) r + e r^2 of the drive r = ratio times
     the battery voltage over MOT_BAT_VOLT_MAX; ``speed_max`` (R, F) is the speed at r = 1. Armed on
-    the ground the motors idle at MOT_SPIN_ARM, a speed proportional to that output.
+    the ground the motors idle at MOT_SPIN_ARM, a speed proportional to that output. With ``idle``
+    (the realism effect) a flying motor turned down to MOT_SPIN_MIN keeps the speed the ESC gives
+    that output (``SPIN_MIN_SPEED`` of full speed), where the curve alone puts zero thrust and
+    zero speed: a real motor at MOT_SPIN_MIN spins with a little thrust.
     """
     r = ratio * v_norm
     om = np.sqrt(r * ((1 - g.thst_expo) + g.thst_expo * r)) * speed_max
-    idle = np.where(armed, 0.25 * g.spin_arm / g.spin_min, 0.0) * v_norm
-    return np.where(flying, om, idle * speed_max)
+    if idle:
+        om = np.maximum(om, SPIN_MIN_SPEED * v_norm * speed_max)
+    ground = np.where(armed, SPIN_MIN_SPEED * g.spin_arm / g.spin_min, 0.0) * v_norm
+    return np.where(flying, om, ground * speed_max)
 
 
 def hover_trim(

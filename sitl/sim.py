@@ -311,7 +311,7 @@ class Simulator:
                 if self._esc_ratio_offset is not None:
                     ratio = np.maximum(ratio - self._esc_ratio_offset, 0.0)
                 self.omega_ss = ratio_to_speed(
-                    ratio, vn, v.speed_max, self.armed, flying, self.gains
+                    ratio, vn, v.speed_max, self.armed, flying, self.gains, self.effects.idle
                 )
                 self.motor_faults.apply(self.t_s, self.omega_ss)
             physics_step(st, v, self.omega_ss, self.wind.wind_ned, dt, self.alpha)
@@ -487,6 +487,7 @@ class Simulator:
                     np.array(True),
                     np.array(True),
                     g,
+                    self.effects.idle,
                 )
             )
         omega = float(self.state.omega[j, i])

@@ -65,6 +65,8 @@ log = logging.getLogger(__name__)
 
 KINDS = ("dead", "forced", "stuck", "intermittent")
 KIND_CODE = {"dead": 1, "stuck": 2, "intermittent": 3, "forced": 4}  # fdi_rotor_failure_kind
+_STOP_BIN = 0.01  # output bins of the stop rule's envelope (fraction of the output range)
+_STOP_LAG_SAMPLES = 4  # the stop rule's outputs: this ESC sample's and the three before
 
 
 def lost_motor_demand(frame: Frame) -> float:
@@ -97,6 +99,13 @@ class FailureConfig:
     flying_s: float = 1.0
     rpm_collapse_ratio: float = 0.35  # RPM below this fraction of the others' median: collapsed
     rpm_recover_ratio: float = 0.6
+    # stopped: RPM below this fraction of the least the motor turned at no higher an output
+    rpm_stop_ratio: float = 0.35
+    rpm_stopped_ratio: float = 0.1  # or below this of the others' median, well above MOT_SPIN_MIN
+    stop_support: int = 3  # ESC samples at those outputs before the stop rule may judge
+    # and that least is this share of the motor's top RPM of the flight at least (an idle speed:
+    # a motor whose RPM reads near zero at its lowest outputs cannot show a stop there)
+    stop_idle_share: float = 0.15
     confirm_samples: int = 2  # consecutive samples for dead (RPM) and forced (cut)
     cut_fraction: float = 0.5  # output below this fraction of MOT_SPIN_MIN while flying: cut
     held_samples: int = 5
@@ -160,6 +169,12 @@ class _Motor:
     # last sample), read by every motor's rule until this motor's next ESC sample
     fit: tuple[float | None, float | None] | None = None
     collapses: deque[float] = field(default_factory=lambda: deque(maxlen=8))
+    # the stop rule's envelope: per output bin (``_STOP_BIN``), the least RPM read there while
+    # flying and how many readings; and the outputs at the motor's last ESC samples
+    least_rpm: dict[int, tuple[float, int]] = field(default_factory=dict)
+    u_recent: deque[float] = field(default_factory=lambda: deque(maxlen=_STOP_LAG_SAMPLES))
+    stops: int = 0  # the stop rule's hits in a row
+    rpm_top: float = 0.0  # the highest RPM the stop rule learnt from this flight
     kind: str = ""
 
 
@@ -334,6 +349,7 @@ class FailureDetector:
         if self._u is None or not self._flying(s.t_s) or not self._has_rpm():
             m.tracking.clear()
             m.fit = None
+            m.u_recent.clear()
             return []
         if rpm > 0:
             m.tracking.append((s.t_s, float(self._u[k]), math.log(rpm)))
@@ -344,31 +360,84 @@ class FailureDetector:
         ref = float(np.median(others))
         if ref <= 0:
             return []
-        out = self._collapse(k, s.t_s, rpm / ref)
+        out = self._collapse(k, s.t_s, rpm / ref, rpm)
         out += self._stuck(k, s.t_s)
         return out
 
-    def _collapse(self, k: int, t: float, ratio: float) -> list[Failure]:
+    def _collapse(self, k: int, t: float, ratio: float, rpm: float) -> list[Failure]:
         cfg, m, motor = self.cfg, self._m[k], k + 1
         assert self._u is not None
         u = self._u
         asks = u[k] >= self.spin_min + 0.1 and u[k] >= float(np.median(np.delete(u, k))) - 0.05
+        below = self._stopped(k, rpm)  # always: it also learns the motor's envelope
         if ratio < cfg.rpm_collapse_ratio and asks:
-            if m.collapsed == 0:
+            if m.collapsed == 0 and m.stops == 0:
                 m.collapses.append(t)
             m.collapsed += 1
             m.recovered = 0
         elif ratio >= cfg.rpm_recover_ratio:
             m.recovered += 1
             m.collapsed = 0
+        # a motor at MOT_SPIN_MIN + 0.1 or more turns at a fifth of full speed even without an
+        # idle speed: near zero there, it stopped, at any output the others have
+        near_zero = ratio < cfg.rpm_stopped_ratio and u[k] >= self.spin_min + 0.1
+        if ratio < cfg.rpm_collapse_ratio and (below or near_zero):
+            if m.collapsed == 0 and m.stops == 0:
+                m.collapses.append(t)
+            m.stops += 1
+            m.recovered = 0
+        else:
+            m.stops = 0
         out: list[Failure] = []
-        if m.collapsed >= cfg.confirm_samples and m.kind not in ("dead", "intermittent"):
-            out += self._fail(motor, "dead", t, f"RPM at {ratio:.0%} of the others")
+        if m.kind not in ("dead", "intermittent"):
+            if m.collapsed >= cfg.confirm_samples:
+                out += self._fail(motor, "dead", t, f"RPM at {ratio:.0%} of the others")
+            elif m.stops >= cfg.confirm_samples:
+                out += self._fail(
+                    motor,
+                    "dead",
+                    t,
+                    f"RPM stopped ({ratio:.0%} of the others, under its least at this output)"
+                    if below
+                    else f"RPM stopped ({ratio:.0%} of the others)",
+                )
         recent = [c for c in m.collapses if t - c <= cfg.intermittent_window_s]
         back_again = m.kind == "dead" and m.recovered >= cfg.confirm_samples
         if back_again or (len(recent) >= 2 and m.recovered >= 1 and m.kind != "intermittent"):
             out += self._fail(motor, "intermittent", t, f"RPM collapsed {len(recent)}x, recovers")
         return out
+
+    def _stopped(self, k: int, rpm: float) -> bool:
+        """The stop rule: the motor's RPM is under ``rpm_stop_ratio`` of the least it read this
+        flight at an output no higher than now (``stop_support`` readings at least). A motor's
+        speed rises with its output, and a flying one turned down to MOT_SPIN_MIN still turns at
+        its ESC's idle speed, so a healthy motor never reads far under its own envelope; a dead
+        one reads zero at any output (the second of two dead motors, which the loop fighting the
+        first has already turned down to MOT_SPIN_MIN, where the others' RPM says nothing). The
+        rule judges only against a least of ``stop_idle_share`` of the motor's top RPM or more: a
+        motor that reads almost no speed at its lowest outputs shows no stop there. Each
+        reading enters at the highest of its output and the three before (a motor slowing after a
+        fall of its output reads high for a moment) and is judged at the lowest (one speeding up
+        reads low), so the motor's lag makes the rule miss, not fire."""
+        cfg, m = self.cfg, self._m[k]
+        assert self._u is not None
+        u = float(self._u[k])
+        m.u_recent.append(u)
+        lo, hi = min(m.u_recent), max(m.u_recent)
+        top = math.floor(lo / _STOP_BIN) + 1  # one bin of tolerance
+        seen = [v for b, v in m.least_rpm.items() if b <= top]
+        least = min((r for r, _ in seen), default=0.0)
+        stopped = (
+            sum(n for _, n in seen) >= cfg.stop_support
+            and least >= cfg.stop_idle_share * m.rpm_top
+            and rpm < cfg.rpm_stop_ratio * least
+        )
+        if not stopped and m.collapsed == 0 and m.stops == 0 and rpm > 0:
+            m.rpm_top = max(m.rpm_top, rpm)
+            b = math.floor(hi / _STOP_BIN)
+            least, n = m.least_rpm.get(b, (math.inf, 0))
+            m.least_rpm[b] = (min(least, rpm), n + 1)
+        return stopped
 
     def _stuck(self, k: int, t: float) -> list[Failure]:
         cfg, m = self.cfg, self._m[k]

@@ -76,6 +76,65 @@ def test_rpm_collapse_under_a_high_output_is_a_dead_motor() -> None:
     assert found[0].text == "FDI: motor 3 failed (dead)"
 
 
+def _turned_down(idle_rpm: float, stop_at: float | None) -> tuple[object, object]:
+    """Outputs and RPM of a hexa fighting a lost motor 4: its opposite, motor 3, is turned down
+    from hover to MOT_SPIN_MIN (1150 us) over 1 s from 2 s, its speed lagging 0.2 s behind its
+    output and ending at ``idle_rpm``; from ``stop_at`` its RPM reads zero, its output unchanged."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        p[2] = max(1150.0, 1550.0 - 400.0 * max(t - 2.0, 0.0))
+        return p
+
+    def rpm(t: float, rng: np.random.Generator) -> np.ndarray:
+        r = _hover_rpm(t, rng)
+        lag = min(max(t - 2.2, 0.0), 1.0)
+        r[2] = 4500.0 - (4500.0 - idle_rpm) * lag + rng.normal(0, 20)
+        if stop_at is not None and t >= stop_at:
+            r[2] = 0.0
+        return r
+
+    return pwm, rpm
+
+
+def test_a_motor_at_spin_min_that_stops_is_dead() -> None:
+    """Its output says nothing (already at the floor) and the others' RPM is far above it either
+    way: its own envelope (the least it turned at that output) shows the stop."""
+    pwm, rpm = _turned_down(1900.0, stop_at=8.0)
+    found = _fly(FailureDetector(HEXA), pwm, rpm, 12.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")], found
+    assert 8.0 <= found[0].t_s <= 8.25 and "under its least" in found[0].rule
+    pwm, healthy = _turned_down(1900.0, stop_at=None)
+    for seed in range(3):
+        assert _fly(FailureDetector(HEXA), pwm, healthy, 12.0, seed) == []
+
+
+def test_a_motor_with_no_idle_speed_shows_no_stop_at_spin_min() -> None:
+    """A motor that reads almost no speed at MOT_SPIN_MIN (a simulator without the idle effect)
+    gives the rule nothing to judge there: no failure, stopped or not."""
+    pwm, rpm = _turned_down(150.0, stop_at=8.0)
+    assert _fly(FailureDetector(HEXA), pwm, rpm, 12.0) == []
+
+
+def test_a_stopped_motor_below_the_others_outputs_is_dead() -> None:
+    """Motor 2 at 1400 us, under the others' outputs (so not the output rule), reads zero: a
+    motor 0.25 above MOT_SPIN_MIN turns at a fifth of full speed whatever its idle speed."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng) + 150.0
+        p[1] = 1400.0 + rng.normal(0, 8)
+        return p
+
+    def rpm(t: float, rng: np.random.Generator) -> np.ndarray:
+        r = _hover_rpm(t, rng) + 500.0
+        r[1] = 3000.0 + rng.normal(0, 20) if t < 5.0 else 0.0
+        return r
+
+    found = _fly(FailureDetector(HEXA), pwm, rpm)
+    assert [(f.motor, f.kind) for f in found] == [(2, "dead")], found
+    assert 5.0 <= found[0].t_s <= 5.15
+
+
 def test_an_rpm_that_no_longer_follows_its_output_is_a_stuck_motor() -> None:
     """From 10 s motor 4's speed is frozen (its telemetry noise goes on) while its output moves
     as the others' do: their speeds follow their outputs, its does not. Before, nothing."""
@@ -252,6 +311,40 @@ def test_simulated_dead_motors_named_within_half_a_second(simulated: list[Path],
         assert (first.motor, first.kind) == (fault["rotor"], "dead"), (log, found)
         assert 0.0 <= first.t_s - fault["onset_s"] <= 0.5, (log, found)
     assert len(missions) >= 2
+
+
+def test_simulated_second_dead_motor_named_with_rpm(tmp_path: Path) -> None:
+    """Two dead motors 1-3 s apart on the realistic simulator (seed 23: flight 5 loses motors 3
+    and 4, opposite: the loop has turned 4 down to MOT_SPIN_MIN when it dies): with ESC RPM
+    every dead motor is named within 0.5 s of its own onset, and no other motor."""
+    from sitl.generate import GenerateOptions, generate
+
+    opts = GenerateOptions(
+        out=tmp_path,
+        flights=6,
+        seed=23,
+        duration_s=40.0,
+        frame="hexa-x",
+        mission="mix",
+        faults="double",
+        kind="dead",
+        onset="random",
+        wind="moderate",
+        jobs=1,
+        progress=False,
+    )
+    generate(opts)
+    pairs = set()
+    for log in sorted(tmp_path.glob("flight_*.bin")):
+        label = json.loads(log.with_suffix(".json").read_text())
+        onsets = {f["rotor"]: f["onset_s"] for f in label["faults"]}
+        pairs.add(frozenset(onsets))
+        found = detect_log(log, HEXA)
+        first = {f.motor: f.t_s for f in reversed(found)}
+        assert set(first) == set(onsets), (log, found)
+        for motor, onset in onsets.items():
+            assert 0.0 <= first[motor] - onset <= 0.5, (log, found)
+    assert frozenset({3, 4}) in pairs
 
 
 SITL_LOGS = {  # log: (frame, lost motors)

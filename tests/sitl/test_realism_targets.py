@@ -148,6 +148,8 @@ def test_each_switch_turns_its_effect_off(name: str) -> None:
         assert sim.airflow is None and draws.airflow_moment == (0.0, 0.0, 0.0)
     if name == "cut":
         assert type(sim._model).__name__ == "PhysicalFaults"
+    if name == "idle":
+        assert sim.effects.idle is False
     if name == "log_format":
         with LogWriter(Path("/dev/null"), "quad-x", realism=sim.label(0)["realism"]) as w:
             assert w.realism is None
