@@ -120,6 +120,14 @@
 #   rpm_collapse_ratio: 0.35
 #   rpm_recover_ratio: 0.6
 #   confirm_samples: 2
+##  dead, stopped (ESC rpm, any output): under rpm_stop_ratio of the least rpm the motor read this
+##  flight at no higher an output (stop_support readings; that least at least stop_idle_share of
+##  its top rpm: an idle speed), or under rpm_stopped_ratio of the others' median at
+##  MOT_SPIN_MIN + 0.1 or more, for confirm_samples
+#   rpm_stop_ratio: 0.35
+#   stop_support: 3
+#   stop_idle_share: 0.15
+#   rpm_stopped_ratio: 0.1
 ##  forced/cut (outputs): an output below cut_fraction of MOT_SPIN_MIN while flying
 #   cut_fraction: 0.5
 ##  held: an output unchanged for held_samples while another moves by held_others_move

@@ -23,8 +23,10 @@ import numpy as np
 from sitl.airframe import GRAVITY_MPS2
 
 # the speed the ESC gives MOT_SPIN_MIN, over the speed at full drive (ground idle at MOT_SPIN_ARM
-# scales from it with the output)
+# scales from it with the output), and its rise with the drive above it until the thrust curve's
+# speed takes over (at a drive of 0.19 with MOT_THST_EXPO 0.65)
 SPIN_MIN_SPEED = 0.25
+IDLE_SPEED_SLOPE = 0.25
 
 
 @dataclass(frozen=True)
@@ -483,13 +485,14 @@ def ratio_to_speed(
     the battery voltage over MOT_BAT_VOLT_MAX; ``speed_max`` (R, F) is the speed at r = 1. Armed on
     the ground the motors idle at MOT_SPIN_ARM, a speed proportional to that output. With ``idle``
     (the realism effect) a flying motor turned down to MOT_SPIN_MIN keeps the speed the ESC gives
-    that output (``SPIN_MIN_SPEED`` of full speed), where the curve alone puts zero thrust and
-    zero speed: a real motor at MOT_SPIN_MIN spins with a little thrust.
+    that output (``SPIN_MIN_SPEED`` of full speed, rising by ``IDLE_SPEED_SLOPE`` per unit drive
+    until the curve's speed is higher), where the curve alone puts zero thrust and zero speed: a
+    real motor at MOT_SPIN_MIN spins with a little thrust, faster as its output rises.
     """
     r = ratio * v_norm
     om = np.sqrt(r * ((1 - g.thst_expo) + g.thst_expo * r)) * speed_max
     if idle:
-        om = np.maximum(om, SPIN_MIN_SPEED * v_norm * speed_max)
+        om = np.maximum(om, (SPIN_MIN_SPEED * v_norm + IDLE_SPEED_SLOPE * r) * speed_max)
     ground = np.where(armed, SPIN_MIN_SPEED * g.spin_arm / g.spin_min, 0.0) * v_norm
     return np.where(flying, om, ground * speed_max)
 

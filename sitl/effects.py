@@ -26,8 +26,9 @@ the range of the real logs in ``../shared/data/real_logs`` (``fdi-sitl realism``
   blade loses less thrust than a constant-chord one, so a 25 mm cut on a 10-inch propeller raises
   its motor's output by about 65-75 us, and a cut on all blades is rebalanced (no VIBE rise).
 - ``idle``: a flying motor turned down to MOT_SPIN_MIN keeps spinning at the speed its ESC gives
-  that output (a quarter of full speed, ``sitl.control.SPIN_MIN_SPEED``), where ArduPilot's thrust
-  curve alone gives zero thrust and zero speed; a motor that then dies reads its RPM fall to zero.
+  that output (a quarter of full speed, ``sitl.control.SPIN_MIN_SPEED``, rising with the output),
+  where ArduPilot's thrust curve alone gives zero thrust and zero speed; a motor that then dies
+  reads its RPM fall to zero.
 """
 
 from __future__ import annotations

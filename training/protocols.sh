@@ -33,9 +33,12 @@ EVAL="$BIN/fdi-train evaluate --in-flight-baseline off"
 merge() { "$BIN/python" -m training.protocols merge "$@"; }
 # The hexa-X data sets of the shipped hexa models come from the simulator without its realism
 # effects (--realism-off all: the data those models were trained and tested on, byte for byte);
-# the quad-X data from the realistic simulator (gen_realistic).
+# the quad-X data from the realistic simulator (gen_realistic), with its idle effect off (a motor
+# turned down to MOT_SPIN_MIN keeps its idle speed: it changes 0.01-0.05 % of the motor samples
+# of realistic flights, and with it off the data are those the models were trained and
+# tested on, byte for byte; the motor-failure figures, where it matters, have it on).
 gen() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --realism-off all --out "$out" "$@"; }
-gen_realistic() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --out "$out" "$@"; }
+gen_realistic() { local out=$1; shift; [ -f "$out/manifest.json" ] || $GEN --realism-off idle --out "$out" "$@"; }
 MAIN_PARTS="data/parts/main-calm data/parts/main-light data/parts/main-moderate
   data/parts/main2-calm data/parts/main2-light data/parts/main2-moderate data/parts/healthy-calm
   data/parts/healthy-light data/parts/healthy-moderate data/parts/healthy2-mix"

@@ -4,7 +4,11 @@ and body rates, beside the damage model (which sizes blade damage over seconds).
 A failed motor is named with its kind:
 
 * ``dead``: the rotor gives no thrust. Seen as the RPM collapsing while the output asks for at
-  least what the other motors get (where ESC telemetry reports RPM), or, from the outputs alone, as the controller's sustained
+  least what the other motors get (where ESC telemetry reports RPM); as the RPM stopping at any
+  output: far under the least the motor turned this flight at no higher an output (a flying motor
+  turned down to MOT_SPIN_MIN still turns at its ESC's idle speed, so this names the second of two
+  dead motors, which the loop has turned down fighting the first), or near zero well above
+  MOT_SPIN_MIN; or, from the outputs alone, as the controller's sustained
   demand for the moment that motor no longer gives: the outputs, decomposed on the frame's mixer
   factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
   and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the

@@ -79,8 +79,8 @@ def test_thrust_linearisation_inverts_the_motor_curve_at_any_battery_voltage(vol
 
 def test_the_idle_effect_keeps_a_motor_at_spin_min_turning_and_leaves_the_curve_above() -> None:
     """At MOT_SPIN_MIN the curve alone gives zero speed; with the idle effect the ESC's idle speed
-    (a quarter of full at full voltage, scaled by it), above the ground idle at MOT_SPIN_ARM;
-    where the curve gives more, the curve."""
+    (a quarter of full at full voltage, scaled by it, rising with the output), above the ground
+    idle at MOT_SPIN_ARM; where the curve gives more, the curve."""
     ratio = np.array([[0.0], [0.02], [0.5], [1.0]])
     v, top = np.array([0.9]), np.full((4, 1), 890.0)
     yes, no = np.array([True]), np.array([False])
@@ -88,7 +88,8 @@ def test_the_idle_effect_keeps_a_motor_at_spin_min_turning_and_leaves_the_curve_
     idle = ratio_to_speed(ratio, v, top, yes, yes, G, idle=True)
     ground = ratio_to_speed(ratio, v, top, yes, no, G, idle=True)
     assert bare[0, 0] == 0.0
-    np.testing.assert_allclose(idle[:2, 0], SPIN_MIN_SPEED * 0.9 * 890.0)
+    np.testing.assert_allclose(idle[0, 0], SPIN_MIN_SPEED * 0.9 * 890.0)
+    assert idle[0, 0] < idle[1, 0] < 0.3 * 890.0 and idle[1, 0] > bare[1, 0]  # rises with it
     np.testing.assert_array_equal(idle[2:], bare[2:])
     assert 0.0 < ground[0, 0] < idle[0, 0]
     np.testing.assert_array_equal(ground, ratio_to_speed(ratio, v, top, yes, no, G))
