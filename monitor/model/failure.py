@@ -37,7 +37,8 @@ A failed motor is named with its kind:
   ``stuck_confirm`` hits in a row name it. The other
   motors are the reference, so what every ESC's telemetry shares (its lag, its filtering, the
   motors' time constant) cancels; the ESC's measurement noise is uncorrelated with the output
-  and leaves the slope near zero.
+  and leaves the slope near zero. Once a motor has failed this rule names no other (the loop
+  then pins the outputs at their limits, where no speed follows them).
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers.
 
@@ -445,8 +446,8 @@ class FailureDetector:
 
     def _stuck(self, k: int, t: float) -> list[Failure]:
         cfg, m = self.cfg, self._m[k]
-        if m.kind or m.collapsed:
-            return []
+        if m.kind or m.collapsed or self.failed:  # the loop fights a known failure: its outputs
+            return []  # pin the others' at their limits, where a speed need not follow them
         if m.collapses and len(m.tracking) >= cfg.stuck_samples:
             if m.collapses[-1] >= m.tracking[-cfg.stuck_samples][0]:
                 m.stuck_hits = 0
