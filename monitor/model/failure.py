@@ -387,9 +387,9 @@ class FailureDetector:
         # idle speed: near zero there, it stopped, at any output the others have
         near_zero = ratio < cfg.rpm_stopped_ratio and u[k] >= self.spin_min + 0.1
         if ratio < cfg.rpm_collapse_ratio and (below or near_zero):
-            if m.collapsed == 0 and m.stops == 0:
-                m.collapses.append(t)
             m.stops += 1
+            if m.stops == cfg.confirm_samples and m.collapsed == 0:
+                m.collapses.append(t)  # a stop counts once confirmed
             m.recovered = 0
         else:
             m.stops = 0
