@@ -270,29 +270,32 @@ def test_bad_failure_config_is_refused_by_key() -> None:
 def simulated(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     """Quad-X and hexa-X in strong wind, missions drawn from all four: a dead motor each, and
     healthy twins (the hour-long figures: benchmarks/eval_failure.py)."""
-    from sitl.generate import GenerateOptions, generate
-
     out = []
     for frame in ("quad-x", "hexa-x"):
         for faults in ("single", "none"):
             d = tmp_path_factory.mktemp(f"{frame}-{faults}")
-            opts = GenerateOptions(
-                out=d,
-                flights=4,
-                seed=5,
-                duration_s=24.0,
-                frame=frame,
-                mission="mix",
-                faults=faults,
-                kind="dead",
-                onset="random",
-                wind="strong",
-                jobs=1,
-                progress=False,
-            )
-            generate(opts)
+            _dead_motor_flights(d, frame, faults, flights=4, seed=5, duration_s=24.0, wind="strong")
             out += sorted(d.glob("flight_*.bin"))
     return out
+
+
+def _dead_motor_flights(out: Path, frame: str, faults: str, **kw: object) -> None:
+    """``fdi-sitl generate`` of dead motors (mission mix, random onsets) into ``out``."""
+    from sitl.generate import GenerateOptions, generate
+
+    generate(
+        GenerateOptions(
+            out=out,
+            frame=frame,
+            mission="mix",
+            faults=faults,
+            kind="dead",
+            onset="random",
+            jobs=1,
+            progress=False,
+            **kw,  # type: ignore[arg-type]
+        )
+    )
 
 
 @pytest.mark.parametrize("rpm", [True, False], ids=["rpm", "outputs-only"])
@@ -317,23 +320,9 @@ def test_simulated_second_dead_motor_named_with_rpm(tmp_path: Path) -> None:
     """Two dead motors 1-3 s apart on the realistic simulator (seed 23: flight 5 loses motors 3
     and 4, opposite: the loop has turned 4 down to MOT_SPIN_MIN when it dies): with ESC RPM
     every dead motor is named within 0.5 s of its own onset, and no other motor."""
-    from sitl.generate import GenerateOptions, generate
-
-    opts = GenerateOptions(
-        out=tmp_path,
-        flights=6,
-        seed=23,
-        duration_s=40.0,
-        frame="hexa-x",
-        mission="mix",
-        faults="double",
-        kind="dead",
-        onset="random",
-        wind="moderate",
-        jobs=1,
-        progress=False,
+    _dead_motor_flights(
+        tmp_path, "hexa-x", "double", flights=6, seed=23, duration_s=40.0, wind="moderate"
     )
-    generate(opts)
     pairs = set()
     for log in sorted(tmp_path.glob("flight_*.bin")):
         label = json.loads(log.with_suffix(".json").read_text())
