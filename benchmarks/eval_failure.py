@@ -11,8 +11,8 @@ reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through th
 ``--no-rpm`` drops the ESC telemetry, so the outputs-only rules decide. ``--generate WORK`` first
 writes the data sets the figures in ``docs/multi-fault.md`` come from: healthy flights of every
 mission in light and strong wind (``--hours`` per frame, default 1), and flights with one dead motor
-and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 20 minutes on 2
-cores per hour); ``--realism-off`` is passed to the simulator, and ``--double-dead`` writes only
+and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 2 minutes per frame
+and hour to generate, 2 more to score); ``--realism-off`` is passed to the simulator, and ``--double-dead`` writes only
 flights with two dead motors instead (16 per frame, moderate wind, onsets 1-3 s apart).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
@@ -138,6 +138,27 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
     return out
 
 
+def _sets(frame: str, n_healthy: int, double_dead: bool) -> list[tuple[str, list[str]]]:
+    """The data sets of one frame (module doc): folder name and ``fdi-sitl generate`` arguments."""
+    if double_dead:
+        two = (
+            "--flights 16 --duration 40 --faults double --kind dead --onset random --wind moderate"
+        )
+        return [(f"double_dead_{frame}", f"{two} --seed 23".split())]
+    one = "--flights 24 --duration 40 --faults single --onset random"
+    return [
+        *(
+            (
+                f"healthy_{frame}_{wind}",
+                f"--flights {n_healthy} --duration 60 --faults none --wind {wind} --seed {seed}".split(),
+            )
+            for wind, seed in (("strong", 11), ("light", 12))
+        ),
+        (f"dead_{frame}", f"{one} --kind dead --wind strong --seed 21".split()),
+        (f"motor_{frame}", f"{one} --kind motor --wind moderate --seed 22".split()),
+    ]
+
+
 def generate(
     work: Path,
     hours: float,
@@ -149,80 +170,11 @@ def generate(
     if realism_off:
         gen += ["--realism-off", realism_off]
     n_healthy = max(1, int(round(hours * 60 / 2)))  # 60 s flights, half per wind level
-    sets = []
-    for frame in frames if double_dead else ():
-        sets.append(
-            (
-                f"double_dead_{frame}",
-                "--flights 16 --duration 40 --faults double --kind dead --onset random "
-                "--wind moderate --seed 23".split(),
-                frame,
-            )
-        )
-    for frame in () if double_dead else frames:
-        for wind, seed in (("strong", 11), ("light", 12)):
-            sets.append(
-                (
-                    f"healthy_{frame}_{wind}",
-                    [
-                        "--flights",
-                        str(n_healthy),
-                        "--duration",
-                        "60",
-                        "--faults",
-                        "none",
-                        "--wind",
-                        wind,
-                        "--seed",
-                        str(seed),
-                    ],
-                    frame,
-                )
-            )
-        sets.append(
-            (
-                f"dead_{frame}",
-                [
-                    "--flights",
-                    "24",
-                    "--duration",
-                    "40",
-                    "--faults",
-                    "single",
-                    "--kind",
-                    "dead",
-                    "--onset",
-                    "random",
-                    "--wind",
-                    "strong",
-                    "--seed",
-                    "21",
-                ],
-                frame,
-            )
-        )
-        sets.append(
-            (
-                f"motor_{frame}",
-                [
-                    "--flights",
-                    "24",
-                    "--duration",
-                    "40",
-                    "--faults",
-                    "single",
-                    "--kind",
-                    "motor",
-                    "--onset",
-                    "random",
-                    "--wind",
-                    "moderate",
-                    "--seed",
-                    "22",
-                ],
-                frame,
-            )
-        )
+    sets = [
+        (name, args, frame)
+        for frame in frames
+        for name, args in _sets(frame, n_healthy, double_dead)
+    ]
     out = []
     for name, args, frame in sets:
         d = work / name

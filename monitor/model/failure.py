@@ -398,13 +398,9 @@ class FailureDetector:
             if m.collapsed >= cfg.confirm_samples:
                 out += self._fail(motor, "dead", t, f"RPM at {ratio:.0%} of the others")
             elif m.stops >= cfg.confirm_samples:
+                where = ", under its least at this output" if below else ""
                 out += self._fail(
-                    motor,
-                    "dead",
-                    t,
-                    f"RPM stopped ({ratio:.0%} of the others, under its least at this output)"
-                    if below
-                    else f"RPM stopped ({ratio:.0%} of the others)",
+                    motor, "dead", t, f"RPM stopped ({ratio:.0%} of the others{where})"
                 )
         recent = [c for c in m.collapses if t - c <= cfg.intermittent_window_s]
         back_again = m.kind == "dead" and m.recovered >= cfg.confirm_samples
@@ -440,8 +436,8 @@ class FailureDetector:
         if not stopped and m.collapsed == 0 and m.stops == 0 and rpm > 0:
             m.rpm_top = max(m.rpm_top, rpm)
             b = math.floor(hi / _STOP_BIN)
-            least, n = m.least_rpm.get(b, (math.inf, 0))
-            m.least_rpm[b] = (min(least, rpm), n + 1)
+            in_bin, n = m.least_rpm.get(b, (math.inf, 0))
+            m.least_rpm[b] = (min(in_bin, rpm), n + 1)
         return stopped
 
     def _stuck(self, k: int, t: float) -> list[Failure]:
