@@ -53,6 +53,7 @@ import numpy as np
 from monitor.errors import ConfigError
 from monitor.pipeline.frames import frame_by_name
 from sitl.dflog import FIRMWARE, LogRates, write_log
+from sitl.effects import EFFECT_NAMES
 from sitl.labels import (
     FAULT_KINDS,
     MISSIONS,
@@ -529,8 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--realism-off",
         dest="realism_off",
-        help="realism effects to switch off: all or some of "
-        "vibration,asymmetry,battery,estimator,log_format,pilot,cut (default: all on)",
+        help=f"realism effects to switch off: all or some of {','.join(EFFECT_NAMES)} "
+        "(default: all on)",
     )
     p.add_argument("--batch", type=int, help=f"flights simulated together (default {BATCH})")
     p.add_argument("--preset", help="paper-sim or paper-experiment")
