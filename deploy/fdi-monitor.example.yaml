@@ -134,10 +134,16 @@
 #   held_samples: 5
 #   held_others_move: 0.04
 ##  dead (outputs): a moment demand of demand_min along one motor's mixer factors (cosine
-##  demand_cos) for demand_samples
+##  demand_cos) for demand_samples, with that motor's output demand_own_min above the others'
+##  median
 #   demand_min: 0.3
 #   demand_cos: 0.9
 #   demand_samples: 3
+#   demand_own_min: 0.15
+##  stuck (outputs): an output within pinned_margin of MOT_SPIN_MIN or MOT_SPIN_MAX for
+##  pinned_samples while the others' median is mid-range
+#   pinned_samples: 15
+#   pinned_margin: 0.01
 ##  stuck: over stuck_samples ESC samples (averaged in blocks of stuck_block), the slope of the
 ##  motor's log rpm on its output below stuck_slope_ratio of the other motors' (at least
 ##  stuck_min_slope), its output varying by stuck_output_std, its log rpm spread below

@@ -12,8 +12,12 @@ A failed motor is named with its kind:
   demand for the moment that motor no longer gives: the outputs, decomposed on the frame's mixer
   factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
   and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
-  mixer gives it up first when an output saturates). The flight controller only commands moments,
-  so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it.
+  mixer gives it up first when an output saturates), with that motor's own output raised
+  ``demand_own_min`` above the others' median. The flight controller only commands moments,
+  so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it,
+  and the loop asks that motor for more. A demand aimed at a motor whose own output is not
+  raised comes from its opposite turned down instead: a motor giving more than it is asked (a
+  stuck one, below).
   Where two motors share a position (the coaxial pairs of an octa-quad, spinning apart) the
   outputs' yaw demand tells them apart: the loop asks for more of the lost motor's own reaction
   torque. Once a motor has failed this rule names no other (the loop then fights the known
@@ -34,7 +38,11 @@ A failed motor is named with its kind:
   ``stuck_min_slope`` (their speeds do follow), and its log RPM varied less than
   ``stuck_flat_ratio`` of the others' median (a healthy motor whose output only answers a
   disturbance of its speed, as in a gust, has a slope near zero too, but its speed moves);
-  ``stuck_confirm`` hits in a row name it. The other
+  ``stuck_confirm`` hits in a row name it. From the outputs alone (no ESC telemetry): an output
+  held at a mixer limit, MOT_SPIN_MIN or MOT_SPIN_MAX, alone, for ``pinned_samples`` samples in
+  a row while the others' median stays mid-range: the loop has turned that motor as far as the mixer
+  goes and its speed has not followed (a quad-X, which has no spare motor for yaw, pins a frozen
+  motor's output within seconds; a hexa-X's loop mostly flies around it). The other
   motors are the reference, so what every ESC's telemetry shares (its lag, its filtering, the
   motors' time constant) cancels; the ESC's measurement noise is uncorrelated with the output
   and leaves the slope near zero. Once a motor has failed this rule names no other (the loop
@@ -118,6 +126,12 @@ class FailureConfig:
     demand_min: float = 0.3  # moment demand along one motor's factors (output fraction)
     demand_cos: float = 0.9
     demand_samples: int = 3
+    # and the motor's own output this far above the others' median (output fraction): the loop
+    # asks a motor that gives nothing for more; a demand aimed at a motor whose output is not
+    # raised comes from its opposite turned down (a motor giving more than it is asked)
+    demand_own_min: float = 0.15
+    pinned_samples: int = 15  # an output at a mixer limit this long, the others mid-range: stuck
+    pinned_margin: float = 0.01  # how near MOT_SPIN_MIN / MOT_SPIN_MAX counts as at the limit
     stuck_samples: int = 40  # ESC samples regressed (4 s at 10 Hz)
     stuck_block: int = 5  # samples averaged into one point of the regression
     stuck_output_std: float = 0.01  # output sd (fraction of the range) that the RPM must show
@@ -161,6 +175,7 @@ class _Motor:
     collapsed: int = 0
     recovered: int = 0
     demand: int = 0
+    pinned: int = 0
     held: int = 0
     held_value: float = math.nan
     held_others_lo: npt.NDArray[np.float64] | None = None
@@ -218,6 +233,7 @@ class FailureDetector:
         b = np.array([[m.roll, m.pitch] for m in frame.motors])  # (R, 2)
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
         self._demand_min = self.cfg.demand_min * demand_scale(frame)
+        self._demand_own_min = self.cfg.demand_own_min * demand_scale(frame)
         self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the motors at the same position as each (coaxial twins), itself included
@@ -293,6 +309,7 @@ class FailureDetector:
             return []
         out = self._cut_and_held(s.t_s, pwm, u)
         out += self._demand(s.t_s, u)
+        out += self._pinned(s.t_s, pwm, u)
         return out
 
     def _cut_and_held(
@@ -330,12 +347,39 @@ class FailureDetector:
         if len(self._twins[k]) > 1:  # a coaxial pair: the one whose reaction torque is asked for
             yaw = float(self._spin @ (u - u.mean()))
             k = next((j for j in self._twins[k] if self._spin[j] * yaw > 0), k)
-        hit = score[k] >= self._demand_min and score[k] >= cfg.demand_cos * norm
+        raised = u[k] - float(np.median(np.delete(u, k))) >= self._demand_own_min
+        hit = score[k] >= self._demand_min and score[k] >= cfg.demand_cos * norm and raised
         out = []
         for j, m in enumerate(self._m):
             m.demand = m.demand + 1 if hit and j == k else 0
             if m.demand >= cfg.demand_samples and not self._has_rpm():
                 out += self._fail(j + 1, "dead", t, f"moment demand {score[j]:.2f} along it")
+        return out
+
+    def _pinned(
+        self, t: float, pwm: npt.NDArray[np.float64], u: npt.NDArray[np.float64]
+    ) -> list[Failure]:
+        """Outputs only: a motor whose output sits at a mixer limit (MOT_SPIN_MIN or MOT_SPIN_MAX)
+        while the others' median stays mid-range is one whose speed no longer follows its
+        output: the loop turns it down (or up) as far as the mixer goes and the moment does not
+        come. It must be alone at that limit: a healthy manoeuvre pins an output for a moment,
+        a yaw pins a whole spin direction and a full climb every motor."""
+        cfg = self.cfg
+        if self.failed or self._has_rpm():  # with RPM the stuck rule judges the speed itself
+            for m in self._m:
+                m.pinned = 0
+            return []
+        out = []
+        lo, hi = self.spin_min + 0.1, self.spin_max - 0.1
+        low = u <= self.spin_min + cfg.pinned_margin
+        high = u >= self.spin_max - cfg.pinned_margin
+        for k, m in enumerate(self._m):
+            alone = (low[k] and low.sum() == 1) or (high[k] and high.sum() == 1)
+            mid = lo < float(np.median(np.delete(u, k))) < hi
+            m.pinned = m.pinned + 1 if alone and mid else 0
+            if m.pinned >= cfg.pinned_samples:
+                side = "MOT_SPIN_MIN" if u[k] < 0.5 * (lo + hi) else "MOT_SPIN_MAX"
+                out += self._fail(k + 1, "stuck", t, f"output held at {side} ({pwm[k]:.0f} us)")
         return out
 
     def _has_rpm(self) -> bool:

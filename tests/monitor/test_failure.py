@@ -172,6 +172,44 @@ def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> No
     assert 4.0 <= found[0].t_s <= 4.35
 
 
+def test_an_output_pinned_at_spin_min_is_stuck_not_its_opposite_dead() -> None:
+    """Outputs only, from 4 s: motor 3 (front left) held at MOT_SPIN_MIN (its speed stuck above
+    what the loop asks) and its opposite, motor 4, raised by 0.1: a demand aimed at motor 4
+    whose own output the loop barely raised. Motor 3 is named stuck once pinned for 1.5 s;
+    without the raised-output check the demand rule names motor 4 dead."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        if t >= 4.0:
+            p[2], p[3] = 1150, p[3] + 100
+        return p
+
+    for seed in range(3):
+        found = _fly(FailureDetector(HEXA), pwm, seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(3, "stuck")], found
+        assert 5.3 <= found[0].t_s <= 5.6 and "MOT_SPIN_MIN" in found[0].rule
+        unchecked = FailureDetector(HEXA, FailureConfig(demand_own_min=1e-6))
+        assert [(f.motor, f.kind) for f in _fly(unchecked, pwm, seed=seed)] == [(4, "dead")]
+
+
+def test_a_brief_pin_or_a_yaw_pinning_a_spin_direction_names_nothing() -> None:
+    """One output at MOT_SPIN_MIN for 1 s, then a 3 s yaw that pins the three CCW motors there:
+    healthy manoeuvres, nothing named."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        if 4.0 <= t < 5.0:
+            p[2] = 1150
+        if 8.0 <= t < 11.0:
+            ccw = np.array([m.rotation for m in HEXA.motors]) < 0
+            p[ccw] = 1150
+            p[~ccw] += 250
+        return p
+
+    for seed in range(3):
+        assert _fly(FailureDetector(HEXA), pwm, seconds=16.0, seed=seed) == []
+
+
 @pytest.mark.parametrize("lost", range(1, 9))
 def test_a_lost_coaxial_motor_of_an_octa_quad_is_told_from_its_twin(lost: int) -> None:
     """Octa-quad X: a lost motor's twin on the same arm sits at the same position; the outputs'
@@ -314,6 +352,39 @@ def test_simulated_dead_motors_named_within_half_a_second(simulated: list[Path],
         assert (first.motor, first.kind) == (fault["rotor"], "dead"), (log, found)
         assert 0.0 <= first.t_s - fault["onset_s"] <= 0.5, (log, found)
     assert len(missions) >= 2
+
+
+def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
+    """A quad-X has no spare motor: its loop pins a stuck motor's output at a mixer limit within
+    seconds. From the outputs alone (realistic simulator, seed 6, every mission) the first
+    motor named is the stuck one on every flight that names one, and the pinned-output rule
+    names it stuck on several (where its output runs to MOT_SPIN_MAX first, the demand rule
+    names it dead: the outputs cannot tell a frozen motor from a dead one there)."""
+    from sitl.generate import GenerateOptions, generate
+
+    generate(
+        GenerateOptions(
+            out=tmp_path,
+            frame="quad-x",
+            mission="mix",
+            flights=8,
+            seed=6,
+            duration_s=30.0,
+            kind="stuck",
+            onset="random",
+            wind="moderate",
+            jobs=1,
+            progress=False,
+        )
+    )
+    named = []
+    for log in sorted(tmp_path.glob("flight_*.bin")):
+        (fault,) = json.loads(log.with_suffix(".json").read_text())["faults"]
+        found = detect_log(log, frame_by_name("quad-x"), rpm=False)
+        if found:
+            assert found[0].motor == fault["rotor"] and found[0].t_s >= fault["onset_s"], found
+            named.append(found[0].kind)
+    assert len(named) >= 6 and named.count("stuck") >= 3, named
 
 
 def test_simulated_second_dead_motor_named_with_rpm(tmp_path: Path) -> None:
