@@ -4,7 +4,7 @@ benchmark (``make bench`` runs ``bench_*.py`` only).
 
     .venv/bin/python benchmarks/eval_failure.py DIR [DIR ...] [--no-rpm] [--out FILE.json]
     .venv/bin/python benchmarks/eval_failure.py --generate WORK [--hours H] [--frames LIST]
-        [--realism-off LIST] [--double-dead] [--out FILE.json]
+        [--realism-off LIST] [--double-dead | --stuck] [--out FILE.json]
 
 Each DIR holds ``fdi-sitl generate`` logs with their label files. Every log is read as the monitor
 reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through the detector.
@@ -12,8 +12,10 @@ reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through th
 writes the data sets the figures in ``docs/multi-fault.md`` come from: healthy flights of every
 mission in light and strong wind (``--hours`` per frame, default 1), and flights with one dead motor
 and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 2 minutes per frame
-and hour to generate, 2 more to score); ``--realism-off`` is passed to the simulator, and ``--double-dead`` writes only
-flights with two dead motors instead (16 per frame, moderate wind, onsets 1-3 s apart).
+and hour to generate, 2 more to score); ``--realism-off`` is passed to the simulator, ``--double-dead`` writes only
+flights with two dead motors instead (16 per frame, moderate wind, onsets 1-3 s apart), and
+``--stuck`` the held-out stuck sets (quad-X and hexa-X: 24 stuck motors per frame in moderate wind
+and the healthy hours, each with seeds of its own, ``STUCK_SEEDS``).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
@@ -138,22 +140,39 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
     return out
 
 
-def _sets(frame: str, n_healthy: int, double_dead: bool) -> list[tuple[str, list[str]]]:
-    """The data sets of one frame (module doc): folder name and ``fdi-sitl generate`` arguments."""
-    if double_dead:
-        two = (
-            "--flights 16 --duration 40 --faults double --kind dead --onset random --wind moderate"
-        )
-        return [(f"double_dead_{frame}", f"{two} --seed 23".split())]
+# the held-out stuck sets' seeds per frame: stuck flights, healthy in strong and in light wind
+STUCK_SEEDS = {"quad-x": (41, 142, 141), "hexa-x": (43, 144, 143)}
+
+
+def _sets(frame: str, n_healthy: int, which: str = "") -> list[tuple[str, list[str]]]:
+    """The data sets of one frame (module doc): folder name and ``fdi-sitl generate`` arguments;
+    ``which`` "double-dead" or "stuck" for those sets instead of the default ones."""
     one = "--flights 24 --duration 40 --faults single --onset random"
-    return [
-        *(
+
+    def healthy(seeds: tuple[int, int]) -> list[tuple[str, list[str]]]:
+        return [
             (
                 f"healthy_{frame}_{wind}",
                 f"--flights {n_healthy} --duration 60 --faults none --wind {wind} --seed {seed}".split(),
             )
-            for wind, seed in (("strong", 11), ("light", 12))
-        ),
+            for wind, seed in zip(("strong", "light"), seeds, strict=True)
+        ]
+
+    if which == "double-dead":
+        two = (
+            "--flights 16 --duration 40 --faults double --kind dead --onset random --wind moderate"
+        )
+        return [(f"double_dead_{frame}", f"{two} --seed 23".split())]
+    if which == "stuck":
+        if frame not in STUCK_SEEDS:
+            raise SystemExit(f"--stuck: held-out stuck sets for {', '.join(STUCK_SEEDS)} only")
+        stuck, *rest = STUCK_SEEDS[frame]
+        return [
+            *healthy((rest[0], rest[1])),
+            (f"stuck_{frame}", f"{one} --kind stuck --wind moderate --seed {stuck}".split()),
+        ]
+    return [
+        *healthy((11, 12)),
         (f"dead_{frame}", f"{one} --kind dead --wind strong --seed 21".split()),
         (f"motor_{frame}", f"{one} --kind motor --wind moderate --seed 22".split()),
     ]
@@ -164,16 +183,14 @@ def generate(
     hours: float,
     frames: tuple[str, ...] = ("hexa-x", "quad-x"),
     realism_off: str = "",
-    double_dead: bool = False,
+    which: str = "",
 ) -> list[Path]:
     gen = [sys.executable, "-m", "sitl", "generate", "--no-progress", "--jobs", "2"]
     if realism_off:
         gen += ["--realism-off", realism_off]
     n_healthy = max(1, int(round(hours * 60 / 2)))  # 60 s flights, half per wind level
     sets = [
-        (name, args, frame)
-        for frame in frames
-        for name, args in _sets(frame, n_healthy, double_dead)
+        (name, args, frame) for frame in frames for name, args in _sets(frame, n_healthy, which)
     ]
     out = []
     for name, args, frame in sets:
@@ -194,10 +211,20 @@ def main() -> int:
         "--frames", default="hexa-x,quad-x", help="frames to generate (comma-separated)"
     )
     ap.add_argument("--realism-off", default="", metavar="LIST", help="passed to fdi-sitl generate")
-    ap.add_argument(
+    sets = ap.add_mutually_exclusive_group()
+    sets.add_argument(
         "--double-dead",
-        action="store_true",
+        action="store_const",
+        const="double-dead",
+        dest="which",
         help="generate only flights with two dead motors (16 per frame, onsets 1-3 s apart)",
+    )
+    sets.add_argument(
+        "--stuck",
+        action="store_const",
+        const="stuck",
+        dest="which",
+        help="generate the held-out stuck sets instead (24 stuck motors per frame, healthy hours)",
     )
     ap.add_argument("--no-rpm", dest="rpm", action="store_false")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
@@ -205,7 +232,7 @@ def main() -> int:
     dirs = list(args.dirs)
     if args.generate is not None:
         frames = tuple(args.frames.split(","))
-        dirs += generate(args.generate, args.hours, frames, args.realism_off, args.double_dead)
+        dirs += generate(args.generate, args.hours, frames, args.realism_off, args.which or "")
     if not dirs:
         ap.error("give data folders or --generate WORK")
     t0 = time.monotonic()

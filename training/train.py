@@ -233,6 +233,10 @@ class Run:
     baseline_share: list[float]
     # the flights trained and validated on: {"train": {name: log SHA-256}, "val": {...}}
     seen_flights: dict[str, dict[str, str]]
+    # the epoch whose weights ``model`` holds and its validation MSE (0, nan: no validation
+    # windows, the last epoch kept)
+    best_epoch: int = 0
+    best_val: float = math.nan
 
 
 def load_run(run_dir: str | Path) -> Run:
@@ -256,6 +260,8 @@ def load_run(run_dir: str | Path) -> Run:
         model,
         list(ck.get("baseline_share", [])),
         dict(ck.get("seen_flights") or {}),
+        int(ck.get("best_epoch", 0)),
+        float(ck.get("best_val", math.nan)),
     )
 
 
@@ -960,8 +966,7 @@ def main(argv: Sequence[str]) -> int:
     )
     run = fit(args.data, args.out, cfg, progress=not args.no_progress)
     last = json.loads((run.path / "history.json").read_text())[-1]
-    ck = torch.load(run.path / "ckpt.pt", map_location="cpu", weights_only=False)
-    kept_epoch, kept_val = ck["best_epoch"], ck["best_val"]  # the epoch fit kept
+    kept_epoch, kept_val = run.best_epoch, run.best_val  # the epoch fit kept
     if not kept_epoch:  # no validation windows: fit keeps the last epoch
         kept_epoch, kept_val = last["epoch"], last["val_mse"]
     print(
