@@ -13,7 +13,10 @@ A failed motor is named with its kind:
   factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
   and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
   mixer gives it up first when an output saturates), with that motor's own output raised
-  ``demand_own_min`` above the others' median. The flight controller only commands moments,
+  ``demand_own_min`` above the others' median; or a lower demand, ``demand_low_min`` at a
+  cosine of ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
+  MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until a
+  manoeuvre asks for more). The flight controller only commands moments,
   so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it,
   and the loop asks that motor for more. A demand aimed at a motor whose own output is not
   raised comes from its opposite turned down instead: a motor giving more than it is asked (a
@@ -130,6 +133,11 @@ class FailureConfig:
     # asks a motor that gives nothing for more; a demand aimed at a motor whose output is not
     # raised comes from its opposite turned down (a motor giving more than it is asked)
     demand_own_min: float = 0.15
+    # or a lower demand, held longer and more squarely aimed (an octa holds a lost motor's
+    # moment with a demand under demand_min until a manoeuvre asks for more)
+    demand_low_min: float = 0.22
+    demand_low_cos: float = 0.95
+    demand_low_samples: int = 6
     pinned_samples: int = 15  # an output at a mixer limit this long, the others mid-range: stuck
     pinned_margin: float = 0.01  # how near MOT_SPIN_MIN / MOT_SPIN_MAX counts as at the limit
     stuck_samples: int = 40  # ESC samples regressed (4 s at 10 Hz)
@@ -175,6 +183,7 @@ class _Motor:
     collapsed: int = 0
     recovered: int = 0
     demand: int = 0
+    demand_low: int = 0
     pinned: int = 0
     held: int = 0
     held_value: float = math.nan
@@ -234,6 +243,7 @@ class FailureDetector:
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
         self._demand_min = self.cfg.demand_min * demand_scale(frame)
         self._demand_own_min = self.cfg.demand_own_min * demand_scale(frame)
+        self._demand_low_min = self.cfg.demand_low_min * demand_scale(frame)
         self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the motors at the same position as each (coaxial twins), itself included
@@ -349,10 +359,20 @@ class FailureDetector:
             k = next((j for j in self._twins[k] if self._spin[j] * yaw > 0), k)
         raised = u[k] - float(np.median(np.delete(u, k))) >= self._demand_own_min
         hit = score[k] >= self._demand_min and score[k] >= cfg.demand_cos * norm and raised
+        # the lower demand where the loop holds the lost moment inside the mixer's range: an
+        # output at MOT_SPIN_MAX is the pinned rule's, which names it stuck
+        low = (
+            score[k] >= self._demand_low_min
+            and score[k] >= cfg.demand_low_cos * norm
+            and raised
+            and u[k] < self.spin_max - cfg.pinned_margin
+        )
         out = []
         for j, m in enumerate(self._m):
             m.demand = m.demand + 1 if hit and j == k else 0
-            if m.demand >= cfg.demand_samples and not self._has_rpm():
+            m.demand_low = m.demand_low + 1 if low and j == k else 0
+            lasting = m.demand >= cfg.demand_samples or m.demand_low >= cfg.demand_low_samples
+            if lasting and not self._has_rpm():
                 out += self._fail(j + 1, "dead", t, f"moment demand {score[j]:.2f} along it")
         return out
 

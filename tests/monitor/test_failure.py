@@ -192,6 +192,34 @@ def test_an_output_pinned_at_spin_min_is_stuck_not_its_opposite_dead() -> None:
         assert [(f.motor, f.kind) for f in _fly(unchecked, pwm, seed=seed)] == [(4, "dead")]
 
 
+def test_an_octa_holding_a_lost_motor_under_the_demand_threshold_names_it_in_time() -> None:
+    """Octa-X, outputs only: from 4 s the outputs ask for motor 3's moment (its side raised, the
+    far side lowered, motor 3 most) at 0.8 of the demand threshold, as an octa holds a lost
+    motor with seven others. Held 2 s it is named dead by the lower, longer demand; held 0.4 s
+    (a manoeuvre), not; without the lower demand, not at all."""
+    octa = frame_by_name("octa-x")
+    b = np.array([[m.roll, m.pitch] for m in octa.motors])
+    towards = (b / np.linalg.norm(b, axis=1, keepdims=True)) @ (b[2] / np.linalg.norm(b[2]))
+
+    def flight(held_s: float) -> object:
+        def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+            p = np.round(1550 + 25 * np.sin(t + np.arange(8)) + rng.normal(0, 8, 8))
+            if 4.0 <= t < 4.0 + held_s:
+                p = p + np.round(85 * towards)
+                p[2] += 60
+            return p
+
+        return pwm
+
+    for seed in range(3):
+        found = _fly(FailureDetector(octa), flight(2.0), seconds=10.0, seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(3, "dead")], found
+        assert 4.4 <= found[0].t_s <= 5.0
+        assert _fly(FailureDetector(octa), flight(0.4), seconds=10.0, seed=seed) == []
+        one_tier = FailureDetector(octa, FailureConfig(demand_low_samples=1000))
+        assert _fly(one_tier, flight(2.0), seconds=10.0, seed=seed) == []
+
+
 def test_a_brief_pin_or_a_yaw_pinning_a_spin_direction_names_nothing() -> None:
     """One output at MOT_SPIN_MIN for 1 s, then a 3 s yaw that pins the three CCW motors there:
     healthy manoeuvres, nothing named."""
