@@ -140,8 +140,8 @@
 #   demand_cos: 0.9
 #   demand_samples: 3
 #   demand_own_min: 0.15
-##  or a lower demand of demand_low_min (cosine demand_low_cos) for demand_low_samples, that
-##  motor's output under MOT_SPIN_MAX
+##  or, on the octa frames, a lower demand of demand_low_min (cosine demand_low_cos) for
+##  demand_low_samples, that motor's output under MOT_SPIN_MAX
 #   demand_low_min: 0.22
 #   demand_low_cos: 0.95
 #   demand_low_samples: 6

@@ -13,8 +13,9 @@ A failed motor is named with its kind:
   factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
   and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
   mixer gives it up first when an output saturates), with that motor's own output raised
-  ``demand_own_min`` above the others' median; or a lower demand, ``demand_low_min`` at a
-  cosine of ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
+  ``demand_own_min`` above the others' median; or, on the frames whose lost motor asks less
+  than hexa-X's (the octas), a lower demand, ``demand_low_min`` at a cosine of
+  ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
   MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until a
   manoeuvre asks for more). The flight controller only commands moments,
   so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it,
@@ -243,7 +244,11 @@ class FailureDetector:
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
         self._demand_min = self.cfg.demand_min * demand_scale(frame)
         self._demand_own_min = self.cfg.demand_own_min * demand_scale(frame)
-        self._demand_low_min = self.cfg.demand_low_min * demand_scale(frame)
+        # the lower demand only where more motors share a lost one's moment than on hexa-X (the
+        # octa frames): a quad-X or hexa-X loop cannot hold it inside the mixer's range for long,
+        # and there a lower demand is more often a stuck motor's opposite, raised
+        scale = demand_scale(frame)
+        self._demand_low_min = self.cfg.demand_low_min * scale if scale < 1.0 else math.inf
         self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the motors at the same position as each (coaxial twins), itself included

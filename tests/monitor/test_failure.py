@@ -340,13 +340,18 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     for frame in ("quad-x", "hexa-x"):
         for faults in ("single", "none"):
             d = tmp_path_factory.mktemp(f"{frame}-{faults}")
-            _dead_motor_flights(d, frame, faults, flights=4, seed=5, duration_s=24.0, wind="strong")
+            _motor_fault_flights(
+                d, frame, faults, flights=4, seed=5, duration_s=24.0, wind="strong"
+            )
             out += sorted(d.glob("flight_*.bin"))
     return out
 
 
-def _dead_motor_flights(out: Path, frame: str, faults: str, **kw: object) -> None:
-    """``fdi-sitl generate`` of dead motors (mission mix, random onsets) into ``out``."""
+def _motor_fault_flights(
+    out: Path, frame: str, faults: str, kind: str = "dead", **kw: object
+) -> None:
+    """``fdi-sitl generate`` of motor faults of ``kind`` (mission mix, random onsets) into
+    ``out``."""
     from sitl.generate import GenerateOptions, generate
 
     generate(
@@ -355,7 +360,7 @@ def _dead_motor_flights(out: Path, frame: str, faults: str, **kw: object) -> Non
             frame=frame,
             mission="mix",
             faults=faults,
-            kind="dead",
+            kind=kind,
             onset="random",
             jobs=1,
             progress=False,
@@ -388,22 +393,8 @@ def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
     motor named is the stuck one on every flight that names one, and the pinned-output rule
     names it stuck on several (where its output runs to MOT_SPIN_MAX first, the demand rule
     names it dead: the outputs cannot tell a frozen motor from a dead one there)."""
-    from sitl.generate import GenerateOptions, generate
-
-    generate(
-        GenerateOptions(
-            out=tmp_path,
-            frame="quad-x",
-            mission="mix",
-            flights=8,
-            seed=6,
-            duration_s=30.0,
-            kind="stuck",
-            onset="random",
-            wind="moderate",
-            jobs=1,
-            progress=False,
-        )
+    _motor_fault_flights(
+        tmp_path, "quad-x", "single", "stuck", flights=8, seed=6, duration_s=30.0, wind="moderate"
     )
     named = []
     for log in sorted(tmp_path.glob("flight_*.bin")):
@@ -419,7 +410,7 @@ def test_simulated_second_dead_motor_named_with_rpm(tmp_path: Path) -> None:
     """Two dead motors 1-3 s apart on the realistic simulator (seed 23: flight 5 loses motors 3
     and 4, opposite: the loop has turned 4 down to MOT_SPIN_MIN when it dies): with ESC RPM
     every dead motor is named within 0.5 s of its own onset, and no other motor."""
-    _dead_motor_flights(
+    _motor_fault_flights(
         tmp_path, "hexa-x", "double", flights=6, seed=23, duration_s=40.0, wind="moderate"
     )
     pairs = set()
