@@ -13,15 +13,17 @@ A failed motor is named with its kind:
   factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
   and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
   mixer gives it up first when an output saturates), with that motor's own output raised
-  ``demand_own_min`` above the others' median; or, on the frames whose lost motor asks less
-  than hexa-X's (the octas), a lower demand, ``demand_low_min`` at a cosine of
-  ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
-  MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until a
-  manoeuvre asks for more). The flight controller only commands moments,
-  so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it,
-  and the loop asks that motor for more. A demand aimed at a motor whose own output is not
-  raised comes from its opposite turned down instead: a motor giving more than it is asked (a
-  stuck one, below).
+  ``demand_own_min`` above the others' median and its far side turned down ``demand_far_min``
+  below it; or, on the frames whose lost motor asks less than hexa-X's (the octas), a lower
+  demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for ``demand_low_samples``
+  samples with that motor's output under MOT_SPIN_MAX (an octa holds a lost motor with seven
+  others, often under ``demand_min`` until a manoeuvre asks for more). The flight controller
+  only commands moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the
+  demand last, aimed at it, and the loop answers with the full moment of its share of thrust:
+  that motor up, its far side down. A demand aimed at a motor whose own output is not raised
+  comes from its opposite turned down instead (a motor giving more than it is asked), and one
+  whose far side hardly moves from a motor frozen a little below what it is asked, its output
+  wound up to MOT_SPIN_MAX: both stuck (below).
   Where two motors share a position (the coaxial pairs of an octa-quad, spinning apart) the
   outputs' yaw demand tells them apart: the loop asks for more of the lost motor's own reaction
   torque. Once a motor has failed this rule names no other (the loop then fights the known
@@ -134,6 +136,11 @@ class FailureConfig:
     # asks a motor that gives nothing for more; a demand aimed at a motor whose output is not
     # raised comes from its opposite turned down (a motor giving more than it is asked)
     demand_own_min: float = 0.15
+    # and its far side (the motors more than 127 degrees from it) turned down this far below the
+    # others' median: a motor that gives nothing costs its whole share of thrust and the loop
+    # answers with the full moment; one frozen near what it is asked costs the difference, its
+    # output winds up to the limit and the far side hardly moves (the pinned rule's, below)
+    demand_far_min: float = 0.15
     # or a lower demand, held longer and more squarely aimed (an octa holds a lost motor's
     # moment with a demand under demand_min until a manoeuvre asks for more)
     demand_low_min: float = 0.22
@@ -242,14 +249,16 @@ class FailureDetector:
         # every motor of a frame has its own direction in the roll-pitch plane
         b = np.array([[m.roll, m.pitch] for m in frame.motors])  # (R, 2)
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
-        self._demand_min = self.cfg.demand_min * demand_scale(frame)
-        self._demand_own_min = self.cfg.demand_own_min * demand_scale(frame)
+        self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
+        self._far = self._dirs @ self._dirs.T < -0.6  # (R, R): j on the far side of i
+        scale = demand_scale(frame)
+        self._demand_min = self.cfg.demand_min * scale
+        self._demand_own_min = self.cfg.demand_own_min * scale
+        self._demand_far_min = self.cfg.demand_far_min * scale
         # the lower demand only where more motors share a lost one's moment than on hexa-X (the
         # octa frames): a quad-X or hexa-X loop cannot hold it inside the mixer's range for long,
         # and there a lower demand is more often a stuck motor's opposite, raised
-        scale = demand_scale(frame)
         self._demand_low_min = self.cfg.demand_low_min * scale if scale < 1.0 else math.inf
-        self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the motors at the same position as each (coaxial twins), itself included
         self._twins = [
@@ -362,7 +371,9 @@ class FailureDetector:
         if len(self._twins[k]) > 1:  # a coaxial pair: the one whose reaction torque is asked for
             yaw = float(self._spin @ (u - u.mean()))
             k = next((j for j in self._twins[k] if self._spin[j] * yaw > 0), k)
-        raised = u[k] - float(np.median(np.delete(u, k))) >= self._demand_own_min
+        med = float(np.median(np.delete(u, k)))
+        lowered = med - float(np.min(u[self._far[k]])) >= self._demand_far_min
+        raised = u[k] - med >= self._demand_own_min and lowered
         hit = score[k] >= self._demand_min and score[k] >= cfg.demand_cos * norm and raised
         # the lower demand where the loop holds the lost moment inside the mixer's range: an
         # output at MOT_SPIN_MAX is the pinned rule's, which names it stuck

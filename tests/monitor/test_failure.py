@@ -192,9 +192,40 @@ def test_an_output_pinned_at_spin_min_is_stuck_not_its_opposite_dead() -> None:
         assert [(f.motor, f.kind) for f in _fly(unchecked, pwm, seed=seed)] == [(4, "dead")]
 
 
+def test_an_output_wound_to_spin_max_with_the_far_side_level_is_stuck_not_dead() -> None:
+    """Quad-X, outputs only, from 4 s: motor 3 (front left) at MOT_SPIN_MAX, its neighbours up
+    50 us and its far side (motor 4) down only 80 us, a roll/pitch demand aimed at it: a motor
+    frozen a little below what it is asked, whose output the loop winds up. It is named stuck
+    once pinned for 1.5 s; without the far-side check the demand rule names it dead; with motor
+    4 turned down to MOT_SPIN_MIN (a motor that gives nothing), dead at once."""
+    quad = frame_by_name("quad-x")
+
+    def frozen(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = np.round(1550 + 25 * np.sin(t + np.arange(4)) + rng.normal(0, 8, 4))
+        if t >= 4.0:
+            p += (50, 50, 0, -80)
+            p[2] = 1950
+        return p
+
+    def lost(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = frozen(t, rng)
+        if t >= 4.0:
+            p[3] = 1150
+        return p
+
+    for seed in range(3):
+        found = _fly(FailureDetector(quad), frozen, seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(3, "stuck")], found
+        assert 5.3 <= found[0].t_s <= 5.6 and "MOT_SPIN_MAX" in found[0].rule
+        unchecked = FailureDetector(quad, FailureConfig(demand_far_min=1e-6))
+        assert [(f.motor, f.kind) for f in _fly(unchecked, frozen, seed=seed)] == [(3, "dead")]
+        found = _fly(FailureDetector(quad), lost, seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(3, "dead")] and found[0].t_s <= 4.35
+
+
 def test_an_octa_holding_a_lost_motor_under_the_demand_threshold_names_it_in_time() -> None:
     """Octa-X, outputs only: from 4 s the outputs ask for motor 3's moment (its side raised, the
-    far side lowered, motor 3 most) at 0.8 of the demand threshold, as an octa holds a lost
+    far side lowered, motor 3 and its opposite most) at 0.85 of the demand threshold, as an octa holds a lost
     motor with seven others. Held 2 s it is named dead by the lower, longer demand; held 0.4 s
     (a manoeuvre), not; without the lower demand, not at all."""
     octa = frame_by_name("octa-x")
@@ -205,8 +236,9 @@ def test_an_octa_holding_a_lost_motor_under_the_demand_threshold_names_it_in_tim
         def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
             p = np.round(1550 + 25 * np.sin(t + np.arange(8)) + rng.normal(0, 8, 8))
             if 4.0 <= t < 4.0 + held_s:
-                p = p + np.round(85 * towards)
-                p[2] += 60
+                p = p + np.round(75 * towards)
+                p[2] += 65
+                p[np.argmin(towards)] -= 65
             return p
 
         return pwm
@@ -391,8 +423,7 @@ def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
     """A quad-X has no spare motor: its loop pins a stuck motor's output at a mixer limit within
     seconds. From the outputs alone (realistic simulator, seed 6, every mission) the first
     motor named is the stuck one on every flight that names one, and the pinned-output rule
-    names it stuck on several (where its output runs to MOT_SPIN_MAX first, the demand rule
-    names it dead: the outputs cannot tell a frozen motor from a dead one there)."""
+    names it stuck on most (the old rules named none stuck)."""
     _motor_fault_flights(
         tmp_path, "quad-x", "single", "stuck", flights=8, seed=6, duration_s=30.0, wind="moderate"
     )
@@ -403,7 +434,7 @@ def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
         if found:
             assert found[0].motor == fault["rotor"] and found[0].t_s >= fault["onset_s"], found
             named.append(found[0].kind)
-    assert len(named) >= 6 and named.count("stuck") >= 3, named
+    assert len(named) >= 6 and named.count("stuck") >= 5, named
 
 
 def test_simulated_second_dead_motor_named_with_rpm(tmp_path: Path) -> None:
