@@ -46,9 +46,9 @@ A failed motor is named with its kind:
   disturbance of its speed, as in a gust, has a slope near zero too, but its speed moves);
   ``stuck_confirm`` hits in a row name it. From the outputs alone (no ESC telemetry): an output
   held at a mixer limit, MOT_SPIN_MIN or MOT_SPIN_MAX, alone, for ``pinned_samples`` samples in
-  a row while the others' median stays mid-range: the loop has turned that motor as far as the mixer
-  goes and its speed has not followed (a quad-X, which has no spare motor for yaw, pins a frozen
-  motor's output within seconds; a hexa-X's loop mostly flies around it). The other
+  a row while the others' median stays mid-range: the loop has turned that motor as far as the
+  mixer goes and its speed has not followed (a quad-X, which has no spare motor for yaw, pins a
+  frozen motor's output within seconds; a hexa-X's loop mostly flies around it). The other
   motors are the reference, so what every ESC's telemetry shares (its lag, its filtering, the
   motors' time constant) cancels; the ESC's measurement noise is uncorrelated with the output
   and leaves the slope near zero. Once a motor has failed this rule names no other (the loop
@@ -406,15 +406,15 @@ class FailureDetector:
                 m.pinned = 0
             return []
         out = []
-        lo, hi = self.spin_min + 0.1, self.spin_max - 0.1
+        mid_lo, mid_hi = self.spin_min + 0.1, self.spin_max - 0.1
         low = u <= self.spin_min + cfg.pinned_margin
         high = u >= self.spin_max - cfg.pinned_margin
         for k, m in enumerate(self._m):
             alone = (low[k] and low.sum() == 1) or (high[k] and high.sum() == 1)
-            mid = lo < float(np.median(np.delete(u, k))) < hi
+            mid = mid_lo < float(np.median(np.delete(u, k))) < mid_hi
             m.pinned = m.pinned + 1 if alone and mid else 0
             if m.pinned >= cfg.pinned_samples:
-                side = "MOT_SPIN_MIN" if u[k] < 0.5 * (lo + hi) else "MOT_SPIN_MAX"
+                side = "MOT_SPIN_MIN" if low[k] else "MOT_SPIN_MAX"
                 out += self._fail(k + 1, "stuck", t, f"output held at {side} ({pwm[k]:.0f} us)")
         return out
 
