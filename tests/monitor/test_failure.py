@@ -423,7 +423,7 @@ def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
     """A quad-X has no spare motor: its loop pins a stuck motor's output at a mixer limit within
     seconds. From the outputs alone (realistic simulator, seed 6, every mission) the first
     motor named is the stuck one on every flight that names one, and the pinned-output rule
-    names it stuck on most (the old rules named none stuck)."""
+    names it stuck on most (the demand rule alone would name them dead)."""
     _motor_fault_flights(
         tmp_path, "quad-x", "single", "stuck", flights=8, seed=6, duration_s=30.0, wind="moderate"
     )
