@@ -15,7 +15,7 @@ from monitor.errors import ConfigError
 from monitor.logs.dataflash import DataFlashLog
 from monitor.logs.logdata import Sample
 from monitor.model.failure import Failure, FailureConfig, FailureDetector, detect_log
-from monitor.pipeline.frames import frame_by_name
+from monitor.pipeline.frames import Frame, frame_by_name
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT.parent / "shared" / "data" / "real_logs"
@@ -184,12 +184,20 @@ def test_an_output_pinned_at_spin_min_is_stuck_not_its_opposite_dead() -> None:
             p[2], p[3] = 1150, p[3] + 100
         return p
 
+    _stuck_not_dead(HEXA, pwm, 3, "MOT_SPIN_MIN", FailureConfig(demand_own_min=1e-6), 4)
+
+
+def _stuck_not_dead(
+    frame: Frame, pwm: object, stuck: int, side: str, unchecked: FailureConfig, dead: int
+) -> None:
+    """Over three seeds, the outputs ``pwm`` from 4 s: ``stuck`` named stuck, held at ``side``,
+    1.3-1.6 s later; with ``unchecked`` (a check of the demand rule off), ``dead`` named dead."""
     for seed in range(3):
-        found = _fly(FailureDetector(HEXA), pwm, seed=seed)
-        assert [(f.motor, f.kind) for f in found] == [(3, "stuck")], found
-        assert 5.3 <= found[0].t_s <= 5.6 and "MOT_SPIN_MIN" in found[0].rule
-        unchecked = FailureDetector(HEXA, FailureConfig(demand_own_min=1e-6))
-        assert [(f.motor, f.kind) for f in _fly(unchecked, pwm, seed=seed)] == [(4, "dead")]
+        found = _fly(FailureDetector(frame), pwm, seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(stuck, "stuck")], found
+        assert 5.3 <= found[0].t_s <= 5.6 and side in found[0].rule
+        without = FailureDetector(frame, unchecked)
+        assert [(f.motor, f.kind) for f in _fly(without, pwm, seed=seed)] == [(dead, "dead")]
 
 
 def test_an_output_wound_to_spin_max_with_the_far_side_level_is_stuck_not_dead() -> None:
@@ -213,12 +221,8 @@ def test_an_output_wound_to_spin_max_with_the_far_side_level_is_stuck_not_dead()
             p[3] = 1150
         return p
 
+    _stuck_not_dead(quad, frozen, 3, "MOT_SPIN_MAX", FailureConfig(demand_far_min=1e-6), 3)
     for seed in range(3):
-        found = _fly(FailureDetector(quad), frozen, seed=seed)
-        assert [(f.motor, f.kind) for f in found] == [(3, "stuck")], found
-        assert 5.3 <= found[0].t_s <= 5.6 and "MOT_SPIN_MAX" in found[0].rule
-        unchecked = FailureDetector(quad, FailureConfig(demand_far_min=1e-6))
-        assert [(f.motor, f.kind) for f in _fly(unchecked, frozen, seed=seed)] == [(3, "dead")]
         found = _fly(FailureDetector(quad), lost, seed=seed)
         assert [(f.motor, f.kind) for f in found] == [(3, "dead")] and found[0].t_s <= 4.35
 
