@@ -11,11 +11,11 @@ reads it (``iter_log_samples``, the logged 10 Hz RCOU, ESC and RATE), through th
 ``--no-rpm`` drops the ESC telemetry, so the outputs-only rules decide. ``--generate WORK`` first
 writes the data sets the figures in ``docs/multi-fault.md`` come from: healthy flights of every
 mission in light and strong wind (``--hours`` per frame, default 1), and flights with one dead motor
-and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 2 minutes per frame
-and hour to generate, 2 more to score); ``--realism-off`` is passed to the simulator, ``--double-dead`` writes only
-flights with two dead motors instead (16 per frame, moderate wind, onsets 1-3 s apart), and
-``--stuck`` the held-out stuck sets (quad-X and hexa-X: 24 stuck motors per frame in moderate wind
-and the healthy hours, each with seeds of its own, ``STUCK_SEEDS``).
+and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 2 minutes per
+frame and hour to generate, 2 more to score). ``--realism-off`` is passed to the simulator;
+``--double-dead`` writes only flights with two dead motors instead (16 per frame, moderate wind,
+onsets 1-3 s apart), and ``--stuck`` the held-out stuck sets (quad-X and hexa-X: 24 stuck motors
+per frame in moderate wind and the healthy hours, each with seeds of its own, ``STUCK_SEEDS``).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
@@ -166,9 +166,9 @@ def _sets(frame: str, n_healthy: int, which: str = "") -> list[tuple[str, list[s
     if which == "stuck":
         if frame not in STUCK_SEEDS:
             raise SystemExit(f"--stuck: held-out stuck sets for {', '.join(STUCK_SEEDS)} only")
-        stuck, *rest = STUCK_SEEDS[frame]
+        stuck, strong, light = STUCK_SEEDS[frame]
         return [
-            *healthy((rest[0], rest[1])),
+            *healthy((strong, light)),
             (f"stuck_{frame}", f"{one} --kind stuck --wind moderate --seed {stuck}".split()),
         ]
     return [

@@ -250,7 +250,9 @@ class FailureDetector:
         b = np.array([[m.roll, m.pitch] for m in frame.motors])  # (R, 2)
         self._pinv = np.linalg.pinv(b)  # (2, R): outputs -> roll, pitch demand
         self._dirs = b / np.linalg.norm(b, axis=1, keepdims=True)  # (R, 2) each motor's direction
-        self._far = self._dirs @ self._dirs.T < -0.6  # (R, R): j on the far side of i
+        # (R, R): j on the far side of i, more than 127 degrees away, or the farthest where none is
+        cos = self._dirs @ self._dirs.T
+        self._far = (cos < -0.6) | (cos <= cos.min(axis=1, keepdims=True) + 1e-9)
         scale = demand_scale(frame)
         self._demand_min = self.cfg.demand_min * scale
         self._demand_own_min = self.cfg.demand_own_min * scale
