@@ -86,6 +86,7 @@ KINDS = ("dead", "forced", "stuck", "intermittent")
 KIND_CODE = {"dead": 1, "stuck": 2, "intermittent": 3, "forced": 4}  # fdi_rotor_failure_kind
 _STOP_BIN = 0.01  # output bins of the stop rule's envelope (fraction of the output range)
 _STOP_LAG_SAMPLES = 4  # the stop rule's outputs: this ESC sample's and the three before
+_RPM_MEMORY = 64  # a motor reads RPM while one of its last this many ESC readings is above zero
 
 
 def lost_motor_demand(frame: Frame) -> float:
@@ -198,7 +199,8 @@ class _Motor:
     held_others_lo: npt.NDArray[np.float64] | None = None
     held_others_hi: npt.NDArray[np.float64] | None = None
     rpm: float = math.nan
-    rpm_hist: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
+    # ESC readings since the last one above zero (``_RPM_MEMORY``: none yet, or none lately)
+    since_rpm: int = _RPM_MEMORY
     # (time, output, log RPM) at each ESC sample while flying: the stuck rule's regression
     tracking: deque[tuple[float, float, float]] = field(default_factory=lambda: deque(maxlen=256))
     stuck_hits: int = 0
@@ -421,7 +423,9 @@ class FailureDetector:
         return out
 
     def _has_rpm(self) -> bool:
-        return all(m.rpm_hist and max(r for _, r in m.rpm_hist) > 0 for m in self._m)
+        """Every motor's ESC telemetry reads a speed: one of its last ``_RPM_MEMORY`` readings
+        is above zero."""
+        return all(m.since_rpm < _RPM_MEMORY for m in self._m)
 
     def _esc(self, channel: int, s: Sample) -> list[Failure]:
         if channel not in self.channels:
@@ -432,7 +436,7 @@ class FailureDetector:
             return []
         m = self._m[k]
         m.rpm = rpm
-        m.rpm_hist.append((s.t_s, rpm))
+        m.since_rpm = 0 if rpm > 0 else min(m.since_rpm + 1, _RPM_MEMORY)
         if self._u is None or not self._flying(s.t_s) or not self._has_rpm():
             m.tracking.clear()
             m.fit = None
