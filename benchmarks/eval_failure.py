@@ -14,8 +14,10 @@ mission in light and strong wind (``--hours`` per frame, default 1), and flights
 and with a motor fault of each kind, on quad-X and hexa-X (``--frames``; about 2 minutes per
 frame and hour to generate, 2 more to score). ``--realism-off`` is passed to the simulator;
 ``--double-dead`` writes only flights with two dead motors instead (16 per frame, moderate wind,
-onsets 1-3 s apart), and ``--stuck`` the held-out stuck sets (quad-X and hexa-X: 24 stuck motors
-per frame in moderate wind and the healthy hours, each with seeds of its own, ``STUCK_SEEDS``).
+onsets 1-3 s apart), ``--stuck`` the held-out stuck sets (quad-X and hexa-X: 24 stuck motors
+per frame in moderate wind and the healthy hours, each with seeds of its own, ``STUCK_SEEDS``),
+and ``--intermittent`` the held-out intermittent sets (quad-X and hexa-X: 24 intermittent motors
+per frame in moderate wind and 24 dead ones in strong wind, ``INTERMITTENT_SEEDS``).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
@@ -142,11 +144,14 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
 
 # the held-out stuck sets' seeds per frame: stuck flights, healthy in strong and in light wind
 STUCK_SEEDS = {"quad-x": (41, 142, 141), "hexa-x": (43, 144, 143)}
+# the held-out intermittent sets' seeds per frame: intermittent motors, dead motors
+INTERMITTENT_SEEDS = {"quad-x": (45, 47), "hexa-x": (46, 48)}
 
 
 def _sets(frame: str, n_healthy: int, which: str = "") -> list[tuple[str, list[str]]]:
     """The data sets of one frame (module doc): folder name and ``fdi-sitl generate`` arguments;
-    ``which`` "double-dead" or "stuck" for those sets instead of the default ones."""
+    ``which`` "double-dead", "stuck" or "intermittent" for those sets instead of the default
+    ones."""
     one = "--flights 24 --duration 40 --faults single --onset random"
 
     def healthy(seeds: tuple[int, int]) -> list[tuple[str, list[str]]]:
@@ -170,6 +175,19 @@ def _sets(frame: str, n_healthy: int, which: str = "") -> list[tuple[str, list[s
         return [
             *healthy((strong, light)),
             (f"stuck_{frame}", f"{one} --kind stuck --wind moderate --seed {stuck}".split()),
+        ]
+    if which == "intermittent":
+        if frame not in INTERMITTENT_SEEDS:
+            raise SystemExit(
+                f"--intermittent: held-out sets for {', '.join(INTERMITTENT_SEEDS)} only"
+            )
+        inter, dead = INTERMITTENT_SEEDS[frame]
+        return [
+            (
+                f"intermittent_{frame}",
+                f"{one} --kind intermittent --wind moderate --seed {inter}".split(),
+            ),
+            (f"dead_{frame}", f"{one} --kind dead --wind strong --seed {dead}".split()),
         ]
     return [
         *healthy((11, 12)),
@@ -225,6 +243,14 @@ def main() -> int:
         const="stuck",
         dest="which",
         help="generate the held-out stuck sets instead (24 stuck motors per frame, healthy hours)",
+    )
+    sets.add_argument(
+        "--intermittent",
+        action="store_const",
+        const="intermittent",
+        dest="which",
+        help="generate the held-out intermittent sets instead (24 intermittent and 24 dead motors "
+        "per frame)",
     )
     ap.add_argument("--no-rpm", dest="rpm", action="store_false")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)

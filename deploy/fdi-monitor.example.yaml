@@ -161,8 +161,12 @@
 #   stuck_min_slope: 0.2
 #   stuck_flat_ratio: 0.3
 #   stuck_confirm: 10
-##  intermittent: the rpm collapsing and coming back twice within this window
+##  intermittent: the rpm collapsing and coming back twice within this window; from the outputs,
+##  a dead motor's demand gone (every output within recover_spread of their median for
+##  recover_samples) and back within it
 #   intermittent_window_s: 10.0
+#   recover_spread: 0.1
+#   recover_samples: 5
 
 # output:
 ##  NAMED_VALUE_FLOAT FDI_R1..FDI_R6, FDI_MAX, FDI_ROTOR

@@ -54,7 +54,11 @@ A failed motor is named with its kind:
   and leaves the slope near zero. Once a motor has failed this rule names no other (the loop
   then pins the outputs at their limits, where no speed follows them).
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
-  ``intermittent_window_s``, or a ``dead`` motor recovers.
+  ``intermittent_window_s``, or a ``dead`` motor recovers. From the outputs alone: a motor named
+  dead whose demand goes away, every output back together (within ``recover_spread`` of their
+  median, mid-range, for ``recover_samples`` samples), and returns, aimed at it again, within
+  ``intermittent_window_s``: a dead motor's moment is missing for as long as the vehicle flies,
+  so its outputs never come together (and a stall too short to raise the demand shows nothing).
 
 A failure is latched until the vehicle disarms; a change of kind is reported again. The rules run
 only while flying: armed (or no arming stream) with the mean output above ``flying_min`` for
@@ -157,6 +161,10 @@ class FailureConfig:
     stuck_flat_ratio: float = 0.3  # and its log-RPM sd below this of the others' median sd
     stuck_confirm: int = 10  # hits in a row
     intermittent_window_s: float = 10.0
+    # outputs only: a dead motor's demand gone (every output this near their median, this long)
+    # and back: intermittent
+    recover_spread: float = 0.1
+    recover_samples: int = 5
 
     def __post_init__(self) -> None:
         flag(self, "failure", "enabled")
@@ -194,6 +202,9 @@ class _Motor:
     demand: int = 0
     demand_low: int = 0
     pinned: int = 0
+    together: int = 0  # outputs-only intermittent rule: samples with every output together
+    recovered_t: float | None = None  # when they last were, for ``recover_samples``
+    again: int = 0  # and the demand along this motor since, in a row
     held: int = 0
     held_value: float = math.nan
     held_others_lo: npt.NDArray[np.float64] | None = None
@@ -338,6 +349,7 @@ class FailureDetector:
         out = self._cut_and_held(s.t_s, pwm, u)
         out += self._demand(s.t_s, u)
         out += self._pinned(s.t_s, pwm, u)
+        out += self._comes_back(s.t_s, u)
         return out
 
     def _cut_and_held(
@@ -363,11 +375,10 @@ class FailureDetector:
                 m.held_others_lo, m.held_others_hi = others.copy(), others.copy()
         return out
 
-    def _demand(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
-        """The outputs' roll/pitch/yaw demand along one motor's factors, lasting."""
+    def _aimed(self, u: npt.NDArray[np.float64]) -> tuple[int, float, bool, bool]:
+        """The outputs' roll/pitch demand: the motor it is aimed at, its size along that motor,
+        and whether it is the demand rule's hit, and its lower demand's."""
         cfg = self.cfg
-        if self.failed:  # the loop now fights a known failure: its demand names no other motor
-            return []
         a = self._pinv @ (u - u.mean())  # (2,)
         norm = float(np.linalg.norm(a))
         score = self._dirs @ a  # (R,)
@@ -387,14 +398,60 @@ class FailureDetector:
             and raised
             and u[k] < self.spin_max - cfg.pinned_margin
         )
+        return k, float(score[k]), hit, low
+
+    def _demand(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
+        """The outputs' roll/pitch/yaw demand along one motor's factors, lasting."""
+        cfg = self.cfg
+        if self.failed:  # the loop now fights a known failure: its demand names no other motor
+            return []
+        k, score, hit, low = self._aimed(u)
         out = []
         for j, m in enumerate(self._m):
             m.demand = m.demand + 1 if hit and j == k else 0
             m.demand_low = m.demand_low + 1 if low and j == k else 0
             lasting = m.demand >= cfg.demand_samples or m.demand_low >= cfg.demand_low_samples
             if lasting and not self._has_rpm():
-                out += self._fail(j + 1, "dead", t, f"moment demand {score[j]:.2f} along it")
+                out += self._fail(j + 1, "dead", t, f"moment demand {score:.2f} along it")
         return out
+
+    def _comes_back(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
+        """Outputs only: a motor named dead whose demand goes away and comes back is
+        intermittent. A dead motor costs its moment for as long as the vehicle flies, so the
+        loop never again flies with every output near the others; one whose ESC desyncs and
+        recovers gives its thrust back between its stalls: the outputs come together (every one
+        within ``recover_spread`` of their median, mid-range, for ``recover_samples`` samples)
+        and the next stall asks for the same demand along it again (the demand rule's hit,
+        ``demand_samples`` in a row, within ``intermittent_window_s`` of the recovery). Judged
+        only while that motor is the one failed (a second failure changes the balance)."""
+        cfg = self.cfg
+        if len(self.failed) != 1 or self._has_rpm():
+            return []
+        motor = next(iter(self.failed))
+        m = self._m[motor - 1]
+        if m.kind != "dead":
+            return []
+        med = float(np.median(u))
+        together = (
+            float(np.max(np.abs(u - med))) <= cfg.recover_spread
+            and self.spin_min + 0.1 < med < self.spin_max - 0.1
+        )
+        m.together = m.together + 1 if together else 0
+        if m.together >= cfg.recover_samples:
+            m.recovered_t = t
+        if m.recovered_t is None or t - m.recovered_t > cfg.intermittent_window_s:
+            m.again = 0
+            return []
+        k, score, hit, _ = self._aimed(u)
+        m.again = m.again + 1 if hit and k == motor - 1 else 0
+        if m.again < cfg.demand_samples:
+            return []
+        return self._fail(
+            motor,
+            "intermittent",
+            t,
+            f"moment demand {score:.2f} along it again, after it went away",
+        )
 
     def _pinned(
         self, t: float, pwm: npt.NDArray[np.float64], u: npt.NDArray[np.float64]

@@ -172,6 +172,31 @@ def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> No
     assert 4.0 <= found[0].t_s <= 4.35
 
 
+def _stalls(*spans: tuple[float, float]) -> object:
+    """Outputs only: the mixer's answer to losing motor 3 during each (start, end) span, hover
+    outside them (the motor gives its thrust back)."""
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = _hover(t, rng)
+        if any(a <= t < b for a, b in spans):
+            p[2], p[3] = 1950, 1150
+        return p
+
+    return pwm
+
+
+def test_an_output_demand_that_goes_away_and_comes_back_is_an_intermittent_motor() -> None:
+    """Outputs only: motor 3's demand for 1 s, gone for 1.5 s, back: dead, then intermittent
+    when the demand returns. A dead motor's demand never goes away; a gap too short for the
+    outputs to come together (0.3 s), or a demand that does not return, leaves it dead."""
+    found = _fly(FailureDetector(HEXA), _stalls((4.0, 5.0), (6.5, 7.5)), seconds=10.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead"), (3, "intermittent")]
+    assert 6.5 <= found[1].t_s <= 6.85 and "again" in found[1].rule
+    for spans in (((4.0, 5.0), (5.3, 7.5)), ((4.0, 5.0),)):
+        found = _fly(FailureDetector(HEXA), _stalls(*spans), seconds=10.0)
+        assert [(f.motor, f.kind) for f in found] == [(3, "dead")], (spans, found)
+
+
 def test_an_output_pinned_at_spin_min_is_stuck_not_its_opposite_dead() -> None:
     """Outputs only, from 4 s: motor 3 (front left) held at MOT_SPIN_MIN (its speed stuck above
     what the loop asks) and its opposite, motor 4, raised by 0.1: a demand aimed at motor 4
@@ -420,7 +445,29 @@ def test_simulated_dead_motors_named_within_half_a_second(simulated: list[Path],
         first = found[0]
         assert (first.motor, first.kind) == (fault["rotor"], "dead"), (log, found)
         assert 0.0 <= first.t_s - fault["onset_s"] <= 0.5, (log, found)
+        assert "intermittent" not in {f.kind for f in found}, (log, found)
     assert len(missions) >= 2
+
+
+@pytest.mark.parametrize("rpm", [True, False], ids=["rpm", "outputs-only"])
+def test_simulated_intermittent_motors_said_intermittent(tmp_path: Path, rpm: bool) -> None:
+    """ESC desyncs (stalls of 50-500 ms, realistic simulator, hexa-X, seed 7, every mission):
+    every motor named is the right one, said dead at its first long stall and then intermittent
+    once it comes back: from its RPM, or from the outputs coming together and the demand
+    returning (on most flights: from the outputs, stalls too short to ask for the demand show
+    nothing)."""
+    _motor_fault_flights(
+        tmp_path, "hexa-x", "single", "intermittent", flights=6, seed=7, duration_s=30.0
+    )
+    said = []
+    for log in sorted(tmp_path.glob("flight_*.bin")):
+        (fault,) = json.loads(log.with_suffix(".json").read_text())["faults"]
+        found = detect_log(log, HEXA, rpm=rpm)
+        if found:
+            assert {f.motor for f in found} == {fault["rotor"]}, (log, found)
+            assert found[0].kind == "dead" and found[0].t_s >= fault["onset_s"], (log, found)
+            said.append(found[-1].kind)
+    assert said.count("intermittent") >= (6 if rpm else 4), said
 
 
 def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
