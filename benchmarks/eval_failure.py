@@ -262,7 +262,7 @@ def main() -> int:
     if not dirs:
         ap.error("give data folders or --generate WORK")
     t0 = time.monotonic()
-    res = {"with_rpm": evaluate(dirs, True), "outputs_only": evaluate(dirs, False)}
+    res: dict[str, Any] = {"with_rpm": evaluate(dirs, True), "outputs_only": evaluate(dirs, False)}
     if not args.rpm:
         res.pop("with_rpm")
     res["wall_s"] = round(time.monotonic() - t0, 1)

@@ -59,6 +59,7 @@ A failed motor is named with its kind:
   median, mid-range, for ``recover_samples`` samples), and returns, aimed at it again, within
   ``intermittent_window_s``: a dead motor's moment is missing for as long as the vehicle flies,
   so its outputs never come together (and a stall too short to raise the demand shows nothing).
+  Not on the octa frames: seven motors can hold a lost one's moment with every output together.
 
 A failure is latched until the vehicle disarms; a change of kind is reported again. The rules run
 only while flying: armed (or no arming stream) with the mean output above ``flying_min`` for
@@ -205,6 +206,7 @@ class _Motor:
     together: int = 0  # outputs-only intermittent rule: samples with every output together
     recovered_t: float | None = None  # when they last were, for ``recover_samples``
     again: int = 0  # and the demand along this motor since, in a row
+    demand_named: bool = False  # named dead by the outputs' demand rule
     held: int = 0
     held_value: float = math.nan
     held_others_lo: npt.NDArray[np.float64] | None = None
@@ -274,6 +276,9 @@ class FailureDetector:
         # octa frames): a quad-X or hexa-X loop cannot hold it inside the mixer's range for long,
         # and there a lower demand is more often a stuck motor's opposite, raised
         self._demand_low_min = self.cfg.demand_low_min * scale if scale < 1.0 else math.inf
+        # and the outputs-only intermittent rule only where it is not: an octa can hold a lost
+        # motor with every output within recover_spread of the others
+        self._comes_back_on = scale >= 1.0
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the motors at the same position as each (coaxial twins), itself included
         self._twins = [
@@ -413,6 +418,7 @@ class FailureDetector:
             lasting = m.demand >= cfg.demand_samples or m.demand_low >= cfg.demand_low_samples
             if lasting and not self._has_rpm():
                 out += self._fail(j + 1, "dead", t, f"moment demand {score:.2f} along it")
+                m.demand_named = True
         return out
 
     def _comes_back(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
@@ -423,13 +429,15 @@ class FailureDetector:
         within ``recover_spread`` of their median, mid-range, for ``recover_samples`` samples)
         and the next stall asks for the same demand along it again (the demand rule's hit,
         ``demand_samples`` in a row, within ``intermittent_window_s`` of the recovery). Judged
-        only while that motor is the one failed (a second failure changes the balance)."""
+        only for a motor the demand rule named, while it is the one failed (a second failure
+        changes the balance), and not on the octa frames, whose loop can hold a lost motor with
+        every output that near the others."""
         cfg = self.cfg
-        if len(self.failed) != 1 or self._has_rpm():
+        if len(self.failed) != 1 or not self._comes_back_on:
             return []
         motor = next(iter(self.failed))
         m = self._m[motor - 1]
-        if m.kind != "dead":
+        if m.kind != "dead" or not m.demand_named:
             return []
         med = float(np.median(u))
         together = (

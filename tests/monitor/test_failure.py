@@ -197,6 +197,25 @@ def test_an_output_demand_that_goes_away_and_comes_back_is_an_intermittent_motor
         assert [(f.motor, f.kind) for f in found] == [(3, "dead")], (spans, found)
 
 
+def test_an_octa_demand_that_goes_away_and_comes_back_stays_dead() -> None:
+    """An octa can hold a lost motor with every output near the others: the outputs coming
+    together say nothing of a recovery there, and the outputs-only intermittent rule is off."""
+    octa = frame_by_name("octa-x")
+    b = np.array([[m.roll, m.pitch] for m in octa.motors])
+    towards = (b / np.linalg.norm(b, axis=1, keepdims=True)) @ (b[2] / np.linalg.norm(b[2]))
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = np.round(1550 + 25 * np.sin(t + np.arange(8)) + rng.normal(0, 8, 8))
+        if 4.0 <= t < 5.0 or 6.5 <= t < 7.5:
+            p = p + np.round(150 * towards)
+            p[2] += 150
+            p[np.argmin(towards)] -= 150
+        return p
+
+    found = _fly(FailureDetector(octa), pwm, seconds=10.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")], found
+
+
 def test_an_output_pinned_at_spin_min_is_stuck_not_its_opposite_dead() -> None:
     """Outputs only, from 4 s: motor 3 (front left) held at MOT_SPIN_MIN (its speed stuck above
     what the loop asks) and its opposite, motor 4, raised by 0.1: a demand aimed at motor 4
