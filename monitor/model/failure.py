@@ -204,7 +204,7 @@ class _Motor:
     demand_low: int = 0
     pinned: int = 0
     together: int = 0  # outputs-only intermittent rule: samples with every output together
-    recovered_t: float | None = None  # when they last were, for ``recover_samples``
+    recovered_t: float | None = None  # the last sample ending recover_samples of them
     again: int = 0  # and the demand along this motor since, in a row
     demand_named: bool = False  # named dead by the outputs' demand rule
     held: int = 0
