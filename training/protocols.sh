@@ -432,6 +432,20 @@ multi_data() {  # data/multi-train (one, two and three damaged rotors) and the h
   gen data/parts/m-start $g --faults double --onset start --wind calm --flights "$(n 40)" --seed 404
   gen data/parts/m-healthy $g --faults none --wind light --flights "$(n 40)" --seed 405
   [ -f data/multi-train/manifest.json ] || merge data/multi-train data/parts/m-{single,double,triple,start,healthy}
+  # more flights of the same kinds for the shipped model (data/multi-train-xl, data/multi-train-xxl)
+  gen data/parts/m2-double $g --faults double --onset random --wind light --flights "$(n 200)" --seed 411
+  gen data/parts/m2-triple $g --faults triple --onset random --wind moderate --flights "$(n 200)" --seed 412
+  gen data/parts/m2-start $g --faults triple --onset start --wind calm --flights "$(n 80)" --seed 413
+  gen data/parts/m2-single $g --faults single --onset random --wind light --flights "$(n 60)" --seed 414
+  gen data/parts/m3-double $g --faults double --onset random --wind moderate --flights "$(n 300)" --seed 421
+  gen data/parts/m3-triple $g --faults triple --onset random --wind light --flights "$(n 400)" --seed 422
+  gen data/parts/m3-start $g --faults double --onset start --wind light --flights "$(n 100)" --seed 423
+  gen data/parts/m3-healthy $g --faults none --wind moderate --flights "$(n 40)" --seed 424
+  [ -f data/multi-train-xl/manifest.json ] || merge data/multi-train-xl \
+    data/parts/m-{single,double,triple,start,healthy} data/parts/m2-{double,triple,start,single}
+  [ -f data/multi-train-xxl/manifest.json ] || merge data/multi-train-xxl \
+    data/parts/m-{single,double,triple,start,healthy} data/parts/m2-{double,triple,start,single} \
+    data/parts/m3-{double,triple,start,healthy}
   local h="$g --wind light --onset start"
   gen data/multi/double $h --faults double --flights 30 --seed 31
   gen data/multi/triple $h --faults triple --flights 30 --seed 32
