@@ -450,28 +450,40 @@ multi_data() {  # data/multi-train (one, two and three damaged rotors) and the h
   gen data/multi/double $h --faults double --flights 30 --seed 31
   gen data/multi/triple $h --faults triple --flights 30 --seed 32
   gen data/multi/healthy $g --wind light --faults none --flights 80 --seed 36
+  gen data/multi/paper-sim --preset paper-sim --flights 60 --seed 34
   # healthy flights for the motor-output model's gate level alone (training.severallevel --healthy)
   gen data/multi-valhealthy $g --wind light --faults none --flights 80 --seed 406
 }
-multi() {  # docs/multi-fault.md: a hexa-X RPM model for several damaged rotors (runs/hexa-x-rpm-multi),
-  # trained on one, two and three damaged rotors, scored by benchmarks/eval_multi_damage.py on the
-  # held-out sets of the shipped model's figures
+multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors on 370, 910 and 1,750
+  # flights (runs/hexa-x-rpm-multi, -multi-xl, -multi-xxl), scored by benchmarks/eval_multi_damage.py
+  # on the held-out sets; the one on 1,750 flights shipped beside hexa-x-rpm
   multi_data
-  [ -f runs/hexa-x-rpm-multi/baseline.json ] || $FIT --data data/multi-train --out runs/hexa-x-rpm-multi --config training/configs/hexa-x-rpm-multi.yaml
-  "$BIN/fdi-train" export runs/hexa-x-rpm-multi --out runs/hexa-x-rpm-multi/model.onnx --name hexa-x-rpm-multi
-  local set
-  for set in double triple healthy; do
-    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model runs/hexa-x-rpm-multi/model.onnx \
-      --out "reports/multi-model-$set.json"
+  local run set
+  for run in multi multi-xl multi-xxl; do
+    [ -f "runs/hexa-x-rpm-$run/baseline.json" ] || $FIT --data "data/${run/multi/multi-train}" \
+      --out "runs/hexa-x-rpm-$run" --config "training/configs/hexa-x-rpm-$run.yaml"
+    "$BIN/fdi-train" export "runs/hexa-x-rpm-$run" --out "runs/hexa-x-rpm-$run/model.onnx" --name "hexa-x-rpm-$run"
+    for set in double triple healthy paper-sim; do
+      "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model "runs/hexa-x-rpm-$run/model.onnx" \
+        --out "reports/$run-model-$set.json"
+    done
+    $EVAL --model "runs/hexa-x-rpm-$run/model.onnx" --data data/realism-exp-off --several-model none \
+      --out "reports/$run-model-paper-exp" --no-plots
   done
   # shipped beside hexa-x-rpm (monitor.model.several): its gate level chosen on its validation
   # flights, then the held-out sets judged by the pair as the daemon runs it
-  "$BIN/fdi-train" export runs/hexa-x-rpm-multi --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
-  "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train \
+  "$BIN/fdi-train" export runs/hexa-x-rpm-multi-xxl --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
+  "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train-xxl \
     --out docs/results/several/hexa-x-rpm-several.json --apply
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several models/hexa-x-rpm-several.onnx \
       --out "reports/several-$set.json"
+  done
+  "$BIN/python" benchmarks/eval_multi_damage.py data/realism-exp-off --several models/hexa-x-rpm-several.onnx \
+    --out reports/several-single.json
+  local d
+  for d in realism-exp-off main; do
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/$d" --several-model auto --out "reports/several-$d-gated" --no-plots
   done; }
 multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe from the motor outputs
   # (runs/hexa-x-pwm-multi, not shipped), judged beside the daemon's motor-output pair

@@ -11,8 +11,11 @@ level should therefore be one that a state with fewer than two damaged rotors do
    as the daemon runs a model for several rotors (``monitor.daemon.engine``), on the windows as
    they are, never calibrated by an in-flight baseline (which a motor-output model alone would
    learn: its series would then not be the one the daemon gates on);
-2. in every state where fewer than two rotors are damaged by 2 % or more at that time (healthy
-   flights, single faults, the time before a second onset), the second-largest estimate;
+2. in every state where fewer than two rotors are damaged at all at that time (healthy flights,
+   single faults, the time before a second onset), the second-largest estimate: a rotor with a
+   little damage (the training flights' severities start at 1 %) is a damaged rotor, which the
+   model for several rotors is there to size, and a level set above its estimate would close
+   the gate on the states it serves;
 3. the level is the smallest of a 0.5 % grid above every one of those, plus ``margin`` (1 point,
    as ``training.alertlevels``: the validation set is small).
 
@@ -48,7 +51,7 @@ log = logging.getLogger(__name__)
 
 GRID = 0.005
 MARGIN = 0.01
-DAMAGED = 0.02  # a rotor counts as damaged from this severity
+DAMAGED = 0.0  # a rotor counts as damaged above this severity: any tip loss
 
 
 def several_level(
@@ -69,7 +72,7 @@ def several_level(
     many: list[float] = []  # the same, two or more
     for f, sev in zip(read, published(j, read), strict=True):
         t = f.t_end[: len(sev)]
-        damaged = (f.lab.severity_at(t) >= DAMAGED).sum(axis=1)
+        damaged = (f.lab.severity_at(t) > DAMAGED).sum(axis=1)
         ok = np.isfinite(sev).all(axis=1)
         second = np.sort(sev, axis=1)[:, -2]
         few += second[ok & (damaged < 2)].tolist()
@@ -88,8 +91,8 @@ def several_level(
             "smooth_s": smooth_s,
             "chosen_on": (
                 f"{judged_flights(j, read, d, healthy)}: the second-largest estimate of "
-                f"{len(few)} states with fewer than two rotors damaged by {DAMAGED:.0%} or more "
-                f"at most {top:.4f}, below {quiet:.3f}; plus a margin of {margin:g} "
+                f"{len(few)} states with fewer than two damaged rotors at most {top:.4f}, "
+                f"below {quiet:.3f}; plus a margin of {margin:g} "
                 "(training.severallevel)"
             ),
             "validation_states_with_several_opening": (
