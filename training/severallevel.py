@@ -51,7 +51,6 @@ log = logging.getLogger(__name__)
 
 GRID = 0.005
 MARGIN = 0.01
-DAMAGED = 0.0  # a rotor counts as damaged above this severity: any tip loss
 
 
 def several_level(
@@ -72,7 +71,7 @@ def several_level(
     many: list[float] = []  # the same, two or more
     for f, sev in zip(read, published(j, read), strict=True):
         t = f.t_end[: len(sev)]
-        damaged = (f.lab.severity_at(t) > DAMAGED).sum(axis=1)
+        damaged = (f.lab.severity_at(t) > 0.0).sum(axis=1)  # any tip loss
         ok = np.isfinite(sev).all(axis=1)
         second = np.sort(sev, axis=1)[:, -2]
         few += second[ok & (damaged < 2)].tolist()

@@ -440,10 +440,7 @@ class FailureDetector:
         if m.kind != "dead" or not m.demand_named:
             return []
         med = float(np.median(u))
-        together = (
-            float(np.max(np.abs(u - med))) <= cfg.recover_spread
-            and self.spin_min + 0.1 < med < self.spin_max - 0.1
-        )
+        together = float(np.max(np.abs(u - med))) <= cfg.recover_spread and self._mid_range(med)
         m.together = m.together + 1 if together else 0
         if m.together >= cfg.recover_samples:
             m.recovered_t = t
@@ -475,17 +472,21 @@ class FailureDetector:
                 m.pinned = 0
             return []
         out = []
-        mid_lo, mid_hi = self.spin_min + 0.1, self.spin_max - 0.1
         low = u <= self.spin_min + cfg.pinned_margin
         high = u >= self.spin_max - cfg.pinned_margin
         for k, m in enumerate(self._m):
             alone = (low[k] and low.sum() == 1) or (high[k] and high.sum() == 1)
-            mid = mid_lo < float(np.median(np.delete(u, k))) < mid_hi
+            mid = self._mid_range(float(np.median(np.delete(u, k))))
             m.pinned = m.pinned + 1 if alone and mid else 0
             if m.pinned >= cfg.pinned_samples:
                 side = "MOT_SPIN_MIN" if low[k] else "MOT_SPIN_MAX"
                 out += self._fail(k + 1, "stuck", t, f"output held at {side} ({pwm[k]:.0f} us)")
         return out
+
+    def _mid_range(self, x: float) -> bool:
+        """An output fraction 0.1 or more inside MOT_SPIN_MIN..MOT_SPIN_MAX: one the mixer flies,
+        clear of its limits."""
+        return self.spin_min + 0.1 < x < self.spin_max - 0.1
 
     def _has_rpm(self) -> bool:
         """Every motor's ESC telemetry reads a speed: one of its last ``_RPM_MEMORY`` readings
