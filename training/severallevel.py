@@ -53,6 +53,17 @@ GRID = 0.005
 MARGIN = 0.01
 
 
+def second_largest(sev: np.ndarray, truth: np.ndarray) -> tuple[list[float], list[float]]:
+    """The second-largest estimate of each state (``sev``, states x rotors) with every estimate
+    finite, split by the true severities (``truth``, the same shape) into the states with fewer
+    than two damaged rotors and those with two or more; a rotor with any tip loss is damaged
+    (step 2 of the module doc)."""
+    damaged = (truth > 0.0).sum(axis=1)
+    ok = np.isfinite(sev).all(axis=1)
+    second = np.sort(sev, axis=1)[:, -2]
+    return second[ok & (damaged < 2)].tolist(), second[ok & (damaged >= 2)].tolist()
+
+
 def several_level(
     model_path: str | Path,
     data_dir: str | Path,
@@ -70,12 +81,9 @@ def several_level(
     few: list[float] = []  # second-largest estimate, fewer than two damaged rotors
     many: list[float] = []  # the same, two or more
     for f, sev in zip(read, published(j, read), strict=True):
-        t = f.t_end[: len(sev)]
-        damaged = (f.lab.severity_at(t) > 0.0).sum(axis=1)  # any tip loss
-        ok = np.isfinite(sev).all(axis=1)
-        second = np.sort(sev, axis=1)[:, -2]
-        few += second[ok & (damaged < 2)].tolist()
-        many += second[ok & (damaged >= 2)].tolist()
+        f_few, f_many = second_largest(sev, f.lab.severity_at(f.t_end[: len(sev)]))
+        few += f_few
+        many += f_many
     if not few:
         raise ValueError("no validation state with fewer than two damaged rotors")
     top = max(few)

@@ -77,3 +77,24 @@ def test_a_motor_output_model_is_judged_without_the_in_flight_baseline(
     assert abs(raw - calibrated) > 1e-3  # the baseline changes the series
     got = several_level(onnx_path, flights_dir, threads=1, healthy=[loud])
     assert got["second_largest_few_max"] == pytest.approx(raw, abs=1e-5)
+
+
+def test_a_second_rotor_with_a_little_damage_counts_as_damaged() -> None:
+    """A state whose second damaged rotor has lost 1.5 % of its tip is a state with two damaged
+    rotors: its second-largest estimate (that rotor's) must not raise the level that keeps the
+    gate shut on states with fewer than two."""
+    import numpy as np
+
+    from training.severallevel import second_largest
+
+    sev = np.array(
+        [
+            [0.10, 0.00, 0.00, 0.08, 0.00, 0.00],  # rotor 1 at 10 %, rotor 4 at 1.5 %
+            [0.10, 0.01, 0.00, 0.00, 0.00, 0.00],  # rotor 1 alone
+            [0.02, 0.00, 0.00, 0.00, np.nan, 0.00],  # not finite: left out
+        ]
+    )
+    truth = np.array([[0.10, 0, 0, 0.015, 0, 0], [0.10, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]])
+    few, many = second_largest(sev, truth)
+    assert few == pytest.approx([0.01])
+    assert many == pytest.approx([0.08])
