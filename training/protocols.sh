@@ -281,7 +281,12 @@ quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact netwo
   local inf=runs/quad-x-pwm-inflight
   [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
   levelled_pair quad-x-pwm runs/quad-x-pwm "$inf" data/quad models quad-x-pwm-pair
-  "$BIN/python" -m training.noisefloor --sim data/quad --out reports/noisefloor-quad.json; }
+  noisefloor data/quad quad-x; }
+noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
+  local c
+  for c in pwm rpm; do
+    "$BIN/python" -m training.noisefloor --sim "$1" --channel $c --out "docs/results/noisefloor/$2-$c.json"
+  done; }
 quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes, flight seeds of
   # their own: more healthy hours for the choice of alert levels (training.alertlevels --healthy),
   # never a test set
@@ -380,7 +385,8 @@ hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the qua
   $EVAL --model $m/hexa-x-pwm.onnx --in-flight-baseline auto --data data/hexa-real-healthy \
     --out reports/hexa-x-pwm-real-pair-healthy --no-plots
   levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real
-  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots; }
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
+  noisefloor data/hexa-real hexa-x; }
 data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_quad (data/FRAME), and
   # 80 more healthy flights of the healthy parts' airframes, other flight seeds (data/FRAME-healthy)
   local f=$1 p=$2 s=$3 a=$(( $3 / 10 ))
