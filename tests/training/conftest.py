@@ -80,8 +80,22 @@ def write_flight(
     duration_s: float = 24.0,
     response: float = 0.0,
 ) -> Path:
+    trace = fake_trace(seed, duration_s, fault, spread, response)
+    return write_labelled(folder, name, trace, seed, fault, airframe, duration_s)
+
+
+def write_labelled(
+    folder: Path,
+    name: str,
+    trace: FlightTrace,
+    seed: int,
+    fault: tuple[int, float, float] | None = None,
+    airframe: str = "0",
+    duration_s: float = 24.0,
+) -> Path:
+    """``trace`` as ``folder/name.bin`` with its label (the fault, if any, as tip loss)."""
     path = folder / f"{name}.bin"
-    write_log(fake_trace(seed, duration_s, fault, spread, response), path)
+    write_log(trace, path)
     faults = (
         []
         if fault is None

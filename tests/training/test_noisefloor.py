@@ -9,11 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import fake_trace
+from conftest import fake_trace, write_labelled
 
 from monitor.pipeline.frames import frame_by_name
-from sitl.dflog import write_log
-from sitl.labels import label_path, make_label, write_label
 from training.noisefloor import directions, moment_free, report
 
 
@@ -48,23 +46,7 @@ def _flight(folder: Path, name: str, seed: int, fault: tuple[int, float, float] 
     rpm = trace.esc_rpm * np.exp(wander[:, None] * roll[None, :])
     pwm = 1000.0 + 500.0 * rpm / 5200.0
     trace = dataclasses.replace(trace, rotor_rpm=rpm, esc_rpm=np.round(rpm), pwm_us=pwm)
-    path = folder / f"{name}.bin"
-    write_log(trace, path)
-    faults = (
-        []
-        if fault is None
-        else [{"rotor": fault[0], "kind": "tip_loss", "severity": fault[1], "onset_s": fault[2]}]
-    )
-    label = make_label(
-        frame="hexa-x",
-        faults=faults,
-        seed=seed,
-        mission="hover",
-        wind="calm",
-        airframe={"id": str(seed % 2)},
-        duration_s=45.0,
-    )
-    write_label(label_path(path), label)
+    write_labelled(folder, name, trace, seed, fault, str(seed % 2), 45.0)
     return name
 
 
