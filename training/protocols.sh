@@ -492,18 +492,37 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
     $EVAL --model models/hexa-x-rpm.onnx --data "data/$d" --several-model auto --out "reports/several-$d-gated" --no-plots
   done; }
 multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe from the motor outputs
-  # (runs/hexa-x-pwm-multi, not shipped), judged beside the daemon's motor-output pair
+  # on 370 and 1,750 flights (runs/hexa-x-pwm-multi, -multi-xxl), judged beside the daemon's
+  # motor-output pair; the 1,750-flight one shipped as models/hexa-x-pwm-several.onnx
   multi_data
-  local r=runs/hexa-x-pwm-multi set
-  [ -f $r/baseline.json ] || $FIT --data data/multi-train --out $r --config training/configs/hexa-x-pwm-multi.yaml
+  local r run set
+  for run in multi multi-xxl; do
+    r=runs/hexa-x-pwm-$run
+    [ -f $r/baseline.json ] || $FIT --data "data/${run/multi/multi-train}" --out $r --config "training/configs/hexa-x-pwm-$run.yaml"
+  done
+  r=runs/hexa-x-pwm-multi
   "$BIN/fdi-train" export $r --out $r/several.onnx --name hexa-x-pwm-several
   "$BIN/python" -m training.severallevel --model $r/several.onnx --data data/multi-train \
+    --healthy data/multi-valhealthy --out docs/results/several/hexa-x-pwm-multi-several.json --apply
+  "$BIN/fdi-train" export runs/hexa-x-pwm-multi-xxl --out models/hexa-x-pwm-several.onnx --name hexa-x-pwm-several
+  "$BIN/python" -m training.severallevel --model models/hexa-x-pwm-several.onnx --data data/multi-train-xxl \
     --healthy data/multi-valhealthy --out docs/results/several/hexa-x-pwm-several.json --apply
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
-      --in-flight models/hexa-x-pwm-inflight.onnx --several $r/several.onnx --out "benchmarks/results/eval_multi_damage_pwm_$set.json"
+      --in-flight models/hexa-x-pwm-inflight.onnx --several $r/several.onnx --out "benchmarks/results/eval_multi_damage_pwm_multi_model_$set.json"
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
+      --in-flight models/hexa-x-pwm-inflight.onnx --several models/hexa-x-pwm-several.onnx --out "benchmarks/results/eval_multi_damage_pwm_$set.json"
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
       --in-flight models/hexa-x-pwm-inflight.onnx --out "benchmarks/results/eval_multi_damage_pwm_${set}_alone.json"
+  done
+  # single faults and realistic healthy flights, the pair as the daemon runs it (the several-rotor
+  # model picked beside it) against the pair alone
+  local pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx --no-plots)
+  $EVAL --model models/hexa-x-pwm.onnx --data data/main-wide --out reports/several-pwm-test "${pair[@]}" --several-model auto
+  for set in realism-exp-off realism-healthy; do
+    for sev in auto none; do
+      $EVAL --model models/hexa-x-pwm.onnx --data "data/$set" --out "reports/several-pwm-$set-$sev" "${pair[@]}" --several-model $sev
+    done
   done; }
 shared() {  # docs/frames.md "One network for every frame": the shared network (training.model.RotorShared)
   # against a per-frame compact network of the same width on one hexa-X data set, then the shared
