@@ -476,6 +476,26 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
     $EVAL --model "runs/hexa-x-rpm-$run/model.onnx" --data data/realism-exp-off --several-model none \
       --out "reports/$run-model-paper-exp" --no-plots
   done
+  # the 1,750-flight recipe once more from another initialisation, and the two averaged in one
+  # network (fdi-train ensemble), scored alone and as the pair: not shipped (docs/multi-fault.md)
+  local ens=runs/hexa-x-rpm-multi-xxl-ens2
+  [ -f runs/hexa-x-rpm-multi-xxl-s2/baseline.json ] || $FIT --data data/multi-train-xxl \
+    --out runs/hexa-x-rpm-multi-xxl-s2 --config training/configs/hexa-x-rpm-multi-xxl-s2.yaml
+  [ -f $ens/ckpt.pt ] || "$BIN/fdi-train" ensemble runs/hexa-x-rpm-multi-xxl runs/hexa-x-rpm-multi-xxl-s2 --out $ens
+  "$BIN/fdi-train" export $ens --out $ens/model.onnx --name hexa-x-rpm-multi-xxl-ens2
+  for set in double triple healthy paper-sim; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model $ens/model.onnx \
+      --out "reports/multi-xxl-ens2-model-$set.json"
+  done
+  $EVAL --model $ens/model.onnx --data data/realism-exp-off --several-model none \
+    --out reports/multi-xxl-ens2-model-paper-exp --no-plots
+  "$BIN/fdi-train" export $ens --out $ens/several.onnx --name hexa-x-rpm-several
+  "$BIN/python" -m training.severallevel --model $ens/several.onnx --data data/multi-train-xxl \
+    --out reports/multi-xxl-ens2-level.json --apply
+  for set in double triple healthy; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several $ens/several.onnx \
+      --out "reports/multi-xxl-ens2-several-$set.json"
+  done
   # shipped beside hexa-x-rpm (monitor.model.several): its gate level chosen on its validation
   # flights, then the held-out sets judged by the pair as the daemon runs it
   "$BIN/fdi-train" export runs/hexa-x-rpm-multi-xxl --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several

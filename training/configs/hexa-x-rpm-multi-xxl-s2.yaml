@@ -1,12 +1,13 @@
-# The second member of models/hexa-x-rpm-several.onnx: hexa-x-rpm-multi-xxl (data/multi-train-xxl,
-# the same split and recipe) with another initialisation; fdi-train ensemble averages the two.
+# A second member for the several-rotor RPM model: hexa-x-rpm-multi-xxl (data/multi-train-xxl,
+# the same split and recipe) with another initialisation; fdi-train ensemble averages the two
+# (runs/hexa-x-rpm-multi-xxl-ens2, scored, not shipped: docs/multi-fault.md).
 # At most 45 minutes on two cores.
 model: compact
 model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4, rotor5, rotor6], dropout: 0.1, width: 64, hidden: 128}
 weight_decay: 0.0001
 rotor_channel: rpm
 epochs: 60
-init_seed: 2          # the second member of the shipped ensemble (hexa-x-rpm-multi-xxl is the first)
+init_seed: 2          # hexa-x-rpm-multi-xxl is the first member
 batch: 64
 lr: 0.002
 nll_weight: 0.1
