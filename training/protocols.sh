@@ -501,6 +501,9 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
   "$BIN/fdi-train" export runs/hexa-x-rpm-multi-xxl --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
   "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train-xxl \
     --out docs/results/several/hexa-x-rpm-several.json --apply
+  # the shipped pair and the pair with the averaged networks, on their validation flights
+  "$BIN/python" benchmarks/eval_several_validation.py --data data/multi-train-xxl \
+    --several models/hexa-x-rpm-several.onnx $ens/several.onnx --out benchmarks/results/eval_several_validation.json
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several models/hexa-x-rpm-several.onnx \
       --out "reports/several-$set.json"
