@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from monitor.decision import DecisionConfig
-from monitor.model.infer import read_metadata
+from monitor.model.infer import Model, read_metadata
 from training.dataset import list_flights
 from training.evaluate import InFlightTally, Selection, load_model, make_judge, published_series
 from training.fleet import iter_log_windows
@@ -38,9 +38,11 @@ def validation_flights(candidates: list[Path]) -> set[str]:
     return set.intersection(*sets)
 
 
-def score(model_path: Path, several: Path, data: Path, names: set[str]) -> dict[str, Any]:
-    """The pair's figures on the flights of ``data`` named in ``names`` with two or more faults."""
-    model = load_model(model_path, 2, True)
+def score(
+    model_path: Path, model: Model, several: Path, data: Path, names: set[str]
+) -> dict[str, Any]:
+    """The pair's figures on the flights of ``data`` named in ``names`` with two or more faults;
+    ``model``: the vehicle's model, loaded from ``model_path``."""
     flights = [f for f in list_flights(data) if f.name in names and len(f.faults) >= 2]
     # validation flights of the candidate, not of the vehicle's model: judged, not held out
     sel = Selection(flights, "flight", True, {"check": "validation flights of the candidates"})
@@ -86,10 +88,11 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args()
     names = validation_flights(args.several)
+    model = load_model(args.model, 2, True)
     out = {
         "model": str(args.model),
         "data": str(args.data),
-        "candidates": [score(args.model, s, args.data, names) for s in args.several],
+        "candidates": [score(args.model, model, s, args.data, names) for s in args.several],
     }
     text = json.dumps(out, indent=1)
     print(text)
