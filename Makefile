@@ -24,8 +24,11 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy monitor
 
+# Test modules run on JOBS worker processes, each module whole on one worker (its fixtures once).
+JOBS ?= 2
+
 pytest: setup
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(JOBS) --dist loadfile
 
 test: lint typecheck pytest
 

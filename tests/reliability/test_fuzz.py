@@ -25,7 +25,13 @@ from hypothesis import strategies as st
 DF_SEEDS = dataflash_seeds()
 MAV_SEEDS = mavlink_seeds()
 PROGRAMS = st.lists(
-    st.builds(Op, st.sampled_from(OPS), st.floats(0.0, 1.0), st.integers(0, (1 << 16) - 1)),
+    st.builds(
+        Op,
+        st.sampled_from(OPS),
+        # no subnormals: a library loaded earlier in the process may set flush-to-zero
+        st.floats(0.0, 1.0, allow_subnormal=False),
+        st.integers(0, (1 << 16) - 1),
+    ),
     min_size=1,
     max_size=6,
 )
