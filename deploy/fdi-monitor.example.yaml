@@ -106,6 +106,11 @@
 #   domain_s: 1.0
 ##  a fault holds this long after it ends (0: one window span)
 #   hold_s: 0.0
+##  a window whose rotor channel is noisier than noise_margin x the most of the model's training
+##  windows (its card's rotor_noise) is out of its domain, and the rest of the flight once its
+##  windows have been so for noise_s (monitor.model.noise); 0: no such check
+#   noise_margin: 2.0
+#   noise_s: 10.0
 
 # failure:
 ##  motor/ESC failure rules (monitor.model.failure; docs/multi-fault.md): outputs as fractions of

@@ -14,6 +14,7 @@
 #   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
+#   bash training/protocols.sh noise         # the shipped hexa-X models' noise domain in their cards (monitor.model.noise)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
 # Outputs: data/ (logs), runs/ (checkpoints), reports/ (metrics.json, report.md, plots).
@@ -102,14 +103,24 @@ rpm() {  # models/hexa-x-rpm.onnx: two runs of hexa-x-rpm.yaml averaged in one n
   member x-rpm-s2 data/main-wide training/configs/hexa-x-rpm.yaml 2
   "$BIN/fdi-train" ensemble runs/x-rpm-s1 runs/x-rpm-s2 --out runs/x-rpm-ens2
   ship hexa-x-rpm x-rpm-ens2
-  "$BIN/fdi-train" response --model models/hexa-x-rpm.onnx --data data/af-train --calibration data/af-train-cal --write; }
+  "$BIN/fdi-train" response --model models/hexa-x-rpm.onnx --data data/af-train --calibration data/af-train-cal --write
+  noise_card hexa-x-rpm data/main-wide; }
 pwm() {  # models/hexa-x-pwm.onnx: two runs of hexa-x-pwm.yaml, the response fitted on motor outputs
   data_wide; data_f
   member x-pwm-s1 data/main-wide training/configs/hexa-x-pwm.yaml 1
   member x-pwm-s2 data/main-wide training/configs/hexa-x-pwm.yaml 2
   "$BIN/fdi-train" ensemble runs/x-pwm-s1 runs/x-pwm-s2 --out runs/x-pwm-ens2
   ship hexa-x-pwm x-pwm-ens2
-  "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write; }
+  "$BIN/fdi-train" response --model models/hexa-x-pwm.onnx --data data/af-train --calibration data/af-train-cal-pwm --write
+  noise_card hexa-x-pwm data/main-wide; }
+noise_card() {  # NAME DATA: the rotor-channel noise of models/NAME.onnx's training flights (in DATA)
+  # written into its card, the domain the daemon judges it in (monitor.model.noise)
+  "$BIN/python" -m training.noisedomain --model "models/$1.onnx" --data "$2" \
+    --out "docs/results/noisedomain/$1.json" --apply; }
+noise() {  # the noise cards of the shipped hexa-X models, without training them again
+  data_wide
+  noise_card hexa-x-rpm data/main-wide
+  noise_card hexa-x-pwm data/main-wide; }
 pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-inflight.yaml on
   # data/main-xl, the two whose average has the lowest validation MSE kept (two members: 0.2 ms)
   data_xl
@@ -583,7 +594,8 @@ case "${1:-all}" in
   frames) frames ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
+  noise) noise ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

@@ -46,6 +46,7 @@ from monitor.model.baseline import (
 )
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model, Prediction
+from monitor.model.noise import NoiseDomain, NoiseGate
 from monitor.model.several import SeveralGate
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
@@ -155,6 +156,8 @@ class Engine:
         # the state UNKNOWN with its reason; built with the pipeline in configure()
         self.plausibility = plausibility or PlausibilityConfig()
         self.check: InputCheck | None = None
+        # a window noisier than the model's training flights: UNKNOWN (monitor.model.noise)
+        self.noise: NoiseDomain | None = None
         self.config_decision = decision  # as configured; decision_cfg: as used (for_model)
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
@@ -237,6 +240,12 @@ class Engine:
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
         self.check = self._make_check(pipe, model)
+        gate = NoiseGate.for_model(model.meta, self.plausibility.noise_margin)
+        self.noise = (
+            None
+            if gate is None
+            else NoiseDomain(gate, self.plausibility.noise_s, self.stride / pipe.cfg.rate_hz)
+        )
         self.baseline = self.after_model = None
         model_cal = self._reference(model, channel, model_cal)
         self.model_calibration = self._vehicle_model_calibration = model_cal
@@ -292,6 +301,7 @@ class Engine:
         self.domain_error = f"out of domain: {exc}"
         log.error("%s; the monitor stays UNKNOWN", self.domain_error)
         self.model = self.model_calibration = self.several_model = self.several = None
+        self.noise = None
         self.pipe = build(PipelineConfig())
         self._period_s = 1.0 / self.pipe.cfg.rate_hz
         self._drain_backlog()
@@ -537,6 +547,10 @@ class Engine:
         self.decision_cfg = decision
         if self.model is not None:
             self._use_decision(self.model)
+        if self.noise is not None and self.pipe is not None:
+            self.noise = NoiseDomain(
+                self.noise.gate, self.plausibility.noise_s, stride / self.pipe.cfg.rate_hz
+            )
         self.rule.reconfigure(self.decision_cfg)
         self._resmooth(self.decision_cfg.smooth_s)
 
@@ -781,6 +795,10 @@ class Engine:
             why = self.check.reason_at(t)
             if why:
                 win, reason = None, why
+        if win is not None and self.noise is not None and self.plausibility.enabled:
+            why = self.noise.reason(win)
+            if why:
+                win, reason = None, why
         self._last_eval_t = max(self._last_eval_t, t)
         self._now = max(self._now, t)
         self._pending.append(_Pending(t, win, reason))
@@ -831,7 +849,9 @@ class Engine:
         return self._in_vehicle_order(pred)
 
     def _end_flight(self) -> None:
-        """Disarmed, landed or a gap: the flight's baseline is forgotten."""
+        """Disarmed, landed or a gap: the flight's baseline and noise are forgotten."""
+        if self.noise is not None:
+            self.noise.reset()
         if self.baseline is not None and (self.baseline.state != LEARNING or self.baseline.learnt):
             self.baseline.reset()
             self.model_calibration = self._vehicle_model_calibration

@@ -23,7 +23,9 @@ were chosen; the daemon uses them unless its config says ``decision.from_model: 
 model trained on flights with one to three damaged rotors, which the daemon runs beside the
 single-rotor model of its vehicle and whose estimates it publishes for a window where it reads
 two or more rotors at ``level`` or above; ``level`` and how it was chosen,
-``training.severallevel``).
+``training.severallevel``), ``rotor_noise`` (optional: the rotor-channel step noise of the
+model's training windows, ``training.noisedomain``; a window noisier than ``margin`` times its
+``max`` is out of the model's domain, ``monitor.model.noise``).
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
@@ -75,7 +77,11 @@ def response_factor(slope: float, log_share: npt.ArrayLike) -> npt.NDArray[np.fl
 
 
 _META_HEAD = ("format", "name", "version", "arch")  # ModelMeta.to_dict's first keys
-_META_OPTIONAL = ("alert_levels", "several_rotors")  # written only where the card has them
+_META_OPTIONAL = (
+    "alert_levels",
+    "several_rotors",
+    "rotor_noise",
+)  # written only where the card has them
 
 
 def _json_value(value: Any) -> Any:
@@ -135,6 +141,8 @@ class ModelMeta:
     alert_levels: Mapping[str, Any] = field(default_factory=dict)
     # a model for several damaged rotors: its gate level (training.severallevel), or empty
     several_rotors: Mapping[str, Any] = field(default_factory=dict)
+    # the rotor-channel noise of the training windows (training.noisedomain), or empty
+    rotor_noise: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def rotor_index(self) -> list[int]:
@@ -153,6 +161,13 @@ class ModelMeta:
         make the daemon publish its estimates; None for any other model."""
         level = self.several_rotors.get("level") if self.several_rotors else None
         return float(level) if isinstance(level, int | float) else None
+
+    @property
+    def noise_max(self) -> float | None:
+        """The largest rotor-channel step noise of the training windows (``monitor.model.noise``);
+        None where the card does not say."""
+        peak = self.rotor_noise.get("max") if self.rotor_noise else None
+        return float(peak) if isinstance(peak, int | float) else None
 
     @property
     def role(self) -> str:
@@ -230,6 +245,10 @@ class ModelMeta:
             raise ModelError(f"{where}: baseline_share must have {self.rotor_count} values")
         if not (math.isfinite(self.response_slope) and abs(self.response_slope) <= MAX_SLOPE):
             raise ModelError(f"{where}: response_slope must be finite and within +-{MAX_SLOPE}")
+        if self.rotor_noise:
+            peak = self.noise_max
+            if peak is None or not (math.isfinite(peak) and peak > 0):
+                raise ModelError(f"{where}: rotor_noise.max must be a positive number")
         if self.several_rotors:
             level = self.several_level
             if level is None or not (0.0 < level < 1.0):

@@ -18,6 +18,10 @@ intervals of log time in which that channel is implausible, each with its reason
   rotor channel in flight outside the model's training range (its normalisation offset
   +- ``domain_z`` scales, held ``domain_s``: a wrong pole count reads x4 or x0.5 of hover);
 - **not finite**: a NaN or infinite value in a field the state reads;
+- **noisier than the model's training flights**: a window whose rotor channel steps by more
+  than ``noise_margin`` times the most of the model's training windows (``monitor.model.noise``,
+  judged on the window by the engine, and every window of the flight once its windows have
+  been above it for ``noise_s``; a model whose card does not record it has no such check);
 - **time going backwards** within a stream, and events the caller reports (``note``: a vehicle
   reboot).
 
@@ -67,6 +71,10 @@ class PlausibilityConfig:
     domain_z: float = 5.0
     domain_s: float = 1.0
     hold_s: float = 0.0  # how long a fault holds after it ends; 0: one window span
+    # a window whose rotor-channel noise is above this many times the largest of the model's
+    # training windows is out of the model's domain (monitor.model.noise); 0: no such check
+    noise_margin: float = 2.0
+    noise_s: float = 10.0  # windows above it for this long in a flight: the rest of it too
 
     def __post_init__(self) -> None:
         flag(self, "plausibility", "enabled")

@@ -78,3 +78,12 @@ def test_unknown_protocol_is_refused(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert "usage:" in proc.stderr
+
+
+def test_noise_protocol_writes_the_shipped_hexa_cards(dry) -> None:
+    lines = [line for line in dry("noise") if "-m training.noisedomain" in line]
+    for name in ("hexa-x-rpm", "hexa-x-pwm"):
+        assert any(
+            f"--model models/{name}.onnx --data data/main-wide" in line and "--apply" in line
+            for line in lines
+        ), lines

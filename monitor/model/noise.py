@@ -1,0 +1,114 @@
+"""The rotor-channel noise of a window, against the noise of the model's training flights.
+
+A network judges a vehicle like the ones it was trained on. A model trained on quiet vehicles
+(the simulator without its realism effects: motor outputs that step by 1-2 us from one 10 Hz
+state to the next) reads the noise of a real vehicle (10-40 us: vibration through the rate loop,
+the airflow) as damage: on realistic simulated healthy flights the shipped hexa-X motor-output
+pair raises 200 false alarms an hour (docs/realism.md). Such a vehicle is outside the model's
+domain, and the monitor says so (UNKNOWN) rather than a wrong answer.
+
+``step_noise``: per window, the median over rotors of the median absolute step, from one state
+to the next, of each rotor channel's deviation from the rotors' mean (us for motor outputs, rpm
+for ESC rpm). The mean is taken out because a climb, a descent or a gust moves every rotor
+together, on quiet and noisy vehicles alike; the medians keep a manoeuvre's few large steps from
+counting. What is measured is the steady jitter of the channel between rotors.
+
+A model's card may carry ``rotor_noise`` (``training.noisedomain``): that statistic over every
+window of its training flights, its largest value ``max`` included. ``NoiseGate`` refuses a
+window whose noise is above ``margin`` times that (``plausibility.noise_margin``, 2 by default;
+0 turns the gate off); a card without ``rotor_noise`` has no gate. Noise is a property of the
+vehicle, not of one window: once a flight's windows have been above the limit for ``hold_s``
+(``plausibility.noise_s``, 10 s: one window span), ``NoiseDomain`` keeps every later window of
+the flight out too, until the engine ends the flight (disarmed, landed or a gap). Below that,
+each window is judged or refused on its own. Both depend on the windows in their order only, so
+the streaming and the batch paths agree on every state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from monitor.model.infer import ModelMeta
+
+__all__ = ["NoiseDomain", "NoiseGate", "step_noise"]
+
+
+def step_noise(x: npt.ArrayLike, rotor_index: Sequence[int]) -> npt.NDArray[np.float64]:
+    """Windows (B, T, F) or one window (T, F) -> the rotor-channel step noise per window (B,)."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1] < 2:
+        raise ValueError(f"windows must be (B, T, F) with T >= 2, got {a.shape}")
+    rotors = a[:, :, list(rotor_index)]
+    rotors = rotors - rotors.mean(axis=2, keepdims=True)  # the collective taken out
+    steps = np.abs(np.diff(rotors, axis=1))  # (B, T-1, R)
+    return np.median(np.median(steps, axis=1), axis=1)
+
+
+@dataclass(frozen=True)
+class NoiseGate:
+    """Refuses windows noisier than ``limit`` (``margin`` x the training flights' ``max``)."""
+
+    limit: float
+    training_max: float
+    margin: float
+    unit: str
+    rotor_index: tuple[int, ...]
+
+    @classmethod
+    def for_model(cls, meta: ModelMeta, margin: float) -> NoiseGate | None:
+        """The gate of a model's card; None where the card has no ``rotor_noise`` or the margin
+        is 0 (off)."""
+        peak = meta.noise_max
+        if peak is None or margin <= 0:
+            return None
+        unit = "rpm" if meta.rotor_channel == "rpm" else "us"
+        return cls(margin * peak, peak, margin, unit, tuple(meta.rotor_index))
+
+    def reason(self, window: npt.ArrayLike) -> str:
+        """ "" where the window's noise is within the limit, else why it is not judged."""
+        noise = float(step_noise(window, self.rotor_index)[0])
+        if noise <= self.limit:
+            return ""
+        return (
+            f"out of domain: rotor channel noise {noise:.1f} {self.unit} per state, above "
+            f"{self.margin:g} x the {self.training_max:.1f} {self.unit} of the model's training "
+            "flights (a noisier vehicle than it was trained on)"
+        )
+
+
+class NoiseDomain:
+    """A flight's windows through a ``NoiseGate``: refused one by one, and every one once the
+    flight's refused windows span ``hold_s`` (``windows_held`` windows of ``period_s`` each)."""
+
+    def __init__(self, gate: NoiseGate, hold_s: float, period_s: float) -> None:
+        self.gate = gate
+        self.windows_held = max(1, math.ceil(hold_s / period_s - 1e-9))
+        self.hold_s = hold_s
+        self.refused = 0  # windows above the limit this flight
+        self.latched = ""  # the reason, once the flight is out of the domain
+
+    def reason(self, window: npt.ArrayLike) -> str:
+        """ "" where the window is judged, else why it is not."""
+        if self.latched:
+            return self.latched
+        why = self.gate.reason(window)
+        if why:
+            self.refused += 1
+            if self.refused >= self.windows_held:
+                self.latched = (
+                    f"{why}; above it for {self.hold_s:g} s of this flight: out of domain until "
+                    "the flight ends"
+                )
+                return self.latched
+        return why
+
+    def reset(self) -> None:
+        """The flight ended: the next one starts judged."""
+        self.refused, self.latched = 0, ""

@@ -1,0 +1,122 @@
+"""The noise gate (monitor.model.noise): a window noisier than the model's training flights is
+out of its domain. The statistic ignores what moves every rotor together, the card carries it
+through a save and a load, and a replay says UNKNOWN with the reason where the card's domain is
+exceeded, judging again with the gate off."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from daemon_helpers import ROOT
+from prometheus_client import CollectorRegistry
+
+from monitor.daemon.config import cli_overrides, load_config
+from monitor.daemon.live import Daemon
+from monitor.daemon.sdnotify import Notifier
+from monitor.errors import ModelError
+from monitor.model.infer import ModelMeta, read_metadata
+from monitor.model.noise import NoiseDomain, NoiseGate, step_noise
+from training.fixtures import make_test_model, tiny_meta
+from training.noisedomain import apply
+
+FAULT_LOG = ROOT / "tests" / "fixtures" / "daemon" / "hover_r4_tip15_at15s.bin"
+ROTORS = list(range(12, 18))  # tiny_meta's rotor columns
+
+
+def _windows(jitter: float, collective: float, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = np.zeros((3, 100, 18), np.float32)
+    x[:, :, ROTORS] = 1500.0 + rng.normal(0.0, jitter, (3, 100, 6))
+    x[:, :, ROTORS] += (collective * np.sin(np.arange(100) / 3.0))[None, :, None]
+    return x
+
+
+def test_step_noise_reads_the_jitter_between_rotors_not_the_collective() -> None:
+    quiet = step_noise(_windows(1.0, 0.0), ROTORS)
+    noisy = step_noise(_windows(20.0, 0.0), ROTORS)
+    climbing = step_noise(_windows(1.0, 200.0), ROTORS)
+    assert quiet.shape == (3,)
+    assert np.all(noisy > 10 * quiet)
+    # every rotor moving together by up to 67 us a state: no noise between the rotors
+    assert np.allclose(climbing, quiet, rtol=0.05)
+    assert step_noise(_windows(20.0, 0.0)[0], ROTORS).shape == (1,)
+    with pytest.raises(ValueError):
+        step_noise(np.zeros((100,)), ROTORS)
+
+
+def test_the_gate_refuses_only_windows_above_its_margin() -> None:
+    meta = replace(tiny_meta(rotor_channel="pwm"), rotor_noise={"max": 2.0, "unit": "us"})
+    gate = NoiseGate.for_model(meta, 2.0)
+    assert gate is not None and gate.limit == 4.0
+    assert gate.reason(_windows(1.0, 0.0)[0]) == ""
+    why = gate.reason(_windows(20.0, 0.0)[0])
+    assert why.startswith("out of domain: rotor channel noise") and "2 x the 2.0 us" in why
+    assert NoiseGate.for_model(meta, 0.0) is None  # the margin 0 turns it off
+    assert NoiseGate.for_model(tiny_meta(), 2.0) is None  # a card without rotor_noise
+
+
+def test_a_flight_noisy_for_the_hold_stays_out_until_it_ends() -> None:
+    meta = replace(tiny_meta(rotor_channel="pwm"), rotor_noise={"max": 2.0})
+    gate = NoiseGate.for_model(meta, 2.0)
+    assert gate is not None
+    dom = NoiseDomain(gate, hold_s=1.0, period_s=0.1)  # 10 windows
+    quiet, noisy = _windows(1.0, 0.0)[0], _windows(20.0, 0.0)[0]
+    for _ in range(9):
+        assert dom.reason(noisy) and not dom.latched
+    assert dom.reason(quiet) == ""  # refused one by one, a quiet window still judged
+    assert "until the flight ends" in dom.reason(noisy)  # the 10th noisy window
+    assert "until the flight ends" in dom.reason(quiet)
+    dom.reset()
+    assert dom.reason(quiet) == ""
+
+
+def test_the_card_keeps_rotor_noise_and_refuses_a_bad_one(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "m.onnx", rotor_channel="pwm")
+    assert read_metadata(path).noise_max is None
+    assert "rotor_noise" not in read_metadata(path).to_dict()
+    apply(path, {"max": 3.5, "unit": "us", "windows": 10})
+    meta = read_metadata(path)
+    assert meta.noise_max == 3.5 and meta.rotor_noise["windows"] == 10
+    data = meta.to_dict()
+    data["rotor_noise"] = {"max": -1.0}
+    with pytest.raises(ModelError, match="rotor_noise.max"):
+        ModelMeta.from_dict(data)
+
+
+def _replay(models: Path, tmp_path: Path, **cli: str) -> Daemon:
+    pairs = {
+        "link.url": str(FAULT_LOG),
+        "model.models_dir": str(models),
+        "output.jsonl": str(tmp_path / "out.jsonl"),
+        **cli,
+    }
+    d = Daemon(
+        load_config(None, environ={}, cli=cli_overrides(pairs)),
+        registry=CollectorRegistry(),
+        notifier=Notifier(None),
+        stdout=io.StringIO(),
+    )
+    asyncio.run(d.run())
+    return d
+
+
+def test_a_replay_beyond_the_card_s_noise_reads_unknown_with_the_reason(tmp_path: Path) -> None:
+    models = tmp_path / "models"
+    models.mkdir()
+    path = make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", bias=-0.03)
+    free = _replay(models, tmp_path)
+    assert free.summary.valid > 0 and free.summary.alerts
+    apply(path, {"max": 1000.0, "unit": "rpm"})  # a wide domain: every window judged as before
+    wide = _replay(models, tmp_path)
+    assert wide.summary.valid == free.summary.valid
+    apply(path, {"max": 0.001, "unit": "rpm"})  # the simulated flight is noisier than that
+    gated = _replay(models, tmp_path)
+    assert gated.summary.valid == 0 and not gated.summary.alerts
+    assert any("rotor channel noise" in why for why in gated.summary.reasons)
+    off = _replay(models, tmp_path, **{"plausibility.noise_margin": "0"})
+    assert off.summary.valid == free.summary.valid
