@@ -14,7 +14,10 @@ For every flight of DIR (``fdi-sitl generate`` logs and labels, tip loss from th
 published estimates (1 s average) of every valid state after the window has filled, against the
 label. Figures: per rotor, the share of states within 1 point of the true severity; all rotors
 within 1 point at once; every rotor damaged by 5 % or more named (SUSPECT or FAULT) in the flight's
-last state and at any time; a rotor below 2 % named (a false naming).
+last state and at any time; a rotor below 2 % named (a false naming), and how often a rotor
+below 2 % becomes named per hour of log (``false_namings_per_hour``); the states judged, and
+those out of the model's noise domain (``monitor.model.noise``). ``--noise-margin 0`` turns that
+check off (``plausibility.noise_margin``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from monitor.daemon.replay import EXIT_NOTHING_JUDGED
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = ROOT / ".venv" / "bin"
 NAMED = ("SUSPECT", "FAULT")
@@ -42,6 +47,7 @@ def replay(
     work: Path,
     several: Path | None = None,
     in_flight: Path | None = None,
+    noise_margin: float | None = None,
 ) -> list[dict[str, Any]]:
     out = work / f"{log.parent.name}-{log.stem}.jsonl"
     cmd = [
@@ -58,7 +64,11 @@ def replay(
     env = os.environ | {"FDI_MODEL_SEVERAL_PATH": str(several) if several else "off"}
     if in_flight is not None:
         env["FDI_MODEL_IN_FLIGHT_PATH"] = str(in_flight)
-    subprocess.run(cmd, check=True, capture_output=True, timeout=600, cwd=ROOT, env=env)
+    if noise_margin is not None:
+        env["FDI_PLAUSIBILITY_NOISE_MARGIN"] = str(noise_margin)
+    proc = subprocess.run(cmd, capture_output=True, timeout=600, cwd=ROOT, env=env)
+    if proc.returncode not in (0, EXIT_NOTHING_JUDGED):  # 3: every state UNKNOWN, still written
+        raise subprocess.CalledProcessError(proc.returncode, cmd, proc.stdout, proc.stderr)
     return [json.loads(line) for line in out.read_text().splitlines()]
 
 
@@ -69,15 +79,32 @@ def judge(log: Path, states: list[dict[str, Any]]) -> dict[str, Any]:
         if f["kind"] == "tip_loss":
             true[f["rotor"] - 1] = f["severity"]
     valid = [s for s in states if s["severity"] is not None]
+    span_s = states[-1]["t_s"] - states[0]["t_s"] if states else 0.0
+    noisy = sum(
+        s["severity"] is None and "rotor channel noise" in (s["reason"] or "") for s in states
+    )
     if not valid:
-        return {"log": log.name, "valid": 0}
+        return {
+            "log": log.name,
+            "states": len(states),
+            "valid": 0,
+            "noisy": noisy,
+            "span_s": span_s,
+        }
     est = np.array([s["severity"] for s in valid])
     named = np.array([[r in NAMED for r in s["rotor_states"]] for s in valid])
     within = np.abs(est - true) <= 0.01
     big, small = true >= 0.05, true < 0.02
+    # a rotor below 2 % becoming named, state by state through every state (UNKNOWN: not named)
+    seq = np.array([[r in NAMED for r in s["rotor_states"]] for s in states])
+    rises = int((seq[1:, small] & ~seq[:-1, small]).sum()) if len(seq) > 1 else 0
     return {
         "log": log.name,
+        "states": len(states),
         "valid": len(valid),
+        "noisy": noisy,
+        "span_s": span_s,
+        "false_namings": rises,
         "true_pct": [round(100 * x, 2) for x in true],
         "final_pct": [round(100 * x, 2) for x in est[-1]],
         "per_rotor_within_1pt": within.mean(axis=0).tolist(),
@@ -95,8 +122,19 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     per_rotor = np.array([r["per_rotor_within_1pt"] for r in ok])
     w = np.array([r["valid"] for r in ok], float)
     with_big = [r for r in ok if r["damaged_5pct"]]
+    states = sum(r["states"] for r in rows)
+    hours = sum(r["span_s"] for r in rows) / 3600.0
     return {
         "flights": len(ok),
+        "flights_with_no_state_judged": len(rows) - len(ok),
+        "states_judged_pct": round(100 * sum(r["valid"] for r in rows) / max(states, 1), 1),
+        "states_out_of_the_noise_domain_pct": round(
+            100 * sum(r["noisy"] for r in rows) / max(states, 1), 1
+        ),
+        "hours": round(hours, 3),
+        "false_namings_per_hour": round(sum(r.get("false_namings", 0) for r in rows) / hours, 1)
+        if hours > 0
+        else None,
         "per_rotor_within_1pt_pct": [round(100 * x, 1) for x in (per_rotor.T @ w) / w.sum()],
         "all_rotors_within_1pt_pct": round(
             100 * float(np.dot([r["all_within_1pt"] for r in ok], w) / w.sum()), 1
@@ -125,6 +163,9 @@ def main() -> int:
     ap.add_argument("--in-flight", type=Path, default=None, help="the model for after the baseline")
     ap.add_argument("--calibration", type=Path, default=None)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument(
+        "--noise-margin", type=float, default=None, help="plausibility.noise_margin (0: off)"
+    )
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     logs = sorted(args.data.glob("flight_*.bin"))
@@ -132,7 +173,13 @@ def main() -> int:
         states = list(
             pool.map(
                 lambda p: replay(
-                    p, args.model, args.calibration, Path(tmp), args.several, args.in_flight
+                    p,
+                    args.model,
+                    args.calibration,
+                    Path(tmp),
+                    args.several,
+                    args.in_flight,
+                    args.noise_margin,
                 ),
                 logs,
             )
@@ -144,6 +191,7 @@ def main() -> int:
         "several": None if args.several is None else str(args.several),
         "in_flight": None if args.in_flight is None else str(args.in_flight),
         "calibration": None if args.calibration is None else str(args.calibration),
+        "noise_margin": args.noise_margin,
         "summary": summarise(rows),
         "flights": rows,
     }

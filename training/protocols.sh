@@ -116,11 +116,25 @@ pwm() {  # models/hexa-x-pwm.onnx: two runs of hexa-x-pwm.yaml, the response fit
 noise_card() {  # NAME DATA: the rotor-channel noise of models/NAME.onnx's training flights (in DATA)
   # written into its card, the domain the daemon judges it in (monitor.model.noise)
   "$BIN/python" -m training.noisedomain --model "models/$1.onnx" --data "$2" \
-    --out "docs/results/noisedomain/$1.json" --apply; }
+    --out "docs/results/noisedomain/$1.json" --apply
+  "$BIN/python" -m training.noisedomain --model "models/$1.onnx" --data "$2" --flights test \
+    --out "docs/results/noisedomain/$1-test.json"; }
 noise() {  # the noise cards of the shipped hexa-X models, without training them again
   data_wide
   noise_card hexa-x-rpm data/main-wide
-  noise_card hexa-x-pwm data/main-wide; }
+  noise_card hexa-x-pwm data/main-wide
+  # the shipped motor-output pair on realistic flights, as the daemon replays them, with the
+  # noise domain and without it (docs/realism.md)
+  gen_realistic data/realism-exp --preset paper-experiment --flights 1 --seed 4242
+  gen_realistic data/realism-healthy $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
+  local set pair=(--model models/hexa-x-pwm.onnx --in-flight models/hexa-x-pwm-inflight.onnx
+    --several models/hexa-x-pwm-several.onnx)
+  for set in healthy exp; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${pair[@]}" \
+      --out "benchmarks/results/eval_noise_domain_pwm_$set.json"
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${pair[@]}" --noise-margin 0 \
+      --out "benchmarks/results/eval_noise_domain_pwm_${set}_off.json"
+  done; }
 pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-inflight.yaml on
   # data/main-xl, the two whose average has the lowest validation MSE kept (two members: 0.2 ms)
   data_xl
