@@ -48,9 +48,10 @@ def training_noise(
     else:
         names = set(dict(meta.training).get("split", {}).get("test_flights") or [])
     flights = [f for f in list_flights(Path(data)) if f.name in names]
+    kind = "training" if which == "train" else "test"
     if not flights:
         raise FdiError(
-            f"{data} holds none of the {len(names)} {which} flights of {meta.name}: "
+            f"{data} holds none of the {len(names)} {kind} flights of {meta.name}: "
             "give the model's own data"
         )
     channel = "pwm" if meta.rotor_channel == "pwm" else "auto"
@@ -81,7 +82,7 @@ def training_noise(
         "flights": len(flights) - skipped,
         "flights_missing": len(names) - len(flights),
         "flights_skipped": skipped,
-        "how": f"monitor.model.noise.step_noise over every window of the {which} flights",
+        "how": f"monitor.model.noise.step_noise over every window of the {kind} flights",
     }
 
 
