@@ -53,7 +53,7 @@ import numpy.typing as npt
 from monitor.decision import DecisionConfig
 from monitor.errors import FdiError
 from monitor.model.baseline import BaselineConfig
-from monitor.model.infer import Model, read_metadata
+from monitor.model.infer import Model
 from training.dataset import FlightLabel, list_flights
 from training.evaluate import (
     Alerts,
@@ -307,14 +307,10 @@ def alert_levels(
 
 def apply(paths: Sequence[str | Path], levels: dict[str, Any]) -> None:
     """Write ``levels`` into the card of each model file (embedded and sidecar)."""
-    import onnx  # the train extra
-
-    from training.onnx_meta import save_onnx
+    from training.onnx_meta import write_card  # the train extra (onnx)
 
     for p in paths:
-        meta = read_metadata(p)
-        save_onnx(onnx.load(str(p)), replace(meta, alert_levels=levels), p)
-        log.info("%s: alert levels written", p)
+        write_card(p, alert_levels=levels)
 
 
 def _floats(text: str) -> tuple[float, ...]:

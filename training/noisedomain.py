@@ -21,7 +21,6 @@ import argparse
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -88,13 +87,9 @@ def training_noise(
 
 def apply(path: str | Path, rotor_noise: dict[str, Any]) -> None:
     """Write ``rotor_noise`` into the card of the model file (embedded and sidecar)."""
-    import onnx  # the train extra
+    from training.onnx_meta import write_card  # the train extra (onnx)
 
-    from training.onnx_meta import save_onnx
-
-    meta = read_metadata(path)
-    save_onnx(onnx.load(str(path)), replace(meta, rotor_noise=rotor_noise), path)
-    log.info("%s: rotor_noise written", path)
+    write_card(path, rotor_noise=rotor_noise)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

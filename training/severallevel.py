@@ -36,7 +36,6 @@ import json
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +43,6 @@ import numpy as np
 
 from monitor.decision import DecisionConfig
 from monitor.model.baseline import BaselineConfig
-from monitor.model.infer import read_metadata
 from training.alertlevels import judged_flights, published, validation_judge
 
 log = logging.getLogger(__name__)
@@ -114,13 +112,9 @@ def several_level(
 
 def apply(path: str | Path, several: dict[str, Any]) -> None:
     """Write ``several_rotors`` into the card of the model file (embedded and sidecar)."""
-    import onnx  # the train extra
+    from training.onnx_meta import write_card  # the train extra (onnx)
 
-    from training.onnx_meta import save_onnx
-
-    meta = read_metadata(path)
-    save_onnx(onnx.load(str(path)), replace(meta, several_rotors=several), path)
-    log.info("%s: several_rotors written", path)
+    write_card(path, several_rotors=several)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
