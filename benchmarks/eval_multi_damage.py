@@ -90,13 +90,15 @@ def judge(log: Path, states: list[dict[str, Any]]) -> dict[str, Any]:
             "valid": 0,
             "noisy": noisy,
             "span_s": span_s,
+            "false_namings": 0,  # no state judged: no rotor ever named
         }
     est = np.array([s["severity"] for s in valid])
-    named = np.array([[r in NAMED for r in s["rotor_states"]] for s in valid])
+    # every state's named rotors (an UNKNOWN state keeps them as they were), and the valid ones
+    seq = np.array([[r in NAMED for r in s["rotor_states"]] for s in states])
+    named = seq[[s["severity"] is not None for s in states]]
     within = np.abs(est - true) <= 0.01
     big, small = true >= 0.05, true < 0.02
-    # a rotor below 2 % becoming named, state by state through every state (UNKNOWN: not named)
-    seq = np.array([[r in NAMED for r in s["rotor_states"]] for s in states])
+    # a rotor below 2 % becoming named, state by state through every state
     rises = int((seq[1:, small] & ~seq[:-1, small]).sum()) if len(seq) > 1 else 0
     return {
         "log": log.name,
@@ -132,7 +134,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             100 * sum(r["noisy"] for r in rows) / max(states, 1), 1
         ),
         "hours": round(hours, 3),
-        "false_namings_per_hour": round(sum(r.get("false_namings", 0) for r in rows) / hours, 1)
+        "false_namings_per_hour": round(sum(r["false_namings"] for r in rows) / hours, 1)
         if hours > 0
         else None,
         "per_rotor_within_1pt_pct": [round(100 * x, 1) for x in (per_rotor.T @ w) / w.sum()],

@@ -85,13 +85,6 @@ def training_noise(
     }
 
 
-def apply(path: str | Path, rotor_noise: dict[str, Any]) -> None:
-    """Write ``rotor_noise`` into the card of the model file (embedded and sidecar)."""
-    from training.onnx_meta import write_card  # the train extra (onnx)
-
-    write_card(path, rotor_noise=rotor_noise)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     parser = argparse.ArgumentParser(prog="python -m training.noisedomain", description=__doc__)
@@ -118,7 +111,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res, indent=1))
     if args.apply:
-        apply(args.model, res)
+        from training.onnx_meta import write_card  # the train extra (onnx)
+
+        write_card(args.model, rotor_noise=res)
     return 0
 
 

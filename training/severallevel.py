@@ -110,13 +110,6 @@ def several_level(
     }
 
 
-def apply(path: str | Path, several: dict[str, Any]) -> None:
-    """Write ``several_rotors`` into the card of the model file (embedded and sidecar)."""
-    from training.onnx_meta import write_card  # the train extra (onnx)
-
-    write_card(path, several_rotors=several)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     parser = argparse.ArgumentParser(prog="python -m training.severallevel", description=__doc__)
@@ -143,7 +136,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res["several_rotors"], indent=1))
     if args.apply:
-        apply(args.model, res["several_rotors"])
+        from training.onnx_meta import write_card  # the train extra (onnx)
+
+        write_card(args.model, several_rotors=res["several_rotors"])
     return 0
 
 

@@ -240,11 +240,8 @@ class Engine:
             self.rule = AlertRule(self.decision_cfg, self.rotor_count)
         self.model, self.pipe, self.domain_error = model, pipe, ""
         self.check = self._make_check(pipe, model)
-        gate = NoiseGate.for_model(model.meta, self.plausibility.noise_margin)
-        self.noise = (
-            None
-            if gate is None
-            else NoiseDomain(gate, self.plausibility.noise_s, self.stride / pipe.cfg.rate_hz)
+        self.noise = self._noise_domain(
+            NoiseGate.for_model(model.meta, self.plausibility.noise_margin), pipe
         )
         self.baseline = self.after_model = None
         model_cal = self._reference(model, channel, model_cal)
@@ -523,6 +520,13 @@ class Engine:
             keep_all=keep_all,
         )
 
+    def _noise_domain(self, gate: NoiseGate | None, pipe: StreamingPipeline) -> NoiseDomain | None:
+        """The flight's noise domain for ``gate`` (None: no check), one window every ``stride``
+        states of ``pipe``."""
+        if gate is None:
+            return None
+        return NoiseDomain(gate, self.plausibility.noise_s, self.stride / pipe.cfg.rate_hz)
+
     def check_log(self, samples: Iterable[Sample]) -> None:
         """Batch: the input checks over all the log's samples before its windows (``reason_at``
         uses the samples up to each state only, as in the streaming path)."""
@@ -547,10 +551,8 @@ class Engine:
         self.decision_cfg = decision
         if self.model is not None:
             self._use_decision(self.model)
-        if self.noise is not None and self.pipe is not None:
-            self.noise = NoiseDomain(
-                self.noise.gate, self.plausibility.noise_s, stride / self.pipe.cfg.rate_hz
-            )
+        if self.noise is not None and self.pipe is not None:  # a window per new stride
+            self.noise = self._noise_domain(self.noise.gate, self.pipe)
         self.rule.reconfigure(self.decision_cfg)
         self._resmooth(self.decision_cfg.smooth_s)
 

@@ -22,7 +22,7 @@ from monitor.errors import ModelError
 from monitor.model.infer import ModelMeta, read_metadata
 from monitor.model.noise import NoiseDomain, NoiseGate, step_noise
 from training.fixtures import make_test_model, tiny_meta
-from training.noisedomain import apply
+from training.onnx_meta import write_card
 
 FAULT_LOG = ROOT / "tests" / "fixtures" / "daemon" / "hover_r4_tip15_at15s.bin"
 ROTORS = list(range(12, 18))  # tiny_meta's rotor columns
@@ -79,7 +79,7 @@ def test_the_card_keeps_rotor_noise_and_refuses_a_bad_one(tmp_path: Path) -> Non
     path = make_test_model(tmp_path / "m.onnx", rotor_channel="pwm")
     assert read_metadata(path).noise_max is None
     assert "rotor_noise" not in read_metadata(path).to_dict()
-    apply(path, {"max": 3.5, "unit": "us", "windows": 10})
+    write_card(path, rotor_noise={"max": 3.5, "unit": "us", "windows": 10})
     meta = read_metadata(path)
     assert meta.noise_max == 3.5 and meta.rotor_noise["windows"] == 10
     data = meta.to_dict()
@@ -111,10 +111,14 @@ def test_a_replay_beyond_the_card_s_noise_reads_unknown_with_the_reason(tmp_path
     path = make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", bias=-0.03)
     free = _replay(models, tmp_path)
     assert free.summary.valid > 0 and free.summary.alerts
-    apply(path, {"max": 1000.0, "unit": "rpm"})  # a wide domain: every window judged as before
+    write_card(
+        path, rotor_noise={"max": 1000.0, "unit": "rpm"}
+    )  # a wide domain: every window judged as before
     wide = _replay(models, tmp_path)
     assert wide.summary.valid == free.summary.valid
-    apply(path, {"max": 0.001, "unit": "rpm"})  # the simulated flight is noisier than that
+    write_card(
+        path, rotor_noise={"max": 0.001, "unit": "rpm"}
+    )  # the simulated flight is noisier than that
     gated = _replay(models, tmp_path)
     assert gated.summary.valid == 0 and not gated.summary.alerts
     assert any("rotor channel noise" in why for why in gated.summary.reasons)

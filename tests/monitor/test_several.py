@@ -24,7 +24,7 @@ from monitor.model.infer import ModelMeta, ShippedModels, find_model, read_metad
 from monitor.model.several import SeveralGate, gate_series
 from monitor.pipeline.frames import frame_by_name
 from training.fixtures import make_test_model
-from training.severallevel import apply
+from training.onnx_meta import write_card
 
 FAULT_LOG = ROOT / "tests" / "fixtures" / "daemon" / "hover_r4_tip15_at15s.bin"
 HEXA = frame_by_name("hexa-x")
@@ -32,7 +32,7 @@ HEXA = frame_by_name("hexa-x")
 
 def _several(path: Path, bias: float, level: float = 0.04) -> Path:
     make_test_model(path, rotor_channel="rpm", bias=bias)
-    apply(path, {"level": level, "chosen_on": "a test"})
+    write_card(path, several_rotors={"level": level, "chosen_on": "a test"})
     return path
 
 
