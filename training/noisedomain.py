@@ -29,6 +29,7 @@ import numpy as np
 from monitor.errors import FdiError
 from monitor.model.infer import read_metadata
 from monitor.model.noise import step_noise
+from monitor.pipeline.resample import channel_unit
 from training.dataset import list_flights, pipeline_cfg
 from training.fleet import iter_log_windows
 
@@ -71,7 +72,7 @@ def training_noise(
     if not per_window:
         raise FdiError(f"no window in the training flights of {meta.name} found in {data}")
     noise = np.concatenate(per_window)
-    unit = "rpm" if meta.rotor_channel == "rpm" else "us"
+    unit = channel_unit(meta.rotor_channel)
     return {
         "max": round(float(noise.max()), 3),
         "p99": round(float(np.percentile(noise, 99)), 3),

@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from monitor.model.infer import ModelMeta
+from monitor.pipeline.resample import channel_unit
 
 __all__ = ["NoiseDomain", "NoiseGate", "step_noise"]
 
@@ -68,7 +69,7 @@ class NoiseGate:
         peak = meta.noise_max
         if peak is None or margin <= 0:
             return None
-        unit = "rpm" if meta.rotor_channel == "rpm" else "us"
+        unit = channel_unit(meta.rotor_channel)
         return cls(margin * peak, peak, margin, unit, tuple(meta.rotor_index))
 
     def reason(self, window: npt.ArrayLike) -> str:

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 
 from monitor.logs.logdata import Sample
-from monitor.pipeline.resample import ATTITUDE_FIELDS, EKF_FIELDS, RATES_FIELDS
+from monitor.pipeline.resample import ATTITUDE_FIELDS, EKF_FIELDS, RATES_FIELDS, channel_unit
 from monitor.validate import flag, number
 
 __all__ = ["InputCheck", "PlausibilityConfig"]
@@ -316,7 +316,7 @@ class InputCheck:
         elif not out:
             self._domain_since = None
         held = self._domain_since is not None and t - self._domain_since >= self.cfg.domain_s
-        unit = "rpm" if self.channel == "rpm" else "us"
+        unit = channel_unit(self.channel)
         self._set(
             "domain:rotors",
             t,

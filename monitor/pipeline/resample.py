@@ -26,6 +26,12 @@ FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 RotorChannel = Literal["rpm", "pwm"]
 
+
+def channel_unit(channel: str) -> str:
+    """The unit of a rotor channel's values: "rpm" for ESC rpm, "us" for motor outputs."""
+    return "rpm" if channel == "rpm" else "us"
+
+
 FEATURES_BASE = ("pn", "pe", "pd", "roll", "pitch", "yaw", "u", "v", "w", "p", "q", "r")
 POSITION_IDX = (0, 1, 2)
 YAW_IDX = 5
