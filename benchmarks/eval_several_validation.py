@@ -10,7 +10,11 @@ Each candidate carries its gate level in its card (``training.severallevel --app
 valid state is judged by ``training.evaluate``'s judge (the daemon's published series, 1 s
 average, the gate of ``monitor.model.several``). Figures per candidate: per rotor, the share of
 states within 1 point of the true severity; all rotors within 1 point at once; damaged rotors of
-5 % or more named (5 % or more) in the flight's last valid state.
+5 % or more named in the flight's last valid state. Named here is a published estimate of 5 % or
+more (the daemon's default warning level), read from the series; ``eval_multi_damage.py``, which
+replays each log through the daemon, counts its SUSPECT and FAULT states instead, which also
+carry the decision's persistence and hysteresis. The two compare candidates alike, not with each
+other.
 """
 
 from __future__ import annotations
