@@ -525,7 +525,7 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
   # flights, then the held-out sets judged by the pair as the daemon runs it
   "$BIN/fdi-train" export runs/hexa-x-rpm-multi-xxl --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
   "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train-xxl \
-    --out docs/results/several/hexa-x-rpm-several.json --apply
+    --beside models/hexa-x-rpm.onnx --out docs/results/several/hexa-x-rpm-several.json --apply
   # the shipped pair and the pair with the averaged networks, on their validation flights
   "$BIN/python" benchmarks/eval_several_validation.py --data data/multi-train-xxl \
     --several models/hexa-x-rpm-several.onnx $ens/several.onnx --out benchmarks/results/eval_several_validation.json
@@ -554,7 +554,8 @@ multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe f
     --healthy data/multi-valhealthy --out docs/results/several/hexa-x-pwm-multi-several.json --apply
   "$BIN/fdi-train" export runs/hexa-x-pwm-multi-xxl --out models/hexa-x-pwm-several.onnx --name hexa-x-pwm-several
   "$BIN/python" -m training.severallevel --model models/hexa-x-pwm-several.onnx --data data/multi-train-xxl \
-    --healthy data/multi-valhealthy --out docs/results/several/hexa-x-pwm-several.json --apply
+    --healthy data/multi-valhealthy --beside models/hexa-x-pwm.onnx \
+    --out docs/results/several/hexa-x-pwm-several.json --apply
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model models/hexa-x-pwm.onnx \
       --in-flight models/hexa-x-pwm-inflight.onnx --several $r/several.onnx --out "benchmarks/results/eval_multi_damage_pwm_multi_model_$set.json"

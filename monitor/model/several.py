@@ -11,13 +11,17 @@ daemon runs both on every window and publishes, per state, the estimates of one 
 - the vehicle's model's everywhere else.
 
 The level is chosen on the several-rotor model's validation flights (``training.severallevel``):
-the smallest level, on a 0.5 % grid, that no state with fewer than two damaged rotors reaches
-in its second-largest estimate, plus a margin of 1 point. A state judged by the several-rotor model
-is counted (``SeveralGate.judged``).
+at most the quiet level (the smallest level, on a 0.5 % grid, that no state with fewer than two
+damaged rotors reaches in its second-largest estimate, plus a margin of 1 point), and below it
+the level at which the pair sizes the states with two or more damaged rotors best, as long as the
+states with fewer keep their accuracy (0.1 point) and no more healthy rotors are named. A gate
+that opens on a single fault costs little: the several-rotor model sizes it almost as well. A
+state judged by the several-rotor model is counted (``SeveralGate.judged``).
 
 Failure modes: a second rotor below the level is sized by the single-rotor model, which reads it
-low; two rotors damaged so alike that the several-rotor model reads their common part as a
-healthy level are not told apart either (protocol (c), docs/multi-fault.md).
+low; a single fault that opens the gate is sized by the several-rotor model, a little less well;
+two rotors damaged so alike that the several-rotor model reads their common part as a healthy
+level are not told apart either (protocol (c), docs/multi-fault.md).
 """
 
 from __future__ import annotations

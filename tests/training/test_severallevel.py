@@ -98,3 +98,75 @@ def test_a_second_rotor_with_a_little_damage_counts_as_damaged() -> None:
     few, many = second_largest(sev, truth)
     assert few == pytest.approx([0.01])
     assert many == pytest.approx([0.08])
+
+
+def _states(rows: list[tuple[list[float], list[float], list[float]]], n: int = 20):
+    """``n`` copies of each (own, several, truth) state, as one flight's series."""
+    import numpy as np
+
+    own = np.array([r[0] for r in rows for _ in range(n)])
+    several = np.array([r[1] for r in rows for _ in range(n)])
+    truth = np.array([r[2] for r in rows for _ in range(n)])
+    return [own], [several], [truth]
+
+
+def test_the_pair_is_sized_best_where_single_faults_keep_their_accuracy() -> None:
+    """The several-rotor model sizes two damaged rotors (10 % and 2 %) where the vehicle's model
+    reads them low; on a single fault it leaks 1.5 % onto a second rotor and reads the damaged one
+    2 points low. Every level down to 2 % opens the gate on the two and sizes them better; below
+    it the single fault opens it too and loses its accuracy, so 2 % is kept, not the quiet 4 %."""
+    from training.severallevel import sizing_levels
+
+    z = [0.0] * 4
+    own, several, truth = _states(
+        [
+            ([0.07, 0.0, *z], [0.10, 0.02, *z], [0.10, 0.02, *z]),  # two damaged
+            ([0.10, 0.0, *z], [0.08, 0.015, *z], [0.10, 0.0, *z]),  # one damaged
+        ]
+    )
+    level, rows = sizing_levels(own, several, truth, quiet=0.04)
+    assert level == pytest.approx(0.02)
+    by = {r["level"]: r for r in rows}
+    assert by[0.04]["many_worst_rotor_within_1pt_pct"] == 0.0
+    assert by[0.02]["many_worst_rotor_within_1pt_pct"] == 100.0
+    assert by[0.02]["few_largest_loss_pt"] == 0.0
+    assert by[0.015]["few_largest_loss_pt"] == 100.0  # the single fault sized by the wrong model
+    assert sorted(by) == pytest.approx([0.005 * k for k in range(1, 9)])
+
+
+def test_a_level_that_names_a_healthy_rotor_more_often_is_not_kept() -> None:
+    """Below 3 % the several-rotor model's series opens on states where it reads a healthy rotor
+    at 6 %, which the vehicle's model reads healthy: that would name a healthy rotor, so the
+    lowest level kept is 3 %, though 1 % would size the two damaged rotors better (the single
+    faults' tolerance set aside, so that the naming limit alone decides)."""
+    from training.severallevel import sizing_levels
+
+    z = [0.0] * 3
+    own, several, truth = _states(
+        [
+            ([0.07, 0.0, 0.0, *z], [0.10, 0.012, 0.0, *z], [0.10, 0.012, 0.0, *z]),
+            ([0.07, 0.0, 0.0, *z], [0.10, 0.03, 0.0, *z], [0.10, 0.03, 0.0, *z]),
+            ([0.0, 0.0, 0.0, *z], [0.06, 0.025, 0.0, *z], [0.0, 0.0, 0.015, *z]),
+        ]
+    )
+    level, rows = sizing_levels(own, several, truth, quiet=0.05, tolerance_pt=1000.0)
+    by = {r["level"]: r for r in rows}
+    assert by[0.01]["many_worst_rotor_within_1pt_pct"] > by[0.03]["many_worst_rotor_within_1pt_pct"]
+    assert by[0.025]["states_newly_naming_a_rotor_below_2pct"] > 0
+    assert by[0.05]["states_newly_naming_a_rotor_below_2pct"] == 0
+    assert level == pytest.approx(0.03)
+
+
+def test_beside_the_vehicle_model_the_level_comes_with_every_level_of_the_grid(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """``--beside``: the vehicle's model read on the same validation windows. Beside itself the
+    pair publishes one series at every level, so none sizes better and the quiet level is kept."""
+    onnx_path, _ = _model_and_loud_flights(flights_dir, tmp_path, "rpm")
+    plain = several_level(onnx_path, flights_dir, threads=1)
+    got = several_level(onnx_path, flights_dir, threads=1, beside=onnx_path)
+    assert got["quiet_level"] == plain["several_rotors"]["level"]
+    assert got["several_rotors"]["level"] == got["quiet_level"]
+    assert got["levels"][-1]["level"] == got["quiet_level"]
+    assert {r["few_largest_loss_pt"] for r in got["levels"]} == {0.0}
+    assert "no lower level sizes" in got["several_rotors"]["chosen_on"]
