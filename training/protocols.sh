@@ -501,6 +501,9 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
     $EVAL --model "runs/hexa-x-rpm-$run/model.onnx" --data data/realism-exp-off --several-model none \
       --out "reports/$run-model-paper-exp" --no-plots
   done
+  # a wider network on the same flights and split: its best validation MSE only (not shipped)
+  [ -f runs/hexa-x-rpm-multi-xxl-w96/baseline.json ] || $FIT --data data/multi-train-xxl \
+    --out runs/hexa-x-rpm-multi-xxl-w96 --config training/configs/hexa-x-rpm-multi-xxl-w96.yaml
   # the 1,750-flight recipe once more from another initialisation, and the two averaged in one
   # network (fdi-train ensemble), scored alone and as the pair: not shipped (docs/multi-fault.md)
   local ens=runs/hexa-x-rpm-multi-xxl-ens2
