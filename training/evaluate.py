@@ -20,6 +20,12 @@ daemon's own alert rule (``monitor.decision.run_alert_rule``) on the whole serie
 all-zero predictor is scored on the same windows (``zero_floor``). With the random split the
 windows are no sequence: scored one by one.
 
+A window out of the model's noise domain (a card with ``rotor_noise``, ``monitor.model.noise``,
+``--noise-margin``, the daemon's 2 by default) is a state the daemon says UNKNOWN for: it is left
+out of every figure, the alert rule sees an unjudged state there, and the healthy hours count the
+judged states only; ``details.json`` says how many (``noise_domain``). ``--noise-margin 0``
+judges every window.
+
 Writes ``metrics.json`` (exactly ``METRIC_KEYS``), ``baseline_metrics.json`` (the ridge baseline,
 when given), ``details.json``, ``report.md`` and PNG plots.
 """
@@ -42,8 +48,10 @@ from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model, ShippedModels
+from monitor.model.noise import NoiseGate, refused_windows
 from monitor.model.several import gate_series
 from monitor.pipeline.frames import frame_by_name
+from monitor.pipeline.plausibility import PlausibilityConfig
 from monitor.report.onray import Outcome
 from training.baseline import Ridge
 from training.dataset import (
@@ -134,6 +142,8 @@ class Judge:
     cfg: Any  # the pipeline's (stride 1)
     ifb: BaselineConfig | None
     several: Model | None = None  # the model for several damaged rotors beside it
+    noise: NoiseGate | None = None  # the model card's noise domain (monitor.model.noise)
+    noise_s: float = PlausibilityConfig().noise_s
 
 
 @dataclass
@@ -271,10 +281,12 @@ def make_judge(
     in_flight_baseline: BaselineConfig | None,
     in_flight_model: str | Path | None,
     several_model: str | Path | None = None,
+    noise_margin: float | None = None,
 ) -> Judge:
     """The daemon's way of judging ``model``'s flights. ``in_flight_model`` and
     ``several_model``: "auto" (the one beside ``model_path`` that fits, as the daemon picks the
-    shipped ones), ``None`` (none) or a file."""
+    shipped ones), ``None`` (none) or a file. ``noise_margin``: the daemon's
+    ``plausibility.noise_margin`` (None: its default; 0: no noise domain)."""
     meta = model.meta
     after_path = model_beside_path(model_path, model, in_flight_model, "after")
     after = Model.load(after_path, threads=threads) if after_path else None
@@ -305,6 +317,9 @@ def make_judge(
         pipeline_cfg(meta.rate_hz, meta.window, 1, channel),
         ifb,
         several,
+        NoiseGate.for_model(
+            meta, PlausibilityConfig().noise_margin if noise_margin is None else noise_margin
+        ),
     )
 
 
@@ -353,14 +368,62 @@ def published_series(
     t_end: npt.NDArray[np.float64],
     cal: Calibration | None,
     tally: InFlightTally,
+    segment: npt.ArrayLike | None = None,
 ) -> tuple[tuple[npt.NDArray[np.float32], ...], InFlightBaseline | None]:
     """What the daemon publishes for one flight's windows (severity, lo, hi), and its in-flight
-    baseline when one is learnt."""
+    baseline when one is learnt. A window out of the model's noise domain (``j.noise``, the
+    windows' ``segment`` as the daemon's flights) is a state the daemon does not judge: NaN,
+    the average reset after it, the baseline not fed it."""
+    refused = (
+        np.zeros(len(t_end), bool)
+        if j.noise is None
+        else refused_windows(j.noise, j.noise_s, 1.0 / j.model.meta.rate_hz, x, segment)
+    )
+    if not refused.any():
+        return _published(j, name, tl, x, t_end, cal, tally, None)
+    idx = np.flatnonzero(~refused)
+    shape = (len(t_end), j.model.meta.rotor_count)
+    out = tuple(np.full(shape, np.nan, np.float32) for _ in range(3))
+    if not idx.size:
+        if j.ifb is not None:
+            tally.none.append(name)
+        return out, None
+    breaks = np.r_[False, np.diff(idx) > 1]
+    judged, bl = _published(j, name, tl, x[idx], t_end[idx], cal, tally, breaks)
+    for o, part in zip(out, judged, strict=True):
+        o[idx] = part
+    return out, bl
+
+
+def _runs(breaks: npt.NDArray[np.bool_] | None, n: int) -> list[slice]:
+    """The runs of consecutive judged windows: one, or one more after every break."""
+    cuts = [] if breaks is None else np.flatnonzero(breaks).tolist()
+    edges = [0, *cuts, n]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def _published(
+    j: Judge,
+    name: str,
+    tl: Any,
+    x: npt.NDArray[np.float32],
+    t_end: npt.NDArray[np.float64],
+    cal: Calibration | None,
+    tally: InFlightTally,
+    breaks: npt.NDArray[np.bool_] | None,
+) -> tuple[tuple[npt.NDArray[np.float32], ...], InFlightBaseline | None]:
+    """``published_series`` of the judged windows, ``breaks`` where the daemon reset the
+    average (the states between were not judged)."""
     meta = j.model.meta
+    runs = _runs(breaks, len(t_end))
     if j.ifb is None:
         pr = j.model.predict(x, calibration=cal)
-        own = smooth_series(j.decision.smooth_s, t_end, pr.severity, pr.lo, pr.hi)
-        return _gated(j, x, t_end, cal, own), None
+        parts = [
+            smooth_series(j.decision.smooth_s, t_end[r], pr.severity[r], pr.lo[r], pr.hi[r])
+            for r in runs
+        ]
+        own = tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
+        return _gated(j, x, t_end, cal, own, runs), None
     bl = InFlightBaseline(
         j.ifb,
         meta.frame,
@@ -370,8 +433,8 @@ def published_series(
         meta.rate_hz,
         cal.pwm_min_us if cal is not None else tl.pwm_min_us,
     )
-    published = flight_published(j.model, x, t_end, j.decision.smooth_s, cal, bl, j.after)
-    published = _gated(j, x, t_end, cal, published)
+    published = flight_published(j.model, x, t_end, j.decision.smooth_s, cal, bl, j.after, breaks)
+    published = _gated(j, x, t_end, cal, published, runs)
     if bl.ready_t_s is not None:
         tally.ready.append(bl.ready_t_s - float(t_end[0]))
     elif bl.state == ABANDONED:
@@ -387,15 +450,26 @@ def _gated(
     t_end: npt.NDArray[np.float64],
     cal: Calibration | None,
     own: tuple[npt.NDArray[np.float32], ...],
+    runs: Sequence[slice],
 ) -> tuple[npt.NDArray[np.float32], ...]:
     """With a model for several damaged rotors, what the daemon publishes state by state
-    (``monitor.model.several.gate_series``); else ``own``."""
+    (``monitor.model.several.gate_series``, afresh in each run of judged windows); else
+    ``own``."""
     if j.several is None or j.several.meta.several_level is None:
         return own
+    level = j.several.meta.several_level
     pr = j.several.predict(x, calibration=cal)
-    return gate_series(
-        j.several.meta.several_level, j.decision.smooth_s, t_end, own, (pr.severity, pr.lo, pr.hi)
-    )
+    parts = [
+        gate_series(
+            level,
+            j.decision.smooth_s,
+            t_end[r],
+            tuple(a[r] for a in own),
+            (pr.severity[r], pr.lo[r], pr.hi[r]),
+        )
+        for r in runs
+    ]
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
 
 
 def ridge_series(
@@ -422,14 +496,17 @@ def tally_alerts(
     severity: npt.NDArray[np.float32],
     rate_hz: float,
     a: Alerts,
+    valid: npt.NDArray[np.bool_] | None = None,
 ) -> None:
     """The daemon's alert rule on one flight's published series: false alarms on a healthy
-    flight; per fault scored for detection, its delay or its miss."""
-    series = run_alert_rule(decision, t_end, severity)
+    flight; per fault scored for detection, its delay or its miss. ``valid`` (N,): the states
+    judged (the others UNKNOWN: no alert, and not counted in the healthy hours)."""
+    series = run_alert_rule(decision, t_end, severity, valid)
     alerts = [al for al in series.alerts if al.old.value == 0]
     if lab.healthy:
         a.false_alarms += len(alerts)
-        a.healthy_s += float(t_end[-1] - t_end[0]) + 1.0 / rate_hz
+        share = 1.0 if valid is None else float(np.mean(valid))
+        a.healthy_s += (float(t_end[-1] - t_end[0]) + 1.0 / rate_hz) * share
         if alerts:
             a.healthy_flights_alerting.append(lab.name)
         return
@@ -474,16 +551,18 @@ def score_flight(
     cal = calibration_for(j.cals, lab)
     t_end = np.asarray(w.t_end_s, np.float64)
     y, _, transition = window_labels(lab, t_end, j.cfg)
-    published, bl = published_series(j, lab.name, tl, w.x, t_end, cal, tally)
+    published, bl = published_series(j, lab.name, tl, w.x, t_end, cal, tally, w.segment)
+    judged = np.isfinite(published[0]).all(axis=1)  # the others out of the noise domain
     s.y.append(y)
     s.pred.append(published[0])
     s.lo.append(published[1])
     s.hi.append(published[2])
-    s.steady.append(~transition)
+    s.steady.append(~transition & judged)
+    s.refused.append(~judged)
     s.flight.append(np.full(len(y), k, np.int32))
     if j.ridge is not None:
         s.base.append(ridge_series(j, w.x, t_end, cal, bl))
-    tally_alerts(j.decision, lab, t_end, published[0], j.model.meta.rate_hz, a)
+    tally_alerts(j.decision, lab, t_end, published[0], j.model.meta.rate_hz, a, judged)
     return True
 
 
@@ -499,6 +578,7 @@ class Scored:
     base: npt.NDArray[Any] | None
     flight: npt.NDArray[Any]  # index into ``flights``
     flights: list[FlightLabel]
+    refused: npt.NDArray[np.bool_] | None = None  # windows out of the noise domain
 
     @property
     def n_windows(self) -> int:
@@ -519,6 +599,7 @@ def scored_flights(s: Scores, used: list[FlightLabel], has_ridge: bool) -> Score
         s.cat("base") if has_ridge else None,
         s.cat("flight"),
         list(used),
+        s.cat("refused").astype(bool),
     )
 
 
@@ -628,6 +709,26 @@ def details(
         else [],
         # random split: windows of one flight on both sides, no flight to resample
         "flight_bootstrap": None if random else flight_bootstrap(y, pred, fl),
+        "noise_domain": noise_details(j, sc),
+    }
+
+
+def noise_details(j: Judge, sc: Scored) -> dict[str, Any] | None:
+    """The windows the daemon would not judge for their rotor-channel noise (left out of every
+    figure); None where the card has no noise domain or the margin is 0."""
+    if j.noise is None:
+        return None
+    refused = sc.refused if sc.refused is not None else np.zeros(0, bool)
+    flights = {int(f) for f in sc.flight[refused]} if refused.size else set()
+    return {
+        "limit": round(j.noise.limit, 3),
+        "unit": j.noise.unit,
+        "margin": j.noise.margin,
+        "hold_s": j.noise_s,
+        "windows": int(refused.size),
+        "windows_refused": int(refused.sum()),
+        "windows_refused_pct": round(100.0 * float(refused.mean()), 2) if refused.size else 0.0,
+        "flights_with_a_refused_window": len(flights),
     }
 
 
@@ -669,9 +770,11 @@ def evaluate(
     in_flight_model: str | Path | None = "auto",
     ray: str | None = None,  # logs read on Ray: "" a local Ray, else the cluster's address
     several_model: str | Path | None = "auto",
+    noise_margin: float | None = None,
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
-    (its smoothing, its alert rule, ``in_flight_baseline`` when enabled); write the report."""
+    (its smoothing, its alert rule, ``in_flight_baseline`` when enabled, its noise domain with
+    ``noise_margin``: None the daemon's default, 0 none); write the report."""
     d, out = Path(data_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = load_model(model_path, threads, response)
@@ -688,6 +791,7 @@ def evaluate(
         in_flight_baseline,
         in_flight_model,
         several_model,
+        noise_margin,
     )
     check_after_model(j, sel)
     s, a, tally = Scores(), Alerts(), InFlightTally()
@@ -737,7 +841,7 @@ def decision_of_args(smooth_s: float | None, warning: float | None) -> DecisionC
 MODEL_ARGS = ("in_flight_model", "several_model")  # auto, none or a file
 
 
-def main(argv: Sequence[str]) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fdi-train evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("--model", required=True, help="models/NAME.onnx")
     parser.add_argument("--data", required=True, help="folder of NAME.bin + NAME.json")
@@ -791,13 +895,25 @@ def main(argv: Sequence[str]) -> int:
         "the card's levels are not used",
     )
     parser.add_argument(
+        "--noise-margin",
+        type=float,
+        default=None,
+        help="the daemon's noise domain (plausibility.noise_margin, default "
+        f"{PlausibilityConfig().noise_margin:g}): windows noisier than this many times the "
+        "card's rotor_noise are not judged, as the daemon says UNKNOWN for them; 0: every window",
+    )
+    parser.add_argument(
         "--ray",
         nargs="?",
         const="",
         metavar="ADDRESS",
         help="read the logs on Ray: a local Ray of 2 workers, or ADDRESS",
     )
-    args = parser.parse_args(list(argv))
+    return parser
+
+
+def main(argv: Sequence[str]) -> int:
+    args = _parser().parse_args(list(argv))
     m = evaluate(
         args.model,
         args.data,
@@ -813,6 +929,7 @@ def main(argv: Sequence[str]) -> int:
         ),
         **{k: None if getattr(args, k) == "none" else getattr(args, k) for k in MODEL_ARGS},
         ray=args.ray,
+        noise_margin=args.noise_margin,
     )
     print(json.dumps({k: m[k] for k in METRIC_KEYS if k != "isolation_confusion"}))
     return 0

@@ -376,9 +376,19 @@ realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out 
   gen_realistic data/realism-healthy $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
   gen data/realism-healthy-off $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
   for set in exp exp-off healthy healthy-off; do
-    $EVAL --model models/hexa-x-rpm.onnx --data "data/realism-$set" --out "reports/realism-$set-rpm" --no-plots
+    # each model alone on every window (no several-rotor model, --noise-margin 0): its own reading
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/realism-$set" --out "reports/realism-$set-rpm" --no-plots \
+      --several-model none --noise-margin 0
     $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm" --no-plots \
-      "${pair[@]}"
+      "${pair[@]}" --several-model none --noise-margin 0
+  done
+  # the motor-output pair as the daemon judges (hexa-x-pwm-several beside it), on every window
+  # and with the windows out of its noise domain left out
+  for set in exp healthy; do
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm-every" \
+      --no-plots "${pair[@]}" --noise-margin 0
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm-domain" \
+      --no-plots "${pair[@]}"
   done; }
 quad_healthy() {  # the quad-X models on 80 more healthy flights of data/quad's airframes
   # (the healthy parts' airframe seeds, other flight seeds): 1.1 h for the false-alarm figure
@@ -527,11 +537,15 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
   # shipped beside hexa-x-rpm (monitor.model.several): its gate level chosen on its validation
   # flights, then the held-out sets judged by the pair as the daemon runs it
   "$BIN/fdi-train" export runs/hexa-x-rpm-multi-xxl --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
+  # the pair with the single network and with the averaged networks, each at its quiet level, on
+  # their validation flights
   "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train-xxl \
-    --beside models/hexa-x-rpm.onnx --out docs/results/several/hexa-x-rpm-several.json --apply
-  # the shipped pair and the pair with the averaged networks, on their validation flights
+    --out reports/several-quiet-level.json --apply
   "$BIN/python" benchmarks/eval_several_validation.py --data data/multi-train-xxl \
     --several models/hexa-x-rpm-several.onnx $ens/several.onnx --out benchmarks/results/eval_several_validation.json
+  # the level shipped: the one the pair sizes best with beside hexa-x-rpm
+  "$BIN/python" -m training.severallevel --model models/hexa-x-rpm-several.onnx --data data/multi-train-xxl \
+    --beside models/hexa-x-rpm.onnx --out docs/results/several/hexa-x-rpm-several.json --apply
   for set in double triple healthy; do
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several models/hexa-x-rpm-several.onnx \
       --out "reports/several-$set.json"
@@ -539,7 +553,9 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
   "$BIN/python" benchmarks/eval_multi_damage.py data/realism-exp-off --several models/hexa-x-rpm-several.onnx \
     --out reports/several-single.json
   local d
-  for d in realism-exp-off main; do
+  gen data/realism-exp-off --preset paper-experiment --flights 1 --seed 4242
+  gen_realistic data/realism-healthy $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
+  for d in realism-exp-off main realism-healthy; do
     $EVAL --model models/hexa-x-rpm.onnx --data "data/$d" --several-model auto --out "reports/several-$d-gated" --no-plots
   done; }
 multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe from the motor outputs
@@ -573,7 +589,8 @@ multi_pwm() {  # docs/multi-fault.md "Motor outputs": the several-rotor recipe f
   $EVAL --model models/hexa-x-pwm.onnx --data data/main-wide --out reports/several-pwm-test "${pair[@]}" --several-model auto
   for set in realism-exp-off realism-healthy; do
     for sev in auto none; do
-      $EVAL --model models/hexa-x-pwm.onnx --data "data/$set" --out "reports/several-pwm-$set-$sev" "${pair[@]}" --several-model $sev
+      $EVAL --model models/hexa-x-pwm.onnx --data "data/$set" --out "reports/several-pwm-$set-$sev" "${pair[@]}" \
+        --several-model $sev --noise-margin 0
     done
   done; }
 shared() {  # docs/frames.md "One network for every frame": the shared network (training.model.RotorShared)

@@ -45,6 +45,7 @@ class Scores:
     base: list[npt.NDArray[np.float32]] = field(default_factory=list)
     steady: list[npt.NDArray[np.bool_]] = field(default_factory=list)
     flight: list[npt.NDArray[np.int32]] = field(default_factory=list)
+    refused: list[npt.NDArray[np.bool_]] = field(default_factory=list)  # out of the noise domain
 
     def cat(self, name: str) -> npt.NDArray[Any]:
         parts = getattr(self, name)

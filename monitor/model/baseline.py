@@ -265,13 +265,17 @@ def flight_published(
     calibration: Calibration | None,
     baseline: InFlightBaseline,
     after: Model | None = None,
+    breaks: npt.ArrayLike | None = None,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
     """The published (severity, lo, hi), each (N, R), of one flight's windows ``x`` (N, T, F),
     rotors in the model's order, ending at ``t_end_s`` (N,): the engine's rule (``Engine.flush``)
     over a whole flight, for offline evaluation. ``calibration``: the vehicle's, used until the
     flight's own baseline is learnt; ``after``: the model for the windows after that (else
-    ``model``; ``calibration`` is the take-off check's reference). ``baseline`` is reset first."""
+    ``model``; ``calibration`` is the take-off check's reference). ``baseline`` is reset first.
+    ``breaks`` (N,): True before a window that follows states the engine did not judge (it
+    resets the average there, and the baseline goes on)."""
     t = np.asarray(t_end_s, dtype=np.float64).reshape(-1)
+    cut = np.zeros(t.shape[0], bool) if breaks is None else np.asarray(breaks, dtype=bool)
     baseline.reset()
     baseline.referenced = calibration is not None
     pr = model.predict(x, calibration=calibration)
@@ -279,6 +283,8 @@ def flight_published(
     filt = SeverityFilter(smooth_s)
     out = np.empty((3,) + sev.shape, dtype=np.float32)
     for i in range(t.shape[0]):
+        if cut[i]:
+            filt.reset()
         out[0, i], out[1, i], out[2, i] = filt.update(float(t[i]), sev[i], lo[i], hi[i])
         cal = baseline.observe(float(t[i]), x[i], out[0, i])
         if cal is not None and i + 1 < t.shape[0]:

@@ -21,7 +21,8 @@ vehicle, not of one window: once a flight's windows have been above the limit fo
 (``plausibility.noise_s``, 10 s: one window span), ``NoiseDomain`` keeps every later window of
 the flight out too, until the engine ends the flight (disarmed, landed or a gap). Below that,
 each window is judged or refused on its own. Both depend on the windows in their order only, so
-the streaming and the batch paths agree on every state.
+the streaming and the batch paths agree on every state; ``refused_windows`` is the same rule over
+a whole flight's windows at once (``fdi-train evaluate``).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ import numpy.typing as npt
 from monitor.model.infer import ModelMeta
 from monitor.pipeline.resample import channel_unit
 
-__all__ = ["NoiseDomain", "NoiseGate", "step_noise"]
+__all__ = ["NoiseDomain", "NoiseGate", "refused_windows", "step_noise"]
 
 
 def step_noise(x: npt.ArrayLike, rotor_index: Sequence[int]) -> npt.NDArray[np.float64]:
@@ -113,3 +114,29 @@ class NoiseDomain:
     def reset(self) -> None:
         """The flight ended: the next one starts judged."""
         self.refused, self.latched = 0, ""
+
+
+def refused_windows(
+    gate: NoiseGate,
+    hold_s: float,
+    period_s: float,
+    x: npt.ArrayLike,
+    segment: npt.ArrayLike | None = None,
+) -> npt.NDArray[np.bool_]:
+    """``NoiseDomain`` over one flight's windows (B, T, F) in their order, one every
+    ``period_s``: True where the daemon refuses the window. ``segment`` (B,): the timeline
+    segment of each window; a new one starts the domain afresh, as the daemon's does after a gap
+    (the flight ended)."""
+    above = step_noise(x, gate.rotor_index) > gate.limit
+    held = NoiseDomain(gate, hold_s, period_s).windows_held
+    seg = np.zeros(above.shape[0], np.int64) if segment is None else np.asarray(segment)
+    if seg.shape != above.shape:
+        raise ValueError(f"segment must be ({above.shape[0]},), got {seg.shape}")
+    out = above.copy()
+    starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
+    for a, b in zip(starts, np.r_[starts[1:], above.shape[0]], strict=True):
+        count = np.cumsum(above[a:b])
+        latched = np.flatnonzero(count >= held)
+        if latched.size:
+            out[a + latched[0] : b] = True
+    return out

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import io
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -124,3 +125,82 @@ def test_a_replay_beyond_the_card_s_noise_reads_unknown_with_the_reason(tmp_path
     assert any("rotor channel noise" in why for why in gated.summary.reasons)
     off = _replay(models, tmp_path, **{"plausibility.noise_margin": "0"})
     assert off.summary.valid == free.summary.valid
+
+
+def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses() -> None:
+    """``refused_windows`` is ``NoiseDomain`` window by window: refused one by one, latched once
+    the refused windows span the hold, and afresh in a new segment (the daemon's flight ends at
+    a gap)."""
+    from monitor.model.noise import refused_windows
+
+    meta = replace(tiny_meta(rotor_channel="pwm"), rotor_noise={"max": 2.0})
+    gate = NoiseGate.for_model(meta, 2.0)
+    assert gate is not None
+    rng = np.random.default_rng(3)
+    jitter = rng.choice([1.0, 20.0], size=60, p=[0.7, 0.3])
+    x = np.concatenate([_windows(float(s), 0.0, seed=k)[:1] for k, s in enumerate(jitter)])
+    segment = np.repeat([0, 1, 2], 20)
+    got = refused_windows(gate, 0.5, 0.1, x, segment)  # five windows held
+    want = []
+    dom = NoiseDomain(gate, 0.5, 0.1)
+    for k in range(len(x)):
+        if k and segment[k] != segment[k - 1]:
+            dom.reset()
+        want.append(bool(dom.reason(x[k])))
+    assert got.tolist() == want
+    assert 0 < sum(want) < len(want) and not all(want[-20:])  # a segment starts judged again
+    with pytest.raises(ValueError, match="segment"):
+        refused_windows(gate, 0.5, 0.1, x, segment[:5])
+
+
+@pytest.mark.parametrize("hold_s", ["10", "1000"], ids=["latched", "window-by-window"])
+def test_evaluate_leaves_out_the_states_a_replay_refuses_for_noise(
+    tmp_path: Path, hold_s: str
+) -> None:
+    """A card whose domain the simulated flight leaves on part of its windows: the daemon's
+    replay and ``fdi-train evaluate``'s judge (``published_series``) leave out the same states
+    and publish the same estimates on the others, the average reset after each gap in them."""
+    from monitor.decision import DecisionConfig
+    from monitor.model.baseline import BaselineConfig
+    from monitor.model.infer import Model
+    from monitor.pipeline.window import log_windows
+    from training.evaluate import InFlightTally, Selection, make_judge, published_series
+
+    models = tmp_path / "models"
+    models.mkdir()
+    path = make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", bias=-0.03)
+    write_card(path, rotor_noise={"max": 17.5, "unit": "rpm"})  # limit 35: about half above
+    out = tmp_path / "out.jsonl"
+    _replay(models, tmp_path, **{"output.jsonl": str(out), "plausibility.noise_s": hold_s})
+    lines = [json.loads(s) for s in out.read_text().splitlines()]
+    daemon = {round(float(ln["t_s"]), 3): ln for ln in lines}
+    model = Model.load(path)
+    j = make_judge(
+        path,
+        model,
+        Selection([], "flight", False, {}),
+        None,
+        None,
+        DecisionConfig(),
+        1,
+        BaselineConfig(),
+        None,
+        None,
+    )
+    j = replace(j, noise_s=float(hold_s))
+    tl, w = log_windows(FAULT_LOG, j.cfg)
+    t = np.asarray(w.t_end_s, np.float64)
+    sev = published_series(j, "fixture", tl, w.x, t, None, InFlightTally(), w.segment)[0][0]
+    refused = ~np.isfinite(sev).all(axis=1)
+    assert 0 < refused.sum() < len(t)
+    for k in range(len(t)):
+        ln = daemon[round(float(t[k]), 3)]
+        if refused[k]:
+            assert ln["severity"] is None and "rotor channel noise" in ln["reason"]
+        else:
+            np.testing.assert_allclose(ln["severity"], sev[k], atol=2e-5)
+    quiet = step_noise(w.x, model.meta.rotor_index) <= 35.0
+    if hold_s == "1000":  # judged again after refused windows: the average starts afresh
+        assert np.any(refused[:-1] & ~refused[1:]) and not np.any(refused & quiet)
+    else:  # out for the rest of the flight once refused for 10 s, quiet windows too
+        assert np.any(refused & quiet) and refused[-1]

@@ -43,3 +43,34 @@ def test_the_training_flights_noise_goes_into_the_card(flights_dir: Path, tmp_pa
     save_onnx(onnx.load(str(path)), replace(meta, train_flights={"elsewhere": ""}), path)
     with pytest.raises(FdiError, match="none of the 1 training flights"):
         training_noise(path, flights_dir)
+
+
+def test_evaluate_judges_as_the_daemon_inside_the_card_s_noise_domain(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """A card whose domain half the windows leave: ``fdi-train evaluate`` leaves those windows
+    out of its figures and counts them, as the daemon says UNKNOWN for them; with
+    ``--noise-margin 0`` every window is scored and no domain is reported."""
+    from training.evaluate import evaluate
+    from training.onnx_meta import write_card
+
+    path = make_test_model(tmp_path / "m.onnx", rotor_channel="rpm")
+    cfg = pipeline_cfg(10.0, 100, 1, "auto")
+    flights = list_flights(flights_dir)
+    noise = np.concatenate(
+        [
+            step_noise(log_windows(f.log_path, cfg)[1].x, read_metadata(path).rotor_index)
+            for f in flights
+        ]
+    )
+    write_card(path, rotor_noise={"max": float(np.median(noise)) / 2.0, "unit": "rpm"})
+    every = evaluate(path, flights_dir, tmp_path / "all", plots=False, threads=1, noise_margin=0)
+    inside = evaluate(path, flights_dir, tmp_path / "in", plots=False, threads=1)
+    d_all = json.loads((tmp_path / "all" / "details.json").read_text())
+    d_in = json.loads((tmp_path / "in" / "details.json").read_text())
+    assert d_all["noise_domain"] is None
+    dom = d_in["noise_domain"]
+    assert dom["margin"] == 2.0 and dom["windows"] == noise.size
+    assert 0 < dom["windows_refused"] < dom["windows"]
+    assert inside["n_windows"] < every["n_windows"]
+    assert d_in["healthy_hours"] < d_all["healthy_hours"]
