@@ -52,7 +52,13 @@ A failed motor is named with its kind:
   motors are the reference, so what every ESC's telemetry shares (its lag, its filtering, the
   motors' time constant) cancels; the ESC's measurement noise is uncorrelated with the output
   and leaves the slope near zero. Once a motor has failed this rule names no other (the loop
-  then pins the outputs at their limits, where no speed follows them).
+  then pins the outputs at their limits, where no speed follows them). And on the six-motor
+  frames, from the outputs alone: the outputs' roll, pitch and yaw demand following the
+  collective along one motor's mixer column over the last ``collective_samples`` samples (the
+  slope times the square root of the fit's r^2 at least ``collective_min``, the collective's sd
+  at least ``collective_std``, ``collective_confirm`` hits in a row): a frozen motor gives the
+  same thrust whatever the vehicle asks, so in a climb or a turn the loop asks for its moment
+  in proportion to the change; one still hovering where it froze shows nothing.
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers. From the outputs alone: a motor named
   dead whose demand goes away, every output back together (within ``recover_spread`` of their
@@ -92,6 +98,7 @@ KIND_CODE = {"dead": 1, "stuck": 2, "intermittent": 3, "forced": 4}  # fdi_rotor
 _STOP_BIN = 0.01  # output bins of the stop rule's envelope (fraction of the output range)
 _STOP_LAG_SAMPLES = 4  # the stop rule's outputs: this ESC sample's and the three before
 _RPM_MEMORY = 64  # a motor reads RPM while one of its last this many ESC readings is above zero
+_STALL_MEMORY = 10_000  # samples: "never" for the collective rule
 
 
 def lost_motor_demand(frame: Frame) -> float:
@@ -161,6 +168,15 @@ class FailureConfig:
     stuck_min_slope: float = 0.2  # the others' median slope (log RPM per output range) at least
     stuck_flat_ratio: float = 0.3  # and its log-RPM sd below this of the others' median sd
     stuck_confirm: int = 10  # hits in a row
+    # outputs only, six-motor frames: the outputs' moment demand following the collective
+    collective_samples: int = 100  # samples regressed (10 s at 10 Hz)
+    collective_std: float = 0.03  # the collective's sd over them at least (output fraction)
+    collective_min: float = 0.25  # slope along one motor's mixer column x sqrt(r^2): a hit
+    collective_confirm: int = 10  # hits in a row
+    # and the slope's roll/pitch part this share of it at least, aimed at that motor's position
+    # (cosine in that plane): a yaw that moves the collective asks for a spin direction
+    collective_rp_share: float = 0.4
+    collective_cos: float = 0.8
     intermittent_window_s: float = 10.0
     # outputs only: a dead motor's demand gone (every output this near their median, this long)
     # and back: intermittent
@@ -203,6 +219,8 @@ class _Motor:
     demand: int = 0
     demand_low: int = 0
     pinned: int = 0
+    collective: int = 0  # the collective rule's hits in a row
+    stalled: int = _STALL_MEMORY  # samples since the outputs last asked a lost motor's demand of it
     together: int = 0  # outputs-only intermittent rule: samples with every output together
     recovered_t: float | None = None  # the last sample ending recover_samples of them
     again: int = 0  # and the demand along this motor since, in a row
@@ -280,6 +298,15 @@ class FailureDetector:
         # motor with every output within recover_spread of the others
         self._comes_back_on = scale >= 1.0
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
+        # the collective rule (six-motor frames, outputs only): each motor's mixer column
+        # (roll, pitch, yaw), and the outputs -> those demands
+        b3 = np.column_stack([b, self._spin])
+        self._pinv3 = np.linalg.pinv(b3)  # (3, R)
+        self._cols = b3 / np.linalg.norm(b3, axis=1, keepdims=True)
+        self._collective_on = len(frame.motors) == 6
+        self._recent: deque[tuple[float, npt.NDArray[np.float64]]] = deque(
+            maxlen=self.cfg.collective_samples
+        )
         # the motors at the same position as each (coaxial twins), itself included
         self._twins = [
             [j for j in range(len(b)) if np.allclose(b[j], b[i], atol=1e-6)] for i in range(len(b))
@@ -328,6 +355,7 @@ class FailureDetector:
         self.failed.clear()
         self._m = [_Motor() for _ in self.frame.motors]
         self._flying_since = None
+        self._recent.clear()
 
     # -- rules ---------------------------------------------------------------------------
     def _flying(self, t_s: float) -> bool:
@@ -346,6 +374,7 @@ class FailureDetector:
         )
         if not spinning:
             self._flying_since = None
+            self._recent.clear()
             return []
         if self._flying_since is None:
             self._flying_since = s.t_s
@@ -354,6 +383,7 @@ class FailureDetector:
         out = self._cut_and_held(s.t_s, pwm, u)
         out += self._demand(s.t_s, u)
         out += self._pinned(s.t_s, pwm, u)
+        out += self._collective(s.t_s, u)
         out += self._comes_back(s.t_s, u)
         return out
 
@@ -413,6 +443,8 @@ class FailureDetector:
         k, score, hit, low = self._aimed(u)
         out = []
         for j, m in enumerate(self._m):
+            stall = j == k and score >= self._demand_min
+            m.stalled = 0 if stall else min(m.stalled + 1, _STALL_MEMORY)
             m.demand = m.demand + 1 if hit and j == k else 0
             m.demand_low = m.demand_low + 1 if low and j == k else 0
             lasting = m.demand >= cfg.demand_samples or m.demand_low >= cfg.demand_low_samples
@@ -481,6 +513,60 @@ class FailureDetector:
             if m.pinned >= cfg.pinned_samples:
                 side = "MOT_SPIN_MIN" if low[k] else "MOT_SPIN_MAX"
                 out += self._fail(k + 1, "stuck", t, f"output held at {side} ({pwm[k]:.0f} us)")
+        return out
+
+    def _collective(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
+        """Outputs only, six-motor frames: a motor frozen at its speed gives the same thrust
+        whatever the collective, so when the vehicle asks for more thrust (a climb, a turn) the
+        others give it and the loop asks for that motor's moment: its roll, pitch and yaw column
+        of the mixer, in proportion to the change of the collective since the freeze. Over the
+        last ``collective_samples`` samples the outputs' (roll, pitch, yaw) demand is regressed
+        on the collective (their mean), which must have varied (sd ``collective_std``); the
+        slope along each motor's column, times the square root of the fit's r^2, is a hit for
+        the motor it is largest along at ``collective_min`` or more, and ``collective_confirm``
+        hits in a row name it stuck. A weaker motor or a damaged blade makes the demand follow
+        the thrust itself, a small slope; the airflow and the gusts move the demand whatever the
+        collective, a poor fit. Yaw tells a motor from its opposite and its neighbours, which
+        spin the other way."""
+        cfg = self.cfg
+        if not self._collective_on or self.failed or self._has_rpm():
+            self._recent.clear()
+            for m in self._m:
+                m.collective = 0
+            return []
+        c = float(np.mean(u))
+        self._recent.append((c, self._pinv3 @ (u - c)))
+        if len(self._recent) < cfg.collective_samples:
+            return []
+        cs = np.array([r[0] for r in self._recent])
+        a = np.array([r[1] for r in self._recent])  # (W, 3)
+        cc, aa = cs - cs.mean(), a - a.mean(axis=0)
+        var = float(cc @ cc)
+        k, score = -1, 0.0
+        if math.sqrt(var / len(cs)) >= cfg.collective_std:
+            slope = (cc @ aa) / var  # (3,)
+            resid = aa - np.outer(cc, slope)
+            r2 = 1.0 - float((resid**2).sum()) / max(float((aa**2).sum()), 1e-12)
+            along = self._cols @ slope
+            k = int(np.argmax(along))
+            score = float(along[k]) * math.sqrt(max(r2, 0.0))
+            # a yaw that moves the collective asks for a spin direction, not one motor: the
+            # slope's roll/pitch part must be aimed at the motor's position and not be small
+            rp = float(np.linalg.norm(slope[:2]))
+            aimed = float(self._dirs[k] @ slope[:2]) >= cfg.collective_cos * rp
+            if rp < cfg.collective_rp_share * float(np.linalg.norm(slope)) or not aimed:
+                score = 0.0
+        out = []
+        for j, m in enumerate(self._m):
+            # a motor that stalls and recovers (an ESC desync) asks the whole lost demand of it
+            # now and then: the demand rule's, which tells intermittent from dead
+            calm = m.stalled >= cfg.collective_samples
+            m.collective = (
+                m.collective + 1 if j == k and score >= cfg.collective_min and calm else 0
+            )
+            if m.collective >= cfg.collective_confirm:
+                why = f"moment demand follows the collective along it (slope {score:.2f})"
+                out += self._fail(j + 1, "stuck", t, why)
         return out
 
     def _mid_range(self, x: float) -> bool:

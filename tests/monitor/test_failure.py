@@ -507,6 +507,24 @@ def test_simulated_stuck_quad_motors_named_from_outputs(tmp_path: Path) -> None:
     assert len(named) >= 6 and named.count("stuck") >= 5, named
 
 
+def test_simulated_stuck_hexa_motors_named_from_outputs_in_climbs(tmp_path: Path) -> None:
+    """A hexa-X flies around a stuck motor with the other five: from the outputs alone
+    (realistic simulator, seed 9, every mission) it is named only once the vehicle asks for a
+    change of thrust (the collective rule), on half of these flights, and never a wrong
+    motor."""
+    _motor_fault_flights(
+        tmp_path, "hexa-x", "single", "stuck", flights=8, seed=9, duration_s=40.0, wind="moderate"
+    )
+    named = []
+    for log in sorted(tmp_path.glob("flight_*.bin")):
+        (fault,) = json.loads(log.with_suffix(".json").read_text())["faults"]
+        found = detect_log(log, HEXA, rpm=False)
+        if found:
+            assert found[0].motor == fault["rotor"] and found[0].t_s >= fault["onset_s"], found
+            named.append((found[0].kind, found[0].rule))
+    assert sum(kind == "stuck" and "collective" in rule for kind, rule in named) >= 3, named
+
+
 def test_simulated_second_dead_motor_named_with_rpm(tmp_path: Path) -> None:
     """Two dead motors 1-3 s apart on the realistic simulator (seed 23: flight 5 loses motors 3
     and 4, opposite: the loop has turned 4 down to MOT_SPIN_MIN when it dies): with ESC RPM
@@ -559,3 +577,41 @@ def test_replay_prints_the_motor_failures() -> None:
     assert r.returncode == 0, r.stderr[-2000:]
     tail = r.stdout.split("motor failures (2):", 1)[1].splitlines()
     assert "motor 1 failed (forced)" in tail[1] and "motor 4 failed (forced)" in tail[2]
+
+
+def _climbing(frozen: int | None, follows: str) -> object:
+    """Hexa-X outputs climbing and descending (the collective 0.5 +- 0.06 of the range, a 12 s
+    period), with airflow-like noise on the demand. From 6 s, ``frozen`` (1-based) gives the
+    same thrust whatever the collective: the loop asks for its mixer column (roll, pitch, yaw)
+    in proportion to the collective's change since then (``follows`` "change"), or, for a
+    weaker motor, in proportion to the collective itself (``follows`` "thrust", a small share)."""
+    cols = np.array([[m.roll, m.pitch, m.rotation] for m in HEXA.motors])
+
+    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+        c = 0.5 + 0.06 * np.sin(2 * np.pi * t / 12.0)
+        demand = rng.normal(0.0, 0.01, 3)  # roll, pitch, yaw that no collective explains
+        if frozen is not None and t >= 6.0:
+            c0 = 0.5 + 0.06 * np.sin(2 * np.pi * 6.0 / 12.0)
+            gain = (c - c0) if follows == "change" else 0.05 * c
+            demand = demand + gain * cols[frozen - 1]
+        u = c + cols @ demand / 3.0 + rng.normal(0.0, 0.004, 6)
+        return np.round(1000.0 + 1000.0 * u)
+
+    return pwm
+
+
+def test_a_demand_that_follows_the_collective_along_one_motor_is_stuck_from_outputs() -> None:
+    """Outputs only, hexa-X: a motor frozen at its speed from 6 s makes the loop ask for its
+    roll, pitch and yaw in proportion to the collective's change, and it is named stuck once the
+    10 s regressed show enough of it (the right motor, not its opposite or a neighbour); the same climbs
+    healthy, or with a weaker motor whose demand follows the thrust itself, name nothing, and
+    with ESC RPM the RPM's own stuck rule judges instead."""
+    for k in (1, 4, 5):
+        found = _fly(FailureDetector(HEXA), _climbing(k, "change"), seconds=30.0, seed=k)
+        assert [(f.motor, f.kind) for f in found] == [(k, "stuck")], (k, found)
+        assert 8.0 <= found[0].t_s <= 30.0 and "collective" in found[0].rule
+    for seed in range(3):
+        assert _fly(FailureDetector(HEXA), _climbing(None, ""), seconds=40.0, seed=seed) == []
+        assert _fly(FailureDetector(HEXA), _climbing(2, "thrust"), seconds=40.0, seed=seed) == []
+    rpm = _fly(FailureDetector(HEXA), _climbing(1, "change"), _hover_rpm, 30.0, seed=1)
+    assert all("collective" not in f.rule for f in rpm), rpm
