@@ -60,6 +60,20 @@ def header_md(m: dict[str, Any], extra: dict[str, Any]) -> list[str]:
         + (f" (**fitted on scored airframes {', '.join(overlap)}**)" if overlap else "")
         + ".",
         *baseline_md(extra.get("in_flight_baseline")),
+        *noise_md(extra.get("noise_domain")),
+    ]
+
+
+def noise_md(n: dict[str, Any] | None) -> list[str]:
+    """The windows left out for their rotor-channel noise (the daemon's UNKNOWN), if any."""
+    if not n:
+        return []
+    return [
+        f"Noise domain: {n['windows_refused']} of {n['windows']} windows "
+        f"({n['windows_refused_pct']:g} %, on {n['flights_with_a_refused_window']} flights) "
+        f"are noisier than {n['margin']:g} x the model's training flights "
+        f"({n['limit']:g} {n['unit']} a state), the daemon's UNKNOWN: left out of every figure "
+        "(`--noise-margin 0` scores them)."
     ]
 
 

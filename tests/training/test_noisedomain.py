@@ -74,3 +74,6 @@ def test_evaluate_judges_as_the_daemon_inside_the_card_s_noise_domain(
     assert 0 < dom["windows_refused"] < dom["windows"]
     assert inside["n_windows"] < every["n_windows"]
     assert d_in["healthy_hours"] < d_all["healthy_hours"]
+    report = (tmp_path / "in" / "report.md").read_text()
+    assert f"Noise domain: {dom['windows_refused']} of {dom['windows']} windows" in report
+    assert "Noise domain" not in (tmp_path / "all" / "report.md").read_text()
