@@ -65,6 +65,7 @@ import numpy as np
 from monitor.decision import DecisionConfig
 from monitor.errors import FdiError
 from monitor.model.baseline import BaselineConfig
+from monitor.model.several import opens
 from training.alertlevels import Flight, judged_flights, published, validation_judge
 from training.evaluate import Selection, load_model, make_judge
 
@@ -110,7 +111,7 @@ def sizing_levels(
     rows: list[dict[str, Any]] = []
     few_at_quiet: np.ndarray | None = None
     for level in reversed(levels):  # the quiet level first: the others are measured against it
-        gate = np.count_nonzero(s >= level, axis=1) >= 2
+        gate = opens(s, level)
         pub = np.where(gate[:, None], s, o)
         within = np.abs(pub - y) <= 0.01
         few_share = 100.0 * within[~many].mean(axis=0) if (~many).any() else np.zeros(y.shape[1])

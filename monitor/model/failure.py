@@ -304,9 +304,10 @@ class FailureDetector:
         self._pinv3 = np.linalg.pinv(b3)  # (3, R)
         self._cols = b3 / np.linalg.norm(b3, axis=1, keepdims=True)
         self._collective_on = len(frame.motors) == 6
-        self._recent: deque[tuple[float, npt.NDArray[np.float64]]] = deque(
-            maxlen=self.cfg.collective_samples
-        )
+        # the last collective_samples (collective, roll, pitch, yaw demand), in no order (the
+        # regression does not need one): row ``_n % collective_samples`` is written next
+        self._recent = np.zeros((self.cfg.collective_samples, 4))
+        self._n = 0
         # the motors at the same position as each (coaxial twins), itself included
         self._twins = [
             [j for j in range(len(b)) if np.allclose(b[j], b[i], atol=1e-6)] for i in range(len(b))
@@ -355,7 +356,7 @@ class FailureDetector:
         self.failed.clear()
         self._m = [_Motor() for _ in self.frame.motors]
         self._flying_since = None
-        self._recent.clear()
+        self._n = 0
 
     # -- rules ---------------------------------------------------------------------------
     def _flying(self, t_s: float) -> bool:
@@ -374,7 +375,7 @@ class FailureDetector:
         )
         if not spinning:
             self._flying_since = None
-            self._recent.clear()
+            self._n = 0
             return []
         if self._flying_since is None:
             self._flying_since = s.t_s
@@ -530,20 +531,22 @@ class FailureDetector:
         spin the other way."""
         cfg = self.cfg
         if not self._collective_on or self.failed or self._has_rpm():
-            self._recent.clear()
+            self._n = 0
             for m in self._m:
                 m.collective = 0
             return []
         c = float(np.mean(u))
-        self._recent.append((c, self._pinv3 @ (u - c)))
-        if len(self._recent) < cfg.collective_samples:
+        w = cfg.collective_samples
+        self._recent[self._n % w, 0] = c
+        self._recent[self._n % w, 1:] = self._pinv3 @ (u - c)
+        self._n += 1
+        if self._n < w:
             return []
-        cs = np.array([r[0] for r in self._recent])
-        a = np.array([r[1] for r in self._recent])  # (W, 3)
-        cc, aa = cs - cs.mean(), a - a.mean(axis=0)
+        centred = self._recent - self._recent.mean(axis=0)
+        cc, aa = centred[:, 0], centred[:, 1:]  # the collective, the (roll, pitch, yaw) demand
         var = float(cc @ cc)
         k, score = -1, 0.0
-        if math.sqrt(var / len(cs)) >= cfg.collective_std:
+        if math.sqrt(var / w) >= cfg.collective_std:
             slope = (cc @ aa) / var  # (3,)
             resid = aa - np.outer(cc, slope)
             r2 = 1.0 - float((resid**2).sum()) / max(float((aa**2).sum()), 1e-12)

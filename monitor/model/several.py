@@ -34,6 +34,13 @@ from monitor.decision import SeverityFilter
 F64 = npt.NDArray[np.float64]
 
 
+def opens(severity: npt.ArrayLike, level: float) -> npt.NDArray[np.bool_]:
+    """The gate's rule: two or more of the several-rotor model's averaged estimates at ``level``
+    or above; ``severity`` (R,) or (N, R), one answer per state."""
+    s = np.asarray(severity, dtype=np.float64)
+    return np.asarray(np.count_nonzero(s >= level, axis=-1) >= 2)
+
+
 class SeveralGate:
     """The several-rotor estimates' average and the gate's choice, state by state."""
 
@@ -60,7 +67,7 @@ class SeveralGate:
         """``own``: the vehicle's model's averaged (severity, lo, hi) of this state; ``several``:
         the several-rotor model's window estimates. Returns what is published."""
         s, lo, hi = self.smoother.update(t_s, *several)
-        self.open = int(np.count_nonzero(s >= self.level)) >= 2
+        self.open = bool(opens(s, self.level))
         if not self.open:
             return own
         self.judged += 1
