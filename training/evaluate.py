@@ -49,7 +49,7 @@ from monitor.model.baseline import ABANDONED, BaselineConfig, InFlightBaseline, 
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model, ShippedModels
 from monitor.model.noise import NoiseGate, refused_windows
-from monitor.model.several import gate_series
+from monitor.model.several import gate_series, reads_flight_baseline
 from monitor.pipeline.frames import frame_by_name
 from monitor.pipeline.plausibility import PlausibilityConfig
 from monitor.report.onray import Outcome
@@ -434,7 +434,10 @@ def _published(
         cal.pwm_min_us if cal is not None else tl.pwm_min_us,
     )
     published = flight_published(j.model, x, t_end, j.decision.smooth_s, cal, bl, j.after, breaks)
-    published = _gated(j, x, t_end, cal, published, runs)
+    learnt = None
+    if bl.ready_t_s is not None and bl.calibration is not None and reads_flight_baseline(j.after):
+        learnt = (int(np.searchsorted(t_end, bl.ready_t_s, side="right")), bl.calibration)
+    published = _gated(j, x, t_end, cal, published, runs, learnt)
     if bl.ready_t_s is not None:
         tally.ready.append(bl.ready_t_s - float(t_end[0]))
     elif bl.state == ABANDONED:
@@ -451,21 +454,32 @@ def _gated(
     cal: Calibration | None,
     own: tuple[npt.NDArray[np.float32], ...],
     runs: Sequence[slice],
+    learnt: tuple[int, Calibration] | None = None,
 ) -> tuple[npt.NDArray[np.float32], ...]:
     """With a model for several damaged rotors, what the daemon publishes state by state
     (``monitor.model.several.gate_series``, afresh in each run of judged windows); else
-    ``own``."""
+    ``own``. ``learnt``: the first window after the flight's in-flight baseline was learnt and
+    its calibration, which the several-rotor model reads from there on, as the daemon's does
+    (``monitor.model.several.reads_flight_baseline``)."""
     if j.several is None or j.several.meta.several_level is None:
         return own
     level = j.several.meta.several_level
     pr = j.several.predict(x, calibration=cal)
+    series: tuple[npt.NDArray[np.float32], ...] = (pr.severity, pr.lo, pr.hi)
+    if learnt is not None and learnt[0] < len(t_end):
+        i0, flight_cal = learnt
+        rest = j.several.predict(x[i0:], calibration=flight_cal)
+        series = tuple(
+            np.concatenate([a[:i0], b])
+            for a, b in zip(series, (rest.severity, rest.lo, rest.hi), strict=True)
+        )
     parts = [
         gate_series(
             level,
             j.decision.smooth_s,
             t_end[r],
             tuple(a[r] for a in own),
-            (pr.severity[r], pr.lo[r], pr.hi[r]),
+            tuple(a[r] for a in series),
         )
         for r in runs
     ]

@@ -47,7 +47,7 @@ from monitor.model.baseline import (
 from monitor.model.calibrate import Calibration
 from monitor.model.infer import Model, Prediction
 from monitor.model.noise import NoiseDomain, NoiseGate
-from monitor.model.several import SeveralGate
+from monitor.model.several import SeveralGate, reads_flight_baseline
 from monitor.pipeline.config import PipelineConfig
 from monitor.pipeline.frames import (
     Frame,
@@ -845,10 +845,17 @@ class Engine:
         self, x: npt.NDArray[np.float32]
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         """The several-rotor model's (severity, lo, hi) of windows in model order, rotors in
-        vehicle order; it reads the vehicle's calibration, never the in-flight baseline's."""
+        vehicle order. It reads the calibration the model beside it reads where that model judges
+        the whole flight itself (no model for after the in-flight baseline: the flight's own
+        baseline, once learnt, calibrates both); else the vehicle's, never the in-flight
+        baseline's (``monitor.model.several.reads_flight_baseline``)."""
         assert self.several_model is not None
-        pred = self.several_model.predict(x, calibration=self._vehicle_model_calibration)
-        return self._in_vehicle_order(pred)
+        cal = (
+            self.model_calibration
+            if reads_flight_baseline(self.after_model)
+            else self._vehicle_model_calibration
+        )
+        return self._in_vehicle_order(self.several_model.predict(x, calibration=cal))
 
     def _end_flight(self) -> None:
         """Disarmed, landed or a gap: the flight's baseline and noise are forgotten."""
@@ -887,6 +894,10 @@ class Engine:
                             self.store.add(cal, p.t_s)
                         if j + 1 < len(wins):
                             sev[j + 1 :], lo[j + 1 :], hi[j + 1 :] = self._predict(x[j + 1 :])
+                            if several is not None and reads_flight_baseline(self.after_model):
+                                rest = self._predict_several(x[j + 1 :])
+                                for whole, part in zip(several, rest, strict=True):
+                                    whole[j + 1 :] = part
                 if self.several is not None and several is not None:
                     was = self.several.open
                     s_j, lo_j, hi_j = self.several.choose(

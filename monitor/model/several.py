@@ -18,6 +18,15 @@ states with fewer keep their accuracy (0.1 point) and no more healthy rotors are
 that opens on a single fault costs little: the several-rotor model sizes it almost as well. A
 state judged by the several-rotor model is counted (``SeveralGate.judged``).
 
+Calibration: the several-rotor model reads the windows with the calibration the vehicle's model
+reads where that model judges the whole flight itself (``reads_flight_baseline``): with the
+in-flight baseline on and no model for after it (an ESC-RPM vehicle with ``in_flight_baseline``
+enabled), the flight's own baseline, once learnt, calibrates both, so that a vehicle's healthy
+spread (propellers, motor tilt) opens the gate no more than it moves the vehicle's model. Where a
+model for after the baseline takes over (the motor-output pair), the several-rotor model keeps
+the vehicle's calibration: it was trained, and its level chosen, on uncalibrated windows, as the
+model before the baseline was.
+
 Failure modes: a second rotor below the level is sized by the single-rotor model, which reads it
 low; a single fault that opens the gate is sized by the several-rotor model, a little less well;
 two rotors damaged so alike that the several-rotor model reads their common part as a healthy
@@ -32,6 +41,14 @@ import numpy.typing as npt
 from monitor.decision import SeverityFilter
 
 F64 = npt.NDArray[np.float64]
+
+
+def reads_flight_baseline(after: object | None) -> bool:
+    """Whether the several-rotor model reads the in-flight baseline's calibration once it is
+    learnt: where no model for after the baseline is given (``after`` None), the vehicle's model
+    judges those calibrated windows itself, and the several-rotor model beside it reads them too
+    (module docstring)."""
+    return after is None
 
 
 def opens(severity: npt.ArrayLike, level: float) -> npt.NDArray[np.bool_]:

@@ -159,3 +159,48 @@ def test_replay_publishes_what_evaluate_scores_with_the_gate(tmp_path: Path, spe
     for k in range(len(t)):
         np.testing.assert_allclose(alone[round(float(t[k]), 3)], plain[k], atol=2e-5)
     assert int((np.abs(plain - sev) > 1e-4).any(axis=1).sum()) == judged
+
+
+@pytest.mark.parametrize("speed", ["max", "1000"], ids=["batch", "streaming"])
+def test_the_several_rotor_model_reads_the_flight_baseline_beside_an_rpm_model(
+    tmp_path: Path, speed: str
+) -> None:
+    """An ESC-RPM vehicle with the in-flight baseline on and no model for after it: once the
+    flight's baseline is learnt, the several-rotor model reads the windows with it, as the
+    vehicle's model does; the daemon (batch and streaming) publishes what ``fdi-train evaluate``
+    scores, and that differs from the several-rotor model read with the vehicle's calibration."""
+    from monitor.decision import DecisionConfig
+    from monitor.model.baseline import BaselineConfig, InFlightBaseline
+    from monitor.model.infer import Model
+    from monitor.pipeline.window import log_windows
+    from training.evaluate import InFlightTally, Selection, _gated, make_judge, published_series
+
+    models = tmp_path / "models"
+    models.mkdir()
+    own = make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", bias=-0.03)
+    _several(models / "hexa-x-rpm-several.onnx", bias=0.03, level=0.06)
+    d, published = _replay(
+        models, tmp_path, **{"replay.speed": speed, "in_flight_baseline.enabled": "true"}
+    )
+    assert d.engine.baseline is not None and d.engine.after_model is None
+    assert d.engine.baseline.flights == 1  # learnt in this flight
+    model = Model.load(own)
+    sel = Selection([], "flight", False, {})
+    ifb = BaselineConfig(enabled=True)
+    j = make_judge(own, model, sel, None, None, DecisionConfig(), 1, ifb, None, "auto")
+    assert j.several is not None and j.after is None and j.ifb is not None
+    tl, w = log_windows(FAULT_LOG, j.cfg)
+    t = np.asarray(w.t_end_s, np.float64)
+    (sev, _, _), bl = published_series(j, "fixture", tl, w.x, t, None, InFlightTally())
+    assert isinstance(bl, InFlightBaseline) and bl.ready_t_s is not None
+    assert len(published) == len(t) > 100
+    for k in range(len(t)):
+        np.testing.assert_allclose(published[round(float(t[k]), 3)], sev[k], atol=2e-5)
+    # the same flight with the several-rotor model on the vehicle's calibration alone
+    from monitor.model.baseline import flight_published
+
+    own_series = flight_published(model, w.x, t, j.decision.smooth_s, None, bl, None)
+    uncal = _gated(j, w.x, t, None, own_series, [slice(0, len(t))])[0]
+    after = t > bl.ready_t_s
+    assert np.abs(uncal[after] - sev[after]).max() > 1e-3
+    np.testing.assert_allclose(uncal[~after], sev[~after], atol=2e-5)
