@@ -61,7 +61,10 @@
 
 # in_flight_baseline:
 ##  learn each flight's healthy rotor shares in the air (its CG and trim) and judge the rest of the
-##  flight calibrated by them (docs/evaluation.md, Design notes): for every vehicle
+##  flight calibrated by them (docs/evaluation.md, Design notes): for every vehicle. On a vehicle
+##  with ESC RPM whose healthy flights raise alerts (propellers and motors less alike than the
+##  simulator's), true with model.several_path: off and a store below: docs/realism.md, "ESC RPM
+##  with the in-flight baseline"
 #   enabled: false
 ##  for a vehicle judged from its motor outputs (no ESC RPM), whatever `enabled` says
 #   motor_outputs: true

@@ -14,6 +14,8 @@
 #   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
+#   bash training/protocols.sh effects       # which realism effect misleads which shipped hexa-X model (docs/realism.md)
+#   bash training/protocols.sh rpm-inflight  # hexa-x-rpm with the in-flight baseline, alone and with hexa-x-rpm-several (docs/realism.md)
 #   bash training/protocols.sh noise         # the shipped hexa-X models' noise domain in their cards (monitor.model.noise)
 #   bash training/protocols.sh realflights   # docs/real-flights.md, the real vehicles (../shared)
 #   bash training/protocols.sh all
@@ -390,6 +392,35 @@ realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out 
     $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm-domain" \
       --no-plots "${pair[@]}"
   done; }
+effects() {  # docs/realism.md, "Which effect misleads which model": 20 healthy flights per realism
+  # effect with that effect alone on (data/effects/EFFECT; none: every effect off), each shipped
+  # hexa-X model alone on every window, and hexa-x-rpm with hexa-x-rpm-several beside it
+  local all="vibration asymmetry battery estimator log_format pilot cut airflow idle" e off
+  local pair=(--in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx)
+  for e in $all none; do
+    off=$(tr ' ' '\n' <<< "$all" | grep -vx "$e" | paste -sd,)
+    [ -f "data/effects/$e/manifest.json" ] || $GEN --realism-off "$off" --out "data/effects/$e" \
+      $MIX --flights 20 --seed 5243 --faults none --wind calm
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/effects/$e" --out "reports/effects-$e-pwm" \
+      --no-plots "${pair[@]}" --several-model none --noise-margin 0
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/effects/$e" --out "reports/effects-$e-rpm" \
+      --no-plots --several-model none --noise-margin 0
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/effects/$e" --out "reports/effects-$e-rpm-several" \
+      --no-plots --noise-margin 0
+  done; }
+rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa-x-rpm judged with
+  # each flight's own baseline (in_flight_baseline.enabled; the model itself after it), alone and
+  # with hexa-x-rpm-several beside it (which then reads the same baseline), against the default;
+  # on the data sets of rpm, realism and multi (run those first)
+  local set ifb=(--in-flight-baseline on --in-flight-model none --noise-margin 0)
+  for set in main-wide realism-exp-off realism-exp realism-healthy multi/double multi/triple; do
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-${set//\//-}" \
+      --no-plots "${ifb[@]}" --several-model none
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-${set//\//-}-several" \
+      --no-plots "${ifb[@]}"
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-${set//\//-}-several" \
+      --no-plots --noise-margin 0
+  done; }
 quad_healthy() {  # the quad-X models on 80 more healthy flights of data/quad's airframes
   # (the healthy parts' airframe seeds, other flight seeds): 1.1 h for the false-alarm figure
   local q="--frame quad-x --duration 60 --mission mix --airframes 10" m=models
@@ -629,8 +660,10 @@ case "${1:-all}" in
   frames) frames ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
+  effects) effects ;;
+  rpm-inflight) rpm_inflight ;;
   noise) noise ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
