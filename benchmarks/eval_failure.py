@@ -21,6 +21,9 @@ per frame in moderate wind and 24 dead ones in strong wind, ``INTERMITTENT_SEEDS
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
+A flight with two or more failed motors also records how long the vehicle flew after the last
+of them (``last_loss_to_ground_s``: to the first estimated height below ``GROUND_M``; None
+where it flew to the end of the log), the time a detector has to name that motor.
 """
 
 from __future__ import annotations
@@ -38,17 +41,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "eval_failure.json"
 MOTOR_KINDS = ("dead", "forced", "stuck", "intermittent")
+GROUND_M = 0.3  # estimated height above the take-off point at which the vehicle is down
 
 
-def run_log(path: Path, rpm: bool = True) -> tuple[dict[str, Any], list[Any], float]:
-    """(label, failures in order, flown seconds) of one simulated log."""
+def run_log(path: Path, rpm: bool = True) -> tuple[dict[str, Any], list[Any], float, float | None]:
+    """(label, failures in order, flown seconds, seconds from the last failed motor's onset to
+    the ground: ``last_loss_to_ground_s``, None with fewer than two or no ground contact) of one
+    simulated log."""
     from monitor.logs.readers import iter_log_samples, load_log
     from monitor.model.failure import FailureDetector
     from monitor.pipeline.frames import frame_by_name
 
     label = json.loads(path.with_suffix(".json").read_text())
-    params = load_log(path).params
-    det = FailureDetector(frame_by_name(label["frame"]), params=params)
+    data = load_log(path)
+    det = FailureDetector(frame_by_name(label["frame"]), params=data.params)
     found = []
     t_end = 0.0
     for s in iter_log_samples(path):
@@ -56,7 +62,14 @@ def run_log(path: Path, rpm: bool = True) -> tuple[dict[str, Any], list[Any], fl
         if not rpm and s.stream.startswith("esc"):
             continue
         found += det.push(s)
-    return label, found, t_end
+    onsets = [f["onset_s"] for f in label["faults"] if f["kind"] in MOTOR_KINDS]
+    to_ground = None
+    ekf = data.streams.get("ekf")
+    if len(onsets) >= 2 and ekf is not None:
+        down = np.flatnonzero((ekf.t_s > max(onsets)) & (-ekf.values["pd"] < GROUND_M))
+        if down.size:
+            to_ground = round(float(ekf.t_s[down[0]]) - max(onsets), 3)
+    return label, found, t_end, to_ground
 
 
 def judge(label: dict[str, Any], found: list[Any]) -> dict[str, Any]:
@@ -93,8 +106,10 @@ def evaluate(dirs: list[Path], rpm: bool) -> dict[str, Any]:
     healthy_s = 0.0
     for d in dirs:
         for p in sorted(d.glob("flight_*.bin")):
-            label, found, t_end = run_log(p, rpm)
+            label, found, t_end, to_ground = run_log(p, rpm)
             row = judge(label, found)
+            if sum(f["kind"] in MOTOR_KINDS for f in label["faults"]) >= 2:
+                row["last_loss_to_ground_s"] = to_ground
             row.update(
                 log=str(p.relative_to(d.parent)),
                 frame=label["frame"],
@@ -115,6 +130,23 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
     out["false_alarms_per_hour"] = (
         round(out["false_alarm_flights"] / (healthy_s / 3600), 3) if healthy_s else None
     )
+    several = [r for r in rows if "last_loss_to_ground_s" in r]
+    if several:
+        down = np.array(
+            [r["last_loss_to_ground_s"] for r in several if r["last_loss_to_ground_s"] is not None]
+        )
+        out["last_loss_to_ground_s"] = {
+            "flights": len(several),
+            "still_flying_at_the_end": len(several) - int(down.size),
+            **(
+                {
+                    q: round(float(np.quantile(down, v)), 3)
+                    for q, v in (("min", 0), ("p50", 0.5), ("p90", 0.9), ("max", 1.0))
+                }
+                if down.size
+                else {}
+            ),
+        }
     partial = [r for r in rows if "named_failed" in r]
     out["partial_loss_flights"] = len(partial)
     out["partial_loss_named_failed"] = sum(r["named_failed"] for r in partial)
