@@ -411,7 +411,7 @@ effects() {  # docs/realism.md, "Which effect misleads which model": 20 healthy 
 rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa-x-rpm judged with
   # each flight's own baseline (in_flight_baseline.enabled; the model itself after it), alone and
   # with hexa-x-rpm-several beside it (which then reads the same baseline), against the default;
-  # on the data sets of rpm, realism and multi (run those first)
+  # on the data sets of rpm, realism, multi and hexa-real (run those first)
   local set ifb=(--in-flight-baseline on --in-flight-model none --noise-margin 0)
   for set in main-wide realism-exp-off realism-exp realism-healthy multi/double multi/triple; do
     $EVAL --model models/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-${set//\//-}" \
@@ -420,6 +420,14 @@ rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa
       --no-plots "${ifb[@]}"
     $EVAL --model models/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-${set//\//-}-several" \
       --no-plots --noise-margin 0
+  done
+  # the realistic hexa-X RPM network (models/experimental, hexa_real's data sets) with and
+  # without the baseline, at the alert levels of its card
+  for set in hexa-real hexa-real-healthy; do
+    $EVAL --model models/experimental/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-experimental-$set" \
+      --no-plots "${ifb[@]}" --several-model none
+    $EVAL --model models/experimental/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-experimental-$set" \
+      --no-plots --several-model none
   done; }
 quad_healthy() {  # the quad-X models on 80 more healthy flights of data/quad's airframes
   # (the healthy parts' airframe seeds, other flight seeds): 1.1 h for the false-alarm figure
