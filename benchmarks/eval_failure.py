@@ -16,8 +16,9 @@ frame and hour to generate, 2 more to score). ``--realism-off`` is passed to the
 ``--double-dead`` writes only flights with two dead motors instead (16 per frame, moderate wind,
 onsets 1-3 s apart), ``--stuck`` the held-out stuck sets (quad-X and hexa-X: 24 stuck motors
 per frame in moderate wind and the healthy hours, each with seeds of its own, ``STUCK_SEEDS``),
-and ``--intermittent`` the held-out intermittent sets (quad-X and hexa-X: 24 intermittent motors
-per frame in moderate wind and 24 dead ones in strong wind, ``INTERMITTENT_SEEDS``).
+and ``--intermittent`` the held-out intermittent sets (quad-X, hexa-X, octa-X and octa-quad-X:
+24 intermittent motors per frame in moderate wind and 24 dead ones in strong wind,
+``INTERMITTENT_SEEDS``).
 
 A healthy flight's failure is a false alarm. A fault flight counts as detected when the first
 failure named is on a failed rotor after its onset; the delay is from the onset to that sample.
@@ -177,7 +178,12 @@ def summarise(rows: list[dict[str, Any]], healthy_s: float) -> dict[str, Any]:
 # the held-out stuck sets' seeds per frame: stuck flights, healthy in strong and in light wind
 STUCK_SEEDS = {"quad-x": (41, 142, 141), "hexa-x": (43, 144, 143)}
 # the held-out intermittent sets' seeds per frame: intermittent motors, dead motors
-INTERMITTENT_SEEDS = {"quad-x": (45, 47), "hexa-x": (46, 48)}
+INTERMITTENT_SEEDS = {
+    "quad-x": (45, 47),
+    "hexa-x": (46, 48),
+    "octa-x": (245, 246),
+    "octa-quad-x": (247, 248),
+}
 
 
 def _sets(frame: str, n_healthy: int, which: str = "") -> list[tuple[str, list[str]]]:

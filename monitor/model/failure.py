@@ -65,7 +65,10 @@ A failed motor is named with its kind:
   median, mid-range, for ``recover_samples`` samples), and returns, aimed at it again, within
   ``intermittent_window_s``: a dead motor's moment is missing for as long as the vehicle flies,
   so its outputs never come together (and a stall too short to raise the demand shows nothing).
-  Not on the octa frames: seven motors can hold a lost one's moment with every output together.
+  The octa frames hold a lost motor with every output together; there the recovery is the
+  motor's own: its output back within ``recover_own`` of the others' median and the demand
+  along it within ``recover_own`` of none (a dead motor's output stays raised, its moment
+  asked for).
 
 A failure is latched until the vehicle disarms; a change of kind is reported again. The rules run
 only while flying: armed (or no arming stream) with the mean output above ``flying_min`` for
@@ -182,6 +185,10 @@ class FailureConfig:
     # and back: intermittent
     recover_spread: float = 0.1
     recover_samples: int = 5
+    # on the octa frames, which hold a lost motor with every output that near the others: the
+    # motor's own output within this of the others' median and the demand along it within this
+    # of none (a dead motor's stays raised, its demand asked for, as long as the vehicle flies)
+    recover_own: float = 0.08
 
     def __post_init__(self) -> None:
         flag(self, "failure", "enabled")
@@ -224,6 +231,7 @@ class _Motor:
     together: int = 0  # outputs-only intermittent rule: samples with every output together
     recovered_t: float | None = None  # the last sample ending recover_samples of them
     again: int = 0  # and the demand along this motor since, in a row
+    again_low: int = 0  # the same, of the lower demand (the octa frames)
     demand_named: bool = False  # named dead by the outputs' demand rule
     held: int = 0
     held_value: float = math.nan
@@ -294,9 +302,10 @@ class FailureDetector:
         # octa frames): a quad-X or hexa-X loop cannot hold it inside the mixer's range for long,
         # and there a lower demand is more often a stuck motor's opposite, raised
         self._demand_low_min = self.cfg.demand_low_min * scale if scale < 1.0 else math.inf
-        # and the outputs-only intermittent rule only where it is not: an octa can hold a lost
-        # motor with every output within recover_spread of the others
-        self._comes_back_on = scale >= 1.0
+        # the outputs-only intermittent rule's recovery: every output together where the loop
+        # cannot hold a lost motor so (quad-X, hexa-X); the motor's own output and demand where
+        # it can (an octa holds one with every output within recover_spread of the others)
+        self._recovery_by_spread = scale >= 1.0
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
         # the collective rule (six-motor frames, outputs only): each motor's mixer column
         # (roll, pitch, yaw), and the outputs -> those demands
@@ -463,26 +472,37 @@ class FailureDetector:
         and the next stall asks for the same demand along it again (the demand rule's hit,
         ``demand_samples`` in a row, within ``intermittent_window_s`` of the recovery). Judged
         only for a motor the demand rule named, while it is the one failed (a second failure
-        changes the balance), and not on the octa frames, whose loop can hold a lost motor with
-        every output that near the others."""
+        changes the balance). The octa frames' loop can hold a lost motor with every output that
+        near the others; there the motor itself tells: its own output within ``recover_own`` of
+        the others' median and the demand along it within ``recover_own`` of none, for
+        ``recover_samples`` samples (a dead motor's output stays raised and its moment asked
+        for), and the demand back is the demand rule's hit or its lower demand's."""
         cfg = self.cfg
-        if len(self.failed) != 1 or not self._comes_back_on:
+        if len(self.failed) != 1:
             return []
         motor = next(iter(self.failed))
         m = self._m[motor - 1]
         if m.kind != "dead" or not m.demand_named:
             return []
+        k, score, hit, low = self._aimed(u)
         med = float(np.median(u))
-        together = float(np.max(np.abs(u - med))) <= cfg.recover_spread and self._mid_range(med)
+        if self._recovery_by_spread:
+            together = float(np.max(np.abs(u - med))) <= cfg.recover_spread
+        else:
+            j = motor - 1
+            own = float(u[j] - np.median(np.delete(u, j)))
+            along = float(self._dirs[j] @ (self._pinv @ (u - u.mean())))
+            together = abs(own) < cfg.recover_own and abs(along) < cfg.recover_own
+        together = together and self._mid_range(med)
         m.together = m.together + 1 if together else 0
         if m.together >= cfg.recover_samples:
             m.recovered_t = t
         if m.recovered_t is None or t - m.recovered_t > cfg.intermittent_window_s:
-            m.again = 0
+            m.again = m.again_low = 0
             return []
-        k, score, hit, _ = self._aimed(u)
         m.again = m.again + 1 if hit and k == motor - 1 else 0
-        if m.again < cfg.demand_samples:
+        m.again_low = m.again_low + 1 if low and k == motor - 1 else 0
+        if m.again < cfg.demand_samples and m.again_low < cfg.demand_low_samples:
             return []
         return self._fail(
             motor,

@@ -197,22 +197,33 @@ def test_an_output_demand_that_goes_away_and_comes_back_is_an_intermittent_motor
         assert [(f.motor, f.kind) for f in found] == [(3, "dead")], (spans, found)
 
 
-def test_an_octa_demand_that_goes_away_and_comes_back_stays_dead() -> None:
-    """An octa can hold a lost motor with every output near the others: the outputs coming
-    together say nothing of a recovery there, and the outputs-only intermittent rule is off."""
+def test_an_octa_motor_is_intermittent_only_when_its_own_output_comes_back() -> None:
+    """An octa can hold a lost motor with every output near the others, so there the motor
+    itself tells a recovery: between two stalls of motor 3, its own output back with the others
+    and no demand along it is intermittent; held instead a little above the others (90 us, every
+    output still within 0.1 of their median, which on a hexa would read as together), it is the
+    loop still asking a dead motor for its thrust: dead."""
     octa = frame_by_name("octa-x")
     b = np.array([[m.roll, m.pitch] for m in octa.motors])
     towards = (b / np.linalg.norm(b, axis=1, keepdims=True)) @ (b[2] / np.linalg.norm(b[2]))
 
-    def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
-        p = np.round(1550 + 25 * np.sin(t + np.arange(8)) + rng.normal(0, 8, 8))
-        if 4.0 <= t < 5.0 or 6.5 <= t < 7.5:
-            p = p + np.round(150 * towards)
-            p[2] += 150
-            p[np.argmin(towards)] -= 150
-        return p
+    def flight(held_between: bool) -> object:
+        def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+            p = np.round(1550 + 25 * np.sin(t + np.arange(8)) + rng.normal(0, 8, 8))
+            if 4.0 <= t < 5.0 or 6.5 <= t < 7.5:
+                p = p + np.round(150 * towards)
+                p[2] += 150
+                p[np.argmin(towards)] -= 150
+            elif held_between and 5.0 <= t < 6.5:
+                p[2] += 90
+            return p
 
-    found = _fly(FailureDetector(octa), pwm, seconds=10.0)
+        return pwm
+
+    found = _fly(FailureDetector(octa), flight(False), seconds=10.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead"), (3, "intermittent")], found
+    assert 6.5 <= found[1].t_s <= 7.5 and "again" in found[1].rule
+    found = _fly(FailureDetector(octa), flight(True), seconds=10.0)
     assert [(f.motor, f.kind) for f in found] == [(3, "dead")], found
 
 
