@@ -309,6 +309,19 @@ quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact netwo
   [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
   levelled_pair quad-x-pwm runs/quad-x-pwm "$inf" data/quad models quad-x-pwm-pair
   noisefloor data/quad quad-x; }
+quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM: quad-x-rpm.yaml on data/quad's rpm,
+  # its alert levels chosen on the validation flights and data/quad-valhealthy, scored on the test
+  # flights and on data/quad-healthy, also with the in-flight baseline (docs/frames.md, "quad-X
+  # with ESC RPM")
+  data_quad; quad_valhealthy; quad_healthy_data
+  local m=models
+  [ -f runs/quad-x-rpm/baseline.json ] || $FIT --data data/quad --out runs/quad-x-rpm --config training/configs/quad-x-rpm.yaml
+  levelled_model quad-x-rpm runs/quad-x-rpm data/quad $m quad-x-rpm data/quad-valhealthy
+  $EVAL --model $m/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-healthy --no-plots
+  $EVAL --model $m/quad-x-rpm.onnx --data data/quad --out reports/quad-x-rpm-inflight --no-plots \
+    --in-flight-baseline on --in-flight-model none
+  $EVAL --model $m/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-inflight-healthy \
+    --no-plots --in-flight-baseline on --in-flight-model none; }
 noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
   local c
   for c in pwm rpm; do
@@ -429,12 +442,16 @@ rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa
     $EVAL --model models/experimental/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-experimental-$set" \
       --no-plots --several-model none
   done; }
-quad_healthy() {  # the quad-X models on 80 more healthy flights of data/quad's airframes
-  # (the healthy parts' airframe seeds, other flight seeds): 1.1 h for the false-alarm figure
-  local q="--frame quad-x --duration 60 --mission mix --airframes 10" m=models
-  gen_realistic data/parts/q-heldout-light $q --flights "$(n 40)" --seed 606 --airframe-seed 64 --faults none --wind light
-  gen_realistic data/parts/q-heldout-moderate $q --flights "$(n 40)" --seed 607 --airframe-seed 65 --faults none --wind moderate
+quad_healthy_data() {  # 80 more healthy flights of data/quad's airframes (the healthy parts'
+  # airframe seeds, other flight seeds): 1.1 h for the false-alarm figure (data/quad-healthy)
+  local q="--frame quad-x --duration 60 --mission mix --airframes 10"
+  gen_realistic data/parts/q-heldout-light $q --flights 40 --seed 606 --airframe-seed 64 --faults none --wind light
+  gen_realistic data/parts/q-heldout-moderate $q --flights 40 --seed 607 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad-healthy/manifest.json ] || merge data/quad-healthy data/parts/q-heldout-{light,moderate}
+}
+quad_healthy() {  # the quad-X models on data/quad-healthy
+  local m=models
+  quad_healthy_data
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model $m/quad-x-pwm-inflight.onnx --in-flight-baseline auto \
     --data data/quad-healthy --out reports/quad-x-pwm-pair-healthy --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model none --in-flight-baseline auto \
@@ -659,6 +676,7 @@ case "${1:-all}" in
   quad-data) data_quad ;;
   quad) quad; quad_healthy ;;
   quad-healthy) quad_healthy ;;
+  quad-rpm) quad_rpm ;;
   quad-xl) quad_xl ;;
   multi) multi ;;
   multi-pwm) multi_pwm ;;
@@ -672,6 +690,6 @@ case "${1:-all}" in
   rpm-inflight) rpm_inflight ;;
   noise) noise ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
