@@ -420,6 +420,13 @@ effects() {  # docs/realism.md, "Which effect misleads which model": 20 healthy 
       --no-plots --several-model none --noise-margin 0
     $EVAL --model models/hexa-x-rpm.onnx --data "data/effects/$e" --out "reports/effects-$e-rpm-several" \
       --no-plots --noise-margin 0
+    # the quad-X models (trained on the realistic simulator), at the alert levels of their cards
+    [ -f "data/effects/quad-$e/manifest.json" ] || $GEN --realism-off "$off" --out "data/effects/quad-$e" \
+      --frame quad-x $MIX --flights 20 --seed 5243 --faults none --wind calm
+    $EVAL --model models/quad-x-pwm.onnx --data "data/effects/quad-$e" --out "reports/effects-quad-$e-pwm" \
+      --no-plots --in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx
+    $EVAL --model models/quad-x-rpm.onnx --data "data/effects/quad-$e" --out "reports/effects-quad-$e-rpm" \
+      --no-plots
   done; }
 rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa-x-rpm judged with
   # each flight's own baseline (in_flight_baseline.enabled; the model itself after it), alone and
