@@ -309,18 +309,23 @@ quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact netwo
   [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
   levelled_pair quad-x-pwm runs/quad-x-pwm "$inf" data/quad models quad-x-pwm-pair
   noisefloor data/quad quad-x; }
-quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM: quad-x-rpm.yaml on data/quad's rpm,
-  # its alert levels chosen on the validation flights and data/quad-valhealthy, scored on the test
-  # flights and on data/quad-healthy, also with the in-flight baseline (docs/frames.md, "quad-X
-  # with ESC RPM")
-  data_quad; quad_valhealthy; quad_healthy_data
-  local m=models
-  [ -f runs/quad-x-rpm/baseline.json ] || $FIT --data data/quad --out runs/quad-x-rpm --config training/configs/quad-x-rpm.yaml
-  levelled_model quad-x-rpm runs/quad-x-rpm data/quad $m quad-x-rpm data/quad-valhealthy
-  $EVAL --model $m/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-healthy --no-plots
-  $EVAL --model $m/quad-x-rpm.onnx --data data/quad --out reports/quad-x-rpm-inflight --no-plots \
+quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "quad-X with ESC
+  # RPM"): the quad-X recipe on the rpm of data/quad (quad-x-rpm.yaml, runs/quad-rpm-models) and
+  # of data/quad-xl (quad-x-rpm-xl.yaml: shipped, chosen on the validation flights), each with its
+  # alert levels chosen on the validation flights and data/quad-valhealthy, scored on the test
+  # flights and on data/quad-healthy; the shipped one also with the in-flight baseline
+  data_quad_xl; quad_valhealthy; quad_healthy_data
+  local run d m
+  for run in quad-x-rpm:data/quad:runs/quad-rpm-models quad-x-rpm-xl:data/quad-xl:models; do
+    IFS=: read -r run d m <<< "$run"
+    [ -f "runs/$run/baseline.json" ] || $FIT --data "$d" --out "runs/$run" --config "training/configs/$run.yaml"
+    mkdir -p "$m"
+    levelled_model quad-x-rpm "runs/$run" "$d" "$m" "$run" data/quad-valhealthy
+    $EVAL --model "$m/quad-x-rpm.onnx" --data data/quad-healthy --out "reports/$run-healthy" --no-plots
+  done
+  $EVAL --model models/quad-x-rpm.onnx --data data/quad --out reports/quad-x-rpm-xl-inflight --no-plots \
     --in-flight-baseline on --in-flight-model none
-  $EVAL --model $m/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-inflight-healthy \
+  $EVAL --model models/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-xl-inflight-healthy \
     --no-plots --in-flight-baseline on --in-flight-model none; }
 noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
   local c
@@ -335,12 +340,10 @@ quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes
   gen_realistic data/parts/q-valhealthy-moderate $q --flights 40 --seed 609 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad-valhealthy/manifest.json ] || merge data/quad-valhealthy data/parts/q-valhealthy-{light,moderate}
 }
-quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X
-  # pair on data/quad plus 1080 training-only flights of 150 more airframes (data/quad-xl), its
-  # levels chosen with data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only:
-  # not shipped)
-  data_quad; quad_valhealthy
-  local q="--frame quad-x --duration 60 --mission mix --airframes 30" p=data/parts/qx m=runs/quad-xl-models r
+data_quad_xl() {  # data/quad-xl: data/quad plus 1080 training-only flights of 150 more drawn
+  # airframes (prefix qx-; the validation and test flights are data/quad's)
+  data_quad
+  local q="--frame quad-x --duration 60 --mission mix --airframes 30" p=data/parts/qx
   gen_realistic $p-calm $q --flights 300 --seed 661 --airframe-seed 161 --faults single --onset random --wind calm
   gen_realistic $p-light $q --flights 300 --seed 662 --airframe-seed 162 --faults single --onset random --wind light
   gen_realistic $p-moderate $q --flights 240 --seed 663 --airframe-seed 163 --faults single --onset random --wind moderate
@@ -348,6 +351,13 @@ quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": 
   gen_realistic $p-healthy-moderate $q --flights 120 --seed 665 --airframe-seed 165 --faults none --wind moderate
   [ -f data/quad-xl/manifest.json ] || merge data/quad-xl data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate} \
     $p-{calm,light,moderate,healthy-light,healthy-moderate}
+}
+quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X
+  # pair on data/quad plus 1080 training-only flights of 150 more airframes (data/quad-xl), its
+  # levels chosen with data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only:
+  # not shipped)
+  data_quad; data_quad_xl; quad_valhealthy
+  local m=runs/quad-xl-models r
   for r in quad-x-pwm-xl quad-x-pwm-inflight-xl; do
     [ -f "runs/$r/baseline.json" ] || $FIT --data data/quad-xl --out "runs/$r" --config "training/configs/$r.yaml"
   done

@@ -1,5 +1,6 @@
-# The quad-X ESC-RPM model: quad-x-pwm.yaml's recipe on the ESC rpm of the same flights of
-# data/quad (`SCALE=2 bash training/protocols.sh quad-rpm`), for a quad-X with ESC telemetry.
+# The quad-X ESC-RPM recipe: quad-x-pwm.yaml's recipe on the ESC rpm of the same flights of
+# data/quad (`SCALE=2 bash training/protocols.sh quad-rpm`, runs/quad-rpm-models: compared, not
+# shipped; models/quad-x-rpm.onnx is quad-x-rpm-xl.yaml's, on four times the flights).
 model: compact
 # roll, pitch, u, v, w, p, q, r and the 4 rotor channels (relative position and yaw name the
 # manoeuvre, not the fault)
