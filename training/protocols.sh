@@ -14,6 +14,7 @@
 #   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
 #   bash training/protocols.sh realism       # the shipped hexa-X models on realistic flights (docs/realism.md)
+#   bash training/protocols.sh hexa-plus-xl  # the hexa-plus RPM recipe on four times the flights (docs/frames.md)
 #   bash training/protocols.sh effects       # which realism effect misleads which shipped hexa-X model (docs/realism.md)
 #   bash training/protocols.sh rpm-inflight  # hexa-x-rpm with the in-flight baseline, alone and with hexa-x-rpm-several (docs/realism.md)
 #   bash training/protocols.sh noise         # the shipped hexa-X models' noise domain in their cards (monitor.model.noise)
@@ -528,6 +529,23 @@ frame_rpm() {  # FRAME: models/experimental/FRAME-rpm.onnx, the same recipe on t
   [ -f "runs/$f-rpm/baseline.json" ] || $FIT --data "data/$f" --out "runs/$f-rpm" --config "training/configs/$f-rpm.yaml"
   levelled_model "$f-rpm" "runs/$f-rpm" "data/$f" $m "$f-rpm" "data/$f-valhealthy"
   $EVAL --model "$m/$f-rpm.onnx" --data "data/$f-healthy" --out "reports/$f-rpm-healthy" --no-plots; }
+hexa_plus_xl() {  # docs/frames.md: hexa-plus-rpm.yaml's recipe on four times the flights
+  # (data/hexa-plus-xl: data/hexa-plus and 1080 training-only flights of 150 more airframes,
+  # prefix hpx-), levelled and scored as frame_rpm's (runs/hexa-plus-xl-models: not shipped)
+  data_frame hexa-plus hp 800
+  local q="--frame hexa-plus --duration 60 --mission mix --airframes 30" p=data/parts/hpx m=runs/hexa-plus-xl-models
+  gen_realistic $p-calm $q --flights 300 --seed 861 --airframe-seed 181 --faults single --onset random --wind calm
+  gen_realistic $p-light $q --flights 300 --seed 862 --airframe-seed 182 --faults single --onset random --wind light
+  gen_realistic $p-moderate $q --flights 240 --seed 863 --airframe-seed 183 --faults single --onset random --wind moderate
+  gen_realistic $p-healthy-light $q --flights 120 --seed 864 --airframe-seed 184 --faults none --wind light
+  gen_realistic $p-healthy-moderate $q --flights 120 --seed 865 --airframe-seed 185 --faults none --wind moderate
+  [ -f data/hexa-plus-xl/manifest.json ] || merge data/hexa-plus-xl data/parts/hp-{calm,light,moderate,healthy-light,healthy-moderate} \
+    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+  [ -f runs/hexa-plus-rpm-xl/baseline.json ] || $FIT --data data/hexa-plus-xl --out runs/hexa-plus-rpm-xl \
+    --config training/configs/hexa-plus-rpm-xl.yaml
+  mkdir -p $m
+  levelled_model hexa-plus-rpm runs/hexa-plus-rpm-xl data/hexa-plus-xl $m hexa-plus-rpm-xl data/hexa-plus-valhealthy
+  $EVAL --model $m/hexa-plus-rpm.onnx --data data/hexa-plus-healthy --out reports/hexa-plus-rpm-xl-healthy --no-plots; }
 frame() {  # FRAME: frame_pair with the frame's part prefix and seeds
   case $1 in
     hexa-plus) frame_pair hexa-plus hp 800 ;;
@@ -701,6 +719,7 @@ case "${1:-all}" in
   hexa-real-data) data_hexa_real ;;
   hexa-plus|octa-x|octa-quad-x) frame "$1" ;;
   frames) frames ;;
+  hexa-plus-xl) hexa_plus_xl ;;
   hexa-real) hexa_real ;;
   realism) realism ;;
   effects) effects ;;
@@ -708,5 +727,5 @@ case "${1:-all}" in
   noise) noise ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
