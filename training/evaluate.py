@@ -35,7 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -418,11 +418,12 @@ def _published(
     runs = _runs(breaks, len(t_end))
     if j.ifb is None:
         pr = j.model.predict(x, calibration=cal)
-        parts = [
-            smooth_series(j.decision.smooth_s, t_end[r], pr.severity[r], pr.lo[r], pr.hi[r])
-            for r in runs
-        ]
-        own = tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
+        own = _by_run(
+            runs,
+            lambda r: smooth_series(
+                j.decision.smooth_s, t_end[r], pr.severity[r], pr.lo[r], pr.hi[r]
+            ),
+        )
         return _gated(j, x, t_end, cal, own, runs), None
     bl = InFlightBaseline(
         j.ifb,
@@ -464,25 +465,27 @@ def _gated(
     if j.several is None or j.several.meta.several_level is None:
         return own
     level = j.several.meta.several_level
-    pr = j.several.predict(x, calibration=cal)
-    series: tuple[npt.NDArray[np.float32], ...] = (pr.severity, pr.lo, pr.hi)
-    if learnt is not None and learnt[0] < len(t_end):
-        i0, flight_cal = learnt
-        rest = j.several.predict(x[i0:], calibration=flight_cal)
-        series = tuple(
-            np.concatenate([a[:i0], b])
-            for a, b in zip(series, (rest.severity, rest.lo, rest.hi), strict=True)
-        )
-    parts = [
-        gate_series(
+    i0, flight_cal = learnt if learnt is not None else (len(t_end), None)
+    parts = [(slice(0, i0), cal), (slice(i0, len(t_end)), flight_cal)]
+    preds = [j.several.predict(x[r], calibration=c) for r, c in parts if r.stop > r.start]
+    series = tuple(np.concatenate([getattr(p, k) for p in preds]) for k in ("severity", "lo", "hi"))
+    return _by_run(
+        runs,
+        lambda r: gate_series(
             level,
             j.decision.smooth_s,
             t_end[r],
             tuple(a[r] for a in own),
             tuple(a[r] for a in series),
-        )
-        for r in runs
-    ]
+        ),
+    )
+
+
+def _by_run(
+    runs: Sequence[slice], series: Callable[[slice], tuple[npt.NDArray[np.float32], ...]]
+) -> tuple[npt.NDArray[np.float32], ...]:
+    """``series`` (severity, lo, hi) of each run of judged windows, afresh in each, joined."""
+    parts = [series(r) for r in runs]
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
 
 

@@ -484,7 +484,6 @@ class FailureDetector:
         m = self._m[motor - 1]
         if m.kind != "dead" or not m.demand_named:
             return []
-        k, score, hit, low = self._aimed(u)
         med = float(np.median(u))
         if self._recovery_by_spread:
             together = float(np.max(np.abs(u - med))) <= cfg.recover_spread
@@ -500,6 +499,7 @@ class FailureDetector:
         if m.recovered_t is None or t - m.recovered_t > cfg.intermittent_window_s:
             m.again = m.again_low = 0
             return []
+        k, score, hit, low = self._aimed(u)
         m.again = m.again + 1 if hit and k == motor - 1 else 0
         m.again_low = m.again_low + 1 if low and k == motor - 1 else 0
         if m.again < cfg.demand_samples and m.again_low < cfg.demand_low_samples:
