@@ -191,9 +191,11 @@ def main() -> int:
         "window": [T, F],
         "batch": 64,
     }
-    shipped = sorted((ROOT / "models").glob("*.onnx")) + sorted(
-        (ROOT / "models" / "experimental").glob("*.onnx")
-    )
+    shipped = [
+        *sorted((ROOT / "models").glob("*.onnx")),
+        *sorted((ROOT / "models" / "realistic").glob("*.onnx")),
+        *sorted((ROOT / "models" / "experimental").glob("*.onnx")),
+    ]
     paper = build_model(*variant_args("paper")).eval()
     names = {str(p.relative_to(ROOT / "models")): p for p in shipped}
     ms = interleaved_ms(  # the paper's CNN, the baseline, in the same rounds

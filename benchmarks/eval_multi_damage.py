@@ -17,7 +17,9 @@ within 1 point at once; every rotor damaged by 5 % or more named (SUSPECT or FAU
 last state and at any time; a rotor below 2 % named (a false naming), and how often a rotor
 below 2 % becomes named per hour of log (``false_namings_per_hour``); the states judged, and
 those out of the model's noise domain (``monitor.model.noise``). ``--noise-margin 0`` turns that
-check off (``plausibility.noise_margin``).
+check off (``plausibility.noise_margin``). ``--noisy-models DIR`` (``model.noisy_models_dir``):
+a flight out of that domain is judged by the models of DIR (``models/realistic``: the daemon's
+default for the shipped models); without it such a flight reads UNKNOWN.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ def replay(
     several: Path | None = None,
     in_flight: Path | None = None,
     noise_margin: float | None = None,
+    noisy_models: Path | None = None,
 ) -> list[dict[str, Any]]:
     out = work / f"{log.parent.name}-{log.stem}.jsonl"
     cmd = [
@@ -66,6 +69,7 @@ def replay(
         env["FDI_MODEL_IN_FLIGHT_PATH"] = str(in_flight)
     if noise_margin is not None:
         env["FDI_PLAUSIBILITY_NOISE_MARGIN"] = str(noise_margin)
+    env["FDI_MODEL_NOISY_MODELS_DIR"] = str(noisy_models) if noisy_models else "off"
     proc = subprocess.run(cmd, capture_output=True, timeout=600, cwd=ROOT, env=env)
     if proc.returncode not in (0, EXIT_NOTHING_JUDGED):  # 3: every state UNKNOWN, still written
         raise subprocess.CalledProcessError(proc.returncode, cmd, proc.stdout, proc.stderr)
@@ -81,7 +85,9 @@ def judge(log: Path, states: list[dict[str, Any]]) -> dict[str, Any]:
     valid = [s for s in states if s["severity"] is not None]
     span_s = states[-1]["t_s"] - states[0]["t_s"] if states else 0.0
     noisy = sum(
-        s["severity"] is None and "rotor channel noise" in (s["reason"] or "") for s in states
+        s["severity"] is None
+        and ("rotor channel noise" in (r := s["reason"] or "") or "body-rate noise" in r)
+        for s in states
     )
     if not valid:
         return {
@@ -168,6 +174,9 @@ def main() -> int:
     ap.add_argument(
         "--noise-margin", type=float, default=None, help="plausibility.noise_margin (0: off)"
     )
+    ap.add_argument(
+        "--noisy-models", type=Path, default=None, help="model.noisy_models_dir (default: off)"
+    )
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     logs = sorted(args.data.glob("flight_*.bin"))
@@ -182,6 +191,7 @@ def main() -> int:
                     args.several,
                     args.in_flight,
                     args.noise_margin,
+                    args.noisy_models,
                 ),
                 logs,
             )
@@ -194,6 +204,7 @@ def main() -> int:
         "in_flight": None if args.in_flight is None else str(args.in_flight),
         "calibration": None if args.calibration is None else str(args.calibration),
         "noise_margin": args.noise_margin,
+        "noisy_models": None if args.noisy_models is None else str(args.noisy_models),
         "summary": summarise(rows),
         "flights": rows,
     }

@@ -31,7 +31,7 @@
 #   path: ""
 ##  folder of shipped models; "": models/ of the source checkout the package runs from
 ##  (for a non-editable install, set it, e.g. /opt/fdi-monitor/models); models/experimental
-##  holds the realistic hexa-X set and the pairs for hexa-plus, octa-X and octa-quad-X
+##  holds the pairs for hexa-plus, octa-X and octa-quad-X
 #   models_dir: ""
 ##  airframe calibration from `fdi-monitor calibrate`; "": none
 #   calibration: ""
@@ -42,6 +42,11 @@
 ##  published where it reads two or more rotors damaged; "": the shipped one that fits (none
 ##  when path is set); "off": none
 #   several_path: ""
+##  the models for a flight noisier than the vehicle's model was trained on (its card's noise
+##  domain, plausibility.noise_margin: the shipped hexa-X models, trained on the quiet simulator,
+##  hand a real vehicle's flight to them once its body rates show it); "": the project's
+##  models/realistic (none when path is set); "off": none, such a flight reads UNKNOWN
+#   noisy_models_dir: ""
 ##  run the model on every Nth new state
 #   stride: 1
 
@@ -111,7 +116,10 @@
 #   hold_s: 0.0
 ##  a window whose rotor channel is noisier than noise_margin x the most of the model's training
 ##  windows (its card's rotor_noise) is out of its domain, and the rest of the flight once its
-##  windows have been so for noise_s (monitor.model.noise); 0: no such check
+##  windows have been so for noise_s; so is a flight whose body rates (the median over its
+##  windows, once they span noise_s) are noisier than noise_margin x its noisiest training
+##  flight's (rate_noise), which model.noisy_models_dir then judges (monitor.model.noise); 0: no
+##  such check
 #   noise_margin: 2.0
 #   noise_s: 10.0
 

@@ -8,7 +8,7 @@
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
-#   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/experimental/hexa-x-*.onnx
+#   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-*.onnx (noisy hexa-X flights)
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
 #   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
@@ -126,17 +126,21 @@ noise() {  # the noise cards of the shipped hexa-X models, without training them
   data_wide
   noise_card hexa-x-rpm data/main-wide
   noise_card hexa-x-pwm data/main-wide
-  # the shipped motor-output pair on realistic flights, as the daemon replays them, with the
-  # noise domain and without it (docs/realism.md)
+  # the shipped hexa-X pairs on realistic flights, as the daemon replays them: a flight out of
+  # the noise domain judged by models/realistic (the default), and the noise check off (every
+  # window judged by the shipped models; docs/realism.md)
   gen_realistic data/realism-exp --preset paper-experiment --flights 1 --seed 4242
   gen_realistic data/realism-healthy $MIX --flights "$(n 80)" --seed 4243 --faults none --wind calm
-  local set pair=(--model models/hexa-x-pwm.onnx --in-flight models/hexa-x-pwm-inflight.onnx
-    --several models/hexa-x-pwm-several.onnx)
+  local set ch args
   for set in healthy exp; do
-    "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${pair[@]}" \
-      --out "benchmarks/results/eval_noise_domain_pwm_$set.json"
-    "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${pair[@]}" --noise-margin 0 \
-      --out "benchmarks/results/eval_noise_domain_pwm_${set}_off.json"
+    for ch in pwm rpm; do
+      args=(--model "models/hexa-x-$ch.onnx" --several "models/hexa-x-$ch-several.onnx")
+      [ "$ch" = rpm ] || args+=(--in-flight models/hexa-x-pwm-inflight.onnx)
+      "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${args[@]}" \
+        --noisy-models models/realistic --out "benchmarks/results/eval_noisy_${ch}_$set.json"
+      "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${args[@]}" --noise-margin 0 \
+        --out "benchmarks/results/eval_noise_domain_${ch}_${set}_off.json"
+    done
   done; }
 pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-inflight.yaml on
   # data/main-xl, the two whose average has the lowest validation MSE kept (two members: 0.2 ms)
@@ -408,13 +412,11 @@ realism() {  # docs/realism.md: the shipped hexa-X models on realistic held-out 
     $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm" --no-plots \
       "${pair[@]}" --several-model none --noise-margin 0
   done
-  # the motor-output pair as the daemon judges (hexa-x-pwm-several beside it), on every window
-  # and with the windows out of its noise domain left out
+  # the motor-output pair with hexa-x-pwm-several beside it, on every window (the noise check
+  # off; with it the daemon hands these flights to models/realistic: the noise protocol)
   for set in exp healthy; do
     $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm-every" \
       --no-plots "${pair[@]}" --noise-margin 0
-    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm-domain" \
-      --no-plots "${pair[@]}"
   done; }
 effects() {  # docs/realism.md, "Which effect misleads which model": 20 healthy flights per realism
   # effect with that effect alone on (data/effects/EFFECT; none: every effect off), each shipped
@@ -452,12 +454,12 @@ rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa
     $EVAL --model models/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-${set//\//-}-several" \
       --no-plots --noise-margin 0
   done
-  # the realistic hexa-X RPM network (models/experimental, hexa_real's data sets) with and
+  # the realistic hexa-X RPM network (models/realistic, hexa_real's data sets) with and
   # without the baseline, at the alert levels of its card
   for set in hexa-real hexa-real-healthy; do
-    $EVAL --model models/experimental/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-experimental-$set" \
+    $EVAL --model models/realistic/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-experimental-$set" \
       --no-plots "${ifb[@]}" --several-model none
-    $EVAL --model models/experimental/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-experimental-$set" \
+    $EVAL --model models/realistic/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-experimental-$set" \
       --no-plots --several-model none
   done; }
 quad_healthy_data() {  # 80 more healthy flights of data/quad's airframes (the healthy parts'
@@ -484,9 +486,10 @@ data_hexa_real() {  # hexa-X on the realistic simulator, as data_quad for quad-X
   gen_realistic data/parts/h-heldout-moderate $h --flights 40 --seed 707 --airframe-seed 75 --faults none --wind moderate
   [ -f data/hexa-real-healthy/manifest.json ] || merge data/hexa-real-healthy data/parts/h-heldout-{light,moderate}
 }
-hexa_real() {  # models/experimental/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real
+hexa_real() {  # models/realistic/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real,
+  # the daemon's models for a hexa-X flight noisier than the shipped hexa-X models' (monitor.model.noise)
   data_hexa_real
-  local m=models/experimental r
+  local m=models/realistic r
   for r in hexa-x-pwm hexa-x-pwm-inflight hexa-x-rpm; do
     [ -f "runs/$r-real/baseline.json" ] || $FIT --data data/hexa-real --out "runs/$r-real" --config "training/configs/$r-realistic.yaml"
   done

@@ -29,7 +29,7 @@ from monitor.decision import DecisionConfig
 from monitor.errors import FdiError
 from monitor.model.baseline import BaselineConfig
 from monitor.model.calibrate import Calibration, calibrate_logs
-from monitor.model.infer import PROJECT_MODELS, model_picker
+from monitor.model.infer import PROJECT_MODELS, model_picker, noisy_models
 
 log = logging.getLogger(__name__)
 
@@ -176,6 +176,7 @@ def judge(
         calibration=calibration,
         in_flight_baseline=baseline,
         in_flight_picker=models.in_flight,
+        noisy_models=noisy_models(""),
     )
     asyncio.run(run_replay(path, engine, summary, None, asyncio.Event()))
     return summary, evals, engine, learnt

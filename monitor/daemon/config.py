@@ -68,10 +68,23 @@ class ModelConfig:
     # the model for several damaged rotors, run beside the vehicle's model; "": the shipped one
     # that fits (none with `path` set); "off": none
     several_path: str = ""
+    # the models for a flight noisier than the vehicle's model was trained on (its card's noise
+    # domain, monitor.model.noise); "": the project's models/realistic (none with `path` set);
+    # "off": none, such a flight reads UNKNOWN
+    noisy_models_dir: str = ""
     stride: int = 1  # run the model on every Nth new state
 
     def __post_init__(self) -> None:
-        string(self, "model", "path", "models_dir", "calibration", "in_flight_path", "several_path")
+        string(
+            self,
+            "model",
+            "path",
+            "models_dir",
+            "calibration",
+            "in_flight_path",
+            "several_path",
+            "noisy_models_dir",
+        )
         integer(self, "model", "stride", lo=1, hi=10_000)
 
 

@@ -8,6 +8,12 @@ stream, disarmed, on the ground, a stale or missing stream, the window still fil
 makes an *invalid* update once per grid period of vehicle time, so the monitor reads UNKNOWN, never
 healthy, and the average starts afresh.
 
+A flight that leaves the model's noise domain (``monitor.model.noise``: a vehicle noisier than the
+model's training flights) is judged for the rest of it by the models for noisy vehicles
+(``noisy_models``: the daemon's ``model.noisy_models_dir``, the models trained on the realistic
+simulator) where they serve the vehicle, and reads UNKNOWN where none does; once the flight ends
+the vehicle's own models judge again.
+
 In replay the engine may batch model calls (``batch`` > 1): evaluations queue in order and run
 through the model in one call; the decisions are the same as one by one, since nothing the rule
 decides feeds back into the pipeline.
@@ -21,6 +27,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -115,6 +122,33 @@ ModelPicker = Callable[[Frame, RotorChannel], Model]
 InFlightPicker = Callable[[Frame, RotorChannel], "Model | None"]
 
 
+class ModelSet(Protocol):
+    """The models of one kind of vehicle (``monitor.model.infer.ShippedModels``): the vehicle's,
+    the one for after the in-flight baseline and the one for several damaged rotors."""
+
+    def __call__(self, frame: Frame, channel: RotorChannel) -> Model: ...
+
+    def in_flight(self, frame: Frame, channel: RotorChannel) -> Model | None: ...
+
+    def several(self, frame: Frame, channel: RotorChannel) -> Model | None: ...
+
+
+# what the model set judging a flight holds; swapped whole when a noisy flight changes the set
+_SET_STATE = (
+    "model",
+    "after_model",
+    "baseline",
+    "store",
+    "several_model",
+    "several",
+    "model_calibration",
+    "_vehicle_model_calibration",
+    "model_order",
+    "_in_cols",
+    "_out_cols",
+)
+
+
 @dataclass
 class _Pending:
     t_s: float
@@ -151,6 +185,7 @@ class Engine:
         in_flight_picker: InFlightPicker | None = None,
         several_picker: InFlightPicker | None = None,
         plausibility: PlausibilityConfig | None = None,
+        noisy_models: ModelSet | None = None,
     ) -> None:
         # per-channel input checks (monitor.pipeline.plausibility): an implausible input makes
         # the state UNKNOWN with its reason; built with the pipeline in configure()
@@ -158,6 +193,11 @@ class Engine:
         self.check: InputCheck | None = None
         # a window noisier than the model's training flights: UNKNOWN (monitor.model.noise)
         self.noise: NoiseDomain | None = None
+        # the models for a flight out of that domain (None: it reads UNKNOWN); while they judge,
+        # the vehicle's own set waits in _primary until the flight ends
+        self.noisy_models = noisy_models
+        self._primary: dict[str, Any] | None = None
+        self._noisy_refused = ""  # why the noisy set cannot judge this stream, once tried
         self.config_decision = decision  # as configured; decision_cfg: as used (for_model)
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
@@ -243,6 +283,7 @@ class Engine:
         self.noise = self._noise_domain(
             NoiseGate.for_model(model.meta, self.plausibility.noise_margin), pipe
         )
+        self._primary, self._noisy_refused = None, ""
         self.baseline = self.after_model = None
         model_cal = self._reference(model, channel, model_cal)
         self.model_calibration = self._vehicle_model_calibration = model_cal
@@ -324,9 +365,11 @@ class Engine:
         channel: RotorChannel,
         pipe: StreamingPipeline,
         model_cal: Calibration | None,
+        picker: InFlightPicker | None = None,
     ) -> None:
-        """The in-flight baseline and the model that judges once it is learnt."""
-        self.after_model = self._pick_after(model, model_frame, channel, pipe)
+        """The in-flight baseline and the model (of ``picker``; the vehicle's set by default)
+        that judges once it is learnt."""
+        self.after_model = self._pick_after(model, model_frame, channel, pipe, picker)
         pwm_min = (
             model_cal.pwm_min_us
             if model_cal is not None
@@ -381,17 +424,19 @@ class Engine:
         return model.meta.rotor_channel == channel
 
     def _pick(
-        self, frame: Frame, channel: RotorChannel
+        self, frame: Frame, channel: RotorChannel, picker: ModelPicker | None = None
     ) -> tuple[Model, Frame, tuple[int, ...] | None]:
-        """The model for (frame, channel) and the frame it was trained on; failing one for the
-        vehicle's own frame, one trained on a frame of the same geometry and spins, with the
-        explicit permutation by motor position that maps it (``None`` where none is needed)."""
+        """The model of ``picker`` (the vehicle's: ``self.picker``) for (frame, channel) and the
+        frame it was trained on; failing one for the vehicle's own frame, one trained on a frame
+        of the same geometry and spins, with the explicit permutation by motor position that
+        maps it (``None`` where none is needed)."""
+        pick = picker or self.picker
         try:
-            model = self.picker(frame, channel)
+            model = pick(frame, channel)
         except FdiError as first:
             for other, order in same_geometry(frame):
                 try:
-                    return self.picker(other, channel), other, order
+                    return pick(other, channel), other, order
                 except FdiError:
                     continue
             raise first from None
@@ -406,12 +451,17 @@ class Engine:
         return model, frame, None
 
     def _pick_after(
-        self, model: Model, model_frame: Frame, channel: RotorChannel, pipe: StreamingPipeline
+        self,
+        model: Model,
+        model_frame: Frame,
+        channel: RotorChannel,
+        pipe: StreamingPipeline,
+        picker: InFlightPicker | None = None,
     ) -> Model | None:
         """The model for after the in-flight baseline is learnt, checked against the stream and
         the model; without one (or with one that does not fit, logged) the model goes on."""
         after = self._pick_beside(
-            self.in_flight_picker,
+            picker or self.in_flight_picker,
             _trained_after_baseline,
             ("after the in-flight baseline", "judges throughout"),
             model,
@@ -429,12 +479,17 @@ class Engine:
         return after
 
     def _pick_several(
-        self, model: Model, model_frame: Frame, channel: RotorChannel, pipe: StreamingPipeline
+        self,
+        model: Model,
+        model_frame: Frame,
+        channel: RotorChannel,
+        pipe: StreamingPipeline,
+        picker: InFlightPicker | None = None,
     ) -> Model | None:
         """The model for several damaged rotors beside ``model``, checked against the stream and
         the model; without one (or with one that does not fit, logged) ``model`` judges alone."""
         several = self._pick_beside(
-            self.several_picker,
+            picker or self.several_picker,
             _for_several_rotors,
             ("several damaged rotors", "judges alone"),
             model,
@@ -790,6 +845,8 @@ class Engine:
     ) -> None:
         if not force and t <= self._last_eval_t:
             return
+        if win is None and reason.startswith("no state") and self._pending:
+            self.flush()  # the flight ends here: the windows before are judged as of its end
         undriven = self._undriven_at(t) if self._undriven else ""
         if undriven:
             win, reason = None, undriven
@@ -797,9 +854,14 @@ class Engine:
             why = self.check.reason_at(t)
             if why:
                 win, reason = None, why
-        if win is not None and self.noise is not None and self.plausibility.enabled:
+        if (
+            win is not None
+            and self.noise is not None
+            and self.plausibility.enabled
+            and self._primary is None
+        ):
             why = self.noise.reason(win)
-            if why:
+            if why and not (self.noise.latched and self._judge_noisy(t, why)):
                 win, reason = None, why
         self._last_eval_t = max(self._last_eval_t, t)
         self._now = max(self._now, t)
@@ -857,10 +919,80 @@ class Engine:
         )
         return self._in_vehicle_order(self.several_model.predict(x, calibration=cal))
 
+    def _judge_noisy(self, t_s: float, why: str) -> bool:
+        """The flight left the model's noise domain (``why``): the models for noisy vehicles
+        judge the rest of it, from this window on (True), where one serves the stream; else
+        (False, logged once) the flight reads UNKNOWN."""
+        if self.noisy_models is None or self._noisy_refused:
+            return False
+        frame, channel, pipe = self.frame, self.channel, self.pipe
+        assert frame is not None and channel is not None and pipe is not None
+        try:
+            model, model_frame, order = self._pick(frame, channel, self.noisy_models)
+            if model.meta.after_in_flight_baseline:
+                raise ModelError(
+                    f"model {model.meta.name} judges after the in-flight baseline only"
+                )
+            model_cal = self._calibration_for(frame, channel, model_frame, order)
+            model.check_calibration(model_cal)
+            model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+            if (model.meta.window, model.meta.rotor_count) != (pipe.cfg.window, self.rotor_count):
+                raise ModelError(
+                    f"model {model.meta.name}: window or rotors differ from the stream's"
+                )
+        except FdiError as exc:
+            self._noisy_refused = str(exc)
+            log.error("no model for noisy vehicles: %s; the flight reads UNKNOWN", exc)
+            return False
+        self.flush()  # the windows queued before this one: the vehicle's own set's
+        self._primary = {name: getattr(self, name) for name in _SET_STATE}
+        self.model_order = self._in_cols = self._out_cols = None
+        if order is not None:
+            self._use_order(order, pipe.feature_names)
+        self.model = model
+        self._use_decision(model)
+        self.baseline = self.after_model = None
+        model_cal = self._reference(model, channel, model_cal)
+        self.model_calibration = self._vehicle_model_calibration = model_cal
+        noisy = self.noisy_models
+        if self.baseline_cfg.active(channel):
+            self._start_baseline(model, model_frame, channel, pipe, model_cal, noisy.in_flight)
+        self.several_model = self._pick_several(model, model_frame, channel, pipe, noisy.several)
+        self.several = (
+            SeveralGate(self.several_model.meta.several_level or 1.0, self.decision_cfg.smooth_s)
+            if self.several_model is not None
+            else None
+        )
+        self._reset_smoothing()
+        log.warning(
+            "t = %.1f s: %s; the flight is judged by %s %s (%s), a model for noisy vehicles, "
+            "until it ends",
+            t_s,
+            why,
+            model.meta.name,
+            model.meta.version,
+            model.path,
+        )
+        return True
+
+    @property
+    def noisy(self) -> bool:
+        """The models for noisy vehicles judge this flight."""
+        return self._primary is not None
+
     def _end_flight(self) -> None:
-        """Disarmed, landed or a gap: the flight's baseline and noise are forgotten."""
+        """Disarmed, landed or a gap: the flight's baseline and noise are forgotten, and the
+        vehicle's own models judge the next flight."""
         if self.noise is not None:
             self.noise.reset()
+        if self._primary is not None:
+            for name, value in self._primary.items():
+                setattr(self, name, value)
+            self._primary = None
+            assert self.model is not None
+            self._use_decision(self.model)
+            self._reset_smoothing()
+            log.info("the flight ended: %s judges the next one", self.model.meta.name)
         if self.baseline is not None and (self.baseline.state != LEARNING or self.baseline.learnt):
             self.baseline.reset()
             self.model_calibration = self._vehicle_model_calibration

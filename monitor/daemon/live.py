@@ -53,7 +53,7 @@ from monitor.errors import ConfigError, FdiError
 from monitor.logs.decode import MAV_AUTOPILOT_INVALID, MavClock, decode_mavlink
 from monitor.model.calibrate import Calibration
 from monitor.model.failure import KIND_CODE, Failure, detect_log
-from monitor.model.infer import model_picker
+from monitor.model.infer import model_picker, noisy_models
 
 log = logging.getLogger(__name__)
 
@@ -160,6 +160,7 @@ class Daemon:
         self.models = model_picker(
             cfg.model.path, cfg.model.models_dir, cfg.model.in_flight_path, cfg.model.several_path
         )
+        self.noisy_models = noisy_models(cfg.model.noisy_models_dir, cfg.model.path)
         self.engine = Engine(
             cfg.decision,
             self.models,
@@ -173,6 +174,7 @@ class Daemon:
             in_flight_picker=self.models.in_flight,
             several_picker=self.models.several,
             plausibility=cfg.plausibility,
+            noisy_models=self.noisy_models,
         )
         self.limiter = mavout.StatusLimiter(cfg.output.statustext_min_interval_s)
         self.failures = FailureWatch(cfg.failure, self._on_failure, self._on_failures_cleared)
@@ -192,6 +194,7 @@ class Daemon:
         self._next_nvf_s = -math.inf
         self._last_monitor = MonitorState.UNKNOWN
         self._last_baseline = -1  # the in-flight baseline state last announced
+        self._last_noisy = False  # the models for noisy vehicles judge (last announced)
         self._group_t: dict[str, float] = {}  # stream-age group -> newest sample time
         self._group_of: dict[str, str] = {}
         self._group_channel: str | None = None
@@ -306,6 +309,8 @@ class Daemon:
         self.codec = MavCodec(1, cfg.link.component_id, key)
         q: asyncio.Queue[bytes] = asyncio.Queue(maxsize=cfg.link.queue_size)
         await asyncio.to_thread(self.models.preload)
+        if self.noisy_models is not None:
+            await asyncio.to_thread(self.noisy_models.preload)
         self.transport = open_transport(cfg.link.url, q, cfg.link.baud)
         await self.transport.open()
         log.info("listening on %s", cfg.link.url)
@@ -534,6 +539,7 @@ class Daemon:
             ("model.calibration", old.model.calibration, new.model.calibration),
             ("model.in_flight_path", old.model.in_flight_path, new.model.in_flight_path),
             ("model.several_path", old.model.several_path, new.model.several_path),
+            ("model.noisy_models_dir", old.model.noisy_models_dir, new.model.noisy_models_dir),
             ("in_flight_baseline", old.in_flight_baseline, new.in_flight_baseline),
             ("plausibility", old.plausibility, new.plausibility),
             ("failure", old.failure, new.failure),
@@ -565,6 +571,7 @@ class Daemon:
         baseline = self.engine.baseline_state
         metrics.baseline_state.set(baseline)
         metrics.several_state.set(self.engine.several_state)
+        metrics.noisy.set(int(self.engine.noisy))
         if ev.severity is not None:
             metrics.inference.observe(ev.inference_s)
         for tr in ev.transitions:
@@ -576,8 +583,16 @@ class Daemon:
         if self.replay:
             return
         self._stream_ages(ev.t_s)
-        if self.engine.model is not None and metrics._model_labels is None:
+        m = self.engine.model
+        if m is not None and metrics._model_labels != (
+            m.meta.name,
+            m.meta.version,
+            m.meta.rotor_channel,
+        ):  # the first model, or the flight handed to the models for noisy vehicles and back
             self._set_model_metric()
+        if self.engine.noisy != self._last_noisy:
+            self._last_noisy = self.engine.noisy
+            self.limiter.offer("noisy", *mavout.noisy_text(self._last_noisy))
         for tr in ev.transitions:
             self.limiter.offer(f"rotor{tr.rotor}", *mavout.transition_text(tr))
         if baseline != self._last_baseline:

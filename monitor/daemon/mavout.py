@@ -147,6 +147,13 @@ def baseline_text(state: int) -> tuple[int, str] | None:
     return None
 
 
+def noisy_text(noisy: bool) -> tuple[int, str]:
+    """The flight's models: those for noisy vehicles (``Engine.noisy``), or the vehicle's own."""
+    if noisy:
+        return mavlink2.MAV_SEVERITY_NOTICE, "FDI: noisy vehicle, realistic models judge"
+    return mavlink2.MAV_SEVERITY_INFO, "FDI: vehicle's own models judge"
+
+
 @dataclass
 class _Pending:
     key: str

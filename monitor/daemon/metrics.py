@@ -96,7 +96,8 @@ class Metrics:
         self._set_initial_values(rotor_count)
 
     def _add_state_gauges(self, registry: CollectorRegistry) -> None:
-        """The link's, the in-flight baseline's, the several-rotor model's and the motors'."""
+        """The link's, the in-flight baseline's, the several-rotor model's, the noisy vehicle's
+        and the motors'."""
         self.link_up = Gauge("fdi_link_up", "1 while the vehicle is heard", registry=registry)
         self.baseline_state = Gauge(
             "fdi_in_flight_baseline_state",
@@ -106,6 +107,12 @@ class Metrics:
         self.several_state = Gauge(
             "fdi_several_rotors_state",
             "Model for several damaged rotors: -1 none, 0 beside the vehicle's, 1 publishing",
+            registry=registry,
+        )
+        self.noisy = Gauge(
+            "fdi_noisy_vehicle",
+            "1 while the flight is judged by the models for noisy vehicles (noisier than the "
+            "vehicle's model was trained on)",
             registry=registry,
         )
         self.failed = Gauge(
@@ -139,6 +146,7 @@ class Metrics:
         self.link_up.set(0)
         self.baseline_state.set(-1)
         self.several_state.set(-1)
+        self.noisy.set(0)
         self._model_labels: tuple[str, str, str] | None = None
         # label children looked up once: set_rotors runs on every evaluated state
         self._sev = [self.severity.labels(rotor=str(r)) for r in range(1, rotor_count + 1)]

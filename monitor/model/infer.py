@@ -25,7 +25,9 @@ single-rotor model of its vehicle and whose estimates it publishes for a window 
 two or more rotors at ``level`` or above; ``level`` and how it was chosen,
 ``training.severallevel``), ``rotor_noise`` (optional: the rotor-channel step noise of the
 model's training windows, ``training.noisedomain``; a window noisier than ``margin`` times its
-``max`` is out of the model's domain, ``monitor.model.noise``).
+``max`` is out of the model's domain, ``monitor.model.noise``), ``rate_noise`` (optional: the
+body-rate step noise of its training flights, ``flight_max`` the largest flight median; a flight
+whose median is above ``margin`` times it is out of the domain, ``monitor.model.noise``).
 
 ONNX graph contract: input ``x`` (B, T, F) float32, normalised; outputs ``mean`` (B, R) and
 optionally ``log_var`` (B, R), both in normalised target units.
@@ -81,6 +83,7 @@ _META_OPTIONAL = (
     "alert_levels",
     "several_rotors",
     "rotor_noise",
+    "rate_noise",
 )  # written only where the card has them
 
 
@@ -143,6 +146,8 @@ class ModelMeta:
     several_rotors: Mapping[str, Any] = field(default_factory=dict)
     # the rotor-channel noise of the training windows (training.noisedomain), or empty
     rotor_noise: Mapping[str, Any] = field(default_factory=dict)
+    # the body-rate noise of the training flights (training.noisedomain), or empty
+    rate_noise: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def rotor_index(self) -> list[int]:
@@ -167,6 +172,13 @@ class ModelMeta:
         """The largest rotor-channel step noise of the training windows (``monitor.model.noise``);
         None where the card does not say."""
         peak = self.rotor_noise.get("max") if self.rotor_noise else None
+        return float(peak) if isinstance(peak, int | float) else None
+
+    @property
+    def rate_noise_max(self) -> float | None:
+        """The largest median body-rate step noise of a training flight, deg/s
+        (``monitor.model.noise``); None where the card does not say."""
+        peak = self.rate_noise.get("flight_max") if self.rate_noise else None
         return float(peak) if isinstance(peak, int | float) else None
 
     @property
@@ -249,6 +261,10 @@ class ModelMeta:
             peak = self.noise_max
             if peak is None or not (math.isfinite(peak) and peak > 0):
                 raise ModelError(f"{where}: rotor_noise.max must be a positive number")
+        if self.rate_noise:
+            peak = self.rate_noise_max
+            if peak is None or not (math.isfinite(peak) and peak > 0):
+                raise ModelError(f"{where}: rate_noise.flight_max must be a positive number")
         if self.several_rotors:
             level = self.several_level
             if level is None or not (0.0 < level < 1.0):
@@ -501,6 +517,10 @@ ROLE_WORDS = {
 
 
 PROJECT_MODELS = Path(__file__).resolve().parents[2] / "models"
+# the models for vehicles noisier than the shipped models' training flights (monitor.model.noise):
+# trained on the realistic simulator
+PROJECT_NOISY_MODELS = PROJECT_MODELS / "realistic"
+NOISY_OFF = "off"  # model.noisy_models_dir: no models for noisy vehicles
 
 
 class ShippedModels:
@@ -599,3 +619,12 @@ def model_picker(
     model_path: str, models_dir: str, in_flight_path: str = "", several_path: str = ""
 ) -> ShippedModels:
     return ShippedModels(model_path, models_dir, in_flight_path, several_path)
+
+
+def noisy_models(noisy_models_dir: str, model_path: str = "") -> ShippedModels | None:
+    """The models for a flight noisier than its model's training flights (``model.noisy_models_dir``):
+    the folder given, else the project's ``models/realistic``; none where it is "off", or by
+    default beside a model of one's own (``model.path``)."""
+    if noisy_models_dir == NOISY_OFF or (model_path and not noisy_models_dir):
+        return None
+    return ShippedModels("", noisy_models_dir or str(PROJECT_NOISY_MODELS))

@@ -23,10 +23,25 @@ the flight out too, until the engine ends the flight (disarmed, landed or a gap)
 each window is judged or refused on its own. Both depend on the windows in their order only, so
 the streaming and the batch paths agree on every state; ``refused_windows`` is the same rule over
 a whole flight's windows at once (``fdi-train evaluate``).
+
+The body rates tell a quiet vehicle from a real one too: vibration through the rate loop makes a
+real vehicle's roll and pitch rates step by 2-5 deg/s from one 10 Hz state to the next, where the
+simulator without its realism effects steps by 0.2-1.5 (``rate_noise``: the median over roll and
+pitch rate of the median absolute step, per window). A card may carry ``rate_noise``
+(``training.noisedomain``): ``flight_max``, the largest over its training flights of each
+flight's median window value. A rate reading is a property of the vehicle, not of one window (a
+manoeuvre steps the rates too, a damaged rotor shakes them): ``NoiseDomain`` takes the median
+over the flight's windows so far, once they span ``hold_s``, and a flight whose median is above
+``margin`` times ``flight_max`` (the same ``plausibility.noise_margin``, 2) is out of the domain
+until it ends, as above. Before its windows span ``hold_s``, a window above that limit is
+refused on its own (the flight's domain is not known yet). A flight out of the domain is what
+the daemon hands to the models for noisy vehicles (``model.noisy_models_dir``,
+``monitor.daemon.engine``), where it has them.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -37,7 +52,7 @@ import numpy.typing as npt
 from monitor.model.infer import ModelMeta
 from monitor.pipeline.resample import channel_unit
 
-__all__ = ["NoiseDomain", "NoiseGate", "refused_windows", "step_noise"]
+__all__ = ["NoiseDomain", "NoiseGate", "rate_noise", "refused_windows", "step_noise"]
 
 
 def step_noise(x: npt.ArrayLike, rotor_index: Sequence[int]) -> npt.NDArray[np.float64]:
@@ -53,28 +68,89 @@ def step_noise(x: npt.ArrayLike, rotor_index: Sequence[int]) -> npt.NDArray[np.f
     return np.median(np.median(steps, axis=1), axis=1)
 
 
+RATE_FEATURES = ("p", "q")  # roll and pitch rate (rad/s), where a vehicle's vibration shows
+
+
+def rate_noise(x: npt.ArrayLike, rate_index: Sequence[int]) -> npt.NDArray[np.float64]:
+    """Windows (B, T, F) or one window (T, F) -> the body-rate step noise per window (B,), in
+    deg/s: the median over the columns ``rate_index`` (roll and pitch rate, rad/s) of the median
+    absolute step from one state to the next."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1] < 2:
+        raise ValueError(f"windows must be (B, T, F) with T >= 2, got {a.shape}")
+    steps = np.abs(np.diff(a[:, :, list(rate_index)], axis=1))  # (B, T-1, 2)
+    per_window: npt.NDArray[np.float64] = np.median(np.median(steps, axis=1), axis=1)
+    return np.degrees(per_window)
+
+
 @dataclass(frozen=True)
-class NoiseGate:
-    """Refuses windows noisier than ``limit`` (``margin`` x the training flights' ``max``)."""
+class RateGate:
+    """A flight whose median body-rate noise is above ``limit`` (``margin`` x the noisiest
+    training flight's, ``training_max``) is out of the domain."""
 
     limit: float
     training_max: float
     margin: float
+    rate_index: tuple[int, ...]
+
+    @classmethod
+    def for_model(cls, meta: ModelMeta, margin: float) -> RateGate | None:
+        """The rate gate of a model's card; None where the card has no ``rate_noise`` or the
+        margin is 0 (off)."""
+        peak = meta.rate_noise_max
+        if peak is None or margin <= 0:
+            return None
+        names = list(meta.feature_names)
+        if not all(f in names for f in RATE_FEATURES):
+            return None
+        return cls(margin * peak, peak, margin, tuple(names.index(f) for f in RATE_FEATURES))
+
+    def reason(self, noise: float, flight: bool = True) -> str:
+        """Why a flight of this median rate noise (``flight``), or a window of it before the
+        flight's domain is known, is out of the domain ("" where it is not)."""
+        if noise <= self.limit:
+            return ""
+        what = "the median of this flight's windows" if flight else "this window's"
+        return (
+            f"out of domain: body-rate noise {noise:.2f} deg/s per state ({what}), above "
+            f"{self.margin:g} x the {self.training_max:.2f} deg/s of the model's noisiest "
+            "training flight (a noisier vehicle than it was trained on)"
+        )
+
+
+@dataclass(frozen=True)
+class NoiseGate:
+    """Refuses windows noisier than ``limit`` (``margin`` x the training flights' ``max``)."""
+
+    limit: float  # inf: no rotor-channel limit (a card with rate_noise only)
+    training_max: float
+    margin: float
     unit: str
     rotor_index: tuple[int, ...]
+    rates: RateGate | None = None
 
     @classmethod
     def for_model(cls, meta: ModelMeta, margin: float) -> NoiseGate | None:
-        """The gate of a model's card; None where the card has no ``rotor_noise`` or the margin
-        is 0 (off)."""
+        """The gate of a model's card; None where the card has neither ``rotor_noise`` nor
+        ``rate_noise``, or the margin is 0 (off)."""
         peak = meta.noise_max
-        if peak is None or margin <= 0:
-            return None
+        rates = RateGate.for_model(meta, margin)
         unit = channel_unit(meta.rotor_channel)
-        return cls(margin * peak, peak, margin, unit, tuple(meta.rotor_index))
+        if margin <= 0:
+            return None
+        if peak is None:
+            if rates is None:
+                return None
+            return cls(math.inf, math.nan, margin, unit, tuple(meta.rotor_index), rates)
+        return cls(margin * peak, peak, margin, unit, tuple(meta.rotor_index), rates)
 
     def reason(self, window: npt.ArrayLike) -> str:
-        """ "" where the window's noise is within the limit, else why it is not judged."""
+        """ "" where the window's rotor-channel noise is within the limit, else why it is not
+        judged."""
+        if math.isinf(self.limit):
+            return ""
         noise = float(step_noise(window, self.rotor_index)[0])
         if noise <= self.limit:
             return ""
@@ -94,12 +170,26 @@ class NoiseDomain:
         self.windows_held = max(1, math.ceil(hold_s / period_s - 1e-9))
         self.hold_s = hold_s
         self.refused = 0  # windows above the limit this flight
+        self.rates: list[float] = []  # the rate noise of this flight's windows, sorted
         self.latched = ""  # the reason, once the flight is out of the domain
 
     def reason(self, window: npt.ArrayLike) -> str:
         """ "" where the window is judged, else why it is not."""
         if self.latched:
             return self.latched
+        rates = self.gate.rates
+        if rates is not None:
+            noise = float(rate_noise(window, rates.rate_index)[0])
+            bisect.insort(self.rates, noise)
+            if len(self.rates) >= self.windows_held:
+                why = rates.reason(_sorted_median(self.rates))
+                if why:
+                    self.latched = f"{why}: out of domain until the flight ends"
+                    return self.latched
+            else:  # the flight's domain is not known yet: a noisy window is not judged
+                why = rates.reason(noise, flight=False)
+                if why:
+                    return why
         why = self.gate.reason(window)
         if why:
             self.refused += 1
@@ -113,7 +203,7 @@ class NoiseDomain:
 
     def reset(self) -> None:
         """The flight ended: the next one starts judged."""
-        self.refused, self.latched = 0, ""
+        self.refused, self.rates, self.latched = 0, [], ""
 
 
 def refused_windows(
@@ -128,6 +218,7 @@ def refused_windows(
     segment of each window; a new one starts the domain afresh, as the daemon's does after a gap
     (the flight ended)."""
     above = step_noise(x, gate.rotor_index) > gate.limit
+    rates = None if gate.rates is None else rate_noise(x, gate.rates.rate_index)
     held = NoiseDomain(gate, hold_s, period_s).windows_held
     seg = np.zeros(above.shape[0], np.int64) if segment is None else np.asarray(segment)
     if seg.shape != above.shape:
@@ -137,6 +228,28 @@ def refused_windows(
     for a, b in zip(starts, np.r_[starts[1:], above.shape[0]], strict=True):
         count = np.cumsum(above[a:b])
         latched = np.flatnonzero(count >= held)
-        if latched.size:
-            out[a + latched[0] : b] = True
+        first = latched[0] if latched.size else b - a
+        if rates is not None and gate.rates is not None:
+            flight = rates[a:b]
+            early = flight[: held - 1] > gate.rates.limit  # before the flight's domain is known
+            out[a : a + early.size] |= early
+            first = min(first, _rates_latch(flight, held, gate.rates.limit))
+        out[a + first : b] = True
     return out
+
+
+def _rates_latch(rates: npt.NDArray[np.float64], held: int, limit: float) -> int:
+    """The first window (of one flight's, in order) at which the median of the windows so far,
+    ``held`` of them or more, is above ``limit``; ``len(rates)`` where none is."""
+    seen: list[float] = []
+    for k, r in enumerate(rates):
+        bisect.insort(seen, float(r))
+        if len(seen) >= held and _sorted_median(seen) > limit:
+            return k
+    return len(rates)
+
+
+def _sorted_median(values: list[float]) -> float:
+    """The median of a sorted list (as ``np.median``)."""
+    n = len(values)
+    return values[n // 2] if n % 2 else 0.5 * (values[n // 2 - 1] + values[n // 2])

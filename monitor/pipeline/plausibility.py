@@ -21,7 +21,10 @@ intervals of log time in which that channel is implausible, each with its reason
 - **noisier than the model's training flights**: a window whose rotor channel steps by more
   than ``noise_margin`` times the most of the model's training windows (``monitor.model.noise``,
   judged on the window by the engine, and every window of the flight once its windows have
-  been above it for ``noise_s``; a model whose card does not record it has no such check);
+  been above it for ``noise_s``; a model whose card does not record it has no such check); and a
+  flight whose body rates step by more than ``noise_margin`` times the noisiest of the model's
+  training flights (the median over the flight's windows, once they span ``noise_s``): the rest
+  of that flight, which the daemon hands to its models for noisy vehicles where it has them;
 - **time going backwards** within a stream, and events the caller reports (``note``: a vehicle
   reboot).
 
@@ -72,7 +75,8 @@ class PlausibilityConfig:
     domain_s: float = 1.0
     hold_s: float = 0.0  # how long a fault holds after it ends; 0: one window span
     # a window whose rotor-channel noise is above this many times the largest of the model's
-    # training windows is out of the model's domain (monitor.model.noise); 0: no such check
+    # training windows, or a flight whose body-rate noise is above this many times its noisiest
+    # training flight's, is out of the model's domain (monitor.model.noise); 0: no such check
     noise_margin: float = 2.0
     noise_s: float = 10.0  # windows above it for this long in a flight: the rest of it too
 

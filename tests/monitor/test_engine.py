@@ -140,3 +140,58 @@ def test_the_engine_judges_with_the_levels_of_the_model_card(tmp_path: Path) -> 
     # a new config (SIGHUP) is applied with the card's levels again
     carded.reconfigure(DecisionConfig(warning_min_s=1.0), 1, 1.0)
     assert carded.decision_cfg.warning_severity == 0.15 and carded.decision_cfg.warning_min_s == 1.0
+
+
+def test_the_models_for_noisy_vehicles_judge_a_noisy_flight_until_it_ends(tmp_path: Path) -> None:
+    """A flight whose body rates are noisier than every training flight of the vehicle's model
+    is judged by the models for noisy vehicles from the window that shows it; the flight after
+    it by the vehicle's own model again, its domain decided afresh."""
+    from monitor.model.noise import RATE_FEATURES
+    from monitor.pipeline.plausibility import PlausibilityConfig
+    from training.onnx_meta import write_card
+
+    own_dir, noisy_dir = tmp_path / "own", tmp_path / "noisy"
+    own_dir.mkdir()
+    noisy_dir.mkdir()
+    own = make_test_model(own_dir / "hexa-x-rpm.onnx", bias=0.01)
+    write_card(own, rate_noise={"flight_max": 1.0, "unit": "deg/s"})  # out above 2 deg/s
+    make_test_model(noisy_dir / "hexa-x-rpm.onnx", bias=0.02, name="noisy-test")
+    got: list[Evaluation] = []
+    eng = Engine(
+        DecisionConfig(smooth_s=0.0),
+        ShippedModels("", str(own_dir)),
+        got.append,
+        live_detect=False,
+        plausibility=PlausibilityConfig(noise_s=1.0),  # 10 windows decide a flight's domain
+        noisy_models=ShippedModels("", str(noisy_dir)),
+    )
+    eng.configure(FRAMES["hexa-x"], "rpm")
+    meta = eng.model.meta if eng.model is not None else None
+    assert meta is not None and meta.name == "tiny-test"
+    rates = [list(meta.feature_names).index(f) for f in RATE_FEATURES]
+    rng = np.random.default_rng(1)
+
+    def window(jitter_deg: float) -> np.ndarray:
+        w = np.zeros((meta.window, len(meta.feature_names)), np.float32)
+        w[:, meta.rotor_index] = 5000.0
+        w[:, rates] = np.radians(rng.normal(0.0, jitter_deg, (meta.window, 2)))
+        return w
+
+    t = 0.0
+    for _ in range(15):
+        t += 0.1
+        eng.push_window(t, window(6.0))
+    eng.flush()
+    first = [None if ev.severity is None else round(ev.severity[0], 4) for ev in got]
+    assert first == [None] * 9 + [0.02] * 6  # refused alone, then the noisy set's model
+    assert eng.noisy and eng.model is not None and eng.model.meta.name == "noisy-test"
+    assert "body-rate noise" in got[0].reason
+    eng.push_unknown(t + 0.1, "no state (disarmed, rotors stopped or a gap)")
+    assert not eng.noisy and eng.model is not None and eng.model.meta.name == "tiny-test"
+    got.clear()
+    t += 1.0
+    for _ in range(12):
+        t += 0.1
+        eng.push_window(t, window(0.3))
+    eng.flush()
+    assert [round(ev.severity[0], 4) for ev in got if ev.severity is not None] == [0.01] * 12

@@ -168,7 +168,9 @@ def test_find_model_by_sidecar(tmp_path: Path) -> None:
 
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
-SHIPPED = sorted([*MODELS.glob("*.json"), *MODELS.glob("experimental/*.json")])
+SHIPPED = sorted(
+    [*MODELS.glob("*.json"), *MODELS.glob("realistic/*.json"), *MODELS.glob("experimental/*.json")]
+)
 
 
 @pytest.mark.parametrize("sidecar", SHIPPED, ids=[str(p.relative_to(MODELS)) for p in SHIPPED])

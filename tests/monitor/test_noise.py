@@ -1,7 +1,9 @@
 """The noise gate (monitor.model.noise): a window noisier than the model's training flights is
-out of its domain. The statistic ignores what moves every rotor together, the card carries it
-through a save and a load, and a replay says UNKNOWN with the reason where the card's domain is
-exceeded, judging again with the gate off."""
+out of its domain, and so is a flight whose body rates are noisier than any training flight's.
+The statistics ignore what moves every rotor together and a manoeuvre's steady turn, the card
+carries them through a save and a load, and a replay says UNKNOWN with the reason where the
+card's domain is exceeded (judging again with the gate off), or hands the flight to the models
+for noisy vehicles where it has them, and gives the next flight back to the vehicle's own."""
 
 from __future__ import annotations
 
@@ -21,12 +23,13 @@ from monitor.daemon.live import Daemon
 from monitor.daemon.sdnotify import Notifier
 from monitor.errors import ModelError
 from monitor.model.infer import ModelMeta, read_metadata
-from monitor.model.noise import NoiseDomain, NoiseGate, step_noise
+from monitor.model.noise import NoiseDomain, NoiseGate, rate_noise, refused_windows, step_noise
 from training.fixtures import make_test_model, tiny_meta
 from training.onnx_meta import write_card
 
 FAULT_LOG = ROOT / "tests" / "fixtures" / "daemon" / "hover_r4_tip15_at15s.bin"
 ROTORS = list(range(12, 18))  # tiny_meta's rotor columns
+RATES = [9, 10]  # tiny_meta's roll and pitch rate columns (p, q)
 
 
 def _windows(jitter: float, collective: float, seed: int = 0) -> np.ndarray:
@@ -48,6 +51,61 @@ def test_step_noise_reads_the_jitter_between_rotors_not_the_collective() -> None
     assert step_noise(_windows(20.0, 0.0)[0], ROTORS).shape == (1,)
     with pytest.raises(ValueError):
         step_noise(np.zeros((100,)), ROTORS)
+
+
+def _shaken(jitter_deg: float, turn_deg: float = 0.0, seed: int = 0) -> np.ndarray:
+    """Three windows whose roll and pitch rates jitter by ``jitter_deg`` deg/s, on a steady
+    turn of ``turn_deg`` deg/s per state."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((3, 100, 18), np.float32)
+    x[:, :, ROTORS] = 1500.0
+    steady = np.radians(turn_deg) * np.arange(100)[None, :, None]
+    x[:, :, RATES] = steady + np.radians(rng.normal(0.0, jitter_deg, (3, 100, 2)))
+    return x
+
+
+def test_rate_noise_reads_the_jitter_of_the_rates_not_a_steady_turn() -> None:
+    quiet = rate_noise(_shaken(0.3), RATES)
+    shaken = rate_noise(_shaken(4.0), RATES)
+    turning = rate_noise(_shaken(0.3, turn_deg=0.05), RATES)
+    assert quiet.shape == (3,) and np.all(shaken > 8 * quiet)
+    assert np.allclose(turning, quiet, rtol=0.3)  # 0.05 deg/s more each state: a smooth turn
+    assert 3.0 < float(np.median(shaken)) < 6.5  # deg/s: the median step of N(0, 4) is 2.7 x 1.35
+    with pytest.raises(ValueError):
+        rate_noise(np.zeros((100,)), RATES)
+
+
+def _rate_gate(flight_max: float = 1.0) -> NoiseGate:
+    meta = replace(tiny_meta(rotor_channel="pwm"), rate_noise={"flight_max": flight_max})
+    gate = NoiseGate.for_model(meta, 2.0)
+    assert gate is not None and gate.rates is not None
+    return gate
+
+
+def test_a_flight_whose_rates_are_noisier_than_every_training_flight_leaves_the_domain() -> None:
+    gate = _rate_gate(1.0)  # limit 2 deg/s; no rotor-channel limit on this card
+    assert (
+        gate.rates is not None
+        and gate.rates.limit == 2.0
+        and gate.reason(_windows(50.0, 0.0)[0]) == ""
+    )
+    quiet, shaken = _shaken(0.5)[0], _shaken(6.0)[0]
+    dom = NoiseDomain(gate, hold_s=1.0, period_s=0.1)  # its median decides from the 10th window
+    assert "this window's" in dom.reason(shaken)  # the flight not known yet: refused alone
+    assert dom.reason(quiet) == ""
+    for _ in range(7):
+        assert dom.reason(shaken) and not dom.latched
+    why = dom.reason(shaken)  # 10 windows, 9 of them shaken: the flight's median is
+    assert (
+        dom.latched and "median of this flight's windows" in why and "until the flight ends" in why
+    )
+    assert dom.reason(quiet) == why
+    dom.reset()
+    for _ in range(9):
+        dom.reason(quiet)
+    assert dom.reason(shaken) == ""  # a quiet flight's shaken window (a gust, a damaged rotor)
+    assert dom.reason(shaken) == "" and not dom.latched
+    assert NoiseGate.for_model(replace(tiny_meta(), rate_noise={"flight_max": 1.0}), 0.0) is None
 
 
 def test_the_gate_refuses_only_windows_above_its_margin() -> None:
@@ -76,6 +134,18 @@ def test_a_flight_noisy_for_the_hold_stays_out_until_it_ends() -> None:
     assert dom.reason(quiet) == ""
 
 
+def test_the_card_keeps_rate_noise_and_refuses_a_bad_one(tmp_path: Path) -> None:
+    path = make_test_model(tmp_path / "m.onnx", rotor_channel="pwm")
+    assert read_metadata(path).rate_noise_max is None
+    write_card(path, rate_noise={"flight_max": 1.2, "unit": "deg/s"})
+    meta = read_metadata(path)
+    assert meta.rate_noise_max == 1.2 and meta.noise_max is None
+    data = meta.to_dict()
+    data["rate_noise"] = {"flight_max": 0}
+    with pytest.raises(ModelError, match="rate_noise.flight_max"):
+        ModelMeta.from_dict(data)
+
+
 def test_the_card_keeps_rotor_noise_and_refuses_a_bad_one(tmp_path: Path) -> None:
     path = make_test_model(tmp_path / "m.onnx", rotor_channel="pwm")
     assert read_metadata(path).noise_max is None
@@ -93,6 +163,7 @@ def _replay(models: Path, tmp_path: Path, **cli: str) -> Daemon:
     pairs = {
         "link.url": str(FAULT_LOG),
         "model.models_dir": str(models),
+        "model.noisy_models_dir": "off",
         "output.jsonl": str(tmp_path / "out.jsonl"),
         **cli,
     }
@@ -127,18 +198,22 @@ def test_a_replay_beyond_the_card_s_noise_reads_unknown_with_the_reason(tmp_path
     assert off.summary.valid == free.summary.valid
 
 
-def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses() -> None:
+@pytest.mark.parametrize("card", ["rotor", "rotor+rates"])
+def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses(card: str) -> None:
     """``refused_windows`` is ``NoiseDomain`` window by window: refused one by one, latched once
-    the refused windows span the hold, and afresh in a new segment (the daemon's flight ends at
-    a gap)."""
-    from monitor.model.noise import refused_windows
-
-    meta = replace(tiny_meta(rotor_channel="pwm"), rotor_noise={"max": 2.0})
+    the refused windows span the hold (or the flight's rates are too noisy), and afresh in a new
+    segment (the daemon's flight ends at a gap)."""
+    rates = {"flight_max": 1.5} if card == "rotor+rates" else {}
+    meta = replace(tiny_meta(rotor_channel="pwm"), rotor_noise={"max": 2.0}, rate_noise=rates)
     gate = NoiseGate.for_model(meta, 2.0)
-    assert gate is not None
+    assert gate is not None and (gate.rates is not None) == bool(rates)
     rng = np.random.default_rng(3)
     jitter = rng.choice([1.0, 20.0], size=60, p=[0.7, 0.3])
     x = np.concatenate([_windows(float(s), 0.0, seed=k)[:1] for k, s in enumerate(jitter)])
+    shake = np.repeat([1.0, 6.0, 2.5], 20)  # deg/s: a quiet, a shaken and a middling flight
+    x[:, :, RATES] = np.concatenate(
+        [_shaken(float(d), seed=k)[:1, :, RATES] for k, d in enumerate(shake)]
+    )
     segment = np.repeat([0, 1, 2], 20)
     got = refused_windows(gate, 0.5, 0.1, x, segment)  # five windows held
     want = []
@@ -149,8 +224,35 @@ def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses() -> None:
         want.append(bool(dom.reason(x[k])))
     assert got.tolist() == want
     assert 0 < sum(want) < len(want) and not all(want[-20:])  # a segment starts judged again
+    assert all(want[20:40]) == bool(rates)  # the shaken flight: out from its start
     with pytest.raises(ValueError, match="segment"):
         refused_windows(gate, 0.5, 0.1, x, segment[:5])
+
+
+def test_a_noisy_replay_is_judged_by_the_models_for_noisy_vehicles(tmp_path: Path) -> None:
+    """The fixture flight is noisier than this card's training flights: with models for noisy
+    vehicles it is judged by them once its domain is known (its first 10 s of windows UNKNOWN,
+    each too noisy on its own), without them it reads UNKNOWN throughout, with the reason."""
+    models, noisy = tmp_path / "models", tmp_path / "noisy"
+    models.mkdir()
+    noisy.mkdir()
+    path = make_test_model(models / "hexa-x-rpm.onnx", rotor_channel="rpm", bias=-0.03)
+    write_card(path, rate_noise={"flight_max": 0.05, "unit": "deg/s"})
+    make_test_model(noisy / "hexa-x-rpm.onnx", rotor_channel="rpm", name="noisy-test")
+    free = _replay(models, tmp_path, **{"plausibility.noise_margin": "0"})
+    off = _replay(models, tmp_path)
+    assert off.summary.valid == 0 and not off.engine.noisy
+    assert any("body-rate noise" in why for why in off.summary.reasons)
+    handed = _replay(models, tmp_path, **{"model.noisy_models_dir": str(noisy)})
+    assert handed.engine.noisy and handed.engine.model is not None
+    assert handed.engine.model.meta.name == "noisy-test"
+    held = 100  # plausibility.noise_s of windows at the model's 10 Hz
+    assert handed.summary.valid == free.summary.valid - (held - 1)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    make_test_model(broken / "hexa-x-pwm.onnx", rotor_channel="pwm")  # serves no rpm vehicle
+    none_fits = _replay(models, tmp_path, **{"model.noisy_models_dir": str(broken)})
+    assert none_fits.summary.valid == 0 and not none_fits.engine.noisy
 
 
 @pytest.mark.parametrize("hold_s", ["10", "1000"], ids=["latched", "window-by-window"])
@@ -204,3 +306,51 @@ def test_evaluate_leaves_out_the_states_a_replay_refuses_for_noise(
         assert np.any(refused[:-1] & ~refused[1:]) and not np.any(refused & quiet)
     else:  # out for the rest of the flight once refused for 10 s, quiet windows too
         assert np.any(refused & quiet) and refused[-1]
+
+
+@pytest.fixture(scope="module")
+def hexa_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One healthy hexa-X hover of 30 s, on the realistic simulator and on the simulator without
+    its realism effects (the shipped hexa-X models' training flights)."""
+    from sitl.generate import GenerateOptions, generate
+
+    out = tmp_path_factory.mktemp("hexa")
+    for name, off in (("realistic", ""), ("quiet", "all")):
+        generate(
+            GenerateOptions(
+                out=out / name,
+                flights=1,
+                seed=11,
+                duration_s=30.0,
+                mission="hover",
+                faults="none",
+                wind="light",
+                realism_off=off,
+                jobs=1,
+                progress=False,
+            )
+        )
+    return out
+
+
+@pytest.mark.skipif(not (ROOT / "models" / "hexa-x-rpm.onnx").exists(), reason="no shipped models")
+@pytest.mark.parametrize("channel", ["rpm", "pwm"])
+def test_the_shipped_hexa_models_hand_a_realistic_flight_to_the_realistic_ones(
+    hexa_logs: Path, tmp_path: Path, channel: str
+) -> None:
+    """The shipped hexa-X models were trained on the quiet simulator; a realistic vehicle's body
+    rates put its flight out of their domain, and the models of models/realistic judge it. A
+    quiet flight stays with the shipped models."""
+    pairs = {"model.noisy_models_dir": ""}  # the default: models/realistic
+    if channel == "pwm":
+        pairs["model.path"] = str(ROOT / "models" / "hexa-x-pwm.onnx")
+        pairs["model.in_flight_path"] = str(ROOT / "models" / "hexa-x-pwm-inflight.onnx")
+        pairs["model.noisy_models_dir"] = str(ROOT / "models" / "realistic")
+    for name, noisy in (("realistic", True), ("quiet", False)):
+        log = hexa_logs / name / "flight_00000.bin"
+        d = _replay(ROOT / "models", tmp_path, **{"link.url": str(log), **pairs})
+        assert d.engine.noisy is noisy, name
+        assert d.engine.model is not None and d.engine.model.meta.rotor_channel == channel
+        folder = d.engine.model.path.parent.name
+        assert folder == ("realistic" if noisy else "models"), name
+        assert d.summary.valid > 0

@@ -81,9 +81,16 @@ def test_unknown_protocol_is_refused(tmp_path: Path) -> None:
 
 
 def test_noise_protocol_writes_the_shipped_hexa_cards(dry) -> None:
-    lines = [line for line in dry("noise") if "-m training.noisedomain" in line]
+    calls = dry("noise")
+    lines = [line for line in calls if "-m training.noisedomain" in line]
     for name in ("hexa-x-rpm", "hexa-x-pwm"):
         assert any(
             f"--model models/{name}.onnx --data data/main-wide" in line and "--apply" in line
             for line in lines
         ), lines
+    replays = [line for line in calls if "eval_multi_damage.py" in line]
+    for ch in ("pwm", "rpm"):
+        mine = [line for line in replays if f"--model models/hexa-x-{ch}.onnx" in line]
+        assert any("--noisy-models models/realistic" in line for line in mine), mine
+        assert any("--noise-margin 0" in line for line in mine), mine
+    assert all(("--in-flight" in line) == ("hexa-x-pwm.onnx" in line) for line in replays)

@@ -1,4 +1,4 @@
-# The realistic hexa-X ESC-RPM model (models/experimental/hexa-x-rpm.onnx): the quad-X
+# The realistic hexa-X ESC-RPM model (models/realistic/hexa-x-rpm.onnx): the quad-X
 # motor-output recipe (quad-x-pwm.yaml) on data/hexa-real, the realistic simulator's hexa-X flights (every
 # realism effect drawn per vehicle and flight, 100 drawn airframes). Width 64, 30 epochs, at most
 # 25 minutes on one core.
