@@ -9,6 +9,7 @@
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-*.onnx (noisy hexa-X flights)
+#   SCALE=2 bash training/protocols.sh hexa-real-xl  # the realistic hexa-X RPM recipe on four times the flights
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
 #   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
@@ -499,6 +500,39 @@ hexa_real() {  # models/realistic/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X
   levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real
   $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
   noisefloor data/hexa-real hexa-x; }
+data_hexa_real_xl() {  # data/hexa-real-xl: data/hexa-real plus 1080 training-only flights of 150
+  # more drawn airframes (prefix hx-; the validation and test flights are data/hexa-real's)
+  data_hexa_real
+  local q="--frame hexa-x --duration 60 --mission mix --airframes 30" p=data/parts/hx
+  gen_realistic $p-calm $q --flights 300 --seed 771 --airframe-seed 171 --faults single --onset random --wind calm
+  gen_realistic $p-light $q --flights 300 --seed 772 --airframe-seed 172 --faults single --onset random --wind light
+  gen_realistic $p-moderate $q --flights 240 --seed 773 --airframe-seed 173 --faults single --onset random --wind moderate
+  gen_realistic $p-healthy-light $q --flights 120 --seed 774 --airframe-seed 174 --faults none --wind light
+  gen_realistic $p-healthy-moderate $q --flights 120 --seed 775 --airframe-seed 175 --faults none --wind moderate
+  [ -f data/hexa-real-xl/manifest.json ] || merge data/hexa-real-xl data/parts/h-{calm,light,moderate,healthy-light,healthy-moderate} \
+    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+}
+hexa_real_valhealthy() {  # 80 healthy hexa-X flights of the healthy parts' airframes, flight seeds
+  # of their own: more healthy hours for the choice of alert levels, never a test set
+  local h="--frame hexa-x --duration 60 --mission mix --airframes 10"
+  gen_realistic data/parts/h-valhealthy-light $h --flights 40 --seed 708 --airframe-seed 74 --faults none --wind light
+  gen_realistic data/parts/h-valhealthy-moderate $h --flights 40 --seed 709 --airframe-seed 75 --faults none --wind moderate
+  [ -f data/hexa-real-valhealthy/manifest.json ] || merge data/hexa-real-valhealthy data/parts/h-valhealthy-{light,moderate}
+}
+hexa_real_xl() {  # docs/frames.md, "hexa-X on realistic held-out flights": the realistic hexa-X
+  # RPM recipe on data/hexa-real-xl (runs/hexa-real-xl-models), its levels chosen on the
+  # validation flights and data/hexa-real-valhealthy, scored on the test flights and on
+  # data/hexa-real-healthy; beside it the levels models/realistic/hexa-x-rpm.onnx would get from
+  # the same healthy hours
+  data_hexa_real_xl; hexa_real_valhealthy
+  local m=runs/hexa-real-xl-models
+  [ -f runs/hexa-x-rpm-realistic-xl/baseline.json ] || $FIT --data data/hexa-real-xl \
+    --out runs/hexa-x-rpm-realistic-xl --config training/configs/hexa-x-rpm-realistic-xl.yaml
+  mkdir -p $m
+  levelled_model hexa-x-rpm runs/hexa-x-rpm-realistic-xl data/hexa-real-xl $m hexa-x-rpm-real-xl data/hexa-real-valhealthy
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-xl-healthy --no-plots
+  "$BIN/python" -m training.alertlevels --model models/realistic/hexa-x-rpm.onnx --data data/hexa-real \
+    --healthy data/hexa-real-valhealthy --out reports/alertlevels/hexa-x-rpm-real-valhealthy.json; }
 data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_quad (data/FRAME), and
   # 80 more healthy flights of the healthy parts' airframes, other flight seeds (data/FRAME-healthy)
   local f=$1 p=$2 s=$3 a=$(( $3 / 10 ))
@@ -728,7 +762,8 @@ case "${1:-all}" in
   effects) effects ;;
   rpm-inflight) rpm_inflight ;;
   noise) noise ;;
+  hexa-real-xl) hexa_real_xl ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

@@ -145,3 +145,25 @@ def test_e2e_through_mavproxy(model: Path, tmp_path: Path) -> None:
     assert rc == 0, err[-2000:]
     assert "vehicle: system 1 component 1" in err  # the autopilot, not MAVProxy's own heartbeat
     _check_vehicle_log(log)
+
+
+@pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped models")
+def test_e2e_a_realistic_vehicle_is_handed_to_the_realistic_models(tmp_path: Path) -> None:
+    """A live realistic hexa-X (every realism effect on): its body rates put the flight out of
+    the shipped models' domain, and the daemon tells the pilot that the realistic models judge
+    it from then on (a STATUSTEXT the vehicle logs as MSG)."""
+    if not (BIN / "fdi-sitl").exists():
+        pytest.skip("fdi-sitl is not installed in .venv")
+    port = free_udp_port()
+    mon = start_monitor(["--connect", f"udpin:127.0.0.1:{port}"])
+    wait_ready(mon)
+    log = tmp_path / "vehicle.bin"
+    cmd = [str(BIN / "fdi-sitl"), "fly", "--connect", f"udpout:127.0.0.1:{port}", "--speed"]
+    cmd += [str(SPEED), "--duration", str(DURATION_S), "--log", str(log)]
+    fly = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    rc, _, err, _ = stop_process(mon)
+    assert fly.returncode == 0, fly.stderr[-2000:]
+    assert rc == 0, err[-2000:]
+    assert "a model for noisy vehicles" in err and "models/realistic/hexa-x-rpm.onnx" in err
+    ours = [text for _, text in DataFlashLog(log).messages if text.startswith("SRC=1/191:")]
+    assert "SRC=1/191:FDI: noisy vehicle, realistic models judge" in ours, ours
