@@ -198,6 +198,7 @@ class Engine:
         self.noisy_models = noisy_models
         self._primary: dict[str, Any] | None = None
         self._noisy_refused = ""  # why the noisy set cannot judge this stream, once tried
+        self.noisy_from: list[tuple[float, Model]] = []  # (t_s, model): each flight handed over
         self.config_decision = decision  # as configured; decision_cfg: as used (for_model)
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
@@ -964,6 +965,7 @@ class Engine:
             else None
         )
         self._reset_smoothing()
+        self.noisy_from.append((t_s, model))
         log.warning(
             "t = %.1f s: %s; the flight is judged by %s %s (%s), a model for noisy vehicles, "
             "until it ends",
@@ -979,6 +981,11 @@ class Engine:
     def noisy(self) -> bool:
         """The models for noisy vehicles judge this flight."""
         return self._primary is not None
+
+    @property
+    def own_model(self) -> Model | None:
+        """The vehicle's own model, whichever set judges the flight now."""
+        return self.model if self._primary is None else self._primary["model"]
 
     def _end_flight(self) -> None:
         """Disarmed, landed or a gap: the flight's baseline and noise are forgotten, and the

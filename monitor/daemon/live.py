@@ -44,6 +44,8 @@ from monitor.daemon.replay import (
     Summary,
     emitter,
     is_replay_source,
+    model_name,
+    noisy_from,
     run_replay,
 )
 from monitor.daemon.sdnotify import Notifier
@@ -331,13 +333,10 @@ class Daemon:
             return 1
         log.info("stopping")
         self.summary.domain_error = self.engine.domain_error
-        self.summary.model = self._model_name()
+        self.summary.model = model_name(self.engine)
+        self.summary.noisy_from = noisy_from(self.engine)
         print(self.summary.text(), file=self.stdout, flush=True)
         return 0
-
-    def _model_name(self) -> str:
-        m = self.engine.model
-        return f"{m.meta.name} {m.meta.version} ({m.path.name})" if m is not None else ""
 
     # -- live tasks ------------------------------------------------------------------------
     async def _rx(self, q: asyncio.Queue[bytes]) -> None:

@@ -68,6 +68,8 @@ class Summary:
     domain_error: str = ""
     wall_s: float = 0.0
     replay: bool = True
+    # (t_s, model): where a flight was handed to the models for noisy vehicles (Engine.noisy_from)
+    noisy_from: list[tuple[float, str]] = field(default_factory=list)
 
     last: Evaluation | None = None  # the newest valid evaluation
     final: Evaluation | None = None  # the newest evaluation, valid or not
@@ -145,6 +147,11 @@ class Summary:
             f"evaluated states: {self.valid} valid, {self.evaluations - self.valid} UNKNOWN "
             f"({share:.0f} %)"
         )
+        for t, model in self.noisy_from:
+            lines.append(
+                f"noisy vehicle: from t = {t:.1f} s judged by {model} (a model for noisy "
+                "vehicles) for the rest of that flight"
+            )
         if self.domain_error:
             lines.append(f"monitor UNKNOWN throughout: {self.domain_error}")
         elif self.reasons:
@@ -324,16 +331,13 @@ async def run_replay(
     if speed is None:
         await _run_batch(p, engine, stop)
         engine.flush()
-        summary.model = _model_name(engine)
+        summary.model = model_name(engine)
+        summary.noisy_from = noisy_from(engine)
         summary.domain_error = engine.domain_error
         summary.wall_s = time.perf_counter() - t_wall0
         return summary
     samples = open_replay(path, engine)
-    summary.model = (
-        f"{engine.model.meta.name} {engine.model.meta.version} ({engine.model.path.name})"
-        if engine.model is not None
-        else ""
-    )
+    summary.model = model_name(engine)
     t_log0: float | None = None
     n = 0
     for s in samples:
@@ -351,14 +355,24 @@ async def run_replay(
         if n % YIELD_EVERY == 0:
             await asyncio.sleep(0)
     engine.flush()
+    summary.noisy_from = noisy_from(engine)
     summary.domain_error = engine.domain_error
     summary.wall_s = time.perf_counter() - t_wall0
     return summary
 
 
-def _model_name(engine: Engine) -> str:
-    m = engine.model
+def model_name(engine: Engine) -> str:
+    """The vehicle's own model, as the summary names it."""
+    m = engine.own_model
     return f"{m.meta.name} {m.meta.version} ({m.path.name})" if m is not None else ""
+
+
+def noisy_from(engine: Engine) -> list[tuple[float, str]]:
+    """Where the engine handed a flight to the models for noisy vehicles, as the summary says it."""
+    return [
+        (t, f"{m.meta.name} {m.meta.version} ({m.path.parent.name}/{m.path.name})")
+        for t, m in engine.noisy_from
+    ]
 
 
 def emitter(

@@ -248,6 +248,8 @@ def test_a_noisy_replay_is_judged_by_the_models_for_noisy_vehicles(tmp_path: Pat
     assert handed.engine.model.meta.name == "noisy-test"
     held = 100  # plausibility.noise_s of windows at the model's 10 Hz
     assert handed.summary.valid == free.summary.valid - (held - 1)
+    assert handed.summary.model.startswith("tiny-test") and len(handed.summary.noisy_from) == 1
+    assert "judged by noisy-test test (noisy/hexa-x-rpm.onnx)" in handed.summary.text()
     broken = tmp_path / "broken"
     broken.mkdir()
     make_test_model(broken / "hexa-x-pwm.onnx", rotor_channel="pwm")  # serves no rpm vehicle
