@@ -346,17 +346,23 @@ quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes
   gen_realistic data/parts/q-valhealthy-moderate $q --flights 40 --seed 609 --airframe-seed 65 --faults none --wind moderate
   [ -f data/quad-valhealthy/manifest.json ] || merge data/quad-valhealthy data/parts/q-valhealthy-{light,moderate}
 }
+xl_parts() {  # FRAME PARTS XL SEED ASEED OUT: OUT is data/parts/PARTS-* (the frame's realistic
+  # parts) plus 1080 training-only flights of 150 more drawn airframes (data/parts/XL-*, prefix
+  # XL-: flight seeds SEED..SEED+4, airframe seeds ASEED..ASEED+4); its validation and test
+  # flights are those of the frame's own data set
+  local q="--frame $1 --duration 60 --mission mix --airframes 30" p=data/parts/$3 s=$4 a=$5
+  gen_realistic $p-calm $q --flights 300 --seed $s --airframe-seed $a --faults single --onset random --wind calm
+  gen_realistic $p-light $q --flights 300 --seed $((s + 1)) --airframe-seed $((a + 1)) --faults single --onset random --wind light
+  gen_realistic $p-moderate $q --flights 240 --seed $((s + 2)) --airframe-seed $((a + 2)) --faults single --onset random --wind moderate
+  gen_realistic $p-healthy-light $q --flights 120 --seed $((s + 3)) --airframe-seed $((a + 3)) --faults none --wind light
+  gen_realistic $p-healthy-moderate $q --flights 120 --seed $((s + 4)) --airframe-seed $((a + 4)) --faults none --wind moderate
+  [ -f "$6/manifest.json" ] || merge "$6" "data/parts/$2"-{calm,light,moderate,healthy-light,healthy-moderate} \
+    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+}
 data_quad_xl() {  # data/quad-xl: data/quad plus 1080 training-only flights of 150 more drawn
   # airframes (prefix qx-; the validation and test flights are data/quad's)
   data_quad
-  local q="--frame quad-x --duration 60 --mission mix --airframes 30" p=data/parts/qx
-  gen_realistic $p-calm $q --flights 300 --seed 661 --airframe-seed 161 --faults single --onset random --wind calm
-  gen_realistic $p-light $q --flights 300 --seed 662 --airframe-seed 162 --faults single --onset random --wind light
-  gen_realistic $p-moderate $q --flights 240 --seed 663 --airframe-seed 163 --faults single --onset random --wind moderate
-  gen_realistic $p-healthy-light $q --flights 120 --seed 664 --airframe-seed 164 --faults none --wind light
-  gen_realistic $p-healthy-moderate $q --flights 120 --seed 665 --airframe-seed 165 --faults none --wind moderate
-  [ -f data/quad-xl/manifest.json ] || merge data/quad-xl data/parts/q-{calm,light,moderate,healthy-light,healthy-moderate} \
-    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+  xl_parts quad-x q qx 661 161 data/quad-xl
 }
 quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X
   # pair on data/quad plus 1080 training-only flights of 150 more airframes (data/quad-xl), its
@@ -503,14 +509,7 @@ hexa_real() {  # models/realistic/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X
 data_hexa_real_xl() {  # data/hexa-real-xl: data/hexa-real plus 1080 training-only flights of 150
   # more drawn airframes (prefix hx-; the validation and test flights are data/hexa-real's)
   data_hexa_real
-  local q="--frame hexa-x --duration 60 --mission mix --airframes 30" p=data/parts/hx
-  gen_realistic $p-calm $q --flights 300 --seed 771 --airframe-seed 171 --faults single --onset random --wind calm
-  gen_realistic $p-light $q --flights 300 --seed 772 --airframe-seed 172 --faults single --onset random --wind light
-  gen_realistic $p-moderate $q --flights 240 --seed 773 --airframe-seed 173 --faults single --onset random --wind moderate
-  gen_realistic $p-healthy-light $q --flights 120 --seed 774 --airframe-seed 174 --faults none --wind light
-  gen_realistic $p-healthy-moderate $q --flights 120 --seed 775 --airframe-seed 175 --faults none --wind moderate
-  [ -f data/hexa-real-xl/manifest.json ] || merge data/hexa-real-xl data/parts/h-{calm,light,moderate,healthy-light,healthy-moderate} \
-    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+  xl_parts hexa-x h hx 771 171 data/hexa-real-xl
 }
 hexa_real_valhealthy() {  # 80 healthy hexa-X flights of the healthy parts' airframes, flight seeds
   # of their own: more healthy hours for the choice of alert levels, never a test set
@@ -570,14 +569,8 @@ hexa_plus_xl() {  # docs/frames.md: hexa-plus-rpm.yaml's recipe on four times th
   # (data/hexa-plus-xl: data/hexa-plus and 1080 training-only flights of 150 more airframes,
   # prefix hpx-), levelled and scored as frame_rpm's (runs/hexa-plus-xl-models: not shipped)
   data_frame hexa-plus hp 800
-  local q="--frame hexa-plus --duration 60 --mission mix --airframes 30" p=data/parts/hpx m=runs/hexa-plus-xl-models
-  gen_realistic $p-calm $q --flights 300 --seed 861 --airframe-seed 181 --faults single --onset random --wind calm
-  gen_realistic $p-light $q --flights 300 --seed 862 --airframe-seed 182 --faults single --onset random --wind light
-  gen_realistic $p-moderate $q --flights 240 --seed 863 --airframe-seed 183 --faults single --onset random --wind moderate
-  gen_realistic $p-healthy-light $q --flights 120 --seed 864 --airframe-seed 184 --faults none --wind light
-  gen_realistic $p-healthy-moderate $q --flights 120 --seed 865 --airframe-seed 185 --faults none --wind moderate
-  [ -f data/hexa-plus-xl/manifest.json ] || merge data/hexa-plus-xl data/parts/hp-{calm,light,moderate,healthy-light,healthy-moderate} \
-    $p-{calm,light,moderate,healthy-light,healthy-moderate}
+  local m=runs/hexa-plus-xl-models
+  xl_parts hexa-plus hp hpx 861 181 data/hexa-plus-xl
   [ -f runs/hexa-plus-rpm-xl/baseline.json ] || $FIT --data data/hexa-plus-xl --out runs/hexa-plus-rpm-xl \
     --config training/configs/hexa-plus-rpm-xl.yaml
   mkdir -p $m
