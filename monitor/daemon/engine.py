@@ -285,18 +285,7 @@ class Engine:
             NoiseGate.for_model(model.meta, self.plausibility.noise_margin), pipe
         )
         self._primary, self._noisy_refused = None, ""
-        self.baseline = self.after_model = None
-        model_cal = self._reference(model, channel, model_cal)
-        self.model_calibration = self._vehicle_model_calibration = model_cal
-        if self.baseline_cfg.active(channel):
-            self._start_baseline(model, model_frame, channel, pipe, model_cal)
-        self.several_model = self._pick_several(model, model_frame, channel, pipe)
-        self.several = (
-            SeveralGate(self.several_model.meta.several_level or 1.0, self.decision_cfg.smooth_s)
-            if self.several_model is not None
-            else None
-        )
-        self._reset_smoothing()
+        self._models_beside(model, model_frame, channel, pipe, model_cal)
         self._period_s = 1.0 / pipe.cfg.rate_hz
         if order is not None:
             self._use_order(order, pipe.feature_names)
@@ -310,6 +299,33 @@ class Engine:
             )
         self._log_model(model, model_cal)
         self._drain_backlog()
+
+    def _models_beside(
+        self,
+        model: Model,
+        model_frame: Frame,
+        channel: RotorChannel,
+        pipe: StreamingPipeline,
+        model_cal: Calibration | None,
+        models: ModelSet | None = None,
+    ) -> None:
+        """What judges with ``model`` (the vehicle's, or one of ``models``, the models for noisy
+        vehicles): its reference, the in-flight baseline and the model for after it, the model
+        for several damaged rotors; the averages start afresh."""
+        self.baseline = self.after_model = None
+        model_cal = self._reference(model, channel, model_cal)
+        self.model_calibration = self._vehicle_model_calibration = model_cal
+        in_flight = models.in_flight if models is not None else None
+        several = models.several if models is not None else None
+        if self.baseline_cfg.active(channel):
+            self._start_baseline(model, model_frame, channel, pipe, model_cal, in_flight)
+        self.several_model = self._pick_several(model, model_frame, channel, pipe, several)
+        self.several = (
+            SeveralGate(self.several_model.meta.several_level or 1.0, self.decision_cfg.smooth_s)
+            if self.several_model is not None
+            else None
+        )
+        self._reset_smoothing()
 
     def _model_and_pipe(
         self,
@@ -952,19 +968,7 @@ class Engine:
             self._use_order(order, pipe.feature_names)
         self.model = model
         self._use_decision(model)
-        self.baseline = self.after_model = None
-        model_cal = self._reference(model, channel, model_cal)
-        self.model_calibration = self._vehicle_model_calibration = model_cal
-        noisy = self.noisy_models
-        if self.baseline_cfg.active(channel):
-            self._start_baseline(model, model_frame, channel, pipe, model_cal, noisy.in_flight)
-        self.several_model = self._pick_several(model, model_frame, channel, pipe, noisy.several)
-        self.several = (
-            SeveralGate(self.several_model.meta.several_level or 1.0, self.decision_cfg.smooth_s)
-            if self.several_model is not None
-            else None
-        )
-        self._reset_smoothing()
+        self._models_beside(model, model_frame, channel, pipe, model_cal, self.noisy_models)
         self.noisy_from.append((t_s, model))
         log.warning(
             "t = %.1f s: %s; the flight is judged by %s %s (%s), a model for noisy vehicles, "
