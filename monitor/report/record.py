@@ -305,7 +305,7 @@ def _record(
 
 
 def _model_info(engine: Any) -> dict[str, str]:
-    m = engine.model
+    m = engine.own_model
     if m is None:
         return {"model": "none", "why": engine.domain_error or "no model fits this log"}
     meta = m.meta
@@ -322,6 +322,12 @@ def _model_info(engine: Any) -> dict[str, str]:
     if engine.model_order is not None:
         info["motor order"] = "model rotors read vehicle motors " + ",".join(
             map(str, engine.model_order)
+        )
+    if engine.noisy_from:  # flights out of the model's noise domain (monitor.model.noise)
+        info["noisy vehicle"] = "; ".join(
+            f"from t = {t:.1f} s judged by {n.meta.name} {n.meta.version} "
+            f"({n.path.parent.name}/{n.path.name})"
+            for t, n in engine.noisy_from
         )
     return info
 

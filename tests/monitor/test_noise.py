@@ -356,3 +356,16 @@ def test_the_shipped_hexa_models_hand_a_realistic_flight_to_the_realistic_ones(
         folder = d.engine.model.path.parent.name
         assert folder == ("realistic" if noisy else "models"), name
         assert d.summary.valid > 0
+
+
+@pytest.mark.skipif(not (ROOT / "models" / "hexa-x-rpm.onnx").exists(), reason="no shipped models")
+def test_the_post_flight_report_says_when_the_realistic_models_judged(
+    hexa_logs: Path, tmp_path: Path
+) -> None:
+    from monitor.__main__ import main as cli_main
+
+    log = hexa_logs / "realistic" / "flight_00000.bin"
+    assert cli_main(["report", "--out", str(tmp_path / "rep"), "--no-png", str(log)]) == 0
+    page = (tmp_path / "rep" / "flight_00000.html").read_text()
+    assert "noisy vehicle" in page and "realistic/hexa-x-rpm.onnx" in page
+    assert "hexa-x-rpm.onnx" in page.split("noisy vehicle")[0]  # the vehicle's own model first
