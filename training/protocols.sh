@@ -8,7 +8,7 @@
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
-#   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-*.onnx (noisy hexa-X flights)
+#   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-rpm.onnx (noisy hexa-X flights), models/experimental/hexa-x-pwm*.onnx
 #   SCALE=2 bash training/protocols.sh hexa-real-xl  # the realistic hexa-X RPM recipe on four times the flights
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
@@ -464,9 +464,9 @@ rpm_inflight() {  # docs/realism.md, "ESC RPM with the in-flight baseline": hexa
   # the realistic hexa-X RPM network (models/realistic, hexa_real's data sets) with and
   # without the baseline, at the alert levels of its card
   for set in hexa-real hexa-real-healthy; do
-    $EVAL --model models/realistic/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-experimental-$set" \
+    $EVAL --model models/realistic/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-inflight-realistic-$set" \
       --no-plots "${ifb[@]}" --several-model none
-    $EVAL --model models/realistic/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-experimental-$set" \
+    $EVAL --model models/realistic/hexa-x-rpm.onnx --data "data/$set" --out "reports/rpm-default-realistic-$set" \
       --no-plots --several-model none
   done; }
 quad_healthy_data() {  # 80 more healthy flights of data/quad's airframes (the healthy parts'
@@ -493,17 +493,22 @@ data_hexa_real() {  # hexa-X on the realistic simulator, as data_quad for quad-X
   gen_realistic data/parts/h-heldout-moderate $h --flights 40 --seed 707 --airframe-seed 75 --faults none --wind moderate
   [ -f data/hexa-real-healthy/manifest.json ] || merge data/hexa-real-healthy data/parts/h-heldout-{light,moderate}
 }
-hexa_real() {  # models/realistic/hexa-x-{pwm,pwm-inflight,rpm}.onnx: the quad-X recipe on data/hexa-real,
-  # the daemon's models for a hexa-X flight noisier than the shipped hexa-X models' (monitor.model.noise)
-  data_hexa_real
-  local m=models/realistic r
+hexa_real() {  # the quad-X recipe on data/hexa-real, its alert levels chosen on the validation
+  # flights and data/hexa-real-valhealthy: models/realistic/hexa-x-rpm.onnx, the daemon's model
+  # for a hexa-X flight with ESC rpm noisier than the shipped hexa-X models' (monitor.model.noise),
+  # and models/experimental/hexa-x-pwm{,-inflight}.onnx (at a level quiet for the healthy hours
+  # they name no validation fault: not served, docs/frames.md)
+  data_hexa_real; hexa_real_valhealthy
+  local m=models/experimental r
   for r in hexa-x-pwm hexa-x-pwm-inflight hexa-x-rpm; do
     [ -f "runs/$r-real/baseline.json" ] || $FIT --data data/hexa-real --out "runs/$r-real" --config "training/configs/$r-realistic.yaml"
   done
-  levelled_pair hexa-x-pwm runs/hexa-x-pwm-real runs/hexa-x-pwm-inflight-real data/hexa-real $m hexa-x-pwm-real-pair
+  levelled_pair hexa-x-pwm runs/hexa-x-pwm-real runs/hexa-x-pwm-inflight-real data/hexa-real $m hexa-x-pwm-real-pair \
+    data/hexa-real-valhealthy
   $EVAL --model $m/hexa-x-pwm.onnx --in-flight-baseline auto --data data/hexa-real-healthy \
     --out reports/hexa-x-pwm-real-pair-healthy --no-plots
-  levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real
+  m=models/realistic
+  levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real data/hexa-real-valhealthy
   $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
   noisefloor data/hexa-real hexa-x; }
 data_hexa_real_xl() {  # data/hexa-real-xl: data/hexa-real plus 1080 training-only flights of 150
@@ -521,17 +526,15 @@ hexa_real_valhealthy() {  # 80 healthy hexa-X flights of the healthy parts' airf
 hexa_real_xl() {  # docs/frames.md, "hexa-X on realistic held-out flights": the realistic hexa-X
   # RPM recipe on data/hexa-real-xl (runs/hexa-real-xl-models), its levels chosen on the
   # validation flights and data/hexa-real-valhealthy, scored on the test flights and on
-  # data/hexa-real-healthy; beside it the levels models/realistic/hexa-x-rpm.onnx would get from
-  # the same healthy hours
+  # data/hexa-real-healthy, as hexa_real levels and scores models/realistic/hexa-x-rpm.onnx (not
+  # shipped: docs/frames.md)
   data_hexa_real_xl; hexa_real_valhealthy
   local m=runs/hexa-real-xl-models
   [ -f runs/hexa-x-rpm-realistic-xl/baseline.json ] || $FIT --data data/hexa-real-xl \
     --out runs/hexa-x-rpm-realistic-xl --config training/configs/hexa-x-rpm-realistic-xl.yaml
   mkdir -p $m
   levelled_model hexa-x-rpm runs/hexa-x-rpm-realistic-xl data/hexa-real-xl $m hexa-x-rpm-real-xl data/hexa-real-valhealthy
-  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-xl-healthy --no-plots
-  "$BIN/python" -m training.alertlevels --model models/realistic/hexa-x-rpm.onnx --data data/hexa-real \
-    --healthy data/hexa-real-valhealthy --out reports/alertlevels/hexa-x-rpm-real-valhealthy.json; }
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-xl-healthy --no-plots; }
 data_frame() {  # FRAME PREFIX SEED: FRAME on the realistic simulator as data_quad (data/FRAME), and
   # 80 more healthy flights of the healthy parts' airframes, other flight seeds (data/FRAME-healthy)
   local f=$1 p=$2 s=$3 a=$(( $3 / 10 ))

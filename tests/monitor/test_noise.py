@@ -336,26 +336,55 @@ def hexa_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.mark.skipif(not (ROOT / "models" / "hexa-x-rpm.onnx").exists(), reason="no shipped models")
-@pytest.mark.parametrize("channel", ["rpm", "pwm"])
 def test_the_shipped_hexa_models_hand_a_realistic_flight_to_the_realistic_ones(
-    hexa_logs: Path, tmp_path: Path, channel: str
+    hexa_logs: Path, tmp_path: Path
 ) -> None:
     """The shipped hexa-X models were trained on the quiet simulator; a realistic vehicle's body
-    rates put its flight out of their domain, and the models of models/realistic judge it. A
-    quiet flight stays with the shipped models."""
-    pairs = {"model.noisy_models_dir": ""}  # the default: models/realistic
-    if channel == "pwm":
-        pairs["model.path"] = str(ROOT / "models" / "hexa-x-pwm.onnx")
-        pairs["model.in_flight_path"] = str(ROOT / "models" / "hexa-x-pwm-inflight.onnx")
-        pairs["model.noisy_models_dir"] = str(ROOT / "models" / "realistic")
+    rates put its flight out of their domain, and the ESC-rpm model of models/realistic judges
+    it. A quiet flight stays with the shipped models."""
     for name, noisy in (("realistic", True), ("quiet", False)):
         log = hexa_logs / name / "flight_00000.bin"
-        d = _replay(ROOT / "models", tmp_path, **{"link.url": str(log), **pairs})
+        d = _replay(
+            ROOT / "models", tmp_path, **{"link.url": str(log), "model.noisy_models_dir": ""}
+        )
         assert d.engine.noisy is noisy, name
-        assert d.engine.model is not None and d.engine.model.meta.rotor_channel == channel
-        folder = d.engine.model.path.parent.name
-        assert folder == ("realistic" if noisy else "models"), name
+        assert d.engine.model is not None and d.engine.model.meta.rotor_channel == "rpm"
+        assert d.engine.model.path.parent.name == ("realistic" if noisy else "models"), name
         assert d.summary.valid > 0
+
+
+@pytest.mark.skipif(not (ROOT / "models" / "hexa-x-pwm.onnx").exists(), reason="no shipped models")
+def test_a_realistic_hexa_read_from_its_motor_outputs_reads_unknown(
+    hexa_logs: Path, tmp_path: Path
+) -> None:
+    """models/realistic has no motor-output model (the realistic pair names no validation fault
+    at a level quiet for an hour): a realistic hexa-X judged from its motor outputs reads
+    UNKNOWN once its flight leaves the shipped pair's domain, with the reason; the experimental
+    pair judges it where the config asks for it."""
+    pair = {
+        "model.path": str(ROOT / "models" / "hexa-x-pwm.onnx"),
+        "model.in_flight_path": str(ROOT / "models" / "hexa-x-pwm-inflight.onnx"),
+    }
+    log = str(hexa_logs / "realistic" / "flight_00000.bin")
+    quiet = str(hexa_logs / "quiet" / "flight_00000.bin")
+    default = str(ROOT / "models" / "realistic")
+    d = _replay(
+        ROOT / "models", tmp_path, **{"link.url": log, "model.noisy_models_dir": default, **pair}
+    )
+    assert not d.engine.noisy and d.summary.last is None  # nothing judged once the rates show
+    assert any("body-rate noise" in why for why in d.summary.reasons)
+    d = _replay(
+        ROOT / "models", tmp_path, **{"link.url": quiet, "model.noisy_models_dir": default, **pair}
+    )
+    assert not d.engine.noisy and d.summary.valid > 0
+    experimental = str(ROOT / "models" / "experimental")
+    d = _replay(
+        ROOT / "models",
+        tmp_path,
+        **{"link.url": log, "model.noisy_models_dir": experimental, **pair},
+    )
+    assert d.engine.noisy and d.engine.model is not None
+    assert d.engine.model.path.parent.name == "experimental" and d.summary.valid > 0
 
 
 @pytest.mark.skipif(not (ROOT / "models" / "hexa-x-rpm.onnx").exists(), reason="no shipped models")

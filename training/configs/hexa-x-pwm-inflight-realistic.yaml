@@ -1,5 +1,5 @@
 # The realistic hexa-X motor-output model for after the in-flight baseline
-# (models/realistic/hexa-x-pwm-inflight.onnx): hexa-x-pwm-realistic.yaml with every training
+# (models/experimental/hexa-x-pwm-inflight.onnx): hexa-x-pwm-realistic.yaml with every training
 # and validation flight mapped onto equal rotor shares by its own in-flight baseline of 10 s of
 # steady flight, as the daemon then learns it.
 model: compact

@@ -1,4 +1,4 @@
-# The realistic hexa-X motor-output model (models/realistic/hexa-x-pwm.onnx): the quad-X
+# The realistic hexa-X motor-output model (models/experimental/hexa-x-pwm.onnx): the quad-X
 # recipe (quad-x-pwm.yaml) on data/hexa-real, the realistic simulator's hexa-X flights (every
 # realism effect drawn per vehicle and flight, 100 drawn airframes). Width 64, 30 epochs, at most
 # 25 minutes on one core.
