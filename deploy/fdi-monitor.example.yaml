@@ -31,7 +31,8 @@
 #   path: ""
 ##  folder of shipped models; "": models/ of the source checkout the package runs from
 ##  (for a non-editable install, set it, e.g. /opt/fdi-monitor/models); models/experimental
-##  holds the pairs for hexa-plus, octa-X and octa-quad-X
+##  holds the realistic hexa-X motor-output pair and the pairs for hexa-plus, octa-X and
+##  octa-quad-X
 #   models_dir: ""
 ##  airframe calibration from `fdi-monitor calibrate`; "": none
 #   calibration: ""
@@ -45,7 +46,9 @@
 ##  the models for a flight noisier than the vehicle's model was trained on (its card's noise
 ##  domain, plausibility.noise_margin: the shipped hexa-X models, trained on the quiet simulator,
 ##  hand a real vehicle's flight to them once its body rates show it); "": the project's
-##  models/realistic (none when path is set); "off": none, such a flight reads UNKNOWN
+##  models/realistic, the realistic hexa-X ESC-rpm network (none when path is set); a flight no
+##  model of the folder serves, or with "off", reads UNKNOWN; models/experimental also holds
+##  the realistic motor-output pair, which names almost no damage
 #   noisy_models_dir: ""
 ##  run the model on every Nth new state
 #   stride: 1
