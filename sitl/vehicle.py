@@ -334,13 +334,15 @@ class Vehicle:
         )
 
     def _send_attitude(self, s: FlightTrace, i: int) -> None:
-        e, w = s.ekf_euler_rad[0, i], s.rates_body_radps[i]
+        # the speeds are the filtered gyro, as ArduPilot's (the rates its log's RATE records),
+        # not the true body rates: a vehicle's vibration is in them
+        e, w = s.ekf_euler_rad[0, i], s.rates_meas_radps[i]
         yaw = math.remainder(float(e[2]), 2 * math.pi)
         self.mav.attitude_send(self._ms(), e[0], e[1], yaw, w[0], w[1], w[2])
 
     def _send_attitude_quaternion(self, s: FlightTrace, i: int) -> None:
         q = _quaternion(*s.ekf_euler_rad[0, i])
-        w = s.rates_body_radps[i]
+        w = s.rates_meas_radps[i]
         self.mav.attitude_quaternion_send(self._ms(), *q, w[0], w[1], w[2], [0.0] * 4)
 
     def _send_local_position_ned(self, s: FlightTrace, i: int) -> None:
