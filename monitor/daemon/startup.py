@@ -2,8 +2,8 @@
 
 A model file that is missing or corrupt, or whose metadata (window, features) does not fit the
 graph, is found at start-up, not in the air: ``check_models`` raises ``ConfigError`` naming the key
-(``model.path``, ``model.in_flight_path`` or ``model.models_dir``) and the file, so
-``fdi-monitor`` refuses to start with exit code 2. A model that opens but fits no vehicle is not
+(``model.path``, ``model.in_flight_path``, ``model.models_dir`` or ``model.noisy_models_dir``) and
+the file, so ``fdi-monitor`` refuses to start with exit code 2. A model that opens but fits no vehicle is not
 an error here: the engine then says UNKNOWN with the reason ("out of domain").
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 
 from monitor.daemon.config import ModelConfig
 from monitor.errors import ConfigError, ModelError
-from monitor.model.infer import PROJECT_MODELS, SEVERAL_OFF, Model
+from monitor.model.infer import NOISY_OFF, PROJECT_MODELS, PROJECT_NOISY_MODELS, SEVERAL_OFF, Model
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +57,7 @@ def check_models(cfg: ModelConfig) -> int:
         if value:
             check_model(Path(value), key)
             n += 1
+    n += _check_noisy(cfg)
     if cfg.path:
         return n
     folder = Path(cfg.models_dir) if cfg.models_dir else PROJECT_MODELS
@@ -68,3 +69,18 @@ def check_models(cfg: ModelConfig) -> int:
         n += 1
     log.debug("%d model(s) checked", n)
     return n
+
+
+def _check_noisy(cfg: ModelConfig) -> int:
+    """The models for noisy vehicles (``model.noisy_models_dir``): every one in the folder given,
+    which must hold one; the project's ``models/realistic`` where it is there."""
+    given = cfg.noisy_models_dir
+    if given == NOISY_OFF or (cfg.path and not given):
+        return 0
+    folder = Path(given) if given else PROJECT_NOISY_MODELS
+    found = sorted(folder.glob("*.onnx")) if folder.is_dir() else []
+    if given and not found:
+        raise ConfigError(f"model.noisy_models_dir: no .onnx model in {folder}")
+    for p in found:
+        check_model(p, "model.noisy_models_dir")
+    return len(found)

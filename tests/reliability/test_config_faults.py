@@ -1,6 +1,6 @@
 """Config and model faults: the daemon refuses to start with a one-line message naming the
-problem (exit 2), for a missing or corrupt model, metadata that does not fit the graph, an empty
-models folder, unknown YAML keys, wrong types and unsafe YAML; a bad reload keeps the old config
+problem (exit 2), for a missing or corrupt model (the models for noisy vehicles included),
+metadata that does not fit the graph, an empty models folder, unknown YAML keys, wrong types and unsafe YAML; a bad reload keeps the old config
 (tests/monitor/test_systemd.py waits for each reload's READY=1)."""
 
 from __future__ import annotations
@@ -15,8 +15,12 @@ from monitor.errors import ConfigError
 from training.fixtures import make_test_model, save_onnx, tiny_meta, tiny_onnx
 
 
-def run(args: list[str], tmp: Path, models: Path | None = None) -> tuple[int, str]:
+def run(
+    args: list[str], tmp: Path, models: Path | None = None, noisy: Path | None = None
+) -> tuple[int, str]:
     env = {"FDI_MODEL_MODELS_DIR": str(models)} if models is not None else {}
+    if noisy is not None:
+        env["FDI_MODEL_NOISY_MODELS_DIR"] = str(noisy)
     p = start_monitor(["--connect", f"udpin:127.0.0.1:{free_udp_port()}", *args], env=env)
     try:
         _, err = p.communicate(timeout=60)
@@ -78,6 +82,19 @@ def test_corrupt_shipped_model_in_the_models_folder(tmp_path: Path) -> None:
     rc, err = run([], tmp_path, models=tmp_path)
     assert_refused(rc, err, "model.models_dir:")
     assert "hexa-x-pwm.onnx" in err
+
+
+def test_corrupt_model_for_noisy_vehicles(tmp_path: Path) -> None:
+    """The models for noisy vehicles are checked at start-up too, not when a flight needs them."""
+    noisy = tmp_path / "noisy"
+    noisy.mkdir()
+    (noisy / "hexa-x-rpm.onnx").write_bytes(b"\x08\x07garbage" * 50)
+    rc, err = run([], tmp_path, noisy=noisy)
+    assert_refused(rc, err, "model.noisy_models_dir:")
+    assert "hexa-x-rpm.onnx" in err
+    (noisy / "hexa-x-rpm.onnx").unlink()
+    rc, err = run([], tmp_path, noisy=noisy)
+    assert_refused(rc, err, "model.noisy_models_dir: no .onnx model")
 
 
 def test_empty_models_folder(tmp_path: Path) -> None:
