@@ -3,6 +3,7 @@ the all-zero predictor's, the alert figures, the held-out proof and the details 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 
@@ -65,15 +66,20 @@ def header_md(m: dict[str, Any], extra: dict[str, Any]) -> list[str]:
 
 
 def noise_md(n: dict[str, Any] | None) -> list[str]:
-    """The windows left out for their rotor-channel noise (the daemon's UNKNOWN), if any."""
+    """The windows left out for their noise (not judged by this model in the daemon), if any."""
     if not n:
         return []
+    limits = [] if math.isinf(n["limit"]) else [f"{n['limit']:g} {n['unit']} a state"]
+    if n.get("rate_limit_deg_s") is not None:
+        limits.append(f"body rates {n['rate_limit_deg_s']:g} deg/s a state, per flight")
     return [
         f"Noise domain: {n['windows_refused']} of {n['windows']} windows "
         f"({n['windows_refused_pct']:g} %, on {n['flights_with_a_refused_window']} flights) "
         f"are noisier than {n['margin']:g} x the model's training flights "
-        f"({n['limit']:g} {n['unit']} a state), the daemon's UNKNOWN: left out of every figure "
-        "(`--noise-margin 0` scores them)."
+        f"({'; '.join(limits)}): left out of every figure (`--noise-margin 0` scores them). "
+        "The daemon says UNKNOWN for them, or judges a flight out of the domain for good with "
+        "the models for noisy vehicles (`model.noisy_models_dir`), which this report does not "
+        "score (`benchmarks/eval_multi_damage.py --noisy-models models/realistic` does)."
     ]
 
 

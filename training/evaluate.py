@@ -731,16 +731,19 @@ def details(
 
 
 def noise_details(j: Judge, sc: Scored) -> dict[str, Any] | None:
-    """The windows the daemon would not judge for their rotor-channel noise (left out of every
-    figure); None where the card has no noise domain or the margin is 0."""
+    """The windows the daemon would not judge with this model for their noise (rotor channels,
+    or the flight's body rates; left out of every figure); None where the card has no noise
+    domain or the margin is 0."""
     if j.noise is None:
         return None
     refused = sc.refused if sc.refused is not None else np.zeros(0, bool)
     flights = {int(f) for f in sc.flight[refused]} if refused.size else set()
+    rates = j.noise.rates
     return {
         "limit": round(j.noise.limit, 3),
         "unit": j.noise.unit,
         "margin": j.noise.margin,
+        "rate_limit_deg_s": None if rates is None else round(rates.limit, 3),
         "hold_s": j.noise_s,
         "windows": int(refused.size),
         "windows_refused": int(refused.sum()),
