@@ -177,6 +177,10 @@ class NoiseDomain:
         """ "" where the window is judged, else why it is not."""
         if self.latched:
             return self.latched
+        noisy = self.gate.reason(window)  # the rotor channels: counted on every window
+        if noisy:
+            self.refused += 1
+        early = ""
         rates = self.gate.rates
         if rates is not None:
             noise = float(rate_noise(window, rates.rate_index)[0])
@@ -187,19 +191,14 @@ class NoiseDomain:
                     self.latched = f"{why}: out of domain until the flight ends"
                     return self.latched
             else:  # the flight's domain is not known yet: a noisy window is not judged
-                why = rates.reason(noise, flight=False)
-                if why:
-                    return why
-        why = self.gate.reason(window)
-        if why:
-            self.refused += 1
-            if self.refused >= self.windows_held:
-                self.latched = (
-                    f"{why}; above it for {self.hold_s:g} s of this flight: out of domain until "
-                    "the flight ends"
-                )
-                return self.latched
-        return why
+                early = rates.reason(noise, flight=False)
+        if noisy and self.refused >= self.windows_held:
+            self.latched = (
+                f"{noisy}; above it for {self.hold_s:g} s of this flight: out of domain until "
+                "the flight ends"
+            )
+            return self.latched
+        return early or noisy
 
     def reset(self) -> None:
         """The flight ended: the next one starts judged."""

@@ -257,6 +257,25 @@ def test_a_noisy_replay_is_judged_by_the_models_for_noisy_vehicles(tmp_path: Pat
     assert none_fits.summary.valid == 0 and not none_fits.engine.noisy
 
 
+def test_a_window_refused_for_its_rates_still_counts_for_the_rotor_channels() -> None:
+    """Before the flight's rates decide, a window refused for them still counts towards the
+    rotor channels' hold: the flight and the batch latch at the same window."""
+    meta = replace(
+        tiny_meta(rotor_channel="pwm"), rotor_noise={"max": 2.0}, rate_noise={"flight_max": 1.5}
+    )
+    gate = NoiseGate.for_model(meta, 2.0)
+    assert gate is not None
+    jitter = [20.0, 20.0, 1.0, 20.0, 1.0, 20.0, 20.0, 1.0]  # rotor channels above the limit: 5
+    shake = [6.0, 6.0] + [1.0] * 6  # rates above theirs on the first two windows only
+    x = np.concatenate([_windows(j, 0.0, seed=k)[:1] for k, j in enumerate(jitter)])
+    x[:, :, RATES] = np.concatenate([_shaken(d, seed=k)[:1, :, RATES] for k, d in enumerate(shake)])
+    dom = NoiseDomain(gate, 0.5, 0.1)  # five windows held
+    streaming = [dom.reason(w) for w in x]
+    assert "this window's" in streaming[0] and streaming[2] == ""
+    assert "until the flight ends" in streaming[6] and "rotor channel" in streaming[6]
+    assert refused_windows(gate, 0.5, 0.1, x).tolist() == [bool(w) for w in streaming]
+
+
 @pytest.mark.parametrize("hold_s", ["10", "1000"], ids=["latched", "window-by-window"])
 def test_evaluate_leaves_out_the_states_a_replay_refuses_for_noise(
     tmp_path: Path, hold_s: str
