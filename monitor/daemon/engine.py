@@ -118,6 +118,8 @@ class Evaluation:
         }
 
 
+NOISY_KEEP = 1000  # flights handed to the models for noisy vehicles, the latest kept
+
 ModelPicker = Callable[[Frame, RotorChannel], Model]
 InFlightPicker = Callable[[Frame, RotorChannel], "Model | None"]
 
@@ -198,7 +200,8 @@ class Engine:
         self.noisy_models = noisy_models
         self._primary: dict[str, Any] | None = None
         self._noisy_refused = ""  # why the noisy set cannot judge this stream, once tried
-        self.noisy_from: list[tuple[float, Model]] = []  # (t_s, model): each flight handed over
+        # (t_s, model): each flight handed over, the latest kept (a live daemon runs for weeks)
+        self.noisy_from: deque[tuple[float, Model]] = deque(maxlen=NOISY_KEEP)
         self.config_decision = decision  # as configured; decision_cfg: as used (for_model)
         self.decision_cfg = decision
         self.baseline_cfg = in_flight_baseline or BaselineConfig()
