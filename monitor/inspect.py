@@ -2,10 +2,12 @@
 
 Prints the firmware, frame, rotor count, rotor channel kind (``rpm`` or ``pwm``), in-flight
 duration, the rate of each canonical stream (and of the raw messages behind them), the number of
-windows, and the warnings. ``--json`` prints one JSON object with the keys ``frame``,
-``rotor_count``, ``rotor_channel``, ``flight_s``, ``streams`` (name -> Hz), ``windows``,
-``warnings``, plus ``firmware``, ``frame_class``, ``frame_type``, ``rotor_sources``, ``segments``,
-``messages`` (raw type -> Hz), ``dropped`` and ``config``.
+windows, their noise (the medians of what a model card's noise domain reads: body-rate and
+rotor-channel step noise per state, ``monitor.model.noise``) and the warnings. ``--json`` prints
+one JSON object with the keys ``frame``, ``rotor_count``, ``rotor_channel``, ``flight_s``,
+``streams`` (name -> Hz), ``windows``, ``noise``, ``warnings``, plus ``firmware``,
+``frame_class``, ``frame_type``, ``rotor_sources``, ``segments``, ``messages`` (raw type -> Hz),
+``dropped`` and ``config``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,11 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from monitor.model.noise import RATE_FEATURES, rate_noise, step_noise
 from monitor.pipeline.config import PipelineConfig
+from monitor.pipeline.resample import channel_unit
 from monitor.pipeline.timeline import Timeline, build_timeline
 from monitor.pipeline.window import windows
 
@@ -48,7 +54,8 @@ def report(path: str | Path, cfg: PipelineConfig) -> dict[str, Any]:
 
     log = load_log(path)
     tl = build_timeline(log, cfg)
-    n_windows = len(windows(tl, cfg))
+    ws = windows(tl, cfg)
+    n_windows = len(ws)
     return {
         "log": str(path),
         "firmware": tl.firmware,
@@ -63,11 +70,28 @@ def report(path: str | Path, cfg: PipelineConfig) -> dict[str, Any]:
         "streams": {k: round(v, 3) for k, v in tl.stream_rates_hz.items()},
         "messages": {k: round(v, 3) for k, v in sorted(log.message_rates_hz.items())},
         "windows": n_windows,
+        "noise": _noise(ws.x, tl),
         "dropped": {k: v for k, v in tl.dropped.items() if v},
         "skipped_records": log.skipped,
         "truncated": log.truncated,
         "warnings": tl.warnings,
         "config": asdict(cfg),
+    }
+
+
+def _noise(x: np.ndarray, tl: Timeline) -> dict[str, Any] | None:
+    """The medians over the windows of what a model's noise domain reads
+    (``monitor.model.noise``): body-rate and rotor-channel step noise per state."""
+    if not len(x):
+        return None
+    names = list(tl.feature_names)
+    rotors = [names.index(f"rotor{k + 1}") for k in range(tl.rotor_count)]
+    return {
+        "body_rates_deg_s": round(
+            float(np.median(rate_noise(x, [names.index(f) for f in RATE_FEATURES]))), 3
+        ),
+        "rotor_channel": round(float(np.median(step_noise(x, rotors))), 3),
+        "unit": channel_unit(tl.rotor_channel),
     }
 
 
@@ -105,10 +129,21 @@ def format_text(rep: dict[str, Any]) -> str:
         f"messages (Hz): {_hz(messages)}",
         f"windows:       {rep['windows']} ({cfg['window']} states at {cfg['rate_hz']:g} Hz, "
         f"stride {cfg['stride']})",
+        _noise_line(rep["noise"]),
         f"warnings:      {len(rep['warnings']) or 'none'}",
     ]
     lines += [f"  - {w}" for w in rep["warnings"]]
     return "\n".join(lines)
+
+
+def _noise_line(n: dict[str, Any] | None) -> str:
+    if n is None:
+        return "noise:         no window"
+    return (
+        f"noise:         body rates {n['body_rates_deg_s']:.2f} deg/s, rotor channels "
+        f"{n['rotor_channel']:.1f} {n['unit']} per state (medians over the windows: what a "
+        "model's noise domain reads, monitor.model.noise)"
+    )
 
 
 def main(argv: Sequence[str]) -> int:

@@ -71,6 +71,10 @@ def test_inspect_json_on_real_log(real_logs_dir: Path, name: str) -> None:
     assert 8.5 <= rep["streams"]["attitude"] <= 10.5 and 8.5 <= rep["streams"]["ekf"] <= 10.5
     assert rep["windows"] > 0 and rep["firmware"]
     assert sum(s["states"] for s in rep["segments"]) == round(rep["flight_s"] * 10)
+    noise = rep["noise"]
+    assert noise["unit"] == "us" and noise["rotor_channel"] > 0
+    if name.startswith("quad_"):  # real vehicles: their vibration steps the rates (2.0-5.3)
+        assert noise["body_rates_deg_s"] >= 1.9, noise
 
 
 def test_inspect_text_report(real_logs_dir: Path) -> None:
@@ -83,6 +87,7 @@ def test_inspect_text_report(real_logs_dir: Path) -> None:
         "rotors:        6",
         "rotor channel: pwm",
         "windows:       ",
+        "noise:         body rates ",
         NO_RPM_WARNING,
     ):
         assert line in out, out
