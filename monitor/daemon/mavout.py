@@ -132,9 +132,17 @@ def transition_text(tr: Transition) -> tuple[int, str]:
     )
 
 
+# reasons too long for a STATUSTEXT's 50 characters, by their start: what the pilot reads
+_SHORT_REASONS = (
+    ("out of domain: body-rate noise", "vehicle noisier than model"),
+    ("out of domain: rotor channel noise", "rotors noisier than model"),
+)
+
+
 def monitor_text(state: MonitorState, reason: str) -> tuple[int, str]:
     if state is MonitorState.UNKNOWN:
-        return mavlink2.MAV_SEVERITY_INFO, f"FDI: monitor UNKNOWN ({reason})"[:50]
+        short = next((s for start, s in _SHORT_REASONS if reason.startswith(start)), reason)
+        return mavlink2.MAV_SEVERITY_INFO, f"FDI: monitor UNKNOWN ({short})"[:50]
     return mavlink2.MAV_SEVERITY_INFO, "FDI: monitor active"
 
 

@@ -417,3 +417,19 @@ def test_the_post_flight_report_says_when_the_realistic_models_judged(
     page = (tmp_path / "rep" / "flight_00000.html").read_text()
     assert "noisy vehicle" in page and "realistic/hexa-x-rpm.onnx" in page
     assert "hexa-x-rpm.onnx" in page.split("noisy vehicle")[0]  # the vehicle's own model first
+
+
+def test_the_pilot_reads_why_a_noisy_vehicle_is_unknown_within_a_statustext() -> None:
+    from monitor.daemon import mavout
+    from monitor.decision import MonitorState
+
+    meta = replace(tiny_meta(rotor_channel="pwm"), rate_noise={"flight_max": 1.0})
+    gate = NoiseGate.for_model(meta, 2.0)
+    assert gate is not None and gate.rates is not None
+    why = gate.rates.reason(5.0)
+    _, text = mavout.monitor_text(MonitorState.UNKNOWN, why)
+    assert text == "FDI: monitor UNKNOWN (vehicle noisier than model)" and len(text) <= 50
+    _, other = mavout.monitor_text(MonitorState.UNKNOWN, "window filling 12/100")
+    assert other == "FDI: monitor UNKNOWN (window filling 12/100)"
+    _, noisy = mavout.noisy_text(True)
+    assert len(noisy) <= 50 and len(mavout.noisy_text(False)[1]) <= 50
