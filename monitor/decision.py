@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any
@@ -366,12 +366,16 @@ def run_alert_rule(
     t_s: npt.ArrayLike,
     severity: npt.ArrayLike,
     valid: npt.ArrayLike | None = None,
+    switches: Sequence[tuple[int, DecisionConfig]] = (),
 ) -> AlertSeries:
     """The daemon's rule over a whole series: ``t_s`` (N,), ``severity`` (N, R), ``valid`` (N,).
 
     Pure: a fresh :class:`AlertRule` per call. Use one call per flight (or per segment): time
-    going backwards restarts the dwell timers but keeps states, as in the daemon.
+    going backwards restarts the dwell timers but keeps states, as in the daemon. ``switches``:
+    (index, config) where another model's levels take over from that state on, as the daemon's
+    rule is reconfigured when another model judges (states kept, dwell timers restarted).
     """
+    at = dict(switches)
     t = np.asarray(t_s, dtype=np.float64).reshape(-1)
     sev = np.asarray(severity, dtype=np.float64)
     if sev.ndim != 2 or sev.shape[0] != t.shape[0]:
@@ -384,6 +388,8 @@ def run_alert_rule(
     monitor = np.zeros(t.shape[0], dtype=np.int8)
     transitions: list[Transition] = []
     for i in range(t.shape[0]):
+        if i in at and at[i] != rule.cfg:
+            rule.reconfigure(at[i])
         d = rule.update(float(t[i]), sev[i], bool(ok[i]))
         states[i] = [s.value for s in d.rotor_states]
         monitor[i] = d.monitor_state.value

@@ -76,10 +76,15 @@ def noise_md(n: dict[str, Any] | None) -> list[str]:
         f"Noise domain: {n['windows_refused']} of {n['windows']} windows "
         f"({n['windows_refused_pct']:g} %, on {n['flights_with_a_refused_window']} flights) "
         f"are noisier than {n['margin']:g} x the model's training flights "
-        f"({'; '.join(limits)}): left out of every figure (`--noise-margin 0` scores them). "
-        "The daemon says UNKNOWN for them, or judges a flight out of the domain for good with "
-        "the models for noisy vehicles (`model.noisy_models_dir`), which this report does not "
-        "score (`benchmarks/eval_multi_damage.py --noisy-models models/realistic` does)."
+        f"({'; '.join(limits)}): the daemon's UNKNOWN, left out of every figure "
+        "(`--noise-margin 0` scores them)."
+        + (
+            f" A flight out of the domain for good is judged from then on by {n['noisy_model']}, "
+            "the model for noisy vehicles, as the daemon hands it over (scored here)."
+            if n.get("noisy_model")
+            else " No model for noisy vehicles serves this model's frame and rotor channel "
+            "(`--noisy-models`)."
+        )
     ]
 
 

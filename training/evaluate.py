@@ -24,7 +24,10 @@ A window out of the model's noise domain (a card with ``rotor_noise``, ``monitor
 ``--noise-margin``, the daemon's 2 by default) is a state the daemon says UNKNOWN for: it is left
 out of every figure, the alert rule sees an unjudged state there, and the healthy hours count the
 judged states only; ``details.json`` says how many (``noise_domain``). ``--noise-margin 0``
-judges every window.
+judges every window. A flight out of the domain for good is judged from the window that shows it
+by the model for noisy vehicles (``--noisy-models``: auto, the project's ``models/realistic`` as
+the daemon's ``model.noisy_models_dir``; none; or a folder), with its own alert levels from that
+window on (``decision_switches``), as the daemon hands the flight over.
 
 Writes ``metrics.json`` (exactly ``METRIC_KEYS``), ``baseline_metrics.json`` (the ridge baseline,
 when given), ``details.json``, ``report.md`` and PNG plots.
@@ -47,8 +50,8 @@ from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
 from monitor.model.calibrate import Calibration
-from monitor.model.infer import Model, ShippedModels
-from monitor.model.noise import NoiseGate, refused_windows
+from monitor.model.infer import PROJECT_NOISY_MODELS, Model, ShippedModels, find_model
+from monitor.model.noise import NoiseGate, domain_windows
 from monitor.model.several import gate_series, reads_flight_baseline
 from monitor.pipeline.frames import frame_by_name
 from monitor.pipeline.plausibility import PlausibilityConfig
@@ -144,6 +147,8 @@ class Judge:
     several: Model | None = None  # the model for several damaged rotors beside it
     noise: NoiseGate | None = None  # the model card's noise domain (monitor.model.noise)
     noise_s: float = PlausibilityConfig().noise_s
+    # how a flight out of that domain for good is judged (the models for noisy vehicles)
+    noisy: Judge | None = None
 
 
 @dataclass
@@ -282,11 +287,15 @@ def make_judge(
     in_flight_model: str | Path | None,
     several_model: str | Path | None = None,
     noise_margin: float | None = None,
+    noisy_models: str | Path | None = None,
 ) -> Judge:
     """The daemon's way of judging ``model``'s flights. ``in_flight_model`` and
     ``several_model``: "auto" (the one beside ``model_path`` that fits, as the daemon picks the
     shipped ones), ``None`` (none) or a file. ``noise_margin``: the daemon's
-    ``plausibility.noise_margin`` (None: its default; 0: no noise domain)."""
+    ``plausibility.noise_margin`` (None: its default; 0: no noise domain). ``noisy_models``:
+    the daemon's ``model.noisy_models_dir`` ("auto": the project's ``models/realistic``, None:
+    none, or a folder), whose model for the frame and rotor channel judges a flight out of the
+    noise domain for good, from the window that shows it, as the daemon hands it over."""
     meta = model.meta
     after_path = model_beside_path(model_path, model, in_flight_model, "after")
     after = Model.load(after_path, threads=threads) if after_path else None
@@ -307,6 +316,12 @@ def make_judge(
     # output model reads motor outputs even where RPM exists.
     channel = "pwm" if meta.rotor_channel == "pwm" else "auto"
     several = _several_model(model_path, model, several_model, threads)
+    noise = NoiseGate.for_model(
+        meta, PlausibilityConfig().noise_margin if noise_margin is None else noise_margin
+    )
+    noisy = None
+    if noise is not None and noisy_models is not None:
+        noisy = _noisy_judge(model, noisy_models, sel, calibration, decision, threads, ifb_cfg)
     return Judge(
         model,
         after,
@@ -317,10 +332,30 @@ def make_judge(
         pipeline_cfg(meta.rate_hz, meta.window, 1, channel),
         ifb,
         several,
-        NoiseGate.for_model(
-            meta, PlausibilityConfig().noise_margin if noise_margin is None else noise_margin
-        ),
+        noise,
+        noisy=noisy,
     )
+
+
+def _noisy_judge(
+    model: Model,
+    noisy_models: str | Path,
+    sel: Selection,
+    calibration: str | None,
+    decision: DecisionConfig,
+    threads: int,
+    ifb: BaselineConfig,
+) -> Judge | None:
+    """The judge of the model for noisy vehicles that serves ``model``'s frame and rotor channel
+    (its own alert levels, in-flight baseline and model for after it, as the daemon's noisy set
+    has them; no several-rotor model, no noise domain of its own); None where none serves."""
+    folder = PROJECT_NOISY_MODELS if noisy_models == "auto" else Path(noisy_models)
+    try:
+        path = find_model(folder, model.meta.frame, model.meta.rotor_channel)  # type: ignore[arg-type]
+    except FdiError:
+        return None
+    noisy = Model.load(path, threads=threads)
+    return make_judge(path, noisy, sel, calibration, None, decision, threads, ifb, "auto", None, 0)
 
 
 def _several_model(
@@ -336,9 +371,21 @@ def _several_model(
 
 
 def check_after_model(j: Judge, sel: Selection) -> None:
-    """The model for after the in-flight baseline and the model for several damaged rotors judge
-    the same flights: none of them may be one they trained or validated on either
-    (``FdiError``); the proof says so."""
+    """The model for after the in-flight baseline, the model for several damaged rotors and the
+    models for noisy vehicles judge the same flights: none of them may be one they trained or
+    validated on either (``FdiError``); the proof says so."""
+    if j.noisy is not None and sel.kind != "random":
+        nm = j.noisy.model.meta
+        refuse_seen(sel.flights, nm.train_flights, nm.val_flights, nm.name)
+        sel.proof["noisy_model"] = {
+            "name": nm.name,
+            "file": str(j.noisy.model.path),
+            "train_flights": len(nm.train_flights),
+            "val_flights": len(nm.val_flights),
+        }
+        if j.noisy.after is not None:
+            am = j.noisy.after.meta
+            refuse_seen(sel.flights, am.train_flights, am.val_flights, am.name)
     if j.several is not None and sel.kind != "random":
         sm = j.several.meta
         refuse_seen(sel.flights, sm.train_flights, sm.val_flights, sm.name)
@@ -374,25 +421,51 @@ def published_series(
     baseline when one is learnt. A window out of the model's noise domain (``j.noise``, the
     windows' ``segment`` as the daemon's flights) is a state the daemon does not judge: NaN,
     the average reset after it, the baseline not fed it."""
-    refused = (
-        np.zeros(len(t_end), bool)
-        if j.noise is None
-        else refused_windows(j.noise, j.noise_s, 1.0 / j.model.meta.rate_hz, x, segment)
-    )
+    refused, spans = _domain(j, x, segment)
     if not refused.any():
         return _published(j, name, tl, x, t_end, cal, tally, None)
     idx = np.flatnonzero(~refused)
     shape = (len(t_end), j.model.meta.rotor_count)
     out = tuple(np.full(shape, np.nan, np.float32) for _ in range(3))
-    if not idx.size:
-        if j.ifb is not None:
-            tally.none.append(name)
-        return out, None
-    breaks = np.r_[False, np.diff(idx) > 1]
-    judged, bl = _published(j, name, tl, x[idx], t_end[idx], cal, tally, breaks)
-    for o, part in zip(out, judged, strict=True):
-        o[idx] = part
+    bl = None
+    if idx.size:
+        breaks = np.r_[False, np.diff(idx) > 1]
+        judged, bl = _published(j, name, tl, x[idx], t_end[idx], cal, tally, breaks)
+        for o, part in zip(out, judged, strict=True):
+            o[idx] = part
+    elif j.ifb is not None:
+        tally.none.append(name)
+    if j.noisy is not None:  # the rest of each flight out of the domain: the noisy set's
+        for a, b in spans:
+            part, _ = _published(j.noisy, name, tl, x[a:b], t_end[a:b], cal, tally, None)
+            for o, p in zip(out, part, strict=True):
+                o[a:b] = p
     return out, bl
+
+
+def _domain(
+    j: Judge, x: npt.NDArray[np.float32], segment: npt.ArrayLike | None
+) -> tuple[npt.NDArray[np.bool_], list[tuple[int, int]]]:
+    """The windows the vehicle's model does not judge, and the spans out of its domain for good
+    (``monitor.model.noise.domain_windows``; none without a noise domain)."""
+    if j.noise is None:
+        return np.zeros(len(x), bool), []
+    return domain_windows(j.noise, j.noise_s, 1.0 / j.model.meta.rate_hz, x, segment)
+
+
+def decision_switches(
+    j: Judge, x: npt.NDArray[np.float32], segment: npt.ArrayLike | None
+) -> list[tuple[int, DecisionConfig]]:
+    """Where the alert rule takes the levels of the model for noisy vehicles (a span out of the
+    domain, handed over) and back at the end of that flight, as the daemon's rule does."""
+    if j.noisy is None:
+        return []
+    out: list[tuple[int, DecisionConfig]] = []
+    for a, b in _domain(j, x, segment)[1]:
+        out.append((a, j.noisy.decision))
+        if b < len(x):
+            out.append((b, j.decision))
+    return out
 
 
 def _runs(breaks: npt.NDArray[np.bool_] | None, n: int) -> list[slice]:
@@ -514,11 +587,13 @@ def tally_alerts(
     rate_hz: float,
     a: Alerts,
     valid: npt.NDArray[np.bool_] | None = None,
+    switches: Sequence[tuple[int, DecisionConfig]] = (),
 ) -> None:
     """The daemon's alert rule on one flight's published series: false alarms on a healthy
     flight; per fault scored for detection, its delay or its miss. ``valid`` (N,): the states
-    judged (the others UNKNOWN: no alert, and not counted in the healthy hours)."""
-    series = run_alert_rule(decision, t_end, severity, valid)
+    judged (the others UNKNOWN: no alert, and not counted in the healthy hours); ``switches``:
+    where another model's levels take over (``decision_switches``)."""
+    series = run_alert_rule(decision, t_end, severity, valid, switches)
     alerts = [al for al in series.alerts if al.old.value == 0]
     if lab.healthy:
         a.false_alarms += len(alerts)
@@ -579,7 +654,8 @@ def score_flight(
     s.flight.append(np.full(len(y), k, np.int32))
     if j.ridge is not None:
         s.base.append(ridge_series(j, w.x, t_end, cal, bl))
-    tally_alerts(j.decision, lab, t_end, published[0], j.model.meta.rate_hz, a, judged)
+    switches = decision_switches(j, w.x, w.segment)
+    tally_alerts(j.decision, lab, t_end, published[0], j.model.meta.rate_hz, a, judged, switches)
     return True
 
 
@@ -740,6 +816,7 @@ def noise_details(j: Judge, sc: Scored) -> dict[str, Any] | None:
     flights = {int(f) for f in sc.flight[refused]} if refused.size else set()
     rates = j.noise.rates
     return {
+        "noisy_model": None if j.noisy is None else str(j.noisy.model.path),
         "limit": round(j.noise.limit, 3),
         "unit": j.noise.unit,
         "margin": j.noise.margin,
@@ -791,10 +868,12 @@ def evaluate(
     ray: str | None = None,  # logs read on Ray: "" a local Ray, else the cluster's address
     several_model: str | Path | None = "auto",
     noise_margin: float | None = None,
+    noisy_models: str | Path | None = "auto",
 ) -> dict[str, Any]:
     """Score ``model_path`` on the held-out flights of ``data_dir`` as the daemon would judge them
     (its smoothing, its alert rule, ``in_flight_baseline`` when enabled, its noise domain with
-    ``noise_margin``: None the daemon's default, 0 none); write the report."""
+    ``noise_margin``: None the daemon's default, 0 none, and the models for noisy vehicles of
+    ``noisy_models`` for a flight out of it); write the report."""
     d, out = Path(data_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = load_model(model_path, threads, response)
@@ -812,6 +891,7 @@ def evaluate(
         in_flight_model,
         several_model,
         noise_margin,
+        noisy_models,
     )
     check_after_model(j, sel)
     s, a, tally = Scores(), Alerts(), InFlightTally()
@@ -833,6 +913,7 @@ def evaluate(
         "data": str(d),
         "calibration": calibration,
         "several_model": None if j.several is None else str(j.several.path),
+        "noisy_model": None if j.noisy is None else str(j.noisy.model.path),
     }
     extra = details(j, sel, sc, a, tally, used, where)
     write_outputs(out, model.meta.name, metrics, extra, sc, a, plots)
@@ -858,7 +939,7 @@ def decision_of_args(smooth_s: float | None, warning: float | None) -> DecisionC
     return DecisionConfig(from_model=False).with_levels(warning_severity=warning, smooth_s=smooth_s)
 
 
-MODEL_ARGS = ("in_flight_model", "several_model")  # auto, none or a file
+MODEL_ARGS = ("in_flight_model", "several_model", "noisy_models")  # auto, none or a path
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -893,6 +974,13 @@ def _parser() -> argparse.ArgumentParser:
             default="auto",
             help=f"{what}: auto (the one beside --model, as the daemon picks it), none, or a file",
         )
+    parser.add_argument(
+        "--noisy-models",
+        default="auto",
+        help="the models for a flight out of the noise domain (model.noisy_models_dir): auto "
+        "(the project's models/realistic, as the daemon), none (such a flight is not judged), "
+        "or a folder",
+    )
     parser.add_argument(
         "--no-response-correction",
         action="store_true",

@@ -52,7 +52,14 @@ import numpy.typing as npt
 from monitor.model.infer import ModelMeta
 from monitor.pipeline.resample import channel_unit
 
-__all__ = ["NoiseDomain", "NoiseGate", "rate_noise", "refused_windows", "step_noise"]
+__all__ = [
+    "NoiseDomain",
+    "NoiseGate",
+    "domain_windows",
+    "rate_noise",
+    "refused_windows",
+    "step_noise",
+]
 
 
 def step_noise(x: npt.ArrayLike, rotor_index: Sequence[int]) -> npt.NDArray[np.float64]:
@@ -216,6 +223,19 @@ def refused_windows(
     ``period_s``: True where the daemon refuses the window. ``segment`` (B,): the timeline
     segment of each window; a new one starts the domain afresh, as the daemon's does after a gap
     (the flight ended)."""
+    return domain_windows(gate, hold_s, period_s, x, segment)[0]
+
+
+def domain_windows(
+    gate: NoiseGate,
+    hold_s: float,
+    period_s: float,
+    x: npt.ArrayLike,
+    segment: npt.ArrayLike | None = None,
+) -> tuple[npt.NDArray[np.bool_], list[tuple[int, int]]]:
+    """``refused_windows``, and the spans [start, end) of the windows out of the domain for
+    good: each from the window that latched its flight to the end of that flight's segment
+    (where the daemon hands the flight to the models for noisy vehicles)."""
     above = step_noise(x, gate.rotor_index) > gate.limit
     rates = None if gate.rates is None else rate_noise(x, gate.rates.rate_index)
     held = NoiseDomain(gate, hold_s, period_s).windows_held
@@ -223,18 +243,21 @@ def refused_windows(
     if seg.shape != above.shape:
         raise ValueError(f"segment must be ({above.shape[0]},), got {seg.shape}")
     out = above.copy()
+    spans: list[tuple[int, int]] = []
     starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]])
     for a, b in zip(starts, np.r_[starts[1:], above.shape[0]], strict=True):
         count = np.cumsum(above[a:b])
         latched = np.flatnonzero(count >= held)
-        first = latched[0] if latched.size else b - a
+        first = int(latched[0]) if latched.size else int(b - a)
         if rates is not None and gate.rates is not None:
             flight = rates[a:b]
             early = flight[: held - 1] > gate.rates.limit  # before the flight's domain is known
             out[a : a + early.size] |= early
             first = min(first, _rates_latch(flight, held, gate.rates.limit))
         out[a + first : b] = True
-    return out
+        if a + first < b:
+            spans.append((int(a + first), int(b)))
+    return out, spans
 
 
 def _rates_latch(rates: npt.NDArray[np.float64], held: int, limit: float) -> int:

@@ -332,19 +332,25 @@ def test_evaluate_leaves_out_the_states_a_replay_refuses_for_noise(
 @pytest.fixture(scope="module")
 def hexa_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One healthy hexa-X hover of 30 s, on the realistic simulator and on the simulator without
-    its realism effects (the shipped hexa-X models' training flights)."""
+    its realism effects (the shipped hexa-X models' training flights); and a realistic one of
+    40 s whose rotor 1 loses 28 % of its blade tip at 5 s."""
     from sitl.generate import GenerateOptions, generate
 
     out = tmp_path_factory.mktemp("hexa")
-    for name, off in (("realistic", ""), ("quiet", "all")):
+    for name, off, faults in (
+        ("realistic", "", ()),
+        ("quiet", "all", ()),
+        ("damaged", "", ((1, 0.28, 5.0),)),  # a large tip loss: the realistic model names it
+    ):
         generate(
             GenerateOptions(
                 out=out / name,
                 flights=1,
                 seed=11,
-                duration_s=30.0,
+                duration_s=40.0 if faults else 30.0,
                 mission="hover",
-                faults="none",
+                faults="single" if faults else "none",
+                fixed_faults=faults,
                 wind="light",
                 realism_off=off,
                 jobs=1,
@@ -433,3 +439,63 @@ def test_the_pilot_reads_why_a_noisy_vehicle_is_unknown_within_a_statustext() ->
     assert other == "FDI: monitor UNKNOWN (window filling 12/100)"
     _, noisy = mavout.noisy_text(True)
     assert len(noisy) <= 50 and len(mavout.noisy_text(False)[1]) <= 50
+
+
+@pytest.mark.skipif(not (ROOT / "models" / "hexa-x-rpm.onnx").exists(), reason="no shipped models")
+@pytest.mark.parametrize("flight", ["realistic", "damaged"])
+def test_evaluate_scores_the_hand_over_as_the_daemon_publishes_it(
+    hexa_logs: Path, tmp_path: Path, flight: str
+) -> None:
+    """A realistic flight replayed by the daemon with the shipped models (several-rotor model
+    beside, models/realistic for a noisy flight) and judged by ``fdi-train evaluate``'s judge:
+    the same UNKNOWN states, the same estimates before and after the hand-over, and the same
+    rotor states from the alert rule that takes the realistic model's levels there."""
+    from monitor.decision import DecisionConfig, RotorState, run_alert_rule
+    from monitor.model.baseline import BaselineConfig
+    from monitor.model.infer import Model
+    from monitor.pipeline.window import log_windows
+    from training.evaluate import (
+        InFlightTally,
+        Selection,
+        decision_switches,
+        make_judge,
+        published_series,
+    )
+
+    log = hexa_logs / flight / "flight_00000.bin"
+    out = tmp_path / "out.jsonl"
+    d = _replay(
+        ROOT / "models",
+        tmp_path,
+        **{"link.url": str(log), "output.jsonl": str(out), "model.noisy_models_dir": ""},
+    )
+    assert d.engine.noisy
+    daemon = {
+        round(float(ln["t_s"]), 3): ln for ln in map(json.loads, out.read_text().splitlines())
+    }
+    path = ROOT / "models" / "hexa-x-rpm.onnx"
+    sel = Selection([], "flight", False, {})
+    args = (None, None, DecisionConfig(), 1, BaselineConfig(), None, "auto")
+    j = make_judge(path, Model.load(path), sel, *args, None, "auto")
+    assert j.noisy is not None and j.noisy.model.path.parent.name == "realistic"
+    tl, w = log_windows(log, j.cfg)
+    t = np.asarray(w.t_end_s, np.float64)
+    sev = published_series(j, flight, tl, w.x, t, None, InFlightTally(), w.segment)[0][0]
+    judged = np.isfinite(sev).all(axis=1)
+    switches = decision_switches(j, w.x, w.segment)
+    assert len(switches) == 1 and switches[0][1] == j.noisy.decision != j.decision
+    assert judged[switches[0][0] :].all() and not judged[: switches[0][0]].any()
+    states = run_alert_rule(j.decision, t, np.nan_to_num(sev), judged, switches).rotor_states
+    for k in range(len(t)):
+        ln = daemon[round(float(t[k]), 3)]
+        if not judged[k]:
+            assert ln["severity"] is None and "body-rate noise" in ln["reason"]
+            continue
+        np.testing.assert_allclose(ln["severity"], sev[k], atol=2e-5)
+        names = [RotorState(v).name for v in states[k]]
+        assert ln["rotor_states"] == names, (t[k], ln["rotor_states"], names)
+    assert (flight == "damaged") == bool(states[:, 0].any())  # rotor 1 named, on that flight only
+    none = make_judge(path, Model.load(path), sel, *args, None, None)
+    assert none.noisy is None
+    off = published_series(none, flight, tl, w.x, t, None, InFlightTally(), w.segment)[0][0]
+    assert not np.isfinite(off).all(axis=1)[switches[0][0] :].any()  # not judged without it

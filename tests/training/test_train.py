@@ -696,10 +696,16 @@ def test_the_model_for_after_the_baseline_is_checked_too(flights_dir: Path) -> N
     with pytest.raises(
         FdiError, match=f"not held out from after: {labels[1].name} \\(trained on\\)"
     ):
-        check_after_model(SimpleNamespace(after=after, several=None), sel)  # type: ignore[arg-type]
+        check_after_model(SimpleNamespace(after=after, several=None, noisy=None), sel)  # type: ignore[arg-type]
     after.meta.train_flights = {"unrelated": "z"}
-    check_after_model(SimpleNamespace(after=after, several=None), sel)  # type: ignore[arg-type]
+    check_after_model(SimpleNamespace(after=after, several=None, noisy=None), sel)  # type: ignore[arg-type]
     assert sel.proof["after_model"] == {"train_flights": 1, "val_flights": 1}
+    noisy = SimpleNamespace(
+        model=SimpleNamespace(meta=after.meta, path=Path("noisy.onnx")), after=None
+    )
+    after.meta.train_flights = {labels[2].name: "w"}
+    with pytest.raises(FdiError, match=f"not held out from after: {labels[2].name}"):
+        check_after_model(SimpleNamespace(after=None, several=None, noisy=noisy), sel)  # type: ignore[arg-type]
 
 
 def test_fit_names_the_epoch_it_keeps(
