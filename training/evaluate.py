@@ -337,6 +337,14 @@ def make_judge(
     )
 
 
+def _shown(path: Path) -> str:
+    """A model's path as a report shows it: from the working folder where it lies under it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _noisy_judge(
     model: Model,
     noisy_models: str | Path,
@@ -816,7 +824,7 @@ def noise_details(j: Judge, sc: Scored) -> dict[str, Any] | None:
     flights = {int(f) for f in sc.flight[refused]} if refused.size else set()
     rates = j.noise.rates
     return {
-        "noisy_model": None if j.noisy is None else str(j.noisy.model.path),
+        "noisy_model": None if j.noisy is None else _shown(j.noisy.model.path),
         "limit": round(j.noise.limit, 3),
         "unit": j.noise.unit,
         "margin": j.noise.margin,
@@ -913,7 +921,7 @@ def evaluate(
         "data": str(d),
         "calibration": calibration,
         "several_model": None if j.several is None else str(j.several.path),
-        "noisy_model": None if j.noisy is None else str(j.noisy.model.path),
+        "noisy_model": None if j.noisy is None else _shown(j.noisy.model.path),
     }
     extra = details(j, sel, sc, a, tally, used, where)
     write_outputs(out, model.meta.name, metrics, extra, sc, a, plots)

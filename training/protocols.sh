@@ -142,6 +142,11 @@ noise() {  # the noise cards of the shipped hexa-X models, without training them
       "$BIN/python" benchmarks/eval_multi_damage.py "data/realism-$set" "${args[@]}" --noise-margin 0 \
         --out "benchmarks/results/eval_noise_domain_${ch}_${set}_off.json"
     done
+    # fdi-train evaluate as the daemon judges (the hand-over to models/realistic included)
+    $EVAL --model models/hexa-x-rpm.onnx --data "data/realism-$set" --out "reports/realism-$set-rpm-daemon" \
+      --no-plots
+    $EVAL --model models/hexa-x-pwm.onnx --data "data/realism-$set" --out "reports/realism-$set-pwm-daemon" \
+      --no-plots --in-flight-baseline auto --in-flight-model models/hexa-x-pwm-inflight.onnx
   done; }
 pwm_inflight() {  # models/hexa-x-pwm-inflight.onnx: three runs of hexa-x-pwm-inflight.yaml on
   # data/main-xl, the two whose average has the lowest validation MSE kept (two members: 0.2 ms)
