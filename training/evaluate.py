@@ -387,7 +387,7 @@ def check_after_model(j: Judge, sel: Selection) -> None:
         refuse_seen(sel.flights, nm.train_flights, nm.val_flights, nm.name)
         sel.proof["noisy_model"] = {
             "name": nm.name,
-            "file": str(j.noisy.model.path),
+            "file": _shown(j.noisy.model.path),
             "train_flights": len(nm.train_flights),
             "val_flights": len(nm.val_flights),
         }
