@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from monitor.daemon.replay import EXIT_NOTHING_JUDGED
+from monitor.model.noise import RATE_NOISE_REASON, ROTOR_NOISE_REASON
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = ROOT / ".venv" / "bin"
@@ -86,7 +87,7 @@ def judge(log: Path, states: list[dict[str, Any]]) -> dict[str, Any]:
     span_s = states[-1]["t_s"] - states[0]["t_s"] if states else 0.0
     noisy = sum(
         s["severity"] is None
-        and ("rotor channel noise" in (r := s["reason"] or "") or "body-rate noise" in r)
+        and (s["reason"] or "").startswith((ROTOR_NOISE_REASON, RATE_NOISE_REASON))
         for s in states
     )
     if not valid:

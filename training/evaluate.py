@@ -424,12 +424,15 @@ def published_series(
     cal: Calibration | None,
     tally: InFlightTally,
     segment: npt.ArrayLike | None = None,
+    domain: tuple[npt.NDArray[np.bool_], list[tuple[int, int]]] | None = None,
 ) -> tuple[tuple[npt.NDArray[np.float32], ...], InFlightBaseline | None]:
     """What the daemon publishes for one flight's windows (severity, lo, hi), and its in-flight
     baseline when one is learnt. A window out of the model's noise domain (``j.noise``, the
     windows' ``segment`` as the daemon's flights) is a state the daemon does not judge: NaN,
-    the average reset after it, the baseline not fed it."""
-    refused, spans = _domain(j, x, segment)
+    the average reset after it, the baseline not fed it; the rest of a flight out of it for good
+    is the model for noisy vehicles'. ``domain``: ``noise_domain`` of these windows, where the
+    caller has it."""
+    refused, spans = domain if domain is not None else noise_domain(j, x, segment)
     if not refused.any():
         return _published(j, name, tl, x, t_end, cal, tally, None)
     idx = np.flatnonzero(~refused)
@@ -451,7 +454,7 @@ def published_series(
     return out, bl
 
 
-def _domain(
+def noise_domain(
     j: Judge, x: npt.NDArray[np.float32], segment: npt.ArrayLike | None
 ) -> tuple[npt.NDArray[np.bool_], list[tuple[int, int]]]:
     """The windows the vehicle's model does not judge, and the spans out of its domain for good
@@ -462,16 +465,17 @@ def _domain(
 
 
 def decision_switches(
-    j: Judge, x: npt.NDArray[np.float32], segment: npt.ArrayLike | None
+    j: Judge, spans: Sequence[tuple[int, int]], n: int
 ) -> list[tuple[int, DecisionConfig]]:
-    """Where the alert rule takes the levels of the model for noisy vehicles (a span out of the
-    domain, handed over) and back at the end of that flight, as the daemon's rule does."""
+    """Where the alert rule takes the levels of the model for noisy vehicles (each span out of
+    the domain for good, ``noise_domain``, of a flight's ``n`` windows) and back at the end of
+    that flight, as the daemon's rule does."""
     if j.noisy is None:
         return []
     out: list[tuple[int, DecisionConfig]] = []
-    for a, b in _domain(j, x, segment)[1]:
+    for a, b in spans:
         out.append((a, j.noisy.decision))
-        if b < len(x):
+        if b < n:
             out.append((b, j.decision))
     return out
 
@@ -651,7 +655,8 @@ def score_flight(
     cal = calibration_for(j.cals, lab)
     t_end = np.asarray(w.t_end_s, np.float64)
     y, _, transition = window_labels(lab, t_end, j.cfg)
-    published, bl = published_series(j, lab.name, tl, w.x, t_end, cal, tally, w.segment)
+    domain = noise_domain(j, w.x, w.segment)
+    published, bl = published_series(j, lab.name, tl, w.x, t_end, cal, tally, w.segment, domain)
     judged = np.isfinite(published[0]).all(axis=1)  # the others out of the noise domain
     s.y.append(y)
     s.pred.append(published[0])
@@ -662,7 +667,7 @@ def score_flight(
     s.flight.append(np.full(len(y), k, np.int32))
     if j.ridge is not None:
         s.base.append(ridge_series(j, w.x, t_end, cal, bl))
-    switches = decision_switches(j, w.x, w.segment)
+    switches = decision_switches(j, domain[1], len(t_end))
     tally_alerts(j.decision, lab, t_end, published[0], j.model.meta.rate_hz, a, judged, switches)
     return True
 

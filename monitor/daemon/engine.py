@@ -339,7 +339,19 @@ class Engine:
         """The model for the vehicle, the frame it was trained on, the motor order that maps
         them, the calibration in model order and the pipeline at the model's rate and window;
         ``FdiError`` when no model can judge this stream."""
-        model, model_frame, order = self._pick(frame, channel)
+        model, model_frame, order, model_cal = self._checked_model(frame, channel)
+        pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
+        model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
+        return model, model_frame, order, model_cal, pipe
+
+    def _checked_model(
+        self, frame: Frame, channel: RotorChannel, picker: ModelPicker | None = None
+    ) -> tuple[Model, Frame, tuple[int, ...] | None, Calibration | None]:
+        """The model of ``picker`` (the vehicle's by default) that judges the vehicle itself (not
+        only after the in-flight baseline), the frame it was trained on, the motor order and the
+        vehicle's calibration in model order, checked against the model; ``FdiError`` where
+        none fits."""
+        model, model_frame, order = self._pick(frame, channel, picker)
         if model.meta.after_in_flight_baseline:
             raise ModelError(
                 f"model {model.meta.name} ({model.path.name}) judges windows calibrated by "
@@ -348,9 +360,7 @@ class Engine:
             )
         model_cal = self._calibration_for(frame, channel, model_frame, order)
         model.check_calibration(model_cal)
-        pipe = build(PipelineConfig(rate_hz=model.meta.rate_hz, window=model.meta.window))
-        model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
-        return model, model_frame, order, model_cal, pipe
+        return model, model_frame, order, model_cal
 
     def _configure_out_of_domain(
         self, exc: FdiError, build: Callable[[PipelineConfig], StreamingPipeline]
@@ -948,13 +958,9 @@ class Engine:
         frame, channel, pipe = self.frame, self.channel, self.pipe
         assert frame is not None and channel is not None and pipe is not None
         try:
-            model, model_frame, order = self._pick(frame, channel, self.noisy_models)
-            if model.meta.after_in_flight_baseline:
-                raise ModelError(
-                    f"model {model.meta.name} judges after the in-flight baseline only"
-                )
-            model_cal = self._calibration_for(frame, channel, model_frame, order)
-            model.check_calibration(model_cal)
+            model, model_frame, order, model_cal = self._checked_model(
+                frame, channel, self.noisy_models
+            )
             model.check_compatible(model_frame.name, channel, pipe.cfg.rate_hz, pipe.feature_names)
             if (model.meta.window, model.meta.rotor_count) != (pipe.cfg.window, self.rotor_count):
                 raise ModelError(

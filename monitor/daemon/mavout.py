@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from monitor.daemon.link import MAVLinkMessage, mavlink2
 from monitor.decision import MonitorState, RotorState, Transition
+from monitor.model.noise import RATE_NOISE_REASON, ROTOR_NOISE_REASON
 
 # What the monitor reads, asked for with SET_MESSAGE_INTERVAL.
 REQUESTED_MESSAGES = (
@@ -134,8 +135,8 @@ def transition_text(tr: Transition) -> tuple[int, str]:
 
 # reasons too long for a STATUSTEXT's 50 characters, by their start: what the pilot reads
 _SHORT_REASONS = (
-    ("out of domain: body-rate noise", "vehicle noisier than model"),
-    ("out of domain: rotor channel noise", "rotors noisier than model"),
+    (RATE_NOISE_REASON, "vehicle noisier than model"),
+    (ROTOR_NOISE_REASON, "rotors noisier than model"),
 )
 
 

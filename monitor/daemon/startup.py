@@ -3,8 +3,8 @@
 A model file that is missing or corrupt, or whose metadata (window, features) does not fit the
 graph, is found at start-up, not in the air: ``check_models`` raises ``ConfigError`` naming the key
 (``model.path``, ``model.in_flight_path``, ``model.models_dir`` or ``model.noisy_models_dir``) and
-the file, so ``fdi-monitor`` refuses to start with exit code 2. A model that opens but fits no vehicle is not
-an error here: the engine then says UNKNOWN with the reason ("out of domain").
+the file, so ``fdi-monitor`` refuses to start with exit code 2. A model that opens but fits no
+vehicle is not an error here: the engine then says UNKNOWN with the reason ("out of domain").
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 from monitor.daemon.config import ModelConfig
 from monitor.errors import ConfigError, ModelError
-from monitor.model.infer import NOISY_OFF, PROJECT_MODELS, PROJECT_NOISY_MODELS, SEVERAL_OFF, Model
+from monitor.model.infer import PROJECT_MODELS, SEVERAL_OFF, Model, noisy_models_folder
 
 log = logging.getLogger(__name__)
 
@@ -57,30 +57,23 @@ def check_models(cfg: ModelConfig) -> int:
         if value:
             check_model(Path(value), key)
             n += 1
-    n += _check_noisy(cfg)
+    noisy = noisy_models_folder(cfg.noisy_models_dir, cfg.path)
+    if noisy is not None:  # the project's folder may be absent; a folder given must hold one
+        n += _check_folder(noisy, "model.noisy_models_dir", required=bool(cfg.noisy_models_dir))
     if cfg.path:
         return n
     folder = Path(cfg.models_dir) if cfg.models_dir else PROJECT_MODELS
-    found = sorted(folder.glob("*.onnx")) if folder.is_dir() else []
-    if not found:
-        raise ConfigError(f"model.models_dir: no .onnx model in {folder}")
-    for p in found:
-        check_model(p, "model.models_dir")
-        n += 1
+    n += _check_folder(folder, "model.models_dir", required=True)
     log.debug("%d model(s) checked", n)
     return n
 
 
-def _check_noisy(cfg: ModelConfig) -> int:
-    """The models for noisy vehicles (``model.noisy_models_dir``): every one in the folder given,
-    which must hold one; the project's ``models/realistic`` where it is there."""
-    given = cfg.noisy_models_dir
-    if given == NOISY_OFF or (cfg.path and not given):
-        return 0
-    folder = Path(given) if given else PROJECT_NOISY_MODELS
+def _check_folder(folder: Path, key: str, required: bool) -> int:
+    """Every model of ``folder`` (``key`` names it in an error); one at least where
+    ``required``."""
     found = sorted(folder.glob("*.onnx")) if folder.is_dir() else []
-    if given and not found:
-        raise ConfigError(f"model.noisy_models_dir: no .onnx model in {folder}")
+    if required and not found:
+        raise ConfigError(f"{key}: no .onnx model in {folder}")
     for p in found:
-        check_model(p, "model.noisy_models_dir")
+        check_model(p, key)
     return len(found)

@@ -621,10 +621,16 @@ def model_picker(
     return ShippedModels(model_path, models_dir, in_flight_path, several_path)
 
 
-def noisy_models(noisy_models_dir: str, model_path: str = "") -> ShippedModels | None:
-    """The models for a flight noisier than its model's training flights (``model.noisy_models_dir``):
-    the folder given, else the project's ``models/realistic``; none where it is "off", or by
-    default beside a model of one's own (``model.path``)."""
+def noisy_models_folder(noisy_models_dir: str, model_path: str = "") -> Path | None:
+    """Where the models for a flight noisier than its model's training flights are
+    (``model.noisy_models_dir``): the folder given, else the project's ``models/realistic``;
+    none where it is "off", or by default beside a model of one's own (``model.path``)."""
     if noisy_models_dir == NOISY_OFF or (model_path and not noisy_models_dir):
         return None
-    return ShippedModels("", noisy_models_dir or str(PROJECT_NOISY_MODELS))
+    return Path(noisy_models_dir) if noisy_models_dir else PROJECT_NOISY_MODELS
+
+
+def noisy_models(noisy_models_dir: str, model_path: str = "") -> ShippedModels | None:
+    """The models of ``noisy_models_folder``, picked as the shipped ones; None where none."""
+    folder = noisy_models_folder(noisy_models_dir, model_path)
+    return None if folder is None else ShippedModels("", str(folder))

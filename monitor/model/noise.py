@@ -76,6 +76,9 @@ def step_noise(x: npt.ArrayLike, rotor_index: Sequence[int]) -> npt.NDArray[np.f
 
 
 RATE_FEATURES = ("p", "q")  # roll and pitch rate (rad/s), where a vehicle's vibration shows
+# how the reasons of a state out of the domain begin (what a STATUSTEXT shortens them by)
+ROTOR_NOISE_REASON = "out of domain: rotor channel noise"
+RATE_NOISE_REASON = "out of domain: body-rate noise"
 
 
 def rate_noise(x: npt.ArrayLike, rate_index: Sequence[int]) -> npt.NDArray[np.float64]:
@@ -121,7 +124,7 @@ class RateGate:
             return ""
         what = "the median of this flight's windows" if flight else "this window's"
         return (
-            f"out of domain: body-rate noise {noise:.2f} deg/s per state ({what}), above "
+            f"{RATE_NOISE_REASON} {noise:.2f} deg/s per state ({what}), above "
             f"{self.margin:g} x the {self.training_max:.2f} deg/s of the model's noisiest "
             "training flight (a noisier vehicle than it was trained on)"
         )
@@ -162,7 +165,7 @@ class NoiseGate:
         if noise <= self.limit:
             return ""
         return (
-            f"out of domain: rotor channel noise {noise:.1f} {self.unit} per state, above "
+            f"{ROTOR_NOISE_REASON} {noise:.1f} {self.unit} per state, above "
             f"{self.margin:g} x the {self.training_max:.1f} {self.unit} of the model's training "
             "flights (a noisier vehicle than it was trained on)"
         )

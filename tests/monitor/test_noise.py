@@ -459,6 +459,7 @@ def test_evaluate_scores_the_hand_over_as_the_daemon_publishes_it(
         Selection,
         decision_switches,
         make_judge,
+        noise_domain,
         published_series,
     )
 
@@ -482,7 +483,7 @@ def test_evaluate_scores_the_hand_over_as_the_daemon_publishes_it(
     t = np.asarray(w.t_end_s, np.float64)
     sev = published_series(j, flight, tl, w.x, t, None, InFlightTally(), w.segment)[0][0]
     judged = np.isfinite(sev).all(axis=1)
-    switches = decision_switches(j, w.x, w.segment)
+    switches = decision_switches(j, noise_domain(j, w.x, w.segment)[1], len(t))
     assert len(switches) == 1 and switches[0][1] == j.noisy.decision != j.decision
     assert judged[switches[0][0] :].all() and not judged[: switches[0][0]].any()
     states = run_alert_rule(j.decision, t, np.nan_to_num(sev), judged, switches).rotor_states
