@@ -582,15 +582,13 @@ class Daemon:
         if self.replay:
             return
         self._stream_ages(ev.t_s)
-        m = self.engine.model
-        if m is not None and metrics._model_labels != (
-            m.meta.name,
-            m.meta.version,
-            m.meta.rotor_channel,
-        ):  # the first model, or the flight handed to the models for noisy vehicles and back
+        if self.engine.model is not None and metrics._model_labels is None:
             self._set_model_metric()
-        if self.engine.noisy != self._last_noisy:
+        if (
+            self.engine.noisy != self._last_noisy
+        ):  # handed to the models for noisy vehicles, or back
             self._last_noisy = self.engine.noisy
+            self._set_model_metric()
             self.limiter.offer("noisy", *mavout.noisy_text(self._last_noisy))
         for tr in ev.transitions:
             self.limiter.offer(f"rotor{tr.rotor}", *mavout.transition_text(tr))
