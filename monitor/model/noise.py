@@ -41,7 +41,7 @@ the daemon hands to the models for noisy vehicles (``model.noisy_models_dir``,
 
 from __future__ import annotations
 
-import bisect
+import heapq
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -180,7 +180,7 @@ class NoiseDomain:
         self.windows_held = max(1, math.ceil(hold_s / period_s - 1e-9))
         self.hold_s = hold_s
         self.refused = 0  # windows above the limit this flight
-        self.rates: list[float] = []  # the rate noise of this flight's windows, sorted
+        self.rates = RunningMedian()  # the rate noise of this flight's windows
         self.latched = ""  # the reason, once the flight is out of the domain
 
     def reason(self, window: npt.ArrayLike) -> str:
@@ -194,9 +194,9 @@ class NoiseDomain:
         rates = self.gate.rates
         if rates is not None:
             noise = float(rate_noise(window, rates.rate_index)[0])
-            bisect.insort(self.rates, noise)
+            self.rates.add(noise)
             if len(self.rates) >= self.windows_held:
-                why = rates.reason(_sorted_median(self.rates))
+                why = rates.reason(self.rates.median())
                 if why:
                     self.latched = f"{why}: out of domain until the flight ends"
                     return self.latched
@@ -212,7 +212,7 @@ class NoiseDomain:
 
     def reset(self) -> None:
         """The flight ended: the next one starts judged."""
-        self.refused, self.rates, self.latched = 0, [], ""
+        self.refused, self.rates, self.latched = 0, RunningMedian(), ""
 
 
 def refused_windows(
@@ -266,15 +266,40 @@ def domain_windows(
 def _rates_latch(rates: npt.NDArray[np.float64], held: int, limit: float) -> int:
     """The first window (of one flight's, in order) at which the median of the windows so far,
     ``held`` of them or more, is above ``limit``; ``len(rates)`` where none is."""
-    seen: list[float] = []
+    seen = RunningMedian()
     for k, r in enumerate(rates):
-        bisect.insort(seen, float(r))
-        if len(seen) >= held and _sorted_median(seen) > limit:
+        seen.add(float(r))
+        if len(seen) >= held and seen.median() > limit:
             return k
     return len(rates)
 
 
-def _sorted_median(values: list[float]) -> float:
-    """The median of a sorted list (as ``np.median``)."""
-    n = len(values)
-    return values[n // 2] if n % 2 else 0.5 * (values[n // 2 - 1] + values[n // 2])
+class RunningMedian:
+    """The median of the values added so far (as ``np.median`` of them), in O(log n) per value:
+    the lower half in a max-heap, the upper half in a min-heap, the lower one the longer by at
+    most one."""
+
+    def __init__(self) -> None:
+        self._low: list[float] = []  # negated: a max-heap
+        self._high: list[float] = []
+
+    def __len__(self) -> int:
+        return len(self._low) + len(self._high)
+
+    def add(self, value: float) -> None:
+        if self._low and value > -self._low[0]:
+            heapq.heappush(self._high, value)
+        else:
+            heapq.heappush(self._low, -value)
+        if len(self._low) > len(self._high) + 1:
+            heapq.heappush(self._high, -heapq.heappop(self._low))
+        elif len(self._high) > len(self._low):
+            heapq.heappush(self._low, -heapq.heappop(self._high))
+
+    def median(self) -> float:
+        """NaN before the first value."""
+        if not self._low:
+            return math.nan
+        if len(self._low) > len(self._high):
+            return -self._low[0]
+        return 0.5 * (self._high[0] - self._low[0])
