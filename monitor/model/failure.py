@@ -62,7 +62,9 @@ A failed motor is named with its kind:
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers. From the outputs alone: a motor named
   dead whose demand goes away, every output back together (within ``recover_spread`` of their
-  median, mid-range, for ``recover_samples`` samples), and returns, aimed at it again, within
+  median once the vehicle's trim is taken out: each output's median offset from the others'
+  in this flight's healthy flight before the failure, ``trim_samples`` of it at least;
+  mid-range; for ``recover_samples`` samples), and returns, aimed at it again, within
   ``intermittent_window_s``: a dead motor's moment is missing for as long as the vehicle flies,
   so its outputs never come together (and a stall too short to raise the demand shows nothing).
   The octa frames hold a lost motor with every output together; there the recovery is the
@@ -90,6 +92,7 @@ import numpy.typing as npt
 from monitor.errors import ConfigError
 from monitor.logs.logdata import Sample
 from monitor.logs.readers import iter_log_samples, load_log
+from monitor.model.stats import RunningMedian
 from monitor.pipeline.frames import FRAMES, Frame, detect_frame
 from monitor.pipeline.params import ParamTimeline
 from monitor.validate import flag, integer, positive
@@ -102,6 +105,7 @@ _STOP_BIN = 0.01  # output bins of the stop rule's envelope (fraction of the out
 _STOP_LAG_SAMPLES = 4  # the stop rule's outputs: this ESC sample's and the three before
 _RPM_MEMORY = 64  # a motor reads RPM while one of its last this many ESC readings is above zero
 _STALL_MEMORY = 10_000  # samples: "never" for the collective rule
+_TRIM_MEMORY = 3_000  # samples (5 min at 10 Hz) of healthy flight that the trim is learnt from
 
 
 def lost_motor_demand(frame: Frame) -> float:
@@ -189,6 +193,10 @@ class FailureConfig:
     # motor's own output within this of the others' median and the demand along it within this
     # of none (a dead motor's stays raised, its demand asked for, as long as the vehicle flies)
     recover_own: float = 0.08
+    # the vehicle's trim, each output's median offset from the others' median while no motor has
+    # failed, taken out before the spread is judged (a healthy vehicle flies with some outputs
+    # a tenth of the range above the others: its CG, its motors), from this many samples on
+    trim_samples: int = 50
 
     def __post_init__(self) -> None:
         flag(self, "failure", "enabled")
@@ -323,6 +331,7 @@ class FailureDetector:
         ]
         self.failed: dict[int, Failure] = {}
         self._m = [_Motor() for _ in frame.motors]
+        self._trim = [RunningMedian() for _ in frame.motors]
         self._armed: bool | None = None
         self._flying_since: float | None = None
         self._u: npt.NDArray[np.float64] | None = None
@@ -364,6 +373,7 @@ class FailureDetector:
         """A new flight: every latched failure and rule state forgotten."""
         self.failed.clear()
         self._m = [_Motor() for _ in self.frame.motors]
+        self._trim = [RunningMedian() for _ in self.frame.motors]
         self._flying_since = None
         self._n = 0
 
@@ -390,6 +400,10 @@ class FailureDetector:
             self._flying_since = s.t_s
         if not self._flying(s.t_s):
             return []
+        if not self.failed and len(self._trim[0]) < _TRIM_MEMORY:
+            med = float(np.median(u))
+            for k, trim in enumerate(self._trim):
+                trim.add(float(u[k]) - med)
         out = self._cut_and_held(s.t_s, pwm, u)
         out += self._demand(s.t_s, u)
         out += self._pinned(s.t_s, pwm, u)
@@ -468,7 +482,8 @@ class FailureDetector:
         intermittent. A dead motor costs its moment for as long as the vehicle flies, so the
         loop never again flies with every output near the others; one whose ESC desyncs and
         recovers gives its thrust back between its stalls: the outputs come together (every one
-        within ``recover_spread`` of their median, mid-range, for ``recover_samples`` samples)
+        within ``recover_spread`` of their median, the vehicle's healthy trim taken out
+        (``_trim_offsets``), mid-range, for ``recover_samples`` samples)
         and the next stall asks for the same demand along it again (the demand rule's hit,
         ``demand_samples`` in a row, within ``intermittent_window_s`` of the recovery). Judged
         only for a motor the demand rule named, while it is the one failed (a second failure
@@ -486,7 +501,8 @@ class FailureDetector:
             return []
         med = float(np.median(u))
         if self._recovery_by_spread:
-            together = float(np.max(np.abs(u - med))) <= cfg.recover_spread
+            v = u - self._trim_offsets()
+            together = float(np.max(np.abs(v - np.median(v)))) <= cfg.recover_spread
         else:
             j = motor - 1
             own = float(u[j] - np.median(np.delete(u, j)))
@@ -591,6 +607,13 @@ class FailureDetector:
                 why = f"moment demand follows the collective along it (slope {score:.2f})"
                 out += self._fail(j + 1, "stuck", t, why)
         return out
+
+    def _trim_offsets(self) -> npt.NDArray[np.float64]:
+        """Each output's offset from the others' median in this flight's healthy flight before
+        the first failure (``trim_samples`` of it at least; none before)."""
+        if len(self._trim[0]) < self.cfg.trim_samples:
+            return np.zeros(len(self._trim))
+        return np.array([trim.median() for trim in self._trim])
 
     def _mid_range(self, x: float) -> bool:
         """An output fraction 0.1 or more inside MOT_SPIN_MIN..MOT_SPIN_MAX: one the mixer flies,

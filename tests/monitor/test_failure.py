@@ -197,6 +197,29 @@ def test_an_output_demand_that_goes_away_and_comes_back_is_an_intermittent_motor
         assert [(f.motor, f.kind) for f in found] == [(3, "dead")], (spans, found)
 
 
+def test_a_vehicle_s_trim_is_taken_out_before_its_outputs_are_judged_together() -> None:
+    """A healthy hexa whose motor 2 flies 140 us above the others (its CG, its motors): after 6 s
+    of healthy flight that trim is learnt and taken out, so motor 3's stalls read intermittent;
+    with the stalls from 4 s (too little healthy flight to learn it) the outputs never come
+    within 0.1 of their median, and motor 3 stays dead."""
+
+    def trimmed(spans: tuple[tuple[float, float], ...]) -> object:
+        stalls = _stalls(*spans)
+
+        def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
+            p = stalls(t, rng)  # type: ignore[operator]
+            p[1] += 140
+            return p
+
+        return pwm
+
+    found = _fly(FailureDetector(HEXA), trimmed(((7.0, 8.0), (9.5, 10.5))), seconds=13.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead"), (3, "intermittent")]
+    assert 9.5 <= found[1].t_s <= 9.85
+    found = _fly(FailureDetector(HEXA), trimmed(((4.0, 5.0), (6.5, 7.5))), seconds=10.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")]
+
+
 def test_an_octa_motor_is_intermittent_only_when_its_own_output_comes_back() -> None:
     """An octa can hold a lost motor with every output near the others, so there the motor
     itself tells a recovery: between two stalls of motor 3, its own output back with the others

@@ -26,7 +26,6 @@ from monitor.model.infer import ModelMeta, read_metadata
 from monitor.model.noise import (
     NoiseDomain,
     NoiseGate,
-    RunningMedian,
     rate_noise,
     refused_windows,
     step_noise,
@@ -113,17 +112,6 @@ def test_a_flight_whose_rates_are_noisier_than_every_training_flight_leaves_the_
     assert dom.reason(shaken) == ""  # a quiet flight's shaken window (a gust, a damaged rotor)
     assert dom.reason(shaken) == "" and not dom.latched
     assert NoiseGate.for_model(replace(tiny_meta(), rate_noise={"flight_max": 1.0}), 0.0) is None
-
-
-def test_the_running_median_is_numpy_s_median_of_every_prefix() -> None:
-    rng = np.random.default_rng(3)
-    for values in (rng.normal(size=301), rng.integers(0, 4, size=200).astype(float)):  # ties too
-        med = RunningMedian()
-        assert np.isnan(med.median()) and len(med) == 0
-        for k, v in enumerate(values):
-            med.add(float(v))
-            assert len(med) == k + 1
-            assert med.median() == pytest.approx(float(np.median(values[: k + 1])), abs=1e-12)
 
 
 def test_the_gate_refuses_only_windows_above_its_margin() -> None:
