@@ -143,9 +143,12 @@ def baseline_md(b: dict[str, Any] | None) -> list[str]:
     if not b:
         return []
     when = b["learnt_after_first_window_s"] or {}
+    loose = b.get("unreferenced_max_severity")
+    unreferenced = f", {100 * loose:g} % on a flight without one" if loose is not None else ""
     return [
         f"In-flight baseline ({b['steady_states']} steady states while every rotor reads below "
-        f"{100 * b['max_severity']:g} %; after it, model "
+        f"{100 * b['max_severity']:g} % against the flight's calibration"
+        f"{unreferenced}; after it, model "
         f"{'`' + b['after_model'] + '`' if b.get('after_model') else 'the same'}; the ridge "
         "baseline calibrated alike): learnt on "
         f"{b['flights_learnt']} flights (median {fmt_value(when.get('median'))} s, at most "
