@@ -193,9 +193,10 @@
 #   stuck_confirm: 10
 ##  intermittent: the rpm collapsing and coming back twice within this window; from the outputs,
 ##  a dead motor's demand gone (every output within recover_spread of their median for
-##  recover_samples, the vehicle's trim taken out: each output's median offset from the others'
-##  before the failure, learnt from trim_samples of healthy flight at least; on the octa frames the motor's own output within recover_own of the
-##  others' median and the demand along it within recover_own of none) and back within it
+##  recover_samples, the vehicle's trim taken out: each output's median offset from the
+##  outputs' median before the failure, learnt from trim_samples of healthy flight at least;
+##  on the octa frames the motor's own output within recover_own of the others' median and
+##  the demand along it within recover_own of none) and back within it
 #   intermittent_window_s: 10.0
 #   recover_spread: 0.1
 #   recover_samples: 5

@@ -62,8 +62,8 @@ A failed motor is named with its kind:
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers. From the outputs alone: a motor named
   dead whose demand goes away, every output back together (within ``recover_spread`` of their
-  median once the vehicle's trim is taken out: each output's median offset from the others'
-  in this flight's healthy flight before the failure, ``trim_samples`` of it at least;
+  median once the vehicle's trim is taken out: each output's median offset from the outputs'
+  median in this flight's healthy flight before the failure, ``trim_samples`` of it at least;
   mid-range; for ``recover_samples`` samples), and returns, aimed at it again, within
   ``intermittent_window_s``: a dead motor's moment is missing for as long as the vehicle flies,
   so its outputs never come together (and a stall too short to raise the demand shows nothing).
@@ -193,7 +193,7 @@ class FailureConfig:
     # motor's own output within this of the others' median and the demand along it within this
     # of none (a dead motor's stays raised, its demand asked for, as long as the vehicle flies)
     recover_own: float = 0.08
-    # the vehicle's trim, each output's median offset from the others' median while no motor has
+    # the vehicle's trim, each output's median offset from the outputs' median while no motor has
     # failed, taken out before the spread is judged (a healthy vehicle flies with some outputs
     # a tenth of the range above the others: its CG, its motors), from this many samples on
     trim_samples: int = 50
@@ -609,7 +609,7 @@ class FailureDetector:
         return out
 
     def _trim_offsets(self) -> npt.NDArray[np.float64]:
-        """Each output's offset from the others' median in this flight's healthy flight before
+        """Each output's offset from the outputs' median in this flight's healthy flight before
         the first failure (``trim_samples`` of it at least; none before)."""
         if len(self._trim[0]) < self.cfg.trim_samples:
             return np.zeros(len(self._trim))
