@@ -131,7 +131,8 @@
 ##  MOT_PWM_MIN..MOT_PWM_MAX; false: no "FDI: motor N failed". Read at start (a reload names
 ##  a change as needing a restart)
 #   enabled: true
-##  flying: the mean output above this fraction for flying_s
+##  flying: the mean output above this fraction for flying_s; landed: at or below it for
+##  flying_s (a shorter dip in flight is still flight), or disarmed
 #   flying_min: 0.25
 #   flying_s: 1.0
 ##  dead (ESC rpm): below rpm_collapse_ratio of the others' median for confirm_samples, back

@@ -74,7 +74,9 @@ A failed motor is named with its kind:
 
 A failure is latched until the vehicle disarms; a change of kind is reported again. The rules run
 only while flying: armed (or no arming stream) with the mean output above ``flying_min`` for
-``flying_s``. ``docs/multi-fault.md`` has the measured delays and false alarms.
+``flying_s``, and until it has stayed at or below it for ``flying_s`` (a landing) or the vehicle
+disarms: a dip of the outputs in flight (a gust, the loop cutting the thrust for a moment) is
+still flight, its samples not judged. ``docs/multi-fault.md`` has the measured delays and false alarms.
 """
 
 from __future__ import annotations
@@ -135,7 +137,7 @@ class FailureConfig:
 
     enabled: bool = True
     flying_min: float = 0.25  # mean output fraction above which the vehicle is flying
-    flying_s: float = 1.0
+    flying_s: float = 1.0  # that long above it to be flying, that long at or below it to land
     rpm_collapse_ratio: float = 0.35  # RPM below this fraction of the others' median: collapsed
     rpm_recover_ratio: float = 0.6
     # stopped: RPM below this fraction of the least the motor turned at no higher an output
@@ -334,6 +336,7 @@ class FailureDetector:
         self._trim = [RunningMedian() for _ in frame.motors]
         self._armed: bool | None = None
         self._flying_since: float | None = None
+        self._low_since: float | None = None  # the outputs low since then, while flying
         self._u: npt.NDArray[np.float64] | None = None
         self._t = -math.inf
 
@@ -374,10 +377,14 @@ class FailureDetector:
         self.failed.clear()
         self._m = [_Motor() for _ in self.frame.motors]
         self._trim = [RunningMedian() for _ in self.frame.motors]
-        self._flying_since = None
-        self._n = 0
+        self._landed()
 
     # -- rules ---------------------------------------------------------------------------
+    def _landed(self) -> list[Failure]:
+        self._flying_since = self._low_since = None
+        self._n = 0
+        return []
+
     def _flying(self, t_s: float) -> bool:
         return self._flying_since is not None and t_s - self._flying_since >= self.cfg.flying_s
 
@@ -389,13 +396,18 @@ class FailureDetector:
         self._u = u
         cfg = self.cfg
         ok = [k for k in range(len(u)) if k + 1 not in self.failed]
-        spinning = (
-            self._armed is not False and len(ok) > 0 and float(np.mean(u[ok])) > cfg.flying_min
-        )
-        if not spinning:
-            self._flying_since = None
-            self._n = 0
-            return []
+        armed = self._armed is not False and len(ok) > 0
+        if armed and float(np.mean(u[ok])) > cfg.flying_min:
+            self._low_since = None
+        elif armed and self._flying(s.t_s):
+            # a dip of the outputs in flight (a gust, the loop cutting the thrust for a moment)
+            # is not judged, nor is it a landing unless they stay low for flying_s: the rules
+            # judge on from the next sample above it (every output cut is the motors stopped)
+            if self._low_since is None:
+                self._low_since = s.t_s
+            return self._landed() if s.t_s - self._low_since >= cfg.flying_s else []
+        else:
+            return self._landed()
         if self._flying_since is None:
             self._flying_since = s.t_s
         if not self._flying(s.t_s):

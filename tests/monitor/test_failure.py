@@ -172,6 +172,31 @@ def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> No
     assert 4.0 <= found[0].t_s <= 4.35
 
 
+def test_a_dip_of_the_outputs_in_flight_leaves_the_rules_judging_and_a_landing_ends_them() -> None:
+    """One sample with every output under flying_min (a gust, the loop cutting the thrust) just
+    before motor 3 is lost: the vehicle is still flying, and the loss is named within 0.35 s.
+    Outputs low for flying_s are a landing: the same loss after it waits for the next take-off's
+    flying_s."""
+
+    def pwm(dip_s: float, dip_len_s: float) -> object:
+        def at(t: float, rng: np.random.Generator) -> np.ndarray:
+            p = _hover(t, rng)
+            if dip_s <= t < dip_s + dip_len_s:
+                p[:] = 1200
+            elif t >= dip_s + dip_len_s:
+                p[2], p[3] = 1950, 1150
+            return p
+
+        return at
+
+    found = _fly(FailureDetector(HEXA), pwm(4.0, 0.1))
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")]
+    assert 4.1 <= found[0].t_s <= 4.45
+    found = _fly(FailureDetector(HEXA), pwm(4.0, 1.5))  # landed at 5.0 s, flying again at 6.5 s
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")]
+    assert 6.5 <= found[0].t_s <= 6.85
+
+
 def _stalls(*spans: tuple[float, float]) -> object:
     """Outputs only: the mixer's answer to losing motor 3 during each (start, end) span, hover
     outside them (the motor gives its thrust back)."""
