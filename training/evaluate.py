@@ -50,7 +50,7 @@ from monitor.decision import DecisionConfig, run_alert_rule, smooth_series
 from monitor.errors import ConfigError, FdiError, ModelError
 from monitor.model.baseline import ABANDONED, BaselineConfig, InFlightBaseline, flight_published
 from monitor.model.calibrate import Calibration
-from monitor.model.infer import PROJECT_NOISY_MODELS, Model, ShippedModels, find_model
+from monitor.model.infer import Model, ShippedModels, find_model, noisy_models_folder
 from monitor.model.noise import NoiseGate, domain_windows
 from monitor.model.several import gate_series, reads_flight_baseline
 from monitor.pipeline.frames import frame_by_name
@@ -357,7 +357,9 @@ def _noisy_judge(
     """The judge of the model for noisy vehicles that serves ``model``'s frame and rotor channel
     (its own alert levels, in-flight baseline and model for after it, as the daemon's noisy set
     has them; no several-rotor model, no noise domain of its own); None where none serves."""
-    folder = PROJECT_NOISY_MODELS if noisy_models == "auto" else Path(noisy_models)
+    folder = noisy_models_folder("" if noisy_models == "auto" else str(noisy_models))
+    if folder is None:
+        return None
     try:
         path = find_model(folder, model.meta.frame, model.meta.rotor_channel)  # type: ignore[arg-type]
     except FdiError:

@@ -582,11 +582,10 @@ class Daemon:
         if self.replay:
             return
         self._stream_ages(ev.t_s)
-        if self.engine.model is not None and metrics._model_labels is None:
+        if self.engine.model is not None and metrics.model_labels is None:
             self._set_model_metric()
-        if (
-            self.engine.noisy != self._last_noisy
-        ):  # handed to the models for noisy vehicles, or back
+        # handed to the models for noisy vehicles, or back
+        if self.engine.noisy != self._last_noisy:
             self._last_noisy = self.engine.noisy
             self._set_model_metric()
             self.limiter.offer("noisy", *mavout.noisy_text(self._last_noisy))

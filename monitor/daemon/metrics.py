@@ -156,6 +156,11 @@ class Metrics:
     def count_message(self, msg_type: str) -> None:
         self._msg_children[msg_type if msg_type in self._types else "other"].inc()
 
+    @property
+    def model_labels(self) -> tuple[str, str, str] | None:
+        """The model metric's (name, version, channel); None before the first model."""
+        return self._model_labels
+
     def set_model(self, name: str, version: str, channel: str) -> None:
         if self._model_labels is not None:
             self.model_info.remove(*self._model_labels)

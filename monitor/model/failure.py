@@ -76,7 +76,8 @@ A failure is latched until the vehicle disarms; a change of kind is reported aga
 only while flying: armed (or no arming stream) with the mean output above ``flying_min`` for
 ``flying_s``, and until it has stayed at or below it for ``flying_s`` (a landing) or the vehicle
 disarms: a dip of the outputs in flight (a gust, the loop cutting the thrust for a moment) is
-still flight, its samples not judged. ``docs/multi-fault.md`` has the measured delays and false alarms.
+still flight, its samples not judged. ``docs/multi-fault.md`` has the measured delays and false
+alarms.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Config and model faults: the daemon refuses to start with a one-line message naming the
 problem (exit 2), for a missing or corrupt model (the models for noisy vehicles included),
-metadata that does not fit the graph, an empty models folder, unknown YAML keys, wrong types and unsafe YAML; a bad reload keeps the old config
-(tests/monitor/test_systemd.py waits for each reload's READY=1)."""
+metadata that does not fit the graph, an empty models folder, unknown YAML keys, wrong types and
+unsafe YAML; a bad reload keeps the old config (tests/monitor/test_systemd.py waits for each
+reload's READY=1)."""
 
 from __future__ import annotations
 
