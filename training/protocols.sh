@@ -11,6 +11,7 @@
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-rpm.onnx (noisy hexa-X flights), models/experimental/hexa-x-pwm*.onnx
 #   SCALE=2 bash training/protocols.sh hexa-real-xl  # the realistic hexa-X RPM recipe on four times the flights
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
+#   bash training/protocols.sh multi-data    # the data sets of multi and multi-pwm alone
 #   bash training/protocols.sh multi         # a hexa-X RPM model for several damaged rotors, shipped beside hexa-x-rpm (docs/multi-fault.md)
 #   bash training/protocols.sh multi-pwm     # the same from the motor outputs (not shipped)
 #   bash training/protocols.sh shared        # one network for every frame against one per frame (docs/frames.md)
@@ -751,6 +752,7 @@ case "${1:-all}" in
   quad-healthy) quad_healthy ;;
   quad-rpm) quad_rpm ;;
   quad-xl) quad_xl ;;
+  multi-data) multi_data ;;
   multi) multi ;;
   multi-pwm) multi_pwm ;;
   shared) shared ;;
@@ -766,5 +768,5 @@ case "${1:-all}" in
   hexa-real-xl) hexa_real_xl ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

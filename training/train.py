@@ -36,6 +36,8 @@ from training.dataset import Dataset, build_dataset
 from training.heldout import seen_flights
 from training.model import ARCHS, STRIDE, build_model, model_args
 from training.splits import Split, make_split
+from training.symmetry import MODES as SYMMETRY_MODES
+from training.symmetry import Augment, check_airframes, frame_symmetries
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +90,10 @@ class TrainConfig:
     # each window); a step is ``batch // chunk`` chunks drawn at random. Needs ``stride`` equal
     # to ``training.model.STRIDE``.
     chunk: int = 0
+    # Each training window read through a symmetry of the frame's layout drawn at random
+    # (training.symmetry): none | mirror (the mirror through the nose) | all (every turn and
+    # mirror that maps the layout onto itself). The validation windows are read as they are.
+    symmetry: str = "none"
 
     def __post_init__(self) -> None:
         """Checked however the config is made (a file, ``fit``'s callers, a checkpoint)."""
@@ -102,6 +108,12 @@ class TrainConfig:
                 "training config: model_extra.feature_index: choose features by name "
                 "(model_extra.features: [roll, pitch, ...])"
             )
+        if self.symmetry not in SYMMETRY_MODES:
+            raise ConfigError(
+                f"training config: symmetry must be one of {SYMMETRY_MODES}, got {self.symmetry!r}"
+            )
+        if self.symmetry != "none" and self.chunk:
+            raise ConfigError("training config: symmetry needs windows drawn one by one (chunk: 0)")
         if self.chunk < 0 or self.chunk == 1:
             raise ConfigError(
                 f"training config: chunk must be 0 (off) or 2 or more, got {self.chunk}"
@@ -484,15 +496,43 @@ def epoch_batches(
 
         return chunked, max(1, math.ceil(chunks.per_epoch(cfg.chunk) / per_step))
     zt = torch.from_numpy(fd.ztr)
+    augment = symmetry_augment(fd, cfg)
 
     def windows(rng: np.random.Generator) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
         perm = torch.from_numpy(rng.permutation(len(fd.train_idx)))
         for s in range(0, len(perm), cfg.batch):
             b = perm[s : s + cfg.batch]
-            if b.numel() >= 2:
-                yield zt[b], yt[b]
+            if b.numel() < 2:
+                continue
+            yield augment(zt[b], yt[b], rng) if augment is not None else (zt[b], yt[b])
 
     return windows, max(1, math.ceil(len(fd.train_idx) / cfg.batch))
+
+
+def symmetry_augment(fd: FitData, cfg: TrainConfig) -> Augment | None:
+    """The training windows' augmentation by the layout's symmetries (``cfg.symmetry``), after
+    checking that every training flight's airframe is as symmetric as its layout; ``None`` for
+    ``symmetry: none``."""
+    if cfg.symmetry == "none":
+        return None
+    ds = fd.ds
+    symmetries = frame_symmetries(str(ds.meta["frame"]), cfg.symmetry)
+    folder = Path(ds.meta["data_dir"])
+    airframes = []
+    for k in np.unique(ds.flight[fd.train_idx]):
+        label = folder / f"{ds.flights[int(k)]['name']}.json"
+        try:
+            airframes.append(json.loads(label.read_text())["airframe"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise ConfigError(f"symmetry: {label}: no airframe to check ({e})") from e
+    check_airframes(airframes)
+    log.info(
+        "symmetry %s: %d symmetries of the %s layout",
+        cfg.symmetry,
+        len(symmetries),
+        ds.meta["frame"],
+    )
+    return Augment(symmetries, ds.feature_names, fd.rotor_index, fd.off, fd.sc)
 
 
 def lr_schedule(
