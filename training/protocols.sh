@@ -664,6 +664,25 @@ multi() {  # docs/multi-fault.md: hexa-X RPM models for several damaged rotors o
     "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --several $ens/several.onnx \
       --out "reports/multi-xxl-ens2-several-$set.json"
   done
+  # the 1,750-flight recipe with the training windows read through the hexa-X layout's
+  # symmetries (training.symmetry: all six, and the mirror alone): chosen against the shipped
+  # network on the validation flights as the pair, scored alone held out; not shipped
+  local sym=runs/hexa-x-rpm-multi-xxl-sym-all
+  for run in sym-all sym-mirror; do
+    [ -f "runs/hexa-x-rpm-multi-xxl-$run/baseline.json" ] || $FIT --data data/multi-train-xxl \
+      --out "runs/hexa-x-rpm-multi-xxl-$run" --config "training/configs/hexa-x-rpm-multi-xxl-$run.yaml"
+  done
+  "$BIN/fdi-train" export $sym --out $sym/model.onnx --name hexa-x-rpm-multi-xxl-sym-all
+  for set in double triple; do
+    "$BIN/python" benchmarks/eval_multi_damage.py "data/multi/$set" --model $sym/model.onnx \
+      --out "reports/multi-xxl-sym-all-model-$set.json"
+  done
+  "$BIN/fdi-train" export $sym --out $sym/several.onnx --name hexa-x-rpm-several
+  "$BIN/python" -m training.severallevel --model $sym/several.onnx --data data/multi-train-xxl \
+    --beside models/hexa-x-rpm.onnx --out docs/results/several/hexa-x-rpm-multi-xxl-sym-all.json --apply
+  "$BIN/python" benchmarks/eval_several_validation.py --data data/multi-train-xxl \
+    --several models/hexa-x-rpm-several.onnx $sym/several.onnx \
+    --out benchmarks/results/eval_several_validation_symmetry.json
   # shipped beside hexa-x-rpm (monitor.model.several): its gate level chosen on its validation
   # flights, then the held-out sets judged by the pair as the daemon runs it
   "$BIN/fdi-train" export runs/hexa-x-rpm-multi-xxl --out models/hexa-x-rpm-several.onnx --name hexa-x-rpm-several
