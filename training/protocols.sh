@@ -7,6 +7,7 @@
 #   bash training/protocols.sh real          # the method check on real flights (CrazyPAD, ../shared)
 #   bash training/protocols.sh quad-data|quad # the quad-X data (realistic simulator), models/quad-x-pwm*.onnx
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
+#   bash training/protocols.sh quad-xl-data  # data/quad-xl, data/quad-valhealthy and data/quad-healthy alone
 #   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-rpm.onnx (noisy hexa-X flights), models/experimental/hexa-x-pwm*.onnx
 #   SCALE=2 bash training/protocols.sh hexa-real-xl  # the realistic hexa-X RPM recipe on four times the flights
@@ -323,21 +324,26 @@ quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact netwo
   noisefloor data/quad quad-x; }
 quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "quad-X with ESC
   # RPM"): the quad-X recipe on the rpm of data/quad (quad-x-rpm.yaml, runs/quad-rpm-models) and
-  # of data/quad-xl (quad-x-rpm-xl.yaml: shipped, chosen on the validation flights), each with its
-  # alert levels chosen on the validation flights and data/quad-valhealthy, scored on the test
-  # flights and on data/quad-healthy; the shipped one also with the in-flight baseline
+  # of data/quad-xl (quad-x-rpm-xl.yaml, runs/quad-rpm-xl-models), and on data/quad-xl with the
+  # layout's symmetries (quad-x-rpm-xl-sym.yaml: shipped, chosen on the validation flights), each
+  # with its alert levels chosen on the validation flights and data/quad-valhealthy, scored on
+  # the test flights and on data/quad-healthy; the shipped one also with the in-flight baseline;
+  # quad-x-rpm-sym.yaml (data/quad with the symmetries): its validation MSE only
   data_quad_xl; quad_valhealthy; quad_healthy_data
   local run d m
-  for run in quad-x-rpm:data/quad:runs/quad-rpm-models quad-x-rpm-xl:data/quad-xl:models; do
+  for run in quad-x-rpm:data/quad:runs/quad-rpm-models quad-x-rpm-xl:data/quad-xl:runs/quad-rpm-xl-models \
+    quad-x-rpm-xl-sym:data/quad-xl:models; do
     IFS=: read -r run d m <<< "$run"
     [ -f "runs/$run/baseline.json" ] || $FIT --data "$d" --out "runs/$run" --config "training/configs/$run.yaml"
     mkdir -p "$m"
     levelled_model quad-x-rpm "runs/$run" "$d" "$m" "$run" data/quad-valhealthy
     $EVAL --model "$m/quad-x-rpm.onnx" --data data/quad-healthy --out "reports/$run-healthy" --no-plots
   done
-  $EVAL --model models/quad-x-rpm.onnx --data data/quad --out reports/quad-x-rpm-xl-inflight --no-plots \
+  [ -f runs/quad-x-rpm-sym/baseline.json ] || $FIT --data data/quad --out runs/quad-x-rpm-sym \
+    --config training/configs/quad-x-rpm-sym.yaml
+  $EVAL --model models/quad-x-rpm.onnx --data data/quad --out reports/quad-x-rpm-xl-sym-inflight --no-plots \
     --in-flight-baseline on --in-flight-model none
-  $EVAL --model models/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-xl-inflight-healthy \
+  $EVAL --model models/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-xl-sym-inflight-healthy \
     --no-plots --in-flight-baseline on --in-flight-model none; }
 noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
   local c
@@ -770,6 +776,7 @@ case "${1:-all}" in
   quad) quad; quad_healthy ;;
   quad-healthy) quad_healthy ;;
   quad-rpm) quad_rpm ;;
+  quad-xl-data) data_quad_xl; quad_valhealthy; quad_healthy_data ;;
   quad-xl) quad_xl ;;
   multi-data) multi_data ;;
   multi) multi ;;
@@ -787,5 +794,5 @@ case "${1:-all}" in
   hexa-real-xl) hexa_real_xl ;;
   realflights) realflights ;;
   all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

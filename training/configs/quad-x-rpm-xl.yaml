@@ -1,7 +1,7 @@
-# models/quad-x-rpm.onnx, a quad-X with ESC telemetry: quad-x-rpm.yaml's recipe on data/quad-xl
-# (data/quad and 1080 training-only flights of 150 more airframes, prefix qx-; the validation and
-# test flights are data/quad's). Chosen over quad-x-rpm.yaml on the validation flights
-# (docs/frames.md, "quad-X with ESC RPM").
+# quad-x-rpm.yaml's recipe on data/quad-xl (data/quad and 1080 training-only flights of 150 more
+# airframes, prefix qx-; the validation and test flights are data/quad's). models/quad-x-rpm.onnx
+# is the same with the layout's symmetries (quad-x-rpm-xl-sym.yaml), chosen over this one on the
+# validation flights (docs/frames.md, "quad-X with ESC RPM").
 model: compact
 model_extra: {features: [roll, pitch, u, v, w, p, q, r, rotor1, rotor2, rotor3, rotor4], dropout: 0.1, width: 64, hidden: 128}
 weight_decay: 0.0001
