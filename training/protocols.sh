@@ -328,7 +328,8 @@ quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "qu
   # layout's symmetries (quad-x-rpm-xl-sym.yaml: shipped, chosen on the validation flights), each
   # with its alert levels chosen on the validation flights and data/quad-valhealthy, scored on
   # the test flights and on data/quad-healthy; the shipped one also with the in-flight baseline;
-  # quad-x-rpm-sym.yaml (data/quad with the symmetries): its validation MSE only
+  # quad-x-rpm-sym.yaml and quad-x-rpm-mirror.yaml (data/quad with the symmetries, with the mirror
+  # alone): their validation MSE only
   data_quad_xl; quad_valhealthy; quad_healthy_data
   local run d m
   for run in quad-x-rpm:data/quad:runs/quad-rpm-models quad-x-rpm-xl:data/quad-xl:runs/quad-rpm-xl-models \
@@ -339,8 +340,9 @@ quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "qu
     levelled_model quad-x-rpm "runs/$run" "$d" "$m" "$run" data/quad-valhealthy
     $EVAL --model "$m/quad-x-rpm.onnx" --data data/quad-healthy --out "reports/$run-healthy" --no-plots
   done
-  [ -f runs/quad-x-rpm-sym/baseline.json ] || $FIT --data data/quad --out runs/quad-x-rpm-sym \
-    --config training/configs/quad-x-rpm-sym.yaml
+  for run in quad-x-rpm-sym quad-x-rpm-mirror; do
+    [ -f "runs/$run/baseline.json" ] || $FIT --data data/quad --out "runs/$run" --config "training/configs/$run.yaml"
+  done
   $EVAL --model models/quad-x-rpm.onnx --data data/quad --out reports/quad-x-rpm-xl-sym-inflight --no-plots \
     --in-flight-baseline on --in-flight-model none
   $EVAL --model models/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-xl-sym-inflight-healthy \
@@ -515,6 +517,9 @@ hexa_real() {  # the quad-X recipe on data/hexa-real, its alert levels chosen on
   for r in hexa-x-pwm hexa-x-pwm-inflight hexa-x-rpm; do
     [ -f "runs/$r-real/baseline.json" ] || $FIT --data data/hexa-real --out "runs/$r-real" --config "training/configs/$r-realistic.yaml"
   done
+  # the RPM network with the layout's mirror (training.symmetry): its validation MSE only
+  [ -f runs/hexa-x-rpm-real-mirror/baseline.json ] || $FIT --data data/hexa-real --out runs/hexa-x-rpm-real-mirror \
+    --config training/configs/hexa-x-rpm-realistic-mirror.yaml
   levelled_pair hexa-x-pwm runs/hexa-x-pwm-real runs/hexa-x-pwm-inflight-real data/hexa-real $m hexa-x-pwm-real-pair \
     data/hexa-real-valhealthy
   $EVAL --model $m/hexa-x-pwm.onnx --in-flight-baseline auto --data data/hexa-real-healthy \
