@@ -150,8 +150,7 @@ class Augment:
         scale: Sequence[float],
     ) -> None:
         self.symmetries = list(symmetries)
-        names = list(feature_names)
-        self.col = {n: names.index(n) for n in names}
+        self.col = {n: i for i, n in enumerate(feature_names)}
         self.rotor_index = torch.as_tensor(list(rotor_index))
         self.off = torch.as_tensor(np.asarray(offset, np.float32))
         self.inv = torch.as_tensor((1.0 / np.asarray(scale, np.float64)).astype(np.float32))
@@ -169,15 +168,18 @@ class Augment:
             m = torch.from_numpy(pick == i)
             if s.identity or not bool(m.any()):
                 continue
-            x = z[m] / self.inv + self.off
-            z[m] = (self.apply(s, x) - self.off) * self.inv
+            x = z[m] / self.inv + self.off  # a copy: transformed in place
+            z[m] = (self._transform(s, x) - self.off) * self.inv
             y[m] = y[m][:, list(s.rotors)]
         return z, y
 
     def apply(self, s: Symmetry, x: torch.Tensor) -> torch.Tensor:
-        """Raw windows ``x (..., F)`` read through ``s``."""
+        """Raw windows ``x (..., F)`` read through ``s`` (``x`` left as it is)."""
+        return self._transform(s, x.clone())
+
+    def _transform(self, s: Symmetry, out: torch.Tensor) -> torch.Tensor:
+        """:meth:`apply` on ``out`` itself."""
         c = self.col
-        out = x.clone()
         if s.mirror:
             for name in ("pe", "roll", "yaw", "v", "p", "r"):
                 if name in c:

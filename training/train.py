@@ -32,7 +32,7 @@ from monitor.errors import ConfigError, FdiError
 from monitor.model.baseline import BaselineConfig
 from monitor.model.infer import Z90
 from training import distributed
-from training.dataset import Dataset, build_dataset
+from training.dataset import Dataset, build_dataset, read_label
 from training.heldout import seen_flights
 from training.model import ARCHS, STRIDE, build_model, model_args
 from training.splits import Split, make_split
@@ -520,11 +520,14 @@ def symmetry_augment(fd: FitData, cfg: TrainConfig) -> Augment | None:
     folder = Path(ds.meta["data_dir"])
     airframes = []
     for k in np.unique(ds.flight[fd.train_idx]):
-        label = folder / f"{ds.flights[int(k)]['name']}.json"
+        path = folder / f"{ds.flights[int(k)]['name']}.json"
         try:
-            airframes.append(json.loads(label.read_text())["airframe"])
-        except (OSError, ValueError, KeyError, TypeError) as e:
-            raise ConfigError(f"symmetry: {label}: no airframe to check ({e})") from e
+            airframe = read_label(path).raw.get("airframe")
+        except FdiError as e:
+            raise ConfigError(f"symmetry: no airframe to check ({e})") from e
+        if not isinstance(airframe, dict):
+            raise ConfigError(f"symmetry: {path}: no airframe to check")
+        airframes.append(airframe)
     check_airframes(airframes)
     log.info(
         "symmetry %s: %d symmetries of the %s layout",
