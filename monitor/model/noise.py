@@ -21,7 +21,7 @@ vehicle, not of one window: once a flight's windows have been above the limit fo
 (``plausibility.noise_s``, 10 s: one window span), ``NoiseDomain`` keeps every later window of
 the flight out too, until the engine ends the flight (disarmed, landed or a gap). Below that,
 each window is judged or refused on its own. Both depend on the windows in their order only, so
-the streaming and the batch paths agree on every state; ``refused_windows`` is the same rule over
+the streaming and the batch paths agree on every state; ``domain_windows`` is the same rule over
 a whole flight's windows at once (``fdi-train evaluate``).
 
 The body rates tell a quiet vehicle from a real one too: vibration through the rate loop makes a
@@ -57,7 +57,6 @@ __all__ = [
     "NoiseGate",
     "domain_windows",
     "rate_noise",
-    "refused_windows",
     "step_noise",
 ]
 
@@ -215,20 +214,6 @@ class NoiseDomain:
         self.refused, self.rates, self.latched = 0, RunningMedian(), ""
 
 
-def refused_windows(
-    gate: NoiseGate,
-    hold_s: float,
-    period_s: float,
-    x: npt.ArrayLike,
-    segment: npt.ArrayLike | None = None,
-) -> npt.NDArray[np.bool_]:
-    """``NoiseDomain`` over one flight's windows (B, T, F) in their order, one every
-    ``period_s``: True where the daemon refuses the window. ``segment`` (B,): the timeline
-    segment of each window; a new one starts the domain afresh, as the daemon's does after a gap
-    (the flight ended)."""
-    return domain_windows(gate, hold_s, period_s, x, segment)[0]
-
-
 def domain_windows(
     gate: NoiseGate,
     hold_s: float,
@@ -236,9 +221,12 @@ def domain_windows(
     x: npt.ArrayLike,
     segment: npt.ArrayLike | None = None,
 ) -> tuple[npt.NDArray[np.bool_], list[tuple[int, int]]]:
-    """``refused_windows``, and the spans [start, end) of the windows out of the domain for
-    good: each from the window that latched its flight to the end of that flight's segment
-    (where the daemon hands the flight to the models for noisy vehicles)."""
+    """``NoiseDomain`` over one flight's windows (B, T, F) in their order, one every
+    ``period_s``: True where the daemon refuses the window; and the spans [start, end) of the
+    windows out of the domain for good, each from the window that latched its flight to the end
+    of that flight's segment (where the daemon hands the flight to the models for noisy
+    vehicles). ``segment`` (B,): the timeline segment of each window; a new one starts the domain
+    afresh, as the daemon's does after a gap (the flight ended)."""
     above = step_noise(x, gate.rotor_index) > gate.limit
     rates = None if gate.rates is None else rate_noise(x, gate.rates.rate_index)
     held = NoiseDomain(gate, hold_s, period_s).windows_held

@@ -26,8 +26,8 @@ from monitor.model.infer import ModelMeta, read_metadata
 from monitor.model.noise import (
     NoiseDomain,
     NoiseGate,
+    domain_windows,
     rate_noise,
-    refused_windows,
     step_noise,
 )
 from training.fixtures import make_test_model, tiny_meta
@@ -206,7 +206,7 @@ def test_a_replay_beyond_the_card_s_noise_reads_unknown_with_the_reason(tmp_path
 
 @pytest.mark.parametrize("card", ["rotor", "rotor+rates"])
 def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses(card: str) -> None:
-    """``refused_windows`` is ``NoiseDomain`` window by window: refused one by one, latched once
+    """``domain_windows`` is ``NoiseDomain`` window by window: refused one by one, latched once
     the refused windows span the hold (or the flight's rates are too noisy), and afresh in a new
     segment (the daemon's flight ends at a gap)."""
     rates = {"flight_max": 1.5} if card == "rotor+rates" else {}
@@ -221,7 +221,7 @@ def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses(card: str) ->
         [_shaken(float(d), seed=k)[:1, :, RATES] for k, d in enumerate(shake)]
     )
     segment = np.repeat([0, 1, 2], 20)
-    got = refused_windows(gate, 0.5, 0.1, x, segment)  # five windows held
+    got, _ = domain_windows(gate, 0.5, 0.1, x, segment)  # five windows held
     want = []
     dom = NoiseDomain(gate, 0.5, 0.1)
     for k in range(len(x)):
@@ -232,7 +232,7 @@ def test_the_batch_domain_refuses_what_the_flight_s_domain_refuses(card: str) ->
     assert 0 < sum(want) < len(want) and not all(want[-20:])  # a segment starts judged again
     assert all(want[20:40]) == bool(rates)  # the shaken flight: out from its start
     with pytest.raises(ValueError, match="segment"):
-        refused_windows(gate, 0.5, 0.1, x, segment[:5])
+        domain_windows(gate, 0.5, 0.1, x, segment[:5])
 
 
 def test_a_noisy_replay_is_judged_by_the_models_for_noisy_vehicles(tmp_path: Path) -> None:
@@ -279,7 +279,7 @@ def test_a_window_refused_for_its_rates_still_counts_for_the_rotor_channels() ->
     streaming = [dom.reason(w) for w in x]
     assert "this window's" in streaming[0] and streaming[2] == ""
     assert "until the flight ends" in streaming[6] and "rotor channel" in streaming[6]
-    assert refused_windows(gate, 0.5, 0.1, x).tolist() == [bool(w) for w in streaming]
+    assert domain_windows(gate, 0.5, 0.1, x)[0].tolist() == [bool(w) for w in streaming]
 
 
 @pytest.mark.parametrize("hold_s", ["10", "1000"], ids=["latched", "window-by-window"])
