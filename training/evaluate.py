@@ -927,7 +927,7 @@ def evaluate(
         "model": str(model_path),
         "data": str(d),
         "calibration": calibration,
-        "several_model": None if j.several is None else str(j.several.path),
+        "several_model": None if j.several is None else _shown(j.several.path),
         "noisy_model": None if j.noisy is None else _shown(j.noisy.model.path),
     }
     extra = details(j, sel, sc, a, tally, used, where)
