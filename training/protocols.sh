@@ -352,6 +352,32 @@ noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (d
   for c in pwm rpm; do
     "$BIN/python" -m training.noisefloor --sim "$1" --channel $c --out "docs/results/noisefloor/$2-$c.json"
   done; }
+data_quad_f() {  # quad-X on 4 unseen drawn airframes of the realistic simulator (airframe seed 199,
+  # never a training one): 40 damaged and 8 healthy test flights, 8 healthy calibration flights
+  # (one per airframe and rotor channel: data/qaf-cal, data/qaf-cal-pwm), 75 more healthy flights
+  local q="--frame quad-x --duration 60 --mission mix --airframes 4 --airframe-seed 199"
+  gen_realistic data/parts/qaf-test $q --flights "$(n 40)" --seed 671 --faults single --onset random --wind light
+  gen_realistic data/parts/qaf-test-healthy $q --flights "$(n 8)" --seed 672 --faults none --wind light
+  gen_realistic data/parts/qaf-cal $q --flights "$(n 8)" --seed 673 --faults none --wind light
+  [ -f data/qaf-test/manifest.json ] || merge data/qaf-test data/parts/qaf-test data/parts/qaf-test-healthy
+  cal_af data/parts/qaf-cal data/qaf-cal 1 rpm
+  cal_af data/parts/qaf-cal data/qaf-cal-pwm 1 pwm
+  gen_realistic data/parts/qaf-heldout-healthy $q --flights "$(n 75)" --seed 674 --faults none --wind light
+  [ -f data/qaf-healthy/manifest.json ] || merge data/qaf-healthy data/parts/qaf-test-healthy data/parts/qaf-heldout-healthy
+}
+quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X models on data_quad_f's
+  # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
+  # learning each flight's baseline, its default), and on their healthy hour
+  data_quad_f
+  local pair=(--in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx) d
+  for d in test healthy; do
+    $EVAL --model models/quad-x-rpm.onnx --data data/qaf-$d --out reports/qaf-$d-rpm --no-plots
+    $EVAL --model models/quad-x-rpm.onnx --data data/qaf-$d --out reports/qaf-$d-rpm-calibrated --no-plots \
+      --calibration data/qaf-cal
+    $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm --no-plots "${pair[@]}"
+    $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-calibrated --no-plots \
+      --calibration data/qaf-cal-pwm "${pair[@]}"
+  done; }
 quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes, flight seeds of
   # their own: more healthy hours for the choice of alert levels (training.alertlevels --healthy),
   # never a test set
@@ -373,28 +399,30 @@ xl_parts() {  # FRAME PARTS XL SEED ASEED OUT: OUT is data/parts/PARTS-* (the fr
   [ -f "$6/manifest.json" ] || merge "$6" "data/parts/$2"-{calm,light,moderate,healthy-light,healthy-moderate} \
     $p-{calm,light,moderate,healthy-light,healthy-moderate}
 }
-data_quad_xl() {  # data/quad-xl: data/quad plus 1080 training-only flights of 150 more drawn
-  # airframes (prefix qx-; the validation and test flights are data/quad's)
-  data_quad
-  xl_parts quad-x q qx 661 161 data/quad-xl
-}
-quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X": the quad-X
-  # pair on data/quad plus 1080 training-only flights of 150 more airframes (data/quad-xl), its
-  # levels chosen with data/quad-valhealthy, scored as the shipped pair (runs/ and reports/ only:
-  # not shipped)
-  data_quad; data_quad_xl; quad_valhealthy
-  local m=runs/quad-xl-models r
-  for r in quad-x-pwm-xl quad-x-pwm-inflight-xl; do
-    [ -f "runs/$r/baseline.json" ] || $FIT --data data/quad-xl --out "runs/$r" --config "training/configs/$r.yaml"
+data_quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X" and "The quad-X
+  # motor-output pair with the layout's symmetries": the quad-X pair on data/quad plus 1080
+  # training-only flights of 150 more airframes (data/quad-xl), without and with the layout's
+  # symmetries (quad-x-pwm*-xl.yaml, quad-x-pwm*-xl-sym.yaml), each pair's levels chosen with
+  # data/quad-valhealthy, scored as the shipped pair, on data/quad-healthy and on the real logs
+  # (runs/ and reports/ only: not shipped)
+  data_quad; data_quad_xl; quad_valhealthy; quad_healthy_data
+  local m r s
+  for s in "" -sym; do
+    m=runs/quad-xl$s-models
+    for r in quad-x-pwm-xl$s quad-x-pwm-inflight-xl$s; do
+      [ -f "runs/$r/baseline.json" ] || $FIT --data data/quad-xl --out "runs/$r" --config "training/configs/$r.yaml"
+    done
+    mkdir -p $m
+    levelled_pair quad-x-pwm runs/quad-x-pwm-xl$s runs/quad-x-pwm-inflight-xl$s data/quad-xl $m quad-x-pwm-xl$s-pair \
+      data/quad-valhealthy
+    $EVAL --model $m/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad-healthy \
+      --out reports/quad-x-pwm-xl$s-pair-healthy --no-plots
+    "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models $m \
+      --out reports/quad-x-pwm-xl$s-real-flights.md
   done
-  mkdir -p $m
-  levelled_pair quad-x-pwm runs/quad-x-pwm-xl runs/quad-x-pwm-inflight-xl data/quad-xl $m quad-x-pwm-xl-pair \
-    data/quad-valhealthy
   # the shipped pair's sweep on the same healthy hours (its card's levels are kept: docs/frames.md)
   "$BIN/python" -m training.alertlevels --model models/quad-x-pwm.onnx --data data/quad --healthy data/quad-valhealthy \
-    --out reports/alertlevels/quad-x-pwm-pair-valhealthy.json
-  $EVAL --model $m/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad-healthy --out reports/quad-x-pwm-xl-pair-healthy --no-plots
-  "$BIN/python" -m training.realflights --logs ../shared/data/real_logs --models $m --out reports/quad-x-pwm-xl-real-flights.md; }
+    --out reports/alertlevels/quad-x-pwm-pair-valhealthy.json; }
 levelled_pair() {  # NAME RUN INFLIGHT_RUN DATA DIR REPORT [HEALTHY]: DIR/NAME.onnx and DIR/NAME-inflight.onnx
   # exported, their alert levels chosen on the validation flights of DATA (and the healthy flights
   # of HEALTHY: reports/alertlevels/REPORT.json) and written into both cards, the pair scored on
@@ -783,6 +811,7 @@ case "${1:-all}" in
   quad-rpm) quad_rpm ;;
   quad-xl-data) data_quad_xl; quad_valhealthy; quad_healthy_data ;;
   quad-xl) quad_xl ;;
+  quad-f) quad_f ;;
   multi-data) multi_data ;;
   multi) multi ;;
   multi-pwm) multi_pwm ;;
@@ -798,6 +827,6 @@ case "${1:-all}" in
   noise) noise ;;
   hexa-real-xl) hexa_real_xl ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; quad_f; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|quad-f|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
