@@ -352,19 +352,22 @@ noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (d
   for c in pwm rpm; do
     "$BIN/python" -m training.noisefloor --sim "$1" --channel $c --out "docs/results/noisefloor/$2-$c.json"
   done; }
-data_quad_f() {  # quad-X on 4 unseen drawn airframes of the realistic simulator (airframe seed 199,
-  # never a training one): 40 damaged and 8 healthy test flights, 8 healthy calibration flights
-  # (one per airframe and rotor channel: data/qaf-cal, data/qaf-cal-pwm), 75 more healthy flights
-  local q="--frame quad-x --duration 60 --mission mix --airframes 4 --airframe-seed 199"
-  gen_realistic data/parts/qaf-test $q --flights "$(n 40)" --seed 671 --faults single --onset random --wind light
-  gen_realistic data/parts/qaf-test-healthy $q --flights "$(n 8)" --seed 672 --faults none --wind light
-  gen_realistic data/parts/qaf-cal $q --flights "$(n 8)" --seed 673 --faults none --wind light
-  [ -f data/qaf-test/manifest.json ] || merge data/qaf-test data/parts/qaf-test data/parts/qaf-test-healthy
-  cal_af data/parts/qaf-cal data/qaf-cal 1 rpm
-  cal_af data/parts/qaf-cal data/qaf-cal-pwm 1 pwm
-  gen_realistic data/parts/qaf-heldout-healthy $q --flights "$(n 75)" --seed 674 --faults none --wind light
-  [ -f data/qaf-healthy/manifest.json ] || merge data/qaf-healthy data/parts/qaf-test-healthy data/parts/qaf-heldout-healthy
+data_unseen() {  # FRAME PREFIX SEED: FRAME on 4 unseen drawn airframes of the realistic simulator
+  # (airframe seed 199, never a training one): 40 damaged and 8 healthy test flights
+  # (data/PREFIX-test), 8 healthy calibration flights (one per airframe and rotor channel:
+  # data/PREFIX-cal, data/PREFIX-cal-pwm), 75 more healthy flights (data/PREFIX-healthy); flight
+  # seeds SEED+1..4
+  local q="--frame $1 --duration 60 --mission mix --airframes 4 --airframe-seed 199" p=data/parts/$2 s=$3
+  gen_realistic $p-test $q --flights "$(n 40)" --seed $((s + 1)) --faults single --onset random --wind light
+  gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $((s + 2)) --faults none --wind light
+  gen_realistic $p-cal $q --flights "$(n 8)" --seed $((s + 3)) --faults none --wind light
+  [ -f data/$2-test/manifest.json ] || merge data/$2-test $p-test $p-test-healthy
+  cal_af $p-cal data/$2-cal 1 rpm
+  cal_af $p-cal data/$2-cal-pwm 1 pwm
+  gen_realistic $p-heldout-healthy $q --flights "$(n 75)" --seed $((s + 4)) --faults none --wind light
+  [ -f data/$2-healthy/manifest.json ] || merge data/$2-healthy $p-test-healthy $p-heldout-healthy
 }
+data_quad_f() { data_unseen quad-x qaf 670; }
 quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X models on data_quad_f's
   # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
   # learning each flight's baseline, its default), and on their healthy hour
@@ -378,6 +381,36 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
     $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-calibrated --no-plots \
       --calibration data/qaf-cal-pwm "${pair[@]}"
   done; }
+data_hexa_f() {  # hexa-X on data_unseen's airframes; and 4 more unseen airframes (airframe seed
+  # 198), 40 damaged and 8 healthy flights, on which a choice between recipes for unseen
+  # airframes is made (data/hafv-test), never a test set
+  data_unseen hexa-x haf 680
+  local q="--frame hexa-x --duration 60 --mission mix --airframes 4 --airframe-seed 198"
+  gen_realistic data/parts/hafv-test $q --flights "$(n 40)" --seed 685 --faults single --onset random --wind light
+  gen_realistic data/parts/hafv-test-healthy $q --flights "$(n 8)" --seed 686 --faults none --wind light
+  [ -f data/hafv-test/manifest.json ] || merge data/hafv-test data/parts/hafv-test data/parts/hafv-test-healthy
+}
+hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa-x-rpm.onnx and the
+  # realistic motor-output pair of models/experimental on data_hexa_f's test airframes,
+  # uncalibrated and calibrated from one healthy flight of each, and on their healthy hour; the
+  # RPM network with the layout's mirror (hexa-x-rpm-realistic-mirror.yaml, its levels chosen as
+  # the shipped one's) beside the shipped one on the choice airframes (data/hafv-test)
+  data_hexa_f; hexa_real_valhealthy
+  local pair=(--in-flight-baseline auto --in-flight-model models/experimental/hexa-x-pwm-inflight.onnx) d
+  local m=runs/hexa-real-mirror-models r=runs/hexa-x-rpm-real-mirror
+  for d in test healthy; do
+    $EVAL --model models/realistic/hexa-x-rpm.onnx --data data/haf-$d --out reports/haf-$d-rpm --no-plots
+    $EVAL --model models/realistic/hexa-x-rpm.onnx --data data/haf-$d --out reports/haf-$d-rpm-calibrated \
+      --no-plots --calibration data/haf-cal
+    $EVAL --model models/experimental/hexa-x-pwm.onnx --data data/haf-$d --out reports/haf-$d-pwm --no-plots "${pair[@]}"
+    $EVAL --model models/experimental/hexa-x-pwm.onnx --data data/haf-$d --out reports/haf-$d-pwm-calibrated \
+      --no-plots --calibration data/haf-cal-pwm "${pair[@]}"
+  done
+  [ -f "$r/baseline.json" ] || $FIT --data data/hexa-real --out "$r" --config training/configs/hexa-x-rpm-realistic-mirror.yaml
+  mkdir -p $m
+  levelled_model hexa-x-rpm "$r" data/hexa-real $m hexa-x-rpm-real-mirror data/hexa-real-valhealthy
+  $EVAL --model models/realistic/hexa-x-rpm.onnx --data data/hafv-test --out reports/hafv-rpm --no-plots
+  $EVAL --model $m/hexa-x-rpm.onnx --data data/hafv-test --out reports/hafv-rpm-mirror --no-plots; }
 quad_valhealthy() {  # 80 healthy quad-X flights of the healthy parts' airframes, flight seeds of
   # their own: more healthy hours for the choice of alert levels (training.alertlevels --healthy),
   # never a test set
@@ -812,6 +845,7 @@ case "${1:-all}" in
   quad-xl-data) data_quad_xl; quad_valhealthy; quad_healthy_data ;;
   quad-xl) quad_xl ;;
   quad-f) quad_f ;;
+  hexa-f) hexa_f ;;
   multi-data) multi_data ;;
   multi) multi ;;
   multi-pwm) multi_pwm ;;
@@ -827,6 +861,6 @@ case "${1:-all}" in
   noise) noise ;;
   hexa-real-xl) hexa_real_xl ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; quad_f; hexa_real; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|quad-f|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; quad_f; hexa_real; hexa_f; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|quad-f|hexa-f|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac
