@@ -367,10 +367,20 @@ data_unseen() {  # FRAME PREFIX SEED: FRAME on 4 unseen drawn airframes of the r
   gen_realistic $p-heldout-healthy $q --flights "$(n 75)" --seed $((s + 4)) --faults none --wind light
   [ -f data/$2-healthy/manifest.json ] || merge data/$2-healthy $p-test-healthy $p-heldout-healthy
 }
-data_quad_f() { data_unseen quad-x qaf 670; }
+data_choice() {  # FRAME PREFIX SEED: FRAME on 4 more unseen airframes (airframe seed 198), 40
+  # damaged and 8 healthy flights (data/PREFIX-test, flight seeds SEED+1..2), on which a choice
+  # between recipes for unseen airframes is made; never a test set
+  local q="--frame $1 --duration 60 --mission mix --airframes 4 --airframe-seed 198" p=data/parts/$2
+  gen_realistic $p-test $q --flights "$(n 40)" --seed $(($3 + 1)) --faults single --onset random --wind light
+  gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $(($3 + 2)) --faults none --wind light
+  [ -f data/$2-test/manifest.json ] || merge data/$2-test $p-test $p-test-healthy
+}
+data_quad_f() { data_unseen quad-x qaf 670; data_choice quad-x qafv 675; }
 quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X models on data_quad_f's
   # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
-  # learning each flight's baseline, its default), and on their healthy hour
+  # learning each flight's baseline, its default), and on their healthy hour; the quad-X RPM
+  # network without the layout's symmetries (quad_rpm's runs/quad-rpm-xl-models) beside the
+  # shipped one on the choice airframes
   data_quad_f
   local pair=(--in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx) d
   for d in test healthy; do
@@ -380,21 +390,16 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
     $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm --no-plots "${pair[@]}"
     $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-calibrated --no-plots \
       --calibration data/qaf-cal-pwm "${pair[@]}"
-  done; }
-data_hexa_f() {  # hexa-X on data_unseen's airframes; and 4 more unseen airframes (airframe seed
-  # 198), 40 damaged and 8 healthy flights, on which a choice between recipes for unseen
-  # airframes is made (data/hafv-test), never a test set
-  data_unseen hexa-x haf 680
-  local q="--frame hexa-x --duration 60 --mission mix --airframes 4 --airframe-seed 198"
-  gen_realistic data/parts/hafv-test $q --flights "$(n 40)" --seed 685 --faults single --onset random --wind light
-  gen_realistic data/parts/hafv-test-healthy $q --flights "$(n 8)" --seed 686 --faults none --wind light
-  [ -f data/hafv-test/manifest.json ] || merge data/hafv-test data/parts/hafv-test data/parts/hafv-test-healthy
-}
+  done
+  # the RPM networks with and without the layout's symmetries (quad_rpm) on the choice airframes
+  $EVAL --model models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm --no-plots
+  $EVAL --model runs/quad-rpm-xl-models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm-xl --no-plots; }
+data_hexa_f() { data_unseen hexa-x haf 680; data_choice hexa-x hafv 684; }
 hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa-x-rpm.onnx and the
   # realistic motor-output pair of models/experimental on data_hexa_f's test airframes,
   # uncalibrated and calibrated from one healthy flight of each, and on their healthy hour; the
-  # RPM network with the layout's mirror (hexa-x-rpm-realistic-mirror.yaml, its levels chosen as
-  # the shipped one's) beside the shipped one on the choice airframes (data/hafv-test)
+  # RPM network with the layout's mirror (hexa-x-rpm-realistic-mirror.yaml, its levels chosen by
+  # the shipped one's rule) beside the shipped one on the choice airframes (data/hafv-test)
   data_hexa_f; hexa_real_valhealthy
   local pair=(--in-flight-baseline auto --in-flight-model models/experimental/hexa-x-pwm-inflight.onnx) d
   local m=runs/hexa-real-mirror-models r=runs/hexa-x-rpm-real-mirror
