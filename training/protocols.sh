@@ -437,7 +437,12 @@ xl_parts() {  # FRAME PARTS XL SEED ASEED OUT: OUT is data/parts/PARTS-* (the fr
   [ -f "$6/manifest.json" ] || merge "$6" "data/parts/$2"-{calm,light,moderate,healthy-light,healthy-moderate} \
     $p-{calm,light,moderate,healthy-light,healthy-moderate}
 }
-data_quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X" and "The quad-X
+data_quad_xl() {  # data/quad-xl: data/quad plus 1080 training-only flights of 150 more drawn
+  # airframes (prefix qx-; the validation and test flights are data/quad's)
+  data_quad
+  xl_parts quad-x q qx 661 161 data/quad-xl
+}
+quad_xl() {  # docs/frames.md "More flights and more healthy hours for quad-X" and "The quad-X
   # motor-output pair with the layout's symmetries": the quad-X pair on data/quad plus 1080
   # training-only flights of 150 more airframes (data/quad-xl), without and with the layout's
   # symmetries (quad-x-pwm*-xl.yaml, quad-x-pwm*-xl-sym.yaml), each pair's levels chosen with

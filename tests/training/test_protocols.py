@@ -94,3 +94,43 @@ def test_noise_protocol_writes_the_shipped_hexa_cards(dry) -> None:
         assert any("--noisy-models models/realistic" in line for line in mine), mine
         assert any("--noise-margin 0" in line for line in mine), mine
     assert all(("--in-flight" in line) == ("hexa-x-pwm.onnx" in line) for line in replays)
+
+
+def test_quad_xl_protocol_fits_both_pairs(dry) -> None:
+    """quad-xl fits and levels the motor-output pair with and without the layout's symmetries,
+    on the same flights, and scores each on the healthy flights and the real logs."""
+    lines = dry("quad-xl")
+    fits = [line for line in lines if line.startswith("fdi-train fit")]
+    for run in ("quad-x-pwm-xl", "quad-x-pwm-inflight-xl"):
+        for s in ("", "-sym"):
+            want = (
+                f"--data data/quad-xl --out runs/{run}{s} --config training/configs/{run}{s}.yaml"
+            )
+            assert any(want in line for line in fits), want
+    for s in ("", "-sym"):
+        levels = [
+            line
+            for line in lines
+            if "-m training.alertlevels" in line and f"quad-x-pwm-xl{s}-pair.json" in line
+        ]
+        assert levels and all("--healthy data/quad-valhealthy" in line for line in levels)
+        assert any(f"--models runs/quad-xl{s}-models" in line for line in lines)
+
+
+@pytest.mark.parametrize(("protocol", "prefix"), [("quad-f", "qaf"), ("hexa-f", "haf")])
+def test_unseen_airframe_protocol_calibrates_from_other_flights(
+    dry, protocol: str, prefix: str
+) -> None:
+    """The unseen airframes are drawn with an airframe seed of their own, the calibration comes
+    from flights of its own, and every model is scored with and without it."""
+    lines = dry(protocol)
+    gens = [line for line in lines if f"--out data/parts/{prefix}" in line]
+    assert gens and all("--airframe-seed 19" in line for line in gens)
+    seeds = [re.search(r"--seed (\d+)", line).group(1) for line in gens]  # type: ignore[union-attr]
+    assert len(seeds) == len(set(seeds)), "two parts share a flight seed"
+    cals = [line for line in lines if "calibrate-airframes" in line]
+    assert cals and all(f"data/parts/{prefix}-cal " in line for line in cals)
+    evals = [line for line in lines if f"--data data/{prefix}-test " in line]
+    assert any("--calibration" in line for line in evals)
+    assert any("--calibration" not in line for line in evals)
+    assert any(f"--data data/{prefix}v-test " in line for line in lines)
