@@ -375,7 +375,14 @@ data_choice() {  # FRAME PREFIX SEED: FRAME on 4 more unseen airframes (airframe
   gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $(($3 + 2)) --faults none --wind light
   [ -f data/$2-test/manifest.json ] || merge data/$2-test $p-test $p-test-healthy
 }
-data_quad_f() { data_unseen quad-x qaf 670; data_choice quad-x qafv 675; }
+data_quad_f() {  # data_unseen and data_choice for quad-X, and 12 healthy flights of 5 minutes on
+  # data_unseen's airframes (data/qaf-long, 1 h): a drift that a 60 s flight is too short to show
+  data_unseen quad-x qaf 670; data_choice quad-x qafv 675
+  local q="--frame quad-x --duration 300 --mission mix --airframes 4 --airframe-seed 199"
+  gen_realistic data/parts/qaf-long-light $q --flights "$(n 6)" --seed 678 --faults none --wind light
+  gen_realistic data/parts/qaf-long-moderate $q --flights "$(n 6)" --seed 679 --faults none --wind moderate
+  [ -f data/qaf-long/manifest.json ] || merge data/qaf-long data/parts/qaf-long-{light,moderate}
+}
 quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X models on data_quad_f's
   # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
   # learning each flight's baseline, its default), and on their healthy hour; the quad-X RPM
@@ -383,7 +390,7 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
   # shipped one on the choice airframes
   data_quad_f
   local pair=(--in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx) d
-  for d in test healthy; do
+  for d in test healthy long; do
     $EVAL --model models/quad-x-rpm.onnx --data data/qaf-$d --out reports/qaf-$d-rpm --no-plots
     $EVAL --model models/quad-x-rpm.onnx --data data/qaf-$d --out reports/qaf-$d-rpm-calibrated --no-plots \
       --calibration data/qaf-cal
