@@ -435,6 +435,13 @@ class Engine:
             model.meta.rate_hz,
             model.meta.window,
         )
+        if model_cal is None and model.meta.rotor_channel == "pwm":
+            log.warning(
+                "no airframe calibration: a motor-output model reads an airframe it has not "
+                "trained on less well, and raises more false alarms on it (models/README.md, "
+                "unseen airframes); calibrate from a healthy flight: fdi-monitor calibrate "
+                "HEALTHY.bin --out airframe.yaml, then --calibration airframe.yaml"
+            )
         gain = model.response_gain(model_cal)
         if gain is not None:  # in model rotor order: say it in the model's numbering
             log.info(

@@ -195,3 +195,27 @@ def test_the_models_for_noisy_vehicles_judge_a_noisy_flight_until_it_ends(tmp_pa
         eng.push_window(t, window(0.3))
     eng.flush()
     assert [round(ev.severity[0], 4) for ev in got if ev.severity is not None] == [0.01] * 12
+
+
+@pytest.mark.parametrize("channel", ["pwm", "rpm"])
+@pytest.mark.parametrize("calibrated", [False, True], ids=["uncalibrated", "calibrated"])
+def test_an_uncalibrated_motor_output_vehicle_is_told_to_calibrate(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, channel: str, calibrated: bool
+) -> None:
+    """A motor-output model on a vehicle without an airframe calibration logs how to make one;
+    an RPM model, or a calibrated vehicle, does not."""
+    from monitor.model.calibrate import Calibration
+
+    model = Model.load(make_test_model(tmp_path / f"hexa-x-{channel}.onnx", rotor_channel=channel))
+    cal = Calibration("hexa-x", channel, (1.0,) * 6, pwm_min_us=1000.0) if calibrated else None
+    eng = Engine(
+        DecisionConfig(),
+        lambda frame, ch: model,
+        lambda ev: None,
+        calibration=cal,
+        live_detect=False,
+    )
+    with caplog.at_level("WARNING", logger="monitor.daemon.engine"):
+        eng.configure(FRAMES["hexa-x"], channel)  # type: ignore[arg-type]
+    told = [r for r in caplog.records if "fdi-monitor calibrate" in r.getMessage()]
+    assert bool(told) == (channel == "pwm" and not calibrated)
