@@ -136,6 +136,20 @@ def alerts_md(m: dict[str, Any], extra: dict[str, Any]) -> list[str]:
         f"{extra['missed'] or 'none'}; alerts naming another rotor: "
         f"{extra['wrong_rotor_alerts'] or 'none'}; alerts before onset: "
         f"{extra['pre_onset_alerts'] or 'none'}.",
+        *takeoff_md(extra),
+    ]
+
+
+def takeoff_md(extra: dict[str, Any]) -> list[str]:
+    """Faults there before the first window (from take-off): named at any time or not; none in
+    the delays above. Empty without such faults (and for reports without the keys)."""
+    named = extra.get("takeoff_faults_named") or []
+    missed = extra.get("takeoff_faults_missed") or []
+    if not named and not missed:
+        return []
+    return [
+        f"Faults there before the first window (from take-off; 5 % and more): {len(named)} of "
+        f"{len(named) + len(missed)} named on the damaged rotor; missed: {missed or 'none'}."
     ]
 
 

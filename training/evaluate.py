@@ -115,6 +115,9 @@ class Alerts:
     missed: list[str] = field(default_factory=list)
     wrong_rotor: list[str] = field(default_factory=list)
     pre_onset: list[str] = field(default_factory=list)
+    # faults present from take-off (no onset to time a delay from): named at all, or not
+    takeoff_named: list[str] = field(default_factory=list)
+    takeoff_missed: list[str] = field(default_factory=list)
 
     @property
     def n_faults(self) -> int:
@@ -620,7 +623,12 @@ def tally_alerts(
         onset, sev, rotor = float(f.get("onset_s") or 0.0), float(f["severity"]), int(f["rotor"])
         if any(al.t_s < onset for al in alerts):
             a.pre_onset.append(lab.name)
-        if onset <= 0.0 or sev < ISOLATION_MIN or onset < t_end[0]:
+        if sev < ISOLATION_MIN:
+            continue
+        what = f"{lab.name} (rotor {rotor}, {100 * sev:.1f} %)"
+        if onset <= 0.0 or onset < t_end[0]:  # there before the first window: no delay to time
+            named = any(al.rotor == rotor for al in alerts)
+            (a.takeoff_named if named else a.takeoff_missed).append(what)
             continue
         hit = [al.t_s for al in alerts if al.rotor == rotor and al.t_s >= onset]
         if any(al.rotor != rotor and al.t_s >= onset for al in alerts):
@@ -628,7 +636,7 @@ def tally_alerts(
         if hit:
             a.delays.append(hit[0] - onset)
         else:
-            a.missed.append(f"{lab.name} (rotor {rotor}, {100 * sev:.1f} %)")
+            a.missed.append(what)
 
 
 def score_flight(
@@ -802,6 +810,8 @@ def details(
         "missed": a.missed,
         "wrong_rotor_alerts": a.wrong_rotor,
         "pre_onset_alerts": sorted(set(a.pre_onset)),
+        "takeoff_faults_named": a.takeoff_named,
+        "takeoff_faults_missed": a.takeoff_missed,
         "delays_s": [round(v, 2) for v in a.delays],
         "by_severity": by_severity(y, pred),
         "misses_by_flight": misses_by_flight(y, pred, fl, [lab.name for lab in sc.flights]),

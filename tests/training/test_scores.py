@@ -54,3 +54,38 @@ def test_the_zero_floor_is_the_all_zero_predictors_score() -> None:
     assert all(v > 90.0 for v in floor["per_rotor_acc_1pt"])
     assert floor["isolation_acc"] == 0.0
     assert zero_floor(np.zeros((0, 6), np.float32))["all_rotors_acc_1pt"] is None
+
+
+def test_a_fault_there_from_take_off_is_tallied_named_or_missed() -> None:
+    """A fault whose onset comes before the first window has no delay to time: it is counted
+    named where the damaged rotor alerts at all, missed where it never does, and a mid-flight
+    fault is still timed from its onset."""
+    from pathlib import Path
+
+    from training.dataset import FlightLabel
+    from training.evalreport import takeoff_md
+    from training.evaluate import Alerts, tally_alerts
+
+    t = np.arange(10.0, 40.0, 0.1)
+    loud = np.zeros((t.size, 4), np.float32)
+    loud[:, 1] = 0.12  # rotor 2 reads 12 % throughout
+    quiet = np.zeros_like(loud)
+    late = np.zeros_like(loud)
+    late[t >= 25.0, 3] = 0.12
+
+    def label(name: str, rotor: int, onset: float) -> FlightLabel:
+        fault = {"rotor": rotor, "severity": 0.10, "onset_s": onset, "kind": "tip_loss"}
+        return FlightLabel(name, Path(f"{name}.bin"), "quad-x", 4, (fault,), "af", "calm", "hover")
+
+    a = Alerts()
+    rule = DecisionConfig()
+    tally_alerts(rule, label("seen", 2, 0.0), t, loud, 10.0, a)
+    tally_alerts(rule, label("unseen", 2, 0.0), t, quiet, 10.0, a)
+    tally_alerts(rule, label("early", 3, 5.0), t, loud, 10.0, a)  # rotor 2 alerts, not 3
+    tally_alerts(rule, label("mid", 4, 24.0), t, late, 10.0, a)
+    assert a.takeoff_named == ["seen (rotor 2, 10.0 %)"]
+    assert a.takeoff_missed == ["unseen (rotor 2, 10.0 %)", "early (rotor 3, 10.0 %)"]
+    assert len(a.delays) == 1 and 1.0 <= a.delays[0] <= 4.0 and a.missed == []
+    extra = {"takeoff_faults_named": a.takeoff_named, "takeoff_faults_missed": a.takeoff_missed}
+    assert "1 of 3 named" in takeoff_md(extra)[0]
+    assert takeoff_md({}) == []
