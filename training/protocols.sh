@@ -382,6 +382,15 @@ data_quad_f() {  # data_unseen and data_choice for quad-X, and 12 healthy flight
   gen_realistic data/parts/qaf-long-light $q --flights "$(n 6)" --seed 678 --faults none --wind light
   gen_realistic data/parts/qaf-long-moderate $q --flights "$(n 6)" --seed 679 --faults none --wind moderate
   [ -f data/qaf-long/manifest.json ] || merge data/qaf-long data/parts/qaf-long-{light,moderate}
+  # damage there from take-off on the choice airframes, with 40 healthy flights and one
+  # calibration flight per airframe (data/qafv-takeoff, data/qafv-cal-pwm): what the in-flight
+  # baseline's take-off check catches
+  q="--frame quad-x --duration 60 --mission mix --airframes 4 --airframe-seed 198"
+  gen_realistic data/parts/qafv-cal $q --flights "$(n 8)" --seed 691 --faults none --wind light
+  gen_realistic data/parts/qafv-healthy $q --flights "$(n 40)" --seed 692 --faults none --wind light
+  gen_realistic data/parts/qafv-start $q --flights "$(n 40)" --seed 693 --faults single --onset start --wind light
+  [ -f data/qafv-takeoff/manifest.json ] || merge data/qafv-takeoff data/parts/qafv-{start,healthy}
+  cal_af data/parts/qafv-cal data/qafv-cal-pwm 1 pwm
 }
 quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X models on data_quad_f's
   # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
@@ -400,7 +409,13 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
   done
   # the RPM networks with and without the layout's symmetries (quad_rpm) on the choice airframes
   $EVAL --model models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm --no-plots
-  $EVAL --model runs/quad-rpm-xl-models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm-xl --no-plots; }
+  $EVAL --model runs/quad-rpm-xl-models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm-xl --no-plots
+  # damage from take-off: the pair with its calibration, with and without the in-flight baseline
+  $EVAL --model models/quad-x-pwm.onnx --data data/qafv-takeoff --out reports/qafv-takeoff-pwm --no-plots \
+    --calibration data/qafv-cal-pwm "${pair[@]}"
+  $EVAL --model models/quad-x-pwm.onnx --data data/qafv-takeoff --out reports/qafv-takeoff-pwm-noifb --no-plots \
+    --calibration data/qafv-cal-pwm
+  $EVAL --model models/quad-x-rpm.onnx --data data/qafv-takeoff --out reports/qafv-takeoff-rpm --no-plots; }
 data_hexa_f() { data_unseen hexa-x haf 680; data_choice hexa-x hafv 684; }
 hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa-x-rpm.onnx and the
   # realistic motor-output pair of models/experimental on data_hexa_f's test airframes,

@@ -129,8 +129,9 @@ def test_unseen_airframe_protocol_calibrates_from_other_flights(
     seeds = [re.search(r"--seed (\d+)", line).group(1) for line in gens]  # type: ignore[union-attr]
     assert len(seeds) == len(set(seeds)), "two parts share a flight seed"
     cals = [line for line in lines if "calibrate-airframes" in line]
-    assert cals and all(f"data/parts/{prefix}-cal " in line for line in cals)
+    assert cals and all(re.search(rf"data/parts/{prefix}v?-cal ", line) for line in cals)
     evals = [line for line in lines if f"--data data/{prefix}-test " in line]
-    assert any("--calibration" in line for line in evals)
+    used = {m for line in evals for m in re.findall(r"--calibration (\S+)", line)}
+    assert used and all(c.startswith(f"data/{prefix}-cal") for c in used), used
     assert any("--calibration" not in line for line in evals)
     assert any(f"--data data/{prefix}v-test " in line for line in lines)
