@@ -415,7 +415,19 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
     --calibration data/qafv-cal-pwm "${pair[@]}"
   $EVAL --model models/quad-x-pwm.onnx --data data/qafv-takeoff --out reports/qafv-takeoff-pwm-noifb --no-plots \
     --calibration data/qafv-cal-pwm
-  $EVAL --model models/quad-x-rpm.onnx --data data/qafv-takeoff --out reports/qafv-takeoff-rpm --no-plots; }
+  $EVAL --model models/quad-x-rpm.onnx --data data/qafv-takeoff --out reports/qafv-takeoff-rpm --no-plots
+  # a network that reads a damage against the airframe's calibration (quad-x-pwm-xl-airframes.yaml;
+  # at the pair's card levels), beside the pair before its baseline with the same calibrations
+  local r=runs/quad-x-pwm-xl-airframes m=runs/quad-af-models/quad-x-pwm.onnx
+  [ -f "$r/baseline.json" ] || $FIT --data data/quad-xl --out "$r" --config training/configs/quad-x-pwm-xl-airframes.yaml
+  mkdir -p runs/quad-af-models
+  "$BIN/fdi-train" export "$r" --out $m --name quad-x-pwm-airframes --alert-levels reports/alertlevels/quad-x-pwm-pair.json
+  $EVAL --model $m --data data/qafv-takeoff --out reports/qafv-takeoff-pwm-airframes --no-plots --calibration data/qafv-cal-pwm
+  for d in test healthy; do
+    $EVAL --model $m --data data/qaf-$d --out reports/qaf-$d-pwm-airframes --no-plots --calibration data/qaf-cal-pwm
+    $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-noifb-calibrated --no-plots \
+      --calibration data/qaf-cal-pwm
+  done; }
 data_hexa_f() { data_unseen hexa-x haf 680; data_choice hexa-x hafv 684; }
 hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa-x-rpm.onnx and the
   # realistic motor-output pair of models/experimental on data_hexa_f's test airframes,
