@@ -375,6 +375,19 @@ data_choice() {  # FRAME PREFIX SEED: FRAME on 4 more unseen airframes (airframe
   gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $(($3 + 2)) --faults none --wind light
   [ -f data/$2-test/manifest.json ] || merge data/$2-test $p-test $p-test-healthy
 }
+score_unseen() {  # PREFIX RPM PWM INFLIGHT SET...: the RPM model and the motor-output pair (PWM,
+  # then INFLIGHT after the in-flight baseline) on data/PREFIX-SET, each uncalibrated and
+  # calibrated by data/PREFIX-cal (-pwm): reports/PREFIX-SET-{rpm,pwm}[-calibrated]
+  local p=$1 rpm=$2 pwm=$3 d
+  local pair=(--in-flight-baseline auto --in-flight-model "$4")
+  shift 4
+  for d in "$@"; do
+    $EVAL --model "$rpm" --data "data/$p-$d" --out "reports/$p-$d-rpm" --no-plots
+    $EVAL --model "$rpm" --data "data/$p-$d" --out "reports/$p-$d-rpm-calibrated" --no-plots --calibration "data/$p-cal"
+    $EVAL --model "$pwm" --data "data/$p-$d" --out "reports/$p-$d-pwm" --no-plots "${pair[@]}"
+    $EVAL --model "$pwm" --data "data/$p-$d" --out "reports/$p-$d-pwm-calibrated" --no-plots \
+      --calibration "data/$p-cal-pwm" "${pair[@]}"
+  done; }
 data_quad_f() {  # data_unseen and data_choice for quad-X, and 12 healthy flights of 5 minutes on
   # data_unseen's airframes (data/qaf-long, 1 h): a drift that a 60 s flight is too short to show
   data_unseen quad-x qaf 670; data_choice quad-x qafv 675
@@ -399,14 +412,7 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
   # shipped one on the choice airframes
   data_quad_f
   local pair=(--in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx) d
-  for d in test healthy long; do
-    $EVAL --model models/quad-x-rpm.onnx --data data/qaf-$d --out reports/qaf-$d-rpm --no-plots
-    $EVAL --model models/quad-x-rpm.onnx --data data/qaf-$d --out reports/qaf-$d-rpm-calibrated --no-plots \
-      --calibration data/qaf-cal
-    $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm --no-plots "${pair[@]}"
-    $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-calibrated --no-plots \
-      --calibration data/qaf-cal-pwm "${pair[@]}"
-  done
+  score_unseen qaf models/quad-x-rpm.onnx models/quad-x-pwm.onnx models/quad-x-pwm-inflight.onnx test healthy long
   # the RPM networks with and without the layout's symmetries (quad_rpm) on the choice airframes
   $EVAL --model models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm --no-plots
   $EVAL --model runs/quad-rpm-xl-models/quad-x-rpm.onnx --data data/qafv-test --out reports/qafv-rpm-xl --no-plots
@@ -435,16 +441,9 @@ hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa
   # RPM network with the layout's mirror (hexa-x-rpm-realistic-mirror.yaml, its levels chosen by
   # the shipped one's rule) beside the shipped one on the choice airframes (data/hafv-test)
   data_hexa_f; hexa_real_valhealthy
-  local pair=(--in-flight-baseline auto --in-flight-model models/experimental/hexa-x-pwm-inflight.onnx) d
   local m=runs/hexa-real-mirror-models r=runs/hexa-x-rpm-real-mirror
-  for d in test healthy; do
-    $EVAL --model models/realistic/hexa-x-rpm.onnx --data data/haf-$d --out reports/haf-$d-rpm --no-plots
-    $EVAL --model models/realistic/hexa-x-rpm.onnx --data data/haf-$d --out reports/haf-$d-rpm-calibrated \
-      --no-plots --calibration data/haf-cal
-    $EVAL --model models/experimental/hexa-x-pwm.onnx --data data/haf-$d --out reports/haf-$d-pwm --no-plots "${pair[@]}"
-    $EVAL --model models/experimental/hexa-x-pwm.onnx --data data/haf-$d --out reports/haf-$d-pwm-calibrated \
-      --no-plots --calibration data/haf-cal-pwm "${pair[@]}"
-  done
+  score_unseen haf models/realistic/hexa-x-rpm.onnx models/experimental/hexa-x-pwm.onnx \
+    models/experimental/hexa-x-pwm-inflight.onnx test healthy
   [ -f "$r/baseline.json" ] || $FIT --data data/hexa-real --out "$r" --config training/configs/hexa-x-rpm-realistic-mirror.yaml
   mkdir -p $m
   levelled_model hexa-x-rpm "$r" data/hexa-real $m hexa-x-rpm-real-mirror data/hexa-real-valhealthy
