@@ -409,8 +409,8 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
   # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
   # learning each flight's baseline, its default), and on their healthy hour; the quad-X RPM
   # network without the layout's symmetries (quad_rpm's runs/quad-rpm-xl-models) beside the
-  # shipped one on the choice airframes
-  data_quad_f
+  # shipped one on the choice airframes (after quad and quad-rpm: their levels and runs)
+  data_quad_f; data_quad_xl
   local pair=(--in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx) d
   score_unseen qaf models/quad-x-rpm.onnx models/quad-x-pwm.onnx models/quad-x-pwm-inflight.onnx test healthy long
   # the RPM networks with and without the layout's symmetries (quad_rpm) on the choice airframes
@@ -440,7 +440,7 @@ hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa
   # uncalibrated and calibrated from one healthy flight of each, and on their healthy hour; the
   # RPM network with the layout's mirror (hexa-x-rpm-realistic-mirror.yaml, its levels chosen by
   # the shipped one's rule) beside the shipped one on the choice airframes (data/hafv-test)
-  data_hexa_f; hexa_real_valhealthy
+  data_hexa_f; data_hexa_real; hexa_real_valhealthy
   local m=runs/hexa-real-mirror-models r=runs/hexa-x-rpm-real-mirror
   score_unseen haf models/realistic/hexa-x-rpm.onnx models/experimental/hexa-x-pwm.onnx \
     models/experimental/hexa-x-pwm-inflight.onnx test healthy
