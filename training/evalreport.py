@@ -137,6 +137,25 @@ def alerts_md(m: dict[str, Any], extra: dict[str, Any]) -> list[str]:
         f"{extra['wrong_rotor_alerts'] or 'none'}; alerts before onset: "
         f"{extra['pre_onset_alerts'] or 'none'}.",
         *takeoff_md(extra),
+        *detection_md(extra.get("detection_by_severity")),
+    ]
+
+
+def detection_md(d: dict[str, Any] | None) -> list[str]:
+    """The faults scored for detection by severity: how many the alert rule names. Empty
+    without faults (and for reports without the key)."""
+    if not d or not any(b["n"] for b in d["bins"]):
+        return []
+    cells = [
+        f"{b['bin']}: {b['named']} of {b['n']}"
+        + (f" (median {b['median_delay_s']:g} s)" if b["median_delay_s"] is not None else "")
+        for b in d["bins"]
+        if b["n"]
+    ]
+    return [
+        "Faults named by severity: " + "; ".join(cells) + f". Smallest named: "
+        f"{fmt_value(d['smallest_named_pct'])} %; every fault named from "
+        f"{fmt_value(d['all_named_from_pct'])} %."
     ]
 
 

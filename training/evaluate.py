@@ -118,6 +118,8 @@ class Alerts:
     # faults present from take-off (no onset to time a delay from): named at all, or not
     takeoff_named: list[str] = field(default_factory=list)
     takeoff_missed: list[str] = field(default_factory=list)
+    # every fault scored for detection: (severity, delay in s, or None where missed)
+    scored: list[tuple[float, float | None]] = field(default_factory=list)
 
     @property
     def n_faults(self) -> int:
@@ -637,6 +639,39 @@ def tally_alerts(
             a.delays.append(hit[0] - onset)
         else:
             a.missed.append(what)
+        a.scored.append((sev, hit[0] - onset if hit else None))
+
+
+DETECTION_BINS = (0.05, 0.075, 0.10, 0.125, 0.15, 0.175, 0.20)
+
+
+def detection_by_severity(scored: Sequence[tuple[float, float | None]]) -> dict[str, Any]:
+    """Which damage the alert rule names: per severity bin of the scored faults, how many and
+    how many named (with their median delay); the smallest severity named, and the severity
+    from which every fault is named (None where the largest one is missed)."""
+    sev = np.array([s for s, _ in scored], float)
+    named = np.array([d is not None for _, d in scored], bool)
+    bins = []
+    edges = (*DETECTION_BINS, np.inf)
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        inside = (sev >= lo) & (sev < hi)
+        delays = [d for (s, d) in scored if lo <= s < hi and d is not None]
+        bins.append(
+            {
+                "bin": f"{100 * lo:g}-{100 * hi:g} %" if np.isfinite(hi) else f">= {100 * lo:g} %",
+                "n": int(inside.sum()),
+                "named": int(named[inside].sum()),
+                "median_delay_s": round(float(np.median(delays)), 2) if delays else None,
+            }
+        )
+    order = np.argsort(sev)
+    missed_at = sev[order][~named[order]]
+    above = sev[order][sev[order] > missed_at.max()] if missed_at.size else sev[order]
+    return {
+        "bins": bins,
+        "smallest_named_pct": round(100 * float(sev[named].min()), 1) if named.any() else None,
+        "all_named_from_pct": round(100 * float(above.min()), 1) if above.size else None,
+    }
 
 
 def score_flight(
@@ -813,6 +848,7 @@ def details(
         "takeoff_faults_named": a.takeoff_named,
         "takeoff_faults_missed": a.takeoff_missed,
         "delays_s": [round(v, 2) for v in a.delays],
+        "detection_by_severity": detection_by_severity(a.scored),
         "by_severity": by_severity(y, pred),
         "misses_by_flight": misses_by_flight(y, pred, fl, [lab.name for lab in sc.flights]),
         "cg_confound": cg_confound(y, pred, flight_variation(sc.flights)[fl], fl),

@@ -89,3 +89,22 @@ def test_a_fault_there_from_take_off_is_tallied_named_or_missed() -> None:
     extra = {"takeoff_faults_named": a.takeoff_named, "takeoff_faults_missed": a.takeoff_missed}
     assert "1 of 3 named" in takeoff_md(extra)[0]
     assert takeoff_md({}) == []
+
+
+def test_detection_by_severity_bins_the_scored_faults() -> None:
+    """Each scored fault lands in its severity bin, named or not; the smallest named severity
+    and the severity from which every fault is named follow from the misses."""
+    from training.evalreport import detection_md
+    from training.evaluate import detection_by_severity
+
+    d = detection_by_severity([(0.06, None), (0.07, 4.0), (0.11, None), (0.16, 2.0), (0.19, 3.0)])
+    by = {b["bin"]: b for b in d["bins"]}
+    assert by["5-7.5 %"] == {"bin": "5-7.5 %", "n": 2, "named": 1, "median_delay_s": 4.0}
+    assert by["10-12.5 %"]["named"] == 0 and by["10-12.5 %"]["median_delay_s"] is None
+    assert by["17.5-20 %"]["n"] == 1 and by[">= 20 %"]["n"] == 0
+    assert d["smallest_named_pct"] == 7.0 and d["all_named_from_pct"] == 16.0
+    assert "5-7.5 %: 1 of 2 (median 4 s)" in detection_md(d)[0]
+    none = detection_by_severity([(0.08, None), (0.2, None)])
+    assert none["smallest_named_pct"] is None and none["all_named_from_pct"] is None
+    assert detection_by_severity([])["all_named_from_pct"] is None
+    assert detection_md(detection_by_severity([])) == [] and detection_md(None) == []
