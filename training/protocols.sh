@@ -409,8 +409,9 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
   # airframes, uncalibrated and calibrated from one healthy flight of each (the motor-output pair
   # learning each flight's baseline, its default), and on their healthy hour; the quad-X RPM
   # network without the layout's symmetries (quad_rpm's runs/quad-rpm-xl-models) beside the
-  # shipped one on the choice airframes (after quad and quad-rpm: their levels and runs)
+  # shipped one on the choice airframes (quad_rpm runs it first where it is missing)
   data_quad_f; data_quad_xl
+  [ -f runs/quad-rpm-xl-models/quad-x-rpm.onnx ] || quad_rpm
   local pair=(--in-flight-baseline auto --in-flight-model models/quad-x-pwm-inflight.onnx) d
   score_unseen qaf models/quad-x-rpm.onnx models/quad-x-pwm.onnx models/quad-x-pwm-inflight.onnx test healthy long
   # the RPM networks with and without the layout's symmetries (quad_rpm) on the choice airframes
@@ -427,7 +428,8 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
   local r=runs/quad-x-pwm-xl-airframes m=runs/quad-af-models/quad-x-pwm.onnx
   [ -f "$r/baseline.json" ] || $FIT --data data/quad-xl --out "$r" --config training/configs/quad-x-pwm-xl-airframes.yaml
   mkdir -p runs/quad-af-models
-  "$BIN/fdi-train" export "$r" --out $m --name quad-x-pwm-airframes --alert-levels reports/alertlevels/quad-x-pwm-pair.json
+  "$BIN/fdi-train" export "$r" --out $m --name quad-x-pwm-airframes \
+    --alert-levels docs/results/alertlevels/quad-x-pwm-pair.json  # the pair's card levels
   $EVAL --model $m --data data/qafv-takeoff --out reports/qafv-takeoff-pwm-airframes --no-plots --calibration data/qafv-cal-pwm
   for d in test healthy; do
     $EVAL --model $m --data data/qaf-$d --out reports/qaf-$d-pwm-airframes --no-plots --calibration data/qaf-cal-pwm

@@ -135,3 +135,16 @@ def test_unseen_airframe_protocol_calibrates_from_other_flights(
     assert used and all(c.startswith(f"data/{prefix}-cal") for c in used), used
     assert any("--calibration" not in line for line in evals)
     assert any(f"--data data/{prefix}v-test " in line for line in lines)
+
+
+@pytest.mark.parametrize("protocol", ["quad-f", "hexa-f"])
+def test_unseen_airframe_protocol_reads_only_levels_it_has(dry, protocol: str) -> None:
+    """Run alone, the protocol exports with alert levels that are committed or that an earlier
+    line of it writes: none it expects another protocol to have left in reports/."""
+    root = Path(__file__).resolve().parents[2]
+    written: set[str] = set()
+    for line in dry(protocol):
+        if "-m training.alertlevels" in line:
+            written.add(re.search(r"--out (\S+)", line).group(1))  # type: ignore[union-attr]
+        for f in re.findall(r"--alert-levels (\S+)", line):
+            assert f in written or (root / f).is_file(), f
