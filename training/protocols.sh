@@ -9,6 +9,7 @@
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh quad-xl-data  # data/quad-xl, data/quad-valhealthy and data/quad-healthy alone
 #   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
+#   bash training/protocols.sh quad-limits   # the quad-X alert levels against averaging, quad-x-rpm averaged over three networks
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-rpm.onnx (noisy hexa-X flights), models/experimental/hexa-x-pwm*.onnx
 #   SCALE=2 bash training/protocols.sh hexa-real-xl  # the realistic hexa-X RPM recipe on four times the flights
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
@@ -321,6 +322,9 @@ quad() {  # models/quad-x-pwm.onnx and quad-x-pwm-inflight.onnx: a compact netwo
   local inf=runs/quad-x-pwm-inflight
   [ -f "$inf/baseline.json" ] || $FIT --data data/quad --out "$inf" --config training/configs/quad-x-pwm-inflight.yaml
   levelled_pair quad-x-pwm runs/quad-x-pwm "$inf" data/quad models quad-x-pwm-pair
+  # the same pair at the daemon's default levels (warning 5 %, 1 s average), not the card's
+  $EVAL --model models/quad-x-pwm.onnx --in-flight-baseline auto --data data/quad --no-plots \
+    --out reports/quad-x-pwm-pair-default-levels --warning-severity 0.05 --smooth-s 1
   noisefloor data/quad quad-x; }
 quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "quad-X with ESC
   # RPM"): the quad-X recipe on the rpm of data/quad (quad-x-rpm.yaml, runs/quad-rpm-models) and
@@ -347,6 +351,27 @@ quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "qu
     --in-flight-baseline on --in-flight-model none
   $EVAL --model models/quad-x-rpm.onnx --data data/quad-healthy --out reports/quad-x-rpm-xl-sym-inflight-healthy \
     --no-plots --in-flight-baseline on --in-flight-model none; }
+quad_limits() {  # docs/frames.md "What can be reached": the quiet levels of quad-x-rpm and of the
+  # quad-X pair against the averaging of their estimates (1-30 s) on the 1.24 validation hours,
+  # and quad-x-rpm's recipe averaged over three initialisations (fdi-train ensemble, not shipped)
+  data_quad_xl; quad_valhealthy
+  [ -f runs/quad-x-rpm-xl-sym/baseline.json ] || quad_rpm
+  local h=(--healthy data/quad-valhealthy) a=(--smooth-s 1,3,5,10,20,30) k m=runs/quad-rpm-ens-models
+  "$BIN/python" -m training.alertlevels --model models/quad-x-rpm.onnx --data data/quad-xl "${h[@]}" "${a[@]}" \
+    --out reports/alertlevels/quad-x-rpm-averages.json
+  "$BIN/python" -m training.alertlevels --model models/quad-x-pwm.onnx --data data/quad "${h[@]}" "${a[@]}" \
+    --out reports/alertlevels/quad-x-pwm-pair-averages.json
+  member quad-x-rpm-xl-sym-s1 data/quad-xl training/configs/quad-x-rpm-xl-sym.yaml 1
+  member quad-x-rpm-xl-sym-s2 data/quad-xl training/configs/quad-x-rpm-xl-sym.yaml 2
+  local runs=(runs/quad-x-rpm-xl-sym runs/quad-x-rpm-xl-sym-s1 runs/quad-x-rpm-xl-sym-s2)
+  "$BIN/fdi-train" ensemble "${runs[@]}" --out runs/quad-x-rpm-xl-sym-ens3
+  "$BIN/fdi-train" ensemble "${runs[@]}" --members 2 --out runs/quad-x-rpm-xl-sym-ens2
+  mkdir -p $m
+  for k in 2 3; do
+    "$BIN/fdi-train" export "runs/quad-x-rpm-xl-sym-ens$k" --out "$m/quad-x-rpm-ens$k.onnx" --name quad-x-rpm
+    "$BIN/python" -m training.alertlevels --model "$m/quad-x-rpm-ens$k.onnx" --data data/quad-xl "${h[@]}" \
+      --out "reports/alertlevels/quad-x-rpm-xl-sym-ens$k.json" --apply
+  done; }
 noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
   local c
   for c in pwm rpm; do
@@ -601,6 +626,9 @@ quad_healthy() {  # the quad-X models on data/quad-healthy
   quad_healthy_data
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model $m/quad-x-pwm-inflight.onnx --in-flight-baseline auto \
     --data data/quad-healthy --out reports/quad-x-pwm-pair-healthy --no-plots
+  $EVAL --model $m/quad-x-pwm.onnx --in-flight-model $m/quad-x-pwm-inflight.onnx --in-flight-baseline auto \
+    --data data/quad-healthy --out reports/quad-x-pwm-pair-default-levels-healthy --no-plots \
+    --warning-severity 0.05 --smooth-s 1
   $EVAL --model $m/quad-x-pwm.onnx --in-flight-model none --in-flight-baseline auto \
     --data data/quad-healthy --out reports/quad-x-pwm-healthy --no-plots
   $EVAL --model $m/quad-x-pwm.onnx --data data/quad-healthy --out reports/quad-x-pwm-noifb-healthy --no-plots; }
@@ -890,6 +918,7 @@ case "${1:-all}" in
   quad-xl-data) data_quad_xl; quad_valhealthy; quad_healthy_data ;;
   quad-xl) quad_xl ;;
   quad-f) quad_f ;;
+  quad-limits) quad_limits ;;
   hexa-f) hexa_f ;;
   multi-data) multi_data ;;
   multi) multi ;;
@@ -906,6 +935,6 @@ case "${1:-all}" in
   noise) noise ;;
   hexa-real-xl) hexa_real_xl ;;
   realflights) realflights ;;
-  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; quad_f; hexa_real; hexa_f; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
-  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|quad-f|hexa-f|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
+  all) rpm; pwm; pwm_inflight; quad; quad_healthy; quad_rpm; quad_xl; quad_f; quad_limits; hexa_real; hexa_f; frames; shipped; realism; effects; rpm_inflight; proto_a; proto_b; proto_c; proto_d; proto_e; proto_f; multi; multi_pwm; real; realflights ;;
+  *) echo "usage: $0 data|rpm|pwm|pwm-inflight|quad-data|quad|quad-healthy|quad-rpm|quad-xl-data|quad-xl|quad-f|quad-limits|hexa-f|hexa-real|hexa-plus|octa-x|octa-quad-x|frames|hexa-plus-xl|multi-data|multi|multi-pwm|shared|shipped|realism|effects|rpm-inflight|noise|hexa-real-xl|a|b|c|d|e|f|real|realflights|all" >&2; exit 2 ;;
 esac

@@ -148,3 +148,28 @@ def test_unseen_airframe_protocol_reads_only_levels_it_has(dry, protocol: str) -
             written.add(re.search(r"--out (\S+)", line).group(1))  # type: ignore[union-attr]
         for f in re.findall(r"--alert-levels (\S+)", line):
             assert f in written or (root / f).is_file(), f
+
+
+def test_quad_limits_sweeps_the_averaging_and_levels_its_ensembles(dry) -> None:
+    """quad-limits sweeps both shipped quad-X models up to 30 s on the same healthy hours, and
+    each averaged quad-x-rpm is levelled there, into a runs/ folder (never models/)."""
+    lines = dry("quad-limits")
+    levels = [line for line in lines if "-m training.alertlevels" in line]
+    assert all("--healthy data/quad-valhealthy" in line for line in levels)
+    for name in ("quad-x-rpm", "quad-x-pwm"):
+        assert any(
+            f"--model models/{name}.onnx" in line and "--smooth-s 1,3,5,10,20,30" in line
+            for line in levels
+        ), name
+    members = [
+        line
+        for line in lines
+        if line.startswith("fdi-train fit") and "--out runs/quad-x-rpm-xl-sym-s" in line
+    ]
+    assert len(members) == 2
+    assert all("--config training/configs/quad-x-rpm-xl-sym.yaml" in line for line in members)
+    sweeps = [line for line in levels if "-averages.json" in line]
+    assert len(sweeps) == 2 and not any("--apply" in line for line in sweeps)
+    ens = [line for line in levels if "quad-x-rpm-xl-sym-ens" in line]
+    assert len(ens) == 2
+    assert all("--apply" in line and "--model runs/quad-rpm-ens-models/" in line for line in ens)
