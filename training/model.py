@@ -690,12 +690,14 @@ def build_model(arch: str, args: dict[str, Any]) -> nn.Module:
     raise ValueError(f"unknown model {arch!r} ({', '.join(ARCHS)})")
 
 
-def cg_basis(frame: str) -> list[list[float]]:
+def cg_basis(frame: str, yaw: bool = False) -> list[list[float]]:
     """The rotor patterns (R, 2) that a shift of the CG makes on ``frame``: its mixer's roll and
-    pitch factors (the thrust a moment about each axis asks of each rotor; ``monitor.pipeline.frames``)."""
+    pitch factors (the thrust a moment about each axis asks of each rotor; ``monitor.pipeline.frames``).
+    With ``yaw`` (R, 3), its yaw factors too: every pattern a moment on the airframe makes
+    (``moment_free`` in a training config, ``training.noisefloor.moment_free``)."""
     from monitor.pipeline.frames import frame_by_name
 
-    return [[m.roll, m.pitch] for m in frame_by_name(frame).motors]
+    return [[m.roll, m.pitch, *((m.yaw,) if yaw else ())] for m in frame_by_name(frame).motors]
 
 
 def model_args(
@@ -708,7 +710,8 @@ def model_args(
     frame: str | None = None,
 ) -> dict[str, Any]:
     """The network's constructor arguments; a config's ``cg_free: true`` becomes the CG
-    patterns of ``frame`` (``cg_basis``), the data's frame."""
+    patterns of ``frame`` (``cg_basis``), the data's frame, and ``moment_free: true`` every
+    moment's (roll, pitch and yaw)."""
     args: dict[str, Any] = {"window": window, "n_features": n_features, "n_rotors": n_rotors}
     if arch in ("compact", "shared"):
         args["rotor_index"] = list(rotor_index)
@@ -717,10 +720,11 @@ def model_args(
             raise ValueError("shared needs the data's frame")
         args["geometry"] = shared_geometry(frame)
     extra = dict(extra or {})
-    if extra.pop("cg_free", False):
+    cg_free, moment_free = extra.pop("cg_free", False), extra.pop("moment_free", False)
+    if cg_free or moment_free:
         if frame is None:
-            raise ValueError("cg_free needs the data's frame")
-        extra["cg_basis"] = cg_basis(frame)
+            raise ValueError(f"{'moment_free' if moment_free else 'cg_free'} needs the data's frame")
+        extra["cg_basis"] = cg_basis(frame, yaw=bool(moment_free))
     args.update(extra)
     return args
 

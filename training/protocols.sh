@@ -654,6 +654,12 @@ hexa_real() {  # the quad-X recipe on data/hexa-real, its alert levels chosen on
   # the RPM network with the layout's mirror (training.symmetry): its validation MSE only
   [ -f runs/hexa-x-rpm-real-mirror/baseline.json ] || $FIT --data data/hexa-real --out runs/hexa-x-rpm-real-mirror \
     --config training/configs/hexa-x-rpm-realistic-mirror.yaml
+  # the RPM network reading its rotor channels off the CG patterns (cg_free) or off every moment's
+  # (moment_free): their validation MSE only
+  for r in cgfree momentfree; do
+    [ -f "runs/hexa-x-rpm-real-$r/baseline.json" ] || $FIT --data data/hexa-real --out "runs/hexa-x-rpm-real-$r" \
+      --config "training/configs/hexa-x-rpm-realistic-$r.yaml"
+  done
   levelled_pair hexa-x-pwm runs/hexa-x-pwm-real runs/hexa-x-pwm-inflight-real data/hexa-real $m hexa-x-pwm-real-pair \
     data/hexa-real-valhealthy
   $EVAL --model $m/hexa-x-pwm.onnx --in-flight-baseline auto --data data/hexa-real-healthy \

@@ -526,6 +526,31 @@ def test_cg_free_network_is_blind_to_a_cg_shift() -> None:
         )
 
 
+def test_moment_free_network_is_blind_to_every_moment() -> None:
+    """``moment_free`` projects the rotor channels off the yaw pattern too: the spin pattern
+    that moves the cg-free network barely moves it, and one rotor alone still does."""
+    torch.manual_seed(4)
+    extra = {k: v for k, v in CG_FREE_EXTRA.items() if k != "cg_basis"} | {"moment_free": True}
+    free = build_model("compact", model_args("compact", 100, 18, 6, ROTORS, extra, "hexa-x")).eval()
+    x = torch.randn(8, 100, 18)
+
+    def moved(pattern: list[float]) -> float:
+        z = x.clone()
+        effort = z[:, :, 12:] * 400.0 + 4500.0
+        z[:, :, 12:] = (effort * torch.exp(0.03 * torch.tensor(pattern)) - 4500.0) / 400.0
+        with torch.no_grad():
+            return (free(z)[0] - free(x)[0]).abs().max().item()
+
+    basis = cg_basis("hexa-x", yaw=True)
+    assert len(basis[0]) == 3 and [r[:2] for r in basis] == cg_basis("hexa-x")
+    spin = [r[2] for r in basis]
+    one = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert moved(spin) < 0.05 * moved(one), (moved(spin), moved(one))
+    assert moved([r[0] for r in basis]) < 0.05 * moved(one)
+    with pytest.raises(ValueError, match="moment_free needs the data's frame"):
+        model_args("compact", 100, 18, 6, ROTORS, {"moment_free": True})
+
+
 def test_fit_cg_free_takes_the_frame_from_the_data(
     flights_dir: Path, tmp_path: Path, export_parity: Callable[..., None]
 ) -> None:
