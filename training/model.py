@@ -723,7 +723,9 @@ def model_args(
     cg_free, moment_free = extra.pop("cg_free", False), extra.pop("moment_free", False)
     if cg_free or moment_free:
         if frame is None:
-            raise ValueError(f"{'moment_free' if moment_free else 'cg_free'} needs the data's frame")
+            raise ValueError(
+                f"{'moment_free' if moment_free else 'cg_free'} needs the data's frame"
+            )
         extra["cg_basis"] = cg_basis(frame, yaw=bool(moment_free))
     args.update(extra)
     return args
