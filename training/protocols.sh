@@ -460,6 +460,13 @@ quad_f() {  # docs/frames.md "quad-X on unseen airframes": the shipped quad-X mo
     $EVAL --model $m --data data/qaf-$d --out reports/qaf-$d-pwm-airframes --no-plots --calibration data/qaf-cal-pwm
     $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-noifb-calibrated --no-plots \
       --calibration data/qaf-cal-pwm
+  done
+  # the pair against a reference of two 5-minute healthy flights per airframe (data/qaf-long's
+  # first two) instead of one calibration flight: is a one-flight reference why it abandons?
+  cal_af data/qaf-long data/qaf-cal2-pwm 2 pwm
+  for d in test healthy; do
+    $EVAL --model models/quad-x-pwm.onnx --data data/qaf-$d --out reports/qaf-$d-pwm-calibrated2 --no-plots \
+      --calibration data/qaf-cal2-pwm "${pair[@]}"
   done; }
 data_hexa_f() { data_unseen hexa-x haf 680; data_choice hexa-x hafv 684; }
 hexa_f() {  # docs/frames.md "hexa-X on unseen airframes": models/realistic/hexa-x-rpm.onnx and the

@@ -129,7 +129,20 @@ def test_unseen_airframe_protocol_calibrates_from_other_flights(
     seeds = [re.search(r"--seed (\d+)", line).group(1) for line in gens]  # type: ignore[union-attr]
     assert len(seeds) == len(set(seeds)), "two parts share a flight seed"
     cals = [line for line in lines if "calibrate-airframes" in line]
-    assert cals and all(re.search(rf"data/parts/{prefix}v?-cal ", line) for line in cals)
+    assert cals and all(
+        re.search(rf"data/parts/{prefix}v?-cal |data/{prefix}-long ", line) for line in cals
+    )
+    # a reference made of the long healthy flights never judges those flights
+    long_refs = {
+        re.search(r"calibrate-airframes \S+ (\S+)", line).group(1)  # type: ignore[union-attr]
+        for line in cals
+        if f"data/{prefix}-long " in line
+    }
+    assert not any(
+        f"--data data/{prefix}-long " in line and f"--calibration {ref}" in line
+        for line in lines
+        for ref in long_refs
+    )
     evals = [line for line in lines if f"--data data/{prefix}-test " in line]
     used = {m for line in evals for m in re.findall(r"--calibration (\S+)", line)}
     assert used and all(c.startswith(f"data/{prefix}-cal") for c in used), used
