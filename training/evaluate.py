@@ -664,9 +664,7 @@ def detection_by_severity(scored: Sequence[tuple[float, float | None]]) -> dict[
                 "median_delay_s": round(float(np.median(delays)), 2) if delays else None,
             }
         )
-    order = np.argsort(sev)
-    missed_at = sev[order][~named[order]]
-    above = sev[order][sev[order] > missed_at.max()] if missed_at.size else sev[order]
+    above = sev[sev > sev[~named].max()] if not named.all() else sev
     return {
         "bins": bins,
         "smallest_named_pct": round(100 * float(sev[named].min()), 1) if named.any() else None,
