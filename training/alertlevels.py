@@ -276,11 +276,20 @@ def alert_levels(
     margin: float = MARGIN,
     threads: int = 2,
     healthy: Sequence[str | Path] = (),
+    in_flight_baseline: BaselineConfig | None = None,
 ) -> dict[str, Any]:
-    """The sweep and the chosen levels (module doc), as the JSON ``FILE`` holds them."""
+    """The sweep and the chosen levels (module doc), as the JSON ``FILE`` holds them;
+    ``in_flight_baseline``: the daemon's default unless given (``enabled`` for an RPM model
+    with a model for after the baseline)."""
     d = Path(data_dir)
     j, read = validation_judge(
-        model_path, d, DecisionConfig(from_model=False), threads, in_flight_model, healthy
+        model_path,
+        d,
+        DecisionConfig(from_model=False),
+        threads,
+        in_flight_model,
+        healthy,
+        in_flight_baseline,
     )
     rows = sweep(j, read, smooths, levels)
     row, quiet = choose(rows, margin)
@@ -335,6 +344,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="DIR",
         help="more healthy flights for the sweep, none the model trained, validated or is tested on",
     )
+    parser.add_argument(
+        "--in-flight-baseline",
+        choices=("auto", "on"),
+        default="auto",
+        help="auto (the daemon's default: for a motor-output model) or on (every model)",
+    )
     parser.add_argument("--margin", type=float, default=MARGIN)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument(
@@ -350,6 +365,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         margin=args.margin,
         threads=args.threads,
         healthy=args.healthy,
+        in_flight_baseline=BaselineConfig(enabled=True)
+        if args.in_flight_baseline == "on"
+        else None,
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

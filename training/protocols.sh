@@ -674,6 +674,19 @@ hexa_real() {  # the quad-X recipe on data/hexa-real, its alert levels chosen on
   m=models/realistic
   levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real data/hexa-real-valhealthy
   $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
+  # the RPM network with a model for after the in-flight baseline (hexa-x-rpm-inflight-realistic.yaml),
+  # the pair levelled and scored with the baseline on (not shipped: runs/hexa-rpm-pair-models)
+  local p=runs/hexa-rpm-pair-models inf=runs/hexa-x-rpm-inflight-real
+  [ -f "$inf/baseline.json" ] || $FIT --data data/hexa-real --out "$inf" --config training/configs/hexa-x-rpm-inflight-realistic.yaml
+  mkdir -p $p
+  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $p/hexa-x-rpm.onnx --name hexa-x-rpm
+  "$BIN/fdi-train" export "$inf" --out $p/hexa-x-rpm-inflight.onnx --name hexa-x-rpm-inflight
+  "$BIN/python" -m training.alertlevels --model $p/hexa-x-rpm.onnx --data data/hexa-real --healthy data/hexa-real-valhealthy \
+    --in-flight-baseline on --out reports/alertlevels/hexa-x-rpm-real-pair.json --apply
+  local d on=(--in-flight-baseline on --in-flight-model $p/hexa-x-rpm-inflight.onnx)
+  for d in hexa-real hexa-real-healthy; do
+    $EVAL --model $p/hexa-x-rpm.onnx --data data/$d --out "reports/${d/hexa-real/hexa-x-rpm-real-pair}" --no-plots "${on[@]}"
+  done
   noisefloor data/hexa-real hexa-x; }
 data_hexa_real_xl() {  # data/hexa-real-xl: data/hexa-real plus 1080 training-only flights of 150
   # more drawn airframes (prefix hx-; the validation and test flights are data/hexa-real's)

@@ -95,6 +95,25 @@ def test_levels_chosen_on_the_validation_flights_are_the_rule_evaluate_then_uses
     assert used["smooth_s"] == levels["smooth_s"]
 
 
+def test_the_sweep_judges_an_rpm_model_with_its_in_flight_baseline_when_asked(
+    flights_dir: Path, tmp_path: Path
+) -> None:
+    """By default an RPM model's validation flights learn no in-flight baseline (the daemon's
+    default); with ``in_flight_baseline`` enabled they do, as the daemon judges them then."""
+    from monitor.decision import DecisionConfig
+    from monitor.model.baseline import BaselineConfig
+    from training.alertlevels import validation_judge
+
+    cfg = TrainConfig(model="compact", epochs=1, stride=5, val_frac=0.2, test_frac=0.25, threads=1)
+    fit(flights_dir, tmp_path / "run", cfg, progress=False)
+    onnx_path = export_run(tmp_path / "run", tmp_path / "models" / "hexa-x-rpm.onnx")
+    rule = DecisionConfig(from_model=False)
+    j, _ = validation_judge(onnx_path, flights_dir, rule, 1, None)
+    assert j.ifb is None
+    j, read = validation_judge(onnx_path, flights_dir, rule, 1, None, (), BaselineConfig(True))
+    assert j.ifb is not None and j.ifb.enabled and read
+
+
 def test_a_model_without_validation_flights_is_refused(tmp_path: Path) -> None:
     path = make_test_model(tmp_path / "hexa-x-rpm.onnx")
     with pytest.raises(FdiError, match="no validation flights"):

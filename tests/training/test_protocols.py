@@ -186,3 +186,17 @@ def test_quad_limits_sweeps_the_averaging_and_levels_its_ensembles(dry) -> None:
     ens = [line for line in levels if "quad-x-rpm-xl-sym-ens" in line]
     assert len(ens) == 2
     assert all("--apply" in line and "--model runs/quad-rpm-ens-models/" in line for line in ens)
+
+
+def test_hexa_real_levels_and_scores_the_rpm_pair_with_its_baseline(dry) -> None:
+    """The realistic hexa-X RPM network with a model for after the baseline is levelled and
+    scored with the baseline on (an RPM vehicle learns none by default), in runs/, not models/."""
+    lines = dry("hexa-real")
+    levels = [line for line in lines if "hexa-x-rpm-real-pair.json" in line]
+    assert len(levels) == 1 and "--in-flight-baseline on" in levels[0]
+    assert "--model runs/hexa-rpm-pair-models/hexa-x-rpm.onnx" in levels[0]
+    evals = [line for line in lines if "--out reports/hexa-x-rpm-real-pair" in line]
+    assert len(evals) == 2
+    for line in evals:  # the last --in-flight-baseline flag is the one that counts
+        assert re.findall(r"--in-flight-baseline (\S+)", line)[-1] == "on"
+        assert "--in-flight-model runs/hexa-rpm-pair-models/hexa-x-rpm-inflight.onnx" in line
