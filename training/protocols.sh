@@ -371,6 +371,19 @@ quad_limits() {  # docs/frames.md "What can be reached": the quiet levels of qua
     "$BIN/fdi-train" export "runs/quad-x-rpm-xl-sym-ens$k" --out "$m/quad-x-rpm-ens$k.onnx" --name quad-x-rpm
     "$BIN/python" -m training.alertlevels --model "$m/quad-x-rpm-ens$k.onnx" --data data/quad-xl "${h[@]}" \
       --out "reports/alertlevels/quad-x-rpm-xl-sym-ens$k.json" --apply
+  done
+  # quad-x-rpm with a model for after the in-flight baseline (quad-x-rpm-inflight-xl-sym.yaml),
+  # the pair levelled and scored with the baseline on (not shipped: runs/quad-rpm-pair-models)
+  local p=runs/quad-rpm-pair-models inf=runs/quad-x-rpm-inflight-xl-sym d
+  [ -f "$inf/baseline.json" ] || $FIT --data data/quad-xl --out "$inf" --config training/configs/quad-x-rpm-inflight-xl-sym.yaml
+  mkdir -p $p
+  "$BIN/fdi-train" export runs/quad-x-rpm-xl-sym --out $p/quad-x-rpm.onnx --name quad-x-rpm
+  "$BIN/fdi-train" export "$inf" --out $p/quad-x-rpm-inflight.onnx --name quad-x-rpm-inflight
+  "$BIN/python" -m training.alertlevels --model $p/quad-x-rpm.onnx --data data/quad-xl "${h[@]}" \
+    --in-flight-baseline on --out reports/alertlevels/quad-x-rpm-pair.json --apply
+  local on=(--in-flight-baseline on --in-flight-model $p/quad-x-rpm-inflight.onnx)
+  for d in quad quad-healthy; do
+    $EVAL --model $p/quad-x-rpm.onnx --data data/$d --out "reports/${d/quad/quad-x-rpm-pair}" --no-plots "${on[@]}"
   done; }
 noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
   local c

@@ -186,6 +186,11 @@ def test_quad_limits_sweeps_the_averaging_and_levels_its_ensembles(dry) -> None:
     ens = [line for line in levels if "quad-x-rpm-xl-sym-ens" in line]
     assert len(ens) == 2
     assert all("--apply" in line and "--model runs/quad-rpm-ens-models/" in line for line in ens)
+    pair = [line for line in levels if "quad-x-rpm-pair.json" in line]
+    assert len(pair) == 1 and "--in-flight-baseline on" in pair[0]
+    evals = [line for line in lines if "--out reports/quad-x-rpm-pair" in line]
+    assert len(evals) == 2
+    assert all(re.findall(r"--in-flight-baseline (\S+)", line)[-1] == "on" for line in evals)
 
 
 def test_hexa_real_levels_and_scores_the_rpm_pair_with_its_baseline(dry) -> None:
