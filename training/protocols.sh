@@ -9,7 +9,7 @@
 #   bash training/protocols.sh quad-healthy  # those models' false alarms on an hour of healthy flight
 #   bash training/protocols.sh quad-xl-data  # data/quad-xl, data/quad-valhealthy and data/quad-healthy alone
 #   bash training/protocols.sh quad-xl       # the quad-X pair on four times the flights (not shipped)
-#   bash training/protocols.sh quad-limits   # the quad-X alert levels against averaging, quad-x-rpm averaged over three networks
+#   bash training/protocols.sh quad-limits   # the quad-X alert levels against averaging; quad-x-rpm averaged, and with an after-baseline model
 #   bash training/protocols.sh hexa-real     # the quad-X recipe for hexa-X: models/realistic/hexa-x-rpm.onnx (noisy hexa-X flights), models/experimental/hexa-x-pwm*.onnx
 #   SCALE=2 bash training/protocols.sh hexa-real-xl  # the realistic hexa-X RPM recipe on four times the flights
 #   bash training/protocols.sh hexa-plus|octa-x|octa-quad-x|frames  # the quad-X recipe for that frame: models/experimental/FRAME-pwm*.onnx
@@ -353,7 +353,8 @@ quad_rpm() {  # models/quad-x-rpm.onnx, quad-X with ESC RPM (docs/frames.md, "qu
     --no-plots --in-flight-baseline on --in-flight-model none; }
 quad_limits() {  # docs/frames.md "What can be reached": the quiet levels of quad-x-rpm and of the
   # quad-X pair against the averaging of their estimates (1-30 s) on the 1.24 validation hours,
-  # and quad-x-rpm's recipe averaged over three initialisations (fdi-train ensemble, not shipped)
+  # quad-x-rpm's recipe averaged over three initialisations (fdi-train ensemble), and with a model
+  # for after the in-flight baseline (neither shipped)
   data_quad_xl; quad_valhealthy
   [ -f runs/quad-x-rpm-xl-sym/baseline.json ] || quad_rpm
   local h=(--healthy data/quad-valhealthy) a=(--smooth-s 1,3,5,10,20,30) k m=runs/quad-rpm-ens-models
