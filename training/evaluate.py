@@ -111,20 +111,25 @@ class Alerts:
     false_alarms: int = 0
     healthy_s: float = 0.0
     healthy_flights_alerting: list[str] = field(default_factory=list)
-    delays: list[float] = field(default_factory=list)  # of the detected faults
     missed: list[str] = field(default_factory=list)
     wrong_rotor: list[str] = field(default_factory=list)
     pre_onset: list[str] = field(default_factory=list)
     # faults present from take-off (no onset to time a delay from): named at all, or not
     takeoff_named: list[str] = field(default_factory=list)
     takeoff_missed: list[str] = field(default_factory=list)
-    # every fault scored for detection: (severity, delay in s, or None where missed)
+    # every fault scored for detection (mid-flight onsets of severity >= ``ISOLATION_MIN``):
+    # (severity, delay in s, or None where missed)
     scored: list[tuple[float, float | None]] = field(default_factory=list)
 
     @property
+    def delays(self) -> list[float]:
+        """The delays of the detected faults."""
+        return [d for _, d in self.scored if d is not None]
+
+    @property
     def n_faults(self) -> int:
-        """Faults scored for detection: mid-flight onsets of severity >= ``ISOLATION_MIN``."""
-        return len(self.delays) + len(self.missed)
+        """Faults scored for detection."""
+        return len(self.scored)
 
 
 @dataclass
@@ -635,9 +640,7 @@ def tally_alerts(
         hit = [al.t_s for al in alerts if al.rotor == rotor and al.t_s >= onset]
         if any(al.rotor != rotor and al.t_s >= onset for al in alerts):
             a.wrong_rotor.append(lab.name)
-        if hit:
-            a.delays.append(hit[0] - onset)
-        else:
+        if not hit:
             a.missed.append(what)
         a.scored.append((sev, hit[0] - onset if hit else None))
 
@@ -650,18 +653,19 @@ def detection_by_severity(scored: Sequence[tuple[float, float | None]]) -> dict[
     how many named (with their median delay); the smallest severity named, and the severity
     from which every fault is named (None where the largest one is missed)."""
     sev = np.array([s for s, _ in scored], float)
-    named = np.array([d is not None for _, d in scored], bool)
+    delay = np.array([np.nan if d is None else d for _, d in scored], float)
+    named = ~np.isnan(delay)
     bins = []
     edges = (*DETECTION_BINS, np.inf)
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         inside = (sev >= lo) & (sev < hi)
-        delays = [d for (s, d) in scored if lo <= s < hi and d is not None]
+        hits = delay[inside & named]
         bins.append(
             {
                 "bin": f"{100 * lo:g}-{100 * hi:g} %" if np.isfinite(hi) else f">= {100 * lo:g} %",
                 "n": int(inside.sum()),
-                "named": int(named[inside].sum()),
-                "median_delay_s": round(float(np.median(delays)), 2) if delays else None,
+                "named": int(hits.size),
+                "median_delay_s": round(float(np.median(hits)), 2) if hits.size else None,
             }
         )
     above = sev[sev > sev[~named].max()] if not named.all() else sev

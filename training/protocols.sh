@@ -373,19 +373,25 @@ quad_limits() {  # docs/frames.md "What can be reached": the quiet levels of qua
     "$BIN/python" -m training.alertlevels --model "$m/quad-x-rpm-ens$k.onnx" --data data/quad-xl "${h[@]}" \
       --out "reports/alertlevels/quad-x-rpm-xl-sym-ens$k.json" --apply
   done
-  # quad-x-rpm with a model for after the in-flight baseline (quad-x-rpm-inflight-xl-sym.yaml),
-  # the pair levelled and scored with the baseline on (not shipped: runs/quad-rpm-pair-models)
-  local p=runs/quad-rpm-pair-models inf=runs/quad-x-rpm-inflight-xl-sym d
-  [ -f "$inf/baseline.json" ] || $FIT --data data/quad-xl --out "$inf" --config training/configs/quad-x-rpm-inflight-xl-sym.yaml
-  mkdir -p $p
-  "$BIN/fdi-train" export runs/quad-x-rpm-xl-sym --out $p/quad-x-rpm.onnx --name quad-x-rpm
-  "$BIN/fdi-train" export "$inf" --out $p/quad-x-rpm-inflight.onnx --name quad-x-rpm-inflight
-  "$BIN/python" -m training.alertlevels --model $p/quad-x-rpm.onnx --data data/quad-xl "${h[@]}" \
-    --in-flight-baseline on --out reports/alertlevels/quad-x-rpm-pair.json --apply
-  local on=(--in-flight-baseline on --in-flight-model $p/quad-x-rpm-inflight.onnx)
-  for d in quad quad-healthy; do
-    $EVAL --model $p/quad-x-rpm.onnx --data data/$d --out "reports/${d/quad/quad-x-rpm-pair}" --no-plots "${on[@]}"
-  done; }
+  # quad-x-rpm with a model for after the in-flight baseline (not shipped)
+  rpm_pair quad-x-rpm runs/quad-x-rpm-xl-sym runs/quad-x-rpm-inflight-xl-sym \
+    training/configs/quad-x-rpm-inflight-xl-sym.yaml data/quad-xl data/quad-valhealthy \
+    runs/quad-rpm-pair-models quad-x-rpm-pair data/quad data/quad-healthy; }
+rpm_pair() {  # NAME RUN INF CONFIG DATA VALHEALTHY DIR REPORT TEST HEALTHY: the RPM network of RUN
+  # with a model for after the in-flight baseline (INF, fitted by CONFIG on DATA) in DIR, their
+  # alert levels chosen with the baseline on (an RPM vehicle learns none by default) on DATA's
+  # validation flights and VALHEALTHY, the pair scored with it on TEST and HEALTHY
+  # (reports/REPORT, reports/REPORT-healthy)
+  local name=$1 run=$2 inf=$3 data=$5 dir=$7 report=$8
+  local on=(--in-flight-baseline on --in-flight-model "$dir/$name-inflight.onnx")
+  [ -f "$inf/baseline.json" ] || $FIT --data "$data" --out "$inf" --config "$4"
+  mkdir -p "$dir"
+  "$BIN/fdi-train" export "$run" --out "$dir/$name.onnx" --name "$name"
+  "$BIN/fdi-train" export "$inf" --out "$dir/$name-inflight.onnx" --name "$name-inflight"
+  "$BIN/python" -m training.alertlevels --model "$dir/$name.onnx" --data "$data" --healthy "$6" \
+    --in-flight-baseline on --out "reports/alertlevels/$report.json" --apply
+  $EVAL --model "$dir/$name.onnx" --data "$9" --out "reports/$report" --no-plots "${on[@]}"
+  $EVAL --model "$dir/$name.onnx" --data "${10}" --out "reports/$report-healthy" --no-plots "${on[@]}"; }
 noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (docs/frames.md)
   local c
   for c in pwm rpm; do
@@ -688,19 +694,10 @@ hexa_real() {  # the quad-X recipe on data/hexa-real, its alert levels chosen on
   m=models/realistic
   levelled_model hexa-x-rpm runs/hexa-x-rpm-real data/hexa-real $m hexa-x-rpm-real data/hexa-real-valhealthy
   $EVAL --model $m/hexa-x-rpm.onnx --data data/hexa-real-healthy --out reports/hexa-x-rpm-real-healthy --no-plots
-  # the RPM network with a model for after the in-flight baseline (hexa-x-rpm-inflight-realistic.yaml),
-  # the pair levelled and scored with the baseline on (not shipped: runs/hexa-rpm-pair-models)
-  local p=runs/hexa-rpm-pair-models inf=runs/hexa-x-rpm-inflight-real
-  [ -f "$inf/baseline.json" ] || $FIT --data data/hexa-real --out "$inf" --config training/configs/hexa-x-rpm-inflight-realistic.yaml
-  mkdir -p $p
-  "$BIN/fdi-train" export runs/hexa-x-rpm-real --out $p/hexa-x-rpm.onnx --name hexa-x-rpm
-  "$BIN/fdi-train" export "$inf" --out $p/hexa-x-rpm-inflight.onnx --name hexa-x-rpm-inflight
-  "$BIN/python" -m training.alertlevels --model $p/hexa-x-rpm.onnx --data data/hexa-real --healthy data/hexa-real-valhealthy \
-    --in-flight-baseline on --out reports/alertlevels/hexa-x-rpm-real-pair.json --apply
-  local d on=(--in-flight-baseline on --in-flight-model $p/hexa-x-rpm-inflight.onnx)
-  for d in hexa-real hexa-real-healthy; do
-    $EVAL --model $p/hexa-x-rpm.onnx --data data/$d --out "reports/${d/hexa-real/hexa-x-rpm-real-pair}" --no-plots "${on[@]}"
-  done
+  # the RPM network with a model for after the in-flight baseline (not shipped)
+  rpm_pair hexa-x-rpm runs/hexa-x-rpm-real runs/hexa-x-rpm-inflight-real \
+    training/configs/hexa-x-rpm-inflight-realistic.yaml data/hexa-real data/hexa-real-valhealthy \
+    runs/hexa-rpm-pair-models hexa-x-rpm-real-pair data/hexa-real data/hexa-real-healthy
   noisefloor data/hexa-real hexa-x; }
 data_hexa_real_xl() {  # data/hexa-real-xl: data/hexa-real plus 1080 training-only flights of 150
   # more drawn airframes (prefix hx-; the validation and test flights are data/hexa-real's)
