@@ -397,28 +397,28 @@ noisefloor() {  # DATA FRAME: the severity noise floor of both rotor channels (d
   for c in pwm rpm; do
     "$BIN/python" -m training.noisefloor --sim "$1" --channel $c --out "docs/results/noisefloor/$2-$c.json"
   done; }
-data_unseen() {  # FRAME PREFIX SEED: FRAME on 4 unseen drawn airframes of the realistic simulator
-  # (airframe seed 199, never a training one): 40 damaged and 8 healthy test flights
-  # (data/PREFIX-test), 8 healthy calibration flights (one per airframe and rotor channel:
-  # data/PREFIX-cal, data/PREFIX-cal-pwm), 75 more healthy flights (data/PREFIX-healthy); flight
-  # seeds SEED+1..4
-  local q="--frame $1 --duration 60 --mission mix --airframes 4 --airframe-seed 199" p=data/parts/$2 s=$3
-  gen_realistic $p-test $q --flights "$(n 40)" --seed $((s + 1)) --faults single --onset random --wind light
-  gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $((s + 2)) --faults none --wind light
-  gen_realistic $p-cal $q --flights "$(n 8)" --seed $((s + 3)) --faults none --wind light
+unseen_test() {  # FRAME PREFIX SEED AIRFRAME_SEED: FRAME on 4 drawn airframes of AIRFRAME_SEED (never a
+  # training one), 40 damaged and 8 healthy flights (data/PREFIX-test, flight seeds SEED+1..2)
+  local q="--frame $1 --duration 60 --mission mix --airframes 4 --airframe-seed $4" p=data/parts/$2
+  gen_realistic $p-test $q --flights "$(n 40)" --seed $(($3 + 1)) --faults single --onset random --wind light
+  gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $(($3 + 2)) --faults none --wind light
   [ -f data/$2-test/manifest.json ] || merge data/$2-test $p-test $p-test-healthy
+}
+data_unseen() {  # FRAME PREFIX SEED: FRAME on 4 unseen drawn airframes of the realistic simulator
+  # (airframe seed 199, never a training one): unseen_test's test flights (data/PREFIX-test), 8
+  # healthy calibration flights (one per airframe and rotor channel: data/PREFIX-cal,
+  # data/PREFIX-cal-pwm), 75 more healthy flights (data/PREFIX-healthy); flight seeds SEED+1..4
+  local q="--frame $1 --duration 60 --mission mix --airframes 4 --airframe-seed 199" p=data/parts/$2 s=$3
+  unseen_test "$1" "$2" "$3" 199
+  gen_realistic $p-cal $q --flights "$(n 8)" --seed $((s + 3)) --faults none --wind light
   cal_af $p-cal data/$2-cal 1 rpm
   cal_af $p-cal data/$2-cal-pwm 1 pwm
   gen_realistic $p-heldout-healthy $q --flights "$(n 75)" --seed $((s + 4)) --faults none --wind light
   [ -f data/$2-healthy/manifest.json ] || merge data/$2-healthy $p-test-healthy $p-heldout-healthy
 }
-data_choice() {  # FRAME PREFIX SEED: FRAME on 4 more unseen airframes (airframe seed 198), 40
-  # damaged and 8 healthy flights (data/PREFIX-test, flight seeds SEED+1..2), on which a choice
-  # between recipes for unseen airframes is made; never a test set
-  local q="--frame $1 --duration 60 --mission mix --airframes 4 --airframe-seed 198" p=data/parts/$2
-  gen_realistic $p-test $q --flights "$(n 40)" --seed $(($3 + 1)) --faults single --onset random --wind light
-  gen_realistic $p-test-healthy $q --flights "$(n 8)" --seed $(($3 + 2)) --faults none --wind light
-  [ -f data/$2-test/manifest.json ] || merge data/$2-test $p-test $p-test-healthy
+data_choice() {  # FRAME PREFIX SEED: unseen_test on 4 more unseen airframes (airframe seed 198), on
+  # which a choice between recipes for unseen airframes is made; never a test set
+  unseen_test "$1" "$2" "$3" 198
 }
 score_unseen() {  # PREFIX RPM PWM INFLIGHT SET...: the RPM model and the motor-output pair (PWM,
   # then INFLIGHT after the in-flight baseline) on data/PREFIX-SET, each uncalibrated and
