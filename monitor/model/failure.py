@@ -11,10 +11,11 @@ A failed motor is named with its kind:
   MOT_SPIN_MIN; or, from the outputs alone, as the controller's sustained
   demand for the moment that motor no longer gives: the outputs, decomposed on the frame's mixer
   factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
-  and pitch factors (its position) for ``demand_samples`` samples in a row (yaw is left out: the
-  mixer gives it up first when an output saturates), with that motor's own output raised
-  ``demand_own_min`` above the others' median and its far side turned down ``demand_far_min``
-  below it; or, on the frames whose lost motor asks less than hexa-X's (the octas), a lower
+  and pitch factors (its position) on ``demand_samples`` of the last ``demand_window`` samples,
+  the last of them one (yaw is left out: the mixer gives it up first when an output saturates;
+  one sample off aim, a gust on the other axis, does not restart the count), with that motor's
+  own output raised ``demand_own_min`` above the others' median and its far side turned down
+  ``demand_far_min`` below it; or, on the frames whose lost motor asks less than hexa-X's (the octas), a lower
   demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for ``demand_low_samples``
   samples with that motor's output under MOT_SPIN_MAX (an octa holds a lost motor with seven
   others, often under ``demand_min`` until a manoeuvre asks for more). The flight controller
@@ -155,6 +156,7 @@ class FailureConfig:
     demand_min: float = 0.3  # moment demand along one motor's factors (output fraction)
     demand_cos: float = 0.9
     demand_samples: int = 3
+    demand_window: int = 4  # samples that the demand_samples hits lie within, the last a hit
     # and the motor's own output this far above the others' median (output fraction): the loop
     # asks a motor that gives nothing for more; a demand aimed at a motor whose output is not
     # raised comes from its opposite turned down (a motor giving more than it is asked)
@@ -234,7 +236,7 @@ class _Motor:
     cut: int = 0
     collapsed: int = 0
     recovered: int = 0
-    demand: int = 0
+    demand: int = 0  # the demand rule's hits of the last demand_window samples, a bit each
     demand_low: int = 0
     pinned: int = 0
     collective: int = 0  # the collective rule's hits in a row
@@ -482,9 +484,11 @@ class FailureDetector:
         for j, m in enumerate(self._m):
             stall = j == k and score >= self._demand_min
             m.stalled = 0 if stall else min(m.stalled + 1, _STALL_MEMORY)
-            m.demand = m.demand + 1 if hit and j == k else 0
+            now = hit and j == k
+            m.demand = ((m.demand << 1) | now) & ((1 << cfg.demand_window) - 1)
             m.demand_low = m.demand_low + 1 if low and j == k else 0
-            lasting = m.demand >= cfg.demand_samples or m.demand_low >= cfg.demand_low_samples
+            held = now and m.demand.bit_count() >= cfg.demand_samples
+            lasting = held or m.demand_low >= cfg.demand_low_samples
             if lasting and not self._has_rpm():
                 out += self._fail(j + 1, "dead", t, f"moment demand {score:.2f} along it")
                 m.demand_named = True

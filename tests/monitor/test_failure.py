@@ -172,6 +172,30 @@ def test_an_output_demand_aimed_at_one_motor_is_a_dead_motor_without_rpm() -> No
     assert 4.0 <= found[0].t_s <= 4.35
 
 
+def test_a_lost_motor_s_demand_that_dips_for_one_sample_is_still_named_in_time() -> None:
+    """Motor 3 lost at 4 s, the loop's answer off aim on one sample of every three (a gust on
+    the other axis): three hits within four samples name it by 4.4 s. A demand that hits on one
+    sample of every two (two within any four) is a manoeuvre, not a loss; asked for in a row
+    (``demand_window`` = ``demand_samples``) the dipping demand is never named."""
+
+    def pwm(every: int) -> object:
+        def at(t: float, rng: np.random.Generator) -> np.ndarray:
+            p = _hover(t, rng)
+            if t >= 4.0:
+                n = int(round((t - 4.0) * RATE_HZ))
+                p[2], p[3] = (1550, 1550) if n % every == every - 1 else (1950, 1150)
+            return p
+
+        return at
+
+    found = _fly(FailureDetector(HEXA), pwm(3))
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead")]
+    assert 4.0 <= found[0].t_s <= 4.45
+    assert _fly(FailureDetector(HEXA), pwm(2)) == []
+    in_a_row = _fly(FailureDetector(HEXA, FailureConfig(demand_window=3)), pwm(3))
+    assert in_a_row == []
+
+
 def test_a_dip_of_the_outputs_in_flight_leaves_the_rules_judging_and_a_landing_ends_them() -> None:
     """One sample with every output under flying_min (a gust, the loop cutting the thrust) just
     before motor 3 is lost: the vehicle is still flying, and the loss is named within 0.35 s.
