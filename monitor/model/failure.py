@@ -15,11 +15,11 @@ A failed motor is named with its kind:
   the last of them one (yaw is left out: the mixer gives it up first when an output saturates;
   one sample off aim, a gust on the other axis, does not restart the count), with that motor's
   own output raised ``demand_own_min`` above the others' median and its far side turned down
-  ``demand_far_min`` below it; or, on the frames whose lost motor asks less than hexa-X's (the octas), a lower
-  demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for ``demand_low_samples``
-  samples with that motor's output under MOT_SPIN_MAX (an octa holds a lost motor with seven
-  others, often under ``demand_min`` until a manoeuvre asks for more). The flight controller
-  only commands moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the
+  ``demand_far_min`` below it; or, on the frames whose lost motor asks less than hexa-X's (the
+  octas), a lower demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for
+  ``demand_low_samples`` samples with that motor's output under MOT_SPIN_MAX (an octa holds a
+  lost motor with seven others, often under ``demand_min`` until a manoeuvre asks for more).
+  The flight controller only commands moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the
   demand last, aimed at it, and the loop answers with the full moment of its share of thrust:
   that motor up, its far side down. A demand aimed at a motor whose own output is not raised
   comes from its opposite turned down instead (a motor giving more than it is asked), and one
