@@ -8,27 +8,26 @@ A failed motor is named with its kind:
   output: far under the least the motor turned this flight at no higher an output (a flying motor
   turned down to MOT_SPIN_MIN still turns at its ESC's idle speed, so this names the second of two
   dead motors, which the loop has turned down fighting the first), or near zero well above
-  MOT_SPIN_MIN; or, from the outputs alone, as the controller's sustained
-  demand for the moment that motor no longer gives: the outputs, decomposed on the frame's mixer
-  factors (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll
-  and pitch factors (its position) on ``demand_samples`` of the last ``demand_window`` samples,
-  the last of them one (yaw is left out: the mixer gives it up first when an output saturates;
-  one sample off aim, a gust on the other axis, does not restart the count), with that motor's
-  own output raised ``demand_own_min`` above the others' median and its far side turned down
-  ``demand_far_min`` below it; or, on the frames whose lost motor asks less than hexa-X's (the
-  octas), a lower demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for
-  ``demand_low_samples`` samples with that motor's output under MOT_SPIN_MAX (an octa holds a
-  lost motor with seven others, often under ``demand_min`` until a manoeuvre asks for more).
-  The flight controller only commands moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the
-  demand last, aimed at it, and the loop answers with the full moment of its share of thrust:
-  that motor up, its far side down. A demand aimed at a motor whose own output is not raised
-  comes from its opposite turned down instead (a motor giving more than it is asked), and one
-  whose far side hardly moves from a motor frozen a little below what it is asked, its output
-  wound up to MOT_SPIN_MAX: both stuck (below).
-  Where two motors share a position (the coaxial pairs of an octa-quad, spinning apart) the
-  outputs' yaw demand tells them apart: the loop asks for more of the lost motor's own reaction
-  torque. Once a motor has failed this rule names no other (the loop then fights the known
-  failure).
+  MOT_SPIN_MIN; or, from the outputs alone, as the controller's sustained demand for the moment
+  that motor no longer gives: the outputs, decomposed on the frame's mixer factors
+  (``monitor.pipeline.frames``), ask for a roll/pitch moment along that motor's own roll and pitch
+  factors (its position) on ``demand_samples`` of the last ``demand_window`` samples, the last of
+  them one (yaw is left out: the mixer gives it up first when an output saturates; one sample off
+  aim, a gust on the other axis, does not restart the count), with that motor's own output raised
+  ``demand_own_min`` above the others' median and its far side turned down ``demand_far_min``
+  below it; or, on the frames whose lost motor asks less than hexa-X's (the octas), a lower
+  demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for ``demand_low_samples`` samples
+  with that motor's output under MOT_SPIN_MAX (an octa holds a lost motor with seven others, often
+  under ``demand_min`` until a manoeuvre asks for more). The flight controller only commands
+  moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed
+  at it, and the loop answers with the full moment of its share of thrust: that motor up, its far
+  side down. A demand aimed at a motor whose own output is not raised comes from its opposite
+  turned down instead (a motor giving more than it is asked), and one whose far side hardly moves
+  from a motor frozen a little below what it is asked, its output wound up to MOT_SPIN_MAX: both
+  stuck (below). Where two motors share a position (the coaxial pairs of an octa-quad, spinning
+  apart) the outputs' yaw demand tells them apart: the loop asks for more of the lost motor's own
+  reaction torque. Once a motor has failed this rule names no other (the loop then fights the
+  known failure).
 * ``forced``: the motor's output no longer comes from the mixer: it reads below anything
   ArduPilot's mixer sends a flying motor (``MOT_SPIN_MIN``), or holds one exact value between the
   mixer's limits (MOT_SPIN_MIN, MOT_SPIN_MAX) for ``held_samples`` samples while the other outputs
