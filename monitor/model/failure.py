@@ -207,6 +207,11 @@ class FailureConfig:
         counts = [f.name for f in fields(self) if f.type in (int, "int")]
         integer(self, "failure", *counts, lo=1)
         positive(self, "failure", *(f.name for f in fields(self) if f.type in (float, "float")))
+        if not self.demand_samples <= self.demand_window <= 64:
+            raise ConfigError(
+                f"failure.demand_window: {self.demand_window}; from demand_samples "
+                f"({self.demand_samples}) to 64 (the samples its hits lie within)"
+            )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, object]) -> FailureConfig:

@@ -86,6 +86,7 @@ def test_precedence_cli_env_file(tmp_path: Path) -> None:
         ("failure:\n  rpm_collapse_ratio: -0.1\n", "failure.rpm_collapse_ratio"),
         ("failure:\n  confirm_samples: 0\n", "failure.confirm_samples"),
         ("failure:\n  nope: 1\n", "failure.nope"),
+        ("failure:\n  demand_window: 2\n", "failure.demand_window"),
     ],
 )
 def test_bad_values_name_their_key(tmp_path: Path, text: str, key: str) -> None:
