@@ -155,12 +155,14 @@
 #   held_others_move: 0.04
 ##  dead (outputs): a moment demand of demand_min along one motor's mixer factors (cosine
 ##  demand_cos) on demand_samples of the last demand_window samples (the last one of them),
-##  with that motor's output demand_own_min above the others' median and its far side
-##  demand_far_min below it
+##  with that motor's output demand_own_min above the others' median, its far side
+##  demand_far_min below it, and (unless that output is at MOT_SPIN_MAX) the outputs' mean not
+##  demand_fall_max below its mean 1-3 s before
 #   demand_min: 0.3
 #   demand_cos: 0.9
 #   demand_samples: 3
 #   demand_window: 4
+#   demand_fall_max: 0.08
 #   demand_own_min: 0.15
 #   demand_far_min: 0.15
 ##  or, on the octa frames, a lower demand of demand_low_min (cosine demand_low_cos) for

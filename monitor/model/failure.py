@@ -14,20 +14,23 @@ A failed motor is named with its kind:
   factors (its position) on ``demand_samples`` of the last ``demand_window`` samples, the last of
   them one (yaw is left out: the mixer gives it up first when an output saturates; one sample off
   aim, a gust on the other axis, does not restart the count), with that motor's own output raised
-  ``demand_own_min`` above the others' median and its far side turned down ``demand_far_min``
-  below it; or, on the frames whose lost motor asks less than hexa-X's (the octas), a lower
-  demand, ``demand_low_min`` at a cosine of ``demand_low_cos``, for ``demand_low_samples`` samples
-  with that motor's output under MOT_SPIN_MAX (an octa holds a lost motor with seven others, often
-  under ``demand_min`` until a manoeuvre asks for more). The flight controller only commands
-  moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed
-  at it, and the loop answers with the full moment of its share of thrust: that motor up, its far
-  side down. A demand aimed at a motor whose own output is not raised comes from its opposite
-  turned down instead (a motor giving more than it is asked), and one whose far side hardly moves
-  from a motor frozen a little below what it is asked, its output wound up to MOT_SPIN_MAX: both
-  stuck (below). Where two motors share a position (the coaxial pairs of an octa-quad, spinning
-  apart) the outputs' yaw demand tells them apart: the loop asks for more of the lost motor's own
-  reaction torque. Once a motor has failed this rule names no other (the loop then fights the
-  known failure).
+  ``demand_own_min`` above the others' median, its far side turned down ``demand_far_min`` below
+  it, and, unless that output is at MOT_SPIN_MAX, the collective not fallen ``demand_fall_max``
+  below its mean 1-3 s before (a lost motor takes thrust away; a motor frozen above what it is
+  asked gives thrust that the loop takes back from the collective, turning it down and its
+  opposite up, which the moments alone would read as a lost opposite); or, on the frames whose
+  lost motor asks less than hexa-X's (the octas), a lower demand, ``demand_low_min`` at a cosine
+  of ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
+  MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until a
+  manoeuvre asks for more). The flight controller only commands moments, so a healthy manoeuvre
+  asks for them briefly; a lost motor makes the demand last, aimed at it, and the loop answers
+  with the full moment of its share of thrust: that motor up, its far side down. A demand aimed at
+  a motor whose own output is not raised comes from its opposite turned down instead (a motor
+  giving more than it is asked), and one whose far side hardly moves from a motor frozen a little
+  below what it is asked, its output wound up to MOT_SPIN_MAX: both stuck (below). Where two
+  motors share a position (the coaxial pairs of an octa-quad, spinning apart) the outputs' yaw
+  demand tells them apart: the loop asks for more of the lost motor's own reaction torque. Once a
+  motor has failed this rule names no other (the loop then fights the known failure).
 * ``forced``: the motor's output no longer comes from the mixer: it reads below anything
   ArduPilot's mixer sends a flying motor (``MOT_SPIN_MIN``), or holds one exact value between the
   mixer's limits (MOT_SPIN_MIN, MOT_SPIN_MAX) for ``held_samples`` samples while the other outputs
@@ -108,6 +111,10 @@ _STOP_BIN = 0.01  # output bins of the stop rule's envelope (fraction of the out
 _STOP_LAG_SAMPLES = 4  # the stop rule's outputs: this ESC sample's and the three before
 _RPM_MEMORY = 64  # a motor reads RPM while one of its last this many ESC readings is above zero
 _STALL_MEMORY = 10_000  # samples: "never" for the collective rule
+_FALL_SAMPLES, _FALL_FROM = 30, 20  # the thrust check's 3 s of collectives, its first 2 s
+# and it judges only a motor whose output is not this near MOT_SPIN_MAX: with an output at its
+# limit ArduPilot's mixer lowers the collective itself to keep the roll and pitch asked for
+_NEAR_MAX = 0.05
 _TRIM_MEMORY = 3_000  # samples (5 min at 10 Hz) of healthy flight that the trim is learnt from
 
 
@@ -156,6 +163,10 @@ class FailureConfig:
     demand_cos: float = 0.9
     demand_samples: int = 3
     demand_window: int = 4  # samples that the demand_samples hits lie within, the last a hit
+    # and the collective (the outputs' mean) not fallen this far below its mean 1-3 s before
+    # (output fraction): a lost motor takes thrust away and the loop raises the collective; a
+    # motor frozen above what it is asked gives thrust that the loop takes back from it
+    demand_fall_max: float = 0.08
     # and the motor's own output this far above the others' median (output fraction): the loop
     # asks a motor that gives nothing for more; a demand aimed at a motor whose output is not
     # raised comes from its opposite turned down (a motor giving more than it is asked)
@@ -345,6 +356,8 @@ class FailureDetector:
         self._flying_since: float | None = None
         self._low_since: float | None = None  # the outputs low since then, while flying
         self._u: npt.NDArray[np.float64] | None = None
+        # the collective of the last samples while flying, the demand rule's thrust check
+        self._collectives: deque[float] = deque(maxlen=_FALL_SAMPLES)
         self._t = -math.inf
 
     # -- input ---------------------------------------------------------------------------
@@ -389,6 +402,7 @@ class FailureDetector:
     # -- rules ---------------------------------------------------------------------------
     def _landed(self) -> list[Failure]:
         self._flying_since = self._low_since = None
+        self._collectives.clear()
         self._n = 0
         return []
 
@@ -484,6 +498,11 @@ class FailureDetector:
         if self.failed:  # the loop now fights a known failure: its demand names no other motor
             return []
         k, score, hit, low = self._aimed(u)
+        self._collectives.append(float(np.mean(u)))
+        if len(self._collectives) == self._collectives.maxlen and u[k] < self.spin_max - _NEAR_MAX:
+            before = float(np.mean(list(self._collectives)[:_FALL_FROM]))
+            if before - self._collectives[-1] >= cfg.demand_fall_max:
+                hit = low = False
         out = []
         for j, m in enumerate(self._m):
             stall = j == k and score >= self._demand_min

@@ -354,6 +354,33 @@ def test_an_output_wound_to_spin_max_with_the_far_side_level_is_stuck_not_dead()
         assert [(f.motor, f.kind) for f in found] == [(3, "dead")] and found[0].t_s <= 4.35
 
 
+def test_a_demand_with_the_collective_fallen_is_a_stuck_motor_not_its_opposite_dead() -> None:
+    """Quad-X, outputs only, from 4 s: motor 3 frozen above what it is asked, turned down to
+    MOT_SPIN_MIN, its opposite (motor 4) raised to 0.70 and motors 1 and 2 lowered, the collective
+    0.11 below its mean 1-3 s before: the loop takes back the thrust the frozen motor gives.
+    Motor 3 is named stuck once pinned for 1.5 s; without the thrust check the demand rule names
+    motor 4 dead. A lost motor 4 asked for MOT_SPIN_MAX is named dead at once, the collective
+    fallen or not (ArduPilot's mixer lowers the collective itself when an output saturates)."""
+    quad = frame_by_name("quad-x")
+
+    def frozen(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = np.round(1550 + 25 * np.sin(t + np.arange(4)) + rng.normal(0, 8, 4))
+        if t >= 4.0:
+            p[:] = (1450, 1450, 1150, 1700)
+        return p
+
+    def lost(t: float, rng: np.random.Generator) -> np.ndarray:
+        p = frozen(t, rng)
+        if t >= 4.0:
+            p[:] = (1350, 1350, 1150, 1950)  # the collective 0.10 below
+        return p
+
+    _stuck_not_dead(quad, frozen, 3, "MOT_SPIN_MIN", FailureConfig(demand_fall_max=10.0), 4)
+    for seed in range(3):
+        found = _fly(FailureDetector(quad), lost, seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(4, "dead")] and found[0].t_s <= 4.35
+
+
 def test_an_octa_holding_a_lost_motor_under_the_demand_threshold_names_it_in_time() -> None:
     """Octa-X, outputs only: from 4 s the outputs ask for motor 3's moment (its side raised, the
     far side lowered, motor 3 and its opposite most) at 0.85 of the demand threshold, as an octa holds a lost
