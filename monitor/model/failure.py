@@ -90,6 +90,7 @@ import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
@@ -418,7 +419,10 @@ class FailureDetector:
         cfg = self.cfg
         ok = [k for k in range(len(u)) if k + 1 not in self.failed]
         armed = self._armed is not False and len(ok) > 0
-        if armed and float(np.mean(u[ok])) > cfg.flying_min:
+        # the collective: the outputs' mean, a failed motor's left out (the rules that read it
+        # judge only while none has failed, when it is every output's)
+        collective = float(np.mean(u[ok])) if ok else math.nan
+        if armed and collective > cfg.flying_min:
             self._low_since = None
         elif armed and self._flying(s.t_s):
             # a dip of the outputs in flight (a gust, the loop cutting the thrust for a moment)
@@ -438,9 +442,9 @@ class FailureDetector:
             for k, trim in enumerate(self._trim):
                 trim.add(float(u[k]) - med)
         out = self._cut_and_held(s.t_s, pwm, u)
-        out += self._demand(s.t_s, u)
+        out += self._demand(s.t_s, u, collective)
         out += self._pinned(s.t_s, pwm, u)
-        out += self._collective(s.t_s, u)
+        out += self._collective(s.t_s, u, collective)
         out += self._comes_back(s.t_s, u)
         return out
 
@@ -492,16 +496,16 @@ class FailureDetector:
         )
         return k, float(score[k]), hit, low
 
-    def _demand(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
+    def _demand(self, t: float, u: npt.NDArray[np.float64], collective: float) -> list[Failure]:
         """The outputs' roll/pitch/yaw demand along one motor's factors, lasting."""
         cfg = self.cfg
         if self.failed:  # the loop now fights a known failure: its demand names no other motor
             return []
         k, score, hit, low = self._aimed(u)
-        self._collectives.append(float(np.mean(u)))
+        self._collectives.append(collective)
         if len(self._collectives) == self._collectives.maxlen and u[k] < self.spin_max - _NEAR_MAX:
-            before = float(np.mean(list(self._collectives)[:_FALL_FROM]))
-            if before - self._collectives[-1] >= cfg.demand_fall_max:
+            before = float(np.fromiter(islice(self._collectives, _FALL_FROM), float).mean())
+            if before - collective >= cfg.demand_fall_max:
                 hit = low = False
         out = []
         for j, m in enumerate(self._m):
@@ -592,7 +596,7 @@ class FailureDetector:
                 out += self._fail(k + 1, "stuck", t, f"output held at {side} ({pwm[k]:.0f} us)")
         return out
 
-    def _collective(self, t: float, u: npt.NDArray[np.float64]) -> list[Failure]:
+    def _collective(self, t: float, u: npt.NDArray[np.float64], collective: float) -> list[Failure]:
         """Outputs only, six-motor frames: a motor frozen at its speed gives the same thrust
         whatever the collective, so when the vehicle asks for more thrust (a climb, a turn) the
         others give it and the loop asks for that motor's moment: its roll, pitch and yaw column
@@ -611,10 +615,9 @@ class FailureDetector:
             for m in self._m:
                 m.collective = 0
             return []
-        c = float(np.mean(u))
         w = cfg.collective_samples
-        self._recent[self._n % w, 0] = c
-        self._recent[self._n % w, 1:] = self._pinv3 @ (u - c)
+        self._recent[self._n % w, 0] = collective
+        self._recent[self._n % w, 1:] = self._pinv3 @ (u - collective)
         self._n += 1
         if self._n < w:
             return []
