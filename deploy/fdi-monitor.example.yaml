@@ -170,6 +170,9 @@
 #   demand_low_min: 0.22
 #   demand_low_cos: 0.95
 #   demand_low_samples: 6
+##  or, on any frame, a demand of demand_low_min aimed as above, with the outputs' mean risen
+##  demand_rise above its mean 1-3 s before (the loop making up a lost motor's thrust)
+#   demand_rise: 0.04
 ##  stuck (outputs): an output within pinned_margin of MOT_SPIN_MIN or MOT_SPIN_MAX for
 ##  pinned_samples while the others' median is mid-range
 #   pinned_samples: 15

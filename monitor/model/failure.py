@@ -18,11 +18,15 @@ A failed motor is named with its kind:
   it, and, unless that output is at MOT_SPIN_MAX, the collective not fallen ``demand_fall_max``
   below its mean 1-3 s before (a lost motor takes thrust away; a motor frozen above what it is
   asked gives thrust that the loop takes back from the collective, turning it down and its
-  opposite up, which the moments alone would read as a lost opposite); or, on the frames whose
+  opposite up, which the moments alone would read as a lost opposite). A sample whose demand is
+  only ``demand_low_min`` is a hit too where the collective has risen ``demand_rise`` above that
+  mean: a lost motor takes its share of the thrust and the loop holding the height raises the
+  collective at once, which a gust's moment does not ask for (a vehicle with the margin to hold
+  the lost moment does so with a demand under ``demand_min``). And on the frames whose
   lost motor asks less than hexa-X's (the octas), a lower demand, ``demand_low_min`` at a cosine
   of ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
   MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until a
-  manoeuvre asks for more). The flight controller only commands moments, so a healthy manoeuvre
+  manoeuvre asks for more), whatever the collective. The flight controller only commands moments, so a healthy manoeuvre
   asks for them briefly; a lost motor makes the demand last, aimed at it, and the loop answers
   with the full moment of its share of thrust: that motor up, its far side down. A demand aimed at
   a motor whose own output is not raised comes from its opposite turned down instead (a motor
@@ -182,6 +186,11 @@ class FailureConfig:
     demand_low_min: float = 0.22
     demand_low_cos: float = 0.95
     demand_low_samples: int = 6
+    # or, on any frame, that lower demand aimed as a hit is (demand_cos, demand_own_min,
+    # demand_far_min), with the collective risen this far above its mean 1-3 s before: a lost
+    # motor takes its share of the thrust, and the loop that holds the height raises the
+    # collective at once (a gust's moment asks for no more thrust)
+    demand_rise: float = 0.04
     pinned_samples: int = 15  # an output at a mixer limit this long, the others mid-range: stuck
     pinned_margin: float = 0.01  # how near MOT_SPIN_MIN / MOT_SPIN_MAX counts as at the limit
     stuck_samples: int = 40  # ESC samples regressed (4 s at 10 Hz)
@@ -331,6 +340,8 @@ class FailureDetector:
         # octa frames): a quad-X or hexa-X loop cannot hold it inside the mixer's range for long,
         # and there a lower demand is more often a stuck motor's opposite, raised
         self._demand_low_min = self.cfg.demand_low_min * scale if scale < 1.0 else math.inf
+        # and with the collective risen, on every frame: what a gust's moment does not do
+        self._demand_rise_min = self.cfg.demand_low_min * scale
         # the outputs-only intermittent rule's recovery: every output together where the loop
         # cannot hold a lost motor so (quad-X, hexa-X); the motor's own output and demand where
         # it can (an octa holds one with every output within recover_spread of the others)
@@ -471,9 +482,10 @@ class FailureDetector:
                 m.held_others_lo, m.held_others_hi = others.copy(), others.copy()
         return out
 
-    def _aimed(self, u: npt.NDArray[np.float64]) -> tuple[int, float, bool, bool]:
+    def _aimed(self, u: npt.NDArray[np.float64]) -> tuple[int, float, bool, bool, bool]:
         """The outputs' roll/pitch demand: the motor it is aimed at, its size along that motor,
-        and whether it is the demand rule's hit, and its lower demand's."""
+        and whether it is the demand rule's hit, its lower demand's, and aimed as a hit is (at
+        any size)."""
         cfg = self.cfg
         a = self._pinv @ (u - u.mean())  # (2,)
         norm = float(np.linalg.norm(a))
@@ -485,7 +497,8 @@ class FailureDetector:
         med = float(np.median(np.delete(u, k)))
         lowered = med - float(np.min(u[self._far[k]])) >= self._demand_far_min
         raised = u[k] - med >= self._demand_own_min and lowered
-        hit = score[k] >= self._demand_min and score[k] >= cfg.demand_cos * norm and raised
+        aimed = score[k] >= cfg.demand_cos * norm and raised
+        hit = aimed and score[k] >= self._demand_min
         # the lower demand where the loop holds the lost moment inside the mixer's range: an
         # output at MOT_SPIN_MAX is the pinned rule's, which names it stuck
         low = (
@@ -494,19 +507,21 @@ class FailureDetector:
             and raised
             and u[k] < self.spin_max - cfg.pinned_margin
         )
-        return k, float(score[k]), hit, low
+        return k, float(score[k]), hit, low, aimed
 
     def _demand(self, t: float, u: npt.NDArray[np.float64], collective: float) -> list[Failure]:
         """The outputs' roll/pitch/yaw demand along one motor's factors, lasting."""
         cfg = self.cfg
         if self.failed:  # the loop now fights a known failure: its demand names no other motor
             return []
-        k, score, hit, low = self._aimed(u)
+        k, score, hit, low, aimed = self._aimed(u)
         self._collectives.append(collective)
-        if len(self._collectives) == self._collectives.maxlen and u[k] < self.spin_max - _NEAR_MAX:
+        if len(self._collectives) == self._collectives.maxlen:
             before = float(np.fromiter(islice(self._collectives, _FALL_FROM), float).mean())
-            if before - collective >= cfg.demand_fall_max:
+            if before - collective >= cfg.demand_fall_max and u[k] < self.spin_max - _NEAR_MAX:
                 hit = low = False
+            elif collective - before >= cfg.demand_rise and aimed:
+                hit = hit or score >= self._demand_rise_min  # thrust lost: the lower demand
         out = []
         for j, m in enumerate(self._m):
             stall = j == k and score >= self._demand_min
@@ -559,7 +574,7 @@ class FailureDetector:
         if m.recovered_t is None or t - m.recovered_t > cfg.intermittent_window_s:
             m.again = m.again_low = 0
             return []
-        k, score, hit, low = self._aimed(u)
+        k, score, hit, low, _ = self._aimed(u)
         m.again = m.again + 1 if hit and k == motor - 1 else 0
         m.again_low = m.again_low + 1 if low and k == motor - 1 else 0
         if m.again < cfg.demand_samples and m.again_low < cfg.demand_low_samples:

@@ -196,6 +196,31 @@ def test_a_lost_motor_s_demand_that_dips_for_one_sample_is_still_named_in_time()
     assert in_a_row == []
 
 
+def test_a_lower_demand_with_the_collective_risen_is_a_lost_motor() -> None:
+    """Hexa-X, outputs only, from 4 s: the outputs ask for motor 3's moment at 0.25 (under
+    ``demand_min``), its own output and its opposite's apart as a loss makes them. With the
+    collective raised 0.06 at the same time (the loop holding the height without that motor's
+    thrust) it is named dead within 0.35 s; the same demand at the same collective (a gust's
+    moment) is not, nor is it without the rise rule."""
+
+    def pwm(rise_us: float) -> object:
+        def at(t: float, rng: np.random.Generator) -> np.ndarray:
+            if t < 4.0:
+                return _hover(t, rng)
+            lost = np.array([1530, 1570, 1730, 1370, 1590, 1510]) + rise_us
+            return np.round(lost + rng.normal(0, 3, 6))
+
+        return at
+
+    for seed in range(3):
+        found = _fly(FailureDetector(HEXA), pwm(60.0), seed=seed)
+        assert [(f.motor, f.kind) for f in found] == [(3, "dead")], found
+        assert 4.0 <= found[0].t_s <= 4.35
+        assert _fly(FailureDetector(HEXA), pwm(0.0), seed=seed) == []
+    off = FailureConfig(demand_rise=10.0)
+    assert _fly(FailureDetector(HEXA, off), pwm(60.0)) == []
+
+
 def test_a_dip_of_the_outputs_in_flight_leaves_the_rules_judging_and_a_landing_ends_them() -> None:
     """One sample with every output under flying_min (a gust, the loop cutting the thrust) just
     before motor 3 is lost: the vehicle is still flying, and the loss is named within 0.35 s.
