@@ -268,7 +268,7 @@ class _Motor:
     stalled: int = _STALL_MEMORY  # samples since the outputs last asked a lost motor's demand of it
     together: int = 0  # outputs-only intermittent rule: samples with every output together
     recovered_t: float | None = None  # the last sample ending recover_samples of them
-    again: int = 0  # and the demand along this motor since, in a row
+    again: int = 0  # and the demand along this motor since: its last demand_window hits, a bit each
     again_low: int = 0  # the same, of the lower demand (the octa frames)
     demand_named: bool = False  # named dead by the outputs' demand rule
     held: int = 0
@@ -543,8 +543,10 @@ class FailureDetector:
         recovers gives its thrust back between its stalls: the outputs come together (every one
         within ``recover_spread`` of their median, the vehicle's healthy trim taken out
         (``_trim_offsets``), mid-range, for ``recover_samples`` samples)
-        and the next stall asks for the same demand along it again (the demand rule's hit,
-        ``demand_samples`` in a row, within ``intermittent_window_s`` of the recovery). Judged
+        and the next stall asks for the same demand along it again (the demand rule's hit on
+        ``demand_samples`` of the last ``demand_window`` samples, the last of them one, within
+        ``intermittent_window_s`` of the recovery; the collective's checks, which need the
+        history before a failure, left out). Judged
         only for a motor the demand rule named, while it is the one failed (a second failure
         changes the balance). The octa frames' loop can hold a lost motor with every output that
         near the others; there the motor itself tells: its own output within ``recover_own`` of
@@ -575,9 +577,11 @@ class FailureDetector:
             m.again = m.again_low = 0
             return []
         k, score, hit, low, _ = self._aimed(u)
-        m.again = m.again + 1 if hit and k == motor - 1 else 0
+        now = hit and k == motor - 1  # counted as the demand rule counts its hits
+        m.again = ((m.again << 1) | now) & ((1 << cfg.demand_window) - 1)
         m.again_low = m.again_low + 1 if low and k == motor - 1 else 0
-        if m.again < cfg.demand_samples and m.again_low < cfg.demand_low_samples:
+        back = now and m.again.bit_count() >= cfg.demand_samples
+        if not back and m.again_low < cfg.demand_low_samples:
             return []
         return self._fail(
             motor,

@@ -269,6 +269,10 @@ def test_an_output_demand_that_goes_away_and_comes_back_is_an_intermittent_motor
     for spans in (((4.0, 5.0), (5.3, 7.5)), ((4.0, 5.0),)):
         found = _fly(FailureDetector(HEXA), _stalls(*spans), seconds=10.0)
         assert [(f.motor, f.kind) for f in found] == [(3, "dead")], (spans, found)
+    # the demand back counted as the dead rule counts it: off aim on its second sample (a gust)
+    found = _fly(FailureDetector(HEXA), _stalls((4.0, 5.0), (6.5, 6.6), (6.7, 7.5)), seconds=10.0)
+    assert [(f.motor, f.kind) for f in found] == [(3, "dead"), (3, "intermittent")]
+    assert 6.5 <= found[1].t_s <= 6.85
 
 
 def test_a_vehicle_s_trim_is_taken_out_before_its_outputs_are_judged_together() -> None:
