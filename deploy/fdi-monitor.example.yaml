@@ -177,14 +177,15 @@
 ##  pinned_samples while the others' median is mid-range
 #   pinned_samples: 15
 #   pinned_margin: 0.01
-##  or, on the six-motor frames, the outputs' roll/pitch demand following what the mixer asks
-##  of one motor for thrust and yaw (the collective + its yaw factor x the yaw demand) over
-##  collective_samples (that ask's sd at least collective_std; the slope towards the motor's
-##  position x sqrt(r^2) at least collective_min, aimed there at cosine collective_cos) for
+##  or, on the six-motor frames, the outputs' roll/pitch/yaw demand following the collective
+##  along one motor's mixer column over collective_samples (the collective's sd at least
+##  collective_std; slope x sqrt(r^2) at least collective_min; its roll/pitch part at least
+##  collective_rp_share of it, aimed at the motor at cosine collective_cos) for
 ##  collective_confirm samples in a row, no stall asked of that motor in those samples
 #   collective_samples: 100
 #   collective_std: 0.03
-#   collective_min: 0.45
+#   collective_min: 0.25
+#   collective_rp_share: 0.4
 #   collective_cos: 0.8
 #   collective_confirm: 10
 ##  stuck: over stuck_samples ESC samples (averaged in blocks of stuck_block), the slope of the

@@ -60,13 +60,12 @@ A failed motor is named with its kind:
   motors' time constant) cancels; the ESC's measurement noise is uncorrelated with the output
   and leaves the slope near zero. Once a motor has failed this rule names no other (the loop
   then pins the outputs at their limits, where no speed follows them). And on the six-motor
-  frames, from the outputs alone: the outputs' roll/pitch demand following, towards one motor's
-  position, what the mixer asks of that motor for thrust and yaw (the collective plus its yaw
-  factor times the yaw demand) over the last ``collective_samples`` samples (the slope times
-  the square root of the fit's r^2 at least ``collective_min``, that ask's sd at least
-  ``collective_std``, ``collective_confirm`` hits in a row): a frozen motor gives the same
-  thrust whatever it is asked, so in a climb, a turn or a yaw the loop asks for its moment in
-  proportion to the change; one still hovering where it froze shows nothing.
+  frames, from the outputs alone: the outputs' roll, pitch and yaw demand following the
+  collective along one motor's mixer column over the last ``collective_samples`` samples (the
+  slope times the square root of the fit's r^2 at least ``collective_min``, the collective's sd
+  at least ``collective_std``, ``collective_confirm`` hits in a row): a frozen motor gives the
+  same thrust whatever the vehicle asks, so in a climb or a turn the loop asks for its moment
+  in proportion to the change; one still hovering where it froze shows nothing.
 * ``intermittent``: the RPM collapses and comes back (ESC desync), twice within
   ``intermittent_window_s``, or a ``dead`` motor recovers. From the outputs alone: a motor named
   dead whose demand goes away, every output back together (within ``recover_spread`` of their
@@ -121,9 +120,6 @@ _FALL_SAMPLES, _FALL_FROM = 30, 20  # the thrust check's 3 s of collectives, its
 # and it judges only a motor whose output is not this near MOT_SPIN_MAX: with an output at its
 # limit ArduPilot's mixer lowers the collective itself to keep the roll and pitch asked for
 _NEAR_MAX = 0.05
-# the collective rule names a motor only where its opposite's score is below this share of its
-# own (a yaw alone scores both alike)
-_OPPOSITE_TIE = 0.8
 _TRIM_MEMORY = 3_000  # samples (5 min at 10 Hz) of healthy flight that the trim is learnt from
 
 
@@ -204,13 +200,15 @@ class FailureConfig:
     stuck_min_slope: float = 0.2  # the others' median slope (log RPM per output range) at least
     stuck_flat_ratio: float = 0.3  # and its log-RPM sd below this of the others' median sd
     stuck_confirm: int = 10  # hits in a row
-    # outputs only, six-motor frames: the outputs' roll/pitch demand following what the mixer
-    # asks of one motor for thrust and yaw (the collective + its yaw factor x the yaw demand)
+    # outputs only, six-motor frames: the outputs' moment demand following the collective
     collective_samples: int = 100  # samples regressed (10 s at 10 Hz)
-    collective_std: float = 0.03  # that ask's sd over them at least (output fraction)
-    collective_min: float = 0.45  # the slope towards the motor's position x sqrt(r^2): a hit
+    collective_std: float = 0.03  # the collective's sd over them at least (output fraction)
+    collective_min: float = 0.25  # slope along one motor's mixer column x sqrt(r^2): a hit
     collective_confirm: int = 10  # hits in a row
-    collective_cos: float = 0.8  # and the slope aimed at the motor's position (cosine)
+    # and the slope's roll/pitch part this share of it at least, aimed at that motor's position
+    # (cosine in that plane): a yaw that moves the collective asks for a spin direction
+    collective_rp_share: float = 0.4
+    collective_cos: float = 0.8
     intermittent_window_s: float = 10.0
     # outputs only: a dead motor's demand gone (every output this near their median, this long)
     # and back: intermittent
@@ -349,9 +347,11 @@ class FailureDetector:
         # it can (an octa holds one with every output within recover_spread of the others)
         self._recovery_by_spread = scale >= 1.0
         self._spin = np.array([m.rotation for m in frame.motors], dtype=np.float64)
-        # the collective rule (six-motor frames, outputs only): the outputs -> the (roll, pitch,
-        # yaw) demand on the mixer's columns
-        self._pinv3 = np.linalg.pinv(np.column_stack([b, self._spin]))  # (3, R)
+        # the collective rule (six-motor frames, outputs only): each motor's mixer column
+        # (roll, pitch, yaw), and the outputs -> those demands
+        b3 = np.column_stack([b, self._spin])
+        self._pinv3 = np.linalg.pinv(b3)  # (3, R)
+        self._cols = b3 / np.linalg.norm(b3, axis=1, keepdims=True)
         self._collective_on = len(frame.motors) == 6
         # the last collective_samples (collective, roll, pitch, yaw demand), in no order (the
         # regression does not need one): row ``_n % collective_samples`` is written next
@@ -617,21 +617,17 @@ class FailureDetector:
 
     def _collective(self, t: float, u: npt.NDArray[np.float64], collective: float) -> list[Failure]:
         """Outputs only, six-motor frames: a motor frozen at its speed gives the same thrust
-        whatever it is asked. The mixer asks motor j for the collective plus its yaw factor times
-        the yaw demand (and its share of the roll and pitch demand); when that ask changes (a
-        climb, a turn, a yaw) the frozen motor does not follow, and the loop asks for the
-        difference as a roll/pitch moment towards its position: with frozen thrust c the demand
-        is the healthy one plus the mixer's inverse times motor j's column times (its output -
-        c). Over the last ``collective_samples`` samples the outputs' roll/pitch demand is
-        regressed, for each motor, on that motor's thrust-and-yaw ask, which must have varied
-        (sd ``collective_std``); the slope towards the motor's position (aimed there at cosine
-        ``collective_cos``), times the square root of the fit's r^2, is a hit for the motor it
-        is largest for at ``collective_min`` or more, and ``collective_confirm`` hits in a row
-        name it stuck. A weaker motor or a damaged blade makes the demand follow the thrust
-        itself, a small slope; the airflow and the gusts move the demand whatever the
-        collective, a poor fit; a yaw alone asks no roll or pitch. The yaw factor's sign tells
-        a motor from its neighbours, which spin the other way, and the slope's sign from its
-        opposite."""
+        whatever the collective, so when the vehicle asks for more thrust (a climb, a turn) the
+        others give it and the loop asks for that motor's moment: its roll, pitch and yaw column
+        of the mixer, in proportion to the change of the collective since the freeze. Over the
+        last ``collective_samples`` samples the outputs' (roll, pitch, yaw) demand is regressed
+        on the collective (their mean), which must have varied (sd ``collective_std``); the
+        slope along each motor's column, times the square root of the fit's r^2, is a hit for
+        the motor it is largest along at ``collective_min`` or more, and ``collective_confirm``
+        hits in a row name it stuck. A weaker motor or a damaged blade makes the demand follow
+        the thrust itself, a small slope; the airflow and the gusts move the demand whatever the
+        collective, a poor fit. Yaw tells a motor from its opposite and its neighbours, which
+        spin the other way."""
         cfg = self.cfg
         if not self._collective_on or self.failed or self._has_rpm():
             self._n = 0
@@ -645,26 +641,22 @@ class FailureDetector:
         if self._n < w:
             return []
         centred = self._recent - self._recent.mean(axis=0)
-        rp_demand = centred[:, 1:3]  # the roll/pitch demand; column 3 the yaw demand
-        total = max(float((rp_demand**2).sum()), 1e-12)
-        scores = np.zeros(len(self._m))
-        for j in range(len(self._m)):
-            x = centred[:, 0] + self._spin[j] * centred[:, 3]  # what the mixer asks of j
-            var = float(x @ x)
-            if math.sqrt(var / w) < cfg.collective_std:
-                continue
-            slope = (x @ rp_demand) / var  # (2,)
-            resid = rp_demand - np.outer(x, slope)
-            r2 = 1.0 - float((resid**2).sum()) / total
-            a = float(self._dirs[j] @ slope)
-            if a >= cfg.collective_cos * float(np.linalg.norm(slope)):
-                scores[j] = a * math.sqrt(max(r2, 0.0))
-        k = int(np.argmax(scores))
-        score = float(scores[k])
-        # a yaw alone asks a motor and its opposite (which spins the other way) for the same
-        # moment with opposite signs: only the collective's share tells them apart
-        if np.max(scores[self._far[k]]) >= _OPPOSITE_TIE * score:
-            score = 0.0
+        cc, aa = centred[:, 0], centred[:, 1:]  # the collective, the (roll, pitch, yaw) demand
+        var = float(cc @ cc)
+        k, score = -1, 0.0
+        if math.sqrt(var / w) >= cfg.collective_std:
+            slope = (cc @ aa) / var  # (3,)
+            resid = aa - np.outer(cc, slope)
+            r2 = 1.0 - float((resid**2).sum()) / max(float((aa**2).sum()), 1e-12)
+            along = self._cols @ slope
+            k = int(np.argmax(along))
+            score = float(along[k]) * math.sqrt(max(r2, 0.0))
+            # a yaw that moves the collective asks for a spin direction, not one motor: the
+            # slope's roll/pitch part must be aimed at the motor's position and not be small
+            rp = float(np.linalg.norm(slope[:2]))
+            aimed = float(self._dirs[k] @ slope[:2]) >= cfg.collective_cos * rp
+            if rp < cfg.collective_rp_share * float(np.linalg.norm(slope)) or not aimed:
+                score = 0.0
         out = []
         for j, m in enumerate(self._m):
             # a motor that stalls and recovers (an ESC desync) asks the whole lost demand of it
@@ -674,9 +666,7 @@ class FailureDetector:
                 m.collective + 1 if j == k and score >= cfg.collective_min and calm else 0
             )
             if m.collective >= cfg.collective_confirm:
-                why = (
-                    f"moment demand follows the collective and yaw asked of it (slope {score:.2f})"
-                )
+                why = f"moment demand follows the collective along it (slope {score:.2f})"
                 out += self._fail(j + 1, "stuck", t, why)
         return out
 

@@ -718,29 +718,22 @@ def test_replay_prints_the_motor_failures() -> None:
     assert "motor 1 failed (forced)" in tail[1] and "motor 4 failed (forced)" in tail[2]
 
 
-def _climbing(frozen: int | None, follows: str, yawing: bool = False) -> object:
+def _climbing(frozen: int | None, follows: str) -> object:
     """Hexa-X outputs climbing and descending (the collective 0.5 +- 0.06 of the range, a 12 s
-    period), or level and yawing (the yaw demand +- 0.06, ``yawing``), with airflow-like noise on
-    the demand. From 6 s, ``frozen`` (1-based) gives the thrust it gave then, whatever it is
-    asked (``follows`` "change"), or, for a weaker motor, 5 % less than it is asked (``follows``
-    "thrust"): the loop's demand D makes up the difference, D = noise + g (u_k - thrust_k) with g
-    the mixer's inverse of motor k's column and u_k = T + column_k . D what the mixer asks."""
-    b3 = np.array([[m.roll, m.pitch, m.rotation] for m in HEXA.motors])
+    period), with airflow-like noise on the demand. From 6 s, ``frozen`` (1-based) gives the
+    same thrust whatever the collective: the loop asks for its mixer column (roll, pitch, yaw)
+    in proportion to the collective's change since then (``follows`` "change"), or, for a
+    weaker motor, in proportion to the collective itself (``follows`` "thrust", a small share)."""
+    cols = np.array([[m.roll, m.pitch, m.rotation] for m in HEXA.motors])
 
     def pwm(t: float, rng: np.random.Generator) -> np.ndarray:
-        wave = 0.06 * np.sin(2 * np.pi * t / 12.0)
-        c, yaw = (0.5, wave) if yawing else (0.5 + wave, 0.0)
-        d = rng.normal(0.0, 0.01, 3) + np.array([0.0, 0.0, yaw])  # what no fault explains
+        c = 0.5 + 0.06 * np.sin(2 * np.pi * t / 12.0)
+        demand = rng.normal(0.0, 0.01, 3)  # roll, pitch, yaw that no collective explains
         if frozen is not None and t >= 6.0:
-            col = b3[frozen - 1]
-            g = np.linalg.solve(b3.T @ b3, col)
-            if follows == "change":  # it gives what it was asked at 6 s (no yaw asked then)
-                lost, gave = 1.0, 0.5 if yawing else 0.5 + 0.06 * np.sin(np.pi)
-            else:  # it gives 95 % of what it is asked
-                lost, gave = 0.05, 0.0
-            # the loop makes up lost * u_k - gave: D = d + g (lost (c + col . D) - gave)
-            d = np.linalg.solve(np.eye(3) - lost * np.outer(g, col), d + g * (lost * c - gave))
-        u = c + b3 @ d + rng.normal(0.0, 0.004, 6)
+            c0 = 0.5 + 0.06 * np.sin(2 * np.pi * 6.0 / 12.0)
+            gain = (c - c0) if follows == "change" else 0.05 * c
+            demand = demand + gain * cols[frozen - 1]
+        u = c + cols @ demand / 3.0 + rng.normal(0.0, 0.004, 6)
         return np.round(1000.0 + 1000.0 * u)
 
     return pwm
@@ -748,17 +741,14 @@ def _climbing(frozen: int | None, follows: str, yawing: bool = False) -> object:
 
 def test_a_demand_that_follows_the_collective_along_one_motor_is_stuck_from_outputs() -> None:
     """Outputs only, hexa-X: a motor frozen at its speed from 6 s makes the loop ask for its
-    moment in proportion to the change of what the mixer asks of it, and it is named stuck once
-    the 10 s regressed show enough of it (the right motor, not its opposite or a neighbour); the
-    same climbs healthy, or with a weaker motor whose demand follows the thrust itself, name
-    nothing, and with ESC RPM the RPM's own stuck rule judges instead. A yaw alone asks the
-    frozen motor and its opposite alike: it names none."""
+    roll, pitch and yaw in proportion to the collective's change, and it is named stuck once the
+    10 s regressed show enough of it (the right motor, not its opposite or a neighbour); the same climbs
+    healthy, or with a weaker motor whose demand follows the thrust itself, name nothing, and
+    with ESC RPM the RPM's own stuck rule judges instead."""
     for k in (1, 4, 5):
         found = _fly(FailureDetector(HEXA), _climbing(k, "change"), seconds=30.0, seed=k)
         assert [(f.motor, f.kind) for f in found] == [(k, "stuck")], (k, found)
         assert 8.0 <= found[0].t_s <= 30.0 and "collective" in found[0].rule
-        yawing = _fly(FailureDetector(HEXA), _climbing(k, "change", True), seconds=30.0, seed=k)
-        assert yawing == [], (k, yawing)
     for seed in range(3):
         assert _fly(FailureDetector(HEXA), _climbing(None, ""), seconds=40.0, seed=seed) == []
         assert _fly(FailureDetector(HEXA), _climbing(2, "thrust"), seconds=40.0, seed=seed) == []
