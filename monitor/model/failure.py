@@ -22,12 +22,12 @@ A failed motor is named with its kind:
   only ``demand_low_min`` is a hit too where the collective has risen ``demand_rise`` above that
   mean: a lost motor takes its share of the thrust and the loop holding the height raises the
   collective at once, which a gust's moment does not ask for (a vehicle with the margin to hold
-  the lost moment does so with a demand under ``demand_min``). And on the frames whose
-  lost motor asks less than hexa-X's (the octas), a lower demand, ``demand_low_min`` at a cosine
-  of ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
-  MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until a
-  manoeuvre asks for more), whatever the collective. The flight controller only commands moments, so a healthy manoeuvre
-  asks for them briefly; a lost motor makes the demand last, aimed at it, and the loop answers
+  the lost moment does so with a demand under ``demand_min``). And on the frames whose lost
+  motor asks less than hexa-X's (the octas), a lower demand, ``demand_low_min`` at a cosine of
+  ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
+  MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until
+  a manoeuvre asks for more), whatever the collective. The flight controller only commands
+  moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it, and the loop answers
   with the full moment of its share of thrust: that motor up, its far side down. A demand aimed at
   a motor whose own output is not raised comes from its opposite turned down instead (a motor
   giving more than it is asked), and one whose far side hardly moves from a motor frozen a little
@@ -268,7 +268,7 @@ class _Motor:
     stalled: int = _STALL_MEMORY  # samples since the outputs last asked a lost motor's demand of it
     together: int = 0  # outputs-only intermittent rule: samples with every output together
     recovered_t: float | None = None  # the last sample ending recover_samples of them
-    again: int = 0  # and the demand along this motor since: its last demand_window hits, a bit each
+    again: int = 0  # and the demand along this motor since: a bit per sample, as ``demand``
     again_low: int = 0  # the same, of the lower demand (the octa frames)
     demand_named: bool = False  # named dead by the outputs' demand rule
     held: int = 0
@@ -546,9 +546,8 @@ class FailureDetector:
         and the next stall asks for the same demand along it again (the demand rule's hit on
         ``demand_samples`` of the last ``demand_window`` samples, the last of them one, within
         ``intermittent_window_s`` of the recovery; the collective's checks, which need the
-        history before a failure, left out). Judged
-        only for a motor the demand rule named, while it is the one failed (a second failure
-        changes the balance). The octa frames' loop can hold a lost motor with every output that
+        history before a failure, left out). Judged only for a motor the demand rule named,
+        while it is the one failed (a second failure changes the balance). The octa frames' loop can hold a lost motor with every output that
         near the others; there the motor itself tells: its own output within ``recover_own`` of
         the others' median and the demand along it within ``recover_own`` of none, for
         ``recover_samples`` samples (a dead motor's output stays raised and its moment asked
