@@ -27,14 +27,15 @@ A failed motor is named with its kind:
   ``demand_low_cos``, for ``demand_low_samples`` samples with that motor's output under
   MOT_SPIN_MAX (an octa holds a lost motor with seven others, often under ``demand_min`` until
   a manoeuvre asks for more), whatever the collective. The flight controller only commands
-  moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last, aimed at it, and the loop answers
-  with the full moment of its share of thrust: that motor up, its far side down. A demand aimed at
-  a motor whose own output is not raised comes from its opposite turned down instead (a motor
-  giving more than it is asked), and one whose far side hardly moves from a motor frozen a little
-  below what it is asked, its output wound up to MOT_SPIN_MAX: both stuck (below). Where two
-  motors share a position (the coaxial pairs of an octa-quad, spinning apart) the outputs' yaw
-  demand tells them apart: the loop asks for more of the lost motor's own reaction torque. Once a
-  motor has failed this rule names no other (the loop then fights the known failure).
+  moments, so a healthy manoeuvre asks for them briefly; a lost motor makes the demand last,
+  aimed at it, and the loop answers with the full moment of its share of thrust: that motor up,
+  its far side down. A demand aimed at a motor whose own output is not raised comes from its
+  opposite turned down instead (a motor giving more than it is asked), and one whose far side
+  hardly moves from a motor frozen a little below what it is asked, its output wound up to
+  MOT_SPIN_MAX: both stuck (below). Where two motors share a position (the coaxial pairs of an
+  octa-quad, spinning apart) the outputs' yaw demand tells them apart: the loop asks for more of
+  the lost motor's own reaction torque. Once a motor has failed this rule names no other (the
+  loop then fights the known failure).
 * ``forced``: the motor's output no longer comes from the mixer: it reads below anything
   ArduPilot's mixer sends a flying motor (``MOT_SPIN_MIN``), or holds one exact value between the
   mixer's limits (MOT_SPIN_MIN, MOT_SPIN_MAX) for ``held_samples`` samples while the other outputs
@@ -339,9 +340,10 @@ class FailureDetector:
         # the lower demand only where more motors share a lost one's moment than on hexa-X (the
         # octa frames): a quad-X or hexa-X loop cannot hold it inside the mixer's range for long,
         # and there a lower demand is more often a stuck motor's opposite, raised
-        self._demand_low_min = self.cfg.demand_low_min * scale if scale < 1.0 else math.inf
-        # and with the collective risen, on every frame: what a gust's moment does not do
+        # the lower demand with the collective risen, on every frame (what a gust's moment does
+        # not do), and held without it only where more motors share the lost one's moment
         self._demand_rise_min = self.cfg.demand_low_min * scale
+        self._demand_low_min = self._demand_rise_min if scale < 1.0 else math.inf
         # the outputs-only intermittent rule's recovery: every output together where the loop
         # cannot hold a lost motor so (quad-X, hexa-X); the motor's own output and demand where
         # it can (an octa holds one with every output within recover_spread of the others)
@@ -370,6 +372,7 @@ class FailureDetector:
         self._u: npt.NDArray[np.float64] | None = None
         # the collective of the last samples while flying, the demand rule's thrust check
         self._collectives: deque[float] = deque(maxlen=_FALL_SAMPLES)
+        self._window_mask = (1 << self.cfg.demand_window) - 1  # the demand rule's hits kept
         self._t = -math.inf
 
     # -- input ---------------------------------------------------------------------------
@@ -509,6 +512,12 @@ class FailureDetector:
         )
         return k, float(score[k]), hit, low, aimed
 
+    def _counted(self, bits: int, now: bool) -> tuple[int, bool]:
+        """One sample's hit added to a motor's last ``demand_window`` (a bit each), and whether
+        that names it: ``demand_samples`` hits among them, this sample one."""
+        bits = ((bits << 1) | now) & self._window_mask
+        return bits, now and bits.bit_count() >= self.cfg.demand_samples
+
     def _demand(self, t: float, u: npt.NDArray[np.float64], collective: float) -> list[Failure]:
         """The outputs' roll/pitch/yaw demand along one motor's factors, lasting."""
         cfg = self.cfg
@@ -526,10 +535,8 @@ class FailureDetector:
         for j, m in enumerate(self._m):
             stall = j == k and score >= self._demand_min
             m.stalled = 0 if stall else min(m.stalled + 1, _STALL_MEMORY)
-            now = hit and j == k
-            m.demand = ((m.demand << 1) | now) & ((1 << cfg.demand_window) - 1)
+            m.demand, held = self._counted(m.demand, hit and j == k)
             m.demand_low = m.demand_low + 1 if low and j == k else 0
-            held = now and m.demand.bit_count() >= cfg.demand_samples
             lasting = held or m.demand_low >= cfg.demand_low_samples
             if lasting and not self._has_rpm():
                 out += self._fail(j + 1, "dead", t, f"moment demand {score:.2f} along it")
@@ -547,11 +554,12 @@ class FailureDetector:
         ``demand_samples`` of the last ``demand_window`` samples, the last of them one, within
         ``intermittent_window_s`` of the recovery; the collective's checks, which need the
         history before a failure, left out). Judged only for a motor the demand rule named,
-        while it is the one failed (a second failure changes the balance). The octa frames' loop can hold a lost motor with every output that
-        near the others; there the motor itself tells: its own output within ``recover_own`` of
-        the others' median and the demand along it within ``recover_own`` of none, for
-        ``recover_samples`` samples (a dead motor's output stays raised and its moment asked
-        for), and the demand back is the demand rule's hit or its lower demand's."""
+        while it is the one failed (a second failure changes the balance). The octa frames' loop
+        can hold a lost motor with every output that near the others; there the motor itself
+        tells: its own output within ``recover_own`` of the others' median and the demand along
+        it within ``recover_own`` of none, for ``recover_samples`` samples (a dead motor's
+        output stays raised and its moment asked for), and the demand back is the demand rule's
+        hit or its lower demand's."""
         cfg = self.cfg
         if len(self.failed) != 1:
             return []
@@ -576,10 +584,8 @@ class FailureDetector:
             m.again = m.again_low = 0
             return []
         k, score, hit, low, _ = self._aimed(u)
-        now = hit and k == motor - 1  # counted as the demand rule counts its hits
-        m.again = ((m.again << 1) | now) & ((1 << cfg.demand_window) - 1)
+        m.again, back = self._counted(m.again, hit and k == motor - 1)  # as the demand rule
         m.again_low = m.again_low + 1 if low and k == motor - 1 else 0
-        back = now and m.again.bit_count() >= cfg.demand_samples
         if not back and m.again_low < cfg.demand_low_samples:
             return []
         return self._fail(
